@@ -1,0 +1,3 @@
+//! TODO
+pub struct OutputLayout;
+pub struct OutputFormats;

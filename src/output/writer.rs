@@ -1,0 +1,2 @@
+//! TODO
+pub struct FrameWriter; #[derive(Debug)] pub struct OutputError;
