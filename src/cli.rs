@@ -1,0 +1,258 @@
+//! The command line: `softsub run | check | info`.
+//!
+//! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
+//! Errors are `anyhow` here only, printed with their whole chain by `main`.
+
+use crate::forces::{ForceEval, NO_FUNCTION};
+use crate::output::{OutputFormats, OutputLayout};
+use crate::run::{simulate, RunConfig};
+use crate::scene::load_scene;
+use crate::solver::{create_solver, Backend, PairMode, Precision, SolverOptions};
+use crate::world::{Integrator, World, WorldOptions};
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// softsub: simulate soft and viscous substances (dough, mud, jelly, honey).
+#[derive(Debug, Parser)]
+#[command(name = "softsub", version, about)]
+pub struct Cli {
+    /// Errors only.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    /// More detail (-v debug, -vv trace).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a scene and write its frames.
+    Run(RunArgs),
+    /// Validate a scene and print a summary: particles, interactions, memory, stability.
+    Check(CheckArgs),
+    /// List the GPU adapters with the limits that matter.
+    Info,
+}
+
+/// Settings shared by `run` and `check`.
+#[derive(Debug, Args, Clone)]
+pub struct SimArgs {
+    /// The `.scene` file.
+    pub scene: PathBuf,
+    /// Updates per frame (overrides the scene's `Substeps`).
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// auto (a hardware GPU if there is one, else the CPU), cpu or gpu.
+    #[arg(long, default_value = "auto")]
+    pub backend: Backend,
+    /// explicit (the thesis's Euler) or semi-implicit.
+    #[arg(long, default_value = "explicit")]
+    pub integrator: Integrator,
+    /// Force table samples, or `analytic` (CPU only).
+    #[arg(long, default_value_t = ForceEval::default())]
+    pub table: ForceEval,
+    /// f32 or f64 (CPU only).
+    #[arg(long, default_value = "f32")]
+    pub precision: Precision,
+    /// CPU pair evaluation: gather (default) or pair-once.
+    #[arg(long, default_value = "gather")]
+    pub pair_mode: PairMode,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Frames to simulate (overrides the scene's `Frames`).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Output folder (replaces `<SceneName>Sim/` beside the scene).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// What to write: a comma list of `sim`, `pdc`.
+    #[arg(long, default_value = "sim,pdc")]
+    pub format: OutputFormats,
+    /// Simulate without writing anything.
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+/// Runs the command line; `main` maps the result to an exit code.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let multi = crate::logging::init(cli.quiet, cli.verbose);
+    match cli.command {
+        Command::Run(args) => run_scene(args, &multi, cli.quiet),
+        Command::Check(args) => check_scene(args),
+        Command::Info => crate::gpu::print_adapters(),
+    }
+}
+
+fn build_world(args: &SimArgs) -> anyhow::Result<World> {
+    let scene = load_scene(&args.scene)?;
+    let world = World::from_scene(scene, WorldOptions { substeps: args.substeps, force_eval: args.table })?;
+    Ok(world)
+}
+
+fn options(args: &SimArgs) -> SolverOptions {
+    SolverOptions {
+        backend: args.backend,
+        integrator: args.integrator,
+        precision: args.precision,
+        pair_mode: args.pair_mode,
+    }
+}
+
+fn warn_stability(world: &World) {
+    let report = crate::stability::assess(world);
+    for s in report.unstable() {
+        log::warn!(
+            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); try --substeps {}",
+            s.name,
+            s.binding(),
+            report.dt,
+            s.dt_max(),
+            report.suggested_substeps
+        );
+    }
+}
+
+fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> anyhow::Result<()> {
+    let world = build_world(&args.sim)?;
+    warn_stability(&world);
+    let frames = args.frames.unwrap_or(world.scene.frames);
+    let layout = if args.no_record {
+        None
+    } else {
+        let layout = OutputLayout::new(
+            &args.sim.scene,
+            &world.scene.name,
+            world.scene.frames_per_second,
+            args.out.clone(),
+            args.format,
+        );
+        layout.prepare()?;
+        Some(layout)
+    };
+    let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
+    crate::solver::check_memory(&world, &options(&args.sim))?;
+    let mut solver = create_solver(world, options(&args.sim))?;
+    log::info!("{}: {} particles, {}", solver.world().scene.name, solver.world().particle_count(), solver.describe());
+    let bar = if quiet { ProgressBar::hidden() } else { multi.add(ProgressBar::new(frames as u64)) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let summary = simulate(
+        solver.as_mut(),
+        RunConfig { frames, layout, check_every: 1 },
+        |f| bar.set_position(f as u64),
+    );
+    bar.finish_and_clear();
+    let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
+    let written = match out_dir {
+        Some(d) => format!(", {} files ({:.1} MB) in {d}", summary.files, summary.bytes as f64 / 1e6),
+        None => ", nothing written (--no-record)".into(),
+    };
+    println!(
+        "{} particles, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{}",
+        summary.particles,
+        summary.frames,
+        summary.substeps_per_frame,
+        summary.seconds,
+        summary.particle_substeps_per_second,
+        written
+    );
+    Ok(())
+}
+
+fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
+    let world = build_world(&args.sim)?;
+    let scene = &world.scene;
+    println!("scene `{}`: {} ({})", scene.name, args.sim.scene.display(), "valid");
+    println!(
+        "  {} frames at {} fps, {} substeps per frame (dt {:.4e} s)",
+        scene.frames, scene.frames_per_second, world.substeps, world.dt
+    );
+    match &world.walls {
+        Some(w) => println!(
+            "  container [{:.3}, {:.3}] × [{:.3}, {:.3}] × [{:.3}, {:.3}], restitution {}, friction {}",
+            w.min[0], w.max[0], w.min[1], w.max[1], w.min[2], w.max[2], w.normal_attenuation, w.tangent_attenuation
+        ),
+        None => println!("  no container (no <Environment>)"),
+    }
+    println!("  gravity {:?}", world.gravity);
+    for e in &world.entities {
+        println!("  fluid `{}`: {} particles, particle mass {}", e.name, e.count, e.particle_mass);
+    }
+    println!("  {} particles in all", world.particle_count());
+    println!("  interactions in force ({} functions, {}):", world.rules.functions.len(), crate::solver::describe_eval(world.force_eval));
+    let n = world.rules.entity_count;
+    for a in 0..n {
+        for b in a..n {
+            let r = world.rules.rule(a, b);
+            if r.function == NO_FUNCTION {
+                continue;
+            }
+            let f = &world.rules.functions[r.function as usize];
+            let bound = match world.force_eval {
+                ForceEval::Table(s) => format!(", table error <= {:.2e}", f.table_error_bound(s)),
+                ForceEval::Analytic => String::new(),
+            };
+            println!(
+                "    {} ↔ {}: {:?} up to {}, clamp [{}, {}], viscosity {}, damping {}{}",
+                world.entities[a as usize].name,
+                world.entities[b as usize].name,
+                f.desc.shape,
+                f.desc.distance,
+                f.desc.minimum_force,
+                f.desc.maximum_force,
+                r.viscosity,
+                r.damping,
+                bound
+            );
+        }
+    }
+    println!(
+        "  grid: cells of {:.4}, {} buckets",
+        world.grid.cell_size, world.grid.bucket_count
+    );
+    let opts = options(&args.sim);
+    let est = crate::solver::memory_estimate(&world, &opts);
+    println!(
+        "  memory: about {:.1} MB on the CPU ({} bytes per particle + {} fixed)",
+        est.total() as f64 / 1e6,
+        est.per_particle,
+        est.fixed
+    );
+    let report = crate::stability::assess(&world);
+    for s in &report.substances {
+        println!(
+            "  stability `{}`: ~{:.0} neighbours, dt limits: stiffness {:.2e} s, viscosity {:.2e} s, clamp {:.2e} s",
+            s.name, s.neighbours, s.dt_stiffness, s.dt_viscosity, s.dt_kick
+        );
+    }
+    let mut unstable = false;
+    for s in report.unstable() {
+        unstable = true;
+        println!(
+            "  warning: `{}` is outside the stable region: {}; use at least --substeps {}",
+            s.name,
+            s.binding(),
+            report.suggested_substeps
+        );
+    }
+    if !unstable {
+        println!("  stable at {} substeps per frame (the rule asks for >= {})", world.substeps, report.suggested_substeps);
+    }
+    Ok(())
+}

@@ -1,0 +1,121 @@
+//! Whole-system measures of a snapshot: centre of mass, momentum, kinetic energy,
+//! extent, and the health checks that catch a diverging run.
+//!
+//! Entry points: [`Measures::of`] and [`check_health`].
+
+use crate::solver::{SimError, Snapshot};
+use crate::world::World;
+
+/// Measures of one snapshot. Masses from the world's entities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measures {
+    /// Total mass.
+    pub mass: f64,
+    /// Centre of mass (length).
+    pub centre_of_mass: [f64; 3],
+    /// Total linear momentum (mass·length/time).
+    pub momentum: [f64; 3],
+    /// Total kinetic energy (mass·length²/time²).
+    pub kinetic_energy: f64,
+    /// Axis-aligned bounds (length): min, max. Zero for no particles.
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    /// Largest particle speed (length/time).
+    pub max_speed: f64,
+}
+
+impl Measures {
+    pub fn of(world: &World, s: &Snapshot) -> Measures {
+        let mut m = Measures {
+            mass: 0.0,
+            centre_of_mass: [0.0; 3],
+            momentum: [0.0; 3],
+            kinetic_energy: 0.0,
+            min: [f64::INFINITY; 3],
+            max: [f64::NEG_INFINITY; 3],
+            max_speed: 0.0,
+        };
+        for (i, (p, v)) in s.positions.iter().zip(&s.velocities).enumerate() {
+            let mass = world.entities[world.entity_of[i] as usize].particle_mass;
+            m.mass += mass;
+            let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            m.kinetic_energy += 0.5 * mass * v2;
+            m.max_speed = m.max_speed.max(v2.sqrt());
+            for k in 0..3 {
+                m.centre_of_mass[k] += mass * p[k];
+                m.momentum[k] += mass * v[k];
+                m.min[k] = m.min[k].min(p[k]);
+                m.max[k] = m.max[k].max(p[k]);
+            }
+        }
+        if m.mass > 0.0 {
+            for k in 0..3 {
+                m.centre_of_mass[k] /= m.mass;
+            }
+        } else {
+            m.min = [0.0; 3];
+            m.max = [0.0; 3];
+        }
+        m
+    }
+
+    /// Largest extent over the three axes (length).
+    pub fn extent(&self) -> [f64; 3] {
+        [self.max[0] - self.min[0], self.max[1] - self.min[1], self.max[2] - self.min[2]]
+    }
+}
+
+/// A speed no sane particle reaches in a scene: the speed of a fall across the container
+/// (or 1000 interaction distances), plus the speed the largest clamped force can add in
+/// one frame, times a safety factor of 100. Beyond it the run has diverged.
+pub fn speed_bound(world: &World) -> f64 {
+    let g = world.gravity;
+    let g = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    let span = match world.walls {
+        Some(w) => (0..3).map(|k| w.max[k] - w.min[k]).fold(0.0, f64::max),
+        None => 1000.0 * world.rules.max_cutoff.max(1.0),
+    };
+    let fall = (2.0 * g * span).sqrt();
+    let fmax = world
+        .rules
+        .functions
+        .iter()
+        .map(|f| f.desc.maximum_force.abs().max(f.desc.minimum_force.abs()))
+        .fold(0.0, f64::max);
+    let min_mass = world.entities.iter().map(|e| e.particle_mass).fold(f64::INFINITY, f64::min);
+    let neighbours = 64.0;
+    let kick = if min_mass.is_finite() { fmax * neighbours / min_mass * world.frame_time() } else { 0.0 };
+    let initial = world
+        .velocities
+        .iter()
+        .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+        .fold(0.0, f64::max);
+    100.0 * (fall + kick + initial).max(1.0)
+}
+
+/// Checks a snapshot for divergence: a non-finite position or velocity, or a speed
+/// beyond [`speed_bound`]. The error names the frame, the substance, the likely cause and
+/// a substep count that would be stable (from `crate::stability`).
+pub fn check_health(world: &World, s: &Snapshot, bound: f64) -> Result<(), SimError> {
+    for (i, (p, v)) in s.positions.iter().zip(&s.velocities).enumerate() {
+        let finite = p.iter().chain(v.iter()).all(|x| x.is_finite());
+        let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if !finite || speed > bound {
+            let e = &world.entities[world.entity_of[i] as usize];
+            let what = if finite {
+                format!("particle {i} reached speed {speed:.3e}, beyond the bound {bound:.3e} derived from the scene")
+            } else {
+                format!("particle {i} has a non-finite position or velocity")
+            };
+            let suggestion = crate::stability::suggest_substeps(world);
+            return Err(SimError::Diverged {
+                frame: s.frame,
+                substance: e.name.clone(),
+                what,
+                cause: crate::stability::likely_cause(world, e),
+                suggested_substeps: suggestion.max(world.substeps * 2),
+            });
+        }
+    }
+    Ok(())
+}

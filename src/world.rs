@@ -1,0 +1,222 @@
+//! The world model: one description of what is simulated, built from a scene and shared
+//! by every backend.
+//!
+//! Entry points: [`World::from_scene`] (resolve a [`SceneDesc`] into entities, the
+//! interaction rules, the grid, the walls and the initial particle state),
+//! [`World::memory_estimate`] (bytes a backend will allocate, checked before anything
+//! is allocated), and [`Integrator`]. Backends (`crate::cpu_solver`, `crate::gpu`) own
+//! the evolving state; the world is read-only.
+//!
+//! Particles are numbered in scene order: fluids in file order, each fluid's particles
+//! in file order. That number is a particle's id; it survives every reordering and
+//! is the `particleId` of the `.pdc` files.
+
+use crate::forces::{ForceEval, InteractionRules, DEFAULT_TABLE_SAMPLES};
+use crate::forces::EntityKind;
+use crate::grid::GridParams;
+use crate::scene::SceneDesc;
+
+/// Explicit time integration scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// The thesis's explicit Euler: `x += v dt` with the old `v`, then `v += a dt`.
+    #[default]
+    Explicit,
+    /// Semi-implicit (symplectic) Euler: `v += a dt`, then `x += v dt` with the new `v`.
+    SemiImplicit,
+}
+
+impl std::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Integrator::Explicit => "explicit",
+            Integrator::SemiImplicit => "semi-implicit",
+        })
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "explicit" => Ok(Integrator::Explicit),
+            "semi-implicit" | "semiimplicit" | "symplectic" => Ok(Integrator::SemiImplicit),
+            _ => Err(format!("integrator `{s}`: expected `explicit` or `semi-implicit`")),
+        }
+    }
+}
+
+/// Errors building a world from a valid scene.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error("scene `{scene}`: {what} is not supported yet ({why})")]
+    Unsupported { scene: String, what: String, why: String },
+    #[error(
+        "scene `{scene}` needs about {needed} bytes ({particles} particles × {per_particle} bytes + {fixed} bytes of tables and grid) on the {backend} backend, more than the {limit} bytes allowed ({rule})"
+    )]
+    TooLarge {
+        scene: String,
+        backend: String,
+        particles: usize,
+        per_particle: usize,
+        fixed: usize,
+        needed: u64,
+        limit: u64,
+        rule: String,
+    },
+    #[error("scene `{scene}`: {count} particles is more than the {limit} a particle id can number")]
+    TooManyParticles { scene: String, count: usize, limit: usize },
+}
+
+/// One entity: a fluid or an object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entity {
+    pub name: String,
+    pub kind: EntityKind,
+    /// Id of the entity's first particle; its particles are `first..first + count`.
+    pub first: u32,
+    pub count: u32,
+    /// Mass of each of its particles (mass).
+    pub particle_mass: f64,
+}
+
+/// The container's walls: an axis-aligned box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Walls {
+    /// Lower corner (length).
+    pub min: [f64; 3],
+    /// Upper corner (length).
+    pub max: [f64; 3],
+    /// Restitution in [0, 1].
+    pub normal_attenuation: f64,
+    /// Tangential velocity scale in [0, 1].
+    pub tangent_attenuation: f64,
+}
+
+/// Settings that shape the world (not the scene's physics).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldOptions {
+    /// Substeps per frame; `None` keeps the scene's `Substeps`.
+    pub substeps: Option<u32>,
+    /// How forces are evaluated. An analytic world still carries tables (the GPU and
+    /// `check` use them), sampled at [`DEFAULT_TABLE_SAMPLES`].
+    pub force_eval: ForceEval,
+}
+
+impl Default for WorldOptions {
+    fn default() -> Self {
+        WorldOptions { substeps: None, force_eval: ForceEval::default() }
+    }
+}
+
+/// Everything a backend needs to simulate a scene.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The scene as parsed.
+    pub scene: SceneDesc,
+    /// Fluids in file order, then objects in file order.
+    pub entities: Vec<Entity>,
+    /// The resolved interaction dictionary with its sampled tables.
+    pub rules: InteractionRules,
+    /// How forces are evaluated (table size or analytic).
+    pub force_eval: ForceEval,
+    /// The hashed grid's parameters.
+    pub grid: GridParams,
+    /// The container, if the scene has an `<Environment>`.
+    pub walls: Option<Walls>,
+    /// Gravity (length/time²).
+    pub gravity: [f64; 3],
+    /// Substeps per frame.
+    pub substeps: u32,
+    /// Time step of one substep (seconds).
+    pub dt: f64,
+    /// Initial positions (length), by particle id.
+    pub positions: Vec<[f64; 3]>,
+    /// Initial velocities (length/time), by particle id.
+    pub velocities: Vec<[f64; 3]>,
+    /// Entity index of each particle, by particle id.
+    pub entity_of: Vec<u32>,
+}
+
+impl World {
+    /// Resolves a validated scene.
+    pub fn from_scene(scene: SceneDesc, options: WorldOptions) -> Result<World, WorldError> {
+        if !scene.objects.is_empty() {
+            return Err(WorldError::Unsupported {
+                scene: scene.name.clone(),
+                what: format!("<Object> ({} in the scene)", scene.objects.len()),
+                why: "rigid bodies land in a later change; remove the objects to run the fluids".into(),
+            });
+        }
+        let total = scene.fluid_particle_count();
+        if total >= u32::MAX as usize {
+            return Err(WorldError::TooManyParticles {
+                scene: scene.name.clone(),
+                count: total,
+                limit: u32::MAX as usize - 1,
+            });
+        }
+        let mut entities = Vec::with_capacity(scene.fluids.len());
+        let mut positions = Vec::with_capacity(total);
+        let mut velocities = Vec::with_capacity(total);
+        let mut entity_of = Vec::with_capacity(total);
+        for (e, f) in scene.fluids.iter().enumerate() {
+            entities.push(Entity {
+                name: f.name.clone(),
+                kind: EntityKind::Fluid,
+                first: positions.len() as u32,
+                count: f.positions.len() as u32,
+                particle_mass: f.particle_mass,
+            });
+            positions.extend_from_slice(&f.positions);
+            velocities.extend(std::iter::repeat_n(f.initial_speed, f.positions.len()));
+            entity_of.extend(std::iter::repeat_n(e as u32, f.positions.len()));
+        }
+        let counts: Vec<usize> = entities.iter().map(|e| e.count as usize).collect();
+        let samples = match options.force_eval {
+            ForceEval::Table(n) => n,
+            ForceEval::Analytic => DEFAULT_TABLE_SAMPLES,
+        };
+        let rules = InteractionRules::from_scene(&scene, &counts, samples);
+        let grid = GridParams::new(rules.max_cutoff, total);
+        let walls = scene.environment.as_ref().map(|env| Walls {
+            min: env.min(),
+            max: env.max(),
+            normal_attenuation: env.normal_attenuation,
+            tangent_attenuation: env.tangent_attenuation,
+        });
+        let substeps = options.substeps.unwrap_or(scene.substeps).max(1);
+        let dt = 1.0 / (scene.frames_per_second * substeps as f64);
+        Ok(World {
+            gravity: scene.gravity,
+            scene,
+            entities,
+            rules,
+            force_eval: options.force_eval,
+            grid,
+            walls,
+            substeps,
+            dt,
+            positions,
+            velocities,
+            entity_of,
+        })
+    }
+
+    /// Number of particles.
+    pub fn particle_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Frame duration (seconds).
+    pub fn frame_time(&self) -> f64 {
+        1.0 / self.scene.frames_per_second
+    }
+
+    /// Bytes of tables and grid that do not scale with the particle count.
+    pub fn fixed_bytes(&self) -> usize {
+        self.rules.tables.values.len() * 4
+            + self.rules.rules.len() * std::mem::size_of::<crate::forces::PairRule>()
+            + (self.grid.bucket_count as usize + 1) * 4 * 2
+    }
+}
