@@ -1,3 +1,258 @@
-//! TODO
-pub struct OutputLayout;
-pub struct OutputFormats;
+//! Where each output file goes (contract: `shared/spec/scene-format.md`, sections
+//! `.sim` and "Maya particle cache").
+//!
+//! Entry points: [`OutputLayout::new`] (from the scene file's path, the scene's name and
+//! frame rate, the optional `--out DIR`), [`OutputLayout::prepare`] (create the folders
+//! and check they are writable, before the run starts), the path helpers
+//! [`OutputLayout::sim_path`], [`OutputLayout::pdc_path`], [`OutputLayout::geo_dir`];
+//! [`OutputFormats`] (parsed from the CLI's `--format sim,pdc`).
+//!
+//! Layout, with `<dir>` = `<scene folder>/<SceneName>Sim/` or the `--out DIR` given:
+//!
+//! | file                 | path                                   |
+//! |----------------------|----------------------------------------|
+//! | frame `n` `.sim`     | `<dir>/<SceneName>.<n:04>.sim`         |
+//! | fluid `f` at frame `n` | `<dir>/pdc/<f>.<tick>.pdc`           |
+//! | shape meshes         | `<parent of dir>/<SceneName>Geo/`      |
+//!
+//! `tick = round(n × 6000 / FramesPerSecond)`: Maya's 6000 ticks per second, rounded to
+//! the nearest integer (ties away from zero) when the frame rate does not divide 6000
+//! (250 ticks a frame at 24 fps, 200 at 30 fps). Frame rates above 6000 fps are refused
+//! since two frames would then share a tick, hence a file name.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use super::writer::OutputError;
+
+/// Maya's time unit: ticks per second.
+pub const TICKS_PER_SECOND: f64 = 6000.0;
+
+/// Which file kinds to write. Default: both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OutputFormats {
+    /// Write one `.sim` file per frame.
+    pub sim: bool,
+    /// Write one Maya `.pdc` file per fluid per frame.
+    pub pdc: bool,
+}
+
+impl Default for OutputFormats {
+    fn default() -> Self {
+        OutputFormats {
+            sim: true,
+            pdc: true,
+        }
+    }
+}
+
+/// The format names [`OutputFormats::from_str`] accepts.
+pub const FORMAT_NAMES: [&str; 2] = ["sim", "pdc"];
+
+/// A `--format` value that does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ParseFormatsError {
+    /// A comma-separated item is not a known format.
+    #[error("unknown output format \"{0}\" (allowed: sim, pdc, comma-separated)")]
+    Unknown(String),
+    /// The list, or one item of it, is empty.
+    #[error("empty output format list (allowed: sim, pdc, comma-separated)")]
+    Empty,
+}
+
+impl FromStr for OutputFormats {
+    type Err = ParseFormatsError;
+
+    /// Parses a comma-separated list such as `sim,pdc`, `pdc` or `sim`; spaces around
+    /// items are ignored, repeats are harmless, names are case-sensitive.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut formats = OutputFormats {
+            sim: false,
+            pdc: false,
+        };
+        if s.trim().is_empty() {
+            return Err(ParseFormatsError::Empty);
+        }
+        for item in s.split(',').map(str::trim) {
+            match item {
+                "sim" => formats.sim = true,
+                "pdc" => formats.pdc = true,
+                "" => return Err(ParseFormatsError::Empty),
+                other => return Err(ParseFormatsError::Unknown(other.to_string())),
+            }
+        }
+        Ok(formats)
+    }
+}
+
+impl fmt::Display for OutputFormats {
+    /// The `--format` spelling: `sim,pdc`, `sim`, `pdc`, or `none`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.sim, self.pdc) {
+            (true, true) => f.write_str("sim,pdc"),
+            (true, false) => f.write_str("sim"),
+            (false, true) => f.write_str("pdc"),
+            (false, false) => f.write_str("none"),
+        }
+    }
+}
+
+/// Where each output file of one run goes. Cheap to clone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputLayout {
+    scene_name: String,
+    frames_per_second: f64,
+    sim_dir: PathBuf,
+    geo_dir: PathBuf,
+    formats: OutputFormats,
+    sync: bool,
+}
+
+impl OutputLayout {
+    /// The layout of a run of the scene at `scene_path` named `scene_name`, recorded at
+    /// `fps` frames per second (1/s), into `out_dir` (`--out DIR`) or, without one,
+    /// `<scene folder>/<SceneName>Sim/`.
+    ///
+    /// Errors: [`OutputError::InvalidName`] when `scene_name` cannot be a file name
+    /// (empty, `.`/`..`, a path separator or NUL); [`OutputError::InvalidFrameRate`]
+    /// unless `0 < fps <= 6000` and finite.
+    pub fn new(
+        scene_path: &Path,
+        scene_name: &str,
+        fps: f64,
+        out_dir: Option<PathBuf>,
+        formats: OutputFormats,
+    ) -> Result<OutputLayout, OutputError> {
+        check_file_component(scene_name)?;
+        if !(fps.is_finite() && fps > 0.0 && fps <= TICKS_PER_SECOND) {
+            return Err(OutputError::InvalidFrameRate(fps));
+        }
+        let scene_folder = scene_path.parent().unwrap_or(Path::new(""));
+        let sim_dir = out_dir.unwrap_or_else(|| scene_folder.join(format!("{scene_name}Sim")));
+        let geo_dir = sim_dir
+            .parent()
+            .unwrap_or(Path::new(""))
+            .join(format!("{scene_name}Geo"));
+        Ok(OutputLayout {
+            scene_name: scene_name.to_string(),
+            frames_per_second: fps,
+            sim_dir,
+            geo_dir,
+            formats,
+            sync: false,
+        })
+    }
+
+    /// Same layout, with `sync_data` before each rename on (`true`) or off (`false`,
+    /// the default). See [`super::writer`] for what it buys and costs.
+    pub fn with_sync(mut self, sync: bool) -> OutputLayout {
+        self.sync = sync;
+        self
+    }
+
+    /// Whether each file is `sync_data`'d before its rename.
+    pub fn sync(&self) -> bool {
+        self.sync
+    }
+
+    /// The scene's name (prefix of the `.sim` files).
+    pub fn scene_name(&self) -> &str {
+        &self.scene_name
+    }
+
+    /// Frames per second (1/s).
+    pub fn frames_per_second(&self) -> f64 {
+        self.frames_per_second
+    }
+
+    /// The formats written.
+    pub fn formats(&self) -> OutputFormats {
+        self.formats
+    }
+
+    /// The folder of the `.sim` files: `<SceneName>Sim/` or `--out DIR`.
+    pub fn sim_dir(&self) -> &Path {
+        &self.sim_dir
+    }
+
+    /// The folder of the `.pdc` files: `<sim dir>/pdc/`.
+    pub fn pdc_dir(&self) -> PathBuf {
+        self.sim_dir.join("pdc")
+    }
+
+    /// The folder for meshes of `Shape` objects, `<SceneName>Geo/`, beside the sim dir
+    /// (in the scene folder when there is no `--out`). Not created by [`Self::prepare`].
+    pub fn geo_dir(&self) -> &Path {
+        &self.geo_dir
+    }
+
+    /// `<sim dir>/<SceneName>.<frame:04>.sim` (more digits past frame 9999).
+    pub fn sim_path(&self, frame: u32) -> PathBuf {
+        self.sim_dir
+            .join(format!("{}.{frame:04}.sim", self.scene_name))
+    }
+
+    /// Maya's tick of frame `frame`: `round(frame × 6000 / FramesPerSecond)`.
+    pub fn tick(&self, frame: u32) -> u64 {
+        // frame ≤ u32::MAX and fps ≥ 1/…: the product is far inside f64's exact range
+        // for any realistic run; `as` saturates rather than wrapping otherwise.
+        (f64::from(frame) * TICKS_PER_SECOND / self.frames_per_second).round() as u64
+    }
+
+    /// `<sim dir>/pdc/<fluid_name>.<tick>.pdc`. The name is not checked here; the
+    /// writer checks it with [`check_file_component`].
+    pub fn pdc_path(&self, fluid_name: &str, frame: u32) -> PathBuf {
+        self.pdc_dir()
+            .join(format!("{fluid_name}.{}.pdc", self.tick(frame)))
+    }
+
+    /// Creates the output folders the chosen formats need and checks each is writable
+    /// (by creating and removing a probe file), so a run fails before simulating rather
+    /// than at its first frame.
+    pub fn prepare(&self) -> Result<(), OutputError> {
+        let mut dirs = vec![self.sim_dir.clone()];
+        if self.formats.pdc {
+            dirs.push(self.pdc_dir());
+        }
+        for dir in dirs {
+            std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
+                path: dir.clone(),
+                source,
+            })?;
+            let probe = dir.join(format!(".softsub-probe-{}", std::process::id()));
+            std::fs::File::create(&probe).map_err(|source| OutputError::NotWritable {
+                path: dir.clone(),
+                source,
+            })?;
+            std::fs::remove_file(&probe).map_err(|source| OutputError::NotWritable {
+                path: dir.clone(),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks that `name` (a scene or fluid name) can be used as one file-name component:
+/// not empty, not `.` or `..`, no `/`, `\` or NUL.
+pub fn check_file_component(name: &str) -> Result<(), OutputError> {
+    let reason = if name.is_empty() {
+        Some("it is empty")
+    } else if name == "." || name == ".." {
+        Some("it is a relative folder name")
+    } else if name.contains(['/', '\\']) {
+        Some("it contains a path separator")
+    } else if name.contains('\0') {
+        Some("it contains a NUL character")
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => Err(OutputError::InvalidName {
+            name: name.to_string(),
+            reason,
+        }),
+        None => Ok(()),
+    }
+}

@@ -3,15 +3,33 @@
 //!
 //! Entry points: [`FrameRecord`] (one recorded frame, in scene order), [`OutputLayout`]
 //! (where each file goes), [`FrameWriter`] (the background writer the run loop feeds),
-//! [`sim::write_sim`] and [`pdc::write_pdc`] (the encoders).
+//! [`write_frame_files`] (one frame, synchronously), [`sim::write_sim`] and
+//! [`pdc::write_pdc`] (the encoders).
+//!
+//! Typical use in a run loop:
+//!
+//! ```no_run
+//! # use softsub::output::*;
+//! # fn run(frames: Vec<FrameRecord>) -> Result<(), OutputError> {
+//! let layout = OutputLayout::new(
+//!     "scenes/honey.scene".as_ref(), "honey", 24.0, None, OutputFormats::default())?;
+//! layout.prepare()?; // fail before simulating if the folder is not writable
+//! let writer = FrameWriter::start(layout)?;
+//! for frame in frames {
+//!     writer.submit(frame)?; // blocks when the disk falls behind
+//! }
+//! let stats = writer.finish()?;
+//! println!("{} files, {} bytes", stats.files, stats.bytes);
+//! # Ok(()) }
+//! ```
 
 pub mod layout;
 pub mod pdc;
 pub mod sim;
 pub mod writer;
 
-pub use layout::{OutputFormats, OutputLayout};
-pub use writer::{FrameWriter, OutputError};
+pub use layout::{OutputFormats, OutputLayout, ParseFormatsError};
+pub use writer::{FrameWriter, OutputError, WriteStats, write_frame_files};
 
 /// One recorded frame, everything in scene order (the order of the scene file).
 #[derive(Debug, Clone, PartialEq)]

@@ -1,1 +1,229 @@
-//! TODO
+//! The `.sim` encoder: one XML file per recorded frame (contract:
+//! `shared/spec/scene-format.md`, section `.sim`).
+//!
+//! Entry point: [`write_sim`]. The layout written is
+//!
+//! ```xml
+//! <?xml version="1.0" encoding="UTF-8"?>
+//! <Frame Number="12" Time="0.5">
+//!   <Object Name="ball" UniformScale="1" Position="0 3.2 0" Rotation="0 0 0 1" Filename="ball.obj"/>
+//!   <Fluid Name="honey" ParticleNumber="3">
+//!     <Particles>0 0.5 0  1 0.5 0  0 1.5 0</Particles>
+//!   </Fluid>
+//! </Frame>
+//! ```
+//!
+//! Units: `Time` in seconds, `Position` and particle coordinates in the scene's length
+//! unit, `Rotation` a unit quaternion `x y z w` (dimensionless).
+//!
+//! Numbers are written with Rust's `Display`, which gives the shortest decimal string
+//! that parses back to the same `f32`/`f64` (so every coordinate round-trips exactly),
+//! never in exponent notation. Non-finite numbers (NaN, ±infinity) are refused with an
+//! [`std::io::ErrorKind::InvalidData`] error: the contract forbids them and no reader of
+//! the format would accept the file. Names and filenames are XML-escaped; characters
+//! that XML 1.0 cannot carry at all (control characters other than tab, newline and
+//! carriage return) are refused the same way.
+
+use std::fmt::Display;
+use std::io::{self, BufWriter, Write};
+
+use super::{FluidFrame, FrameRecord, ObjectFrame};
+
+/// Internal buffer size of the encoder (bytes).
+const BUFFER_BYTES: usize = 1 << 16;
+
+/// Writes `frame` as a `.sim` XML document to `out`.
+///
+/// The encoder buffers internally (64 KiB), so `out` may be an unbuffered `File`.
+/// Everything is flushed before returning `Ok`.
+///
+/// Errors: any I/O error of `out`; `InvalidData` for a non-finite number (naming the
+/// fluid or object and the particle) or a name that XML cannot carry.
+pub fn write_sim(frame: &FrameRecord, out: &mut impl Write) -> io::Result<()> {
+    let mut w = BufWriter::with_capacity(BUFFER_BYTES, out);
+    w.write_all(b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n")?;
+    check_finite(frame.time, || "Frame Time".to_string())?;
+    write!(
+        w,
+        "<Frame Number=\"{}\" Time=\"{}\">\n",
+        frame.number, frame.time
+    )?;
+    for object in &frame.objects {
+        write_object(&mut w, object)?;
+    }
+    for fluid in &frame.fluids {
+        write_fluid(&mut w, fluid)?;
+    }
+    w.write_all(b"</Frame>\n")?;
+    w.flush()
+}
+
+fn write_object(w: &mut impl Write, o: &ObjectFrame) -> io::Result<()> {
+    let what = |field: &str| format!("object \"{}\" {field}", o.name);
+    check_finite(o.uniform_scale, || what("UniformScale"))?;
+    for v in o.position {
+        check_finite(v, || what("Position"))?;
+    }
+    for v in o.rotation {
+        check_finite(v, || what("Rotation"))?;
+    }
+    w.write_all(b"  <Object Name=\"")?;
+    write_escaped(w, &o.name)?;
+    write!(w, "\" UniformScale=\"{}\" Position=\"", o.uniform_scale)?;
+    write_list(w, &o.position)?;
+    w.write_all(b"\" Rotation=\"")?;
+    write_list(w, &o.rotation)?;
+    w.write_all(b"\" Filename=\"")?;
+    write_escaped(w, &o.filename)?;
+    w.write_all(b"\"/>\n")
+}
+
+fn write_fluid(w: &mut impl Write, f: &FluidFrame) -> io::Result<()> {
+    w.write_all(b"  <Fluid Name=\"")?;
+    write_escaped(w, &f.name)?;
+    write!(
+        w,
+        "\" ParticleNumber=\"{}\">\n    <Particles>",
+        f.positions.len()
+    )?;
+    for (k, p) in f.positions.iter().enumerate() {
+        for &v in p {
+            if !v.is_finite() {
+                return Err(invalid(format!(
+                    "non-finite position {v} of particle {k} of fluid \"{}\"",
+                    f.name
+                )));
+            }
+        }
+        if k > 0 {
+            w.write_all(b"  ")?;
+        }
+        write!(w, "{} {} {}", p[0], p[1], p[2])?;
+    }
+    w.write_all(b"</Particles>\n  </Fluid>\n")
+}
+
+/// Writes `values` separated by single spaces.
+fn write_list<T: Display>(w: &mut impl Write, values: &[T]) -> io::Result<()> {
+    for (i, v) in values.iter().enumerate() {
+        if i > 0 {
+            w.write_all(b" ")?;
+        }
+        write!(w, "{v}")?;
+    }
+    Ok(())
+}
+
+fn check_finite(v: f64, what: impl FnOnce() -> String) -> io::Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(format!("non-finite {} ({v})", what())))
+    }
+}
+
+fn invalid(message: String) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, message)
+}
+
+/// Writes `s` escaped for a double-quoted XML attribute value: `& < > "` as entities,
+/// tab/newline/carriage return as character references (so attribute-value
+/// normalisation keeps them), other C0 controls refused.
+fn write_escaped(w: &mut impl Write, s: &str) -> io::Result<()> {
+    let bytes = s.as_bytes();
+    let mut start = 0;
+    for (i, &b) in bytes.iter().enumerate() {
+        let replacement: &[u8] = match b {
+            b'&' => b"&amp;",
+            b'<' => b"&lt;",
+            b'>' => b"&gt;",
+            b'"' => b"&quot;",
+            b'\t' => b"&#9;",
+            b'\n' => b"&#10;",
+            b'\r' => b"&#13;",
+            0..=0x1f => {
+                return Err(invalid(format!(
+                    "name {s:?} contains a control character XML cannot carry"
+                )));
+            }
+            _ => continue,
+        };
+        w.write_all(&bytes[start..i])?;
+        w.write_all(replacement)?;
+        start = i + 1;
+    }
+    w.write_all(&bytes[start..])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn escaped(s: &str) -> String {
+        let mut v = Vec::new();
+        write_escaped(&mut v, s).unwrap();
+        String::from_utf8(v).unwrap()
+    }
+
+    #[test]
+    fn escapes_specials() {
+        assert_eq!(escaped("a&b<c>d\"e'f"), "a&amp;b&lt;c&gt;d&quot;e'f");
+        assert_eq!(escaped("x\ty\n"), "x&#9;y&#10;");
+        assert_eq!(escaped("héllo"), "héllo");
+        let mut v = Vec::new();
+        assert!(write_escaped(&mut v, "bad\u{1}").is_err());
+    }
+
+    #[test]
+    fn matches_spec_example() {
+        let frame = FrameRecord {
+            number: 12,
+            time: 0.5,
+            fluids: vec![FluidFrame {
+                name: "honey".into(),
+                positions: vec![[0.0, 0.5, 0.0], [1.0, 0.5, 0.0], [0.0, 1.5, 0.0]],
+                velocities: vec![[0.0; 3]; 3],
+                first_id: 0,
+            }],
+            objects: vec![ObjectFrame {
+                name: "ball".into(),
+                uniform_scale: 1.0,
+                position: [0.0, 3.2, 0.0],
+                rotation: [0.0, 0.0, 0.0, 1.0],
+                filename: "ball.obj".into(),
+            }],
+        };
+        let mut v = Vec::new();
+        write_sim(&frame, &mut v).unwrap();
+        let expected = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Frame Number="12" Time="0.5">
+  <Object Name="ball" UniformScale="1" Position="0 3.2 0" Rotation="0 0 0 1" Filename="ball.obj"/>
+  <Fluid Name="honey" ParticleNumber="3">
+    <Particles>0 0.5 0  1 0.5 0  0 1.5 0</Particles>
+  </Fluid>
+</Frame>
+"#;
+        assert_eq!(String::from_utf8(v).unwrap(), expected);
+    }
+
+    #[test]
+    fn refuses_nan() {
+        let frame = FrameRecord {
+            number: 1,
+            time: 0.0,
+            fluids: vec![FluidFrame {
+                name: "f".into(),
+                positions: vec![[0.0, f32::NAN, 0.0]],
+                velocities: vec![[0.0; 3]],
+                first_id: 0,
+            }],
+            objects: vec![],
+        };
+        let err = write_sim(&frame, &mut Vec::new()).unwrap_err();
+        assert_eq!(err.kind(), io::ErrorKind::InvalidData);
+        assert!(
+            err.to_string().contains("particle 0 of fluid \"f\""),
+            "{err}"
+        );
+    }
+}

@@ -1,2 +1,410 @@
-//! TODO
-pub struct FrameWriter; #[derive(Debug)] pub struct OutputError;
+//! Writing a frame's files, atomically, on a background thread.
+//!
+//! Entry points: [`FrameWriter::start`] / [`FrameWriter::submit`] /
+//! [`FrameWriter::finish`] (the background writer the run loop feeds), and
+//! [`write_frame_files`] (the same work, synchronously, for one frame).
+//!
+//! # Atomicity
+//! Every file is written to a temporary name in its final folder,
+//! `.<final name>.tmp-<pid>`, flushed, closed, then `rename`d over the final name
+//! (atomic on POSIX file systems within one folder). A run killed at any moment never
+//! leaves a half-written file under a final name; at worst a `.….tmp-<pid>` file
+//! remains (a failed write removes its own). Within a frame the `.pdc` files are
+//! written first and the `.sim` file last, so a frame's `.sim` existing means its
+//! caches exist too.
+//!
+//! # Durability (`sync_data`)
+//! Off by default ([`OutputLayout::with_sync`] turns it on). Rename without a sync
+//! already gives the guarantee that matters here, against the *process* being killed:
+//! the kernel holds the data and will write it. Only a power loss or kernel crash
+//! right after a rename can leave a final-named file empty or short, and a lost frame
+//! is recomputed by rerunning. With sync on, each file is `sync_data`'d before its
+//! rename and each folder `sync_all`'d after the frame's renames (Unix); this costs a
+//! device flush per file (see the measurement in the crate's notes / the `#[ignore]`d
+//! timing test in `tests/output_formats.rs`).
+//!
+//! # Back-pressure
+//! Frames travel to the writer thread through a bounded channel
+//! ([`DEFAULT_QUEUE_FRAMES`] frames): when the disk is slower than the simulation,
+//! [`FrameWriter::submit`] blocks instead of queueing frames without bound.
+
+use std::collections::HashSet;
+use std::fs::{self, File};
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, SyncSender};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::layout::check_file_component;
+use super::{FrameRecord, OutputLayout, pdc, sim};
+
+/// Frames the channel to the writer thread holds before [`FrameWriter::submit`] blocks
+/// (plus the one being written).
+pub const DEFAULT_QUEUE_FRAMES: usize = 4;
+
+/// Everything that can go wrong writing output.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// Writing one file of one frame failed (`path` is the file's final name).
+    #[error("cannot write frame {frame} to {}: {source}", path.display())]
+    Write {
+        /// The frame number.
+        frame: u32,
+        /// The final name of the file that could not be written.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
+    /// An output folder could not be created.
+    #[error("cannot create output folder {}: {source}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
+    /// An output folder exists but a file cannot be created in it.
+    #[error("output folder {} is not writable: {source}", path.display())]
+    NotWritable {
+        /// The folder.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
+    /// A scene or fluid name cannot be used in a file name.
+    #[error("the name {name:?} cannot be used in an output file name: {reason}")]
+    InvalidName {
+        /// The name.
+        name: String,
+        /// Why not.
+        reason: &'static str,
+    },
+    /// Two fluids of one frame share a name, so their `.pdc` files would collide.
+    #[error("frame {frame}: two fluids are named {name:?}, their .pdc files would collide")]
+    DuplicateFluid {
+        /// The frame number.
+        frame: u32,
+        /// The shared name.
+        name: String,
+    },
+    /// The frame rate is not in `(0, 6000]` frames per second.
+    #[error("FramesPerSecond must be in (0, 6000] for output, got {0}")]
+    InvalidFrameRate(f64),
+    /// The writer thread could not be started.
+    #[error("cannot start the output writer thread: {0}")]
+    Spawn(#[source] io::Error),
+    /// The writer thread panicked (a bug).
+    #[error("the output writer thread panicked")]
+    WriterPanicked,
+}
+
+impl OutputError {
+    /// A copy of `self` (io errors are re-created from their OS code, or kind and
+    /// message), so that [`FrameWriter::submit`] can report an error that
+    /// [`FrameWriter::finish`] reports again.
+    fn duplicate(&self) -> OutputError {
+        fn dup(e: &io::Error) -> io::Error {
+            match e.raw_os_error() {
+                Some(code) => io::Error::from_raw_os_error(code),
+                None => io::Error::new(e.kind(), e.to_string()),
+            }
+        }
+        match self {
+            OutputError::Write {
+                frame,
+                path,
+                source,
+            } => OutputError::Write {
+                frame: *frame,
+                path: path.clone(),
+                source: dup(source),
+            },
+            OutputError::CreateDir { path, source } => OutputError::CreateDir {
+                path: path.clone(),
+                source: dup(source),
+            },
+            OutputError::NotWritable { path, source } => OutputError::NotWritable {
+                path: path.clone(),
+                source: dup(source),
+            },
+            OutputError::InvalidName { name, reason } => OutputError::InvalidName {
+                name: name.clone(),
+                reason,
+            },
+            OutputError::DuplicateFluid { frame, name } => OutputError::DuplicateFluid {
+                frame: *frame,
+                name: name.clone(),
+            },
+            OutputError::InvalidFrameRate(f) => OutputError::InvalidFrameRate(*f),
+            OutputError::Spawn(e) => OutputError::Spawn(dup(e)),
+            OutputError::WriterPanicked => OutputError::WriterPanicked,
+        }
+    }
+}
+
+/// What a [`FrameWriter`] wrote.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WriteStats {
+    /// Frames completely written.
+    pub frames: u64,
+    /// Files written (`.sim` and `.pdc`).
+    pub files: u64,
+    /// Bytes written, all files together.
+    pub bytes: u64,
+    /// Time the writer thread spent writing (not waiting for frames).
+    pub busy: Duration,
+}
+
+/// Writes every file of `frame` that `layout`'s formats ask for, each atomically
+/// (module docs), creating folders as needed: the `.pdc` of each fluid, then the
+/// `.sim`. Returns the number of files written.
+///
+/// Errors: [`OutputError::InvalidName`] / [`OutputError::DuplicateFluid`] for fluid
+/// names that cannot name distinct `.pdc` files (checked before anything is written);
+/// [`OutputError::CreateDir`]; [`OutputError::Write`] naming the frame and file.
+pub fn write_frame_files(layout: &OutputLayout, frame: &FrameRecord) -> Result<usize, OutputError> {
+    write_frame(layout, frame).map(|(files, _)| files)
+}
+
+/// [`write_frame_files`], also returning the bytes written.
+fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64), OutputError> {
+    let formats = layout.formats();
+    let mut files = 0;
+    let mut bytes = 0;
+    if formats.pdc {
+        let mut seen = HashSet::with_capacity(frame.fluids.len());
+        for fluid in &frame.fluids {
+            check_file_component(&fluid.name)?;
+            if !seen.insert(fluid.name.as_str()) {
+                return Err(OutputError::DuplicateFluid {
+                    frame: frame.number,
+                    name: fluid.name.clone(),
+                });
+            }
+        }
+        let dir = layout.pdc_dir();
+        create_dir(&dir)?;
+        for fluid in &frame.fluids {
+            let path = layout.pdc_path(&fluid.name, frame.number);
+            bytes += write_atomic(&path, frame.number, layout.sync(), |f| {
+                pdc::write_pdc(fluid, f)
+            })?;
+            files += 1;
+        }
+        if layout.sync() && !frame.fluids.is_empty() {
+            sync_dir(&dir, frame.number)?;
+        }
+    }
+    if formats.sim {
+        let dir = layout.sim_dir();
+        create_dir(dir)?;
+        let path = layout.sim_path(frame.number);
+        bytes += write_atomic(&path, frame.number, layout.sync(), |f| {
+            sim::write_sim(frame, f)
+        })?;
+        files += 1;
+        if layout.sync() {
+            sync_dir(dir, frame.number)?;
+        }
+    }
+    Ok((files, bytes))
+}
+
+fn create_dir(dir: &Path) -> Result<(), OutputError> {
+    fs::create_dir_all(dir).map_err(|source| OutputError::CreateDir {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// Makes the folder's entries (the renames) durable. A no-op off Unix, where folders
+/// cannot be opened as files.
+fn sync_dir(dir: &Path, frame: u32) -> Result<(), OutputError> {
+    #[cfg(unix)]
+    {
+        File::open(dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|source| OutputError::Write {
+                frame,
+                path: dir.to_path_buf(),
+                source,
+            })?;
+    }
+    #[cfg(not(unix))]
+    let _ = (dir, frame);
+    Ok(())
+}
+
+/// The temporary name [`write_atomic`] writes `path` under: `.<name>.tmp-<pid>` in the
+/// same folder.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = format!(".{name}.tmp-{}", std::process::id());
+    match path.parent() {
+        Some(dir) => dir.join(tmp),
+        None => PathBuf::from(tmp),
+    }
+}
+
+/// Writes a file through `encode` under [`temp_path`], optionally `sync_data`s it, and
+/// renames it to `path`. On any failure the temporary file is removed (best effort)
+/// and nothing appears under `path`. Returns the file's size in bytes.
+fn write_atomic(
+    path: &Path,
+    frame: u32,
+    sync: bool,
+    encode: impl FnOnce(&mut File) -> io::Result<()>,
+) -> Result<u64, OutputError> {
+    let tmp = temp_path(path);
+    let result = (|| {
+        let mut file = File::create(&tmp)?;
+        encode(&mut file)?;
+        if sync {
+            file.sync_data()?;
+        }
+        let bytes = file.metadata()?.len();
+        drop(file);
+        fs::rename(&tmp, path)?;
+        Ok(bytes)
+    })();
+    result.map_err(|source| {
+        // Nothing useful to do if this fails too (e.g. the create itself failed).
+        let _ = fs::remove_file(&tmp);
+        OutputError::Write {
+            frame,
+            path: path.to_path_buf(),
+            source,
+        }
+    })
+}
+
+type Failure = Arc<Mutex<Option<OutputError>>>;
+
+/// The background writer: frames go in with [`submit`](Self::submit), a thread writes
+/// them in order with [`write_frame_files`]. The first error stops the thread; it is
+/// returned by the next `submit` and again by [`finish`](Self::finish). Dropping a
+/// `FrameWriter` without `finish` still writes the frames already submitted (and logs an
+/// error, if any).
+#[derive(Debug)]
+pub struct FrameWriter {
+    sender: Option<SyncSender<FrameRecord>>,
+    handle: Option<JoinHandle<WriteStats>>,
+    failure: Failure,
+}
+
+impl FrameWriter {
+    /// Starts the writer thread with a queue of [`DEFAULT_QUEUE_FRAMES`] frames. Does
+    /// not create folders: call [`OutputLayout::prepare`] first to fail early.
+    pub fn start(layout: OutputLayout) -> Result<FrameWriter, OutputError> {
+        Self::start_with_queue(layout, DEFAULT_QUEUE_FRAMES)
+    }
+
+    /// [`start`](Self::start) with a queue of `queue_frames` frames (0: every `submit`
+    /// waits for the thread to take the frame).
+    pub fn start_with_queue(
+        layout: OutputLayout,
+        queue_frames: usize,
+    ) -> Result<FrameWriter, OutputError> {
+        let (sender, receiver) = mpsc::sync_channel::<FrameRecord>(queue_frames);
+        let failure: Failure = Arc::new(Mutex::new(None));
+        let thread_failure = Arc::clone(&failure);
+        let handle = std::thread::Builder::new()
+            .name("softsub-output".into())
+            .spawn(move || {
+                let mut stats = WriteStats::default();
+                for frame in receiver {
+                    let started = Instant::now();
+                    match write_frame(&layout, &frame) {
+                        Ok((files, bytes)) => {
+                            stats.frames += 1;
+                            stats.files += files as u64;
+                            stats.bytes += bytes;
+                            stats.busy += started.elapsed();
+                            log::debug!(
+                                "wrote frame {} ({files} files, {bytes} bytes) in {:?}",
+                                frame.number,
+                                started.elapsed()
+                            );
+                        }
+                        Err(e) => {
+                            log::error!("{e}");
+                            *thread_failure
+                                .lock()
+                                .unwrap_or_else(PoisonError::into_inner) = Some(e);
+                            break; // drops the receiver: `submit` sees it at once
+                        }
+                    }
+                }
+                stats
+            })
+            .map_err(OutputError::Spawn)?;
+        Ok(FrameWriter {
+            sender: Some(sender),
+            handle: Some(handle),
+            failure,
+        })
+    }
+
+    /// Queues `frame` for writing; blocks while the queue is full (back-pressure).
+    ///
+    /// Errors: the writer thread's error, if it has failed (on this frame's
+    /// predecessors; this frame is then not written); [`OutputError::WriterPanicked`].
+    pub fn submit(&self, frame: FrameRecord) -> Result<(), OutputError> {
+        if let Some(e) = self.failure() {
+            return Err(e);
+        }
+        let sent = match &self.sender {
+            Some(sender) => sender.send(frame).is_ok(),
+            None => false,
+        };
+        if sent {
+            Ok(())
+        } else {
+            Err(self.failure().unwrap_or(OutputError::WriterPanicked))
+        }
+    }
+
+    /// Waits until every submitted frame is written and the thread has ended.
+    ///
+    /// Errors: the first error of the writer thread; [`OutputError::WriterPanicked`].
+    pub fn finish(mut self) -> Result<WriteStats, OutputError> {
+        drop(self.sender.take());
+        let joined = match self.handle.take() {
+            Some(handle) => handle.join().map_err(|_| OutputError::WriterPanicked),
+            None => Err(OutputError::WriterPanicked),
+        };
+        let failure = self
+            .failure
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        match failure {
+            Some(e) => Err(e),
+            None => joined,
+        }
+    }
+
+    fn failure(&self) -> Option<OutputError> {
+        self.failure
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .as_ref()
+            .map(OutputError::duplicate)
+    }
+}
+
+impl Drop for FrameWriter {
+    fn drop(&mut self) {
+        drop(self.sender.take());
+        if let Some(handle) = self.handle.take() {
+            if handle.join().is_err() {
+                log::error!("the output writer thread panicked");
+            }
+        }
+    }
+}

@@ -5,6 +5,10 @@ use super::SceneDesc;
 #[error("todo")]
 pub struct SceneError;
 /// TODO
-pub fn load_scene(_p: &std::path::Path) -> Result<SceneDesc, SceneError> { Err(SceneError) }
+pub fn load_scene(_p: &std::path::Path) -> Result<SceneDesc, SceneError> {
+    Err(SceneError)
+}
 /// TODO
-pub fn parse_scene_str(_s: &str, _p: &std::path::Path) -> Result<SceneDesc, SceneError> { Err(SceneError) }
+pub fn parse_scene_str(_s: &str, _p: &std::path::Path) -> Result<SceneDesc, SceneError> {
+    Err(SceneError)
+}
