@@ -5,9 +5,9 @@
 
 use crate::forces::{ForceEval, NO_FUNCTION};
 use crate::output::{OutputFormats, OutputLayout};
-use crate::run::{simulate, RunConfig};
+use crate::run::{RunConfig, simulate};
 use crate::scene::load_scene;
-use crate::solver::{create_solver, Backend, PairMode, Precision, SolverOptions};
+use crate::solver::{Backend, PairMode, Precision, SolverOptions, create_solver};
 use crate::world::{Integrator, World, WorldOptions};
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
@@ -99,7 +99,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn build_world(args: &SimArgs) -> anyhow::Result<World> {
     let scene = load_scene(&args.scene)?;
-    let world = World::from_scene(scene, WorldOptions { substeps: args.substeps, force_eval: args.table })?;
+    let world = World::from_scene(
+        scene,
+        WorldOptions {
+            substeps: args.substeps,
+            force_eval: args.table,
+        },
+    )?;
     Ok(world)
 }
 
@@ -139,28 +145,45 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             world.scene.frames_per_second,
             args.out.clone(),
             args.format,
-        );
+        )?;
         layout.prepare()?;
         Some(layout)
     };
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
     crate::solver::check_memory(&world, &options(&args.sim))?;
     let mut solver = create_solver(world, options(&args.sim))?;
-    log::info!("{}: {} particles, {}", solver.world().scene.name, solver.world().particle_count(), solver.describe());
-    let bar = if quiet { ProgressBar::hidden() } else { multi.add(ProgressBar::new(frames as u64)) };
+    log::info!(
+        "{}: {} particles, {}",
+        solver.world().scene.name,
+        solver.world().particle_count(),
+        solver.describe()
+    );
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        multi.add(ProgressBar::new(frames as u64))
+    };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let summary = simulate(
         solver.as_mut(),
-        RunConfig { frames, layout, check_every: 1 },
+        RunConfig {
+            frames,
+            layout,
+            check_every: 1,
+        },
         |f| bar.set_position(f as u64),
     );
     bar.finish_and_clear();
     let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
     let written = match out_dir {
-        Some(d) => format!(", {} files ({:.1} MB) in {d}", summary.files, summary.bytes as f64 / 1e6),
+        Some(d) => format!(
+            ", {} files ({:.1} MB) in {d}",
+            summary.files,
+            summary.bytes as f64 / 1e6
+        ),
         None => ", nothing written (--no-record)".into(),
     };
     println!(
@@ -178,7 +201,12 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
 fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
     let scene = &world.scene;
-    println!("scene `{}`: {} ({})", scene.name, args.sim.scene.display(), "valid");
+    println!(
+        "scene `{}`: {} ({})",
+        scene.name,
+        args.sim.scene.display(),
+        "valid"
+    );
     println!(
         "  {} frames at {} fps, {} substeps per frame (dt {:.4e} s)",
         scene.frames, scene.frames_per_second, world.substeps, world.dt
@@ -186,16 +214,30 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     match &world.walls {
         Some(w) => println!(
             "  container [{:.3}, {:.3}] × [{:.3}, {:.3}] × [{:.3}, {:.3}], restitution {}, friction {}",
-            w.min[0], w.max[0], w.min[1], w.max[1], w.min[2], w.max[2], w.normal_attenuation, w.tangent_attenuation
+            w.min[0],
+            w.max[0],
+            w.min[1],
+            w.max[1],
+            w.min[2],
+            w.max[2],
+            w.normal_attenuation,
+            w.tangent_attenuation
         ),
         None => println!("  no container (no <Environment>)"),
     }
     println!("  gravity {:?}", world.gravity);
     for e in &world.entities {
-        println!("  fluid `{}`: {} particles, particle mass {}", e.name, e.count, e.particle_mass);
+        println!(
+            "  fluid `{}`: {} particles, particle mass {}",
+            e.name, e.count, e.particle_mass
+        );
     }
     println!("  {} particles in all", world.particle_count());
-    println!("  interactions in force ({} functions, {}):", world.rules.functions.len(), crate::solver::describe_eval(world.force_eval));
+    println!(
+        "  interactions in force ({} functions, {}):",
+        world.rules.functions.len(),
+        crate::solver::describe_eval(world.force_eval)
+    );
     let n = world.rules.entity_count;
     for a in 0..n {
         for b in a..n {
@@ -252,7 +294,10 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         );
     }
     if !unstable {
-        println!("  stable at {} substeps per frame (the rule asks for >= {})", world.substeps, report.suggested_substeps);
+        println!(
+            "  stable at {} substeps per frame (the rule asks for >= {})",
+            world.substeps, report.suggested_substeps
+        );
     }
     Ok(())
 }

@@ -14,7 +14,9 @@
 //! State is kept in sorted order as structure of arrays; `id` maps a sorted place back to
 //! the particle's scene order, so outputs never change order.
 
-use crate::forces::{coincident_direction, table_lookup, ForceEval, ForceFunction, PairRule, NO_FUNCTION};
+use crate::forces::{
+    ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
+};
 use crate::grid::{self, GridParams, NEIGHBOUR_OFFSETS};
 use crate::solver::{PairMode, SimError, Snapshot, Solver, SolverOptions};
 use crate::world::{Integrator, Walls, World};
@@ -146,7 +148,11 @@ pub fn pair_force<T: Real, const VISC: bool, const DAMP: bool>(
 impl<T: Real> ForceCtx<'_, T> {
     #[inline(always)]
     fn rule(&self, multi: bool, a: u32, b: u32) -> &PairRule {
-        if multi { &self.rules[(a * self.entity_count + b) as usize] } else { &self.rules[0] }
+        if multi {
+            &self.rules[(a * self.entity_count + b) as usize]
+        } else {
+            &self.rules[0]
+        }
     }
 
     /// Calls `f(j, d, r2, rule)` for each neighbour `j` of sorted particle `i` that has
@@ -161,7 +167,11 @@ impl<T: Real> ForceCtx<'_, T> {
         let ei = self.ent[i];
         let c = self.grid.cell_of(f32x3(p));
         for off in NEIGHBOUR_OFFSETS.iter() {
-            let nc = [c[0].wrapping_add(off[0]), c[1].wrapping_add(off[1]), c[2].wrapping_add(off[2])];
+            let nc = [
+                c[0].wrapping_add(off[0]),
+                c[1].wrapping_add(off[1]),
+                c[2].wrapping_add(off[2]),
+            ];
             let b = self.grid.bucket_of_cell(nc) as usize;
             let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
             let s = if HALF { s.max(i + 1) } else { s };
@@ -187,22 +197,44 @@ impl<T: Real> ForceCtx<'_, T> {
     }
 
     #[inline(always)]
-    fn force<const VISC: bool, const DAMP: bool>(&self, i: usize, j: usize, d: V3<T>, r2: T, rule: &PairRule) -> V3<T> {
-        let dv = if VISC || DAMP { sub(self.vel[j], self.vel[i]) } else { [T::zero(); 3] };
+    fn force<const VISC: bool, const DAMP: bool>(
+        &self,
+        i: usize,
+        j: usize,
+        d: V3<T>,
+        r2: T,
+        rule: &PairRule,
+    ) -> V3<T> {
+        let dv = if VISC || DAMP {
+            sub(self.vel[j], self.vel[i])
+        } else {
+            [T::zero(); 3]
+        };
         pair_force::<T, VISC, DAMP>(
-            d, r2, dv, rule, self.id[i], self.id[j], self.tables, self.functions, self.analytic,
+            d,
+            r2,
+            dv,
+            rule,
+            self.id[i],
+            self.id[j],
+            self.tables,
+            self.functions,
+            self.analytic,
         )
     }
 
     fn gather<const MULTI: bool, const VISC: bool, const DAMP: bool>(&self, acc: &mut [V3<T>]) {
-        acc.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, a)| {
-            let mut sum = [T::zero(); 3];
-            self.for_each::<MULTI, false>(i, |j, d, r2, rule| {
-                let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
-                sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+        acc.par_iter_mut()
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(i, a)| {
+                let mut sum = [T::zero(); 3];
+                self.for_each::<MULTI, false>(i, |j, d, r2, rule| {
+                    let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                });
+                *a = sum;
             });
-            *a = sum;
-        });
     }
 
     fn pair_once<const MULTI: bool, const VISC: bool, const DAMP: bool>(
@@ -229,13 +261,16 @@ impl<T: Real> ForceCtx<'_, T> {
             }
         });
         let bufs: &[Vec<V3<T>>] = buffers;
-        acc.par_iter_mut().enumerate().with_min_len(4096).for_each(|(i, a)| {
-            let mut s = [T::zero(); 3];
-            for b in bufs {
-                s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
-            }
-            *a = s;
-        });
+        acc.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, a)| {
+                let mut s = [T::zero(); 3];
+                for b in bufs {
+                    s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
+                }
+                *a = s;
+            });
     }
 }
 
@@ -252,7 +287,11 @@ pub fn integrate_particle<T: Real>(
     integrator: Integrator,
     walls: Option<&WallsT<T>>,
 ) {
-    let a = [f[0] * inv_mass + gravity[0], f[1] * inv_mass + gravity[1], f[2] * inv_mass + gravity[2]];
+    let a = [
+        f[0] * inv_mass + gravity[0],
+        f[1] * inv_mass + gravity[1],
+        f[2] * inv_mass + gravity[2],
+    ];
     match integrator {
         Integrator::Explicit => {
             for k in 0..3 {
@@ -353,7 +392,11 @@ impl<T: Real> CpuSolver<T> {
         let n = world.particle_count();
         let pos = world.positions.iter().map(c).collect();
         let vel = world.velocities.iter().map(c).collect();
-        let inv_mass = world.entities.iter().map(|e| T::of(1.0 / e.particle_mass)).collect();
+        let inv_mass = world
+            .entities
+            .iter()
+            .map(|e| T::of(1.0 / e.particle_mass))
+            .collect();
         let walls = world.walls.as_ref().map(WallsT::new);
         let gravity = c(&world.gravity);
         let threads = rayon::current_num_threads().max(1);
@@ -487,7 +530,16 @@ impl<T: Real> CpuSolver<T> {
             .enumerate()
             .with_min_len(4096)
             .for_each(|(i, (x, v))| {
-                integrate_particle(x, v, acc[i], inv_mass[ent[i] as usize], g, dt, integ, walls.as_ref());
+                integrate_particle(
+                    x,
+                    v,
+                    acc[i],
+                    inv_mass[ent[i] as usize],
+                    g,
+                    dt,
+                    integ,
+                    walls.as_ref(),
+                );
             });
     }
 
@@ -500,13 +552,22 @@ impl<T: Real> CpuSolver<T> {
             positions[id as usize] = [p[0].f64(), p[1].f64(), p[2].f64()];
             velocities[id as usize] = [v[0].f64(), v[1].f64(), v[2].f64()];
         }
-        Snapshot { frame, positions, velocities }
+        Snapshot {
+            frame,
+            positions,
+            velocities,
+        }
     }
 }
 
 fn permute<X: Copy + Send + Sync>(src: &[X], order: &[u32], dst: &mut Vec<X>) {
     dst.clear();
-    dst.par_extend(order.par_iter().with_min_len(4096).map(|&o| src[o as usize]));
+    dst.par_extend(
+        order
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&o| src[o as usize]),
+    );
 }
 
 impl<T: Real> Solver for CpuSolver<T> {

@@ -61,7 +61,11 @@ impl Measures {
 
     /// Largest extent over the three axes (length).
     pub fn extent(&self) -> [f64; 3] {
-        [self.max[0] - self.min[0], self.max[1] - self.min[1], self.max[2] - self.min[2]]
+        [
+            self.max[0] - self.min[0],
+            self.max[1] - self.min[1],
+            self.max[2] - self.min[2],
+        ]
     }
 }
 
@@ -82,9 +86,17 @@ pub fn speed_bound(world: &World) -> f64 {
         .iter()
         .map(|f| f.desc.maximum_force.abs().max(f.desc.minimum_force.abs()))
         .fold(0.0, f64::max);
-    let min_mass = world.entities.iter().map(|e| e.particle_mass).fold(f64::INFINITY, f64::min);
+    let min_mass = world
+        .entities
+        .iter()
+        .map(|e| e.particle_mass)
+        .fold(f64::INFINITY, f64::min);
     let neighbours = 64.0;
-    let kick = if min_mass.is_finite() { fmax * neighbours / min_mass * world.frame_time() } else { 0.0 };
+    let kick = if min_mass.is_finite() {
+        fmax * neighbours / min_mass * world.frame_time()
+    } else {
+        0.0
+    };
     let initial = world
         .velocities
         .iter()
@@ -103,7 +115,9 @@ pub fn check_health(world: &World, s: &Snapshot, bound: f64) -> Result<(), SimEr
         if !finite || speed > bound {
             let e = &world.entities[world.entity_of[i] as usize];
             let what = if finite {
-                format!("particle {i} reached speed {speed:.3e}, beyond the bound {bound:.3e} derived from the scene")
+                format!(
+                    "particle {i} reached speed {speed:.3e}, beyond the bound {bound:.3e} derived from the scene"
+                )
             } else {
                 format!("particle {i} has a non-finite position or velocity")
             };

@@ -78,7 +78,10 @@ impl ForceFunction {
     pub fn shape(&self, r: f64) -> f64 {
         match self.desc.shape {
             FunctionShape::Linear { intercept, slope } => intercept + slope * r,
-            FunctionShape::LennardJones { amplitude, finite_distance } => {
+            FunctionShape::LennardJones {
+                amplitude,
+                finite_distance,
+            } => {
                 // s6 * (s6 - 1) instead of s12 - s6: stays +inf rather than NaN at r = 0.
                 let s = finite_distance / r;
                 let s6 = s.powi(6);
@@ -254,7 +257,11 @@ impl InteractionRules {
         let fluids = scene.fluids.len();
         let e = fluids + scene.objects.len();
         let name = |i: usize| -> &str {
-            if i < fluids { &scene.fluids[i].name } else { &scene.objects[i - fluids].name }
+            if i < fluids {
+                &scene.fluids[i].name
+            } else {
+                &scene.objects[i - fluids].name
+            }
         };
         let pair_override = |a: usize, b: usize| -> Option<InteractionDesc> {
             scene
@@ -325,7 +332,13 @@ impl InteractionRules {
                 r.table = tables.refs[r.function as usize];
             }
         }
-        InteractionRules { entity_count: e as u32, functions, rules, tables, max_cutoff }
+        InteractionRules {
+            entity_count: e as u32,
+            functions,
+            rules,
+            tables,
+            max_cutoff,
+        }
     }
 
     /// The rule between entities `a` and `b`.
@@ -344,7 +357,10 @@ impl InteractionRules {
     }
     /// True when more than one (ordered) entity pair has a rule in force.
     pub fn pair_count(&self) -> usize {
-        self.rules.iter().filter(|r| r.function != NO_FUNCTION).count()
+        self.rules
+            .iter()
+            .filter(|r| r.function != NO_FUNCTION)
+            .count()
     }
 }
 
@@ -354,7 +370,11 @@ impl InteractionRules {
 /// stay equal and opposite. Mirrored in `shaders/forces.wgsl`.
 #[inline]
 pub fn coincident_direction(id_i: u32, id_j: u32) -> [f32; 3] {
-    let (lo, hi) = if id_i < id_j { (id_i, id_j) } else { (id_j, id_i) };
+    let (lo, hi) = if id_i < id_j {
+        (id_i, id_j)
+    } else {
+        (id_j, id_i)
+    };
     let mut h = lo.wrapping_mul(0x9E37_79B9) ^ hi.wrapping_mul(0x85EB_CA6B);
     h ^= h >> 16;
     h = h.wrapping_mul(0x7FEB_352D);
@@ -366,5 +386,9 @@ pub fn coincident_direction(id_i: u32, id_j: u32) -> [f32; 3] {
     let s = (1.0 - z * z).max(0.0).sqrt();
     let phi = v * std::f32::consts::TAU;
     let d = [s * phi.cos(), s * phi.sin(), z];
-    if id_i < id_j { d } else { [-d[0], -d[1], -d[2]] }
+    if id_i < id_j {
+        d
+    } else {
+        [-d[0], -d[1], -d[2]]
+    }
 }

@@ -64,7 +64,11 @@ impl GridParams {
     pub fn cell_of(&self, p: [f32; 3]) -> [i32; 3] {
         let c = |x: f32| -> i32 {
             let v = (x * self.inv_cell).floor();
-            if v.is_nan() { 0 } else { v.clamp(-MAX_CELL_COORD, MAX_CELL_COORD) as i32 }
+            if v.is_nan() {
+                0
+            } else {
+                v.clamp(-MAX_CELL_COORD, MAX_CELL_COORD) as i32
+            }
         };
         [c(p[0]), c(p[1]), c(p[2])]
     }
@@ -176,7 +180,11 @@ impl CellGrid {
         let p = positions[i];
         let c = grid.cell_of(p);
         for off in NEIGHBOUR_OFFSETS.iter() {
-            let nc = [c[0].wrapping_add(off[0]), c[1].wrapping_add(off[1]), c[2].wrapping_add(off[2])];
+            let nc = [
+                c[0].wrapping_add(off[0]),
+                c[1].wrapping_add(off[1]),
+                c[2].wrapping_add(off[2]),
+            ];
             let b = grid.bucket_of_cell(nc) as usize;
             let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
             for (j, q) in positions.iter().enumerate().take(e).skip(s) {

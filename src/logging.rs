@@ -29,7 +29,10 @@ pub fn init(quiet: bool, verbose: u8) -> MultiProgress {
         .build();
     let multi = MultiProgress::new();
     // A second init (tests calling the CLI twice) keeps the first logger.
-    if indicatif_log_bridge::LogWrapper::new(multi.clone(), logger).try_init().is_ok() {
+    if indicatif_log_bridge::LogWrapper::new(multi.clone(), logger)
+        .try_init()
+        .is_ok()
+    {
         log::set_max_level(level);
     }
     multi

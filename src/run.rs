@@ -39,7 +39,7 @@ pub struct RunSummary {
     /// Particle-substeps per second over the loop.
     pub particle_substeps_per_second: f64,
     /// Files written (0 with `--no-record`).
-    pub files: usize,
+    pub files: u64,
     /// Bytes written.
     pub bytes: u64,
 }

@@ -188,11 +188,10 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
     match options.backend {
         Backend::Cpu => Ok(cpu_solver(world, options)),
         Backend::Gpu => crate::gpu::create_gpu_solver(world, options, false),
-        Backend::Auto => crate::gpu::create_gpu_solver(world.clone(), options, true)
-            .or_else(|e| {
-                log::info!("backend auto: using the CPU ({e})");
-                Ok(cpu_solver(world, options))
-            }),
+        Backend::Auto => crate::gpu::create_gpu_solver(world.clone(), options, true).or_else(|e| {
+            log::info!("backend auto: using the CPU ({e})");
+            Ok(cpu_solver(world, options))
+        }),
     }
 }
 
@@ -257,7 +256,10 @@ pub fn available_memory() -> Option<u64> {
 
 /// Refuses a world whose CPU state would not fit in the available memory, before any
 /// of it is allocated.
-pub fn check_memory(world: &World, options: &SolverOptions) -> Result<(), crate::world::WorldError> {
+pub fn check_memory(
+    world: &World,
+    options: &SolverOptions,
+) -> Result<(), crate::world::WorldError> {
     let est = memory_estimate(world, options);
     if let Some(avail) = available_memory() {
         if est.total() > avail {

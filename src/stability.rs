@@ -84,11 +84,16 @@ fn limits(world: &World, e: &Entity) -> Option<SubstanceLimits> {
     let m = e.particle_mass;
     // Rest distance and slope there.
     let (r0, slope) = match f.shape {
-        FunctionShape::LennardJones { amplitude, finite_distance } => {
-            (finite_distance, 24.0 * amplitude / finite_distance)
-        }
+        FunctionShape::LennardJones {
+            amplitude,
+            finite_distance,
+        } => (finite_distance, 24.0 * amplitude / finite_distance),
         FunctionShape::Linear { intercept, slope } => {
-            let r0 = if slope != 0.0 { (-intercept / slope).clamp(0.0, f.distance) } else { f.distance };
+            let r0 = if slope != 0.0 {
+                (-intercept / slope).clamp(0.0, f.distance)
+            } else {
+                f.distance
+            };
             (if r0 > 0.0 { r0 } else { f.distance }, slope.abs())
         }
     };
@@ -97,27 +102,56 @@ fn limits(world: &World, e: &Entity) -> Option<SubstanceLimits> {
     let ratio = f.distance / r0;
     let neighbours = (4.0 / 3.0 * std::f64::consts::PI * ratio.powi(3) - 1.0).max(1.0);
     let omega2 = neighbours * slope / (3.0 * m);
-    let dt_stiffness = if omega2 > 0.0 { 2.0 * OSCILLATION_SAFETY / omega2.sqrt() } else { f64::INFINITY };
+    let dt_stiffness = if omega2 > 0.0 {
+        2.0 * OSCILLATION_SAFETY / omega2.sqrt()
+    } else {
+        f64::INFINITY
+    };
     let c = neighbours * fluid.viscosity / m;
-    let dt_viscosity = if c > 0.0 { DAMPING_LIMIT / c } else { f64::INFINITY };
+    let dt_viscosity = if c > 0.0 {
+        DAMPING_LIMIT / c
+    } else {
+        f64::INFINITY
+    };
     let fmax = f.maximum_force.abs().max(f.minimum_force.abs());
     let kick = neighbours.sqrt() * fmax / m;
-    let dt_kick = if kick > 0.0 { (KICK_LIMIT * r0 / kick).sqrt() } else { f64::INFINITY };
-    Some(SubstanceLimits { name: e.name.clone(), neighbours, dt_stiffness, dt_viscosity, dt_kick })
+    let dt_kick = if kick > 0.0 {
+        (KICK_LIMIT * r0 / kick).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    Some(SubstanceLimits {
+        name: e.name.clone(),
+        neighbours,
+        dt_stiffness,
+        dt_viscosity,
+        dt_kick,
+    })
 }
 
 /// The stability report of a world.
 pub fn assess(world: &World) -> StabilityReport {
-    let substances: Vec<SubstanceLimits> =
-        world.entities.iter().filter(|e| e.count > 0).filter_map(|e| limits(world, e)).collect();
-    let dt_max = substances.iter().map(|s| s.dt_max()).fold(f64::INFINITY, f64::min);
+    let substances: Vec<SubstanceLimits> = world
+        .entities
+        .iter()
+        .filter(|e| e.count > 0)
+        .filter_map(|e| limits(world, e))
+        .collect();
+    let dt_max = substances
+        .iter()
+        .map(|s| s.dt_max())
+        .fold(f64::INFINITY, f64::min);
     let frame = world.frame_time();
     let suggested = if dt_max.is_finite() && dt_max > 0.0 {
         (frame / dt_max).ceil().clamp(1.0, 1.0e6) as u32
     } else {
         1
     };
-    StabilityReport { substances, dt: world.dt, suggested_substeps: suggested }
+    StabilityReport {
+        substances,
+        dt: world.dt,
+        suggested_substeps: suggested,
+    }
 }
 
 /// A substep count per frame that the rule deems stable.
@@ -134,7 +168,12 @@ pub fn likely_cause(world: &World, e: &Entity) -> String {
             world.dt,
             l.dt_max()
         ),
-        Some(l) => format!("{}, at the edge of the stable region (dt {:.3e} s, limit {:.3e} s)", l.binding(), world.dt, l.dt_max()),
+        Some(l) => format!(
+            "{}, at the edge of the stable region (dt {:.3e} s, limit {:.3e} s)",
+            l.binding(),
+            world.dt,
+            l.dt_max()
+        ),
         None => "an interaction with another entity too stiff for the time step".into(),
     }
 }

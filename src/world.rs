@@ -11,8 +11,8 @@
 //! in file order. That number is a particle's id; it survives every reordering and
 //! is the `particleId` of the `.pdc` files.
 
-use crate::forces::{ForceEval, InteractionRules, DEFAULT_TABLE_SAMPLES};
 use crate::forces::EntityKind;
+use crate::forces::{DEFAULT_TABLE_SAMPLES, ForceEval, InteractionRules};
 use crate::grid::GridParams;
 use crate::scene::SceneDesc;
 
@@ -41,7 +41,9 @@ impl std::str::FromStr for Integrator {
         match s {
             "explicit" => Ok(Integrator::Explicit),
             "semi-implicit" | "semiimplicit" | "symplectic" => Ok(Integrator::SemiImplicit),
-            _ => Err(format!("integrator `{s}`: expected `explicit` or `semi-implicit`")),
+            _ => Err(format!(
+                "integrator `{s}`: expected `explicit` or `semi-implicit`"
+            )),
         }
     }
 }
@@ -50,7 +52,11 @@ impl std::str::FromStr for Integrator {
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
     #[error("scene `{scene}`: {what} is not supported yet ({why})")]
-    Unsupported { scene: String, what: String, why: String },
+    Unsupported {
+        scene: String,
+        what: String,
+        why: String,
+    },
     #[error(
         "scene `{scene}` needs about {needed} bytes ({particles} particles × {per_particle} bytes + {fixed} bytes of tables and grid) on the {backend} backend, more than the {limit} bytes allowed ({rule})"
     )]
@@ -65,7 +71,11 @@ pub enum WorldError {
         rule: String,
     },
     #[error("scene `{scene}`: {count} particles is more than the {limit} a particle id can number")]
-    TooManyParticles { scene: String, count: usize, limit: usize },
+    TooManyParticles {
+        scene: String,
+        count: usize,
+        limit: usize,
+    },
 }
 
 /// One entity: a fluid or an object.
@@ -105,7 +115,10 @@ pub struct WorldOptions {
 
 impl Default for WorldOptions {
     fn default() -> Self {
-        WorldOptions { substeps: None, force_eval: ForceEval::default() }
+        WorldOptions {
+            substeps: None,
+            force_eval: ForceEval::default(),
+        }
     }
 }
 
@@ -145,7 +158,8 @@ impl World {
             return Err(WorldError::Unsupported {
                 scene: scene.name.clone(),
                 what: format!("<Object> ({} in the scene)", scene.objects.len()),
-                why: "rigid bodies land in a later change; remove the objects to run the fluids".into(),
+                why: "rigid bodies land in a later change; remove the objects to run the fluids"
+                    .into(),
             });
         }
         let total = scene.fluid_particle_count();
