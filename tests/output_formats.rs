@@ -111,13 +111,15 @@ fn files_under(dir: &Path) -> BTreeSet<String> {
 
 // ---------------------------------------------------------------- independent .sim reader
 
+/// name, UniformScale, Position, Rotation, Filename
+type ObjectRead = (String, f64, Vec<f64>, Vec<f64>, String);
+
 #[derive(Debug, Default)]
 struct SimRead {
     decl_seen: bool,
     number: u32,
     time: f64,
-    /// name, scale, position, rotation, filename
-    objects: Vec<(String, f64, Vec<f64>, Vec<f64>, String)>,
+    objects: Vec<ObjectRead>,
     /// name, ParticleNumber, coordinates
     fluids: Vec<(String, usize, Vec<f32>)>,
 }
@@ -246,10 +248,10 @@ fn check_sim(text: &str, expected: &FrameRecord) {
         assert_eq!(r.1, f.positions.len());
         assert_eq!(r.2.len(), 3 * f.positions.len());
         for (k, p) in f.positions.iter().enumerate() {
-            for c in 0..3 {
+            for (c, v) in p.iter().enumerate() {
                 assert_eq!(
                     r.2[3 * k + c].to_bits(),
-                    p[c].to_bits(),
+                    v.to_bits(),
                     "fluid {} particle {k} coordinate {c}",
                     f.name
                 );

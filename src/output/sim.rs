@@ -43,9 +43,9 @@ pub fn write_sim(frame: &FrameRecord, out: &mut impl Write) -> io::Result<()> {
     let mut w = BufWriter::with_capacity(BUFFER_BYTES, out);
     w.write_all(b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n")?;
     check_finite(frame.time, || "Frame Time".to_string())?;
-    write!(
+    writeln!(
         w,
-        "<Frame Number=\"{}\" Time=\"{}\">\n",
+        "<Frame Number=\"{}\" Time=\"{}\">",
         frame.number, frame.time
     )?;
     for object in &frame.objects {

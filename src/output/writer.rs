@@ -401,10 +401,10 @@ impl FrameWriter {
 impl Drop for FrameWriter {
     fn drop(&mut self) {
         drop(self.sender.take());
-        if let Some(handle) = self.handle.take() {
-            if handle.join().is_err() {
-                log::error!("the output writer thread panicked");
-            }
+        if let Some(handle) = self.handle.take()
+            && handle.join().is_err()
+        {
+            log::error!("the output writer thread panicked");
         }
     }
 }
