@@ -24,7 +24,7 @@
 //! that XML 1.0 cannot carry at all (control characters other than tab, newline and
 //! carriage return) are refused the same way.
 
-use std::fmt::Display;
+use std::fmt::{self, Display};
 use std::io::{self, BufWriter, Write};
 
 use super::{FluidFrame, FrameRecord, ObjectFrame};
@@ -86,6 +86,9 @@ fn write_fluid(w: &mut impl Write, f: &FluidFrame) -> io::Result<()> {
         "\" ParticleNumber=\"{}\">\n    <Particles>",
         f.positions.len()
     )?;
+    // Format into one reused text buffer and hand it over in large pieces: cheaper
+    // than `write!` through the `io::Write` adapter for every number.
+    let mut text = String::with_capacity(BUFFER_BYTES + 64);
     for (k, p) in f.positions.iter().enumerate() {
         for &v in p {
             if !v.is_finite() {
@@ -96,10 +99,16 @@ fn write_fluid(w: &mut impl Write, f: &FluidFrame) -> io::Result<()> {
             }
         }
         if k > 0 {
-            w.write_all(b"  ")?;
+            text.push_str("  ");
         }
-        write!(w, "{} {} {}", p[0], p[1], p[2])?;
+        // Writing to a String cannot fail.
+        let _ = fmt::Write::write_fmt(&mut text, format_args!("{} {} {}", p[0], p[1], p[2]));
+        if text.len() >= BUFFER_BYTES {
+            w.write_all(text.as_bytes())?;
+            text.clear();
+        }
     }
+    w.write_all(text.as_bytes())?;
     w.write_all(b"</Particles>\n  </Fluid>\n")
 }
 

@@ -20,8 +20,11 @@
 //! right after a rename can leave a final-named file empty or short, and a lost frame
 //! is recomputed by rerunning. With sync on, each file is `sync_data`'d before its
 //! rename and each folder `sync_all`'d after the frame's renames (Unix); this costs a
-//! device flush per file (see the measurement in the crate's notes / the `#[ignore]`d
-//! timing test in `tests/output_formats.rs`).
+//! device flush per file. Measured on the development VM (ext4 on a virtual disk, one
+//! frame of 100 000 particles, `.sim` + `.pdc`, release build): about 33–40 ms without
+//! sync, 37–46 ms with it; on a real disk without a write cache the flushes cost far
+//! more. Re-measure with the `#[ignore]`d `time_100k_particle_frame` test in
+//! `tests/output_formats.rs`.
 //!
 //! # Back-pressure
 //! Frames travel to the writer thread through a bounded channel
@@ -237,7 +240,7 @@ fn sync_dir(dir: &Path, frame: u32) -> Result<(), OutputError> {
     Ok(())
 }
 
-/// The temporary name [`write_atomic`] writes `path` under: `.<name>.tmp-<pid>` in the
+/// The temporary name every output file is first written under: `.<name>.tmp-<pid>` in the
 /// same folder.
 pub fn temp_path(path: &Path) -> PathBuf {
     let name = path
