@@ -266,7 +266,8 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     }
     println!(
         "  grid: cells of {:.4}, {} buckets",
-        world.grid.cell_size, world.grid.bucket_count
+        world.grid.cell_size(),
+        world.grid.bucket_count
     );
     let opts = options(&args.sim);
     let est = crate::solver::memory_estimate(&world, &opts);

@@ -17,7 +17,10 @@
 use crate::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
-use crate::grid::{self, GridParams, NEIGHBOUR_OFFSETS};
+use crate::grid::{self, GridParams, NeighbourRanges};
+
+/// Particles per parallel task of the gather pass.
+const CHUNK: usize = 512;
 use crate::solver::{PairMode, SimError, Snapshot, Solver, SolverOptions};
 use crate::world::{Integrator, Walls, World};
 use num_traits::Float;
@@ -156,24 +159,23 @@ impl<T: Real> ForceCtx<'_, T> {
     }
 
     /// Calls `f(j, d, r2, rule)` for each neighbour `j` of sorted particle `i` that has
-    /// a rule in force and lies within its cut-off; with `HALF`, only `j > i`.
+    /// a rule in force and lies within its cut-off; with `HALF`, only `j > i`. `cache`
+    /// holds the neighbourhood of the last cell visited: consecutive sorted particles
+    /// mostly share a cell, so its 27 buckets are looked up once per cell.
     #[inline(always)]
     fn for_each<const MULTI: bool, const HALF: bool>(
         &self,
         i: usize,
+        cache: &mut NeighbourRanges,
         mut f: impl FnMut(usize, V3<T>, T, &PairRule),
     ) {
         let p = self.pos[i];
         let ei = self.ent[i];
         let c = self.grid.cell_of(f32x3(p));
-        for off in NEIGHBOUR_OFFSETS.iter() {
-            let nc = [
-                c[0].wrapping_add(off[0]),
-                c[1].wrapping_add(off[1]),
-                c[2].wrapping_add(off[2]),
-            ];
-            let b = self.grid.bucket_of_cell(nc) as usize;
-            let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
+        if c != cache.cell || cache.len == usize::MAX {
+            *cache = NeighbourRanges::of(&self.grid, self.starts, c);
+        }
+        for (s, e) in cache.iter() {
             let s = if HALF { s.max(i + 1) } else { s };
             for j in s..e {
                 if !HALF && j == i {
@@ -183,9 +185,6 @@ impl<T: Real> ForceCtx<'_, T> {
                 let r2 = dot(d, d);
                 if !(r2 < self.max_cutoff2) {
                     continue;
-                }
-                if self.grid.cell_of(f32x3(self.pos[j])) != nc {
-                    continue; // a hash collision: j belongs to another cell
                 }
                 let rule = self.rule(MULTI, ei, self.ent[j]);
                 if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
@@ -224,16 +223,19 @@ impl<T: Real> ForceCtx<'_, T> {
     }
 
     fn gather<const MULTI: bool, const VISC: bool, const DAMP: bool>(&self, acc: &mut [V3<T>]) {
-        acc.par_iter_mut()
+        acc.par_chunks_mut(CHUNK)
             .enumerate()
-            .with_min_len(256)
-            .for_each(|(i, a)| {
-                let mut sum = [T::zero(); 3];
-                self.for_each::<MULTI, false>(i, |j, d, r2, rule| {
-                    let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
-                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
-                });
-                *a = sum;
+            .for_each(|(c, chunk)| {
+                let mut cache = NeighbourRanges::empty();
+                for (k, a) in chunk.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    let mut sum = [T::zero(); 3];
+                    self.for_each::<MULTI, false>(i, &mut cache, |j, d, r2, rule| {
+                        let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+                        sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                    });
+                    *a = sum;
+                }
             });
     }
 
@@ -248,9 +250,10 @@ impl<T: Real> ForceCtx<'_, T> {
             buf.clear();
             buf.resize(n, [T::zero(); 3]);
             let (lo, hi) = (t * n / parts, (t + 1) * n / parts);
+            let mut cache = NeighbourRanges::empty();
             for i in lo..hi {
                 let mut sum = [T::zero(); 3];
-                self.for_each::<MULTI, true>(i, |j, d, r2, rule| {
+                self.for_each::<MULTI, true>(i, &mut cache, |j, d, r2, rule| {
                     let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
                     sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
                     let b = &mut buf[j];

@@ -11,8 +11,8 @@
 //! distance, so every neighbour of a particle lies in its cell or one of the 26 around
 //! it. A cell `(cx, cy, cz)` hashes into one of `bucket_count` (a power of two) buckets,
 //! so only occupied space costs memory (the thesis's hashed voxels, after Steele et al.).
-//! Two cells may share a bucket; a neighbour is accepted only from the cell it really
-//! lies in, so a collision costs time, never a double count.
+//! Two cells may share a bucket; each distinct bucket of the 27 is visited once
+//! ([`NeighbourRanges`]), so a collision costs time, never a double count.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -20,28 +20,44 @@ use bytemuck::{Pod, Zeroable};
 pub const MAX_CELL_COORD: f32 = 1_048_576.0;
 /// Relative margin of the cell size over the largest cut-off.
 pub const CELL_MARGIN: f64 = 1e-4;
-/// Smallest bucket count.
+/// Smallest bucket count (4 × 4 × 4).
 pub const MIN_BUCKETS: u32 = 64;
 
-/// Grid parameters, mirrored in WGSL as `GridParams`.
+/// Grid parameters, mirrored in WGSL as `GridParams` (32 bytes, no implicit padding).
+///
+/// The hash is periodic: cell `(cx, cy, cz)` goes to bucket
+/// `(cx & mask_x) | (cy & mask_y) << shift_y | (cz & mask_z) << shift_z`, a grid of
+/// `(mask_x + 1) × (mask_y + 1) × (mask_z + 1)` buckets (powers of two) tiled over space.
+/// Chosen to cover the container (or the initial cloud), it gives every cell there a
+/// bucket of its own, and x-neighbouring cells neighbouring buckets: a 27-cell
+/// neighbourhood is 9 contiguous runs of sorted particles, and spatial neighbours sit
+/// together in memory. Beyond the period, cells share buckets (handled, see
+/// [`NeighbourRanges`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
 pub struct GridParams {
-    /// Cell side (length).
-    pub cell_size: f32,
-    /// `1 / cell_size` (1/length).
-    pub inv_cell: f32,
-    /// Number of hash buckets, a power of two.
+    /// Cell side (length), as `f32` bits: see [`GridParams::cell_size`].
+    pub cell_size_bits: u32,
+    /// `1 / cell_size` (1/length), as `f32` bits.
+    pub inv_cell_bits: u32,
+    /// Number of buckets, a power of two: `(mask_x + 1)(mask_y + 1)(mask_z + 1)`.
     pub bucket_count: u32,
-    /// `bucket_count - 1`.
-    pub bucket_mask: u32,
+    pub mask_x: u32,
+    pub mask_y: u32,
+    pub mask_z: u32,
+    /// log2(mask_x + 1).
+    pub shift_y: u32,
+    /// log2((mask_x + 1)(mask_y + 1)).
+    pub shift_z: u32,
 }
 
 impl GridParams {
     /// A grid for `n` particles whose largest interaction distance is `max_cutoff`
-    /// (length): cells of side `max_cutoff (1 + CELL_MARGIN)` and the next power of two `>= n` buckets
-    /// (at least [`MIN_BUCKETS`]), about one occupied cell per bucket.
-    pub fn new(max_cutoff: f64, n: usize) -> Self {
+    /// (length), covering the box `[lo, hi]` (length) without collisions where the
+    /// bucket budget allows: cells of side `max_cutoff (1 + CELL_MARGIN)`, each axis
+    /// the next power of two of the cells it spans (at least 4), halving the longest
+    /// axis while the total exceeds `max(MIN_BUCKETS, 2 · next_pow2(n))`.
+    pub fn new(max_cutoff: f64, n: usize, lo: [f64; 3], hi: [f64; 3]) -> Self {
         // A hair wider than the cut-off, so that rounding in the cell computation can
         // never push a neighbour within the cut-off two cells away.
         let cell = if max_cutoff > 0.0 && max_cutoff.is_finite() {
@@ -49,21 +65,55 @@ impl GridParams {
         } else {
             1.0
         };
-        let buckets = (n.max(1) as u32).next_power_of_two().max(MIN_BUCKETS);
-        GridParams {
-            cell_size: cell as f32,
-            inv_cell: (1.0 / cell) as f32,
-            bucket_count: buckets,
-            bucket_mask: buckets - 1,
+        let budget = ((n.max(1) as u64).next_power_of_two() * 2).clamp(MIN_BUCKETS as u64, 1 << 26);
+        let mut log = [0u32; 3];
+        for k in 0..3 {
+            let span = ((hi[k] - lo[k]) / cell).ceil();
+            let cells = if span.is_finite() && span > 0.0 {
+                span.min(1.0e9) as u64 + 3
+            } else {
+                4
+            };
+            log[k] = cells.next_power_of_two().max(4).trailing_zeros().min(20);
         }
+        while (1u64 << (log[0] + log[1] + log[2])) > budget {
+            let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
+            if log[k] <= 2 {
+                break;
+            }
+            log[k] -= 1;
+        }
+        GridParams {
+            cell_size_bits: (cell as f32).to_bits(),
+            inv_cell_bits: ((1.0 / cell) as f32).to_bits(),
+            bucket_count: 1 << (log[0] + log[1] + log[2]),
+            mask_x: (1 << log[0]) - 1,
+            mask_y: (1 << log[1]) - 1,
+            mask_z: (1 << log[2]) - 1,
+            shift_y: log[0],
+            shift_z: log[0] + log[1],
+        }
+    }
+
+    /// Cell side (length).
+    #[inline(always)]
+    pub fn cell_size(&self) -> f32 {
+        f32::from_bits(self.cell_size_bits)
+    }
+
+    /// `1 / cell_size` (1/length).
+    #[inline(always)]
+    pub fn inv_cell(&self) -> f32 {
+        f32::from_bits(self.inv_cell_bits)
     }
 
     /// The cell holding position `p`: `floor(p / cell_size)` per axis, clamped to
     /// `±MAX_CELL_COORD` (NaN lands in cell 0).
     #[inline(always)]
     pub fn cell_of(&self, p: [f32; 3]) -> [i32; 3] {
+        let inv = self.inv_cell();
         let c = |x: f32| -> i32 {
-            let v = (x * self.inv_cell).floor();
+            let v = (x * inv).floor();
             if v.is_nan() {
                 0
             } else {
@@ -73,13 +123,12 @@ impl GridParams {
         [c(p[0]), c(p[1]), c(p[2])]
     }
 
-    /// The bucket of a cell (Teschner et al. 2003 spatial hash, wrapping `u32`).
+    /// The bucket of a cell (the periodic hash above).
     #[inline(always)]
     pub fn bucket_of_cell(&self, c: [i32; 3]) -> u32 {
-        ((c[0] as u32).wrapping_mul(73_856_093)
-            ^ (c[1] as u32).wrapping_mul(19_349_663)
-            ^ (c[2] as u32).wrapping_mul(83_492_791))
-            & self.bucket_mask
+        (c[0] as u32 & self.mask_x)
+            | ((c[1] as u32 & self.mask_y) << self.shift_y)
+            | ((c[2] as u32 & self.mask_z) << self.shift_z)
     }
 
     /// The bucket of a position.
@@ -156,6 +205,71 @@ pub const NEIGHBOUR_OFFSETS: [[i32; 3]; 27] = {
     o
 };
 
+/// The particle ranges of the distinct buckets of a cell's 27-cell neighbourhood.
+///
+/// Every particle within one cell size of a point in `cell` lies in one of the 27
+/// cells, hence in one of their buckets. A bucket shared by two of the 27 cells (a hash
+/// collision) is listed once, so each particle is visited exactly once; particles of
+/// far-away cells that share a bucket fail the caller's distance test. Empty buckets are
+/// dropped.
+#[derive(Debug, Clone, Copy)]
+pub struct NeighbourRanges {
+    /// The cell these ranges belong to.
+    pub cell: [i32; 3],
+    /// How many of `ranges` are in use.
+    pub len: usize,
+    /// `(start, end)` sorted indices.
+    pub ranges: [(u32, u32); 27],
+}
+
+impl NeighbourRanges {
+    /// The ranges of `cell`'s neighbourhood; `starts` has `bucket_count + 1` entries.
+    /// Distinct buckets are sorted and runs of consecutive buckets merged into one
+    /// range (x-neighbours are consecutive buckets).
+    #[inline]
+    pub fn of(grid: &GridParams, starts: &[u32], cell: [i32; 3]) -> Self {
+        let mut buckets = [0u32; 27];
+        for (b, off) in buckets.iter_mut().zip(NEIGHBOUR_OFFSETS.iter()) {
+            let nc = [
+                cell[0].wrapping_add(off[0]),
+                cell[1].wrapping_add(off[1]),
+                cell[2].wrapping_add(off[2]),
+            ];
+            *b = grid.bucket_of_cell(nc);
+        }
+        buckets.sort_unstable();
+        let mut out = NeighbourRanges {
+            cell,
+            len: 0,
+            ranges: [(0, 0); 27],
+        };
+        let mut k = 0;
+        while k < 27 {
+            let first = buckets[k];
+            let mut last = first;
+            k += 1;
+            while k < 27 && (buckets[k] == last || buckets[k] == last + 1) {
+                last = buckets[k];
+                k += 1;
+            }
+            let (s, e) = (starts[first as usize], starts[last as usize + 1]);
+            if s < e {
+                out.ranges[out.len] = (s, e);
+                out.len += 1;
+            }
+        }
+        out
+    }
+
+    /// The ranges in use.
+    #[inline(always)]
+    pub fn iter(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.ranges[..self.len]
+            .iter()
+            .map(|&(s, e)| (s as usize, e as usize))
+    }
+}
+
 /// A built grid over particles already in sorted order: `starts[b]..starts[b+1]` are the
 /// sorted indices of bucket `b`.
 #[derive(Debug, Clone, Default)]
@@ -165,10 +279,10 @@ pub struct CellGrid {
 }
 
 impl CellGrid {
-    /// Visits every sorted particle `j != i` within `cutoff2` (length²) of sorted
-    /// particle `i`, each exactly once, calling `f(j, r2)`. `positions` are the sorted
-    /// positions. The reference the solvers' inner loops follow (distance test first,
-    /// then the cell test that guards against hash collisions).
+    /// Visits every sorted particle `j != i` within `cutoff2` (length², at most the cell
+    /// size squared) of sorted particle `i`, each exactly once, calling `f(j, r2)`.
+    /// `positions` are the sorted positions. The reference the solvers' inner loops
+    /// follow: the distinct buckets of the 27 cells, then the distance test.
     pub fn for_each_neighbour(
         &self,
         grid: &GridParams,
@@ -178,27 +292,29 @@ impl CellGrid {
         mut f: impl FnMut(usize, f32),
     ) {
         let p = positions[i];
-        let c = grid.cell_of(p);
-        for off in NEIGHBOUR_OFFSETS.iter() {
-            let nc = [
-                c[0].wrapping_add(off[0]),
-                c[1].wrapping_add(off[1]),
-                c[2].wrapping_add(off[2]),
-            ];
-            let b = grid.bucket_of_cell(nc) as usize;
-            let (s, e) = (self.starts[b] as usize, self.starts[b + 1] as usize);
+        let ranges = NeighbourRanges::of(grid, &self.starts, grid.cell_of(p));
+        for (s, e) in ranges.iter() {
             for (j, q) in positions.iter().enumerate().take(e).skip(s) {
                 if j == i {
                     continue;
                 }
                 let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                 let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                // Accept j only from the cell it lies in: a bucket shared by two of the
-                // 27 cells is visited twice, its particles counted once.
-                if r2 < cutoff2 && grid.cell_of(*q) == nc {
+                if r2 < cutoff2 {
                     f(j, r2);
                 }
             }
+        }
+    }
+}
+
+impl NeighbourRanges {
+    /// A cache entry that matches no cell.
+    pub fn empty() -> Self {
+        NeighbourRanges {
+            cell: [i32::MIN; 3],
+            len: usize::MAX,
+            ranges: [(0, 0); 27],
         }
     }
 }

@@ -192,7 +192,11 @@ impl World {
             ForceEval::Analytic => DEFAULT_TABLE_SAMPLES,
         };
         let rules = InteractionRules::from_scene(&scene, &counts, samples);
-        let grid = GridParams::new(rules.max_cutoff, total);
+        let (lo, hi) = match scene.environment.as_ref() {
+            Some(env) => (env.min(), env.max()),
+            None => bounding_box(&positions),
+        };
+        let grid = GridParams::new(rules.max_cutoff, total, lo, hi);
         let walls = scene.environment.as_ref().map(|env| Walls {
             min: env.min(),
             max: env.max(),
@@ -233,4 +237,20 @@ impl World {
             + self.rules.rules.len() * std::mem::size_of::<crate::forces::PairRule>()
             + (self.grid.bucket_count as usize + 1) * 4 * 2
     }
+}
+
+/// The bounding box of points (length); a unit box at the origin for none.
+pub fn bounding_box(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    if points.is_empty() {
+        return ([0.0; 3], [1.0; 3]);
+    }
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
 }

@@ -22,7 +22,19 @@ fn sort(g: &GridParams, points: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<u32>, CellGr
 }
 
 fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usize) {
-    let g = GridParams::new(cutoff as f64, buckets_hint);
+    // Half the time the grid covers the cloud, half the time a tiny box (the cloud then
+    // wraps around the periodic hash many times: collisions everywhere).
+    let p64: Vec<[f64; 3]> = points
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .collect();
+    let (lo, hi) = softsub::world::bounding_box(&p64);
+    let (lo, hi) = if buckets_hint % 2 == 0 {
+        (lo, hi)
+    } else {
+        ([0.0; 3], [0.1; 3])
+    };
+    let g = GridParams::new(cutoff as f64, buckets_hint, lo, hi);
     let (sorted, order, cells) = sort(&g, points);
     // The order is a permutation and the keys are sorted.
     let mut seen = vec![false; points.len()];
@@ -31,7 +43,12 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
         seen[o as usize] = true;
     }
     for w in sorted.windows(2) {
-        assert!(g.key_of(w[0]) <= g.key_of(w[1]), "keys not sorted: {:?} {:?}", w[0], w[1]);
+        assert!(
+            g.key_of(w[0]) <= g.key_of(w[1]),
+            "keys not sorted: {:?} {:?}",
+            w[0],
+            w[1]
+        );
     }
     let c2 = cutoff * cutoff;
     for i in 0..sorted.len() {
@@ -39,7 +56,11 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
         cells.for_each_neighbour(&g, &sorted, i, c2, |j, _| found.push(order[j]));
         found.sort_unstable();
         let dup = found.windows(2).any(|w| w[0] == w[1]);
-        assert!(!dup, "particle {} found a neighbour twice: {found:?}", order[i]);
+        assert!(
+            !dup,
+            "particle {} found a neighbour twice: {found:?}",
+            order[i]
+        );
         let p = sorted[i];
         let mut brute: Vec<u32> = (0..points.len())
             .filter(|&j| j != order[i] as usize)
@@ -51,7 +72,11 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
             .map(|j| j as u32)
             .collect();
         brute.sort_unstable();
-        assert_eq!(found, brute, "neighbours of particle {} at {p:?} (cutoff {cutoff}, {} buckets)", order[i], g.bucket_count);
+        assert_eq!(
+            found, brute,
+            "neighbours of particle {} at {p:?} (cutoff {cutoff}, {} buckets)",
+            order[i], g.bucket_count
+        );
     }
 }
 
@@ -63,7 +88,15 @@ fn cloud(seed: u64, n: usize, spread: f32) -> Vec<[f32; 3]> {
         s ^= s << 17;
         (s >> 40) as f32 / (1u64 << 24) as f32
     };
-    (0..n).map(|_| [(next() - 0.5) * spread, (next() - 0.5) * spread, (next() - 0.5) * spread]).collect()
+    (0..n)
+        .map(|_| {
+            [
+                (next() - 0.5) * spread,
+                (next() - 0.5) * spread,
+                (next() - 0.5) * spread,
+            ]
+        })
+        .collect()
 }
 
 proptest! {
@@ -86,12 +119,17 @@ fn odd_sizes_and_patterns() {
         check_against_brute_force(&cloud(n as u64, n, 12.0), 1.6, n);
     }
     // Everything in one cell.
-    let one: Vec<[f32; 3]> = cloud(5, 333, 0.9).iter().map(|p| [p[0] + 0.5, p[1] + 0.5, p[2] + 0.5]).collect();
+    let one: Vec<[f32; 3]> = cloud(5, 333, 0.9)
+        .iter()
+        .map(|p| [p[0] + 0.5, p[1] + 0.5, p[2] + 0.5])
+        .collect();
     check_against_brute_force(&one, 1.0, one.len());
     // Everything at the same point.
     check_against_brute_force(&vec![[3.0, -2.0, 7.0]; 50], 1.0, 50);
     // Sparse and far apart (beyond the clamped cell range too).
-    let far: Vec<[f32; 3]> = (0..100).map(|i| [i as f32 * 1.0e5, -(i as f32) * 3.0e6, 1.0e7]).collect();
+    let far: Vec<[f32; 3]> = (0..100)
+        .map(|i| [i as f32 * 1.0e5, -(i as f32) * 3.0e6, 1.0e7])
+        .collect();
     check_against_brute_force(&far, 1.0, far.len());
     // Clusters: tight blobs far apart.
     let mut clusters = Vec::new();
@@ -102,7 +140,15 @@ fn odd_sizes_and_patterns() {
     }
     check_against_brute_force(&clusters, 1.2, clusters.len());
     // Points exactly on cell boundaries and negative coordinates.
-    let lattice: Vec<[f32; 3]> = (0..216).map(|i| [(i % 6) as f32 - 3.0, ((i / 6) % 6) as f32 - 3.0, (i / 36) as f32 - 3.0]).collect();
+    let lattice: Vec<[f32; 3]> = (0..216)
+        .map(|i| {
+            [
+                (i % 6) as f32 - 3.0,
+                ((i / 6) % 6) as f32 - 3.0,
+                (i / 36) as f32 - 3.0,
+            ]
+        })
+        .collect();
     check_against_brute_force(&lattice, 1.0, lattice.len());
 }
 
