@@ -1,1 +1,371 @@
-//! TODO
+//! Particle generators of a `<Fluid>`: `<Box>`, `<Sphere>` and `<Mesh>`.
+//!
+//! Entry points: [`box_lattice`], [`sphere_lattice`], [`mesh_fill`] (not supported yet),
+//! and the jitter generator [`SplitMix64`].
+//!
+//! - `Box Min Max Spacing`: every point `Min + (i, j, k) * Spacing` (i, j, k = 0, 1, 2, ...)
+//!   inside `[Min, Max]` within `1e-6 * Spacing` per axis. `Min="0 0 0" Max="9 9 9"
+//!   Spacing="1"` gives 1000 particles.
+//! - `Sphere Center Radius Spacing`: every point `Center + (i, j, k) * Spacing` (i, j, k
+//!   any integers) at a distance `<= Radius + 1e-6 * Spacing` from `Center` (the same
+//!   tolerance as the box, so that points exactly on the sphere are kept despite rounding).
+//!
+//! Both emit points in x-fastest, then y, then z order. With `Jitter > 0`, each emitted
+//! particle, in that order, is moved by `(2u - 1) * Jitter * Spacing` on x, then y, then
+//! z, where each `u` in `[0, 1)` is the next [`SplitMix64::next_f64`] of a generator seeded
+//! with `Seed` (one generator per `<Box>`/`<Sphere>`). The offsets are therefore at most
+//! `Jitter * Spacing` per axis and never change with crate versions.
+//!
+//! Every generator estimates its particle count before allocating and refuses more than
+//! the `limit` it is given (the parser passes what remains of
+//! [`MAX_SCENE_PARTICLES`]).
+
+use std::path::{Path, PathBuf};
+
+/// The most fluid particles one scene may hold (`<Particles>` text and generators
+/// together). Generators refuse to go over it before allocating.
+pub const MAX_SCENE_PARTICLES: usize = 50_000_000;
+
+/// Relative tolerance (× Spacing) of the lattice bounds.
+const TOLERANCE: f64 = 1e-6;
+
+/// Why a generator refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GenerateError {
+    /// The generator would produce more particles than allowed.
+    #[error(
+        "would generate about {estimate:.0} particles, more than the {limit} still allowed \
+         (a scene holds at most {MAX_SCENE_PARTICLES} particles)"
+    )]
+    TooMany { estimate: f64, limit: usize },
+    /// `Min > Max` on some axis.
+    #[error("Min must be <= Max on every axis, but on {axis} Min = {min} > Max = {max}")]
+    MinAboveMax { axis: char, min: f64, max: f64 },
+    /// A number is not finite, or a size is not positive (callers other than the parser).
+    #[error("{0}")]
+    Invalid(String),
+    /// `<Mesh>` inside a fluid: needs the voxelizer.
+    #[error("Mesh generator is not supported yet (voxelization lands with rigid bodies): {}", .path.display())]
+    MeshUnsupported { path: PathBuf },
+}
+
+/// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of xoshiro): a 64-bit
+/// state advanced by the golden-ratio increment `0x9E3779B97F4A7C15`, output mixed by
+/// two xor-shift-multiply rounds. Implemented here so that jittered scenes are identical
+/// across crate versions. Seed 0 gives `0xE220A8397B1DCDAF` first.
+#[derive(Debug, Clone)]
+pub struct SplitMix64 {
+    state: u64,
+}
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        SplitMix64 { state: seed }
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`: the top 53 bits of [`Self::next_u64`] times 2⁻⁵³.
+    pub fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+fn check_finite3(what: &str, v: [f64; 3]) -> Result<(), GenerateError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(GenerateError::Invalid(format!(
+            "{what} must be 3 finite numbers"
+        )))
+    }
+}
+
+fn check_common(spacing: f64, jitter: f64) -> Result<(), GenerateError> {
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(GenerateError::Invalid(
+            "Spacing must be a finite number > 0".into(),
+        ));
+    }
+    if !(0.0..=0.5).contains(&jitter) {
+        return Err(GenerateError::Invalid("Jitter must be in [0, 0.5]".into()));
+    }
+    Ok(())
+}
+
+/// Applies the jitter described in the module docs, in place.
+fn apply_jitter(points: &mut [[f64; 3]], spacing: f64, jitter: f64, seed: u64) {
+    if jitter == 0.0 {
+        return;
+    }
+    let amount = jitter * spacing;
+    let mut rng = SplitMix64::new(seed);
+    for p in points {
+        for c in p.iter_mut() {
+            *c += (2.0 * rng.next_f64() - 1.0) * amount;
+        }
+    }
+}
+
+/// Number of lattice steps `n` on one axis: `min + i * s <= max + TOLERANCE * s` for
+/// `i < n` (exactly as the spec defines it). `None` if astronomically many.
+fn axis_count(min: f64, max: f64, s: f64) -> Option<u64> {
+    let estimate = ((max - min) / s + TOLERANCE).floor() + 1.0;
+    if !estimate.is_finite() || estimate > 1e15 {
+        return None;
+    }
+    let limit = max + TOLERANCE * s;
+    let mut n = estimate.max(0.0) as u64;
+    // Correct the floating-point estimate against the definition.
+    while n > 0 && min + (n - 1) as f64 * s > limit {
+        n -= 1;
+    }
+    while min + n as f64 * s <= limit {
+        n += 1;
+    }
+    Some(n)
+}
+
+/// `<Box Min Max Spacing Jitter Seed>`: see the module docs. `limit`: the most particles
+/// allowed.
+pub fn box_lattice(
+    min: [f64; 3],
+    max: [f64; 3],
+    spacing: f64,
+    jitter: f64,
+    seed: u64,
+    limit: usize,
+) -> Result<Vec<[f64; 3]>, GenerateError> {
+    check_finite3("Min", min)?;
+    check_finite3("Max", max)?;
+    check_common(spacing, jitter)?;
+    for (axis, (lo, hi)) in ['x', 'y', 'z'].into_iter().zip(min.into_iter().zip(max)) {
+        if lo > hi {
+            return Err(GenerateError::MinAboveMax {
+                axis,
+                min: lo,
+                max: hi,
+            });
+        }
+    }
+    let mut counts = [0u64; 3];
+    let mut estimate = 1.0f64;
+    for a in 0..3 {
+        match axis_count(min[a], max[a], spacing) {
+            Some(n) => {
+                counts[a] = n;
+                estimate *= n as f64;
+            }
+            None => estimate = f64::INFINITY,
+        }
+    }
+    if estimate.is_nan() || estimate > limit as f64 {
+        return Err(GenerateError::TooMany { estimate, limit });
+    }
+    let total = (counts[0] * counts[1] * counts[2]) as usize;
+    let mut points = Vec::with_capacity(total);
+    for k in 0..counts[2] {
+        let z = min[2] + k as f64 * spacing;
+        for j in 0..counts[1] {
+            let y = min[1] + j as f64 * spacing;
+            for i in 0..counts[0] {
+                points.push([min[0] + i as f64 * spacing, y, z]);
+            }
+        }
+    }
+    apply_jitter(&mut points, spacing, jitter, seed);
+    Ok(points)
+}
+
+/// `<Sphere Center Radius Spacing Jitter Seed>`: see the module docs. `limit`: the most
+/// particles allowed.
+pub fn sphere_lattice(
+    center: [f64; 3],
+    radius: f64,
+    spacing: f64,
+    jitter: f64,
+    seed: u64,
+    limit: usize,
+) -> Result<Vec<[f64; 3]>, GenerateError> {
+    check_finite3("Center", center)?;
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(GenerateError::Invalid(
+            "Radius must be a finite number > 0".into(),
+        ));
+    }
+    check_common(spacing, jitter)?;
+    let ratio = radius / spacing;
+    // Particles expected: the sphere's volume in lattice cells.
+    let estimate = 4.0 / 3.0 * std::f64::consts::PI * ratio * ratio * ratio;
+    if !ratio.is_finite() || estimate.is_nan() || estimate > limit as f64 {
+        return Err(GenerateError::TooMany { estimate, limit });
+    }
+    let reach = radius + TOLERANCE * spacing;
+    let reach2 = reach * reach;
+    let m = (ratio + TOLERANCE).floor() as i64 + 1;
+    let mut points = Vec::with_capacity(estimate.ceil() as usize + 16);
+    for k in -m..=m {
+        let dz = k as f64 * spacing;
+        for j in -m..=m {
+            let dy = j as f64 * spacing;
+            if dy * dy + dz * dz > reach2 {
+                continue;
+            }
+            for i in -m..=m {
+                let dx = i as f64 * spacing;
+                if dx * dx + dy * dy + dz * dz <= reach2 {
+                    if points.len() >= limit {
+                        return Err(GenerateError::TooMany { estimate, limit });
+                    }
+                    points.push([center[0] + dx, center[1] + dy, center[2] + dz]);
+                }
+            }
+        }
+    }
+    apply_jitter(&mut points, spacing, jitter, seed);
+    Ok(points)
+}
+
+/// `<Mesh Filename Spacing>`: fill an OBJ mesh by ray-parity voxelization.
+///
+/// NOT SUPPORTED YET: voxelization lands with rigid bodies. When it does, this is the one
+/// place to call the voxelizer (open `path`, voxelize at `spacing`, refuse more than
+/// `limit` particles before allocating, emit x-fastest, then y, then z).
+pub fn mesh_fill(path: &Path, spacing: f64, limit: usize) -> Result<Vec<[f64; 3]>, GenerateError> {
+    let _ = (spacing, limit);
+    // VOXELIZER: replace this error by the voxelizer call.
+    Err(GenerateError::MeshUnsupported {
+        path: path.to_path_buf(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BIG: usize = MAX_SCENE_PARTICLES;
+
+    #[test]
+    fn splitmix64_reference_values() {
+        let mut r = SplitMix64::new(0);
+        assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
+        assert_eq!(r.next_u64(), 0x06C4_5D18_8009_454F);
+        let mut r = SplitMix64::new(7);
+        for _ in 0..1000 {
+            let u = r.next_f64();
+            assert!((0.0..1.0).contains(&u));
+        }
+    }
+
+    #[test]
+    fn box_thousand() {
+        let pts = box_lattice([0.0; 3], [9.0; 3], 1.0, 0.0, 0, BIG).unwrap();
+        assert_eq!(pts.len(), 1000);
+        assert_eq!(pts[0], [0.0, 0.0, 0.0]);
+        assert_eq!(pts[1], [1.0, 0.0, 0.0]);
+        assert_eq!(pts[10], [0.0, 1.0, 0.0]);
+        assert_eq!(pts[100], [0.0, 0.0, 1.0]);
+        assert_eq!(pts[999], [9.0, 9.0, 9.0]);
+    }
+
+    #[test]
+    fn box_tolerance_and_partial_steps() {
+        // 0.3 / 0.1 is 2.9999999999999996 in floating point: 0.3 is still kept.
+        assert_eq!(
+            box_lattice([0.0; 3], [0.3, 0.0, 0.0], 0.1, 0.0, 0, BIG)
+                .unwrap()
+                .len(),
+            4
+        );
+        // Max not on the lattice: the last point is below it.
+        assert_eq!(
+            box_lattice([0.0; 3], [2.5, 0.0, 0.0], 1.0, 0.0, 0, BIG)
+                .unwrap()
+                .len(),
+            3
+        );
+        // Degenerate box: one point.
+        assert_eq!(
+            box_lattice([1.0; 3], [1.0; 3], 1.0, 0.0, 0, BIG)
+                .unwrap()
+                .len(),
+            1
+        );
+    }
+
+    #[test]
+    fn box_min_above_max() {
+        let e = box_lattice([0.0; 3], [1.0, -1.0, 1.0], 1.0, 0.0, 0, BIG).unwrap_err();
+        assert_eq!(
+            e,
+            GenerateError::MinAboveMax {
+                axis: 'y',
+                min: 0.0,
+                max: -1.0
+            }
+        );
+    }
+
+    #[test]
+    fn box_refuses_absurd_sizes() {
+        let e = box_lattice([0.0; 3], [1e6; 3], 1e-3, 0.0, 0, BIG).unwrap_err();
+        assert!(matches!(e, GenerateError::TooMany { .. }), "{e}");
+        let e = box_lattice([0.0; 3], [1.0; 3], 1e-300, 0.0, 0, BIG).unwrap_err();
+        assert!(matches!(e, GenerateError::TooMany { .. }), "{e}");
+        let e = box_lattice([0.0; 3], [9.0; 3], 1.0, 0.0, 0, 999).unwrap_err();
+        assert!(e.to_string().contains("1000"), "{e}");
+    }
+
+    #[test]
+    fn sphere_counts() {
+        let one = sphere_lattice([1.0, 2.0, 3.0], 0.5, 1.0, 0.0, 0, BIG).unwrap();
+        assert_eq!(one, vec![[1.0, 2.0, 3.0]]);
+        // Radius 1, spacing 1: the centre and its 6 neighbours.
+        assert_eq!(
+            sphere_lattice([0.0; 3], 1.0, 1.0, 0.0, 0, BIG)
+                .unwrap()
+                .len(),
+            7
+        );
+        // Radius 0.3, spacing 0.1: 0.1 * 3 rounds above 0.3 but is kept.
+        let pts = sphere_lattice([0.0; 3], 0.3, 0.1, 0.0, 0, BIG).unwrap();
+        assert!(pts.iter().any(|p| p[0] > 0.29));
+        // Order: x fastest, then y, then z.
+        let pts = sphere_lattice([0.0; 3], 1.0, 1.0, 0.0, 0, BIG).unwrap();
+        assert_eq!(pts[0], [0.0, 0.0, -1.0]);
+        assert_eq!(pts[1], [0.0, -1.0, 0.0]);
+        assert_eq!(pts[2], [-1.0, 0.0, 0.0]);
+        assert_eq!(pts[6], [0.0, 0.0, 1.0]);
+        let e = sphere_lattice([0.0; 3], 1e6, 1.0, 0.0, 0, BIG).unwrap_err();
+        assert!(matches!(e, GenerateError::TooMany { .. }));
+    }
+
+    #[test]
+    fn jitter_is_bounded_and_reproducible() {
+        let a = box_lattice([0.0; 3], [4.0; 3], 1.0, 0.25, 7, BIG).unwrap();
+        let b = box_lattice([0.0; 3], [4.0; 3], 1.0, 0.25, 7, BIG).unwrap();
+        let c = box_lattice([0.0; 3], [4.0; 3], 1.0, 0.25, 8, BIG).unwrap();
+        let exact = box_lattice([0.0; 3], [4.0; 3], 1.0, 0.0, 7, BIG).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        for (p, q) in a.iter().zip(&exact) {
+            for axis in 0..3 {
+                assert!((p[axis] - q[axis]).abs() <= 0.25);
+            }
+        }
+        assert_ne!(a, exact);
+    }
+
+    #[test]
+    fn mesh_is_not_supported_yet() {
+        let e = mesh_fill(Path::new("a.obj"), 1.0, BIG).unwrap_err();
+        assert!(e.to_string().contains("not supported yet"));
+    }
+}

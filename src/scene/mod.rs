@@ -15,7 +15,7 @@ pub mod generate;
 pub mod params;
 pub mod parse;
 
-pub use parse::{load_scene, parse_scene_str, SceneError};
+pub use parse::{AttributeError, Location, SceneError, load_scene, parse_scene_str};
 
 /// A whole scene, as read from a `.scene` file, with every default applied.
 #[derive(Debug, Clone, PartialEq)]
@@ -127,6 +127,11 @@ pub struct InteractionDesc {
 }
 
 /// `<Pair A B ...>`: overrides the global function between two named entities.
+///
+/// `A` and `B` name a fluid or an object (not two objects: they collide by impulses). A
+/// `Pair` with `A == B` naming a fluid replaces that fluid's own function. Attributes
+/// left out take the values of the interaction overridden (`FluidFluid`, `FluidObject`
+/// or the fluid's own function, damping 0); see [`parse`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairDesc {
     /// Name of a fluid or object.

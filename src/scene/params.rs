@@ -1,1 +1,590 @@
-//! TODO
+//! Every scene element and parameter, declared once.
+//!
+//! [`ELEMENTS`] says which element may appear inside which, and how often. [`PARAMS`] says,
+//! for every `(element, attribute)`, its value kind ([`Kind`]), unit, default ([`DefaultValue`])
+//! and valid range. The parser ([`super::parse`]) validates every attribute from these two
+//! tables and nothing else: an attribute that is not in [`PARAMS`] is an error, a value is
+//! parsed and range-checked by [`parse_value`] from its declared [`Kind`], and a default
+//! is the declared text parsed the same way.
+//!
+//! Entry points: [`lookup`], [`params_of`], [`parse_value`], [`element`], [`markdown_table`]
+//! (the table rendered for the README).
+//!
+//! Units are free: "length" is the scene's length unit, "time" is seconds, "force" is
+//! mass·length/time², "—" is dimensionless.
+
+/// What values an attribute accepts. Numbers use `.` as the decimal point (`1e-3` is
+/// fine); NaN and infinities are always refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Kind {
+    /// Any finite number.
+    Float,
+    /// A finite number `>= 0`.
+    NonNegative,
+    /// A finite number `> 0`.
+    Positive,
+    /// A finite number in `[lo, hi]`.
+    Range(f64, f64),
+    /// A whole number (no sign, no decimal point) in `[min, max]`.
+    Integer { min: u64, max: u64 },
+    /// Three finite numbers separated by whitespace.
+    Vec3,
+    /// Three numbers in `[0, 1]` (red, green, blue).
+    Colour,
+    /// `true`, `false`, `1` or `0`.
+    Bool,
+    /// A name: not empty, no `/`, `\` or control characters (names become file names).
+    Name,
+    /// A file path (not empty), relative to the scene file's folder.
+    Path,
+    /// Exactly one of the listed words (case-sensitive).
+    Enum(&'static [&'static str]),
+}
+
+/// A parsed and validated attribute value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Float(f64),
+    Int(u64),
+    Vec3([f64; 3]),
+    Bool(bool),
+    Text(String),
+}
+
+/// The default of a parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DefaultValue {
+    /// The attribute must be given.
+    Required,
+    /// This text, parsed by the parameter's [`Kind`], when the attribute is left out.
+    Value(&'static str),
+    /// Depends on other attributes or on the file; the text says how.
+    Depends(&'static str),
+}
+
+/// One declared parameter: `element/@name`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Param {
+    /// Element name, e.g. `Fluid`.
+    pub element: &'static str,
+    /// Attribute name, e.g. `Viscosity`.
+    pub name: &'static str,
+    pub kind: Kind,
+    /// Unit, for the documentation ("length", "force", "—", ...).
+    pub unit: &'static str,
+    pub default: DefaultValue,
+    /// Rule beyond the kind's own (cross-attribute rules, when it is required); "" if none.
+    pub rule: &'static str,
+    /// What it means.
+    pub doc: &'static str,
+}
+
+/// How many times an element may appear inside its parent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Multiplicity {
+    /// At most once.
+    AtMostOne,
+    /// Any number of times.
+    Many,
+}
+
+/// One declared element. Each element name has exactly one parent (`None`: the root).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ElementDecl {
+    pub name: &'static str,
+    pub parent: Option<&'static str>,
+    pub multiplicity: Multiplicity,
+    /// Whether the element holds text (only `Particles`).
+    pub text: bool,
+}
+
+use Multiplicity::{AtMostOne, Many};
+
+/// The element tree: `Scene` > (`Camera`?, `Environment`?, `Interactions`?, `Fluid`*,
+/// `Object`*), `Interactions` > (`FluidFluid`?, `FluidObject`?, `Pair`*), `Fluid` >
+/// (`Particles`?, `Box`*, `Sphere`*, `Mesh`*); children in any order.
+pub static ELEMENTS: &[ElementDecl] = &[
+    el("Scene", None, AtMostOne),
+    el("Camera", Some("Scene"), AtMostOne),
+    el("Environment", Some("Scene"), AtMostOne),
+    el("Interactions", Some("Scene"), AtMostOne),
+    el("Fluid", Some("Scene"), Many),
+    el("Object", Some("Scene"), Many),
+    el("FluidFluid", Some("Interactions"), AtMostOne),
+    el("FluidObject", Some("Interactions"), AtMostOne),
+    el("Pair", Some("Interactions"), Many),
+    ElementDecl {
+        name: "Particles",
+        parent: Some("Fluid"),
+        multiplicity: AtMostOne,
+        text: true,
+    },
+    el("Box", Some("Fluid"), Many),
+    el("Sphere", Some("Fluid"), Many),
+    el("Mesh", Some("Fluid"), Many),
+];
+
+const fn el(
+    name: &'static str,
+    parent: Option<&'static str>,
+    multiplicity: Multiplicity,
+) -> ElementDecl {
+    ElementDecl {
+        name,
+        parent,
+        multiplicity,
+        text: false,
+    }
+}
+
+/// The declaration of element `name`, if any.
+pub fn element(name: &str) -> Option<&'static ElementDecl> {
+    ELEMENTS.iter().find(|e| e.name == name)
+}
+
+/// The elements allowed directly inside `parent`.
+pub fn children_of(parent: &str) -> impl Iterator<Item = &'static ElementDecl> + '_ {
+    ELEMENTS.iter().filter(move |e| e.parent == Some(parent))
+}
+
+const fn p(
+    element: &'static str,
+    name: &'static str,
+    kind: Kind,
+    unit: &'static str,
+    default: DefaultValue,
+    rule: &'static str,
+    doc: &'static str,
+) -> Param {
+    Param {
+        element,
+        name,
+        kind,
+        unit,
+        default,
+        rule,
+        doc,
+    }
+}
+
+use DefaultValue::{Depends, Required, Value as Def};
+use Kind::*;
+
+const FUNCTIONS: &[&str] = &["Linear", "LennardJones"];
+const SHAPES: &[&str] = &["Sphere", "Box", "Cylinder", "Cone"];
+const U32: u64 = u32::MAX as u64;
+const UNIT: Kind = Range(0.0, 1.0);
+
+/// Rule text shared by the interaction elements.
+const LINEAR_ONLY: &str = "only with Function=\"Linear\"";
+const LJ_ONLY: &str = "only with Function=\"LennardJones\"";
+const OVERRIDE_DEFAULT: &str = "the overridden interaction's";
+
+/// Every parameter, once. Units and defaults here are what the README documents.
+#[rustfmt::skip]
+pub static PARAMS: &[Param] = &[
+    // ---- Scene
+    p("Scene", "Name", Name, "—", Depends("the scene file's stem"), "",
+      "Scene name; names the output folders and files"),
+    p("Scene", "FramesPerSecond", Positive, "1/time", Def("24"), "",
+      "Frames per second of the output"),
+    p("Scene", "Frames", Integer { min: 0, max: U32 }, "frames", Def("120"), "",
+      "How many frames to simulate (the command line may override)"),
+    p("Scene", "Substeps", Integer { min: 1, max: U32 }, "—", Def("8"), "",
+      "Updates per frame (the thesis's updateNum)"),
+    // ---- Camera
+    p("Camera", "Eye", Vec3, "length", Def("0 0 0"), "", "Position of the camera"),
+    p("Camera", "VerticalAngle", Float, "degrees", Def("0"), "", "Vertical angle of the camera"),
+    p("Camera", "HorizontalAngle", Float, "degrees", Def("0"), "",
+      "Horizontal angle of the camera"),
+    // ---- Environment
+    p("Environment", "Width", Positive, "length", Required, "",
+      "Container width along x: x in [-Width/2, Width/2]"),
+    p("Environment", "Height", Positive, "length", Required, "",
+      "Container height along y: y in [0, Height], the floor is y = 0"),
+    p("Environment", "Depth", Positive, "length", Required, "",
+      "Container depth along z: z in [-Depth/2, Depth/2]"),
+    p("Environment", "Reflective", Bool, "—", Def("true"), "",
+      "Reflectivity of the floor (previews only)"),
+    p("Environment", "NormalAttenuation", UNIT, "—", Def("0.5"), "",
+      "Restitution of the walls: the normal velocity is reversed and scaled by it"),
+    p("Environment", "TangentAttenuation", UNIT, "—", Def("0.9"), "",
+      "Friction of the walls: the tangential velocity is scaled by it"),
+    p("Environment", "Gravity", Vec3, "length/time²", Def("0 -9.81 0"), "",
+      "Gravity acceleration (also the default when there is no Environment)"),
+    // ---- FluidFluid (global, between particles of two different fluids)
+    p("FluidFluid", "Function", Enum(FUNCTIONS), "—", Def("Linear"), "", "Shape of the force function"),
+    p("FluidFluid", "Distance", Positive, "length", Def("1"), "", "Cut-off: the force is 0 for r >= Distance"),
+    p("FluidFluid", "Intercept", Float, "force", Def("10"), LINEAR_ONLY, "Linear: f(r) = Intercept + Slope * r"),
+    p("FluidFluid", "Slope", Float, "force/length", Def("-10"), LINEAR_ONLY, "Linear: f(r) = Intercept + Slope * r"),
+    p("FluidFluid", "Amplitude", NonNegative, "force", Required, LJ_ONLY, "Lennard-Jones amplitude"),
+    p("FluidFluid", "FiniteDistance", Positive, "length", Required, LJ_ONLY, "Lennard-Jones zero-force distance"),
+    p("FluidFluid", "MinimumForce", Float, "force", Def("0"), "<= MaximumForce", "Lower clamp of the force"),
+    p("FluidFluid", "MaximumForce", Float, "force", Def("5"), ">= MinimumForce", "Upper clamp of the force"),
+    p("FluidFluid", "Damping", NonNegative, "1/time", Def("0"), "",
+      "Adds Damping * ((v_j - v_i) . n) n along the contact normal n"),
+    // ---- FluidObject (global, between a fluid particle and an object particle)
+    p("FluidObject", "Function", Enum(FUNCTIONS), "—", Def("Linear"), "", "Shape of the force function"),
+    p("FluidObject", "Distance", Positive, "length", Def("1.5"), "", "Cut-off: the force is 0 for r >= Distance"),
+    p("FluidObject", "Intercept", Float, "force", Def("7.5"), LINEAR_ONLY, "Linear: f(r) = Intercept + Slope * r"),
+    p("FluidObject", "Slope", Float, "force/length", Def("-5"), LINEAR_ONLY, "Linear: f(r) = Intercept + Slope * r"),
+    p("FluidObject", "Amplitude", NonNegative, "force", Required, LJ_ONLY, "Lennard-Jones amplitude"),
+    p("FluidObject", "FiniteDistance", Positive, "length", Required, LJ_ONLY, "Lennard-Jones zero-force distance"),
+    p("FluidObject", "MinimumForce", Float, "force", Def("0"), "<= MaximumForce", "Lower clamp of the force"),
+    p("FluidObject", "MaximumForce", Float, "force", Def("5"), ">= MinimumForce", "Upper clamp of the force"),
+    p("FluidObject", "Damping", NonNegative, "1/time", Def("0"), "",
+      "Adds Damping * ((v_j - v_i) . n) n along the contact normal n"),
+    // ---- Pair (overrides the global interaction for two named entities)
+    p("Pair", "A", Name, "—", Required, "a declared Fluid or Object Name", "First entity of the pair"),
+    p("Pair", "B", Name, "—", Required,
+      "a declared Fluid or Object Name; B = A only for a fluid (replaces its own function)",
+      "Second entity of the pair"),
+    p("Pair", "Function", Enum(FUNCTIONS), "—", Depends(OVERRIDE_DEFAULT), "", "Shape of the force function"),
+    p("Pair", "Distance", Positive, "length", Depends(OVERRIDE_DEFAULT), "",
+      "Cut-off: the force is 0 for r >= Distance"),
+    p("Pair", "Intercept", Float, "force", Depends(OVERRIDE_DEFAULT),
+      "only with Function=\"Linear\"; required if the overridden function is not Linear",
+      "Linear: f(r) = Intercept + Slope * r"),
+    p("Pair", "Slope", Float, "force/length", Depends(OVERRIDE_DEFAULT),
+      "only with Function=\"Linear\"; required if the overridden function is not Linear",
+      "Linear: f(r) = Intercept + Slope * r"),
+    p("Pair", "Amplitude", NonNegative, "force", Depends(OVERRIDE_DEFAULT),
+      "only with Function=\"LennardJones\"; required if the overridden function is not LennardJones",
+      "Lennard-Jones amplitude"),
+    p("Pair", "FiniteDistance", Positive, "length", Depends(OVERRIDE_DEFAULT),
+      "only with Function=\"LennardJones\"; required if the overridden function is not LennardJones",
+      "Lennard-Jones zero-force distance"),
+    p("Pair", "MinimumForce", Float, "force", Depends(OVERRIDE_DEFAULT), "<= MaximumForce",
+      "Lower clamp of the force"),
+    p("Pair", "MaximumForce", Float, "force", Depends(OVERRIDE_DEFAULT), ">= MinimumForce",
+      "Upper clamp of the force"),
+    p("Pair", "Damping", NonNegative, "1/time", Depends(OVERRIDE_DEFAULT), "",
+      "Adds Damping * ((v_j - v_i) . n) n along the contact normal n"),
+    // ---- Fluid
+    p("Fluid", "Name", Name, "—", Required, "unique among fluids and objects",
+      "Name of the particle system (names its PDC files)"),
+    p("Fluid", "InteractionDistance", Positive, "length", Def("1.6"), "",
+      "Maximum distance of interaction between particles of this fluid"),
+    p("Fluid", "Amplitude", NonNegative, "force", Def("2"), "", "Amplitude of the Lennard-Jones function"),
+    p("Fluid", "FiniteDistance", Positive, "length", Def("1"), "",
+      "Distance splitting repulsive and attractive force (f = 0 there)"),
+    p("Fluid", "MinimumForce", Float, "force", Def("-2"), "<= MaximumForce", "Minimum force of interaction"),
+    p("Fluid", "MaximumForce", Float, "force", Def("20"), ">= MinimumForce", "Maximum force of interaction"),
+    p("Fluid", "Viscosity", NonNegative, "1/time", Def("0.5"), "",
+      "Adds Viscosity * (v_j - v_i) for every neighbour j within InteractionDistance"),
+    p("Fluid", "InitialSpeed", Vec3, "length/time", Def("0 0 0"), "", "Initial velocity of every particle"),
+    p("Fluid", "ParticleSize", Positive, "length", Def("1"), "", "Particle diameter (previews)"),
+    p("Fluid", "Colour", Colour, "—", Def("1 1 1"), "", "RGB colour of the particles (previews)"),
+    p("Fluid", "ParticleMass", Positive, "mass", Def("1"), "", "Mass of each particle"),
+    p("Fluid", "NumberOfParticles", Integer { min: 0, max: u64::MAX }, "—",
+      Depends("the number of particles given"),
+      "if given, equals the Particles count plus every generator's count",
+      "Number of particles"),
+    // ---- Box generator
+    p("Box", "Min", Vec3, "length", Required, "<= Max on every axis", "Lower corner; first lattice point"),
+    p("Box", "Max", Vec3, "length", Required, ">= Min on every axis", "Upper corner (inclusive within 1e-6 × Spacing)"),
+    p("Box", "Spacing", Positive, "length", Required, "", "Lattice step: points Min + (i, j, k) * Spacing"),
+    p("Box", "Jitter", Range(0.0, 0.5), "× Spacing", Def("0"), "",
+      "Uniform random offset of at most Jitter * Spacing per axis"),
+    p("Box", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "", "Seed of the jitter (SplitMix64)"),
+    // ---- Sphere generator
+    p("Sphere", "Center", Vec3, "length", Required, "", "Centre; a lattice point"),
+    p("Sphere", "Radius", Positive, "length", Required, "",
+      "Keeps lattice points within Radius (+ 1e-6 × Spacing) of Center"),
+    p("Sphere", "Spacing", Positive, "length", Required, "", "Lattice step: points Center + (i, j, k) * Spacing"),
+    p("Sphere", "Jitter", Range(0.0, 0.5), "× Spacing", Def("0"), "",
+      "Uniform random offset of at most Jitter * Spacing per axis"),
+    p("Sphere", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "", "Seed of the jitter (SplitMix64)"),
+    // ---- Mesh generator
+    p("Mesh", "Filename", Path, "—", Required, "", "OBJ mesh to fill, relative to the scene file (not supported yet)"),
+    p("Mesh", "Spacing", Positive, "length", Required, "", "Voxel size"),
+    // ---- Object
+    p("Object", "Name", Name, "—", Required, "unique among fluids and objects", "Name of the rigid body"),
+    p("Object", "Filename", Path, "—", Depends("none"), "either Filename or Shape, not both",
+      "OBJ mesh of the body, relative to the scene file"),
+    p("Object", "Shape", Enum(SHAPES), "—", Depends("none"), "either Filename or Shape, not both",
+      "Primitive shape of the body"),
+    p("Object", "Radius", Positive, "length", Depends("none"),
+      "required with Shape Sphere, Cylinder or Cone; refused otherwise", "Radius of the shape"),
+    p("Object", "Width", Positive, "length", Depends("none"), "required with Shape Box; refused otherwise",
+      "Box size along x"),
+    p("Object", "Height", Positive, "length", Depends("none"),
+      "required with Shape Box, Cylinder or Cone; refused otherwise", "Size along y"),
+    p("Object", "Depth", Positive, "length", Depends("none"), "required with Shape Box; refused otherwise",
+      "Box size along z"),
+    p("Object", "ParticleSize", Positive, "length", Def("0.5"), "", "Voxel size used to fill the body with particles"),
+    p("Object", "UniformScale", Positive, "—", Def("1"), "", "Uniform scale"),
+    p("Object", "InitialPosition", Vec3, "length", Def("0 0 0"), "", "Initial position of the body's origin"),
+    p("Object", "InitialRotation", Vec3, "degrees", Def("0 0 0"), "", "Euler angles, applied X then Y then Z"),
+    p("Object", "InitialLinearVelocity", Vec3, "length/time", Def("0 0 0"), "", "Initial linear velocity"),
+    p("Object", "InitialAngularVelocity", Vec3, "radians/time", Def("0 0 0"), "", "Initial angular velocity"),
+    p("Object", "NormalAttenuation", UNIT, "—", Def("0.5"), "", "Coefficient of restitution"),
+    p("Object", "TangentAttenuation", UNIT, "—", Def("0.9"), "", "Friction (tangential velocity scale)"),
+    p("Object", "Mass", Positive, "mass", Def("1"), "", "Mass of the body"),
+    p("Object", "IsDynamic", Bool, "—", Def("true"), "", "false: the body never moves"),
+];
+
+/// The declaration of `element/@name`, if any.
+pub fn lookup(element: &str, name: &str) -> Option<&'static Param> {
+    PARAMS
+        .iter()
+        .find(|p| p.element == element && p.name == name)
+}
+
+/// The parameters of one element, in table order.
+pub fn params_of(element: &str) -> impl Iterator<Item = &'static Param> + '_ {
+    PARAMS.iter().filter(move |p| p.element == element)
+}
+
+fn fmt_num(x: f64) -> String {
+    format!("{x}")
+}
+
+/// The rule a kind enforces, in words (as used in error messages and the table).
+pub fn kind_rule(kind: &Kind) -> String {
+    match kind {
+        Float => "a number".into(),
+        NonNegative => "a number >= 0".into(),
+        Positive => "a number > 0".into(),
+        Range(lo, hi) => format!("a number in [{}, {}]", fmt_num(*lo), fmt_num(*hi)),
+        Integer { min, max } if *max == u64::MAX => format!("an integer >= {min}"),
+        Integer { min, max } => format!("an integer in [{min}, {max}]"),
+        Vec3 => "3 numbers".into(),
+        Colour => "3 numbers in [0, 1]".into(),
+        Bool => "true, false, 1 or 0".into(),
+        Name => "a non-empty name without / or \\".into(),
+        Path => "a non-empty file path".into(),
+        Enum(words) => format!("one of {}", words.join(", ")),
+    }
+}
+
+/// Parses one finite number; `Err` is the rule broken.
+fn parse_f64(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    // Rust also accepts "inf", "NaN", "infinity": parse them, then refuse them below.
+    match t.parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        Ok(_) => Err("must be a finite number (NaN and infinities are refused)".into()),
+        Err(_) if t.contains(',') => {
+            Err("not a number (use `.` as the decimal point and spaces between numbers)".into())
+        }
+        Err(_) => Err("not a number".into()),
+    }
+}
+
+/// Parses and validates `text` as `kind`. `Err` is the rule broken, ready for a message
+/// such as ``attribute `Viscosity` = "-1": must be >= 0``.
+pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
+    match kind {
+        Float => parse_f64(text).map(Value::Float),
+        NonNegative => {
+            let x = parse_f64(text)?;
+            if x >= 0.0 {
+                Ok(Value::Float(x))
+            } else {
+                Err("must be >= 0".into())
+            }
+        }
+        Positive => {
+            let x = parse_f64(text)?;
+            if x > 0.0 {
+                Ok(Value::Float(x))
+            } else {
+                Err("must be > 0".into())
+            }
+        }
+        Range(lo, hi) => {
+            let x = parse_f64(text)?;
+            if x >= *lo && x <= *hi {
+                Ok(Value::Float(x))
+            } else {
+                Err(format!("must be in [{}, {}]", fmt_num(*lo), fmt_num(*hi)))
+            }
+        }
+        Integer { min, max } => {
+            let t = text.trim();
+            let rule = || kind_rule(kind);
+            if t.is_empty() || !t.bytes().all(|b| b.is_ascii_digit()) {
+                return Err(format!("must be {}", rule()));
+            }
+            match t.parse::<u64>() {
+                Ok(n) if n >= *min && n <= *max => Ok(Value::Int(n)),
+                _ => Err(format!("must be {}", rule())),
+            }
+        }
+        Vec3 | Colour => {
+            let parts: Vec<&str> = text.split_whitespace().collect();
+            if parts.len() != 3 {
+                return Err(format!(
+                    "must be 3 numbers separated by spaces (found {})",
+                    parts.len()
+                ));
+            }
+            let mut v = [0.0; 3];
+            for (slot, part) in v.iter_mut().zip(&parts) {
+                *slot = parse_f64(part).map_err(|e| format!("`{part}`: {e}"))?;
+            }
+            if *kind == Colour && v.iter().any(|c| !(0.0..=1.0).contains(c)) {
+                return Err("each component must be in [0, 1]".into());
+            }
+            Ok(Value::Vec3(v))
+        }
+        Bool => match text.trim() {
+            "true" | "1" => Ok(Value::Bool(true)),
+            "false" | "0" => Ok(Value::Bool(false)),
+            _ => Err("must be true, false, 1 or 0".into()),
+        },
+        Name => {
+            if text.is_empty() {
+                Err("must not be empty".into())
+            } else if text.contains(['/', '\\']) || text.chars().any(char::is_control) {
+                Err(
+                    "must not contain `/`, `\\` or control characters (names become file names)"
+                        .into(),
+                )
+            } else {
+                Ok(Value::Text(text.to_string()))
+            }
+        }
+        Path => {
+            if text.trim().is_empty() {
+                Err("must not be empty".into())
+            } else {
+                Ok(Value::Text(text.to_string()))
+            }
+        }
+        Enum(words) => {
+            if words.contains(&text) {
+                Ok(Value::Text(text.to_string()))
+            } else {
+                Err(format!("must be one of {}", words.join(", ")))
+            }
+        }
+    }
+}
+
+fn md_escape(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
+/// The parameter table as Markdown (for the README): element, attribute, kind/range,
+/// unit, default, rule, meaning.
+pub fn markdown_table() -> String {
+    let mut out = String::from(
+        "| Element | Attribute | Values | Unit | Default | Rule | Meaning |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for p in PARAMS {
+        let default = match p.default {
+            Required => "**required**".to_string(),
+            Def(v) => format!("`{v}`"),
+            Depends(t) => t.to_string(),
+        };
+        out.push_str(&format!(
+            "| `{}` | `{}` | {} | {} | {} | {} | {} |\n",
+            p.element,
+            p.name,
+            md_escape(&kind_rule(&p.kind)),
+            md_escape(p.unit),
+            md_escape(&default),
+            md_escape(p.rule),
+            md_escape(p.doc),
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    #[test]
+    fn no_duplicate_parameters() {
+        let mut seen = HashSet::new();
+        for p in PARAMS {
+            assert!(
+                seen.insert((p.element, p.name)),
+                "duplicate {}/@{}",
+                p.element,
+                p.name
+            );
+        }
+    }
+
+    #[test]
+    fn every_parameter_belongs_to_a_declared_element() {
+        for p in PARAMS {
+            assert!(
+                element(p.element).is_some(),
+                "{} is not in ELEMENTS",
+                p.element
+            );
+        }
+    }
+
+    #[test]
+    fn element_names_are_unique() {
+        let mut seen = HashSet::new();
+        for e in ELEMENTS {
+            assert!(seen.insert(e.name), "duplicate element {}", e.name);
+            if let Some(parent) = e.parent {
+                assert!(element(parent).is_some(), "parent {parent} undeclared");
+            }
+        }
+    }
+
+    #[test]
+    fn every_default_parses_under_its_kind() {
+        for p in PARAMS {
+            if let Def(v) = p.default {
+                assert!(
+                    parse_value(&p.kind, v).is_ok(),
+                    "{}/@{} default {v:?}",
+                    p.element,
+                    p.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn values() {
+        assert_eq!(parse_value(&Float, "1e-3"), Ok(Value::Float(1e-3)));
+        assert!(parse_value(&Float, "NaN").is_err());
+        assert!(parse_value(&Float, "inf").is_err());
+        assert!(parse_value(&Float, "1e400").is_err());
+        assert!(parse_value(&Float, "1,5").unwrap_err().contains('.'));
+        assert!(
+            parse_value(&NonNegative, "-1")
+                .unwrap_err()
+                .contains(">= 0")
+        );
+        assert!(parse_value(&Positive, "0").unwrap_err().contains("> 0"));
+        assert_eq!(
+            parse_value(&Vec3, " 0  -1\t2 "),
+            Ok(Value::Vec3([0.0, -1.0, 2.0]))
+        );
+        assert!(parse_value(&Vec3, "0 1").is_err());
+        assert!(parse_value(&Vec3, "0 1 2 3").is_err());
+        assert!(parse_value(&Colour, "1 2 0").is_err());
+        assert_eq!(parse_value(&Bool, "1"), Ok(Value::Bool(true)));
+        assert!(parse_value(&Bool, "yes").is_err());
+        let int1 = Integer { min: 1, max: U32 };
+        assert!(parse_value(&int1, "0").is_err());
+        assert!(parse_value(&int1, "2.0").is_err());
+        assert!(parse_value(&int1, "-3").is_err());
+        assert!(parse_value(&int1, "99999999999").is_err());
+        assert_eq!(parse_value(&int1, "8"), Ok(Value::Int(8)));
+        assert!(parse_value(&Enum(FUNCTIONS), "linear").is_err());
+        assert!(parse_value(&Name, "a/b").is_err());
+        assert!(parse_value(&Name, "").is_err());
+    }
+
+    #[test]
+    fn markdown_has_every_row() {
+        let md = markdown_table();
+        assert_eq!(md.lines().count(), PARAMS.len() + 2);
+        assert!(md.contains("| `Fluid` | `Viscosity` | a number >= 0 | 1/time | `0.5` |"));
+    }
+}
