@@ -163,6 +163,66 @@ fn spec_example_loads() {
     assert!(!post.is_dynamic);
 }
 
+/// A second realistic scene: dough dropped on a static box, Windows line endings,
+/// comments, a jittered sphere and a per-pair override between the dough and the box.
+/// (The `\` line continuations drop the leading spaces of each line.)
+const DOUGH: &str = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\r\n\
+<!-- dough drop -->\r\n\
+<Scene FramesPerSecond=\"30\" Frames=\"60\" Substeps=\"16\">\r\n\
+  <Environment Width=\"20\" Height=\"30\" Depth=\"20\" Reflective=\"false\"/>\r\n\
+  <Fluid Name=\"dough\" InteractionDistance=\"1.8\" Amplitude=\"3\" FiniteDistance=\"1.1\"\r\n\
+         MinimumForce=\"-4\" MaximumForce=\"30\" Viscosity=\"2.5\" InitialSpeed=\"0 -2 0\"\r\n\
+         ParticleMass=\"0.5\" Colour=\"0.9 0.8 0.6\">\r\n\
+    <Sphere Center=\"0 15 0\" Radius=\"3\" Spacing=\"1\" Jitter=\"0.1\" Seed=\"42\"/>\r\n\
+  </Fluid>\r\n\
+  <Object Name=\"table\" Shape=\"Box\" Width=\"10\" Height=\"1\" Depth=\"10\"\r\n\
+          InitialPosition=\"0 5 0\" IsDynamic=\"false\" Mass=\"50\"/>\r\n\
+  <Interactions>\r\n\
+    <Pair A=\"table\" B=\"dough\" Intercept=\"12\" Slope=\"-8\" Damping=\"0.5\"/>\r\n\
+  </Interactions>\r\n\
+</Scene>\r\n";
+
+#[test]
+fn dough_scene_loads() {
+    let s = ok(DOUGH);
+    assert_eq!(s.name, "test");
+    assert_eq!((s.frames_per_second, s.frames, s.substeps), (30.0, 60, 16));
+    assert!((s.dt() - 1.0 / 480.0).abs() < 1e-15);
+    assert!(!s.environment.as_ref().unwrap().reflective);
+    let dough = &s.fluids[0];
+    // Lattice points within radius 3 of the centre: 123.
+    assert_eq!(dough.positions.len(), 123);
+    for p in &dough.positions {
+        let d = ((p[0]).powi(2) + (p[1] - 15.0).powi(2) + p[2].powi(2)).sqrt();
+        assert!(d <= 3.0 + 0.1 * 3f64.sqrt() + 1e-9);
+    }
+    assert_eq!(dough.particle_mass, 0.5);
+    assert_eq!(dough.initial_speed, [0.0, -2.0, 0.0]);
+    let pair = &s.interactions.pairs[0].interaction;
+    assert_eq!(
+        pair.function.shape,
+        FunctionShape::Linear {
+            intercept: 12.0,
+            slope: -8.0
+        }
+    );
+    assert_eq!(pair.function.distance, 1.5, "FluidObject's distance");
+    assert_eq!(pair.damping, 0.5);
+    // An error on a CRLF line is still on the right line and column.
+    let bad = DOUGH.replace("Viscosity=\"2.5\"", "Viscosity=\"-2.5\"");
+    let m = err_at(&bad, 6, &["`Viscosity` = \"-2.5\"", ">= 0"]);
+    assert!(m.starts_with("scenes/test.scene:6:37:"), "{m}");
+}
+
+#[test]
+fn parameter_table_renders_as_markdown() {
+    let md = softsub::scene::params::markdown_table();
+    assert!(md.starts_with("| Element | Attribute |"));
+    for p in softsub::scene::params::PARAMS {
+        assert!(md.contains(&format!("| `{}` | `{}` |", p.element, p.name)));
+    }
+}
+
 #[test]
 fn jitter_is_reproducible_from_seed() {
     let a = ok(SPEC_EXAMPLE);
@@ -731,7 +791,7 @@ fn bad_scene_values() {
     err_at(
         "<Scene Substeps=\"0\"/>",
         1,
-        &["`Substeps` = \"0\"", "integer in [1,"],
+        &["`Substeps` = \"0\"", "integer >= 1"],
     );
     err_at("<Scene Substeps=\"2.5\"/>", 1, &["`Substeps`", "integer"]);
     err_at(

@@ -22,6 +22,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::params::format_number;
+
 /// The most fluid particles one scene may hold (`<Particles>` text and generators
 /// together). Generators refuse to go over it before allocating.
 pub const MAX_SCENE_PARTICLES: usize = 50_000_000;
@@ -34,12 +36,17 @@ const TOLERANCE: f64 = 1e-6;
 pub enum GenerateError {
     /// The generator would produce more particles than allowed.
     #[error(
-        "would generate about {estimate:.0} particles, more than the {limit} still allowed \
-         (a scene holds at most {MAX_SCENE_PARTICLES} particles)"
+        "would generate about {} particles, more than the {limit} still allowed \
+         (a scene holds at most {MAX_SCENE_PARTICLES} particles)",
+        format_estimate(*.estimate)
     )]
     TooMany { estimate: f64, limit: usize },
     /// `Min > Max` on some axis.
-    #[error("Min must be <= Max on every axis, but on {axis} Min = {min} > Max = {max}")]
+    #[error(
+        "Min must be <= Max on every axis, but on {axis} Min = {} > Max = {}",
+        format_number(*.min),
+        format_number(*.max)
+    )]
     MinAboveMax { axis: char, min: f64, max: f64 },
     /// A number is not finite, or a size is not positive (callers other than the parser).
     #[error("{0}")]
@@ -47,6 +54,14 @@ pub enum GenerateError {
     /// `<Mesh>` inside a fluid: needs the voxelizer.
     #[error("Mesh generator is not supported yet (voxelization lands with rigid bodies): {}", .path.display())]
     MeshUnsupported { path: PathBuf },
+}
+
+fn format_estimate(x: f64) -> String {
+    if x < 1e9 {
+        format!("{}", x.round())
+    } else {
+        format!("{x:.3e}")
+    }
 }
 
 /// SplitMix64 (Steele, Lea, Flood 2014; the seeding generator of xoshiro): a 64-bit
@@ -87,6 +102,20 @@ fn check_finite3(what: &str, v: [f64; 3]) -> Result<(), GenerateError> {
     }
 }
 
+/// Refuses a spacing that vanishes next to the coordinates (the points would coincide).
+fn check_resolution(spacing: f64, coords: &[f64]) -> Result<(), GenerateError> {
+    for &c in coords {
+        if c + spacing == c || c - spacing == c {
+            return Err(GenerateError::Invalid(format!(
+                "Spacing {} is too small for coordinates near {}: the points would coincide",
+                format_number(spacing),
+                format_number(c)
+            )));
+        }
+    }
+    Ok(())
+}
+
 fn check_common(spacing: f64, jitter: f64) -> Result<(), GenerateError> {
     if !(spacing.is_finite() && spacing > 0.0) {
         return Err(GenerateError::Invalid(
@@ -121,13 +150,18 @@ fn axis_count(min: f64, max: f64, s: f64) -> Option<u64> {
         return None;
     }
     let limit = max + TOLERANCE * s;
-    let mut n = estimate.max(0.0) as u64;
-    // Correct the floating-point estimate against the definition.
-    while n > 0 && min + (n - 1) as f64 * s > limit {
-        n -= 1;
+    let mut n = estimate.max(1.0) as u64;
+    // Correct the floating-point estimate against the definition (a step or two at
+    // most; bounded so that a spacing below the coordinates' precision cannot loop).
+    for _ in 0..4 {
+        if n > 1 && min + (n - 1) as f64 * s > limit {
+            n -= 1;
+        }
     }
-    while min + n as f64 * s <= limit {
-        n += 1;
+    for _ in 0..4 {
+        if min + n as f64 * s <= limit {
+            n += 1;
+        }
     }
     Some(n)
 }
@@ -145,6 +179,7 @@ pub fn box_lattice(
     check_finite3("Min", min)?;
     check_finite3("Max", max)?;
     check_common(spacing, jitter)?;
+    check_resolution(spacing, &[min[0], min[1], min[2], max[0], max[1], max[2]])?;
     for (axis, (lo, hi)) in ['x', 'y', 'z'].into_iter().zip(min.into_iter().zip(max)) {
         if lo > hi {
             return Err(GenerateError::MinAboveMax {
@@ -200,6 +235,7 @@ pub fn sphere_lattice(
         ));
     }
     check_common(spacing, jitter)?;
+    check_resolution(spacing, &center)?;
     let ratio = radius / spacing;
     // Particles expected: the sphere's volume in lattice cells.
     let estimate = 4.0 / 3.0 * std::f64::consts::PI * ratio * ratio * ratio;
@@ -317,10 +353,26 @@ mod tests {
     fn box_refuses_absurd_sizes() {
         let e = box_lattice([0.0; 3], [1e6; 3], 1e-3, 0.0, 0, BIG).unwrap_err();
         assert!(matches!(e, GenerateError::TooMany { .. }), "{e}");
-        let e = box_lattice([0.0; 3], [1.0; 3], 1e-300, 0.0, 0, BIG).unwrap_err();
+        let e = box_lattice([0.0; 3], [1e-290; 3], 1e-300, 0.0, 0, BIG).unwrap_err();
         assert!(matches!(e, GenerateError::TooMany { .. }), "{e}");
+        assert!(e.to_string().contains("about 1.000e30 particles"), "{e}");
         let e = box_lattice([0.0; 3], [9.0; 3], 1.0, 0.0, 0, 999).unwrap_err();
         assert!(e.to_string().contains("1000"), "{e}");
+    }
+
+    #[test]
+    fn spacing_below_precision_is_refused() {
+        let e = box_lattice([1e20, 0.0, 0.0], [1e20, 1.0, 1.0], 1.0, 0.0, 0, BIG).unwrap_err();
+        assert!(e.to_string().contains("too small"), "{e}");
+        let e = sphere_lattice([0.0, 1e20, 0.0], 2.0, 1.0, 0.0, 0, BIG).unwrap_err();
+        assert!(e.to_string().contains("too small"), "{e}");
+        // Large but representable coordinates are fine.
+        assert_eq!(
+            box_lattice([1e6; 3], [1e6 + 2.0; 3], 1.0, 0.0, 0, BIG)
+                .unwrap()
+                .len(),
+            27
+        );
     }
 
     #[test]

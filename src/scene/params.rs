@@ -336,8 +336,18 @@ pub fn params_of(element: &str) -> impl Iterator<Item = &'static Param> + '_ {
     PARAMS.iter().filter(move |p| p.element == element)
 }
 
+/// A number for messages: plain (`0.5`, `-2`, `1000000`), or in exponent notation
+/// (`1e-300`, `1.5e20`) when very small or very large, so messages stay short.
+pub fn format_number(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e15).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
 fn fmt_num(x: f64) -> String {
-    format!("{x}")
+    format_number(x)
 }
 
 /// The rule a kind enforces, in words (as used in error messages and the table).
@@ -348,6 +358,9 @@ pub fn kind_rule(kind: &Kind) -> String {
         Positive => "a number > 0".into(),
         Range(lo, hi) => format!("a number in [{}, {}]", fmt_num(*lo), fmt_num(*hi)),
         Integer { min, max } if *max == u64::MAX => format!("an integer >= {min}"),
+        Integer { min, max } if *max == u32::MAX as u64 => {
+            format!("an integer >= {min} (32-bit)")
+        }
         Integer { min, max } => format!("an integer in [{min}, {max}]"),
         Vec3 => "3 numbers".into(),
         Colour => "3 numbers in [0, 1]".into(),
@@ -415,8 +428,13 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
         Vec3 | Colour => {
             let parts: Vec<&str> = text.split_whitespace().collect();
             if parts.len() != 3 {
+                let hint = if text.contains(',') {
+                    ", use spaces, not commas"
+                } else {
+                    ""
+                };
                 return Err(format!(
-                    "must be 3 numbers separated by spaces (found {})",
+                    "must be 3 numbers separated by spaces (found {}{hint})",
                     parts.len()
                 ));
             }

@@ -39,6 +39,7 @@ use std::path::{Path, PathBuf};
 
 use quick_xml::XmlVersion;
 use quick_xml::events::Event;
+use quick_xml::events::attributes::AttrError;
 use quick_xml::reader::Reader;
 
 use super::generate::{self, MAX_SCENE_PARTICLES};
@@ -336,9 +337,9 @@ fn read_tree(src: &Source) -> Result<Node> {
             Err(e) => return Err(src.xml_err(reader.error_position() as usize, e.to_string())),
         };
         let end = reader.buffer_position() as usize;
+        let is_empty = matches!(event, Event::Empty(_));
         match event {
             Event::Start(e) | Event::Empty(e) => {
-                let is_empty = end >= 2 && src.text.get(end - 2..end) == Some("/>");
                 let name = e.name().as_ref().to_string();
                 let parent = stack.last();
                 match parent {
@@ -360,16 +361,7 @@ fn read_tree(src: &Source) -> Result<Node> {
                 }
                 let mut raw = Vec::new();
                 for attr in e.attributes() {
-                    let attr = attr.map_err(|err| {
-                        let pos = match &err {
-                            quick_xml::events::attributes::AttrError::ExpectedEq(p)
-                            | quick_xml::events::attributes::AttrError::ExpectedValue(p)
-                            | quick_xml::events::attributes::AttrError::UnquotedValue(p)
-                            | quick_xml::events::attributes::AttrError::ExpectedQuote(p, _)
-                            | quick_xml::events::attributes::AttrError::Duplicated(p, _) => *p,
-                        };
-                        src.xml_err(start + 1 + pos, format!("in <{name}>: {err}"))
-                    })?;
+                    let attr = attr.map_err(|err| attr_error(src, start, &name, &err))?;
                     let key = attr.key.as_ref().to_string();
                     let value = attr
                         .normalized_value(XmlVersion::Implicit1_0)
@@ -465,6 +457,32 @@ fn read_tree(src: &Source) -> Result<Node> {
         }
     }
     root.ok_or_else(|| src.xml_err(0, "no root element: a scene file holds one <Scene> element"))
+}
+
+/// A malformed attribute, positioned in the source (quick-xml's positions are relative
+/// to the tag's content, which starts after `<`).
+fn attr_error(src: &Source, tag_start: usize, name: &str, err: &AttrError) -> SceneError {
+    let at = |p: usize| tag_start + 1 + p;
+    let (pos, what) = match err {
+        AttrError::ExpectedEq(p) => (at(*p), "expected `=` after the attribute name".to_string()),
+        AttrError::ExpectedValue(p) => (at(*p), "expected a quoted value after `=`".to_string()),
+        AttrError::UnquotedValue(p) => (
+            at(*p),
+            "attribute values must be enclosed in `\"` or `'`".to_string(),
+        ),
+        AttrError::ExpectedQuote(p, q) => (
+            at(*p),
+            format!("expected the closing quote `{}`", *q as char),
+        ),
+        AttrError::Duplicated(p, first) => (
+            at(*p),
+            format!(
+                "duplicate attribute (first at column {})",
+                src.loc(at(*first)).column
+            ),
+        ),
+    };
+    src.xml_err(pos, format!("in <{name}>: {what}"))
 }
 
 fn attach(stack: &mut [Node], root: &mut Option<Node>, node: Node) {
@@ -692,7 +710,11 @@ impl<'a> Attrs<'a> {
         };
         Err(self.err(
             name,
-            format!("MinimumForce ({min}) must be <= MaximumForce ({max})"),
+            format!(
+                "MinimumForce ({}) must be <= MaximumForce ({})",
+                params::format_number(min),
+                params::format_number(max)
+            ),
         ))
     }
 }
@@ -995,7 +1017,11 @@ fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<Vec<[f64; 3
     let wrap = |e: generate::GenerateError| match e {
         generate::GenerateError::MinAboveMax { axis, min, max } => g.err(
             "Min",
-            format!("Min must be <= Max on every axis, but on {axis} Min = {min} > Max = {max}"),
+            format!(
+                "Min must be <= Max on every axis, but on {axis} Min = {} > Max = {}",
+                params::format_number(min),
+                params::format_number(max)
+            ),
         ),
         other => g.element_err(other.to_string()),
     };
