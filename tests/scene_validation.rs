@@ -378,6 +378,13 @@ fn xml_comments_declaration_and_cdata() {
 }
 
 #[test]
+fn byte_order_mark_and_doctype() {
+    ok("\u{feff}<?xml version=\"1.0\"?><!DOCTYPE Scene><Scene>\n</Scene>");
+    let e = parse("\u{feff}<Scene>\n<Fluid/></Scene>").unwrap_err();
+    assert_eq!((e.line(), e.column()), (Some(2), Some(1)), "{e}");
+}
+
+#[test]
 fn global_interactions_override_defaults() {
     let s = ok(r#"<Scene><Interactions>
   <FluidFluid Distance="2"/>

@@ -327,16 +327,22 @@ fn attr_offsets(
 }
 
 fn read_tree(src: &Source) -> Result<Node> {
-    let mut reader = Reader::from_str(src.text);
+    // quick-xml drops a UTF-8 byte order mark without counting it in its positions:
+    // strip it here and shift every position by its length.
+    let body = src.text.strip_prefix('\u{feff}').unwrap_or(src.text);
+    let base = src.text.len() - body.len();
+    let mut reader = Reader::from_str(body);
     let mut stack: Vec<Node> = Vec::new();
     let mut root: Option<Node> = None;
     loop {
-        let start = reader.buffer_position() as usize;
+        let start = base + reader.buffer_position() as usize;
         let event = match reader.read_event() {
             Ok(e) => e,
-            Err(e) => return Err(src.xml_err(reader.error_position() as usize, e.to_string())),
+            Err(e) => {
+                return Err(src.xml_err(base + reader.error_position() as usize, e.to_string()));
+            }
         };
-        let end = reader.buffer_position() as usize;
+        let end = base + reader.buffer_position() as usize;
         let is_empty = matches!(event, Event::Empty(_));
         match event {
             Event::Start(e) | Event::Empty(e) => {
