@@ -20,6 +20,7 @@ pub mod forces;
 pub mod gpu;
 pub mod grid;
 pub mod logging;
+pub mod mesh;
 pub mod output;
 pub mod run;
 pub mod scene;
