@@ -26,4 +26,5 @@ pub mod run;
 pub mod scene;
 pub mod solver;
 pub mod stability;
+pub mod voxelize;
 pub mod world;
