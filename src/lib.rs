@@ -22,6 +22,7 @@ pub mod grid;
 pub mod logging;
 pub mod mesh;
 pub mod output;
+pub mod rigid_body;
 pub mod run;
 pub mod scene;
 pub mod solver;
