@@ -371,6 +371,17 @@ impl RigidBody {
             + self.world_inertia() * self.angular_velocity
     }
 
+    /// The matrix `K` mapping an impulse `j` at world point `p` to the change of the
+    /// velocity of the material point there: `K = E/m - [r]× I⁻¹_world [r]×`,
+    /// `r = p - x` (zero for a static body).
+    pub fn impulse_response(&self, p: DVec3) -> DMat3 {
+        if !self.is_dynamic {
+            return DMat3::ZERO;
+        }
+        let rx = skew(p - self.position);
+        DMat3::IDENTITY * self.inv_mass - rx * self.world_inv_inertia() * rx
+    }
+
     /// `1/m + ((I⁻¹_world (r × n)) × r) · n` with `r = p - x`: the body's share of the
     /// thesis's impulse denominator along unit direction `n` at world point `p`.
     pub fn inverse_effective_mass(&self, p: DVec3, n: DVec3) -> f64 {
@@ -499,6 +510,45 @@ pub fn body_from_object(desc: &ObjectDesc) -> Result<(RigidBody, Voxelization), 
     Ok((body, vox))
 }
 
+/// `[r]×`: the matrix with `skew(r) * x = r × x`.
+fn skew(r: DVec3) -> DMat3 {
+    DMat3::from_cols(
+        DVec3::new(0.0, r.z, -r.y),
+        DVec3::new(-r.z, 0.0, r.x),
+        DVec3::new(r.y, -r.x, 0.0),
+    )
+}
+
+/// The tangential (friction) impulse that scales the tangential part `u` of the relative
+/// contact velocity by `mu`: with `K` the contact's impulse-to-velocity matrix (the sum
+/// of both bodies' [`RigidBody::impulse_response`]), solves the 2×2 tangent-plane system
+/// `K_tt j = (mu - 1) u` so the whole tangential velocity (both tangent directions)
+/// becomes exactly `mu u`, never reversed. The impulse lies in the tangent plane, so it
+/// does no work against the normal velocity and the kinetic energy cannot increase.
+/// Zero when `u` is negligible, `mu >= 1`, or `K` is singular.
+fn friction_impulse(k: DMat3, n: DVec3, u: DVec3, mu: f64) -> DVec3 {
+    let speed = u.length();
+    if !(speed > SPEED_EPS) || mu >= 1.0 {
+        return DVec3::ZERO;
+    }
+    let t1 = u / speed;
+    let t2 = n.cross(t1);
+    let (a, b) = (t1.dot(k * t1), t1.dot(k * t2));
+    let (c, d) = (t2.dot(k * t1), t2.dot(k * t2));
+    let target = (mu - 1.0) * speed;
+    let det = a * d - b * c;
+    if det > 0.0 && det.is_finite() {
+        // [a b; c d] (j1, j2) = (target, 0)
+        let j1 = d * target / det;
+        let j2 = -c * target / det;
+        j1 * t1 + j2 * t2
+    } else if a > 0.0 && a.is_finite() {
+        target / a * t1
+    } else {
+        DVec3::ZERO
+    }
+}
+
 /// What a contact did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactImpulse {
@@ -514,8 +564,8 @@ pub struct ContactImpulse {
 ///
 /// `J = -(1+e) v_rel·n / (1/m_a + 1/m_b + (I_a⁻¹(r_a×n)×r_a + I_b⁻¹(r_b×n)×r_b)·n)`,
 /// `e = e_a e_b`; `b` gets `+J n`, `a` gets `-J n`. Then friction: with the tangential
-/// relative velocity `u` after that, a tangential impulse along `-u` scales it by
-/// `μ = μ_a μ_b` (never reversing it: at most it stops it). Returns `None` when they
+/// relative velocity `u` after that, a tangential impulse in the tangent plane makes
+/// it exactly `μ u`, `μ = μ_a μ_b` (never reversing it: at most it stops it). Returns `None` when they
 /// separate, the normal is degenerate, or both are static.
 pub fn collide_bodies(
     a: &mut RigidBody,
@@ -540,17 +590,11 @@ pub fn collide_bodies(
     let mu = (a.tangent_attenuation * b.tangent_attenuation).clamp(0.0, 1.0);
     let v = b.velocity_at(contact) - a.velocity_at(contact);
     let u = v - v.dot(n) * n;
-    let speed = u.length();
-    let mut tangent = DVec3::ZERO;
-    if speed > SPEED_EPS && mu < 1.0 {
-        let t = u / speed;
-        let kt = a.inverse_effective_mass(contact, t) + b.inverse_effective_mass(contact, t);
-        if kt > 0.0 && kt.is_finite() {
-            let jt = (1.0 - mu) * speed / kt;
-            tangent = -jt * t;
-            a.apply_impulse(-tangent, contact);
-            b.apply_impulse(tangent, contact);
-        }
+    let k = a.impulse_response(contact) + b.impulse_response(contact);
+    let tangent = friction_impulse(k, n, u, mu);
+    if tangent != DVec3::ZERO {
+        a.apply_impulse(-tangent, contact);
+        b.apply_impulse(tangent, contact);
     }
     Some(ContactImpulse { normal: j, tangent })
 }
@@ -647,15 +691,9 @@ fn wall_impulse(body: &mut RigidBody, p: DVec3, n: DVec3, walls: &Walls) -> Opti
     let mu = (body.tangent_attenuation * walls.tangent_attenuation).clamp(0.0, 1.0);
     let v = body.velocity_at(p);
     let u = v - v.dot(n) * n;
-    let speed = u.length();
-    let mut tangent = DVec3::ZERO;
-    if speed > SPEED_EPS && mu < 1.0 {
-        let t = u / speed;
-        let kt = body.inverse_effective_mass(p, t);
-        if kt > 0.0 && kt.is_finite() {
-            tangent = -(1.0 - mu) * speed / kt * t;
-            body.apply_impulse(tangent, p);
-        }
+    let tangent = friction_impulse(body.impulse_response(p), n, u, mu);
+    if tangent != DVec3::ZERO {
+        body.apply_impulse(tangent, p);
     }
     Some(ContactImpulse { normal: j, tangent })
 }
