@@ -456,6 +456,9 @@ pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
             source,
         });
     }
+    // `..Default::default()` covers the fields tobj's optional features add, should
+    // another crate enable them.
+    #[allow(clippy::needless_update)]
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,

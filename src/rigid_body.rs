@@ -528,7 +528,7 @@ fn skew(r: DVec3) -> DMat3 {
 /// Zero when `u` is negligible, `mu >= 1`, or `K` is singular.
 fn friction_impulse(k: DMat3, n: DVec3, u: DVec3, mu: f64) -> DVec3 {
     let speed = u.length();
-    if !(speed > SPEED_EPS) || mu >= 1.0 {
+    if speed.is_nan() || speed <= SPEED_EPS || mu >= 1.0 {
         return DVec3::ZERO;
     }
     let t1 = u / speed;
@@ -579,7 +579,8 @@ pub fn collide_bodies(
         return None;
     }
     let vn = (b.velocity_at(contact) - a.velocity_at(contact)).dot(n);
-    if !(vn < 0.0) {
+    // Only when approaching (a NaN velocity does nothing).
+    if vn.is_nan() || vn >= 0.0 {
         return None;
     }
     let e = a.normal_attenuation * b.normal_attenuation;
@@ -678,7 +679,8 @@ pub fn collide_with_walls(
 
 fn wall_impulse(body: &mut RigidBody, p: DVec3, n: DVec3, walls: &Walls) -> Option<ContactImpulse> {
     let vn = body.velocity_at(p).dot(n);
-    if !(vn < 0.0) {
+    // Only when approaching (a NaN velocity does nothing).
+    if vn.is_nan() || vn >= 0.0 {
         return None;
     }
     let k = body.inverse_effective_mass(p, n);

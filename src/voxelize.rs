@@ -164,7 +164,7 @@ pub fn voxelize(mesh: &Mesh, spacing: f64) -> Result<Voxelization, VoxelError> {
 /// Fills `mesh` on the given grid: the grid's centres inside the mesh.
 pub fn voxelize_in(mesh: &Mesh, grid: &VoxelGrid) -> Result<Voxelization, VoxelError> {
     let spacing = grid.spacing;
-    if !(spacing.is_finite() && spacing > 0.0) || !grid.origin.iter().all(|c| c.is_finite()) {
+    if !(spacing.is_finite() && spacing > 0.0 && grid.origin.iter().all(|c| c.is_finite())) {
         return Err(VoxelError::Spacing { spacing });
     }
     let estimate = grid.voxel_estimate();
