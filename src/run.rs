@@ -61,7 +61,7 @@ pub fn simulate(
     let recording = writer.is_some();
     let start = Instant::now();
     let mut result: Result<(), RunError> = Ok(());
-    let mut deliver = |solver: &mut dyn Solver, wait: bool| -> Result<(), RunError> {
+    let deliver = |solver: &mut dyn Solver, wait: bool| -> Result<(), RunError> {
         for s in solver.take_snapshots(wait)? {
             check_health(&world, &s, bound)?;
             if let Some(w) = writer.as_ref() {

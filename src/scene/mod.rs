@@ -101,7 +101,10 @@ pub enum FunctionShape {
     Linear { intercept: f64, slope: f64 },
     /// `f(r) = 4 * Amplitude * ((FiniteDistance/r)^12 - (FiniteDistance/r)^6)`
     /// (Amplitude in force, FiniteDistance in length).
-    LennardJones { amplitude: f64, finite_distance: f64 },
+    LennardJones {
+        amplitude: f64,
+        finite_distance: f64,
+    },
 }
 
 /// A force function between two particles: a shape, clamped to
@@ -162,7 +165,10 @@ impl Default for InteractionsDesc {
         InteractionsDesc {
             fluid_fluid: InteractionDesc {
                 function: ForceFunctionDesc {
-                    shape: FunctionShape::Linear { intercept: 10.0, slope: -10.0 },
+                    shape: FunctionShape::Linear {
+                        intercept: 10.0,
+                        slope: -10.0,
+                    },
                     distance: 1.0,
                     minimum_force: 0.0,
                     maximum_force: 5.0,
@@ -171,7 +177,10 @@ impl Default for InteractionsDesc {
             },
             fluid_object: InteractionDesc {
                 function: ForceFunctionDesc {
-                    shape: FunctionShape::Linear { intercept: 7.5, slope: -5.0 },
+                    shape: FunctionShape::Linear {
+                        intercept: 7.5,
+                        slope: -5.0,
+                    },
                     distance: 1.5,
                     minimum_force: 0.0,
                     maximum_force: 5.0,
@@ -210,12 +219,26 @@ pub struct FluidDesc {
 /// Geometry of an object.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectShape {
-    Sphere { radius: f64 },
-    Box { width: f64, height: f64, depth: f64 },
-    Cylinder { radius: f64, height: f64 },
-    Cone { radius: f64, height: f64 },
+    Sphere {
+        radius: f64,
+    },
+    Box {
+        width: f64,
+        height: f64,
+        depth: f64,
+    },
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
+    Cone {
+        radius: f64,
+        height: f64,
+    },
     /// An OBJ mesh, the path resolved against the scene file's folder.
-    Mesh { filename: std::path::PathBuf },
+    Mesh {
+        filename: std::path::PathBuf,
+    },
 }
 
 /// `<Object>`: a rigid body made of particles.
