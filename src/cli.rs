@@ -36,6 +36,20 @@ pub enum Command {
     Check(CheckArgs),
     /// List the GPU adapters with the limits that matter.
     Info,
+    /// Fill an OBJ mesh with particles by ray-parity voxelization.
+    Voxelize(VoxelizeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct VoxelizeArgs {
+    /// The OBJ mesh.
+    pub mesh: PathBuf,
+    /// Voxel size = particle spacing (length).
+    #[arg(long)]
+    pub spacing: f64,
+    /// Write the points as an ASCII PLY point cloud.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// Settings shared by `run` and `check`.
@@ -94,7 +108,34 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run(args) => run_scene(args, &multi, cli.quiet),
         Command::Check(args) => check_scene(args),
         Command::Info => crate::gpu::print_adapters(),
+        Command::Voxelize(args) => voxelize(args),
     }
+}
+
+fn voxelize(args: VoxelizeArgs) -> anyhow::Result<()> {
+    if !(args.spacing > 0.0 && args.spacing.is_finite()) {
+        anyhow::bail!("--spacing {}: must be a finite number > 0", args.spacing);
+    }
+    let report = crate::voxelize::voxelize_file(&args.mesh, args.spacing, args.out.as_deref())?;
+    for w in &report.voxelization.warnings {
+        log::warn!("{}: {w}", args.mesh.display());
+    }
+    println!("particles: {}", report.particles);
+    println!(
+        "volume: mesh {:.6}, filled {:.6} ({:+.2} %), {} voxels where the three ray directions disagreed",
+        report.mesh_volume,
+        report.filled_volume,
+        if report.mesh_volume > 0.0 {
+            (report.filled_volume / report.mesh_volume - 1.0) * 100.0
+        } else {
+            0.0
+        },
+        report.voxelization.ambiguous
+    );
+    if let Some(out) = &report.out {
+        println!("points written to {}", out.display());
+    }
+    Ok(())
 }
 
 fn build_world(args: &SimArgs) -> anyhow::Result<World> {

@@ -1,0 +1,241 @@
+//! The command line end to end, as a new user runs it.
+
+use std::path::Path;
+use std::process::Command;
+
+fn softsub() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_softsub"))
+}
+
+fn scene_path(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn run_writes_every_frame_in_both_formats() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frames");
+    let o = softsub()
+        .args(["run", "--backend", "cpu", "--frames", "3", "--out"])
+        .arg(&out)
+        .arg(scene_path("quick.scene"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    let stdout = text(&o.stdout);
+    assert!(
+        stdout.contains("768 particles, 3 frames × 8 substeps"),
+        "closing line: {stdout}"
+    );
+    assert!(
+        stdout.contains("particle-substeps/s"),
+        "closing line: {stdout}"
+    );
+    for f in 0..=3u32 {
+        let sim = out.join(format!("quick.{f:04}.sim"));
+        let body =
+            std::fs::read_to_string(&sim).unwrap_or_else(|e| panic!("{}: {e}", sim.display()));
+        assert!(
+            body.contains(&format!("<Frame Number=\"{f}\"")),
+            "{body:.200}"
+        );
+        assert!(body.contains("<Fluid Name=\"honey\" ParticleNumber=\"512\">"));
+        assert!(body.contains("<Fluid Name=\"oil\" ParticleNumber=\"256\">"));
+        for fluid in ["honey", "oil"] {
+            let pdc = out.join("pdc").join(format!("{fluid}.{}.pdc", f * 250));
+            let bytes = std::fs::read(&pdc).unwrap_or_else(|e| panic!("{}: {e}", pdc.display()));
+            assert_eq!(&bytes[..4], b"PDC ");
+        }
+    }
+    // Nothing half-written or temporary left behind.
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.iter().all(|n| !n.starts_with('.')),
+        "leftovers: {names:?}"
+    );
+    assert_eq!(names.iter().filter(|n| n.ends_with(".sim")).count(), 4);
+}
+
+#[test]
+fn default_output_folder_is_beside_the_scene_and_format_selects_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("drop.scene");
+    std::fs::write(
+        &scene,
+        r#"<Scene Frames="2"><Fluid Name="goo"><Particles>0 5 0  1 5 0</Particles></Fluid></Scene>"#,
+    )
+    .unwrap();
+    let o = softsub()
+        .args(["run", "--backend", "cpu", "--format", "sim", "-q"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    let sim_dir = dir.path().join("dropSim");
+    assert!(sim_dir.join("drop.0002.sim").is_file());
+    assert!(
+        !sim_dir.join("pdc").exists(),
+        "--format sim wrote pdc files"
+    );
+}
+
+#[test]
+fn no_record_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let o = softsub()
+        .args([
+            "run",
+            "--backend",
+            "cpu",
+            "--frames",
+            "2",
+            "--no-record",
+            "--out",
+        ])
+        .arg(&out)
+        .arg(scene_path("quick.scene"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("nothing written"));
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_bad_scene_is_refused_with_its_line_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("bad.scene");
+    std::fs::write(
+        &scene,
+        "<Scene Name=\"bad\">\n  <Fluid Name=\"honey\"\n         Viscocity=\"0.5\">\n    <Particles>0 0 0</Particles>\n  </Fluid>\n</Scene>\n",
+    )
+    .unwrap();
+    let o = softsub()
+        .args(["run", "--backend", "cpu"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = text(&o.stderr);
+    assert!(err.contains("bad.scene:3:"), "no file:line in: {err}");
+    assert!(err.contains("Viscocity"), "bad attribute not named: {err}");
+    assert!(
+        !dir.path().join("badSim").exists(),
+        "output written for a rejected scene"
+    );
+    // `check` refuses it the same way.
+    let o = softsub().arg("check").arg(&scene).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("bad.scene:3:"));
+}
+
+#[test]
+fn check_prints_a_summary() {
+    let o = softsub()
+        .arg("check")
+        .arg(scene_path("fig501-interactions.scene"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    let s = text(&o.stdout);
+    for want in [
+        "fluid `jam`: 250 particles",
+        "1000 particles in all",
+        "jam ↔ cream",
+        "memory:",
+        "stability",
+    ] {
+        assert!(s.contains(want), "missing `{want}` in:\n{s}");
+    }
+}
+
+#[test]
+fn the_specs_example_scene_runs() {
+    // The spec's own example, with its elided parts filled in and its objects left out
+    // (rigid bodies are a later change), written to a fresh folder as a user would.
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("honey.scene");
+    std::fs::write(
+        &scene,
+        r#"<Scene Name="honey" FramesPerSecond="24" Frames="120" Substeps="8">
+  <Camera Eye="0 12 40" VerticalAngle="-10" HorizontalAngle="0"/>
+  <Environment Width="40" Height="40" Depth="40" Reflective="true"
+               NormalAttenuation="0.5" TangentAttenuation="0.9" Gravity="0 -9.81 0"/>
+  <Interactions>
+    <FluidFluid Function="Linear" Distance="1.0" Intercept="10" Slope="-10"
+                MinimumForce="0" MaximumForce="5"/>
+    <FluidObject Function="Linear" Distance="1.5" Intercept="7.5" Slope="-5"
+                 MinimumForce="0" MaximumForce="5"/>
+    <Pair A="honey" B="oil" Function="LennardJones" Distance="1.2" Amplitude="0.5"
+          FiniteDistance="0.9" MinimumForce="-1" MaximumForce="5" Damping="0.1"/>
+  </Interactions>
+  <Fluid Name="honey" InteractionDistance="1.6" Amplitude="2" FiniteDistance="1"
+         MinimumForce="-2" MaximumForce="20" Viscosity="0.5" InitialSpeed="0 0 0"
+         ParticleSize="1" Colour="1 0.7 0.1" NumberOfParticles="3">
+    <Particles>0 5 0  1 5 0  0 6 0</Particles>
+  </Fluid>
+  <Fluid Name="oil" InteractionDistance="1.6" Amplitude="1" FiniteDistance="1"
+         MinimumForce="-1" MaximumForce="20" Viscosity="0.2">
+    <Box Min="-5 10 -5" Max="5 20 5" Spacing="1" Jitter="0.05" Seed="7"/>
+  </Fluid>
+</Scene>"#,
+    )
+    .unwrap();
+    let o = softsub()
+        .args(["run", "--backend", "cpu", "--frames", "4", "-q"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    let sim = std::fs::read_to_string(dir.path().join("honeySim/honey.0004.sim")).unwrap();
+    assert!(sim.contains("<Fluid Name=\"honey\" ParticleNumber=\"3\">"));
+    assert!(sim.contains("<Fluid Name=\"oil\" ParticleNumber=\"1331\">"));
+    assert!(dir.path().join("honeySim/pdc/oil.1000.pdc").is_file());
+}
+
+#[test]
+fn voxelize_prints_the_particle_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("cube.obj");
+    std::fs::write(
+        &obj,
+        "v 0 0 0\nv 2 0 0\nv 2 2 0\nv 0 2 0\nv 0 0 2\nv 2 0 2\nv 2 2 2\nv 0 2 2\n\
+         f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n",
+    )
+    .unwrap();
+    let ply = dir.path().join("cube.ply");
+    let o = softsub()
+        .args(["voxelize", "--spacing", "0.25", "--out"])
+        .arg(&ply)
+        .arg(&obj)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("particles: 512"),
+        "{}",
+        text(&o.stdout)
+    );
+    assert!(
+        std::fs::read_to_string(&ply)
+            .unwrap()
+            .contains("element vertex 512")
+    );
+    let o = softsub()
+        .args(["voxelize", "--spacing", "0.25"])
+        .arg(dir.path().join("missing.obj"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("missing.obj"));
+}
