@@ -38,6 +38,8 @@ pub enum Command {
     Info,
     /// Fill an OBJ mesh with particles by ray-parity voxelization.
     Voxelize(VoxelizeArgs),
+    /// Print every scene parameter: element, unit, default, valid range (Markdown).
+    Params,
 }
 
 #[derive(Debug, Args)]
@@ -109,6 +111,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Check(args) => check_scene(args),
         Command::Info => crate::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
+        Command::Params => {
+            print!("{}", crate::scene::params::markdown_table());
+            Ok(())
+        }
     }
 }
 
