@@ -9,7 +9,14 @@
 //!    around it ([`PairMode::Gather`]), or each pair is evaluated once and applied to
 //!    both ([`PairMode::PairOnce`]); [`pair_force`] is the formula;
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
-//!    ([`integrate_particle`]).
+//!    ([`integrate_particle`]), for fluid particles; object particles move with their
+//!    bodies.
+//!
+//! With dynamic rigid bodies ([`World::has_dynamic_bodies`]), [`crate::rigid_pass`] adds:
+//! before the sort, each body's particles are placed from its transform; after the
+//! integration, the forces on each body's particles become the body's force and torque,
+//! the bodies integrate, then collide with each other and with the walls. A scene
+//! without dynamic bodies runs none of this.
 //!
 //! State is kept in sorted order as structure of arrays; `id` maps a sorted place back to
 //! the particle's scene order, so outputs never change order.
@@ -18,6 +25,7 @@ use crate::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
 use crate::grid::{self, GridParams, NeighbourRanges};
+use crate::rigid_pass::RigidPass;
 
 /// Particles per parallel task of the gather pass.
 const CHUNK: usize = 512;
@@ -376,6 +384,10 @@ pub struct CpuSolver<T: Real> {
     inv_mass: Vec<T>,
     walls: Option<WallsT<T>>,
     gravity: V3<T>,
+    /// Entities `0..fluid_count` are fluids and integrate; the rest are objects.
+    fluid_count: u32,
+    /// The rigid bodies and their passes.
+    bodies: RigidPass,
     // Scratch, reused every substep.
     keys: Vec<u32>,
     starts: Vec<u32>,
@@ -404,6 +416,8 @@ impl<T: Real> CpuSolver<T> {
         let gravity = c(&world.gravity);
         let threads = rayon::current_num_threads().max(1);
         CpuSolver {
+            fluid_count: world.fluid_count as u32,
+            bodies: RigidPass::new(&world),
             pos,
             vel,
             id: (0..n as u32).collect(),
@@ -518,8 +532,15 @@ impl<T: Real> CpuSolver<T> {
         }
     }
 
-    /// Pass 6: integrate every particle and apply the walls.
+    /// The rigid bodies (their current state), in scene order.
+    pub fn bodies(&self) -> &[crate::rigid_body::RigidBody] {
+        self.bodies.bodies()
+    }
+
+    /// Pass 6: integrate every fluid particle and apply the walls (object particles
+    /// move with their bodies).
     pub fn integrate(&mut self) {
+        let fluids = self.fluid_count;
         let dt = T::of(self.world.dt);
         let g = self.gravity;
         let integ = self.options.integrator;
@@ -533,6 +554,9 @@ impl<T: Real> CpuSolver<T> {
             .enumerate()
             .with_min_len(4096)
             .for_each(|(i, (x, v))| {
+                if ent[i] >= fluids {
+                    return;
+                }
                 integrate_particle(
                     x,
                     v,
@@ -546,6 +570,18 @@ impl<T: Real> CpuSolver<T> {
             });
     }
 
+    /// The rigid-body passes of one substep, after the fluid integration: forces into
+    /// the bodies, body integration, body–body contacts, walls. See [`crate::rigid_pass`].
+    fn rigid_body_pass(&mut self) {
+        let b = &mut self.bodies;
+        b.apply_particle_forces(&self.acc, &self.id, &self.ent);
+        b.integrate(self.world.dt, self.world.gravity);
+        b.collide_bodies(&self.starts, &self.pos, &self.id, &self.ent);
+        if let Some(w) = self.world.walls.as_ref() {
+            b.collide_walls(w);
+        }
+    }
+
     fn snapshot(&self, frame: u32) -> Snapshot {
         let n = self.pos.len();
         let mut positions = vec![[0.0; 3]; n];
@@ -555,10 +591,23 @@ impl<T: Real> CpuSolver<T> {
             positions[id as usize] = [p[0].f64(), p[1].f64(), p[2].f64()];
             velocities[id as usize] = [v[0].f64(), v[1].f64(), v[2].f64()];
         }
+        // Object particles where their bodies are now (the sorted arrays hold them
+        // where they were placed at the start of the last substep).
+        for (init, body) in self.world.bodies.iter().zip(self.bodies.bodies()) {
+            if !body.is_dynamic {
+                continue;
+            }
+            for (k, local) in body.points.iter().enumerate() {
+                let p = body.world_point(*local);
+                positions[init.first as usize + k] = p.to_array();
+                velocities[init.first as usize + k] = body.velocity_at(p).to_array();
+            }
+        }
         Snapshot {
             frame,
             positions,
             velocities,
+            bodies: self.bodies.states(),
         }
     }
 }
@@ -589,11 +638,20 @@ impl<T: Real> Solver for CpuSolver<T> {
         &self.world
     }
 
-    /// One substep: sort, forces, integrate.
+    /// One substep: (place the bodies' particles), sort, forces, integrate the fluids,
+    /// (the rigid-body pass). The bracketed steps run only with dynamic bodies.
     fn substep(&mut self) -> Result<(), SimError> {
+        let bodies = self.bodies.active();
+        if bodies {
+            self.bodies
+                .place_particles(&mut self.pos, &mut self.vel, &self.id, &self.ent);
+        }
         self.sort();
         self.compute_forces();
         self.integrate();
+        if bodies {
+            self.rigid_body_pass();
+        }
         Ok(())
     }
 

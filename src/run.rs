@@ -1,9 +1,11 @@
 //! The frame loop: advance a solver frame by frame, record snapshots through the
 //! background writer, check health, report throughput.
 //!
-//! Entry point: [`simulate`].
+//! Entry point: [`simulate`]. When recording, each object's mesh is written once to
+//! `<SceneName>Geo/` before frame 0 ([`crate::output::geo::write_object_meshes`]).
 
 use crate::diagnostics::{check_health, speed_bound};
+use crate::output::geo::write_object_meshes;
 use crate::output::{FrameWriter, OutputError, OutputLayout};
 use crate::solver::{SimError, Solver};
 use std::time::Instant;
@@ -54,8 +56,17 @@ pub fn simulate(
 ) -> Result<RunSummary, RunError> {
     let world = solver.world().clone();
     let bound = speed_bound(solver.world());
+    let mut geo = (0, 0);
     let writer = match config.layout {
-        Some(layout) => Some(FrameWriter::start(layout)?),
+        Some(layout) => {
+            let meshes: Vec<(&str, &crate::mesh::Mesh)> = world
+                .bodies
+                .iter()
+                .map(|b| (b.body.name.as_str(), &*b.mesh))
+                .collect();
+            geo = write_object_meshes(&layout, &meshes)?;
+            Some(FrameWriter::start(layout)?)
+        }
         None => None,
     };
     let recording = writer.is_some();
@@ -105,7 +116,7 @@ pub fn simulate(
     let (files, bytes) = match stats {
         Some(s) => {
             let s = s?;
-            (s.files, s.bytes)
+            (s.files + geo.0, s.bytes + geo.1)
         }
         None => (0, 0),
     };

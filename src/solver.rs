@@ -5,7 +5,8 @@
 //! [`PairMode`], and [`create_solver`] (build the backend a run asked for).
 
 use crate::forces::ForceEval;
-use crate::output::{FluidFrame, FrameRecord};
+use crate::output::{FluidFrame, FrameRecord, ObjectFrame};
+pub use crate::rigid_pass::BodyState;
 use crate::world::{Integrator, World};
 
 /// Errors while simulating.
@@ -120,10 +121,14 @@ pub struct Snapshot {
     pub positions: Vec<[f64; 3]>,
     /// Length/time.
     pub velocities: Vec<[f64; 3]>,
+    /// One per object, in scene order (`World::bodies` order): where the body is.
+    pub bodies: Vec<BodyState>,
 }
 
 impl Snapshot {
-    /// The frame's output record, one [`FluidFrame`] per fluid.
+    /// The frame's output record, one [`FluidFrame`] per fluid and one [`ObjectFrame`]
+    /// per object (its origin, rotation `x y z w`, `UniformScale`, and the mesh
+    /// [`object_mesh_filename`] names).
     pub fn to_frame_record(&self, world: &World) -> FrameRecord {
         let f32x3 = |v: &[f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
         let fluids = world
@@ -144,9 +149,29 @@ impl Snapshot {
             number: self.frame,
             time: self.frame as f64 * world.frame_time(),
             fluids,
-            objects: Vec::new(),
+            objects: world
+                .bodies
+                .iter()
+                .zip(&self.bodies)
+                .map(|(b, s)| ObjectFrame {
+                    name: b.body.name.clone(),
+                    uniform_scale: b.uniform_scale,
+                    position: s.origin,
+                    rotation: s.rotation,
+                    filename: object_mesh_filename(&world.scene.name, &b.body.name),
+                })
+                .collect(),
         }
     }
+}
+
+/// The `Filename` a `.sim` file gives object `object` of scene `scene`:
+/// `<SceneName>Geo/<ObjectName>.obj`, relative to the folder that holds the
+/// `<SceneName>Sim` folder (the scene's folder, or the parent of `--out DIR`), where
+/// [`crate::run::simulate`] writes the object's mesh once before frame 0 (thesis §4.3: the
+/// `Sim` and `Geo` folders side by side).
+pub fn object_mesh_filename(scene: &str, object: &str) -> String {
+    format!("{scene}Geo/{object}.obj")
 }
 
 /// A backend: owns the evolving state of a [`World`].

@@ -8,13 +8,31 @@
 //! the evolving state; the world is read-only.
 //!
 //! Particles are numbered in scene order: fluids in file order, each fluid's particles
-//! in file order. That number is a particle's id; it survives every reordering and
-//! is the `particleId` of the `.pdc` files.
+//! in file order, then the objects in file order, each object's particles in its
+//! voxelization's order (x fastest, then y, then z, in object space). That number is a
+//! particle's id; it survives every reordering and is the `particleId` of the `.pdc`
+//! files. Fluid ids do not depend on the objects.
+//!
+//! Objects (rigid bodies, thesis §2.2 and §2.3.2): each `<Object>` is filled with
+//! particles by [`crate::rigid_body::body_from_object`]; the world keeps, per object, a
+//! [`BodyInit`] (the initial [`RigidBody`], whose `points` are the body-space particle
+//! offsets from the centre of mass, and the object's mesh for the output's `Geo`
+//! folder). An object is an entity of kind [`EntityKind::Object`] whose particles each
+//! carry `Mass / particle count`.
+//!
+//! Grid cell size: the largest cut-off of any interaction rule, and, when bodies can
+//! collide with each other (two objects or more, one of them dynamic), at least the
+//! largest object `ParticleSize` too: two object particles touch when closer than the
+//! sum of their radii (`ParticleSize / 2` each), and the body–body contact search uses
+//! the same 27-cell neighbourhood as the forces ([`World::contact_distance`]).
 
 use crate::forces::EntityKind;
 use crate::forces::{DEFAULT_TABLE_SAMPLES, ForceEval, InteractionRules};
 use crate::grid::GridParams;
+use crate::mesh::Mesh;
+use crate::rigid_body::{RigidBody, RigidBodyError, body_from_object, object_mesh};
 use crate::scene::SceneDesc;
+use std::sync::Arc;
 
 /// Explicit time integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -70,6 +88,12 @@ pub enum WorldError {
         limit: u64,
         rule: String,
     },
+    #[error("scene `{scene}`: {source}")]
+    Body {
+        scene: String,
+        #[source]
+        source: RigidBodyError,
+    },
     #[error("scene `{scene}`: {count} particles is more than the {limit} a particle id can number")]
     TooManyParticles {
         scene: String,
@@ -88,6 +112,28 @@ pub struct Entity {
     pub count: u32,
     /// Mass of each of its particles (mass).
     pub particle_mass: f64,
+}
+
+/// One object's rigid body as the scene starts, and what the output needs of it.
+#[derive(Debug, Clone)]
+pub struct BodyInit {
+    /// The initial state: centre of mass, orientation, velocities, mass, inertia,
+    /// attenuations; its `points` are the particles' body-space offsets from the centre
+    /// of mass (length), in particle-id order.
+    pub body: RigidBody,
+    /// The object's entity index (fluids come first).
+    pub entity: u32,
+    /// Id of the body's first particle; its particles are `first..first + count`.
+    pub first: u32,
+    pub count: u32,
+    /// Contact radius of each particle (length): `ParticleSize / 2`. The fill spaces
+    /// the *scaled* particles `ParticleSize` apart, so this is a world-space radius.
+    pub radius: f64,
+    /// `UniformScale` (dimensionless), as the `.sim` files report it.
+    pub uniform_scale: f64,
+    /// The object's mesh, object space, unscaled (a primitive's or the OBJ file's):
+    /// written once to `<SceneName>Geo/<ObjectName>.obj`.
+    pub mesh: Arc<Mesh>,
 }
 
 /// The container's walls: an axis-aligned box.
@@ -149,20 +195,37 @@ pub struct World {
     pub velocities: Vec<[f64; 3]>,
     /// Entity index of each particle, by particle id.
     pub entity_of: Vec<u32>,
+    /// Number of fluid entities: entities `0..fluid_count` are fluids, the rest objects.
+    pub fluid_count: usize,
+    /// One per object, in scene order (object `k` is entity `fluid_count + k`).
+    pub bodies: Vec<BodyInit>,
 }
 
 impl World {
-    /// Resolves a validated scene.
+    /// Resolves a validated scene: fluids' particles first, then each object's
+    /// voxelization (see the module documentation). Errors name the scene and, for an
+    /// object that cannot be built, the object, the value and the rule.
     pub fn from_scene(scene: SceneDesc, options: WorldOptions) -> Result<World, WorldError> {
-        if !scene.objects.is_empty() {
-            return Err(WorldError::Unsupported {
+        let mut built = Vec::with_capacity(scene.objects.len());
+        for o in &scene.objects {
+            let wrap = |source| WorldError::Body {
                 scene: scene.name.clone(),
-                what: format!("<Object> ({} in the scene)", scene.objects.len()),
-                why: "rigid bodies land in a later change; remove the objects to run the fluids"
-                    .into(),
-            });
+                source,
+            };
+            let (body, vox) = body_from_object(o).map_err(wrap)?;
+            for w in &vox.warnings {
+                log::warn!("object `{}`: {w}", o.name);
+            }
+            let mesh = object_mesh(&o.shape).map_err(|source| {
+                wrap(RigidBodyError::Mesh {
+                    name: o.name.clone(),
+                    source,
+                })
+            })?;
+            built.push((body, mesh));
         }
-        let total = scene.fluid_particle_count();
+        let total =
+            scene.fluid_particle_count() + built.iter().map(|(b, _)| b.points.len()).sum::<usize>();
         if total >= u32::MAX as usize {
             return Err(WorldError::TooManyParticles {
                 scene: scene.name.clone(),
@@ -170,7 +233,8 @@ impl World {
                 limit: u32::MAX as usize - 1,
             });
         }
-        let mut entities = Vec::with_capacity(scene.fluids.len());
+        let fluid_count = scene.fluids.len();
+        let mut entities = Vec::with_capacity(fluid_count + built.len());
         let mut positions = Vec::with_capacity(total);
         let mut velocities = Vec::with_capacity(total);
         let mut entity_of = Vec::with_capacity(total);
@@ -186,6 +250,33 @@ impl World {
             velocities.extend(std::iter::repeat_n(f.initial_speed, f.positions.len()));
             entity_of.extend(std::iter::repeat_n(e as u32, f.positions.len()));
         }
+        let mut bodies = Vec::with_capacity(built.len());
+        for ((body, mesh), o) in built.into_iter().zip(&scene.objects) {
+            let e = entities.len() as u32;
+            let first = positions.len() as u32;
+            let count = body.points.len() as u32;
+            entities.push(Entity {
+                name: o.name.clone(),
+                kind: EntityKind::Object,
+                first,
+                count,
+                particle_mass: body.mass / count as f64,
+            });
+            for p in body.world_points() {
+                positions.push(p.to_array());
+                velocities.push(body.velocity_at(p).to_array());
+                entity_of.push(e);
+            }
+            bodies.push(BodyInit {
+                body,
+                entity: e,
+                first,
+                count,
+                radius: 0.5 * o.particle_size,
+                uniform_scale: o.uniform_scale,
+                mesh: Arc::new(mesh),
+            });
+        }
         let counts: Vec<usize> = entities.iter().map(|e| e.count as usize).collect();
         let samples = match options.force_eval {
             ForceEval::Table(n) => n,
@@ -196,7 +287,8 @@ impl World {
             Some(env) => (env.min(), env.max()),
             None => bounding_box(&positions),
         };
-        let grid = GridParams::new(rules.max_cutoff, total, lo, hi);
+        let contact = contact_distance(&bodies);
+        let grid = GridParams::new(rules.max_cutoff.max(contact), total, lo, hi);
         let walls = scene.environment.as_ref().map(|env| Walls {
             min: env.min(),
             max: env.max(),
@@ -218,7 +310,22 @@ impl World {
             positions,
             velocities,
             entity_of,
+            fluid_count,
+            bodies,
         })
+    }
+
+    /// True when some object is dynamic: only then does a backend run the rigid-body
+    /// passes (a scene with static objects only runs the fluid substep unchanged).
+    pub fn has_dynamic_bodies(&self) -> bool {
+        self.bodies.iter().any(|b| b.body.is_dynamic)
+    }
+
+    /// The largest distance (length) at which two particles of different objects touch
+    /// (the sum of their radii), or 0 when no two bodies can collide (fewer than two
+    /// objects, or none dynamic). The grid's cell covers it.
+    pub fn contact_distance(&self) -> f64 {
+        contact_distance(&self.bodies)
     }
 
     /// Number of particles.
@@ -237,6 +344,14 @@ impl World {
             + self.rules.rules.len() * std::mem::size_of::<crate::forces::PairRule>()
             + (self.grid.bucket_count as usize + 1) * 4 * 2
     }
+}
+
+/// See [`World::contact_distance`].
+fn contact_distance(bodies: &[BodyInit]) -> f64 {
+    if bodies.len() < 2 || !bodies.iter().any(|b| b.body.is_dynamic) {
+        return 0.0;
+    }
+    2.0 * bodies.iter().map(|b| b.radius).fold(0.0, f64::max)
 }
 
 /// The bounding box of points (length); a unit box at the origin for none.

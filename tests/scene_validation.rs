@@ -972,15 +972,11 @@ fn generator_refuses_absurd_sizes() {
 }
 
 #[test]
-fn mesh_generator_not_supported_yet() {
+fn mesh_generator_names_a_missing_file() {
     err_at(
         &with_fluid("", "\n<Mesh Filename=\"geo/blob.obj\" Spacing=\"0.5\"/>"),
         3,
-        &[
-            "<Mesh>",
-            "Mesh generator is not supported yet (voxelization lands with rigid bodies)",
-            "scenes/geo/blob.obj",
-        ],
+        &["<Mesh>", "cannot fill mesh", "scenes/geo/blob.obj"],
     );
 }
 

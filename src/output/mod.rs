@@ -4,7 +4,8 @@
 //! Entry points: [`FrameRecord`] (one recorded frame, in scene order), [`OutputLayout`]
 //! (where each file goes), [`FrameWriter`] (the background writer the run loop feeds),
 //! [`write_frame_files`] (one frame, synchronously), [`sim::write_sim`] and
-//! [`pdc::write_pdc`] (the encoders).
+//! [`pdc::write_pdc`] (the encoders), [`geo::write_object_meshes`] (each object's mesh,
+//! once, into `<SceneName>Geo/`).
 //!
 //! Typical use in a run loop:
 //!
@@ -23,6 +24,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod geo;
 pub mod layout;
 pub mod pdc;
 pub mod sim;

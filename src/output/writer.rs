@@ -92,6 +92,16 @@ pub enum OutputError {
         /// The shared name.
         name: String,
     },
+    /// An object's mesh could not be written to the `Geo` folder.
+    #[error("cannot write the mesh of object {object:?} to {}: {source}", path.display())]
+    Geometry {
+        /// The object's name.
+        object: String,
+        /// The mesh file's final name.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
     /// The frame rate is not in `(0, 6000]` frames per second.
     #[error("FramesPerSecond must be in (0, 6000] for output, got {0}")]
     InvalidFrameRate(f64),
@@ -139,6 +149,15 @@ impl OutputError {
             OutputError::DuplicateFluid { frame, name } => OutputError::DuplicateFluid {
                 frame: *frame,
                 name: name.clone(),
+            },
+            OutputError::Geometry {
+                object,
+                path,
+                source,
+            } => OutputError::Geometry {
+                object: object.clone(),
+                path: path.clone(),
+                source: dup(source),
             },
             OutputError::InvalidFrameRate(f) => OutputError::InvalidFrameRate(*f),
             OutputError::Spawn(e) => OutputError::Spawn(dup(e)),
@@ -257,7 +276,7 @@ pub fn temp_path(path: &Path) -> PathBuf {
 /// Writes a file through `encode` under [`temp_path`], optionally `sync_data`s it, and
 /// renames it to `path`. On any failure the temporary file is removed (best effort)
 /// and nothing appears under `path`. Returns the file's size in bytes.
-fn write_atomic(
+pub(super) fn write_atomic(
     path: &Path,
     frame: u32,
     sync: bool,

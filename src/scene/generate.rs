@@ -1,7 +1,8 @@
 //! Particle generators of a `<Fluid>`: `<Box>`, `<Sphere>` and `<Mesh>`.
 //!
-//! Entry points: [`box_lattice`], [`sphere_lattice`], [`mesh_fill`] (not supported yet),
-//! and the jitter generator [`SplitMix64`].
+//! Entry points: [`box_lattice`], [`sphere_lattice`], [`mesh_fill`] (ray-parity
+//! voxelization of an OBJ mesh, [`crate::voxelize`]), and the jitter generator
+//! [`SplitMix64`].
 //!
 //! - `Box Min Max Spacing`: every point `Min + (i, j, k) * Spacing` (i, j, k = 0, 1, 2, ...)
 //!   inside `[Min, Max]` within `1e-6 * Spacing` per axis. `Min="0 0 0" Max="9 9 9"
@@ -51,9 +52,9 @@ pub enum GenerateError {
     /// A number is not finite, or a size is not positive (callers other than the parser).
     #[error("{0}")]
     Invalid(String),
-    /// `<Mesh>` inside a fluid: needs the voxelizer.
-    #[error("Mesh generator is not supported yet (voxelization lands with rigid bodies): {}", .path.display())]
-    MeshUnsupported { path: PathBuf },
+    /// `<Mesh>` inside a fluid: the OBJ file cannot be loaded or filled.
+    #[error("cannot fill mesh `{}`: {reason}", .path.display())]
+    MeshFill { path: PathBuf, reason: String },
 }
 
 fn format_estimate(x: f64) -> String {
@@ -268,17 +269,41 @@ pub fn sphere_lattice(
     Ok(points)
 }
 
-/// `<Mesh Filename Spacing>`: fill an OBJ mesh by ray-parity voxelization.
-///
-/// NOT SUPPORTED YET: voxelization lands with rigid bodies. When it does, this is the one
-/// place to call the voxelizer (open `path`, voxelize at `spacing`, refuse more than
-/// `limit` particles before allocating, emit x-fastest, then y, then z).
+/// `<Mesh Filename Spacing>`: fill an OBJ mesh by ray-parity voxelization
+/// ([`crate::voxelize::voxelize`]): the voxel centres inside the mesh on a grid of
+/// `spacing` (length) centred on its bounding box, x fastest, then y, then z. The count
+/// is estimated from the mesh's volume before filling and refused above `limit`
+/// ([`GenerateError::TooMany`]); the voxelizer itself refuses grids beyond
+/// [`crate::voxelize::MAX_VOXELS`]. A mesh that cannot be read, is open, or is empty
+/// is a [`GenerateError::MeshFill`] naming the file; the voxelizer's warnings
+/// (winding, ambiguous parities) are logged.
 pub fn mesh_fill(path: &Path, spacing: f64, limit: usize) -> Result<Vec<[f64; 3]>, GenerateError> {
-    let _ = (spacing, limit);
-    // VOXELIZER: replace this error by the voxelizer call.
-    Err(GenerateError::MeshUnsupported {
+    let fail = |reason: String| GenerateError::MeshFill {
         path: path.to_path_buf(),
-    })
+        reason,
+    };
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(GenerateError::Invalid(format!(
+            "Spacing {} is not valid (it must be a finite length > 0)",
+            format_number(spacing)
+        )));
+    }
+    let mesh = crate::mesh::load_obj(path).map_err(|e| fail(e.to_string()))?;
+    let estimate = mesh.volume().abs() / (spacing * spacing * spacing);
+    if estimate.is_nan() || estimate > limit as f64 {
+        return Err(GenerateError::TooMany { estimate, limit });
+    }
+    let vox = crate::voxelize::voxelize(&mesh, spacing).map_err(|e| fail(e.to_string()))?;
+    for w in &vox.warnings {
+        log::warn!("mesh `{}`: {w}", path.display());
+    }
+    if vox.points.len() > limit {
+        return Err(GenerateError::TooMany {
+            estimate: vox.points.len() as f64,
+            limit,
+        });
+    }
+    Ok(vox.points)
 }
 
 #[cfg(test)]
@@ -416,8 +441,26 @@ mod tests {
     }
 
     #[test]
-    fn mesh_is_not_supported_yet() {
-        let e = mesh_fill(Path::new("a.obj"), 1.0, BIG).unwrap_err();
-        assert!(e.to_string().contains("not supported yet"));
+    fn mesh_fill_names_a_missing_file() {
+        let e = mesh_fill(Path::new("no-such-dir/a.obj"), 1.0, BIG).unwrap_err();
+        assert!(matches!(e, GenerateError::MeshFill { .. }), "{e}");
+        assert!(e.to_string().contains("no-such-dir/a.obj"), "{e}");
+    }
+
+    #[test]
+    fn mesh_fill_fills_a_cube_and_respects_the_limit() {
+        let dir = std::env::temp_dir().join(format!("softsub-meshfill-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cube.obj");
+        let mut text = Vec::new();
+        crate::mesh::write_obj(&crate::mesh::Mesh::box_(2.0, 2.0, 2.0), &mut text).unwrap();
+        std::fs::write(&path, text).unwrap();
+        let pts = mesh_fill(&path, 0.5, BIG).unwrap();
+        assert_eq!(pts.len(), 64);
+        assert!(matches!(
+            mesh_fill(&path, 0.5, 10),
+            Err(GenerateError::TooMany { .. })
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

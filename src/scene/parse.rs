@@ -1051,7 +1051,6 @@ fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<Vec<[f64; 3
         "Mesh" => {
             let filename = resolve(src, &g.string("Filename")?);
             let spacing = g.f64("Spacing")?;
-            // VOXELIZER: generate::mesh_fill is where the voxelizer will be called.
             generate::mesh_fill(&filename, spacing, limit).map_err(wrap)
         }
         other => Err(src.element_err(node.offset, format!("<{other}>"), "unexpected element")),
