@@ -308,7 +308,7 @@ impl RigidPass {
                             let xb = self.particle_position(b, id[j]);
                             let d = xb - xa;
                             let r = d.length();
-                            if !(r < reach) {
+                            if r.is_nan() || r >= reach {
                                 continue;
                             }
                             let entry = out.entry((a as u32, b as u32)).or_insert(PairContact {
