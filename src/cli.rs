@@ -226,10 +226,25 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         None => println!("  no container (no <Environment>)"),
     }
     println!("  gravity {:?}", world.gravity);
-    for e in &world.entities {
+    for e in &world.entities[..world.fluid_count] {
         println!(
             "  fluid `{}`: {} particles, particle mass {}",
             e.name, e.count, e.particle_mass
+        );
+    }
+    for b in &world.bodies {
+        println!(
+            "  object `{}` ({}): {} particles of radius {}, mass {}, centre of mass {:?}",
+            b.body.name,
+            if b.body.is_dynamic {
+                "dynamic"
+            } else {
+                "static"
+            },
+            b.count,
+            b.radius,
+            b.body.mass,
+            b.body.position.to_array()
         );
     }
     println!("  {} particles in all", world.particle_count());

@@ -216,6 +216,8 @@ impl World {
             for w in &vox.warnings {
                 log::warn!("object `{}`: {w}", o.name);
             }
+            // The mesh again, for the output's Geo folder (an OBJ is read a second time;
+            // body_from_object keeps only the fill).
             let mesh = object_mesh(&o.shape).map_err(|source| {
                 wrap(RigidBodyError::Mesh {
                     name: o.name.clone(),
