@@ -414,3 +414,44 @@ fn fluid_mesh_generator_fills_a_cube() {
         .to_string();
     assert!(e.contains(":3:") && e.contains("missing.obj"), "{e}");
 }
+
+/// The body passes agree across precisions and pair modes: a fluid pushing a box gives
+/// the same box velocity in f32 pair-once as in f64 gather, within f32 noise.
+#[test]
+fn body_passes_agree_across_precision_and_pair_mode() {
+    use softsub::solver::{PairMode, Precision, create_solver};
+    let mut f = fluid("jet", lattice([-6.0, -1.5, -1.5], [4, 4, 4], 1.0, 0.0, 3));
+    f.initial_speed = [3.0, 0.0, 0.0];
+    let mut sc = scene([0.0, -1.0, 0.0], vec![f]);
+    sc.objects = vec![object(
+        "crate",
+        ObjectShape::Box {
+            width: 2.0,
+            height: 2.0,
+            depth: 2.0,
+        },
+        [0.0; 3],
+    )];
+    let mut v = Vec::new();
+    for (precision, pair_mode) in [
+        (Precision::F64, PairMode::Gather),
+        (Precision::F32, PairMode::PairOnce),
+    ] {
+        let world = World::from_scene(sc.clone(), WorldOptions::default()).unwrap();
+        let opts = SolverOptions {
+            backend: softsub::solver::Backend::Cpu,
+            precision,
+            pair_mode,
+            ..Default::default()
+        };
+        let mut s = create_solver(world, opts).unwrap();
+        for f in 1..=24 {
+            s.step_frame(f).unwrap();
+        }
+        v.push(s.snapshot_now(24).unwrap().bodies[0].linear_velocity);
+    }
+    assert!(v[0][0] > 0.5, "{v:?}");
+    for k in 0..3 {
+        assert!((v[0][k] - v[1][k]).abs() < 0.02 * v[0][0], "{v:?}");
+    }
+}
