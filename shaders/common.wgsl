@@ -1,0 +1,47 @@
+// Shared by every particle kernel (prepended by the Rust side): the simulation
+// parameters and the hashed grid. Mirrors `src/gpu/layout.rs` (`SimParams`) and
+// `src/grid.rs` (`GridParams::cell_of`, `GridParams::bucket_of_cell`).
+
+struct SimParams {
+    n: u32,
+    entity_count: u32,
+    bucket_count: u32,
+    bucket_mask: u32,
+    cell_size: f32,
+    inv_cell: f32,
+    dt: f32,
+    max_cutoff2: f32,
+    gravity: vec4<f32>,
+    wall_min: vec4<f32>,
+    wall_max: vec4<f32>,
+    normal_attenuation: f32,
+    tangent_attenuation: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+const WG: u32 = 256u;
+const MAX_CELL_COORD: f32 = 1048576.0;
+
+fn cell_axis(x: f32, inv_cell: f32) -> i32 {
+    let v = floor(x * inv_cell);
+    if (v != v) {
+        return 0; // NaN lands in cell 0
+    }
+    return i32(clamp(v, -MAX_CELL_COORD, MAX_CELL_COORD));
+}
+
+fn cell_of(p: vec3<f32>, inv_cell: f32) -> vec3<i32> {
+    return vec3<i32>(cell_axis(p.x, inv_cell), cell_axis(p.y, inv_cell), cell_axis(p.z, inv_cell));
+}
+
+// Teschner et al. 2003, wrapping u32 multiplies.
+fn bucket_of_cell(c: vec3<i32>, mask: u32) -> u32 {
+    return ((bitcast<u32>(c.x) * 73856093u) ^ (bitcast<u32>(c.y) * 19349663u)
+        ^ (bitcast<u32>(c.z) * 83492791u)) & mask;
+}
+
+// The linear index of a thread of a (possibly 2-D) dispatch of WG-thread groups.
+fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
+    return (wid.y * nwg.x + wid.x) * WG + lid;
+}

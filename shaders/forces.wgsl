@@ -1,0 +1,145 @@
+// Pass 5: the force on each sorted particle, gathered over the 27 cells around it.
+// CPU twin: `cpu_solver::ForceCtx::for_each` + `pair_force` (gather mode): distance
+// test first, then the cell test that guards against hash collisions, then the rule.
+// Specialised by override constants: MULTI (more than one entity: look rules up),
+// VISC (a viscosity term), DAMP (a damping term).
+
+struct TableRef {
+    offset: u32,
+    len: u32,
+    inv_dr: f32,
+    cutoff: f32,
+}
+
+struct PairRule {
+    function: u32,
+    viscosity: f32,
+    damping: f32,
+    cutoff2: f32,
+    table: TableRef,
+}
+
+override MULTI: bool = true;
+override VISC: bool = true;
+override DAMP: bool = true;
+
+const NO_FUNCTION: u32 = 0xFFFFFFFFu;
+const TAU: f32 = 6.28318530717958647692;
+
+@group(0) @binding(0) var<uniform> P: SimParams;
+@group(0) @binding(1) var<storage, read> pos: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> vel: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> ent: array<u32>;
+@group(0) @binding(4) var<storage, read> id: array<u32>;
+@group(0) @binding(5) var<storage, read> starts: array<u32>;
+@group(0) @binding(6) var<storage, read> rules: array<PairRule>;
+@group(0) @binding(7) var<storage, read> tables: array<f32>;
+@group(0) @binding(8) var<storage, read_write> force: array<vec4<f32>>;
+
+// `forces::table_lookup`.
+fn table_lookup(t: TableRef, r: f32) -> f32 {
+    if (!(r < t.cutoff)) {
+        return 0.0;
+    }
+    let x = r * t.inv_dr;
+    let k = min(u32(x), t.len - 2u);
+    let frac = x - f32(k);
+    let a = tables[t.offset + k];
+    let b = tables[t.offset + k + 1u];
+    return a + (b - a) * frac;
+}
+
+// `forces::coincident_direction`.
+fn coincident_direction(id_i: u32, id_j: u32) -> vec3<f32> {
+    let lo = min(id_i, id_j);
+    let hi = max(id_i, id_j);
+    var h = (lo * 0x9E3779B9u) ^ (hi * 0x85EBCA6Bu);
+    h = h ^ (h >> 16u);
+    h = h * 0x7FEB352Du;
+    h = h ^ (h >> 15u);
+    let u = f32(h & 0xFFFFu) / 65535.0;
+    let v = f32(h >> 16u) / 65535.0;
+    let z = 2.0 * u - 1.0;
+    let s = sqrt(max(1.0 - z * z, 0.0));
+    let phi = v * TAU;
+    let d = vec3<f32>(s * cos(phi), s * sin(phi), z);
+    if (id_i < id_j) {
+        return d;
+    }
+    return -d;
+}
+
+@compute @workgroup_size(256)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= P.n) {
+        return;
+    }
+    let p = pos[i].xyz;
+    var vi = vec3<f32>(0.0);
+    if (VISC || DAMP) {
+        vi = vel[i].xyz;
+    }
+    var ei = 0u;
+    if (MULTI) {
+        ei = ent[i];
+    }
+    let id_i = id[i];
+    let c = cell_of(p, P.inv_cell);
+    var sum = vec3<f32>(0.0);
+    for (var oz = -1; oz <= 1; oz++) {
+        for (var oy = -1; oy <= 1; oy++) {
+            for (var ox = -1; ox <= 1; ox++) {
+                let nc = c + vec3<i32>(ox, oy, oz);
+                let b = bucket_of_cell(nc, P.bucket_mask);
+                let s = starts[b];
+                let e = starts[b + 1u];
+                for (var j = s; j < e; j++) {
+                    if (j == i) {
+                        continue;
+                    }
+                    let q = pos[j].xyz;
+                    let d = q - p;
+                    let r2 = dot(d, d);
+                    if (!(r2 < P.max_cutoff2)) {
+                        continue;
+                    }
+                    if (any(cell_of(q, P.inv_cell) != nc)) {
+                        continue; // a hash collision: j belongs to another cell
+                    }
+                    var rule: PairRule;
+                    if (MULTI) {
+                        rule = rules[ei * P.entity_count + ent[j]];
+                    } else {
+                        rule = rules[0];
+                    }
+                    if (rule.function == NO_FUNCTION || !(r2 < rule.cutoff2)) {
+                        continue;
+                    }
+                    let r = sqrt(r2);
+                    var n: vec3<f32>;
+                    if (r > 0.0) {
+                        let inv = 1.0 / r;
+                        n = d * inv;
+                    } else {
+                        n = coincident_direction(id_i, id[j]);
+                    }
+                    let f = table_lookup(rule.table, r);
+                    var out = -f * n;
+                    if (VISC || DAMP) {
+                        let dv = vel[j].xyz - vi;
+                        if (VISC) {
+                            out = out + rule.viscosity * dv;
+                        }
+                        if (DAMP) {
+                            out = out + (rule.damping * dot(dv, n)) * n;
+                        }
+                    }
+                    sum = sum + out;
+                }
+            }
+        }
+    }
+    force[i] = vec4<f32>(sum, 0.0);
+}

@@ -1,0 +1,58 @@
+// Pass 3: exclusive prefix sum, multi-level. `scan_blocks` scans each block of 256
+// in place (Hillis-Steele in workgroup memory) and writes the block's total to
+// `sums`; the block sums are scanned the same way (recursively, by the Rust side),
+// then `add_back` adds each block's scanned sum to its elements. Wrapping u32, like
+// `grid::exclusive_prefix_sum`.
+
+struct ScanParams {
+    n: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+const WG: u32 = 256u;
+
+@group(0) @binding(0) var<uniform> S: ScanParams;
+@group(0) @binding(1) var<storage, read_write> data: array<u32>;
+@group(0) @binding(2) var<storage, read_write> sums: array<u32>;
+
+var<workgroup> tmp: array<u32, 256>;
+
+@compute @workgroup_size(256)
+fn scan_blocks(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let block = wid.y * nwg.x + wid.x;
+    let i = block * WG + lid;
+    var v = 0u;
+    if (i < S.n) {
+        v = data[i];
+    }
+    tmp[lid] = v;
+    workgroupBarrier();
+    for (var off = 1u; off < WG; off = off * 2u) {
+        var t = 0u;
+        if (lid >= off) {
+            t = tmp[lid - off];
+        }
+        workgroupBarrier();
+        tmp[lid] = tmp[lid] + t;
+        workgroupBarrier();
+    }
+    if (i < S.n) {
+        data[i] = tmp[lid] - v;
+    }
+    if (lid == WG - 1u) {
+        sums[block] = tmp[lid];
+    }
+}
+
+@compute @workgroup_size(256)
+fn add_back(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+            @builtin(local_invocation_index) lid: u32) {
+    let block = wid.y * nwg.x + wid.x;
+    let i = block * WG + lid;
+    if (i < S.n) {
+        data[i] = data[i] + sums[block];
+    }
+}

@@ -1,0 +1,30 @@
+// Pass 4: move each particle's state to its sorted place `starts[key] + slot`. The id
+// moves with it, so outputs keep the scene's order. CPU twin: `grid::scatter_order`
+// + `cpu_solver::permute` (same set per bucket, order within a bucket may differ).
+
+@group(0) @binding(0) var<uniform> P: SimParams;
+@group(0) @binding(1) var<storage, read> keys: array<u32>;
+@group(0) @binding(2) var<storage, read> slots: array<u32>;
+@group(0) @binding(3) var<storage, read> starts: array<u32>;
+@group(0) @binding(4) var<storage, read> pos_in: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> vel_in: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> ent_in: array<u32>;
+@group(0) @binding(7) var<storage, read> id_in: array<u32>;
+@group(0) @binding(8) var<storage, read_write> pos_out: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> vel_out: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> ent_out: array<u32>;
+@group(0) @binding(11) var<storage, read_write> id_out: array<u32>;
+
+@compute @workgroup_size(256)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= P.n) {
+        return;
+    }
+    let dst = starts[keys[i]] + slots[i];
+    pos_out[dst] = pos_in[i];
+    vel_out[dst] = vel_in[i];
+    ent_out[dst] = ent_in[i];
+    id_out[dst] = id_in[i];
+}

@@ -1,0 +1,529 @@
+//! [`GpuSolver`]: the GPU backend's [`Solver`]. Owns the device buffers and the
+//! kernels; a frame's substeps are recorded into one command encoder and submitted
+//! once. The particle arrays are double-buffered (the scatter writes the other set;
+//! forces and integration run in place on it), so nothing is copied back.
+//! Snapshots are copied into one of two staging buffers and mapped asynchronously,
+//! so recording never stalls the device.
+
+use super::context::{GpuContext, check_size};
+use super::forces::{ForceSpec, ForcesKernel};
+use super::hash::HashKernel;
+use super::integrate::IntegrateKernel;
+use super::layout::SimParams;
+use super::prefix_sum::{PrefixSum, ScanPlan};
+use super::scatter::{ParticleSet, ScatterKernel};
+use super::{GpuError, sim_params, to_vec4};
+use crate::solver::{SimError, Snapshot, Solver, SolverOptions};
+use crate::world::{Integrator, World};
+use bytemuck::cast_slice;
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+
+/// Bytes of one particle in a snapshot's staging buffer (pos 16, vel 16, id 4).
+pub const SNAPSHOT_BYTES_PER_PARTICLE: usize = 36;
+/// Frames the CPU may queue ahead of the device.
+const MAX_FRAMES_IN_FLIGHT: usize = 2;
+/// Storage buffers the widest kernel (the scatter) binds.
+const STORAGE_BUFFERS_NEEDED: u32 = 11;
+
+type MapResult = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
+
+struct Pending {
+    slot: usize,
+    frame: u32,
+    done: MapResult,
+    submission: wgpu::SubmissionIndex,
+}
+
+/// The GPU backend.
+pub struct GpuSolver {
+    world: World,
+    options: SolverOptions,
+    ctx: GpuContext,
+    params: SimParams,
+    n: u32,
+    _params_buf: wgpu::Buffer,
+    sets: [ParticleSet; 2],
+    _keys: wgpu::Buffer,
+    _slots: wgpu::Buffer,
+    starts: wgpu::Buffer,
+    force: wgpu::Buffer,
+    _rules: wgpu::Buffer,
+    _tables: wgpu::Buffer,
+    _inv_mass: wgpu::Buffer,
+    hash: HashKernel,
+    scan: PrefixSum,
+    scan_plan: ScanPlan,
+    scatter: ScatterKernel,
+    forces: Option<ForcesKernel>,
+    integrate: IntegrateKernel,
+    bg_hash: [wgpu::BindGroup; 2],
+    bg_scatter: [wgpu::BindGroup; 2],
+    bg_forces: Option<[wgpu::BindGroup; 2]>,
+    bg_integrate: [wgpu::BindGroup; 2],
+    /// Which set holds the current state.
+    cur: usize,
+    staging: [wgpu::Buffer; 2],
+    busy: [bool; 2],
+    pending: VecDeque<Pending>,
+    ready: Vec<Snapshot>,
+    in_flight: VecDeque<wgpu::SubmissionIndex>,
+}
+
+/// Every buffer the solver creates for `world`: `(what, bytes, bound as storage)`.
+pub fn buffer_plan(world: &World) -> Vec<(String, u64, bool)> {
+    let n = world.particle_count() as u64;
+    let b = world.grid.bucket_count as u64;
+    vec![
+        ("positions (16 bytes × particles)".into(), n * 16, true),
+        ("velocities (16 bytes × particles)".into(), n * 16, true),
+        ("forces (16 bytes × particles)".into(), n * 16, true),
+        (
+            "entity/id/key/slot arrays (4 bytes × particles)".into(),
+            n * 4,
+            true,
+        ),
+        (
+            "bucket starts (4 bytes × (buckets + 1))".into(),
+            (b + 1) * 4,
+            true,
+        ),
+        (
+            "force tables".into(),
+            world.rules.tables.values.len() as u64 * 4,
+            true,
+        ),
+        (
+            "pair rules".into(),
+            world.rules.rules.len() as u64 * std::mem::size_of::<crate::forces::PairRule>() as u64,
+            true,
+        ),
+        (
+            "snapshot staging (36 bytes × particles)".into(),
+            n * SNAPSHOT_BYTES_PER_PARTICLE as u64,
+            false,
+        ),
+    ]
+}
+
+/// Refuses a world that does not fit `limits`, naming the limit, before anything is
+/// allocated.
+pub fn check_limits(world: &World, limits: &wgpu::Limits) -> Result<(), GpuError> {
+    for (what, size, storage) in buffer_plan(world) {
+        check_size(limits, &what, size, storage)?;
+    }
+    if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS_NEEDED {
+        return Err(GpuError::Unsupported(format!(
+            "the device's max_storage_buffers_per_shader_stage is {}, the scatter kernel binds {STORAGE_BUFFERS_NEEDED}",
+            limits.max_storage_buffers_per_shader_stage
+        )));
+    }
+    Ok(())
+}
+
+impl GpuSolver {
+    /// Uploads `world` to the device of `ctx`.
+    pub fn new(ctx: GpuContext, world: World, options: SolverOptions) -> Result<Self, GpuError> {
+        check_limits(&world, &ctx.limits)?;
+        let n = world.particle_count();
+        let params = sim_params(&world);
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let e = wgpu::BufferUsages::empty();
+        let params_buf = ctx.uniform("sim params", bytemuck::bytes_of(&params));
+        let sets = [
+            ParticleSet::new(&ctx, "set 0", n),
+            ParticleSet::new(&ctx, "set 1", n),
+        ];
+        let c = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32];
+        let pos: Vec<[f32; 3]> = world.positions.iter().map(c).collect();
+        let vel: Vec<[f32; 3]> = world.velocities.iter().map(c).collect();
+        let ids: Vec<u32> = (0..n as u32).collect();
+        sets[0].write(&ctx, &to_vec4(&pos), &to_vec4(&vel), &world.entity_of, &ids);
+        let keys = ctx.storage("keys", n as u64 * 4);
+        let slots = ctx.storage("slots", n as u64 * 4);
+        let starts = ctx.storage("bucket starts", (params.bucket_count as u64 + 1) * 4);
+        let force = ctx.storage("force", n as u64 * 16);
+        let rules = ctx.storage_init("rules", cast_slice(&world.rules.rules), e);
+        let tables = ctx.storage_init("tables", cast_slice(&world.rules.tables.values), e);
+        let inv_mass: Vec<f32> = world
+            .entities
+            .iter()
+            .map(|e| (1.0 / e.particle_mass) as f32)
+            .collect();
+        let inv_mass_buf = ctx.storage_init("inverse masses", cast_slice(&inv_mass), e);
+        let staging_size = (n as u64 * SNAPSHOT_BYTES_PER_PARTICLE as u64).max(4);
+        let mk_staging = |k: usize| {
+            ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(&format!("snapshot staging {k}")),
+                size: staging_size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let staging = [mk_staging(0), mk_staging(1)];
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!(
+                "allocating the scene's buffers: {err}"
+            )));
+        }
+
+        let hash = HashKernel::new(&ctx)?;
+        let scan = PrefixSum::new(&ctx)?;
+        let scan_plan = scan.plan(&ctx, &starts, params.bucket_count + 1);
+        let scatter = ScatterKernel::new(&ctx)?;
+        let forces = if world.rules.functions.is_empty() {
+            None
+        } else {
+            Some(ForcesKernel::new(&ctx, ForceSpec::of(&world.rules))?)
+        };
+        let integrate = IntegrateKernel::new(
+            &ctx,
+            options.integrator == Integrator::SemiImplicit,
+            world.walls.is_some(),
+        )?;
+        let bg_hash =
+            [0, 1].map(|s| hash.bind(&ctx, &params_buf, &sets[s].pos, &keys, &slots, &starts));
+        let bg_scatter = [0, 1].map(|s| {
+            scatter.bind(
+                &ctx,
+                &params_buf,
+                &keys,
+                &slots,
+                &starts,
+                &sets[s],
+                &sets[1 - s],
+            )
+        });
+        let bg_forces = forces.as_ref().map(|k| {
+            [0, 1].map(|s| {
+                k.bind(
+                    &ctx,
+                    &params_buf,
+                    &sets[s],
+                    &starts,
+                    &rules,
+                    &tables,
+                    &force,
+                )
+            })
+        });
+        let bg_integrate = [0, 1].map(|s| {
+            let set = &sets[s];
+            integrate.bind(
+                &ctx,
+                &params_buf,
+                &set.pos,
+                &set.vel,
+                &set.ent,
+                &force,
+                &inv_mass_buf,
+            )
+        });
+        ctx.check()?;
+        Ok(GpuSolver {
+            world,
+            options,
+            params,
+            n: n as u32,
+            _params_buf: params_buf,
+            sets,
+            _keys: keys,
+            _slots: slots,
+            starts,
+            force,
+            _rules: rules,
+            _tables: tables,
+            _inv_mass: inv_mass_buf,
+            hash,
+            scan,
+            scan_plan,
+            scatter,
+            forces,
+            integrate,
+            bg_hash,
+            bg_scatter,
+            bg_forces,
+            bg_integrate,
+            cur: 0,
+            staging,
+            busy: [false; 2],
+            pending: VecDeque::new(),
+            ready: Vec::new(),
+            in_flight: VecDeque::new(),
+            ctx,
+        })
+    }
+
+    /// The device context.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// The uploaded simulation parameters.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// Levels of the bucket prefix sum.
+    pub fn scan_levels(&self) -> usize {
+        self.scan_plan.level_count()
+    }
+
+    /// Records one substep from set `cur` into `enc` (the result lands in `1 - cur`).
+    fn encode_substep(&self, enc: &mut wgpu::CommandEncoder, cur: usize) {
+        if self.n == 0 {
+            return;
+        }
+        let ctx = &self.ctx;
+        enc.clear_buffer(&self.starts, 0, None);
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("substep"),
+            timestamp_writes: None,
+        });
+        self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n);
+        self.scan.record(ctx, &mut pass, &self.scan_plan);
+        self.scatter
+            .record(ctx, &mut pass, &self.bg_scatter[cur], self.n);
+        let next = 1 - cur;
+        if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
+            k.record(ctx, &mut pass, &bg[next], self.n);
+        }
+        self.integrate
+            .record(ctx, &mut pass, &self.bg_integrate[next], self.n);
+    }
+
+    /// Records and submits `count` substeps in one submission.
+    pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("substeps"),
+            });
+        for _ in 0..count {
+            self.encode_substep(&mut enc, self.cur);
+            if self.n > 0 {
+                self.cur = 1 - self.cur;
+            }
+        }
+        let idx = self.ctx.queue.submit([enc.finish()]);
+        self.in_flight.push_back(idx);
+        while self.in_flight.len() > MAX_FRAMES_IN_FLIGHT {
+            if let Some(old) = self.in_flight.pop_front() {
+                self.wait_for(old)?;
+            }
+        }
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        self.ctx.check()
+    }
+
+    fn wait_for(&self, idx: wgpu::SubmissionIndex) -> Result<(), GpuError> {
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: None,
+            })
+            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+        self.ctx.check()
+    }
+
+    /// Reads the forces of the last substep, by particle id (blocking; for tests).
+    pub fn forces_by_id(&self) -> Result<Vec<[f64; 3]>, GpuError> {
+        let n = self.n as usize;
+        let f = self.ctx.read_back(&self.force, n as u64 * 16)?;
+        let ids = super::read_u32(&self.ctx, &self.sets[self.cur].id, n)?;
+        let f: &[[f32; 4]] = cast_slice(&f[..n * 16]);
+        let mut out = vec![[0.0; 3]; n];
+        for (k, &id) in ids.iter().enumerate() {
+            out[id as usize] = [f[k][0] as f64, f[k][1] as f64, f[k][2] as f64];
+        }
+        Ok(out)
+    }
+
+    /// The current bucket starts (`bucket_count + 1` entries) and ids in sorted order
+    /// (blocking; for tests).
+    pub fn sorted_ids_and_starts(&self) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
+        let n = self.n as usize;
+        let ids = super::read_u32(&self.ctx, &self.sets[self.cur].id, n)?;
+        let starts = super::read_u32(
+            &self.ctx,
+            &self.starts,
+            self.params.bucket_count as usize + 1,
+        )?;
+        Ok((ids, starts))
+    }
+
+    /// Waits for the oldest pending snapshot and moves it to `ready`.
+    fn finish_oldest(&mut self) -> Result<(), GpuError> {
+        let Some(p) = self.pending.pop_front() else {
+            return Ok(());
+        };
+        let mut state = p.done.lock().ok().and_then(|mut d| d.take());
+        if state.is_none() {
+            self.wait_for(p.submission.clone())?;
+            state = p.done.lock().ok().and_then(|mut d| d.take());
+        }
+        match state {
+            Some(Ok(())) => {}
+            Some(Err(e)) => {
+                return Err(GpuError::DeviceLost(format!(
+                    "reading a snapshot back: {e}"
+                )));
+            }
+            None => {
+                return Err(GpuError::DeviceLost(
+                    "a snapshot's read-back never completed".into(),
+                ));
+            }
+        }
+        let s = self.convert(p.slot, p.frame)?;
+        self.busy[p.slot] = false;
+        self.ready.push(s);
+        Ok(())
+    }
+
+    fn convert(&self, slot: usize, frame: u32) -> Result<Snapshot, GpuError> {
+        let n = self.n as usize;
+        let buf = &self.staging[slot];
+        let mut positions = vec![[0.0; 3]; n];
+        let mut velocities = vec![[0.0; 3]; n];
+        {
+            let view = buf
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| GpuError::Validation(e.to_string()))?;
+            let bytes: &[u8] = &view;
+            let pos: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
+            let vel: &[[f32; 4]] = cast_slice(&bytes[n * 16..n * 32]);
+            let id: &[u32] = cast_slice(&bytes[n * 32..n * 36]);
+            for k in 0..n {
+                let i = id[k] as usize;
+                if i >= n {
+                    return Err(GpuError::Validation(format!(
+                        "snapshot: particle id {i} out of range (corrupt device state)"
+                    )));
+                }
+                positions[i] = [pos[k][0] as f64, pos[k][1] as f64, pos[k][2] as f64];
+                velocities[i] = [vel[k][0] as f64, vel[k][1] as f64, vel[k][2] as f64];
+            }
+        }
+        buf.unmap();
+        Ok(Snapshot {
+            frame,
+            positions,
+            velocities,
+        })
+    }
+
+    fn request(&mut self, frame: u32) -> Result<(), GpuError> {
+        let slot = match self.busy.iter().position(|b| !b) {
+            Some(s) => s,
+            None => {
+                self.finish_oldest()?;
+                match self.busy.iter().position(|b| !b) {
+                    Some(s) => s,
+                    None => return Err(GpuError::Validation("no free staging buffer".into())),
+                }
+            }
+        };
+        let n = self.n as u64;
+        let set = &self.sets[self.cur];
+        let dst = &self.staging[slot];
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("snapshot"),
+            });
+        if n > 0 {
+            enc.copy_buffer_to_buffer(&set.pos, 0, dst, 0, n * 16);
+            enc.copy_buffer_to_buffer(&set.vel, 0, dst, n * 16, n * 16);
+            enc.copy_buffer_to_buffer(&set.id, 0, dst, n * 32, n * 4);
+        }
+        let submission = self.ctx.queue.submit([enc.finish()]);
+        let done: MapResult = Arc::new(Mutex::new(None));
+        let d = done.clone();
+        dst.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            if let Ok(mut g) = d.lock() {
+                *g = Some(r);
+            }
+        });
+        self.busy[slot] = true;
+        self.pending.push_back(Pending {
+            slot,
+            frame,
+            done,
+            submission,
+        });
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        self.ctx.check()
+    }
+
+    fn take(&mut self, wait: bool) -> Result<Vec<Snapshot>, GpuError> {
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        while let Some(p) = self.pending.front() {
+            let ready = p.done.lock().map(|d| d.is_some()).unwrap_or(true);
+            if !ready && !wait {
+                break;
+            }
+            self.finish_oldest()?;
+        }
+        self.ctx.check()?;
+        Ok(std::mem::take(&mut self.ready))
+    }
+}
+
+impl Solver for GpuSolver {
+    fn describe(&self) -> String {
+        let spec = self
+            .forces
+            .as_ref()
+            .map(|k| {
+                format!(
+                    "{}{}{}",
+                    if k.spec.multi {
+                        "rule lookup"
+                    } else {
+                        "one entity"
+                    },
+                    if k.spec.viscosity { ", viscosity" } else { "" },
+                    if k.spec.damping { ", damping" } else { "" }
+                )
+            })
+            .unwrap_or_else(|| "no forces".into());
+        let eval = match self.world.force_eval {
+            crate::forces::ForceEval::Analytic => format!(
+                "{}-sample tables (analytic is CPU only)",
+                crate::forces::DEFAULT_TABLE_SAMPLES
+            ),
+            e => crate::solver::describe_eval(e),
+        };
+        format!(
+            "gpu ({}, f32, {} integrator, {eval}, {spec})",
+            self.ctx.describe(),
+            self.options.integrator
+        )
+    }
+
+    fn world(&self) -> &World {
+        &self.world
+    }
+
+    fn substep(&mut self) -> Result<(), SimError> {
+        Ok(self.run_substeps(1)?)
+    }
+
+    fn step_frame(&mut self, _frame: u32) -> Result<(), SimError> {
+        let s = self.world.substeps;
+        Ok(self.run_substeps(s)?)
+    }
+
+    fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
+        Ok(self.request(frame)?)
+    }
+
+    fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError> {
+        Ok(self.take(wait)?)
+    }
+}
