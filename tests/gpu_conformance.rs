@@ -1,0 +1,525 @@
+//! GPU kernels against their CPU twins (`softsub::grid`, `softsub::cpu_solver`).
+//!
+//! Run on lavapipe: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json cargo
+//! test --test gpu_conformance`. With no adapter the tests print a skip message and
+//! pass, except when `CI` is set: then they fail (CI must never skip them).
+//!
+//! Tolerances: keys, counts, prefix sums and the per-bucket sets of the scatter are
+//! exact. Forces are compared on the CPU's own sorted state (same neighbour order),
+//! so they differ only by the device's rounding (fused multiply-adds, `sqrt`, `cos`,
+//! `sin`): `|F_gpu - F_cpu| <= FORCE_REL * (|F_cpu| + mean |F_cpu|) + 1e-6`.
+mod common;
+use common::*;
+use softsub::cpu_solver::{CpuSolver, WallsT, integrate_particle};
+use softsub::diagnostics::Measures;
+use softsub::forces::PairRule;
+use softsub::gpu::context::GpuContext;
+use softsub::gpu::forces::{ForceSpec, ForcesKernel};
+use softsub::gpu::hash::HashKernel;
+use softsub::gpu::integrate::IntegrateKernel;
+use softsub::gpu::prefix_sum::PrefixSum;
+use softsub::gpu::scatter::ScatterKernel;
+use softsub::gpu::sim_params;
+use softsub::gpu::solver::GpuSolver;
+use softsub::grid;
+use softsub::scene::{InteractionDesc, SceneDesc};
+use softsub::solver::{Solver, SolverOptions};
+use softsub::world::{Integrator, World, WorldOptions};
+
+/// Relative force tolerance (see the module docs).
+const FORCE_REL: f64 = 1e-4;
+const SIZES: [usize; 5] = [1, 255, 256, 257, 100_003];
+
+fn gpu() -> Option<GpuContext> {
+    match GpuContext::new(false) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but no GPU adapter is usable: {e}");
+            }
+            eprintln!("skipping GPU conformance test: {e}");
+            None
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Dist {
+    /// Uniform at about one particle per unit volume (cut-off 1.6: ~17 neighbours).
+    Uniform,
+    /// All in one cell, a few exact duplicates (the coincident-direction fallback).
+    OneCell,
+    /// Far apart (spacing 10, around negative coordinates too): no neighbours.
+    Sparse,
+    /// Dense Gaussian-ish clusters with empty space between.
+    Clustered,
+}
+const DISTS: [Dist; 4] = [Dist::Uniform, Dist::OneCell, Dist::Sparse, Dist::Clustered];
+
+fn cloud(d: Dist, n: usize, seed: u64) -> Vec<[f64; 3]> {
+    let mut r = Rng(seed.wrapping_mul(0x2545F4914F6CDD1D) ^ n as u64);
+    let side = (n as f64).cbrt().max(1.0);
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let p = match d {
+            Dist::Uniform => [r.next() * side, r.next() * side, r.next() * side],
+            Dist::OneCell => {
+                if k % 17 == 16 {
+                    out[k - 1]
+                } else {
+                    [
+                        0.1 + r.next() * 0.5,
+                        0.1 + r.next() * 0.5,
+                        0.1 + r.next() * 0.5,
+                    ]
+                }
+            }
+            Dist::Sparse => [
+                (r.next() - 0.5) * 10.0 * side * 2.0,
+                (r.next() - 0.5) * 10.0 * side * 2.0,
+                (r.next() - 0.5) * 10.0 * side * 2.0,
+            ],
+            Dist::Clustered => {
+                let c = (k % 7) as f64;
+                let centre = [c * 13.0 - 40.0, (c * 5.0) % 11.0, -c * 3.0];
+                let g = |r: &mut Rng| (r.next() + r.next() + r.next() - 1.5) * 1.5;
+                [
+                    centre[0] + g(&mut r),
+                    centre[1] + g(&mut r),
+                    centre[2] + g(&mut r),
+                ]
+            }
+        };
+        out.push(p);
+    }
+    out
+}
+
+fn world_of(scene: SceneDesc) -> World {
+    World::from_scene(scene, WorldOptions::default()).unwrap()
+}
+
+/// One fluid, random velocities (so the viscosity term is exercised).
+fn one_fluid_world(d: Dist, n: usize) -> World {
+    let mut w = world_of(scene([0.0, -9.81, 0.0], vec![fluid("a", cloud(d, n, 1))]));
+    randomise_velocities(&mut w);
+    w
+}
+
+/// Two fluids with a damped fluid-fluid interaction (rule lookup, viscosity, damping).
+fn two_fluid_world(d: Dist, n: usize) -> World {
+    let pts = cloud(d, n, 2);
+    let (a, b) = pts.split_at(n / 2);
+    let mut s = scene(
+        [0.0, -9.81, 0.0],
+        vec![fluid("a", a.to_vec()), fluid("b", b.to_vec())],
+    );
+    s.fluids[1].viscosity = 0.2;
+    s.fluids[1].particle_mass = 2.0;
+    s.interactions.fluid_fluid = InteractionDesc {
+        damping: 0.3,
+        ..s.interactions.fluid_fluid
+    };
+    let mut w = world_of(s);
+    randomise_velocities(&mut w);
+    w
+}
+
+fn randomise_velocities(w: &mut World) {
+    let mut r = Rng(99);
+    for v in w.velocities.iter_mut() {
+        *v = [r.next() - 0.5, r.next() - 0.5, r.next() - 0.5];
+    }
+}
+
+fn f32s(v: &[[f64; 3]]) -> Vec<[f32; 3]> {
+    v.iter()
+        .map(|a| [a[0] as f32, a[1] as f32, a[2] as f32])
+        .collect()
+}
+
+#[test]
+fn keys_counts_prefix_and_scatter_match_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    for &n in &SIZES {
+        for d in DISTS {
+            let w = one_fluid_world(d, n);
+            let params = sim_params(&w);
+            let pos = f32s(&w.positions);
+            let (keys, counts, slots) = HashKernel::run_alone(&ctx, &params, &pos).unwrap();
+            let mut ck = Vec::new();
+            grid::compute_keys(&w.grid, &pos, &mut ck);
+            assert_eq!(keys, ck, "keys, n={n}, {d:?}");
+            let mut cc = Vec::new();
+            grid::count_buckets(&w.grid, &ck, &mut cc);
+            assert_eq!(counts, cc, "counts, n={n}, {d:?}");
+            // Slots: within each bucket, a permutation of 0..count.
+            let mut seen = vec![Vec::new(); counts.len()];
+            for (i, &k) in keys.iter().enumerate() {
+                seen[k as usize].push(slots[i]);
+            }
+            for (b, s) in seen.iter_mut().enumerate() {
+                s.sort_unstable();
+                assert!(
+                    s.iter().enumerate().all(|(k, &v)| v == k as u32),
+                    "slots of bucket {b}, n={n}, {d:?}"
+                );
+            }
+            // Prefix sum over bucket_count + 1 entries (the last is the total).
+            let mut with_total = cc.clone();
+            with_total.push(0);
+            let gs = PrefixSum::run_alone(&ctx, &with_total).unwrap();
+            let mut cs = with_total.clone();
+            grid::exclusive_prefix_sum(&mut cs);
+            assert_eq!(gs, cs, "prefix sum, n={n}, {d:?}");
+            assert_eq!(*gs.last().unwrap() as usize, n);
+            // Scatter: the same set of particles per bucket.
+            let sorted = ScatterKernel::run_alone(&ctx, &params, &keys, &slots, &gs).unwrap();
+            let mut order = Vec::new();
+            let mut cursor = Vec::new();
+            grid::scatter_order(&ck, &cs[..cs.len() - 1], &mut cursor, &mut order);
+            for b in 0..cc.len() {
+                let r = cs[b] as usize..cs[b + 1] as usize;
+                let mut g = sorted[r.clone()].to_vec();
+                let mut c = order[r].to_vec();
+                g.sort_unstable();
+                c.sort_unstable();
+                assert_eq!(g, c, "scatter bucket {b}, n={n}, {d:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn prefix_sum_any_size() {
+    let Some(ctx) = gpu() else { return };
+    let mut r = Rng(7);
+    for &n in &[
+        1usize,
+        2,
+        255,
+        256,
+        257,
+        511,
+        65_536,
+        65_537,
+        100_003,
+        (1 << 20) + 1,
+    ] {
+        let v: Vec<u32> = (0..n).map(|_| (r.next() * 1000.0) as u32).collect();
+        let g = PrefixSum::run_alone(&ctx, &v).unwrap();
+        let mut c = v.clone();
+        grid::exclusive_prefix_sum(&mut c);
+        assert_eq!(g, c, "n={n}");
+    }
+    // Wrapping like the CPU.
+    let v = vec![u32::MAX, 5, u32::MAX, 7];
+    let g = PrefixSum::run_alone(&ctx, &v).unwrap();
+    let mut c = v.clone();
+    grid::exclusive_prefix_sum(&mut c);
+    assert_eq!(g, c);
+}
+
+/// Forces on the CPU's sorted state, GPU vs `CpuSolver<f32>`. Returns the largest
+/// error relative to the tolerance's scale.
+fn compare_forces(ctx: &GpuContext, w: &World, what: &str) -> f64 {
+    let mut cpu = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
+    cpu.sort();
+    cpu.compute_forces();
+    let cf = cpu.forces_by_id();
+    let (pos, vel, id, starts) = cpu.sorted_state();
+    let ent: Vec<u32> = id.iter().map(|&i| w.entity_of[i as usize]).collect();
+    let rules: &[PairRule] = &w.rules.rules;
+    let gf = ForcesKernel::run_alone(
+        ctx,
+        ForceSpec::of(&w.rules),
+        &sim_params(w),
+        pos,
+        vel,
+        &ent,
+        id,
+        starts,
+        rules,
+        &w.rules.tables.values,
+    )
+    .unwrap();
+    let n = pos.len();
+    let mean: f64 = cf.iter().map(|f| norm(*f)).sum::<f64>() / n.max(1) as f64;
+    let mut worst: f64 = 0.0;
+    for k in 0..n {
+        let c = cf[id[k] as usize];
+        let g = gf[k];
+        let err = norm([g[0] as f64 - c[0], g[1] as f64 - c[1], g[2] as f64 - c[2]]);
+        let scale = FORCE_REL * (norm(c) + mean) + 1e-6;
+        worst = worst.max(err / scale);
+        assert!(
+            err <= scale,
+            "{what}: particle {}: gpu {g:?} cpu {c:?} (|err| {err:e} > {scale:e})",
+            id[k]
+        );
+    }
+    worst
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+#[test]
+fn forces_match_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let mut worst: f64 = 0.0;
+    for &n in &SIZES[..4] {
+        for d in DISTS {
+            worst = worst.max(compare_forces(
+                &ctx,
+                &one_fluid_world(d, n),
+                &format!("one fluid n={n} {d:?}"),
+            ));
+            if n > 1 {
+                worst = worst.max(compare_forces(
+                    &ctx,
+                    &two_fluid_world(d, n),
+                    &format!("two fluids n={n} {d:?}"),
+                ));
+            }
+        }
+    }
+    eprintln!("forces: worst error / tolerance = {worst:.3}");
+}
+
+#[test]
+fn forces_match_the_cpu_large() {
+    let Some(ctx) = gpu() else { return };
+    let n = SIZES[4];
+    for d in [Dist::Uniform, Dist::Sparse, Dist::Clustered] {
+        let w = two_fluid_world(d, n);
+        compare_forces(&ctx, &w, &format!("two fluids n={n} {d:?}"));
+    }
+}
+
+#[test]
+fn integrate_matches_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let mut s = scene(
+        [0.0, -9.81, 0.0],
+        vec![fluid("a", cloud(Dist::Uniform, 1000, 3))],
+    );
+    s.environment = Some(container(8.0, 8.0, 8.0));
+    let mut w = world_of(s);
+    randomise_velocities(&mut w);
+    let walls = w.walls.unwrap();
+    let mut r = Rng(5);
+    // Some particles start outside the box, some fast, so every wall branch runs.
+    let pos: Vec<[f32; 3]> = (0..1000)
+        .map(|_| {
+            let f = |r: &mut Rng, k: usize| {
+                (walls.min[k] - 1.0 + r.next() * (walls.max[k] - walls.min[k] + 2.0)) as f32
+            };
+            [f(&mut r, 0), f(&mut r, 1), f(&mut r, 2)]
+        })
+        .collect();
+    let vel: Vec<[f32; 3]> = (0..1000)
+        .map(|_| {
+            [
+                (r.next() as f32 - 0.5) * 20.0,
+                (r.next() as f32 - 0.5) * 20.0,
+                (r.next() as f32 - 0.5) * 20.0,
+            ]
+        })
+        .collect();
+    let force: Vec<[f32; 3]> = (0..1000)
+        .map(|_| {
+            [
+                (r.next() as f32 - 0.5) * 40.0,
+                (r.next() as f32 - 0.5) * 40.0,
+                (r.next() as f32 - 0.5) * 40.0,
+            ]
+        })
+        .collect();
+    let ent = vec![0u32; 1000];
+    let inv_mass = [1.0f32 / w.entities[0].particle_mass as f32];
+    let wt = WallsT::<f32>::new(&walls);
+    for integ in [Integrator::Explicit, Integrator::SemiImplicit] {
+        let semi = integ == Integrator::SemiImplicit;
+        let params = sim_params(&w);
+        let (gp, gv) = IntegrateKernel::run_alone(
+            &ctx, &params, semi, true, &pos, &vel, &ent, &force, &inv_mass,
+        )
+        .unwrap();
+        let g = [
+            w.gravity[0] as f32,
+            w.gravity[1] as f32,
+            w.gravity[2] as f32,
+        ];
+        for i in 0..1000 {
+            let (mut x, mut v) = (pos[i], vel[i]);
+            integrate_particle(
+                &mut x,
+                &mut v,
+                force[i],
+                inv_mass[0],
+                g,
+                w.dt as f32,
+                integ,
+                Some(&wt),
+            );
+            for k in 0..3 {
+                assert!(
+                    (gp[i][k] - x[k]).abs() <= 1e-5 * (1.0 + x[k].abs()),
+                    "{integ}: pos {i}: {:?} vs {x:?}",
+                    gp[i]
+                );
+                assert!(
+                    (gv[i][k] - v[k]).abs() <= 1e-5 * (1.0 + v[k].abs()),
+                    "{integ}: vel {i}: {:?} vs {v:?}",
+                    gv[i]
+                );
+            }
+        }
+    }
+}
+
+fn container_world(n: usize, integ_seed: u64) -> World {
+    let pts = lattice([0.5, 0.5, 0.5], [n, n, n], 1.0, 0.1, integ_seed);
+    let half = pts.len() / 2;
+    let mut s = scene(
+        [0.0, -9.81, 0.0],
+        vec![
+            fluid("a", pts[..half].to_vec()),
+            fluid("b", pts[half..].to_vec()),
+        ],
+    );
+    s.environment = Some(container(n as f64 + 1.0, n as f64 + 2.0, n as f64 + 1.0));
+    s.interactions.fluid_fluid.damping = 0.2;
+    world_of(s)
+}
+
+#[test]
+fn one_substep_matches_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    for integ in [Integrator::Explicit, Integrator::SemiImplicit] {
+        let mut w = container_world(9, 4);
+        randomise_velocities(&mut w);
+        let opts = SolverOptions {
+            integrator: integ,
+            ..SolverOptions::default()
+        };
+        let mut cpu = CpuSolver::<f32>::new(w.clone(), opts);
+        let mut gpu = GpuSolver::new(
+            GpuContext::from_adapter(ctx.adapter.clone()).unwrap(),
+            w.clone(),
+            opts,
+        )
+        .unwrap();
+        cpu.substep().unwrap();
+        gpu.substep().unwrap();
+        let cf = cpu.forces_by_id();
+        let gf = gpu.forces_by_id().unwrap();
+        let mean: f64 = cf.iter().map(|f| norm(*f)).sum::<f64>() / cf.len() as f64;
+        for i in 0..cf.len() {
+            let err = norm([
+                gf[i][0] - cf[i][0],
+                gf[i][1] - cf[i][1],
+                gf[i][2] - cf[i][2],
+            ]);
+            assert!(
+                err <= FORCE_REL * (norm(cf[i]) + mean) + 1e-6,
+                "{integ}: force {i}: {:?} vs {:?}",
+                gf[i],
+                cf[i]
+            );
+        }
+        let (gids, gstarts) = gpu.sorted_ids_and_starts().unwrap();
+        let (_, _, cids, cstarts) = cpu.sorted_state();
+        assert_eq!(gstarts, cstarts, "bucket starts");
+        let mut a = gids.clone();
+        a.sort_unstable();
+        assert_eq!(
+            a,
+            (0..cids.len() as u32).collect::<Vec<_>>(),
+            "ids survive the sort"
+        );
+        let cs = cpu.snapshot_now(0).unwrap();
+        let gs = gpu.snapshot_now(0).unwrap();
+        for i in 0..cs.positions.len() {
+            for k in 0..3 {
+                let (x, y) = (gs.positions[i][k], cs.positions[i][k]);
+                assert!(
+                    (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
+                    "{integ}: pos {i}: {x} vs {y}"
+                );
+                let (x, y) = (gs.velocities[i][k], cs.velocities[i][k]);
+                assert!(
+                    (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                    "{integ}: vel {i}: {x} vs {y}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn multi_frame_run_matches_the_cpu_in_aggregate() {
+    let Some(ctx) = gpu() else { return };
+    let w = container_world(12, 8);
+    let opts = SolverOptions::default();
+    let mut cpu = CpuSolver::<f32>::new(w.clone(), opts);
+    let mut gpu = GpuSolver::new(
+        GpuContext::from_adapter(ctx.adapter.clone()).unwrap(),
+        w.clone(),
+        opts,
+    )
+    .unwrap();
+    let frames = 6;
+    // Snapshots requested every frame, collected without waiting, then all at the end.
+    let mut got = Vec::new();
+    for f in 1..=frames {
+        cpu.step_frame(f).unwrap();
+        gpu.step_frame(f).unwrap();
+        gpu.request_snapshot(f).unwrap();
+        got.extend(gpu.take_snapshots(false).unwrap());
+    }
+    got.extend(gpu.take_snapshots(true).unwrap());
+    assert_eq!(
+        got.iter().map(|s| s.frame).collect::<Vec<_>>(),
+        (1..=frames).collect::<Vec<_>>()
+    );
+    let gs = got.pop().unwrap();
+    let cs = cpu.snapshot_now(frames).unwrap();
+    let (gm, cm) = (Measures::of(&w, &gs), Measures::of(&w, &cs));
+    let ext = cm.extent();
+    let size = ext.iter().cloned().fold(0.0, f64::max);
+    eprintln!("gpu {gm:?}\ncpu {cm:?}");
+    for k in 0..3 {
+        assert!(
+            (gm.centre_of_mass[k] - cm.centre_of_mass[k]).abs() <= 1e-3 * size,
+            "centre of mass"
+        );
+        assert!((gm.extent()[k] - ext[k]).abs() <= 1e-2 * size, "extent");
+    }
+    let ke = cm.kinetic_energy.max(1e-9);
+    assert!(
+        (gm.kinetic_energy - cm.kinetic_energy).abs() <= 2e-2 * ke,
+        "kinetic energy {} vs {}",
+        gm.kinetic_energy,
+        cm.kinetic_energy
+    );
+}
+
+#[test]
+fn too_big_a_scene_is_refused_naming_the_limit() {
+    let Some(ctx) = gpu() else { return };
+    let w = one_fluid_world(Dist::Sparse, 1000);
+    let mut limits = ctx.limits.clone();
+    limits.max_storage_buffer_binding_size = 1000 * 16 - 4;
+    let e = softsub::gpu::solver::check_limits(&w, &limits)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("max_storage_buffer_binding_size"), "{e}");
+    limits.max_buffer_size = 1000;
+    let e = softsub::gpu::solver::check_limits(&w, &limits)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("max_buffer_size"), "{e}");
+}
