@@ -80,8 +80,15 @@ fn cloud(d: Dist, n: usize, seed: u64) -> Vec<[f64; 3]> {
                 (r.next() - 0.5) * 10.0 * side * 2.0,
             ],
             Dist::Clustered => {
-                let c = (k % 7) as f64;
-                let centre = [c * 13.0 - 40.0, (c * 5.0) % 11.0, -c * 3.0];
+                // About 200 particles per cluster, clusters 13 apart on a line of
+                // planes (negative coordinates included).
+                let clusters = (n / 200).max(1);
+                let c = (k % clusters) as f64;
+                let centre = [
+                    (c % 8.0) * 13.0 - 40.0,
+                    ((c / 8.0).floor() % 8.0) * 13.0,
+                    -(c / 64.0).floor() * 13.0,
+                ];
                 let g = |r: &mut Rng| (r.next() + r.next() + r.next() - 1.5) * 1.5;
                 [
                     centre[0] + g(&mut r),
@@ -223,9 +230,11 @@ fn prefix_sum_any_size() {
 /// Forces on the CPU's sorted state, GPU vs `CpuSolver<f32>`. Returns the largest
 /// error relative to the tolerance's scale.
 fn compare_forces(ctx: &GpuContext, w: &World, what: &str) -> f64 {
+    let t0 = std::time::Instant::now();
     let mut cpu = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
     cpu.sort();
     cpu.compute_forces();
+    let t_cpu = t0.elapsed();
     let cf = cpu.forces_by_id();
     let (pos, vel, id, starts) = cpu.sorted_state();
     let ent: Vec<u32> = id.iter().map(|&i| w.entity_of[i as usize]).collect();
@@ -243,6 +252,9 @@ fn compare_forces(ctx: &GpuContext, w: &World, what: &str) -> f64 {
         &w.rules.tables.values,
     )
     .unwrap();
+    if pos.len() > 10_000 {
+        eprintln!("{what}: cpu {t_cpu:?}, gpu {:?}", t0.elapsed() - t_cpu);
+    }
     let n = pos.len();
     let mean: f64 = cf.iter().map(|f| norm(*f)).sum::<f64>() / n.max(1) as f64;
     let mut worst: f64 = 0.0;
@@ -381,7 +393,8 @@ fn integrate_matches_the_cpu() {
 }
 
 fn container_world(n: usize, integ_seed: u64) -> World {
-    let pts = lattice([0.5, 0.5, 0.5], [n, n, n], 1.0, 0.1, integ_seed);
+    let h = n as f64 / 2.0;
+    let pts = lattice([0.5 - h, 0.5, 0.5 - h], [n, n, n], 1.0, 0.1, integ_seed);
     let half = pts.len() / 2;
     let mut s = scene(
         [0.0, -9.81, 0.0],
@@ -471,7 +484,7 @@ fn multi_frame_run_matches_the_cpu_in_aggregate() {
         opts,
     )
     .unwrap();
-    let frames = 6;
+    let frames = 12;
     // Snapshots requested every frame, collected without waiting, then all at the end.
     let mut got = Vec::new();
     for f in 1..=frames {
