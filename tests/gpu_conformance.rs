@@ -536,3 +536,26 @@ fn too_big_a_scene_is_refused_naming_the_limit() {
         .to_string();
     assert!(e.contains("max_buffer_size"), "{e}");
 }
+
+#[test]
+fn backend_gpu_uses_the_gpu_and_auto_refuses_software_adapters() {
+    let Some(ctx) = gpu() else { return };
+    use softsub::solver::{Backend, create_solver};
+    let w = one_fluid_world(Dist::Uniform, 300);
+    let opts = |backend| SolverOptions {
+        backend,
+        ..SolverOptions::default()
+    };
+    let s = create_solver(w.clone(), opts(Backend::Gpu)).unwrap();
+    assert!(s.describe().starts_with("gpu"), "{}", s.describe());
+    let hardware = softsub::gpu::context::is_hardware(&ctx.info);
+    let s = create_solver(w.clone(), opts(Backend::Auto)).unwrap();
+    let want = if hardware { "gpu" } else { "cpu" };
+    assert!(s.describe().starts_with(want), "{}", s.describe());
+    // f64 is CPU only: `--backend gpu` refuses it with a GPU error.
+    let f64_opts = SolverOptions {
+        precision: softsub::solver::Precision::F64,
+        ..opts(Backend::Gpu)
+    };
+    assert!(create_solver(w, f64_opts).is_err());
+}
