@@ -42,7 +42,8 @@ fn scan_blocks(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
     if (i < S.n) {
         data[i] = tmp[lid] - v;
     }
-    if (lid == WG - 1u) {
+    // A 2-D dispatch may have a few blocks past the end: they write nothing.
+    if (lid == WG - 1u && block * WG < S.n) {
         sums[block] = tmp[lid];
     }
 }

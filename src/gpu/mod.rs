@@ -131,6 +131,12 @@ pub fn create_gpu_solver(
         )
         .into());
     }
+    if world.force_eval == crate::forces::ForceEval::Analytic {
+        return Err(GpuError::Unsupported(
+            "analytic forces are CPU only; the GPU evaluates sampled tables (`--table N`)".into(),
+        )
+        .into());
+    }
     let ctx = context::GpuContext::new(auto_only_hardware)?;
     log::info!(
         "GPU backend on {}{}",

@@ -492,13 +492,7 @@ impl Solver for GpuSolver {
                 )
             })
             .unwrap_or_else(|| "no forces".into());
-        let eval = match self.world.force_eval {
-            crate::forces::ForceEval::Analytic => format!(
-                "{}-sample tables (analytic is CPU only)",
-                crate::forces::DEFAULT_TABLE_SAMPLES
-            ),
-            e => crate::solver::describe_eval(e),
-        };
+        let eval = crate::solver::describe_eval(self.world.force_eval);
         format!(
             "gpu ({}, f32, {} integrator, {eval}, {spec})",
             self.ctx.describe(),
