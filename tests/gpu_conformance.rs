@@ -559,3 +559,38 @@ fn backend_gpu_uses_the_gpu_and_auto_refuses_software_adapters() {
     };
     assert!(create_solver(w, f64_opts).is_err());
 }
+
+#[test]
+fn the_run_loop_drives_the_gpu_solver() {
+    let Some(ctx) = gpu() else { return };
+    let w = container_world(10, 11);
+    let mut gpu = GpuSolver::new(
+        GpuContext::from_adapter(ctx.adapter.clone()).unwrap(),
+        w.clone(),
+        SolverOptions::default(),
+    )
+    .unwrap();
+    let config = softsub::run::RunConfig {
+        frames: 10,
+        layout: None,
+        check_every: 1,
+    };
+    let summary = softsub::run::simulate(&mut gpu, config, |_| {}).unwrap();
+    assert_eq!(summary.frames, 10);
+    eprintln!(
+        "run loop on {}: {} particles, {:.3e} particle-substeps/s",
+        ctx.info.name, summary.particles, summary.particle_substeps_per_second
+    );
+    // Same final state as the CPU, in aggregate.
+    let mut cpu = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
+    for f in 1..=10 {
+        cpu.step_frame(f).unwrap();
+    }
+    let (gm, cm) = (
+        Measures::of(&w, &gpu.snapshot_now(10).unwrap()),
+        Measures::of(&w, &cpu.snapshot_now(10).unwrap()),
+    );
+    for k in 0..3 {
+        assert!((gm.centre_of_mass[k] - cm.centre_of_mass[k]).abs() <= 1e-2);
+    }
+}
