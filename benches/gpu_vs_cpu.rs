@@ -120,6 +120,8 @@ fn bench(c: &mut Criterion) {
             let ctx = GpuContext::from_adapter(a.clone()).expect("device");
             let name = ctx.info.name.clone();
             let mut gpu = GpuSolver::new(ctx, w.clone(), opts).expect("gpu solver");
+            let passes = gpu.profile_substep().expect("profile");
+            eprintln!("{n} particles on {name}, one substep pass by pass: {passes:?}");
             group.bench_function(BenchmarkId::new(format!("gpu {name}"), n), |b| {
                 b.iter_custom(|iters| {
                     let start = Instant::now();

@@ -86,6 +86,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         ei = ent[i];
     }
     let id_i = id[i];
+    // One entity: the one rule, read once.
+    var rule0: PairRule;
+    if (!MULTI) {
+        rule0 = rules[0];
+    }
     let c = cell_of(p, P.inv_cell);
     var sum = vec3<f32>(0.0);
     for (var oz = -1; oz <= 1; oz++) {
@@ -112,7 +117,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                     if (MULTI) {
                         rule = rules[ei * P.entity_count + ent[j]];
                     } else {
-                        rule = rules[0];
+                        rule = rule0;
                     }
                     if (rule.function == NO_FUNCTION || !(r2 < rule.cutoff2)) {
                         continue;

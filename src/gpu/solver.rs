@@ -292,6 +292,51 @@ impl GpuSolver {
             .record(ctx, &mut pass, &self.bg_integrate[next], self.n);
     }
 
+    /// Runs one substep pass by pass, each pass in its own submission waited on, and
+    /// returns each pass's wall time (for profiling; slower than [`Self::run_substeps`]).
+    pub fn profile_substep(
+        &mut self,
+    ) -> Result<Vec<(&'static str, std::time::Duration)>, GpuError> {
+        let mut out = Vec::new();
+        if self.n == 0 {
+            return Ok(out);
+        }
+        let (cur, next) = (self.cur, 1 - self.cur);
+        let ctx = &self.ctx;
+        ctx.wait()?;
+        for pass_index in 0..5 {
+            let t = std::time::Instant::now();
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            if pass_index == 0 {
+                enc.clear_buffer(&self.starts, 0, None);
+            }
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                match pass_index {
+                    0 => self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n),
+                    1 => self.scan.record(ctx, &mut pass, &self.scan_plan),
+                    2 => self
+                        .scatter
+                        .record(ctx, &mut pass, &self.bg_scatter[cur], self.n),
+                    3 => {
+                        if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
+                            k.record(ctx, &mut pass, &bg[next], self.n);
+                        }
+                    }
+                    _ => self
+                        .integrate
+                        .record(ctx, &mut pass, &self.bg_integrate[next], self.n),
+                }
+            }
+            ctx.queue.submit([enc.finish()]);
+            ctx.wait()?;
+            let name = ["hash+count", "prefix sum", "scatter", "forces", "integrate"][pass_index];
+            out.push((name, t.elapsed()));
+        }
+        self.cur = next;
+        Ok(out)
+    }
+
     /// Records and submits `count` substeps in one submission.
     pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
         let mut enc = self
