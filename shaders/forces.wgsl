@@ -91,13 +91,17 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (!MULTI) {
         rule0 = rules[0];
     }
-    let c = cell_of(p, P.inv_cell);
+    let inv_cell = P.inv_cell;
+    let mask = P.bucket_mask;
+    let max_cutoff2 = P.max_cutoff2;
+    let entity_count = P.entity_count;
+    let c = cell_of(p, inv_cell);
     var sum = vec3<f32>(0.0);
     for (var oz = -1; oz <= 1; oz++) {
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {
                 let nc = c + vec3<i32>(ox, oy, oz);
-                let b = bucket_of_cell(nc, P.bucket_mask);
+                let b = bucket_of_cell(nc, mask);
                 let s = starts[b];
                 let e = starts[b + 1u];
                 for (var j = s; j < e; j++) {
@@ -107,15 +111,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                     let q = pos[j].xyz;
                     let d = q - p;
                     let r2 = dot(d, d);
-                    if (!(r2 < P.max_cutoff2)) {
+                    if (!(r2 < max_cutoff2)) {
                         continue;
                     }
-                    if (any(cell_of(q, P.inv_cell) != nc)) {
+                    if (any(cell_of(q, inv_cell) != nc)) {
                         continue; // a hash collision: j belongs to another cell
                     }
                     var rule: PairRule;
                     if (MULTI) {
-                        rule = rules[ei * P.entity_count + ent[j]];
+                        rule = rules[ei * entity_count + ent[j]];
                     } else {
                         rule = rule0;
                     }
