@@ -150,7 +150,8 @@ fn check_prints_a_summary() {
     let s = text(&o.stdout);
     for want in [
         "fluid `jam`: 250 particles",
-        "1000 particles in all",
+        "object `ball` (dynamic)",
+        "1648 particles in all",
         "jam ↔ cream",
         "memory:",
         "stability",
