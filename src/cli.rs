@@ -183,13 +183,18 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     let world = build_world(&args.sim)?;
     warn_stability(&world);
     let frames = args.frames.unwrap_or(world.scene.frames);
+    // Everything that can refuse the run comes before anything is written.
+    crate::solver::check_memory(&world, &options(&args.sim))?;
+    let scene_name = world.scene.name.clone();
+    let fps = world.scene.frames_per_second;
+    let mut solver = create_solver(world, options(&args.sim))?;
     let layout = if args.no_record {
         None
     } else {
         let layout = OutputLayout::new(
             &args.sim.scene,
-            &world.scene.name,
-            world.scene.frames_per_second,
+            &scene_name,
+            fps,
             args.out.clone(),
             args.format,
         )?;
@@ -197,8 +202,6 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         Some(layout)
     };
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
-    crate::solver::check_memory(&world, &options(&args.sim))?;
-    let mut solver = create_solver(world, options(&args.sim))?;
     log::info!(
         "{}: {} particles, {}",
         solver.world().scene.name,
