@@ -1,4 +1,4 @@
-//! The command line: `softsub run | check | info`.
+//! The command line: `softsub run | check | tradeoff | info`.
 //!
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
@@ -34,8 +34,75 @@ pub enum Command {
     Run(RunArgs),
     /// Validate a scene and print a summary: particles, interactions, memory, stability.
     Check(CheckArgs),
+    /// Measure speed against accuracy over a grid of settings (see `softsub::tradeoff`).
+    Tradeoff(TradeoffArgs),
     /// List the GPU adapters with the limits that matter.
     Info,
+}
+
+/// A comma-separated list of values, e.g. `1,2,4`.
+#[derive(Debug, Clone)]
+pub struct List<T>(pub Vec<T>);
+
+impl<T: std::str::FromStr> std::str::FromStr for List<T>
+where
+    T::Err: std::fmt::Display,
+{
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(|x| x.parse::<T>().map_err(|e| e.to_string()))
+            .collect::<Result<Vec<T>, String>>()
+            .and_then(|v| {
+                if v.is_empty() {
+                    Err(format!("`{s}`: expected a comma-separated list"))
+                } else {
+                    Ok(List(v))
+                }
+            })
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct TradeoffArgs {
+    /// The `.scene` file.
+    pub scene: PathBuf,
+    /// Frames per run (energy and centre-of-mass drift are measured over all of them).
+    #[arg(long, default_value_t = 24)]
+    pub frames: u32,
+    /// Frames of the short horizon of the RMS position error.
+    #[arg(long, default_value_t = softsub_default_horizon())]
+    pub horizon: u32,
+    /// Substep counts to measure.
+    #[arg(long, default_value = "1,2,4,8,16,32,64")]
+    pub substeps: List<u32>,
+    /// Force table sizes, or `analytic`.
+    #[arg(long, default_value = "64,256,1024,4096,analytic")]
+    pub tables: List<ForceEval>,
+    /// Precisions (f64 is CPU only).
+    #[arg(long, default_value = "f32,f64")]
+    pub precisions: List<Precision>,
+    /// Integrators.
+    #[arg(long, default_value = "explicit,semi-implicit")]
+    pub integrators: List<Integrator>,
+    /// Backends (cpu, gpu).
+    #[arg(long, default_value = "cpu,gpu")]
+    pub backends: List<Backend>,
+    /// Substeps of the reference run (default: twice the largest of --substeps).
+    #[arg(long)]
+    pub reference_substeps: Option<u32>,
+    /// Write every row as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Draw error against time (log-log, Pareto front marked) into this SVG file.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+const fn softsub_default_horizon() -> u32 {
+    crate::tradeoff::DEFAULT_HORIZON_FRAMES
 }
 
 /// Settings shared by `run` and `check`.
@@ -93,8 +160,35 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => run_scene(args, &multi, cli.quiet),
         Command::Check(args) => check_scene(args),
+        Command::Tradeoff(args) => tradeoff(args),
         Command::Info => crate::gpu::print_adapters(),
     }
+}
+
+fn tradeoff(args: TradeoffArgs) -> anyhow::Result<()> {
+    use crate::tradeoff::{TradeoffGrid, run_tradeoff_scene};
+    let scene = load_scene(&args.scene)?;
+    let grid = TradeoffGrid {
+        substeps: args.substeps.0,
+        tables: args.tables.0,
+        precisions: args.precisions.0,
+        integrators: args.integrators.0,
+        backends: args.backends.0,
+        reference_substeps: args.reference_substeps,
+        horizon_frames: args.horizon,
+    };
+    let report = run_tradeoff_scene(&scene, &grid, args.frames)
+        .with_context(|| format!("measuring {}", args.scene.display()))?;
+    print!("{}", report.table());
+    if let Some(p) = &args.csv {
+        report.write_csv_file(p)?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = &args.plot {
+        report.plot_svg(p)?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
 }
 
 fn build_world(args: &SimArgs) -> anyhow::Result<World> {

@@ -11,6 +11,7 @@
 //!   one [`solver::Solver`] interface;
 //! - [`run::simulate`]: the frame loop that records `.sim`/`.pdc` frames through
 //!   [`output::FrameWriter`];
+//! - [`tradeoff::run_tradeoff`]: speed against accuracy over a grid of settings;
 //! - [`cli::run`]: the command line.
 
 pub mod cli;
@@ -27,5 +28,6 @@ pub mod run;
 pub mod scene;
 pub mod solver;
 pub mod stability;
+pub mod tradeoff;
 pub mod voxelize;
 pub mod world;

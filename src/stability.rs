@@ -129,8 +129,13 @@ fn limits(world: &World, e: &Entity) -> Option<SubstanceLimits> {
     })
 }
 
-/// The stability report of a world.
+/// The stability report of a world under explicit Euler.
 pub fn assess(world: &World) -> StabilityReport {
+    assess_with(world, crate::world::Integrator::Explicit)
+}
+
+/// The stability report of a world under `integrator`.
+pub fn assess_with(world: &World, _integrator: crate::world::Integrator) -> StabilityReport {
     let substances: Vec<SubstanceLimits> = world
         .entities
         .iter()
