@@ -212,8 +212,8 @@ fn options(args: &SimArgs) -> SolverOptions {
     }
 }
 
-fn warn_stability(world: &World) {
-    let report = crate::stability::assess(world);
+fn warn_stability(world: &World, integrator: Integrator) {
+    let report = crate::stability::assess_with(world, integrator);
     for s in report.unstable() {
         log::warn!(
             "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); try --substeps {}",
@@ -228,7 +228,7 @@ fn warn_stability(world: &World) {
 
 fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
-    warn_stability(&world);
+    warn_stability(&world, args.sim.integrator);
     let frames = args.frames.unwrap_or(world.scene.frames);
     let layout = if args.no_record {
         None
@@ -371,11 +371,17 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         est.per_particle,
         est.fixed
     );
-    let report = crate::stability::assess(&world);
+    let report = crate::stability::assess_with(&world, args.sim.integrator);
     for s in &report.substances {
         println!(
-            "  stability `{}`: ~{:.0} neighbours, dt limits: stiffness {:.2e} s, viscosity {:.2e} s, clamp {:.2e} s",
-            s.name, s.neighbours, s.dt_stiffness, s.dt_viscosity, s.dt_kick
+            "  stability `{}` ({} Euler): ~{:.0} neighbours, dt limits: stiffness {:.2e} s, viscosity {:.2e} s, clamp {:.2e} s, growth {:.2e} s",
+            s.name,
+            args.sim.integrator,
+            s.neighbours,
+            s.dt_stiffness,
+            s.dt_viscosity,
+            s.dt_kick,
+            s.dt_growth
         );
     }
     let mut unstable = false;
