@@ -43,15 +43,16 @@
 //!
 //! | integrator | ν | A | reach | N | measured | rule |
 //! |---|---|---|---|---|---|---|
-//! | explicit | 0 | 0.5 | 1.6 | 16 | 64 | 213 |
-//! | explicit | 0 | 2 | 1.6 | 16 | 256 | 851 |
+//! | explicit | 0 | 0.5 | 1.6 | 16 | 64 | 100 |
+//! | explicit | 0 | 2 | 1.6 | 16 | 256 | 400 |
 //! | explicit | 0.05 | 2 | 1.6 | 16 | 16 | 37 |
 //! | explicit | 0.5 | 8 | 1.6 | 16 | 8 | 16 |
 //! | explicit | 0.5 | 32 | 1.3 | 8 | 32 | 64 |
 //! | explicit | 8 | 0.5 | 2.2 | 44 | 8 | 15 |
 //! | semi-implicit | 0 | 0.5 | 1.3 | 8 | 2 | 3 |
+//! | semi-implicit | 0.5 | 8 | 1.6 | 16 | 2 | 9 |
 //! | semi-implicit | 0 | 32 | 1.6 | 16 | 16 | 17 |
-//! | semi-implicit | 8 | 8 | 2.2 | 44 | 16 | 17 |
+//! | semi-implicit | 8 | 8 | 2.2 | 44 | 16 | 15 |
 //!
 //! What it shows: explicit Euler is limited by the *ratio* `ν / k₀` (doubling the
 //! amplitude doubles the substeps, doubling the viscosity halves them) until the
@@ -59,9 +60,13 @@
 //! semi-implicit Euler is limited by `sqrt(k_max)` (4× the amplitude, 2× the substeps)
 //! and needs 4–30× fewer substeps than explicit at low viscosity. A short cut-off
 //! (1.3, where the force jumps from `-0.66 A` to 0) injects energy at the cut-off and
-//! is the least stable. The rule is conservative by up to ~5× for explicit Euler at
-//! moderate viscosity (the bond-mode estimate ignores that most modes are damped by
-//! several neighbours) and by at most 2× elsewhere.
+//! is the least stable. Over the 137 measured rows the rule never asks for fewer
+//! substeps than a measured-unstable count; in 5 rows it asks for a count between the
+//! last unstable and the first stable power of two (e.g. 15 where 8 fails and 16
+//! holds), so it sits at the edge there. It is conservative by up to ~9× (explicit
+//! Euler at moderate viscosity, and semi-implicit with viscosity: the bond-mode and
+//! undamped estimates ignore that most modes are damped by several neighbours), and
+//! by about 2× typically.
 
 use crate::forces::{EntityKind, ForceFunction};
 use crate::scene::FunctionShape;
