@@ -208,10 +208,16 @@ fn prefix_sum_any_size() {
         256,
         257,
         511,
+        4_095,
+        4_096,
+        4_097,
+        12_289,
         65_536,
         65_537,
         100_003,
         (1 << 20) + 1,
+        // Three levels: more than 4096² elements.
+        (1 << 24) + 4_097,
     ] {
         let v: Vec<u32> = (0..n).map(|_| (r.next() * 1000.0) as u32).collect();
         let g = PrefixSum::run_alone(&ctx, &v).unwrap();

@@ -1,6 +1,7 @@
 //! Pass 3 on the GPU: an exclusive prefix sum of any length (including 1 and
 //! non-multiples of the workgroup size), multi-level (`shaders/prefix_sum.wgsl`):
-//! scan each block of 256 and write its total, scan the totals the same way
+//! scan each block of [`BLOCK`] elements ([`ITEMS_PER_THREAD`] per thread) and write
+//! its total, scan the totals the same way
 //! (recursively until one block remains), then add each block's scanned total back.
 
 use super::GpuError;
@@ -8,6 +9,16 @@ use super::context::GpuContext;
 use super::layout::{ScanParams, WORKGROUP_SIZE, groups_for};
 
 pub const SOURCE: &str = include_str!("../../shaders/prefix_sum.wgsl");
+
+/// Elements each thread scans serially (`ITEMS` in the shader).
+pub const ITEMS_PER_THREAD: u32 = 16;
+/// Elements per scanned block: one workgroup's.
+pub const BLOCK: u32 = WORKGROUP_SIZE * ITEMS_PER_THREAD;
+
+/// Blocks of [`BLOCK`] elements covering `n`.
+fn blocks_for(n: u32) -> u32 {
+    n.div_ceil(BLOCK).max(1)
+}
 
 /// The two scan pipelines.
 pub struct PrefixSum {
@@ -24,7 +35,7 @@ pub struct ScanPlan {
 }
 
 impl ScanPlan {
-    /// Number of levels (1 for at most 256 elements).
+    /// Number of levels (1 for at most [`BLOCK`] elements).
     pub fn level_count(&self) -> usize {
         self.levels.len()
     }
@@ -43,7 +54,7 @@ impl PrefixSum {
         let mut total = 0u64;
         let mut n = n.max(1);
         loop {
-            let blocks = groups_for(n);
+            let blocks = blocks_for(n);
             total += blocks as u64 * 4 + 16;
             if blocks <= 1 {
                 break;
@@ -60,7 +71,7 @@ impl PrefixSum {
         let mut n = n.max(1);
         let mut level = 0;
         loop {
-            let blocks = groups_for(n);
+            let blocks = blocks_for(n);
             let params = ctx.uniform(
                 "scan params",
                 bytemuck::bytes_of(&ScanParams {
@@ -96,7 +107,7 @@ impl PrefixSum {
     pub fn record(&self, ctx: &GpuContext, pass: &mut wgpu::ComputePass<'_>, plan: &ScanPlan) {
         pass.set_pipeline(&self.scan);
         for (n, bg) in &plan.levels {
-            let (x, y) = ctx.dispatch(groups_for(*n));
+            let (x, y) = ctx.dispatch(blocks_for(*n));
             pass.set_bind_group(0, bg, &[]);
             pass.dispatch_workgroups(x, y, 1);
         }
