@@ -4,7 +4,7 @@
 //! Entry point: [`simulate`]. When recording, each object's mesh is written once to
 //! `<SceneName>Geo/` before frame 0 ([`crate::output::geo::write_object_meshes`]).
 
-use crate::diagnostics::{check_health, speed_bound};
+use crate::diagnostics::{HealthBounds, check_health};
 use crate::output::geo::write_object_meshes;
 use crate::output::{FrameWriter, OutputError, OutputLayout};
 use crate::solver::{SimError, Solver};
@@ -55,7 +55,7 @@ pub fn simulate(
     mut progress: impl FnMut(u32),
 ) -> Result<RunSummary, RunError> {
     let world = solver.world().clone();
-    let bound = speed_bound(solver.world());
+    let bounds = HealthBounds::of(solver.world());
     let mut geo = (0, 0);
     let writer = match config.layout {
         Some(layout) => {
@@ -74,7 +74,7 @@ pub fn simulate(
     let mut result: Result<(), RunError> = Ok(());
     let deliver = |solver: &mut dyn Solver, wait: bool| -> Result<(), RunError> {
         for s in solver.take_snapshots(wait)? {
-            check_health(&world, &s, bound)?;
+            check_health(&world, &s, &bounds)?;
             if let Some(w) = writer.as_ref() {
                 w.submit(s.to_frame_record(&world))?;
             }

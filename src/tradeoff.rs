@@ -45,7 +45,7 @@
 //! its own truncation error plus the reference's (which is `1/2` of the finest row's).
 //!
 //! A row whose run diverges (a non-finite value, a speed beyond
-//! [`crate::diagnostics::speed_bound`], or an energy gain above
+//! [`crate::diagnostics::HealthBounds`], or an energy gain above
 //! [`ENERGY_BLOWUP`] `N ε`) is reported as unstable with the reason; a setting the
 //! build cannot run (the GPU backend not there, `f64` or analytic forces on the GPU) as
 //! unavailable with the reason. Neither stops the measurement.
@@ -54,7 +54,7 @@
 //! substeps plus one snapshot per frame (what `run` does when recording), excluding the
 //! error measurement itself.
 
-use crate::diagnostics::{check_health, speed_bound};
+use crate::diagnostics::{HealthBounds, check_health};
 use crate::forces::{EntityKind, ForceEval, ForceFunction, NO_FUNCTION};
 use crate::scene::{FunctionShape, SceneDesc};
 use crate::solver::{
@@ -508,7 +508,7 @@ fn run_one(
             return RunEnd::Unavailable(e.to_string());
         }
     }
-    let bound = speed_bound(&world);
+    let bounds = HealthBounds::of(&world);
     let measure_world = world.clone();
     let mut solver = match create_solver(world, options) {
         Ok(s) => s,
@@ -521,7 +521,7 @@ fn run_one(
     };
     let mut seconds = 0.0;
     let record = |snap: &Snapshot, trace: &mut Trace| -> Result<(), String> {
-        check_health(&measure_world, snap, bound).map_err(|e| e.to_string())?;
+        check_health(&measure_world, snap, &bounds).map_err(|e| e.to_string())?;
         let e = total_energy(&measure_world, pot, snap);
         if !e.is_finite() {
             return Err("non-finite energy".into());
