@@ -141,8 +141,8 @@ pub struct SimArgs {
     /// f32 or f64 (CPU only).
     #[arg(long, default_value = "f32")]
     pub precision: Precision,
-    /// CPU pair evaluation: gather (default) or pair-once.
-    #[arg(long, default_value = "gather")]
+    /// CPU pair evaluation: pair-once (each pair once, Newton's third law) or gather.
+    #[arg(long, default_value = "pair-once")]
     pub pair_mode: PairMode,
 }
 

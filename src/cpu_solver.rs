@@ -117,7 +117,8 @@ struct ForceCtx<'a, T> {
 /// The force on particle `i` from neighbour `j` (mass·length/time²), with
 /// `d = x_j - x_i`, `r2 = |d|²`, `v = v_j - v_i`: `-f(r) n`, plus the rule's viscosity
 /// `viscosity v` and damping `damping (v·n) n`. Exactly antisymmetric: swapping `i`
-/// and `j` negates it. `VISC`/`DAMP` drop the terms a scene does not use.
+/// and `j` negates it. `VISC`/`DAMP` drop the terms a scene does not use; `ids` gives
+/// the two particles' ids, read only when `r = 0`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn pair_force<T: Real, const VISC: bool, const DAMP: bool>(
@@ -125,8 +126,7 @@ pub fn pair_force<T: Real, const VISC: bool, const DAMP: bool>(
     r2: T,
     dv: V3<T>,
     rule: &PairRule,
-    id_i: u32,
-    id_j: u32,
+    ids: impl FnOnce() -> (u32, u32),
     tables: &[f32],
     functions: &[ForceFunction],
     analytic: bool,
@@ -136,6 +136,8 @@ pub fn pair_force<T: Real, const VISC: bool, const DAMP: bool>(
         let inv = T::one() / r;
         [d[0] * inv, d[1] * inv, d[2] * inv]
     } else {
+        // Only particles exactly on top of each other need their ids.
+        let (id_i, id_j) = ids();
         let c = coincident_direction(id_i, id_j);
         [T::of32(c[0]), T::of32(c[1]), T::of32(c[2])]
     };
@@ -185,16 +187,20 @@ impl<T: Real> ForceCtx<'_, T> {
         }
         for (s, e) in cache.iter() {
             let s = if HALF { s.max(i + 1) } else { s };
-            for j in s..e {
+            if s >= e {
+                continue;
+            }
+            for (k, q) in self.pos[s..e].iter().enumerate() {
+                let j = s + k;
                 if !HALF && j == i {
                     continue;
                 }
-                let d = sub(self.pos[j], p);
+                let d = sub(*q, p);
                 let r2 = dot(d, d);
                 if !(r2 < self.max_cutoff2) {
                     continue;
                 }
-                let rule = self.rule(MULTI, ei, self.ent[j]);
+                let rule = self.rule(MULTI, ei, if MULTI { self.ent[j] } else { 0 });
                 if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
                     continue;
                 }
@@ -222,8 +228,7 @@ impl<T: Real> ForceCtx<'_, T> {
             r2,
             dv,
             rule,
-            self.id[i],
-            self.id[j],
+            || (self.id[i], self.id[j]),
             self.tables,
             self.functions,
             self.analytic,

@@ -85,11 +85,12 @@ impl std::str::FromStr for Precision {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PairMode {
     /// Each particle gathers the forces of all its neighbours (each pair evaluated
-    /// twice, no write conflicts; what the GPU does). Measured faster here: see README.
-    #[default]
+    /// twice, no write conflicts; what the GPU does).
     Gather,
     /// Each pair evaluated once and applied to both (Newton's third law, the thesis's
-    /// optimisation), with one force buffer per thread.
+    /// optimisation), with one force buffer per thread. The default: measured faster
+    /// here (README, "Performance").
+    #[default]
     PairOnce,
 }
 
