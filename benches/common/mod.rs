@@ -1,0 +1,89 @@
+//! The benchmark scenes, shared by every bench.
+#![allow(dead_code)]
+
+use softsub::scene::*;
+
+/// A jittered cubic block of about `n` particles at spacing 1 (FiniteDistance 1,
+/// InteractionDistance 1.6, Viscosity 0.5) resting in a container under gravity: the
+/// issue's "100 k particles, interaction distance 1.6 × spacing".
+pub fn block_scene(n: usize) -> SceneDesc {
+    let side = (n as f64).cbrt().round().max(1.0) as usize;
+    let mut positions = Vec::with_capacity(side * side * side);
+    let mut s = 12345u64;
+    let mut jitter = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2
+    };
+    for k in 0..side {
+        for j in 0..side {
+            for i in 0..side {
+                positions.push([
+                    i as f64 - side as f64 / 2.0 + jitter(),
+                    j as f64 + 0.5 + jitter(),
+                    k as f64 - side as f64 / 2.0 + jitter(),
+                ]);
+            }
+        }
+    }
+    SceneDesc {
+        name: "bench".into(),
+        frames_per_second: 24.0,
+        frames: 1,
+        substeps: 8,
+        camera: None,
+        environment: Some(EnvironmentDesc {
+            width: side as f64 * 3.0,
+            height: side as f64 * 3.0,
+            depth: side as f64 * 3.0,
+            reflective: true,
+            normal_attenuation: 0.5,
+            tangent_attenuation: 0.9,
+        }),
+        gravity: [0.0, -9.81, 0.0],
+        interactions: InteractionsDesc::default(),
+        fluids: vec![FluidDesc {
+            name: "dough".into(),
+            function: ForceFunctionDesc {
+                shape: FunctionShape::LennardJones {
+                    amplitude: 2.0,
+                    finite_distance: 1.0,
+                },
+                distance: 1.6,
+                minimum_force: -2.0,
+                maximum_force: 20.0,
+            },
+            viscosity: 0.5,
+            initial_speed: [0.0; 3],
+            particle_size: 1.0,
+            colour: [1.0; 3],
+            particle_mass: 1.0,
+            positions,
+        }],
+        objects: Vec::new(),
+    }
+}
+
+/// The same block split into two fluids (every other particle), each with the same
+/// functions: what the pair dictionary costs.
+pub fn two_fluid_block(n: usize) -> SceneDesc {
+    let mut s = block_scene(n);
+    let mut a = s.fluids[0].clone();
+    let mut b = a.clone();
+    b.name = "dough2".into();
+    let all = std::mem::take(&mut a.positions);
+    for (k, p) in all.into_iter().enumerate() {
+        if k % 2 == 0 {
+            a.positions.push(p)
+        } else {
+            b.positions.push(p)
+        }
+    }
+    s.interactions.fluid_fluid = InteractionDesc {
+        function: a.function,
+        damping: 0.0,
+    };
+    s.fluids = vec![a, b];
+    s
+}
