@@ -4,80 +4,18 @@
 //! `cargo bench --bench gpu_vs_cpu`. By default 10k and 100k particles (lavapipe is
 //! slow); `SOFTSUB_BENCH_MAX=1000000` adds 1M. With no adapter only the CPU runs.
 
+mod common;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::cpu_solver::CpuSolver;
 use softsub::gpu::context::GpuContext;
 use softsub::gpu::solver::GpuSolver;
-use softsub::scene::*;
 use softsub::solver::{Solver, SolverOptions, memory_estimate};
 use softsub::world::{World, WorldOptions};
 use std::time::{Duration, Instant};
 
-/// A jittered cubic block of about `n` particles at spacing 1 in a container, under
-/// gravity, with the spec's example fluid.
+/// The shared benchmark block of about `n` particles.
 fn world(n: usize) -> World {
-    let side = (n as f64).cbrt().ceil() as usize;
-    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
-    let mut rnd = || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let h = side as f64 / 2.0;
-    let mut positions = Vec::with_capacity(n);
-    'outer: for k in 0..side {
-        for j in 0..side {
-            for i in 0..side {
-                if positions.len() == n {
-                    break 'outer;
-                }
-                positions.push([
-                    i as f64 - h + 0.1 * (rnd() - 0.5),
-                    j as f64 + 0.5 + 0.1 * (rnd() - 0.5),
-                    k as f64 - h + 0.1 * (rnd() - 0.5),
-                ]);
-            }
-        }
-    }
-    let fluid = FluidDesc {
-        name: "bench".into(),
-        function: ForceFunctionDesc {
-            shape: FunctionShape::LennardJones {
-                amplitude: 2.0,
-                finite_distance: 1.0,
-            },
-            distance: 1.6,
-            minimum_force: -2.0,
-            maximum_force: 20.0,
-        },
-        viscosity: 0.5,
-        initial_speed: [0.0; 3],
-        particle_size: 1.0,
-        colour: [1.0; 3],
-        particle_mass: 1.0,
-        positions,
-    };
-    let scene = SceneDesc {
-        name: "bench".into(),
-        frames_per_second: 24.0,
-        frames: 1,
-        substeps: 8,
-        camera: None,
-        environment: Some(EnvironmentDesc {
-            width: side as f64 + 2.0,
-            height: side as f64 * 2.0,
-            depth: side as f64 + 2.0,
-            reflective: true,
-            normal_attenuation: 0.5,
-            tangent_attenuation: 0.9,
-        }),
-        gravity: [0.0, -9.81, 0.0],
-        interactions: InteractionsDesc::default(),
-        fluids: vec![fluid],
-        objects: Vec::new(),
-    };
-    World::from_scene(scene, WorldOptions::default()).expect("bench scene")
+    World::from_scene(common::block_scene(n), WorldOptions::default()).expect("bench scene")
 }
 
 fn sizes() -> Vec<usize> {
