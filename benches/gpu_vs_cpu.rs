@@ -43,6 +43,7 @@ fn bench(c: &mut Criterion) {
     group.measurement_time(Duration::from_secs(4));
     for n in sizes() {
         let w = world(n);
+        let n = w.particle_count();
         let opts = SolverOptions::default();
         eprintln!(
             "{n} particles: cpu {} bytes/particle, gpu {} bytes/particle",
