@@ -248,6 +248,64 @@ impl RigidPass {
             return 0;
         }
         let pairs = self.find_contacts(starts, pos, id, ent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// Step 5 without the solver's grid (the GPU backend, where the sorted arrays stay
+    /// on the device): every body particle is put where its body is now, the body
+    /// particles alone are sorted into a small grid with the world's cell (buckets
+    /// sized to the body particles), and the contacts are found and answered as in
+    /// [`RigidPass::collide_bodies`]. Candidates come from the current transforms (the
+    /// CPU path takes them from the sort at the substep's start; the contacts found
+    /// agree but for pairs that come within reach during the substep). Returns the
+    /// number of body pairs in contact.
+    pub fn collide_bodies_rigid(&mut self) -> usize {
+        if !self.contacts {
+            return 0;
+        }
+        let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
+        let grid = shrink_grid(self.grid, total);
+        let mut pos: Vec<[f64; 3]> = Vec::with_capacity(total);
+        let mut id: Vec<u32> = Vec::with_capacity(total);
+        let mut ent: Vec<u32> = Vec::with_capacity(total);
+        for (k, b) in self.bodies.iter().enumerate() {
+            for (j, p) in b.points.iter().enumerate() {
+                pos.push(b.world_point(*p).to_array());
+                id.push(self.info[k].first + j as u32);
+                ent.push(self.fluid_count + k as u32);
+            }
+        }
+        let keys: Vec<u32> = pos
+            .iter()
+            .map(|p| grid.key_of([p[0] as f32, p[1] as f32, p[2] as f32]))
+            .collect();
+        let mut starts = Vec::new();
+        crate::grid::count_buckets(&grid, &keys, &mut starts);
+        crate::grid::exclusive_prefix_sum(&mut starts);
+        let (mut cursor, mut order) = (Vec::new(), Vec::new());
+        crate::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
+        starts.push(total as u32);
+        let spos: Vec<[f64; 3]> = order.iter().map(|&o| pos[o as usize]).collect();
+        let sid: Vec<u32> = order.iter().map(|&o| id[o as usize]).collect();
+        let sent: Vec<u32> = order.iter().map(|&o| ent[o as usize]).collect();
+        let pairs = self.find_contacts_in(grid, &starts, &spos, &sid, &sent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// Step 3 with the sums already made (the GPU backend): `sums[k]` is the force
+    /// (mass·length/time²) on body `k`'s particles and its torque about the centre of
+    /// mass (force·length). Static bodies ignore theirs.
+    pub fn apply_body_forces(&mut self, sums: &[([f64; 3], [f64; 3])]) {
+        for (body, (f, t)) in self.bodies.iter_mut().zip(sums) {
+            if body.is_dynamic {
+                body.force += DVec3::from_array(*f);
+                body.torque += DVec3::from_array(*t);
+            }
+        }
+    }
+
+    /// One impulse and one positional correction per touching pair of bodies.
+    fn resolve_contacts(&mut self, pairs: BTreeMap<(u32, u32), PairContact>) -> usize {
         let count = pairs.len();
         for ((a, b), c) in pairs {
             let (a, b) = (a as usize, b as usize);
@@ -278,7 +336,18 @@ impl RigidPass {
         id: &[u32],
         ent: &[u32],
     ) -> BTreeMap<(u32, u32), PairContact> {
-        let grid = self.grid;
+        self.find_contacts_in(self.grid, starts, pos, id, ent)
+    }
+
+    /// [`Self::find_contacts`] over arrays sorted by `grid`.
+    fn find_contacts_in<T: Real>(
+        &self,
+        grid: GridParams,
+        starts: &[u32],
+        pos: &[[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) -> BTreeMap<(u32, u32), PairContact> {
         let partial: Vec<BTreeMap<(u32, u32), PairContact>> = (0..pos.len())
             .into_par_iter()
             .chunks(CHUNK)
@@ -356,5 +425,34 @@ impl RigidPass {
                 collide_with_walls(b, &particles, walls);
             }
         }
+    }
+}
+
+/// `grid` with the same cells and fewer buckets, at most `max(64, 2 · next_pow2(n))`
+/// (each axis keeps at least 4, so the 27 neighbours of a cell stay distinct buckets):
+/// the periodic hash stays exact, far cells merely share buckets.
+fn shrink_grid(grid: GridParams, n: usize) -> GridParams {
+    let total = grid.bucket_count.trailing_zeros();
+    let mut log = [
+        grid.shift_y,
+        grid.shift_z - grid.shift_y,
+        total - grid.shift_z,
+    ];
+    let budget = ((n.max(1) as u64).next_power_of_two() * 2).max(64);
+    while (1u64 << (log[0] + log[1] + log[2])) > budget {
+        let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
+        if log[k] <= 2 {
+            break;
+        }
+        log[k] -= 1;
+    }
+    GridParams {
+        bucket_count: 1 << (log[0] + log[1] + log[2]),
+        mask_x: (1 << log[0]) - 1,
+        mask_y: (1 << log[1]) - 1,
+        mask_z: (1 << log[2]) - 1,
+        shift_y: log[0],
+        shift_z: log[0] + log[1],
+        ..grid
     }
 }

@@ -109,16 +109,20 @@ fn the_cli_runs_a_shipped_scene_on_the_gpu() {
         sim.contains("<Object Name=\"post0\""),
         "static objects are in the frames"
     );
-    // Dynamic bodies are refused on the GPU with a message naming the fix, before
-    // anything is written.
-    let out = dir.path().join("refused");
+    // Dynamic bodies run on the GPU too (their positions against the CPU's:
+    // `tests/gpu_bodies.rs`).
+    let out = dir.path().join("bodies");
     let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
         .args(["run", "--backend", "gpu", "--frames", "1", "--out"])
         .arg(&out)
         .arg(scene("fig503-wall.scene"))
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--backend cpu"));
-    assert!(!out.exists(), "a refused run created its output folder");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "stderr: {err}");
+    let sim = std::fs::read_to_string(out.join("fig503-wall.0001.sim")).unwrap();
+    assert!(
+        sim.contains("<Object Name=\"brick\""),
+        "dynamic objects are in the frames"
+    );
 }

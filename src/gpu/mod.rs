@@ -6,12 +6,16 @@
 //! A substep runs entirely on the device, in storage buffers: key and atomic count per
 //! particle ([`hash`]) → exclusive prefix sum over the buckets ([`prefix_sum`]) →
 //! scatter into bucket order ([`scatter`]) → forces gathered over the 27 neighbour
-//! cells ([`forces`]) → Euler and the walls ([`integrate`]). [`solver::GpuSolver`]
+//! cells ([`forces`]) → Euler and the walls ([`integrate`]). With dynamic rigid
+//! bodies, [`bodies`] places their particles before the hash and sums the forces on
+//! them per body after the integration; the sums come back every substep for the CPU's
+//! [`crate::rigid_pass::RigidPass`] (one submission per substep, not per frame). [`solver::GpuSolver`]
 //! owns the buffers and batches a frame's substeps into one submission; snapshots are
 //! copied into one of two staging buffers and read back while later frames run.
 //! Each kernel has a `run_alone` path the conformance tests (`tests/gpu_conformance.rs`)
 //! compare against its CPU twin.
 
+pub mod bodies;
 pub mod context;
 pub mod forces;
 pub mod hash;
@@ -138,14 +142,6 @@ pub fn create_gpu_solver(
     if world.force_eval == crate::forces::ForceEval::Analytic {
         return Err(GpuError::Unsupported(
             "analytic forces are CPU only; the GPU evaluates sampled tables (`--table N`)".into(),
-        )
-        .into());
-    }
-    if world.has_dynamic_bodies() {
-        return Err(GpuError::Unsupported(
-            "dynamic rigid bodies (IsDynamic=\"true\" objects) run on the CPU backend only so far; \
-             use `--backend cpu` (static objects run on the GPU)"
-                .into(),
         )
         .into());
     }

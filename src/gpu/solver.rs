@@ -5,6 +5,7 @@
 //! Snapshots are copied into one of two staging buffers and mapped asynchronously,
 //! so recording never stalls the device.
 
+use super::bodies::GpuBodies;
 use super::context::{GpuContext, check_size};
 use super::forces::{ForceSpec, ForcesKernel};
 use super::hash::HashKernel;
@@ -31,8 +32,18 @@ type MapResult = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
 struct Pending {
     slot: usize,
     frame: u32,
+    bodies: BodySnapshot,
     done: MapResult,
     submission: wgpu::SubmissionIndex,
+}
+
+/// The bodies at the moment a snapshot was requested: their states and, per dynamic
+/// body, its first particle id and its particles' positions and velocities (the device
+/// holds them where they were placed at the start of the last substep).
+#[derive(Default)]
+struct BodySnapshot {
+    states: Vec<crate::rigid_pass::BodyState>,
+    particles: Vec<(usize, Vec<[f64; 3]>, Vec<[f64; 3]>)>,
 }
 
 /// The GPU backend.
@@ -61,6 +72,8 @@ pub struct GpuSolver {
     bg_scatter: [wgpu::BindGroup; 2],
     bg_forces: Option<[wgpu::BindGroup; 2]>,
     bg_integrate: [wgpu::BindGroup; 2],
+    /// The dynamic bodies (`None` without: then nothing of them runs).
+    bodies: Option<GpuBodies>,
     /// Which set holds the current state.
     cur: usize,
     staging: [wgpu::Buffer; 2],
@@ -145,8 +158,8 @@ impl GpuSolver {
         let force = ctx.storage("force", n as u64 * 16);
         let rules = ctx.storage_init("rules", cast_slice(&world.rules.rules), e);
         let tables = ctx.storage_init("tables", cast_slice(&world.rules.tables.values), e);
-        // Object particles never integrate here: static bodies never move (-1 marks
-        // them; dynamic bodies are refused before this point, see `create_gpu_solver`).
+        // Object particles never integrate here (-1 marks them): static bodies never
+        // move, dynamic bodies' particles are placed by `shaders/bodies.wgsl`.
         let inv_mass: Vec<f32> = world
             .entities
             .iter()
@@ -224,6 +237,11 @@ impl GpuSolver {
                 &inv_mass_buf,
             )
         });
+        let bodies = if world.has_dynamic_bodies() {
+            Some(GpuBodies::new(&ctx, &world, &params_buf, &force, &sets)?)
+        } else {
+            None
+        };
         ctx.check()?;
         Ok(GpuSolver {
             world,
@@ -249,6 +267,7 @@ impl GpuSolver {
             bg_scatter,
             bg_forces,
             bg_integrate,
+            bodies,
             cur: 0,
             staging,
             busy: [false; 2],
@@ -285,6 +304,9 @@ impl GpuSolver {
             label: Some("substep"),
             timestamp_writes: None,
         });
+        if let Some(b) = &self.bodies {
+            b.kernel.record_place(ctx, &mut pass, &b.bg[cur], self.n);
+        }
         self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n);
         self.scan.record(ctx, &mut pass, &self.scan_plan);
         self.scatter
@@ -295,6 +317,89 @@ impl GpuSolver {
         }
         self.integrate
             .record(ctx, &mut pass, &self.bg_integrate[next], self.n);
+        if let Some(b) = &self.bodies {
+            b.kernel
+                .record_reduce(ctx, &mut pass, &b.bg[next], self.n, b.count());
+        }
+    }
+
+    /// One substep with dynamic bodies: upload the transforms, run the device passes,
+    /// read the per-body sums back (blocking) and run the CPU rigid-body pass.
+    fn body_substep(&mut self) -> Result<(), GpuError> {
+        let Some(b) = &self.bodies else {
+            return Ok(());
+        };
+        b.write_transforms(&self.ctx);
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("body substep"),
+            });
+        self.encode_substep(&mut enc, self.cur);
+        b.record_copy(&mut enc);
+        self.ctx.queue.submit([enc.finish()]);
+        let sums = b.read_sums(&self.ctx)?;
+        if self.n > 0 {
+            self.cur = 1 - self.cur;
+        }
+        let (dt, g) = (self.world.dt, self.world.gravity);
+        if let Some(b) = self.bodies.as_mut() {
+            let r = &mut b.rigid;
+            r.apply_body_forces(&sums);
+            r.integrate(dt, g);
+            r.collide_bodies_rigid();
+            if let Some(w) = self.world.walls.as_ref() {
+                r.collide_walls(w);
+            }
+        }
+        Ok(())
+    }
+
+    /// The rigid bodies (their current state), in scene order; static objects only
+    /// when the scene has no dynamic body.
+    pub fn bodies(&self) -> Vec<crate::rigid_body::RigidBody> {
+        match &self.bodies {
+            Some(b) => b.rigid.bodies().to_vec(),
+            None => self.world.bodies.iter().map(|b| b.body.clone()).collect(),
+        }
+    }
+
+    fn body_snapshot(&self) -> BodySnapshot {
+        let Some(b) = &self.bodies else {
+            return BodySnapshot {
+                states: self
+                    .world
+                    .bodies
+                    .iter()
+                    .map(|b| crate::rigid_pass::BodyState::of(&b.body))
+                    .collect(),
+                particles: Vec::new(),
+            };
+        };
+        let particles = self
+            .world
+            .bodies
+            .iter()
+            .zip(b.rigid.bodies())
+            .filter(|(_, body)| body.is_dynamic)
+            .map(|(init, body)| {
+                let pts = body.world_points();
+                let vel = pts
+                    .iter()
+                    .map(|p| body.velocity_at(*p).to_array())
+                    .collect();
+                (
+                    init.first as usize,
+                    pts.iter().map(|p| p.to_array()).collect(),
+                    vel,
+                )
+            })
+            .collect();
+        BodySnapshot {
+            states: b.rigid.states(),
+            particles,
+        }
     }
 
     /// Runs one substep pass by pass, each pass in its own submission waited on, and
@@ -344,6 +449,15 @@ impl GpuSolver {
 
     /// Records and submits `count` substeps in one submission.
     pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
+        if self.bodies.is_some() {
+            while let Some(old) = self.in_flight.pop_front() {
+                self.wait_for(old)?;
+            }
+            for _ in 0..count {
+                self.body_substep()?;
+            }
+            return self.ctx.check();
+        }
         let mut enc = self
             .ctx
             .device
@@ -427,13 +541,13 @@ impl GpuSolver {
                 ));
             }
         }
-        let s = self.convert(p.slot, p.frame)?;
+        let s = self.convert(p.slot, p.frame, p.bodies)?;
         self.busy[p.slot] = false;
         self.ready.push(s);
         Ok(())
     }
 
-    fn convert(&self, slot: usize, frame: u32) -> Result<Snapshot, GpuError> {
+    fn convert(&self, slot: usize, frame: u32, bodies: BodySnapshot) -> Result<Snapshot, GpuError> {
         let n = self.n as usize;
         let buf = &self.staging[slot];
         let mut positions = vec![[0.0; 3]; n];
@@ -459,17 +573,22 @@ impl GpuSolver {
             }
         }
         buf.unmap();
+        // Dynamic bodies' particles where their bodies are now.
+        for (first, p, v) in bodies.particles {
+            for (k, (p, v)) in p.into_iter().zip(v).enumerate() {
+                if let (Some(x), Some(u)) =
+                    (positions.get_mut(first + k), velocities.get_mut(first + k))
+                {
+                    *x = p;
+                    *u = v;
+                }
+            }
+        }
         Ok(Snapshot {
             frame,
             positions,
             velocities,
-            // Only static bodies run on the GPU: they stay where the scene put them.
-            bodies: self
-                .world
-                .bodies
-                .iter()
-                .map(|b| crate::rigid_pass::BodyState::of(&b.body))
-                .collect(),
+            bodies: bodies.states,
         })
     }
 
@@ -507,9 +626,11 @@ impl GpuSolver {
             }
         });
         self.busy[slot] = true;
+        let bodies = self.body_snapshot();
         self.pending.push_back(Pending {
             slot,
             frame,
+            bodies,
             done,
             submission,
         });
