@@ -1,0 +1,301 @@
+//! Dynamic rigid bodies on the GPU backend against the CPU backend: the per-body
+//! force/torque reduction kernel against a CPU sum, a sphere dropped on the floor, a
+//! fluid pushing a box, and the shipped `fig503-wall.scene` through the CLI.
+//!
+//! Needs a GPU adapter (lavapipe in CI: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/
+//! lvp_icd.x86_64.json`); with none the tests print a skip message and pass, except
+//! where `CI` is set: then they fail.
+//!
+//! Tolerances (stated per test): the reduction is in f32 against an f64 sum; the
+//! bodies themselves integrate in f64 on the CPU on both backends, so the scenes differ
+//! only through the f32 forces (and the GPU's order of summation).
+
+mod common;
+use common::*;
+use glam::{DQuat, DVec3};
+use softsub::gpu::bodies::{BodiesKernel, BodyRange, BodyTransform};
+use softsub::gpu::context::GpuContext;
+use softsub::rigid_pass::BodyState;
+use softsub::scene::{ObjectDesc, ObjectShape, SceneDesc, parse_scene_str};
+use softsub::solver::{Backend, Solver, SolverOptions, create_solver};
+use softsub::world::{World, WorldOptions};
+use std::path::Path;
+use std::process::Command;
+
+fn gpu() -> Option<GpuContext> {
+    match GpuContext::new(false) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but no GPU adapter is usable: {e}");
+            }
+            eprintln!("skipping GPU bodies test: {e}");
+            None
+        }
+    }
+}
+
+fn solver(scene: SceneDesc, substeps: u32, backend: Backend) -> Box<dyn Solver> {
+    let world = World::from_scene(
+        scene,
+        WorldOptions {
+            substeps: Some(substeps),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    create_solver(
+        world,
+        SolverOptions {
+            backend,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+/// The body states after each frame `1..=frames`.
+fn trajectory(scene: SceneDesc, substeps: u32, backend: Backend, frames: u32) -> Vec<BodyState> {
+    let mut s = solver(scene, substeps, backend);
+    (1..=frames)
+        .map(|f| {
+            s.step_frame(f).unwrap();
+            s.snapshot_now(f).unwrap().bodies[0]
+        })
+        .collect()
+}
+
+fn len(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// Several bodies with odd particle counts (1, 3, 255, 257, 1001), a static body
+/// (count 0) and fluid particles between them, in a shuffled sorted order: the
+/// kernel's force and torque sums against f64 sums, within
+/// `2e-5 · Σ|f| (· max |r| for torques) + 1e-6`.
+#[test]
+fn reduce_kernel_matches_a_cpu_sum() {
+    let Some(ctx) = gpu() else {
+        return;
+    };
+    let mut rng = Rng(7);
+    let mut r = || rng.next() * 2.0 - 1.0;
+    let counts = [257u32, 1, 0, 255, 1001, 3];
+    let mut ranges = Vec::new();
+    let mut next = 11u32; // 11 fluid particles first
+    for &c in &counts {
+        ranges.push(BodyRange {
+            first: next,
+            count: c,
+            _pad0: 0,
+            _pad1: 0,
+        });
+        next += c + 5; // 5 fluid particles after each body
+    }
+    let n = next as usize;
+    let offsets: Vec<[f32; 3]> = (0..n)
+        .map(|_| [r() as f32 * 2.0, r() as f32 * 2.0, r() as f32 * 2.0])
+        .collect();
+    let force: Vec<[f32; 3]> = (0..n)
+        .map(|_| [r() as f32 * 10.0, r() as f32 * 10.0, r() as f32 * 10.0])
+        .collect();
+    let transforms: Vec<BodyTransform> = counts
+        .iter()
+        .map(|_| {
+            let q = DQuat::from_xyzw(r(), r(), r(), r() + 1.5).normalize();
+            let m = glam::DMat3::from_quat(q);
+            let c = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32, 0.0];
+            BodyTransform {
+                r0: c(m.x_axis),
+                r1: c(m.y_axis),
+                r2: c(m.z_axis),
+                com: c(DVec3::new(r(), r(), r()) * 10.0),
+                v: [0.0; 4],
+                w: [0.0; 4],
+            }
+        })
+        .collect();
+    // A shuffled sorted order: `id[s]` is the particle at sorted place `s`; the
+    // force array is by sorted place.
+    let mut id: Vec<u32> = (0..n as u32).collect();
+    for i in (1..n).rev() {
+        let j = (rng_index(i as u64 * 31 + 5) % (i as u64 + 1)) as usize;
+        id.swap(i, j);
+    }
+    let sorted_force: Vec<[f32; 3]> = id.iter().map(|&i| force[i as usize]).collect();
+    let got =
+        BodiesKernel::run_alone(&ctx, &sorted_force, &id, &offsets, &ranges, &transforms).unwrap();
+    assert_eq!(got.len(), counts.len());
+    let d = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+    for (b, (range, t)) in ranges.iter().zip(&transforms).enumerate() {
+        let m = glam::DMat3::from_cols(
+            d([t.r0[0], t.r0[1], t.r0[2]]),
+            d([t.r1[0], t.r1[1], t.r1[2]]),
+            d([t.r2[0], t.r2[1], t.r2[2]]),
+        );
+        let (mut f, mut tq, mut mag, mut reach) = (DVec3::ZERO, DVec3::ZERO, 0.0, 0.0f64);
+        for p in range.first..range.first + range.count {
+            let fk = d(force[p as usize]);
+            let rk = m * d(offsets[p as usize]);
+            f += fk;
+            tq += rk.cross(fk);
+            mag += fk.length();
+            reach = reach.max(rk.length());
+        }
+        let (gf, gt) = (d(got[b].0), d(got[b].1));
+        assert!(
+            (gf - f).length() <= 2e-5 * mag + 1e-6,
+            "body {b} ({} particles): force gpu {gf} cpu {f}",
+            range.count
+        );
+        assert!(
+            (gt - tq).length() <= 2e-5 * mag * reach.max(1.0) + 1e-6,
+            "body {b} ({} particles): torque gpu {gt} cpu {tq}",
+            range.count
+        );
+        if range.count == 0 {
+            assert_eq!((gf, gt), (DVec3::ZERO, DVec3::ZERO));
+        }
+    }
+}
+
+fn rng_index(seed: u64) -> u64 {
+    (Rng(seed).next() * (1u64 << 52) as f64) as u64
+}
+
+/// The CPU test `dropped_sphere_rebounds_to_e_squared` on both backends, 50 substeps
+/// a frame: the height at frames 6, 12, …, 48 (falling, bouncing, rising) agrees
+/// within 1e-3 (no fluid: both integrate the same f64 bodies).
+#[test]
+fn dropped_sphere_rebounds_like_on_the_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let text = r#"<Scene Name="drop" FramesPerSecond="24">
+  <Environment Width="20" Height="30" Depth="20" NormalAttenuation="0.9" TangentAttenuation="1"/>
+  <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5" InitialPosition="0 6 0"
+          NormalAttenuation="0.8" TangentAttenuation="1" Mass="2"/>
+</Scene>"#;
+    let scene = parse_scene_str(text, Path::new("drop.scene")).unwrap();
+    let g = trajectory(scene.clone(), 50, Backend::Gpu, 48);
+    let c = trajectory(scene, 50, Backend::Cpu, 48);
+    let mut bounced = false;
+    for f in (5..48).step_by(6) {
+        let (yg, yc) = (g[f].centre_of_mass[1], c[f].centre_of_mass[1]);
+        eprintln!("frame {}: height gpu {yg} cpu {yc}", f + 1);
+        assert!(
+            (yg - yc).abs() <= 1e-3,
+            "frame {}: height gpu {yg} cpu {yc}",
+            f + 1
+        );
+        bounced |= c[f].linear_velocity[1] > 0.0;
+    }
+    assert!(bounced, "the sphere never bounced within 48 frames");
+}
+
+/// The CPU test `moving_fluid_pushes_a_dynamic_box` on both backends: after 48
+/// frames the box's velocity agrees within 5 % of its speed, and it moved.
+#[test]
+fn moving_fluid_pushes_a_box_like_on_the_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let mut f = fluid("jet", lattice([-6.0, -1.5, -1.5], [4, 4, 4], 1.0, 0.0, 3));
+    f.initial_speed = [3.0, 0.0, 0.0];
+    let mut sc = scene([0.0; 3], vec![f]);
+    sc.objects = vec![ObjectDesc {
+        name: "crate".into(),
+        shape: ObjectShape::Box {
+            width: 2.0,
+            height: 2.0,
+            depth: 2.0,
+        },
+        particle_size: 0.5,
+        uniform_scale: 1.0,
+        initial_position: [0.0; 3],
+        initial_rotation: [0.0; 3],
+        initial_linear_velocity: [0.0; 3],
+        initial_angular_velocity: [0.0; 3],
+        normal_attenuation: 1.0,
+        tangent_attenuation: 1.0,
+        mass: 20.0,
+        is_dynamic: true,
+    }];
+    let g = trajectory(sc.clone(), 32, Backend::Gpu, 48);
+    let c = trajectory(sc, 32, Backend::Cpu, 48);
+    let (vg, vc) = (g[47].linear_velocity, c[47].linear_velocity);
+    assert!(
+        vc[0] * 20.0 > 0.1 * 64.0 * 3.0,
+        "the box barely moved: {vc:?}"
+    );
+    let diff = [vg[0] - vc[0], vg[1] - vc[1], vg[2] - vc[2]];
+    eprintln!("box velocity gpu {vg:?} cpu {vc:?}");
+    assert!(
+        len(diff) <= 0.05 * len(vc),
+        "box velocity gpu {vg:?} cpu {vc:?}"
+    );
+}
+
+fn attr(line: &str, name: &str) -> String {
+    let key = format!(" {name}=\"");
+    let start = line.find(&key).unwrap() + key.len();
+    let end = start + line[start..].find('"').unwrap();
+    line[start..end].to_string()
+}
+
+/// `(name, position)` of each object in a `.sim` frame.
+fn objects(sim: &str) -> Vec<(String, [f64; 3])> {
+    sim.lines()
+        .filter(|l| l.trim_start().starts_with("<Object "))
+        .map(|l| {
+            let p: Vec<f64> = attr(l, "Position")
+                .split_whitespace()
+                .map(|x| x.parse().unwrap())
+                .collect();
+            (attr(l, "Name"), [p[0], p[1], p[2]])
+        })
+        .collect()
+}
+
+/// `scenes/fig503-wall.scene` (three heavy bodies thrown into a viscous wall) run by
+/// the CLI for 24 frames on each backend: each body's position agrees within 0.05
+/// (a tenth of its particle size) at frames 12 and 24 (they reach the wall at ~20).
+#[test]
+fn fig503_bodies_agree_between_gpu_and_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/fig503-wall.scene");
+    for backend in ["gpu", "cpu"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
+            .args(["run", "--backend", backend, "--frames", "24", "--out"])
+            .arg(dir.path().join(backend))
+            .arg(&scene)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{backend}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    for frame in ["0012", "0024"] {
+        let read = |b: &str| {
+            objects(
+                &std::fs::read_to_string(
+                    dir.path().join(b).join(format!("fig503-wall.{frame}.sim")),
+                )
+                .unwrap(),
+            )
+        };
+        let (g, c) = (read("gpu"), read("cpu"));
+        assert_eq!(g.len(), 3, "frame {frame}: objects {g:?}");
+        for ((ng, pg), (nc, pc)) in g.iter().zip(&c) {
+            assert_eq!(ng, nc);
+            let d = [pg[0] - pc[0], pg[1] - pc[1], pg[2] - pc[2]];
+            eprintln!("frame {frame}, {ng}: |gpu - cpu| = {:.3e}", len(d));
+            assert!(len(d) <= 0.05, "frame {frame}, {ng}: gpu {pg:?} cpu {pc:?}");
+        }
+    }
+}
