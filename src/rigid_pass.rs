@@ -47,6 +47,10 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
+/// A body's force (mass·length/time²) and torque about its centre of mass
+/// (force·length), as the GPU backend sums them.
+pub type ForceTorque = ([f64; 3], [f64; 3]);
+
 /// Sorted places per parallel task of the per-particle loops.
 const CHUNK: usize = 4096;
 
@@ -295,7 +299,7 @@ impl RigidPass {
     /// Step 3 with the sums already made (the GPU backend): `sums[k]` is the force
     /// (mass·length/time²) on body `k`'s particles and its torque about the centre of
     /// mass (force·length). Static bodies ignore theirs.
-    pub fn apply_body_forces(&mut self, sums: &[([f64; 3], [f64; 3])]) {
+    pub fn apply_body_forces(&mut self, sums: &[ForceTorque]) {
         for (body, (f, t)) in self.bodies.iter_mut().zip(sums) {
             if body.is_dynamic {
                 body.force += DVec3::from_array(*f);

@@ -142,7 +142,7 @@ fn reduce_kernel_matches_a_cpu_sum() {
             mag += fk.length();
             reach = reach.max(rk.length());
         }
-        let (gf, gt) = (d(got[b].0), d(got[b].1));
+        let (gf, gt) = (d(got[b][0]), d(got[b][1]));
         assert!(
             (gf - f).length() <= 2e-5 * mag + 1e-6,
             "body {b} ({} particles): force gpu {gf} cpu {f}",

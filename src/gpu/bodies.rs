@@ -16,7 +16,7 @@ use super::layout::groups_for;
 use super::scatter::ParticleSet;
 use super::{GpuError, shader_source};
 use crate::rigid_body::RigidBody;
-use crate::rigid_pass::RigidPass;
+use crate::rigid_pass::{ForceTorque, RigidPass};
 use crate::world::World;
 use bytemuck::{Pod, Zeroable, cast_slice};
 
@@ -187,7 +187,7 @@ impl BodiesKernel {
         offsets: &[[f32; 3]],
         ranges: &[BodyRange],
         transforms: &[BodyTransform],
-    ) -> Result<Vec<([f32; 3], [f32; 3])>, GpuError> {
+    ) -> Result<Vec<[[f32; 3]; 2]>, GpuError> {
         let k = BodiesKernel::new(ctx)?;
         let n = id.len();
         let nb = ranges.len();
@@ -233,7 +233,7 @@ impl BodiesKernel {
         Ok((0..nb)
             .map(|b| {
                 let (f, t) = (v[2 * b], v[2 * b + 1]);
-                ([f[0], f[1], f[2]], [t[0], t[1], t[2]])
+                [[f[0], f[1], f[2]], [t[0], t[1], t[2]]]
             })
             .collect())
     }
@@ -345,7 +345,7 @@ impl GpuBodies {
 
     /// Maps the staging buffer after the submission that copied into it and returns
     /// the per-body `(force, torque)` sums (blocking).
-    pub fn read_sums(&self, ctx: &GpuContext) -> Result<Vec<([f64; 3], [f64; 3])>, GpuError> {
+    pub fn read_sums(&self, ctx: &GpuContext) -> Result<Vec<ForceTorque>, GpuError> {
         let nb = self.count as usize;
         if nb == 0 {
             return Ok(Vec::new());

@@ -84,10 +84,15 @@ pub fn read_u32(
 }
 
 /// Bytes the GPU backend allocates per particle: two sets of (pos, vel: 16 bytes
-/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots.
+/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots;
+/// with dynamic bodies also a body offset (16) and the inverse permutation (4).
 pub fn gpu_bytes_per_particle(world: &World) -> usize {
-    let _ = world;
-    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE
+    let bodies = if world.has_dynamic_bodies() {
+        16 + 4
+    } else {
+        0
+    };
+    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE + bodies
 }
 
 /// The [`layout::SimParams`] of a world.

@@ -37,13 +37,16 @@ struct Pending {
     submission: wgpu::SubmissionIndex,
 }
 
+/// A dynamic body's first particle id and its particles' positions and velocities.
+type BodyParticles = (usize, Vec<[f64; 3]>, Vec<[f64; 3]>);
+
 /// The bodies at the moment a snapshot was requested: their states and, per dynamic
-/// body, its first particle id and its particles' positions and velocities (the device
-/// holds them where they were placed at the start of the last substep).
+/// body, its particles where the body is then (the device holds them where they were
+/// placed at the start of the last substep).
 #[derive(Default)]
 struct BodySnapshot {
     states: Vec<crate::rigid_pass::BodyState>,
-    particles: Vec<(usize, Vec<[f64; 3]>, Vec<[f64; 3]>)>,
+    particles: Vec<BodyParticles>,
 }
 
 /// The GPU backend.
@@ -87,7 +90,7 @@ pub struct GpuSolver {
 pub fn buffer_plan(world: &World) -> Vec<(String, u64, bool)> {
     let n = world.particle_count() as u64;
     let b = world.grid.bucket_count as u64;
-    vec![
+    let mut plan = vec![
         ("positions (16 bytes × particles)".into(), n * 16, true),
         ("velocities (16 bytes × particles)".into(), n * 16, true),
         ("forces (16 bytes × particles)".into(), n * 16, true),
@@ -116,7 +119,14 @@ pub fn buffer_plan(world: &World) -> Vec<(String, u64, bool)> {
             n * SNAPSHOT_BYTES_PER_PARTICLE as u64,
             false,
         ),
-    ]
+    ];
+    if world.has_dynamic_bodies() {
+        let nb = world.bodies.len() as u64;
+        plan.push(("body offsets (16 bytes × particles)".into(), n * 16, true));
+        plan.push(("place of id (4 bytes × particles)".into(), n * 4, true));
+        plan.push(("body transforms (96 bytes × bodies)".into(), nb * 96, true));
+    }
+    plan
 }
 
 /// Refuses a world that does not fit `limits`, naming the limit, before anything is
@@ -343,16 +353,7 @@ impl GpuSolver {
         if self.n > 0 {
             self.cur = 1 - self.cur;
         }
-        let (dt, g) = (self.world.dt, self.world.gravity);
-        if let Some(b) = self.bodies.as_mut() {
-            let r = &mut b.rigid;
-            r.apply_body_forces(&sums);
-            r.integrate(dt, g);
-            r.collide_bodies_rigid();
-            if let Some(w) = self.world.walls.as_ref() {
-                r.collide_walls(w);
-            }
-        }
+        self.rigid_pass(&sums);
         Ok(())
     }
 
@@ -404,6 +405,8 @@ impl GpuSolver {
 
     /// Runs one substep pass by pass, each pass in its own submission waited on, and
     /// returns each pass's wall time (for profiling; slower than [`Self::run_substeps`]).
+    /// With dynamic bodies it adds their placement, their reduction with the read-back
+    /// of the sums, and the CPU rigid-body pass.
     pub fn profile_substep(
         &mut self,
     ) -> Result<Vec<(&'static str, std::time::Duration)>, GpuError> {
@@ -412,39 +415,91 @@ impl GpuSolver {
             return Ok(out);
         }
         let (cur, next) = (self.cur, 1 - self.cur);
-        let ctx = &self.ctx;
-        ctx.wait()?;
-        for pass_index in 0..5 {
+        self.ctx.wait()?;
+        if let Some(b) = &self.bodies {
+            b.write_transforms(&self.ctx);
+        }
+        let has_bodies = self.bodies.is_some();
+        let mut sums = Vec::new();
+        for pass_index in 0..7 {
+            if !has_bodies && (pass_index == 0 || pass_index == 6) {
+                continue;
+            }
+            let ctx = &self.ctx;
             let t = std::time::Instant::now();
             let mut enc = ctx.device.create_command_encoder(&Default::default());
-            if pass_index == 0 {
+            if pass_index == 1 {
                 enc.clear_buffer(&self.starts, 0, None);
             }
             {
                 let mut pass = enc.begin_compute_pass(&Default::default());
-                match pass_index {
-                    0 => self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n),
-                    1 => self.scan.record(ctx, &mut pass, &self.scan_plan),
-                    2 => self
+                match (pass_index, &self.bodies) {
+                    (0, Some(b)) => b.kernel.record_place(ctx, &mut pass, &b.bg[cur], self.n),
+                    (1, _) => self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n),
+                    (2, _) => self.scan.record(ctx, &mut pass, &self.scan_plan),
+                    (3, _) => self
                         .scatter
                         .record(ctx, &mut pass, &self.bg_scatter[cur], self.n),
-                    3 => {
+                    (4, _) => {
                         if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
                             k.record(ctx, &mut pass, &bg[next], self.n);
                         }
                     }
-                    _ => self
-                        .integrate
-                        .record(ctx, &mut pass, &self.bg_integrate[next], self.n),
+                    (5, _) => {
+                        self.integrate
+                            .record(ctx, &mut pass, &self.bg_integrate[next], self.n)
+                    }
+                    (6, Some(b)) => {
+                        b.kernel
+                            .record_reduce(ctx, &mut pass, &b.bg[next], self.n, b.count())
+                    }
+                    _ => {}
                 }
             }
+            if let (6, Some(b)) = (pass_index, &self.bodies) {
+                b.record_copy(&mut enc);
+            }
             ctx.queue.submit([enc.finish()]);
-            ctx.wait()?;
-            let name = ["hash+count", "prefix sum", "scatter", "forces", "integrate"][pass_index];
+            if let (6, Some(b)) = (pass_index, &self.bodies) {
+                sums = b.read_sums(ctx)?;
+            } else {
+                ctx.wait()?;
+            }
+            let name = [
+                "bodies place",
+                "hash+count",
+                "prefix sum",
+                "scatter",
+                "forces",
+                "integrate",
+                "bodies reduce+read",
+            ][pass_index];
             out.push((name, t.elapsed()));
         }
         self.cur = next;
+        let t = std::time::Instant::now();
+        if self.rigid_pass(&sums) {
+            out.push(("rigid pass (cpu)", t.elapsed()));
+        }
         Ok(out)
+    }
+
+    /// The CPU half of a substep with dynamic bodies, given the per-body sums of the
+    /// device: forces into the bodies, integration, body–body contacts, walls. False
+    /// without dynamic bodies.
+    fn rigid_pass(&mut self, sums: &[crate::rigid_pass::ForceTorque]) -> bool {
+        let (dt, g) = (self.world.dt, self.world.gravity);
+        let Some(b) = self.bodies.as_mut() else {
+            return false;
+        };
+        let r = &mut b.rigid;
+        r.apply_body_forces(sums);
+        r.integrate(dt, g);
+        r.collide_bodies_rigid();
+        if let Some(w) = self.world.walls.as_ref() {
+            r.collide_walls(w);
+        }
+        true
     }
 
     /// Records and submits `count` substeps in one submission.
