@@ -73,6 +73,29 @@ struct PairContact {
     count: u32,
 }
 
+/// The body particles sorted by cell ([`RigidPass::body_grid`]): the grid, the
+/// bucket starts (`bucket_count + 1`) and the sorted positions, ids and entities.
+#[derive(Debug, Clone)]
+pub struct BodyGrid {
+    grid: GridParams,
+    starts: Vec<u32>,
+    pos: Vec<[f32; 3]>,
+    id: Vec<u32>,
+    ent: Vec<u32>,
+}
+
+impl Default for BodyGrid {
+    fn default() -> Self {
+        BodyGrid {
+            grid: bytemuck::Zeroable::zeroed(),
+            starts: Vec::new(),
+            pos: Vec::new(),
+            id: Vec::new(),
+            ent: Vec::new(),
+        }
+    }
+}
+
 /// A body's state at one moment, for snapshots and output.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyState {
@@ -255,44 +278,53 @@ impl RigidPass {
         self.resolve_contacts(pairs)
     }
 
-    /// Step 5 without the solver's grid (the GPU backend, where the sorted arrays stay
-    /// on the device): every body particle is put where its body is now, the body
-    /// particles alone are sorted into a small grid with the world's cell (buckets
-    /// sized to the body particles), and the contacts are found and answered as in
-    /// [`RigidPass::collide_bodies`]. Candidates come from the current transforms (the
-    /// CPU path takes them from the sort at the substep's start; the contacts found
-    /// agree but for pairs that come within reach during the substep). Returns the
-    /// number of body pairs in contact.
-    pub fn collide_bodies_rigid(&mut self) -> usize {
+    /// The body particles alone, sorted into a small grid for step 5 without the
+    /// solver's grid (the GPU backend, where the sorted arrays stay on the device):
+    /// every body particle where its body is now, the world's cells, buckets sized to
+    /// the body particles. Built before [`RigidPass::integrate`], it holds the same
+    /// candidates as the solver's sort at the substep's start. Empty when no two bodies
+    /// can touch.
+    pub fn body_grid(&self) -> BodyGrid {
         if !self.contacts {
-            return 0;
+            return BodyGrid::default();
         }
         let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
         let grid = shrink_grid(self.grid, total);
-        let mut pos: Vec<[f64; 3]> = Vec::with_capacity(total);
+        let mut pos: Vec<[f32; 3]> = Vec::with_capacity(total);
         let mut id: Vec<u32> = Vec::with_capacity(total);
         let mut ent: Vec<u32> = Vec::with_capacity(total);
         for (k, b) in self.bodies.iter().enumerate() {
             for (j, p) in b.points.iter().enumerate() {
-                pos.push(b.world_point(*p).to_array());
+                let x = b.world_point(*p);
+                pos.push([x.x as f32, x.y as f32, x.z as f32]);
                 id.push(self.info[k].first + j as u32);
                 ent.push(self.fluid_count + k as u32);
             }
         }
-        let keys: Vec<u32> = pos
-            .iter()
-            .map(|p| grid.key_of([p[0] as f32, p[1] as f32, p[2] as f32]))
-            .collect();
+        let keys: Vec<u32> = pos.iter().map(|p| grid.key_of(*p)).collect();
         let mut starts = Vec::new();
         crate::grid::count_buckets(&grid, &keys, &mut starts);
         crate::grid::exclusive_prefix_sum(&mut starts);
         let (mut cursor, mut order) = (Vec::new(), Vec::new());
         crate::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
         starts.push(total as u32);
-        let spos: Vec<[f64; 3]> = order.iter().map(|&o| pos[o as usize]).collect();
-        let sid: Vec<u32> = order.iter().map(|&o| id[o as usize]).collect();
-        let sent: Vec<u32> = order.iter().map(|&o| ent[o as usize]).collect();
-        let pairs = self.find_contacts_in(grid, &starts, &spos, &sid, &sent);
+        BodyGrid {
+            grid,
+            pos: order.iter().map(|&o| pos[o as usize]).collect(),
+            id: order.iter().map(|&o| id[o as usize]).collect(),
+            ent: order.iter().map(|&o| ent[o as usize]).collect(),
+            starts,
+        }
+    }
+
+    /// Step 5 through a [`RigidPass::body_grid`] instead of the solver's grid: the
+    /// contacts are found and answered as in [`RigidPass::collide_bodies`]. Returns
+    /// the number of body pairs in contact.
+    pub fn collide_bodies_in(&mut self, g: &BodyGrid) -> usize {
+        if !self.contacts || g.pos.is_empty() {
+            return 0;
+        }
+        let pairs = self.find_contacts_in(g.grid, &g.starts, &g.pos, &g.id, &g.ent);
         self.resolve_contacts(pairs)
     }
 

@@ -455,3 +455,67 @@ fn body_passes_agree_across_precision_and_pair_mode() {
         assert!((v[0][k] - v[1][k]).abs() < 0.02 * v[0][0], "{v:?}");
     }
 }
+
+/// The GPU backend's contact search (`RigidPass::body_grid` + `collide_bodies_in`,
+/// a small grid over the body particles alone) answers the same contacts as the CPU
+/// solver's (`collide_bodies` over the sort of every particle): two overlapping
+/// spheres closing in, a static box touching one of them, fluid particles around.
+#[test]
+fn body_grid_contacts_match_the_solver_grid() {
+    let mut sc = scene(
+        [0.0; 3],
+        vec![fluid(
+            "mist",
+            lattice([-3.0, 2.0, -1.0], [6, 2, 2], 1.0, 0.1, 5),
+        )],
+    );
+    let mut a = object("a", ObjectShape::Sphere { radius: 1.0 }, [-0.9, 0.0, 0.0]);
+    a.initial_linear_velocity = [1.0, 0.3, 0.0];
+    let mut b = object("b", ObjectShape::Sphere { radius: 1.0 }, [0.9, 0.2, 0.1]);
+    b.initial_linear_velocity = [-1.0, 0.0, 0.2];
+    b.initial_angular_velocity = [0.0, 0.5, 0.0];
+    let mut post = object(
+        "post",
+        ObjectShape::Box {
+            width: 1.0,
+            height: 3.0,
+            depth: 1.0,
+        },
+        [2.3, 0.0, 0.0],
+    );
+    post.is_dynamic = false;
+    sc.objects = vec![a, b, post];
+    let w = World::from_scene(sc, WorldOptions::default()).unwrap();
+    let g = w.grid;
+    let n = w.particle_count();
+    let pos: Vec<[f32; 3]> = w
+        .positions
+        .iter()
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    let mut keys = Vec::new();
+    softsub::grid::compute_keys(&g, &pos, &mut keys);
+    let mut starts = Vec::new();
+    softsub::grid::count_buckets(&g, &keys, &mut starts);
+    softsub::grid::exclusive_prefix_sum(&mut starts);
+    let (mut cursor, mut order) = (Vec::new(), Vec::new());
+    softsub::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
+    starts.push(n as u32);
+    let spos: Vec<[f32; 3]> = order.iter().map(|&o| pos[o as usize]).collect();
+    let sent: Vec<u32> = order.iter().map(|&o| w.entity_of[o as usize]).collect();
+    let mut cpu = softsub::rigid_pass::RigidPass::new(&w);
+    let mut gpu = cpu.clone();
+    let grid = gpu.body_grid();
+    let pairs_cpu = cpu.collide_bodies(&starts, &spos, &order, &sent);
+    let pairs_gpu = gpu.collide_bodies_in(&grid);
+    assert_eq!(pairs_cpu, 2, "a–b and b–post touch");
+    assert_eq!(pairs_gpu, pairs_cpu);
+    for (c, g) in cpu.states().iter().zip(gpu.states()) {
+        for k in 0..3 {
+            assert!((c.centre_of_mass[k] - g.centre_of_mass[k]).abs() < 1e-9);
+            assert!((c.linear_velocity[k] - g.linear_velocity[k]).abs() < 1e-9);
+            assert!((c.angular_velocity[k] - g.angular_velocity[k]).abs() < 1e-9);
+        }
+    }
+    assert!(cpu.states()[0].linear_velocity[0] < 1.0, "no impulse on a");
+}

@@ -299,3 +299,69 @@ fn fig503_bodies_agree_between_gpu_and_cpu() {
         }
     }
 }
+
+/// Body–body contacts on the GPU backend (the CPU contact search over the body
+/// particles alone): two equal spheres, restitution 1, one hit head on and one hit
+/// off centre (0.8 radii above), 50 substeps a frame for 3 s, on both backends: each
+/// body's velocity agrees within 1 % of the incoming speed, and linear momentum is
+/// conserved on the GPU within 1e-9.
+#[test]
+fn colliding_spheres_like_on_the_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    for dy in [0.0, 0.8] {
+        let ball = |name: &str, at: [f64; 3], v: [f64; 3]| ObjectDesc {
+            name: name.into(),
+            shape: ObjectShape::Sphere { radius: 1.0 },
+            particle_size: 0.5,
+            uniform_scale: 1.0,
+            initial_position: at,
+            initial_rotation: [0.0; 3],
+            initial_linear_velocity: v,
+            initial_angular_velocity: [0.0; 3],
+            normal_attenuation: 1.0,
+            tangent_attenuation: 1.0,
+            mass: 1.0,
+            is_dynamic: true,
+        };
+        let mut sc = scene([0.0; 3], vec![]);
+        sc.objects = vec![
+            ball("a", [-3.0, 0.0, 0.0], [2.0, 0.0, 0.0]),
+            ball("b", [3.0, dy, 0.0], [0.0; 3]),
+        ];
+        let run = |backend| {
+            let mut s = solver(sc.clone(), 50, backend);
+            for f in 1..=72 {
+                s.step_frame(f).unwrap();
+            }
+            s.snapshot_now(72).unwrap().bodies
+        };
+        let (g, c) = (run(Backend::Gpu), run(Backend::Cpu));
+        let p: Vec<f64> = (0..3)
+            .map(|k| g[0].linear_velocity[k] + g[1].linear_velocity[k])
+            .collect();
+        assert!(
+            (p[0] - 2.0).abs() + p[1].abs() + p[2].abs() < 1e-9,
+            "dy {dy}: momentum {p:?}"
+        );
+        for (bg, bc) in g.iter().zip(&c) {
+            let d = [
+                bg.linear_velocity[0] - bc.linear_velocity[0],
+                bg.linear_velocity[1] - bc.linear_velocity[1],
+                bg.linear_velocity[2] - bc.linear_velocity[2],
+            ];
+            eprintln!(
+                "dy {dy}: gpu {:?} cpu {:?}",
+                bg.linear_velocity, bc.linear_velocity
+            );
+            assert!(
+                len(d) <= 0.02,
+                "dy {dy}: velocity gpu {:?} cpu {:?}",
+                bg.linear_velocity,
+                bc.linear_velocity
+            );
+        }
+        assert!(len(c[1].linear_velocity) > 0.5, "dy {dy}: b was never hit");
+    }
+}

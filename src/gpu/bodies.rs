@@ -8,7 +8,7 @@
 //! integrate (object particles are skipped by their negative inverse mass) →
 //! `invert` + `reduce` (on the sorted set) → copy the sums to a staging buffer →
 //! submit and wait → [`RigidPass::apply_body_forces`], [`RigidPass::integrate`],
-//! [`RigidPass::collide_bodies_rigid`], [`RigidPass::collide_walls`].
+//! [`RigidPass::body_grid`] (before the integration), [`RigidPass::collide_bodies_in`], [`RigidPass::collide_walls`].
 //! A scene with no dynamic body creates none of this.
 
 use super::context::GpuContext;

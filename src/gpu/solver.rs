@@ -494,8 +494,11 @@ impl GpuSolver {
         };
         let r = &mut b.rigid;
         r.apply_body_forces(sums);
+        // Contact candidates from the transforms of the substep's start, as the CPU
+        // solver's sort has them.
+        let grid = r.body_grid();
         r.integrate(dt, g);
-        r.collide_bodies_rigid();
+        r.collide_bodies_in(&grid);
         if let Some(w) = self.world.walls.as_ref() {
             r.collide_walls(w);
         }
