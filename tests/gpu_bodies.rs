@@ -194,7 +194,8 @@ fn dropped_sphere_rebounds_like_on_the_cpu() {
 }
 
 /// The CPU test `moving_fluid_pushes_a_dynamic_box` on both backends: after 48
-/// frames the box's velocity agrees within 5 % of its speed, and it moved.
+/// frames the box's velocity agrees within 5 % of its speed, and it moved; the box's
+/// particles in the snapshots agree within 1e-3.
 #[test]
 fn moving_fluid_pushes_a_box_like_on_the_cpu() {
     if gpu().is_none() {
@@ -221,9 +222,21 @@ fn moving_fluid_pushes_a_box_like_on_the_cpu() {
         mass: 20.0,
         is_dynamic: true,
     }];
-    let g = trajectory(sc.clone(), 32, Backend::Gpu, 48);
-    let c = trajectory(sc, 32, Backend::Cpu, 48);
-    let (vg, vc) = (g[47].linear_velocity, c[47].linear_velocity);
+    let run = |backend| {
+        let mut s = solver(sc.clone(), 32, backend);
+        for f in 1..=48 {
+            s.step_frame(f).unwrap();
+        }
+        s.snapshot_now(48).unwrap()
+    };
+    let (g, c) = (run(Backend::Gpu), run(Backend::Cpu));
+    // The snapshots put the box's particles where the box is now, on both backends.
+    for i in 64..g.positions.len() {
+        let (pg, pc) = (g.positions[i], c.positions[i]);
+        let d = [pg[0] - pc[0], pg[1] - pc[1], pg[2] - pc[2]];
+        assert!(len(d) <= 1e-3, "box particle {i}: gpu {pg:?} cpu {pc:?}");
+    }
+    let (vg, vc) = (g.bodies[0].linear_velocity, c.bodies[0].linear_velocity);
     assert!(
         vc[0] * 20.0 > 0.1 * 64.0 * 3.0,
         "the box barely moved: {vc:?}"
@@ -364,4 +377,28 @@ fn colliding_spheres_like_on_the_cpu() {
         }
         assert!(len(c[1].linear_velocity) > 0.5, "dy {dy}: b was never hit");
     }
+}
+
+/// A scene without dynamic bodies runs none of the body passes on the GPU (static
+/// objects only: `fig502-viscous.scene`); one with dynamic bodies does.
+#[test]
+fn body_passes_run_only_with_dynamic_bodies() {
+    let Some(ctx) = gpu() else {
+        return;
+    };
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let world = |name: &str| {
+        let scene = softsub::scene::load_scene(&dir.join(name)).unwrap();
+        World::from_scene(scene, WorldOptions::default()).unwrap()
+    };
+    let w = world("fig502-viscous.scene");
+    assert!(!w.bodies.is_empty() && !w.has_dynamic_bodies());
+    let s = softsub::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+    assert!(!s.runs_body_passes());
+    let Some(ctx) = gpu() else {
+        return;
+    };
+    let w = world("fig503-wall.scene");
+    let s = softsub::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+    assert!(s.runs_body_passes());
 }

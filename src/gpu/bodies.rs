@@ -261,10 +261,16 @@ impl GpuBodies {
         force: &wgpu::Buffer,
         sets: &[ParticleSet; 2],
     ) -> Result<Self, GpuError> {
+        let nb = world.bodies.len();
+        let max_groups = ctx.limits.max_compute_workgroups_per_dimension;
+        if nb as u64 > max_groups as u64 {
+            return Err(GpuError::Unsupported(format!(
+                "{nb} objects: the body reduction runs one workgroup per object, at most {max_groups}; use `--backend cpu`"
+            )));
+        }
         let kernel = BodiesKernel::new(ctx)?;
         let rigid = RigidPass::new(world);
         let n = world.particle_count();
-        let nb = world.bodies.len();
         let e = wgpu::BufferUsages::empty();
         let mut body_of_entity = vec![NOT_A_BODY; world.entities.len()];
         let mut offsets = vec![[0f32; 4]; n];

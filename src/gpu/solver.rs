@@ -357,6 +357,12 @@ impl GpuSolver {
         Ok(())
     }
 
+    /// True when the scene has dynamic bodies and the body passes run (one
+    /// submission and one read-back per substep).
+    pub fn runs_body_passes(&self) -> bool {
+        self.bodies.is_some()
+    }
+
     /// The rigid bodies (their current state), in scene order; static objects only
     /// when the scene has no dynamic body.
     pub fn bodies(&self) -> Vec<crate::rigid_body::RigidBody> {
