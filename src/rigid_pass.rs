@@ -47,6 +47,10 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
+/// A body's force (mass·length/time²) and torque about its centre of mass
+/// (force·length), as the GPU backend sums them.
+pub type ForceTorque = ([f64; 3], [f64; 3]);
+
 /// Sorted places per parallel task of the per-particle loops.
 const CHUNK: usize = 4096;
 
@@ -67,6 +71,29 @@ struct PairContact {
     /// Deepest penetration `r_a + r_b − d` (length).
     depth: f64,
     count: u32,
+}
+
+/// The body particles sorted by cell ([`RigidPass::body_grid`]): the grid, the
+/// bucket starts (`bucket_count + 1`) and the sorted positions, ids and entities.
+#[derive(Debug, Clone)]
+pub struct BodyGrid {
+    grid: GridParams,
+    starts: Vec<u32>,
+    pos: Vec<[f32; 3]>,
+    id: Vec<u32>,
+    ent: Vec<u32>,
+}
+
+impl Default for BodyGrid {
+    fn default() -> Self {
+        BodyGrid {
+            grid: bytemuck::Zeroable::zeroed(),
+            starts: Vec::new(),
+            pos: Vec::new(),
+            id: Vec::new(),
+            ent: Vec::new(),
+        }
+    }
 }
 
 /// A body's state at one moment, for snapshots and output.
@@ -248,6 +275,73 @@ impl RigidPass {
             return 0;
         }
         let pairs = self.find_contacts(starts, pos, id, ent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// The body particles alone, sorted into a small grid for step 5 without the
+    /// solver's grid (the GPU backend, where the sorted arrays stay on the device):
+    /// every body particle where its body is now, the world's cells, buckets sized to
+    /// the body particles. Built before [`RigidPass::integrate`], it holds the same
+    /// candidates as the solver's sort at the substep's start. Empty when no two bodies
+    /// can touch.
+    pub fn body_grid(&self) -> BodyGrid {
+        if !self.contacts {
+            return BodyGrid::default();
+        }
+        let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
+        let grid = shrink_grid(self.grid, total);
+        let mut pos: Vec<[f32; 3]> = Vec::with_capacity(total);
+        let mut id: Vec<u32> = Vec::with_capacity(total);
+        let mut ent: Vec<u32> = Vec::with_capacity(total);
+        for (k, b) in self.bodies.iter().enumerate() {
+            for (j, p) in b.points.iter().enumerate() {
+                let x = b.world_point(*p);
+                pos.push([x.x as f32, x.y as f32, x.z as f32]);
+                id.push(self.info[k].first + j as u32);
+                ent.push(self.fluid_count + k as u32);
+            }
+        }
+        let keys: Vec<u32> = pos.iter().map(|p| grid.key_of(*p)).collect();
+        let mut starts = Vec::new();
+        crate::grid::count_buckets(&grid, &keys, &mut starts);
+        crate::grid::exclusive_prefix_sum(&mut starts);
+        let (mut cursor, mut order) = (Vec::new(), Vec::new());
+        crate::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
+        starts.push(total as u32);
+        BodyGrid {
+            grid,
+            pos: order.iter().map(|&o| pos[o as usize]).collect(),
+            id: order.iter().map(|&o| id[o as usize]).collect(),
+            ent: order.iter().map(|&o| ent[o as usize]).collect(),
+            starts,
+        }
+    }
+
+    /// Step 5 through a [`RigidPass::body_grid`] instead of the solver's grid: the
+    /// contacts are found and answered as in [`RigidPass::collide_bodies`]. Returns
+    /// the number of body pairs in contact.
+    pub fn collide_bodies_in(&mut self, g: &BodyGrid) -> usize {
+        if !self.contacts || g.pos.is_empty() {
+            return 0;
+        }
+        let pairs = self.find_contacts_in(g.grid, &g.starts, &g.pos, &g.id, &g.ent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// Step 3 with the sums already made (the GPU backend): `sums[k]` is the force
+    /// (mass·length/time²) on body `k`'s particles and its torque about the centre of
+    /// mass (force·length). Static bodies ignore theirs.
+    pub fn apply_body_forces(&mut self, sums: &[ForceTorque]) {
+        for (body, (f, t)) in self.bodies.iter_mut().zip(sums) {
+            if body.is_dynamic {
+                body.force += DVec3::from_array(*f);
+                body.torque += DVec3::from_array(*t);
+            }
+        }
+    }
+
+    /// One impulse and one positional correction per touching pair of bodies.
+    fn resolve_contacts(&mut self, pairs: BTreeMap<(u32, u32), PairContact>) -> usize {
         let count = pairs.len();
         for ((a, b), c) in pairs {
             let (a, b) = (a as usize, b as usize);
@@ -278,7 +372,18 @@ impl RigidPass {
         id: &[u32],
         ent: &[u32],
     ) -> BTreeMap<(u32, u32), PairContact> {
-        let grid = self.grid;
+        self.find_contacts_in(self.grid, starts, pos, id, ent)
+    }
+
+    /// [`Self::find_contacts`] over arrays sorted by `grid`.
+    fn find_contacts_in<T: Real>(
+        &self,
+        grid: GridParams,
+        starts: &[u32],
+        pos: &[[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) -> BTreeMap<(u32, u32), PairContact> {
         let partial: Vec<BTreeMap<(u32, u32), PairContact>> = (0..pos.len())
             .into_par_iter()
             .chunks(CHUNK)
@@ -356,5 +461,34 @@ impl RigidPass {
                 collide_with_walls(b, &particles, walls);
             }
         }
+    }
+}
+
+/// `grid` with the same cells and fewer buckets, at most `max(64, 2 · next_pow2(n))`
+/// (each axis keeps at least 4, so the 27 neighbours of a cell stay distinct buckets):
+/// the periodic hash stays exact, far cells merely share buckets.
+fn shrink_grid(grid: GridParams, n: usize) -> GridParams {
+    let total = grid.bucket_count.trailing_zeros();
+    let mut log = [
+        grid.shift_y,
+        grid.shift_z - grid.shift_y,
+        total - grid.shift_z,
+    ];
+    let budget = ((n.max(1) as u64).next_power_of_two() * 2).max(64);
+    while (1u64 << (log[0] + log[1] + log[2])) > budget {
+        let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
+        if log[k] <= 2 {
+            break;
+        }
+        log[k] -= 1;
+    }
+    GridParams {
+        bucket_count: 1 << (log[0] + log[1] + log[2]),
+        mask_x: (1 << log[0]) - 1,
+        mask_y: (1 << log[1]) - 1,
+        mask_z: (1 << log[2]) - 1,
+        shift_y: log[0],
+        shift_z: log[0] + log[1],
+        ..grid
     }
 }

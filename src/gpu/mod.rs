@@ -6,12 +6,16 @@
 //! A substep runs entirely on the device, in storage buffers: key and atomic count per
 //! particle ([`hash`]) → exclusive prefix sum over the buckets ([`prefix_sum`]) →
 //! scatter into bucket order ([`scatter`]) → forces gathered over the 27 neighbour
-//! cells ([`forces`]) → Euler and the walls ([`integrate`]). [`solver::GpuSolver`]
+//! cells ([`forces`]) → Euler and the walls ([`integrate`]). With dynamic rigid
+//! bodies, [`bodies`] places their particles before the hash and sums the forces on
+//! them per body after the integration; the sums come back every substep for the CPU's
+//! [`crate::rigid_pass::RigidPass`] (one submission per substep, not per frame). [`solver::GpuSolver`]
 //! owns the buffers and batches a frame's substeps into one submission; snapshots are
 //! copied into one of two staging buffers and read back while later frames run.
 //! Each kernel has a `run_alone` path the conformance tests (`tests/gpu_conformance.rs`)
 //! compare against its CPU twin.
 
+pub mod bodies;
 pub mod context;
 pub mod forces;
 pub mod hash;
@@ -80,10 +84,15 @@ pub fn read_u32(
 }
 
 /// Bytes the GPU backend allocates per particle: two sets of (pos, vel: 16 bytes
-/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots.
+/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots;
+/// with dynamic bodies also a body offset (16) and the inverse permutation (4).
 pub fn gpu_bytes_per_particle(world: &World) -> usize {
-    let _ = world;
-    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE
+    let bodies = if world.has_dynamic_bodies() {
+        16 + 4
+    } else {
+        0
+    };
+    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE + bodies
 }
 
 /// The [`layout::SimParams`] of a world.
@@ -138,14 +147,6 @@ pub fn create_gpu_solver(
     if world.force_eval == crate::forces::ForceEval::Analytic {
         return Err(GpuError::Unsupported(
             "analytic forces are CPU only; the GPU evaluates sampled tables (`--table N`)".into(),
-        )
-        .into());
-    }
-    if world.has_dynamic_bodies() {
-        return Err(GpuError::Unsupported(
-            "dynamic rigid bodies (IsDynamic=\"true\" objects) run on the CPU backend only so far; \
-             use `--backend cpu` (static objects run on the GPU)"
-                .into(),
         )
         .into());
     }
