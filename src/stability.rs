@@ -35,7 +35,7 @@
 //!
 //! # Measured map (the calibration)
 //!
-//! `cargo run --example stability_scan` (5×5×5 lattice, spacing `σ = 1`, jitter 0.1,
+//! `cargo bench --bench stability_scan` (5×5×5 lattice, spacing `σ = 1`, jitter 0.1,
 //! unit mass, `MinimumForce = -A`, `MaximumForce = 10 A`, no gravity or walls, 48
 //! frames at 24 fps, f64, analytic forces): the smallest substep count of
 //! 1, 2, 4, …, 256 that neither diverges nor gains `0.05 N ε` of energy. Excerpt (full
