@@ -14,56 +14,6 @@ use softsub::world::{Integrator, World, WorldOptions};
 
 const FRAMES: u32 = 48;
 
-fn scene(nu: f64, amp: f64, reach: f64, pair: bool) -> SceneDesc {
-    let mut positions = Vec::new();
-    if pair {
-        positions.push([0.0, 0.0, 0.0]);
-        positions.push([0.9, 0.0, 0.0]);
-    } else {
-        let mut rng = generate::SplitMix64::new(5);
-        for k in 0..5 {
-            for j in 0..5 {
-                for i in 0..5 {
-                    let mut p = [i as f64, j as f64, k as f64];
-                    for c in p.iter_mut() {
-                        *c += (rng.next_f64() * 2.0 - 1.0) * 0.1;
-                    }
-                    positions.push(p);
-                }
-            }
-        }
-    }
-    SceneDesc {
-        name: "scan".into(),
-        frames_per_second: 24.0,
-        frames: FRAMES,
-        substeps: 1,
-        camera: None,
-        environment: None,
-        gravity: [0.0; 3],
-        interactions: InteractionsDesc::default(),
-        fluids: vec![FluidDesc {
-            name: "jelly".into(),
-            function: ForceFunctionDesc {
-                shape: FunctionShape::LennardJones {
-                    amplitude: amp,
-                    finite_distance: 1.0,
-                },
-                distance: reach,
-                minimum_force: -amp,
-                maximum_force: 10.0 * amp,
-            },
-            viscosity: nu,
-            initial_speed: [0.0; 3],
-            particle_size: 1.0,
-            colour: [1.0; 3],
-            particle_mass: 1.0,
-            positions,
-        }],
-        objects: Vec::new(),
-    }
-}
-
 /// True when the run stays finite and gains no energy.
 fn stable(s: &SceneDesc, substeps: u32, integrator: Integrator) -> bool {
     let world = match World::from_scene(
@@ -114,7 +64,7 @@ fn main() {
         for &reach in &[1.3, 1.6, 2.2] {
             for &amp in &[0.5, 2.0, 8.0, 32.0] {
                 for &nu in &[0.0, 0.05, 0.2, 0.5, 2.0, 8.0] {
-                    let s = scene(nu, amp, reach, pair);
+                    let s = softsub::stability::calibration_scene(nu, amp, reach, pair);
                     let found = steps.iter().copied().find(|&n| stable(&s, n, integrator));
                     let world = World::from_scene(s.clone(), WorldOptions::default());
                     let (nb, rule) = match world {

@@ -69,7 +69,8 @@
 //! by about 2× typically.
 
 use crate::forces::{EntityKind, ForceFunction};
-use crate::scene::FunctionShape;
+use crate::scene::generate::SplitMix64;
+use crate::scene::{FluidDesc, ForceFunctionDesc, FunctionShape, InteractionsDesc, SceneDesc};
 use crate::world::{Entity, Integrator, World};
 
 /// `G`: the energy-growth exponent `ω² dt T` a finite run of explicit Euler tolerates
@@ -277,5 +278,59 @@ pub fn likely_cause(world: &World, e: &Entity) -> String {
             l.dt_max()
         ),
         None => "an interaction with another entity too stiff for the time step".into(),
+    }
+}
+
+/// The calibration scene of the stability map (`src/stability_map.md`): a jittered
+/// 5×5×5 Lennard-Jones lattice at rest spacing 1 (or, with `pair`, two particles 0.9
+/// apart), unit mass, `MinimumForce = -amplitude`, `MaximumForce = 10 amplitude`, no
+/// gravity and no walls, so total energy can only fall and a rise is the integrator's.
+pub fn calibration_scene(viscosity: f64, amplitude: f64, reach: f64, pair: bool) -> SceneDesc {
+    let mut positions = Vec::new();
+    if pair {
+        positions.push([0.0, 0.0, 0.0]);
+        positions.push([0.9, 0.0, 0.0]);
+    } else {
+        let mut rng = SplitMix64::new(5);
+        for k in 0..5 {
+            for j in 0..5 {
+                for i in 0..5 {
+                    let mut p = [i as f64, j as f64, k as f64];
+                    for c in p.iter_mut() {
+                        *c += (rng.next_f64() * 2.0 - 1.0) * 0.1;
+                    }
+                    positions.push(p);
+                }
+            }
+        }
+    }
+    SceneDesc {
+        name: "calibration".into(),
+        frames_per_second: 24.0,
+        frames: 48,
+        substeps: 1,
+        camera: None,
+        environment: None,
+        gravity: [0.0; 3],
+        interactions: InteractionsDesc::default(),
+        fluids: vec![FluidDesc {
+            name: "jelly".into(),
+            function: ForceFunctionDesc {
+                shape: FunctionShape::LennardJones {
+                    amplitude,
+                    finite_distance: 1.0,
+                },
+                distance: reach,
+                minimum_force: -amplitude,
+                maximum_force: 10.0 * amplitude,
+            },
+            viscosity,
+            initial_speed: [0.0; 3],
+            particle_size: 1.0,
+            colour: [1.0; 3],
+            particle_mass: 1.0,
+            positions,
+        }],
+        objects: Vec::new(),
     }
 }

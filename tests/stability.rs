@@ -11,52 +11,6 @@ use softsub::world::{Integrator, World, WorldOptions};
 
 const FRAMES: u32 = 48;
 
-/// A jittered 5×5×5 Lennard-Jones lattice at rest spacing 1, no gravity, no walls.
-fn lattice(nu: f64, amp: f64, reach: f64) -> SceneDesc {
-    let mut rng = generate::SplitMix64::new(5);
-    let mut positions = Vec::new();
-    for k in 0..5 {
-        for j in 0..5 {
-            for i in 0..5 {
-                let mut p = [i as f64, j as f64, k as f64];
-                for c in p.iter_mut() {
-                    *c += (rng.next_f64() * 2.0 - 1.0) * 0.1;
-                }
-                positions.push(p);
-            }
-        }
-    }
-    SceneDesc {
-        name: "lattice".into(),
-        frames_per_second: 24.0,
-        frames: FRAMES,
-        substeps: 1,
-        camera: None,
-        environment: None,
-        gravity: [0.0; 3],
-        interactions: InteractionsDesc::default(),
-        fluids: vec![FluidDesc {
-            name: "jelly".into(),
-            function: ForceFunctionDesc {
-                shape: FunctionShape::LennardJones {
-                    amplitude: amp,
-                    finite_distance: 1.0,
-                },
-                distance: reach,
-                minimum_force: -amp,
-                maximum_force: 10.0 * amp,
-            },
-            viscosity: nu,
-            initial_speed: [0.0; 3],
-            particle_size: 1.0,
-            colour: [1.0; 3],
-            particle_mass: 1.0,
-            positions,
-        }],
-        objects: Vec::new(),
-    }
-}
-
 fn world(s: &SceneDesc, substeps: u32) -> World {
     World::from_scene(
         s.clone(),
@@ -113,7 +67,7 @@ const CASES: [(f64, f64, f64); 6] = [
 fn what_the_rule_calls_stable_is_stable() {
     for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
         for &(nu, amp, reach) in &CASES {
-            let s = lattice(nu, amp, reach);
+            let s = softsub::stability::calibration_scene(nu, amp, reach, false);
             let n = assess_with(&world(&s, 1), integrator).suggested_substeps;
             let w = world(&s, n);
             assert_eq!(assess_with(&w, integrator).unstable().count(), 0);
@@ -131,7 +85,7 @@ fn what_the_rule_calls_unstable_by_a_margin_is_unstable() {
     let mut checked = 0;
     for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
         for &(nu, amp, reach) in &CASES {
-            let s = lattice(nu, amp, reach);
+            let s = softsub::stability::calibration_scene(nu, amp, reach, false);
             let n = assess_with(&world(&s, 1), integrator).suggested_substeps;
             // A clear margin: 8× the rule's largest stable dt (the rule is up to ~5×
             // conservative, see the measured map in `stability.rs`).
@@ -155,7 +109,7 @@ fn what_the_rule_calls_unstable_by_a_margin_is_unstable() {
 
 #[test]
 fn semi_implicit_needs_fewer_substeps_than_explicit_at_low_viscosity() {
-    let s = lattice(0.05, 8.0, 1.6);
+    let s = softsub::stability::calibration_scene(0.05, 8.0, 1.6, false);
     let w = world(&s, 1);
     let e = assess_with(&w, Integrator::Explicit).suggested_substeps;
     let si = assess_with(&w, Integrator::SemiImplicit).suggested_substeps;

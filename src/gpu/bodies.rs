@@ -12,7 +12,6 @@
 //! A scene with no dynamic body creates none of this.
 
 use super::context::GpuContext;
-use super::layout::groups_for;
 use super::scatter::ParticleSet;
 use super::{GpuError, shader_source};
 use crate::rigid_body::RigidBody;
@@ -151,10 +150,7 @@ impl BodiesKernel {
         bg: &wgpu::BindGroup,
         n: u32,
     ) {
-        let (x, y) = ctx.dispatch(groups_for(n));
-        pass.set_pipeline(&self.place);
-        pass.set_bind_group(0, bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        ctx.record_per_element(pass, &self.place, bg, n);
     }
 
     /// Inverts the bound (sorted) set's permutation, then sums the forces per body
@@ -167,10 +163,7 @@ impl BodiesKernel {
         n: u32,
         bodies: u32,
     ) {
-        let (x, y) = ctx.dispatch(groups_for(n));
-        pass.set_bind_group(0, bg, &[]);
-        pass.set_pipeline(&self.invert);
-        pass.dispatch_workgroups(x, y, 1);
+        ctx.record_per_element(pass, &self.invert, bg, n);
         if bodies > 0 {
             pass.set_pipeline(&self.reduce);
             pass.dispatch_workgroups(bodies, 1, 1);

@@ -317,6 +317,22 @@ impl GpuContext {
         super::layout::dispatch_size(groups, self.limits.max_compute_workgroups_per_dimension)
     }
 
+    /// Records `pipeline` with bind group 0 = `bg` over `n` elements, one thread each
+    /// (`WORKGROUP_SIZE`-thread groups, split in 2-D past the per-dimension limit): the
+    /// dispatch every per-particle kernel uses.
+    pub fn record_per_element(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        pipeline: &wgpu::ComputePipeline,
+        bg: &wgpu::BindGroup,
+        n: u32,
+    ) {
+        let (x, y) = self.dispatch(super::layout::groups_for(n));
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, bg, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
     /// Copies `buffer`'s first `size` bytes back to the CPU, blocking (tests, setup).
     pub fn read_back(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
         let size = size.max(4).next_multiple_of(4);

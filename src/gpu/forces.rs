@@ -4,7 +4,7 @@
 //! viscosity term, no damping → no damping term.
 
 use super::context::GpuContext;
-use super::layout::{SimParams, groups_for};
+use super::layout::SimParams;
 use super::scatter::ParticleSet;
 use super::{GpuError, shader_source};
 use crate::forces::PairRule;
@@ -93,10 +93,7 @@ impl ForcesKernel {
         bg: &wgpu::BindGroup,
         n: u32,
     ) {
-        let (x, y) = ctx.dispatch(groups_for(n));
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        ctx.record_per_element(pass, &self.pipeline, bg, n);
     }
 
     /// For conformance tests: the forces on an already sorted state (`starts` has

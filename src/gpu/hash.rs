@@ -2,7 +2,7 @@
 //! atomic's return value is kept as the particle's slot within its bucket.
 
 use super::context::GpuContext;
-use super::layout::{SimParams, groups_for};
+use super::layout::SimParams;
 use super::{GpuError, shader_source};
 use bytemuck::cast_slice;
 
@@ -46,10 +46,7 @@ impl HashKernel {
         bg: &wgpu::BindGroup,
         n: u32,
     ) {
-        let (x, y) = ctx.dispatch(groups_for(n));
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        ctx.record_per_element(pass, &self.pipeline, bg, n);
     }
 
     /// For conformance tests: runs the kernel alone on `positions` and returns
