@@ -5,7 +5,7 @@
 //! particle-substeps per second. Target (issue 2): >= 1e7 at 100k particles on 2 cores.
 
 mod common;
-use common::block_scene;
+use common::{bench_cpu_substep, block_scene, primed_cpu};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::cpu_solver::CpuSolver;
 use softsub::solver::{PairMode, Solver, SolverOptions};
@@ -24,14 +24,14 @@ pub fn substep(c: &mut Criterion) {
                 pair_mode: mode,
                 ..Default::default()
             };
-            let mut f32s = CpuSolver::<f32>::new(world.clone(), opts);
+            let f32s = primed_cpu::<f32>(&world, opts);
             group.bench_function(BenchmarkId::new(format!("f32/{mode:?}"), count), |b| {
-                b.iter(|| f32s.substep().expect("substep"))
+                bench_cpu_substep(b, &f32s)
             });
         }
-        let mut f64s = CpuSolver::<f64>::new(world.clone(), SolverOptions::default());
-        group.bench_function(BenchmarkId::new("f64/Gather", count), |b| {
-            b.iter(|| f64s.substep().expect("substep"))
+        let f64s = primed_cpu::<f64>(&world, SolverOptions::default());
+        group.bench_function(BenchmarkId::new("f64/PairOnce", count), |b| {
+            bench_cpu_substep(b, &f64s)
         });
     }
     group.finish();

@@ -6,12 +6,11 @@
 
 mod common;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use softsub::cpu_solver::CpuSolver;
 use softsub::gpu::context::GpuContext;
 use softsub::gpu::solver::GpuSolver;
-use softsub::solver::{Solver, SolverOptions, memory_estimate};
+use softsub::solver::{SolverOptions, memory_estimate};
 use softsub::world::{World, WorldOptions};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The shared benchmark block of about `n` particles.
 fn world(n: usize) -> World {
@@ -51,9 +50,9 @@ fn bench(c: &mut Criterion) {
             softsub::gpu::gpu_bytes_per_particle(&w)
         );
         group.throughput(Throughput::Elements(n as u64));
-        let mut cpu = CpuSolver::<f32>::new(w.clone(), opts);
+        let cpu = common::primed_cpu::<f32>(&w, opts);
         group.bench_function(BenchmarkId::new("cpu", n), |b| {
-            b.iter(|| cpu.substep().expect("cpu substep"))
+            common::bench_cpu_substep(b, &cpu)
         });
         if let Some(a) = &adapter {
             let ctx = GpuContext::from_adapter(a.clone()).expect("device");
@@ -62,17 +61,7 @@ fn bench(c: &mut Criterion) {
             let passes = gpu.profile_substep().expect("profile");
             eprintln!("{n} particles on {name}, one substep pass by pass: {passes:?}");
             group.bench_function(BenchmarkId::new(format!("gpu {name}"), n), |b| {
-                b.iter_custom(|iters| {
-                    let start = Instant::now();
-                    let mut left = iters;
-                    while left > 0 {
-                        let k = left.min(64) as u32;
-                        gpu.run_substeps(k).expect("gpu substeps");
-                        left -= k as u64;
-                    }
-                    gpu.context().wait().expect("gpu wait");
-                    start.elapsed()
-                })
+                common::bench_gpu_substeps(b, a, &w, opts)
             });
         }
     }

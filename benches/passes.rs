@@ -14,7 +14,7 @@
 //! Criterion's "elem/s" is particle-substeps (or particle-passes) per second.
 
 mod common;
-use common::{block_scene, two_fluid_block};
+use common::{bench_cpu_substep, bench_gpu_substeps, block_scene, primed_cpu, two_fluid_block};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::cpu_solver::CpuSolver;
 use softsub::gpu::context::GpuContext;
@@ -102,20 +102,11 @@ fn scaling(c: &mut Criterion) {
         let w = world(block_scene(n));
         let count = w.particle_count();
         g.throughput(Throughput::Elements(count as u64));
-        let mut s = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
-        g.bench_function(BenchmarkId::new("cpu", count), |b| {
-            b.iter(|| s.substep().expect("substep"))
-        });
+        let s = primed_cpu::<f32>(&w, SolverOptions::default());
+        g.bench_function(BenchmarkId::new("cpu", count), |b| bench_cpu_substep(b, &s));
         if let Some(a) = gpu.as_ref().filter(|_| n <= gpu_max()) {
-            let ctx = GpuContext::from_adapter(a.clone()).expect("device");
-            let mut s = GpuSolver::new(ctx, w, SolverOptions::default()).expect("gpu solver");
             g.bench_function(BenchmarkId::new("gpu", count), |b| {
-                b.iter_custom(|iters| {
-                    let t = Instant::now();
-                    s.run_substeps(iters as u32).expect("substeps");
-                    s.context().wait().expect("wait");
-                    t.elapsed()
-                })
+                bench_gpu_substeps(b, a, &w, SolverOptions::default())
             });
         }
     }
@@ -165,8 +156,8 @@ fn specialise(c: &mut Criterion) {
     ] {
         let w = world(scene);
         g.throughput(Throughput::Elements(w.particle_count() as u64));
-        let mut s = CpuSolver::<f32>::new(w, SolverOptions::default());
-        g.bench_function(name, |b| b.iter(|| s.substep().expect("substep")));
+        let s = primed_cpu::<f32>(&w, SolverOptions::default());
+        g.bench_function(name, |b| bench_cpu_substep(b, &s));
     }
     g.finish();
 }

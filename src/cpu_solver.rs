@@ -373,6 +373,7 @@ pub fn apply_walls<T: Real>(x: &mut V3<T>, v: &mut V3<T>, w: &WallsT<T>) {
 }
 
 /// The CPU backend. State in sorted order, structure of arrays.
+#[derive(Clone)]
 pub struct CpuSolver<T: Real> {
     world: World,
     options: SolverOptions,

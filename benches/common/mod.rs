@@ -1,7 +1,58 @@
 //! The benchmark scenes, shared by every bench.
 #![allow(dead_code)]
 
+use criterion::{BatchSize, Bencher};
+use softsub::cpu_solver::{CpuSolver, Real};
+use softsub::gpu::context::GpuContext;
+use softsub::gpu::solver::GpuSolver;
 use softsub::scene::*;
+use softsub::solver::{Solver, SolverOptions};
+use softsub::world::World;
+use std::time::{Duration, Instant};
+
+/// A CPU solver one substep in (the state sorted, the forces computed once).
+pub fn primed_cpu<T: Real>(world: &World, options: SolverOptions) -> CpuSolver<T> {
+    let mut s = CpuSolver::<T>::new(world.clone(), options);
+    s.substep().expect("substep");
+    s
+}
+
+/// Times one CPU substep, every iteration from the same primed state (a clone of
+/// `template`, made outside the timing): the scene does not drift while measured.
+pub fn bench_cpu_substep<T: Real>(b: &mut Bencher<'_>, template: &CpuSolver<T>) {
+    b.iter_batched_ref(
+        || template.clone(),
+        |s| s.substep().expect("substep"),
+        BatchSize::LargeInput,
+    )
+}
+
+/// Times GPU substeps: each sample builds a fresh solver on `adapter` and primes it by
+/// one substep (not timed), then runs the sample's substeps in batches of 64 and waits
+/// for the device.
+pub fn bench_gpu_substeps(
+    b: &mut Bencher<'_>,
+    adapter: &wgpu::Adapter,
+    world: &World,
+    options: SolverOptions,
+) {
+    b.iter_custom(|iters| {
+        let ctx = GpuContext::from_adapter(adapter.clone()).expect("device");
+        let mut s = GpuSolver::new(ctx, world.clone(), options).expect("gpu solver");
+        s.run_substeps(1).expect("substep");
+        s.context().wait().expect("wait");
+        let start = Instant::now();
+        let mut left = iters;
+        while left > 0 {
+            let k = left.min(64) as u32;
+            s.run_substeps(k).expect("gpu substeps");
+            left -= k as u64;
+        }
+        s.context().wait().expect("wait");
+        let t: Duration = start.elapsed();
+        t
+    })
+}
 
 /// A jittered cubic block of about `n` particles at spacing 1 (FiniteDistance 1,
 /// InteractionDistance 1.6, Viscosity 0.5) resting in a container under gravity: the
