@@ -123,6 +123,7 @@ pub fn two_fluid_block(n: usize) -> SceneDesc {
     let mut a = s.fluids[0].clone();
     let mut b = a.clone();
     b.name = "dough2".into();
+    b.positions.clear();
     let all = std::mem::take(&mut a.positions);
     for (k, p) in all.into_iter().enumerate() {
         if k % 2 == 0 {
