@@ -141,42 +141,6 @@ impl HealthBounds {
     }
 }
 
-/// A speed no sane particle reaches in a scene: the speed of a fall across the container
-/// (or 1000 interaction distances), plus the speed the largest clamped force can add in
-/// one frame, times a safety factor of 100. Beyond it the run has diverged.
-pub fn speed_bound(world: &World) -> f64 {
-    let g = world.gravity;
-    let g = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    let span = match world.walls {
-        Some(w) => (0..3).map(|k| w.max[k] - w.min[k]).fold(0.0, f64::max),
-        None => 1000.0 * world.rules.max_cutoff.max(1.0),
-    };
-    let fall = (2.0 * g * span).sqrt();
-    let fmax = world
-        .rules
-        .functions
-        .iter()
-        .map(|f| f.desc.maximum_force.abs().max(f.desc.minimum_force.abs()))
-        .fold(0.0, f64::max);
-    let min_mass = world
-        .entities
-        .iter()
-        .map(|e| e.particle_mass)
-        .fold(f64::INFINITY, f64::min);
-    let neighbours = 64.0;
-    let kick = if min_mass.is_finite() {
-        fmax * neighbours / min_mass * world.frame_time()
-    } else {
-        0.0
-    };
-    let initial = world
-        .velocities
-        .iter()
-        .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
-        .fold(0.0, f64::max);
-    100.0 * (fall + kick + initial).max(1.0)
-}
-
 /// Checks a snapshot for divergence: a non-finite position or velocity, a speed or a
 /// total kinetic energy beyond the scene's [`HealthBounds`]. The error names the frame,
 /// the substance, the likely cause and a substep count that would be stable (from

@@ -23,6 +23,24 @@ fn backends() -> Vec<Backend> {
     b
 }
 
+/// The `--backend` names to run the CLI with: `cpu`, and `gpu` where an adapter exists.
+fn cli_backends() -> Vec<&'static str> {
+    backends()
+        .into_iter()
+        .map(|b| if b == Backend::Gpu { "gpu" } else { "cpu" })
+        .collect()
+}
+
+/// `softsub run -q --backend <backend> --out <out> <scene>`.
+fn run_cli(backend: &str, out: &Path, scene: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .args(["run", "-q", "--backend", backend, "--out"])
+        .arg(out)
+        .arg(scene)
+        .output()
+        .unwrap()
+}
+
 fn world(xml: &str, substeps: Option<u32>) -> World {
     let scene = parse_scene_str(xml, Path::new("extreme.scene")).unwrap_or_else(|e| panic!("{e}"));
     World::from_scene(
@@ -225,17 +243,9 @@ fn a_fluid_with_no_particles_runs_and_is_written() {
         r#"<Scene Frames="2"><Fluid Name="nothing"/><Fluid Name="drop"><Particles>0 1 0</Particles></Fluid></Scene>"#,
     )
     .unwrap();
-    for b in ["cpu", "gpu"] {
-        if b == "gpu" && backends().len() < 2 {
-            continue;
-        }
+    for b in cli_backends() {
         let out = dir.path().join(b);
-        let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
-            .args(["run", "-q", "--backend", b, "--out"])
-            .arg(&out)
-            .arg(&scene)
-            .output()
-            .unwrap();
+        let o = run_cli(b, &out, &scene);
         assert!(
             o.status.success(),
             "{b}: {}",
@@ -322,17 +332,9 @@ fn a_diverging_run_stops_with_a_clear_error_and_keeps_the_frames_before() {
         ),
     )
     .unwrap();
-    for b in ["cpu", "gpu"] {
-        if b == "gpu" && backends().len() < 2 {
-            continue;
-        }
+    for b in cli_backends() {
         let out = dir.path().join(b);
-        let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
-            .args(["run", "-q", "--backend", b, "--out"])
-            .arg(&out)
-            .arg(&scene)
-            .output()
-            .unwrap();
+        let o = run_cli(b, &out, &scene);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{b}: the run did not stop");
         for want in ["frame ", "nitro", "diverged", "--substeps"] {
