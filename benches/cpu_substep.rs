@@ -7,8 +7,8 @@
 mod common;
 use common::{bench_cpu_substep, block_scene, primed_cpu};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use softsub::cpu_solver::CpuSolver;
-use softsub::solver::{PairMode, Solver, SolverOptions};
+use softsub::backend::cpu::CpuSolver;
+use softsub::backend::solver::{PairMode, Solver, SolverOptions};
 use softsub::world::{World, WorldOptions};
 
 pub fn substep(c: &mut Criterion) {

@@ -6,9 +6,10 @@
 
 mod common;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use softsub::gpu::context::GpuContext;
-use softsub::gpu::solver::GpuSolver;
-use softsub::solver::{SolverOptions, memory_estimate};
+use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::gpu::solver::GpuSolver;
+use softsub::backend::memory::memory_estimate;
+use softsub::backend::solver::SolverOptions;
 use softsub::world::{World, WorldOptions};
 use std::time::Duration;
 
@@ -47,7 +48,7 @@ fn bench(c: &mut Criterion) {
         eprintln!(
             "{n} particles: cpu {} bytes/particle, gpu {} bytes/particle",
             memory_estimate(&w, &opts).per_particle,
-            softsub::gpu::gpu_bytes_per_particle(&w)
+            softsub::backend::gpu::gpu_bytes_per_particle(&w)
         );
         group.throughput(Throughput::Elements(n as u64));
         let cpu = common::primed_cpu::<f32>(&w, opts);

@@ -16,11 +16,11 @@
 mod common;
 use common::{bench_cpu_substep, bench_gpu_substeps, block_scene, primed_cpu, two_fluid_block};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use softsub::cpu_solver::CpuSolver;
-use softsub::gpu::context::GpuContext;
-use softsub::gpu::solver::GpuSolver;
+use softsub::backend::cpu::CpuSolver;
+use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::gpu::solver::GpuSolver;
+use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::scene::{ObjectDesc, ObjectShape, SceneDesc};
-use softsub::solver::{Solver, SolverOptions};
 use softsub::world::{World, WorldOptions};
 use std::time::{Duration, Instant};
 

@@ -1,15 +1,15 @@
 //! Maps where explicit and semi-implicit Euler break for the Lennard-Jones jelly:
 //! for each (Viscosity, Amplitude, InteractionDistance, integrator), the smallest
 //! substep count per frame (24 fps) that runs `FRAMES` frames without diverging or
-//! gaining energy, next to what `softsub::stability` predicts.
+//! gaining energy, next to what `softsub::analysis::stability` predicts.
 //!
 //! `cargo bench --bench stability_scan [-- --pair]` (`--pair`: two particles instead of a
 //! 5×5×5 lattice). No gravity, no walls: total energy can only fall, so a rise of more
 //! than `0.05 N ε` is the integrator's doing.
 
+use softsub::analysis::energy::{Potentials, rest_spacing, total_energy};
+use softsub::backend::solver::{Precision, Solver, SolverOptions};
 use softsub::scene::*;
-use softsub::solver::{Precision, Solver, SolverOptions};
-use softsub::tradeoff::{Potentials, rest_spacing, total_energy};
 use softsub::world::{Integrator, World, WorldOptions};
 
 const FRAMES: u32 = 48;
@@ -20,7 +20,7 @@ fn stable(s: &SceneDesc, substeps: u32, integrator: Integrator) -> bool {
         s.clone(),
         WorldOptions {
             substeps: Some(substeps),
-            force_eval: softsub::forces::ForceEval::Analytic,
+            force_eval: softsub::model::forces::ForceEval::Analytic,
         },
     ) {
         Ok(w) => w,
@@ -33,7 +33,7 @@ fn stable(s: &SceneDesc, substeps: u32, integrator: Integrator) -> bool {
         precision: Precision::F64,
         ..Default::default()
     };
-    let mut solver = softsub::cpu_solver::CpuSolver::<f64>::new(world.clone(), opts);
+    let mut solver = softsub::backend::cpu::CpuSolver::<f64>::new(world.clone(), opts);
     let Ok(s0) = solver.snapshot_now(0) else {
         return false;
     };
@@ -64,12 +64,12 @@ fn main() {
         for &reach in &[1.3, 1.6, 2.2] {
             for &amp in &[0.5, 2.0, 8.0, 32.0] {
                 for &nu in &[0.0, 0.05, 0.2, 0.5, 2.0, 8.0] {
-                    let s = softsub::stability::calibration_scene(nu, amp, reach, pair);
+                    let s = softsub::analysis::stability::calibration_scene(nu, amp, reach, pair);
                     let found = steps.iter().copied().find(|&n| stable(&s, n, integrator));
                     let world = World::from_scene(s.clone(), WorldOptions::default());
                     let (nb, rule) = match world {
                         Ok(w) => {
-                            let r = softsub::stability::assess_with(&w, integrator);
+                            let r = softsub::analysis::stability::assess_with(&w, integrator);
                             let nb = r.substances.first().map(|x| x.neighbours).unwrap_or(0.0);
                             (nb, r.suggested_substeps)
                         }

@@ -4,31 +4,29 @@
 //! A substance is a cloud of particles that push and pull each other through sampled
 //! force functions, with a damping "viscosity" on neighbours' relative velocity.
 //!
-//! Entry points:
-//! - [`scene::load_scene`]: read and validate a `.scene` file into a [`scene::SceneDesc`];
-//! - [`world::World::from_scene`]: resolve it into the world model every backend shares;
-//! - [`solver::create_solver`]: a CPU ([`cpu_solver::CpuSolver`]) or GPU backend behind
-//!   one [`solver::Solver`] interface;
-//! - [`run::simulate`]: the frame loop that records `.sim`/`.pdc` frames through
-//!   [`output::FrameWriter`];
-//! - [`tradeoff::run_tradeoff`]: speed against accuracy over a grid of settings;
-//! - [`cli::run`]: the command line.
+//! The tree follows the data, from input to output (each module depends only on the
+//! ones above it; `tests/module_graph.rs` fails on a cycle):
+//!
+//! | module | what it holds | entry points |
+//! |---|---|---|
+//! | [`scene`] | the input: `.scene` parsing, validation, parameter table, generators | [`scene::load_scene`], [`scene::params::PARAMS`] |
+//! | [`geometry`] | OBJ meshes and the ray-parity voxelizer | [`geometry::mesh::load_obj`], [`geometry::voxelize::voxelize`] |
+//! | [`model`] | what every backend shares: force functions and tables, the hashed grid, walls, the `Real` trait | [`model::forces::InteractionRules`], [`model::grid`] |
+//! | [`bodies`] | rigid bodies: state and integration, inertia tensors, impulse contacts | [`bodies::body::RigidBody`] |
+//! | [`world`] | a scene resolved into particles, entities, rules and bodies | [`world::World::from_scene`] |
+//! | [`backend`] | the [`backend::solver::Solver`] interface, the factory, memory estimates, the CPU backend, the GPU backend, the rigid-body pass both run | [`backend::factory::create_solver`], [`backend::cpu::CpuSolver`], [`backend::gpu::solver::GpuSolver`] |
+//! | [`analysis`] | measures, health (divergence), energy, stability rule, speed/accuracy trade-off | [`analysis::tradeoff::runner::run_tradeoff`], [`analysis::stability::assess`] |
+//! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
+//! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
+//! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
 
+pub mod analysis;
+pub mod backend;
+pub mod bodies;
 pub mod cli;
-pub mod cpu_solver;
-pub mod diagnostics;
-pub mod forces;
-pub mod gpu;
-pub mod grid;
-pub mod logging;
-pub mod mesh;
+pub mod geometry;
+pub mod model;
 pub mod output;
-pub mod rigid_body;
-pub mod rigid_pass;
 pub mod run;
 pub mod scene;
-pub mod solver;
-pub mod stability;
-pub mod tradeoff;
-pub mod voxelize;
 pub mod world;

@@ -4,10 +4,11 @@
 //! Entry point: [`simulate`]. When recording, each object's mesh is written once to
 //! `<SceneName>Geo/` before frame 0 ([`crate::output::geo::write_object_meshes`]).
 
-use crate::diagnostics::{HealthBounds, check_health};
+use crate::analysis::health::{HealthBounds, check_health};
+use crate::backend::error::SimError;
+use crate::backend::solver::Solver;
 use crate::output::geo::write_object_meshes;
-use crate::output::{FrameWriter, OutputError, OutputLayout};
-use crate::solver::{SimError, Solver};
+use crate::output::{FrameRecord, FrameWriter, OutputError, OutputLayout};
 use std::time::Instant;
 
 /// Errors of a run: the simulation's or the output's.
@@ -59,7 +60,7 @@ pub fn simulate(
     let mut geo = (0, 0);
     let writer = match config.layout {
         Some(layout) => {
-            let meshes: Vec<(&str, &crate::mesh::Mesh)> = world
+            let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
                 .bodies
                 .iter()
                 .map(|b| (b.body.name.as_str(), &*b.mesh))
@@ -76,7 +77,7 @@ pub fn simulate(
         for s in solver.take_snapshots(wait)? {
             check_health(&world, &s, &bounds)?;
             if let Some(w) = writer.as_ref() {
-                w.submit(s.to_frame_record(&world))?;
+                w.submit(FrameRecord::from_snapshot(&s, &world))?;
             }
         }
         Ok(())

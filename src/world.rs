@@ -3,8 +3,8 @@
 //!
 //! Entry points: [`World::from_scene`] (resolve a [`SceneDesc`] into entities, the
 //! interaction rules, the grid, the walls and the initial particle state),
-//! [`World::memory_estimate`] (bytes a backend will allocate, checked before anything
-//! is allocated), and [`Integrator`]. Backends (`crate::cpu_solver`, `crate::gpu`) own
+//! [`World::fixed_bytes`] (the particle-count-independent part of what a backend
+//! allocates, see [`crate::backend::memory`]), and [`Integrator`]. Backends (`crate::backend::cpu`, `crate::backend::gpu`) own
 //! the evolving state; the world is read-only.
 //!
 //! Particles are numbered in scene order: fluids in file order, each fluid's particles
@@ -14,7 +14,7 @@
 //! files. Fluid ids do not depend on the objects.
 //!
 //! Objects (rigid bodies, thesis §2.2 and §2.3.2): each `<Object>` is filled with
-//! particles by [`crate::rigid_body::body_from_object`]; the world keeps, per object, a
+//! particles by [`crate::bodies::body::body_from_object`]; the world keeps, per object, a
 //! [`BodyInit`] (the initial [`RigidBody`], whose `points` are the body-space particle
 //! offsets from the centre of mass, and the object's mesh for the output's `Geo`
 //! folder). An object is an entity of kind [`EntityKind::Object`] whose particles each
@@ -26,11 +26,12 @@
 //! sum of their radii (`ParticleSize / 2` each), and the body–body contact search uses
 //! the same 27-cell neighbourhood as the forces ([`World::contact_distance`]).
 
-use crate::forces::EntityKind;
-use crate::forces::{DEFAULT_TABLE_SAMPLES, ForceEval, InteractionRules};
-use crate::grid::GridParams;
-use crate::mesh::Mesh;
-use crate::rigid_body::{RigidBody, RigidBodyError, body_from_object, object_mesh};
+use crate::bodies::body::{RigidBody, RigidBodyError, body_from_object, object_mesh};
+use crate::geometry::mesh::Mesh;
+use crate::model::forces::EntityKind;
+use crate::model::forces::{DEFAULT_TABLE_SAMPLES, ForceEval, InteractionRules};
+use crate::model::grid::GridParams;
+use crate::model::walls::Walls;
 use crate::scene::SceneDesc;
 use std::sync::Arc;
 
@@ -134,19 +135,6 @@ pub struct BodyInit {
     /// The object's mesh, object space, unscaled (a primitive's or the OBJ file's):
     /// written once to `<SceneName>Geo/<ObjectName>.obj`.
     pub mesh: Arc<Mesh>,
-}
-
-/// The container's walls: an axis-aligned box.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Walls {
-    /// Lower corner (length).
-    pub min: [f64; 3],
-    /// Upper corner (length).
-    pub max: [f64; 3],
-    /// Restitution in [0, 1].
-    pub normal_attenuation: f64,
-    /// Tangential velocity scale in [0, 1].
-    pub tangent_attenuation: f64,
 }
 
 /// Settings that shape the world (not the scene's physics).
@@ -343,7 +331,7 @@ impl World {
     /// Bytes of tables and grid that do not scale with the particle count.
     pub fn fixed_bytes(&self) -> usize {
         self.rules.tables.values.len() * 4
-            + self.rules.rules.len() * std::mem::size_of::<crate::forces::PairRule>()
+            + self.rules.rules.len() * std::mem::size_of::<crate::model::forces::PairRule>()
             + (self.grid.bucket_count as usize + 1) * 4 * 2
     }
 }

@@ -4,14 +4,14 @@
 
 mod common;
 use common::*;
-use softsub::cpu_solver::CpuSolver;
-use softsub::diagnostics::Measures;
-use softsub::forces::EntityKind;
-use softsub::mesh::{Mesh, load_obj, write_obj};
+use softsub::analysis::measures::Measures;
+use softsub::backend::cpu::CpuSolver;
+use softsub::backend::solver::{Solver, SolverOptions};
+use softsub::geometry::mesh::{Mesh, load_obj, write_obj};
+use softsub::model::forces::EntityKind;
 use softsub::output::{OutputFormats, OutputLayout};
 use softsub::run::{RunConfig, simulate};
 use softsub::scene::{ObjectDesc, ObjectShape, SceneDesc, parse_scene_str};
-use softsub::solver::{Solver, SolverOptions};
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
 
@@ -419,7 +419,8 @@ fn fluid_mesh_generator_fills_a_cube() {
 /// the same box velocity in f32 pair-once as in f64 gather, within f32 noise.
 #[test]
 fn body_passes_agree_across_precision_and_pair_mode() {
-    use softsub::solver::{PairMode, Precision, create_solver};
+    use softsub::backend::factory::create_solver;
+    use softsub::backend::solver::{PairMode, Precision};
     let mut f = fluid("jet", lattice([-6.0, -1.5, -1.5], [4, 4, 4], 1.0, 0.0, 3));
     f.initial_speed = [3.0, 0.0, 0.0];
     let mut sc = scene([0.0, -1.0, 0.0], vec![f]);
@@ -439,7 +440,7 @@ fn body_passes_agree_across_precision_and_pair_mode() {
     ] {
         let world = World::from_scene(sc.clone(), WorldOptions::default()).unwrap();
         let opts = SolverOptions {
-            backend: softsub::solver::Backend::Cpu,
+            backend: softsub::backend::solver::Backend::Cpu,
             precision,
             pair_mode,
             ..Default::default()
@@ -494,16 +495,16 @@ fn body_grid_contacts_match_the_solver_grid() {
         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
         .collect();
     let mut keys = Vec::new();
-    softsub::grid::compute_keys(&g, &pos, &mut keys);
+    softsub::model::grid::compute_keys(&g, &pos, &mut keys);
     let mut starts = Vec::new();
-    softsub::grid::count_buckets(&g, &keys, &mut starts);
-    softsub::grid::exclusive_prefix_sum(&mut starts);
+    softsub::model::grid::count_buckets(&g, &keys, &mut starts);
+    softsub::model::grid::exclusive_prefix_sum(&mut starts);
     let (mut cursor, mut order) = (Vec::new(), Vec::new());
-    softsub::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
+    softsub::model::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
     starts.push(n as u32);
     let spos: Vec<[f32; 3]> = order.iter().map(|&o| pos[o as usize]).collect();
     let sent: Vec<u32> = order.iter().map(|&o| w.entity_of[o as usize]).collect();
-    let mut cpu = softsub::rigid_pass::RigidPass::new(&w);
+    let mut cpu = softsub::backend::rigid_pass::RigidPass::new(&w);
     let mut gpu = cpu.clone();
     let grid = gpu.body_grid();
     let pairs_cpu = cpu.collide_bodies(&starts, &spos, &order, &sent);

@@ -2,16 +2,17 @@
 //! where it applies (the GPU where an adapter exists; with `CI` set a missing adapter
 //! fails instead of skipping).
 
-use softsub::diagnostics::Measures;
+use softsub::analysis::measures::Measures;
+use softsub::backend::factory::create_solver;
+use softsub::backend::solver::{Backend, Snapshot, SolverOptions};
 use softsub::scene::parse_scene_str;
-use softsub::solver::{Backend, Snapshot, SolverOptions, create_solver};
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
 use std::process::Command;
 
 fn backends() -> Vec<Backend> {
     let mut b = vec![Backend::Cpu];
-    match softsub::gpu::context::GpuContext::new(false) {
+    match softsub::backend::gpu::context::GpuContext::new(false) {
         Ok(_) => b.push(Backend::Gpu),
         Err(e) => {
             if std::env::var_os("CI").is_some() {
@@ -101,7 +102,7 @@ fn very_high_viscosity_is_stable_at_the_suggested_substeps_and_damps_motion() {
         lattice(125, 1.0, [-2.0, 1.0, -2.0])
     );
     let w8 = world(&xml, None);
-    let report = softsub::stability::assess(&w8);
+    let report = softsub::analysis::stability::assess(&w8);
     assert!(
         report.unstable().count() == 1,
         "8 substeps should be outside the stable region for Viscosity 40"

@@ -13,11 +13,12 @@
 mod common;
 use common::*;
 use glam::{DQuat, DVec3};
-use softsub::gpu::bodies::{BodiesKernel, BodyRange, BodyTransform};
-use softsub::gpu::context::GpuContext;
-use softsub::rigid_pass::BodyState;
+use softsub::backend::factory::create_solver;
+use softsub::backend::gpu::bodies::{BodiesKernel, BodyRange, BodyTransform};
+use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::rigid_pass::BodyState;
+use softsub::backend::solver::{Backend, Solver, SolverOptions};
 use softsub::scene::{ObjectDesc, ObjectShape, SceneDesc, parse_scene_str};
-use softsub::solver::{Backend, Solver, SolverOptions, create_solver};
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
 use std::process::Command;
@@ -393,12 +394,14 @@ fn body_passes_run_only_with_dynamic_bodies() {
     };
     let w = world("fig502-viscous.scene");
     assert!(!w.bodies.is_empty() && !w.has_dynamic_bodies());
-    let s = softsub::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+    let s =
+        softsub::backend::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
     assert!(!s.runs_body_passes());
     let Some(ctx) = gpu() else {
         return;
     };
     let w = world("fig503-wall.scene");
-    let s = softsub::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+    let s =
+        softsub::backend::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
     assert!(s.runs_body_passes());
 }

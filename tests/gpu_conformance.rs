@@ -1,4 +1,4 @@
-//! GPU kernels against their CPU twins (`softsub::grid`, `softsub::cpu_solver`).
+//! GPU kernels against their CPU twins (`softsub::model::grid`, `softsub::backend::cpu`).
 //!
 //! Run on lavapipe: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json cargo
 //! test --test gpu_conformance`. With no adapter the tests print a skip message and
@@ -10,20 +10,20 @@
 //! `sin`): `|F_gpu - F_cpu| <= FORCE_REL * (|F_cpu| + mean |F_cpu|) + 1e-6`.
 mod common;
 use common::*;
-use softsub::cpu_solver::{CpuSolver, WallsT, integrate_particle};
-use softsub::diagnostics::Measures;
-use softsub::forces::PairRule;
-use softsub::gpu::context::GpuContext;
-use softsub::gpu::forces::{ForceSpec, ForcesKernel};
-use softsub::gpu::hash::HashKernel;
-use softsub::gpu::integrate::IntegrateKernel;
-use softsub::gpu::prefix_sum::PrefixSum;
-use softsub::gpu::scatter::ScatterKernel;
-use softsub::gpu::sim_params;
-use softsub::gpu::solver::GpuSolver;
-use softsub::grid;
+use softsub::analysis::measures::Measures;
+use softsub::backend::cpu::{CpuSolver, WallsT, integrate_particle};
+use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::gpu::forces::{ForceSpec, ForcesKernel};
+use softsub::backend::gpu::hash::HashKernel;
+use softsub::backend::gpu::integrate::IntegrateKernel;
+use softsub::backend::gpu::prefix_sum::PrefixSum;
+use softsub::backend::gpu::scatter::ScatterKernel;
+use softsub::backend::gpu::sim_params;
+use softsub::backend::gpu::solver::GpuSolver;
+use softsub::backend::solver::{Solver, SolverOptions};
+use softsub::model::forces::PairRule;
+use softsub::model::grid;
 use softsub::scene::{InteractionDesc, SceneDesc};
-use softsub::solver::{Solver, SolverOptions};
 use softsub::world::{Integrator, World, WorldOptions};
 
 /// Relative force tolerance (see the module docs).
@@ -532,12 +532,12 @@ fn too_big_a_scene_is_refused_naming_the_limit() {
     let w = one_fluid_world(Dist::Sparse, 1000);
     let mut limits = ctx.limits.clone();
     limits.max_storage_buffer_binding_size = 1000 * 16 - 4;
-    let e = softsub::gpu::solver::check_limits(&w, &limits)
+    let e = softsub::backend::gpu::solver::check_limits(&w, &limits)
         .unwrap_err()
         .to_string();
     assert!(e.contains("max_storage_buffer_binding_size"), "{e}");
     limits.max_buffer_size = 1000;
-    let e = softsub::gpu::solver::check_limits(&w, &limits)
+    let e = softsub::backend::gpu::solver::check_limits(&w, &limits)
         .unwrap_err()
         .to_string();
     assert!(e.contains("max_buffer_size"), "{e}");
@@ -546,7 +546,8 @@ fn too_big_a_scene_is_refused_naming_the_limit() {
 #[test]
 fn backend_gpu_uses_the_gpu_and_auto_refuses_software_adapters() {
     let Some(ctx) = gpu() else { return };
-    use softsub::solver::{Backend, create_solver};
+    use softsub::backend::factory::create_solver;
+    use softsub::backend::solver::Backend;
     let w = one_fluid_world(Dist::Uniform, 300);
     let opts = |backend| SolverOptions {
         backend,
@@ -554,13 +555,13 @@ fn backend_gpu_uses_the_gpu_and_auto_refuses_software_adapters() {
     };
     let s = create_solver(w.clone(), opts(Backend::Gpu)).unwrap();
     assert!(s.describe().starts_with("gpu"), "{}", s.describe());
-    let hardware = softsub::gpu::context::is_hardware(&ctx.info);
+    let hardware = softsub::backend::gpu::context::is_hardware(&ctx.info);
     let s = create_solver(w.clone(), opts(Backend::Auto)).unwrap();
     let want = if hardware { "gpu" } else { "cpu" };
     assert!(s.describe().starts_with(want), "{}", s.describe());
     // f64 is CPU only: `--backend gpu` refuses it with a GPU error.
     let f64_opts = SolverOptions {
-        precision: softsub::solver::Precision::F64,
+        precision: softsub::backend::solver::Precision::F64,
         ..opts(Backend::Gpu)
     };
     assert!(create_solver(w, f64_opts).is_err());

@@ -3,15 +3,16 @@
 //! centre of mass, extent and kinetic energy. Needs a GPU adapter (lavapipe in CI);
 //! with none it skips with a message, except where `CI` is set: then it fails.
 
-use softsub::diagnostics::Measures;
+use softsub::analysis::measures::Measures;
+use softsub::backend::factory::create_solver;
+use softsub::backend::solver::{Backend, SolverOptions};
 use softsub::scene::load_scene;
-use softsub::solver::{Backend, SolverOptions, create_solver};
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
 use std::process::Command;
 
 fn gpu_available() -> bool {
-    match softsub::gpu::context::GpuContext::new(false) {
+    match softsub::backend::gpu::context::GpuContext::new(false) {
         Ok(_) => true,
         Err(e) => {
             if std::env::var_os("CI").is_some() {

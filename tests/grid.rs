@@ -3,7 +3,7 @@
 //! bucket tables that force hash collisions.
 
 use proptest::prelude::*;
-use softsub::grid::{self, CellGrid, GridParams};
+use softsub::model::grid::{self, CellGrid, GridParams};
 
 /// Sorts `points` with the four passes; returns the sorted points, the order and the
 /// grid's bucket starts (bucket_count + 1 entries).

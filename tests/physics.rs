@@ -3,14 +3,14 @@
 
 mod common;
 use common::*;
-use softsub::cpu_solver::CpuSolver;
-use softsub::diagnostics::Measures;
-use softsub::forces::{ForceEval, ForceFunction};
+use softsub::analysis::measures::Measures;
+use softsub::backend::cpu::CpuSolver;
+use softsub::backend::solver::{PairMode, Precision, Solver, SolverOptions};
+use softsub::model::forces::{ForceEval, ForceFunction};
 use softsub::scene::{ForceFunctionDesc, FunctionShape};
-use softsub::solver::{PairMode, Precision, Solver, SolverOptions};
 use softsub::world::{Integrator, World, WorldOptions};
 
-fn run_frames(solver: &mut dyn Solver, frames: u32) -> softsub::solver::Snapshot {
+fn run_frames(solver: &mut dyn Solver, frames: u32) -> softsub::backend::solver::Snapshot {
     for f in 1..=frames {
         solver.step_frame(f).unwrap();
     }
@@ -166,7 +166,7 @@ fn sampled_table_matches_analytic_within_its_bound() {
     for f in [lj, lin] {
         let mut previous = f64::INFINITY;
         for n in [64u32, 256, 1024, 4096] {
-            let tables = softsub::forces::ForceTables::build(&[f], n);
+            let tables = softsub::model::forces::ForceTables::build(&[f], n);
             let bound = f.table_error_bound(n);
             let mut worst: f64 = 0.0;
             for k in 0..20_000 {
@@ -185,12 +185,12 @@ fn sampled_table_matches_analytic_within_its_bound() {
             previous = worst;
         }
         // A fine table is accurate in absolute terms (force units).
-        let tables = softsub::forces::ForceTables::build(&[f], 4096);
+        let tables = softsub::model::forces::ForceTables::build(&[f], 4096);
         let r = 1.1;
         assert!((tables.lookup(0, r as f32) as f64 - f.eval(r)).abs() < 1e-3);
     }
     // At the cut-off and beyond: exactly zero; at r = 0: the clamp.
-    let tables = softsub::forces::ForceTables::build(&[lj], 256);
+    let tables = softsub::model::forces::ForceTables::build(&[lj], 256);
     assert_eq!(tables.lookup(0, 1.6), 0.0);
     assert_eq!(tables.lookup(0, 7.0), 0.0);
     assert_eq!(tables.lookup(0, 0.0), 20.0);

@@ -1,11 +1,13 @@
 //! Rigid bodies, meshes and the ray-parity voxelizer: physics laws and fill accuracy.
 
 use glam::{DMat3, DQuat, DVec3};
-use softsub::mesh::{Mesh, MeshError, load_obj, write_obj};
-use softsub::rigid_body::*;
+use softsub::bodies::body::*;
+use softsub::bodies::contact::*;
+use softsub::bodies::inertia::*;
+use softsub::geometry::mesh::{Mesh, MeshError, load_obj, write_obj};
+use softsub::geometry::voxelize::{VoxelError, VoxelGrid, voxelize, voxelize_file, voxelize_in};
+use softsub::model::walls::Walls;
 use softsub::scene::{ObjectDesc, ObjectShape};
-use softsub::voxelize::{VoxelError, VoxelGrid, voxelize, voxelize_file, voxelize_in};
-use softsub::world::Walls;
 
 fn pts(v: &[[f64; 3]]) -> Vec<DVec3> {
     v.iter().map(|p| DVec3::from_array(*p)).collect()

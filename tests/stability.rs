@@ -2,11 +2,11 @@
 //! 48 frames without diverging or gaining energy; scenes it calls unstable by a clear
 //! margin (a time step at least 4× its limit) diverge or gain energy.
 
-use softsub::forces::ForceEval;
+use softsub::analysis::energy::{Potentials, rest_spacing, total_energy};
+use softsub::analysis::stability::assess_with;
+use softsub::backend::solver::{Precision, Solver, SolverOptions};
+use softsub::model::forces::ForceEval;
 use softsub::scene::*;
-use softsub::solver::{Precision, Solver, SolverOptions};
-use softsub::stability::assess_with;
-use softsub::tradeoff::{Potentials, rest_spacing, total_energy};
 use softsub::world::{Integrator, World, WorldOptions};
 
 const FRAMES: u32 = 48;
@@ -32,7 +32,7 @@ fn run(s: &SceneDesc, substeps: u32, integrator: Integrator) -> Result<(), Strin
         precision: Precision::F64,
         ..Default::default()
     };
-    let mut solver = softsub::cpu_solver::CpuSolver::<f64>::new(w.clone(), opts);
+    let mut solver = softsub::backend::cpu::CpuSolver::<f64>::new(w.clone(), opts);
     let e0 = total_energy(&w, &pot, &solver.snapshot_now(0).unwrap());
     for f in 1..=FRAMES {
         solver.step_frame(f).map_err(|e| e.to_string())?;
@@ -67,7 +67,7 @@ const CASES: [(f64, f64, f64); 6] = [
 fn what_the_rule_calls_stable_is_stable() {
     for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
         for &(nu, amp, reach) in &CASES {
-            let s = softsub::stability::calibration_scene(nu, amp, reach, false);
+            let s = softsub::analysis::stability::calibration_scene(nu, amp, reach, false);
             let n = assess_with(&world(&s, 1), integrator).suggested_substeps;
             let w = world(&s, n);
             assert_eq!(assess_with(&w, integrator).unstable().count(), 0);
@@ -85,7 +85,7 @@ fn what_the_rule_calls_unstable_by_a_margin_is_unstable() {
     let mut checked = 0;
     for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
         for &(nu, amp, reach) in &CASES {
-            let s = softsub::stability::calibration_scene(nu, amp, reach, false);
+            let s = softsub::analysis::stability::calibration_scene(nu, amp, reach, false);
             let n = assess_with(&world(&s, 1), integrator).suggested_substeps;
             // A clear margin: 8× the rule's largest stable dt (the rule is up to ~5×
             // conservative, see the measured map in `stability.rs`).
@@ -109,7 +109,7 @@ fn what_the_rule_calls_unstable_by_a_margin_is_unstable() {
 
 #[test]
 fn semi_implicit_needs_fewer_substeps_than_explicit_at_low_viscosity() {
-    let s = softsub::stability::calibration_scene(0.05, 8.0, 1.6, false);
+    let s = softsub::analysis::stability::calibration_scene(0.05, 8.0, 1.6, false);
     let w = world(&s, 1);
     let e = assess_with(&w, Integrator::Explicit).suggested_substeps;
     let si = assess_with(&w, Integrator::SemiImplicit).suggested_substeps;

@@ -2,10 +2,12 @@
 //! tables are worse than fine ones, the reference has zero error against itself, the
 //! CSV and the SVG are written, and an unstable setting is a row, not a panic.
 
-use softsub::forces::ForceEval;
+use softsub::analysis::tradeoff::report::{Outcome, TradeoffReport};
+use softsub::analysis::tradeoff::runner::run_tradeoff_scene;
+use softsub::analysis::tradeoff::settings::TradeoffGrid;
+use softsub::backend::solver::{Backend, Precision};
+use softsub::model::forces::ForceEval;
 use softsub::scene::{SceneDesc, parse_scene_str};
-use softsub::solver::{Backend, Precision};
-use softsub::tradeoff::{Outcome, TradeoffGrid, TradeoffReport, run_tradeoff_scene};
 use softsub::world::Integrator;
 use std::path::Path;
 

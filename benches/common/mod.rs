@@ -2,11 +2,12 @@
 #![allow(dead_code)]
 
 use criterion::{BatchSize, Bencher};
-use softsub::cpu_solver::{CpuSolver, Real};
-use softsub::gpu::context::GpuContext;
-use softsub::gpu::solver::GpuSolver;
+use softsub::backend::cpu::CpuSolver;
+use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::gpu::solver::GpuSolver;
+use softsub::backend::solver::{Solver, SolverOptions};
+use softsub::model::real::Real;
 use softsub::scene::*;
-use softsub::solver::{Solver, SolverOptions};
 use softsub::world::World;
 use std::time::{Duration, Instant};
 

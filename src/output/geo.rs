@@ -1,15 +1,16 @@
 //! The `<SceneName>Geo/` folder: each object's mesh, written once per run before frame 0
 //! so that the `.sim` files' `Filename` (`<SceneName>Geo/<ObjectName>.obj`, see
-//! [`crate::solver::object_mesh_filename`]) names a file that exists.
+//! [`crate::output::layout::object_mesh_filename`]) names a file that exists.
 //!
 //! Entry point: [`write_object_meshes`]. Meshes are object space, unscaled (a viewer
 //! applies the frame's `UniformScale`, then `Rotation`, then `Position`), coordinates in
 //! the scene's length unit; each file is written atomically (a temporary name, then a
 //! rename), like the frames.
 
-use super::OutputLayout;
-use super::writer::{OutputError, write_atomic};
-use crate::mesh::{Mesh, write_obj};
+use super::error::OutputError;
+use super::layout::OutputLayout;
+use super::writer::write_atomic;
+use crate::geometry::mesh::{Mesh, write_obj};
 
 /// Writes `meshes` (object name, mesh) as `<geo dir>/<name>.obj`, creating the folder.
 /// Returns the files and bytes written. Errors name the object and the file; an object

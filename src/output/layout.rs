@@ -24,7 +24,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use super::writer::OutputError;
+use super::error::OutputError;
 
 /// Maya's time unit: ticks per second.
 pub const TICKS_PER_SECOND: f64 = 6000.0;
@@ -133,7 +133,7 @@ impl OutputLayout {
         let geo_dir = sim_dir
             .parent()
             .unwrap_or(Path::new(""))
-            .join(format!("{scene_name}Geo"));
+            .join(geo_folder_name(scene_name));
         Ok(OutputLayout {
             scene_name: scene_name.to_string(),
             frames_per_second: fps,
@@ -255,4 +255,18 @@ pub fn check_file_component(name: &str) -> Result<(), OutputError> {
         }),
         None => Ok(()),
     }
+}
+
+/// The `Filename` a `.sim` file gives object `object` of scene `scene`:
+/// `<SceneName>Geo/<ObjectName>.obj`, relative to the folder that holds the
+/// `<SceneName>Sim` folder (the scene's folder, or the parent of `--out DIR`), where
+/// [`crate::run::simulate`] writes the object's mesh once before frame 0 (thesis §4.3: the
+/// `Sim` and `Geo` folders side by side).
+pub fn object_mesh_filename(scene: &str, object: &str) -> String {
+    format!("{}/{object}.obj", geo_folder_name(scene))
+}
+
+/// The name of the folder that holds a scene's object meshes: `<SceneName>Geo`.
+pub fn geo_folder_name(scene: &str) -> String {
+    format!("{scene}Geo")
 }

@@ -41,7 +41,7 @@ use std::io::{self, BufWriter, Write};
 
 use byteorder::{BigEndian, WriteBytesExt};
 
-use super::FluidFrame;
+use super::frame::FluidFrame;
 
 /// Maya's type code for an int.
 pub const TYPE_INT: i32 = 0;

@@ -27,7 +27,7 @@
 use std::fmt::{self, Display};
 use std::io::{self, BufWriter, Write};
 
-use super::{FluidFrame, FrameRecord, ObjectFrame};
+use super::frame::{FluidFrame, FrameRecord, ObjectFrame};
 
 /// Internal buffer size of the encoder (bytes).
 const BUFFER_BYTES: usize = 1 << 16;

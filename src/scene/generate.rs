@@ -1,7 +1,7 @@
 //! Particle generators of a `<Fluid>`: `<Box>`, `<Sphere>` and `<Mesh>`.
 //!
 //! Entry points: [`box_lattice`], [`sphere_lattice`], [`mesh_fill`] (ray-parity
-//! voxelization of an OBJ mesh, [`crate::voxelize`]), and the jitter generator
+//! voxelization of an OBJ mesh, [`crate::geometry::voxelize`]), and the jitter generator
 //! [`SplitMix64`].
 //!
 //! - `Box Min Max Spacing`: every point `Min + (i, j, k) * Spacing` (i, j, k = 0, 1, 2, ...)
@@ -270,11 +270,11 @@ pub fn sphere_lattice(
 }
 
 /// `<Mesh Filename Spacing>`: fill an OBJ mesh by ray-parity voxelization
-/// ([`crate::voxelize::voxelize`]): the voxel centres inside the mesh on a grid of
+/// ([`crate::geometry::voxelize::voxelize`]): the voxel centres inside the mesh on a grid of
 /// `spacing` (length) centred on its bounding box, x fastest, then y, then z. The count
 /// is estimated from the mesh's volume before filling and refused above `limit`
 /// ([`GenerateError::TooMany`]); the voxelizer itself refuses grids beyond
-/// [`crate::voxelize::MAX_VOXELS`]. A mesh that cannot be read, is open, or is empty
+/// [`crate::geometry::voxelize::MAX_VOXELS`]. A mesh that cannot be read, is open, or is empty
 /// is a [`GenerateError::MeshFill`] naming the file; the voxelizer's warnings
 /// (winding, ambiguous parities) are logged.
 pub fn mesh_fill(path: &Path, spacing: f64, limit: usize) -> Result<Vec<[f64; 3]>, GenerateError> {
@@ -288,12 +288,13 @@ pub fn mesh_fill(path: &Path, spacing: f64, limit: usize) -> Result<Vec<[f64; 3]
             format_number(spacing)
         )));
     }
-    let mesh = crate::mesh::load_obj(path).map_err(|e| fail(e.to_string()))?;
+    let mesh = crate::geometry::mesh::load_obj(path).map_err(|e| fail(e.to_string()))?;
     let estimate = mesh.volume().abs() / (spacing * spacing * spacing);
     if estimate.is_nan() || estimate > limit as f64 {
         return Err(GenerateError::TooMany { estimate, limit });
     }
-    let vox = crate::voxelize::voxelize(&mesh, spacing).map_err(|e| fail(e.to_string()))?;
+    let vox =
+        crate::geometry::voxelize::voxelize(&mesh, spacing).map_err(|e| fail(e.to_string()))?;
     for w in &vox.warnings {
         log::warn!("mesh `{}`: {w}", path.display());
     }
@@ -453,7 +454,11 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("cube.obj");
         let mut text = Vec::new();
-        crate::mesh::write_obj(&crate::mesh::Mesh::box_(2.0, 2.0, 2.0), &mut text).unwrap();
+        crate::geometry::mesh::write_obj(
+            &crate::geometry::mesh::Mesh::box_(2.0, 2.0, 2.0),
+            &mut text,
+        )
+        .unwrap();
         std::fs::write(&path, text).unwrap();
         let pts = mesh_fill(&path, 0.5, BIG).unwrap();
         assert_eq!(pts.len(), 64);

@@ -1,0 +1,297 @@
+//! Running a trade-off: every setting and the reference, timed and measured.
+//! Entry points: [`run_tradeoff`], [`run_tradeoff_scene`].
+
+use crate::analysis::health::{HealthBounds, check_health};
+use crate::backend::error::SimError;
+use crate::backend::factory::create_solver;
+use crate::backend::solver::{Backend, PairMode, Precision, Snapshot, SolverOptions};
+use crate::model::forces::ForceEval;
+use crate::scene::SceneDesc;
+use crate::world::{World, WorldError, WorldOptions};
+use std::time::Instant;
+
+use super::ENERGY_BLOWUP;
+use super::report::{Outcome, TradeoffReport, TradeoffRow};
+use super::settings::{Setting, TradeoffError, TradeoffGrid};
+use crate::analysis::energy::{Potentials, centre_of_mass, rest_spacing, total_energy};
+
+/// The per-frame measures of one run.
+struct Trace {
+    /// Positions by id at frames `1..=horizon`.
+    early: Vec<Vec<[f64; 3]>>,
+    /// Total energy at frames `0..=frames`.
+    energy: Vec<f64>,
+    /// Centre of mass at frames `0..=frames`.
+    com: Vec<[f64; 3]>,
+}
+
+/// Why a setting cannot run on this build, before trying.
+fn unavailable_reason(s: &Setting) -> Option<String> {
+    if s.backend == Backend::Gpu && s.precision == Precision::F64 {
+        return Some("the GPU backend runs f32 only".into());
+    }
+    if s.backend == Backend::Gpu && s.table == ForceEval::Analytic {
+        return Some("analytic forces are CPU only (the GPU samples tables)".into());
+    }
+    None
+}
+
+enum RunEnd {
+    Done(Trace, f64),
+    Diverged(u32, String, f64),
+    Unavailable(String),
+}
+
+/// Runs one setting for `frames` frames, measuring every frame.
+fn run_one(
+    world: World,
+    s: &Setting,
+    frames: u32,
+    horizon: u32,
+    pot: &Potentials,
+    energy_limit: Option<(&[f64], f64)>,
+) -> RunEnd {
+    if let Some(r) = unavailable_reason(s) {
+        return RunEnd::Unavailable(r);
+    }
+    let options = SolverOptions {
+        backend: s.backend,
+        integrator: s.integrator,
+        precision: s.precision,
+        pair_mode: PairMode::Gather,
+    };
+    if s.backend != Backend::Gpu {
+        if let Err(e) = crate::backend::memory::check_memory(&world, &options) {
+            return RunEnd::Unavailable(e.to_string());
+        }
+    }
+    let bounds = HealthBounds::of(&world);
+    let measure_world = world.clone();
+    let mut solver = match create_solver(world, options) {
+        Ok(s) => s,
+        Err(e) => return RunEnd::Unavailable(e.to_string()),
+    };
+    let mut trace = Trace {
+        early: Vec::new(),
+        energy: Vec::new(),
+        com: Vec::new(),
+    };
+    let mut seconds = 0.0;
+    let record = |snap: &Snapshot, trace: &mut Trace| -> Result<(), String> {
+        check_health(&measure_world, snap, &bounds).map_err(|e| e.to_string())?;
+        let e = total_energy(&measure_world, pot, snap);
+        if !e.is_finite() {
+            return Err("non-finite energy".into());
+        }
+        if let Some((reference, unit)) = energy_limit {
+            if let Some(&er) = reference.get(snap.frame as usize) {
+                if e - er > ENERGY_BLOWUP * unit {
+                    return Err(format!(
+                        "energy blew up: {:.3e} above the reference's, more than {ENERGY_BLOWUP} N eps",
+                        e - er
+                    ));
+                }
+            }
+        }
+        trace.energy.push(e);
+        trace.com.push(centre_of_mass(&measure_world, snap));
+        if snap.frame >= 1 && snap.frame <= horizon {
+            trace.early.push(snap.positions.clone());
+        }
+        Ok(())
+    };
+    let t0 = Instant::now();
+    let first = solver.snapshot_now(0);
+    seconds += t0.elapsed().as_secs_f64();
+    match first {
+        Ok(snap) => {
+            if let Err(why) = record(&snap, &mut trace) {
+                return RunEnd::Diverged(0, why, seconds);
+            }
+        }
+        Err(e) => return RunEnd::Unavailable(e.to_string()),
+    }
+    for f in 1..=frames {
+        let t = Instant::now();
+        let step = solver.step_frame(f).and_then(|_| solver.snapshot_now(f));
+        seconds += t.elapsed().as_secs_f64();
+        match step {
+            Ok(snap) => {
+                if let Err(why) = record(&snap, &mut trace) {
+                    return RunEnd::Diverged(f, why, seconds);
+                }
+            }
+            Err(e @ SimError::Diverged { .. }) => {
+                return RunEnd::Diverged(f, e.to_string(), seconds);
+            }
+            Err(e) => return RunEnd::Diverged(f, format!("the solver failed: {e}"), seconds),
+        }
+    }
+    RunEnd::Done(trace, seconds)
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Runs the reference and every setting of `grid` for `frames` frames (at least 1).
+/// `build` makes the world for given options (substeps and force evaluation); each
+/// setting gets its own world. Rows are in [`TradeoffGrid::settings`] order.
+pub fn run_tradeoff(
+    build: impl Fn(WorldOptions) -> Result<World, WorldError>,
+    grid: &TradeoffGrid,
+    frames: u32,
+) -> Result<TradeoffReport, TradeoffError> {
+    let settings = grid.settings();
+    if settings.is_empty() {
+        return Err(TradeoffError::EmptyGrid(
+            "every list (substeps, tables, precisions, integrators, backends) needs an entry"
+                .into(),
+        ));
+    }
+    let frames = frames.max(1);
+    let horizon = grid.horizon_frames.clamp(1, frames);
+    let reference = grid.reference();
+    let options = |s: &Setting| WorldOptions {
+        substeps: Some(s.substeps),
+        force_eval: s.table,
+    };
+    let ref_world = build(options(&reference))?;
+    let pot = Potentials::of(&ref_world);
+    let r0 = rest_spacing(&ref_world);
+    let unit = ref_world.particle_count().max(1) as f64 * pot.well_depth(r0);
+    let particles = ref_world.particle_count();
+    let scene = ref_world.scene.name.clone();
+    let (rt, reference_seconds) = match run_one(ref_world, &reference, frames, horizon, &pot, None)
+    {
+        RunEnd::Done(t, s) => (t, s),
+        RunEnd::Diverged(frame, why, _) => {
+            return Err(TradeoffError::Reference {
+                setting: reference.to_string(),
+                source: SimError::Unsupported(format!("diverged at frame {frame}: {why}")),
+            });
+        }
+        RunEnd::Unavailable(why) => {
+            return Err(TradeoffError::Reference {
+                setting: reference.to_string(),
+                source: SimError::Unsupported(why),
+            });
+        }
+    };
+    // Probe the GPU once: when there is none every GPU row says why, without retrying.
+    let gpu_missing = if settings.iter().any(|s| s.backend == Backend::Gpu) {
+        let probe = build(options(&settings[0]))?;
+        let opts = SolverOptions {
+            backend: Backend::Gpu,
+            ..Default::default()
+        };
+        create_solver(probe, opts).err().map(|e| e.to_string())
+    } else {
+        None
+    };
+    let mut rows = Vec::with_capacity(settings.len());
+    for s in settings {
+        if let (Backend::Gpu, Some(reason)) = (s.backend, gpu_missing.as_ref()) {
+            rows.push(TradeoffRow {
+                setting: s,
+                outcome: Outcome::Unavailable {
+                    reason: reason.clone(),
+                },
+                seconds: None,
+                error: None,
+                energy_drift: None,
+                com_drift: None,
+            });
+            continue;
+        }
+        log::debug!("tradeoff: {s}");
+        let world = build(options(&s))?;
+        let row = match run_one(world, &s, frames, horizon, &pot, Some((&rt.energy, unit))) {
+            RunEnd::Unavailable(reason) => TradeoffRow {
+                setting: s,
+                outcome: Outcome::Unavailable { reason },
+                seconds: None,
+                error: None,
+                energy_drift: None,
+                com_drift: None,
+            },
+            RunEnd::Diverged(frame, reason, secs) => TradeoffRow {
+                setting: s,
+                outcome: Outcome::Unstable { frame, reason },
+                seconds: Some(secs),
+                error: None,
+                energy_drift: None,
+                com_drift: None,
+            },
+            RunEnd::Done(t, secs) => {
+                let mut sum = 0.0;
+                let mut count = 0usize;
+                for (a, b) in t.early.iter().zip(&rt.early) {
+                    for (p, q) in a.iter().zip(b) {
+                        let d = dist(*p, *q);
+                        sum += d * d;
+                        count += 1;
+                    }
+                }
+                let error = (sum / count.max(1) as f64).sqrt() / r0;
+                let energy = t
+                    .energy
+                    .iter()
+                    .zip(&rt.energy)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+                    / unit;
+                let com = t
+                    .com
+                    .iter()
+                    .zip(&rt.com)
+                    .map(|(a, b)| dist(*a, *b))
+                    .fold(0.0, f64::max)
+                    / r0;
+                if error.is_finite() && energy.is_finite() && com.is_finite() {
+                    TradeoffRow {
+                        setting: s,
+                        outcome: Outcome::Stable,
+                        seconds: Some(secs),
+                        error: Some(error),
+                        energy_drift: Some(energy),
+                        com_drift: Some(com),
+                    }
+                } else {
+                    TradeoffRow {
+                        setting: s,
+                        outcome: Outcome::Unstable {
+                            frame: frames,
+                            reason: "non-finite error".into(),
+                        },
+                        seconds: Some(secs),
+                        error: None,
+                        energy_drift: None,
+                        com_drift: None,
+                    }
+                }
+            }
+        };
+        rows.push(row);
+    }
+    Ok(TradeoffReport {
+        scene,
+        particles,
+        frames,
+        horizon_frames: horizon,
+        rest_spacing: r0,
+        energy_unit: unit,
+        reference,
+        reference_seconds,
+        rows,
+    })
+}
+
+/// [`run_tradeoff`] on a parsed scene.
+pub fn run_tradeoff_scene(
+    scene: &SceneDesc,
+    grid: &TradeoffGrid,
+    frames: u32,
+) -> Result<TradeoffReport, TradeoffError> {
+    run_tradeoff(|o| World::from_scene(scene.clone(), o), grid, frames)
+}

@@ -1,0 +1,626 @@
+//! The CPU backend: the reference path, parallel with rayon, `f32` or `f64`.
+//!
+//! Entry point: [`CpuSolver`] (implements [`Solver`]); [`CpuSolver::substep`] is the whole
+//! substep, top to bottom:
+//!
+//! 1. **sort** — key per particle, count per bucket, exclusive prefix sum, scatter the
+//!    state into bucket order ([`crate::model::grid`]'s passes; the GPU runs the same four);
+//! 2. **forces** — every particle sums the forces of its neighbours in the 27 cells
+//!    around it ([`PairMode::Gather`]), or each pair is evaluated once and applied to
+//!    both ([`PairMode::PairOnce`]); [`pair_force`] is the formula;
+//! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
+//!    ([`integrate_particle`]), for fluid particles; object particles move with their
+//!    bodies.
+//!
+//! With dynamic rigid bodies ([`World::has_dynamic_bodies`]), [`crate::backend::rigid_pass`] adds:
+//! before the sort, each body's particles are placed from its transform; after the
+//! integration, the forces on each body's particles become the body's force and torque,
+//! the bodies integrate, then collide with each other and with the walls. A scene
+//! without dynamic bodies runs none of this.
+//!
+//! State is kept in sorted order as structure of arrays; `id` maps a sorted place back to
+//! the particle's scene order, so outputs never change order.
+
+use crate::backend::rigid_pass::RigidPass;
+use crate::model::forces::{
+    ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
+};
+use crate::model::grid::{self, GridParams, NeighbourRanges};
+
+/// Particles per parallel task of the gather pass.
+const CHUNK: usize = 512;
+use crate::backend::error::SimError;
+use crate::backend::solver::{PairMode, Snapshot, Solver, SolverOptions};
+use crate::model::real::Real;
+use crate::model::walls::Walls;
+use crate::world::{Integrator, World};
+use rayon::prelude::*;
+
+type V3<T> = [T; 3];
+
+#[inline(always)]
+fn sub<T: Real>(a: V3<T>, b: V3<T>) -> V3<T> {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline(always)]
+fn dot<T: Real>(a: V3<T>, b: V3<T>) -> T {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline(always)]
+fn f32x3<T: Real>(a: V3<T>) -> [f32; 3] {
+    [a[0].f32(), a[1].f32(), a[2].f32()]
+}
+
+/// Read-only inputs of the force pass.
+struct ForceCtx<'a, T> {
+    pos: &'a [V3<T>],
+    vel: &'a [V3<T>],
+    id: &'a [u32],
+    ent: &'a [u32],
+    starts: &'a [u32],
+    grid: GridParams,
+    rules: &'a [PairRule],
+    entity_count: u32,
+    tables: &'a [f32],
+    functions: &'a [ForceFunction],
+    analytic: bool,
+    max_cutoff2: T,
+}
+
+/// The force on particle `i` from neighbour `j` (mass·length/time²), with
+/// `d = x_j - x_i`, `r2 = |d|²`, `v = v_j - v_i`: `-f(r) n`, plus the rule's viscosity
+/// `viscosity v` and damping `damping (v·n) n`. Exactly antisymmetric: swapping `i`
+/// and `j` negates it. `VISC`/`DAMP` drop the terms a scene does not use; `ids` gives
+/// the two particles' ids, read only when `r = 0`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn pair_force<T: Real, const VISC: bool, const DAMP: bool>(
+    d: V3<T>,
+    r2: T,
+    dv: V3<T>,
+    rule: &PairRule,
+    ids: impl FnOnce() -> (u32, u32),
+    tables: &[f32],
+    functions: &[ForceFunction],
+    analytic: bool,
+) -> V3<T> {
+    let r = r2.sqrt();
+    let n = if r > T::zero() {
+        let inv = T::one() / r;
+        [d[0] * inv, d[1] * inv, d[2] * inv]
+    } else {
+        // Only particles exactly on top of each other need their ids.
+        let (id_i, id_j) = ids();
+        let c = coincident_direction(id_i, id_j);
+        [T::of32(c[0]), T::of32(c[1]), T::of32(c[2])]
+    };
+    let f = if analytic {
+        T::of(functions[rule.function as usize].eval(r.f64()))
+    } else {
+        T::of32(table_lookup(tables, rule.table, r.f32()))
+    };
+    let mut out = [-f * n[0], -f * n[1], -f * n[2]];
+    if VISC {
+        let c = T::of32(rule.viscosity);
+        out = [out[0] + c * dv[0], out[1] + c * dv[1], out[2] + c * dv[2]];
+    }
+    if DAMP {
+        let c = T::of32(rule.damping) * dot(dv, n);
+        out = [out[0] + c * n[0], out[1] + c * n[1], out[2] + c * n[2]];
+    }
+    out
+}
+
+impl<T: Real> ForceCtx<'_, T> {
+    #[inline(always)]
+    fn rule(&self, multi: bool, a: u32, b: u32) -> &PairRule {
+        if multi {
+            &self.rules[(a * self.entity_count + b) as usize]
+        } else {
+            &self.rules[0]
+        }
+    }
+
+    /// Calls `f(j, d, r2, rule)` for each neighbour `j` of sorted particle `i` that has
+    /// a rule in force and lies within its cut-off; with `HALF`, only `j > i`. `cache`
+    /// holds the neighbourhood of the last cell visited: consecutive sorted particles
+    /// mostly share a cell, so its 27 buckets are looked up once per cell.
+    #[inline(always)]
+    fn for_each<const MULTI: bool, const HALF: bool>(
+        &self,
+        i: usize,
+        cache: &mut NeighbourRanges,
+        mut f: impl FnMut(usize, V3<T>, T, &PairRule),
+    ) {
+        let p = self.pos[i];
+        let ei = self.ent[i];
+        let c = self.grid.cell_of(f32x3(p));
+        if c != cache.cell || cache.len == usize::MAX {
+            *cache = NeighbourRanges::of(&self.grid, self.starts, c);
+        }
+        for (s, e) in cache.iter() {
+            let s = if HALF { s.max(i + 1) } else { s };
+            if s >= e {
+                continue;
+            }
+            for (k, q) in self.pos[s..e].iter().enumerate() {
+                let j = s + k;
+                if !HALF && j == i {
+                    continue;
+                }
+                let d = sub(*q, p);
+                let r2 = dot(d, d);
+                if !(r2 < self.max_cutoff2) {
+                    continue;
+                }
+                let rule = self.rule(MULTI, ei, if MULTI { self.ent[j] } else { 0 });
+                if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                    continue;
+                }
+                f(j, d, r2, rule);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn force<const VISC: bool, const DAMP: bool>(
+        &self,
+        i: usize,
+        j: usize,
+        d: V3<T>,
+        r2: T,
+        rule: &PairRule,
+    ) -> V3<T> {
+        let dv = if VISC || DAMP {
+            sub(self.vel[j], self.vel[i])
+        } else {
+            [T::zero(); 3]
+        };
+        pair_force::<T, VISC, DAMP>(
+            d,
+            r2,
+            dv,
+            rule,
+            || (self.id[i], self.id[j]),
+            self.tables,
+            self.functions,
+            self.analytic,
+        )
+    }
+
+    fn gather<const MULTI: bool, const VISC: bool, const DAMP: bool>(&self, acc: &mut [V3<T>]) {
+        acc.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                let mut cache = NeighbourRanges::empty();
+                for (k, a) in chunk.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    let mut sum = [T::zero(); 3];
+                    self.for_each::<MULTI, false>(i, &mut cache, |j, d, r2, rule| {
+                        let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+                        sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                    });
+                    *a = sum;
+                }
+            });
+    }
+
+    fn pair_once<const MULTI: bool, const VISC: bool, const DAMP: bool>(
+        &self,
+        buffers: &mut [Vec<V3<T>>],
+        acc: &mut [V3<T>],
+    ) {
+        let n = self.pos.len();
+        let parts = buffers.len().max(1);
+        buffers.par_iter_mut().enumerate().for_each(|(t, buf)| {
+            buf.clear();
+            buf.resize(n, [T::zero(); 3]);
+            let (lo, hi) = (t * n / parts, (t + 1) * n / parts);
+            let mut cache = NeighbourRanges::empty();
+            for i in lo..hi {
+                let mut sum = [T::zero(); 3];
+                self.for_each::<MULTI, true>(i, &mut cache, |j, d, r2, rule| {
+                    let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                    let b = &mut buf[j];
+                    *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
+                });
+                let b = &mut buf[i];
+                *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
+            }
+        });
+        let bufs: &[Vec<V3<T>>] = buffers;
+        acc.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, a)| {
+                let mut s = [T::zero(); 3];
+                for b in bufs {
+                    s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
+                }
+                *a = s;
+            });
+    }
+}
+
+/// Integrates one particle over `dt` (time) from its force `f` and inverse mass, then
+/// applies the walls. The CPU twin of `shaders/integrate.wgsl`.
+#[inline(always)]
+pub fn integrate_particle<T: Real>(
+    x: &mut V3<T>,
+    v: &mut V3<T>,
+    f: V3<T>,
+    inv_mass: T,
+    gravity: V3<T>,
+    dt: T,
+    integrator: Integrator,
+    walls: Option<&WallsT<T>>,
+) {
+    let a = [
+        f[0] * inv_mass + gravity[0],
+        f[1] * inv_mass + gravity[1],
+        f[2] * inv_mass + gravity[2],
+    ];
+    match integrator {
+        Integrator::Explicit => {
+            for k in 0..3 {
+                x[k] = x[k] + v[k] * dt;
+                v[k] = v[k] + a[k] * dt;
+            }
+        }
+        Integrator::SemiImplicit => {
+            for k in 0..3 {
+                v[k] = v[k] + a[k] * dt;
+                x[k] = x[k] + v[k] * dt;
+            }
+        }
+    }
+    if let Some(w) = walls {
+        apply_walls(x, v, w);
+    }
+}
+
+/// The container in the solver's precision.
+#[derive(Debug, Clone, Copy)]
+pub struct WallsT<T> {
+    pub min: V3<T>,
+    pub max: V3<T>,
+    pub normal_attenuation: T,
+    pub tangent_attenuation: T,
+}
+
+impl<T: Real> WallsT<T> {
+    pub fn new(w: &Walls) -> Self {
+        let c = |a: [f64; 3]| [T::of(a[0]), T::of(a[1]), T::of(a[2])];
+        WallsT {
+            min: c(w.min),
+            max: c(w.max),
+            normal_attenuation: T::of(w.normal_attenuation),
+            tangent_attenuation: T::of(w.tangent_attenuation),
+        }
+    }
+}
+
+/// Pushes a particle that left the box back onto the wall it crossed; if it was moving
+/// outwards its normal velocity is reversed and scaled by `NormalAttenuation`, its
+/// tangential velocity scaled by `TangentAttenuation`.
+#[inline(always)]
+pub fn apply_walls<T: Real>(x: &mut V3<T>, v: &mut V3<T>, w: &WallsT<T>) {
+    for k in 0..3 {
+        let outward = if x[k] < w.min[k] {
+            x[k] = w.min[k];
+            v[k] < T::zero()
+        } else if x[k] > w.max[k] {
+            x[k] = w.max[k];
+            v[k] > T::zero()
+        } else {
+            false
+        };
+        if outward {
+            v[k] = -v[k] * w.normal_attenuation;
+            let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+            v[a] = v[a] * w.tangent_attenuation;
+            v[b] = v[b] * w.tangent_attenuation;
+        }
+    }
+}
+
+/// The CPU backend. State in sorted order, structure of arrays.
+#[derive(Clone)]
+pub struct CpuSolver<T: Real> {
+    world: World,
+    options: SolverOptions,
+    /// Positions (length), sorted order.
+    pos: Vec<V3<T>>,
+    /// Velocities (length/time), sorted order.
+    vel: Vec<V3<T>>,
+    /// Particle id (scene order index) of each sorted place.
+    id: Vec<u32>,
+    /// Entity of each sorted place.
+    ent: Vec<u32>,
+    /// Force on each sorted place (mass·length/time²).
+    acc: Vec<V3<T>>,
+    inv_mass: Vec<T>,
+    walls: Option<WallsT<T>>,
+    gravity: V3<T>,
+    /// Entities `0..fluid_count` are fluids and integrate; the rest are objects.
+    fluid_count: u32,
+    /// The rigid bodies and their passes.
+    bodies: RigidPass,
+    // Scratch, reused every substep.
+    keys: Vec<u32>,
+    starts: Vec<u32>,
+    cursor: Vec<u32>,
+    order: Vec<u32>,
+    pos2: Vec<V3<T>>,
+    vel2: Vec<V3<T>>,
+    id2: Vec<u32>,
+    ent2: Vec<u32>,
+    buffers: Vec<Vec<V3<T>>>,
+    pending: Vec<Snapshot>,
+}
+
+impl<T: Real> CpuSolver<T> {
+    pub fn new(world: World, options: SolverOptions) -> Self {
+        let c = |a: &[f64; 3]| [T::of(a[0]), T::of(a[1]), T::of(a[2])];
+        let n = world.particle_count();
+        let pos = world.positions.iter().map(c).collect();
+        let vel = world.velocities.iter().map(c).collect();
+        let inv_mass = world
+            .entities
+            .iter()
+            .map(|e| T::of(1.0 / e.particle_mass))
+            .collect();
+        let walls = world.walls.as_ref().map(WallsT::new);
+        let gravity = c(&world.gravity);
+        let threads = rayon::current_num_threads().max(1);
+        CpuSolver {
+            fluid_count: world.fluid_count as u32,
+            bodies: RigidPass::new(&world),
+            pos,
+            vel,
+            id: (0..n as u32).collect(),
+            ent: world.entity_of.clone(),
+            acc: vec![[T::zero(); 3]; n],
+            inv_mass,
+            walls,
+            gravity,
+            keys: Vec::new(),
+            starts: Vec::new(),
+            cursor: Vec::new(),
+            order: Vec::new(),
+            pos2: Vec::new(),
+            vel2: Vec::new(),
+            id2: Vec::new(),
+            ent2: Vec::new(),
+            buffers: if options.pair_mode == PairMode::PairOnce {
+                (0..threads).map(|_| Vec::new()).collect()
+            } else {
+                Vec::new()
+            },
+            pending: Vec::new(),
+            world,
+            options,
+        }
+    }
+
+    /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts).
+    pub fn sorted_state(&self) -> (&[V3<T>], &[V3<T>], &[u32], &[u32]) {
+        (&self.pos, &self.vel, &self.id, &self.starts)
+    }
+
+    /// The forces of the last substep by particle id (mass·length/time²), computed
+    /// from the state before that substep's integration.
+    pub fn forces_by_id(&self) -> Vec<[f64; 3]> {
+        let mut out = vec![[0.0; 3]; self.pos.len()];
+        for (k, &id) in self.id.iter().enumerate() {
+            let a = self.acc[k];
+            out[id as usize] = [a[0].f64(), a[1].f64(), a[2].f64()];
+        }
+        out
+    }
+
+    /// Pass 1–4: sort the state into bucket order and build the bucket starts.
+    pub fn sort(&mut self) {
+        let g = self.world.grid;
+        let n = self.pos.len();
+        self.keys.resize(n, 0);
+        let pos = &self.pos;
+        self.keys
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, k)| *k = g.key_of(f32x3(pos[i])));
+        grid::count_buckets(&g, &self.keys, &mut self.starts);
+        grid::exclusive_prefix_sum(&mut self.starts);
+        grid::scatter_order(&self.keys, &self.starts, &mut self.cursor, &mut self.order);
+        self.starts.push(n as u32);
+        let order = &self.order;
+        permute(&self.pos, order, &mut self.pos2);
+        permute(&self.vel, order, &mut self.vel2);
+        permute(&self.id, order, &mut self.id2);
+        permute(&self.ent, order, &mut self.ent2);
+        std::mem::swap(&mut self.pos, &mut self.pos2);
+        std::mem::swap(&mut self.vel, &mut self.vel2);
+        std::mem::swap(&mut self.id, &mut self.id2);
+        std::mem::swap(&mut self.ent, &mut self.ent2);
+    }
+
+    /// Pass 5: forces on every particle into `acc`. Requires [`Self::sort`] first.
+    pub fn compute_forces(&mut self) {
+        let rules = &self.world.rules;
+        let multi = rules.entity_count > 1;
+        let ctx = ForceCtx {
+            pos: &self.pos,
+            vel: &self.vel,
+            id: &self.id,
+            ent: &self.ent,
+            starts: &self.starts,
+            grid: self.world.grid,
+            rules: &rules.rules,
+            entity_count: rules.entity_count,
+            tables: &rules.tables.values,
+            functions: &rules.functions,
+            analytic: self.world.force_eval == ForceEval::Analytic,
+            max_cutoff2: T::of(rules.max_cutoff * rules.max_cutoff),
+        };
+        let visc = rules.any_viscosity();
+        let damp = rules.any_damping();
+        let acc = &mut self.acc;
+        acc.resize(self.pos.len(), [T::zero(); 3]);
+        if rules.functions.is_empty() {
+            acc.iter_mut().for_each(|a| *a = [T::zero(); 3]);
+            return;
+        }
+        macro_rules! dispatch {
+            ($m:literal, $v:literal, $d:literal) => {
+                match self.options.pair_mode {
+                    PairMode::Gather => ctx.gather::<$m, $v, $d>(acc),
+                    PairMode::PairOnce => ctx.pair_once::<$m, $v, $d>(&mut self.buffers, acc),
+                }
+            };
+        }
+        match (multi, visc, damp) {
+            (false, false, false) => dispatch!(false, false, false),
+            (false, true, false) => dispatch!(false, true, false),
+            (false, _, true) => dispatch!(false, true, true),
+            (true, false, false) => dispatch!(true, false, false),
+            (true, true, false) => dispatch!(true, true, false),
+            (true, false, true) => dispatch!(true, false, true),
+            (true, true, true) => dispatch!(true, true, true),
+        }
+    }
+
+    /// The rigid bodies (their current state), in scene order.
+    pub fn bodies(&self) -> &[crate::bodies::body::RigidBody] {
+        self.bodies.bodies()
+    }
+
+    /// Pass 6: integrate every fluid particle and apply the walls (object particles
+    /// move with their bodies).
+    pub fn integrate(&mut self) {
+        let fluids = self.fluid_count;
+        let dt = T::of(self.world.dt);
+        let g = self.gravity;
+        let integ = self.options.integrator;
+        let walls = self.walls;
+        let inv_mass = &self.inv_mass;
+        let ent = &self.ent;
+        let acc = &self.acc;
+        self.pos
+            .par_iter_mut()
+            .zip(self.vel.par_iter_mut())
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, (x, v))| {
+                if ent[i] >= fluids {
+                    return;
+                }
+                integrate_particle(
+                    x,
+                    v,
+                    acc[i],
+                    inv_mass[ent[i] as usize],
+                    g,
+                    dt,
+                    integ,
+                    walls.as_ref(),
+                );
+            });
+    }
+
+    /// The rigid-body passes of one substep, after the fluid integration: forces into
+    /// the bodies, body integration, body–body contacts, walls. See [`crate::backend::rigid_pass`].
+    fn rigid_body_pass(&mut self) {
+        let b = &mut self.bodies;
+        b.apply_particle_forces(&self.acc, &self.id, &self.ent);
+        b.integrate(self.world.dt, self.world.gravity);
+        b.collide_bodies(&self.starts, &self.pos, &self.id, &self.ent);
+        if let Some(w) = self.world.walls.as_ref() {
+            b.collide_walls(w);
+        }
+    }
+
+    fn snapshot(&self, frame: u32) -> Snapshot {
+        let n = self.pos.len();
+        let mut positions = vec![[0.0; 3]; n];
+        let mut velocities = vec![[0.0; 3]; n];
+        for (k, &id) in self.id.iter().enumerate() {
+            let (p, v) = (self.pos[k], self.vel[k]);
+            positions[id as usize] = [p[0].f64(), p[1].f64(), p[2].f64()];
+            velocities[id as usize] = [v[0].f64(), v[1].f64(), v[2].f64()];
+        }
+        // Object particles where their bodies are now (the sorted arrays hold them
+        // where they were placed at the start of the last substep).
+        for (init, body) in self.world.bodies.iter().zip(self.bodies.bodies()) {
+            if !body.is_dynamic {
+                continue;
+            }
+            for (k, local) in body.points.iter().enumerate() {
+                let p = body.world_point(*local);
+                positions[init.first as usize + k] = p.to_array();
+                velocities[init.first as usize + k] = body.velocity_at(p).to_array();
+            }
+        }
+        Snapshot {
+            frame,
+            positions,
+            velocities,
+            bodies: self.bodies.states(),
+        }
+    }
+}
+
+fn permute<X: Copy + Send + Sync>(src: &[X], order: &[u32], dst: &mut Vec<X>) {
+    dst.clear();
+    dst.par_extend(
+        order
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&o| src[o as usize]),
+    );
+}
+
+impl<T: Real> Solver for CpuSolver<T> {
+    fn describe(&self) -> String {
+        format!(
+            "cpu ({}, {:?}, {} integrator, {}, {} threads)",
+            T::NAME,
+            self.options.pair_mode,
+            self.options.integrator,
+            crate::backend::solver::describe_eval(self.world.force_eval),
+            rayon::current_num_threads()
+        )
+    }
+
+    fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// One substep: (place the bodies' particles), sort, forces, integrate the fluids,
+    /// (the rigid-body pass). The bracketed steps run only with dynamic bodies.
+    fn substep(&mut self) -> Result<(), SimError> {
+        let bodies = self.bodies.active();
+        if bodies {
+            self.bodies
+                .place_particles(&mut self.pos, &mut self.vel, &self.id, &self.ent);
+        }
+        self.sort();
+        self.compute_forces();
+        self.integrate();
+        if bodies {
+            self.rigid_body_pass();
+        }
+        Ok(())
+    }
+
+    fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
+        let s = self.snapshot(frame);
+        self.pending.push(s);
+        Ok(())
+    }
+
+    fn take_snapshots(&mut self, _wait: bool) -> Result<Vec<Snapshot>, SimError> {
+        Ok(std::mem::take(&mut self.pending))
+    }
+}

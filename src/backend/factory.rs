@@ -1,0 +1,27 @@
+//! The choice between backends: [`create_solver`].
+
+use crate::backend::cpu::CpuSolver;
+use crate::backend::error::SimError;
+use crate::backend::solver::{Backend, Precision, Solver, SolverOptions};
+use crate::world::World;
+
+/// Builds the solver a run asked for. `Auto` picks a hardware GPU adapter if one exists
+/// (see [`crate::backend::gpu::create_gpu_solver`]), else the CPU, and logs which.
+pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Solver>, SimError> {
+    match options.backend {
+        Backend::Cpu => Ok(cpu_solver(world, options)),
+        Backend::Gpu => crate::backend::gpu::create_gpu_solver(world, options, false),
+        Backend::Auto => crate::backend::gpu::create_gpu_solver(world.clone(), options, true)
+            .or_else(|e| {
+                log::info!("backend auto: using the CPU ({e})");
+                Ok(cpu_solver(world, options))
+            }),
+    }
+}
+
+fn cpu_solver(world: World, options: SolverOptions) -> Box<dyn Solver> {
+    match options.precision {
+        Precision::F32 => Box::new(CpuSolver::<f32>::new(world, options)),
+        Precision::F64 => Box::new(CpuSolver::<f64>::new(world, options)),
+    }
+}

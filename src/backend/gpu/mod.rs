@@ -1,0 +1,188 @@
+//! The GPU backend (wgpu compute, WGSL shaders in `shaders/`).
+//!
+//! Entry points: [`create_gpu_solver`] (the [`Solver`] for `--backend gpu`/`auto`),
+//! [`print_adapters`] (`softsub info`), [`gpu_bytes_per_particle`], [`GpuError`].
+//!
+//! A substep runs entirely on the device, in storage buffers: key and atomic count per
+//! particle ([`hash`]) → exclusive prefix sum over the buckets ([`prefix_sum`]) →
+//! scatter into bucket order ([`scatter`]) → forces gathered over the 27 neighbour
+//! cells ([`forces`]) → Euler and the walls ([`integrate`]). With dynamic rigid
+//! bodies, [`bodies`] places their particles before the hash and sums the forces on
+//! them per body after the integration; the sums come back every substep for the CPU's
+//! [`crate::backend::rigid_pass::RigidPass`] (one submission per substep, not per frame). [`solver::GpuSolver`]
+//! owns the buffers and batches a frame's substeps into one submission; snapshots are
+//! copied into one of two staging buffers and read back while later frames run.
+//! Each kernel has a `run_alone` path the conformance tests (`tests/gpu_conformance.rs`)
+//! compare against its CPU twin.
+
+pub mod bodies;
+pub mod context;
+pub mod forces;
+pub mod hash;
+pub mod integrate;
+pub mod layout;
+pub mod prefix_sum;
+pub mod scatter;
+pub mod solver;
+
+use crate::backend::error::{GpuError, SimError};
+use crate::backend::solver::{Solver, SolverOptions};
+use crate::world::World;
+
+/// The common WGSL prelude (`shaders/common.wgsl`) followed by a kernel's source.
+pub fn shader_source(kernel: &str) -> String {
+    const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+    format!("{COMMON}\n{kernel}")
+}
+
+/// Pads `[x, y, z]` to `[x, y, z, 0]` (the GPU's `vec4<f32>`).
+pub fn to_vec4(v: &[[f32; 3]]) -> Vec<[f32; 4]> {
+    v.iter().map(|a| [a[0], a[1], a[2], 0.0]).collect()
+}
+
+/// Reads `n` u32s back (blocking).
+pub fn read_u32(
+    ctx: &context::GpuContext,
+    buf: &wgpu::Buffer,
+    n: usize,
+) -> Result<Vec<u32>, GpuError> {
+    let bytes = ctx.read_back(buf, n as u64 * 4)?;
+    Ok(bytemuck::cast_slice::<u8, u32>(&bytes[..n * 4]).to_vec())
+}
+
+/// Bytes the GPU backend allocates per particle: two sets of (pos, vel: 16 bytes
+/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots;
+/// with dynamic bodies also a body offset (16) and the inverse permutation (4).
+pub fn gpu_bytes_per_particle(world: &World) -> usize {
+    let bodies = if world.has_dynamic_bodies() {
+        16 + 4
+    } else {
+        0
+    };
+    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE + bodies
+}
+
+/// The [`layout::SimParams`] of a world.
+pub fn sim_params(world: &World) -> layout::SimParams {
+    let g = world.grid;
+    let w4 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
+    let (wmin, wmax, na, ta) = match &world.walls {
+        Some(w) => (
+            w4(w.min),
+            w4(w.max),
+            w.normal_attenuation as f32,
+            w.tangent_attenuation as f32,
+        ),
+        None => ([0.0; 4], [0.0; 4], 1.0, 1.0),
+    };
+    layout::SimParams {
+        n: world.particle_count() as u32,
+        entity_count: world.rules.entity_count,
+        bucket_count: g.bucket_count,
+        mask_x: g.mask_x,
+        mask_y: g.mask_y,
+        mask_z: g.mask_z,
+        shift_y: g.shift_y,
+        shift_z: g.shift_z,
+        cell_size: g.cell_size(),
+        inv_cell: g.inv_cell(),
+        dt: world.dt as f32,
+        max_cutoff2: (world.rules.max_cutoff * world.rules.max_cutoff) as f32,
+        gravity: w4(world.gravity),
+        wall_min: wmin,
+        wall_max: wmax,
+        normal_attenuation: na,
+        tangent_attenuation: ta,
+        _pad0: 0,
+        _pad1: 0,
+    }
+}
+
+/// Builds the GPU solver. With `auto_only_hardware`, software adapters (lavapipe and
+/// other CPU device types) are refused, so `--backend auto` falls back to the CPU.
+pub fn create_gpu_solver(
+    world: World,
+    options: SolverOptions,
+    auto_only_hardware: bool,
+) -> Result<Box<dyn Solver>, SimError> {
+    if options.precision == crate::backend::solver::Precision::F64 {
+        return Err(GpuError::Unsupported(
+            "the GPU backend runs in f32; use `--precision f32` or `--backend cpu`".into(),
+        )
+        .into());
+    }
+    if world.force_eval == crate::model::forces::ForceEval::Analytic {
+        return Err(GpuError::Unsupported(
+            "analytic forces are CPU only; the GPU evaluates sampled tables (`--table N`)".into(),
+        )
+        .into());
+    }
+    let ctx = context::GpuContext::new(auto_only_hardware)?;
+    log::info!(
+        "GPU backend on {}{}",
+        ctx.describe(),
+        if auto_only_hardware { " (auto)" } else { "" }
+    );
+    let s = solver::GpuSolver::new(ctx, world, options)?;
+    Ok(Box::new(s))
+}
+
+/// `softsub info`: the adapters and the limits that matter.
+pub fn print_adapters() -> anyhow::Result<()> {
+    let inst = context::instance();
+    let list = context::adapters(&inst);
+    if list.is_empty() {
+        println!("no GPU adapter found; {}", context::NO_ADAPTER_FIX);
+        return Ok(());
+    }
+    for (k, a) in list.iter().enumerate() {
+        let i = a.get_info();
+        let l = a.limits();
+        let f = a.features();
+        println!(
+            "adapter {k}: {}{}",
+            i.name,
+            if context::is_hardware(&i) {
+                ""
+            } else {
+                " (software; `auto` will not pick it)"
+            }
+        );
+        println!("  backend:            {:?}", i.backend);
+        println!("  device type:        {:?}", i.device_type);
+        println!("  driver:             {} {}", i.driver, i.driver_info);
+        println!("  max buffer size:    {} bytes", l.max_buffer_size);
+        println!(
+            "  max storage binding: {} bytes",
+            l.max_storage_buffer_binding_size
+        );
+        println!(
+            "  max workgroup size: {} x {} x {}, {} invocations",
+            l.max_compute_workgroup_size_x,
+            l.max_compute_workgroup_size_y,
+            l.max_compute_workgroup_size_z,
+            l.max_compute_invocations_per_workgroup
+        );
+        println!(
+            "  storage buffers per stage: {}",
+            l.max_storage_buffers_per_shader_stage
+        );
+        println!(
+            "  subgroups:          {}",
+            if f.contains(wgpu::Features::SUBGROUP) {
+                "yes"
+            } else {
+                "no"
+            }
+        );
+        println!(
+            "  timestamps:         {}",
+            if f.contains(wgpu::Features::TIMESTAMP_QUERY) {
+                "yes"
+            } else {
+                "no"
+            }
+        );
+    }
+    Ok(())
+}

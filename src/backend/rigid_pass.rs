@@ -1,0 +1,496 @@
+//! The CPU substep's rigid-body pass: bodies made of particles, moved by the fluid's
+//! forces, gravity and impulses (thesis §2.3.2, §2.3.3.c and the simulation flow of
+//! §3.3).
+//!
+//! Entry point: [`RigidPass`], owned by [`crate::backend::cpu::CpuSolver`], which calls it
+//! in this order within one substep:
+//!
+//! 1. [`RigidPass::place_particles`] (before the sort): every particle of a dynamic body
+//!    is put where its body is, `x = R·offset + com`, `v = v_body + ω × (x − com)`;
+//! 2. (the solver sorts, computes the forces on every particle and integrates the fluid
+//!    particles; object particles are not integrated);
+//! 3. [`RigidPass::apply_particle_forces`]: the forces on each body's particles (the
+//!    fluid's push, equal and opposite to the body's push on the fluid) are summed into
+//!    a force and a torque about the centre of mass;
+//! 4. [`RigidPass::integrate`]: explicit Euler with gravity ([`RigidBody::integrate`]);
+//! 5. [`RigidPass::collide_bodies`]: object particles of different objects closer than
+//!    the sum of their radii are contacts; per pair of bodies, one impulse
+//!    ([`crate::bodies::contact::collide_bodies`]: restitution and friction are the products
+//!    of the two objects' attenuations) at the mean contact point along the mean
+//!    contact normal, then the thesis's step 5: the two bodies are moved apart by the
+//!    deepest penetration, shared by inverse mass;
+//! 6. [`RigidPass::collide_walls`]: each body against the container
+//!    ([`crate::bodies::contact::collide_with_walls`]; the wall's and the body's attenuations
+//!    multiply).
+//!
+//! Contact search (step 5) uses the grid the solver sorted by in step 2: for each object
+//! particle, the object particles in its 27-cell neighbourhood are the candidates. The
+//! World makes the cell at least the largest contact distance
+//! ([`crate::world::World::contact_distance`]). The candidates come from the positions
+//! of the sort (this substep's start); distance, normal and contact point are evaluated
+//! at the bodies' current (integrated) transforms. A pair that comes within contact
+//! distance only during this substep's motion (`|v| dt`, a small fraction of a
+//! particle) may be picked up one substep later.
+//!
+//! Static bodies (`IsDynamic="false"`) are never placed, integrated or moved; they are
+//! infinitely heavy in collisions. The solver runs none of these passes when no body is
+//! dynamic ([`RigidPass::active`]).
+//!
+//! Units: lengths in the scene's unit, time in seconds, forces mass·length/time²,
+//! torques force·length. Body arithmetic is in `f64` whatever the solver's precision.
+
+use crate::bodies::body::RigidBody;
+use crate::bodies::contact::{collide_bodies, collide_with_walls};
+use crate::model::grid::{GridParams, NeighbourRanges};
+use crate::model::real::Real;
+use crate::model::walls::Walls;
+use crate::world::World;
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+/// A body's force (mass·length/time²) and torque about its centre of mass
+/// (force·length), as the GPU backend sums them.
+pub type ForceTorque = ([f64; 3], [f64; 3]);
+
+/// Sorted places per parallel task of the per-particle loops.
+const CHUNK: usize = 4096;
+
+/// The per-body facts the passes need besides the body's state.
+#[derive(Debug, Clone, Copy)]
+struct BodyInfo {
+    first: u32,
+    radius: f64,
+}
+
+/// What the contacts between two bodies add up to in one substep.
+#[derive(Debug, Clone, Copy)]
+struct PairContact {
+    /// Sum of the contact points (midpoints of the touching particle pairs), length.
+    point: DVec3,
+    /// Sum of the unit normals from the first body's particle to the second's.
+    normal: DVec3,
+    /// Deepest penetration `r_a + r_b − d` (length).
+    depth: f64,
+    count: u32,
+}
+
+/// The body particles sorted by cell ([`RigidPass::body_grid`]): the grid, the
+/// bucket starts (`bucket_count + 1`) and the sorted positions, ids and entities.
+#[derive(Debug, Clone)]
+pub struct BodyGrid {
+    grid: GridParams,
+    starts: Vec<u32>,
+    pos: Vec<[f32; 3]>,
+    id: Vec<u32>,
+    ent: Vec<u32>,
+}
+
+impl Default for BodyGrid {
+    fn default() -> Self {
+        BodyGrid {
+            grid: bytemuck::Zeroable::zeroed(),
+            starts: Vec::new(),
+            pos: Vec::new(),
+            id: Vec::new(),
+            ent: Vec::new(),
+        }
+    }
+}
+
+/// A body's state at one moment, for snapshots and output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyState {
+    /// World position of the object's origin (the point `InitialPosition` placed), length.
+    pub origin: [f64; 3],
+    /// Centre of mass (length).
+    pub centre_of_mass: [f64; 3],
+    /// Unit quaternion `x y z w`, body to world.
+    pub rotation: [f64; 4],
+    /// Velocity of the centre of mass (length/time).
+    pub linear_velocity: [f64; 3],
+    /// Angular velocity, world space (radians/time).
+    pub angular_velocity: [f64; 3],
+}
+
+impl BodyState {
+    /// The state of `b`.
+    pub fn of(b: &RigidBody) -> BodyState {
+        let q = b.orientation;
+        BodyState {
+            origin: b.origin().to_array(),
+            centre_of_mass: b.position.to_array(),
+            rotation: [q.x, q.y, q.z, q.w],
+            linear_velocity: b.linear_velocity.to_array(),
+            angular_velocity: b.angular_velocity.to_array(),
+        }
+    }
+}
+
+/// The rigid bodies of a world and the passes that move them.
+#[derive(Debug, Clone)]
+pub struct RigidPass {
+    bodies: Vec<RigidBody>,
+    info: Vec<BodyInfo>,
+    /// Entities `0..fluid_count` are fluids; entity `fluid_count + k` is body `k`.
+    fluid_count: u32,
+    /// Some body is dynamic: the passes run.
+    active: bool,
+    /// Two bodies or more, one dynamic: the body–body contact search runs.
+    contacts: bool,
+    grid: GridParams,
+}
+
+impl RigidPass {
+    /// The bodies of `world` in their initial state.
+    pub fn new(world: &World) -> RigidPass {
+        RigidPass {
+            bodies: world.bodies.iter().map(|b| b.body.clone()).collect(),
+            info: world
+                .bodies
+                .iter()
+                .map(|b| BodyInfo {
+                    first: b.first,
+                    radius: b.radius,
+                })
+                .collect(),
+            fluid_count: world.fluid_count as u32,
+            active: world.has_dynamic_bodies(),
+            contacts: world.contact_distance() > 0.0,
+            grid: world.grid,
+        }
+    }
+
+    /// True when some body is dynamic (otherwise the solver skips every pass).
+    pub fn active(&self) -> bool {
+        self.active
+    }
+
+    /// The bodies, in scene order.
+    pub fn bodies(&self) -> &[RigidBody] {
+        &self.bodies
+    }
+
+    /// The bodies' states, in scene order.
+    pub fn states(&self) -> Vec<BodyState> {
+        self.bodies.iter().map(BodyState::of).collect()
+    }
+
+    /// The body of entity `e`, if `e` is an object.
+    #[inline(always)]
+    fn body_of(&self, e: u32) -> Option<usize> {
+        e.checked_sub(self.fluid_count).map(|k| k as usize)
+    }
+
+    /// World position (length) of particle `id` of body `k`.
+    #[inline(always)]
+    fn particle_position(&self, k: usize, id: u32) -> DVec3 {
+        let b = &self.bodies[k];
+        b.world_point(b.points[(id - self.info[k].first) as usize])
+    }
+
+    /// Step 1: positions and velocities of every dynamic body's particles from its
+    /// transform. `pos`, `vel`, `id`, `ent` are the solver's arrays (any order).
+    pub fn place_particles<T: Real>(
+        &self,
+        pos: &mut [[T; 3]],
+        vel: &mut [[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) {
+        let c = |v: DVec3| [T::of(v.x), T::of(v.y), T::of(v.z)];
+        pos.par_iter_mut()
+            .zip(vel.par_iter_mut())
+            .enumerate()
+            .with_min_len(CHUNK)
+            .for_each(|(i, (x, v))| {
+                let Some(k) = self.body_of(ent[i]) else {
+                    return;
+                };
+                let b = &self.bodies[k];
+                if !b.is_dynamic {
+                    return;
+                }
+                let p = self.particle_position(k, id[i]);
+                *x = c(p);
+                *v = c(b.velocity_at(p));
+            });
+    }
+
+    /// Step 3: the force (mass·length/time²) on each object particle, `force[i]` for
+    /// sorted place `i`, summed per body into its force and its torque about the centre
+    /// of mass. The sum is deterministic (fixed chunks, merged in order).
+    pub fn apply_particle_forces<T: Real>(&mut self, force: &[[T; 3]], id: &[u32], ent: &[u32]) {
+        let nb = self.bodies.len();
+        let this = &*self;
+        let partial: Vec<Vec<(DVec3, DVec3)>> = force
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, chunk)| {
+                let mut sums = vec![(DVec3::ZERO, DVec3::ZERO); nb];
+                for (k, f) in chunk.iter().enumerate() {
+                    let i = c * CHUNK + k;
+                    let Some(b) = this.body_of(ent[i]) else {
+                        continue;
+                    };
+                    if !this.bodies[b].is_dynamic {
+                        continue;
+                    }
+                    let f = DVec3::new(f[0].f64(), f[1].f64(), f[2].f64());
+                    let body = &this.bodies[b];
+                    let r = body.orientation * body.points[(id[i] - this.info[b].first) as usize];
+                    sums[b].0 += f;
+                    sums[b].1 += r.cross(f);
+                }
+                sums
+            })
+            .collect();
+        for sums in partial {
+            for (body, (f, t)) in self.bodies.iter_mut().zip(sums) {
+                body.force += f;
+                body.torque += t;
+            }
+        }
+    }
+
+    /// Step 4: one explicit Euler step of `dt` (seconds) of every dynamic body under
+    /// its accumulated force and torque and `gravity` (length/time²).
+    pub fn integrate(&mut self, dt: f64, gravity: [f64; 3]) {
+        let g = DVec3::from_array(gravity);
+        for b in &mut self.bodies {
+            b.integrate(dt, g);
+        }
+    }
+
+    /// Step 5: contacts between bodies, found through the sorted grid (`starts`: the
+    /// bucket starts of the sort, `pos`, `id`, `ent`: the sorted arrays), answered by one
+    /// impulse and one positional correction per touching pair of bodies. Returns the
+    /// number of body pairs in contact.
+    pub fn collide_bodies<T: Real>(
+        &mut self,
+        starts: &[u32],
+        pos: &[[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) -> usize {
+        if !self.contacts {
+            return 0;
+        }
+        let pairs = self.find_contacts(starts, pos, id, ent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// The body particles alone, sorted into a small grid for step 5 without the
+    /// solver's grid (the GPU backend, where the sorted arrays stay on the device):
+    /// every body particle where its body is now, the world's cells, buckets sized to
+    /// the body particles. Built before [`RigidPass::integrate`], it holds the same
+    /// candidates as the solver's sort at the substep's start. Empty when no two bodies
+    /// can touch.
+    pub fn body_grid(&self) -> BodyGrid {
+        if !self.contacts {
+            return BodyGrid::default();
+        }
+        let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
+        let grid = shrink_grid(self.grid, total);
+        let mut pos: Vec<[f32; 3]> = Vec::with_capacity(total);
+        let mut id: Vec<u32> = Vec::with_capacity(total);
+        let mut ent: Vec<u32> = Vec::with_capacity(total);
+        for (k, b) in self.bodies.iter().enumerate() {
+            for (j, p) in b.points.iter().enumerate() {
+                let x = b.world_point(*p);
+                pos.push([x.x as f32, x.y as f32, x.z as f32]);
+                id.push(self.info[k].first + j as u32);
+                ent.push(self.fluid_count + k as u32);
+            }
+        }
+        let keys: Vec<u32> = pos.iter().map(|p| grid.key_of(*p)).collect();
+        let mut starts = Vec::new();
+        crate::model::grid::count_buckets(&grid, &keys, &mut starts);
+        crate::model::grid::exclusive_prefix_sum(&mut starts);
+        let (mut cursor, mut order) = (Vec::new(), Vec::new());
+        crate::model::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
+        starts.push(total as u32);
+        BodyGrid {
+            grid,
+            pos: order.iter().map(|&o| pos[o as usize]).collect(),
+            id: order.iter().map(|&o| id[o as usize]).collect(),
+            ent: order.iter().map(|&o| ent[o as usize]).collect(),
+            starts,
+        }
+    }
+
+    /// Step 5 through a [`RigidPass::body_grid`] instead of the solver's grid: the
+    /// contacts are found and answered as in [`RigidPass::collide_bodies`]. Returns
+    /// the number of body pairs in contact.
+    pub fn collide_bodies_in(&mut self, g: &BodyGrid) -> usize {
+        if !self.contacts || g.pos.is_empty() {
+            return 0;
+        }
+        let pairs = self.find_contacts_in(g.grid, &g.starts, &g.pos, &g.id, &g.ent);
+        self.resolve_contacts(pairs)
+    }
+
+    /// Step 3 with the sums already made (the GPU backend): `sums[k]` is the force
+    /// (mass·length/time²) on body `k`'s particles and its torque about the centre of
+    /// mass (force·length). Static bodies ignore theirs.
+    pub fn apply_body_forces(&mut self, sums: &[ForceTorque]) {
+        for (body, (f, t)) in self.bodies.iter_mut().zip(sums) {
+            if body.is_dynamic {
+                body.force += DVec3::from_array(*f);
+                body.torque += DVec3::from_array(*t);
+            }
+        }
+    }
+
+    /// One impulse and one positional correction per touching pair of bodies.
+    fn resolve_contacts(&mut self, pairs: BTreeMap<(u32, u32), PairContact>) -> usize {
+        let count = pairs.len();
+        for ((a, b), c) in pairs {
+            let (a, b) = (a as usize, b as usize);
+            let n = c.normal.try_normalize().unwrap_or_else(|| {
+                (self.bodies[b].position - self.bodies[a].position)
+                    .try_normalize()
+                    .unwrap_or(DVec3::Y)
+            });
+            let point = c.point / c.count as f64;
+            let (lo, hi) = self.bodies.split_at_mut(b);
+            let (ba, bb) = (&mut lo[a], &mut hi[0]);
+            collide_bodies(ba, bb, point, n);
+            // Step 5: separate by the deepest penetration, shared by inverse mass.
+            let w = ba.inv_mass + bb.inv_mass;
+            if w > 0.0 && c.depth > 0.0 {
+                ba.translate(-n * (c.depth * ba.inv_mass / w));
+                bb.translate(n * (c.depth * bb.inv_mass / w));
+            }
+        }
+        count
+    }
+
+    /// The touching particle pairs, summed per pair of bodies `(a, b)`, `a < b`.
+    fn find_contacts<T: Real>(
+        &self,
+        starts: &[u32],
+        pos: &[[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) -> BTreeMap<(u32, u32), PairContact> {
+        self.find_contacts_in(self.grid, starts, pos, id, ent)
+    }
+
+    /// [`Self::find_contacts`] over arrays sorted by `grid`.
+    fn find_contacts_in<T: Real>(
+        &self,
+        grid: GridParams,
+        starts: &[u32],
+        pos: &[[T; 3]],
+        id: &[u32],
+        ent: &[u32],
+    ) -> BTreeMap<(u32, u32), PairContact> {
+        let partial: Vec<BTreeMap<(u32, u32), PairContact>> = (0..pos.len())
+            .into_par_iter()
+            .chunks(CHUNK)
+            .map(|places| {
+                let mut out: BTreeMap<(u32, u32), PairContact> = BTreeMap::new();
+                let mut cache = NeighbourRanges::empty();
+                for i in places {
+                    let Some(a) = self.body_of(ent[i]) else {
+                        continue;
+                    };
+                    let p = pos[i];
+                    let cell = grid.cell_of([p[0].f32(), p[1].f32(), p[2].f32()]);
+                    if cell != cache.cell || cache.len == usize::MAX {
+                        cache = NeighbourRanges::of(&grid, starts, cell);
+                    }
+                    let xa = self.particle_position(a, id[i]);
+                    for (s, e) in cache.iter() {
+                        for j in s..e {
+                            let Some(b) = self.body_of(ent[j]) else {
+                                continue;
+                            };
+                            // Each unordered pair of bodies once, from its lower body.
+                            if b <= a || !(self.bodies[a].is_dynamic || self.bodies[b].is_dynamic) {
+                                continue;
+                            }
+                            let reach = self.info[a].radius + self.info[b].radius;
+                            let xb = self.particle_position(b, id[j]);
+                            let d = xb - xa;
+                            let r = d.length();
+                            if r.is_nan() || r >= reach {
+                                continue;
+                            }
+                            let entry = out.entry((a as u32, b as u32)).or_insert(PairContact {
+                                point: DVec3::ZERO,
+                                normal: DVec3::ZERO,
+                                depth: 0.0,
+                                count: 0,
+                            });
+                            entry.point += 0.5 * (xa + xb);
+                            if r > 0.0 {
+                                entry.normal += d / r;
+                            }
+                            entry.depth = entry.depth.max(reach - r);
+                            entry.count += 1;
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut all: BTreeMap<(u32, u32), PairContact> = BTreeMap::new();
+        for m in partial {
+            for (k, c) in m {
+                match all.get_mut(&k) {
+                    Some(e) => {
+                        e.point += c.point;
+                        e.normal += c.normal;
+                        e.depth = e.depth.max(c.depth);
+                        e.count += c.count;
+                    }
+                    None => {
+                        all.insert(k, c);
+                    }
+                }
+            }
+        }
+        all
+    }
+
+    /// Step 6: every dynamic body against the container's walls.
+    pub fn collide_walls(&mut self, walls: &Walls) {
+        for b in &mut self.bodies {
+            if b.is_dynamic {
+                let particles = b.world_points();
+                collide_with_walls(b, &particles, walls);
+            }
+        }
+    }
+}
+
+/// `grid` with the same cells and fewer buckets, at most `max(64, 2 · next_pow2(n))`
+/// (each axis keeps at least 4, so the 27 neighbours of a cell stay distinct buckets):
+/// the periodic hash stays exact, far cells merely share buckets.
+fn shrink_grid(grid: GridParams, n: usize) -> GridParams {
+    let total = grid.bucket_count.trailing_zeros();
+    let mut log = [
+        grid.shift_y,
+        grid.shift_z - grid.shift_y,
+        total - grid.shift_z,
+    ];
+    let budget = ((n.max(1) as u64).next_power_of_two() * 2).max(64);
+    while (1u64 << (log[0] + log[1] + log[2])) > budget {
+        let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
+        if log[k] <= 2 {
+            break;
+        }
+        log[k] -= 1;
+    }
+    GridParams {
+        bucket_count: 1 << (log[0] + log[1] + log[2]),
+        mask_x: (1 << log[0]) - 1,
+        mask_y: (1 << log[1]) - 1,
+        mask_z: (1 << log[2]) - 1,
+        shift_y: log[0],
+        shift_z: log[0] + log[1],
+        ..grid
+    }
+}

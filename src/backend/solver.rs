@@ -1,0 +1,148 @@
+//! The interface every backend implements.
+//!
+//! Entry points: [`Solver`] (advance frames, request and collect snapshots),
+//! [`Snapshot`] (particle state by id), [`SolverOptions`], [`Backend`], [`Precision`],
+//! [`PairMode`]. [`crate::backend::factory::create_solver`] builds the backend a run
+//! asked for.
+
+use crate::backend::error::SimError;
+use crate::backend::rigid_pass::BodyState;
+use crate::model::forces::ForceEval;
+use crate::world::{Integrator, World};
+
+/// Which backend runs the simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// A hardware GPU adapter if there is one, else the CPU.
+    #[default]
+    Auto,
+    Cpu,
+    Gpu,
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Backend::Auto),
+            "cpu" => Ok(Backend::Cpu),
+            "gpu" => Ok(Backend::Gpu),
+            _ => Err(format!("backend `{s}`: expected auto, cpu or gpu")),
+        }
+    }
+}
+
+/// Floating-point precision of the CPU state and arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    #[default]
+    F32,
+    /// CPU only: the reference for accuracy measurements.
+    F64,
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        })
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            _ => Err(format!("precision `{s}`: expected f32 or f64")),
+        }
+    }
+}
+
+/// How the CPU evaluates particle pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PairMode {
+    /// Each particle gathers the forces of all its neighbours (each pair evaluated
+    /// twice, no write conflicts; what the GPU does).
+    Gather,
+    /// Each pair evaluated once and applied to both (Newton's third law, the thesis's
+    /// optimisation), with one force buffer per thread. The default: measured faster
+    /// here (README, "Performance").
+    #[default]
+    PairOnce,
+}
+
+impl std::str::FromStr for PairMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "gather" => Ok(PairMode::Gather),
+            "pair-once" | "paironce" => Ok(PairMode::PairOnce),
+            _ => Err(format!("pair mode `{s}`: expected gather or pair-once")),
+        }
+    }
+}
+
+/// Options of a solver (not of the scene).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SolverOptions {
+    pub backend: Backend,
+    pub integrator: Integrator,
+    pub precision: Precision,
+    pub pair_mode: PairMode,
+}
+
+/// Particle state at one frame, by particle id (scene order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    pub frame: u32,
+    /// Length.
+    pub positions: Vec<[f64; 3]>,
+    /// Length/time.
+    pub velocities: Vec<[f64; 3]>,
+    /// One per object, in scene order (`World::bodies` order): where the body is.
+    pub bodies: Vec<BodyState>,
+}
+
+/// A backend: owns the evolving state of a [`World`].
+pub trait Solver: Send {
+    /// One line: backend, device, precision, options.
+    fn describe(&self) -> String;
+    /// The world being simulated.
+    fn world(&self) -> &World;
+    /// Advances one substep of `world().dt`.
+    fn substep(&mut self) -> Result<(), SimError>;
+    /// Advances one frame (`world().substeps` substeps). `frame` is the number of the
+    /// frame this produces (for error messages).
+    fn step_frame(&mut self, frame: u32) -> Result<(), SimError> {
+        let _ = frame;
+        for _ in 0..self.world().substeps {
+            self.substep()?;
+        }
+        Ok(())
+    }
+    /// Asks for a snapshot of the current state, labelled `frame`. A GPU backend copies
+    /// it aside and reads it back while later frames run.
+    fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError>;
+    /// Snapshots that are ready, oldest first; with `wait`, every requested one.
+    fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError>;
+    /// The current state now (waits for the device).
+    fn snapshot_now(&mut self, frame: u32) -> Result<Snapshot, SimError> {
+        let mut earlier = self.take_snapshots(true)?;
+        self.request_snapshot(frame)?;
+        earlier.clear();
+        let mut s = self.take_snapshots(true)?;
+        s.pop()
+            .ok_or_else(|| SimError::Unsupported("the backend returned no snapshot".into()))
+    }
+}
+
+/// Force evaluation a solver will use, for descriptions.
+pub fn describe_eval(e: ForceEval) -> String {
+    match e {
+        ForceEval::Table(n) => format!("{n}-sample tables"),
+        ForceEval::Analytic => "analytic forces".into(),
+    }
+}

@@ -1,0 +1,489 @@
+//! The command line: `softsub run | check | tradeoff | info`.
+//!
+//! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
+//! Errors are `anyhow` here only, printed with their whole chain by `main`.
+
+pub mod logging;
+
+use crate::backend::factory::create_solver;
+use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
+use crate::model::forces::{ForceEval, NO_FUNCTION};
+use crate::output::{OutputFormats, OutputLayout};
+use crate::run::{RunConfig, simulate};
+use crate::scene::load_scene;
+use crate::world::{Integrator, World, WorldOptions};
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// softsub: simulate soft and viscous substances (dough, mud, jelly, honey).
+#[derive(Debug, Parser)]
+#[command(name = "softsub", version, about)]
+pub struct Cli {
+    /// Errors only.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    /// More detail (-v debug, -vv trace).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a scene and write its frames.
+    Run(RunArgs),
+    /// Validate a scene and print a summary: particles, interactions, memory, stability.
+    Check(CheckArgs),
+    /// Measure speed against accuracy over a grid of settings (see `softsub::analysis::tradeoff`).
+    Tradeoff(TradeoffArgs),
+    /// List the GPU adapters with the limits that matter.
+    Info,
+    /// Fill an OBJ mesh with particles by ray-parity voxelization.
+    Voxelize(VoxelizeArgs),
+    /// Print every scene parameter: element, unit, default, valid range (Markdown).
+    Params,
+}
+
+#[derive(Debug, Args)]
+pub struct VoxelizeArgs {
+    /// The OBJ mesh.
+    pub mesh: PathBuf,
+    /// Voxel size = particle spacing (length).
+    #[arg(long)]
+    pub spacing: f64,
+    /// Write the points as an ASCII PLY point cloud.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A comma-separated list of values, e.g. `1,2,4`.
+#[derive(Debug, Clone)]
+pub struct List<T>(pub Vec<T>);
+
+impl<T: std::str::FromStr> std::str::FromStr for List<T>
+where
+    T::Err: std::fmt::Display,
+{
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(|x| x.parse::<T>().map_err(|e| e.to_string()))
+            .collect::<Result<Vec<T>, String>>()
+            .and_then(|v| {
+                if v.is_empty() {
+                    Err(format!("`{s}`: expected a comma-separated list"))
+                } else {
+                    Ok(List(v))
+                }
+            })
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct TradeoffArgs {
+    /// The `.scene` file.
+    pub scene: PathBuf,
+    /// Frames per run (energy and centre-of-mass drift are measured over all of them).
+    #[arg(long, default_value_t = 24)]
+    pub frames: u32,
+    /// Frames of the short horizon of the RMS position error.
+    #[arg(long, default_value_t = softsub_default_horizon())]
+    pub horizon: u32,
+    /// Substep counts to measure.
+    #[arg(long, default_value = "1,2,4,8,16,32,64")]
+    pub substeps: List<u32>,
+    /// Force table sizes, or `analytic`.
+    #[arg(long, default_value = "64,256,1024,4096,analytic")]
+    pub tables: List<ForceEval>,
+    /// Precisions (f64 is CPU only).
+    #[arg(long, default_value = "f32,f64")]
+    pub precisions: List<Precision>,
+    /// Integrators.
+    #[arg(long, default_value = "explicit,semi-implicit")]
+    pub integrators: List<Integrator>,
+    /// Backends (cpu, gpu).
+    #[arg(long, default_value = "cpu,gpu")]
+    pub backends: List<Backend>,
+    /// Substeps of the reference run (default: twice the largest of --substeps).
+    #[arg(long)]
+    pub reference_substeps: Option<u32>,
+    /// Write every row as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Draw error against time (log-log, Pareto front marked) into this SVG file.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+const fn softsub_default_horizon() -> u32 {
+    crate::analysis::tradeoff::DEFAULT_HORIZON_FRAMES
+}
+
+/// Settings shared by `run` and `check`.
+#[derive(Debug, Args, Clone)]
+pub struct SimArgs {
+    /// The `.scene` file.
+    pub scene: PathBuf,
+    /// Updates per frame (overrides the scene's `Substeps`).
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// auto (a hardware GPU if there is one, else the CPU), cpu or gpu.
+    #[arg(long, default_value = "auto")]
+    pub backend: Backend,
+    /// explicit (the thesis's Euler) or semi-implicit.
+    #[arg(long, default_value = "explicit")]
+    pub integrator: Integrator,
+    /// Force table samples, or `analytic` (CPU only).
+    #[arg(long, default_value_t = ForceEval::default())]
+    pub table: ForceEval,
+    /// f32 or f64 (CPU only).
+    #[arg(long, default_value = "f32")]
+    pub precision: Precision,
+    /// CPU pair evaluation: pair-once (each pair once, Newton's third law) or gather.
+    #[arg(long, default_value = "pair-once")]
+    pub pair_mode: PairMode,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Frames to simulate (overrides the scene's `Frames`).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Output folder (replaces `<SceneName>Sim/` beside the scene).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// What to write: a comma list of `sim`, `pdc`.
+    #[arg(long, default_value = "sim,pdc")]
+    pub format: OutputFormats,
+    /// Simulate without writing anything.
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+/// Runs the command line; `main` maps the result to an exit code.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let multi = crate::cli::logging::init(cli.quiet, cli.verbose);
+    match cli.command {
+        Command::Run(args) => run_scene(args, &multi, cli.quiet),
+        Command::Check(args) => check_scene(args),
+        Command::Tradeoff(args) => tradeoff(args),
+        Command::Info => crate::backend::gpu::print_adapters(),
+        Command::Voxelize(args) => voxelize(args),
+        Command::Params => {
+            print!("{}", crate::scene::params::markdown_table());
+            Ok(())
+        }
+    }
+}
+
+fn voxelize(args: VoxelizeArgs) -> anyhow::Result<()> {
+    if !(args.spacing > 0.0 && args.spacing.is_finite()) {
+        anyhow::bail!("--spacing {}: must be a finite number > 0", args.spacing);
+    }
+    let report =
+        crate::geometry::voxelize::voxelize_file(&args.mesh, args.spacing, args.out.as_deref())?;
+    for w in &report.voxelization.warnings {
+        log::warn!("{}: {w}", args.mesh.display());
+    }
+    println!("particles: {}", report.particles);
+    println!(
+        "volume: mesh {:.6}, filled {:.6} ({:+.2} %), {} voxels where the three ray directions disagreed",
+        report.mesh_volume,
+        report.filled_volume,
+        if report.mesh_volume > 0.0 {
+            (report.filled_volume / report.mesh_volume - 1.0) * 100.0
+        } else {
+            0.0
+        },
+        report.voxelization.ambiguous
+    );
+    if let Some(out) = &report.out {
+        println!("points written to {}", out.display());
+    }
+    Ok(())
+}
+
+fn tradeoff(args: TradeoffArgs) -> anyhow::Result<()> {
+    use crate::analysis::tradeoff::runner::run_tradeoff_scene;
+    use crate::analysis::tradeoff::settings::TradeoffGrid;
+    let scene = load_scene(&args.scene)?;
+    let grid = TradeoffGrid {
+        substeps: args.substeps.0,
+        tables: args.tables.0,
+        precisions: args.precisions.0,
+        integrators: args.integrators.0,
+        backends: args.backends.0,
+        reference_substeps: args.reference_substeps,
+        horizon_frames: args.horizon,
+    };
+    let report = run_tradeoff_scene(&scene, &grid, args.frames)
+        .with_context(|| format!("measuring {}", args.scene.display()))?;
+    print!("{}", report.table());
+    if let Some(p) = &args.csv {
+        report.write_csv_file(p)?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = &args.plot {
+        report.plot_svg(p)?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+fn build_world(args: &SimArgs) -> anyhow::Result<World> {
+    let scene = load_scene(&args.scene)?;
+    let world = World::from_scene(
+        scene,
+        WorldOptions {
+            substeps: args.substeps,
+            force_eval: args.table,
+        },
+    )?;
+    Ok(world)
+}
+
+fn options(args: &SimArgs) -> SolverOptions {
+    SolverOptions {
+        backend: args.backend,
+        integrator: args.integrator,
+        precision: args.precision,
+        pair_mode: args.pair_mode,
+    }
+}
+
+fn warn_stability(world: &World, integrator: Integrator) {
+    let report = crate::analysis::stability::assess_with(world, integrator);
+    for s in report.unstable() {
+        log::warn!(
+            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); try --substeps {}",
+            s.name,
+            s.binding(),
+            report.dt,
+            s.dt_max(),
+            report.suggested_substeps
+        );
+    }
+}
+
+fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> anyhow::Result<()> {
+    let world = build_world(&args.sim)?;
+    warn_stability(&world, args.sim.integrator);
+    let frames = args.frames.unwrap_or(world.scene.frames);
+    // Everything that can refuse the run comes before anything is written.
+    crate::backend::memory::check_memory(&world, &options(&args.sim))?;
+    let scene_name = world.scene.name.clone();
+    let fps = world.scene.frames_per_second;
+    let mut solver = create_solver(world, options(&args.sim))?;
+    let layout = if args.no_record {
+        None
+    } else {
+        let layout = OutputLayout::new(
+            &args.sim.scene,
+            &scene_name,
+            fps,
+            args.out.clone(),
+            args.format,
+        )?;
+        layout.prepare()?;
+        Some(layout)
+    };
+    let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
+    log::info!(
+        "{}: {} particles, {}",
+        solver.world().scene.name,
+        solver.world().particle_count(),
+        solver.describe()
+    );
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        multi.add(ProgressBar::new(frames as u64))
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let summary = simulate(
+        solver.as_mut(),
+        RunConfig {
+            frames,
+            layout,
+            check_every: 1,
+        },
+        |f| bar.set_position(f as u64),
+    );
+    bar.finish_and_clear();
+    let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
+    let written = match out_dir {
+        Some(d) => format!(
+            ", {} files ({:.1} MB) in {d}",
+            summary.files,
+            summary.bytes as f64 / 1e6
+        ),
+        None => ", nothing written (--no-record)".into(),
+    };
+    println!(
+        "{} particles, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{}",
+        summary.particles,
+        summary.frames,
+        summary.substeps_per_frame,
+        summary.seconds,
+        summary.particle_substeps_per_second,
+        written
+    );
+    Ok(())
+}
+
+fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
+    let world = build_world(&args.sim)?;
+    let scene = &world.scene;
+    println!(
+        "scene `{}`: {} ({})",
+        scene.name,
+        args.sim.scene.display(),
+        "valid"
+    );
+    println!(
+        "  {} frames at {} fps, {} substeps per frame (dt {:.4e} s)",
+        scene.frames, scene.frames_per_second, world.substeps, world.dt
+    );
+    match &world.walls {
+        Some(w) => println!(
+            "  container [{:.3}, {:.3}] × [{:.3}, {:.3}] × [{:.3}, {:.3}], restitution {}, friction {}",
+            w.min[0],
+            w.max[0],
+            w.min[1],
+            w.max[1],
+            w.min[2],
+            w.max[2],
+            w.normal_attenuation,
+            w.tangent_attenuation
+        ),
+        None => println!("  no container (no <Environment>)"),
+    }
+    println!("  gravity {:?}", world.gravity);
+    for e in &world.entities[..world.fluid_count] {
+        println!(
+            "  fluid `{}`: {} particles, particle mass {}",
+            e.name, e.count, e.particle_mass
+        );
+    }
+    for b in &world.bodies {
+        println!(
+            "  object `{}` ({}): {} particles of radius {}, mass {}, centre of mass {:?}",
+            b.body.name,
+            if b.body.is_dynamic {
+                "dynamic"
+            } else {
+                "static"
+            },
+            b.count,
+            b.radius,
+            b.body.mass,
+            b.body.position.to_array()
+        );
+    }
+    println!("  {} particles in all", world.particle_count());
+    println!(
+        "  interactions in force ({} functions, {}):",
+        world.rules.functions.len(),
+        crate::backend::solver::describe_eval(world.force_eval)
+    );
+    let n = world.rules.entity_count;
+    for a in 0..n {
+        for b in a..n {
+            let r = world.rules.rule(a, b);
+            if r.function == NO_FUNCTION {
+                continue;
+            }
+            let f = &world.rules.functions[r.function as usize];
+            let bound = match world.force_eval {
+                ForceEval::Table(s) => format!(", table error <= {:.2e}", f.table_error_bound(s)),
+                ForceEval::Analytic => String::new(),
+            };
+            println!(
+                "    {} ↔ {}: {:?} up to {}, clamp [{}, {}], viscosity {}, damping {}{}",
+                world.entities[a as usize].name,
+                world.entities[b as usize].name,
+                f.desc.shape,
+                f.desc.distance,
+                f.desc.minimum_force,
+                f.desc.maximum_force,
+                r.viscosity,
+                r.damping,
+                bound
+            );
+        }
+    }
+    println!(
+        "  grid: cells of {:.4}, {} buckets",
+        world.grid.cell_size(),
+        world.grid.bucket_count
+    );
+    let opts = options(&args.sim);
+    let est = crate::backend::memory::memory_estimate(&world, &opts);
+    println!(
+        "  memory: about {:.1} MB on the CPU ({} bytes per particle + {} fixed)",
+        est.total() as f64 / 1e6,
+        est.per_particle,
+        est.fixed
+    );
+    // The GPU's distinct buffers (each checked against the device's binding limit when
+    // the solver starts); the particle arrays are double-buffered.
+    let plan = crate::backend::gpu::solver::buffer_plan(&world);
+    let largest = plan.iter().max_by_key(|(_, size, _)| *size);
+    let gpu_per = crate::backend::gpu::gpu_bytes_per_particle(&world);
+    println!(
+        "  memory: about {:.1} MB on the GPU ({} bytes per particle + {} fixed; largest buffer {})",
+        (gpu_per as u64 * world.particle_count() as u64 + world.fixed_bytes() as u64) as f64 / 1e6,
+        gpu_per,
+        world.fixed_bytes(),
+        largest.map_or("none".to_string(), |(name, size, _)| format!(
+            "`{name}`, {:.1} MB",
+            *size as f64 / 1e6
+        ))
+    );
+    let report = crate::analysis::stability::assess_with(&world, args.sim.integrator);
+    for s in &report.substances {
+        println!(
+            "  stability `{}` ({} Euler): ~{:.0} neighbours, dt limits: stiffness {:.2e} s, viscosity {:.2e} s, clamp {:.2e} s, growth {:.2e} s",
+            s.name,
+            args.sim.integrator,
+            s.neighbours,
+            s.dt_stiffness,
+            s.dt_viscosity,
+            s.dt_kick,
+            s.dt_growth
+        );
+    }
+    let mut unstable = false;
+    for s in report.unstable() {
+        unstable = true;
+        println!(
+            "  warning: `{}` is outside the stable region: {}; use at least --substeps {}",
+            s.name,
+            s.binding(),
+            report.suggested_substeps
+        );
+    }
+    if !unstable {
+        println!(
+            "  stable at {} substeps per frame (the rule asks for >= {})",
+            world.substeps, report.suggested_substeps
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,252 @@
+//! The scene description types: plain data, every default applied. [`SceneDesc`] is a
+//! whole scene; the rest are its parts.
+
+/// A whole scene, as read from a `.scene` file, with every default applied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneDesc {
+    /// `Scene/@Name`; defaults to the file's stem. Names the output folders.
+    pub name: String,
+    /// Frames per second of the output (`FramesPerSecond`, 1/time). Default 24.
+    pub frames_per_second: f64,
+    /// Frames to simulate (`Frames`). Default 120. The command line may override.
+    pub frames: u32,
+    /// Updates per frame (`Substeps`, the thesis's `updateNum`). Default 8.
+    pub substeps: u32,
+    /// Optional camera, only used by previews.
+    pub camera: Option<CameraDesc>,
+    /// The container and gravity. `None`: no `<Environment>` element, so no walls
+    /// and the default gravity.
+    pub environment: Option<EnvironmentDesc>,
+    /// Gravity acceleration (length/time²). `Environment/@Gravity`, default `0 -9.81 0`.
+    pub gravity: [f64; 3],
+    /// The global functions and the per-pair dictionary.
+    pub interactions: InteractionsDesc,
+    /// Fluids in file order.
+    pub fluids: Vec<FluidDesc>,
+    /// Objects (rigid bodies) in file order.
+    pub objects: Vec<ObjectDesc>,
+}
+
+impl SceneDesc {
+    /// Total number of fluid particles in the scene.
+    pub fn fluid_particle_count(&self) -> usize {
+        self.fluids.iter().map(|f| f.positions.len()).sum()
+    }
+    /// Time step of one substep, in seconds: `1 / (FramesPerSecond * Substeps)`.
+    pub fn dt(&self) -> f64 {
+        1.0 / (self.frames_per_second * self.substeps as f64)
+    }
+}
+
+/// `<Camera Eye VerticalAngle HorizontalAngle/>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraDesc {
+    /// Camera position (length).
+    pub eye: [f64; 3],
+    /// Degrees.
+    pub vertical_angle: f64,
+    /// Degrees.
+    pub horizontal_angle: f64,
+}
+
+/// `<Environment>`: the box container. `x ∈ [-Width/2, Width/2]`, `y ∈ [0, Height]`,
+/// `z ∈ [-Depth/2, Depth/2]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvironmentDesc {
+    /// Container width along x (length), > 0.
+    pub width: f64,
+    /// Container height along y (length), > 0; the floor is y = 0.
+    pub height: f64,
+    /// Container depth along z (length), > 0.
+    pub depth: f64,
+    /// Reflectivity of the floor (previews only).
+    pub reflective: bool,
+    /// Restitution of the walls, in [0, 1]: the normal velocity is reversed and scaled by it.
+    pub normal_attenuation: f64,
+    /// Friction of the walls, in [0, 1]: the tangential velocity is scaled by it.
+    pub tangent_attenuation: f64,
+}
+
+impl EnvironmentDesc {
+    /// Lower corner of the container (length).
+    pub fn min(&self) -> [f64; 3] {
+        [-self.width / 2.0, 0.0, -self.depth / 2.0]
+    }
+    /// Upper corner of the container (length).
+    pub fn max(&self) -> [f64; 3] {
+        [self.width / 2.0, self.height, self.depth / 2.0]
+    }
+}
+
+/// The shape of a sampled force function. Positive force = repulsive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FunctionShape {
+    /// `f(r) = Intercept + Slope * r` (force, force/length).
+    Linear { intercept: f64, slope: f64 },
+    /// `f(r) = 4 * Amplitude * ((FiniteDistance/r)^12 - (FiniteDistance/r)^6)`
+    /// (Amplitude in force, FiniteDistance in length).
+    LennardJones {
+        amplitude: f64,
+        finite_distance: f64,
+    },
+}
+
+/// A force function between two particles: a shape, clamped to
+/// `[minimum_force, maximum_force]`, zero for `r >= distance`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceFunctionDesc {
+    pub shape: FunctionShape,
+    /// Cut-off distance (length), > 0.
+    pub distance: f64,
+    /// Lower clamp (force).
+    pub minimum_force: f64,
+    /// Upper clamp (force), >= minimum_force.
+    pub maximum_force: f64,
+}
+
+/// A global interaction (`FluidFluid` or `FluidObject`) or one `Pair`: a function plus
+/// the relative-velocity damping along the contact normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InteractionDesc {
+    pub function: ForceFunctionDesc,
+    /// `Damping` (1/time, per unit mass): adds `Damping * ((v_j - v_i) . n) n`. Default 0.
+    pub damping: f64,
+}
+
+/// `<Pair A B ...>`: overrides the global function between two named entities.
+///
+/// `A` and `B` name a fluid or an object (not two objects: they collide by impulses). A
+/// `Pair` with `A == B` naming a fluid replaces that fluid's own function. Attributes
+/// left out take the values of the interaction overridden (`FluidFluid`, `FluidObject`
+/// or the fluid's own function, damping 0); see [`crate::scene::parse`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairDesc {
+    /// Name of a fluid or object.
+    pub a: String,
+    /// Name of a fluid or object (may equal `a` only for a fluid: it then replaces the
+    /// fluid's own Lennard-Jones function).
+    pub b: String,
+    pub interaction: InteractionDesc,
+}
+
+/// `<Interactions>`: the thesis's two global functions and its dictionary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InteractionsDesc {
+    /// Between particles of two different fluids. Default: thesis Figure 2.3.4, the
+    /// spec's example: Linear, Intercept 10, Slope -10, Distance 1, clamp [0, 5]
+    /// (5 at contact, falling to 0 at 1.0).
+    pub fluid_fluid: InteractionDesc,
+    /// Between a fluid particle and an object particle. Default: thesis Figure 2.3.3,
+    /// the spec's example: Linear, Intercept 7.5, Slope -5, Distance 1.5, clamp [0, 5]
+    /// (5 at contact, falling to 0 at 1.5).
+    pub fluid_object: InteractionDesc,
+    /// Per-pair overrides, in file order.
+    pub pairs: Vec<PairDesc>,
+}
+
+impl Default for InteractionsDesc {
+    fn default() -> Self {
+        InteractionsDesc {
+            fluid_fluid: InteractionDesc {
+                function: ForceFunctionDesc {
+                    shape: FunctionShape::Linear {
+                        intercept: 10.0,
+                        slope: -10.0,
+                    },
+                    distance: 1.0,
+                    minimum_force: 0.0,
+                    maximum_force: 5.0,
+                },
+                damping: 0.0,
+            },
+            fluid_object: InteractionDesc {
+                function: ForceFunctionDesc {
+                    shape: FunctionShape::Linear {
+                        intercept: 7.5,
+                        slope: -5.0,
+                    },
+                    distance: 1.5,
+                    minimum_force: 0.0,
+                    maximum_force: 5.0,
+                },
+                damping: 0.0,
+            },
+            pairs: Vec::new(),
+        }
+    }
+}
+
+/// `<Fluid>`: one substance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FluidDesc {
+    /// Unique among fluids and objects.
+    pub name: String,
+    /// The fluid's own Lennard-Jones function (`InteractionDistance`, `Amplitude`,
+    /// `FiniteDistance`, `MinimumForce`, `MaximumForce`).
+    pub function: ForceFunctionDesc,
+    /// `Viscosity` (1/time, per unit mass): adds `Viscosity * (v_j - v_i)` for every
+    /// neighbour j of the same fluid within `InteractionDistance`.
+    pub viscosity: f64,
+    /// Initial velocity of every particle (length/time).
+    pub initial_speed: [f64; 3],
+    /// Particle diameter (length), previews and voxel size.
+    pub particle_size: f64,
+    /// RGB in [0, 1], previews only.
+    pub colour: [f64; 3],
+    /// Mass of each particle (mass), > 0. Default 1.
+    pub particle_mass: f64,
+    /// Initial positions (length), in file order: the `<Particles>` text first, then
+    /// each generator in order.
+    pub positions: Vec<[f64; 3]>,
+}
+
+/// Geometry of an object.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObjectShape {
+    Sphere {
+        radius: f64,
+    },
+    Box {
+        width: f64,
+        height: f64,
+        depth: f64,
+    },
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
+    Cone {
+        radius: f64,
+        height: f64,
+    },
+    /// An OBJ mesh, the path resolved against the scene file's folder.
+    Mesh {
+        filename: std::path::PathBuf,
+    },
+}
+
+/// `<Object>`: a rigid body made of particles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectDesc {
+    pub name: String,
+    pub shape: ObjectShape,
+    /// Voxel size used to fill the shape with particles (length), > 0.
+    pub particle_size: f64,
+    /// Uniform scale, > 0.
+    pub uniform_scale: f64,
+    /// Initial position of the body's origin (length).
+    pub initial_position: [f64; 3],
+    /// Euler angles in degrees, applied X then Y then Z.
+    pub initial_rotation: [f64; 3],
+    /// length/time.
+    pub initial_linear_velocity: [f64; 3],
+    /// radians/time.
+    pub initial_angular_velocity: [f64; 3],
+    /// Restitution in [0, 1].
+    pub normal_attenuation: f64,
+    /// Friction (tangent velocity scale) in [0, 1].
+    pub tangent_attenuation: f64,
+    /// Mass, > 0.
+    pub mass: f64,
+    pub is_dynamic: bool,
+}

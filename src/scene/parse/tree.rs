@@ -1,0 +1,307 @@
+//! Pass 1: `quick-xml` events to a small tree of elements, checking well-formedness and
+//! the element structure (unknown, misplaced and duplicate elements).
+
+use super::*;
+
+#[derive(Debug)]
+pub(super) struct RawAttr {
+    pub(super) key: String,
+    pub(super) value: String,
+    pub(super) offset: usize,
+}
+
+#[derive(Debug)]
+pub(super) struct Node {
+    pub(super) name: String,
+    pub(super) offset: usize,
+    pub(super) attrs: Vec<RawAttr>,
+    pub(super) children: Vec<Node>,
+    /// Text runs (byte offset of the run, raw text): only kept for text elements.
+    pub(super) text: Vec<(usize, String)>,
+}
+
+impl Node {
+    pub(super) fn attr(&self, key: &str) -> Option<&RawAttr> {
+        self.attrs.iter().find(|a| a.key == key)
+    }
+
+    /// The element as a tag for messages: `<Fluid Name="honey">`, `<Pair A="a" B="b">`.
+    pub(super) fn label(&self) -> String {
+        let mut s = format!("<{}", self.name);
+        let keys: &[&str] = if self.name == "Pair" {
+            &["A", "B"]
+        } else {
+            &["Name"]
+        };
+        for k in keys {
+            if let Some(a) = self.attr(k) {
+                s.push_str(&format!(" {}={:?}", k, truncate(&a.value, 40)));
+            }
+        }
+        s.push('>');
+        s
+    }
+}
+
+/// Byte offsets of each attribute key in the tag text `<name a="1" b='2'>` starting at
+/// `tag_start`, in order; `None` once the scan loses track (then the element's offset
+/// is used).
+pub(super) fn attr_offsets(
+    text: &str,
+    tag_start: usize,
+    name_len: usize,
+    keys: &[&str],
+) -> Vec<Option<usize>> {
+    let bytes = text.as_bytes();
+    let mut cur = tag_start + 1 + name_len;
+    let mut out = Vec::with_capacity(keys.len());
+    let skip_ws = |mut i: usize| {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        i
+    };
+    let mut lost = false;
+    for key in keys {
+        if lost {
+            out.push(None);
+            continue;
+        }
+        let k = skip_ws(cur);
+        if !text.get(k..).is_some_and(|t| t.starts_with(key)) {
+            lost = true;
+            out.push(None);
+            continue;
+        }
+        out.push(Some(k));
+        let mut i = skip_ws(k + key.len());
+        if bytes.get(i) != Some(&b'=') {
+            lost = true;
+            continue;
+        }
+        i = skip_ws(i + 1);
+        let Some(&quote) = bytes.get(i) else {
+            lost = true;
+            continue;
+        };
+        match text.get(i + 1..).and_then(|t| t.find(quote as char)) {
+            Some(end) if quote == b'"' || quote == b'\'' => cur = i + 1 + end + 1,
+            _ => lost = true,
+        }
+    }
+    out
+}
+
+pub(super) fn read_tree(src: &Source) -> Result<Node> {
+    // quick-xml drops a UTF-8 byte order mark without counting it in its positions:
+    // strip it here and shift every position by its length.
+    let body = src.text.strip_prefix('\u{feff}').unwrap_or(src.text);
+    let base = src.text.len() - body.len();
+    let mut reader = Reader::from_str(body);
+    let mut stack: Vec<Node> = Vec::new();
+    let mut root: Option<Node> = None;
+    loop {
+        let start = base + reader.buffer_position() as usize;
+        let event = match reader.read_event() {
+            Ok(e) => e,
+            Err(e) => {
+                return Err(src.xml_err(base + reader.error_position() as usize, e.to_string()));
+            }
+        };
+        let end = base + reader.buffer_position() as usize;
+        let is_empty = matches!(event, Event::Empty(_));
+        match event {
+            Event::Start(e) | Event::Empty(e) => {
+                let name = e.name().as_ref().to_string();
+                let parent = stack.last();
+                match parent {
+                    None if root.is_some() => {
+                        return Err(src.xml_err(
+                            start,
+                            format!("a second root element <{name}>: only one <Scene> is allowed"),
+                        ));
+                    }
+                    None if name != "Scene" => {
+                        return Err(src.element_err(
+                            start,
+                            format!("<{name}>"),
+                            "the root element must be <Scene>",
+                        ));
+                    }
+                    None => {}
+                    Some(parent) => check_child(src, parent, &name, start)?,
+                }
+                let mut raw = Vec::new();
+                for attr in e.attributes() {
+                    let attr = attr.map_err(|err| attr_error(src, start, &name, &err))?;
+                    let key = attr.key.as_ref().to_string();
+                    let value = attr
+                        .normalized_value(XmlVersion::Implicit1_0)
+                        .map_err(|err| {
+                            src.xml_err(start, format!("in <{name}> attribute `{key}`: {err}"))
+                        })?;
+                    raw.push((key, value.into_owned()));
+                }
+                let keys: Vec<&str> = raw.iter().map(|(k, _)| k.as_str()).collect();
+                let offsets = attr_offsets(src.text, start, name.len(), &keys);
+                let attrs = raw
+                    .into_iter()
+                    .zip(offsets)
+                    .map(|((key, value), off)| RawAttr {
+                        key,
+                        value,
+                        offset: off.unwrap_or(start),
+                    })
+                    .collect();
+                let node = Node {
+                    name,
+                    offset: start,
+                    attrs,
+                    children: Vec::new(),
+                    text: Vec::new(),
+                };
+                if is_empty {
+                    attach(&mut stack, &mut root, node);
+                } else {
+                    stack.push(node);
+                }
+            }
+            Event::End(_) => {
+                // quick-xml checks that the end tag matches the open one.
+                if let Some(node) = stack.pop() {
+                    attach(&mut stack, &mut root, node);
+                } else {
+                    return Err(src.xml_err(start, "end tag without a start tag"));
+                }
+            }
+            Event::Text(_) | Event::CData(_) | Event::GeneralRef(_) => {
+                let raw = src.text.get(start..end).unwrap_or("");
+                let (content, offset) = match &event {
+                    Event::CData(_) => {
+                        let inner = raw
+                            .strip_prefix("<![CDATA[")
+                            .and_then(|r| r.strip_suffix("]]>"));
+                        (inner.unwrap_or(""), start + 9)
+                    }
+                    _ => (raw, start),
+                };
+                let in_text_element = stack
+                    .last()
+                    .and_then(|n| params::element(&n.name))
+                    .is_some_and(|d| d.text);
+                let blank = content
+                    .chars()
+                    .all(|c| c.is_whitespace() || c == '\u{feff}');
+                let is_ref = matches!(event, Event::GeneralRef(_));
+                if is_ref || (!blank && !in_text_element) {
+                    {
+                        let where_ = match stack.last() {
+                            Some(n) => format!("inside <{}>", n.name),
+                            None => "outside the root element".to_string(),
+                        };
+                        return Err(src.xml_err(
+                            start,
+                            format!(
+                                "unexpected text {:?} {where_}",
+                                truncate(content.trim(), 40)
+                            ),
+                        ));
+                    }
+                }
+                if let (true, Some(n)) = (in_text_element, stack.last_mut()) {
+                    n.text.push((offset, content.to_string()));
+                }
+            }
+            Event::Comment(_) | Event::Decl(_) | Event::PI(_) | Event::DocType(_) => {}
+            Event::Eof => {
+                if let Some(open) = stack.last() {
+                    return Err(src.xml_err(
+                        src.text.len(),
+                        format!(
+                            "unexpected end of file: <{}> (opened at line {}) is not closed",
+                            open.name,
+                            src.loc(open.offset).line
+                        ),
+                    ));
+                }
+                break;
+            }
+        }
+    }
+    root.ok_or_else(|| src.xml_err(0, "no root element: a scene file holds one <Scene> element"))
+}
+
+/// A malformed attribute, positioned in the source (quick-xml's positions are relative
+/// to the tag's content, which starts after `<`).
+pub(super) fn attr_error(
+    src: &Source,
+    tag_start: usize,
+    name: &str,
+    err: &AttrError,
+) -> SceneError {
+    let at = |p: usize| tag_start + 1 + p;
+    let (pos, what) = match err {
+        AttrError::ExpectedEq(p) => (at(*p), "expected `=` after the attribute name".to_string()),
+        AttrError::ExpectedValue(p) => (at(*p), "expected a quoted value after `=`".to_string()),
+        AttrError::UnquotedValue(p) => (
+            at(*p),
+            "attribute values must be enclosed in `\"` or `'`".to_string(),
+        ),
+        AttrError::ExpectedQuote(p, q) => (
+            at(*p),
+            format!("expected the closing quote `{}`", *q as char),
+        ),
+        AttrError::Duplicated(p, first) => (
+            at(*p),
+            format!(
+                "duplicate attribute (first at column {})",
+                src.loc(at(*first)).column
+            ),
+        ),
+    };
+    src.xml_err(pos, format!("in <{name}>: {what}"))
+}
+
+pub(super) fn attach(stack: &mut [Node], root: &mut Option<Node>, node: Node) {
+    match stack.last_mut() {
+        Some(parent) => parent.children.push(node),
+        None => *root = Some(node),
+    }
+}
+
+/// Is `<name>` allowed (once more) inside `parent`?
+pub(super) fn check_child(src: &Source, parent: &Node, name: &str, offset: usize) -> Result<()> {
+    let decl = params::element(name).filter(|d| d.parent == Some(parent.name.as_str()));
+    let Some(decl) = decl else {
+        let allowed: Vec<String> = params::children_of(&parent.name)
+            .map(|d| format!("<{}>", d.name))
+            .collect();
+        let allowed = if allowed.is_empty() {
+            "none".to_string()
+        } else {
+            allowed.join(", ")
+        };
+        return Err(src.element_err(
+            offset,
+            format!("<{name}>"),
+            format!(
+                "unknown element inside {} (allowed: {allowed})",
+                parent.label()
+            ),
+        ));
+    };
+    if decl.multiplicity == Multiplicity::AtMostOne
+        && let Some(first) = parent.children.iter().find(|c| c.name == name)
+    {
+        return Err(src.element_err(
+            offset,
+            format!("<{name}>"),
+            format!(
+                "duplicate element: at most one <{name}> inside <{}> (the first is at line {})",
+                parent.name,
+                src.loc(first.offset).line
+            ),
+        ));
+    }
+    Ok(())
+}
