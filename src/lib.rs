@@ -17,6 +17,7 @@
 //! | [`backend`] | the [`backend::solver::Solver`] interface, the factory, memory estimates, the CPU backend, the GPU backend, the rigid-body pass both run | [`backend::factory::create_solver`], [`backend::cpu::CpuSolver`], [`backend::gpu::solver::GpuSolver`] |
 //! | [`analysis`] | measures, health (divergence), energy, stability rule, speed/accuracy trade-off | [`analysis::tradeoff::runner::run_tradeoff`], [`analysis::stability::assess`] |
 //! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
+//! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
 //! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
 
@@ -27,6 +28,7 @@ pub mod cli;
 pub mod geometry;
 pub mod model;
 pub mod output;
+pub mod recorded;
 pub mod run;
 pub mod scene;
 pub mod world;

@@ -2,7 +2,7 @@
 //! (contract: `shared/spec/scene-format.md`, section "Maya particle cache"; the thesis's
 //! appendix "Maya PDC format").
 //!
-//! Entry point: [`write_pdc`]. File naming (`<FluidName>.<tick>.pdc`) is
+//! Entry points: [`write_pdc`] and its inverse [`read_pdc`]. File naming (`<FluidName>.<tick>.pdc`) is
 //! [`super::OutputLayout::pdc_path`]'s business, not this module's.
 //!
 //! # Byte layout
@@ -39,7 +39,7 @@
 
 use std::io::{self, BufWriter, Write};
 
-use byteorder::{BigEndian, WriteBytesExt};
+use byteorder::{BigEndian, ReadBytesExt, WriteBytesExt};
 
 use super::frame::FluidFrame;
 
@@ -134,6 +134,104 @@ fn write_vectors(w: &mut impl Write, vectors: &[[f32; 3]]) -> io::Result<()> {
         w.write_all(&buf[..at])?;
     }
     Ok(())
+}
+
+/// What [`read_pdc`] found in a cache: the particles' positions (length), velocities
+/// (length/time) and `particleId`s, in file order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PdcParticles {
+    /// `position`, narrowed to `f32` (the writer widened `f32`s, so this is exact).
+    pub positions: Vec<[f32; 3]>,
+    /// `velocity`, narrowed to `f32`.
+    pub velocities: Vec<[f32; 3]>,
+    /// `particleId`.
+    pub ids: Vec<u32>,
+}
+
+/// Reads a Maya PDC file (any attribute order; attributes other than `position`,
+/// `velocity` and `particleId` are skipped). Errors: `InvalidData` for a bad magic,
+/// byte order, type code, a truncated file, a missing attribute, or an id that is not a
+/// whole number in `u32` range.
+pub fn read_pdc(bytes: &[u8]) -> io::Result<PdcParticles> {
+    let bad = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
+    let mut r = io::Cursor::new(bytes);
+    let mut magic = [0u8; 4];
+    io::Read::read_exact(&mut r, &mut magic)?;
+    if &magic != b"PDC " {
+        return Err(bad(format!("not a PDC file (magic {magic:?})")));
+    }
+    let _version = r.read_i32::<BigEndian>()?;
+    if r.read_i32::<BigEndian>()? != 1 {
+        return Err(bad("only big-endian PDC files are read".into()));
+    }
+    let _extra1 = r.read_i32::<BigEndian>()?;
+    let _extra2 = r.read_i32::<BigEndian>()?;
+    let n = usize::try_from(r.read_i32::<BigEndian>()?)
+        .map_err(|_| bad("negative particle count".into()))?;
+    // A file this short cannot hold n particles: refuse before allocating.
+    if n.saturating_mul(8) > bytes.len() {
+        return Err(bad(format!(
+            "{n} particles claimed in {} bytes",
+            bytes.len()
+        )));
+    }
+    let attributes = r.read_i32::<BigEndian>()?;
+    let (mut pos, mut vel, mut ids) = (None, None, None);
+    for _ in 0..attributes {
+        let len = usize::try_from(r.read_i32::<BigEndian>()?)
+            .ok()
+            .filter(|&l| l <= 1024)
+            .ok_or_else(|| bad("bad attribute name length".into()))?;
+        let mut name = vec![0u8; len];
+        io::Read::read_exact(&mut r, &mut name)?;
+        let ty = r.read_i32::<BigEndian>()?;
+        let count = match ty {
+            TYPE_INT | TYPE_DOUBLE => 1,
+            TYPE_VECTOR => 3,
+            TYPE_INT_ARRAY | TYPE_DOUBLE_ARRAY => n,
+            TYPE_VECTOR_ARRAY => 3 * n,
+            other => return Err(bad(format!("unknown PDC type code {other}"))),
+        };
+        let width = if ty == TYPE_INT || ty == TYPE_INT_ARRAY {
+            4
+        } else {
+            8
+        };
+        let mut values = Vec::with_capacity(count);
+        for _ in 0..count {
+            values.push(if width == 4 {
+                f64::from(r.read_i32::<BigEndian>()?)
+            } else {
+                r.read_f64::<BigEndian>()?
+            });
+        }
+        let vectors = |v: &[f64]| -> Vec<[f32; 3]> {
+            v.chunks_exact(3)
+                .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32])
+                .collect()
+        };
+        match (name.as_slice(), ty) {
+            (b"position", TYPE_VECTOR_ARRAY) => pos = Some(vectors(&values)),
+            (b"velocity", TYPE_VECTOR_ARRAY) => vel = Some(vectors(&values)),
+            (b"particleId", TYPE_DOUBLE_ARRAY | TYPE_INT_ARRAY) => {
+                let mut out = Vec::with_capacity(n);
+                for v in values {
+                    if !(0.0..=f64::from(u32::MAX)).contains(&v) || v.fract() != 0.0 {
+                        return Err(bad(format!("particleId {v} is not a u32")));
+                    }
+                    out.push(v as u32);
+                }
+                ids = Some(out);
+            }
+            _ => {}
+        }
+    }
+    let missing = |what: &str| bad(format!("no `{what}` attribute"));
+    Ok(PdcParticles {
+        positions: pos.ok_or_else(|| missing("position"))?,
+        velocities: vel.ok_or_else(|| missing("velocity"))?,
+        ids: ids.ok_or_else(|| missing("particleId"))?,
+    })
 }
 
 #[cfg(test)]

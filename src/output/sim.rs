@@ -1,7 +1,7 @@
 //! The `.sim` encoder: one XML file per recorded frame (contract:
 //! `shared/spec/scene-format.md`, section `.sim`).
 //!
-//! Entry point: [`write_sim`]. The layout written is
+//! Entry points: [`write_sim`] and its inverse [`read_sim`]. The layout written is
 //!
 //! ```xml
 //! <?xml version="1.0" encoding="UTF-8"?>
@@ -26,6 +26,10 @@
 
 use std::fmt::{self, Display};
 use std::io::{self, BufWriter, Write};
+
+use quick_xml::XmlVersion;
+use quick_xml::events::{BytesStart, Event};
+use quick_xml::reader::Reader;
 
 use super::frame::{FluidFrame, FrameRecord, ObjectFrame};
 
@@ -162,6 +166,178 @@ fn write_escaped(w: &mut impl Write, s: &str) -> io::Result<()> {
         start = i + 1;
     }
     w.write_all(&bytes[start..])
+}
+
+/// Reads a `.sim` document written by [`write_sim`] (or by hand to the contract) back
+/// into a [`FrameRecord`]. Velocities are not in a `.sim` file: every fluid's
+/// `velocities` is empty. `first_id` is the number of particles of the fluids before it
+/// (scene order, as the writer numbers them).
+///
+/// Errors: `InvalidData` naming the byte offset and what is wrong (not well-formed XML, a
+/// missing or unparsable attribute, a particle count that does not match
+/// `ParticleNumber`, a non-finite number).
+pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
+    let mut reader = Reader::from_str(text);
+    let mut frame: Option<FrameRecord> = None;
+    let mut fluid: Option<(FluidFrame, usize)> = None;
+    let mut in_particles = false;
+    let mut text_buf = String::new();
+    let mut next_id: u32 = 0;
+    loop {
+        let at = reader.buffer_position();
+        let event = reader
+            .read_event()
+            .map_err(|e| invalid(format!("byte {at}: {e}")))?;
+        match event {
+            Event::Start(e) | Event::Empty(e) if e.name().as_ref() == "Frame" => {
+                let number = attr(&e, "Number", at)?
+                    .parse::<u32>()
+                    .map_err(|e| invalid(format!("byte {at}: Frame Number: {e}")))?;
+                let time = number_attr(&e, "Time", at)?;
+                frame = Some(FrameRecord {
+                    number,
+                    time,
+                    fluids: Vec::new(),
+                    objects: Vec::new(),
+                });
+            }
+            Event::Start(e) | Event::Empty(e) if e.name().as_ref() == "Object" => {
+                let f = frame
+                    .as_mut()
+                    .ok_or_else(|| invalid(format!("byte {at}: <Object> outside <Frame>")))?;
+                let position = vector::<3>(&attr(&e, "Position", at)?, at, "Position")?;
+                let rotation = vector::<4>(&attr(&e, "Rotation", at)?, at, "Rotation")?;
+                f.objects.push(ObjectFrame {
+                    name: attr(&e, "Name", at)?,
+                    uniform_scale: number_attr(&e, "UniformScale", at)?,
+                    position,
+                    rotation,
+                    filename: attr(&e, "Filename", at)?,
+                });
+            }
+            Event::Start(e) if e.name().as_ref() == "Fluid" => {
+                let count = attr(&e, "ParticleNumber", at)?
+                    .parse::<usize>()
+                    .map_err(|e| invalid(format!("byte {at}: Fluid ParticleNumber: {e}")))?;
+                fluid = Some((
+                    FluidFrame {
+                        name: attr(&e, "Name", at)?,
+                        positions: Vec::with_capacity(count.min(1 << 24)),
+                        velocities: Vec::new(),
+                        first_id: next_id,
+                    },
+                    count,
+                ));
+            }
+            Event::Start(e) if e.name().as_ref() == "Particles" => {
+                in_particles = true;
+                text_buf.clear();
+            }
+            Event::Text(t) if in_particles => text_buf.push_str(&t.xml10_content()),
+            Event::End(e) if e.name().as_ref() == "Particles" => {
+                in_particles = false;
+                let (f, _) = fluid
+                    .as_mut()
+                    .ok_or_else(|| invalid(format!("byte {at}: <Particles> outside <Fluid>")))?;
+                let mut it = text_buf.split_ascii_whitespace();
+                while let Some(x) = it.next() {
+                    let mut p = [0f32; 3];
+                    p[0] = coordinate(x, at)?;
+                    for c in &mut p[1..] {
+                        let v = it.next().ok_or_else(|| {
+                            invalid(format!(
+                                "byte {at}: particle coordinates not a multiple of 3"
+                            ))
+                        })?;
+                        *c = coordinate(v, at)?;
+                    }
+                    f.positions.push(p);
+                }
+            }
+            Event::End(e) if e.name().as_ref() == "Fluid" => {
+                let (f, count) = fluid
+                    .take()
+                    .ok_or_else(|| invalid(format!("byte {at}: </Fluid> without <Fluid>")))?;
+                if f.positions.len() != count {
+                    return Err(invalid(format!(
+                        "byte {at}: fluid \"{}\" has ParticleNumber=\"{count}\" but {} particles",
+                        f.name,
+                        f.positions.len()
+                    )));
+                }
+                next_id = u32::try_from(count)
+                    .ok()
+                    .and_then(|c| next_id.checked_add(c))
+                    .ok_or_else(|| invalid(format!("byte {at}: more than 2^32 particles")))?;
+                frame
+                    .as_mut()
+                    .ok_or_else(|| invalid(format!("byte {at}: <Fluid> outside <Frame>")))?
+                    .fluids
+                    .push(f);
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    frame.ok_or_else(|| invalid("no <Frame> element".to_string()))
+}
+
+fn attr(e: &BytesStart, name: &str, at: u64) -> io::Result<String> {
+    for a in e.attributes() {
+        let a = a.map_err(|err| invalid(format!("byte {at}: {err}")))?;
+        if a.key.as_ref() == name {
+            return a
+                .normalized_value(XmlVersion::Implicit1_0)
+                .map(|v| v.into_owned())
+                .map_err(|err| invalid(format!("byte {at}: attribute {name}: {err}")));
+        }
+    }
+    let element = e.name().as_ref().to_string();
+    Err(invalid(format!(
+        "byte {at}: <{element}> has no {name} attribute"
+    )))
+}
+
+fn number_attr(e: &BytesStart, name: &str, at: u64) -> io::Result<f64> {
+    let v = attr(e, name, at)?;
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(invalid(format!(
+            "byte {at}: {name}=\"{v}\" is not a finite number"
+        ))),
+    }
+}
+
+fn vector<const N: usize>(text: &str, at: u64, name: &str) -> io::Result<[f64; N]> {
+    let parts: Vec<&str> = text.split_ascii_whitespace().collect();
+    let bad = || {
+        invalid(format!(
+            "byte {at}: {name}=\"{text}\" is not {N} finite numbers"
+        ))
+    };
+    if parts.len() != N {
+        return Err(bad());
+    }
+    let mut out = [0.0; N];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(bad)?;
+    }
+    Ok(out)
+}
+
+fn coordinate(s: &str, at: u64) -> io::Result<f32> {
+    s.parse::<f32>()
+        .ok()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| {
+            invalid(format!(
+                "byte {at}: particle coordinate \"{s}\" is not a finite number"
+            ))
+        })
 }
 
 #[cfg(test)]
