@@ -390,12 +390,11 @@ fn find_scene(dir: &Path, name: &str) -> Result<(PathBuf, SceneDesc), RecordedEr
         candidates.extend(others);
     }
     for c in &candidates {
-        if c.is_file() {
-            if let Ok(desc) = load_scene(c) {
-                if desc.name == name {
-                    return Ok((c.clone(), desc));
-                }
-            }
+        if c.is_file()
+            && let Ok(desc) = load_scene(c)
+            && desc.name == name
+        {
+            return Ok((c.clone(), desc));
         }
     }
     Err(RecordedError::SceneNotFound {

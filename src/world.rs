@@ -70,12 +70,6 @@ impl std::str::FromStr for Integrator {
 /// Errors building a world from a valid scene.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
-    #[error("scene `{scene}`: {what} is not supported yet ({why})")]
-    Unsupported {
-        scene: String,
-        what: String,
-        why: String,
-    },
     #[error(
         "scene `{scene}` needs about {needed} bytes ({particles} particles × {per_particle} bytes + {fixed} bytes of tables and grid) on the {backend} backend, more than the {limit} bytes allowed ({rule})"
     )]

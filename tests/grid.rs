@@ -3,22 +3,19 @@
 //! bucket tables that force hash collisions.
 
 use proptest::prelude::*;
-use softsub::model::grid::{self, CellGrid, GridParams};
+use softsub::model::grid::{
+    self, CountingSort, GridParams, NeighbourRanges, for_each_candidate_range, for_each_neighbour,
+};
 
-/// Sorts `points` with the four passes; returns the sorted points, the order and the
-/// grid's bucket starts (bucket_count + 1 entries).
-fn sort(g: &GridParams, points: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<u32>, CellGrid) {
-    let mut keys = Vec::new();
-    grid::compute_keys(g, points, &mut keys);
-    let mut starts = Vec::new();
-    grid::count_buckets(g, &keys, &mut starts);
-    let total = grid::exclusive_prefix_sum(&mut starts);
-    assert_eq!(total as usize, points.len());
-    let (mut cursor, mut order) = (Vec::new(), Vec::new());
-    grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
-    starts.push(points.len() as u32);
-    let sorted: Vec<[f32; 3]> = order.iter().map(|&o| points[o as usize]).collect();
-    (sorted, order, CellGrid { starts })
+/// Sorts `points` with the production counting sort; returns the sorted points, the
+/// order and the bucket starts (bucket_count + 1 entries).
+fn sort(g: &GridParams, points: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<u32>, Vec<u32>) {
+    let mut sort = CountingSort::default();
+    sort.sort(g, points.len(), |i| points[i]);
+    let starts = sort.starts().to_vec();
+    assert_eq!(starts.len(), g.bucket_count as usize + 1);
+    assert_eq!(*starts.last().expect("starts") as usize, points.len());
+    (sort.permute(points), sort.order().to_vec(), starts)
 }
 
 fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usize) {
@@ -35,7 +32,7 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
         ([0.0; 3], [0.1; 3])
     };
     let g = GridParams::new(cutoff as f64, buckets_hint, lo, hi);
-    let (sorted, order, cells) = sort(&g, points);
+    let (sorted, order, starts) = sort(&g, points);
     // The order is a permutation and the keys are sorted.
     let mut seen = vec![false; points.len()];
     for &o in &order {
@@ -53,7 +50,7 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
     let c2 = cutoff * cutoff;
     for i in 0..sorted.len() {
         let mut found = Vec::new();
-        cells.for_each_neighbour(&g, &sorted, i, c2, |j, _| found.push(order[j]));
+        for_each_neighbour(&g, &starts, &sorted, i, c2, |j, _| found.push(order[j]));
         found.sort_unstable();
         let dup = found.windows(2).any(|w| w[0] == w[1]);
         assert!(
@@ -78,6 +75,45 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
             order[i], g.bucket_count
         );
     }
+    // The half iterator (pair-once) visits every unordered pair within the cut-off
+    // exactly once.
+    let mut half = Vec::new();
+    let mut cache = NeighbourRanges::empty();
+    for (i, p) in sorted.iter().enumerate() {
+        for_each_candidate_range::<true>(&g, &starts, &mut cache, i, g.cell_of(*p), |s, e| {
+            for (j, q) in sorted.iter().enumerate().take(e).skip(s) {
+                assert!(j > i, "half iterator gave {j} <= {i}");
+                let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < c2 {
+                    let (a, b) = (order[i].min(order[j]), order[i].max(order[j]));
+                    half.push((a, b));
+                }
+            }
+        });
+    }
+    half.sort_unstable();
+    let n_half = half.len();
+    half.dedup();
+    assert_eq!(
+        n_half,
+        half.len(),
+        "a pair visited twice by the half iterator"
+    );
+    let mut brute_pairs = 0;
+    for a in 0..points.len() {
+        for b in a + 1..points.len() {
+            let (p, q) = (points[a], points[b]);
+            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < c2 {
+                brute_pairs += 1;
+            }
+        }
+    }
+    assert_eq!(
+        half.len(),
+        brute_pairs,
+        "pairs within the cut-off (half iterator)"
+    );
 }
 
 fn cloud(seed: u64, n: usize, spread: f32) -> Vec<[f32; 3]> {

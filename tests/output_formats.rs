@@ -2,13 +2,14 @@
 //! (`shared/spec/scene-format.md`) and Maya's PDC layout, independently of the crate's
 //! writer code: `.sim` through `quick-xml`, `.pdc` byte by byte.
 
+mod common;
+use common::readers::{check_pdc, check_sim};
+
 use std::collections::BTreeSet;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use quick_xml::events::{BytesStart, Event};
-use quick_xml::{Reader, XmlVersion};
 use softsub::output::{
     FluidFrame, FrameRecord, FrameWriter, ObjectFrame, OutputError, OutputFormats, OutputLayout,
     ParseFormatsError, pdc::write_pdc, sim::write_sim, write_frame_files,
@@ -107,214 +108,6 @@ fn files_under(dir: &Path) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
     walk(dir, dir, &mut out);
     out
-}
-
-// ---------------------------------------------------------------- independent .sim reader
-
-/// name, UniformScale, Position, Rotation, Filename
-type ObjectRead = (String, f64, Vec<f64>, Vec<f64>, String);
-
-#[derive(Debug, Default)]
-struct SimRead {
-    decl_seen: bool,
-    number: u32,
-    time: f64,
-    objects: Vec<ObjectRead>,
-    /// name, ParticleNumber, coordinates
-    fluids: Vec<(String, usize, Vec<f32>)>,
-}
-
-fn attrs(e: &BytesStart) -> Vec<(String, String)> {
-    e.attributes()
-        .map(|a| {
-            let a = a.unwrap();
-            (
-                a.key.as_ref().to_string(),
-                a.normalized_value(XmlVersion::Implicit1_0)
-                    .unwrap()
-                    .into_owned(),
-            )
-        })
-        .collect()
-}
-
-fn attr<'a>(list: &'a [(String, String)], key: &str) -> &'a str {
-    list.iter()
-        .find(|(k, _)| k == key)
-        .map(|(_, v)| v.as_str())
-        .unwrap_or_else(|| panic!("missing attribute {key} in {list:?}"))
-}
-
-fn numbers(s: &str) -> Vec<f64> {
-    s.split_whitespace().map(|t| t.parse().unwrap()).collect()
-}
-
-fn parse_sim(text: &str) -> SimRead {
-    let mut reader = Reader::from_str(text);
-    let mut out = SimRead::default();
-    let mut path: Vec<String> = Vec::new();
-    let mut particles = String::new();
-    loop {
-        match reader.read_event().unwrap() {
-            Event::Decl(d) => {
-                assert!(path.is_empty());
-                assert_eq!(&*d.version().unwrap(), "1.0");
-                out.decl_seen = true;
-            }
-            Event::Start(e) => {
-                let name = e.name().as_ref().to_string();
-                let a = attrs(&e);
-                match (name.as_str(), path.len()) {
-                    ("Frame", 0) => {
-                        assert_eq!(a.len(), 2, "{a:?}");
-                        out.number = attr(&a, "Number").parse().unwrap();
-                        out.time = attr(&a, "Time").parse().unwrap();
-                    }
-                    ("Fluid", 1) => {
-                        assert_eq!(a.len(), 2, "{a:?}");
-                        out.fluids.push((
-                            attr(&a, "Name").to_string(),
-                            attr(&a, "ParticleNumber").parse().unwrap(),
-                            Vec::new(),
-                        ));
-                    }
-                    ("Particles", 2) => particles.clear(),
-                    other => panic!("unexpected start {other:?}"),
-                }
-                path.push(name);
-            }
-            Event::Empty(e) => {
-                let name = e.name().as_ref().to_string();
-                let a = attrs(&e);
-                match (name.as_str(), path.len()) {
-                    ("Object", 1) => {
-                        assert_eq!(a.len(), 5, "{a:?}");
-                        out.objects.push((
-                            attr(&a, "Name").to_string(),
-                            attr(&a, "UniformScale").parse().unwrap(),
-                            numbers(attr(&a, "Position")),
-                            numbers(attr(&a, "Rotation")),
-                            attr(&a, "Filename").to_string(),
-                        ));
-                    }
-                    // An empty fluid may be written either way.
-                    ("Particles", 2) => out.fluids.last_mut().unwrap().2.clear(),
-                    other => panic!("unexpected empty element {other:?}"),
-                }
-            }
-            Event::Text(t) => {
-                if path.last().map(String::as_str) == Some("Particles") {
-                    particles.push_str(&t.xml10_content());
-                } else {
-                    assert!(t.xml10_content().trim().is_empty(), "stray text {t:?}");
-                }
-            }
-            Event::End(e) => {
-                let name = e.name().as_ref().to_string();
-                assert_eq!(path.pop().as_deref(), Some(name.as_str()));
-                if name == "Particles" {
-                    let coords = particles
-                        .split_whitespace()
-                        .map(|t| t.parse::<f32>().unwrap())
-                        .collect();
-                    out.fluids.last_mut().unwrap().2 = coords;
-                }
-            }
-            Event::Eof => break,
-            other => panic!("unexpected event {other:?}"),
-        }
-    }
-    assert!(path.is_empty());
-    out
-}
-
-fn check_sim(text: &str, expected: &FrameRecord) {
-    let read = parse_sim(text);
-    assert!(read.decl_seen, "no XML declaration");
-    assert!(text.starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>"));
-    assert_eq!(read.number, expected.number);
-    assert_eq!(read.time.to_bits(), expected.time.to_bits());
-    assert_eq!(read.objects.len(), expected.objects.len());
-    for (r, o) in read.objects.iter().zip(&expected.objects) {
-        assert_eq!(r.0, o.name);
-        assert_eq!(r.1, o.uniform_scale);
-        assert_eq!(r.2, o.position.to_vec());
-        assert_eq!(r.3, o.rotation.to_vec());
-        assert_eq!(r.4, o.filename);
-    }
-    assert_eq!(read.fluids.len(), expected.fluids.len());
-    for (r, f) in read.fluids.iter().zip(&expected.fluids) {
-        assert_eq!(r.0, f.name);
-        assert_eq!(r.1, f.positions.len());
-        assert_eq!(r.2.len(), 3 * f.positions.len());
-        for (k, p) in f.positions.iter().enumerate() {
-            for (c, v) in p.iter().enumerate() {
-                assert_eq!(
-                    r.2[3 * k + c].to_bits(),
-                    v.to_bits(),
-                    "fluid {} particle {k} coordinate {c}",
-                    f.name
-                );
-            }
-        }
-    }
-}
-
-// ---------------------------------------------------------------- independent .pdc reader
-
-struct Bytes<'a>(&'a [u8]);
-
-impl Bytes<'_> {
-    fn take(&mut self, n: usize) -> &[u8] {
-        assert!(self.0.len() >= n, "file too short");
-        let (a, b) = self.0.split_at(n);
-        self.0 = b;
-        a
-    }
-    fn int(&mut self) -> i32 {
-        i32::from_be_bytes(self.take(4).try_into().unwrap())
-    }
-    fn double(&mut self) -> f64 {
-        f64::from_be_bytes(self.take(8).try_into().unwrap())
-    }
-}
-
-fn check_pdc(bytes: &[u8], f: &FluidFrame) {
-    let n = f.positions.len();
-    let mut b = Bytes(bytes);
-    assert_eq!(b.take(4), b"PDC ");
-    assert_eq!(b.int(), 1, "format version");
-    assert_eq!(b.int(), 1, "byte-order flag");
-    assert_eq!(b.int(), 0, "extra 1");
-    assert_eq!(b.int(), 0, "extra 2");
-    assert_eq!(b.int(), n as i32, "particle count");
-    assert_eq!(b.int(), 3, "attribute count");
-    for (name, code) in [("position", 5), ("velocity", 5), ("particleId", 3)] {
-        let len = b.int();
-        assert_eq!(len as usize, name.len());
-        assert_eq!(b.take(len as usize), name.as_bytes());
-        assert_eq!(b.int(), code, "type code of {name}");
-        match name {
-            "particleId" => {
-                for k in 0..n {
-                    assert_eq!(b.double(), (f.first_id as usize + k) as f64);
-                }
-            }
-            _ => {
-                let src = if name == "position" {
-                    &f.positions
-                } else {
-                    &f.velocities
-                };
-                for v in src {
-                    for &c in v {
-                        assert_eq!(b.double().to_bits(), f64::from(c).to_bits(), "{name}");
-                    }
-                }
-            }
-        }
-    }
-    assert!(b.0.is_empty(), "{} trailing bytes", b.0.len());
 }
 
 // ---------------------------------------------------------------- encoders
@@ -662,7 +455,8 @@ fn read_only_folder_fails_without_final_file() {
     for d in [l.sim_dir().to_path_buf(), l.pdc_dir()] {
         fs::set_permissions(&d, fs::Permissions::from_mode(0o555)).unwrap();
     }
-    // Root ignores permissions: detect that and skip the part that relies on them.
+    // Root ignores permissions (and CI runs as root): detect it; the test below that
+    // root cannot bypass covers the same behaviour there.
     let privileged = fs::File::create(l.sim_dir().join("probe")).is_ok();
     let _ = fs::remove_file(l.sim_dir().join("probe"));
     if !privileged {
@@ -680,12 +474,51 @@ fn read_only_folder_fails_without_final_file() {
         assert!(!l.pdc_path("honey", 12).exists());
         assert!(!l.sim_path(12).exists());
         assert!(matches!(l.prepare(), Err(OutputError::NotWritable { .. })));
-    } else {
-        eprintln!("running as root: permission part skipped");
     }
     for d in [l.sim_dir().to_path_buf(), l.pdc_dir()] {
         fs::set_permissions(&d, fs::Permissions::from_mode(0o755)).unwrap();
     }
+}
+
+/// A folder that cannot take files for anyone, root included: the `pdc` folder replaced
+/// by a plain file after `prepare`. The frame fails naming the file, and neither its
+/// `.pdc` nor its `.sim` appears (the `.sim` is written last).
+#[cfg(unix)]
+#[test]
+fn unwritable_folder_fails_without_final_file_even_as_root() {
+    let dir = tempfile::tempdir().unwrap();
+    let l = layout(dir.path(), 24.0, OutputFormats::default());
+    l.prepare().unwrap();
+    fs::remove_dir(l.pdc_dir()).unwrap();
+    fs::write(l.pdc_dir(), b"not a folder").unwrap();
+    let mut rng = Rng(4);
+    let f = frame(
+        12,
+        24.0,
+        vec![fluid("honey", 7, 0, &mut rng, false)],
+        vec![],
+    );
+    let err = write_frame_files(&l, &f).unwrap_err();
+    let msg = err.to_string();
+    // the writer names the folder it could not use (or the file it could not write)
+    assert!(
+        msg.starts_with("cannot create output folder ")
+            || msg.starts_with("cannot write frame 12 to "),
+        "{msg}"
+    );
+    assert!(msg.contains("pdc"), "{msg}");
+    assert!(
+        !l.sim_path(12).exists(),
+        "the .sim of a failed frame was written"
+    );
+    assert_eq!(fs::read(l.pdc_dir()).unwrap(), b"not a folder");
+    assert!(
+        matches!(
+            l.prepare(),
+            Err(OutputError::CreateDir { .. } | OutputError::NotWritable { .. })
+        ),
+        "prepare must refuse a pdc folder that is a file"
+    );
 }
 
 #[test]

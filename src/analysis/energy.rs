@@ -5,9 +5,8 @@
 use crate::backend::solver::Snapshot;
 use crate::model::forces::NO_FUNCTION;
 use crate::model::forces::{EntityKind, ForceFunction};
-use crate::scene::FunctionShape;
+use crate::model::grid::{CountingSort, NeighbourRanges, for_each_candidate_range};
 use crate::world::World;
-use std::collections::HashMap;
 
 /// Pair potentials `U(r) = ∫_r^cutoff f(s) ds` of a world's functions, tabulated finely.
 pub struct Potentials {
@@ -84,21 +83,9 @@ pub fn rest_spacing(world: &World) -> f64 {
         if rule.function == NO_FUNCTION {
             continue;
         }
-        let f = &world.rules.functions[rule.function as usize].desc;
-        let r = match f.shape {
-            FunctionShape::LennardJones {
-                finite_distance, ..
-            } => finite_distance,
-            FunctionShape::Linear { intercept, slope } if slope != 0.0 => {
-                let z = -intercept / slope;
-                if z > 0.0 && z <= f.distance {
-                    z
-                } else {
-                    f.distance
-                }
-            }
-            FunctionShape::Linear { .. } => f.distance,
-        };
+        let r = world.rules.functions[rule.function as usize]
+            .desc
+            .rest_distance();
         if r > 0.0 {
             r0 = r0.min(r);
         }
@@ -113,10 +100,9 @@ pub fn rest_spacing(world: &World) -> f64 {
 }
 
 /// The energy unit `N ε` (energy): particle count times the pair-potential well depth
-/// (see [`Potentials::well_depth`]).
-pub fn energy_scale(world: &World) -> f64 {
-    let p = Potentials::of(world);
-    world.particle_count().max(1) as f64 * p.well_depth(rest_spacing(world))
+/// (see [`Potentials::well_depth`]) at the world's [`rest_spacing`].
+pub fn energy_scale(world: &World, pot: &Potentials) -> f64 {
+    world.particle_count().max(1) as f64 * pot.well_depth(rest_spacing(world))
 }
 
 /// Total energy of a snapshot (energy): kinetic + pair potential + gravity
@@ -134,48 +120,36 @@ pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
     if cut <= 0.0 || pot.tables.is_empty() {
         return e;
     }
-    // Cells of the largest cut-off; each unordered pair once.
-    let cell = |p: &[f64; 3]| -> [i64; 3] {
-        [
-            (p[0] / cut).floor() as i64,
-            (p[1] / cut).floor() as i64,
-            (p[2] / cut).floor() as i64,
-        ]
-    };
-    let mut cells: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-    for (i, p) in s.positions.iter().enumerate() {
-        if p.iter().all(|x| x.is_finite()) {
-            cells.entry(cell(p)).or_default().push(i);
-        } else {
-            return f64::NAN;
-        }
+    if s.positions.iter().flatten().any(|x| !x.is_finite()) {
+        return f64::NAN;
     }
-    for (i, p) in s.positions.iter().enumerate() {
-        let c = cell(p);
-        let ei = world.entity_of[i];
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(list) = cells.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &j in list {
-                        if j <= i {
-                            continue;
-                        }
-                        let rule = world.rules.rule(ei, world.entity_of[j]);
-                        if rule.function == NO_FUNCTION {
-                            continue;
-                        }
-                        let q = s.positions[j];
-                        let r =
-                            ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2))
-                                .sqrt();
-                        e += pot.eval(rule.function as usize, r);
-                    }
+    // The world's grid and counting sort; each unordered pair once (`HALF`).
+    let grid = world.grid;
+    let f32x3 = |p: &[f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
+    let mut sort = CountingSort::default();
+    sort.sort(&grid, s.positions.len(), |i| f32x3(&s.positions[i]));
+    let pos = sort.permute(&s.positions);
+    let ent: Vec<u32> = sort
+        .order()
+        .iter()
+        .map(|&o| world.entity_of[o as usize])
+        .collect();
+    let mut cache = NeighbourRanges::empty();
+    let cut2 = cut * cut;
+    for (i, p) in pos.iter().enumerate() {
+        let cell = grid.cell_of(f32x3(p));
+        for_each_candidate_range::<true>(&grid, sort.starts(), &mut cache, i, cell, |a, b| {
+            for (j, q) in pos.iter().enumerate().take(b).skip(a) {
+                let r2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
+                if !(r2 < cut2) {
+                    continue;
+                }
+                let rule = world.rules.rule(ent[i], ent[j]);
+                if rule.function != NO_FUNCTION {
+                    e += pot.eval(rule.function as usize, r2.sqrt());
                 }
             }
-        }
+        });
     }
     e
 }

@@ -169,19 +169,13 @@ fn limits(world: &World, e: &Entity, integrator: Integrator) -> Option<Substance
     let f = fluid.function;
     let m = e.particle_mass;
     // Rest distance and slope there.
-    let (r0, k0) = match f.shape {
+    let r0 = f.rest_distance();
+    let k0 = match f.shape {
         FunctionShape::LennardJones {
             amplitude,
             finite_distance,
-        } => (finite_distance, 24.0 * amplitude.abs() / finite_distance),
-        FunctionShape::Linear { intercept, slope } => {
-            let r0 = if slope != 0.0 {
-                (-intercept / slope).clamp(0.0, f.distance)
-            } else {
-                f.distance
-            };
-            (if r0 > 0.0 { r0 } else { f.distance }, slope.abs())
-        }
+        } => 24.0 * amplitude.abs() / finite_distance,
+        FunctionShape::Linear { slope, .. } => slope.abs(),
     };
     let r0 = r0.max(1e-12);
     let k_max = steepest_slope(&ForceFunction::new(f)).max(k0);

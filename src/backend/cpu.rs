@@ -25,7 +25,7 @@ use crate::backend::rigid_pass::RigidPass;
 use crate::model::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
-use crate::model::grid::{self, GridParams, NeighbourRanges};
+use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
 
 /// Particles per parallel task of the gather pass.
 const CHUNK: usize = 512;
@@ -135,14 +135,7 @@ impl<T: Real> ForceCtx<'_, T> {
         let p = self.pos[i];
         let ei = self.ent[i];
         let c = self.grid.cell_of(f32x3(p));
-        if c != cache.cell || cache.len == usize::MAX {
-            *cache = NeighbourRanges::of(&self.grid, self.starts, c);
-        }
-        for (s, e) in cache.iter() {
-            let s = if HALF { s.max(i + 1) } else { s };
-            if s >= e {
-                continue;
-            }
+        grid::for_each_candidate_range::<HALF>(&self.grid, self.starts, cache, i, c, |s, e| {
             for (k, q) in self.pos[s..e].iter().enumerate() {
                 let j = s + k;
                 if !HALF && j == i {
@@ -159,7 +152,7 @@ impl<T: Real> ForceCtx<'_, T> {
                 }
                 f(j, d, r2, rule);
             }
-        }
+        });
     }
 
     #[inline(always)]
@@ -348,10 +341,8 @@ pub struct CpuSolver<T: Real> {
     /// The rigid bodies and their passes.
     bodies: RigidPass,
     // Scratch, reused every substep.
-    keys: Vec<u32>,
-    starts: Vec<u32>,
-    cursor: Vec<u32>,
-    order: Vec<u32>,
+    /// The counting sort's scratch, order and bucket starts.
+    sort: CountingSort,
     pos2: Vec<V3<T>>,
     vel2: Vec<V3<T>>,
     id2: Vec<u32>,
@@ -385,10 +376,7 @@ impl<T: Real> CpuSolver<T> {
             inv_mass,
             walls,
             gravity,
-            keys: Vec::new(),
-            starts: Vec::new(),
-            cursor: Vec::new(),
-            order: Vec::new(),
+            sort: CountingSort::default(),
             pos2: Vec::new(),
             vel2: Vec::new(),
             id2: Vec::new(),
@@ -406,7 +394,7 @@ impl<T: Real> CpuSolver<T> {
 
     /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts).
     pub fn sorted_state(&self) -> (&[V3<T>], &[V3<T>], &[u32], &[u32]) {
-        (&self.pos, &self.vel, &self.id, &self.starts)
+        (&self.pos, &self.vel, &self.id, self.sort.starts())
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
@@ -424,18 +412,9 @@ impl<T: Real> CpuSolver<T> {
     pub fn sort(&mut self) {
         let g = self.world.grid;
         let n = self.pos.len();
-        self.keys.resize(n, 0);
         let pos = &self.pos;
-        self.keys
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, k)| *k = g.key_of(f32x3(pos[i])));
-        grid::count_buckets(&g, &self.keys, &mut self.starts);
-        grid::exclusive_prefix_sum(&mut self.starts);
-        grid::scatter_order(&self.keys, &self.starts, &mut self.cursor, &mut self.order);
-        self.starts.push(n as u32);
-        let order = &self.order;
+        self.sort.sort(&g, n, |i| f32x3(pos[i]));
+        let order = self.sort.order();
         permute(&self.pos, order, &mut self.pos2);
         permute(&self.vel, order, &mut self.vel2);
         permute(&self.id, order, &mut self.id2);
@@ -455,7 +434,7 @@ impl<T: Real> CpuSolver<T> {
             vel: &self.vel,
             id: &self.id,
             ent: &self.ent,
-            starts: &self.starts,
+            starts: self.sort.starts(),
             grid: self.world.grid,
             rules: &rules.rules,
             entity_count: rules.entity_count,
@@ -535,7 +514,7 @@ impl<T: Real> CpuSolver<T> {
         let b = &mut self.bodies;
         b.apply_particle_forces(&self.acc, &self.id, &self.ent);
         b.integrate(self.world.dt, self.world.gravity);
-        b.collide_bodies(&self.starts, &self.pos, &self.id, &self.ent);
+        b.collide_bodies(self.sort.starts(), &self.pos, &self.id, &self.ent);
         if let Some(w) = self.world.walls.as_ref() {
             b.collide_walls(w);
         }

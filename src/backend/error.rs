@@ -1,5 +1,6 @@
 //! The errors of the simulation stage: [`SimError`] (what any backend returns) and
-//! [`GpuError`] (the GPU backend's own, carried by [`SimError::Gpu`] as its source).
+//! [`GpuError`] (the GPU backend's own, carried by [`SimError::Gpu`] as its source), and
+//! [`error_chain`] for one-line messages that keep the sources.
 
 /// Errors while simulating.
 #[derive(Debug, thiserror::Error)]
@@ -48,4 +49,16 @@ pub enum GpuError {
     },
     #[error("{0}")]
     Unsupported(String),
+}
+
+/// `e` and its sources, `: `-separated.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut src = e.source();
+    while let Some(s) = src {
+        out.push_str(": ");
+        out.push_str(&s.to_string());
+        src = s.source();
+    }
+    out
 }

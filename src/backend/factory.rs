@@ -1,7 +1,7 @@
 //! The choice between backends: [`create_solver`].
 
 use crate::backend::cpu::CpuSolver;
-use crate::backend::error::SimError;
+use crate::backend::error::{SimError, error_chain};
 use crate::backend::solver::{Backend, Precision, Solver, SolverOptions};
 use crate::world::World;
 
@@ -13,7 +13,7 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
         Backend::Gpu => crate::backend::gpu::create_gpu_solver(world, options, false),
         Backend::Auto => crate::backend::gpu::create_gpu_solver(world.clone(), options, true)
             .or_else(|e| {
-                log::info!("backend auto: using the CPU ({e})");
+                log::info!("backend auto: using the CPU ({})", error_chain(&e));
                 Ok(cpu_solver(world, options))
             }),
     }

@@ -41,7 +41,7 @@
 
 use crate::bodies::body::RigidBody;
 use crate::bodies::contact::{collide_bodies, collide_with_walls};
-use crate::model::grid::{GridParams, NeighbourRanges};
+use crate::model::grid::{CountingSort, GridParams, NeighbourRanges, for_each_candidate_range};
 use crate::model::real::Real;
 use crate::model::walls::Walls;
 use crate::world::World;
@@ -291,7 +291,7 @@ impl RigidPass {
             return BodyGrid::default();
         }
         let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
-        let grid = shrink_grid(self.grid, total);
+        let grid = self.grid.with_budget_for(total);
         let mut pos: Vec<[f32; 3]> = Vec::with_capacity(total);
         let mut id: Vec<u32> = Vec::with_capacity(total);
         let mut ent: Vec<u32> = Vec::with_capacity(total);
@@ -303,19 +303,14 @@ impl RigidPass {
                 ent.push(self.fluid_count + k as u32);
             }
         }
-        let keys: Vec<u32> = pos.iter().map(|p| grid.key_of(*p)).collect();
-        let mut starts = Vec::new();
-        crate::model::grid::count_buckets(&grid, &keys, &mut starts);
-        crate::model::grid::exclusive_prefix_sum(&mut starts);
-        let (mut cursor, mut order) = (Vec::new(), Vec::new());
-        crate::model::grid::scatter_order(&keys, &starts, &mut cursor, &mut order);
-        starts.push(total as u32);
+        let mut sort = CountingSort::default();
+        sort.sort(&grid, total, |i| pos[i]);
         BodyGrid {
             grid,
-            pos: order.iter().map(|&o| pos[o as usize]).collect(),
-            id: order.iter().map(|&o| id[o as usize]).collect(),
-            ent: order.iter().map(|&o| ent[o as usize]).collect(),
-            starts,
+            pos: sort.permute(&pos),
+            id: sort.permute(&id),
+            ent: sort.permute(&ent),
+            starts: sort.starts().to_vec(),
         }
     }
 
@@ -398,40 +393,47 @@ impl RigidPass {
                     };
                     let p = pos[i];
                     let cell = grid.cell_of([p[0].f32(), p[1].f32(), p[2].f32()]);
-                    if cell != cache.cell || cache.len == usize::MAX {
-                        cache = NeighbourRanges::of(&grid, starts, cell);
-                    }
                     let xa = self.particle_position(a, id[i]);
-                    for (s, e) in cache.iter() {
-                        for j in s..e {
-                            let Some(b) = self.body_of(ent[j]) else {
-                                continue;
-                            };
-                            // Each unordered pair of bodies once, from its lower body.
-                            if b <= a || !(self.bodies[a].is_dynamic || self.bodies[b].is_dynamic) {
-                                continue;
+                    for_each_candidate_range::<false>(
+                        &grid,
+                        starts,
+                        &mut cache,
+                        i,
+                        cell,
+                        |s, e| {
+                            for j in s..e {
+                                let Some(b) = self.body_of(ent[j]) else {
+                                    continue;
+                                };
+                                // Each unordered pair of bodies once, from its lower body.
+                                if b <= a
+                                    || !(self.bodies[a].is_dynamic || self.bodies[b].is_dynamic)
+                                {
+                                    continue;
+                                }
+                                let reach = self.info[a].radius + self.info[b].radius;
+                                let xb = self.particle_position(b, id[j]);
+                                let d = xb - xa;
+                                let r = d.length();
+                                if r.is_nan() || r >= reach {
+                                    continue;
+                                }
+                                let entry =
+                                    out.entry((a as u32, b as u32)).or_insert(PairContact {
+                                        point: DVec3::ZERO,
+                                        normal: DVec3::ZERO,
+                                        depth: 0.0,
+                                        count: 0,
+                                    });
+                                entry.point += 0.5 * (xa + xb);
+                                if r > 0.0 {
+                                    entry.normal += d / r;
+                                }
+                                entry.depth = entry.depth.max(reach - r);
+                                entry.count += 1;
                             }
-                            let reach = self.info[a].radius + self.info[b].radius;
-                            let xb = self.particle_position(b, id[j]);
-                            let d = xb - xa;
-                            let r = d.length();
-                            if r.is_nan() || r >= reach {
-                                continue;
-                            }
-                            let entry = out.entry((a as u32, b as u32)).or_insert(PairContact {
-                                point: DVec3::ZERO,
-                                normal: DVec3::ZERO,
-                                depth: 0.0,
-                                count: 0,
-                            });
-                            entry.point += 0.5 * (xa + xb);
-                            if r > 0.0 {
-                                entry.normal += d / r;
-                            }
-                            entry.depth = entry.depth.max(reach - r);
-                            entry.count += 1;
-                        }
-                    }
+                        },
+                    );
                 }
                 out
             })
@@ -463,34 +465,5 @@ impl RigidPass {
                 collide_with_walls(b, &particles, walls);
             }
         }
-    }
-}
-
-/// `grid` with the same cells and fewer buckets, at most `max(64, 2 · next_pow2(n))`
-/// (each axis keeps at least 4, so the 27 neighbours of a cell stay distinct buckets):
-/// the periodic hash stays exact, far cells merely share buckets.
-fn shrink_grid(grid: GridParams, n: usize) -> GridParams {
-    let total = grid.bucket_count.trailing_zeros();
-    let mut log = [
-        grid.shift_y,
-        grid.shift_z - grid.shift_y,
-        total - grid.shift_z,
-    ];
-    let budget = ((n.max(1) as u64).next_power_of_two() * 2).max(64);
-    while (1u64 << (log[0] + log[1] + log[2])) > budget {
-        let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
-        if log[k] <= 2 {
-            break;
-        }
-        log[k] -= 1;
-    }
-    GridParams {
-        bucket_count: 1 << (log[0] + log[1] + log[2]),
-        mask_x: (1 << log[0]) - 1,
-        mask_y: (1 << log[1]) - 1,
-        mask_z: (1 << log[2]) - 1,
-        shift_y: log[0],
-        shift_z: log[0] + log[1],
-        ..grid
     }
 }

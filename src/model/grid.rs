@@ -4,15 +4,19 @@
 //! Entry points: [`GridParams`] (cell size and bucket count for a scene),
 //! [`GridParams::cell_of`] and [`GridParams::bucket_of_cell`] (the key of a position),
 //! and the four CPU passes the GPU kernels must agree with: [`compute_keys`],
-//! [`count_buckets`], [`exclusive_prefix_sum`] and [`scatter_order`]. [`CellGrid`] bundles
-//! them and [`CellGrid::for_each_neighbour`] visits a particle's neighbours.
+//! [`count_buckets`], [`exclusive_prefix_sum`] and [`scatter_order`]. [`CountingSort`]
+//! runs them (every CPU user of the grid sorts through it), and
+//! [`for_each_candidate_range`] is the one neighbour iterator (the CPU solver's force
+//! loop, the rigid bodies' contacts and the energy measure walk it;
+//! [`for_each_neighbour`] adds the distance test).
 //!
 //! Space is cut into cubic cells of side `cell_size >=` the largest interaction
 //! distance, so every neighbour of a particle lies in its cell or one of the 26 around
 //! it. A cell `(cx, cy, cz)` hashes into one of `bucket_count` (a power of two) buckets,
-//! so only occupied space costs memory (the thesis's hashed voxels, after Steele et al.).
-//! Two cells may share a bucket; each distinct bucket of the 27 is visited once
-//! ([`NeighbourRanges`]), so a collision costs time, never a double count.
+//! sized to the container (or the initial cloud) within a budget of about two buckets
+//! per particle, so memory follows the particle count, not the space. Two cells may
+//! share a bucket; each distinct bucket of the 27 is visited once ([`NeighbourRanges`]),
+//! so a collision costs time, never a double count.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -65,7 +69,6 @@ impl GridParams {
         } else {
             1.0
         };
-        let budget = ((n.max(1) as u64).next_power_of_two() * 2).clamp(MIN_BUCKETS as u64, 1 << 26);
         let mut log = [0u32; 3];
         for k in 0..3 {
             let span = ((hi[k] - lo[k]) / cell).ceil();
@@ -76,16 +79,26 @@ impl GridParams {
             };
             log[k] = cells.next_power_of_two().max(4).trailing_zeros().min(20);
         }
-        while (1u64 << (log[0] + log[1] + log[2])) > budget {
-            let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
-            if log[k] <= 2 {
-                break;
-            }
-            log[k] -= 1;
-        }
+        Self::with_axes(cell as f32, (1.0 / cell) as f32, fit_budget(log, n))
+    }
+
+    /// The same cells with at most `max(MIN_BUCKETS, 2 · next_pow2(n))` buckets (each
+    /// axis keeps at least 4, so the 27 neighbours of a cell stay distinct buckets): the
+    /// periodic hash stays exact, far cells merely share buckets. For sorting a subset
+    /// of `n` particles (the rigid bodies' contact grid) in the world's cells.
+    pub fn with_budget_for(&self, n: usize) -> Self {
+        let log = [
+            self.shift_y,
+            self.shift_z - self.shift_y,
+            self.bucket_count.trailing_zeros() - self.shift_z,
+        ];
+        Self::with_axes(self.cell_size(), self.inv_cell(), fit_budget(log, n))
+    }
+
+    fn with_axes(cell: f32, inv_cell: f32, log: [u32; 3]) -> Self {
         GridParams {
-            cell_size_bits: (cell as f32).to_bits(),
-            inv_cell_bits: ((1.0 / cell) as f32).to_bits(),
+            cell_size_bits: cell.to_bits(),
+            inv_cell_bits: inv_cell.to_bits(),
             bucket_count: 1 << (log[0] + log[1] + log[2]),
             mask_x: (1 << log[0]) - 1,
             mask_y: (1 << log[1]) - 1,
@@ -138,14 +151,40 @@ impl GridParams {
     }
 }
 
-/// Pass 1: the bucket of each particle.
+/// Halves the longest axis (log2 of its bucket count) while the total exceeds the
+/// budget `max(MIN_BUCKETS, 2 · next_pow2(n))` (capped at 2^26), keeping every axis at
+/// least 4 buckets.
+fn fit_budget(mut log: [u32; 3], n: usize) -> [u32; 3] {
+    let budget = ((n.max(1) as u64).next_power_of_two() * 2).clamp(MIN_BUCKETS as u64, 1 << 26);
+    while (1u64 << (log[0] + log[1] + log[2])) > budget {
+        let k = (0..3).max_by_key(|&k| log[k]).unwrap_or(0);
+        if log[k] <= 2 {
+            break;
+        }
+        log[k] -= 1;
+    }
+    log
+}
+
+/// Pass 1: the bucket of each particle. The CPU twin of `shaders/hash.wgsl`.
 pub fn compute_keys(grid: &GridParams, positions: &[[f32; 3]], keys: &mut Vec<u32>) {
+    compute_keys_with(grid, positions.len(), |i| positions[i], keys);
+}
+
+/// Pass 1 over `n` particles whose `f32` position `position(i)` gives (any storage or
+/// precision): `keys[i]` is the bucket of particle `i`.
+pub fn compute_keys_with(
+    grid: &GridParams,
+    n: usize,
+    position: impl Fn(usize) -> [f32; 3] + Sync,
+    keys: &mut Vec<u32>,
+) {
     use rayon::prelude::*;
-    keys.resize(positions.len(), 0);
+    keys.resize(n, 0);
     keys.par_iter_mut()
-        .zip(positions.par_iter())
+        .enumerate()
         .with_min_len(4096)
-        .for_each(|(k, p)| *k = grid.key_of(*p));
+        .for_each(|(i, k)| *k = grid.key_of(position(i)));
 }
 
 /// Pass 2: particles per bucket. `counts` gets `bucket_count` entries.
@@ -270,42 +309,103 @@ impl NeighbourRanges {
     }
 }
 
-/// A built grid over particles already in sorted order: `starts[b]..starts[b+1]` are the
-/// sorted indices of bucket `b`.
+/// The counting sort every user of the grid runs (the CPU solver, the rigid bodies'
+/// contact grid, the energy measure): passes 1–4 over `n` particles, keeping its
+/// scratch between calls. After [`CountingSort::sort`], [`CountingSort::order`] maps
+/// sorted places to the particles' previous indices and [`CountingSort::starts`] gives
+/// each bucket's sorted range (`bucket_count + 1` entries, the last `n`).
 #[derive(Debug, Clone, Default)]
-pub struct CellGrid {
-    /// `bucket_count + 1` entries; the last is the particle count.
-    pub starts: Vec<u32>,
+pub struct CountingSort {
+    keys: Vec<u32>,
+    starts: Vec<u32>,
+    cursor: Vec<u32>,
+    order: Vec<u32>,
 }
 
-impl CellGrid {
-    /// Visits every sorted particle `j != i` within `cutoff2` (length², at most the cell
-    /// size squared) of sorted particle `i`, each exactly once, calling `f(j, r2)`.
-    /// `positions` are the sorted positions. The reference the solvers' inner loops
-    /// follow: the distinct buckets of the 27 cells, then the distance test.
-    pub fn for_each_neighbour(
-        &self,
+impl CountingSort {
+    /// Sorts `n` particles by the bucket of `position(i)`.
+    pub fn sort(
+        &mut self,
         grid: &GridParams,
-        positions: &[[f32; 3]],
-        i: usize,
-        cutoff2: f32,
-        mut f: impl FnMut(usize, f32),
+        n: usize,
+        position: impl Fn(usize) -> [f32; 3] + Sync,
     ) {
-        let p = positions[i];
-        let ranges = NeighbourRanges::of(grid, &self.starts, grid.cell_of(p));
-        for (s, e) in ranges.iter() {
-            for (j, q) in positions.iter().enumerate().take(e).skip(s) {
-                if j == i {
-                    continue;
-                }
-                let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if r2 < cutoff2 {
-                    f(j, r2);
-                }
-            }
+        compute_keys_with(grid, n, position, &mut self.keys);
+        count_buckets(grid, &self.keys, &mut self.starts);
+        exclusive_prefix_sum(&mut self.starts);
+        scatter_order(&self.keys, &self.starts, &mut self.cursor, &mut self.order);
+        self.starts.push(n as u32);
+    }
+
+    /// `order[s]`: the previous index of the particle now at sorted place `s`.
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Bucket starts: bucket `b` holds sorted places `starts[b]..starts[b + 1]`.
+    pub fn starts(&self) -> &[u32] {
+        &self.starts
+    }
+
+    /// `values` in sorted order.
+    pub fn permute<V: Copy>(&self, values: &[V]) -> Vec<V> {
+        self.order.iter().map(|&o| values[o as usize]).collect()
+    }
+}
+
+/// The one neighbour iterator: the sorted ranges that hold every candidate neighbour of
+/// the particle at sorted place `i`, in cell `cell`, calling `visit(start, end)` for
+/// each. With `HALF`, only places after `i` (each unordered pair once, Newton's third
+/// law); without, every place, `i` itself included (callers skip `j == i`). `cache`
+/// holds the last cell's [`NeighbourRanges`]: consecutive sorted particles mostly share
+/// a cell, so its 27 buckets are looked up once per cell. The distance test is the
+/// caller's (its inner loop is the hot one).
+#[inline(always)]
+pub fn for_each_candidate_range<const HALF: bool>(
+    grid: &GridParams,
+    starts: &[u32],
+    cache: &mut NeighbourRanges,
+    i: usize,
+    cell: [i32; 3],
+    mut visit: impl FnMut(usize, usize),
+) {
+    if cell != cache.cell || cache.len == usize::MAX {
+        *cache = NeighbourRanges::of(grid, starts, cell);
+    }
+    for (s, e) in cache.iter() {
+        let s = if HALF { s.max(i + 1) } else { s };
+        if s < e {
+            visit(s, e);
         }
     }
+}
+
+/// Every sorted particle `j != i` within `cutoff2` (length², at most the cell size
+/// squared) of sorted particle `i`, each exactly once, through
+/// [`for_each_candidate_range`]: calls `f(j, r2)`. `positions` and `starts` are those of
+/// a [`CountingSort`] by `grid`.
+pub fn for_each_neighbour(
+    grid: &GridParams,
+    starts: &[u32],
+    positions: &[[f32; 3]],
+    i: usize,
+    cutoff2: f32,
+    mut f: impl FnMut(usize, f32),
+) {
+    let p = positions[i];
+    let mut cache = NeighbourRanges::empty();
+    for_each_candidate_range::<false>(grid, starts, &mut cache, i, grid.cell_of(p), |s, e| {
+        for (j, q) in positions.iter().enumerate().take(e).skip(s) {
+            if j == i {
+                continue;
+            }
+            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            if r2 < cutoff2 {
+                f(j, r2);
+            }
+        }
+    });
 }
 
 impl NeighbourRanges {

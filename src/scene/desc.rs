@@ -104,6 +104,29 @@ pub struct ForceFunctionDesc {
     pub maximum_force: f64,
 }
 
+impl ForceFunctionDesc {
+    /// The rest distance (length): where the force is zero, the equilibrium of two
+    /// particles. `FiniteDistance` for a Lennard-Jones function; for a linear one its
+    /// zero `-Intercept / Slope` when that lies in `(0, Distance]`, else `Distance`.
+    /// The one rule the stability assessment and the energy measures use.
+    pub fn rest_distance(&self) -> f64 {
+        match self.shape {
+            FunctionShape::LennardJones {
+                finite_distance, ..
+            } => finite_distance,
+            FunctionShape::Linear { intercept, slope } if slope != 0.0 => {
+                let z = -intercept / slope;
+                if z > 0.0 && z <= self.distance {
+                    z
+                } else {
+                    self.distance
+                }
+            }
+            FunctionShape::Linear { .. } => self.distance,
+        }
+    }
+}
+
 /// A global interaction (`FluidFluid` or `FluidObject`) or one `Pair`: a function plus
 /// the relative-velocity damping along the contact normal.
 #[derive(Debug, Clone, Copy, PartialEq)]

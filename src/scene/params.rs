@@ -296,7 +296,7 @@ pub static PARAMS: &[Param] = &[
       "Uniform random offset of at most Jitter * Spacing per axis"),
     p("Sphere", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "", "Seed of the jitter (SplitMix64)"),
     // ---- Mesh generator
-    p("Mesh", "Filename", Path, "—", Required, "", "OBJ mesh to fill, relative to the scene file (not supported yet)"),
+    p("Mesh", "Filename", Path, "—", Required, "", "OBJ mesh to fill by ray-parity voxelization, relative to the scene file"),
     p("Mesh", "Spacing", Positive, "length", Required, "", "Voxel size"),
     // ---- Object
     p("Object", "Name", Name, "—", Required, "unique among fluids and objects", "Name of the rigid body"),

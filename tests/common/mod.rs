@@ -1,6 +1,9 @@
 //! Scene builders shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod readers;
+
+use softsub::scene::generate::SplitMix64;
 use softsub::scene::*;
 
 /// A fluid with the spec's example parameters at the given positions.
@@ -61,9 +64,10 @@ pub fn lattice(
     jitter: f64,
     seed: u64,
 ) -> Vec<[f64; 3]> {
-    let mut rng = Rng(seed
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407));
+    let mut rng = SplitMix64::new(
+        seed.wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407),
+    );
     let mut out = Vec::new();
     for k in 0..n[2] {
         for j in 0..n[1] {
@@ -74,7 +78,7 @@ pub fn lattice(
                     origin[2] + k as f64 * spacing,
                 ];
                 for c in p.iter_mut() {
-                    *c += (rng.next() * 2.0 - 1.0) * jitter * spacing;
+                    *c += (rng.next_f64() * 2.0 - 1.0) * jitter * spacing;
                 }
                 out.push(p);
             }
@@ -83,16 +87,31 @@ pub fn lattice(
     out
 }
 
-/// SplitMix64, for reproducible test clouds.
+/// The generator's own SplitMix64 (`softsub::scene::generate`), for reproducible test
+/// clouds: `Rng(seed).next()` is uniform in [0, 1).
 pub struct Rng(pub u64);
 impl Rng {
-    /// Uniform in [0, 1).
+    /// Uniform in [0, 1): [`SplitMix64::next_f64`] on this state.
     pub fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
+        let mut g = SplitMix64::new(self.0);
+        let x = g.next_f64();
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        x
+    }
+}
+
+/// A GPU context for a GPU test, or `None` with a message when there is no adapter;
+/// with `CI` set a missing adapter is a failure (CI installs lavapipe and must never
+/// skip the GPU tests).
+pub fn gpu_or_skip(what: &str) -> Option<softsub::backend::gpu::context::GpuContext> {
+    match softsub::backend::gpu::context::GpuContext::new(false) {
+        Ok(ctx) => Some(ctx),
+        Err(e) => {
+            if std::env::var_os("CI").is_some() {
+                panic!("CI is set but no GPU adapter is usable for {what}: {e}");
+            }
+            eprintln!("{what} skipped: no GPU adapter ({e})");
+            None
+        }
     }
 }

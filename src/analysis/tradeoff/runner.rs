@@ -2,7 +2,7 @@
 //! Entry points: [`run_tradeoff`], [`run_tradeoff_scene`].
 
 use crate::analysis::health::{HealthBounds, check_health};
-use crate::backend::error::SimError;
+use crate::backend::error::{SimError, error_chain};
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, Snapshot, SolverOptions};
 use crate::model::forces::ForceEval;
@@ -13,7 +13,9 @@ use std::time::Instant;
 use super::ENERGY_BLOWUP;
 use super::report::{Outcome, TradeoffReport, TradeoffRow};
 use super::settings::{Setting, TradeoffError, TradeoffGrid};
-use crate::analysis::energy::{Potentials, centre_of_mass, rest_spacing, total_energy};
+use crate::analysis::energy::{
+    Potentials, centre_of_mass, energy_scale, rest_spacing, total_energy,
+};
 
 /// The per-frame measures of one run.
 struct Trace {
@@ -38,7 +40,9 @@ fn unavailable_reason(s: &Setting) -> Option<String> {
 
 enum RunEnd {
     Done(Trace, f64),
-    Diverged(u32, String, f64),
+    /// The run stopped at a frame: a divergence ([`SimError::Diverged`]) or another
+    /// solver failure.
+    Stopped(u32, SimError, f64),
     Unavailable(String),
 }
 
@@ -69,7 +73,7 @@ fn run_one(
     let measure_world = world.clone();
     let mut solver = match create_solver(world, options) {
         Ok(s) => s,
-        Err(e) => return RunEnd::Unavailable(e.to_string()),
+        Err(e) => return RunEnd::Unavailable(error_chain(&e)),
     };
     let mut trace = Trace {
         early: Vec::new(),
@@ -77,18 +81,29 @@ fn run_one(
         com: Vec::new(),
     };
     let mut seconds = 0.0;
-    let record = |snap: &Snapshot, trace: &mut Trace| -> Result<(), String> {
-        check_health(&measure_world, snap, &bounds).map_err(|e| e.to_string())?;
+    let diverged = |frame: u32, what: String| SimError::Diverged {
+        frame,
+        substance: "the scene".into(),
+        what,
+        cause: "its total energy grew without bound".into(),
+        suggested_substeps: crate::analysis::stability::suggest_substeps(&measure_world)
+            .max(measure_world.substeps * 2),
+    };
+    let record = |snap: &Snapshot, trace: &mut Trace| -> Result<(), SimError> {
+        check_health(&measure_world, snap, &bounds)?;
         let e = total_energy(&measure_world, pot, snap);
         if !e.is_finite() {
-            return Err("non-finite energy".into());
+            return Err(diverged(snap.frame, "non-finite energy".into()));
         }
         if let Some((reference, unit)) = energy_limit {
             if let Some(&er) = reference.get(snap.frame as usize) {
                 if e - er > ENERGY_BLOWUP * unit {
-                    return Err(format!(
-                        "energy blew up: {:.3e} above the reference's, more than {ENERGY_BLOWUP} N eps",
-                        e - er
+                    return Err(diverged(
+                        snap.frame,
+                        format!(
+                            "energy blew up: {:.3e} above the reference's, more than {ENERGY_BLOWUP} N eps",
+                            e - er
+                        ),
                     ));
                 }
             }
@@ -105,11 +120,11 @@ fn run_one(
     seconds += t0.elapsed().as_secs_f64();
     match first {
         Ok(snap) => {
-            if let Err(why) = record(&snap, &mut trace) {
-                return RunEnd::Diverged(0, why, seconds);
+            if let Err(e) = record(&snap, &mut trace) {
+                return RunEnd::Stopped(0, e, seconds);
             }
         }
-        Err(e) => return RunEnd::Unavailable(e.to_string()),
+        Err(e) => return RunEnd::Unavailable(error_chain(&e)),
     }
     for f in 1..=frames {
         let t = Instant::now();
@@ -117,14 +132,11 @@ fn run_one(
         seconds += t.elapsed().as_secs_f64();
         match step {
             Ok(snap) => {
-                if let Err(why) = record(&snap, &mut trace) {
-                    return RunEnd::Diverged(f, why, seconds);
+                if let Err(e) = record(&snap, &mut trace) {
+                    return RunEnd::Stopped(f, e, seconds);
                 }
             }
-            Err(e @ SimError::Diverged { .. }) => {
-                return RunEnd::Diverged(f, e.to_string(), seconds);
-            }
-            Err(e) => return RunEnd::Diverged(f, format!("the solver failed: {e}"), seconds),
+            Err(e) => return RunEnd::Stopped(f, e, seconds),
         }
     }
     RunEnd::Done(trace, seconds)
@@ -159,16 +171,16 @@ pub fn run_tradeoff(
     let ref_world = build(options(&reference))?;
     let pot = Potentials::of(&ref_world);
     let r0 = rest_spacing(&ref_world);
-    let unit = ref_world.particle_count().max(1) as f64 * pot.well_depth(r0);
+    let unit = energy_scale(&ref_world, &pot);
     let particles = ref_world.particle_count();
     let scene = ref_world.scene.name.clone();
     let (rt, reference_seconds) = match run_one(ref_world, &reference, frames, horizon, &pot, None)
     {
         RunEnd::Done(t, s) => (t, s),
-        RunEnd::Diverged(frame, why, _) => {
+        RunEnd::Stopped(_, e, _) => {
             return Err(TradeoffError::Reference {
                 setting: reference.to_string(),
-                source: SimError::Unsupported(format!("diverged at frame {frame}: {why}")),
+                source: e,
             });
         }
         RunEnd::Unavailable(why) => {
@@ -215,9 +227,15 @@ pub fn run_tradeoff(
                 energy_drift: None,
                 com_drift: None,
             },
-            RunEnd::Diverged(frame, reason, secs) => TradeoffRow {
+            RunEnd::Stopped(frame, e, secs) => TradeoffRow {
                 setting: s,
-                outcome: Outcome::Unstable { frame, reason },
+                outcome: Outcome::Unstable {
+                    frame,
+                    reason: match e {
+                        SimError::Diverged { .. } => e.to_string(),
+                        other => format!("the solver failed: {}", error_chain(&other)),
+                    },
+                },
                 seconds: Some(secs),
                 error: None,
                 energy_drift: None,
