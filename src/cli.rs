@@ -156,7 +156,7 @@ pub struct RunArgs {
     /// Output folder (replaces `<SceneName>Sim/` beside the scene).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// What to write: a comma list of `sim`, `pdc`.
+    /// What to write: a comma list of `sim`, `pdc`, `usd`, `ply`, `vtk`.
     #[arg(long, default_value = "sim,pdc")]
     pub format: OutputFormats,
     /// Simulate without writing anything.

@@ -6,6 +6,7 @@
 
 use crate::diagnostics::{HealthBounds, check_health};
 use crate::output::geo::write_object_meshes;
+use crate::output::usd::StageInfo;
 use crate::output::{FrameWriter, OutputError, OutputLayout};
 use crate::solver::{SimError, Solver};
 use std::time::Instant;
@@ -65,6 +66,11 @@ pub fn simulate(
                 .map(|b| (b.body.name.as_str(), &*b.mesh))
                 .collect();
             geo = write_object_meshes(&layout, &meshes)?;
+            let layout = if layout.formats().usd && layout.stage_info().is_none() {
+                layout.with_stage_info(StageInfo::from_scene(&world.scene, &meshes))
+            } else {
+                layout
+            };
             Some(FrameWriter::start(layout)?)
         }
         None => None,

@@ -23,7 +23,9 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::Arc;
 
+use super::usd::StageInfo;
 use super::writer::OutputError;
 
 /// Maya's time unit: ticks per second.
@@ -36,6 +38,12 @@ pub struct OutputFormats {
     pub sim: bool,
     /// Write one Maya `.pdc` file per fluid per frame.
     pub pdc: bool,
+    /// Write the USD stage `<SceneName>.usd` and one clip layer per frame ([`super::usd`]).
+    pub usd: bool,
+    /// Write one binary PLY point cloud per fluid per frame ([`super::ply`]).
+    pub ply: bool,
+    /// Write one VTK `.vtp` per fluid per frame and the `.pvd` collection ([`super::vtk`]).
+    pub vtk: bool,
 }
 
 impl Default for OutputFormats {
@@ -43,21 +51,44 @@ impl Default for OutputFormats {
         OutputFormats {
             sim: true,
             pdc: true,
+            ..OutputFormats::NONE
         }
     }
 }
 
+impl OutputFormats {
+    /// No format chosen.
+    pub const NONE: OutputFormats = OutputFormats {
+        sim: false,
+        pdc: false,
+        usd: false,
+        ply: false,
+        vtk: false,
+    };
+
+    /// Each format's name with whether it is chosen, in [`FORMAT_NAMES`] order.
+    pub fn chosen(&self) -> [(&'static str, bool); FORMAT_NAMES.len()] {
+        [
+            ("sim", self.sim),
+            ("pdc", self.pdc),
+            ("usd", self.usd),
+            ("ply", self.ply),
+            ("vtk", self.vtk),
+        ]
+    }
+}
+
 /// The format names [`OutputFormats::from_str`] accepts.
-pub const FORMAT_NAMES: [&str; 2] = ["sim", "pdc"];
+pub const FORMAT_NAMES: [&str; 5] = ["sim", "pdc", "usd", "ply", "vtk"];
 
 /// A `--format` value that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ParseFormatsError {
     /// A comma-separated item is not a known format.
-    #[error("unknown output format \"{0}\" (allowed: sim, pdc, comma-separated)")]
+    #[error("unknown output format \"{0}\" (allowed: sim, pdc, usd, ply, vtk, comma-separated)")]
     Unknown(String),
     /// The list, or one item of it, is empty.
-    #[error("empty output format list (allowed: sim, pdc, comma-separated)")]
+    #[error("empty output format list (allowed: sim, pdc, usd, ply, vtk, comma-separated)")]
     Empty,
 }
 
@@ -67,10 +98,7 @@ impl FromStr for OutputFormats {
     /// Parses a comma-separated list such as `sim,pdc`, `pdc` or `sim`; spaces around
     /// items are ignored, repeats are harmless, names are case-sensitive.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let mut formats = OutputFormats {
-            sim: false,
-            pdc: false,
-        };
+        let mut formats = OutputFormats::NONE;
         if s.trim().is_empty() {
             return Err(ParseFormatsError::Empty);
         }
@@ -78,6 +106,9 @@ impl FromStr for OutputFormats {
             match item {
                 "sim" => formats.sim = true,
                 "pdc" => formats.pdc = true,
+                "usd" => formats.usd = true,
+                "ply" => formats.ply = true,
+                "vtk" => formats.vtk = true,
                 "" => return Err(ParseFormatsError::Empty),
                 other => return Err(ParseFormatsError::Unknown(other.to_string())),
             }
@@ -87,13 +118,19 @@ impl FromStr for OutputFormats {
 }
 
 impl fmt::Display for OutputFormats {
-    /// The `--format` spelling: `sim,pdc`, `sim`, `pdc`, or `none`.
+    /// The `--format` spelling: the chosen names comma-separated in [`FORMAT_NAMES`]
+    /// order (`sim,pdc`, `sim,usd,ply`, ...), or `none`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.sim, self.pdc) {
-            (true, true) => f.write_str("sim,pdc"),
-            (true, false) => f.write_str("sim"),
-            (false, true) => f.write_str("pdc"),
-            (false, false) => f.write_str("none"),
+        let names: Vec<&str> = self
+            .chosen()
+            .iter()
+            .filter(|(_, on)| *on)
+            .map(|(name, _)| *name)
+            .collect();
+        if names.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&names.join(","))
         }
     }
 }
@@ -107,6 +144,7 @@ pub struct OutputLayout {
     geo_dir: PathBuf,
     formats: OutputFormats,
     sync: bool,
+    stage_info: Option<Arc<StageInfo>>,
 }
 
 impl OutputLayout {
@@ -141,6 +179,7 @@ impl OutputLayout {
             geo_dir,
             formats,
             sync: false,
+            stage_info: None,
         })
     }
 
@@ -149,6 +188,19 @@ impl OutputLayout {
     pub fn with_sync(mut self, sync: bool) -> OutputLayout {
         self.sync = sync;
         self
+    }
+
+    /// Same layout, with what the USD stage needs beyond the frames (each fluid's
+    /// width and colour, each object's mesh). Without it a stage has no widths, colours
+    /// or object geometry (only transforms).
+    pub fn with_stage_info(mut self, info: StageInfo) -> OutputLayout {
+        self.stage_info = Some(Arc::new(info));
+        self
+    }
+
+    /// What [`Self::with_stage_info`] set.
+    pub fn stage_info(&self) -> Option<&StageInfo> {
+        self.stage_info.as_deref()
     }
 
     /// Whether each file is `sync_data`'d before its rename.
@@ -214,6 +266,15 @@ impl OutputLayout {
         let mut dirs = vec![self.sim_dir.clone()];
         if self.formats.pdc {
             dirs.push(self.pdc_dir());
+        }
+        if self.formats.usd {
+            dirs.push(super::usd::clip_dir(self));
+        }
+        if self.formats.ply {
+            dirs.push(super::ply::ply_dir(self));
+        }
+        if self.formats.vtk {
+            dirs.push(super::vtk::vtk_dir(self));
         }
         for dir in dirs {
             std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {

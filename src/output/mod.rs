@@ -25,9 +25,13 @@
 //! ```
 
 pub mod geo;
+pub mod interchange;
 pub mod layout;
 pub mod pdc;
+pub mod ply;
 pub mod sim;
+pub mod usd;
+pub mod vtk;
 pub mod writer;
 
 pub use layout::{OutputFormats, OutputLayout, ParseFormatsError};

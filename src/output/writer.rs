@@ -40,6 +40,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::interchange::InterchangeWriters;
 use super::layout::check_file_component;
 use super::{FrameRecord, OutputLayout, pdc, sim};
 
@@ -187,15 +188,19 @@ pub struct WriteStats {
 /// names that cannot name distinct `.pdc` files (checked before anything is written);
 /// [`OutputError::CreateDir`]; [`OutputError::Write`] naming the frame and file.
 pub fn write_frame_files(layout: &OutputLayout, frame: &FrameRecord) -> Result<usize, OutputError> {
-    write_frame(layout, frame).map(|(files, _)| files)
+    write_frame(layout, &mut InterchangeWriters::new(), frame).map(|(files, _)| files)
 }
 
 /// [`write_frame_files`], also returning the bytes written.
-fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64), OutputError> {
+fn write_frame(
+    layout: &OutputLayout,
+    interchange: &mut InterchangeWriters,
+    frame: &FrameRecord,
+) -> Result<(usize, u64), OutputError> {
     let formats = layout.formats();
     let mut files = 0;
     let mut bytes = 0;
-    if formats.pdc {
+    if formats.pdc || formats.ply || formats.vtk {
         let mut seen = HashSet::with_capacity(frame.fluids.len());
         for fluid in &frame.fluids {
             check_file_component(&fluid.name)?;
@@ -206,6 +211,8 @@ fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64
                 });
             }
         }
+    }
+    if formats.pdc {
         let dir = layout.pdc_dir();
         create_dir(&dir)?;
         for fluid in &frame.fluids {
@@ -219,6 +226,9 @@ fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64
             sync_dir(&dir, frame.number)?;
         }
     }
+    let (f, b) = interchange.write_frame(layout, frame, &[])?;
+    files += f;
+    bytes += b;
     if formats.sim {
         let dir = layout.sim_dir();
         create_dir(dir)?;
@@ -231,6 +241,7 @@ fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64
             sync_dir(dir, frame.number)?;
         }
     }
+    bytes += interchange.finish_frame(layout, frame)?;
     Ok((files, bytes))
 }
 
@@ -339,9 +350,10 @@ impl FrameWriter {
             .name("softsub-output".into())
             .spawn(move || {
                 let mut stats = WriteStats::default();
+                let mut interchange = InterchangeWriters::new();
                 for frame in receiver {
                     let started = Instant::now();
-                    match write_frame(&layout, &frame) {
+                    match write_frame(&layout, &mut interchange, &frame) {
                         Ok((files, bytes)) => {
                             stats.frames += 1;
                             stats.files += files as u64;
