@@ -1,0 +1,291 @@
+//! The USD, PLY and VTK outputs read back by the real readers: usd-core's `pxr` (what
+//! Houdini, Blender and every USD application link), `plyfile`, and VTK's own
+//! `vtkXMLPolyDataReader` (what ParaView uses; the `.pvd` is parsed as the XML it is,
+//! since the VTK wheel has no PVD reader: that one lives in ParaView), compared with the
+//! `.sim` frames and `.pdc` caches of the same run by `tests/interop/check_run.py`.
+//!
+//! Python: `$SOFTSUB_PYTHON`, else `/opt/softsub-venv/bin/python` (which `.ci/run`
+//! creates), with `pxr`, `plyfile`, `vtk` and `numpy` importable. Without them the tests
+//! print a skip message and pass, except when `CI` is set: then they fail.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const VENV_PYTHON: &str = "/opt/softsub-venv/bin/python";
+
+/// The Python that has the readers, or `None` (skip) outside CI.
+fn python() -> Option<PathBuf> {
+    let mut tried = Vec::new();
+    let candidates: Vec<PathBuf> = std::env::var_os("SOFTSUB_PYTHON")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain([PathBuf::from(VENV_PYTHON)])
+        .collect();
+    for py in candidates {
+        match Command::new(&py)
+            .args(["-c", "import pxr.Usd, plyfile, vtkmodules.vtkIOXML, numpy"])
+            .output()
+        {
+            Ok(o) if o.status.success() => return Some(py),
+            Ok(o) => tried.push(format!(
+                "{}: {}",
+                py.display(),
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            )),
+            Err(e) => tried.push(format!("{}: {e}", py.display())),
+        }
+    }
+    let why = format!(
+        "no Python with usd-core, plyfile, vtk and numpy (set SOFTSUB_PYTHON or run .ci/run): {}",
+        tried.join("; ")
+    );
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set: {why}");
+    }
+    eprintln!("skipping interop test: {why}");
+    None
+}
+
+/// Two fluids, a dynamic spinning ball, a static tilted ramp.
+const SCENE: &str = r#"<Scene Name="two-fluids" FramesPerSecond="24" Frames="12" Substeps="8">
+  <Environment Width="12" Height="20" Depth="12" NormalAttenuation="0.4" TangentAttenuation="0.8"/>
+  <Fluid Name="honey" InteractionDistance="1.6" Amplitude="2" FiniteDistance="1" MinimumForce="-2"
+         MaximumForce="20" Viscosity="0.5" ParticleSize="0.8" Colour="1 0.7 0.1">
+    <Box Min="-3 1 -1" Max="-1 3 1" Spacing="1" Jitter="0.05" Seed="3"/>
+  </Fluid>
+  <Fluid Name="oil" InteractionDistance="1.4" Amplitude="1" FiniteDistance="1" MinimumForce="-0.5"
+         MaximumForce="20" Viscosity="0.3" ParticleSize="1" Colour="0.9 0.85 0.2" InitialSpeed="0 2 0">
+    <Box Min="1 1 -1" Max="3 3 1" Spacing="1" Jitter="0.05" Seed="4"/>
+  </Fluid>
+  <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5" Mass="5" InitialPosition="0 8 0"
+          InitialAngularVelocity="1 2 0.5" InitialRotation="10 20 30" IsDynamic="true"/>
+  <Object Name="ramp" Shape="Box" Width="4" Height="0.5" Depth="4" ParticleSize="0.5"
+          InitialPosition="0 5 0" InitialRotation="10 0 -15" IsDynamic="false"/>
+</Scene>"#;
+
+fn softsub(args: &[&str], paths: &[&Path]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_softsub"));
+    c.arg("-q").args(args);
+    for p in paths {
+        c.arg(p);
+    }
+    c.output().unwrap()
+}
+
+fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs the checker; returns its JSON report (stdout) or its complaint (stderr).
+fn check(py: &Path, dir: &Path, fps: f64, extra: &[&str]) -> Result<String, String> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop/check_run.py");
+    let o = Command::new(py)
+        .arg(script)
+        .arg(dir)
+        .arg(fps.to_string())
+        .args(extra)
+        .output()
+        .unwrap();
+    if o.status.success() {
+        Ok(String::from_utf8_lossy(&o.stdout).into_owned())
+    } else {
+        Err(format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ))
+    }
+}
+
+fn run_two_fluids(dir: &Path, frames: u32) -> PathBuf {
+    let scene = write_scene(dir, "two-fluids.scene", SCENE);
+    let out = dir.join("out");
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--frames",
+            &frames.to_string(),
+            "--format",
+            "sim,pdc,usd,ply,vtk",
+            "--out",
+        ],
+        &[&out, &scene],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+#[test]
+fn a_run_reads_back_equal_to_its_sim_frames_in_usd_plyfile_and_vtk() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_two_fluids(dir.path(), 12);
+    // Every frame, 0 and the last included.
+    let report = check(
+        &py,
+        &out,
+        24.0,
+        &["--expect-start", "0", "--expect-end", "12"],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        report.contains(r#""usd_prims": ["ball", "honey", "oil", "ramp"]"#),
+        "{report}"
+    );
+    assert!(report.contains(r#""pvd_timesteps": 13"#), "{report}");
+    assert!(
+        report.contains(r#""frames": [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]"#),
+        "{report}"
+    );
+    // The transforms compared mean something: the ball moved and turned.
+    let last = std::fs::read_to_string(out.join("two-fluids.0012.sim")).unwrap();
+    let ball = last.lines().find(|l| l.contains("Name=\"ball\"")).unwrap();
+    assert!(!ball.contains("Rotation=\"0 0 0 1\""), "{ball}");
+    assert!(!ball.contains("Position=\"0 8 0\""), "{ball}");
+}
+
+#[test]
+fn the_checker_sees_a_wrong_frame_in_each_format() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_two_fluids(dir.path(), 4);
+    check(&py, &out, 24.0, &[]).unwrap_or_else(|e| panic!("{e}"));
+    // Frame 4's file replaced by frame 3's, one format at a time.
+    for (format, a, b) in [
+        ("ply", "ply/oil.0003.ply", "ply/oil.0004.ply"),
+        ("vtk", "vtk/honey.0003.vtp", "vtk/honey.0004.vtp"),
+    ] {
+        let saved = std::fs::read(out.join(b)).unwrap();
+        std::fs::copy(out.join(a), out.join(b)).unwrap();
+        let e = check(&py, &out, 24.0, &["--formats", format]).unwrap_err();
+        assert!(e.contains("MISMATCH"), "{format}: {e}");
+        std::fs::write(out.join(b), saved).unwrap();
+    }
+    // A clip whose time sample is at the wrong time: USD no longer finds frame 4's values.
+    let clip = out.join("usd/two-fluids.0004.usda");
+    let text = std::fs::read_to_string(&clip).unwrap();
+    let three = std::fs::read_to_string(out.join("usd/two-fluids.0003.usda")).unwrap();
+    std::fs::write(&clip, three.replace("3: ", "4: ")).unwrap();
+    let e = check(&py, &out, 24.0, &["--formats", "usd"]).unwrap_err();
+    assert!(e.contains("MISMATCH"), "usd: {e}");
+    std::fs::write(&clip, text).unwrap();
+    check(&py, &out, 24.0, &[]).unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn a_stopped_run_leaves_a_stage_and_collection_ending_at_its_last_complete_frame() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    // Explicit Euler, no viscosity, very stiff at 1 substep: diverges after a few frames
+    // and the run stops (tests/extremes.rs), keeping the frames before.
+    let mut particles = String::new();
+    for k in 0..4 {
+        for j in 0..4 {
+            for i in 0..4 {
+                particles.push_str(&format!(
+                    "{} {} {}  ",
+                    i as f64 * 1.02,
+                    500.0 + j as f64 * 1.02,
+                    k as f64 * 1.02
+                ));
+            }
+        }
+    }
+    let scene = write_scene(
+        dir.path(),
+        "boom.scene",
+        &format!(
+            r#"<Scene Name="boom" Frames="200" Substeps="1"><Environment Gravity="0 0 0" Width="1000" Height="1000" Depth="1000"/>
+            <Fluid Name="calm" Viscosity="0.5"><Box Min="-20 500 0" Max="-18 502 2" Spacing="1"/></Fluid>
+            <Fluid Name="nitro" Amplitude="200" MinimumForce="-1000" MaximumForce="100000" Viscosity="0">
+              <Particles>{particles}</Particles></Fluid>
+            <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5" InitialPosition="20 500 0"
+                    InitialLinearVelocity="1 0 0" IsDynamic="true"/></Scene>"#
+        ),
+    );
+    let out = dir.path().join("out");
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--format",
+            "sim,pdc,usd,ply,vtk",
+            "--out",
+        ],
+        &[&out, &scene],
+    );
+    assert!(!o.status.success(), "the run did not stop");
+    let last = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| {
+            let name = e.unwrap().file_name().into_string().unwrap();
+            name.strip_suffix(".sim")?
+                .strip_prefix("boom.")?
+                .parse::<u32>()
+                .ok()
+        })
+        .max()
+        .unwrap();
+    assert!((1..200).contains(&last), "last frame {last}");
+    let end = last.to_string();
+    let report = check(
+        &py,
+        &out,
+        24.0,
+        &["--expect-start", "0", "--expect-end", &end],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        report.contains(&format!(r#""pvd_timesteps": {}"#, last + 1)),
+        "{report}"
+    );
+}
+
+#[test]
+fn the_shipped_fig501_scene_reads_back_equal_to_its_sim_frames() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/fig501-interactions.scene");
+    let out = dir.path().join("fig501");
+    // The issue's command (no .pdc, so velocities are not compared here; the tests above
+    // compare them with the .pdc caches).
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--format",
+            "sim,usd,ply,vtk",
+            "--out",
+        ],
+        &[&out, &scene],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = check(
+        &py,
+        &out,
+        24.0,
+        &[
+            "--velocities",
+            "unchecked",
+            "--expect-start",
+            "0",
+            "--expect-end",
+            "72",
+        ],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(report.contains(r#""pvd_timesteps": 73"#), "{report}");
+    assert!(
+        report.contains(r#""usd_prims": ["ball", "cream", "jam", "mud", "oil", "ramp"]"#),
+        "{report}"
+    );
+}
