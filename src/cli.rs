@@ -1,4 +1,4 @@
-//! The command line: `softsub run | check | tradeoff | info`.
+//! The command line: `softsub run | check | tradeoff | info | export`.
 //!
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
@@ -42,6 +42,27 @@ pub enum Command {
     Voxelize(VoxelizeArgs),
     /// Print every scene parameter: element, unit, default, valid range (Markdown).
     Params,
+    /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
+    Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The run's output folder (`<SceneName>Sim/` or the `--out DIR` of `run`).
+    pub sim_dir: PathBuf,
+    /// What to write: a comma list of `usd`, `ply`, `vtk`.
+    #[arg(long)]
+    pub format: OutputFormats,
+    /// Only these frames: `A..B` (inclusive) or `A`.
+    #[arg(long)]
+    pub frames: Option<crate::output::export::FrameSpan>,
+    /// Output folder (default: SIMDIR itself).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The scene file, for the fluids' widths and colours in USD (default:
+    /// `<SceneName>.scene` beside SIMDIR, when it exists).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -179,11 +200,74 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Tradeoff(args) => tradeoff(args),
         Command::Info => crate::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
+        Command::Export(args) => export_run(args, &multi, cli.quiet),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())
         }
     }
+}
+
+fn export_run(
+    args: ExportArgs,
+    multi: &indicatif::MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    use crate::output::export::{RecordedFrames, export};
+    let probe = RecordedFrames::open(&args.sim_dir, None)?;
+    let scene_path = args.scene.clone().or_else(|| {
+        let p = args
+            .sim_dir
+            .parent()
+            .unwrap_or(std::path::Path::new(""))
+            .join(format!("{}.scene", probe.scene_name));
+        p.is_file().then_some(p)
+    });
+    let scene = match &scene_path {
+        Some(p) => Some(load_scene(p)?),
+        None => {
+            log::warn!(
+                "no scene file for {} (give --scene): USD points get no widths or colours",
+                probe.scene_name
+            );
+            None
+        }
+    };
+    let source = RecordedFrames { scene, ..probe };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        multi.add(ProgressBar::new(0))
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let out = args.out.clone().unwrap_or_else(|| args.sim_dir.clone());
+    let result = export(
+        &source,
+        args.format,
+        args.frames,
+        args.out,
+        |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    );
+    bar.finish_and_clear();
+    let (stats, frames) =
+        result.with_context(|| format!("exporting {}", args.sim_dir.display()))?;
+    println!(
+        "exported {} frames ({}..{}) as {}: {} files ({:.1} MB) in {}",
+        frames.len(),
+        frames.first().copied().unwrap_or(0),
+        frames.last().copied().unwrap_or(0),
+        args.format,
+        stats.files,
+        stats.bytes as f64 / 1e6,
+        out.display()
+    );
+    Ok(())
 }
 
 fn voxelize(args: VoxelizeArgs) -> anyhow::Result<()> {

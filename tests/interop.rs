@@ -289,3 +289,159 @@ fn the_shipped_fig501_scene_reads_back_equal_to_its_sim_frames() {
         "{report}"
     );
 }
+
+/// Every file under `dir`, relative, sorted.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn export(run: &Path, out: &Path, scene: &Path, extra: &[&str]) {
+    let mut args = vec!["export", "--format", "usd,ply,vtk", "--scene"];
+    let scene = scene.to_str().unwrap();
+    args.push(scene);
+    args.extend_from_slice(extra);
+    args.push("--out");
+    let o = softsub(&args, &[out, run]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn an_export_equals_the_run_and_a_range_equals_those_frames_of_a_full_export() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let run = run_two_fluids(dir.path(), 12);
+    let scene = dir.path().join("two-fluids.scene");
+    let full = dir.path().join("full");
+    export(&run, &full, &scene, &[]);
+    // The export writes exactly the files the run wrote with --format usd,ply,vtk
+    // (but the topology layer: the export's object meshes are read back from the OBJ
+    // files in `<SceneName>Geo/`, same shapes with the OBJ reader's vertex order).
+    let exported = files_under(&full);
+    assert_eq!(
+        exported.len(),
+        1 + 2 + 13 + 2 * 13 + 2 * 13 + 1,
+        "{exported:?}"
+    );
+    for f in exported
+        .iter()
+        .filter(|f| !f.ends_with("two-fluids.topology.usda"))
+    {
+        assert!(
+            std::fs::read(full.join(f)).unwrap() == std::fs::read(run.join(f)).unwrap(),
+            "{} differs between the run and its export",
+            f.display()
+        );
+    }
+    // A range: each frame's files equal the full export's; the stage covers the range.
+    let part = dir.path().join("part");
+    export(&run, &part, &scene, &["--frames", "4..8"]);
+    for f in files_under(&part) {
+        let name = f.to_string_lossy();
+        let per_frame = ["0004", "0005", "0006", "0007", "0008"]
+            .iter()
+            .any(|n| name.contains(n));
+        if per_frame || name.contains("topology") || name.contains("manifest") {
+            assert!(
+                std::fs::read(part.join(&f)).unwrap() == std::fs::read(full.join(&f)).unwrap(),
+                "{name} differs between the range and the full export"
+            );
+        }
+    }
+    let sim = run.to_str().unwrap();
+    let r = check(
+        &py,
+        &part,
+        24.0,
+        &[
+            "--sim-dir",
+            sim,
+            "--frames",
+            "4,6,8",
+            "--expect-start",
+            "4",
+            "--expect-end",
+            "8",
+        ],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.contains(r#""pvd_timesteps": 5"#), "{r}");
+    // Two ranges in order into one folder join into one stage and one collection.
+    let joined = dir.path().join("joined");
+    export(&run, &joined, &scene, &["--frames", "0..5"]);
+    export(&run, &joined, &scene, &["--frames", "6..12"]);
+    let r = check(
+        &py,
+        &joined,
+        24.0,
+        &[
+            "--sim-dir",
+            sim,
+            "--expect-start",
+            "0",
+            "--expect-end",
+            "12",
+        ],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.contains(r#""pvd_timesteps": 13"#), "{r}");
+    for f in ["two-fluids.usd", "vtk/two-fluids.pvd"] {
+        assert!(
+            std::fs::read(joined.join(f)).unwrap() == std::fs::read(full.join(f)).unwrap(),
+            "{f}: joined ranges differ from the full export"
+        );
+    }
+}
+
+#[test]
+fn an_export_without_pdc_caches_has_no_velocities() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "two-fluids.scene", SCENE);
+    let run = dir.path().join("run");
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--frames",
+            "3",
+            "--format",
+            "sim",
+            "--out",
+        ],
+        &[&run, &scene],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // No --out: the files land beside the .sim.
+    let o = softsub(
+        &[
+            "export",
+            "--format",
+            "usd,ply,vtk",
+            "--scene",
+            scene.to_str().unwrap(),
+        ],
+        &[&run],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    check(
+        &py,
+        &run,
+        24.0,
+        &["--velocities", "none", "--expect-end", "3"],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+}

@@ -100,7 +100,8 @@ impl InterchangeWriters {
                 }
                 for f in first..n {
                     self.pvd.push(PvdFrame {
-                        time: f64::from(f) / layout.frames_per_second(),
+                        // As the run computes a frame's time: n × (1 / fps).
+                        time: f64::from(f) * (1.0 / layout.frames_per_second()),
                         files: names.iter().map(|name| vtp_name(name, f)).collect(),
                     });
                 }

@@ -24,6 +24,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod export;
 pub mod geo;
 pub mod interchange;
 pub mod layout;
