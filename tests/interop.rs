@@ -445,3 +445,50 @@ fn an_export_without_pdc_caches_has_no_velocities() {
     )
     .unwrap_or_else(|e| panic!("{e}"));
 }
+
+#[test]
+fn a_failed_write_names_the_file_and_keeps_the_frames_before() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "two-fluids.scene", SCENE);
+    let out = dir.path().join("out");
+    // A non-empty folder where frame 3's PLY of `oil` goes: its rename must fail.
+    let blocker = out.join("ply/oil.0003.ply");
+    std::fs::create_dir_all(&blocker).unwrap();
+    std::fs::write(blocker.join("keep"), "x").unwrap();
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--frames",
+            "6",
+            "--format",
+            "sim,pdc,usd,ply,vtk",
+            "--out",
+        ],
+        &[&out, &scene],
+    );
+    assert!(!o.status.success(), "the run did not fail");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("oil.0003.ply") && err.contains("frame 3"),
+        "{err}"
+    );
+    // Frames 0..2 complete, the stage and the collection end at frame 2, no temp file.
+    let stage = std::fs::read_to_string(out.join("two-fluids.usd")).unwrap();
+    assert!(stage.contains("endTimeCode = 2\n"), "{stage}");
+    let pvd = std::fs::read_to_string(out.join("vtk/two-fluids.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet").count(), 2 * 3, "{pvd}");
+    assert!(!out.join("two-fluids.0003.sim").exists());
+    for f in files_under(&out) {
+        assert!(
+            !f.to_string_lossy().contains(".tmp-"),
+            "{} left behind",
+            f.display()
+        );
+    }
+    if let Some(py) = python() {
+        check(&py, &out, 24.0, &["--frames", "0,1,2", "--expect-end", "2"])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+}

@@ -378,8 +378,7 @@ fn parse_sim(text: &str) -> Result<FrameRecord, String> {
                     .last_mut()
                     .ok_or("<Particles> outside a <Fluid>")?;
                 let mut values = text[start..end].split_whitespace().map(str::parse::<f32>);
-                loop {
-                    let Some(x) = values.next() else { break };
+                while let Some(x) = values.next() {
                     let (Some(y), Some(z)) = (values.next(), values.next()) else {
                         return Err(format!(
                             "fluid {:?}: particle coordinates are not a multiple of 3",
@@ -399,11 +398,7 @@ fn parse_sim(text: &str) -> Result<FrameRecord, String> {
                     ]);
                 }
             }
-            Event::End(e) => {
-                if e.name().as_ref() == "Particles" {
-                    in_particles = false;
-                }
-            }
+            Event::End(e) if e.name().as_ref() == "Particles" => in_particles = false,
             Event::Eof => break,
             _ => {}
         }
