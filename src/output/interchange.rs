@@ -9,10 +9,13 @@
 
 use std::path::Path;
 
+use super::error::OutputError;
+use super::frame::FrameRecord;
+use super::layout::OutputLayout;
+use super::ply;
+use super::save::Save;
 use super::usd::{StageWriter, SurfaceMesh};
-use super::vtk::{PvdFrame, pvd_path, vtk_dir, vtp_name, vtp_path};
-use super::writer::{OutputError, write_atomic};
-use super::{FrameRecord, OutputLayout, ply};
+use super::vtk::{PvdFrame, pvd_path, vtp_name, vtp_path};
 
 /// The state of the `usd`, `ply` and `vtk` outputs of one run.
 #[derive(Debug, Default)]
@@ -36,6 +39,7 @@ impl InterchangeWriters {
     pub fn write_frame(
         &mut self,
         layout: &OutputLayout,
+        save: Save<'_>,
         frame: &FrameRecord,
         surfaces: &[SurfaceMesh<'_>],
     ) -> Result<(usize, u64), OutputError> {
@@ -44,28 +48,25 @@ impl InterchangeWriters {
         let mut files = 0;
         let mut bytes = 0;
         if formats.ply {
-            create_dir(&ply::ply_dir(layout))?;
+            create_dir(&layout.ply_dir())?;
             for fluid in &frame.fluids {
-                bytes += write_atomic(
-                    &ply::ply_path(layout, &fluid.name, n),
-                    n,
-                    layout.sync(),
-                    |f| ply::write_ply(fluid, n, frame.time, f),
-                )?;
+                bytes += save(&ply::ply_path(layout, &fluid.name, n), n, &mut |f| {
+                    ply::write_ply(fluid, n, frame.time, f)
+                })?;
                 files += 1;
             }
         }
         if formats.vtk {
-            create_dir(&vtk_dir(layout))?;
+            create_dir(&layout.vtk_dir())?;
             for fluid in &frame.fluids {
-                bytes += write_atomic(&vtp_path(layout, &fluid.name, n), n, layout.sync(), |f| {
+                bytes += save(&vtp_path(layout, &fluid.name, n), n, &mut |f| {
                     super::vtk::write_vtp(fluid, f)
                 })?;
                 files += 1;
             }
         }
         if formats.usd {
-            let (f, b) = self.usd.write_frame(layout, frame, surfaces)?;
+            let (f, b) = self.usd.write_frame(layout, save, frame, surfaces)?;
             files += f;
             bytes += b;
         }
@@ -78,6 +79,7 @@ impl InterchangeWriters {
     pub fn finish_frame(
         &mut self,
         layout: &OutputLayout,
+        save: Save<'_>,
         frame: &FrameRecord,
     ) -> Result<u64, OutputError> {
         let formats = layout.formats();
@@ -111,12 +113,12 @@ impl InterchangeWriters {
                 files: names.iter().map(|name| vtp_name(name, n)).collect(),
             });
             self.pvd_last = Some(n);
-            bytes += write_atomic(&pvd_path(layout), n, layout.sync(), |f| {
+            bytes += save(&pvd_path(layout), n, &mut |f| {
                 super::vtk::write_pvd(&self.pvd, f)
             })?;
         }
         if formats.usd {
-            bytes += self.usd.finish_frame(layout, n)?;
+            bytes += self.usd.finish_frame(layout, save, n)?;
         }
         Ok(bytes)
     }

@@ -25,8 +25,8 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::Arc;
 
-use super::usd::StageInfo;
-use super::writer::OutputError;
+use super::error::OutputError;
+use super::stage_info::StageInfo;
 
 /// Maya's time unit: ticks per second.
 pub const TICKS_PER_SECOND: f64 = 6000.0;
@@ -171,7 +171,7 @@ impl OutputLayout {
         let geo_dir = sim_dir
             .parent()
             .unwrap_or(Path::new(""))
-            .join(format!("{scene_name}Geo"));
+            .join(geo_folder_name(scene_name));
         Ok(OutputLayout {
             scene_name: scene_name.to_string(),
             frames_per_second: fps,
@@ -233,6 +233,22 @@ impl OutputLayout {
         self.sim_dir.join("pdc")
     }
 
+    /// The folder of the USD clip, topology and manifest layers: `<sim dir>/usd/`
+    /// ([`super::usd`]; the stage itself is `<sim dir>/<SceneName>.usd`).
+    pub fn usd_dir(&self) -> PathBuf {
+        self.sim_dir.join("usd")
+    }
+
+    /// The folder of the PLY point clouds: `<sim dir>/ply/` ([`super::ply`]).
+    pub fn ply_dir(&self) -> PathBuf {
+        self.sim_dir.join("ply")
+    }
+
+    /// The folder of the VTK files: `<sim dir>/vtk/` ([`super::vtk`]).
+    pub fn vtk_dir(&self) -> PathBuf {
+        self.sim_dir.join("vtk")
+    }
+
     /// The folder for meshes of `Shape` objects, `<SceneName>Geo/`, beside the sim dir
     /// (in the scene folder when there is no `--out`). Not created by [`Self::prepare`].
     pub fn geo_dir(&self) -> &Path {
@@ -268,13 +284,13 @@ impl OutputLayout {
             dirs.push(self.pdc_dir());
         }
         if self.formats.usd {
-            dirs.push(super::usd::clip_dir(self));
+            dirs.push(self.usd_dir());
         }
         if self.formats.ply {
-            dirs.push(super::ply::ply_dir(self));
+            dirs.push(self.ply_dir());
         }
         if self.formats.vtk {
-            dirs.push(super::vtk::vtk_dir(self));
+            dirs.push(self.vtk_dir());
         }
         for dir in dirs {
             std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
@@ -316,4 +332,18 @@ pub fn check_file_component(name: &str) -> Result<(), OutputError> {
         }),
         None => Ok(()),
     }
+}
+
+/// The `Filename` a `.sim` file gives object `object` of scene `scene`:
+/// `<SceneName>Geo/<ObjectName>.obj`, relative to the folder that holds the
+/// `<SceneName>Sim` folder (the scene's folder, or the parent of `--out DIR`), where
+/// [`crate::run::simulate`] writes the object's mesh once before frame 0 (thesis §4.3: the
+/// `Sim` and `Geo` folders side by side).
+pub fn object_mesh_filename(scene: &str, object: &str) -> String {
+    format!("{}/{object}.obj", geo_folder_name(scene))
+}
+
+/// The name of the folder that holds a scene's object meshes: `<SceneName>Geo`.
+pub fn geo_folder_name(scene: &str) -> String {
+    format!("{scene}Geo")
 }

@@ -16,16 +16,14 @@
 use std::io::{self, Write};
 use std::path::PathBuf;
 
-use super::{FluidFrame, OutputLayout};
-
-/// `<sim dir>/ply/`.
-pub fn ply_dir(layout: &OutputLayout) -> PathBuf {
-    layout.sim_dir().join("ply")
-}
+use super::frame::FluidFrame;
+use super::layout::OutputLayout;
 
 /// `<sim dir>/ply/<fluid_name>.<frame:04>.ply`.
 pub fn ply_path(layout: &OutputLayout, fluid_name: &str, frame: u32) -> PathBuf {
-    ply_dir(layout).join(format!("{fluid_name}.{frame:04}.ply"))
+    layout
+        .ply_dir()
+        .join(format!("{fluid_name}.{frame:04}.ply"))
 }
 
 /// Encodes `fluid` as a binary little-endian PLY into `out` (buffered here). `frame` and

@@ -1,10 +1,9 @@
 //! USD output (`--format usd`), for Houdini (Solaris), Blender, Omniverse and any USD
 //! application (contract: `shared/spec/scene-format.md`, "Other outputs").
 //!
-//! Entry points: [`StageInfo`] (what the stage needs beyond the frames: widths,
-//! colours, object meshes, surfaced fluids), [`StageWriter`] (writes a run's layers frame
+//! Entry points: [`StageWriter`] (writes a run's layers frame
 //! by frame), the encoders [`write_topology`], [`write_manifest`], [`write_clip`],
-//! [`write_stage`], the paths [`stage_path`], [`clip_path`], [`clip_dir`], and
+//! [`write_stage`], the paths [`stage_path`], [`clip_path`] (in [`OutputLayout::usd_dir`]), and
 //! [`prim_name`].
 //!
 //! # Layout: one layer per frame, stitched as value clips
@@ -41,71 +40,12 @@ use std::fmt::Write as _;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
-use super::writer::{OutputError, write_atomic};
-use super::{FrameRecord, OutputLayout};
-use crate::mesh::Mesh;
-use crate::scene::SceneDesc;
-
-/// One fluid's static look.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FluidInfo {
-    /// The fluid's `Name`.
-    pub name: String,
-    /// `ParticleSize` (length): each point's `widths` entry.
-    pub particle_size: f64,
-    /// `Colour` (RGB, 0..1): `primvars:displayColor`.
-    pub colour: [f64; 3],
-}
-
-/// One object's geometry.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ObjectInfo {
-    /// The object's `Name`.
-    pub name: String,
-    /// Its mesh in object space, unscaled (length); `None` when unknown.
-    pub mesh: Option<Mesh>,
-}
-
-/// What the stage needs beyond the frames. Matched to a frame's fluids and objects by
-/// name; one missing here gets no widths/colour (fluid) or no geometry (object).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct StageInfo {
-    /// The fluids, in scene order.
-    pub fluids: Vec<FluidInfo>,
-    /// The objects, in scene order.
-    pub objects: Vec<ObjectInfo>,
-    /// Fluids that get a `/<Scene>/<Fluid>_surface` mesh (the `surface` format).
-    pub surfaced: Vec<String>,
-}
-
-impl StageInfo {
-    /// From the scene's fluids and the objects' meshes `(name, mesh)`.
-    pub fn from_scene(scene: &SceneDesc, meshes: &[(&str, &Mesh)]) -> StageInfo {
-        StageInfo {
-            fluids: scene
-                .fluids
-                .iter()
-                .map(|f| FluidInfo {
-                    name: f.name.clone(),
-                    particle_size: f.particle_size,
-                    colour: f.colour,
-                })
-                .collect(),
-            objects: scene
-                .objects
-                .iter()
-                .map(|o| ObjectInfo {
-                    name: o.name.clone(),
-                    mesh: meshes
-                        .iter()
-                        .find(|(n, _)| *n == o.name)
-                        .map(|(_, m)| (*m).clone()),
-                })
-                .collect(),
-            surfaced: Vec::new(),
-        }
-    }
-}
+use super::error::OutputError;
+use super::frame::FrameRecord;
+use super::layout::OutputLayout;
+use super::save::Save;
+use super::stage_info::{FluidInfo, StageInfo};
+use crate::geometry::mesh::Mesh;
 
 /// One fluid's surface mesh at one frame (the `surface` format's triangles), for
 /// `/<Scene>/<Fluid>_surface`.
@@ -128,14 +68,11 @@ pub fn stage_path(layout: &OutputLayout) -> PathBuf {
         .join(format!("{}.usd", layout.scene_name()))
 }
 
-/// `<sim dir>/usd/`, the folder of the clip, topology and manifest layers.
-pub fn clip_dir(layout: &OutputLayout) -> PathBuf {
-    layout.sim_dir().join("usd")
-}
-
 /// `<sim dir>/usd/<SceneName>.<frame:04>.usda`, frame `frame`'s clip layer.
 pub fn clip_path(layout: &OutputLayout, frame: u32) -> PathBuf {
-    clip_dir(layout).join(format!("{}.{frame:04}.usda", layout.scene_name()))
+    layout
+        .usd_dir()
+        .join(format!("{}.{frame:04}.usda", layout.scene_name()))
 }
 
 fn topology_name(scene: &str) -> String {
@@ -581,19 +518,20 @@ impl StageWriter {
     pub fn write_frame(
         &mut self,
         layout: &OutputLayout,
+        save: Save<'_>,
         frame: &FrameRecord,
         surfaces: &[SurfaceMesh<'_>],
     ) -> Result<(usize, u64), OutputError> {
         let scene = layout.scene_name();
         let info = layout.stage_info();
-        let dir = clip_dir(layout);
+        let dir = layout.usd_dir();
         let mut files = 0;
         let mut bytes = 0;
         if !self.started {
             check_prim_names(frame, surfaced(info))?;
             create_dir(&dir)?;
             for (name, manifest) in [(topology_name(scene), false), (manifest_name(scene), true)] {
-                bytes += write_atomic(&dir.join(name), frame.number, layout.sync(), |f| {
+                bytes += save(&dir.join(name), frame.number, &mut |f| {
                     if manifest {
                         write_manifest(scene, info, frame, f)
                     } else {
@@ -604,12 +542,9 @@ impl StageWriter {
             }
             self.started = true;
         }
-        bytes += write_atomic(
-            &clip_path(layout, frame.number),
-            frame.number,
-            layout.sync(),
-            |f| write_clip(scene, info, frame, surfaces, f),
-        )?;
+        bytes += save(&clip_path(layout, frame.number), frame.number, &mut |f| {
+            write_clip(scene, info, frame, surfaces, f)
+        })?;
         Ok((files + 1, bytes))
     }
 
@@ -618,7 +553,12 @@ impl StageWriter {
     /// earlier where the clips of the frames before it are already on disk (an export of
     /// a later range joins an earlier one). After a gap (a frame that does not follow
     /// the last one) the stage restarts from the new frame. Returns the bytes written.
-    pub fn finish_frame(&mut self, layout: &OutputLayout, frame: u32) -> Result<u64, OutputError> {
+    pub fn finish_frame(
+        &mut self,
+        layout: &OutputLayout,
+        save: Save<'_>,
+        frame: u32,
+    ) -> Result<u64, OutputError> {
         let span = match self.span {
             Some((first, last)) if last.checked_add(1) == Some(frame) => (first, frame),
             previous => {
@@ -634,7 +574,7 @@ impl StageWriter {
                 (first, frame)
             }
         };
-        let bytes = write_atomic(&stage_path(layout), frame, layout.sync(), |f| {
+        let bytes = save(&stage_path(layout), frame, &mut |f| {
             write_stage(
                 layout.scene_name(),
                 layout.frames_per_second(),

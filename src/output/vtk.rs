@@ -17,16 +17,12 @@
 use std::io::{self, Write};
 use std::path::PathBuf;
 
-use super::{FluidFrame, OutputLayout};
-
-/// `<sim dir>/vtk/`.
-pub fn vtk_dir(layout: &OutputLayout) -> PathBuf {
-    layout.sim_dir().join("vtk")
-}
+use super::frame::FluidFrame;
+use super::layout::OutputLayout;
 
 /// `<sim dir>/vtk/<fluid_name>.<frame:04>.vtp`.
 pub fn vtp_path(layout: &OutputLayout, fluid_name: &str, frame: u32) -> PathBuf {
-    vtk_dir(layout).join(vtp_name(fluid_name, frame))
+    layout.vtk_dir().join(vtp_name(fluid_name, frame))
 }
 
 /// `<fluid_name>.<frame:04>.vtp`, the file name [`vtp_path`] uses.
@@ -36,7 +32,9 @@ pub fn vtp_name(fluid_name: &str, frame: u32) -> String {
 
 /// `<sim dir>/vtk/<SceneName>.pvd`.
 pub fn pvd_path(layout: &OutputLayout) -> PathBuf {
-    vtk_dir(layout).join(format!("{}.pvd", layout.scene_name()))
+    layout
+        .vtk_dir()
+        .join(format!("{}.pvd", layout.scene_name()))
 }
 
 /// Escapes `s` for an XML attribute value.
