@@ -5,7 +5,9 @@
 //! (where each file goes), [`FrameWriter`] (the background writer the run loop feeds),
 //! [`write_frame_files`] (one frame, synchronously), [`sim::write_sim`] and
 //! [`pdc::write_pdc`] (the encoders), [`geo::write_object_meshes`] (each object's mesh,
-//! once, into `<SceneName>Geo/`).
+//! once, into `<SceneName>Geo/`). For other applications (`--format usd,ply,vtk`):
+//! [`usd`], [`ply`], [`vtk`] (the encoders and paths), [`interchange`] (their per-frame
+//! dispatch in the writer), [`stage_info`] (what the USD stage needs beyond the frames).
 //!
 //! Typical use in a run loop:
 //!

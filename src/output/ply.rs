@@ -3,7 +3,7 @@
 //! `binary_little_endian 1.0`, one `vertex` element with `float x, y, z`,
 //! `float vx, vy, vz` and `int id` (the `particleId`), in scene order.
 //!
-//! Entry points: [`write_ply`] (the encoder), [`ply_path`] and [`ply_dir`] (where the
+//! Entry points: [`write_ply`] (the encoder), [`ply_path`] and [`OutputLayout::ply_dir`] (where the
 //! files go). Opens in Blender (File > Import > Stanford PLY), Houdini (File SOP),
 //! CloudCompare, MeshLab and ParaView. When the velocities are not known (an export of
 //! a run recorded without `.pdc`), the `vx, vy, vz` properties are left out rather than

@@ -5,7 +5,7 @@
 //! seconds, `part` = the fluid's index) so ParaView's time slider steps through them.
 //!
 //! Entry points: [`write_vtp`] (one fluid at one frame), [`write_pvd`] (the
-//! collection), [`vtp_path`], [`pvd_path`], [`vtk_dir`].
+//! collection), [`vtp_path`], [`pvd_path`], [`OutputLayout::vtk_dir`].
 //!
 //! A `.vtp` holds the particles as points with one vertex cell each (so ParaView's
 //! Surface and Points representations draw them), point data `velocity` (3 components,
