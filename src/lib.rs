@@ -25,6 +25,7 @@ pub mod analysis;
 pub mod backend;
 pub mod bodies;
 pub mod cli;
+pub mod export;
 pub mod geometry;
 pub mod model;
 pub mod output;

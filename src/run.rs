@@ -8,6 +8,7 @@ use crate::analysis::health::{HealthBounds, check_health};
 use crate::backend::error::SimError;
 use crate::backend::solver::Solver;
 use crate::output::geo::write_object_meshes;
+use crate::output::stage_info::StageInfo;
 use crate::output::{FrameRecord, FrameWriter, OutputError, OutputLayout};
 use std::time::Instant;
 
@@ -66,6 +67,11 @@ pub fn simulate(
                 .map(|b| (b.body.name.as_str(), &*b.mesh))
                 .collect();
             geo = write_object_meshes(&layout, &meshes)?;
+            let layout = if layout.formats().usd && layout.stage_info().is_none() {
+                layout.with_stage_info(StageInfo::from_scene(&world.scene, &meshes))
+            } else {
+                layout
+            };
             Some(FrameWriter::start(layout)?)
         }
         None => None,

@@ -1,0 +1,127 @@
+//! `softsub export SIMDIR --format usd,ply,vtk [--frames A..B] [--out DIR]`: the USD,
+//! PLY and VTK files of a run already on disk, from its `.sim` frames (velocities from
+//! the `.pdc` caches where present, else none).
+//!
+//! Entry points: [`export`] (reads the frames with [`crate::recorded::RecordedRun`] and
+//! writes them through the same [`crate::output::writer::FrameWriter`] as `run --format`, so an
+//! export's files equal those of the run, and a range's files equal those frames of a
+//! full export) and [`stage_info`] (the USD stage's widths, colours and meshes of a
+//! recorded run).
+
+use std::path::{Path, PathBuf};
+
+use crate::output::error::OutputError;
+use crate::output::frame::FrameRecord;
+use crate::output::layout::{OutputFormats, OutputLayout};
+use crate::output::stage_info::{ObjectInfo, StageInfo};
+use crate::output::writer::{FrameWriter, WriteStats};
+use crate::recorded::{FrameRange, RecordedError, RecordedRun};
+
+/// Everything that can stop an export.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// `--format` names a format export cannot write.
+    #[error("export writes usd, ply and vtk; `{0}` is the run's own input format")]
+    InputFormat(&'static str),
+    /// Reading the recorded run failed (names the file).
+    #[error(transparent)]
+    Recorded(#[from] RecordedError),
+    /// Writing failed (names the file).
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// What the USD stage needs for `run`: the scene's widths and colours and each object's
+/// mesh, read from the `Filename` of `first`'s objects (relative to the folder above
+/// the sim folder, where `run` writes `<SceneName>Geo/`). An object whose mesh does not
+/// load gets a transform only (logged).
+pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
+    let mut info = StageInfo::from_scene(&run.scene, &[]);
+    let base = run.sim_dir.parent().unwrap_or(Path::new(""));
+    info.objects = first
+        .objects
+        .iter()
+        .map(|o| {
+            let path = base.join(&o.filename);
+            let mesh = match crate::geometry::mesh::load_obj(&path) {
+                Ok(m) => Some(m),
+                Err(e) => {
+                    log::warn!(
+                        "object {:?}: no mesh for USD ({e}); its prim gets the transform only",
+                        o.name
+                    );
+                    None
+                }
+            };
+            ObjectInfo {
+                name: o.name.clone(),
+                mesh,
+            }
+        })
+        .collect();
+    info
+}
+
+/// Writes `formats` (only `usd`, `ply`, `vtk`) of the frames `range` (all without one)
+/// of `run` into `out` (default: the sim folder itself), atomically per file, on a
+/// writer thread while the next frame is read. `progress(done, total)` after each
+/// frame. Returns what was written and the frames exported.
+///
+/// Errors: [`ExportError::InputFormat`] for `sim`/`pdc`; [`ExportError::Recorded`] for
+/// a range with frames not recorded, or naming a file that does not read (the frames
+/// before it are written in full); [`ExportError::Output`] naming a file that does not
+/// write.
+pub fn export(
+    run: &RecordedRun,
+    formats: OutputFormats,
+    range: Option<FrameRange>,
+    out: Option<PathBuf>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<(WriteStats, Vec<u32>), ExportError> {
+    if formats.sim {
+        return Err(ExportError::InputFormat("sim"));
+    }
+    if formats.pdc {
+        return Err(ExportError::InputFormat("pdc"));
+    }
+    let frames = run.select(range)?;
+    let Some(&first_n) = frames.first() else {
+        return Ok((WriteStats::default(), frames));
+    };
+    let first = run.read_frame(first_n)?;
+    let out_dir = out.unwrap_or_else(|| run.sim_dir.clone());
+    let layout = OutputLayout::new(
+        &run.scene_path,
+        &run.scene.name,
+        run.scene.frames_per_second,
+        Some(out_dir),
+        formats,
+    )?
+    .with_stage_info(stage_info(run, &first));
+    layout.prepare()?;
+    let writer = FrameWriter::start(layout)?;
+    let total = frames.len();
+    let mut pending = Some(first);
+    let mut result: Result<(), ExportError> = Ok(());
+    for (k, &n) in frames.iter().enumerate() {
+        let frame = match pending.take() {
+            Some(f) => f,
+            None => match run.read_frame(n) {
+                Ok(f) => f,
+                Err(e) => {
+                    result = Err(e.into());
+                    break;
+                }
+            },
+        };
+        if let Err(e) = writer.submit(frame) {
+            result = Err(e.into());
+            break;
+        }
+        progress(k + 1, total);
+    }
+    // Frames submitted before a failure are written in full.
+    let stats = writer.finish();
+    result?;
+    Ok((stats?, frames))
+}
