@@ -48,7 +48,7 @@ fn bench(c: &mut Criterion) {
         eprintln!(
             "{n} particles: cpu {} bytes/particle, gpu {} bytes/particle",
             memory_estimate(&w, &opts).per_particle,
-            softsub::backend::gpu::gpu_bytes_per_particle(&w)
+            softsub::backend::gpu::buffers::BufferPlan::of(&w).bytes_per_particle()
         );
         group.throughput(Throughput::Elements(n as u64));
         let cpu = common::primed_cpu::<f32>(&w, opts);

@@ -11,6 +11,7 @@
 //! - `specialise/<case>`: the forces pass at 100k with and without viscosity, one fluid
 //!   against the same particles as two fluids (the pair dictionary), and the substep
 //!   without objects against one with a dynamic body far away (the rigid passes).
+//!
 //! Criterion's "elem/s" is particle-substeps (or particle-passes) per second.
 
 mod common;

@@ -1,5 +1,5 @@
 // Dynamic rigid bodies on the GPU (only compiled and run for scenes with dynamic
-// objects). Three entry points over one bind group layout:
+// objects). Preceded by the generated constants and `common.wgsl`. Three entry points over one bind group layout:
 //
 // - `place`: before the sort, every particle of a dynamic body is put where its body
 //   is, `x = R·offset[id] + com`, `v = v_body + ω × (x − com)`. CPU twin:
@@ -10,7 +10,9 @@
 //   memory; writes `sums[2b]` (force) and `sums[2b + 1]` (torque). CPU twin:
 //   `RigidPass::apply_particle_forces`.
 //
-// Mirrors `src/gpu/bodies.rs` (`BodyTransform`, `BodyRange`).
+// Owned by `src/backend/gpu/bodies.rs` (one module, three pipelines), which mirrors
+// `BodyTransform` and `BodyRange` (`tests/gpu_layout.rs` checks the layouts). The
+// reduction's tree needs a power-of-two WORKGROUP_SIZE (asserted in `kernel.rs`).
 
 struct BodyTransform {
     // Columns of the rotation matrix (body to world), `w` unused.
@@ -23,9 +25,10 @@ struct BodyTransform {
     w: vec4<f32>,
 }
 
-// `x`: the body's first particle id, `y`: its particle count (0 for a static body).
 struct BodyRange {
+    // The body's first particle id.
     first: u32,
+    // Its particle count (0 for a static body).
     count: u32,
     _pad0: u32,
     _pad1: u32,
@@ -50,7 +53,7 @@ fn rotate(t: BodyTransform, o: vec3<f32>) -> vec3<f32> {
     return t.r0.xyz * o.x + t.r1.xyz * o.y + t.r2.xyz * o.z;
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn place(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
          @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid);
@@ -67,7 +70,7 @@ fn place(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
     vel[i] = vec4<f32>(t.v.xyz + cross(t.w.xyz, r), 0.0);
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn invert(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
           @builtin(local_invocation_index) lid: u32) {
     let s = linear_index(wid, nwg, lid);
@@ -77,17 +80,17 @@ fn invert(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     place_of[id[s]] = s;
 }
 
-var<workgroup> sf: array<vec3<f32>, 256>;
-var<workgroup> st: array<vec3<f32>, 256>;
+var<workgroup> sf: array<vec3<f32>, WORKGROUP_SIZE>;
+var<workgroup> st: array<vec3<f32>, WORKGROUP_SIZE>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let b = wid.x;
     let range = ranges[b];
     let t = transforms[b];
     var f = vec3<f32>(0.0);
     var tq = vec3<f32>(0.0);
-    for (var k = lid; k < range.count; k += WG) {
+    for (var k = lid; k < range.count; k += WORKGROUP_SIZE) {
         let pid = range.first + k;
         let fk = force[place_of[pid]].xyz;
         let r = rotate(t, offsets[pid].xyz);
@@ -97,7 +100,7 @@ fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index
     sf[lid] = f;
     st[lid] = tq;
     workgroupBarrier();
-    for (var stride = WG / 2u; stride > 0u; stride = stride / 2u) {
+    for (var stride = WORKGROUP_SIZE / 2u; stride > 0u; stride = stride / 2u) {
         if (lid < stride) {
             sf[lid] = sf[lid] + sf[lid + stride];
             st[lid] = st[lid] + st[lid + stride];

@@ -1,6 +1,9 @@
-// Shared by every particle kernel (prepended by the Rust side): the simulation
-// parameters and the hashed grid. Mirrors `src/gpu/layout.rs` (`SimParams`) and
-// `src/grid.rs` (`GridParams::cell_of`, `GridParams::bucket_of_cell`).
+// The shared prelude, not a kernel: `src/backend/gpu/kernel.rs` prepends it to every
+// particle kernel (all but `prefix_sum.wgsl`), after the generated constants
+// (`WORKGROUP_SIZE` from `layout::WORKGROUP_SIZE`). It holds the simulation parameters
+// and the hashed grid: `SimParams` mirrors `src/backend/gpu/layout.rs` (checked by
+// `tests/gpu_layout.rs`), `cell_of` and `bucket_of_cell` mirror
+// `src/model/grid.rs` (`GridParams::cell_of`, `GridParams::bucket_of_cell`).
 
 struct SimParams {
     n: u32,
@@ -24,7 +27,6 @@ struct SimParams {
     _pad1: u32,
 }
 
-const WG: u32 = 256u;
 const MAX_CELL_COORD: f32 = 1048576.0;
 
 fn cell_axis(x: f32, inv_cell: f32) -> i32 {
@@ -46,7 +48,8 @@ fn bucket_of_cell(c: vec3<i32>) -> u32 {
         | ((bitcast<u32>(c.z) & P.mask_z) << P.shift_z);
 }
 
-// The linear index of a thread of a (possibly 2-D) dispatch of WG-thread groups.
+// The linear index of a thread of a (possibly 2-D) dispatch of WORKGROUP_SIZE-thread
+// groups.
 fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
-    return (wid.y * nwg.x + wid.x) * WG + lid;
+    return (wid.y * nwg.x + wid.x) * WORKGROUP_SIZE + lid;
 }

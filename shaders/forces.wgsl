@@ -1,8 +1,12 @@
 // Pass 5: the force on each sorted particle, gathered over the 27 cells around it.
-// CPU twin: `cpu_solver::ForceCtx::for_each` + `pair_force` (gather mode): distance
-// test first, then the cell test that guards against hash collisions, then the rule.
-// Specialised by override constants: MULTI (more than one entity: look rules up),
-// VISC (a viscosity term), DAMP (a damping term).
+// CPU twin: the gather mode of `src/backend/cpu.rs` (`ForceCtx::for_each` +
+// `pair_force`): per neighbour the distance test against the largest cut-off first
+// (which also rejects a far particle sharing a bucket through the periodic hash: no
+// cell test), then the pair's rule (no function, or beyond its own cut-off: skipped),
+// then the force. Owned by `src/backend/gpu/forces.rs`; preceded by the generated
+// constants and `common.wgsl`. Specialised by override constants: MULTI (more than
+// one entity: look rules up), VISC (a viscosity term), DAMP (a damping term).
+// `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/gpu_layout.rs`).
 
 struct TableRef {
     offset: u32,
@@ -69,7 +73,7 @@ fn coincident_direction(id_i: u32, id_j: u32) -> vec3<f32> {
     return -d;
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid);

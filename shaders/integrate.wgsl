@@ -1,6 +1,7 @@
 // Pass 6: a = F / m + g, explicit (x += v dt, then v += a dt) or semi-implicit Euler
 // (SEMI_IMPLICIT: v first), then the container's walls (WALLS). CPU twin:
-// `cpu_solver::integrate_particle` + `apply_walls`.
+// `backend::cpu::integrate_particle` + `apply_walls`. Owned by
+// `src/backend/gpu/integrate.rs`; preceded by the generated constants and `common.wgsl`.
 
 override SEMI_IMPLICIT: bool = false;
 override WALLS: bool = false;
@@ -12,7 +13,7 @@ override WALLS: bool = false;
 @group(0) @binding(4) var<storage, read> force: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> inv_mass: array<f32>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid);

@@ -1,6 +1,8 @@
 // Pass 4: move each particle's state to its sorted place `starts[key] + slot`. The id
 // moves with it, so outputs keep the scene's order. CPU twin: `grid::scatter_order`
-// + `cpu_solver::permute` (same set per bucket, order within a bucket may differ).
+// + `backend::cpu`'s permutation (same set per bucket, order within a bucket may
+// differ). Owned by `src/backend/gpu/scatter.rs`; preceded by the generated constants
+// and `common.wgsl`.
 
 @group(0) @binding(0) var<uniform> P: SimParams;
 @group(0) @binding(1) var<storage, read> keys: array<u32>;
@@ -15,7 +17,7 @@
 @group(0) @binding(10) var<storage, read_write> ent_out: array<u32>;
 @group(0) @binding(11) var<storage, read_write> id_out: array<u32>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
     let i = linear_index(wid, nwg, lid);

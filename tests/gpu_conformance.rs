@@ -510,12 +510,12 @@ fn multi_frame_run_matches_the_cpu_in_aggregate() {
     let ext = cm.extent();
     let size = ext.iter().cloned().fold(0.0, f64::max);
     eprintln!("gpu {gm:?}\ncpu {cm:?}");
-    for k in 0..3 {
+    for (k, e) in ext.iter().enumerate() {
         assert!(
             (gm.centre_of_mass[k] - cm.centre_of_mass[k]).abs() <= 1e-3 * size,
             "centre of mass"
         );
-        assert!((gm.extent()[k] - ext[k]).abs() <= 1e-2 * size, "extent");
+        assert!((gm.extent()[k] - e).abs() <= 1e-2 * size, "extent");
     }
     let ke = cm.kinetic_energy.max(1e-9);
     assert!(
@@ -532,12 +532,14 @@ fn too_big_a_scene_is_refused_naming_the_limit() {
     let w = one_fluid_world(Dist::Sparse, 1000);
     let mut limits = ctx.limits.clone();
     limits.max_storage_buffer_binding_size = 1000 * 16 - 4;
-    let e = softsub::backend::gpu::solver::check_limits(&w, &limits)
+    let e = softsub::backend::gpu::buffers::BufferPlan::of(&w)
+        .check_limits(&limits)
         .unwrap_err()
         .to_string();
     assert!(e.contains("max_storage_buffer_binding_size"), "{e}");
     limits.max_buffer_size = 1000;
-    let e = softsub::backend::gpu::solver::check_limits(&w, &limits)
+    let e = softsub::backend::gpu::buffers::BufferPlan::of(&w)
+        .check_limits(&limits)
         .unwrap_err()
         .to_string();
     assert!(e.contains("max_buffer_size"), "{e}");

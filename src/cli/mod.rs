@@ -441,19 +441,20 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         est.per_particle,
         est.fixed
     );
-    // The GPU's distinct buffers (each checked against the device's binding limit when
-    // the solver starts); the particle arrays are double-buffered.
-    let plan = crate::backend::gpu::solver::buffer_plan(&world);
-    let largest = plan.iter().max_by_key(|(_, size, _)| *size);
-    let gpu_per = crate::backend::gpu::gpu_bytes_per_particle(&world);
+    // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
+    // against the device's limits when the solver starts.
+    let plan = crate::backend::gpu::buffers::BufferPlan::of(&world);
+    let gpu_total = plan.total_bytes();
+    let gpu_per = plan.bytes_per_particle();
     println!(
         "  memory: about {:.1} MB on the GPU ({} bytes per particle + {} fixed; largest buffer {})",
-        (gpu_per as u64 * world.particle_count() as u64 + world.fixed_bytes() as u64) as f64 / 1e6,
+        gpu_total as f64 / 1e6,
         gpu_per,
-        world.fixed_bytes(),
-        largest.map_or("none".to_string(), |(name, size, _)| format!(
-            "`{name}`, {:.1} MB",
-            *size as f64 / 1e6
+        gpu_total.saturating_sub(gpu_per * world.particle_count() as u64),
+        plan.largest().map_or("none".to_string(), |b| format!(
+            "`{}`, {:.1} MB",
+            b.name,
+            b.size as f64 / 1e6
         ))
     );
     let report = crate::analysis::stability::assess_with(&world, args.sim.integrator);

@@ -7,19 +7,45 @@
 //! `place` (on the current set, before the hash) → hash, prefix sum, scatter, forces,
 //! integrate (object particles are skipped by their negative inverse mass) →
 //! `invert` + `reduce` (on the sorted set) → copy the sums to a staging buffer →
-//! submit and wait → [`RigidPass::apply_body_forces`], [`RigidPass::integrate`],
-//! [`RigidPass::body_grid`] (before the integration), [`RigidPass::collide_bodies_in`], [`RigidPass::collide_walls`].
-//! A scene with no dynamic body creates none of this.
+//! submit and wait → [`GpuBodies::rigid_step`]: [`RigidPass::apply_body_forces`],
+//! [`RigidPass::body_grid`] (before the integration), [`RigidPass::integrate`],
+//! [`RigidPass::collide_bodies_in`], [`RigidPass::collide_walls`].
+//! A scene with no dynamic body creates none of this (its buffers are in the
+//! [`super::buffers::BufferPlan`] only with dynamic bodies).
 
+use super::GpuError;
+use super::buffers::{BODY_SUM_BYTES, Buffers};
 use super::context::GpuContext;
+use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
 use super::scatter::ParticleSet;
-use super::{GpuError, shader_source};
 use crate::backend::rigid_pass::{ForceTorque, RigidPass};
 use crate::bodies::body::RigidBody;
 use crate::world::World;
 use bytemuck::{Pod, Zeroable, cast_slice};
 
-pub const SOURCE: &str = include_str!("../../../shaders/bodies.wgsl");
+/// `shaders/bodies.wgsl`: three entry points over one layout, bound to a particle
+/// set (`pos`, `vel`, `ent`, `id`) and the body buffers.
+pub const SHADER: Shader = Shader {
+    name: "bodies",
+    source: include_str!("../../../shaders/bodies.wgsl"),
+    prelude: Prelude::Common,
+    constants: &[],
+    bindings: &[
+        uniform("P"),
+        read_write("pos"),
+        read_write("vel"),
+        read("ent"),
+        read("id"),
+        read("body_of_entity"),
+        read("transforms"),
+        read("offsets"),
+        read_write("place_of"),
+        read("force"),
+        read("ranges"),
+        read_write("sums"),
+    ],
+    entry_points: &["place", "invert", "reduce"],
+};
 
 /// Entity table entry of a particle that no dynamic body owns.
 pub const NOT_A_BODY: u32 = u32::MAX;
@@ -61,7 +87,7 @@ impl BodyTransform {
 }
 
 /// A body's particle ids `first..first + count` (count 0 for a static body). Mirrored
-/// in WGSL as `BodyRange`, 16 bytes.
+/// in WGSL as `BodyRange` (same field names), 16 bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct BodyRange {
@@ -71,75 +97,39 @@ pub struct BodyRange {
     pub _pad1: u32,
 }
 
-/// The three pipelines of `shaders/bodies.wgsl` over one layout.
+/// The three pipelines of `shaders/bodies.wgsl`, from one compiled module.
 pub struct BodiesKernel {
-    pub layout: wgpu::BindGroupLayout,
+    pub kernel: Kernel,
     place: wgpu::ComputePipeline,
     invert: wgpu::ComputePipeline,
     reduce: wgpu::ComputePipeline,
 }
 
-/// The buffers a [`BodiesKernel`] binds besides the particle set.
-pub struct BodyBuffers<'a> {
-    pub params: &'a wgpu::Buffer,
-    pub body_of_entity: &'a wgpu::Buffer,
-    pub transforms: &'a wgpu::Buffer,
-    pub offsets: &'a wgpu::Buffer,
-    pub place_of: &'a wgpu::Buffer,
-    pub force: &'a wgpu::Buffer,
-    pub ranges: &'a wgpu::Buffer,
-    pub sums: &'a wgpu::Buffer,
-}
-
 impl BodiesKernel {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        let kinds = [
-            None,
-            Some(false),
-            Some(false),
-            Some(true),
-            Some(true),
-            Some(true),
-            Some(true),
-            Some(true),
-            Some(false),
-            Some(true),
-            Some(true),
-            Some(false),
-        ];
-        let layout = ctx.layout("bodies", &kinds);
-        let src = shader_source(SOURCE);
-        let place = ctx.pipeline("bodies place", &src, "place", &layout, &[])?;
-        let invert = ctx.pipeline("bodies invert", &src, "invert", &layout, &[])?;
-        let reduce = ctx.pipeline("bodies reduce", &src, "reduce", &layout, &[])?;
+        let kernel = Kernel::new(ctx, &SHADER)?;
+        let place = kernel.pipeline(ctx, "place", &[])?;
+        let invert = kernel.pipeline(ctx, "invert", &[])?;
+        let reduce = kernel.pipeline(ctx, "reduce", &[])?;
         Ok(BodiesKernel {
-            layout,
+            kernel,
             place,
             invert,
             reduce,
         })
     }
 
-    /// Binds the kernels to particle set `set` and the body buffers.
-    pub fn bind(&self, ctx: &GpuContext, set: &ParticleSet, b: &BodyBuffers) -> wgpu::BindGroup {
-        ctx.bind(
-            "bodies",
-            &self.layout,
-            &[
-                b.params,
-                &set.pos,
-                &set.vel,
-                &set.ent,
-                &set.id,
-                b.body_of_entity,
-                b.transforms,
-                b.offsets,
-                b.place_of,
-                b.force,
-                b.ranges,
-                b.sums,
-            ],
-        )
+    /// Binds the kernels to particle set `set` and the body buffers `bodies` (every
+    /// binding but the set's four, by name).
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        set: &ParticleSet,
+        bodies: &[(&str, &wgpu::Buffer)],
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        let mut b = bodies.to_vec();
+        b.extend(set.bindings(ParticleSet::NAMES));
+        self.kernel.bind(ctx, &b)
     }
 
     /// Places the dynamic bodies' particles of the bound set (`n` particles).
@@ -188,40 +178,34 @@ impl BodiesKernel {
             n: n as u32,
             ..bytemuck::Zeroable::zeroed()
         };
-        let e = wgpu::BufferUsages::empty();
         let pb = ctx.uniform("params", bytemuck::bytes_of(&params));
         let set = ParticleSet::new(ctx, "set", n);
         let zeros = vec![[0f32; 4]; n];
         let ent = vec![0u32; n];
         set.write(ctx, &zeros, &zeros, &ent, id);
-        let boe = ctx.storage_init("body of entity", cast_slice(&[NOT_A_BODY]), e);
-        let tb = ctx.storage_init("transforms", cast_slice(transforms), e);
-        let ob = ctx.storage_init("offsets", cast_slice(&super::to_vec4(offsets)), e);
+        let boe = ctx.storage_init("body of entity", cast_slice(&[NOT_A_BODY]));
+        let tb = ctx.storage_init("transforms", cast_slice(transforms));
+        let ob = ctx.storage_init("offsets", cast_slice(&super::to_vec4(offsets)));
         let place_of = ctx.storage("place of", n as u64 * 4);
-        let fb = ctx.storage_init("force", cast_slice(&super::to_vec4(force)), e);
-        let rb = ctx.storage_init("ranges", cast_slice(ranges), e);
-        let sb = ctx.storage("sums", nb as u64 * 32);
+        let fb = ctx.storage_init("force", cast_slice(&super::to_vec4(force)));
+        let rb = ctx.storage_init("ranges", cast_slice(ranges));
+        let sb = ctx.storage("sums", nb as u64 * BODY_SUM_BYTES);
         let bg = k.bind(
             ctx,
             &set,
-            &BodyBuffers {
-                params: &pb,
-                body_of_entity: &boe,
-                transforms: &tb,
-                offsets: &ob,
-                place_of: &place_of,
-                force: &fb,
-                ranges: &rb,
-                sums: &sb,
-            },
-        );
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            k.record_reduce(ctx, &mut pass, &bg, n as u32, nb as u32);
-        }
-        ctx.queue.submit([enc.finish()]);
-        let bytes = ctx.read_back(&sb, nb as u64 * 32)?;
+            &[
+                ("P", &pb),
+                ("body_of_entity", &boe),
+                ("transforms", &tb),
+                ("offsets", &ob),
+                ("place_of", &place_of),
+                ("force", &fb),
+                ("ranges", &rb),
+                ("sums", &sb),
+            ],
+        )?;
+        ctx.submit_pass(|pass| k.record_reduce(ctx, pass, &bg, n as u32, nb as u32));
+        let bytes = ctx.read_back(&sb, nb as u64 * BODY_SUM_BYTES)?;
         let v: &[[f32; 4]] = cast_slice(&bytes[..nb * 32]);
         Ok((0..nb)
             .map(|b| {
@@ -232,8 +216,8 @@ impl BodiesKernel {
     }
 }
 
-/// The GPU solver's body state: the CPU [`RigidPass`], the kernels, their buffers and
-/// one bind group per particle set.
+/// The GPU solver's body state: the CPU [`RigidPass`], the kernels, the buffers they
+/// use each substep and one bind group per particle set.
 pub struct GpuBodies {
     pub rigid: RigidPass,
     pub kernel: BodiesKernel,
@@ -241,17 +225,16 @@ pub struct GpuBodies {
     transforms: wgpu::Buffer,
     sums: wgpu::Buffer,
     staging: wgpu::Buffer,
-    _buffers: Vec<wgpu::Buffer>,
     count: u32,
 }
 
 impl GpuBodies {
-    /// The body buffers of `world` (which has dynamic bodies), bound to both sets.
+    /// The body state of `world` (which has dynamic bodies) on the body buffers of
+    /// `buffers` (its plan's), bound to both `sets`; uploads their initial contents.
     pub fn new(
         ctx: &GpuContext,
         world: &World,
-        params: &wgpu::Buffer,
-        force: &wgpu::Buffer,
+        buffers: &Buffers,
         sets: &[ParticleSet; 2],
     ) -> Result<Self, GpuError> {
         let nb = world.bodies.len();
@@ -264,7 +247,6 @@ impl GpuBodies {
         let kernel = BodiesKernel::new(ctx)?;
         let rigid = RigidPass::new(world);
         let n = world.particle_count();
-        let e = wgpu::BufferUsages::empty();
         let mut body_of_entity = vec![NOT_A_BODY; world.entities.len()];
         let mut offsets = vec![[0f32; 4]; n];
         let mut ranges = vec![BodyRange::zeroed(); nb];
@@ -287,37 +269,31 @@ impl GpuBodies {
         }
         let transforms_init: Vec<BodyTransform> =
             rigid.bodies().iter().map(BodyTransform::of).collect();
-        let boe = ctx.storage_init("body of entity", cast_slice(&body_of_entity), e);
-        let transforms = ctx.storage_init("body transforms", cast_slice(&transforms_init), e);
-        let ob = ctx.storage_init("body offsets", cast_slice(&offsets), e);
-        let place_of = ctx.storage("place of id", n as u64 * 4);
-        let rb = ctx.storage_init("body ranges", cast_slice(&ranges), e);
-        let sums = ctx.storage("body sums", nb as u64 * 32);
-        let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("body sums staging"),
-            size: (nb as u64 * 32).max(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bufs = BodyBuffers {
-            params,
-            body_of_entity: &boe,
-            transforms: &transforms,
-            offsets: &ob,
-            place_of: &place_of,
-            force,
-            ranges: &rb,
-            sums: &sums,
-        };
-        let bg = [0, 1].map(|s| kernel.bind(ctx, &sets[s], &bufs));
+        buffers.write(ctx, "body of entity", cast_slice(&body_of_entity))?;
+        buffers.write(ctx, "body transforms", cast_slice(&transforms_init))?;
+        buffers.write(ctx, "body offsets", cast_slice(&offsets))?;
+        buffers.write(ctx, "body ranges", cast_slice(&ranges))?;
+        let named = [
+            ("P", buffers.get("sim params")?),
+            ("body_of_entity", buffers.get("body of entity")?),
+            ("transforms", buffers.get("body transforms")?),
+            ("offsets", buffers.get("body offsets")?),
+            ("place_of", buffers.get("place of id")?),
+            ("force", buffers.get("force")?),
+            ("ranges", buffers.get("body ranges")?),
+            ("sums", buffers.get("body sums")?),
+        ];
+        let bg = [
+            kernel.bind(ctx, &sets[0], &named)?,
+            kernel.bind(ctx, &sets[1], &named)?,
+        ];
         Ok(GpuBodies {
             rigid,
             kernel,
             bg,
-            transforms,
-            sums,
-            staging,
-            _buffers: vec![boe, ob, place_of, rb],
+            transforms: buffers.get("body transforms")?.clone(),
+            sums: buffers.get("body sums")?.clone(),
+            staging: buffers.get("body sums staging")?.clone(),
             count: nb as u32,
         })
     }
@@ -338,7 +314,13 @@ impl GpuBodies {
     /// Records the copy of the per-body sums into the staging buffer.
     pub fn record_copy(&self, enc: &mut wgpu::CommandEncoder) {
         if self.count > 0 {
-            enc.copy_buffer_to_buffer(&self.sums, 0, &self.staging, 0, self.count as u64 * 32);
+            enc.copy_buffer_to_buffer(
+                &self.sums,
+                0,
+                &self.staging,
+                0,
+                self.count as u64 * BODY_SUM_BYTES,
+            );
         }
     }
 
@@ -349,24 +331,24 @@ impl GpuBodies {
         if nb == 0 {
             return Ok(Vec::new());
         }
-        let slice = self.staging.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        ctx.wait()?;
-        rx.recv()
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?
-            .map_err(|e| GpuError::DeviceLost(format!("reading the body sums: {e}")))?;
-        let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| GpuError::Validation(e.to_string()))?;
-            let v: &[[f32; 4]] = cast_slice(&view[..nb * 32]);
+        ctx.map_blocking(&self.staging, "reading the body sums", |bytes| {
+            let v: &[[f32; 4]] = cast_slice(&bytes[..nb * 32]);
             let d = |a: [f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
             (0..nb).map(|b| (d(v[2 * b]), d(v[2 * b + 1]))).collect()
-        };
-        self.staging.unmap();
-        Ok(out)
+        })
+    }
+
+    /// The CPU half of a substep, given the device's per-body sums: forces into the
+    /// bodies, integration, body–body contacts (candidates from the transforms of the
+    /// substep's start, as the CPU solver's sort has them), walls.
+    pub fn rigid_step(&mut self, sums: &[ForceTorque], world: &World) {
+        let r = &mut self.rigid;
+        r.apply_body_forces(sums);
+        let grid = r.body_grid();
+        r.integrate(world.dt, world.gravity);
+        r.collide_bodies_in(&grid);
+        if let Some(w) = world.walls.as_ref() {
+            r.collide_walls(w);
+        }
     }
 }

@@ -1,8 +1,10 @@
 //! Instance, adapter and device: picking an adapter, requesting the limits a scene
-//! needs, and the small helpers every kernel uses (buffers, layouts, pipelines,
-//! blocking read-back for tests).
+//! needs, and the small helpers every kernel uses: buffers (all created through
+//! [`GpuContext::buffer`], which records them), shader modules and pipelines compiled
+//! in error scopes, per-element dispatch, blocking map and read-back.
 
 use super::GpuError;
+use super::buffers::Usage;
 use std::sync::{Arc, Mutex};
 
 /// Backends tried, in order of preference (GL last: its compute support varies).
@@ -82,6 +84,8 @@ pub struct GpuContext {
     pub limits: wgpu::Limits,
     lost: Arc<Mutex<Option<String>>>,
     uncaptured: Arc<Mutex<Option<String>>>,
+    allocations: Mutex<Vec<(String, u64)>>,
+    modules: Mutex<Vec<String>>,
 }
 
 impl GpuContext {
@@ -119,10 +123,10 @@ impl GpuContext {
             let unc = uncaptured.clone();
             device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
                 log::error!("GPU error: {e}");
-                if let Ok(mut u) = unc.lock() {
-                    if u.is_none() {
-                        *u = Some(e.to_string());
-                    }
+                if let Ok(mut u) = unc.lock()
+                    && u.is_none()
+                {
+                    *u = Some(e.to_string());
                 }
             }));
         }
@@ -134,6 +138,8 @@ impl GpuContext {
             limits,
             lost,
             uncaptured,
+            allocations: Mutex::new(Vec::new()),
+            modules: Mutex::new(Vec::new()),
         })
     }
 
@@ -168,28 +174,36 @@ impl GpuContext {
         )
     }
 
-    /// Checks a storage buffer of `size` bytes against the device's limits.
-    pub fn check_storage_size(&self, what: &str, size: u64) -> Result<(), GpuError> {
-        check_size(&self.limits, what, size, true)
+    /// A buffer of exactly `size` bytes, recorded in [`Self::allocations`]: every
+    /// buffer the backend creates goes through here.
+    pub fn buffer(&self, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        if let Ok(mut a) = self.allocations.lock() {
+            a.push((label.to_string(), size));
+        }
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Every buffer created through [`Self::buffer`] so far: `(label, bytes)`, in order.
+    pub fn allocations(&self) -> Vec<(String, u64)> {
+        self.allocations
+            .lock()
+            .map(|a| a.clone())
+            .unwrap_or_default()
+    }
+
+    /// The label of every shader module compiled so far, in order.
+    pub fn compiled_modules(&self) -> Vec<String> {
+        self.modules.lock().map(|m| m.clone()).unwrap_or_default()
     }
 
     /// A storage buffer initialised from `data` (at least 4 bytes).
-    pub fn storage_init(
-        &self,
-        label: &str,
-        data: &[u8],
-        extra: wgpu::BufferUsages,
-    ) -> wgpu::Buffer {
-        let size = (data.len() as u64).max(4).next_multiple_of(4);
-        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_DST
-                | wgpu::BufferUsages::COPY_SRC
-                | extra,
-            mapped_at_creation: false,
-        });
+    pub fn storage_init(&self, label: &str, data: &[u8]) -> wgpu::Buffer {
+        let buf = self.storage(label, data.len() as u64);
         if !data.is_empty() {
             self.queue.write_buffer(&buf, 0, data);
         }
@@ -198,87 +212,24 @@ impl GpuContext {
 
     /// A zeroed storage buffer of `size` bytes (at least 4).
     pub fn storage(&self, label: &str, size: u64) -> wgpu::Buffer {
-        self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: size.max(4).next_multiple_of(4),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_DST
-                | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        })
+        let u = Usage::Storage;
+        self.buffer(label, u.padded(size), u.flags())
     }
 
     /// A uniform buffer holding `data`.
     pub fn uniform(&self, label: &str, data: &[u8]) -> wgpu::Buffer {
-        let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: (data.len() as u64).max(16).next_multiple_of(16),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let u = Usage::Uniform;
+        let buf = self.buffer(label, u.padded(data.len() as u64), u.flags());
         self.queue.write_buffer(&buf, 0, data);
         buf
     }
 
-    /// A bind group layout of compute-visible buffers: `Some(true)` read-only storage,
-    /// `Some(false)` read-write storage, `None` uniform; bindings numbered 0, 1, ….
-    pub fn layout(&self, label: &str, kinds: &[Option<bool>]) -> wgpu::BindGroupLayout {
-        let entries: Vec<wgpu::BindGroupLayoutEntry> = kinds
-            .iter()
-            .enumerate()
-            .map(|(i, k)| wgpu::BindGroupLayoutEntry {
-                binding: i as u32,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: match k {
-                        None => wgpu::BufferBindingType::Uniform,
-                        Some(ro) => wgpu::BufferBindingType::Storage { read_only: *ro },
-                    },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            })
-            .collect();
-        self.device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some(label),
-                entries: &entries,
-            })
-    }
-
-    /// A bind group binding `buffers` whole, in order.
-    pub fn bind(
-        &self,
-        label: &str,
-        layout: &wgpu::BindGroupLayout,
-        buffers: &[&wgpu::Buffer],
-    ) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
-            .iter()
-            .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry {
-                binding: i as u32,
-                resource: b.as_entire_binding(),
-            })
-            .collect();
-        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(label),
-            layout,
-            entries: &entries,
-        })
-    }
-
-    /// A compute pipeline of `entry` in the WGSL `source`, with override `constants`,
-    /// compiled inside an error scope so a shader error comes back as an error.
-    pub fn pipeline(
-        &self,
-        label: &str,
-        source: &str,
-        entry: &str,
-        layout: &wgpu::BindGroupLayout,
-        constants: &[(&str, f64)],
-    ) -> Result<wgpu::ComputePipeline, GpuError> {
+    /// Compiles the WGSL `source` inside an error scope, so a shader error comes back
+    /// as an error (recorded in [`Self::compiled_modules`]).
+    pub fn module(&self, label: &str, source: &str) -> Result<wgpu::ShaderModule, GpuError> {
+        if let Ok(mut m) = self.modules.lock() {
+            m.push(label.to_string());
+        }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self
             .device
@@ -286,19 +237,29 @@ impl GpuContext {
                 label: Some(label),
                 source: wgpu::ShaderSource::Wgsl(source.into()),
             });
-        let pl = self
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[Some(layout)],
-                immediate_size: 0,
-            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader(format!("{label}: {e}")));
+        }
+        Ok(module)
+    }
+
+    /// A compute pipeline of `entry` in `module`, with override `constants`, built
+    /// inside an error scope.
+    pub fn pipeline(
+        &self,
+        label: &str,
+        module: &wgpu::ShaderModule,
+        entry: &str,
+        layout: &wgpu::PipelineLayout,
+        constants: &[(&str, f64)],
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let pipeline = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
-                layout: Some(&pl),
-                module: &module,
+                layout: Some(layout),
+                module,
                 entry_point: Some(entry),
                 compilation_options: wgpu::PipelineCompilationOptions {
                     constants,
@@ -333,20 +294,38 @@ impl GpuContext {
         pass.dispatch_workgroups(x, y, 1);
     }
 
+    /// Records one compute pass with `record` and submits it (tests, setup).
+    pub fn submit_pass(&self, record: impl FnOnce(&mut wgpu::ComputePass<'_>)) {
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            record(&mut pass);
+        }
+        self.queue.submit([enc.finish()]);
+    }
+
     /// Copies `buffer`'s first `size` bytes back to the CPU, blocking (tests, setup).
     pub fn read_back(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
-        let size = size.max(4).next_multiple_of(4);
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("read back"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let u = Usage::Staging;
+        let size = u.padded(size);
+        let staging = self.buffer("read back", size, u.flags());
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
         enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);
+        self.map_blocking(&staging, "reading a buffer back", |bytes| bytes.to_vec())
+    }
+
+    /// Maps `staging` (after the submission that filled it), waits, hands its bytes to
+    /// `read` and unmaps. A failed map is reported as [`GpuError::DeviceLost`] naming
+    /// `what` (wgpu fails a pending map when the device is lost).
+    pub fn map_blocking<T>(
+        &self,
+        staging: &wgpu::Buffer,
+        what: &str,
+        read: impl FnOnce(&[u8]) -> T,
+    ) -> Result<T, GpuError> {
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -354,40 +333,15 @@ impl GpuContext {
         });
         self.wait()?;
         rx.recv()
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
-        let out = slice
-            .get_mapped_range()
-            .map_err(|e| GpuError::Validation(e.to_string()))?
-            .to_vec();
+            .map_err(|_| GpuError::DeviceLost(format!("{what}: the map never completed")))?
+            .map_err(|e| GpuError::DeviceLost(format!("{what}: {e}")))?;
+        let out = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| GpuError::Validation(e.to_string()))?;
+            read(&view)
+        };
         staging.unmap();
         Ok(out)
     }
-}
-
-/// Checks a buffer of `size` bytes against `max_buffer_size` and, when it is bound as
-/// storage, `max_storage_buffer_binding_size`.
-pub fn check_size(
-    limits: &wgpu::Limits,
-    what: &str,
-    size: u64,
-    storage: bool,
-) -> Result<(), GpuError> {
-    if size > limits.max_buffer_size {
-        return Err(GpuError::TooLarge {
-            what: what.into(),
-            size,
-            limit: limits.max_buffer_size,
-            name: "max_buffer_size",
-        });
-    }
-    if storage && size > limits.max_storage_buffer_binding_size {
-        return Err(GpuError::TooLarge {
-            what: what.into(),
-            size,
-            limit: limits.max_storage_buffer_binding_size,
-            name: "max_storage_buffer_binding_size",
-        });
-    }
-    Ok(())
 }

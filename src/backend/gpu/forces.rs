@@ -3,14 +3,33 @@
 //! specialised to the scene: one entity → no rule lookup, no viscosity → no
 //! viscosity term, no damping → no damping term.
 
+use super::GpuError;
 use super::context::GpuContext;
+use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
 use super::layout::SimParams;
 use super::scatter::ParticleSet;
-use super::{GpuError, shader_source};
 use crate::model::forces::PairRule;
 use bytemuck::cast_slice;
 
-pub const SOURCE: &str = include_str!("../../../shaders/forces.wgsl");
+/// `shaders/forces.wgsl`: over a sorted set; `force` in sorted order.
+pub const SHADER: Shader = Shader {
+    name: "forces",
+    source: include_str!("../../../shaders/forces.wgsl"),
+    prelude: Prelude::Common,
+    constants: &[],
+    bindings: &[
+        uniform("P"),
+        read("pos"),
+        read("vel"),
+        read("ent"),
+        read("id"),
+        read("starts"),
+        read("rules"),
+        read("tables"),
+        read_write("force"),
+    ],
+    entry_points: &["main"],
+};
 
 /// What the force pipeline is specialised for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,32 +53,23 @@ impl ForceSpec {
 
 /// The force kernel.
 pub struct ForcesKernel {
-    pub layout: wgpu::BindGroupLayout,
+    pub kernel: Kernel,
     pipeline: wgpu::ComputePipeline,
     pub spec: ForceSpec,
 }
 
 impl ForcesKernel {
     pub fn new(ctx: &GpuContext, spec: ForceSpec) -> Result<Self, GpuError> {
-        let mut kinds = vec![None];
-        kinds.extend(std::iter::repeat_n(Some(true), 7));
-        kinds.push(Some(false));
-        let layout = ctx.layout("forces", &kinds);
+        let kernel = Kernel::new(ctx, &SHADER)?;
         let b = |v: bool| if v { 1.0 } else { 0.0 };
         let constants = [
             ("MULTI", b(spec.multi)),
             ("VISC", b(spec.viscosity)),
             ("DAMP", b(spec.damping)),
         ];
-        let pipeline = ctx.pipeline(
-            "forces",
-            &shader_source(SOURCE),
-            "main",
-            &layout,
-            &constants,
-        )?;
+        let pipeline = kernel.pipeline(ctx, "main", &constants)?;
         Ok(ForcesKernel {
-            layout,
+            kernel,
             pipeline,
             spec,
         })
@@ -76,14 +86,16 @@ impl ForcesKernel {
         rules: &wgpu::Buffer,
         tables: &wgpu::Buffer,
         force: &wgpu::Buffer,
-    ) -> wgpu::BindGroup {
-        ctx.bind(
-            "forces",
-            &self.layout,
-            &[
-                params, &set.pos, &set.vel, &set.ent, &set.id, starts, rules, tables, force,
-            ],
-        )
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        let mut b = vec![
+            ("P", params),
+            ("starts", starts),
+            ("rules", rules),
+            ("tables", tables),
+            ("force", force),
+        ];
+        b.extend(set.bindings(ParticleSet::NAMES));
+        self.kernel.bind(ctx, &b)
     }
 
     pub fn record(
@@ -113,21 +125,15 @@ impl ForcesKernel {
     ) -> Result<Vec<[f32; 3]>, GpuError> {
         let k = ForcesKernel::new(ctx, spec)?;
         let n = pos.len();
-        let e = wgpu::BufferUsages::empty();
         let pb = ctx.uniform("params", bytemuck::bytes_of(params));
         let set = ParticleSet::new(ctx, "sorted", n);
         set.write(ctx, &super::to_vec4(pos), &super::to_vec4(vel), ent, id);
-        let sb = ctx.storage_init("starts", cast_slice(starts), e);
-        let rb = ctx.storage_init("rules", cast_slice(rules), e);
-        let tb = ctx.storage_init("tables", cast_slice(tables), e);
+        let sb = ctx.storage_init("starts", cast_slice(starts));
+        let rb = ctx.storage_init("rules", cast_slice(rules));
+        let tb = ctx.storage_init("tables", cast_slice(tables));
         let fb = ctx.storage("force", n as u64 * 16);
-        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb);
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            k.record(ctx, &mut pass, &bg, n as u32);
-        }
-        ctx.queue.submit([enc.finish()]);
+        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb)?;
+        ctx.submit_pass(|pass| k.record(ctx, pass, &bg, n as u32));
         let bytes = ctx.read_back(&fb, n as u64 * 16)?;
         let v: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
         Ok(v.iter().map(|a| [a[0], a[1], a[2]]).collect())

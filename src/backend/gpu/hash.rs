@@ -1,41 +1,43 @@
 //! Pass 1+2 on the GPU: key and atomic count per particle (`shaders/hash.wgsl`). The
 //! atomic's return value is kept as the particle's slot within its bucket.
 
+use super::GpuError;
 use super::context::GpuContext;
+use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
 use super::layout::SimParams;
-use super::{GpuError, shader_source};
 use bytemuck::cast_slice;
 
-pub const SOURCE: &str = include_str!("../../../shaders/hash.wgsl");
+/// `shaders/hash.wgsl`: `counts` has `bucket_count + 1` entries and must be zeroed
+/// before each dispatch.
+pub const SHADER: Shader = Shader {
+    name: "hash",
+    source: include_str!("../../../shaders/hash.wgsl"),
+    prelude: Prelude::Common,
+    constants: &[],
+    bindings: &[
+        uniform("P"),
+        read("pos"),
+        read_write("keys"),
+        read_write("slots"),
+        read_write("counts"),
+    ],
+    entry_points: &["main"],
+};
 
-/// The hash kernel: `(params, pos, keys, slots, counts)`.
+/// What [`HashKernel::run_alone`] returns: `(keys, counts, slots)`.
+pub type KeysCountsSlots = (Vec<u32>, Vec<u32>, Vec<u32>);
+
+/// The hash kernel.
 pub struct HashKernel {
-    pub layout: wgpu::BindGroupLayout,
+    pub kernel: Kernel,
     pipeline: wgpu::ComputePipeline,
 }
 
 impl HashKernel {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        let layout = ctx.layout(
-            "hash",
-            &[None, Some(true), Some(false), Some(false), Some(false)],
-        );
-        let pipeline = ctx.pipeline("hash", &shader_source(SOURCE), "main", &layout, &[])?;
-        Ok(HashKernel { layout, pipeline })
-    }
-
-    /// Binds `(params, pos, keys, slots, counts)`; `counts` has `bucket_count + 1`
-    /// entries and must be zeroed before each dispatch.
-    pub fn bind(
-        &self,
-        ctx: &GpuContext,
-        params: &wgpu::Buffer,
-        pos: &wgpu::Buffer,
-        keys: &wgpu::Buffer,
-        slots: &wgpu::Buffer,
-        counts: &wgpu::Buffer,
-    ) -> wgpu::BindGroup {
-        ctx.bind("hash", &self.layout, &[params, pos, keys, slots, counts])
+        let kernel = Kernel::new(ctx, &SHADER)?;
+        let pipeline = kernel.pipeline(ctx, "main", &[])?;
+        Ok(HashKernel { kernel, pipeline })
     }
 
     /// Records the dispatch over `n` particles.
@@ -55,26 +57,26 @@ impl HashKernel {
         ctx: &GpuContext,
         params: &SimParams,
         positions: &[[f32; 3]],
-    ) -> Result<(Vec<u32>, Vec<u32>, Vec<u32>), GpuError> {
+    ) -> Result<KeysCountsSlots, GpuError> {
         let k = HashKernel::new(ctx)?;
         let n = positions.len();
         let buckets = params.bucket_count as usize;
         let pb = ctx.uniform("params", bytemuck::bytes_of(params));
-        let pos = ctx.storage_init(
-            "pos",
-            cast_slice(&super::to_vec4(positions)),
-            wgpu::BufferUsages::empty(),
-        );
+        let pos = ctx.storage_init("pos", cast_slice(&super::to_vec4(positions)));
         let keys = ctx.storage("keys", n as u64 * 4);
         let slots = ctx.storage("slots", n as u64 * 4);
         let counts = ctx.storage("counts", (buckets as u64 + 1) * 4);
-        let bg = k.bind(ctx, &pb, &pos, &keys, &slots, &counts);
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            k.record(ctx, &mut pass, &bg, n as u32);
-        }
-        ctx.queue.submit([enc.finish()]);
+        let bg = k.kernel.bind(
+            ctx,
+            &[
+                ("P", &pb),
+                ("pos", &pos),
+                ("keys", &keys),
+                ("slots", &slots),
+                ("counts", &counts),
+            ],
+        )?;
+        ctx.submit_pass(|pass| k.record(ctx, pass, &bg, n as u32));
         let keys = super::read_u32(ctx, &keys, n)?;
         let counts = super::read_u32(ctx, &counts, buckets)?;
         let slots = super::read_u32(ctx, &slots, n)?;

@@ -3,16 +3,20 @@
 //! that WGSL's 16-byte alignment of `vec4<f32>` needs no implicit padding, and the
 //! padding that exists is written out as `_pad` fields.
 //!
-//! [`crate::model::forces::PairRule`], [`crate::model::forces::TableRef`] and
-//! [`crate::model::grid::GridParams`] are uploaded as they are.
+//! [`crate::model::forces::PairRule`] and [`crate::model::forces::TableRef`] are
+//! uploaded as they are (mirrored in `shaders/forces.wgsl`); the grid's
+//! [`crate::model::grid::GridParams`] is not uploaded: [`SimParams`] carries its fields.
+//! The body structs live with their kernel ([`super::bodies`]). `tests/gpu_layout.rs`
+//! checks every one of these against the size and offsets naga gives its WGSL twin.
 
 use bytemuck::{Pod, Zeroable};
 
-/// Threads per workgroup of every kernel (the WebGPU default limit, 256).
+/// Threads per workgroup of every kernel (the WebGPU default limit, 256). The shaders
+/// get it as the generated `const WORKGROUP_SIZE` ([`super::kernel::constants_header`]).
 pub const WORKGROUP_SIZE: u32 = 256;
 
 /// Parameters of one simulation, shared by the particle kernels. Mirrored in WGSL as
-/// `SimParams` (`shaders/*.wgsl`), 112 bytes.
+/// `SimParams` (`shaders/common.wgsl`), 112 bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct SimParams {
@@ -50,7 +54,8 @@ pub struct SimParams {
     pub _pad1: u32,
 }
 
-/// Parameters of one level of the prefix sum. Mirrored in WGSL as `ScanParams`.
+/// Parameters of one level of the prefix sum. Mirrored in WGSL as `ScanParams`
+/// (`shaders/prefix_sum.wgsl`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct ScanParams {

@@ -1,25 +1,33 @@
 //! The GPU backend (wgpu compute, WGSL shaders in `shaders/`).
 //!
 //! Entry points: [`create_gpu_solver`] (the [`Solver`] for `--backend gpu`/`auto`),
-//! [`print_adapters`] (`softsub info`), [`gpu_bytes_per_particle`], [`GpuError`].
+//! [`print_adapters`] (`softsub info`), [`buffers::BufferPlan`] (every buffer a scene
+//! needs: the allocations, `softsub check`'s estimate and the limit checks),
+//! [`GpuError`].
 //!
-//! A substep runs entirely on the device, in storage buffers: key and atomic count per
-//! particle ([`hash`]) → exclusive prefix sum over the buckets ([`prefix_sum`]) →
-//! scatter into bucket order ([`scatter`]) → forces gathered over the 27 neighbour
-//! cells ([`forces`]) → Euler and the walls ([`integrate`]). With dynamic rigid
-//! bodies, [`bodies`] places their particles before the hash and sums the forces on
-//! them per body after the integration; the sums come back every substep for the CPU's
-//! [`crate::backend::rigid_pass::RigidPass`] (one submission per substep, not per frame). [`solver::GpuSolver`]
-//! owns the buffers and batches a frame's substeps into one submission; snapshots are
-//! copied into one of two staging buffers and read back while later frames run.
-//! Each kernel has a `run_alone` path the conformance tests (`tests/gpu_conformance.rs`)
-//! compare against its CPU twin.
+//! A substep runs entirely on the device, in storage buffers, as the pass list of
+//! [`solver::Pass`]: key and atomic count per particle ([`hash`]) → exclusive prefix
+//! sum over the buckets ([`prefix_sum`]) → scatter into bucket order ([`scatter`]) →
+//! forces gathered over the 27 neighbour cells ([`forces`]) → Euler and the walls
+//! ([`integrate`]). With dynamic rigid bodies, [`bodies`] places their particles before
+//! the hash and sums the forces on them per body after the integration; the sums come
+//! back every substep for the CPU's [`crate::backend::rigid_pass::RigidPass`] (one
+//! submission per substep, not per frame). [`solver::GpuSolver`] owns the buffers and
+//! batches a frame's substeps into one submission; snapshots are copied into one of
+//! two staging buffers and read back while later frames run.
+//!
+//! Each kernel is a file `x.rs` owning the pipelines of `shaders/x.wgsl`, built with
+//! the helper of [`kernel`] (named bindings, one module per source, the workgroup size
+//! generated from [`layout::WORKGROUP_SIZE`]); each has a `run_alone` path the
+//! conformance tests (`tests/gpu_conformance.rs`) compare against its CPU twin.
 
 pub mod bodies;
+pub mod buffers;
 pub mod context;
 pub mod forces;
 pub mod hash;
 pub mod integrate;
+pub mod kernel;
 pub mod layout;
 pub mod prefix_sum;
 pub mod scatter;
@@ -28,12 +36,6 @@ pub mod solver;
 use crate::backend::error::{GpuError, SimError};
 use crate::backend::solver::{Solver, SolverOptions};
 use crate::world::World;
-
-/// The common WGSL prelude (`shaders/common.wgsl`) followed by a kernel's source.
-pub fn shader_source(kernel: &str) -> String {
-    const COMMON: &str = include_str!("../../../shaders/common.wgsl");
-    format!("{COMMON}\n{kernel}")
-}
 
 /// Pads `[x, y, z]` to `[x, y, z, 0]` (the GPU's `vec4<f32>`).
 pub fn to_vec4(v: &[[f32; 3]]) -> Vec<[f32; 4]> {
@@ -48,18 +50,6 @@ pub fn read_u32(
 ) -> Result<Vec<u32>, GpuError> {
     let bytes = ctx.read_back(buf, n as u64 * 4)?;
     Ok(bytemuck::cast_slice::<u8, u32>(&bytes[..n * 4]).to_vec())
-}
-
-/// Bytes the GPU backend allocates per particle: two sets of (pos, vel: 16 bytes
-/// each; entity, id: 4 each), key, slot, force (16) and two 36-byte staging slots;
-/// with dynamic bodies also a body offset (16) and the inverse permutation (4).
-pub fn gpu_bytes_per_particle(world: &World) -> usize {
-    let bodies = if world.has_dynamic_bodies() {
-        16 + 4
-    } else {
-        0
-    };
-    2 * (16 + 16 + 4 + 4) + 4 + 4 + 16 + 2 * solver::SNAPSHOT_BYTES_PER_PARTICLE + bodies
 }
 
 /// The [`layout::SimParams`] of a world.

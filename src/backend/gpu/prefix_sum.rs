@@ -3,35 +3,61 @@
 //! scan each block of [`BLOCK`] elements ([`ITEMS_PER_THREAD`] per thread) and write
 //! its total, scan the totals the same way
 //! (recursively until one block remains), then add each block's scanned total back.
+//! The levels' buffers come from the [`BufferPlan`] ([`BufferPlan::add_scan`]).
 
 use super::GpuError;
+use super::buffers::{BufferPlan, Buffers};
 use super::context::GpuContext;
+use super::kernel::{Kernel, Prelude, Shader, read_write, uniform};
 use super::layout::{ScanParams, WORKGROUP_SIZE, groups_for};
 
-pub const SOURCE: &str = include_str!("../../../shaders/prefix_sum.wgsl");
+/// `shaders/prefix_sum.wgsl`: `S` is the level's [`ScanParams`], `data` the level's
+/// elements (scanned in place), `sums` its block totals.
+pub const SHADER: Shader = Shader {
+    name: "prefix_sum",
+    source: include_str!("../../../shaders/prefix_sum.wgsl"),
+    prelude: Prelude::Constants,
+    constants: &[("ITEMS", ITEMS_PER_THREAD)],
+    bindings: &[uniform("S"), read_write("data"), read_write("sums")],
+    entry_points: &["scan_blocks", "add_back"],
+};
 
-/// Elements each thread scans serially (`ITEMS` in the shader).
+/// Elements each thread scans serially (`ITEMS` in the shader, generated).
 pub const ITEMS_PER_THREAD: u32 = 16;
 /// Elements per scanned block: one workgroup's.
 pub const BLOCK: u32 = WORKGROUP_SIZE * ITEMS_PER_THREAD;
 
 /// Blocks of [`BLOCK`] elements covering `n`.
-fn blocks_for(n: u32) -> u32 {
+pub fn blocks_for(n: u32) -> u32 {
     n.div_ceil(BLOCK).max(1)
 }
 
-/// The two scan pipelines.
+/// The elements of each level of a scan over `n`: `n`, then its block count, … until
+/// one block remains (level 0 first).
+pub fn level_lengths(n: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut n = n.max(1);
+    loop {
+        out.push(n);
+        let blocks = blocks_for(n);
+        if blocks <= 1 {
+            return out;
+        }
+        n = blocks;
+    }
+}
+
+/// The two scan pipelines of one module.
 pub struct PrefixSum {
-    pub layout: wgpu::BindGroupLayout,
+    kernel: Kernel,
     scan: wgpu::ComputePipeline,
     add: wgpu::ComputePipeline,
 }
 
-/// The buffers and bind groups of a scan over one buffer of a fixed length.
+/// The bind groups of a scan over one buffer of a fixed length.
 pub struct ScanPlan {
     /// `(elements, bind group)` per level, level 0 first.
     levels: Vec<(u32, wgpu::BindGroup)>,
-    _buffers: Vec<wgpu::Buffer>,
 }
 
 impl ScanPlan {
@@ -43,64 +69,48 @@ impl ScanPlan {
 
 impl PrefixSum {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        let layout = ctx.layout("prefix sum", &[None, Some(false), Some(false)]);
-        let scan = ctx.pipeline("scan blocks", SOURCE, "scan_blocks", &layout, &[])?;
-        let add = ctx.pipeline("add back", SOURCE, "add_back", &layout, &[])?;
-        Ok(PrefixSum { layout, scan, add })
+        let kernel = Kernel::new(ctx, &SHADER)?;
+        let scan = kernel.pipeline(ctx, "scan_blocks", &[])?;
+        let add = kernel.pipeline(ctx, "add_back", &[])?;
+        Ok(PrefixSum { kernel, scan, add })
     }
 
-    /// Bytes of block sums a scan over `n` elements needs.
-    pub fn scratch_bytes(n: u32) -> u64 {
-        let mut total = 0u64;
-        let mut n = n.max(1);
-        loop {
-            let blocks = blocks_for(n);
-            total += blocks as u64 * 4 + 16;
-            if blocks <= 1 {
-                break;
-            }
-            n = blocks;
-        }
-        total
-    }
-
-    /// Plans a scan over the first `n` u32s of `data`.
-    pub fn plan(&self, ctx: &GpuContext, data: &wgpu::Buffer, n: u32) -> ScanPlan {
+    /// Plans a scan over the first `n` u32s of `data`, on the level buffers of
+    /// `buffers` (allocated from [`BufferPlan::add_scan`]`(n)`); writes each level's
+    /// parameters.
+    pub fn plan(
+        &self,
+        ctx: &GpuContext,
+        data: &wgpu::Buffer,
+        n: u32,
+        buffers: &Buffers,
+    ) -> Result<ScanPlan, GpuError> {
         let mut levels = Vec::new();
-        let mut buffers: Vec<wgpu::Buffer> = Vec::new();
-        let mut n = n.max(1);
-        let mut level = 0;
-        loop {
-            let blocks = blocks_for(n);
-            let params = ctx.uniform(
-                "scan params",
-                bytemuck::bytes_of(&ScanParams {
-                    n,
-                    _pad0: 0,
-                    _pad1: 0,
-                    _pad2: 0,
-                }),
-            );
-            let sums = ctx.storage("scan block sums", blocks as u64 * 4);
-            let src = if level == 0 {
+        for (k, len) in level_lengths(n).into_iter().enumerate() {
+            let params = ScanParams {
+                n: len,
+                _pad0: 0,
+                _pad1: 0,
+                _pad2: 0,
+            };
+            let name = format!("scan params {k}");
+            buffers.write(ctx, &name, bytemuck::bytes_of(&params))?;
+            let src = if k == 0 {
                 data
             } else {
-                &buffers[buffers.len() - 1]
+                buffers.get(&format!("scan block sums {}", k - 1))?
             };
-            let bg = ctx.bind("prefix sum", &self.layout, &[&params, src, &sums]);
-            levels.push((n, bg));
-            buffers.push(params);
-            buffers.push(sums);
-            if blocks <= 1 {
-                break;
-            }
-            n = blocks;
-            level += 1;
+            let bg = self.kernel.bind(
+                ctx,
+                &[
+                    ("S", buffers.get(&name)?),
+                    ("data", src),
+                    ("sums", buffers.get(&format!("scan block sums {k}"))?),
+                ],
+            )?;
+            levels.push((len, bg));
         }
-        ScanPlan {
-            levels,
-            _buffers: buffers,
-        }
+        Ok(ScanPlan { levels })
     }
 
     /// Records the whole scan: scan every level bottom-up, add back top-down.
@@ -124,20 +134,13 @@ impl PrefixSum {
     /// For conformance tests: the exclusive prefix sum of `values`.
     pub fn run_alone(ctx: &GpuContext, values: &[u32]) -> Result<Vec<u32>, GpuError> {
         let k = PrefixSum::new(ctx)?;
-        let data = ctx.storage_init(
-            "scan data",
-            bytemuck::cast_slice(values),
-            wgpu::BufferUsages::empty(),
-        );
-        let plan = k.plan(ctx, &data, values.len() as u32);
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            k.record(ctx, &mut pass, &plan);
-        }
-        ctx.queue.submit([enc.finish()]);
+        let data = ctx.storage_init("scan data", bytemuck::cast_slice(values));
+        let n = values.len() as u32;
+        let mut levels = BufferPlan::default();
+        levels.add_scan(n);
+        let buffers = levels.allocate(ctx);
+        let plan = k.plan(ctx, &data, n, &buffers)?;
+        ctx.submit_pass(|pass| k.record(ctx, pass, &plan));
         super::read_u32(ctx, &data, values.len())
     }
 }
-
-const _: () = assert!(WORKGROUP_SIZE == 256);

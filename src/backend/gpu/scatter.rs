@@ -1,14 +1,38 @@
 //! Pass 4 on the GPU: move the particle state into bucket order
 //! (`shaders/scatter.wgsl`), the id with it.
 
+use super::GpuError;
+use super::buffers::Buffers;
 use super::context::GpuContext;
+use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
 use super::layout::SimParams;
-use super::{GpuError, shader_source};
 use bytemuck::cast_slice;
 
-pub const SOURCE: &str = include_str!("../../../shaders/scatter.wgsl");
+/// `shaders/scatter.wgsl`: from the `_in` set into the `_out` set.
+pub const SHADER: Shader = Shader {
+    name: "scatter",
+    source: include_str!("../../../shaders/scatter.wgsl"),
+    prelude: Prelude::Common,
+    constants: &[],
+    bindings: &[
+        uniform("P"),
+        read("keys"),
+        read("slots"),
+        read("starts"),
+        read("pos_in"),
+        read("vel_in"),
+        read("ent_in"),
+        read("id_in"),
+        read_write("pos_out"),
+        read_write("vel_out"),
+        read_write("ent_out"),
+        read_write("id_out"),
+    ],
+    entry_points: &["main"],
+};
 
 /// One set of particle arrays (the state is double-buffered: two sets).
+#[derive(Clone)]
 pub struct ParticleSet {
     pub pos: wgpu::Buffer,
     pub vel: wgpu::Buffer,
@@ -17,7 +41,7 @@ pub struct ParticleSet {
 }
 
 impl ParticleSet {
-    /// Zeroed arrays for `n` particles.
+    /// Zeroed arrays for `n` particles (tests).
     pub fn new(ctx: &GpuContext, label: &str, n: usize) -> ParticleSet {
         let n = n as u64;
         ParticleSet {
@@ -27,6 +51,30 @@ impl ParticleSet {
             id: ctx.storage(&format!("{label} id"), n * 4),
         }
     }
+
+    /// The set `name` of a buffer plan (`{name} pos`, `{name} vel`, …).
+    pub fn of(buffers: &Buffers, name: &str) -> Result<ParticleSet, GpuError> {
+        let get = |a: &str| buffers.get(&format!("{name} {a}")).cloned();
+        Ok(ParticleSet {
+            pos: get("pos")?,
+            vel: get("vel")?,
+            ent: get("ent")?,
+            id: get("id")?,
+        })
+    }
+
+    /// The four arrays bound as the WGSL variables `names` (pos, vel, ent, id).
+    pub fn bindings(&self, names: [&'static str; 4]) -> [(&'static str, &wgpu::Buffer); 4] {
+        [
+            (names[0], &self.pos),
+            (names[1], &self.vel),
+            (names[2], &self.ent),
+            (names[3], &self.id),
+        ]
+    }
+
+    /// The names most kernels bind a set under.
+    pub const NAMES: [&'static str; 4] = ["pos", "vel", "ent", "id"];
 
     /// Uploads a state.
     pub fn write(
@@ -51,39 +99,30 @@ impl ParticleSet {
 
 /// The scatter kernel.
 pub struct ScatterKernel {
-    pub layout: wgpu::BindGroupLayout,
+    pub kernel: Kernel,
     pipeline: wgpu::ComputePipeline,
 }
 
 impl ScatterKernel {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        let mut kinds = vec![None];
-        kinds.extend(std::iter::repeat_n(Some(true), 7));
-        kinds.extend(std::iter::repeat_n(Some(false), 4));
-        let layout = ctx.layout("scatter", &kinds);
-        let pipeline = ctx.pipeline("scatter", &shader_source(SOURCE), "main", &layout, &[])?;
-        Ok(ScatterKernel { layout, pipeline })
+        let kernel = Kernel::new(ctx, &SHADER)?;
+        let pipeline = kernel.pipeline(ctx, "main", &[])?;
+        Ok(ScatterKernel { kernel, pipeline })
     }
 
-    /// Binds a scatter from `src` into `dst`.
+    /// Binds a scatter from `src` into `dst`; `sorting` names the other four
+    /// bindings (`P`, `keys`, `slots`, `starts`).
     pub fn bind(
         &self,
         ctx: &GpuContext,
-        params: &wgpu::Buffer,
-        keys: &wgpu::Buffer,
-        slots: &wgpu::Buffer,
-        starts: &wgpu::Buffer,
+        sorting: [(&'static str, &wgpu::Buffer); 4],
         src: &ParticleSet,
         dst: &ParticleSet,
-    ) -> wgpu::BindGroup {
-        ctx.bind(
-            "scatter",
-            &self.layout,
-            &[
-                params, keys, slots, starts, &src.pos, &src.vel, &src.ent, &src.id, &dst.pos,
-                &dst.vel, &dst.ent, &dst.id,
-            ],
-        )
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        let mut b = sorting.to_vec();
+        b.extend(src.bindings(["pos_in", "vel_in", "ent_in", "id_in"]));
+        b.extend(dst.bindings(["pos_out", "vel_out", "ent_out", "id_out"]));
+        self.kernel.bind(ctx, &b)
     }
 
     pub fn record(
@@ -108,22 +147,17 @@ impl ScatterKernel {
         let k = ScatterKernel::new(ctx)?;
         let n = keys.len();
         let pb = ctx.uniform("params", bytemuck::bytes_of(params));
-        let e = wgpu::BufferUsages::empty();
-        let kb = ctx.storage_init("keys", cast_slice(keys), e);
-        let sb = ctx.storage_init("slots", cast_slice(slots), e);
-        let stb = ctx.storage_init("starts", cast_slice(starts), e);
+        let kb = ctx.storage_init("keys", cast_slice(keys));
+        let sb = ctx.storage_init("slots", cast_slice(slots));
+        let stb = ctx.storage_init("starts", cast_slice(starts));
         let src = ParticleSet::new(ctx, "src", n);
         let dst = ParticleSet::new(ctx, "dst", n);
         let ids: Vec<u32> = (0..n as u32).collect();
         let zeros = vec![[0f32; 4]; n];
         src.write(ctx, &zeros, &zeros, &ids, &ids);
-        let bg = k.bind(ctx, &pb, &kb, &sb, &stb, &src, &dst);
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            k.record(ctx, &mut pass, &bg, n as u32);
-        }
-        ctx.queue.submit([enc.finish()]);
+        let sorting = [("P", &pb), ("keys", &kb), ("slots", &sb), ("starts", &stb)];
+        let bg = k.bind(ctx, sorting, &src, &dst)?;
+        ctx.submit_pass(|pass| k.record(ctx, pass, &bg, n as u32));
         super::read_u32(ctx, &dst.id, n)
     }
 }

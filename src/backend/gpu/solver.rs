@@ -4,9 +4,15 @@
 //! forces and integration run in place on it), so nothing is copied back.
 //! Snapshots are copied into one of two staging buffers and mapped asynchronously,
 //! so recording never stalls the device.
+//!
+//! The substep is the list of [`Pass`]es built once from the scene
+//! ([`Pass::list`]); [`GpuSolver::run_substeps`] (batched) and
+//! [`GpuSolver::profile_substep`] (one submission per pass) both walk it. Every buffer
+//! comes from the scene's [`BufferPlan`].
 
 use super::bodies::GpuBodies;
-use super::context::{GpuContext, check_size};
+use super::buffers::BufferPlan;
+use super::context::GpuContext;
 use super::forces::{ForceSpec, ForcesKernel};
 use super::hash::HashKernel;
 use super::integrate::IntegrateKernel;
@@ -21,12 +27,60 @@ use bytemuck::cast_slice;
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
-/// Bytes of one particle in a snapshot's staging buffer (pos 16, vel 16, id 4).
-pub const SNAPSHOT_BYTES_PER_PARTICLE: usize = 36;
 /// Frames the CPU may queue ahead of the device.
 const MAX_FRAMES_IN_FLIGHT: usize = 2;
-/// Storage buffers the widest kernel (the scatter) binds.
-const STORAGE_BUFFERS_NEEDED: u32 = 11;
+
+/// One pass of a GPU substep, in the order [`Pass::list`] gives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pass {
+    /// Place the dynamic bodies' particles (on the current set).
+    BodiesPlace,
+    /// Clear the bucket counts, then key and count each particle.
+    Hash,
+    /// Exclusive prefix sum of the counts: the bucket starts.
+    PrefixSum,
+    /// Move the current set into bucket order, into the other set.
+    Scatter,
+    /// Forces on the sorted set.
+    Forces,
+    /// Euler and the walls, in place on the sorted set.
+    Integrate,
+    /// The inverse permutation and the per-body sums, copied to their staging buffer.
+    BodiesReduce,
+}
+
+impl Pass {
+    /// The passes of a substep: the body passes only with dynamic bodies, the forces
+    /// only when the scene has force functions.
+    pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
+        let mut out = Vec::new();
+        if bodies {
+            out.push(Pass::BodiesPlace);
+        }
+        out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
+        if forces {
+            out.push(Pass::Forces);
+        }
+        out.push(Pass::Integrate);
+        if bodies {
+            out.push(Pass::BodiesReduce);
+        }
+        out
+    }
+
+    /// The name [`GpuSolver::profile_substep`] reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Pass::BodiesPlace => "bodies place",
+            Pass::Hash => "hash+count",
+            Pass::PrefixSum => "prefix sum",
+            Pass::Scatter => "scatter",
+            Pass::Forces => "forces",
+            Pass::Integrate => "integrate",
+            Pass::BodiesReduce => "bodies reduce+read",
+        }
+    }
+}
 
 type MapResult = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
 
@@ -57,15 +111,13 @@ pub struct GpuSolver {
     ctx: GpuContext,
     params: SimParams,
     n: u32,
-    _params_buf: wgpu::Buffer,
+    /// The passes of a substep, built once from the scene.
+    passes: Vec<Pass>,
+    /// Every buffer of the scene's plan (the fields below are handles into it).
+    _buffers: super::buffers::Buffers,
     sets: [ParticleSet; 2],
-    _keys: wgpu::Buffer,
-    _slots: wgpu::Buffer,
     starts: wgpu::Buffer,
     force: wgpu::Buffer,
-    _rules: wgpu::Buffer,
-    _tables: wgpu::Buffer,
-    _inv_mass: wgpu::Buffer,
     hash: HashKernel,
     scan: PrefixSum,
     scan_plan: ScanPlan,
@@ -87,89 +139,39 @@ pub struct GpuSolver {
     in_flight: VecDeque<wgpu::SubmissionIndex>,
 }
 
-/// Every buffer the solver creates for `world`: `(what, bytes, bound as storage)`.
-pub fn buffer_plan(world: &World) -> Vec<(String, u64, bool)> {
-    let n = world.particle_count() as u64;
-    let b = world.grid.bucket_count as u64;
-    let mut plan = vec![
-        ("positions (16 bytes × particles)".into(), n * 16, true),
-        ("velocities (16 bytes × particles)".into(), n * 16, true),
-        ("forces (16 bytes × particles)".into(), n * 16, true),
-        (
-            "entity/id/key/slot arrays (4 bytes × particles)".into(),
-            n * 4,
-            true,
-        ),
-        (
-            "bucket starts (4 bytes × (buckets + 1))".into(),
-            (b + 1) * 4,
-            true,
-        ),
-        (
-            "force tables".into(),
-            world.rules.tables.values.len() as u64 * 4,
-            true,
-        ),
-        (
-            "pair rules".into(),
-            world.rules.rules.len() as u64
-                * std::mem::size_of::<crate::model::forces::PairRule>() as u64,
-            true,
-        ),
-        (
-            "snapshot staging (36 bytes × particles)".into(),
-            n * SNAPSHOT_BYTES_PER_PARTICLE as u64,
-            false,
-        ),
-    ];
-    if world.has_dynamic_bodies() {
-        let nb = world.bodies.len() as u64;
-        plan.push(("body offsets (16 bytes × particles)".into(), n * 16, true));
-        plan.push(("place of id (4 bytes × particles)".into(), n * 4, true));
-        plan.push(("body transforms (96 bytes × bodies)".into(), nb * 96, true));
-    }
-    plan
-}
-
-/// Refuses a world that does not fit `limits`, naming the limit, before anything is
-/// allocated.
-pub fn check_limits(world: &World, limits: &wgpu::Limits) -> Result<(), GpuError> {
-    for (what, size, storage) in buffer_plan(world) {
-        check_size(limits, &what, size, storage)?;
-    }
-    if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS_NEEDED {
-        return Err(GpuError::Unsupported(format!(
-            "the device's max_storage_buffers_per_shader_stage is {}, the scatter kernel binds {STORAGE_BUFFERS_NEEDED}",
-            limits.max_storage_buffers_per_shader_stage
-        )));
-    }
-    Ok(())
+/// `[f(0)?, f(1)?]`: one value per particle set.
+fn both<T>(f: impl Fn(usize) -> Result<T, GpuError>) -> Result<[T; 2], GpuError> {
+    Ok([f(0)?, f(1)?])
 }
 
 impl GpuSolver {
-    /// Uploads `world` to the device of `ctx`.
+    /// Uploads `world` to the device of `ctx`: checks its [`BufferPlan`] against the
+    /// device's limits, allocates it, uploads the state and builds the passes.
     pub fn new(ctx: GpuContext, world: World, options: SolverOptions) -> Result<Self, GpuError> {
-        check_limits(&world, &ctx.limits)?;
+        let plan = BufferPlan::of(&world);
+        plan.check_limits(&ctx.limits)?;
         let n = world.particle_count();
         let params = sim_params(&world);
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let e = wgpu::BufferUsages::empty();
-        let params_buf = ctx.uniform("sim params", bytemuck::bytes_of(&params));
+        let buffers = plan.allocate(&ctx);
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!(
+                "allocating the scene's buffers: {err}"
+            )));
+        }
+        let b = |name: &str| buffers.get(name);
+        buffers.write(&ctx, "sim params", bytemuck::bytes_of(&params))?;
         let sets = [
-            ParticleSet::new(&ctx, "set 0", n),
-            ParticleSet::new(&ctx, "set 1", n),
+            ParticleSet::of(&buffers, "set 0")?,
+            ParticleSet::of(&buffers, "set 1")?,
         ];
         let c = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32];
         let pos: Vec<[f32; 3]> = world.positions.iter().map(c).collect();
         let vel: Vec<[f32; 3]> = world.velocities.iter().map(c).collect();
         let ids: Vec<u32> = (0..n as u32).collect();
         sets[0].write(&ctx, &to_vec4(&pos), &to_vec4(&vel), &world.entity_of, &ids);
-        let keys = ctx.storage("keys", n as u64 * 4);
-        let slots = ctx.storage("slots", n as u64 * 4);
-        let starts = ctx.storage("bucket starts", (params.bucket_count as u64 + 1) * 4);
-        let force = ctx.storage("force", n as u64 * 16);
-        let rules = ctx.storage_init("rules", cast_slice(&world.rules.rules), e);
-        let tables = ctx.storage_init("tables", cast_slice(&world.rules.tables.values), e);
+        buffers.write(&ctx, "rules", cast_slice(&world.rules.rules))?;
+        buffers.write(&ctx, "tables", cast_slice(&world.rules.tables.values))?;
         // Object particles never integrate here (-1 marks them): static bodies never
         // move, dynamic bodies' particles are placed by `shaders/bodies.wgsl`.
         let inv_mass: Vec<f32> = world
@@ -180,26 +182,22 @@ impl GpuSolver {
                 crate::model::forces::EntityKind::Object => -1.0,
             })
             .collect();
-        let inv_mass_buf = ctx.storage_init("inverse masses", cast_slice(&inv_mass), e);
-        let staging_size = (n as u64 * SNAPSHOT_BYTES_PER_PARTICLE as u64).max(4);
-        let mk_staging = |k: usize| {
-            ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(&format!("snapshot staging {k}")),
-                size: staging_size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let staging = [mk_staging(0), mk_staging(1)];
-        if let Some(err) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Device(format!(
-                "allocating the scene's buffers: {err}"
-            )));
-        }
+        buffers.write(&ctx, "inverse masses", cast_slice(&inv_mass))?;
+        let staging = [
+            b("snapshot staging 0")?.clone(),
+            b("snapshot staging 1")?.clone(),
+        ];
+        let (params_buf, keys, slots, starts, force) = (
+            b("sim params")?,
+            b("keys")?,
+            b("slots")?,
+            b("bucket starts")?,
+            b("force")?,
+        );
 
         let hash = HashKernel::new(&ctx)?;
         let scan = PrefixSum::new(&ctx)?;
-        let scan_plan = scan.plan(&ctx, &starts, params.bucket_count + 1);
+        let scan_plan = scan.plan(&ctx, starts, params.bucket_count + 1, &buffers)?;
         let scatter = ScatterKernel::new(&ctx)?;
         let forces = if world.rules.functions.is_empty() {
             None
@@ -211,64 +209,61 @@ impl GpuSolver {
             options.integrator == Integrator::SemiImplicit,
             world.walls.is_some(),
         )?;
-        let bg_hash =
-            [0, 1].map(|s| hash.bind(&ctx, &params_buf, &sets[s].pos, &keys, &slots, &starts));
-        let bg_scatter = [0, 1].map(|s| {
-            scatter.bind(
+        let (rules, tables, inv_mass_buf) = (b("rules")?, b("tables")?, b("inverse masses")?);
+        let bg_hash = both(|s| {
+            hash.kernel.bind(
                 &ctx,
-                &params_buf,
-                &keys,
-                &slots,
-                &starts,
-                &sets[s],
-                &sets[1 - s],
+                &[
+                    ("P", params_buf),
+                    ("pos", &sets[s].pos),
+                    ("keys", keys),
+                    ("slots", slots),
+                    ("counts", starts),
+                ],
             )
-        });
-        let bg_forces = forces.as_ref().map(|k| {
-            [0, 1].map(|s| {
-                k.bind(
-                    &ctx,
-                    &params_buf,
-                    &sets[s],
-                    &starts,
-                    &rules,
-                    &tables,
-                    &force,
-                )
-            })
-        });
-        let bg_integrate = [0, 1].map(|s| {
+        })?;
+        let sorting = [
+            ("P", params_buf),
+            ("keys", keys),
+            ("slots", slots),
+            ("starts", starts),
+        ];
+        let bg_scatter = both(|s| scatter.bind(&ctx, sorting, &sets[s], &sets[1 - s]))?;
+        let bg_forces = match &forces {
+            Some(k) => Some(both(|s| {
+                k.bind(&ctx, params_buf, &sets[s], starts, rules, tables, force)
+            })?),
+            None => None,
+        };
+        let bg_integrate = both(|s| {
             let set = &sets[s];
             integrate.bind(
                 &ctx,
-                &params_buf,
+                params_buf,
                 &set.pos,
                 &set.vel,
                 &set.ent,
-                &force,
-                &inv_mass_buf,
+                force,
+                inv_mass_buf,
             )
-        });
+        })?;
         let bodies = if world.has_dynamic_bodies() {
-            Some(GpuBodies::new(&ctx, &world, &params_buf, &force, &sets)?)
+            Some(GpuBodies::new(&ctx, &world, &buffers, &sets)?)
         } else {
             None
         };
+        let passes = Pass::list(bodies.is_some(), forces.is_some());
+        let (starts, force) = (starts.clone(), force.clone());
         ctx.check()?;
         Ok(GpuSolver {
             world,
             options,
             params,
             n: n as u32,
-            _params_buf: params_buf,
+            passes,
             sets,
-            _keys: keys,
-            _slots: slots,
             starts,
             force,
-            _rules: rules,
-            _tables: tables,
-            _inv_mass: inv_mass_buf,
             hash,
             scan,
             scan_plan,
@@ -286,6 +281,7 @@ impl GpuSolver {
             pending: VecDeque::new(),
             ready: Vec::new(),
             in_flight: VecDeque::new(),
+            _buffers: buffers,
             ctx,
         })
     }
@@ -305,43 +301,102 @@ impl GpuSolver {
         self.scan_plan.level_count()
     }
 
-    /// Records one substep from set `cur` into `enc` (the result lands in `1 - cur`).
+    /// The passes of a substep, in order.
+    pub fn passes(&self) -> &[Pass] {
+        &self.passes
+    }
+
+    /// Records what `pass` needs on the encoder before the compute pass holding it.
+    fn encode_before(&self, pass: Pass, enc: &mut wgpu::CommandEncoder) {
+        if pass == Pass::Hash {
+            enc.clear_buffer(&self.starts, 0, None);
+        }
+    }
+
+    /// Records `pass` of a substep from set `cur` (the sorted state lands in
+    /// `1 - cur`) into the compute pass `cp`.
+    fn record(&self, pass: Pass, cp: &mut wgpu::ComputePass<'_>, cur: usize) {
+        let (ctx, n, next) = (&self.ctx, self.n, 1 - cur);
+        match pass {
+            Pass::BodiesPlace => {
+                if let Some(b) = &self.bodies {
+                    b.kernel.record_place(ctx, cp, &b.bg[cur], n);
+                }
+            }
+            Pass::Hash => self.hash.record(ctx, cp, &self.bg_hash[cur], n),
+            Pass::PrefixSum => self.scan.record(ctx, cp, &self.scan_plan),
+            Pass::Scatter => self.scatter.record(ctx, cp, &self.bg_scatter[cur], n),
+            Pass::Forces => {
+                if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
+                    k.record(ctx, cp, &bg[next], n);
+                }
+            }
+            Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate[next], n),
+            Pass::BodiesReduce => {
+                if let Some(b) = &self.bodies {
+                    b.kernel.record_reduce(ctx, cp, &b.bg[next], n, b.count());
+                }
+            }
+        }
+    }
+
+    /// Records what `pass` needs on the encoder after its compute pass.
+    fn encode_after(&self, pass: Pass, enc: &mut wgpu::CommandEncoder) {
+        if let (Pass::BodiesReduce, Some(b)) = (pass, &self.bodies) {
+            b.record_copy(enc);
+        }
+    }
+
+    /// Records one substep from set `cur` into `enc`: the pass list in one compute
+    /// pass, with what the passes need before and after it.
     fn encode_substep(&self, enc: &mut wgpu::CommandEncoder, cur: usize) {
         if self.n == 0 {
             return;
         }
-        let ctx = &self.ctx;
-        enc.clear_buffer(&self.starts, 0, None);
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("substep"),
-            timestamp_writes: None,
-        });
-        if let Some(b) = &self.bodies {
-            b.kernel.record_place(ctx, &mut pass, &b.bg[cur], self.n);
+        for &p in &self.passes {
+            self.encode_before(p, enc);
         }
-        self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n);
-        self.scan.record(ctx, &mut pass, &self.scan_plan);
-        self.scatter
-            .record(ctx, &mut pass, &self.bg_scatter[cur], self.n);
-        let next = 1 - cur;
-        if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
-            k.record(ctx, &mut pass, &bg[next], self.n);
+        {
+            let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("substep"),
+                timestamp_writes: None,
+            });
+            for &p in &self.passes {
+                self.record(p, &mut cp, cur);
+            }
         }
-        self.integrate
-            .record(ctx, &mut pass, &self.bg_integrate[next], self.n);
-        if let Some(b) = &self.bodies {
-            b.kernel
-                .record_reduce(ctx, &mut pass, &b.bg[next], self.n, b.count());
+        for &p in &self.passes {
+            self.encode_after(p, enc);
         }
     }
 
-    /// One substep with dynamic bodies: upload the transforms, run the device passes,
-    /// read the per-body sums back (blocking) and run the CPU rigid-body pass.
+    /// Before a substep's submission: the bodies' transforms (with dynamic bodies).
+    fn begin_substep(&self) {
+        if let Some(b) = &self.bodies {
+            b.write_transforms(&self.ctx);
+        }
+    }
+
+    /// After a substep's last submission (and, with bodies, the read-back of their
+    /// sums): the sorted set becomes the current one, and the CPU rigid step runs.
+    /// True when it ran.
+    fn end_substep(&mut self, sums: &[crate::backend::rigid_pass::ForceTorque]) -> bool {
+        if self.n > 0 {
+            self.cur = 1 - self.cur;
+        }
+        match self.bodies.as_mut() {
+            Some(b) => {
+                b.rigid_step(sums, &self.world);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// One substep with dynamic bodies: the transforms up, the passes in one
+    /// submission, the per-body sums back (blocking), the CPU rigid step.
     fn body_substep(&mut self) -> Result<(), GpuError> {
-        let Some(b) = &self.bodies else {
-            return Ok(());
-        };
-        b.write_transforms(&self.ctx);
+        self.begin_substep();
         let mut enc = self
             .ctx
             .device
@@ -349,13 +404,12 @@ impl GpuSolver {
                 label: Some("body substep"),
             });
         self.encode_substep(&mut enc, self.cur);
-        b.record_copy(&mut enc);
         self.ctx.queue.submit([enc.finish()]);
-        let sums = b.read_sums(&self.ctx)?;
-        if self.n > 0 {
-            self.cur = 1 - self.cur;
-        }
-        self.rigid_pass(&sums);
+        let sums = match &self.bodies {
+            Some(b) => b.read_sums(&self.ctx)?,
+            None => Vec::new(),
+        };
+        self.end_substep(&sums);
         Ok(())
     }
 
@@ -411,10 +465,10 @@ impl GpuSolver {
         }
     }
 
-    /// Runs one substep pass by pass, each pass in its own submission waited on, and
-    /// returns each pass's wall time (for profiling; slower than [`Self::run_substeps`]).
-    /// With dynamic bodies it adds their placement, their reduction with the read-back
-    /// of the sums, and the CPU rigid-body pass.
+    /// Runs one substep pass by pass (the same [`Pass`] list), each pass in its own
+    /// submission waited on, and returns each pass's wall time (for profiling; slower
+    /// than [`Self::run_substeps`]). With dynamic bodies the reduction's time includes
+    /// the read-back of the sums, and the CPU rigid step is timed last.
     pub fn profile_substep(
         &mut self,
     ) -> Result<Vec<(&'static str, std::time::Duration)>, GpuError> {
@@ -422,95 +476,30 @@ impl GpuSolver {
         if self.n == 0 {
             return Ok(out);
         }
-        let (cur, next) = (self.cur, 1 - self.cur);
         self.ctx.wait()?;
-        if let Some(b) = &self.bodies {
-            b.write_transforms(&self.ctx);
-        }
-        let has_bodies = self.bodies.is_some();
+        self.begin_substep();
         let mut sums = Vec::new();
-        for pass_index in 0..7 {
-            if !has_bodies && (pass_index == 0 || pass_index == 6) {
-                continue;
-            }
-            let ctx = &self.ctx;
+        for &p in &self.passes {
             let t = std::time::Instant::now();
-            let mut enc = ctx.device.create_command_encoder(&Default::default());
-            if pass_index == 1 {
-                enc.clear_buffer(&self.starts, 0, None);
-            }
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            self.encode_before(p, &mut enc);
             {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                match (pass_index, &self.bodies) {
-                    (0, Some(b)) => b.kernel.record_place(ctx, &mut pass, &b.bg[cur], self.n),
-                    (1, _) => self.hash.record(ctx, &mut pass, &self.bg_hash[cur], self.n),
-                    (2, _) => self.scan.record(ctx, &mut pass, &self.scan_plan),
-                    (3, _) => self
-                        .scatter
-                        .record(ctx, &mut pass, &self.bg_scatter[cur], self.n),
-                    (4, _) => {
-                        if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
-                            k.record(ctx, &mut pass, &bg[next], self.n);
-                        }
-                    }
-                    (5, _) => {
-                        self.integrate
-                            .record(ctx, &mut pass, &self.bg_integrate[next], self.n)
-                    }
-                    (6, Some(b)) => {
-                        b.kernel
-                            .record_reduce(ctx, &mut pass, &b.bg[next], self.n, b.count())
-                    }
-                    _ => {}
-                }
+                let mut cp = enc.begin_compute_pass(&Default::default());
+                self.record(p, &mut cp, self.cur);
             }
-            if let (6, Some(b)) = (pass_index, &self.bodies) {
-                b.record_copy(&mut enc);
+            self.encode_after(p, &mut enc);
+            self.ctx.queue.submit([enc.finish()]);
+            match (p, &self.bodies) {
+                (Pass::BodiesReduce, Some(b)) => sums = b.read_sums(&self.ctx)?,
+                _ => self.ctx.wait()?,
             }
-            ctx.queue.submit([enc.finish()]);
-            if let (6, Some(b)) = (pass_index, &self.bodies) {
-                sums = b.read_sums(ctx)?;
-            } else {
-                ctx.wait()?;
-            }
-            let name = [
-                "bodies place",
-                "hash+count",
-                "prefix sum",
-                "scatter",
-                "forces",
-                "integrate",
-                "bodies reduce+read",
-            ][pass_index];
-            out.push((name, t.elapsed()));
+            out.push((p.name(), t.elapsed()));
         }
-        self.cur = next;
         let t = std::time::Instant::now();
-        if self.rigid_pass(&sums) {
+        if self.end_substep(&sums) {
             out.push(("rigid pass (cpu)", t.elapsed()));
         }
         Ok(out)
-    }
-
-    /// The CPU half of a substep with dynamic bodies, given the per-body sums of the
-    /// device: forces into the bodies, integration, body–body contacts, walls. False
-    /// without dynamic bodies.
-    fn rigid_pass(&mut self, sums: &[crate::backend::rigid_pass::ForceTorque]) -> bool {
-        let (dt, g) = (self.world.dt, self.world.gravity);
-        let Some(b) = self.bodies.as_mut() else {
-            return false;
-        };
-        let r = &mut b.rigid;
-        r.apply_body_forces(sums);
-        // Contact candidates from the transforms of the substep's start, as the CPU
-        // solver's sort has them.
-        let grid = r.body_grid();
-        r.integrate(dt, g);
-        r.collide_bodies_in(&grid);
-        if let Some(w) = self.world.walls.as_ref() {
-            r.collide_walls(w);
-        }
-        true
     }
 
     /// Records and submits `count` substeps in one submission.
