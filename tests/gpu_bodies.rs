@@ -405,3 +405,47 @@ fn body_passes_run_only_with_dynamic_bodies() {
         softsub::backend::gpu::solver::GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
     assert!(s.runs_body_passes());
 }
+
+/// The buffer plan is exactly what the GPU solver allocates (names and bytes, in
+/// order, over a run with snapshots), each shader source is compiled once, and the
+/// pass list has the body passes only with dynamic bodies.
+#[test]
+fn the_buffer_plan_is_what_the_solver_allocates() {
+    use softsub::backend::gpu::buffers::BufferPlan;
+    use softsub::backend::gpu::solver::{GpuSolver, Pass};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    for name in ["fig502-viscous.scene", "fig503-wall.scene"] {
+        let Some(ctx) = gpu() else {
+            return;
+        };
+        let scene = softsub::scene::load_scene(&dir.join(name)).unwrap();
+        let w = World::from_scene(scene, WorldOptions::default()).unwrap();
+        let dynamic = w.has_dynamic_bodies();
+        let plan = BufferPlan::of(&w);
+        let before = ctx.allocations().len();
+        let mut s = GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+        s.step_frame(1).unwrap();
+        s.request_snapshot(1).unwrap();
+        s.take_snapshots(true).unwrap();
+        let made = s.context().allocations()[before..].to_vec();
+        let planned: Vec<(String, u64)> = plan
+            .buffers
+            .iter()
+            .map(|b| (b.name.clone(), b.size))
+            .collect();
+        assert_eq!(made, planned, "{name}");
+        assert_eq!(
+            made.iter().map(|m| m.1).sum::<u64>(),
+            plan.total_bytes(),
+            "{name}"
+        );
+        let modules = s.context().compiled_modules();
+        let mut want = vec!["hash", "prefix_sum", "scatter", "forces", "integrate"];
+        if dynamic {
+            want.push("bodies");
+        }
+        assert_eq!(modules, want, "{name}: one module per source");
+        assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");
+        assert_eq!(s.passes().contains(&Pass::BodiesReduce), dynamic);
+    }
+}

@@ -256,9 +256,9 @@ impl BufferPlan {
         self.buffers.iter().map(|b| b.per_particle).sum()
     }
 
-    /// The largest buffer.
+    /// The largest buffer (the first of equals).
     pub fn largest(&self) -> Option<&BufferSpec> {
-        self.buffers.iter().max_by_key(|b| b.size)
+        self.buffers.iter().rev().max_by_key(|b| b.size)
     }
 
     /// Refuses a plan that does not fit `limits`, naming the buffer and the limit:
