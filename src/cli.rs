@@ -42,6 +42,10 @@ pub enum Command {
     Voxelize(VoxelizeArgs),
     /// Print every scene parameter: element, unit, default, valid range (Markdown).
     Params,
+    /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
+    Render(crate::render::command::RenderArgs),
+    /// Simulate a scene live in a window (the thesis's viewer and keys).
+    View(crate::render::command::ViewArgs),
 }
 
 #[derive(Debug, Args)]
@@ -179,6 +183,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Tradeoff(args) => tradeoff(args),
         Command::Info => crate::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
+        Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
+        Command::View(args) => crate::render::command::view_command(args),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())

@@ -23,6 +23,7 @@ pub mod grid;
 pub mod logging;
 pub mod mesh;
 pub mod output;
+pub mod render;
 pub mod rigid_body;
 pub mod rigid_pass;
 pub mod run;

@@ -63,6 +63,8 @@ pub struct CameraDesc {
     pub vertical_angle: f64,
     /// Degrees.
     pub horizontal_angle: f64,
+    /// Vertical field of view (degrees), default 45.
+    pub field_of_view: f64,
 }
 
 /// `<Environment>`: the box container. `x ∈ [-Width/2, Width/2]`, `y ∈ [0, Height]`,

@@ -197,6 +197,8 @@ pub static PARAMS: &[Param] = &[
     p("Camera", "VerticalAngle", Float, "degrees", Def("0"), "", "Vertical angle of the camera"),
     p("Camera", "HorizontalAngle", Float, "degrees", Def("0"), "",
       "Horizontal angle of the camera"),
+    p("Camera", "FieldOfView", Range(1.0, 179.0), "degrees", Def("45"), "",
+      "Vertical field of view of the preview camera"),
     // ---- Environment
     p("Environment", "Width", Positive, "length", Required, "",
       "Container width along x: x in [-Width/2, Width/2]"),

@@ -766,6 +766,7 @@ fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                     eye: c.vec3("Eye")?,
                     vertical_angle: c.f64("VerticalAngle")?,
                     horizontal_angle: c.f64("HorizontalAngle")?,
+                    field_of_view: c.f64("FieldOfView")?,
                 });
             }
             "Environment" => {

@@ -1,0 +1,177 @@
+//! Previews: the particles drawn as shaded spheres, the floor (with its mirror
+//! reflection when `Reflective`), the container's edges and the rigid bodies' meshes,
+//! on the same wgpu device kind the solver uses; PNG frames, contact sheets, and a live
+//! viewer.
+//!
+//! Entry points:
+//! - [`scene::RenderScene::new`]: what a world looks like (colours, radii, floor,
+//!   container, meshes), and [`scene::RenderScene::frame`]: one recorded frame
+//!   ([`crate::output::FrameRecord`]) turned into the renderer's instance data;
+//! - [`camera::Camera`]: the spec's camera convention and the default framing;
+//! - [`renderer::Renderer`]: the pipelines, drawing into any colour target;
+//!   [`renderer::Offscreen`]: render to a texture and read back an [`Image`];
+//! - [`sheet::contact_sheet`]: a grid of thumbnails with frame numbers;
+//! - [`job::render_frames`]: what `softsub render` does (simulate or read recorded
+//!   frames, draw each, write `DIR/<SceneName>.<frame4>.png` atomically);
+//! - [`viewer::view`]: what `softsub view` does (a winit window, live simulation, the
+//!   thesis's keys through [`viewer::Controls`], window-free and tested).
+//!
+//! Each pipeline lives in the Rust file named like its shader: `particles.rs` ↔
+//! `shaders/render_particles.wgsl`, `floor.rs` ↔ `render_floor.wgsl`, `lines.rs` ↔
+//! `render_lines.wgsl`, `meshes.rs` ↔ `render_meshes.wgsl`; `common.rs` ↔
+//! `render_common.wgsl` (the uniform block and the lighting every shader shares).
+
+pub mod camera;
+pub mod command;
+pub mod common;
+pub mod floor;
+pub mod job;
+pub mod lines;
+pub mod meshes;
+pub mod particles;
+pub mod recorded_input;
+pub mod renderer;
+pub mod scene;
+pub mod sheet;
+pub mod viewer;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Errors of rendering.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("no GPU adapter to render with: {0}")]
+    NoAdapter(String),
+    #[error("GPU: {0}")]
+    Gpu(String),
+    #[error("--size {0}: {1}")]
+    BadSize(String, String),
+    #[error("frame {frame}: {what}")]
+    Frame { frame: u32, what: String },
+    #[error("cannot write `{path}`: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Args(String),
+}
+
+/// An 8-bit sRGB RGBA image, rows top to bottom.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    /// `width * height * 4` bytes.
+    pub rgba: Vec<u8>,
+}
+
+impl Image {
+    /// A `width × height` image of one colour.
+    pub fn filled(width: u32, height: u32, rgba: [u8; 4]) -> Image {
+        Image {
+            width,
+            height,
+            rgba: rgba.repeat((width * height) as usize),
+        }
+    }
+    /// The pixel at column `x`, row `y`.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
+        let i = ((y * self.width + x) * 4) as usize;
+        [
+            self.rgba[i],
+            self.rgba[i + 1],
+            self.rgba[i + 2],
+            self.rgba[i + 3],
+        ]
+    }
+    /// Sets the pixel at column `x`, row `y` (ignored outside the image).
+    pub fn set(&mut self, x: i64, y: i64, c: [u8; 4]) {
+        if x >= 0 && y >= 0 && (x as u32) < self.width && (y as u32) < self.height {
+            let i = ((y as u32 * self.width + x as u32) * 4) as usize;
+            self.rgba[i..i + 4].copy_from_slice(&c);
+        }
+    }
+    /// Encodes the image as PNG.
+    pub fn encode_png(&self, out: impl Write) -> std::io::Result<()> {
+        let mut enc = png::Encoder::new(out, self.width, self.height);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().map_err(std::io::Error::other)?;
+        w.write_image_data(&self.rgba)
+            .map_err(std::io::Error::other)?;
+        w.finish().map_err(std::io::Error::other)
+    }
+    /// Writes the image as a PNG file atomically (a temporary name in the same folder,
+    /// then a rename; nothing appears under `path` on failure). Returns the bytes written.
+    pub fn write_png(&self, path: &Path) -> Result<u64, RenderError> {
+        let tmp = crate::output::writer::temp_path(path);
+        let result = (|| {
+            let file = std::fs::File::create(&tmp)?;
+            let mut buf = std::io::BufWriter::new(file);
+            self.encode_png(&mut buf)?;
+            let file = buf.into_inner().map_err(|e| e.into_error())?;
+            let bytes = file.metadata()?.len();
+            drop(file);
+            std::fs::rename(&tmp, path)?;
+            Ok(bytes)
+        })();
+        result.map_err(|source| {
+            let _ = std::fs::remove_file(&tmp);
+            RenderError::Write {
+                path: path.to_path_buf(),
+                source,
+            }
+        })
+    }
+    /// Reads a PNG file (8-bit RGB or RGBA) back, for tests and tools.
+    pub fn read_png(path: &Path) -> Result<Image, RenderError> {
+        let err = |e: String| RenderError::Write {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        };
+        let file = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+        let mut dec = png::Decoder::new(std::io::BufReader::new(file));
+        dec.set_transformations(png::Transformations::EXPAND);
+        let mut reader = dec.read_info().map_err(|e| err(e.to_string()))?;
+        let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+        let info = reader
+            .next_frame(&mut buf)
+            .map_err(|e| err(e.to_string()))?;
+        let (w, h) = (info.width, info.height);
+        let rgba = match info.color_type {
+            png::ColorType::Rgba => buf[..(w * h * 4) as usize].to_vec(),
+            png::ColorType::Rgb => buf[..(w * h * 3) as usize]
+                .chunks(3)
+                .flat_map(|c| [c[0], c[1], c[2], 255])
+                .collect(),
+            other => return Err(err(format!("unsupported PNG colour type {other:?}"))),
+        };
+        Ok(Image {
+            width: w,
+            height: h,
+            rgba,
+        })
+    }
+}
+
+/// Parses `WxH` (e.g. `1280x720`): both at least 1 and at most 16384.
+pub fn parse_size(s: &str) -> Result<(u32, u32), RenderError> {
+    let bad = |why: &str| RenderError::BadSize(s.to_string(), why.to_string());
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| bad("expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| bad("width and height must be whole numbers"))
+    };
+    let (w, h) = (num(w)?, num(h)?);
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(bad("width and height must be between 1 and 16384 pixels"));
+    }
+    Ok((w, h))
+}

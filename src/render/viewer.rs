@@ -1,0 +1,3 @@
+pub fn view(_a: super::command::ViewArgs) -> anyhow::Result<()> {
+    anyhow::bail!("todo")
+}
