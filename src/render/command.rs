@@ -87,7 +87,7 @@ fn overrides(args: &RenderArgs) -> anyhow::Result<CameraOverrides> {
     })
 }
 
-fn bar(multi: &MultiProgress, quiet: bool, n: usize) -> ProgressBar {
+pub(super) fn bar(multi: &MultiProgress, quiet: bool, n: usize) -> ProgressBar {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
