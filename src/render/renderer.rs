@@ -24,7 +24,7 @@ use crate::gpu::context::GpuContext;
 
 /// Opacity of a reflective floor over its reflection (the reflection shows at
 /// `1 - alpha`).
-pub const REFLECTIVE_FLOOR_ALPHA: f32 = 0.5;
+pub const REFLECTIVE_FLOOR_ALPHA: f32 = 0.4;
 
 /// Background colour (linear).
 pub const BACKGROUND: wgpu::Color = wgpu::Color {
