@@ -1,3 +1,722 @@
-pub fn view(_a: super::command::ViewArgs) -> anyhow::Result<()> {
-    anyhow::bail!("todo")
+//! `softsub view`: the thesis's live viewer (its §4.5.2): a window that simulates and
+//! draws every frame with the preview [`Renderer`].
+//!
+//! Entry points: [`view`] (the window), and the window-free parts it calls, tested
+//! without a display: [`Controls`] (keys and mouse → camera moves and [`Command`]s),
+//! [`Session`] (the solver, the frames recorded so far, [`Session::restart`],
+//! [`Session::save`]), [`apply`] (a command on a session) and [`title`].
+//!
+//! Keys: Up/Down move the camera forward/back, Left/Right turn it, dragging with the left
+//! mouse button turns it too (and tilts it); `R` restarts at the initial frame, `S`
+//! writes the frames recorded so far (record mode: every simulated frame is kept in
+//! memory) to `<SceneName>Sim/`; Space pauses, `.` advances one frame, Esc quits.
+
+use super::camera::{Camera, CameraOverrides, MAX_PITCH};
+use super::command::ViewArgs;
+use super::renderer::{NO_ADAPTER_HINT, Renderer, map_read, padded_row, unpad};
+use super::scene::RenderScene;
+use super::{RenderError, parse_size};
+use crate::diagnostics::{HealthBounds, check_health};
+use crate::output::{FrameRecord, OutputFormats, OutputLayout, write_frame_files};
+use crate::solver::{SimError, Solver, SolverOptions, create_solver};
+use crate::world::{World, WorldOptions};
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The keys the viewer knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Key {
+    Up,
+    Down,
+    Left,
+    Right,
+    R,
+    S,
+    Space,
+    Period,
+    Escape,
+}
+
+/// One input event, as the window reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input {
+    KeyDown(Key),
+    KeyUp(Key),
+    /// The left mouse button.
+    MouseDown,
+    MouseUp,
+    /// Cursor position (pixels).
+    MouseMove(f64, f64),
+}
+
+/// What an input asks of the session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    None,
+    Restart,
+    Save,
+    Quit,
+}
+
+/// Camera and pause state driven by the keys and the mouse.
+#[derive(Debug, Clone)]
+pub struct Controls {
+    held: HashSet<Key>,
+    dragging: bool,
+    last_mouse: Option<(f64, f64)>,
+    /// Simulation paused (Space).
+    pub paused: bool,
+    step_once: bool,
+    /// Forward/back speed (length/second).
+    pub move_speed: f64,
+    /// Turning speed of the arrow keys (degrees/second).
+    pub turn_speed: f64,
+    /// Turning per pixel dragged (degrees).
+    pub drag_degrees: f64,
+}
+
+impl Controls {
+    /// Controls for a scene whose framed box is `extent` long (its diagonal, length):
+    /// the arrows cross it in about 4 s.
+    pub fn new(extent: f64) -> Controls {
+        Controls {
+            held: HashSet::new(),
+            dragging: false,
+            last_mouse: None,
+            paused: false,
+            step_once: false,
+            move_speed: (extent / 4.0).max(1e-3),
+            turn_speed: 60.0,
+            drag_degrees: 0.25,
+        }
+    }
+
+    /// Applies one input; camera turns from dragging happen here, key moves in [`tick`].
+    ///
+    /// [`tick`]: Controls::tick
+    pub fn handle(&mut self, input: Input, camera: &mut Camera) -> Command {
+        match input {
+            Input::KeyDown(k) => {
+                self.held.insert(k);
+                match k {
+                    Key::R => return Command::Restart,
+                    Key::S => return Command::Save,
+                    Key::Escape => return Command::Quit,
+                    Key::Space => self.paused = !self.paused,
+                    Key::Period => {
+                        self.paused = true;
+                        self.step_once = true;
+                    }
+                    _ => {}
+                }
+            }
+            Input::KeyUp(k) => {
+                self.held.remove(&k);
+            }
+            Input::MouseDown => self.dragging = true,
+            Input::MouseUp => self.dragging = false,
+            Input::MouseMove(x, y) => {
+                if let (true, Some((lx, ly))) = (self.dragging, self.last_mouse) {
+                    // Dragging right turns the view right (like the Right key); up tilts up.
+                    camera.yaw -= (x - lx) * self.drag_degrees;
+                    camera.pitch =
+                        (camera.pitch - (y - ly) * self.drag_degrees).clamp(-MAX_PITCH, MAX_PITCH);
+                }
+                self.last_mouse = Some((x, y));
+            }
+        }
+        Command::None
+    }
+
+    /// Moves the camera for the keys held during `dt` seconds.
+    pub fn tick(&mut self, dt: f64, camera: &mut Camera) {
+        let held = |k| self.held.contains(&k);
+        let mut dir = 0.0;
+        if held(Key::Up) {
+            dir += 1.0;
+        }
+        if held(Key::Down) {
+            dir -= 1.0;
+        }
+        camera.eye += camera.forward() * dir * self.move_speed * dt;
+        let mut turn = 0.0;
+        if held(Key::Left) {
+            turn += 1.0;
+        }
+        if held(Key::Right) {
+            turn -= 1.0;
+        }
+        camera.yaw += turn * self.turn_speed * dt;
+    }
+
+    /// Whether the simulation should advance a frame now (running, or `.` pressed).
+    pub fn should_advance(&mut self) -> bool {
+        if self.step_once {
+            self.step_once = false;
+            return true;
+        }
+        !self.paused
+    }
+}
+
+/// A live simulation in record mode.
+pub struct Session {
+    initial: World,
+    options: SolverOptions,
+    solver: Box<dyn Solver>,
+    bounds: HealthBounds,
+    scene_path: PathBuf,
+    /// Every frame simulated since the start (or the last restart), frame 0 first.
+    pub recorded: Vec<FrameRecord>,
+    /// Why the simulation stopped, if it diverged.
+    pub diverged: Option<String>,
+    /// Particle-substeps simulated since the (re)start, and the seconds they took.
+    pub work: (f64, f64),
+}
+
+impl Session {
+    /// A session on `world` (built from the scene at `scene_path`).
+    pub fn new(
+        world: World,
+        options: SolverOptions,
+        scene_path: &Path,
+    ) -> Result<Session, SimError> {
+        let bounds = HealthBounds::of(&world);
+        let solver = create_solver(world.clone(), options)?;
+        let mut s = Session {
+            initial: world,
+            options,
+            solver,
+            bounds,
+            scene_path: scene_path.to_path_buf(),
+            recorded: Vec::new(),
+            diverged: None,
+            work: (0.0, 0.0),
+        };
+        let first = s.solver.snapshot_now(0)?;
+        s.recorded.push(first.to_frame_record(&s.initial));
+        Ok(s)
+    }
+
+    /// The world simulated.
+    pub fn world(&self) -> &World {
+        &self.initial
+    }
+
+    /// The latest frame.
+    pub fn current(&self) -> &FrameRecord {
+        // `new` records frame 0, `restart` too: never empty.
+        &self.recorded[self.recorded.len() - 1]
+    }
+
+    /// The latest frame's number.
+    pub fn frame(&self) -> u32 {
+        self.current().number
+    }
+
+    /// Simulates one more frame and records it. A divergence stops the session (every
+    /// later call does nothing) and is returned.
+    pub fn advance(&mut self) -> Result<(), SimError> {
+        if self.diverged.is_some() {
+            return Ok(());
+        }
+        let f = self.frame() + 1;
+        let start = Instant::now();
+        let result = (|| -> Result<crate::solver::Snapshot, SimError> {
+            self.solver.step_frame(f)?;
+            let s = self.solver.snapshot_now(f)?;
+            check_health(&self.initial, &s, &self.bounds)?;
+            Ok(s)
+        })();
+        match result {
+            Ok(s) => {
+                self.work.0 += self.initial.particle_count() as f64 * self.initial.substeps as f64;
+                self.work.1 += start.elapsed().as_secs_f64();
+                self.recorded.push(s.to_frame_record(&self.initial));
+                Ok(())
+            }
+            Err(e) => {
+                self.diverged = Some(e.to_string());
+                Err(e)
+            }
+        }
+    }
+
+    /// Back to the initial frame (`R`): a fresh solver, the recording restarted.
+    pub fn restart(&mut self) -> Result<(), SimError> {
+        *self = Session::new(self.initial.clone(), self.options, &self.scene_path)?;
+        Ok(())
+    }
+
+    /// Writes the frames recorded so far (`S`) as `softsub run` would, to
+    /// `<SceneName>Sim/` beside the scene (or `out`). Returns the folder and the files.
+    pub fn save(&self, out: Option<PathBuf>) -> Result<(PathBuf, u64), crate::output::OutputError> {
+        let scene = &self.initial.scene;
+        let layout = OutputLayout::new(
+            &self.scene_path,
+            &scene.name,
+            scene.frames_per_second,
+            out,
+            OutputFormats::default(),
+        )?;
+        layout.prepare()?;
+        let meshes: Vec<(&str, &crate::mesh::Mesh)> = self
+            .initial
+            .bodies
+            .iter()
+            .map(|b| (b.body.name.as_str(), &*b.mesh))
+            .collect();
+        let (mut files, _) = crate::output::geo::write_object_meshes(&layout, &meshes)?;
+        for r in &self.recorded {
+            files += write_frame_files(&layout, r)? as u64;
+        }
+        Ok((layout.sim_dir().to_path_buf(), files))
+    }
+
+    /// Particle-substeps per second since the (re)start.
+    pub fn throughput(&self) -> f64 {
+        if self.work.1 > 0.0 {
+            self.work.0 / self.work.1
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Carries out `cmd` on `session`; returns a line for the log (or `None`), and whether
+/// to quit. The window calls exactly this.
+pub fn apply(cmd: Command, session: &mut Session) -> Result<(Option<String>, bool), anyhow::Error> {
+    Ok(match cmd {
+        Command::None => (None, false),
+        Command::Quit => (None, true),
+        Command::Restart => {
+            session.restart()?;
+            (Some("restarted at frame 0".into()), false)
+        }
+        Command::Save => {
+            let (dir, files) = session.save(None)?;
+            (
+                Some(format!(
+                    "wrote {} recorded frames ({files} files) to {}",
+                    session.recorded.len(),
+                    dir.display()
+                )),
+                false,
+            )
+        }
+    })
+}
+
+/// The window title: scene, frame, frames/s, particle-substeps/s, and the state.
+pub fn title(
+    scene: &str,
+    frame: u32,
+    fps: f64,
+    pss: f64,
+    paused: bool,
+    diverged: Option<&str>,
+) -> String {
+    let state = match (diverged, paused) {
+        (Some(d), _) => format!(" — STOPPED: {d}"),
+        (None, true) => " — paused".to_string(),
+        _ => String::new(),
+    };
+    format!(
+        "softsub view {scene} — frame {frame} — {fps:.1} frames/s — {pss:.3e} particle-substeps/s{state}"
+    )
+}
+
+/// Whether a display is reachable (an X11 `DISPLAY`; the viewer is built for X11).
+pub fn display_available() -> bool {
+    std::env::var_os("DISPLAY").is_some_and(|d| !d.is_empty())
+}
+
+/// The error when there is no display.
+pub const NO_DISPLAY: &str = "no display to open a window on (DISPLAY is not set; the viewer needs X11, e.g. `xvfb-run softsub view ...` on a headless machine); to draw frames without a window use `softsub render SCENE`";
+
+mod window {
+    use super::*;
+    use winit::application::ApplicationHandler;
+    use winit::event::{ElementState, MouseButton, WindowEvent};
+    use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+    use winit::keyboard::{KeyCode, PhysicalKey};
+    use winit::window::{Window, WindowId};
+
+    struct Gpu {
+        ctx: crate::gpu::context::GpuContext,
+        surface: wgpu::Surface<'static>,
+        config: wgpu::SurfaceConfiguration,
+        renderer: Renderer,
+    }
+
+    pub(super) struct App {
+        pub session: Session,
+        pub controls: Controls,
+        pub camera: Camera,
+        pub scene: RenderScene,
+        pub size: (u32, u32),
+        pub exit_after: Option<u32>,
+        pub screenshot: Option<PathBuf>,
+        pub error: Option<anyhow::Error>,
+        window: Option<Arc<Window>>,
+        gpu: Option<Gpu>,
+        simulated: u32,
+        last_tick: Instant,
+        fps: (Instant, u32, f64),
+    }
+
+    fn key_of(code: KeyCode) -> Option<Key> {
+        Some(match code {
+            KeyCode::ArrowUp => Key::Up,
+            KeyCode::ArrowDown => Key::Down,
+            KeyCode::ArrowLeft => Key::Left,
+            KeyCode::ArrowRight => Key::Right,
+            KeyCode::KeyR => Key::R,
+            KeyCode::KeyS => Key::S,
+            KeyCode::Space => Key::Space,
+            KeyCode::Period | KeyCode::NumpadDecimal => Key::Period,
+            KeyCode::Escape => Key::Escape,
+            _ => return None,
+        })
+    }
+
+    impl App {
+        pub fn new(
+            session: Session,
+            camera: Camera,
+            scene: RenderScene,
+            size: (u32, u32),
+            exit_after: Option<u32>,
+            screenshot: Option<PathBuf>,
+        ) -> App {
+            let (lo, hi) = scene.bounds();
+            App {
+                session,
+                controls: Controls::new((hi - lo).length()),
+                camera,
+                scene,
+                size,
+                exit_after,
+                screenshot,
+                error: None,
+                window: None,
+                gpu: None,
+                simulated: 0,
+                last_tick: Instant::now(),
+                fps: (Instant::now(), 0, 0.0),
+            }
+        }
+
+        fn fail(&mut self, el: &ActiveEventLoop, e: anyhow::Error) {
+            self.error = Some(e);
+            el.exit();
+        }
+
+        fn open(&mut self, el: &ActiveEventLoop) -> anyhow::Result<()> {
+            let attrs = Window::default_attributes()
+                .with_title(format!("softsub view {}", self.scene.name))
+                .with_inner_size(winit::dpi::PhysicalSize::new(self.size.0, self.size.1));
+            let window = Arc::new(el.create_window(attrs)?);
+            let instance = crate::gpu::context::instance();
+            let surface = instance.create_surface(window.clone())?;
+            let adapter =
+                pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter: false,
+                    compatible_surface: Some(&surface),
+                    apply_limit_buckets: false,
+                }))
+                .map_err(|e| RenderError::NoAdapter(format!("{NO_ADAPTER_HINT} ({e})")))?;
+            let ctx = crate::gpu::context::GpuContext::from_adapter(adapter)
+                .map_err(|e| RenderError::Gpu(e.to_string()))?;
+            let size = window.inner_size();
+            let caps = surface.get_capabilities(&ctx.adapter);
+            let mut config = surface
+                .get_default_config(&ctx.adapter, size.width.max(1), size.height.max(1))
+                .ok_or_else(|| {
+                    RenderError::Gpu("the window's surface is not supported by the adapter".into())
+                })?;
+            if let Some(f) = caps.formats.iter().find(|f| f.is_srgb()) {
+                config.format = *f;
+            }
+            if caps.usages.contains(wgpu::TextureUsages::COPY_SRC) {
+                config.usage |= wgpu::TextureUsages::COPY_SRC;
+            }
+            surface.configure(&ctx.device, &config);
+            let mut renderer = Renderer::new(&ctx, config.format);
+            renderer.set_scene(&self.scene);
+            log::info!(
+                "view: {} on {} ({:?}, {}x MSAA)",
+                self.scene.name,
+                ctx.info.name,
+                config.format,
+                renderer.samples()
+            );
+            self.gpu = Some(Gpu {
+                ctx,
+                surface,
+                config,
+                renderer,
+            });
+            window.request_redraw();
+            self.window = Some(window);
+            Ok(())
+        }
+
+        fn command(&mut self, el: &ActiveEventLoop, cmd: Command) {
+            match apply(cmd, &mut self.session) {
+                Ok((msg, quit)) => {
+                    if let Some(m) = msg {
+                        log::info!("{m}");
+                    }
+                    if quit {
+                        el.exit();
+                    }
+                }
+                Err(e) => log::error!("{e:#}"),
+            }
+        }
+
+        fn redraw(&mut self, el: &ActiveEventLoop) -> anyhow::Result<()> {
+            let now = Instant::now();
+            let dt = (now - self.last_tick).as_secs_f64().min(0.1);
+            self.last_tick = now;
+            self.controls.tick(dt, &mut self.camera);
+            let mut last = false;
+            if self.session.diverged.is_none() && self.controls.should_advance() {
+                if let Err(e) = self.session.advance() {
+                    log::error!("the simulation stopped: {e}");
+                }
+                self.simulated += 1;
+                self.fps.1 += 1;
+                last = self.exit_after.is_some_and(|n| self.simulated >= n);
+            }
+            let frame_data = self.scene.frame(self.session.current())?;
+            let Some(gpu) = self.gpu.as_mut() else {
+                return Ok(());
+            };
+            gpu.renderer.upload(&frame_data);
+            let tex = match gpu.surface.get_current_texture() {
+                wgpu::CurrentSurfaceTexture::Success(t)
+                | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
+                wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                    gpu.surface.configure(&gpu.ctx.device, &gpu.config);
+                    return Ok(());
+                }
+                _ => return Ok(()),
+            };
+            let view = tex.texture.create_view(&Default::default());
+            let (w, h) = (gpu.config.width, gpu.config.height);
+            let mut enc = gpu.ctx.device.create_command_encoder(&Default::default());
+            gpu.renderer.encode(&mut enc, &view, w, h, &self.camera);
+            let shot = match (&self.screenshot, last) {
+                (Some(_), true) => {
+                    if !gpu.config.usage.contains(wgpu::TextureUsages::COPY_SRC) {
+                        anyhow::bail!(
+                            "this window's surface cannot be read back for --screenshot; use `softsub render`"
+                        );
+                    }
+                    let buf = gpu.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("screenshot"),
+                        size: padded_row(w) as u64 * h as u64,
+                        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    });
+                    enc.copy_texture_to_buffer(
+                        wgpu::TexelCopyTextureInfo {
+                            texture: &tex.texture,
+                            mip_level: 0,
+                            origin: wgpu::Origin3d::ZERO,
+                            aspect: wgpu::TextureAspect::All,
+                        },
+                        wgpu::TexelCopyBufferInfo {
+                            buffer: &buf,
+                            layout: wgpu::TexelCopyBufferLayout {
+                                offset: 0,
+                                bytes_per_row: Some(padded_row(w)),
+                                rows_per_image: Some(h),
+                            },
+                        },
+                        wgpu::Extent3d {
+                            width: w,
+                            height: h,
+                            depth_or_array_layers: 1,
+                        },
+                    );
+                    Some(buf)
+                }
+                _ => None,
+            };
+            gpu.ctx.queue.submit([enc.finish()]);
+            if let (Some(buf), Some(path)) = (shot, &self.screenshot) {
+                let data = map_read(&gpu.ctx, &buf)?;
+                let bgra = matches!(
+                    gpu.config.format,
+                    wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+                );
+                unpad(&data, w, h, bgra).write_png(path)?;
+                log::info!("screenshot written to {}", path.display());
+            }
+            gpu.ctx.queue.present(tex);
+            let secs = (now - self.fps.0).as_secs_f64();
+            if secs >= 0.5 {
+                self.fps = (now, 0, self.fps.1 as f64 / secs);
+            }
+            if let Some(win) = &self.window {
+                win.set_title(&title(
+                    &self.scene.name,
+                    self.session.frame(),
+                    self.fps.2,
+                    self.session.throughput(),
+                    self.controls.paused,
+                    self.session.diverged.as_deref(),
+                ));
+                win.request_redraw();
+            }
+            if last {
+                el.exit();
+            }
+            Ok(())
+        }
+    }
+
+    impl ApplicationHandler for App {
+        fn resumed(&mut self, el: &ActiveEventLoop) {
+            if self.window.is_none() {
+                if let Err(e) = self.open(el) {
+                    self.fail(el, e);
+                }
+            }
+        }
+
+        fn window_event(&mut self, el: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+            match event {
+                WindowEvent::CloseRequested => el.exit(),
+                WindowEvent::Resized(s) => {
+                    if let Some(g) = self.gpu.as_mut() {
+                        if s.width > 0 && s.height > 0 {
+                            g.config.width = s.width;
+                            g.config.height = s.height;
+                            g.surface.configure(&g.ctx.device, &g.config);
+                        }
+                    }
+                }
+                WindowEvent::KeyboardInput { event, .. } => {
+                    if let PhysicalKey::Code(code) = event.physical_key {
+                        if let Some(k) = key_of(code) {
+                            let input = match event.state {
+                                ElementState::Pressed if event.repeat => return,
+                                ElementState::Pressed => Input::KeyDown(k),
+                                ElementState::Released => Input::KeyUp(k),
+                            };
+                            let cmd = self.controls.handle(input, &mut self.camera);
+                            self.command(el, cmd);
+                        }
+                    }
+                }
+                WindowEvent::MouseInput {
+                    state,
+                    button: MouseButton::Left,
+                    ..
+                } => {
+                    let input = match state {
+                        ElementState::Pressed => Input::MouseDown,
+                        ElementState::Released => Input::MouseUp,
+                    };
+                    self.controls.handle(input, &mut self.camera);
+                }
+                WindowEvent::CursorMoved { position, .. } => {
+                    self.controls
+                        .handle(Input::MouseMove(position.x, position.y), &mut self.camera);
+                }
+                WindowEvent::RedrawRequested => {
+                    if let Err(e) = self.redraw(el) {
+                        self.fail(el, e);
+                    }
+                }
+                _ => {}
+            }
+        }
+
+        fn about_to_wait(&mut self, _el: &ActiveEventLoop) {
+            if let Some(w) = &self.window {
+                w.request_redraw();
+            }
+        }
+    }
+
+    /// Runs the window until it closes.
+    pub(super) fn run(mut app: App) -> anyhow::Result<App> {
+        let event_loop = {
+            let mut b = EventLoop::builder();
+            #[cfg(all(unix, not(target_os = "macos")))]
+            {
+                use winit::platform::x11::EventLoopBuilderExtX11;
+                b.with_any_thread(true);
+            }
+            b.build()
+                .map_err(|e| anyhow::anyhow!("{NO_DISPLAY} ({e})"))?
+        };
+        event_loop.set_control_flow(ControlFlow::Poll);
+        event_loop.run_app(&mut app)?;
+        Ok(app)
+    }
+}
+
+/// `softsub view SCENE`.
+pub fn view(args: ViewArgs) -> anyhow::Result<()> {
+    let (w, h) = parse_size(&args.size)?;
+    if !display_available() {
+        anyhow::bail!(NO_DISPLAY);
+    }
+    let scene = crate::scene::load_scene(&args.scene)?;
+    let world = World::from_scene(
+        scene,
+        WorldOptions {
+            substeps: args.substeps,
+            ..Default::default()
+        },
+    )?;
+    let options = SolverOptions {
+        backend: args.backend,
+        ..Default::default()
+    };
+    crate::solver::check_memory(&world, &options)?;
+    let scene = RenderScene::new(&world);
+    let camera = Camera::from_scene(
+        &world.scene,
+        scene.bounds(),
+        w as f64 / h as f64,
+        &CameraOverrides::default(),
+    );
+    let session = Session::new(world, options, &args.scene)?;
+    log::info!(
+        "{}: {} particles, {}",
+        session.world().scene.name,
+        session.world().particle_count(),
+        session.solver.describe()
+    );
+    let app = window::App::new(
+        session,
+        camera,
+        scene,
+        (w, h),
+        args.exit_after,
+        args.screenshot,
+    );
+    let app = window::run(app)?;
+    if let Some(e) = app.error {
+        return Err(e);
+    }
+    if let Some(d) = &app.session.diverged {
+        anyhow::bail!("the simulation diverged and stopped: {d}");
+    }
+    println!(
+        "view: {} frames simulated, last frame {}",
+        app.session.recorded.len() - 1,
+        app.session.frame()
+    );
+    Ok(())
 }
