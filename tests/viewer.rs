@@ -131,7 +131,7 @@ fn r_restarts_at_the_initial_frame_and_s_writes_the_frames_recorded_so_far() {
     assert_eq!(s.current(), &initial);
     s.advance().unwrap();
     assert_eq!(s.frame(), 1);
-    assert_eq!(apply(Command::Quit, &mut s).unwrap().1, true);
+    assert!(apply(Command::Quit, &mut s).unwrap().1);
 }
 
 #[test]

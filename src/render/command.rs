@@ -74,10 +74,10 @@ fn overrides(args: &RenderArgs) -> anyhow::Result<CameraOverrides> {
             anyhow::bail!("{name}: must be a finite number of degrees");
         }
     }
-    if let Some(f) = args.fov {
-        if !(f > 0.0 && f < 180.0) {
-            anyhow::bail!("--fov {f}: the field of view must be in (0, 180) degrees");
-        }
+    if let Some(f) = args.fov
+        && !(f > 0.0 && f < 180.0)
+    {
+        anyhow::bail!("--fov {f}: the field of view must be in (0, 180) degrees");
     }
     Ok(CameraOverrides {
         eye,
@@ -157,7 +157,7 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
     let result = render_simulated(solver.as_mut(), &frames, &mut painter, |_| pb.inc(1));
     pb.finish_and_clear();
     result.with_context(|| format!("rendering {}", scene_path.display()))?;
-    finish(&painter, args.sheet.as_ref(), &out_dir, start)
+    finish(&painter, args.sheet.as_ref(), &out_dir, start, true)
 }
 
 /// Writes the sheet (when asked) and prints the summary.
@@ -166,6 +166,7 @@ pub(super) fn finish(
     sheet: Option<&PathBuf>,
     out_dir: &std::path::Path,
     start: Instant,
+    simulated: bool,
 ) -> anyhow::Result<()> {
     if let Some(p) = sheet {
         painter.write_sheet(p)?;
@@ -173,9 +174,14 @@ pub(super) fn finish(
     let secs = start.elapsed().as_secs_f64();
     let n = painter.written.len();
     println!(
-        "{n} frames drawn into {} in {secs:.2} s ({:.3} s per frame){}",
+        "{n} frames drawn into {} in {secs:.2} s ({:.3} s per frame{}){}",
         out_dir.display(),
         secs / n.max(1) as f64,
+        if simulated {
+            ", simulation included"
+        } else {
+            ""
+        },
         sheet.map_or(String::new(), |p| format!(
             ", contact sheet {}",
             p.display()

@@ -11,8 +11,10 @@
 //! - [`renderer::Renderer`]: the pipelines, drawing into any colour target;
 //!   [`renderer::Offscreen`]: render to a texture and read back an [`Image`];
 //! - [`sheet::contact_sheet`]: a grid of thumbnails with frame numbers;
-//! - [`job::render_frames`]: what `softsub render` does (simulate or read recorded
-//!   frames, draw each, write `DIR/<SceneName>.<frame4>.png` atomically);
+//! - [`job::render_simulated`] and [`job::render_records`]: what `softsub render` does
+//!   (simulate, or read recorded frames with [`recorded_input::SimFolder`], draw each,
+//!   write `DIR/<SceneName>.<frame4>.png` atomically); [`command`] holds the
+//!   subcommands' arguments;
 //! - [`viewer::view`]: what `softsub view` does (a winit window, live simulation, the
 //!   thesis's keys through [`viewer::Controls`], window-free and tested).
 //!

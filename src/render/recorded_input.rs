@@ -285,5 +285,5 @@ pub fn render_recorded_dir(
     );
     pb.finish_and_clear();
     result.with_context(|| format!("rendering {}", folder.dir.display()))?;
-    finish(&painter, args.sheet.as_ref(), &out_dir, start)
+    finish(&painter, args.sheet.as_ref(), &out_dir, start, false)
 }

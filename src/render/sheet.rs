@@ -132,9 +132,9 @@ mod tests {
 
     #[test]
     fn digits_are_distinct_and_drawn() {
-        for a in 0..10 {
-            for b in 0..a {
-                assert_ne!(DIGITS[a], DIGITS[b], "{a} and {b} look alike");
+        for (a, da) in DIGITS.iter().enumerate() {
+            for (b, db) in DIGITS.iter().enumerate().take(a) {
+                assert_ne!(da, db, "{a} and {b} look alike");
             }
         }
         let mut img = Image::filled(40, 20, [0, 0, 0, 255]);

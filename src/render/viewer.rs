@@ -584,10 +584,10 @@ mod window {
 
     impl ApplicationHandler for App {
         fn resumed(&mut self, el: &ActiveEventLoop) {
-            if self.window.is_none() {
-                if let Err(e) = self.open(el) {
-                    self.fail(el, e);
-                }
+            if self.window.is_none()
+                && let Err(e) = self.open(el)
+            {
+                self.fail(el, e);
             }
         }
 
@@ -595,25 +595,26 @@ mod window {
             match event {
                 WindowEvent::CloseRequested => el.exit(),
                 WindowEvent::Resized(s) => {
-                    if let Some(g) = self.gpu.as_mut() {
-                        if s.width > 0 && s.height > 0 {
-                            g.config.width = s.width;
-                            g.config.height = s.height;
-                            g.surface.configure(&g.ctx.device, &g.config);
-                        }
+                    if let Some(g) = self.gpu.as_mut()
+                        && s.width > 0
+                        && s.height > 0
+                    {
+                        g.config.width = s.width;
+                        g.config.height = s.height;
+                        g.surface.configure(&g.ctx.device, &g.config);
                     }
                 }
                 WindowEvent::KeyboardInput { event, .. } => {
-                    if let PhysicalKey::Code(code) = event.physical_key {
-                        if let Some(k) = key_of(code) {
-                            let input = match event.state {
-                                ElementState::Pressed if event.repeat => return,
-                                ElementState::Pressed => Input::KeyDown(k),
-                                ElementState::Released => Input::KeyUp(k),
-                            };
-                            let cmd = self.controls.handle(input, &mut self.camera);
-                            self.command(el, cmd);
-                        }
+                    if let PhysicalKey::Code(code) = event.physical_key
+                        && let Some(k) = key_of(code)
+                    {
+                        let input = match event.state {
+                            ElementState::Pressed if event.repeat => return,
+                            ElementState::Pressed => Input::KeyDown(k),
+                            ElementState::Released => Input::KeyUp(k),
+                        };
+                        let cmd = self.controls.handle(input, &mut self.camera);
+                        self.command(el, cmd);
                     }
                 }
                 WindowEvent::MouseInput {
