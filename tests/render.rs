@@ -549,7 +549,7 @@ fn a_range_past_the_last_recorded_frame_is_refused() {
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("past the last frame"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("last recorded frame"));
     assert!(!tmp.path().join("quickRender").exists());
 }
 

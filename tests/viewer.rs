@@ -6,9 +6,9 @@
 //! prints a skip message and passes, except when `CI` is set: then it fails.
 
 use glam::DVec3;
+use softsub::backend::solver::{Backend, SolverOptions};
 use softsub::render::camera::Camera;
 use softsub::render::viewer::{Command, Controls, Input, Key, Session, apply, title};
-use softsub::solver::{Backend, SolverOptions};
 use softsub::world::World;
 use std::path::Path;
 

@@ -45,6 +45,25 @@ pub struct CameraOverrides {
     pub fov: Option<f64>,
 }
 
+/// A point on the command line: `X,Y,Z` (three finite numbers, length).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointArg(pub [f64; 3]);
+
+impl std::str::FromStr for PointArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| format!("`{s}`: expected X,Y,Z (three numbers)"))?;
+        match v[..] {
+            [x, y, z] if v.iter().all(|a| a.is_finite()) => Ok(PointArg([x, y, z])),
+            _ => Err(format!("`{s}`: expected X,Y,Z (three finite numbers)")),
+        }
+    }
+}
+
 impl Camera {
     fn angles(&self) -> (f64, f64) {
         (

@@ -1,15 +1,20 @@
-//! The `render` and `view` subcommands' arguments and what they do (the CLI registers
-//! them in `crate::cli`).
+//! The `render` subcommand: its arguments and what it does (the CLI registers it in
+//! `crate::cli`).
 //!
-//! Entry points: [`RenderArgs`] / [`render_command`], [`ViewArgs`] / [`view_command`].
+//! Entry points: [`RenderArgs`] / [`render_command`] (a scene, simulated on the fly, or a
+//! recorded run's folder through [`crate::recorded::RecordedRun`]). `view`'s are in
+//! [`super::viewer`].
 
 use super::camera::CameraOverrides;
 use super::job::{
-    FramePainter, FrameSpan, RenderSettings, default_out_dir, render_simulated, select_frames,
+    FramePainter, RenderSettings, default_out_dir, every_kth, render_records, render_simulated,
+    select_frames,
 };
 use super::parse_size;
+use crate::backend::factory::create_solver;
+use crate::backend::solver::{Backend, SolverOptions};
+use crate::recorded::RecordedRun;
 use crate::scene::load_scene;
-use crate::solver::{Backend, SolverOptions, create_solver};
 use crate::world::{World, WorldOptions};
 use anyhow::Context;
 use clap::Args;
@@ -28,7 +33,7 @@ pub struct RenderArgs {
     pub scene: Option<PathBuf>,
     /// Frames to draw, inclusive: `A..B` or `A` (default: all, 0 = the initial state).
     #[arg(long)]
-    pub frames: Option<FrameSpan>,
+    pub frames: Option<crate::recorded::FrameRange>,
     /// Draw every K-th frame of the range, from its first.
     #[arg(long, default_value_t = 1)]
     pub every: u32,
@@ -43,7 +48,7 @@ pub struct RenderArgs {
     pub sheet: Option<PathBuf>,
     /// Camera position `X,Y,Z` (overrides the scene's `Camera/@Eye`).
     #[arg(long, allow_hyphen_values = true)]
-    pub eye: Option<crate::cli::List<f64>>,
+    pub eye: Option<super::camera::PointArg>,
     /// Camera `HorizontalAngle` (degrees; positive turns left).
     #[arg(long, allow_hyphen_values = true)]
     pub yaw: Option<f64>,
@@ -62,13 +67,7 @@ pub struct RenderArgs {
 }
 
 fn overrides(args: &RenderArgs) -> anyhow::Result<CameraOverrides> {
-    let eye = match &args.eye {
-        Some(l) if l.0.len() == 3 && l.0.iter().all(|v| v.is_finite()) => {
-            Some([l.0[0], l.0[1], l.0[2]])
-        }
-        Some(l) => anyhow::bail!("--eye {:?}: expected three finite numbers X,Y,Z", l.0),
-        None => None,
-    };
+    let eye = args.eye.map(|p| p.0);
     for (name, v) in [("--yaw", args.yaw), ("--pitch", args.pitch)] {
         if v.is_some_and(|v| !v.is_finite()) {
             anyhow::bail!("{name}: must be a finite number of degrees");
@@ -106,9 +105,7 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
     let (width, height) = parse_size(&args.size)?;
     let overrides = overrides(&args)?;
     if args.input.is_dir() {
-        return super::recorded_input::render_recorded_dir(
-            &args, width, height, overrides, multi, quiet,
-        );
+        return render_recorded_dir(&args, width, height, overrides, multi, quiet);
     }
     let scene_path = &args.input;
     let scene = load_scene(scene_path)?;
@@ -123,7 +120,7 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
         backend: args.backend,
         ..Default::default()
     };
-    crate::solver::check_memory(&world, &options)?;
+    crate::backend::memory::check_memory(&world, &options)?;
     let name = world.scene.name.clone();
     let frames = select_frames(
         args.frames,
@@ -190,29 +187,44 @@ pub(super) fn finish(
     Ok(())
 }
 
-/// `softsub view`.
-#[derive(Debug, Args)]
-pub struct ViewArgs {
-    /// The `.scene` file.
-    pub scene: PathBuf,
-    /// Simulating backend: auto, cpu or gpu.
-    #[arg(long, default_value = "auto")]
-    pub backend: Backend,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
-    pub substeps: Option<u32>,
-    /// Close the window after this many simulated frames (scripted use and tests).
-    #[arg(long)]
-    pub exit_after: Option<u32>,
-    /// Write the window's last image to this PNG when it closes.
-    #[arg(long)]
-    pub screenshot: Option<PathBuf>,
-    /// Window size in pixels, `WIDTHxHEIGHT`.
-    #[arg(long, default_value = "960x540")]
-    pub size: String,
-}
-
-/// `softsub view`.
-pub fn view_command(args: ViewArgs) -> anyhow::Result<()> {
-    super::viewer::view(args)
+/// `softsub render DIR`: the folder's frames in `--frames` (all by default), every
+/// `--every`-th from the first; a frame asked for but not recorded is an error, before
+/// anything is written.
+pub fn render_recorded_dir(
+    args: &RenderArgs,
+    width: u32,
+    height: u32,
+    overrides: CameraOverrides,
+    multi: &indicatif::MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let run = RecordedRun::open(&args.input, args.scene.as_deref())?;
+    let wanted = every_kth(&run.select(args.frames)?, args.every)?;
+    let world = World::from_scene(run.scene.clone(), WorldOptions::default())?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out_dir(&run.scene_path, &run.scene.name));
+    let settings = RenderSettings {
+        width,
+        height,
+        out_dir: out_dir.clone(),
+        overrides,
+        sheet: args.sheet.is_some(),
+    };
+    let mut painter = FramePainter::new(&world, settings)?;
+    let start = std::time::Instant::now();
+    let pb = bar(multi, quiet, wanted.len());
+    let result = render_records(
+        &wanted,
+        |f| {
+            run.read_frame(f)
+                .map_err(|e| super::RenderError::Args(e.to_string()))
+        },
+        &mut painter,
+        |_| pb.inc(1),
+    );
+    pb.finish_and_clear();
+    result.with_context(|| format!("rendering {}", run.sim_dir.display()))?;
+    finish(&painter, args.sheet.as_ref(), &out_dir, start, false)
 }

@@ -2,7 +2,8 @@
 //! one PNG per frame, `DIR/<SceneName>.<frame4>.png`, written atomically, and an
 //! optional contact sheet.
 //!
-//! Entry points: [`FrameSpan`] (`A..B` inclusive, or `A`), [`select_frames`],
+//! Entry points: [`select_frames`] and [`every_kth`] (frames of an inclusive
+//! [`FrameRange`], `A..B`),
 //! [`FramePainter`] (device, renderer, camera, output folder: records in, PNGs out),
 //! [`render_simulated`] (a [`Solver`] stepped frame by frame, each state read back as a
 //! snapshot and drawn; with the GPU solver this is a read-back per frame, not a draw
@@ -14,45 +15,26 @@ use super::renderer::{Offscreen, open_device};
 use super::scene::RenderScene;
 use super::sheet::{THUMB_WIDTH, contact_sheet, thumbnail};
 use super::{Image, RenderError};
-use crate::diagnostics::{HealthBounds, check_health};
+use crate::analysis::health::{HealthBounds, check_health};
+use crate::backend::error::SimError;
+use crate::backend::solver::Solver;
 use crate::output::FrameRecord;
-use crate::solver::{SimError, Solver};
+use crate::recorded::FrameRange;
 use crate::world::World;
 use std::path::{Path, PathBuf};
 
-/// An inclusive range of frame numbers: `A..B`, or `A` alone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct FrameSpan {
-    pub first: u32,
-    pub last: u32,
-}
-
-impl std::str::FromStr for FrameSpan {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        let num = |t: &str| {
-            t.trim()
-                .parse::<u32>()
-                .map_err(|_| format!("frames `{s}`: expected A..B or A (whole numbers)"))
-        };
-        let (first, last) = match s.split_once("..") {
-            Some((a, b)) => (num(a)?, num(b)?),
-            None => {
-                let a = num(s)?;
-                (a, a)
-            }
-        };
-        if first > last {
-            return Err(format!("frames `{s}`: the first frame is after the last"));
-        }
-        Ok(FrameSpan { first, last })
+/// Every `every`-th of `frames`, from the first.
+pub fn every_kth(frames: &[u32], every: u32) -> Result<Vec<u32>, RenderError> {
+    if every == 0 {
+        return Err(RenderError::Args("--every 0: must be at least 1".into()));
     }
+    Ok(frames.iter().copied().step_by(every as usize).collect())
 }
 
 /// The frames of `span` (default `0..=last_available`) taking every `every`-th from its
 /// first; each must exist (`<= last_available`).
 pub fn select_frames(
-    span: Option<FrameSpan>,
+    span: Option<FrameRange>,
     every: u32,
     last_available: u32,
     what: &str,
@@ -60,7 +42,7 @@ pub fn select_frames(
     if every == 0 {
         return Err(RenderError::Args("--every 0: must be at least 1".into()));
     }
-    let span = span.unwrap_or(FrameSpan {
+    let span = span.unwrap_or(FrameRange {
         first: 0,
         last: last_available,
     });
@@ -189,7 +171,7 @@ pub fn render_simulated(
                 wanted.next();
             }
             if wanted.peek() == Some(&s.frame) {
-                painter.paint(&s.to_frame_record(&world))?;
+                painter.paint(&FrameRecord::from_snapshot(&s, &world))?;
                 progress(s.frame);
                 wanted.next();
             }

@@ -12,7 +12,7 @@
 //!   [`renderer::Offscreen`]: render to a texture and read back an [`Image`];
 //! - [`sheet::contact_sheet`]: a grid of thumbnails with frame numbers;
 //! - [`job::render_simulated`] and [`job::render_records`]: what `softsub render` does
-//!   (simulate, or read recorded frames with [`recorded_input::SimFolder`], draw each,
+//!   (simulate, or read recorded frames with [`crate::recorded::RecordedRun`], draw each,
 //!   write `DIR/<SceneName>.<frame4>.png` atomically); [`command`] holds the
 //!   subcommands' arguments;
 //! - [`viewer::view`]: what `softsub view` does (a winit window, live simulation, the
@@ -31,7 +31,6 @@ pub mod job;
 pub mod lines;
 pub mod meshes;
 pub mod particles;
-pub mod recorded_input;
 pub mod renderer;
 pub mod scene;
 pub mod sheet;

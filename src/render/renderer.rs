@@ -19,8 +19,8 @@ use super::lines::{LinePipeline, box_edges};
 use super::meshes::MeshPipeline;
 use super::particles::ParticlePipeline;
 use super::scene::{FrameData, RenderScene};
-use crate::gpu::GpuError;
-use crate::gpu::context::GpuContext;
+use crate::backend::error::GpuError;
+use crate::backend::gpu::context::GpuContext;
 
 /// Opacity of a reflective floor over its reflection (the reflection shows at
 /// `1 - alpha`).

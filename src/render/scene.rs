@@ -78,7 +78,7 @@ impl FrameData {
     }
 }
 
-fn flat(mesh: &crate::mesh::Mesh) -> Vec<[f32; 6]> {
+fn flat(mesh: &crate::geometry::mesh::Mesh) -> Vec<[f32; 6]> {
     let mut out = Vec::with_capacity(mesh.triangles.len() * 3);
     for t in &mesh.triangles {
         let p = t.map(|i| DVec3::from(mesh.vertices[i as usize]));

@@ -12,14 +12,17 @@
 //! memory) to `<SceneName>Sim/`; Space pauses, `.` advances one frame, Esc quits.
 
 use super::camera::{Camera, CameraOverrides, MAX_PITCH};
-use super::command::ViewArgs;
 use super::renderer::{NO_ADAPTER_HINT, Renderer, map_read, padded_row, unpad};
 use super::scene::RenderScene;
 use super::{RenderError, parse_size};
-use crate::diagnostics::{HealthBounds, check_health};
+use crate::analysis::health::{HealthBounds, check_health};
+use crate::backend::error::SimError;
+use crate::backend::factory::create_solver;
+use crate::backend::solver::Backend;
+use crate::backend::solver::{Solver, SolverOptions};
 use crate::output::{FrameRecord, OutputFormats, OutputLayout, write_frame_files};
-use crate::solver::{SimError, Solver, SolverOptions, create_solver};
 use crate::world::{World, WorldOptions};
+use clap::Args;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -196,7 +199,8 @@ impl Session {
             work: (0.0, 0.0),
         };
         let first = s.solver.snapshot_now(0)?;
-        s.recorded.push(first.to_frame_record(&s.initial));
+        s.recorded
+            .push(FrameRecord::from_snapshot(&first, &s.initial));
         Ok(s)
     }
 
@@ -224,7 +228,7 @@ impl Session {
         }
         let f = self.frame() + 1;
         let start = Instant::now();
-        let result = (|| -> Result<crate::solver::Snapshot, SimError> {
+        let result = (|| -> Result<crate::backend::solver::Snapshot, SimError> {
             self.solver.step_frame(f)?;
             let s = self.solver.snapshot_now(f)?;
             check_health(&self.initial, &s, &self.bounds)?;
@@ -234,7 +238,8 @@ impl Session {
             Ok(s) => {
                 self.work.0 += self.initial.particle_count() as f64 * self.initial.substeps as f64;
                 self.work.1 += start.elapsed().as_secs_f64();
-                self.recorded.push(s.to_frame_record(&self.initial));
+                self.recorded
+                    .push(FrameRecord::from_snapshot(&s, &self.initial));
                 Ok(())
             }
             Err(e) => {
@@ -262,7 +267,7 @@ impl Session {
             OutputFormats::default(),
         )?;
         layout.prepare()?;
-        let meshes: Vec<(&str, &crate::mesh::Mesh)> = self
+        let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = self
             .initial
             .bodies
             .iter()
@@ -345,7 +350,7 @@ mod window {
     use winit::window::{Window, WindowId};
 
     struct Gpu {
-        ctx: crate::gpu::context::GpuContext,
+        ctx: crate::backend::gpu::context::GpuContext,
         surface: wgpu::Surface<'static>,
         config: wgpu::SurfaceConfiguration,
         renderer: Renderer,
@@ -419,7 +424,7 @@ mod window {
                 .with_title(format!("softsub view {}", self.scene.name))
                 .with_inner_size(winit::dpi::PhysicalSize::new(self.size.0, self.size.1));
             let window = Arc::new(el.create_window(attrs)?);
-            let instance = crate::gpu::context::instance();
+            let instance = crate::backend::gpu::context::instance();
             let surface = instance.create_surface(window.clone())?;
             let adapter =
                 pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
@@ -429,7 +434,7 @@ mod window {
                     apply_limit_buckets: false,
                 }))
                 .map_err(|e| RenderError::NoAdapter(format!("{NO_ADAPTER_HINT} ({e})")))?;
-            let ctx = crate::gpu::context::GpuContext::from_adapter(adapter)
+            let ctx = crate::backend::gpu::context::GpuContext::from_adapter(adapter)
                 .map_err(|e| RenderError::Gpu(e.to_string()))?;
             let size = window.inner_size();
             let caps = surface.get_capabilities(&ctx.adapter);
@@ -666,6 +671,28 @@ mod window {
     }
 }
 
+/// `softsub view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// The `.scene` file.
+    pub scene: PathBuf,
+    /// Simulating backend: auto, cpu or gpu.
+    #[arg(long, default_value = "auto")]
+    pub backend: Backend,
+    /// Updates per frame (overrides the scene's `Substeps`).
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// Close the window after this many simulated frames (scripted use and tests).
+    #[arg(long)]
+    pub exit_after: Option<u32>,
+    /// Write the window's last image to this PNG when it closes.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Window size in pixels, `WIDTHxHEIGHT`.
+    #[arg(long, default_value = "960x540")]
+    pub size: String,
+}
+
 /// `softsub view SCENE`.
 pub fn view(args: ViewArgs) -> anyhow::Result<()> {
     let (w, h) = parse_size(&args.size)?;
@@ -684,7 +711,7 @@ pub fn view(args: ViewArgs) -> anyhow::Result<()> {
         backend: args.backend,
         ..Default::default()
     };
-    crate::solver::check_memory(&world, &options)?;
+    crate::backend::memory::check_memory(&world, &options)?;
     let scene = RenderScene::new(&world);
     let camera = Camera::from_scene(
         &world.scene,
