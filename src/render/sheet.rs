@@ -149,23 +149,26 @@ mod tests {
 
     #[test]
     fn sheet_has_a_cell_per_frame() {
-        let t = Image::filled(10, 6, [200, 0, 0, 255]);
+        let t = Image::filled(40, 30, [200, 0, 0, 255]);
         let thumbs: Vec<_> = (0..5).map(|i| (i, t.clone())).collect();
         let s = contact_sheet(&thumbs);
         // 3 columns, 2 rows.
-        assert_eq!(s.width, 3 * (10 + GAP) + GAP);
-        assert_eq!(s.height, 2 * (6 + GAP) + GAP);
-        // The sixth cell is empty background, the fifth is red (below its label).
+        assert_eq!(s.width, 3 * (40 + GAP) + GAP);
+        assert_eq!(s.height, 2 * (30 + GAP) + GAP);
+        // The fifth cell is red (beside its label), the sixth empty background.
         let cell = |i: u32| {
             (
-                GAP + (i % 3) * (10 + GAP) + 9,
-                GAP + (i / 3) * (6 + GAP) + 5,
+                GAP + (i % 3) * (40 + GAP) + 35,
+                GAP + (i / 3) * (30 + GAP) + 25,
             )
         };
         let (x, y) = cell(4);
         assert_eq!(s.pixel(x, y), [200, 0, 0, 255]);
         let (x, y) = cell(5);
         assert_eq!(s.pixel(x, y), [24, 24, 28, 255]);
+        // The label: white font pixels on black in the top-left corner of each cell.
+        let (x0, y0) = (GAP + 2, GAP + 2);
+        assert_eq!(s.pixel(x0, y0), [0, 0, 0, 255]);
     }
 
     #[test]
