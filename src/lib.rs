@@ -30,6 +30,7 @@ pub mod geometry;
 pub mod model;
 pub mod output;
 pub mod recorded;
+pub mod render;
 pub mod run;
 pub mod scene;
 pub mod world;

@@ -47,6 +47,10 @@ pub enum Command {
     Params,
     /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
+    /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
+    Render(crate::render::command::RenderArgs),
+    /// Simulate a scene live in a window (the thesis's viewer and keys).
+    View(crate::render::viewer::ViewArgs),
 }
 
 #[derive(Debug, Args)]
@@ -203,6 +207,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info => crate::backend::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
         Command::Export(args) => export_run(args, &multi, cli.quiet),
+        Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
+        Command::View(args) => crate::render::viewer::view(args),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())
