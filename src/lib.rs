@@ -29,6 +29,7 @@ pub mod run;
 pub mod scene;
 pub mod solver;
 pub mod stability;
+pub mod surface;
 pub mod tradeoff;
 pub mod voxelize;
 pub mod world;

@@ -330,6 +330,7 @@ pub fn calibration_scene(viscosity: f64, amplitude: f64, reach: f64, pair: bool)
             colour: [1.0; 3],
             particle_mass: 1.0,
             positions,
+            surface: Default::default(),
         }],
         objects: Vec::new(),
     }

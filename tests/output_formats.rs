@@ -511,35 +511,40 @@ fn formats_parse() {
         p("sim,pdc"),
         Ok(OutputFormats {
             sim: true,
-            pdc: true
+            pdc: true,
+            surface: false
         })
     );
     assert_eq!(
         p("pdc, sim"),
         Ok(OutputFormats {
             sim: true,
-            pdc: true
+            pdc: true,
+            surface: false
         })
     );
     assert_eq!(
         p("sim"),
         Ok(OutputFormats {
             sim: true,
-            pdc: false
+            pdc: false,
+            surface: false
         })
     );
     assert_eq!(
         p("pdc"),
         Ok(OutputFormats {
             sim: false,
-            pdc: true
+            pdc: true,
+            surface: false
         })
     );
     assert_eq!(
         p("pdc,pdc"),
         Ok(OutputFormats {
             sim: false,
-            pdc: true
+            pdc: true,
+            surface: false
         })
     );
     assert_eq!(p("sim,obj"), Err(ParseFormatsError::Unknown("obj".into())));
@@ -601,6 +606,7 @@ fn failed_encode_leaves_nothing_under_the_final_name() {
         OutputFormats {
             sim: true,
             pdc: false,
+            surface: false,
         },
     );
     let mut rng = Rng(2);
@@ -787,6 +793,7 @@ fn dropping_a_writer_still_writes_submitted_frames() {
         OutputFormats {
             sim: false,
             pdc: true,
+            surface: false,
         },
     );
     let mut rng = Rng(8);
@@ -857,6 +864,7 @@ fn time_100k_particle_frame() {
             OutputFormats {
                 sim: true,
                 pdc: false,
+                surface: false,
             },
         ),
         (
@@ -864,6 +872,7 @@ fn time_100k_particle_frame() {
             OutputFormats {
                 sim: false,
                 pdc: true,
+                surface: false,
             },
         ),
         ("sim+pdc", OutputFormats::default()),

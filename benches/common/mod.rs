@@ -111,6 +111,7 @@ pub fn block_scene(n: usize) -> SceneDesc {
             colour: [1.0; 3],
             particle_mass: 1.0,
             positions,
+            surface: Default::default(),
         }],
         objects: Vec::new(),
     }

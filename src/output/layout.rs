@@ -36,6 +36,8 @@ pub struct OutputFormats {
     pub sim: bool,
     /// Write one Maya `.pdc` file per fluid per frame.
     pub pdc: bool,
+    /// Write one surface mesh `surface/<FluidName>.<frame:04>.obj` per fluid per frame.
+    pub surface: bool,
 }
 
 impl Default for OutputFormats {
@@ -43,21 +45,22 @@ impl Default for OutputFormats {
         OutputFormats {
             sim: true,
             pdc: true,
+            surface: false,
         }
     }
 }
 
 /// The format names [`OutputFormats::from_str`] accepts.
-pub const FORMAT_NAMES: [&str; 2] = ["sim", "pdc"];
+pub const FORMAT_NAMES: [&str; 3] = ["sim", "pdc", "surface"];
 
 /// A `--format` value that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ParseFormatsError {
     /// A comma-separated item is not a known format.
-    #[error("unknown output format \"{0}\" (allowed: sim, pdc, comma-separated)")]
+    #[error("unknown output format \"{0}\" (allowed: sim, pdc, surface, comma-separated)")]
     Unknown(String),
     /// The list, or one item of it, is empty.
-    #[error("empty output format list (allowed: sim, pdc, comma-separated)")]
+    #[error("empty output format list (allowed: sim, pdc, surface, comma-separated)")]
     Empty,
 }
 
@@ -70,6 +73,7 @@ impl FromStr for OutputFormats {
         let mut formats = OutputFormats {
             sim: false,
             pdc: false,
+            surface: false,
         };
         if s.trim().is_empty() {
             return Err(ParseFormatsError::Empty);
@@ -78,6 +82,7 @@ impl FromStr for OutputFormats {
             match item {
                 "sim" => formats.sim = true,
                 "pdc" => formats.pdc = true,
+                "surface" => formats.surface = true,
                 "" => return Err(ParseFormatsError::Empty),
                 other => return Err(ParseFormatsError::Unknown(other.to_string())),
             }
@@ -87,13 +92,17 @@ impl FromStr for OutputFormats {
 }
 
 impl fmt::Display for OutputFormats {
-    /// The `--format` spelling: `sim,pdc`, `sim`, `pdc`, or `none`.
+    /// The `--format` spelling: `sim,pdc`, `sim`, `pdc,surface`, ..., or `none`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.sim, self.pdc) {
-            (true, true) => f.write_str("sim,pdc"),
-            (true, false) => f.write_str("sim"),
-            (false, true) => f.write_str("pdc"),
-            (false, false) => f.write_str("none"),
+        let names: Vec<&str> = [(self.sim, "sim"), (self.pdc, "pdc"), (self.surface, "surface")]
+            .iter()
+            .filter(|(on, _)| *on)
+            .map(|(_, n)| *n)
+            .collect();
+        if names.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&names.join(","))
         }
     }
 }
@@ -107,6 +116,7 @@ pub struct OutputLayout {
     geo_dir: PathBuf,
     formats: OutputFormats,
     sync: bool,
+    surface: Option<std::sync::Arc<crate::surface::SurfaceJob>>,
 }
 
 impl OutputLayout {
@@ -141,6 +151,7 @@ impl OutputLayout {
             geo_dir,
             formats,
             sync: false,
+            surface: None,
         })
     }
 
@@ -149,6 +160,17 @@ impl OutputLayout {
     pub fn with_sync(mut self, sync: bool) -> OutputLayout {
         self.sync = sync;
         self
+    }
+
+    /// Same layout, surfacing each frame with `job` when the `surface` format is on.
+    pub fn with_surface(mut self, job: crate::surface::SurfaceJob) -> OutputLayout {
+        self.surface = Some(std::sync::Arc::new(job));
+        self
+    }
+
+    /// The surface settings ([`Self::with_surface`]), if any.
+    pub fn surface_job(&self) -> Option<&crate::surface::SurfaceJob> {
+        self.surface.as_deref()
     }
 
     /// Whether each file is `sync_data`'d before its rename.
@@ -214,6 +236,9 @@ impl OutputLayout {
         let mut dirs = vec![self.sim_dir.clone()];
         if self.formats.pdc {
             dirs.push(self.pdc_dir());
+        }
+        if self.formats.surface {
+            dirs.push(self.sim_dir.join("surface"));
         }
         for dir in dirs {
             std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {

@@ -111,6 +111,12 @@ pub enum OutputError {
     /// The writer thread panicked (a bug).
     #[error("the output writer thread panicked")]
     WriterPanicked,
+    /// Surfacing a frame failed (the message of the `SurfaceError`).
+    #[error("surface: {0}")]
+    Surface(String),
+    /// `surface` output was asked for on a layout without surface settings (a bug).
+    #[error("surface output asked for without surface settings (OutputLayout::with_surface)")]
+    NoSurfaceSettings,
 }
 
 impl OutputError {
@@ -162,6 +168,8 @@ impl OutputError {
             OutputError::InvalidFrameRate(f) => OutputError::InvalidFrameRate(*f),
             OutputError::Spawn(e) => OutputError::Spawn(dup(e)),
             OutputError::WriterPanicked => OutputError::WriterPanicked,
+            OutputError::Surface(m) => OutputError::Surface(m.clone()),
+            OutputError::NoSurfaceSettings => OutputError::NoSurfaceSettings,
         }
     }
 }
@@ -218,6 +226,15 @@ fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64
         if layout.sync() && !frame.fluids.is_empty() {
             sync_dir(&dir, frame.number)?;
         }
+    }
+    if formats.surface {
+        let job = layout.surface_job().ok_or_else(|| OutputError::NoSurfaceSettings)?;
+        let s = crate::surface::write_frame_surfaces(layout, job, frame).map_err(|e| match e {
+            crate::surface::SurfaceError::Output(e) => e,
+            other => OutputError::Surface(other.to_string()),
+        })?;
+        files += s.files;
+        bytes += s.bytes;
     }
     if formats.sim {
         let dir = layout.sim_dir();
@@ -276,7 +293,7 @@ pub fn temp_path(path: &Path) -> PathBuf {
 /// Writes a file through `encode` under [`temp_path`], optionally `sync_data`s it, and
 /// renames it to `path`. On any failure the temporary file is removed (best effort)
 /// and nothing appears under `path`. Returns the file's size in bytes.
-pub(super) fn write_atomic(
+pub(crate) fn write_atomic(
     path: &Path,
     frame: u32,
     sync: bool,

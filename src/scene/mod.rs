@@ -214,6 +214,25 @@ pub struct FluidDesc {
     /// Initial positions (length), in file order: the `<Particles>` text first, then
     /// each generator in order.
     pub positions: Vec<[f64; 3]>,
+    /// The `<Surface>` element (all defaults when absent).
+    pub surface: SurfaceDesc,
+}
+
+/// `<Surface>` inside a `<Fluid>` (spec, "`Surface`"). `None` takes the spec's default,
+/// resolved by [`crate::surface::SurfaceSettings::of`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SurfaceDesc {
+    /// `Radius` (length) of each particle's field; default `1.5 × ParticleSize`.
+    pub radius: Option<f64>,
+    /// `Threshold` in `(0, 1)`; default `0.75`.
+    pub threshold: Option<f64>,
+    /// `CellSize` (length) of a marching-cubes cell; default `ParticleSize / 4`.
+    pub cell_size: Option<f64>,
+    /// `VolumeControl`; default `true`.
+    pub volume_control: Option<bool>,
+    /// Not an attribute: the generators' common `Spacing` (length) when every particle of
+    /// the fluid comes from generators with one spacing, the `s` of the volume `N × s³`.
+    pub lattice_spacing: Option<f64>,
 }
 
 /// Geometry of an object.

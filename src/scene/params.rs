@@ -122,6 +122,7 @@ pub static ELEMENTS: &[ElementDecl] = &[
     el("Box", Some("Fluid"), Many),
     el("Sphere", Some("Fluid"), Many),
     el("Mesh", Some("Fluid"), Many),
+    el("Surface", Some("Fluid"), AtMostOne),
 ];
 
 const fn el(
@@ -298,6 +299,15 @@ pub static PARAMS: &[Param] = &[
     // ---- Mesh generator
     p("Mesh", "Filename", Path, "—", Required, "", "OBJ mesh to fill, relative to the scene file (not supported yet)"),
     p("Mesh", "Spacing", Positive, "length", Required, "", "Voxel size"),
+    // ---- Surface (the blobby isosurface of a fluid, `softsub::surface`)
+    p("Surface", "Radius", Positive, "length", Depends("1.5 × the fluid's ParticleSize"), "",
+      "Radius of each particle's soft-object field (Wyvill, McPheeters and Wyvill 1986)"),
+    p("Surface", "Threshold", Range(0.0, 1.0), "—", Def("0.75"), "0 < Threshold < 1 (both ends excluded)",
+      "Level of the surface: sum of the particles' fields = Threshold"),
+    p("Surface", "CellSize", Positive, "length", Depends("the fluid's ParticleSize / 4"), "",
+      "Edge of a marching-cubes cell"),
+    p("Surface", "VolumeControl", Bool, "—", Def("true"), "",
+      "Lower each particle's field as its neighbours crowd it, so the enclosed volume stays N × s³"),
     // ---- Object
     p("Object", "Name", Name, "—", Required, "unique among fluids and objects", "Name of the rigid body"),
     p("Object", "Filename", Path, "—", Depends("none"), "either Filename or Shape, not both",

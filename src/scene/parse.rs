@@ -900,7 +900,10 @@ fn build_fluid(src: &Source, node: &Node, particle_total: &mut usize) -> Result<
         )?;
         from_text = positions.len();
         if let Some(n) = declared {
-            let has_generators = node.children.iter().any(|c| c.name != "Particles");
+            let has_generators = node
+                .children
+                .iter()
+                .any(|c| c.name != "Particles" && c.name != "Surface");
             if !has_generators && n != from_text as u64 {
                 return Err(SceneError::Element {
                     at: src.loc(p.offset),
@@ -913,7 +916,7 @@ fn build_fluid(src: &Source, node: &Node, particle_total: &mut usize) -> Result<
         }
         *particle_total += from_text;
     }
-    for g in node.children.iter().filter(|c| c.name != "Particles") {
+    for g in node.children.iter().filter(|c| c.name != "Particles" && c.name != "Surface") {
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
         *particle_total += pts.len();
@@ -933,6 +936,7 @@ fn build_fluid(src: &Source, node: &Node, particle_total: &mut usize) -> Result<
         ));
     }
 
+    let surface = build_surface(src, node, from_text)?;
     Ok(FluidDesc {
         name,
         function: ForceFunctionDesc {
@@ -950,7 +954,33 @@ fn build_fluid(src: &Source, node: &Node, particle_total: &mut usize) -> Result<
         colour,
         particle_mass,
         positions,
+        surface,
     })
+}
+
+/// The fluid's `<Surface>` (defaults left as `None`), and the generators' common `Spacing`
+/// when every particle comes from generators (`from_text == 0`) sharing one.
+fn build_surface(src: &Source, fluid: &Node, from_text: usize) -> Result<crate::scene::SurfaceDesc> {
+    let mut out = crate::scene::SurfaceDesc::default();
+    if let Some(node) = fluid.children.iter().find(|c| c.name == "Surface") {
+        let a = Attrs::new(src, node)?;
+        out.radius = a.opt_f64("Radius")?;
+        out.cell_size = a.opt_f64("CellSize")?;
+        let threshold = a.f64("Threshold")?;
+        if threshold <= 0.0 || threshold >= 1.0 {
+            return Err(a.err("Threshold", "must be in (0, 1), both ends excluded"));
+        }
+        out.threshold = Some(threshold);
+        out.volume_control = Some(a.bool("VolumeControl")?);
+    }
+    let mut spacings = Vec::new();
+    for g in fluid.children.iter().filter(|c| matches!(c.name.as_str(), "Box" | "Sphere" | "Mesh")) {
+        spacings.push(Attrs::new(src, g)?.f64("Spacing")?);
+    }
+    if from_text == 0 && !spacings.is_empty() && spacings.iter().all(|&s| s == spacings[0]) {
+        out.lattice_spacing = Some(spacings[0]);
+    }
+    Ok(out)
 }
 
 /// The numbers of a `<Particles>` element, as points; errors point at the bad token.

@@ -22,6 +22,7 @@ pub fn fluid(name: &str, positions: Vec<[f64; 3]>) -> FluidDesc {
         colour: [1.0; 3],
         particle_mass: 1.0,
         positions,
+        surface: Default::default(),
     }
 }
 

@@ -1,0 +1,437 @@
+//! Surfaces: the thesis's blobby isosurface around each fluid's particles, with volume
+//! control, as closed triangle meshes (spec, "`Surface`" and "Other outputs").
+//!
+//! Entry points: [`SurfaceSettings::of`] (a fluid's `<Surface>` with the spec's defaults
+//! resolved and the volume control calibrated), [`SurfaceJob::of_scene`] (every fluid of a
+//! scene, with its container), [`surface_fluid`] / [`surface_points`] (one fluid's mesh),
+//! [`SurfaceJob::surface_frame`] (every fluid of a recorded frame), [`write_frame_surfaces`]
+//! (`surface/<FluidName>.<frame:04>.obj`, atomically, as the output writer calls it),
+//! [`check_memory`] (refuses a cell size the machine cannot hold, before allocating).
+//!
+//! Modules: [`field`] (the soft-object field), [`volume_control`], [`marching_cubes`]
+//! (sparse, parallel extraction), [`obj`] (the encoder), [`command`] (`softsub surface`).
+//!
+//! # Walls
+//! Where a fluid touches its container's walls the surface is clipped by the wall planes
+//! and closed there (the level set of `min(field - Threshold, distance inside the
+//! container / Radius)`), so every mesh is closed, the container's face included.
+//! Objects (posts, balls) do not clip: the surface may pass through them.
+
+pub mod field;
+pub mod marching_cubes;
+pub mod obj;
+pub mod volume_control;
+
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+
+use crate::output::{FrameRecord, OutputError, OutputLayout};
+use crate::scene::{FluidDesc, SceneDesc};
+use field::Bins;
+use marching_cubes::{FieldInput, Grid, TriMesh};
+
+/// The spec's default `Threshold`.
+pub const DEFAULT_THRESHOLD: f64 = 0.75;
+/// The spec's default `Radius`, × `ParticleSize`.
+pub const DEFAULT_RADIUS_FACTOR: f64 = 1.5;
+/// The spec's default `CellSize`, × `ParticleSize`.
+pub const DEFAULT_CELL_FACTOR: f64 = 0.25;
+
+/// One fluid's surface settings, every default resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceSettings {
+    /// The fluid's `Name`.
+    pub name: String,
+    /// Field radius (length).
+    pub radius: f64,
+    /// Level of the surface, in `(0, 1)`.
+    pub threshold: f64,
+    /// Marching-cubes cell edge (length).
+    pub cell_size: f64,
+    /// Whether the volume control is on.
+    pub volume_control: bool,
+    /// `s` (length): the lattice spacing the substance started at, so its volume is
+    /// `N × s³`. The generators' `Spacing` when all the fluid's particles come from
+    /// generators of one spacing, else the median nearest-neighbour distance of the
+    /// scene's initial positions, else (a lone particle) `ParticleSize`.
+    pub spacing: f64,
+    /// The volume control's exponent `γ` ([`volume_control`]), calibrated for `radius`,
+    /// `threshold` and `spacing`.
+    pub exponent: f64,
+}
+
+impl SurfaceSettings {
+    /// The settings of `fluid`: its `<Surface>` attributes, or the spec's defaults.
+    pub fn of(fluid: &FluidDesc) -> SurfaceSettings {
+        let d = fluid.particle_size;
+        let sd = &fluid.surface;
+        let radius = sd.radius.unwrap_or(DEFAULT_RADIUS_FACTOR * d);
+        let threshold = sd.threshold.unwrap_or(DEFAULT_THRESHOLD);
+        let spacing = sd
+            .lattice_spacing
+            .or_else(|| median_nearest_distance(&fluid.positions, 2.0 * d.max(radius)))
+            .unwrap_or(d);
+        SurfaceSettings {
+            name: fluid.name.clone(),
+            radius,
+            threshold,
+            cell_size: sd.cell_size.unwrap_or(DEFAULT_CELL_FACTOR * d),
+            volume_control: sd.volume_control.unwrap_or(true),
+            spacing,
+            exponent: volume_control::calibrate_exponent(radius, threshold, spacing),
+        }
+    }
+
+    /// `N × s³` (length³): the volume of `particles` particles of the substance.
+    pub fn target_volume(&self, particles: usize) -> f64 {
+        particles as f64 * self.spacing.powi(3)
+    }
+}
+
+/// The median distance (length) from each point to its nearest neighbour within `reach`;
+/// `None` when no point has one.
+pub fn median_nearest_distance(points: &[[f64; 3]], reach: f64) -> Option<f64> {
+    if points.len() < 2 || !(reach > 0.0) {
+        return None;
+    }
+    let bins = Bins::new(points, reach).ok()?;
+    let mut d: Vec<f64> = points
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let mut idx = Vec::new();
+            bins.gather_27(field::bin_of(p, reach)?, &mut idx);
+            idx.into_iter()
+                .filter(|&j| j as usize != i)
+                .map(|j| {
+                    let q = &points[j as usize];
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+                })
+                .filter(|&r| r <= reach)
+                .min_by(f64::total_cmp)
+        })
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
+}
+
+/// Errors of the surface stage.
+#[derive(Debug, thiserror::Error)]
+pub enum SurfaceError {
+    /// A particle is too far from the origin for the grid's packed coordinates.
+    #[error(
+        "fluid `{fluid}`: particle {particle} at {position:?} is too far from the origin for the surface grid (at most about a million cells of {edge} along an axis)"
+    )]
+    Extent {
+        fluid: String,
+        particle: usize,
+        position: [f64; 3],
+        edge: f64,
+    },
+    /// The surface would need more memory than the machine has.
+    #[error(
+        "fluid `{fluid}`: a surface with CellSize {cell_size} would need about {} of memory, more than the {} available; use a larger cell size (CellSize, or --cell-size)",
+        human_bytes(*needed), human_bytes(*available)
+    )]
+    Memory {
+        fluid: String,
+        cell_size: f64,
+        needed: f64,
+        available: f64,
+    },
+    /// A cell size from the command line that is not a finite number > 0.
+    #[error("cell size {0}: must be a finite number > 0")]
+    CellSize(f64),
+    /// A frame's fluids do not match the scene's.
+    #[error("frame {frame}: holds {found} fluids, the scene declares {expected}")]
+    FluidCount {
+        frame: u32,
+        found: usize,
+        expected: usize,
+    },
+    /// Writing a mesh failed.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// `1.5 GB`, `320.0 MB`, `4.2 TB`.
+pub fn human_bytes(b: f64) -> String {
+    const UNITS: [&str; 6] = ["B", "kB", "MB", "GB", "TB", "PB"];
+    let mut v = b;
+    let mut u = 0;
+    while v >= 1000.0 && u + 1 < UNITS.len() {
+        v /= 1000.0;
+        u += 1;
+    }
+    format!("{v:.1} {}", UNITS[u])
+}
+
+/// Bytes of memory available (Linux `MemAvailable`, else `MemTotal`); 8 GB when unknown.
+pub fn available_memory() -> f64 {
+    let text = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+    let field = |name: &str| -> Option<f64> {
+        let line = text.lines().find(|l| l.starts_with(name))?;
+        let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb * 1024.0)
+    };
+    field("MemAvailable:")
+        .or_else(|| field("MemTotal:"))
+        .unwrap_or(8e9)
+}
+
+/// One fluid's surface of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FluidSurface {
+    /// The mesh.
+    pub mesh: TriMesh,
+    /// Its enclosed volume (length³).
+    pub volume: f64,
+    /// `N × s³` (length³).
+    pub target_volume: f64,
+}
+
+/// Signed volume (length³) enclosed by a closed, outward-oriented mesh. Summed in fixed
+/// chunks so the figure does not depend on the thread count.
+pub fn enclosed_volume(mesh: &TriMesh) -> f64 {
+    let parts: Vec<f64> = mesh
+        .triangles
+        .par_chunks(4096)
+        .map(|chunk| {
+            chunk
+                .iter()
+                .map(|t| {
+                    let a = mesh.positions[t[0] as usize];
+                    let b = mesh.positions[t[1] as usize];
+                    let c = mesh.positions[t[2] as usize];
+                    (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                        + a[2] * (b[0] * c[1] - b[1] * c[0]))
+                        / 6.0
+                })
+                .sum::<f64>()
+        })
+        .collect();
+    parts.iter().sum()
+}
+
+/// Bins, grid and candidate superblocks of one fluid, after the memory check.
+struct Prepared {
+    grid: Grid,
+    bins: Bins,
+    candidates: Vec<[i64; 3]>,
+}
+
+fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, SurfaceError> {
+    if !(s.cell_size.is_finite() && s.cell_size > 0.0) {
+        return Err(SurfaceError::CellSize(s.cell_size));
+    }
+    let grid = Grid::new(s.cell_size, s.radius);
+    // The cell count per block edge alone can make one block's nodes unaffordable.
+    let block_nodes = (grid.block_cells as f64 + 1.0).powi(3) * 8.0;
+    let available = available_memory();
+    if block_nodes > available {
+        return Err(SurfaceError::Memory {
+            fluid: s.name.clone(),
+            cell_size: s.cell_size,
+            needed: block_nodes,
+            available,
+        });
+    }
+    let edge = grid.superblock_edge();
+    let bins = Bins::new(points, edge).map_err(|i| SurfaceError::Extent {
+        fluid: s.name.clone(),
+        particle: i,
+        position: points[i],
+        edge,
+    })?;
+    let candidates = marching_cubes::candidate_superblocks(&bins);
+    let needed = grid.estimate_bytes(candidates.len());
+    if needed > available {
+        return Err(SurfaceError::Memory {
+            fluid: s.name.clone(),
+            cell_size: s.cell_size,
+            needed,
+            available,
+        });
+    }
+    Ok(Prepared {
+        grid,
+        bins,
+        candidates,
+    })
+}
+
+/// Refuses, before anything is allocated for it, a surface of `points` with `settings`
+/// that would need more memory than available.
+pub fn check_memory(points: &[[f64; 3]], settings: &SurfaceSettings) -> Result<(), SurfaceError> {
+    prepare(points, settings).map(|_| ())
+}
+
+/// The surface of one fluid's particles at `points` (length), clipped and closed by the
+/// container `walls` (`(min, max)`, length) if any.
+pub fn surface_points(
+    points: &[[f64; 3]],
+    settings: &SurfaceSettings,
+    walls: Option<([f64; 3], [f64; 3])>,
+) -> Result<FluidSurface, SurfaceError> {
+    let target_volume = settings.target_volume(points.len());
+    if points.is_empty() {
+        return Ok(FluidSurface {
+            mesh: TriMesh::default(),
+            volume: 0.0,
+            target_volume,
+        });
+    }
+    let t0 = std::time::Instant::now();
+    let p = prepare(points, settings)?;
+    let t1 = std::time::Instant::now();
+    let weights = if settings.volume_control && settings.exponent > 0.0 {
+        let dens_bins = &p.bins; // superblock edge >= radius
+        let rho = volume_control::densities(points, dens_bins, settings.radius);
+        volume_control::weights(&rho, settings.exponent)
+    } else {
+        vec![1.0; points.len()]
+    };
+    let input = FieldInput {
+        points,
+        weights: &weights,
+        radius: settings.radius,
+        threshold: settings.threshold,
+        walls,
+    };
+    let t2 = std::time::Instant::now();
+    let mesh = marching_cubes::extract(&p.grid, &input, &p.bins, &p.candidates);
+    let volume = enclosed_volume(&mesh);
+    if std::env::var_os("SOFTSUB_SURFACE_TIMING").is_some() {
+        eprintln!("prepare {:?} weights {:?} extract {:?} ({} candidates, {} active blocks)", t1 - t0, t2 - t1, t2.elapsed(), p.candidates.len(), marching_cubes::ACTIVE.swap(0, std::sync::atomic::Ordering::Relaxed));
+    }
+    Ok(FluidSurface {
+        mesh,
+        volume,
+        target_volume,
+    })
+}
+
+/// [`surface_points`] for `f32` positions (as recorded in frames).
+pub fn surface_fluid(
+    positions: &[[f32; 3]],
+    settings: &SurfaceSettings,
+    walls: Option<([f64; 3], [f64; 3])>,
+) -> Result<FluidSurface, SurfaceError> {
+    let points: Vec<[f64; 3]> = positions
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .collect();
+    surface_points(&points, settings, walls)
+}
+
+/// Every fluid's settings and the container of one scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceJob {
+    /// One per fluid, in scene order.
+    pub fluids: Vec<SurfaceSettings>,
+    /// The container `(min, max)` (length), if the scene has one.
+    pub walls: Option<([f64; 3], [f64; 3])>,
+}
+
+impl SurfaceJob {
+    /// The job of `scene`: each fluid's [`SurfaceSettings::of`], the container.
+    pub fn of_scene(scene: &SceneDesc) -> SurfaceJob {
+        SurfaceJob {
+            fluids: scene.fluids.iter().map(SurfaceSettings::of).collect(),
+            walls: scene.environment.as_ref().map(|e| (e.min(), e.max())),
+        }
+    }
+
+    /// Every fluid's cell size replaced by `cell_size` (length).
+    pub fn with_cell_size(mut self, cell_size: f64) -> SurfaceJob {
+        for f in &mut self.fluids {
+            f.cell_size = cell_size;
+        }
+        self
+    }
+
+    /// Every fluid's volume control turned on or off.
+    pub fn with_volume_control(mut self, on: bool) -> SurfaceJob {
+        for f in &mut self.fluids {
+            f.volume_control = on;
+        }
+        self
+    }
+
+    /// Checks every fluid of `scene` (its initial positions) against the memory.
+    pub fn check_memory(&self, scene: &SceneDesc) -> Result<(), SurfaceError> {
+        for (f, s) in scene.fluids.iter().zip(&self.fluids) {
+            check_memory(&f.positions, s)?;
+        }
+        Ok(())
+    }
+
+    /// The surfaces of every fluid of `frame`, in scene order.
+    pub fn surface_frame(&self, frame: &FrameRecord) -> Result<Vec<FluidSurface>, SurfaceError> {
+        if frame.fluids.len() != self.fluids.len() {
+            return Err(SurfaceError::FluidCount {
+                frame: frame.number,
+                found: frame.fluids.len(),
+                expected: self.fluids.len(),
+            });
+        }
+        frame
+            .fluids
+            .iter()
+            .zip(&self.fluids)
+            .map(|(f, s)| surface_fluid(&f.positions, s, self.walls))
+            .collect()
+    }
+}
+
+/// `<sim dir>/surface/<fluid>.<frame:04>.obj`.
+pub fn surface_path(layout: &OutputLayout, fluid: &str, frame: u32) -> PathBuf {
+    layout
+        .sim_dir()
+        .join("surface")
+        .join(format!("{fluid}.{frame:04}.obj"))
+}
+
+/// What [`write_frame_surfaces`] did for one frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameSurfaceStats {
+    /// Files written.
+    pub files: usize,
+    /// Bytes written.
+    pub bytes: u64,
+    /// Triangles, all fluids.
+    pub triangles: usize,
+    /// Per fluid (scene order): enclosed volume and `N × s³` (length³).
+    pub volumes: Vec<(f64, f64)>,
+}
+
+/// Surfaces every fluid of `frame` and writes `surface/<fluid>.<frame:04>.obj` under the
+/// layout's folder, each atomically (temporary name in the same folder, then rename).
+pub fn write_frame_surfaces(
+    layout: &OutputLayout,
+    job: &SurfaceJob,
+    frame: &FrameRecord,
+) -> Result<FrameSurfaceStats, SurfaceError> {
+    let surfaces = job.surface_frame(frame)?;
+    let dir = layout.sim_dir().join("surface");
+    std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
+        path: dir.clone(),
+        source,
+    })?;
+    let mut stats = FrameSurfaceStats::default();
+    for (f, s) in frame.fluids.iter().zip(&surfaces) {
+        crate::output::layout::check_file_component(&f.name)?;
+        let path = surface_path(layout, &f.name, frame.number);
+        stats.bytes += crate::output::writer::write_atomic(&path, frame.number, layout.sync(), |out| {
+            obj::write_obj(&s.mesh, &f.name, out)
+        })?;
+        stats.files += 1;
+        stats.triangles += s.mesh.triangles.len();
+        stats.volumes.push((s.volume, s.target_volume));
+    }
+    Ok(stats)
+}

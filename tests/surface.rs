@@ -1,0 +1,322 @@
+//! The blobby surface (issue 10): spheres, components, the lattice block's volume with and
+//! without volume control, closed / outward / non-degenerate meshes checked by a checker
+//! written here (independent of the mesher), normals, and the `<Surface>` element's errors.
+
+use softsub::scene::{SurfaceDesc, parse_scene_str};
+use softsub::surface::marching_cubes::TriMesh;
+use softsub::surface::{SurfaceError, SurfaceSettings, surface_points};
+use std::collections::HashMap;
+use std::path::Path;
+
+mod common;
+
+/// What the independent checker finds.
+#[derive(Debug)]
+struct Report {
+    components: usize,
+    /// Signed volume of each component (length³).
+    volumes: Vec<f64>,
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn find(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// Panics unless `mesh` is closed (every edge in exactly two triangles, once each way, so
+/// orientations agree), non-degenerate (three distinct vertices, area > 1e-12 × cell²),
+/// every component encloses a positive volume (outward), and every vertex normal points
+/// the way of its triangles' area-weighted normal.
+fn check(mesh: &TriMesh, cell: f64) -> Report {
+    assert!(!mesh.triangles.is_empty(), "empty mesh");
+    assert_eq!(mesh.positions.len(), mesh.normals.len());
+    let nv = mesh.positions.len();
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut vertex_normal = vec![[0.0f64; 3]; nv];
+    let mut used = vec![false; nv];
+    for (k, t) in mesh.triangles.iter().enumerate() {
+        assert!(t.iter().all(|&v| (v as usize) < nv), "triangle {k} indexes past the vertices");
+        assert!(t[0] != t[1] && t[1] != t[2] && t[0] != t[2], "triangle {k} repeats a vertex: {t:?}");
+        let p = t.map(|v| mesh.positions[v as usize]);
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        let area = 0.5 * dot(n, n).sqrt();
+        assert!(area > 1e-12 * cell * cell, "triangle {k} is degenerate (area {area:e})");
+        for i in 0..3 {
+            let e = (t[i], t[(i + 1) % 3]);
+            *directed.entry(e).or_insert(0) += 1;
+            used[t[i] as usize] = true;
+            for d in 0..3 {
+                vertex_normal[t[i] as usize][d] += n[d];
+            }
+        }
+    }
+    for (&(a, b), &count) in &directed {
+        assert_eq!(count, 1, "directed edge {a}->{b} used {count} times (not manifold / flipped)");
+        assert!(directed.contains_key(&(b, a)), "edge {a}-{b} has one triangle only (a hole)");
+    }
+    assert!(used.iter().all(|&u| u), "unused vertex");
+    for v in 0..nv {
+        let n = mesh.normals[v].map(f64::from);
+        assert!((dot(n, n).sqrt() - 1.0).abs() < 1e-3, "normal {v} is not unit");
+        assert!(
+            dot(n, vertex_normal[v]) > 0.0,
+            "normal of vertex {v} points inward against its triangles"
+        );
+    }
+    // Components by shared vertices.
+    let mut parent: Vec<usize> = (0..nv).collect();
+    for t in &mesh.triangles {
+        let a = find(&mut parent, t[0] as usize);
+        for &v in &t[1..] {
+            let b = find(&mut parent, v as usize);
+            parent[b] = a;
+        }
+    }
+    let mut roots: HashMap<usize, usize> = HashMap::new();
+    let mut volumes = Vec::new();
+    for t in &mesh.triangles {
+        let r = find(&mut parent, t[0] as usize);
+        let next = roots.len();
+        let id = *roots.entry(r).or_insert(next);
+        if id == volumes.len() {
+            volumes.push(0.0);
+        }
+        let p = t.map(|v| mesh.positions[v as usize]);
+        volumes[id] += dot(p[0], cross(p[1], p[2])) / 6.0;
+    }
+    for (i, v) in volumes.iter().enumerate() {
+        assert!(*v > 0.0, "component {i} has volume {v}: inward-oriented");
+    }
+    Report {
+        components: volumes.len(),
+        volumes,
+    }
+}
+
+/// Default settings for particles of size `d` at lattice spacing `s`.
+fn settings(d: f64, s: f64, volume_control: bool) -> SurfaceSettings {
+    let mut fluid = common::fluid("f", vec![[0.0; 3]]);
+    fluid.particle_size = d;
+    fluid.surface = SurfaceDesc {
+        lattice_spacing: Some(s),
+        volume_control: Some(volume_control),
+        ..SurfaceDesc::default()
+    };
+    SurfaceSettings::of(&fluid)
+}
+
+#[test]
+fn lone_particle_is_a_sphere_of_half_the_particle_size() {
+    for &d in &[1.0, 0.3] {
+        let s = settings(d, d, true);
+        let c = [0.37 * d, -1.2 * d, 5.0 * d];
+        let out = surface_points(&[c], &s, None).unwrap();
+        let rep = check(&out.mesh, s.cell_size);
+        assert_eq!(rep.components, 1);
+        let r = d / 2.0;
+        let sphere = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        // The radius of the sphere of the mesh's volume: within 5 % (the flat triangles of
+        // the default cell, 2 per radius, make the volume itself about 11 % low).
+        let rel = out.volume / sphere - 1.0;
+        let equivalent = (out.volume / (4.0 / 3.0 * std::f64::consts::PI)).cbrt();
+        assert!((equivalent / r - 1.0).abs() < 0.05, "d {d}: volume radius {equivalent} vs {r}");
+        assert!(rel.abs() < 0.13, "d {d}: volume {} vs sphere {sphere} ({rel:+.3})", out.volume);
+        assert!((rep.volumes[0] - out.volume).abs() < 1e-9 * sphere);
+        for p in &out.mesh.positions {
+            let dist = dot(sub(*p, c), sub(*p, c)).sqrt();
+            assert!((dist / r - 1.0).abs() < 0.05, "vertex at {dist} from the centre, radius {r}");
+        }
+        // Normals point away from the centre.
+        for (p, n) in out.mesh.positions.iter().zip(&out.mesh.normals) {
+            let radial = sub(*p, c);
+            let n = n.map(f64::from);
+            assert!(dot(n, radial) / dot(radial, radial).sqrt() > 0.95, "normal off radial");
+        }
+    }
+}
+
+#[test]
+fn two_particles_far_apart_are_two_closed_components() {
+    let s = settings(1.0, 1.0, true);
+    let out = surface_points(&[[0.0, 0.0, 0.0], [4.0, 0.5, 0.0]], &s, None).unwrap();
+    let rep = check(&out.mesh, s.cell_size);
+    assert_eq!(rep.components, 2);
+    let sphere = 4.0 / 3.0 * std::f64::consts::PI * 0.125;
+    for v in &rep.volumes {
+        assert!((v / sphere - 1.0).abs() < 0.13, "{v}");
+    }
+}
+
+#[test]
+fn two_particles_close_together_merge_into_one() {
+    let s = settings(1.0, 1.0, true);
+    let out = surface_points(&[[0.0, 0.0, 0.0], [0.9, 0.0, 0.0]], &s, None).unwrap();
+    let rep = check(&out.mesh, s.cell_size);
+    assert_eq!(rep.components, 1);
+    // Still two components when they sit far enough apart that the fields do not join.
+    let out = surface_points(&[[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]], &s, None).unwrap();
+    assert_eq!(check(&out.mesh, s.cell_size).components, 2);
+}
+
+fn block(n: usize, s: f64) -> Vec<[f64; 3]> {
+    let mut pts = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                pts.push([i as f64 * s + 0.1, j as f64 * s + 3.0, k as f64 * s - 2.0]);
+            }
+        }
+    }
+    pts
+}
+
+#[test]
+fn lattice_block_keeps_its_volume_with_control_and_swells_without() {
+    for &(n, s) in &[(8usize, 1.0f64), (6, 0.5)] {
+        let pts = block(n, s);
+        let target = (n * n * n) as f64 * s.powi(3);
+        let on = surface_points(&pts, &settings(s, s, true), None).unwrap();
+        let rep = check(&on.mesh, s / 4.0);
+        assert_eq!(rep.components, 1);
+        assert_eq!(on.target_volume, target);
+        let rel_on = on.volume / target - 1.0;
+        assert!(rel_on.abs() < 0.05, "{n}³ block, control on: {:.3} vs {target} ({rel_on:+.3})", on.volume);
+        let off = surface_points(&pts, &settings(s, s, false), None).unwrap();
+        check(&off.mesh, s / 4.0);
+        let rel_off = off.volume / target - 1.0;
+        assert!(rel_off > 0.15, "control off should swell: {rel_off:+.3}");
+        assert!(off.volume > on.volume * 1.1);
+    }
+}
+
+#[test]
+fn walls_clip_and_close_the_surface() {
+    // A block resting on the floor and against a side wall: the mesh stays closed, nothing
+    // goes below the floor or past the wall, and the floor face is flat on y = 0.
+    let mut pts = Vec::new();
+    for k in 0..5 {
+        for j in 0..5 {
+            for i in 0..5 {
+                pts.push([-4.7 + i as f64, 0.3 + j as f64, k as f64]);
+            }
+        }
+    }
+    let walls = Some(([-5.0, 0.0, -5.0], [5.0, 10.0, 5.0]));
+    let s = settings(1.0, 1.0, true);
+    let out = surface_points(&pts, &s, walls).unwrap();
+    let rep = check(&out.mesh, s.cell_size);
+    assert_eq!(rep.components, 1);
+    for p in &out.mesh.positions {
+        assert!(p[1] >= -1e-9 && p[0] >= -5.0 - 1e-9 && p[0] <= 5.0, "{p:?} outside the container");
+    }
+    // The wall's plane runs through grid nodes: its vertices sit 1e-3 of a cell inside.
+    let on_floor = out.mesh.positions.iter().filter(|p| p[1].abs() < 2e-3 * s.cell_size).count();
+    assert!(on_floor > 50, "{on_floor} vertices on the floor");
+    // The particles' cells reach 0.2 past the floor and the wall: those slices are cut.
+    let rel = out.volume / (4.8 * 4.8 * 5.0) - 1.0;
+    assert!(rel.abs() < 0.05, "{rel:+.3}");
+}
+
+#[test]
+fn surfaces_do_not_depend_on_the_thread_count() {
+    let pts: Vec<[f64; 3]> = block(7, 1.0)
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| [p[0] + 0.13 * ((i * 7919) % 11) as f64 / 11.0, p[1], p[2]])
+        .collect();
+    let s = settings(1.0, 1.0, true);
+    let a = surface_points(&pts, &s, None).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let b = pool.install(|| surface_points(&pts, &s, None).unwrap());
+    assert_eq!(a, b);
+    check(&a.mesh, s.cell_size);
+}
+
+const SCENE_HEAD: &str = r#"<Scene Name="t">
+  <Fluid Name="honey" ParticleSize="1">
+"#;
+
+fn parse(surface_line: &str) -> Result<softsub::scene::SceneDesc, softsub::scene::SceneError> {
+    let text = format!(
+        "{SCENE_HEAD}    {surface_line}\n    <Box Min=\"0 0 0\" Max=\"2 2 2\" Spacing=\"1\"/>\n  </Fluid>\n</Scene>\n"
+    );
+    parse_scene_str(&text, Path::new("t.scene"))
+}
+
+#[test]
+fn surface_element_defaults_and_values() {
+    let scene = parse("").unwrap();
+    let s = SurfaceSettings::of(&scene.fluids[0]);
+    assert_eq!((s.radius, s.threshold, s.cell_size, s.volume_control), (1.5, 0.75, 0.25, true));
+    assert_eq!(s.spacing, 1.0);
+    assert_eq!(scene.fluids[0].positions.len(), 27);
+    let scene = parse(r#"<Surface Radius="2" Threshold="0.5" CellSize="0.1" VolumeControl="false"/>"#).unwrap();
+    let s = SurfaceSettings::of(&scene.fluids[0]);
+    assert_eq!((s.radius, s.threshold, s.cell_size, s.volume_control), (2.0, 0.5, 0.1, false));
+}
+
+#[test]
+fn bad_surface_attributes_are_located_errors() {
+    for (attr, needle) in [
+        (r#"Radius="-1""#, "> 0"),
+        (r#"CellSize="0""#, "> 0"),
+        (r#"Threshold="0""#, "(0, 1)"),
+        (r#"Threshold="1""#, "(0, 1)"),
+        (r#"Threshold="1.5""#, "[0, 1]"),
+        (r#"VolumeControl="maybe""#, "true, false"),
+        (r#"Raduis="1""#, "unknown attribute"),
+    ] {
+        let err = parse(&format!("<Surface {attr}/>")).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains(needle), "{attr}: {msg}");
+        assert_eq!(err.line(), Some(3), "{attr}: {msg}");
+        let col = err.column().unwrap_or(0);
+        assert!(col > 10, "{attr}: column {col} should point at the attribute: {msg}");
+        assert!(msg.contains("t.scene:3:"), "{msg}");
+    }
+    let err = parse("<Surface/><Surface/>").unwrap_err();
+    assert_eq!(err.line(), Some(3), "{err}");
+}
+
+#[test]
+fn a_cell_size_beyond_the_memory_is_refused_naming_the_figure() {
+    let mut s = settings(1.0, 1.0, true);
+    s.cell_size = 1e-5;
+    let err = surface_points(&block(3, 1.0), &s, None).unwrap_err();
+    assert!(matches!(err, SurfaceError::Memory { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains("would need about") && msg.contains("available"), "{msg}");
+    assert!(msg.contains("1e-5") || msg.contains("0.00001"), "{msg}");
+}
+
+#[test]
+#[ignore]
+fn probe_time() {
+    let mut pts = Vec::new();
+    let mut st = 1u64;
+    for k in 0..58 { for j in 0..58 { for i in 0..58 {
+        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let r = ((st >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2;
+        pts.push([i as f64 + r, j as f64 + 0.5 - r, k as f64 + r * 0.5]);
+    }}}
+    let s = settings(1.0, 1.0, true);
+    eprintln!("gamma {}", s.exponent);
+    for _ in 0..2 {
+        let t = std::time::Instant::now();
+        let out = surface_points(&pts, &s, None).unwrap();
+        eprintln!("{} particles: {} tris in {:?}", pts.len(), out.mesh.triangles.len(), t.elapsed());
+    }
+}
