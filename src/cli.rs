@@ -156,7 +156,8 @@ pub struct RunArgs {
     /// Output folder (replaces `<SceneName>Sim/` beside the scene).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// What to write: a comma list of `sim`, `pdc`.
+    /// What to write: a comma list of `sim`, `pdc`, `surface` (one OBJ mesh per fluid per
+    /// frame in `surface/`).
     #[arg(long, default_value = "sim,pdc")]
     pub format: OutputFormats,
     /// Simulate without writing anything.
@@ -281,6 +282,13 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     crate::solver::check_memory(&world, &options(&args.sim))?;
     let scene_name = world.scene.name.clone();
     let fps = world.scene.frames_per_second;
+    let surface_job = if args.format.surface && !args.no_record {
+        let job = crate::surface::SurfaceJob::of_scene(&world.scene);
+        job.check_memory(&world.scene)?;
+        Some(job)
+    } else {
+        None
+    };
     let mut solver = create_solver(world, options(&args.sim))?;
     let layout = if args.no_record {
         None
@@ -292,6 +300,10 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             args.out.clone(),
             args.format,
         )?;
+        let layout = match surface_job {
+            Some(job) => layout.with_surface(job),
+            None => layout,
+        };
         layout.prepare()?;
         Some(layout)
     };
