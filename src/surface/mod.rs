@@ -4,12 +4,11 @@
 //! Entry points: [`SurfaceSettings::of`] (a fluid's `<Surface>` with the spec's defaults
 //! resolved and the volume control calibrated), [`SurfaceJob::of_scene`] (every fluid of a
 //! scene, with its container), [`surface_fluid`] / [`surface_points`] (one fluid's mesh),
-//! [`SurfaceJob::surface_frame`] (every fluid of a recorded frame), [`write_frame_surfaces`]
-//! (`surface/<FluidName>.<frame:04>.obj`, atomically, as the output writer calls it),
 //! [`check_memory`] (refuses a cell size the machine cannot hold, before allocating).
+//! Frames are surfaced and written by `output::surface`, the command is `cli::surface`.
 //!
 //! Modules: [`field`] (the soft-object field), [`volume_control`], [`marching_cubes`]
-//! (sparse, parallel extraction), [`obj`] (the encoder), [`command`] (`softsub surface`).
+//! (sparse, parallel extraction), [`obj`] (the encoder).
 //!
 //! # Walls
 //! Where a fluid touches its container's walls the surface is clipped by the wall planes
@@ -22,11 +21,8 @@ pub mod marching_cubes;
 pub mod obj;
 pub mod volume_control;
 
-use std::path::PathBuf;
-
 use rayon::prelude::*;
 
-use crate::output::{FrameRecord, OutputError, OutputLayout};
 use crate::scene::{FluidDesc, SceneDesc};
 use field::Bins;
 use marching_cubes::{FieldInput, Grid, TriMesh};
@@ -120,7 +116,7 @@ pub fn median_nearest_distance(points: &[[f64; 3]], reach: f64) -> Option<f64> {
 }
 
 /// Errors of the surface stage.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SurfaceError {
     /// A particle is too far from the origin for the grid's packed coordinates.
     #[error(
@@ -153,9 +149,6 @@ pub enum SurfaceError {
         found: usize,
         expected: usize,
     },
-    /// Writing a mesh failed.
-    #[error(transparent)]
-    Output(#[from] OutputError),
 }
 
 /// `1.5 GB`, `320.0 MB`, `4.2 TB`.
@@ -369,69 +362,4 @@ impl SurfaceJob {
         }
         Ok(())
     }
-
-    /// The surfaces of every fluid of `frame`, in scene order.
-    pub fn surface_frame(&self, frame: &FrameRecord) -> Result<Vec<FluidSurface>, SurfaceError> {
-        if frame.fluids.len() != self.fluids.len() {
-            return Err(SurfaceError::FluidCount {
-                frame: frame.number,
-                found: frame.fluids.len(),
-                expected: self.fluids.len(),
-            });
-        }
-        frame
-            .fluids
-            .iter()
-            .zip(&self.fluids)
-            .map(|(f, s)| surface_fluid(&f.positions, s, self.walls))
-            .collect()
-    }
-}
-
-/// `<sim dir>/surface/<fluid>.<frame:04>.obj`.
-pub fn surface_path(layout: &OutputLayout, fluid: &str, frame: u32) -> PathBuf {
-    layout
-        .sim_dir()
-        .join("surface")
-        .join(format!("{fluid}.{frame:04}.obj"))
-}
-
-/// What [`write_frame_surfaces`] did for one frame.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct FrameSurfaceStats {
-    /// Files written.
-    pub files: usize,
-    /// Bytes written.
-    pub bytes: u64,
-    /// Triangles, all fluids.
-    pub triangles: usize,
-    /// Per fluid (scene order): enclosed volume and `N × s³` (length³).
-    pub volumes: Vec<(f64, f64)>,
-}
-
-/// Surfaces every fluid of `frame` and writes `surface/<fluid>.<frame:04>.obj` under the
-/// layout's folder, each atomically (temporary name in the same folder, then rename).
-pub fn write_frame_surfaces(
-    layout: &OutputLayout,
-    job: &SurfaceJob,
-    frame: &FrameRecord,
-) -> Result<FrameSurfaceStats, SurfaceError> {
-    let surfaces = job.surface_frame(frame)?;
-    let dir = layout.sim_dir().join("surface");
-    std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
-        path: dir.clone(),
-        source,
-    })?;
-    let mut stats = FrameSurfaceStats::default();
-    for (f, s) in frame.fluids.iter().zip(&surfaces) {
-        crate::output::layout::check_file_component(&f.name)?;
-        let path = surface_path(layout, &f.name, frame.number);
-        stats.bytes += crate::output::writer::write_atomic(&path, frame.number, layout.sync(), |out| {
-            obj::write_obj(&s.mesh, &f.name, out)
-        })?;
-        stats.files += 1;
-        stats.triangles += s.mesh.triangles.len();
-        stats.volumes.push((s.volume, s.target_volume));
-    }
-    Ok(stats)
 }
