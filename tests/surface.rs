@@ -22,7 +22,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -48,12 +52,21 @@ fn check(mesh: &TriMesh, cell: f64) -> Report {
     let mut vertex_normal = vec![[0.0f64; 3]; nv];
     let mut used = vec![false; nv];
     for (k, t) in mesh.triangles.iter().enumerate() {
-        assert!(t.iter().all(|&v| (v as usize) < nv), "triangle {k} indexes past the vertices");
-        assert!(t[0] != t[1] && t[1] != t[2] && t[0] != t[2], "triangle {k} repeats a vertex: {t:?}");
+        assert!(
+            t.iter().all(|&v| (v as usize) < nv),
+            "triangle {k} indexes past the vertices"
+        );
+        assert!(
+            t[0] != t[1] && t[1] != t[2] && t[0] != t[2],
+            "triangle {k} repeats a vertex: {t:?}"
+        );
         let p = t.map(|v| mesh.positions[v as usize]);
         let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
         let area = 0.5 * dot(n, n).sqrt();
-        assert!(area > 1e-12 * cell * cell, "triangle {k} is degenerate (area {area:e})");
+        assert!(
+            area > 1e-12 * cell * cell,
+            "triangle {k} is degenerate (area {area:e})"
+        );
         for i in 0..3 {
             let e = (t[i], t[(i + 1) % 3]);
             *directed.entry(e).or_insert(0) += 1;
@@ -64,13 +77,22 @@ fn check(mesh: &TriMesh, cell: f64) -> Report {
         }
     }
     for (&(a, b), &count) in &directed {
-        assert_eq!(count, 1, "directed edge {a}->{b} used {count} times (not manifold / flipped)");
-        assert!(directed.contains_key(&(b, a)), "edge {a}-{b} has one triangle only (a hole)");
+        assert_eq!(
+            count, 1,
+            "directed edge {a}->{b} used {count} times (not manifold / flipped)"
+        );
+        assert!(
+            directed.contains_key(&(b, a)),
+            "edge {a}-{b} has one triangle only (a hole)"
+        );
     }
     assert!(used.iter().all(|&u| u), "unused vertex");
     for v in 0..nv {
         let n = mesh.normals[v].map(f64::from);
-        assert!((dot(n, n).sqrt() - 1.0).abs() < 1e-3, "normal {v} is not unit");
+        assert!(
+            (dot(n, n).sqrt() - 1.0).abs() < 1e-3,
+            "normal {v} is not unit"
+        );
         assert!(
             dot(n, vertex_normal[v]) > 0.0,
             "normal of vertex {v} points inward against its triangles"
@@ -132,18 +154,31 @@ fn lone_particle_is_a_sphere_of_half_the_particle_size() {
         // the default cell, 2 per radius, make the volume itself about 11 % low).
         let rel = out.volume / sphere - 1.0;
         let equivalent = (out.volume / (4.0 / 3.0 * std::f64::consts::PI)).cbrt();
-        assert!((equivalent / r - 1.0).abs() < 0.05, "d {d}: volume radius {equivalent} vs {r}");
-        assert!(rel.abs() < 0.13, "d {d}: volume {} vs sphere {sphere} ({rel:+.3})", out.volume);
+        assert!(
+            (equivalent / r - 1.0).abs() < 0.05,
+            "d {d}: volume radius {equivalent} vs {r}"
+        );
+        assert!(
+            rel.abs() < 0.13,
+            "d {d}: volume {} vs sphere {sphere} ({rel:+.3})",
+            out.volume
+        );
         assert!((rep.volumes[0] - out.volume).abs() < 1e-9 * sphere);
         for p in &out.mesh.positions {
             let dist = dot(sub(*p, c), sub(*p, c)).sqrt();
-            assert!((dist / r - 1.0).abs() < 0.05, "vertex at {dist} from the centre, radius {r}");
+            assert!(
+                (dist / r - 1.0).abs() < 0.05,
+                "vertex at {dist} from the centre, radius {r}"
+            );
         }
         // Normals point away from the centre.
         for (p, n) in out.mesh.positions.iter().zip(&out.mesh.normals) {
             let radial = sub(*p, c);
             let n = n.map(f64::from);
-            assert!(dot(n, radial) / dot(radial, radial).sqrt() > 0.95, "normal off radial");
+            assert!(
+                dot(n, radial) / dot(radial, radial).sqrt() > 0.95,
+                "normal off radial"
+            );
         }
     }
 }
@@ -193,7 +228,11 @@ fn lattice_block_keeps_its_volume_with_control_and_swells_without() {
         assert_eq!(rep.components, 1);
         assert_eq!(on.target_volume, target);
         let rel_on = on.volume / target - 1.0;
-        assert!(rel_on.abs() < 0.05, "{n}³ block, control on: {:.3} vs {target} ({rel_on:+.3})", on.volume);
+        assert!(
+            rel_on.abs() < 0.05,
+            "{n}³ block, control on: {:.3} vs {target} ({rel_on:+.3})",
+            on.volume
+        );
         let off = surface_points(&pts, &settings(s, s, false), None).unwrap();
         check(&off.mesh, s / 4.0);
         let rel_off = off.volume / target - 1.0;
@@ -220,10 +259,18 @@ fn walls_clip_and_close_the_surface() {
     let rep = check(&out.mesh, s.cell_size);
     assert_eq!(rep.components, 1);
     for p in &out.mesh.positions {
-        assert!(p[1] >= -1e-9 && p[0] >= -5.0 - 1e-9 && p[0] <= 5.0, "{p:?} outside the container");
+        assert!(
+            p[1] >= -1e-9 && p[0] >= -5.0 - 1e-9 && p[0] <= 5.0,
+            "{p:?} outside the container"
+        );
     }
     // The wall's plane runs through grid nodes: its vertices sit 1e-3 of a cell inside.
-    let on_floor = out.mesh.positions.iter().filter(|p| p[1].abs() < 2e-3 * s.cell_size).count();
+    let on_floor = out
+        .mesh
+        .positions
+        .iter()
+        .filter(|p| p[1].abs() < 2e-3 * s.cell_size)
+        .count();
     assert!(on_floor > 50, "{on_floor} vertices on the floor");
     // The particles' cells reach 0.2 past the floor and the wall: those slices are cut.
     let rel = out.volume / (4.8 * 4.8 * 5.0) - 1.0;
@@ -239,7 +286,10 @@ fn surfaces_do_not_depend_on_the_thread_count() {
         .collect();
     let s = settings(1.0, 1.0, true);
     let a = surface_points(&pts, &s, None).unwrap();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let b = pool.install(|| surface_points(&pts, &s, None).unwrap());
     assert_eq!(a, b);
     check(&a.mesh, s.cell_size);
@@ -260,12 +310,20 @@ fn parse(surface_line: &str) -> Result<softsub::scene::SceneDesc, softsub::scene
 fn surface_element_defaults_and_values() {
     let scene = parse("").unwrap();
     let s = SurfaceSettings::of(&scene.fluids[0]);
-    assert_eq!((s.radius, s.threshold, s.cell_size, s.volume_control), (1.5, 0.75, 0.25, true));
+    assert_eq!(
+        (s.radius, s.threshold, s.cell_size, s.volume_control),
+        (1.5, 0.75, 0.25, true)
+    );
     assert_eq!(s.spacing, 1.0);
     assert_eq!(scene.fluids[0].positions.len(), 27);
-    let scene = parse(r#"<Surface Radius="2" Threshold="0.5" CellSize="0.1" VolumeControl="false"/>"#).unwrap();
+    let scene =
+        parse(r#"<Surface Radius="2" Threshold="0.5" CellSize="0.1" VolumeControl="false"/>"#)
+            .unwrap();
     let s = SurfaceSettings::of(&scene.fluids[0]);
-    assert_eq!((s.radius, s.threshold, s.cell_size, s.volume_control), (2.0, 0.5, 0.1, false));
+    assert_eq!(
+        (s.radius, s.threshold, s.cell_size, s.volume_control),
+        (2.0, 0.5, 0.1, false)
+    );
 }
 
 #[test]
@@ -284,7 +342,10 @@ fn bad_surface_attributes_are_located_errors() {
         assert!(msg.contains(needle), "{attr}: {msg}");
         assert_eq!(err.line(), Some(3), "{attr}: {msg}");
         let col = err.column().unwrap_or(0);
-        assert!(col > 10, "{attr}: column {col} should point at the attribute: {msg}");
+        assert!(
+            col > 10,
+            "{attr}: column {col} should point at the attribute: {msg}"
+        );
         assert!(msg.contains("t.scene:3:"), "{msg}");
     }
     let err = parse("<Surface/><Surface/>").unwrap_err();
@@ -298,25 +359,107 @@ fn a_cell_size_beyond_the_memory_is_refused_naming_the_figure() {
     let err = surface_points(&block(3, 1.0), &s, None).unwrap_err();
     assert!(matches!(err, SurfaceError::Memory { .. }), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains("would need about") && msg.contains("available"), "{msg}");
+    assert!(
+        msg.contains("would need about") && msg.contains("available"),
+        "{msg}"
+    );
     assert!(msg.contains("1e-5") || msg.contains("0.00001"), "{msg}");
 }
 
+const SMALL: &str = r#"<Scene Name="blob" FramesPerSecond="24" Frames="4" Substeps="8">
+  <Environment Width="20" Height="20" Depth="20"/>
+  <Fluid Name="dough" ParticleSize="1">
+    <Box Min="-2 0.5 -2" Max="2 4.5 2" Spacing="1"/>
+  </Fluid>
+</Scene>
+"#;
+
+fn softsub(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .args(args)
+        .output()
+        .expect("run softsub")
+}
+
 #[test]
-#[ignore]
-fn probe_time() {
-    let mut pts = Vec::new();
-    let mut st = 1u64;
-    for k in 0..58 { for j in 0..58 { for i in 0..58 {
-        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let r = ((st >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2;
-        pts.push([i as f64 + r, j as f64 + 0.5 - r, k as f64 + r * 0.5]);
-    }}}
-    let s = settings(1.0, 1.0, true);
-    eprintln!("gamma {}", s.exponent);
-    for _ in 0..2 {
-        let t = std::time::Instant::now();
-        let out = surface_points(&pts, &s, None).unwrap();
-        eprintln!("{} particles: {} tris in {:?}", pts.len(), out.mesh.triangles.len(), t.elapsed());
+fn recorded_surfaces_equal_the_run_s_and_a_split_range_equals_the_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("blob.scene");
+    std::fs::write(&scene, SMALL).unwrap();
+    let scene_s = scene.to_str().unwrap();
+    let run = softsub(&[
+        "-q",
+        "run",
+        scene_s,
+        "--format",
+        "sim,surface",
+        "--backend",
+        "cpu",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let during = dir.path().join("blobSim").join("surface");
+    let whole = dir.path().join("whole");
+    let split = dir.path().join("split");
+    let out = softsub(&["-q", "surface", scene_s, "--out", whole.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        line.contains("5 frames") && line.contains("triangles") && line.contains("of N × s³"),
+        "{line}"
+    );
+    for range in ["0..2", "3..4"] {
+        let out = softsub(&[
+            "-q",
+            "surface",
+            scene_s,
+            "--frames",
+            range,
+            "--out",
+            split.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
+    for f in 0..=4 {
+        let name = format!("dough.{f:04}.obj");
+        let a = std::fs::read(during.join(&name)).unwrap();
+        let b = std::fs::read(whole.join("surface").join(&name)).unwrap();
+        let c = std::fs::read(split.join("surface").join(&name)).unwrap();
+        assert!(a == b, "frame {f}: recorded surface differs from the run's");
+        assert!(b == c, "frame {f}: split range differs from the whole");
+        assert!(a.starts_with(b"# softsub surface"));
+    }
+    // No temporary files left behind.
+    for d in [&during, &whole.join("surface")] {
+        for e in std::fs::read_dir(d).unwrap() {
+            let n = e.unwrap().file_name().to_string_lossy().into_owned();
+            assert!(n.ends_with(".obj") && !n.starts_with('.'), "{n}");
+        }
+    }
+    // A cell size the machine cannot hold is refused before anything is written.
+    let refused = dir.path().join("refused");
+    let out = softsub(&[
+        "-q",
+        "surface",
+        scene_s,
+        "--cell-size",
+        "0.00001",
+        "--out",
+        refused.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("would need about"), "{err}");
+    assert!(!refused.join("surface").exists());
 }

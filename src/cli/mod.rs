@@ -4,6 +4,7 @@
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
 pub mod logging;
+pub mod surface;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
@@ -45,6 +46,8 @@ pub enum Command {
     Voxelize(VoxelizeArgs),
     /// Print every scene parameter: element, unit, default, valid range (Markdown).
     Params,
+    /// Make surface meshes (OBJ) from recorded frames.
+    Surface(surface::SurfaceArgs),
 }
 
 #[derive(Debug, Args)]
@@ -183,6 +186,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Tradeoff(args) => tradeoff(args),
         Command::Info => crate::backend::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
+        Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())

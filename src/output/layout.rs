@@ -94,11 +94,15 @@ impl FromStr for OutputFormats {
 impl fmt::Display for OutputFormats {
     /// The `--format` spelling: `sim,pdc`, `sim`, `pdc,surface`, ..., or `none`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let names: Vec<&str> = [(self.sim, "sim"), (self.pdc, "pdc"), (self.surface, "surface")]
-            .iter()
-            .filter(|(on, _)| *on)
-            .map(|(_, n)| *n)
-            .collect();
+        let names: Vec<&str> = [
+            (self.sim, "sim"),
+            (self.pdc, "pdc"),
+            (self.surface, "surface"),
+        ]
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, n)| *n)
+        .collect();
         if names.is_empty() {
             f.write_str("none")
         } else {

@@ -12,7 +12,10 @@ use super::layout::{OutputLayout, check_file_component};
 use crate::surface::{FluidSurface, SurfaceError, SurfaceJob, obj, surface_fluid};
 
 /// The surfaces of every fluid of `frame`, in scene order.
-pub fn surface_frame(job: &SurfaceJob, frame: &FrameRecord) -> Result<Vec<FluidSurface>, SurfaceError> {
+pub fn surface_frame(
+    job: &SurfaceJob,
+    frame: &FrameRecord,
+) -> Result<Vec<FluidSurface>, SurfaceError> {
     if frame.fluids.len() != job.fluids.len() {
         return Err(SurfaceError::FluidCount {
             frame: frame.number,

@@ -103,7 +103,7 @@ fn write_frame(layout: &OutputLayout, frame: &FrameRecord) -> Result<(usize, u64
         }
     }
     if formats.surface {
-        let job = layout.surface_job().ok_or_else(|| OutputError::NoSurfaceSettings)?;
+        let job = layout.surface_job().ok_or(OutputError::NoSurfaceSettings)?;
         let s = super::surface::write_frame_surfaces(layout, job, frame)?;
         files += s.files;
         bytes += s.bytes;

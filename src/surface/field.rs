@@ -83,7 +83,7 @@ pub fn bin_of(p: &[f64; 3], edge: f64) -> Option<[i64; 3]> {
     let mut c = [0i64; 3];
     for k in 0..3 {
         let v = (p[k] / edge).floor();
-        if !(v.abs() <= MAX_BIN_COORD as f64 - 2.0) {
+        if v.is_nan() || v.abs() > MAX_BIN_COORD as f64 - 2.0 {
             return None;
         }
         c[k] = v as i64;
@@ -168,7 +168,12 @@ mod tests {
 
     #[test]
     fn bins_group_points() {
-        let pts = [[0.1, 0.1, 0.1], [5.0, 0.0, 0.0], [0.2, 0.3, 0.4], [-0.1, 0.0, 0.0]];
+        let pts = [
+            [0.1, 0.1, 0.1],
+            [5.0, 0.0, 0.0],
+            [0.2, 0.3, 0.4],
+            [-0.1, 0.0, 0.0],
+        ];
         let b = Bins::new(&pts, 1.0).unwrap();
         assert_eq!(b.bin([0, 0, 0]), &[0, 2]);
         assert_eq!(b.bin([-1, 0, 0]), &[3]);

@@ -60,8 +60,7 @@ const BYTES_PER_SURFACE_CELL: f64 = 200.0;
 impl Grid {
     /// Blocks of about half the field's radius, superblocks of at least the radius.
     pub fn new(cell: f64, radius: f64) -> Grid {
-        let f: f64 = std::env::var("SOFTSUB_BLOCK").ok().and_then(|v| v.parse().ok()).unwrap_or(0.5);
-        let b = ((f * radius / cell).round()).clamp(1.0, 1e12) as i64;
+        let b = ((0.5 * radius / cell).round()).clamp(1.0, 1e12) as i64;
         let block = b as f64 * cell;
         // Edge >= radius: a particle two superblocks away is at least `radius` away.
         let mut bs = ((radius / block).ceil()).clamp(1.0, 1e12) as i64;
@@ -142,9 +141,6 @@ fn edge_key(n: [i64; 3], dir: u8) -> u128 {
 /// Keeps interpolated vertices this far (× the edge) from the edge's ends, so that no
 /// triangle collapses onto a node.
 const EDGE_MARGIN: f64 = 1e-3;
-
-/// Blocks evaluated (diagnostics).
-pub static ACTIVE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 /// Regula falsi steps placing a vertex on its edge.
 const ROOT_STEPS: usize = 4;
@@ -253,6 +249,7 @@ pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, candidates: &[[i64;
     merge(pieces)
 }
 
+#[allow(clippy::needless_range_loop)]
 fn superblock(grid: &Grid, input: &FieldInput, bins: &Bins, sc: [i64; 3]) -> Piece {
     let mut piece = Piece::default();
     let mut idx = Vec::new();
@@ -338,7 +335,6 @@ fn superblock(grid: &Grid, input: &FieldInput, bins: &Bins, sc: [i64; 3]) -> Pie
                 if lower > t + BOUND_MARGIN && wall_min > 0.0 {
                     continue; // inside everywhere
                 }
-                ACTIVE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 // Node values: every particle splatted in ascending index order.
                 values.iter_mut().for_each(|v| *v = 0.0);
                 for &i in &cand {
@@ -697,7 +693,7 @@ fn place_vertex(
     let (_, g) = local.value_grad(&at(t), cand);
     let mut n = [-g[0], -g[1], -g[2]];
     let len = dot(&n, &n).sqrt();
-    if !(len > 1e-300) {
+    if len.is_nan() || len <= 1e-300 {
         n = sub(outer, inner);
     }
     let len = dot(&n, &n).sqrt();
@@ -717,7 +713,12 @@ fn merge(pieces: Vec<Piece>) -> TriMesh {
     for p in &pieces {
         offsets.push(keyed.len() as u32);
         let base = keyed.len() as u32;
-        keyed.extend(p.keys.iter().enumerate().map(|(i, &k)| (k, base + i as u32)));
+        keyed.extend(
+            p.keys
+                .iter()
+                .enumerate()
+                .map(|(i, &k)| (k, base + i as u32)),
+        );
     }
     keyed.par_sort_unstable();
     // Representative (first appearance) of every temporary vertex.

@@ -88,7 +88,7 @@ impl SurfaceSettings {
 /// The median distance (length) from each point to its nearest neighbour within `reach`;
 /// `None` when no point has one.
 pub fn median_nearest_distance(points: &[[f64; 3]], reach: f64) -> Option<f64> {
-    if points.len() < 2 || !(reach > 0.0) {
+    if points.len() < 2 || reach.is_nan() || reach <= 0.0 {
         return None;
     }
     let bins = Bins::new(points, reach).ok()?;
@@ -278,9 +278,7 @@ pub fn surface_points(
             target_volume,
         });
     }
-    let t0 = std::time::Instant::now();
     let p = prepare(points, settings)?;
-    let t1 = std::time::Instant::now();
     let weights = if settings.volume_control && settings.exponent > 0.0 {
         let dens_bins = &p.bins; // superblock edge >= radius
         let rho = volume_control::densities(points, dens_bins, settings.radius);
@@ -295,12 +293,8 @@ pub fn surface_points(
         threshold: settings.threshold,
         walls,
     };
-    let t2 = std::time::Instant::now();
     let mesh = marching_cubes::extract(&p.grid, &input, &p.bins, &p.candidates);
     let volume = enclosed_volume(&mesh);
-    if std::env::var_os("SOFTSUB_SURFACE_TIMING").is_some() {
-        eprintln!("prepare {:?} weights {:?} extract {:?} ({} candidates, {} active blocks)", t1 - t0, t2 - t1, t2.elapsed(), p.candidates.len(), marching_cubes::ACTIVE.swap(0, std::sync::atomic::Ordering::Relaxed));
-    }
     Ok(FluidSurface {
         mesh,
         volume,

@@ -11,8 +11,22 @@ use super::marching_cubes::TriMesh;
 /// are written as `f32` (shortest round-trip text), normals with 4 decimals.
 pub fn write_obj(mesh: &TriMesh, name: &str, out: &mut impl Write) -> io::Result<()> {
     let mut w = BufWriter::with_capacity(1 << 16, out);
-    writeln!(w, "# softsub surface: {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len())?;
-    let clean: String = name.chars().map(|c| if c.is_whitespace() || c.is_control() { '_' } else { c }).collect();
+    writeln!(
+        w,
+        "# softsub surface: {} vertices, {} triangles",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )?;
+    let clean: String = name
+        .chars()
+        .map(|c| {
+            if c.is_whitespace() || c.is_control() {
+                '_'
+            } else {
+                c
+            }
+        })
+        .collect();
     writeln!(w, "o {clean}")?;
     for p in &mesh.positions {
         writeln!(w, "v {} {} {}", p[0] as f32, p[1] as f32, p[2] as f32)?;

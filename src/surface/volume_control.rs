@@ -85,7 +85,10 @@ fn face_thickness(radius: f64, threshold: f64, spacing: f64, exponent: f64) -> f
     for k in 0..=layers {
         for j in -m - 1..=m + 1 {
             for i in -m - 1..=m + 1 {
-                particles.push(([i as f64 * s, j as f64 * s, -(k as f64) * s], weight[k as usize]));
+                particles.push((
+                    [i as f64 * s, j as f64 * s, -(k as f64) * s],
+                    weight[k as usize],
+                ));
             }
         }
     }

@@ -196,7 +196,11 @@ pub(super) fn build_fluid(
         }
         *particle_total += from_text;
     }
-    for g in node.children.iter().filter(|c| c.name != "Particles" && c.name != "Surface") {
+    for g in node
+        .children
+        .iter()
+        .filter(|c| c.name != "Particles" && c.name != "Surface")
+    {
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
         *particle_total += pts.len();
