@@ -16,6 +16,7 @@
 //! | [`world`] | a scene resolved into particles, entities, rules and bodies | [`world::World::from_scene`] |
 //! | [`backend`] | the [`backend::solver::Solver`] interface, the factory, memory estimates, the CPU backend, the GPU backend, the rigid-body pass both run | [`backend::factory::create_solver`], [`backend::cpu::CpuSolver`], [`backend::gpu::solver::GpuSolver`] |
 //! | [`analysis`] | measures, health (divergence), energy, stability rule, speed/accuracy trade-off | [`analysis::tradeoff::runner::run_tradeoff`], [`analysis::stability::assess`] |
+//! | [`surface`] | the blobby isosurface of a fluid: soft-object field, volume control, sparse marching cubes, OBJ | [`surface::surface_points`], [`surface::SurfaceSettings::of`] |
 //! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
@@ -33,4 +34,5 @@ pub mod recorded;
 pub mod render;
 pub mod run;
 pub mod scene;
+pub mod surface;
 pub mod world;

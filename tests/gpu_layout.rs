@@ -9,12 +9,15 @@
 //! - every entry point runs `layout::WORKGROUP_SIZE` threads, and no shader spells a
 //!   workgroup size as a literal;
 //! - each kernel's WGSL file is named like the Rust file owning it, and every file in
-//!   `shaders/` is a kernel's or the shared prelude `common.wgsl`.
+//!   `shaders/` is a kernel's, the shared prelude `common.wgsl`, or a render pipeline's
+//!   (`src/render/X.rs` owns `shaders/render_X.wgsl`; `render_common.wgsl` is the render
+//!   prelude, whose `Globals` is checked against `render::common::Globals`).
 
 use softsub::backend::gpu::bodies::{BodyRange, BodyTransform};
 use softsub::backend::gpu::kernel::{ALL_SHADERS, BindingKind, Shader};
 use softsub::backend::gpu::layout::{ScanParams, SimParams, WORKGROUP_SIZE};
 use softsub::model::forces::{PairRule, TableRef};
+use softsub::render::common::Globals;
 use std::collections::BTreeSet;
 use std::mem::{offset_of, size_of};
 use std::path::Path;
@@ -69,6 +72,42 @@ fn rust_layouts() -> Vec<RustLayout> {
         rust_layout!(BodyTransform, [r0, r1, r2, com, v, w]),
         rust_layout!(BodyRange, [first, count, _pad0, _pad1]),
     ]
+}
+
+/// The render pipelines' shaders (`src/render/X.rs` owns `shaders/render_X.wgsl`; every
+/// one is compiled after the render prelude `render_common.wgsl`, owned by
+/// `src/render/common.rs`) and the Rust structs they share.
+const RENDER_SHADERS: [&str; 4] = ["particles", "floor", "lines", "meshes"];
+
+fn render_source(name: &str) -> (String, String) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let common = std::fs::read_to_string(root.join("shaders/render_common.wgsl")).unwrap();
+    let own = std::fs::read_to_string(root.join(format!("shaders/render_{name}.wgsl"))).unwrap();
+    (format!("render_{name}.wgsl"), format!("{common}\n{own}"))
+}
+
+#[test]
+fn render_structs_have_the_layout_naga_gives_their_wgsl_twins() {
+    let globals = rust_layout!(Globals, [view_proj, eye, light, floor_rect, params]);
+    for name in RENDER_SHADERS {
+        let (file, text) = render_source(name);
+        let module = naga::front::wgsl::parse_str(&text)
+            .unwrap_or_else(|e| panic!("{file}: {}", e.emit_to_string(&text)));
+        let structs = wgsl_structs(&module);
+        let (_, span, members) = structs
+            .iter()
+            .find(|(n, _, _)| n == "Globals")
+            .unwrap_or_else(|| panic!("{file}: no Globals"));
+        assert_eq!(*span as usize, globals.size, "{file}: Globals size");
+        let wgsl: Vec<(&str, usize)> = members
+            .iter()
+            .map(|(n, o)| (n.as_str(), *o as usize))
+            .collect();
+        assert_eq!(
+            wgsl, globals.fields,
+            "{file}: Globals members (name, offset)"
+        );
+    }
 }
 
 /// `#[repr(C)]` structs of `src/` that are not uploaded (no WGSL twin), with why.
@@ -187,7 +226,9 @@ fn every_repr_c_struct_is_checked() {
     assert!(found.len() >= rust.len(), "found only {found:?}");
     for (name, file) in found {
         assert!(
-            rust.contains(name.as_str()) || NOT_SHARED.iter().any(|(n, _)| *n == name),
+            rust.contains(name.as_str())
+                || name == "Globals" // render_structs_have_the_layout_naga_gives_their_wgsl_twins
+                || NOT_SHARED.iter().any(|(n, _)| *n == name),
             "{file}: #[repr(C)] struct `{name}` is neither checked against WGSL here nor listed as not shared"
         );
     }
@@ -302,6 +343,22 @@ fn each_wgsl_file_is_named_like_the_rust_file_owning_it() {
             "{} twice",
             shader.name
         );
+    }
+    owned.insert("render_common.wgsl".to_string());
+    let common_rs = std::fs::read_to_string(root.join("src/render/common.rs")).unwrap();
+    assert!(
+        common_rs.contains("shaders/render_common.wgsl\")"),
+        "render prelude owner"
+    );
+    for name in RENDER_SHADERS {
+        let rs = root.join(format!("src/render/{name}.rs"));
+        let rust = std::fs::read_to_string(&rs).unwrap();
+        assert!(
+            rust.contains(&format!("shaders/render_{name}.wgsl\")")),
+            "{} does not include shaders/render_{name}.wgsl",
+            rs.display()
+        );
+        owned.insert(format!("render_{name}.wgsl"));
     }
     let files: BTreeSet<String> = std::fs::read_dir(root.join("shaders"))
         .unwrap()

@@ -4,6 +4,7 @@
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
 pub mod logging;
+pub mod surface;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
@@ -51,6 +52,8 @@ pub enum Command {
     Render(crate::render::command::RenderArgs),
     /// Simulate a scene live in a window (the thesis's viewer and keys).
     View(crate::render::viewer::ViewArgs),
+    /// Make surface meshes (OBJ) from recorded frames.
+    Surface(surface::SurfaceArgs),
 }
 
 #[derive(Debug, Args)]
@@ -183,7 +186,8 @@ pub struct RunArgs {
     /// Output folder (replaces `<SceneName>Sim/` beside the scene).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// What to write: a comma list of `sim`, `pdc`, `usd`, `ply`, `vtk`.
+    /// What to write: a comma list of `sim`, `pdc`, `usd`, `ply`, `vtk`, `surface` (one OBJ
+    /// mesh per fluid per frame in `surface/`).
     #[arg(long, default_value = "sim,pdc")]
     pub format: OutputFormats,
     /// Simulate without writing anything.
@@ -209,6 +213,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(args) => export_run(args, &multi, cli.quiet),
         Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
         Command::View(args) => crate::render::viewer::view(args),
+        Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())
@@ -350,6 +355,13 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     crate::backend::memory::check_memory(&world, &options(&args.sim))?;
     let scene_name = world.scene.name.clone();
     let fps = world.scene.frames_per_second;
+    let surface_job = if args.format.surface && !args.no_record {
+        let job = crate::surface::SurfaceJob::of_scene(&world.scene);
+        job.check_memory(&world.scene)?;
+        Some(job)
+    } else {
+        None
+    };
     let mut solver = create_solver(world, options(&args.sim))?;
     let layout = if args.no_record {
         None
@@ -361,6 +373,10 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             args.out.clone(),
             args.format,
         )?;
+        let layout = match surface_job {
+            Some(job) => layout.with_surface(job),
+            None => layout,
+        };
         layout.prepare()?;
         Some(layout)
     };

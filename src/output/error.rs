@@ -67,6 +67,12 @@ pub enum OutputError {
     /// The writer thread panicked (a bug).
     #[error("the output writer thread panicked")]
     WriterPanicked,
+    /// Surfacing a frame failed.
+    #[error("surface: {0}")]
+    Surface(crate::surface::SurfaceError),
+    /// `surface` output was asked for on a layout without surface settings (a bug).
+    #[error("surface output asked for without surface settings (OutputLayout::with_surface)")]
+    NoSurfaceSettings,
 }
 
 impl OutputError {
@@ -118,6 +124,8 @@ impl OutputError {
             OutputError::InvalidFrameRate(f) => OutputError::InvalidFrameRate(*f),
             OutputError::Spawn(e) => OutputError::Spawn(dup(e)),
             OutputError::WriterPanicked => OutputError::WriterPanicked,
+            OutputError::Surface(m) => OutputError::Surface(m.clone()),
+            OutputError::NoSurfaceSettings => OutputError::NoSurfaceSettings,
         }
     }
 }

@@ -44,6 +44,8 @@ pub struct OutputFormats {
     pub ply: bool,
     /// Write one VTK `.vtp` per fluid per frame and the `.pvd` collection ([`super::vtk`]).
     pub vtk: bool,
+    /// Write one surface mesh `surface/<FluidName>.<frame:04>.obj` per fluid per frame.
+    pub surface: bool,
 }
 
 impl Default for OutputFormats {
@@ -64,6 +66,7 @@ impl OutputFormats {
         usd: false,
         ply: false,
         vtk: false,
+        surface: false,
     };
 
     /// Each format's name with whether it is chosen, in [`FORMAT_NAMES`] order.
@@ -74,21 +77,26 @@ impl OutputFormats {
             ("usd", self.usd),
             ("ply", self.ply),
             ("vtk", self.vtk),
+            ("surface", self.surface),
         ]
     }
 }
 
 /// The format names [`OutputFormats::from_str`] accepts.
-pub const FORMAT_NAMES: [&str; 5] = ["sim", "pdc", "usd", "ply", "vtk"];
+pub const FORMAT_NAMES: [&str; 6] = ["sim", "pdc", "usd", "ply", "vtk", "surface"];
 
 /// A `--format` value that does not parse.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ParseFormatsError {
     /// A comma-separated item is not a known format.
-    #[error("unknown output format \"{0}\" (allowed: sim, pdc, usd, ply, vtk, comma-separated)")]
+    #[error(
+        "unknown output format \"{0}\" (allowed: sim, pdc, usd, ply, vtk, surface, comma-separated)"
+    )]
     Unknown(String),
     /// The list, or one item of it, is empty.
-    #[error("empty output format list (allowed: sim, pdc, usd, ply, vtk, comma-separated)")]
+    #[error(
+        "empty output format list (allowed: sim, pdc, usd, ply, vtk, surface, comma-separated)"
+    )]
     Empty,
 }
 
@@ -109,6 +117,7 @@ impl FromStr for OutputFormats {
                 "usd" => formats.usd = true,
                 "ply" => formats.ply = true,
                 "vtk" => formats.vtk = true,
+                "surface" => formats.surface = true,
                 "" => return Err(ParseFormatsError::Empty),
                 other => return Err(ParseFormatsError::Unknown(other.to_string())),
             }
@@ -145,6 +154,7 @@ pub struct OutputLayout {
     formats: OutputFormats,
     sync: bool,
     stage_info: Option<Arc<StageInfo>>,
+    surface: Option<std::sync::Arc<crate::surface::SurfaceJob>>,
 }
 
 impl OutputLayout {
@@ -180,6 +190,7 @@ impl OutputLayout {
             formats,
             sync: false,
             stage_info: None,
+            surface: None,
         })
     }
 
@@ -201,6 +212,17 @@ impl OutputLayout {
     /// What [`Self::with_stage_info`] set.
     pub fn stage_info(&self) -> Option<&StageInfo> {
         self.stage_info.as_deref()
+    }
+
+    /// Same layout, surfacing each frame with `job` when the `surface` format is on.
+    pub fn with_surface(mut self, job: crate::surface::SurfaceJob) -> OutputLayout {
+        self.surface = Some(std::sync::Arc::new(job));
+        self
+    }
+
+    /// The surface settings ([`Self::with_surface`]), if any.
+    pub fn surface_job(&self) -> Option<&crate::surface::SurfaceJob> {
+        self.surface.as_deref()
     }
 
     /// Whether each file is `sync_data`'d before its rename.
@@ -291,6 +313,9 @@ impl OutputLayout {
         }
         if self.formats.vtk {
             dirs.push(self.vtk_dir());
+        }
+        if self.formats.surface {
+            dirs.push(self.sim_dir.join("surface"));
         }
         for dir in dirs {
             std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {

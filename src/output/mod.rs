@@ -36,6 +36,7 @@ pub mod ply;
 pub mod save;
 pub mod sim;
 pub mod stage_info;
+pub mod surface;
 pub mod usd;
 pub mod vtk;
 pub mod writer;

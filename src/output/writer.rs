@@ -115,6 +115,12 @@ fn write_frame(
     let (f, b) = interchange.write_frame(layout, &save, frame, &[])?;
     files += f;
     bytes += b;
+    if formats.surface {
+        let job = layout.surface_job().ok_or(OutputError::NoSurfaceSettings)?;
+        let s = super::surface::write_frame_surfaces(layout, job, frame)?;
+        files += s.files;
+        bytes += s.bytes;
+    }
     if formats.sim {
         let dir = layout.sim_dir();
         create_dir(dir)?;

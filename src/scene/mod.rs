@@ -18,6 +18,6 @@ pub mod parse;
 
 pub use desc::{
     CameraDesc, EnvironmentDesc, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc,
-    InteractionsDesc, ObjectDesc, ObjectShape, PairDesc, SceneDesc,
+    InteractionsDesc, ObjectDesc, ObjectShape, PairDesc, SceneDesc, SurfaceDesc,
 };
 pub use parse::{AttributeError, Location, SceneError, load_scene, parse_scene_str};

@@ -181,7 +181,10 @@ pub(super) fn build_fluid(
         )?;
         from_text = positions.len();
         if let Some(n) = declared {
-            let has_generators = node.children.iter().any(|c| c.name != "Particles");
+            let has_generators = node
+                .children
+                .iter()
+                .any(|c| c.name != "Particles" && c.name != "Surface");
             if !has_generators && n != from_text as u64 {
                 return Err(SceneError::Element {
                     at: src.loc(p.offset),
@@ -194,7 +197,11 @@ pub(super) fn build_fluid(
         }
         *particle_total += from_text;
     }
-    for g in node.children.iter().filter(|c| c.name != "Particles") {
+    for g in node
+        .children
+        .iter()
+        .filter(|c| c.name != "Particles" && c.name != "Surface")
+    {
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
         *particle_total += pts.len();
@@ -214,6 +221,7 @@ pub(super) fn build_fluid(
         ));
     }
 
+    let surface = build_surface(src, node, from_text)?;
     Ok(FluidDesc {
         name,
         function: ForceFunctionDesc {
@@ -231,6 +239,7 @@ pub(super) fn build_fluid(
         colour,
         particle_mass,
         positions,
+        surface,
     })
 }
 

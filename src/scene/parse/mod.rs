@@ -52,11 +52,13 @@ use super::params::{self, DefaultValue as ParamDefault, Multiplicity, Param, Val
 mod attrs;
 mod elements;
 mod source;
+mod surface;
 mod tree;
 
 use attrs::*;
 use elements::*;
 use source::*;
+use surface::*;
 use tree::*;
 
 /// A place in a scene file: path, 1-based line and 1-based column (in characters).
