@@ -7,6 +7,7 @@
 //! - `surface/cell/C`: the 10k block at CellSize C = 0.5, 0.25, 0.125;
 //! - `surface/slab/N`: the same N spread as a slab 4 particles thick (a slumped pool:
 //!   far more surface per particle than a block), N = 50k, 200k.
+//!
 //! Criterion's "elem/s" is particles per second.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};

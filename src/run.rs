@@ -114,10 +114,7 @@ pub fn simulate(
         // Keep what was good: frames already read back are written; the rest dropped.
         let _ = solver.take_snapshots(true);
     }
-    let stats = match writer {
-        Some(w) => Some(w.finish()),
-        None => None,
-    };
+    let stats = writer.map(|w| w.finish());
     let seconds = start.elapsed().as_secs_f64();
     result?;
     let (files, bytes) = match stats {

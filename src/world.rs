@@ -132,22 +132,13 @@ pub struct BodyInit {
 }
 
 /// Settings that shape the world (not the scene's physics).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct WorldOptions {
     /// Substeps per frame; `None` keeps the scene's `Substeps`.
     pub substeps: Option<u32>,
     /// How forces are evaluated. An analytic world still carries tables (the GPU and
     /// `check` use them), sampled at [`DEFAULT_TABLE_SAMPLES`].
     pub force_eval: ForceEval,
-}
-
-impl Default for WorldOptions {
-    fn default() -> Self {
-        WorldOptions {
-            substeps: None,
-            force_eval: ForceEval::default(),
-        }
-    }
 }
 
 /// Everything a backend needs to simulate a scene.

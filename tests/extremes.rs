@@ -2,6 +2,7 @@
 //! where it applies (the GPU where an adapter exists; with `CI` set a missing adapter
 //! fails instead of skipping).
 
+mod common;
 use softsub::analysis::measures::Measures;
 use softsub::backend::factory::create_solver;
 use softsub::backend::solver::{Backend, Snapshot, SolverOptions};
@@ -12,14 +13,8 @@ use std::process::Command;
 
 fn backends() -> Vec<Backend> {
     let mut b = vec![Backend::Cpu];
-    match softsub::backend::gpu::context::GpuContext::new(false) {
-        Ok(_) => b.push(Backend::Gpu),
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("GPU cases skipped: {e}");
-        }
+    if common::gpu_or_skip("GPU cases").is_some() {
+        b.push(Backend::Gpu);
     }
     b
 }

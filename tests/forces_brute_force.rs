@@ -139,7 +139,7 @@ fn brute_force(world: &World, f32_positions: bool) -> Brute {
             // other: its force goes into the slack instead of the sum.
             let cut2 = f64::from(rule.cutoff2);
             let ambiguous = (r2 - cut2).abs() <= 1e-5 * cut2;
-            if !ambiguous && !((r2 as f32) < rule.cutoff2) {
+            if !ambiguous && (r2 as f32) >= rule.cutoff2 {
                 continue;
             }
             let dv = [v[j][0] - v[i][0], v[j][1] - v[i][1], v[j][2] - v[i][2]];

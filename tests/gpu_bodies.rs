@@ -24,16 +24,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn gpu() -> Option<GpuContext> {
-    match GpuContext::new(false) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("skipping GPU bodies test: {e}");
-            None
-        }
-    }
+    common::gpu_or_skip("GPU bodies test")
 }
 
 fn solver(scene: SceneDesc, substeps: u32, backend: Backend) -> Box<dyn Solver> {

@@ -31,16 +31,7 @@ const FORCE_REL: f64 = 1e-4;
 const SIZES: [usize; 5] = [1, 255, 256, 257, 100_003];
 
 fn gpu() -> Option<GpuContext> {
-    match GpuContext::new(false) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("skipping GPU conformance test: {e}");
-            None
-        }
-    }
+    common::gpu_or_skip("GPU conformance test")
 }
 
 #[derive(Debug, Clone, Copy)]

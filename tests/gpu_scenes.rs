@@ -3,6 +3,7 @@
 //! centre of mass, extent and kinetic energy. Needs a GPU adapter (lavapipe in CI);
 //! with none it skips with a message, except where `CI` is set: then it fails.
 
+mod common;
 use softsub::analysis::measures::Measures;
 use softsub::backend::factory::create_solver;
 use softsub::backend::solver::{Backend, SolverOptions};
@@ -12,16 +13,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn gpu_available() -> bool {
-    match softsub::backend::gpu::context::GpuContext::new(false) {
-        Ok(_) => true,
-        Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("skipping GPU scene test: {e}");
-            false
-        }
-    }
+    common::gpu_or_skip("GPU scene test").is_some()
 }
 
 fn scene(name: &str) -> std::path::PathBuf {

@@ -26,7 +26,7 @@ fn check_against_brute_force(points: &[[f32; 3]], cutoff: f32, buckets_hint: usi
         .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
         .collect();
     let (lo, hi) = softsub::world::bounding_box(&p64);
-    let (lo, hi) = if buckets_hint % 2 == 0 {
+    let (lo, hi) = if buckets_hint.is_multiple_of(2) {
         (lo, hi)
     } else {
         ([0.0; 3], [0.1; 3])

@@ -8,6 +8,7 @@
 //! creates), with `pxr`, `plyfile`, `vtk` and `numpy` importable. Without them the tests
 //! print a skip message and pass, except when `CI` is set: then they fail.
 
+mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -42,10 +43,7 @@ fn python() -> Option<PathBuf> {
         "no Python with usd-core, plyfile, vtk and numpy (set SOFTSUB_PYTHON or run .ci/run): {}",
         tried.join("; ")
     );
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set: {why}");
-    }
-    eprintln!("skipping interop test: {why}");
+    common::skip_unless_ci("interop test", why);
     None
 }
 

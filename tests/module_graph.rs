@@ -186,10 +186,11 @@ fn build(src: &Path, depth: usize) -> Graph {
             }
         }
         for t in targets {
-            if let Some(to) = node(&t) {
-                if to != from && !to.is_empty() {
-                    edges.entry(from.clone()).or_default().insert(to);
-                }
+            if let Some(to) = node(&t)
+                && to != from
+                && !to.is_empty()
+            {
+                edges.entry(from.clone()).or_default().insert(to);
             }
         }
     }

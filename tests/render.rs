@@ -9,6 +9,7 @@
 //! Tolerances: a centroid and a disc radius within 1 pixel of the spec's camera formula;
 //! recorded and live renderings byte-identical (the `.sim` text round-trips `f32`).
 
+mod common;
 use glam::DVec3;
 use softsub::output::FrameRecord;
 use softsub::render::Image;
@@ -24,10 +25,7 @@ fn offscreen(w: u32, h: u32) -> Option<Offscreen> {
     match open_device() {
         Ok(ctx) => Some(Offscreen::new(ctx, w, h).expect("offscreen target")),
         Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable: {e}");
-            }
-            eprintln!("skipping render test: {e}");
+            common::skip_unless_ci("render test", e);
             None
         }
     }

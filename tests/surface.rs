@@ -87,14 +87,14 @@ fn check(mesh: &TriMesh, cell: f64) -> Report {
         );
     }
     assert!(used.iter().all(|&u| u), "unused vertex");
-    for v in 0..nv {
+    for (v, face_normal) in vertex_normal.iter().enumerate().take(nv) {
         let n = mesh.normals[v].map(f64::from);
         assert!(
             (dot(n, n).sqrt() - 1.0).abs() < 1e-3,
             "normal {v} is not unit"
         );
         assert!(
-            dot(n, vertex_normal[v]) > 0.0,
+            dot(n, *face_normal) > 0.0,
             "normal of vertex {v} points inward against its triangles"
         );
     }

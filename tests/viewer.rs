@@ -5,6 +5,7 @@
 //! The window test needs `xvfb-run` and a GPU adapter (lavapipe); without them it
 //! prints a skip message and passes, except when `CI` is set: then it fails.
 
+mod common;
 use glam::DVec3;
 use softsub::backend::solver::{Backend, SolverOptions};
 use softsub::render::camera::Camera;
@@ -147,10 +148,7 @@ fn the_title_shows_frame_rates_and_a_stop() {
 }
 
 fn missing(what: &str) -> bool {
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but {what}");
-    }
-    eprintln!("skipping viewer window test: {what}");
+    common::skip_unless_ci("viewer window test", what);
     true
 }
 

@@ -30,6 +30,7 @@ impl Potentials {
     }
 
     /// `U(r)` of function `k` (energy); 0 beyond the cut-off.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
     pub fn eval(&self, k: usize, r: f64) -> f64 {
         let c = self.cutoffs[k];
         if !(r < c) {
@@ -107,6 +108,7 @@ pub fn energy_scale(world: &World, pot: &Potentials) -> f64 {
 
 /// Total energy of a snapshot (energy): kinetic + pair potential + gravity
 /// (`-m g·x`).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
 pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
     let mass = |i: usize| world.entities[world.entity_of[i] as usize].particle_mass;
     let g = world.gravity;

@@ -125,6 +125,7 @@ impl<T: Real> ForceCtx<'_, T> {
     /// a rule in force and lies within its cut-off; with `HALF`, only `j > i`. `cache`
     /// holds the neighbourhood of the last cell visited: consecutive sorted particles
     /// mostly share a cell, so its 27 buckets are looked up once per cell.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
     #[inline(always)]
     fn for_each<const MULTI: bool, const HALF: bool>(
         &self,
@@ -239,6 +240,7 @@ impl<T: Real> ForceCtx<'_, T> {
 /// Integrates one particle over `dt` (time) from its force `f` and inverse mass, then
 /// applies the walls. The CPU twin of `shaders/integrate.wgsl`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)] // the per-particle kernel: every input is one value
 pub fn integrate_particle<T: Real>(
     x: &mut V3<T>,
     v: &mut V3<T>,
@@ -393,6 +395,7 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts).
+    #[allow(clippy::type_complexity)] // four parallel slices, named in the doc
     pub fn sorted_state(&self) -> (&[V3<T>], &[V3<T>], &[u32], &[u32]) {
         (&self.pos, &self.vel, &self.id, self.sort.starts())
     }

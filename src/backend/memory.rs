@@ -55,19 +55,19 @@ pub fn check_memory(
     options: &SolverOptions,
 ) -> Result<(), crate::world::WorldError> {
     let est = memory_estimate(world, options);
-    if let Some(avail) = available_memory() {
-        if est.total() > avail {
-            return Err(crate::world::WorldError::TooLarge {
-                scene: world.scene.name.clone(),
-                backend: "cpu".into(),
-                particles: est.particles,
-                per_particle: est.per_particle,
-                fixed: est.fixed,
-                needed: est.total(),
-                limit: avail,
-                rule: "the memory this machine has available (MemAvailable)".into(),
-            });
-        }
+    if let Some(avail) = available_memory()
+        && est.total() > avail
+    {
+        return Err(crate::world::WorldError::TooLarge {
+            scene: world.scene.name.clone(),
+            backend: "cpu".into(),
+            particles: est.particles,
+            per_particle: est.per_particle,
+            fixed: est.fixed,
+            needed: est.total(),
+            limit: avail,
+            rule: "the memory this machine has available (MemAvailable)".into(),
+        });
     }
     Ok(())
 }

@@ -431,10 +431,9 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
     let scene = &world.scene;
     println!(
-        "scene `{}`: {} ({})",
+        "scene `{}`: {} (valid)",
         scene.name,
-        args.sim.scene.display(),
-        "valid"
+        args.sim.scene.display()
     );
     println!(
         "  {} frames at {} fps, {} substeps per frame (dt {:.4e} s)",

@@ -108,11 +108,17 @@ pub fn gpu_or_skip(what: &str) -> Option<softsub::backend::gpu::context::GpuCont
     match softsub::backend::gpu::context::GpuContext::new(false) {
         Ok(ctx) => Some(ctx),
         Err(e) => {
-            if std::env::var_os("CI").is_some() {
-                panic!("CI is set but no GPU adapter is usable for {what}: {e}");
-            }
-            eprintln!("{what} skipped: no GPU adapter ({e})");
+            skip_unless_ci(what, format!("no GPU adapter is usable ({e})"));
             None
         }
     }
+}
+
+/// The one skip rule for tests that need something optional (a GPU adapter, a display,
+/// a Python package): outside CI print why `what` is skipped; with `CI` set, fail.
+pub fn skip_unless_ci(what: &str, why: impl std::fmt::Display) {
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set, so {what} must not be skipped: {why}");
+    }
+    eprintln!("skipping {what}: {why}");
 }

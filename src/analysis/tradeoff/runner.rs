@@ -64,10 +64,10 @@ fn run_one(
         precision: s.precision,
         pair_mode: PairMode::Gather,
     };
-    if s.backend != Backend::Gpu {
-        if let Err(e) = crate::backend::memory::check_memory(&world, &options) {
-            return RunEnd::Unavailable(e.to_string());
-        }
+    if s.backend != Backend::Gpu
+        && let Err(e) = crate::backend::memory::check_memory(&world, &options)
+    {
+        return RunEnd::Unavailable(e.to_string());
     }
     let bounds = HealthBounds::of(&world);
     let measure_world = world.clone();
@@ -95,18 +95,17 @@ fn run_one(
         if !e.is_finite() {
             return Err(diverged(snap.frame, "non-finite energy".into()));
         }
-        if let Some((reference, unit)) = energy_limit {
-            if let Some(&er) = reference.get(snap.frame as usize) {
-                if e - er > ENERGY_BLOWUP * unit {
-                    return Err(diverged(
-                        snap.frame,
-                        format!(
-                            "energy blew up: {:.3e} above the reference's, more than {ENERGY_BLOWUP} N eps",
-                            e - er
-                        ),
-                    ));
-                }
-            }
+        if let Some((reference, unit)) = energy_limit
+            && let Some(&er) = reference.get(snap.frame as usize)
+            && e - er > ENERGY_BLOWUP * unit
+        {
+            return Err(diverged(
+                snap.frame,
+                format!(
+                    "energy blew up: {:.3e} above the reference's, more than {ENERGY_BLOWUP} N eps",
+                    e - er
+                ),
+            ));
         }
         trace.energy.push(e);
         trace.com.push(centre_of_mass(&measure_world, snap));
@@ -180,13 +179,13 @@ pub fn run_tradeoff(
         RunEnd::Stopped(_, e, _) => {
             return Err(TradeoffError::Reference {
                 setting: reference.to_string(),
-                source: e,
+                source: Box::new(e),
             });
         }
         RunEnd::Unavailable(why) => {
             return Err(TradeoffError::Reference {
                 setting: reference.to_string(),
-                source: SimError::Unsupported(why),
+                source: Box::new(SimError::Unsupported(why)),
             });
         }
     };

@@ -18,7 +18,7 @@ pub enum TradeoffError {
     Reference {
         setting: String,
         #[source]
-        source: SimError,
+        source: Box<SimError>,
     },
     #[error("writing {path}: {source}")]
     Io {
