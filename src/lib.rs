@@ -17,12 +17,14 @@
 //! | [`backend`] | the [`backend::solver::Solver`] interface, the factory, memory estimates, the CPU backend, the GPU backend, the rigid-body pass both run | [`backend::factory::create_solver`], [`backend::cpu::CpuSolver`], [`backend::gpu::solver::GpuSolver`] |
 //! | [`analysis`] | measures, health (divergence), energy, stability rule, speed/accuracy trade-off | [`analysis::tradeoff::runner::run_tradeoff`], [`analysis::stability::assess`] |
 //! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
+//! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
 //! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
 
 pub mod analysis;
 pub mod backend;
 pub mod bodies;
+pub mod checkpoint;
 pub mod cli;
 pub mod geometry;
 pub mod model;

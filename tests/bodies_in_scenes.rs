@@ -362,9 +362,10 @@ fn sim_frames_contain_objects_with_unit_quaternions() {
     // Frame 0 reports InitialPosition; the origin then falls.
     assert!((heights[0] - 10.0).abs() < 1e-5, "{heights:?}");
     assert!(heights[6] < heights[0] - 0.1, "{heights:?}");
-    // The meshes are in <SceneName>Geo beside the Sim folder.
+    // The meshes are in <SceneName>Geo inside the Sim folder: `Filename` is relative
+    // to the .sim file's folder.
     for name in ["top", "post"] {
-        let m = load_obj(&dir.path().join(format!("spinGeo/{name}.obj"))).unwrap();
+        let m = load_obj(&sim_dir.join(format!("spinGeo/{name}.obj"))).unwrap();
         assert!(!m.triangles.is_empty());
     }
 }

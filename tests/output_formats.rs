@@ -418,7 +418,7 @@ fn default_layout_is_beside_the_scene() {
         l.pdc_path("mud", 10),
         Path::new("/scenes/honeySim/pdc/mud.2500.pdc")
     );
-    assert_eq!(l.geo_dir(), Path::new("/scenes/honeyGeo"));
+    assert_eq!(l.geo_dir(), Path::new("/scenes/honeySim/honeyGeo"));
 
     // A scene given by a bare file name: relative folders.
     let l = OutputLayout::new(

@@ -22,6 +22,7 @@
 //! the particle's scene order, so outputs never change order.
 
 use crate::backend::rigid_pass::RigidPass;
+use crate::backend::state_bytes::{StateReader, StateWriter};
 use crate::model::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
@@ -611,6 +612,98 @@ impl<T: Real> Solver for CpuSolver<T> {
         if bodies {
             self.rigid_body_pass();
         }
+        Ok(())
+    }
+
+    /// Precision, particle count, the sorted arrays (positions, velocities, ids,
+    /// entities: the sort is stable, so the order a substep starts from changes the
+    /// sums' rounding) and the bodies' state. Everything else a substep reads is
+    /// rebuilt by the substep itself (keys, bucket starts, forces, per-thread buffers).
+    fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {
+        let mut w = StateWriter::default();
+        w.str(T::NAME);
+        w.u64(self.pos.len() as u64);
+        let f32_state = T::NAME == "f32";
+        for a in self.pos.iter().chain(&self.vel) {
+            for x in a {
+                if f32_state {
+                    w.f32(x.f32());
+                } else {
+                    w.f64(x.f64());
+                }
+            }
+        }
+        for &i in self.id.iter().chain(&self.ent) {
+            w.u32(i);
+        }
+        self.bodies.save_state(&mut w);
+        Ok(Some(w.bytes))
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), SimError> {
+        let bad = |m: String| SimError::Unsupported(format!("cannot restore the CPU state: {m}"));
+        let mut r = StateReader::new(state);
+        let name = r.str("the precision").map_err(bad)?;
+        if name != T::NAME {
+            return Err(bad(format!(
+                "it was saved at {name} precision, this run is {}",
+                T::NAME
+            )));
+        }
+        let n = r.u64("the particle count").map_err(bad)?;
+        if n != self.pos.len() as u64 {
+            return Err(bad(format!(
+                "it holds {n} particles, the scene {}",
+                self.pos.len()
+            )));
+        }
+        let n = self.pos.len();
+        let f32_state = T::NAME == "f32";
+        let read_v3 = |r: &mut StateReader| -> Result<Vec<V3<T>>, String> {
+            let mut out = Vec::with_capacity(n);
+            for _ in 0..n {
+                let mut a = [T::zero(); 3];
+                for x in &mut a {
+                    *x = if f32_state {
+                        T::of32(r.f32("positions and velocities")?)
+                    } else {
+                        T::of(r.f64("positions and velocities")?)
+                    };
+                }
+                out.push(a);
+            }
+            Ok(out)
+        };
+        let pos = read_v3(&mut r).map_err(bad)?;
+        let vel = read_v3(&mut r).map_err(bad)?;
+        let read_u32 = |r: &mut StateReader, limit: usize| -> Result<Vec<u32>, String> {
+            let mut out = Vec::with_capacity(n);
+            for _ in 0..n {
+                let x = r.u32("ids and entities")?;
+                if x as usize >= limit {
+                    return Err(format!("index {x} out of range (< {limit})"));
+                }
+                out.push(x);
+            }
+            Ok(out)
+        };
+        let id = read_u32(&mut r, n).map_err(bad)?;
+        let ent = read_u32(&mut r, self.world.entities.len()).map_err(bad)?;
+        let mut seen = vec![false; n];
+        for &i in &id {
+            if std::mem::replace(&mut seen[i as usize], true) {
+                return Err(bad(format!("particle id {i} appears twice")));
+            }
+        }
+        let mut bodies = self.bodies.clone();
+        bodies.restore_state(&mut r).map_err(bad)?;
+        r.finish().map_err(bad)?;
+        self.pos = pos;
+        self.vel = vel;
+        self.id = id;
+        self.ent = ent;
+        self.bodies = bodies;
+        self.pending.clear();
         Ok(())
     }
 

@@ -15,3 +15,4 @@ pub mod gpu;
 pub mod memory;
 pub mod rigid_pass;
 pub mod solver;
+pub mod state_bytes;

@@ -176,6 +176,53 @@ impl RigidPass {
         self.bodies.iter().map(BodyState::of).collect()
     }
 
+    /// Appends every body's moving state (centre of mass, orientation, velocities, the
+    /// force and torque accumulated so far) for a checkpoint, bit for bit.
+    pub fn save_state(&self, w: &mut crate::backend::state_bytes::StateWriter) {
+        w.u64(self.bodies.len() as u64);
+        for b in &self.bodies {
+            let q = b.orientation;
+            let values = [
+                b.position.to_array(),
+                b.linear_velocity.to_array(),
+                b.angular_velocity.to_array(),
+                b.force.to_array(),
+                b.torque.to_array(),
+            ];
+            for v in values.iter().flatten().chain(&[q.x, q.y, q.z, q.w]) {
+                w.f64(*v);
+            }
+        }
+    }
+
+    /// Reads back what [`Self::save_state`] wrote. Errors if the body count differs.
+    pub fn restore_state(
+        &mut self,
+        r: &mut crate::backend::state_bytes::StateReader,
+    ) -> Result<(), String> {
+        let n = r.u64("the body count")?;
+        if n != self.bodies.len() as u64 {
+            return Err(format!(
+                "the state has {n} rigid bodies, the scene {}",
+                self.bodies.len()
+            ));
+        }
+        for b in &mut self.bodies {
+            let mut v = [0.0; 19];
+            for x in &mut v {
+                *x = r.f64("a rigid body's state")?;
+            }
+            let d = |k: usize| glam::DVec3::new(v[k], v[k + 1], v[k + 2]);
+            b.position = d(0);
+            b.linear_velocity = d(3);
+            b.angular_velocity = d(6);
+            b.force = d(9);
+            b.torque = d(12);
+            b.orientation = glam::DQuat::from_xyzw(v[15], v[16], v[17], v[18]);
+        }
+        Ok(())
+    }
+
     /// The body of entity `e`, if `e` is an object.
     #[inline(always)]
     fn body_of(&self, e: u32) -> Option<usize> {

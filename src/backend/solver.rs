@@ -128,6 +128,20 @@ pub trait Solver: Send {
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError>;
     /// Snapshots that are ready, oldest first; with `wait`, every requested one.
     fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError>;
+    /// Everything a later [`Self::restore_state`] needs to continue bit for bit, as
+    /// opaque bytes (a checkpoint stores them); `None` when this backend cannot resume.
+    fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {
+        Ok(None)
+    }
+    /// Replaces the state by one [`Self::save_state`] returned (same scene, backend and
+    /// precision). On error the state is unchanged.
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), SimError> {
+        let _ = state;
+        Err(SimError::Unsupported(format!(
+            "{} cannot resume from a saved state (resume runs on the CPU backend)",
+            self.describe()
+        )))
+    }
     /// The current state now (waits for the device).
     fn snapshot_now(&mut self, frame: u32) -> Result<Snapshot, SimError> {
         let mut earlier = self.take_snapshots(true)?;

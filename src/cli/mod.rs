@@ -3,13 +3,16 @@
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
+pub mod interrupt;
 pub mod logging;
+pub mod process;
+pub mod runfolder;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
 use crate::model::forces::{ForceEval, NO_FUNCTION};
 use crate::output::{OutputFormats, OutputLayout};
-use crate::run::{RunConfig, simulate};
+use crate::run::{RunConfig, simulate_long};
 use crate::scene::load_scene;
 use crate::world::{Integrator, World, WorldOptions};
 use anyhow::Context;
@@ -129,8 +132,8 @@ const fn softsub_default_horizon() -> u32 {
 pub struct SimArgs {
     /// The `.scene` file.
     pub scene: PathBuf,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
+    /// Updates per frame (overrides the scene's `Substeps`; at least 1).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub substeps: Option<u32>,
     /// auto (a hardware GPU if there is one, else the CPU), cpu or gpu.
     #[arg(long, default_value = "auto")]
@@ -165,6 +168,13 @@ pub struct RunArgs {
     /// Simulate without writing anything.
     #[arg(long)]
     pub no_record: bool,
+    /// Continue from the last complete frame in the output folder (its run state), or
+    /// start at frame 0 if the folder holds no frames.
+    #[arg(long, conflicts_with_all = ["overwrite", "no_record"])]
+    pub resume: bool,
+    /// Remove every frame already in the output folder before running.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -300,6 +310,28 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         layout.prepare()?;
         Some(layout)
     };
+    let folder = match &layout {
+        Some(l) => {
+            let existing = match (args.resume, args.overwrite) {
+                (true, _) => runfolder::Existing::Resume,
+                (_, true) => runfolder::Existing::Overwrite,
+                _ => runfolder::Existing::Refuse,
+            };
+            let settings = run_settings(&args, solver.as_ref());
+            let fp = runfolder::fingerprint(&args.sim.scene, &settings)?;
+            Some(runfolder::open(l, fp, existing, solver.as_mut())?)
+        }
+        None => None,
+    };
+    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
+    let long = match &folder {
+        Some(f) => f.long_run(Some(signals.stop.clone())),
+        None => crate::run::LongRun {
+            stop: Some(signals.stop.clone()),
+            ..Default::default()
+        },
+    };
+    let first = long.resume_from.unwrap_or(0);
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
     log::info!(
         "{}: {} particles, {}",
@@ -312,21 +344,48 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     } else {
         multi.add(ProgressBar::new(frames as u64))
     };
+    bar.set_position(first as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let summary = simulate(
+    let summary = simulate_long(
         solver.as_mut(),
         RunConfig {
             frames,
             layout,
             check_every: 1,
         },
+        long,
         |f| bar.set_position(f as u64),
     );
     bar.finish_and_clear();
     let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
+    drop(folder);
+    if summary.interrupted {
+        let signal = signals.received().unwrap_or(signal_hook::consts::SIGINT);
+        let done = match &out_dir {
+            Some(d) => format!("frames 0..={} are complete in {d}", summary.last_frame),
+            None => "nothing was recorded (--no-record)".into(),
+        };
+        eprintln!(
+            "{}: stopped after frame {}; {done}",
+            interrupt::signal_name(signal),
+            summary.last_frame
+        );
+        if out_dir.is_some() {
+            eprintln!("resume with: {}", interrupt::resume_command());
+        }
+        return Err(interrupt::Interrupted {
+            signal,
+            last_frame: summary.last_frame,
+        }
+        .into());
+    }
+    if first > 0 && summary.frames == 0 {
+        println!("frames 0..={first} were already complete: nothing to do");
+        return Ok(());
+    }
     let written = match out_dir {
         Some(d) => format!(
             ", {} files ({:.1} MB) in {d}",
@@ -347,8 +406,45 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     Ok(())
 }
 
+/// What besides the scene decides a run's frames (its fingerprint's settings).
+fn run_settings(args: &RunArgs, solver: &dyn crate::backend::solver::Solver) -> String {
+    let world = solver.world();
+    let backend = solver
+        .describe()
+        .split_whitespace()
+        .next()
+        .unwrap_or("")
+        .to_string();
+    format!(
+        "scene {}; {} substeps; {backend} backend; {} integrator; {}; {} precision; {:?}; formats {}",
+        args.sim
+            .scene
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+        world.substeps,
+        args.sim.integrator,
+        crate::backend::solver::describe_eval(world.force_eval),
+        args.sim.precision,
+        args.sim.pair_mode,
+        args.format
+    )
+}
+
 fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
+    // Everything `run` refuses before writing, refused here too.
+    OutputLayout::new(
+        &args.sim.scene,
+        &world.scene.name,
+        world.scene.frames_per_second,
+        None,
+        OutputFormats::default(),
+    )?;
+    crate::backend::memory::check_memory(&world, &options(&args.sim))?;
+    if args.sim.backend == crate::backend::solver::Backend::Gpu {
+        create_solver(world.clone(), options(&args.sim))
+            .context("--backend gpu: the GPU backend cannot run this scene here")?;
+    }
     let scene = &world.scene;
     println!(
         "scene `{}`: {} ({})",

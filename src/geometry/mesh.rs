@@ -39,6 +39,22 @@ pub enum MeshError {
         #[source]
         source: tobj::LoadError,
     },
+    #[error(
+        "mesh `{path}`: {size} bytes, larger than the {limit}-byte limit of a mesh file (softsub::geometry::mesh::MAX_MESH_FILE_BYTES)"
+    )]
+    TooLarge {
+        path: PathBuf,
+        size: u64,
+        limit: u64,
+    },
+    #[error("mesh `{path}`: not a regular file ({what})")]
+    NotAFile { path: PathBuf, what: &'static str },
+    #[error("mesh `{path}`: {source}")]
+    Invalid {
+        path: PathBuf,
+        #[source]
+        source: Box<MeshError>,
+    },
     #[error("mesh `{path}`: cannot open the file: {source}")]
     Io {
         path: PathBuf,
@@ -450,12 +466,45 @@ impl Mesh {
 /// exactly welded into one vertex (so triangles of different models or of split
 /// vertices share edges). Materials are not read. Errors name the path.
 pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
-    if let Err(source) = std::fs::metadata(path) {
-        return Err(MeshError::Io {
+    let meta = std::fs::metadata(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() {
+            "a directory"
+        } else {
+            "a device, pipe or socket"
+        };
+        return Err(MeshError::NotAFile {
             path: path.to_path_buf(),
-            source,
+            what,
         });
     }
+    if meta.len() > MAX_MESH_FILE_BYTES {
+        return Err(MeshError::TooLarge {
+            path: path.to_path_buf(),
+            size: meta.len(),
+            limit: MAX_MESH_FILE_BYTES,
+        });
+    }
+    load_obj_unchecked(path).map_err(|e| match e {
+        MeshError::IndexOutOfRange { .. }
+        | MeshError::NonFinite { .. }
+        | MeshError::Open { .. } => MeshError::Invalid {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        },
+        other => other,
+    })
+}
+
+/// The largest OBJ file [`load_obj`] reads, in bytes (256 MiB: several million
+/// triangles). Checked before reading, so `/dev/zero` or a huge file cannot exhaust
+/// memory.
+pub const MAX_MESH_FILE_BYTES: u64 = 256 << 20;
+
+fn load_obj_unchecked(path: &Path) -> Result<Mesh, MeshError> {
     // `..Default::default()` covers the fields tobj's optional features add, should
     // another crate enable them.
     #[allow(clippy::needless_update)]

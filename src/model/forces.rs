@@ -47,6 +47,10 @@ impl std::fmt::Display for ForceEval {
     }
 }
 
+/// The most samples a force table may have (2²⁰: 4 MiB per function; the error of a
+/// 4096-sample table is already far below the integration error, README "Performance").
+pub const MAX_TABLE_SAMPLES: u32 = 1 << 20;
+
 impl std::str::FromStr for ForceEval {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -54,9 +58,12 @@ impl std::str::FromStr for ForceEval {
             return Ok(ForceEval::Analytic);
         }
         match s.parse::<u32>() {
-            Ok(n) if n >= MIN_TABLE_SAMPLES => Ok(ForceEval::Table(n)),
+            Ok(n) if (MIN_TABLE_SAMPLES..=MAX_TABLE_SAMPLES).contains(&n) => {
+                Ok(ForceEval::Table(n))
+            }
             _ => Err(format!(
-                "force table `{s}`: expected `analytic` or a sample count >= {MIN_TABLE_SAMPLES}"
+                "force table `{}`: expected `analytic` or a sample count in [{MIN_TABLE_SAMPLES}, {MAX_TABLE_SAMPLES}]",
+                s.chars().take(80).collect::<String>()
             )),
         }
     }

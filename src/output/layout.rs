@@ -13,7 +13,7 @@
 //! |----------------------|----------------------------------------|
 //! | frame `n` `.sim`     | `<dir>/<SceneName>.<n:04>.sim`         |
 //! | fluid `f` at frame `n` | `<dir>/pdc/<f>.<tick>.pdc`           |
-//! | shape meshes         | `<parent of dir>/<SceneName>Geo/`      |
+//! | object meshes        | `<dir>/<SceneName>Geo/`                |
 //!
 //! `tick = round(n × 6000 / FramesPerSecond)`: Maya's 6000 ticks per second, rounded to
 //! the nearest integer (ties away from zero) when the frame rate does not divide 6000
@@ -130,10 +130,8 @@ impl OutputLayout {
         }
         let scene_folder = scene_path.parent().unwrap_or(Path::new(""));
         let sim_dir = out_dir.unwrap_or_else(|| scene_folder.join(format!("{scene_name}Sim")));
-        let geo_dir = sim_dir
-            .parent()
-            .unwrap_or(Path::new(""))
-            .join(geo_folder_name(scene_name));
+        // Inside the output folder, so a run needs nothing writable but that folder.
+        let geo_dir = sim_dir.join(geo_folder_name(scene_name));
         Ok(OutputLayout {
             scene_name: scene_name.to_string(),
             frames_per_second: fps,
@@ -181,8 +179,9 @@ impl OutputLayout {
         self.sim_dir.join("pdc")
     }
 
-    /// The folder for meshes of `Shape` objects, `<SceneName>Geo/`, beside the sim dir
-    /// (in the scene folder when there is no `--out`). Not created by [`Self::prepare`].
+    /// The folder for the objects' meshes, `<sim dir>/<SceneName>Geo/` (inside the
+    /// output folder, so an unwritable parent does not fail a run whose `--out` is
+    /// writable). Not created by [`Self::prepare`].
     pub fn geo_dir(&self) -> &Path {
         &self.geo_dir
     }
@@ -258,10 +257,11 @@ pub fn check_file_component(name: &str) -> Result<(), OutputError> {
 }
 
 /// The `Filename` a `.sim` file gives object `object` of scene `scene`:
-/// `<SceneName>Geo/<ObjectName>.obj`, relative to the folder that holds the
-/// `<SceneName>Sim` folder (the scene's folder, or the parent of `--out DIR`), where
-/// [`crate::run::simulate`] writes the object's mesh once before frame 0 (thesis §4.3: the
-/// `Sim` and `Geo` folders side by side).
+/// `<SceneName>Geo/<ObjectName>.obj`, relative to the folder of the `.sim` file itself
+/// (`<SceneName>Sim/` or `--out DIR`), where [`crate::run::simulate`] writes the object's
+/// mesh once before frame 0. (The thesis, §4.3, puts the `Geo` folder beside the `Sim`
+/// one; inside it, a run writes only into its output folder, and the relative path
+/// stays valid wherever the folder is moved.)
 pub fn object_mesh_filename(scene: &str, object: &str) -> String {
     format!("{}/{object}.obj", geo_folder_name(scene))
 }

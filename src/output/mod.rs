@@ -24,10 +24,12 @@
 //! # Ok(()) }
 //! ```
 
+pub mod clean;
 pub mod error;
 pub mod frame;
 pub mod geo;
 pub mod layout;
+pub mod lock;
 pub mod pdc;
 pub mod sim;
 pub mod writer;

@@ -190,6 +190,16 @@ pub(super) fn write_atomic(
 
 type Failure = Arc<Mutex<Option<OutputError>>>;
 
+/// Work for the writer thread, in order: a frame, or a task run once every frame
+/// submitted before it is written (a checkpoint).
+enum Job {
+    Frame(FrameRecord),
+    After(AfterTask),
+}
+
+/// A task [`FrameWriter::submit_after`] queues; returns the bytes it wrote.
+pub type AfterTask = Box<dyn FnOnce() -> Result<u64, OutputError> + Send>;
+
 /// The background writer: frames go in with [`submit`](Self::submit), a thread writes
 /// them in order with [`write_frame_files`]. The first error stops the thread; it is
 /// returned by the next `submit` and again by [`finish`](Self::finish). Dropping a
@@ -197,7 +207,7 @@ type Failure = Arc<Mutex<Option<OutputError>>>;
 /// error, if any).
 #[derive(Debug)]
 pub struct FrameWriter {
-    sender: Option<SyncSender<FrameRecord>>,
+    sender: Option<SyncSender<Job>>,
     handle: Option<JoinHandle<WriteStats>>,
     failure: Failure,
 }
@@ -215,14 +225,30 @@ impl FrameWriter {
         layout: OutputLayout,
         queue_frames: usize,
     ) -> Result<FrameWriter, OutputError> {
-        let (sender, receiver) = mpsc::sync_channel::<FrameRecord>(queue_frames);
+        let (sender, receiver) = mpsc::sync_channel::<Job>(queue_frames);
         let failure: Failure = Arc::new(Mutex::new(None));
         let thread_failure = Arc::clone(&failure);
         let handle = std::thread::Builder::new()
             .name("softsub-output".into())
             .spawn(move || {
                 let mut stats = WriteStats::default();
-                for frame in receiver {
+                for job in receiver {
+                    let frame = match job {
+                        Job::Frame(frame) => frame,
+                        Job::After(task) => match task() {
+                            Ok(bytes) => {
+                                stats.bytes += bytes;
+                                continue;
+                            }
+                            Err(e) => {
+                                log::error!("{e}");
+                                *thread_failure
+                                    .lock()
+                                    .unwrap_or_else(PoisonError::into_inner) = Some(e);
+                                break;
+                            }
+                        },
+                    };
                     let started = Instant::now();
                     match write_frame(&layout, &frame) {
                         Ok((files, bytes)) => {
@@ -260,11 +286,21 @@ impl FrameWriter {
     /// Errors: the writer thread's error, if it has failed (on this frame's
     /// predecessors; this frame is then not written); [`OutputError::WriterPanicked`].
     pub fn submit(&self, frame: FrameRecord) -> Result<(), OutputError> {
+        self.send(Job::Frame(frame))
+    }
+
+    /// Queues `task` to run on the writer thread once every frame submitted before it
+    /// is written (its error stops the writer like a frame's).
+    pub fn submit_after(&self, task: AfterTask) -> Result<(), OutputError> {
+        self.send(Job::After(task))
+    }
+
+    fn send(&self, job: Job) -> Result<(), OutputError> {
         if let Some(e) = self.failure() {
             return Err(e);
         }
         let sent = match &self.sender {
-            Some(sender) => sender.send(frame).is_ok(),
+            Some(sender) => sender.send(job).is_ok(),
             None => false,
         };
         if sent {

@@ -23,6 +23,8 @@ pub enum Kind {
     NonNegative,
     /// A finite number `> 0`.
     Positive,
+    /// A finite number in `(0, hi]`.
+    PositiveAtMost(f64),
     /// A finite number in `[lo, hi]`.
     Range(f64, f64),
     /// A whole number (no sign, no decimal point) in `[min, max]`.
@@ -33,13 +35,31 @@ pub enum Kind {
     Colour,
     /// `true`, `false`, `1` or `0`.
     Bool,
-    /// A name: not empty, no `/`, `\` or control characters (names become file names).
+    /// A name: not empty, not `.` or `..`, at most [`MAX_NAME_BYTES`] bytes, no `/`, `\`
+    /// or control characters (names become file names, with suffixes and temporary
+    /// names around them).
     Name,
     /// A file path (not empty), relative to the scene file's folder.
     Path,
     /// Exactly one of the listed words (case-sensitive).
     Enum(&'static [&'static str]),
 }
+
+/// The longest name (`Scene/@Name`, `Fluid/@Name`, `Object/@Name`), in bytes. A name
+/// becomes one file-name component with a frame number, an extension and, while it is
+/// written, a temporary prefix and suffix (`.<name>.<tick>.pdc.tmp-<pid>`: up to 33
+/// bytes more); file systems allow 255 bytes per component, and 200 leaves room for
+/// every output format's suffix.
+pub const MAX_NAME_BYTES: usize = 200;
+
+/// The largest magnitude a number may have: `f32::MAX` (about 3.4e38). The hashed grid,
+/// the force tables and the GPU are `f32` for every precision, so a larger value would
+/// be infinite there.
+pub const MAX_MAGNITUDE: f64 = f32::MAX as f64;
+
+/// The highest frame rate (1/s): Maya's 6000 ticks per second (a `.pdc` file is named
+/// by its tick, so two frames within one tick would share a file name).
+pub const MAX_FRAMES_PER_SECOND: f64 = 6000.0;
 
 /// A parsed and validated attribute value.
 #[derive(Debug, Clone, PartialEq)]
@@ -186,7 +206,8 @@ pub static PARAMS: &[Param] = &[
     // ---- Scene
     p("Scene", "Name", Name, "—", Depends("the scene file's stem"), "",
       "Scene name; names the output folders and files"),
-    p("Scene", "FramesPerSecond", Positive, "1/time", Def("24"), "",
+    p("Scene", "FramesPerSecond", PositiveAtMost(MAX_FRAMES_PER_SECOND), "1/time", Def("24"),
+      "at most 6000: a `.pdc` file is named by its tick, 6000 per second",
       "Frames per second of the output"),
     p("Scene", "Frames", Integer { min: 0, max: U32 }, "frames", Def("120"), "",
       "How many frames to simulate (the command line may override)"),
@@ -356,6 +377,7 @@ pub fn kind_rule(kind: &Kind) -> String {
         Float => "a number".into(),
         NonNegative => "a number >= 0".into(),
         Positive => "a number > 0".into(),
+        PositiveAtMost(hi) => format!("a number > 0 and <= {}", fmt_num(*hi)),
         Range(lo, hi) => format!("a number in [{}, {}]", fmt_num(*lo), fmt_num(*hi)),
         Integer { min, max } if *max == u64::MAX => format!("an integer >= {min}"),
         Integer { min, max } if *max == u32::MAX as u64 => {
@@ -365,7 +387,7 @@ pub fn kind_rule(kind: &Kind) -> String {
         Vec3 => "3 numbers".into(),
         Colour => "3 numbers in [0, 1]".into(),
         Bool => "true, false, 1 or 0".into(),
-        Name => "a non-empty name without / or \\".into(),
+        Name => format!("a name of 1 to {MAX_NAME_BYTES} bytes, not . or .., without / or \\"),
         Path => "a non-empty file path".into(),
         Enum(words) => format!("one of {}", words.join(", ")),
     }
@@ -376,7 +398,11 @@ fn parse_f64(s: &str) -> Result<f64, String> {
     let t = s.trim();
     // Rust also accepts "inf", "NaN", "infinity": parse them, then refuse them below.
     match t.parse::<f64>() {
-        Ok(x) if x.is_finite() => Ok(x),
+        Ok(x) if x.is_finite() && x.abs() <= MAX_MAGNITUDE => Ok(x),
+        Ok(x) if x.is_finite() => Err(format!(
+            "beyond the f32 range (magnitude at most {:.1e}): the grid, the force tables and the GPU are f32 for every precision",
+            MAX_MAGNITUDE
+        )),
         Ok(_) => Err("must be a finite number (NaN and infinities are refused)".into()),
         Err(_) if t.contains(',') => {
             Err("not a number (use `.` as the decimal point and spaces between numbers)".into())
@@ -404,6 +430,14 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
                 Ok(Value::Float(x))
             } else {
                 Err("must be > 0".into())
+            }
+        }
+        PositiveAtMost(hi) => {
+            let x = parse_f64(text)?;
+            if x > 0.0 && x <= *hi {
+                Ok(Value::Float(x))
+            } else {
+                Err(format!("must be > 0 and <= {}", fmt_num(*hi)))
             }
         }
         Range(lo, hi) => {
@@ -455,6 +489,13 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
         Name => {
             if text.is_empty() {
                 Err("must not be empty".into())
+            } else if text == "." || text == ".." {
+                Err("must not be `.` or `..` (names become file names)".into())
+            } else if text.len() > MAX_NAME_BYTES {
+                Err(format!(
+                    "too long: {} bytes, at most {MAX_NAME_BYTES} (names become file names, limited to 255 bytes with their suffixes)",
+                    text.len()
+                ))
             } else if text.contains(['/', '\\']) || text.chars().any(char::is_control) {
                 Err(
                     "must not contain `/`, `\\` or control characters (names become file names)"
@@ -597,6 +638,19 @@ mod tests {
         assert!(parse_value(&Enum(FUNCTIONS), "linear").is_err());
         assert!(parse_value(&Name, "a/b").is_err());
         assert!(parse_value(&Name, "").is_err());
+        assert!(parse_value(&Name, ".").is_err());
+        assert!(parse_value(&Name, "..").is_err());
+        assert!(parse_value(&Name, "...").is_ok());
+        assert!(parse_value(&Name, &"x".repeat(MAX_NAME_BYTES)).is_ok());
+        assert!(parse_value(&Name, &"x".repeat(MAX_NAME_BYTES + 1)).is_err());
+        assert!(parse_value(&Float, "3.4e38").is_ok());
+        assert!(parse_value(&Float, "1e39").unwrap_err().contains("f32"));
+        assert!(parse_value(&Vec3, "1e39 0 0").unwrap_err().contains("f32"));
+        assert!(parse_value(&Float, "-1e300").is_err());
+        let fps = PositiveAtMost(MAX_FRAMES_PER_SECOND);
+        assert!(parse_value(&fps, "6000").is_ok());
+        assert!(parse_value(&fps, "6000.5").unwrap_err().contains("6000"));
+        assert!(parse_value(&fps, "0").is_err());
     }
 
     #[test]

@@ -21,6 +21,18 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
             .filter(|s| !s.is_empty())
             .unwrap_or_else(|| "scene".to_string()),
     };
+    if a.opt_string("Name")?.is_none()
+        && let Err(rule) = params::parse_value(&params::Kind::Name, &name)
+    {
+        return Err(src.element_err(
+            root.offset,
+            root.label(),
+            format!(
+                "no Name, and the file's stem {:?}, the default name, {rule}; give the scene a Name",
+                truncate(&name, 80)
+            ),
+        ));
+    }
     let frames_per_second = a.f64("FramesPerSecond")?;
     let frames = a.u32("Frames")?;
     let substeps = a.u32("Substeps")?;
@@ -366,9 +378,13 @@ pub(super) fn build_object(src: &Source, node: &Node) -> Result<ObjectDesc> {
             for dim in ["Radius", "Width", "Height", "Depth"] {
                 a.forbid(dim, "the geometry is a mesh (Filename)")?;
             }
-            ObjectShape::Mesh {
-                filename: resolve(src, &f),
-            }
+            let filename = resolve(src, &f);
+            // Read and check the mesh here, so that its errors (missing, not a regular
+            // file, too large, not an OBJ, NaN vertices, holes, no faces) carry the
+            // scene's file:line:column; the rigid body is built from it later.
+            crate::geometry::mesh::load_obj(&filename)
+                .map_err(|e| a.err("Filename", e.to_string()))?;
+            ObjectShape::Mesh { filename }
         }
         (None, Some(shape)) => {
             let need = |dim: &str| -> Result<f64> {

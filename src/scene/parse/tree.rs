@@ -97,6 +97,12 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
     // strip it here and shift every position by its length.
     let body = src.text.strip_prefix('\u{feff}').unwrap_or(src.text);
     let base = src.text.len() - body.len();
+    if base > 0 && body.starts_with('\u{feff}') {
+        return Err(src.xml_err(
+            base,
+            "a second byte order mark (U+FEFF): a file starts with at most one; remove the extra one",
+        ));
+    }
     let mut reader = Reader::from_str(body);
     let mut stack: Vec<Node> = Vec::new();
     let mut root: Option<Node> = None;
@@ -135,6 +141,16 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
                 for attr in e.attributes() {
                     let attr = attr.map_err(|err| attr_error(src, start, &name, &err))?;
                     let key = attr.key.as_ref().to_string();
+                    // XML 1.0 (AttValue) forbids a literal `<` in an attribute value;
+                    // quick-xml lets it through.
+                    if attr.value.contains('<') {
+                        return Err(src.xml_err(
+                            start,
+                            format!(
+                                "in <{name}> attribute `{key}`: a value must not contain `<` (write `&lt;`); the file is not well-formed XML"
+                            ),
+                        ));
+                    }
                     let value = attr
                         .normalized_value(XmlVersion::Implicit1_0)
                         .map_err(|err| {
@@ -251,13 +267,23 @@ pub(super) fn attr_error(
             at(*p),
             format!("expected the closing quote `{}`", *q as char),
         ),
-        AttrError::Duplicated(p, first) => (
-            at(*p),
-            format!(
-                "duplicate attribute (first at column {})",
-                src.loc(at(*first)).column
-            ),
-        ),
+        AttrError::Duplicated(p, first) => {
+            let key: String = src
+                .text
+                .get(at(*p)..)
+                .unwrap_or("")
+                .chars()
+                .take_while(|c| !c.is_whitespace() && *c != '=')
+                .take(80)
+                .collect();
+            (
+                at(*p),
+                format!(
+                    "duplicate attribute `{key}` (first at column {})",
+                    src.loc(at(*first)).column
+                ),
+            )
+        }
     };
     src.xml_err(pos, format!("in <{name}>: {what}"))
 }

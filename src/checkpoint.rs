@@ -1,0 +1,292 @@
+//! The run state file: what `softsub run --resume` continues from, and the record of which
+//! frames of an output folder are complete.
+//!
+//! Entry points: [`RunState`] (what is saved), [`RunState::write`] (atomic: a temporary
+//! name in the same folder, then a rename), [`RunState::read`] (refuses a damaged,
+//! foreign or other-version file with a [`CheckpointError`], never half-uses one),
+//! [`state_path`], [`Fingerprint`] (the scene text and the settings that change the
+//! frames).
+//!
+//! # Format (version 1, little-endian)
+//! | bytes | what |
+//! |---|---|
+//! | 16 | magic `SOFTSUB-STATE\0\0\0` |
+//! | 4 | format version (1) |
+//! | 8 + n | fingerprint (a hash of the scene file and the settings), as text |
+//! | 8 + n | settings, human-readable, for messages |
+//! | 4 | last complete frame (every format of frames `0..=N` is written) |
+//! | 4 | CPU threads of the run (pair-once sums depend on the split) |
+//! | 1 + 8 + n | solver state present (0/1), its length and bytes ([`crate::backend::solver::Solver::save_state`]) |
+//! | 8 | checksum: FNV-1a (64-bit) of every byte before it |
+//!
+//! The file is rewritten after every recorded frame once that frame's files are all
+//! renamed into place (by the writer thread, in order), so after any stop — `kill -9`
+//! included — its frame is a complete one and frames after it may be partial (a resumed
+//! or new run removes them first: [`crate::output::clean`]).
+
+use crate::backend::state_bytes::{StateReader, StateWriter};
+use std::path::{Path, PathBuf};
+
+/// The state file's name inside the output folder.
+pub const STATE_FILE: &str = "softsub.state";
+/// The first bytes of a state file.
+pub const MAGIC: &[u8; 16] = b"SOFTSUB-STATE\0\0\0";
+/// The format version this build writes and reads.
+pub const VERSION: u32 = 1;
+
+/// `<sim dir>/softsub.state`.
+pub fn state_path(sim_dir: &Path) -> PathBuf {
+    sim_dir.join(STATE_FILE)
+}
+
+/// Why a state file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{}: cannot read the run state: {source}", .path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: cannot write the run state: {source}", .path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: not a softsub run state file (it does not start with the state magic)", .path.display())]
+    Foreign { path: PathBuf },
+    #[error("{}: run state format version {found}, this softsub reads version {VERSION}; rerun without --resume (with --overwrite)", .path.display())]
+    Version { path: PathBuf, found: u32 },
+    #[error("{}: the run state is damaged ({why}); rerun without --resume (with --overwrite)", .path.display())]
+    Damaged { path: PathBuf, why: String },
+}
+
+/// What identifies the frames a run writes: a hash of the scene file's bytes and of the
+/// settings that change them (substeps, backend, integrator, table, precision, pair
+/// mode, formats; not `--frames`, so a resume may run longer).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Fingerprint {
+    /// 16 hexadecimal digits.
+    pub hash: String,
+    /// The settings, readable (`scene … ; substeps 8; cpu f32 …`).
+    pub settings: String,
+}
+
+impl Fingerprint {
+    /// The fingerprint of `scene_bytes` run with `settings` (a canonical description).
+    pub fn new(scene_bytes: &[u8], settings: &str) -> Fingerprint {
+        let mut h = Fnv::default();
+        h.write(scene_bytes);
+        h.write(&[0]);
+        h.write(settings.as_bytes());
+        Fingerprint {
+            hash: format!("{:016x}", h.0),
+            settings: settings.to_string(),
+        }
+    }
+}
+
+/// The saved state of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunState {
+    pub fingerprint: Fingerprint,
+    /// Frames `0..=last_frame` are complete in every format.
+    pub last_frame: u32,
+    /// Rayon threads of the run that wrote it.
+    pub threads: u32,
+    /// The solver's state at `last_frame`; `None` when the backend cannot save it (the
+    /// file then only records the complete frames and the fingerprint).
+    pub solver: Option<Vec<u8>>,
+}
+
+impl RunState {
+    /// The file's bytes (module docs).
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = StateWriter::default();
+        w.bytes.extend_from_slice(MAGIC);
+        w.u32(VERSION);
+        w.str(&self.fingerprint.hash);
+        w.str(&self.fingerprint.settings);
+        w.u32(self.last_frame);
+        w.u32(self.threads);
+        match &self.solver {
+            Some(s) => {
+                w.bytes.push(1);
+                w.u64(s.len() as u64);
+                w.bytes.extend_from_slice(s);
+            }
+            None => w.bytes.push(0),
+        }
+        let sum = checksum(&w.bytes);
+        w.u64(sum);
+        w.bytes
+    }
+
+    /// Parses [`Self::encode`]'s bytes; `path` is for messages.
+    pub fn decode(bytes: &[u8], path: &Path) -> Result<RunState, CheckpointError> {
+        let damaged = |why: String| CheckpointError::Damaged {
+            path: path.to_path_buf(),
+            why,
+        };
+        if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+            return Err(CheckpointError::Foreign {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut r = StateReader::new(&bytes[MAGIC.len()..]);
+        let version = r.u32("the version").map_err(damaged)?;
+        if version != VERSION {
+            return Err(CheckpointError::Version {
+                path: path.to_path_buf(),
+                found: version,
+            });
+        }
+        if bytes.len() < MAGIC.len() + 4 + 8 {
+            return Err(damaged("too short".into()));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        let mut stored = [0u8; 8];
+        stored.copy_from_slice(tail);
+        if u64::from_le_bytes(stored) != checksum(body) {
+            return Err(damaged("its checksum does not match its contents".into()));
+        }
+        let mut r = StateReader::new(&body[MAGIC.len() + 4..]);
+        let hash = r.str("the fingerprint").map_err(damaged)?;
+        let settings = r.str("the settings").map_err(damaged)?;
+        let last_frame = r.u32("the last frame").map_err(damaged)?;
+        let threads = r.u32("the thread count").map_err(damaged)?;
+        let has = r.byte("the solver-state flag").map_err(damaged)?;
+        let solver = match has {
+            0 => None,
+            1 => {
+                let n = r.u64("the solver state's length").map_err(damaged)?;
+                let n = usize::try_from(n).map_err(|_| damaged("length too large".into()))?;
+                Some(r.bytes(n, "the solver state").map_err(damaged)?.to_vec())
+            }
+            other => return Err(damaged(format!("bad solver-state flag {other}"))),
+        };
+        r.finish().map_err(damaged)?;
+        Ok(RunState {
+            fingerprint: Fingerprint { hash, settings },
+            last_frame,
+            threads,
+            solver,
+        })
+    }
+
+    /// Writes the state to `path` atomically (`.<name>.tmp-<pid>`, then a rename).
+    /// Returns the bytes written.
+    pub fn write(&self, path: &Path) -> Result<u64, CheckpointError> {
+        let bytes = self.encode();
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+        let result = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, path));
+        result.map_err(|source| {
+            let _ = std::fs::remove_file(&tmp);
+            CheckpointError::Write {
+                path: path.to_path_buf(),
+                source,
+            }
+        })?;
+        Ok(bytes.len() as u64)
+    }
+
+    /// Reads and checks the state at `path`; `Ok(None)` when there is none.
+    pub fn read(path: &Path) -> Result<Option<RunState>, CheckpointError> {
+        match std::fs::read(path) {
+            Ok(bytes) => RunState::decode(&bytes, path).map(Some),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(CheckpointError::Read {
+                path: path.to_path_buf(),
+                source,
+            }),
+        }
+    }
+}
+
+/// FNV-1a, 64-bit.
+#[derive(Debug)]
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+}
+
+/// The checksum of a state file's body: FNV-1a, 64-bit.
+pub fn checksum(bytes: &[u8]) -> u64 {
+    let mut h = Fnv::default();
+    h.write(bytes);
+    h.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> RunState {
+        RunState {
+            fingerprint: Fingerprint::new(b"<Scene/>", "substeps 8"),
+            last_frame: 12,
+            threads: 2,
+            solver: Some((0..=255u8).collect()),
+        }
+    }
+
+    #[test]
+    fn round_trip() {
+        let s = state();
+        let p = Path::new("x/softsub.state");
+        assert_eq!(RunState::decode(&s.encode(), p).unwrap(), s);
+        let none = RunState {
+            solver: None,
+            ..state()
+        };
+        assert_eq!(RunState::decode(&none.encode(), p).unwrap(), none);
+    }
+
+    #[test]
+    fn every_flipped_byte_and_every_cut_is_refused() {
+        let bytes = state().encode();
+        let p = Path::new("s");
+        for i in 0..bytes.len() {
+            let mut b = bytes.clone();
+            b[i] ^= 0x5a;
+            assert!(RunState::decode(&b, p).is_err(), "flip at {i}");
+        }
+        for n in 0..bytes.len() {
+            assert!(RunState::decode(&bytes[..n], p).is_err(), "cut at {n}");
+        }
+        let e = RunState::decode(b"hello world, not a state file", p).unwrap_err();
+        assert!(matches!(e, CheckpointError::Foreign { .. }), "{e}");
+        let mut v = bytes.clone();
+        v[16] = 9;
+        let e = RunState::decode(&v, p).unwrap_err();
+        assert!(
+            matches!(e, CheckpointError::Version { found: 9, .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn fingerprints_differ_by_scene_and_settings() {
+        let a = Fingerprint::new(b"a", "s");
+        assert_eq!(a, Fingerprint::new(b"a", "s"));
+        assert_ne!(a.hash, Fingerprint::new(b"b", "s").hash);
+        assert_ne!(a.hash, Fingerprint::new(b"a", "t").hash);
+    }
+}

@@ -1,0 +1,141 @@
+//! Keeping an output folder to complete frames: stale temporary files, frames after the
+//! last complete one, old frames before a new run.
+//!
+//! Entry points: [`remove_stale_temporaries`], [`frame_files`], [`remove_frames`].
+//! Call them only while holding the folder's [`super::lock::OutputLock`], so no live
+//! run's files are touched.
+//!
+//! The files this knows are the `.sim` and `.pdc` frames ([`super::layout`]); other
+//! formats overwrite their own files when frames are rewritten.
+
+use super::layout::OutputLayout;
+use std::path::{Path, PathBuf};
+
+/// Whether `name` is a writer temporary, `.<final name>.tmp-<pid>` (any pid: whoever
+/// left it).
+pub fn is_temporary(name: &str) -> bool {
+    name.starts_with('.')
+        && name
+            .rsplit_once(".tmp-")
+            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Removes every writer temporary in `dirs` (missing folders are skipped). Returns how
+/// many were removed.
+pub fn remove_stale_temporaries(dirs: &[&Path]) -> std::io::Result<usize> {
+    let mut removed = 0;
+    for dir in dirs {
+        let entries = match std::fs::read_dir(dir) {
+            Ok(e) => e,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e),
+        };
+        for entry in entries {
+            let entry = entry?;
+            let name = entry.file_name();
+            if is_temporary(&name.to_string_lossy()) && entry.file_type()?.is_file() {
+                std::fs::remove_file(entry.path())?;
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// One frame file found in an output folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameFile {
+    pub path: PathBuf,
+    /// The scene (for `.sim`) or fluid (for `.pdc`) its name starts with.
+    pub owner: String,
+    /// `.sim`: the frame number; `.pdc`: the tick.
+    pub number: u64,
+    pub is_sim: bool,
+}
+
+/// Every `<name>.<digits>.sim` in the sim folder and `<name>.<digits>.pdc` in its `pdc/`,
+/// whatever scene wrote them.
+pub fn frame_files(layout: &OutputLayout) -> std::io::Result<Vec<FrameFile>> {
+    let mut out = Vec::new();
+    for (dir, ext, is_sim) in [
+        (layout.sim_dir().to_path_buf(), ".sim", true),
+        (layout.pdc_dir(), ".pdc", false),
+    ] {
+        let entries = match std::fs::read_dir(&dir) {
+            Ok(e) => e,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e),
+        };
+        for entry in entries {
+            let entry = entry?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(stem) = name.strip_suffix(ext) else {
+                continue;
+            };
+            let Some((owner, digits)) = stem.rsplit_once('.') else {
+                continue;
+            };
+            if owner.is_empty() || digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit())
+            {
+                continue;
+            }
+            let Ok(number) = digits.parse::<u64>() else {
+                continue;
+            };
+            if entry.file_type()?.is_file() {
+                out.push(FrameFile {
+                    path: entry.path(),
+                    owner: owner.to_string(),
+                    number,
+                    is_sim,
+                });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(out)
+}
+
+/// Removes the frame files of this run's scene (its `.sim` files, the `.pdc` files of
+/// `fluids`) after frame `keep_through` (`None`: all of them); with `everything`, every
+/// frame file in the folder whoever wrote it. Returns how many were removed.
+pub fn remove_frames(
+    layout: &OutputLayout,
+    fluids: &[String],
+    keep_through: Option<u32>,
+    everything: bool,
+) -> std::io::Result<usize> {
+    let mut removed = 0;
+    for f in frame_files(layout)? {
+        let ours = if f.is_sim {
+            f.owner == layout.scene_name()
+        } else {
+            fluids.contains(&f.owner)
+        };
+        let later = match keep_through {
+            None => true,
+            Some(last) if f.is_sim => f.number > u64::from(last),
+            Some(last) => f.number > layout.tick(last),
+        };
+        if (ours && later) || everything {
+            std::fs::remove_file(&f.path)?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temporaries_are_recognised() {
+        assert!(is_temporary(".honey.250.pdc.tmp-123"));
+        assert!(is_temporary(".a.0001.sim.tmp-9"));
+        assert!(!is_temporary("honey.250.pdc"));
+        assert!(!is_temporary(".hidden"));
+        assert!(!is_temporary(".x.tmp-"));
+        assert!(!is_temporary(".x.tmp-12a"));
+    }
+}

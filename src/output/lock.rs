@@ -1,0 +1,139 @@
+//! One run per output folder: an advisory OS lock (`flock`) on `<sim dir>/.softsub.lock`,
+//! released by the kernel when the process ends however it ends (`kill -9` included).
+//!
+//! Entry point: [`OutputLock::acquire`]. The holder writes who it is (pid, host, start
+//! time, command line) into the file, so a refused run can name it.
+
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Seek, Write};
+use std::path::{Path, PathBuf};
+
+/// The lock file's name inside the output folder.
+pub const LOCK_FILE: &str = ".softsub.lock";
+
+/// Why the lock could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    #[error(
+        "{}: another softsub run is writing into this folder ({holder}); wait for it to end, or give another --out",
+        .folder.display()
+    )]
+    Held { folder: PathBuf, holder: String },
+    #[error("{}: cannot lock the output folder: {source}", .path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A held lock; dropping it releases the folder.
+#[derive(Debug)]
+pub struct OutputLock {
+    _file: File,
+    path: PathBuf,
+}
+
+impl OutputLock {
+    /// Locks `folder` (which must exist) for this process, or says who holds it.
+    pub fn acquire(folder: &Path) -> Result<OutputLock, LockError> {
+        let path = folder.join(LOCK_FILE);
+        let io = |source| LockError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
+        if !try_lock(&file).map_err(io)? {
+            let mut holder = String::new();
+            let _ = file.read_to_string(&mut holder);
+            let holder = holder.trim();
+            let holder = if holder.is_empty() {
+                "a process that has not written its name yet".to_string()
+            } else {
+                holder.chars().take(300).collect()
+            };
+            return Err(LockError::Held {
+                folder: folder.to_path_buf(),
+                holder,
+            });
+        }
+        let args: Vec<String> = std::env::args().collect();
+        let who = format!(
+            "pid {} on {}, started {} s after the Unix epoch: {}",
+            std::process::id(),
+            hostname(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+            args.join(" ")
+        );
+        file.set_len(0).map_err(io)?;
+        file.rewind().map_err(io)?;
+        file.write_all(who.as_bytes()).map_err(io)?;
+        Ok(OutputLock { _file: file, path })
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+#[cfg(unix)]
+fn try_lock(file: &File) -> std::io::Result<bool> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: a valid open descriptor; flock has no other precondition.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = std::io::Error::last_os_error();
+    if e.kind() == std::io::ErrorKind::WouldBlock {
+        Ok(false)
+    } else {
+        Err(e)
+    }
+}
+
+#[cfg(not(unix))]
+fn try_lock(file: &File) -> std::io::Result<bool> {
+    file.try_lock().map(|()| true).or_else(|e| match e {
+        std::fs::TryLockError::WouldBlock => Ok(false),
+        std::fs::TryLockError::Error(e) => Err(e),
+    })
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "this host".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_lock_is_refused_and_names_the_holder_then_released() {
+        let dir = tempfile::tempdir().unwrap();
+        let first = OutputLock::acquire(dir.path()).unwrap();
+        // flock locks belong to open file descriptions: a second open in the same
+        // process conflicts as another process would.
+        let e = OutputLock::acquire(dir.path()).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&format!("pid {}", std::process::id())),
+            "{msg}"
+        );
+        drop(first);
+        OutputLock::acquire(dir.path()).unwrap();
+    }
+}
