@@ -2,14 +2,16 @@
 //! released by the kernel when the process ends however it ends (`kill -9` included).
 //!
 //! Entry point: [`OutputLock::acquire`]. The holder writes who it is (pid, host, start
-//! time, command line) into the file, so a refused run can name it.
+//! time, command line) into the file, so a refused run can name it, and removes the
+//! file when it ends normally (a run that checks, after locking, that the name still
+//! points at the file it locked, so a file removed meanwhile is never trusted).
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// The lock file's name inside the output folder.
-pub const LOCK_FILE: &str = ".softsub.lock";
+pub const LOCK_FILE: &str = "softsub.lock";
 
 /// Why the lock could not be taken.
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +39,33 @@ pub struct OutputLock {
 impl OutputLock {
     /// Locks `folder` (which must exist) for this process, or says who holds it.
     pub fn acquire(folder: &Path) -> Result<OutputLock, LockError> {
+        // A holder that ends removes the file; one that locked it just before the
+        // removal holds an unnamed file: retry on the new one.
+        let mut tries = 0;
+        loop {
+            let lock = Self::acquire_once(folder)?;
+            tries += 1;
+            if lock.still_named() || tries >= 5 {
+                return Ok(lock);
+            }
+        }
+    }
+
+    #[cfg(unix)]
+    fn still_named(&self) -> bool {
+        use std::os::unix::fs::MetadataExt;
+        match (self._file.metadata(), std::fs::metadata(&self.path)) {
+            (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
+            _ => false,
+        }
+    }
+
+    #[cfg(not(unix))]
+    fn still_named(&self) -> bool {
+        true
+    }
+
+    fn acquire_once(folder: &Path) -> Result<OutputLock, LockError> {
         let path = folder.join(LOCK_FILE);
         let io = |source| LockError::Io {
             path: path.clone(),
@@ -82,6 +111,16 @@ impl OutputLock {
     /// The lock file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        // Still locked while the name goes; only our own file (a name that now points
+        // at another run's file is left alone).
+        if self.still_named() {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 

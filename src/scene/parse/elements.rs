@@ -382,8 +382,10 @@ pub(super) fn build_object(src: &Source, node: &Node) -> Result<ObjectDesc> {
             // Read and check the mesh here, so that its errors (missing, not a regular
             // file, too large, not an OBJ, NaN vertices, holes, no faces) carry the
             // scene's file:line:column; the rigid body is built from it later.
-            crate::geometry::mesh::load_obj(&filename)
+            let mesh = crate::geometry::mesh::load_obj(&filename)
                 .map_err(|e| a.err("Filename", e.to_string()))?;
+            mesh.check_closed()
+                .map_err(|e| a.err("Filename", format!("mesh `{}`: {e}", filename.display())))?;
             ObjectShape::Mesh { filename }
         }
         (None, Some(shape)) => {
