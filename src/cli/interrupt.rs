@@ -75,32 +75,7 @@ pub fn resume_command() -> String {
         .collect();
     args.push("--resume".into());
     args.iter()
-        .map(|a| shell_quote(a))
+        .map(|a| crate::farm::slurm::shell_quote(a))
         .collect::<Vec<_>>()
         .join(" ")
-}
-
-/// `a` as one POSIX shell word.
-pub fn shell_quote(a: &str) -> String {
-    let plain = !a.is_empty()
-        && a.bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"-_./=:,@%+".contains(&b));
-    if plain {
-        a.to_string()
-    } else {
-        format!("'{}'", a.replace('\'', "'\\''"))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quoting() {
-        assert_eq!(shell_quote("scenes/quick.scene"), "scenes/quick.scene");
-        assert_eq!(shell_quote("a b"), "'a b'");
-        assert_eq!(shell_quote("it's"), "'it'\\''s'");
-        assert_eq!(shell_quote(""), "''");
-    }
 }

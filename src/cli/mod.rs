@@ -48,6 +48,42 @@ pub enum Command {
     Voxelize(VoxelizeArgs),
     /// Print every scene parameter: element, unit, default, valid range (Markdown).
     Params,
+    /// Write one scene per combination of attribute values, a manifest and (--slurm) job scripts.
+    Wedge(WedgeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct WedgeArgs {
+    /// The `.scene` file to vary.
+    pub scene: PathBuf,
+    /// `PATH=V1,V2,...`, e.g. `Fluid[honey]/@Viscosity=0.2,0.5,1` (repeatable: every
+    /// combination is one variant).
+    #[arg(long = "set", required = true)]
+    pub sets: Vec<String>,
+    /// Output folder: scenes/, runs/, manifest.json, slurm/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames every variant runs (default: the largest `Frames` of the variants).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Also write Slurm job-array scripts and slurm/submit.sh.
+    #[arg(long)]
+    pub slurm: bool,
+    /// CPUs per Slurm task (and RAYON_NUM_THREADS).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub cpus: u32,
+    /// Slurm partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm time limit per task (e.g. 2:00:00).
+    #[arg(long)]
+    pub time: Option<String>,
+    /// Frames per task of the frame-parallel steps (render, surface, export).
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..))]
+    pub frames_per_task: u32,
+    /// Extra `softsub run` arguments for every variant, after `--` (e.g. `-- --backend cpu`).
+    #[arg(last = true)]
+    pub run_args: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -192,11 +228,65 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Tradeoff(args) => tradeoff(args),
         Command::Info => crate::backend::gpu::print_adapters(),
         Command::Voxelize(args) => voxelize(args),
+        Command::Wedge(args) => wedge(args),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())
         }
     }
+}
+
+/// The frame-parallel subcommands `wedge` can schedule, those this binary has.
+pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
+
+fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
+    use crate::farm::{FrameStep, WedgeJobs, slurm::SlurmOptions, wedge::Wedge};
+    use clap::CommandFactory;
+    let sets = args
+        .sets
+        .iter()
+        .map(|s| s.parse())
+        .collect::<Result<Vec<_>, _>>()?;
+    let w = Wedge::build(&args.scene, sets)?;
+    let frames = args
+        .frames
+        .unwrap_or_else(|| w.variants.iter().map(|v| v.frames).max().unwrap_or(0));
+    let steps = Cli::command()
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .filter(|n| FRAME_STEPS.contains(&n.as_str()))
+        .map(|name| FrameStep { name })
+        .collect();
+    let jobs = WedgeJobs {
+        exe: std::env::current_exe().context("locating the softsub executable")?,
+        run_args: args.run_args,
+        frames,
+        steps,
+        frames_per_task: args.frames_per_task,
+        slurm: args.slurm.then(|| SlurmOptions {
+            partition: args.partition,
+            cpus: args.cpus,
+            time: args.time,
+        }),
+    };
+    let written = crate::farm::write_wedge(&w, &args.out, &jobs)?;
+    println!(
+        "{} variants of {} ({} frames each); manifest {}",
+        written.jobs.len(),
+        args.scene.display(),
+        frames,
+        written.manifest.display()
+    );
+    if jobs.steps.is_empty() {
+        println!("  frame steps: none (this softsub has no render, surface or export)");
+    } else {
+        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name.as_str()).collect();
+        println!("  frame steps after the simulations: {}", names.join(", "));
+    }
+    if let Some(s) = &written.submit {
+        println!("  submit with: {}", s.display());
+    }
+    Ok(())
 }
 
 fn voxelize(args: VoxelizeArgs) -> anyhow::Result<()> {

@@ -1,0 +1,204 @@
+//! Running many variants of a scene on a farm: `softsub wedge`.
+//!
+//! Entry points: [`wedge::Wedge::build`] (every combination of `--set` values),
+//! [`write_wedge`] (the variant scenes, `manifest.json` and, with Slurm, the job
+//! scripts of [`slurm`]).
+//!
+//! Layout of `--out DIR`:
+//!
+//! | path | what |
+//! |---|---|
+//! | `DIR/scenes/<stem>_<k>.scene` | variant `k` (the scene with its `--set` values) |
+//! | `DIR/runs/<stem>_<k>/` | its output folder (`softsub run … --out`) |
+//! | `DIR/manifest.json` | every job: values, scene, output folder, command line |
+//! | `DIR/slurm/*.sbatch`, `DIR/slurm/submit.sh` | with `--slurm` |
+//!
+//! Each simulation's command carries `--resume`, so a job that is preempted, cancelled
+//! and requeued, or rerun by hand continues from its last complete frame.
+
+pub mod slurm;
+pub mod wedge;
+
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use wedge::{Wedge, WedgeError};
+
+/// A frame-parallel step that runs after the simulations (`softsub <name> RUNDIR
+/// --frames A..B`), for the subcommands the binary has.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameStep {
+    pub name: String,
+}
+
+/// How to write the jobs.
+#[derive(Debug, Clone)]
+pub struct WedgeJobs {
+    /// The `softsub` executable the jobs run (absolute).
+    pub exe: PathBuf,
+    /// Extra `softsub run` arguments for every simulation (`--backend cpu`, ...).
+    pub run_args: Vec<String>,
+    /// Frames each variant runs (for splitting the frame steps).
+    pub frames: u32,
+    /// Frame-parallel steps to run after the simulations.
+    pub steps: Vec<FrameStep>,
+    /// Frames per task of a frame step.
+    pub frames_per_task: u32,
+    /// Write Slurm scripts.
+    pub slurm: Option<slurm::SlurmOptions>,
+}
+
+/// One job of the manifest.
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub index: usize,
+    pub name: String,
+    pub values: Vec<(String, String)>,
+    pub scene: PathBuf,
+    pub out: PathBuf,
+    pub command: Vec<String>,
+}
+
+/// What [`write_wedge`] wrote.
+#[derive(Debug, Clone)]
+pub struct Written {
+    pub jobs: Vec<Job>,
+    pub manifest: PathBuf,
+    /// `submit.sh`, with Slurm.
+    pub submit: Option<PathBuf>,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WedgeError + '_ {
+    move |source| WedgeError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes a file atomically (temporary name in the same folder, then rename).
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WedgeError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(path)(e)
+        })
+}
+
+/// Splits frames `0..=frames` into tasks of `per` frames: `(first, last)` inclusive.
+pub fn frame_chunks(frames: u32, per: u32) -> Vec<(u32, u32)> {
+    let per = per.max(1);
+    let mut out = Vec::new();
+    let mut a = 0u32;
+    loop {
+        let b = a.saturating_add(per - 1).min(frames);
+        out.push((a, b));
+        if b >= frames {
+            break;
+        }
+        a = b + 1;
+    }
+    out
+}
+
+/// Writes every variant scene, `manifest.json` and (with Slurm) the scripts into
+/// `out` (module docs). `out` is made absolute first, so the commands work from any
+/// folder.
+pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Written, WedgeError> {
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let out = std::fs::canonicalize(out).map_err(io(out))?;
+    let scenes = out.join("scenes");
+    let runs = out.join("runs");
+    for d in [&scenes, &runs] {
+        std::fs::create_dir_all(d).map_err(io(d))?;
+    }
+    let exe = jobs.exe.to_string_lossy().into_owned();
+    let mut list = Vec::new();
+    for v in &wedge.variants {
+        let name = wedge.variant_name(v.index);
+        let scene = scenes.join(format!("{name}.scene"));
+        write_file(&scene, v.text.as_bytes())?;
+        let run_dir = runs.join(&name);
+        let mut command = vec![
+            exe.clone(),
+            "run".into(),
+            scene.to_string_lossy().into_owned(),
+            "--out".into(),
+            run_dir.to_string_lossy().into_owned(),
+            "--frames".into(),
+            jobs.frames.to_string(),
+            "--resume".into(),
+        ];
+        command.extend(jobs.run_args.iter().cloned());
+        list.push(Job {
+            index: v.index,
+            name,
+            values: v.values.clone(),
+            scene,
+            out: run_dir,
+            command,
+        });
+    }
+    let chunks = frame_chunks(jobs.frames, jobs.frames_per_task);
+    let steps: Vec<serde_json::Value> = jobs
+        .steps
+        .iter()
+        .map(|s| {
+            json!({
+                "name": s.name,
+                "frame_ranges": chunks.iter().map(|(a, b)| format!("{a}..{b}")).collect::<Vec<_>>(),
+                "command": [exe.clone(), s.name.clone(), "<run folder>", "--frames", "<A..B>"],
+            })
+        })
+        .collect();
+    let manifest = json!({
+        "created_by": format!("softsub {} wedge", env!("CARGO_PKG_VERSION")),
+        "scene": std::fs::canonicalize(&wedge.scene).unwrap_or_else(|_| wedge.scene.clone()),
+        "sets": wedge.sets.iter().map(|s| json!({"path": s.path, "values": s.values})).collect::<Vec<_>>(),
+        "frames": jobs.frames,
+        "jobs": list.iter().map(|j| json!({
+            "index": j.index,
+            "name": j.name,
+            "values": j.values.iter().map(|(p, v)| json!({"path": p, "value": v})).collect::<Vec<_>>(),
+            "scene": j.scene,
+            "out": j.out,
+            "command": j.command,
+        })).collect::<Vec<_>>(),
+        "frame_steps": steps,
+    });
+    let manifest_path = out.join("manifest.json");
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| WedgeError::Io {
+        path: manifest_path.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    write_file(&manifest_path, text.as_bytes())?;
+    let submit = match &jobs.slurm {
+        Some(opts) => Some(slurm::write_scripts(&out, &list, jobs, &chunks, opts)?),
+        None => None,
+    };
+    Ok(Written {
+        jobs: list,
+        manifest: manifest_path,
+        submit,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_cover_every_frame_once() {
+        assert_eq!(frame_chunks(10, 4), vec![(0, 3), (4, 7), (8, 10)]);
+        assert_eq!(frame_chunks(3, 10), vec![(0, 3)]);
+        assert_eq!(frame_chunks(0, 5), vec![(0, 0)]);
+        assert_eq!(
+            frame_chunks(4, 0),
+            vec![(0, 0), (1, 1), (2, 2), (3, 3), (4, 4)]
+        );
+    }
+}

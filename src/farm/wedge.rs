@@ -1,0 +1,427 @@
+//! `softsub wedge`: one scene per combination of attribute values.
+//!
+//! Entry points: [`SetSpec`] (`--set 'Fluid[honey]/@Viscosity=0.2,0.5,1'`, parsed by
+//! [`SetSpec::from_str`]), [`set_attribute`] (one edit of a scene's text, everything else
+//! kept byte for byte), [`Wedge::build`] (every combination, each variant's text),
+//! [`Wedge::write`] (the scenes and `manifest.json`).
+//!
+//! A path is `/`-separated element steps from the root's children down, then `@Attribute`:
+//! `Scene/@Frames`, `Environment/@Gravity`, `Fluid[honey]/@Viscosity`,
+//! `Fluid[honey]/Box/@Spacing`, `Object[2]/@Mass`. `[x]` picks the child whose `Name` is
+//! `x`, or, when `x` is a number and no child is named so, the `x`-th (1-based) child of
+//! that element; without `[...]` the step must match exactly one child. Values are
+//! comma-separated (a vector value keeps its spaces: `0 -9.81 0,0 -1 0`). Relative
+//! `Filename`s are made absolute in every variant, since the variants live in another
+//! folder than the scene.
+
+use quick_xml::events::Event;
+use quick_xml::reader::Reader;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+/// Errors of `softsub wedge`.
+#[derive(Debug, thiserror::Error)]
+pub enum WedgeError {
+    #[error("--set `{spec}`: {why}")]
+    BadSet { spec: String, why: String },
+    #[error("--set `{path}`: {why}")]
+    NoMatch { path: String, why: String },
+    #[error("{}: {source}", .path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the scene is not well-formed XML at byte {at}: {message}")]
+    Xml { at: u64, message: String },
+    #[error("variant {index} ({values}) is not a valid scene")]
+    Invalid {
+        index: usize,
+        values: String,
+        #[source]
+        source: crate::scene::SceneError,
+    },
+    #[error("{count} variants: more than the {MAX_VARIANTS} a wedge may have")]
+    TooMany { count: u128 },
+}
+
+/// The most variants one wedge writes.
+pub const MAX_VARIANTS: usize = 10_000;
+
+/// One element step of a path: its name and optional `[selector]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Step {
+    pub element: String,
+    pub select: Option<String>,
+}
+
+/// `--set PATH=V1,V2,...`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SetSpec {
+    /// The path as written (for names and messages).
+    pub path: String,
+    pub steps: Vec<Step>,
+    pub attribute: String,
+    pub values: Vec<String>,
+}
+
+impl FromStr for SetSpec {
+    type Err = WedgeError;
+    fn from_str(spec: &str) -> Result<SetSpec, WedgeError> {
+        let bad = |why: &str| WedgeError::BadSet {
+            spec: spec.chars().take(200).collect(),
+            why: why.to_string(),
+        };
+        let (path, values) = spec
+            .split_once('=')
+            .ok_or_else(|| bad("expected PATH=V1,V2,... (e.g. Fluid[honey]/@Viscosity=0.2,0.5)"))?;
+        let path = path.trim();
+        let (elements, attribute) = path
+            .rsplit_once("/@")
+            .ok_or_else(|| bad("the path must end with /@Attribute"))?;
+        if attribute.is_empty() || !attribute.chars().all(|c| c.is_ascii_alphanumeric()) {
+            return Err(bad("the attribute name must be letters and digits"));
+        }
+        let mut steps = Vec::new();
+        for s in elements.split('/') {
+            let (element, select) = match s.split_once('[') {
+                Some((e, rest)) => {
+                    let sel = rest
+                        .strip_suffix(']')
+                        .ok_or_else(|| bad("a `[` without its `]`"))?;
+                    (e, Some(sel.to_string()))
+                }
+                None => (s, None),
+            };
+            if element.is_empty() || !element.chars().all(|c| c.is_ascii_alphanumeric()) {
+                return Err(bad("an element name must be letters and digits"));
+            }
+            steps.push(Step {
+                element: element.to_string(),
+                select,
+            });
+        }
+        // `Scene/...` names the root itself.
+        if steps
+            .first()
+            .is_some_and(|s| s.element == "Scene" && s.select.is_none())
+        {
+            steps.remove(0);
+        }
+        let values: Vec<String> = values.split(',').map(|v| v.trim().to_string()).collect();
+        if values.iter().any(String::is_empty) {
+            return Err(bad("an empty value in the list"));
+        }
+        Ok(SetSpec {
+            path: path.to_string(),
+            steps,
+            attribute: attribute.to_string(),
+            values,
+        })
+    }
+}
+
+/// An element of the scene text: its name, `Name` attribute, byte span of its start tag,
+/// children.
+#[derive(Debug)]
+struct El {
+    name: String,
+    name_attr: Option<String>,
+    filename: Option<String>,
+    tag: (usize, usize),
+    children: Vec<El>,
+}
+
+fn read_elements(text: &str) -> Result<El, WedgeError> {
+    let mut reader = Reader::from_str(text);
+    let mut stack: Vec<El> = Vec::new();
+    let mut root = None;
+    loop {
+        let start = reader.buffer_position() as usize;
+        let ev = reader.read_event().map_err(|e| WedgeError::Xml {
+            at: reader.error_position(),
+            message: e.to_string(),
+        })?;
+        let end = reader.buffer_position() as usize;
+        match ev {
+            Event::Start(e) | Event::Empty(e) => {
+                let empty = text.get(start..end).is_some_and(|t| t.ends_with("/>"));
+                let attr = |key: &str| {
+                    e.try_get_attribute(key).ok().flatten().and_then(|a| {
+                        a.normalized_value(quick_xml::XmlVersion::Implicit1_0)
+                            .ok()
+                            .map(|v| v.into_owned())
+                    })
+                };
+                let el = El {
+                    name: e.name().as_ref().to_string(),
+                    name_attr: attr("Name"),
+                    filename: attr("Filename"),
+                    tag: (start, end),
+                    children: Vec::new(),
+                };
+                if empty {
+                    match stack.last_mut() {
+                        Some(p) => p.children.push(el),
+                        None => root = Some(el),
+                    }
+                } else {
+                    stack.push(el);
+                }
+            }
+            Event::End(_) => {
+                if let Some(el) = stack.pop() {
+                    match stack.last_mut() {
+                        Some(p) => p.children.push(el),
+                        None => root = Some(el),
+                    }
+                }
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    root.ok_or(WedgeError::Xml {
+        at: 0,
+        message: "no root element".into(),
+    })
+}
+
+fn find<'a>(root: &'a El, spec: &SetSpec) -> Result<&'a El, WedgeError> {
+    let no = |why: String| WedgeError::NoMatch {
+        path: spec.path.clone(),
+        why,
+    };
+    let mut el = root;
+    for step in &spec.steps {
+        let same: Vec<&El> = el
+            .children
+            .iter()
+            .filter(|c| c.name == step.element)
+            .collect();
+        let picked: Vec<&El> = match &step.select {
+            None => same.clone(),
+            Some(sel) => {
+                let named: Vec<&El> = same
+                    .iter()
+                    .copied()
+                    .filter(|c| c.name_attr.as_deref() == Some(sel.as_str()))
+                    .collect();
+                match (named.is_empty(), sel.parse::<usize>()) {
+                    (true, Ok(n)) if n >= 1 => same.get(n - 1).copied().into_iter().collect(),
+                    _ => named,
+                }
+            }
+        };
+        el = match picked.as_slice() {
+            [one] => one,
+            [] => {
+                let names: Vec<String> = same
+                    .iter()
+                    .map(|c| c.name_attr.clone().unwrap_or_else(|| "(no Name)".into()))
+                    .collect();
+                return Err(no(format!(
+                    "no <{}> matches here (present: {})",
+                    step.element,
+                    if names.is_empty() {
+                        "none".into()
+                    } else {
+                        names.join(", ")
+                    }
+                )));
+            }
+            many => {
+                return Err(no(format!(
+                    "{} <{}> elements match; pick one with [Name] or [index]",
+                    many.len(),
+                    step.element
+                )));
+            }
+        };
+    }
+    Ok(el)
+}
+
+fn escape(v: &str) -> String {
+    v.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('"', "&quot;")
+}
+
+/// Sets `attribute` of the start tag spanning `tag` in `text` to `value` (replacing
+/// the value in place, or adding it before the tag's end).
+fn set_in_tag(text: &str, tag: (usize, usize), attribute: &str, value: &str) -> String {
+    let t = &text[tag.0..tag.1];
+    let value = escape(value);
+    // Find `attribute` as a whole word followed by optional spaces and `=`.
+    let bytes = t.as_bytes();
+    let mut i = 0;
+    while let Some(off) = t[i..].find(attribute) {
+        let s = i + off;
+        let e = s + attribute.len();
+        let before_ok = s > 0 && bytes[s - 1].is_ascii_whitespace();
+        let mut k = e;
+        while k < bytes.len() && bytes[k].is_ascii_whitespace() {
+            k += 1;
+        }
+        if before_ok && bytes.get(k) == Some(&b'=') {
+            k += 1;
+            while k < bytes.len() && bytes[k].is_ascii_whitespace() {
+                k += 1;
+            }
+            if let Some(&q) = bytes.get(k)
+                && (q == b'"' || q == b'\'')
+                && let Some(close) = t[k + 1..].find(q as char)
+            {
+                let (vs, ve) = (tag.0 + k + 1, tag.0 + k + 1 + close);
+                return format!("{}{}{}", &text[..vs], value, &text[ve..]);
+            }
+        }
+        i = e;
+    }
+    let close = if t.ends_with("/>") { 2 } else { 1 };
+    let at = tag.1 - close;
+    format!(
+        "{} {attribute}=\"{value}\"{}",
+        text[..at].trim_end(),
+        &text[at..]
+    )
+}
+
+/// `text` with the element at `spec`'s path given `attribute = value`.
+pub fn set_attribute(text: &str, spec: &SetSpec, value: &str) -> Result<String, WedgeError> {
+    let root = read_elements(text)?;
+    let el = find(&root, spec)?;
+    Ok(set_in_tag(text, el.tag, &spec.attribute, value))
+}
+
+/// Makes every relative `Filename` absolute against `folder`.
+fn absolute_filenames(text: &str, folder: &Path) -> Result<String, WedgeError> {
+    fn collect<'a>(el: &'a El, out: &mut Vec<&'a El>) {
+        out.push(el);
+        for c in &el.children {
+            collect(c, out);
+        }
+    }
+    let root = read_elements(text)?;
+    let mut all = Vec::new();
+    collect(&root, &mut all);
+    // Edit from the end so earlier spans stay valid.
+    all.sort_by_key(|e| std::cmp::Reverse(e.tag.0));
+    let mut out = text.to_string();
+    for el in all {
+        if let Some(f) = &el.filename
+            && Path::new(f).is_relative()
+        {
+            let abs = folder.join(f);
+            out = set_in_tag(&out, el.tag, "Filename", &abs.to_string_lossy());
+        }
+    }
+    Ok(out)
+}
+
+/// One variant of a wedge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    pub index: usize,
+    /// `(path, value)` of each `--set`, in order.
+    pub values: Vec<(String, String)>,
+    pub text: String,
+    /// The variant's `Frames`.
+    pub frames: u32,
+}
+
+/// Every combination of the `--set` values (the last `--set` varies fastest).
+#[derive(Debug, Clone)]
+pub struct Wedge {
+    pub scene: PathBuf,
+    pub sets: Vec<SetSpec>,
+    pub variants: Vec<Variant>,
+}
+
+impl Wedge {
+    /// Reads `scene`, builds every variant and checks each parses (so a bad value fails
+    /// the wedge, located, before anything is written or submitted).
+    pub fn build(scene: &Path, sets: Vec<SetSpec>) -> Result<Wedge, WedgeError> {
+        let text = std::fs::read_to_string(scene).map_err(|source| WedgeError::Io {
+            path: scene.to_path_buf(),
+            source,
+        })?;
+        let count: u128 = sets.iter().map(|s| s.values.len() as u128).product();
+        if count > MAX_VARIANTS as u128 {
+            return Err(WedgeError::TooMany { count });
+        }
+        let folder = scene.parent().map(Path::to_path_buf).unwrap_or_default();
+        let folder = std::fs::canonicalize(if folder.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            &folder
+        })
+        .map_err(|source| WedgeError::Io {
+            path: folder.clone(),
+            source,
+        })?;
+        let base = absolute_filenames(&text, &folder)?;
+        let mut variants = Vec::with_capacity(count as usize);
+        for index in 0..count as usize {
+            let mut rest = index;
+            let mut picks = vec![0; sets.len()];
+            for (k, s) in sets.iter().enumerate().rev() {
+                picks[k] = rest % s.values.len();
+                rest /= s.values.len();
+            }
+            let mut t = base.clone();
+            let mut values = Vec::new();
+            for (s, &p) in sets.iter().zip(&picks) {
+                t = set_attribute(&t, s, &s.values[p])?;
+                values.push((s.path.clone(), s.values[p].clone()));
+            }
+            let desc = values
+                .iter()
+                .map(|(p, v)| format!("{p}={v}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let name = format!("variant-{index}.scene");
+            let parsed = crate::scene::parse_scene_str(&t, Path::new(&name)).map_err(|source| {
+                WedgeError::Invalid {
+                    index,
+                    values: desc,
+                    source,
+                }
+            })?;
+            variants.push(Variant {
+                index,
+                values,
+                text: t,
+                frames: parsed.frames,
+            });
+        }
+        Ok(Wedge {
+            scene: scene.to_path_buf(),
+            sets,
+            variants,
+        })
+    }
+
+    /// The file stem every variant's name starts with.
+    pub fn stem(&self) -> String {
+        self.scene
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+    }
+
+    /// The width of the variant numbers (at least 3 digits).
+    pub fn digits(&self) -> usize {
+        self.variants
+            .len()
+            .saturating_sub(1)
+            .to_string()
+            .len()
+            .max(3)
+    }
+
+    /// `<stem>_<index>`.
+    pub fn variant_name(&self, index: usize) -> String {
+        format!("{}_{index:0width$}", self.stem(), width = self.digits())
+    }
+}
