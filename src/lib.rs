@@ -19,7 +19,7 @@
 //! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
-//! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::write_wedge`] |
+//! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::manifest::write_wedge`] |
 //! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
 
 pub mod analysis;

@@ -240,36 +240,47 @@ fn mutated_scenes_never_panic() {
     let deadline = start + Duration::from_secs(seconds);
     let ran = AtomicU64::new(0);
     let accepted = AtomicU64::new(0);
-    let mut runner = TestRunner::new(Config {
-        cases: u32::try_from(cases).unwrap_or(u32::MAX),
-        failure_persistence: None,
-        max_shrink_iters: 2000,
-        ..Config::default()
-    });
     let strategy = (0..corpus.len(), proptest::collection::vec(mutation(), 1..5));
-    let result = runner.run(&strategy, |(k, muts)| {
-        if Instant::now() > deadline {
-            return Ok(());
-        }
-        let (path, text) = &corpus[k];
-        let mutated = apply(text, &muts);
-        ran.fetch_add(1, Ordering::Relaxed);
-        match parse_scene_str(&mutated, path) {
-            Ok(scene) => {
-                accepted.fetch_add(1, Ordering::Relaxed);
-                check_stages(path, scene)
+    // Batches of fresh runners (each seeded anew), so the deadline ends the run
+    // without generating the remaining cases.
+    let mut result = Ok(());
+    while result.is_ok() && Instant::now() < deadline && ran.load(Ordering::Relaxed) < cases {
+        let batch = (cases - ran.load(Ordering::Relaxed)).min(2000) as u32;
+        let mut runner = TestRunner::new(Config {
+            cases: batch,
+            failure_persistence: None,
+            max_shrink_iters: 2000,
+            ..Config::default()
+        });
+        result = runner.run(&strategy, |(k, muts)| {
+            if Instant::now() > deadline {
+                return Ok(());
             }
-            Err(e) => {
-                let msg = e.to_string();
-                prop_assert!(
-                    e.location().is_some_and(|l| l.line >= 1 && l.column >= 1),
-                    "unlocated error: {msg}"
-                );
-                prop_assert!(msg.len() < 2000, "a {}-byte message", msg.len());
-                Ok(())
+            let (path, text) = &corpus[k];
+            let mutated = apply(text, &muts);
+            ran.fetch_add(1, Ordering::Relaxed);
+            match parse_scene_str(&mutated, path) {
+                Ok(scene) => {
+                    accepted.fetch_add(1, Ordering::Relaxed);
+                    check_stages(path, scene)
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    prop_assert!(
+                        e.location().is_some_and(|l| l.line >= 1 && l.column >= 1),
+                        "unlocated error: {msg}"
+                    );
+                    prop_assert!(
+                        msg.len() < 2000,
+                        "a {}-byte message: {:.600}",
+                        msg.len(),
+                        msg
+                    );
+                    Ok(())
+                }
             }
-        }
-    });
+        });
+    }
     let ran = ran.load(Ordering::Relaxed);
     println!(
         "fuzz: {ran} mutated scenes through the parser and check ({} accepted) in {:.0} s",
@@ -297,4 +308,30 @@ fn the_mutations_do_mutate() {
         apply(t, &[Mutation::Insert { at: 0, token: 0 }]),
         format!("<{t}")
     );
+}
+
+/// A case the fuzzer found: an error message over 2 kB (kept as a regression test).
+#[test]
+fn found_long_message() {
+    let corpus = corpus();
+    let (path, text) = &corpus[0];
+    let m = apply(
+        text,
+        &[
+            Mutation::Duplicate {
+                from: 20761,
+                at: 33734,
+                len: 343,
+            },
+            Mutation::Duplicate {
+                from: 40873,
+                at: 60108,
+                len: 183,
+            },
+        ],
+    );
+    if let Err(e) = parse_scene_str(&m, path) {
+        let msg = e.to_string();
+        assert!(msg.len() < 2000, "{} bytes: {msg}", msg.len());
+    }
 }

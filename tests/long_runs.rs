@@ -171,6 +171,11 @@ fn frame_rate_and_values_beyond_f32_are_refused_where_they_are() {
         &[],
         &["s.scene:17:", "`Min`", "f32"],
     );
+    refused(
+        &q.replace(r#"Gravity="0 -9.81 0""#, r#"Gravity="0 -1e30 0""#),
+        &[],
+        &["s.scene:9:", "`Gravity`", "magnitude <= 1000000"],
+    );
     let body = |attrs: &str| {
         q.replace(
             "</Scene>",

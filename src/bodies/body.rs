@@ -70,6 +70,20 @@ pub enum RigidBodyError {
     },
 }
 
+impl RigidBodyError {
+    /// The object the error is about.
+    pub fn object_name(&self) -> &str {
+        match self {
+            RigidBodyError::Mass { name, .. }
+            | RigidBodyError::Scale { name, .. }
+            | RigidBodyError::NoParticles { name, .. }
+            | RigidBodyError::SingularInertia { name, .. }
+            | RigidBodyError::Mesh { name, .. }
+            | RigidBodyError::Voxel { name, .. } => name,
+        }
+    }
+}
+
 /// The state of one rigid body.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigidBody {

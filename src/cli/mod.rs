@@ -240,7 +240,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
 
 fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
-    use crate::farm::{FrameStep, WedgeJobs, slurm::SlurmOptions, wedge::Wedge};
+    use crate::farm::manifest::{FrameStep, WedgeJobs};
+    use crate::farm::{slurm::SlurmOptions, wedge::Wedge};
     use clap::CommandFactory;
     let sets = args
         .sets
@@ -269,7 +270,7 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
             time: args.time,
         }),
     };
-    let written = crate::farm::write_wedge(&w, &args.out, &jobs)?;
+    let written = crate::farm::manifest::write_wedge(&w, &args.out, &jobs)?;
     println!(
         "{} variants of {} ({} frames each); manifest {}",
         written.jobs.len(),
@@ -351,7 +352,20 @@ fn build_world(args: &SimArgs) -> anyhow::Result<World> {
             substeps: args.substeps,
             force_eval: args.table,
         },
-    )?;
+    )
+    .map_err(|e| {
+        // An object's mesh, voxelization or inertia: say where the scene declares it.
+        let at = match &e {
+            crate::world::WorldError::Body { source, .. } => {
+                crate::scene::parse::object_context(&args.scene, source.object_name())
+            }
+            _ => None,
+        };
+        match at {
+            Some(at) => anyhow::Error::new(e).context(at),
+            None => anyhow::Error::new(e),
+        }
+    })?;
     Ok(world)
 }
 

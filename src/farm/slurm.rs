@@ -14,9 +14,42 @@
 //!   job ids.
 
 use super::wedge::WedgeError;
-use super::{Job, WedgeJobs, write_file};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+/// One job of the manifest.
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub index: usize,
+    pub name: String,
+    pub values: Vec<(String, String)>,
+    pub scene: PathBuf,
+    pub out: PathBuf,
+    pub command: Vec<String>,
+}
+
+/// Writes a file atomically (temporary name in the same folder, then rename).
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WedgeError> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(path)(e)
+        })
+}
+
+/// An I/O error on `path`.
+pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WedgeError + '_ {
+    move |source| WedgeError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
 
 /// Options of the Slurm scripts.
 #[derive(Debug, Clone, Default)]
@@ -56,7 +89,8 @@ fn header(out: &mut String, name: &str, array: usize, logs: &Path, opts: &SlurmO
 pub fn write_scripts(
     dir: &Path,
     jobs: &[Job],
-    spec: &WedgeJobs,
+    exe: &Path,
+    steps: &[String],
     chunks: &[(u32, u32)],
     opts: &SlurmOptions,
 ) -> Result<PathBuf, WedgeError> {
@@ -90,10 +124,10 @@ pub fn write_scripts(
     let mut submit = String::from(
         "#!/bin/bash\n# Written by softsub wedge: submits the simulations, then the frame steps.\nset -euo pipefail\ncd \"$(dirname \"$0\")\"\nsim=$(sbatch --parsable simulate.sbatch)\necho \"simulate $sim\"\n",
     );
-    let exe = shell_quote(&spec.exe.to_string_lossy());
-    for step in &spec.steps {
+    let exe = shell_quote(&exe.to_string_lossy());
+    for step in steps {
         let mut s = String::new();
-        let name = format!("{stem}-{}", step.name);
+        let name = format!("{stem}-{step}");
         header(&mut s, &name, jobs.len() * chunks.len(), &logs, opts);
         let runs: Vec<String> = jobs
             .iter()
@@ -112,15 +146,15 @@ pub fn write_scripts(
         let _ = writeln!(
             s,
             "exec {exe} {} \"${{runs[$v]}}\" --frames \"${{firsts[$c]}}..${{lasts[$c]}}\"",
-            shell_quote(&step.name)
+            shell_quote(step)
         );
-        let file = format!("{}.sbatch", step.name);
+        let file = format!("{step}.sbatch");
         write_executable(&slurm.join(&file), &s)?;
         let _ = writeln!(
             submit,
             "{v}=$(sbatch --parsable --dependency=afterok:\"$sim\" --kill-on-invalid-dep=yes {file})\necho \"{n} ${v}\"",
-            v = step.name.replace('-', "_"),
-            n = step.name,
+            v = step.replace('-', "_"),
+            n = step,
         );
     }
     let path = slurm.join("submit.sh");

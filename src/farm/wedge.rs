@@ -1,9 +1,9 @@
 //! `softsub wedge`: one scene per combination of attribute values.
 //!
 //! Entry points: [`SetSpec`] (`--set 'Fluid[honey]/@Viscosity=0.2,0.5,1'`, parsed by
-//! [`SetSpec::from_str`]), [`set_attribute`] (one edit of a scene's text, everything else
+//! its `FromStr`), [`set_attribute`] (one edit of a scene's text, everything else
 //! kept byte for byte), [`Wedge::build`] (every combination, each variant's text),
-//! [`Wedge::write`] (the scenes and `manifest.json`).
+//! [`super::manifest::write_wedge`] (the scenes and `manifest.json`).
 //!
 //! A path is `/`-separated element steps from the root's children down, then `@Attribute`:
 //! `Scene/@Frames`, `Environment/@Gravity`, `Fluid[honey]/@Viscosity`,
@@ -423,5 +423,84 @@ impl Wedge {
     /// `<stem>_<index>`.
     pub fn variant_name(&self, index: usize) -> String {
         format!("{}_{index:0width$}", self.stem(), width = self.digits())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SCENE: &str = r#"<Scene Name="w" Frames="4">
+  <Environment Width="10" Height="10" Depth="10" Gravity="0 -9.81 0"/>
+  <Fluid Name="honey" Viscosity="0.8"><Box Min="0 0 0" Max="1 1 1" Spacing="0.5"/></Fluid>
+  <Fluid Name="oil"><Box Min="2 0 0" Max="3 1 1" Spacing="0.5"/></Fluid>
+</Scene>"#;
+
+    #[test]
+    fn paths_parse() {
+        let s: SetSpec = "Fluid[honey]/Box/@Spacing=0.25, 0.5".parse().unwrap();
+        assert_eq!(s.steps.len(), 2);
+        assert_eq!(s.steps[0].select.as_deref(), Some("honey"));
+        assert_eq!(s.attribute, "Spacing");
+        assert_eq!(s.values, vec!["0.25", "0.5"]);
+        let s: SetSpec = "Scene/@Frames=1,2".parse().unwrap();
+        assert!(s.steps.is_empty());
+        for bad in [
+            "Fluid/@",
+            "Fluid[honey/@X=1",
+            "@X=1",
+            "Fluid/@X=",
+            "Fluid/@X=1,,2",
+            "Fluid",
+        ] {
+            assert!(bad.parse::<SetSpec>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn set_replaces_adds_and_keeps_the_rest() {
+        let set = |p: &str, v: &str| set_attribute(SCENE, &p.parse::<SetSpec>().unwrap(), v);
+        let t = set("Fluid[honey]/@Viscosity=x", "0.2").unwrap();
+        assert_eq!(t, SCENE.replace(r#"Viscosity="0.8""#, r#"Viscosity="0.2""#));
+        let t = set("Fluid[oil]/@Viscosity=x", "1").unwrap();
+        assert!(t.contains(r#"<Fluid Name="oil" Viscosity="1">"#), "{t}");
+        let t = set("Scene/@Frames=x", "9").unwrap();
+        assert!(t.starts_with(r#"<Scene Name="w" Frames="9">"#), "{t}");
+        let t = set("Fluid[2]/Box/@Spacing=x", "0.25").unwrap();
+        assert!(t.contains(r#"Max="3 1 1" Spacing="0.25"/>"#), "{t}");
+        let t = set("Environment/@Gravity=x", "a<b&\"").unwrap();
+        assert!(t.contains(r#"Gravity="a&lt;b&amp;&quot;""#), "{t}");
+        assert!(
+            set("Fluid/@Viscosity=x", "1")
+                .unwrap_err()
+                .to_string()
+                .contains("2 <Fluid>")
+        );
+        assert!(
+            set("Fluid[mud]/@Viscosity=x", "1")
+                .unwrap_err()
+                .to_string()
+                .contains("honey, oil")
+        );
+    }
+
+    #[test]
+    fn every_combination_once_and_bad_values_located() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("w.scene");
+        std::fs::write(&p, SCENE).unwrap();
+        let sets = vec![
+            "Fluid[honey]/@Viscosity=0.1,0.2,0.3".parse().unwrap(),
+            "Scene/@Frames=5,6".parse().unwrap(),
+        ];
+        let w = Wedge::build(&p, sets).unwrap();
+        assert_eq!(w.variants.len(), 6);
+        assert_eq!(w.variants[1].values[1].1, "6");
+        assert_eq!(w.variants[5].values[0].1, "0.3");
+        assert_eq!(w.variants[5].frames, 6);
+        assert_eq!(w.variant_name(5), "w_005");
+        let bad = vec!["Fluid[honey]/@Viscosity=0.1,-2".parse().unwrap()];
+        let e = Wedge::build(&p, bad).unwrap_err();
+        assert!(matches!(e, WedgeError::Invalid { index: 1, .. }), "{e}");
     }
 }

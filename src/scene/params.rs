@@ -33,6 +33,8 @@ pub enum Kind {
     Vec3,
     /// Three numbers in `[0, 1]` (red, green, blue).
     Colour,
+    /// Three numbers, each of magnitude at most the bound.
+    BoundedVec3(f64),
     /// `true`, `false`, `1` or `0`.
     Bool,
     /// A name: not empty, not `.` or `..`, at most [`MAX_NAME_BYTES`] bytes, no `/`, `\`
@@ -56,6 +58,9 @@ pub const MAX_NAME_BYTES: usize = 200;
 /// the force tables and the GPU are `f32` for every precision, so a larger value would
 /// be infinite there.
 pub const MAX_MAGNITUDE: f64 = f32::MAX as f64;
+
+/// The largest gravity component (length/time²): 10⁵ × Earth's in metres.
+pub const MAX_GRAVITY: f64 = 1e6;
 
 /// The highest frame rate (1/s): Maya's 6000 ticks per second (a `.pdc` file is named
 /// by its tick, so two frames within one tick would share a file name).
@@ -231,7 +236,8 @@ pub static PARAMS: &[Param] = &[
       "Restitution of the walls: the normal velocity is reversed and scaled by it"),
     p("Environment", "TangentAttenuation", UNIT, "—", Def("0.9"), "",
       "Friction of the walls: the tangential velocity is scaled by it"),
-    p("Environment", "Gravity", Vec3, "length/time²", Def("0 -9.81 0"), "",
+    p("Environment", "Gravity", BoundedVec3(MAX_GRAVITY), "length/time²", Def("0 -9.81 0"),
+      "each component at most 1e6 in magnitude: beyond, one frame's fall overflows what the health check and f32 state can follow, and no substep count helps",
       "Gravity acceleration (also the default when there is no Environment)"),
     // ---- FluidFluid (global, between particles of two different fluids)
     p("FluidFluid", "Function", Enum(FUNCTIONS), "—", Def("Linear"), "", "Shape of the force function"),
@@ -385,6 +391,7 @@ pub fn kind_rule(kind: &Kind) -> String {
         }
         Integer { min, max } => format!("an integer in [{min}, {max}]"),
         Vec3 => "3 numbers".into(),
+        BoundedVec3(m) => format!("3 numbers of magnitude <= {}", fmt_num(*m)),
         Colour => "3 numbers in [0, 1]".into(),
         Bool => "true, false, 1 or 0".into(),
         Name => format!("a name of 1 to {MAX_NAME_BYTES} bytes, not . or .., without / or \\"),
@@ -459,7 +466,7 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
                 _ => Err(format!("must be {}", rule())),
             }
         }
-        Vec3 | Colour => {
+        Vec3 | Colour | BoundedVec3(_) => {
             let parts: Vec<&str> = text.split_whitespace().collect();
             if parts.len() != 3 {
                 let hint = if text.contains(',') {
@@ -478,6 +485,14 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
             }
             if *kind == Colour && v.iter().any(|c| !(0.0..=1.0).contains(c)) {
                 return Err("each component must be in [0, 1]".into());
+            }
+            if let BoundedVec3(m) = kind
+                && v.iter().any(|c| c.abs() > *m)
+            {
+                return Err(format!(
+                    "each component must have magnitude <= {}",
+                    fmt_num(*m)
+                ));
             }
             Ok(Value::Vec3(v))
         }

@@ -379,13 +379,6 @@ pub(super) fn build_object(src: &Source, node: &Node) -> Result<ObjectDesc> {
                 a.forbid(dim, "the geometry is a mesh (Filename)")?;
             }
             let filename = resolve(src, &f);
-            // Read and check the mesh here, so that its errors (missing, not a regular
-            // file, too large, not an OBJ, NaN vertices, holes, no faces) carry the
-            // scene's file:line:column; the rigid body is built from it later.
-            let mesh = crate::geometry::mesh::load_obj(&filename)
-                .map_err(|e| a.err("Filename", e.to_string()))?;
-            mesh.check_closed()
-                .map_err(|e| a.err("Filename", format!("mesh `{}`: {e}", filename.display())))?;
             ObjectShape::Mesh { filename }
         }
         (None, Some(shape)) => {

@@ -186,6 +186,31 @@ pub fn parse_scene_str(text: &str, path: &Path) -> Result<SceneDesc> {
     build_scene(&src, &root)
 }
 
+/// Where object `name` is declared in the scene file at `path`, for errors found after
+/// parsing (its mesh, its voxelization, its inertia): `file:line:column: <Object
+/// Name="…"> attribute `Filename` = "…"` (or `Shape`), or `None` if the file no longer
+/// parses or holds no such object.
+pub fn object_context(path: &Path, name: &str) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let src = Source::new(&text, path);
+    let root = read_tree(&src).ok()?;
+    let node = root
+        .children
+        .iter()
+        .find(|c| c.name == "Object" && c.attr("Name").is_some_and(|a| a.value == name))?;
+    let attr = node.attr("Filename").or_else(|| node.attr("Shape"));
+    Some(match attr {
+        Some(a) => format!(
+            "{}: {} attribute `{}`{}",
+            src.loc(a.offset),
+            node.label(),
+            a.key,
+            value_part(&Some(a.value.clone()))
+        ),
+        None => format!("{}: {}", src.loc(node.offset), node.label()),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

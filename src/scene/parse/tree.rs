@@ -111,7 +111,10 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
         let event = match reader.read_event() {
             Ok(e) => e,
             Err(e) => {
-                return Err(src.xml_err(base + reader.error_position() as usize, e.to_string()));
+                // quick-xml quotes the offending text (a mismatched end tag's name may
+                // run for lines): keep messages short.
+                let message = truncate(&e.to_string().replace('\n', "\\n"), 200);
+                return Err(src.xml_err(base + reader.error_position() as usize, message));
             }
         };
         let end = base + reader.buffer_position() as usize;
