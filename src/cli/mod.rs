@@ -264,7 +264,7 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
         frames,
         steps,
         frames_per_task: args.frames_per_task,
-        slurm: args.slurm.then(|| SlurmOptions {
+        slurm: args.slurm.then_some(SlurmOptions {
             partition: args.partition,
             cpus: args.cpus,
             time: args.time,
