@@ -19,14 +19,18 @@
 //! | [`surface`] | the blobby isosurface of a fluid: soft-object field, volume control, sparse marching cubes, OBJ | [`surface::surface_points`], [`surface::SurfaceSettings::of`] |
 //! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
+//! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
+//! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::manifest::write_wedge`] |
 //! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
 
 pub mod analysis;
 pub mod backend;
 pub mod bodies;
+pub mod checkpoint;
 pub mod cli;
 pub mod export;
+pub mod farm;
 pub mod geometry;
 pub mod model;
 pub mod output;

@@ -3,14 +3,17 @@
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
+pub mod interrupt;
 pub mod logging;
+pub mod process;
+pub mod runfolder;
 pub mod surface;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
 use crate::model::forces::{ForceEval, NO_FUNCTION};
 use crate::output::{OutputFormats, OutputLayout};
-use crate::run::{RunConfig, simulate};
+use crate::run::{RunConfig, simulate_long};
 use crate::scene::load_scene;
 use crate::world::{Integrator, World, WorldOptions};
 use anyhow::Context;
@@ -54,6 +57,8 @@ pub enum Command {
     View(crate::render::viewer::ViewArgs),
     /// Make surface meshes (OBJ) from recorded frames.
     Surface(surface::SurfaceArgs),
+    /// Write one scene per combination of attribute values, a manifest and (--slurm) job scripts.
+    Wedge(WedgeArgs),
 }
 
 #[derive(Debug, Args)]
@@ -72,6 +77,40 @@ pub struct ExportArgs {
     /// The scene file (default: the `.scene` beside SIMDIR named as its frames).
     #[arg(long)]
     pub scene: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct WedgeArgs {
+    /// The `.scene` file to vary.
+    pub scene: PathBuf,
+    /// `PATH=V1,V2,...`, e.g. `Fluid[honey]/@Viscosity=0.2,0.5,1` (repeatable: every
+    /// combination is one variant).
+    #[arg(long = "set", required = true)]
+    pub sets: Vec<String>,
+    /// Output folder: scenes/, runs/, manifest.json, slurm/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames every variant runs (default: the largest `Frames` of the variants).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Also write Slurm job-array scripts and slurm/submit.sh.
+    #[arg(long)]
+    pub slurm: bool,
+    /// CPUs per Slurm task (and RAYON_NUM_THREADS).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub cpus: u32,
+    /// Slurm partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm time limit per task (e.g. 2:00:00).
+    #[arg(long)]
+    pub time: Option<String>,
+    /// Frames per task of the frame-parallel steps (render, surface, export).
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..))]
+    pub frames_per_task: u32,
+    /// Extra `softsub run` arguments for every variant, after `--` (e.g. `-- --backend cpu`).
+    #[arg(last = true)]
+    pub run_args: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -156,8 +195,8 @@ const fn softsub_default_horizon() -> u32 {
 pub struct SimArgs {
     /// The `.scene` file.
     pub scene: PathBuf,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
+    /// Updates per frame (overrides the scene's `Substeps`; at least 1).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub substeps: Option<u32>,
     /// auto (a hardware GPU if there is one, else the CPU), cpu or gpu.
     #[arg(long, default_value = "auto")]
@@ -193,6 +232,13 @@ pub struct RunArgs {
     /// Simulate without writing anything.
     #[arg(long)]
     pub no_record: bool,
+    /// Continue from the last complete frame in the output folder (its run state), or
+    /// start at frame 0 if the folder holds no frames.
+    #[arg(long, conflicts_with_all = ["overwrite", "no_record"])]
+    pub resume: bool,
+    /// Remove every frame already in the output folder before running.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -214,6 +260,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
         Command::View(args) => crate::render::viewer::view(args),
         Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
+        Command::Wedge(args) => wedge(args),
         Command::Params => {
             print!("{}", crate::scene::params::markdown_table());
             Ok(())
@@ -255,6 +302,60 @@ fn export_run(
         stats.bytes as f64 / 1e6,
         out.display()
     );
+    Ok(())
+}
+
+/// The frame-parallel subcommands `wedge` can schedule, those this binary has.
+pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
+
+fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
+    use crate::farm::manifest::{FrameStep, WedgeJobs};
+    use crate::farm::{slurm::SlurmOptions, wedge::Wedge};
+    use clap::CommandFactory;
+    let sets = args
+        .sets
+        .iter()
+        .map(|s| s.parse())
+        .collect::<Result<Vec<_>, _>>()?;
+    let w = Wedge::build(&args.scene, sets)?;
+    let frames = args
+        .frames
+        .unwrap_or_else(|| w.variants.iter().map(|v| v.frames).max().unwrap_or(0));
+    let steps = Cli::command()
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .filter(|n| FRAME_STEPS.contains(&n.as_str()))
+        .map(|name| FrameStep { name })
+        .collect();
+    let jobs = WedgeJobs {
+        exe: std::env::current_exe().context("locating the softsub executable")?,
+        run_args: args.run_args,
+        frames,
+        steps,
+        frames_per_task: args.frames_per_task,
+        slurm: args.slurm.then_some(SlurmOptions {
+            partition: args.partition,
+            cpus: args.cpus,
+            time: args.time,
+        }),
+    };
+    let written = crate::farm::manifest::write_wedge(&w, &args.out, &jobs)?;
+    println!(
+        "{} variants of {} ({} frames each); manifest {}",
+        written.jobs.len(),
+        args.scene.display(),
+        frames,
+        written.manifest.display()
+    );
+    if jobs.steps.is_empty() {
+        println!("  frame steps: none (this softsub has no render, surface or export)");
+    } else {
+        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name.as_str()).collect();
+        println!("  frame steps after the simulations: {}", names.join(", "));
+    }
+    if let Some(s) = &written.submit {
+        println!("  submit with: {}", s.display());
+    }
     Ok(())
 }
 
@@ -320,7 +421,20 @@ fn build_world(args: &SimArgs) -> anyhow::Result<World> {
             substeps: args.substeps,
             force_eval: args.table,
         },
-    )?;
+    )
+    .map_err(|e| {
+        // An object's mesh, voxelization or inertia: say where the scene declares it.
+        let at = match &e {
+            crate::world::WorldError::Body { source, .. } => {
+                crate::scene::parse::object_context(&args.scene, source.object_name())
+            }
+            _ => None,
+        };
+        match at {
+            Some(at) => anyhow::Error::new(e).context(at),
+            None => anyhow::Error::new(e),
+        }
+    })?;
     Ok(world)
 }
 
@@ -380,6 +494,28 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         layout.prepare()?;
         Some(layout)
     };
+    let folder = match &layout {
+        Some(l) => {
+            let existing = match (args.resume, args.overwrite) {
+                (true, _) => runfolder::Existing::Resume,
+                (_, true) => runfolder::Existing::Overwrite,
+                _ => runfolder::Existing::Refuse,
+            };
+            let settings = run_settings(&args, solver.as_ref());
+            let fp = runfolder::fingerprint(&args.sim.scene, &settings)?;
+            Some(runfolder::open(l, fp, existing, solver.as_mut())?)
+        }
+        None => None,
+    };
+    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
+    let long = match &folder {
+        Some(f) => f.long_run(Some(signals.stop.clone())),
+        None => crate::run::LongRun {
+            stop: Some(signals.stop.clone()),
+            ..Default::default()
+        },
+    };
+    let first = long.resume_from.unwrap_or(0);
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
     log::info!(
         "{}: {} particles, {}",
@@ -392,21 +528,48 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     } else {
         multi.add(ProgressBar::new(frames as u64))
     };
+    bar.set_position(first as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let summary = simulate(
+    let summary = simulate_long(
         solver.as_mut(),
         RunConfig {
             frames,
             layout,
             check_every: 1,
         },
+        long,
         |f| bar.set_position(f as u64),
     );
     bar.finish_and_clear();
     let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
+    drop(folder);
+    if summary.interrupted {
+        let signal = signals.received().unwrap_or(signal_hook::consts::SIGINT);
+        let done = match &out_dir {
+            Some(d) => format!("frames 0..={} are complete in {d}", summary.last_frame),
+            None => "nothing was recorded (--no-record)".into(),
+        };
+        eprintln!(
+            "{}: stopped after frame {}; {done}",
+            interrupt::signal_name(signal),
+            summary.last_frame
+        );
+        if out_dir.is_some() {
+            eprintln!("resume with: {}", interrupt::resume_command());
+        }
+        return Err(interrupt::Interrupted {
+            signal,
+            last_frame: summary.last_frame,
+        }
+        .into());
+    }
+    if first > 0 && summary.frames == 0 {
+        println!("frames 0..={first} were already complete: nothing to do");
+        return Ok(());
+    }
     let written = match out_dir {
         Some(d) => format!(
             ", {} files ({:.1} MB) in {d}",
@@ -427,8 +590,45 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     Ok(())
 }
 
+/// What besides the scene decides a run's frames (its fingerprint's settings).
+fn run_settings(args: &RunArgs, solver: &dyn crate::backend::solver::Solver) -> String {
+    let world = solver.world();
+    let backend = solver
+        .describe()
+        .split_whitespace()
+        .next()
+        .unwrap_or("")
+        .to_string();
+    format!(
+        "scene {}; {} substeps; {backend} backend; {} integrator; {}; {} precision; {:?}; formats {}",
+        args.sim
+            .scene
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+        world.substeps,
+        args.sim.integrator,
+        crate::backend::solver::describe_eval(world.force_eval),
+        args.sim.precision,
+        args.sim.pair_mode,
+        args.format
+    )
+}
+
 fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
+    // Everything `run` refuses before writing, refused here too.
+    OutputLayout::new(
+        &args.sim.scene,
+        &world.scene.name,
+        world.scene.frames_per_second,
+        None,
+        OutputFormats::default(),
+    )?;
+    crate::backend::memory::check_memory(&world, &options(&args.sim))?;
+    if args.sim.backend == crate::backend::solver::Backend::Gpu {
+        create_solver(world.clone(), options(&args.sim))
+            .context("--backend gpu: the GPU backend cannot run this scene here")?;
+    }
     let scene = &world.scene;
     println!(
         "scene `{}`: {} (valid)",

@@ -26,11 +26,13 @@
 //! # Ok(()) }
 //! ```
 
+pub mod clean;
 pub mod error;
 pub mod frame;
 pub mod geo;
 pub mod interchange;
 pub mod layout;
+pub mod lock;
 pub mod pdc;
 pub mod ply;
 pub mod save;

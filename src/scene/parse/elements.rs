@@ -21,6 +21,18 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
             .filter(|s| !s.is_empty())
             .unwrap_or_else(|| "scene".to_string()),
     };
+    if a.opt_string("Name")?.is_none()
+        && let Err(rule) = params::parse_value(&params::Kind::Name, &name)
+    {
+        return Err(src.element_err(
+            root.offset,
+            root.label(),
+            format!(
+                "no Name, and the file's stem {:?}, the default name, {rule}; give the scene a Name",
+                truncate(&name, 80)
+            ),
+        ));
+    }
     let frames_per_second = a.f64("FramesPerSecond")?;
     let frames = a.u32("Frames")?;
     let substeps = a.u32("Substeps")?;
@@ -376,9 +388,8 @@ pub(super) fn build_object(src: &Source, node: &Node) -> Result<ObjectDesc> {
             for dim in ["Radius", "Width", "Height", "Depth"] {
                 a.forbid(dim, "the geometry is a mesh (Filename)")?;
             }
-            ObjectShape::Mesh {
-                filename: resolve(src, &f),
-            }
+            let filename = resolve(src, &f);
+            ObjectShape::Mesh { filename }
         }
         (None, Some(shape)) => {
             let need = |dim: &str| -> Result<f64> {

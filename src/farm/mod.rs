@@ -1,0 +1,21 @@
+//! Running many variants of a scene on a farm: `softsub wedge`.
+//!
+//! Entry points: [`wedge::Wedge::build`] (every combination of `--set` values),
+//! [`manifest::write_wedge`] (the variant scenes, `manifest.json` and, with Slurm, the job
+//! scripts of [`slurm`]).
+//!
+//! Layout of `--out DIR`:
+//!
+//! | path | what |
+//! |---|---|
+//! | `DIR/scenes/<stem>_<k>.scene` | variant `k` (the scene with its `--set` values) |
+//! | `DIR/runs/<stem>_<k>/` | its output folder (`softsub run … --out`) |
+//! | `DIR/manifest.json` | every job: values, scene, output folder, command line |
+//! | `DIR/slurm/*.sbatch`, `DIR/slurm/submit.sh` | with `--slurm` |
+//!
+//! Each simulation's command carries `--resume`, so a job that is preempted, cancelled
+//! and requeued, or rerun by hand continues from its last complete frame.
+
+pub mod manifest;
+pub mod slurm;
+pub mod wedge;
