@@ -4,8 +4,8 @@
 //! A substance is a cloud of particles that push and pull each other through sampled
 //! force functions, with a damping "viscosity" on neighbours' relative velocity.
 //!
-//! The tree follows the data, from input to output (each module depends only on the
-//! ones above it; `tests/module_graph.rs` fails on a cycle):
+//! The tree follows the data, from input to output; no two modules import each other,
+//! directly or around a cycle (`tests/module_graph.rs` fails on one):
 //!
 //! | module | what it holds | entry points |
 //! |---|---|---|
@@ -17,8 +17,10 @@
 //! | [`backend`] | the [`backend::solver::Solver`] interface, the factory, memory estimates, the CPU backend, the GPU backend, the rigid-body pass both run | [`backend::factory::create_solver`], [`backend::cpu::CpuSolver`], [`backend::gpu::solver::GpuSolver`] |
 //! | [`analysis`] | measures, health (divergence), energy, stability rule, speed/accuracy trade-off | [`analysis::tradeoff::runner::run_tradeoff`], [`analysis::stability::assess`] |
 //! | [`surface`] | the blobby isosurface of a fluid: soft-object field, volume control, sparse marching cubes, OBJ | [`surface::surface_points`], [`surface::SurfaceSettings::of`] |
-//! | [`output`] | frame records and the `.sim`/`.pdc` writers, atomic, on a background thread | [`output::FrameWriter`] |
+//! | [`output`] | frame records and one writer per format (`.sim`, `.pdc`, USD, PLY, VTK, surfaces), atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
+//! | [`export`] | USD, PLY and VTK files from a recorded run | [`export::export`] |
+//! | [`render`] | previews: the impostor renderer, `softsub render`, the live viewer | [`render::command::render_command`], [`render::viewer::view`] |
 //! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
 //! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::manifest::write_wedge`] |

@@ -21,7 +21,7 @@
 //! State is kept in sorted order as structure of arrays; `id` maps a sorted place back to
 //! the particle's scene order, so outputs never change order.
 
-use crate::backend::rigid_pass::RigidPass;
+use crate::backend::rigid_pass::{ContactCandidates, RigidPass};
 use crate::backend::state_bytes::{StateReader, StateWriter};
 use crate::model::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
@@ -517,11 +517,13 @@ impl<T: Real> CpuSolver<T> {
     fn rigid_body_pass(&mut self) {
         let b = &mut self.bodies;
         b.apply_particle_forces(&self.acc, &self.id, &self.ent);
-        b.integrate(self.world.dt, self.world.gravity);
-        b.collide_bodies(self.sort.starts(), &self.pos, &self.id, &self.ent);
-        if let Some(w) = self.world.walls.as_ref() {
-            b.collide_walls(w);
-        }
+        let candidates = ContactCandidates::Sorted {
+            starts: self.sort.starts(),
+            pos: &self.pos,
+            id: &self.id,
+            ent: &self.ent,
+        };
+        b.step(&self.world, candidates);
     }
 
     fn snapshot(&self, frame: u32) -> Snapshot {

@@ -504,6 +504,32 @@ impl RigidPass {
         all
     }
 
+    /// Steps 4–6, the sequence both backends run once the forces on the bodies are in
+    /// (summed from the particles on the CPU, [`RigidPass::apply_particle_forces`]; sent
+    /// back by the device on the GPU, [`RigidPass::apply_body_forces`]): the bodies
+    /// integrate, touching bodies collide (candidates found at the substep's start, in
+    /// the solver's sorted arrays or a [`RigidPass::body_grid`] built before this), then
+    /// every dynamic body meets the walls.
+    pub fn step<T: Real>(&mut self, world: &World, candidates: ContactCandidates<'_, T>) {
+        self.integrate(world.dt, world.gravity);
+        match candidates {
+            ContactCandidates::Sorted {
+                starts,
+                pos,
+                id,
+                ent,
+            } => {
+                self.collide_bodies(starts, pos, id, ent);
+            }
+            ContactCandidates::Bodies(grid) => {
+                self.collide_bodies_in(&grid);
+            }
+        }
+        if let Some(w) = world.walls.as_ref() {
+            self.collide_walls(w);
+        }
+    }
+
     /// Step 6: every dynamic body against the container's walls.
     pub fn collide_walls(&mut self, walls: &Walls) {
         for b in &mut self.bodies {
@@ -513,4 +539,22 @@ impl RigidPass {
             }
         }
     }
+}
+
+/// Where [`RigidPass::step`] finds body–body contact candidates: both hold every body
+/// particle where its body was at the substep's start.
+pub enum ContactCandidates<'a, T> {
+    /// The solver's own sort: bucket starts and the sorted positions, ids, entities.
+    Sorted {
+        /// Bucket starts (`bucket_count + 1`).
+        starts: &'a [u32],
+        /// Sorted positions (length).
+        pos: &'a [[T; 3]],
+        /// Sorted particle ids.
+        id: &'a [u32],
+        /// Sorted entity indices.
+        ent: &'a [u32],
+    },
+    /// A grid over the body particles alone ([`RigidPass::body_grid`]).
+    Bodies(BodyGrid),
 }

@@ -18,7 +18,7 @@ use super::buffers::{BODY_SUM_BYTES, Buffers};
 use super::context::GpuContext;
 use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
 use super::scatter::ParticleSet;
-use crate::backend::rigid_pass::{ForceTorque, RigidPass};
+use crate::backend::rigid_pass::{ContactCandidates, ForceTorque, RigidPass};
 use crate::bodies::body::RigidBody;
 use crate::world::World;
 use bytemuck::{Pod, Zeroable, cast_slice};
@@ -345,10 +345,6 @@ impl GpuBodies {
         let r = &mut self.rigid;
         r.apply_body_forces(sums);
         let grid = r.body_grid();
-        r.integrate(world.dt, world.gravity);
-        r.collide_bodies_in(&grid);
-        if let Some(w) = world.walls.as_ref() {
-            r.collide_walls(w);
-        }
+        r.step::<f32>(world, ContactCandidates::Bodies(grid));
     }
 }
