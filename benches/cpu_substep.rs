@@ -3,9 +3,15 @@
 //!
 //! `cargo bench --bench cpu_substep` — criterion reports "elem/s", which here is
 //! particle-substeps per second. Target (issue 2): >= 1e7 at 100k particles on 2 cores.
+//!
+//! `lattice_100k`: the LAMMPS comparison's lattice (`benches/lattice-100k.scene`) at
+//! rest and moving (T = 0.5), each solver evolving across iterations: `listed` is the
+//! substep as run (Verlet list, rebuilt when some particle moved half the skin),
+//! `search` the per-substep sort and grid search it replaced. Set `RAYON_NUM_THREADS`
+//! for the thread count.
 
 mod common;
-use common::{bench_cpu_substep, block_scene, primed_cpu};
+use common::{bench_cpu_substep, bench_evolving, block_scene, lattice_world, primed_cpu};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{PairMode, Solver, SolverOptions};
@@ -48,8 +54,51 @@ fn passes(c: &mut Criterion) {
     group.bench_function("sort", |b| b.iter(|| s.sort()));
     group.bench_function("forces", |b| b.iter(|| s.compute_forces()));
     group.bench_function("integrate", |b| b.iter(|| s.integrate()));
+    // The lattice at rest: the force pass alone, through the list (built once) and
+    // through the per-substep grid search.
+    let lattice = lattice_world(0.0);
+    let mut l = CpuSolver::<f32>::new(lattice, SolverOptions::default());
+    l.compute_forces_listed();
+    group.bench_function("lattice_forces_listed", |b| {
+        b.iter(|| l.compute_forces_listed())
+    });
+    group.bench_function("lattice_forces_search", |b| b.iter(|| l.compute_forces()));
     group.finish();
 }
 
-criterion_group!(benches, substep, passes);
+fn lattice(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lattice_100k");
+    group.sample_size(10);
+    for (case, temperature) in [("rest", 0.0), ("moving", 0.5)] {
+        let world = lattice_world(temperature);
+        group.throughput(Throughput::Elements(world.particle_count() as u64));
+        let mut listed = CpuSolver::<f32>::new(world.clone(), SolverOptions::default());
+        listed.substep().expect("substep");
+        let (s0, r0) = (1u64, listed.list_rebuilds());
+        let mut steps = s0;
+        group.bench_function(BenchmarkId::new("listed", case), |b| {
+            bench_evolving(b, &mut listed, |s| {
+                s.substep().expect("substep");
+                steps += 1;
+            })
+        });
+        eprintln!(
+            "lattice_100k/listed/{case}: {} list builds in {steps} substeps, list {} B/particle",
+            listed.list_rebuilds() - r0 + 1,
+            listed.list_bytes() / world.particle_count()
+        );
+        let mut search = CpuSolver::<f32>::new(world, SolverOptions::default());
+        search.sort();
+        group.bench_function(BenchmarkId::new("search", case), |b| {
+            bench_evolving(b, &mut search, |s| {
+                s.sort();
+                s.compute_forces();
+                s.integrate();
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, substep, passes, lattice);
 criterion_main!(benches);

@@ -140,3 +140,44 @@ pub fn two_fluid_block(n: usize) -> SceneDesc {
     s.fluids = vec![a, b];
     s
 }
+
+/// The LAMMPS comparison's workload (`benches/lattice-100k.scene`, a copy of
+/// `shared/bench/lattice-100k.scene`): a 100,000-particle simple-cubic lattice at
+/// spacing 1 in a closed box, cut-off 1.6, no gravity. With `temperature > 0` every
+/// velocity component is drawn from a normal distribution of variance `temperature`
+/// (unit mass: LAMMPS's `-var T`), the "moving" case.
+pub fn lattice_world(temperature: f64) -> World {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/lattice-100k.scene");
+    let scene = load_scene(&path).expect("benches/lattice-100k.scene");
+    let mut world =
+        World::from_scene(scene, softsub::world::WorldOptions::default()).expect("lattice world");
+    if temperature > 0.0 {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uniform = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let sigma = temperature.sqrt();
+        for v in world.velocities.iter_mut() {
+            for c in v.iter_mut() {
+                let (a, b) = (uniform(), uniform());
+                *c = sigma * (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos();
+            }
+        }
+    }
+    world
+}
+
+/// Times substeps of one evolving solver (no reset between iterations, so the Verlet
+/// list's rebuilds are amortised as in a run): `step` advances `s` one substep.
+pub fn bench_evolving<S>(b: &mut Bencher<'_>, s: &mut S, mut step: impl FnMut(&mut S)) {
+    b.iter_custom(|iters| {
+        let start = Instant::now();
+        for _ in 0..iters {
+            step(s);
+        }
+        start.elapsed()
+    })
+}

@@ -22,6 +22,7 @@
 //! the particle's scene order, so outputs never change order.
 
 use crate::backend::rigid_pass::RigidPass;
+use crate::backend::verlet::{self, NeighbourList};
 use crate::model::forces::{
     ForceEval, ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
@@ -29,6 +30,8 @@ use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
 
 /// Particles per parallel task of the gather pass.
 const CHUNK: usize = 512;
+/// Listed candidates per block of the branch-free distance pass.
+const LIST_BLOCK: usize = 64;
 use crate::backend::error::SimError;
 use crate::backend::solver::{PairMode, Snapshot, Solver, SolverOptions};
 use crate::model::real::Real;
@@ -65,6 +68,8 @@ struct ForceCtx<'a, T> {
     functions: &'a [ForceFunction],
     analytic: bool,
     max_cutoff2: T,
+    /// The Verlet list to walk instead of the grid (built with `HALF` = pair-once).
+    list: Option<&'a NeighbourList>,
 }
 
 /// The force on particle `i` from neighbour `j` (mass·length/time²), with
@@ -134,6 +139,32 @@ impl<T: Real> ForceCtx<'_, T> {
     ) {
         let p = self.pos[i];
         let ei = self.ent[i];
+        if let Some(list) = self.list {
+            // The same tests as the grid scan below, on the listed candidates, in two
+            // passes: a branch-free one keeps the candidates within the largest cut-off
+            // (about 2/3 of the list), then only those are evaluated.
+            let pos = self.pos;
+            for row in list.of(i).chunks(LIST_BLOCK) {
+                let mut hits = [0u32; LIST_BLOCK];
+                let mut m = 0;
+                for &j in row {
+                    let d = sub(pos[j as usize], p);
+                    hits[m] = j;
+                    m += (dot(d, d) < self.max_cutoff2) as usize;
+                }
+                for &j in &hits[..m] {
+                    let j = j as usize;
+                    let d = sub(pos[j], p);
+                    let r2 = dot(d, d);
+                    let rule = self.rule(MULTI, ei, if MULTI { self.ent[j] } else { 0 });
+                    if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                        continue;
+                    }
+                    f(j, d, r2, rule);
+                }
+            }
+            return;
+        }
         let c = self.grid.cell_of(f32x3(p));
         grid::for_each_candidate_range::<HALF>(&self.grid, self.starts, cache, i, c, |s, e| {
             for (k, q) in self.pos[s..e].iter().enumerate() {
@@ -349,6 +380,17 @@ pub struct CpuSolver<T: Real> {
     ent2: Vec<u32>,
     buffers: Vec<Vec<V3<T>>>,
     pending: Vec<Snapshot>,
+    /// The Verlet list (used when no body is dynamic), see [`crate::backend::verlet`].
+    list: NeighbourList,
+    /// The grid the list is built on (cells of the cut-off plus the skin).
+    list_grid: GridParams,
+    /// Skin (length).
+    skin: f64,
+    /// Whether `list` matches the current sorted order; `pos2` then holds the
+    /// positions at its build.
+    list_valid: bool,
+    /// Times the list was built.
+    rebuilds: u64,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -387,14 +429,30 @@ impl<T: Real> CpuSolver<T> {
                 Vec::new()
             },
             pending: Vec::new(),
+            list: NeighbourList::default(),
+            list_grid: verlet::list_grid(&world),
+            skin: verlet::skin_of(world.rules.max_cutoff),
+            list_valid: false,
+            rebuilds: 0,
             world,
             options,
         }
     }
 
-    /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts).
+    /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts), the
+    /// starts of the last sort (the substep's own, or the last list build's).
     pub fn sorted_state(&self) -> (&[V3<T>], &[V3<T>], &[u32], &[u32]) {
         (&self.pos, &self.vel, &self.id, self.sort.starts())
+    }
+
+    /// How many times the Verlet list was built.
+    pub fn list_rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// Bytes the Verlet list holds now.
+    pub fn list_bytes(&self) -> usize {
+        self.list.bytes()
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
@@ -408,8 +466,10 @@ impl<T: Real> CpuSolver<T> {
         out
     }
 
-    /// Pass 1–4: sort the state into bucket order and build the bucket starts.
+    /// Pass 1–4: sort the state into bucket order and build the bucket starts (the
+    /// world's grid). Invalidates the Verlet list.
     pub fn sort(&mut self) {
+        self.list_valid = false;
         let g = self.world.grid;
         let n = self.pos.len();
         let pos = &self.pos;
@@ -425,8 +485,51 @@ impl<T: Real> CpuSolver<T> {
         std::mem::swap(&mut self.ent, &mut self.ent2);
     }
 
-    /// Pass 5: forces on every particle into `acc`. Requires [`Self::sort`] first.
+    /// Pass 5: forces on every particle into `acc` by the per-substep search of the
+    /// grid. Requires [`Self::sort`] first (it walks the last sort's bucket starts).
     pub fn compute_forces(&mut self) {
+        self.forces(false);
+    }
+
+    /// Pass 5 through the Verlet list: rebuilds it (sort by the list's grid, then the
+    /// list) when it is invalid or some particle has moved half the skin since its
+    /// build, then the forces on every particle into `acc` — the same pairs as
+    /// [`Self::sort`] + [`Self::compute_forces`], summed in another order.
+    pub fn compute_forces_listed(&mut self) {
+        let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
+        if !self.list_valid || !(verlet::max_displacement2(&self.pos, &self.pos2) < limit * limit) {
+            self.rebuild_list();
+        }
+        self.forces(true);
+    }
+
+    /// Sorts the state (the world's grid, as every substep without the list) and
+    /// builds the list through a counting sort by the list's grid.
+    fn rebuild_list(&mut self) {
+        self.sort();
+        let rules = &self.world.rules;
+        let half = self.options.pair_mode == PairMode::PairOnce;
+        let pos = &self.pos;
+        let ent = &self.ent;
+        let multi = rules.entity_count > 1;
+        let keep = |i: usize, j: usize| {
+            let r = if multi {
+                &rules.rules[(ent[i] * rules.entity_count + ent[j]) as usize]
+            } else {
+                &rules.rules[0]
+            };
+            r.function != NO_FUNCTION
+        };
+        let radius = rules.max_cutoff + self.skin;
+        let g = self.list_grid;
+        self.list
+            .build(&g, pos.len(), radius, half, |i| f32x3(pos[i]), keep);
+        self.pos2.clone_from(&self.pos);
+        self.list_valid = true;
+        self.rebuilds += 1;
+    }
+
+    fn forces(&mut self, listed: bool) {
         let rules = &self.world.rules;
         let multi = rules.entity_count > 1;
         let ctx = ForceCtx {
@@ -442,6 +545,7 @@ impl<T: Real> CpuSolver<T> {
             functions: &rules.functions,
             analytic: self.world.force_eval == ForceEval::Analytic,
             max_cutoff2: T::of(rules.max_cutoff * rules.max_cutoff),
+            list: if listed { Some(&self.list) } else { None },
         };
         let visc = rules.any_viscosity();
         let damp = rules.any_damping();
@@ -584,8 +688,13 @@ impl<T: Real> Solver for CpuSolver<T> {
             self.bodies
                 .place_particles(&mut self.pos, &mut self.vel, &self.id, &self.ent);
         }
-        self.sort();
-        self.compute_forces();
+        if bodies {
+            // The body contacts walk the world grid's sort: the per-substep search.
+            self.sort();
+            self.compute_forces();
+        } else {
+            self.compute_forces_listed();
+        }
         self.integrate();
         if bodies {
             self.rigid_body_pass();

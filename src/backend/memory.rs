@@ -1,5 +1,5 @@
 //! What a backend will allocate, estimated before it does: [`memory_estimate`] (the CPU
-//! backend), [`available_memory`], and [`check_memory`] (refuse a world that would not
+//! backend, its Verlet list included), [`available_memory`], and [`check_memory`] (refuse a world that would not
 //! fit).
 
 use crate::backend::solver::{PairMode, Precision, SolverOptions};
@@ -32,6 +32,15 @@ pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate
     let mut per = 3 * real * 5 + 4 * 4 + 4 * 2;
     if options.pair_mode == PairMode::PairOnce {
         per += 3 * real * threads;
+    }
+    if !world.has_dynamic_bodies() {
+        // The Verlet list: row offsets, the row of each particle and the candidates
+        // within the cut-off plus the
+        // skin (counted on a sample of the initial state, 25 % headroom for
+        // compression); its reference positions reuse the sort's position buffer.
+        let half = options.pair_mode == PairMode::PairOnce;
+        let candidates = crate::backend::verlet::estimated_candidates(world, half);
+        per += 8 + (candidates * 1.25 * 4.0).ceil() as usize;
     }
     MemoryEstimate {
         per_particle: per,

@@ -7,6 +7,7 @@
 //! - [`cpu`]: the CPU reference backend ([`cpu::CpuSolver`]`::substep` is one substep);
 //! - [`gpu`]: the wgpu compute backend (`shaders/*.wgsl`, one Rust file per kernel);
 //! - [`rigid_pass`]: the per-substep rigid-body sequence both backends run.
+//! - [`verlet`]: the CPU solver's Verlet neighbour list (cut-off plus skin, rebuild test).
 
 pub mod cpu;
 pub mod error;
@@ -15,3 +16,4 @@ pub mod gpu;
 pub mod memory;
 pub mod rigid_pass;
 pub mod solver;
+pub mod verlet;

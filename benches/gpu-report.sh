@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# GPU report for a machine with an NVIDIA GPU (issue 13): builds softsub, runs the GPU
+# tests, measures particle-substeps/s on the GPU backend at 100 k, 1 M and 4 M particles
+# and the largest lattice that fits, and writes `gpu-report.md` (override with
+# REPORT=path). Budget: under 8 minutes on an H100.
+#
+# Workload: the LAMMPS comparison's lattice (benches/lattice-100k.scene) scaled to N
+# particles: a simple-cubic lattice at spacing 1 in a closed box, cut-off 1.6, 8
+# substeps a frame. Rate = N × 8 × (F − 1) / (t_F − t_1), from two runs of F and 1
+# frames with `--no-record` (start-up and world building cancel out).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+report="${REPORT:-gpu-report.md}"
+frames="${FRAMES:-25}"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+
+log() { echo "[gpu-report] $*" >&2; }
+
+command -v nvidia-smi >/dev/null || { echo "gpu-report: no nvidia-smi: this script wants an NVIDIA GPU" >&2; exit 2; }
+gpu="$(nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | head -1)"
+mem_mib="$(nvidia-smi --query-gpu=memory.total --format=csv,noheader,nounits | head -1 | tr -d ' ')"
+log "GPU: $gpu"
+
+log "building (release)"
+cargo build --release --locked -q
+bin=target/release/softsub
+
+log "GPU tests"
+tests_ok=yes
+CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes >"$work/tests.log" 2>&1 || tests_ok=no
+tail -n 5 "$work/tests.log" >&2
+
+# A lattice scene of about $1 particles: nx = nz = round(cbrt(N)), ny = N / nx².
+scene_for() {
+  local n=$1 nx ny half
+  nx=$(python3 -c "print(max(2, round($n ** (1/3))))")
+  ny=$(( (n + nx * nx - 1) / (nx * nx) ))
+  half=$(python3 -c "print($nx / 2)")
+  cat >"$work/lattice-$n.scene" <<SCENE
+<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="lattice-$n" FramesPerSecond="24" Frames="$frames" Substeps="8">
+  <Environment Width="$((nx + 10))" Height="$((ny + 10))" Depth="$((nx + 10))" Reflective="false"
+               NormalAttenuation="0.3" TangentAttenuation="0.8" Gravity="0 0 0"/>
+  <Fluid Name="mud" InteractionDistance="1.6" Amplitude="1" FiniteDistance="1"
+         MinimumForce="-1" MaximumForce="10" Viscosity="0.4" InitialSpeed="0 0 0"
+         ParticleSize="1" Colour="0.4 0.3 0.2">
+    <Box Min="-$(python3 -c "print($half - 0.5)") 0.5 -$(python3 -c "print($half - 0.5)")" Max="$(python3 -c "print($half - 0.5)") $(python3 -c "print($ny - 0.5)") $(python3 -c "print($half - 0.5)")" Spacing="1"/>
+  </Fluid>
+</Scene>
+SCENE
+  echo "$work/lattice-$n.scene"
+}
+
+secs() { # seconds a run of $2 frames of scene $1 takes, or "fail"
+  local t0 t1
+  t0=$(date +%s.%N)
+  if timeout 150 "$bin" run "$1" --frames "$2" --backend gpu --no-record -q >"$work/run.log" 2>&1; then
+    t1=$(date +%s.%N); python3 -c "print($t1 - $t0)"
+  else
+    echo fail
+  fi
+}
+
+rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
+  local s n t1 tf
+  s=$(scene_for "$1")
+  n=$("$bin" check "$s" 2>/dev/null | grep -oE '[0-9]+ particles' | head -1 | grep -oE '[0-9]+' || echo "$1")
+  t1=$(secs "$s" 1); [ "$t1" = fail ] && { echo "fail: $(tail -c 300 "$work/run.log" | tr '\n' ' ')"; return; }
+  tf=$(secs "$s" "$frames"); [ "$tf" = fail ] && { echo "fail: $(tail -c 300 "$work/run.log" | tr '\n' ' ')"; return; }
+  python3 -c "print(f'{$n} particles: {$n * 8 * ($frames - 1) / ($tf - $t1):.3e} particle-substeps/s ({$tf - $t1:.2f} s for {8 * ($frames - 1)} substeps)')"
+}
+
+{
+  echo "# softsub GPU report"
+  echo
+  echo "- date: $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
+  echo "- GPU: $gpu"
+  echo "- GPU tests (gpu_conformance, gpu_scenes, CI=true): $tests_ok"
+  echo "- workload: lattice at spacing 1, cut-off 1.6, 8 substeps/frame, $frames vs 1 frames, --backend gpu --no-record"
+  echo
+  echo "| particles | result |"
+  echo "|---:|---|"
+  for n in 100000 1000000 4000000; do
+    log "measuring $n"
+    echo "| $n | $(rate $n) |"
+  done
+  # The largest that fits: from the GPU's memory and `softsub check`'s bytes per
+  # particle (90 % of the card), tried downwards until a run succeeds.
+  per=$("$bin" check "$(scene_for 100000)" | grep -oE 'on the GPU \([0-9]+ bytes per particle' | grep -oE '[0-9]+' | head -1)
+  max=$(python3 -c "print(int($mem_mib * 1048576 * 0.9 / $per))")
+  for n in $max $((max * 3 / 4)) $((max / 2)); do
+    log "trying the largest: $n ($per B/particle on the GPU)"
+    r=$(rate "$n")
+    echo "| $n (largest tried, $per B/particle) | $r |"
+    case "$r" in fail*) ;; *) break ;; esac
+  done
+  echo
+  echo "Goals (issue 13): 3e9 particle-substeps/s at 4 M; 20 M particles on one card."
+} >"$report"
+cat "$report"
