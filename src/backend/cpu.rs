@@ -497,7 +497,9 @@ impl<T: Real> CpuSolver<T> {
     /// [`Self::sort`] + [`Self::compute_forces`], summed in another order.
     pub fn compute_forces_listed(&mut self) {
         let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
-        if !self.list_valid || !(verlet::max_displacement2(&self.pos, &self.pos2) < limit * limit) {
+        // Never NaN: a NaN displacement counts as infinite.
+        let moved2 = verlet::max_displacement2(&self.pos, &self.pos2);
+        if !self.list_valid || moved2 >= limit * limit {
             self.rebuild_list();
         }
         self.forces(true);

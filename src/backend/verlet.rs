@@ -83,11 +83,11 @@ impl NeighbourList {
                 let p = position(oi);
                 let before = list.len();
                 let mut visit = |s: usize, e: usize| {
-                    for j in s..e {
+                    for (j, &oj) in order.iter().enumerate().take(e).skip(s) {
                         if j == i {
                             continue;
                         }
-                        let oj = order[j] as usize;
+                        let oj = oj as usize;
                         let q = position(oj);
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                         if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && keep(oi, oj) {
