@@ -355,21 +355,20 @@ fn scan(dir: &Path) -> Result<(String, Vec<u32>), RecordedError> {
             names.entry(name.to_string()).or_default().push(n);
         }
     }
-    match names.len() {
-        0 => Err(RecordedError::NoFrames {
-            dir: dir.to_path_buf(),
-        }),
-        1 => {
-            let (name, mut frames) = names.into_iter().next().expect("one entry");
-            frames.sort_unstable();
-            frames.dedup();
-            Ok((name, frames))
-        }
-        _ => Err(RecordedError::SeveralScenes {
+    if names.len() > 1 {
+        return Err(RecordedError::SeveralScenes {
             dir: dir.to_path_buf(),
             names: names.keys().cloned().collect::<Vec<_>>().join(", "),
-        }),
+        });
     }
+    let Some((name, mut frames)) = names.into_iter().next() else {
+        return Err(RecordedError::NoFrames {
+            dir: dir.to_path_buf(),
+        });
+    };
+    frames.sort_unstable();
+    frames.dedup();
+    Ok((name, frames))
 }
 
 /// The scene file named `name` beside the frames' folder.

@@ -108,7 +108,60 @@ pub struct Targets {
     pub samples: u32,
 }
 
+/// What differs between the renderer's pipelines ([`Targets::pipeline`]).
+pub struct PipelineSpec<'a> {
+    /// Debug label.
+    pub label: &'a str,
+    /// The shader (render prelude + the pipeline's own WGSL).
+    pub module: &'a wgpu::ShaderModule,
+    /// Bind group layouts: the globals, then the pipeline's own.
+    pub layout: &'a wgpu::PipelineLayout,
+    /// Vertex buffers (empty: everything from storage buffers).
+    pub buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    /// Primitive topology.
+    pub topology: wgpu::PrimitiveTopology,
+    /// Whether the pipeline writes depth.
+    pub depth_write: bool,
+    /// Colour blending (`None`: opaque).
+    pub blend: Option<wgpu::BlendState>,
+}
+
 impl Targets {
+    /// A render pipeline of this renderer into these targets: entry points `vs` and
+    /// `fs`, no culling, one colour target of [`Targets::format`], the depth test
+    /// ([`Targets::depth`]) and MSAA ([`Targets::multisample`]); `spec` gives the rest.
+    pub fn pipeline(&self, device: &wgpu::Device, spec: &PipelineSpec<'_>) -> wgpu::RenderPipeline {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(spec.label),
+            layout: Some(spec.layout),
+            vertex: wgpu::VertexState {
+                module: spec.module,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: spec.buffers,
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: spec.topology,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(self.depth(spec.depth_write)),
+            multisample: self.multisample(),
+            fragment: Some(wgpu::FragmentState {
+                module: spec.module,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: self.format,
+                    blend: spec.blend,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    }
+
     pub fn multisample(&self) -> wgpu::MultisampleState {
         wgpu::MultisampleState {
             count: self.samples,

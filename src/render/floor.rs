@@ -4,7 +4,7 @@
 //!
 //! Entry points: [`FloorPipeline::new`], [`FloorPipeline::draw`].
 
-use super::common::{Targets, shader};
+use super::common::{PipelineSpec, Targets, shader};
 
 pub struct FloorPipeline {
     pipeline: wgpu::RenderPipeline,
@@ -22,34 +22,18 @@ impl FloorPipeline {
             bind_group_layouts: &[Some(globals)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("render floor"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
+        let pipeline = t.pipeline(
+            device,
+            &PipelineSpec {
+                label: "render floor",
                 module: &module,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
+                layout: &pl,
                 buffers: &[],
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                depth_write: true,
+                blend: Some(wgpu::BlendState::ALPHA_BLENDING),
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(t.depth(true)),
-            multisample: t.multisample(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: t.format,
-                    blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         FloorPipeline { pipeline }
     }
 

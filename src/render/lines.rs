@@ -3,7 +3,7 @@
 //!
 //! Entry points: [`LinePipeline::new`], [`box_edges`], [`LinePipeline::draw`].
 
-use super::common::{Targets, shader};
+use super::common::{PipelineSpec, Targets, shader};
 
 pub struct LinePipeline {
     pipeline: wgpu::RenderPipeline,
@@ -42,38 +42,22 @@ impl LinePipeline {
             bind_group_layouts: &[Some(globals)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("render lines"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
+        let pipeline = t.pipeline(
+            device,
+            &PipelineSpec {
+                label: "render lines",
                 module: &module,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
+                layout: &pl,
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: 12,
                     step_mode: wgpu::VertexStepMode::Vertex,
                     attributes: &wgpu::vertex_attr_array![0 => Float32x3],
                 })],
-            },
-            primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::LineList,
-                ..Default::default()
+                depth_write: false,
+                blend: None,
             },
-            depth_stencil: Some(t.depth(false)),
-            multisample: t.multisample(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: t.format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         LinePipeline { pipeline }
     }
 

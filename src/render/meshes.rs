@@ -4,7 +4,7 @@
 //!
 //! Entry points: [`MeshPipeline::new`], [`MeshPipeline::bind`], [`MeshPipeline::draw`].
 
-use super::common::{Targets, shader};
+use super::common::{PipelineSpec, Targets, shader};
 
 pub struct MeshPipeline {
     pipeline: wgpu::RenderPipeline,
@@ -36,38 +36,22 @@ impl MeshPipeline {
             bind_group_layouts: &[Some(globals), Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("render meshes"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
+        let pipeline = t.pipeline(
+            device,
+            &PipelineSpec {
+                label: "render meshes",
                 module: &module,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
+                layout: &pl,
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: 24,
                     step_mode: wgpu::VertexStepMode::Vertex,
                     attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
                 })],
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                depth_write: true,
+                blend: None,
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(t.depth(true)),
-            multisample: t.multisample(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: t.format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         MeshPipeline { pipeline, layout }
     }
 

@@ -6,7 +6,7 @@
 //! Entry points: [`ParticlePipeline::new`], [`ParticlePipeline::bind`],
 //! [`ParticlePipeline::draw`].
 
-use super::common::{Targets, shader};
+use super::common::{PipelineSpec, Targets, shader};
 
 /// The pipeline and its group-1 layout.
 pub struct ParticlePipeline {
@@ -43,35 +43,18 @@ impl ParticlePipeline {
             bind_group_layouts: &[Some(globals), Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("render particles"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
+        let pipeline = t.pipeline(
+            device,
+            &PipelineSpec {
+                label: "render particles",
                 module: &module,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
+                layout: &pl,
                 buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::TriangleStrip,
-                cull_mode: None,
-                ..Default::default()
+                depth_write: true,
+                blend: None,
             },
-            depth_stencil: Some(t.depth(true)),
-            multisample: t.multisample(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: t.format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         ParticlePipeline { pipeline, layout }
     }
 
