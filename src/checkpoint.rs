@@ -103,6 +103,17 @@ pub struct RunState {
 impl RunState {
     /// The file's bytes (module docs).
     pub fn encode(&self) -> Vec<u8> {
+        let mut bytes = self.header();
+        if let Some(s) = &self.solver {
+            bytes.extend_from_slice(s);
+        }
+        let sum = checksum(&bytes);
+        bytes.extend_from_slice(&sum.to_le_bytes());
+        bytes
+    }
+
+    /// Everything before the solver state's bytes (the fields, the flag, the length).
+    fn header(&self) -> Vec<u8> {
         let mut w = StateWriter::default();
         w.bytes.extend_from_slice(MAGIC);
         w.u32(VERSION);
@@ -114,12 +125,9 @@ impl RunState {
             Some(s) => {
                 w.bytes.push(1);
                 w.u64(s.len() as u64);
-                w.bytes.extend_from_slice(s);
             }
             None => w.bytes.push(0),
         }
-        let sum = checksum(&w.bytes);
-        w.u64(sum);
         w.bytes
     }
 
@@ -178,21 +186,38 @@ impl RunState {
     /// Writes the state to `path` atomically (`.<name>.tmp-<pid>`, then a rename).
     /// Returns the bytes written.
     pub fn write(&self, path: &Path) -> Result<u64, CheckpointError> {
-        let bytes = self.encode();
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-        let result = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, path));
+        let tmp = pending_path(path, None);
+        let n = self.write_unpublished(&tmp, path)?;
+        publish(&tmp, path)?;
+        Ok(n)
+    }
+
+    /// Writes the file's bytes to `tmp` (a [`pending_path`] of `path`), streamed: the
+    /// solver state is not copied a second time. [`publish`] then renames it over
+    /// `path`. `path` is for messages. Returns the bytes written; on error `tmp` is
+    /// removed.
+    pub fn write_unpublished(&self, tmp: &Path, path: &Path) -> Result<u64, CheckpointError> {
+        use std::io::Write;
+        let header = self.header();
+        let body: &[u8] = self.solver.as_deref().unwrap_or(&[]);
+        let mut sum = Fnv::default();
+        sum.write(&header);
+        sum.write(body);
+        let result = std::fs::File::create(tmp).and_then(|f| {
+            let mut out = std::io::BufWriter::new(f);
+            out.write_all(&header)?;
+            out.write_all(body)?;
+            out.write_all(&sum.0.to_le_bytes())?;
+            out.into_inner().map(drop).map_err(|e| e.into_error())
+        });
         result.map_err(|source| {
-            let _ = std::fs::remove_file(&tmp);
+            let _ = std::fs::remove_file(tmp);
             CheckpointError::Write {
                 path: path.to_path_buf(),
                 source,
             }
         })?;
-        Ok(bytes.len() as u64)
+        Ok((header.len() + body.len() + 8) as u64)
     }
 
     /// Reads and checks the state at `path`; `Ok(None)` when there is none.
@@ -206,6 +231,30 @@ impl RunState {
             }),
         }
     }
+}
+
+/// Where the state for `path` is written before [`publish`] renames it: a writer
+/// temporary (`.<name>[.f<frame>].tmp-<pid>`, which a later run removes as stale if this
+/// one died before the rename); `frame` keeps the files of frames in flight apart.
+pub fn pending_path(path: &Path, frame: Option<u32>) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tag = frame.map(|f| format!(".f{f}")).unwrap_or_default();
+    path.with_file_name(format!(".{name}{tag}.tmp-{}", std::process::id()))
+}
+
+/// Renames a [`RunState::write_unpublished`] file over `path` (atomic); on error the
+/// pending file is removed.
+pub fn publish(tmp: &Path, path: &Path) -> Result<(), CheckpointError> {
+    std::fs::rename(tmp, path).map_err(|source| {
+        let _ = std::fs::remove_file(tmp);
+        CheckpointError::Write {
+            path: path.to_path_buf(),
+            source,
+        }
+    })
 }
 
 /// FNV-1a, 64-bit.

@@ -8,7 +8,8 @@
 
 use crate::analysis::health::{HealthBounds, check_health};
 use crate::backend::error::SimError;
-use crate::backend::solver::Solver;
+use crate::backend::memory::queue_frames_for;
+use crate::backend::solver::{Snapshot, Solver};
 use crate::checkpoint::{Fingerprint, RunState};
 use crate::output::geo::write_object_meshes;
 use crate::output::stage_info::StageInfo;
@@ -95,14 +96,34 @@ pub fn simulate(
 
 /// [`simulate`], stopping early when `long.stop` is set, writing the run state after
 /// each recorded frame (`long.checkpoint`), and starting after `long.resume_from`.
+///
+/// Memory (see [`crate::backend::memory`]): the world's initial copy of the state is
+/// released once the solver holds its own ([`Solver::release_initial_state`]); a
+/// snapshot is converted into its frame record as it is freed; the writer's queue is
+/// bounded in bytes ([`queue_frames_for`]); a frame's solver state is streamed to a
+/// pending state file as soon as it is captured and only renamed over the run state
+/// once the frame's files are written, so no state is held in memory meanwhile.
 pub fn simulate_long(
     solver: &mut dyn Solver,
     config: RunConfig,
     long: LongRun,
     mut progress: impl FnMut(u32),
 ) -> Result<RunSummary, RunError> {
-    let world = solver.world().clone();
-    let bounds = HealthBounds::of(solver.world());
+    // The health bounds come from the initial state: the frame-0 snapshot (recorded
+    // too), or, resuming, the world's copy (the solver holds a later state).
+    let mut initial = None;
+    let bounds = if long.resume_from.is_some() {
+        HealthBounds::of(solver.world())
+    } else {
+        solver.release_initial_state();
+        let s = solver.snapshot_now(0)?;
+        let bounds = HealthBounds::of_state(solver.world(), &s);
+        initial = Some(s);
+        bounds
+    };
+    solver.release_initial_state();
+    let world = solver.world();
+    let (particles, substeps) = (world.particle_count(), world.substeps);
     let mut geo = (0, 0);
     let writer = match config.layout {
         Some(layout) => {
@@ -117,7 +138,9 @@ pub fn simulate_long(
             } else {
                 layout
             };
-            Some(FrameWriter::start(layout)?)
+            // Large frames queue fewer (the queue is bounded in bytes too).
+            let queue = queue_frames_for(FrameRecord::bytes_for(particles));
+            Some(FrameWriter::start_with_queue(layout, queue)?)
         }
         None => None,
     };
@@ -125,58 +148,83 @@ pub fn simulate_long(
     let checkpoint = if recording { long.checkpoint } else { None };
     let first = long.resume_from.unwrap_or(0);
     let start = Instant::now();
-    let mut result: Result<(), RunError> = Ok(());
-    // Solver states captured at recorded frames, waiting for their frame's snapshot to
-    // reach the writer (a GPU delivers snapshots later than it computes them).
-    let mut states: VecDeque<(u32, Option<Vec<u8>>)> = VecDeque::new();
+    // Frames whose records reached the writer: 0..=delivered (recording: every frame).
+    let mut delivered: Option<u32> = None;
+    // State files written for recorded frames, waiting for their frame's files (a GPU
+    // delivers snapshots later than it computes them).
+    let mut pending: VecDeque<Pending> = VecDeque::new();
     let deliver = |solver: &mut dyn Solver,
-                   states: &mut VecDeque<(u32, Option<Vec<u8>>)>,
-                   wait: bool|
+                   delivered: &mut Option<u32>,
+                   s: Snapshot|
+     -> Result<(), RunError> {
+        let world = solver.world();
+        check_health(world, &s, &bounds)?;
+        let frame = s.frame;
+        if let Some(w) = writer.as_ref() {
+            w.submit(FrameRecord::from_snapshot_owned(s, world))?;
+            *delivered = Some(frame);
+        }
+        Ok(())
+    };
+    let deliver_ready = |solver: &mut dyn Solver,
+                         delivered: &mut Option<u32>,
+                         wait: bool|
      -> Result<(), RunError> {
         for s in solver.take_snapshots(wait)? {
-            check_health(&world, &s, &bounds)?;
-            if let Some(w) = writer.as_ref() {
-                w.submit(FrameRecord::from_snapshot(&s, &world))?;
-                while states.front().is_some_and(|(f, _)| *f <= s.frame) {
-                    let Some((f, blob)) = states.pop_front() else {
-                        break;
-                    };
-                    if f != s.frame {
-                        continue;
-                    }
-                    if let Some(cp) = checkpoint.as_ref() {
-                        let cp = cp.clone();
-                        w.submit_after(Box::new(move || {
-                            let state = RunState {
-                                fingerprint: cp.fingerprint,
-                                last_frame: f,
-                                threads: cp.threads,
-                                solver: blob,
-                            };
-                            state
-                                .write(&cp.path)
-                                .map_err(|e| checkpoint_write_error(e, f))
-                        }))?;
-                    }
-                }
-            }
+            deliver(solver, delivered, s)?;
         }
         Ok(())
     };
+    // Writes frame `f`'s solver state to its pending file now (the state is dropped at
+    // once), to be published after the frame's files.
     let capture = |solver: &mut dyn Solver,
-                   states: &mut VecDeque<(u32, Option<Vec<u8>>)>,
+                   pending: &mut VecDeque<Pending>,
                    f: u32|
      -> Result<(), RunError> {
-        if checkpoint.is_some() {
-            states.push_back((f, solver.save_state()?));
+        if let Some(cp) = checkpoint.as_ref() {
+            let state = RunState {
+                fingerprint: cp.fingerprint.clone(),
+                last_frame: f,
+                threads: cp.threads,
+                solver: solver.save_state()?,
+            };
+            let tmp = crate::checkpoint::pending_path(&cp.path, Some(f));
+            let bytes = state
+                .write_unpublished(&tmp, &cp.path)
+                .map_err(|e| checkpoint_write_error(e, f))?;
+            pending.push_back((f, tmp, bytes));
         }
         Ok(())
     };
-    if recording && long.resume_from.is_none() {
-        result = solver
-            .request_snapshot(0)
-            .map_err(RunError::from)
-            .and_then(|()| capture(solver, &mut states, 0));
+    // Queues the publication of every pending state whose frame has reached the writer.
+    let publish = |pending: &mut VecDeque<Pending>,
+                   delivered: Option<u32>|
+     -> Result<(), RunError> {
+        let (Some(w), Some(cp), Some(d)) = (writer.as_ref(), checkpoint.as_ref(), delivered) else {
+            return Ok(());
+        };
+        while pending.front().is_some_and(|(f, _, _)| *f <= d) {
+            let Some((f, tmp, bytes)) = pending.pop_front() else {
+                break;
+            };
+            let path = cp.path.clone();
+            w.submit_after(Box::new(move || {
+                crate::checkpoint::publish(&tmp, &path)
+                    .map(|()| bytes)
+                    .map_err(|e| checkpoint_write_error(e, f))
+            }))?;
+        }
+        Ok(())
+    };
+    let mut result: Result<(), RunError> = Ok(());
+    if let Some(s) = initial.take() {
+        result = if recording {
+            deliver(solver, &mut delivered, s)
+                .and_then(|()| capture(solver, &mut pending, 0))
+                .and_then(|()| publish(&mut pending, delivered))
+        } else {
+            Ok(())
+        };
     }
     let mut last_frame = first;
     let mut interrupted = false;
@@ -187,11 +235,14 @@ pub fn simulate_long(
                 let check = config.check_every > 0 && f % config.check_every == 0;
                 if recording || check || f == config.frames {
                     solver.request_snapshot(f)?;
-                    if recording {
-                        capture(solver, &mut states, f)?;
-                    }
                 }
-                deliver(solver, &mut states, false)
+                // The snapshot is handed over (a CPU's at once) before the state is
+                // captured, so the two are not in memory together.
+                deliver_ready(solver, &mut delivered, false)?;
+                if recording {
+                    capture(solver, &mut pending, f)?;
+                }
+                publish(&mut pending, delivered)
             })();
             if let Err(e) = step {
                 result = Err(e);
@@ -206,12 +257,17 @@ pub fn simulate_long(
         }
     }
     if result.is_ok() {
-        result = deliver(solver, &mut states, true);
+        result = deliver_ready(solver, &mut delivered, true)
+            .and_then(|()| publish(&mut pending, delivered));
     } else {
         // Keep what was good: frames already read back are written; the rest dropped.
         let _ = solver.take_snapshots(true);
     }
     let stats = writer.map(|w| w.finish());
+    // States whose frame never reached the disk are not published.
+    for (_, tmp, _) in pending {
+        let _ = std::fs::remove_file(tmp);
+    }
     let seconds = start.elapsed().as_secs_f64();
     result?;
     let (files, bytes) = match stats {
@@ -221,13 +277,12 @@ pub fn simulate_long(
         }
         None => (0, 0),
     };
-    let particles = world.particle_count();
     let frames = last_frame - first;
-    let work = particles as f64 * frames as f64 * world.substeps as f64;
+    let work = particles as f64 * frames as f64 * substeps as f64;
     Ok(RunSummary {
         particles,
         frames,
-        substeps_per_frame: world.substeps,
+        substeps_per_frame: substeps,
         seconds,
         particle_substeps_per_second: if seconds > 0.0 { work / seconds } else { 0.0 },
         files,
@@ -236,6 +291,10 @@ pub fn simulate_long(
         interrupted,
     })
 }
+
+/// A recorded frame's state file, written and waiting for the frame's files: the frame,
+/// the pending file, its bytes.
+type Pending = (u32, PathBuf, u64);
 
 fn checkpoint_write_error(e: crate::checkpoint::CheckpointError, frame: u32) -> OutputError {
     match e {

@@ -144,7 +144,8 @@ pub struct WorldOptions {
 /// Everything a backend needs to simulate a scene.
 #[derive(Debug, Clone)]
 pub struct World {
-    /// The scene as parsed.
+    /// The scene as parsed, less its fluids' particle arrays (`positions` empty: the
+    /// world's [`World::positions`] holds them, by particle id).
     pub scene: SceneDesc,
     /// Fluids in file order, then objects in file order.
     pub entities: Vec<Entity>,
@@ -162,9 +163,10 @@ pub struct World {
     pub substeps: u32,
     /// Time step of one substep (seconds).
     pub dt: f64,
-    /// Initial positions (length), by particle id.
+    /// Initial positions (length), by particle id. Empty once a solver has copied
+    /// them and [`World::release_initial_state`] ran (a run does not keep them).
     pub positions: Vec<[f64; 3]>,
-    /// Initial velocities (length/time), by particle id.
+    /// Initial velocities (length/time), by particle id; released like `positions`.
     pub velocities: Vec<[f64; 3]>,
     /// Entity index of each particle, by particle id.
     pub entity_of: Vec<u32>,
@@ -178,7 +180,7 @@ impl World {
     /// Resolves a validated scene: fluids' particles first, then each object's
     /// voxelization (see the module documentation). Errors name the scene and, for an
     /// object that cannot be built, the object, the value and the rule.
-    pub fn from_scene(scene: SceneDesc, options: WorldOptions) -> Result<World, WorldError> {
+    pub fn from_scene(mut scene: SceneDesc, options: WorldOptions) -> Result<World, WorldError> {
         let mut built = Vec::with_capacity(scene.objects.len());
         for o in &scene.objects {
             let wrap = |source| WorldError::Body {
@@ -213,7 +215,7 @@ impl World {
         let mut positions = Vec::with_capacity(total);
         let mut velocities = Vec::with_capacity(total);
         let mut entity_of = Vec::with_capacity(total);
-        for (e, f) in scene.fluids.iter().enumerate() {
+        for (e, f) in scene.fluids.iter_mut().enumerate() {
             entities.push(Entity {
                 name: f.name.clone(),
                 kind: EntityKind::Fluid,
@@ -221,9 +223,11 @@ impl World {
                 count: f.positions.len() as u32,
                 particle_mass: f.particle_mass,
             });
-            positions.extend_from_slice(&f.positions);
             velocities.extend(std::iter::repeat_n(f.initial_speed, f.positions.len()));
             entity_of.extend(std::iter::repeat_n(e as u32, f.positions.len()));
+            // The world keeps the only copy: the scene's own array is freed here
+            // (`World::scene`'s fluids have empty `positions`).
+            positions.extend_from_slice(&std::mem::take(&mut f.positions));
         }
         let mut bodies = Vec::with_capacity(built.len());
         for ((body, mesh), o) in built.into_iter().zip(&scene.objects) {
@@ -303,9 +307,28 @@ impl World {
         contact_distance(&self.bodies)
     }
 
-    /// Number of particles.
+    /// Number of particles (still known after [`World::release_initial_state`]).
     pub fn particle_count(&self) -> usize {
-        self.positions.len()
+        self.entity_of.len()
+    }
+
+    /// Initial positions (length) of fluid `i` (scene order), a slice of
+    /// [`World::positions`] (the scene's own arrays moved there); empty for no such fluid
+    /// or once released.
+    pub fn fluid_positions(&self, i: usize) -> &[[f64; 3]] {
+        let Some(e) = self.entities.get(i).filter(|e| e.kind == EntityKind::Fluid) else {
+            return &[];
+        };
+        let (a, b) = (e.first as usize, (e.first + e.count) as usize);
+        self.positions.get(a..b).unwrap_or(&[])
+    }
+
+    /// Frees the initial positions and velocities (48 bytes a particle): a backend
+    /// that has copied them into its own state calls this so that a run does not keep
+    /// a second copy of the state (see [`crate::backend::memory`]).
+    pub fn release_initial_state(&mut self) {
+        self.positions = Vec::new();
+        self.velocities = Vec::new();
     }
 
     /// Frame duration (seconds).

@@ -1,7 +1,7 @@
 //! The health checks that catch a diverging run: non-finite values, or speeds and kinetic
 //! energy beyond what the scene's energy can produce.
 //!
-//! Entry points: [`HealthBounds::of`] and [`check_health`].
+//! Entry points: [`HealthBounds::of`], [`HealthBounds::of_state`] and [`check_health`].
 
 use crate::analysis::measures::Measures;
 use crate::backend::error::SimError;
@@ -30,7 +30,23 @@ impl HealthBounds {
     /// [`HEALTH_SAFETY`] times that energy; explicit Euler's own energy gain at stable
     /// settings stays far below it, a divergence crosses it within a frame or two. The
     /// speed bound is the speed of the lightest particle carrying all of it.
+    ///
+    /// Copies the world's initial state (48 bytes a particle) for the computation; a
+    /// run uses [`HealthBounds::of_state`] on its frame-0 snapshot instead.
     pub fn of(world: &World) -> HealthBounds {
+        let initial = Snapshot {
+            frame: 0,
+            positions: world.positions.clone(),
+            velocities: world.velocities.clone(),
+            bodies: Vec::new(),
+        };
+        HealthBounds::of_state(world, &initial)
+    }
+
+    /// [`HealthBounds::of`] from `initial`, the state at frame 0 (a solver's first
+    /// snapshot), without copying it; the world's own initial arrays are not read (they
+    /// may have been released, [`World::release_initial_state`]).
+    pub fn of_state(world: &World, initial: &Snapshot) -> HealthBounds {
         let n = world.particle_count();
         if n == 0 {
             return HealthBounds {
@@ -38,21 +54,15 @@ impl HealthBounds {
                 kinetic_energy: f64::INFINITY,
             };
         }
-        let initial = Snapshot {
-            frame: 0,
-            positions: world.positions.clone(),
-            velocities: world.velocities.clone(),
-            bodies: Vec::new(),
-        };
         let pot = crate::analysis::energy::Potentials::of(world);
         let well = pot.well_depth(crate::analysis::energy::rest_spacing(world));
-        let e0 = crate::analysis::energy::total_energy(world, &pot, &initial);
+        let e0 = crate::analysis::energy::total_energy(world, &pot, initial);
         let neighbours = crate::analysis::stability::assess(world)
             .substances
             .iter()
             .map(|s| s.neighbours)
             .fold(12.0, f64::max);
-        let m = Measures::of(world, &initial);
+        let m = Measures::of(world, initial);
         let g = world.gravity;
         let g = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
         // Gravity's potential is measured from y = 0 (the floor) in `total_energy`;

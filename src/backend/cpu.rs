@@ -807,7 +807,26 @@ impl<T: Real> Solver for CpuSolver<T> {
         Ok(())
     }
 
+    fn release_initial_state(&mut self) {
+        self.world.release_initial_state();
+    }
+
+    /// Frees the substep's scratch (the sort's second buffers and pair-once's
+    /// per-thread force buffers, 32 + 12 × threads bytes a particle at `f32`; the next
+    /// substep allocates them again) before building the snapshot, so that a snapshot
+    /// and the frame being written do not add to the substep's peak (see
+    /// [`crate::backend::memory`]). The Verlet list's reference positions (`pos2`
+    /// while the list is valid) stay.
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
+        if !self.list_valid {
+            self.pos2 = Vec::new();
+        }
+        self.vel2 = Vec::new();
+        self.id2 = Vec::new();
+        self.ent2 = Vec::new();
+        for b in &mut self.buffers {
+            *b = Vec::new();
+        }
         let s = self.snapshot(frame);
         self.pending.push(s);
         Ok(())

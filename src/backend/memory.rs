@@ -1,5 +1,5 @@
 //! What a backend will allocate, estimated before it does: [`memory_estimate`] (the CPU
-//! backend, its Verlet list included), [`available_memory`], and [`check_memory`] (refuse a world that would not
+//! backend), [`available_memory`], and [`check_memory`] (refuse a world that would not
 //! fit).
 
 use crate::backend::solver::{PairMode, Precision, SolverOptions};
@@ -21,31 +21,167 @@ impl MemoryEstimate {
     }
 }
 
-/// What the CPU backend will allocate (state, double buffers, scratch, snapshots aside).
-pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate {
+/// Bytes of a run's process independent of the scene (measured: the binary's resident
+/// pages, thread stacks, the allocator's own): 8 MiB.
+pub const RUNTIME_FIXED_BYTES: usize = 8 << 20;
+
+/// Bytes of a recorded frame in memory a fluid particle (`f32` positions and
+/// velocities; `FrameRecord::bytes_for`).
+pub const FRAME_BYTES_PER_PARTICLE: u64 = 24;
+
+/// Bytes of frames the writer's queue may hold when frames are large: 16 MiB.
+pub const QUEUE_BYTES: u64 = 16 << 20;
+
+/// Frames the writer's queue holds at most (small frames): 4 (the writer's
+/// `DEFAULT_QUEUE_FRAMES`).
+pub const QUEUE_FRAMES: usize = 4;
+
+/// The writer queue's length for frames of `frame_bytes` bytes in memory: as many as
+/// fit in [`QUEUE_BYTES`], at most [`QUEUE_FRAMES`], possibly 0 (each submit then
+/// waits for the writer thread to take the frame). At 24 bytes a particle: 4 frames up
+/// to 174 762 particles, 0 from 699 051.
+pub fn queue_frames_for(frame_bytes: u64) -> usize {
+    (QUEUE_BYTES / frame_bytes.max(1)).min(QUEUE_FRAMES as u64) as usize
+}
+
+/// What a CPU run holds a particle, by part (bytes): the model behind
+/// [`memory_estimate`], printed by `softsub check`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CpuParts {
+    /// The solver's state: positions, velocities and forces (`3 × real` each), ids and
+    /// entities (4 each), the counting sort's keys and order (4 each).
+    pub state: usize,
+    /// The substep's scratch: the sort's second buffers of positions, velocities, ids
+    /// and entities, and pair-once's per-thread force buffers (`3 × real` a thread).
+    pub scratch: usize,
+    /// The Verlet list, when the scene has no dynamic body: row offsets and each
+    /// particle's row (4 each) and its candidates (4 each).
+    pub list: usize,
+    /// What a list rebuild holds besides the list: the candidates found, before they
+    /// are copied into the list, and its own counting sort's keys, order and counts.
+    pub list_build: usize,
+    /// The world's entity index (4), kept for the frame records.
+    pub world: usize,
+    /// One frame in flight to the writer (24: `f32` positions and velocities), written
+    /// while the next frame's substeps run.
+    pub frame: usize,
+}
+
+impl CpuParts {
+    /// The substeps' peak a particle: every part at once.
+    pub fn substeps(&self) -> usize {
+        self.state + self.scratch + self.list + self.list_build + self.world + self.frame
+    }
+}
+
+/// The parts of a CPU run of `world` a particle ([`CpuParts`]).
+pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     let real = match options.precision {
         Precision::F32 => 4,
         Precision::F64 => 8,
     };
     let threads = rayon::current_num_threads().max(1);
-    // pos, vel and their sort buffers; force; id, entity and their sort buffers; key, order.
-    let mut per = 3 * real * 5 + 4 * 4 + 4 * 2;
+    let mut scratch = 3 * real * 2 + 4 * 2;
     if options.pair_mode == PairMode::PairOnce {
-        per += 3 * real * threads;
+        scratch += 3 * real * threads;
     }
-    if !world.has_dynamic_bodies() {
-        // The Verlet list: row offsets, the row of each particle and the candidates
-        // within the cut-off plus the
-        // skin (counted on a sample of the initial state, 25 % headroom for
-        // compression); its reference positions reuse the sort's position buffer.
+    let (list, list_build) = if world.has_dynamic_bodies() {
+        (0, 0)
+    } else {
         let half = options.pair_mode == PairMode::PairOnce;
         let candidates = crate::backend::verlet::estimated_candidates(world, half);
-        per += 8 + (candidates * 1.25 * 4.0).ceil() as usize;
+        let listed = (candidates * 4.0).ceil() as usize;
+        (8 + listed, listed + 12)
+    };
+    CpuParts {
+        state: 3 * real * 3 + 4 * 2 + 4 * 2,
+        scratch,
+        list,
+        list_build,
+        world: 4,
+        frame: FRAME_BYTES_PER_PARTICLE as usize,
     }
+}
+
+/// The peak resident memory of a CPU `softsub run` of `world`, recording on (the
+/// figure `check` prints and [`check_memory`] refuses by). Per particle, the larger
+/// of two phases:
+///
+/// - the substeps: every part of [`cpu_parts`] at once. Frames queued for the writer
+///   beyond the one in flight are not counted: the queue fills only while the disk is
+///   slower than the solver, and then holds at most [`writer_queue_bytes`] (16 MiB at
+///   most; `check` prints it beside this figure);
+///   a snapshot is built only after the substep's scratch is freed
+///   (`CpuSolver::request_snapshot`), and a frame's run state is streamed to its file
+///   after the frame is handed over ([`crate::run::simulate_long`]), so neither adds to
+///   this peak;
+/// - the start: the state without scratch, the entity index, the frame-0 snapshot
+///   (48: `f64` positions and velocities) and the health bound's energy sum over it
+///   (36: an `f64` sorted copy, keys, order, entities).
+///
+/// Fixed: the world's tables, rules and grid buckets ([`World::fixed_bytes`]) and
+/// [`RUNTIME_FIXED_BYTES`]. Measured figures
+/// are in the README ("Memory of large runs", `benches/memory.sh`) and checked by
+/// `tests/memory.rs`.
+pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate {
+    let parts = cpu_parts(world, options);
+    let start = parts.state + parts.world + 48 + 36;
     MemoryEstimate {
-        per_particle: per,
-        fixed: world.fixed_bytes(),
+        per_particle: parts.substeps().max(start),
+        fixed: world.fixed_bytes() + RUNTIME_FIXED_BYTES,
         particles: world.particle_count(),
+    }
+}
+
+/// The most the writer's queue holds for frames of `particles` fluid particles when
+/// the disk falls behind (bytes): [`queue_frames_for`] frames of
+/// [`FRAME_BYTES_PER_PARTICLE`] a particle.
+pub fn writer_queue_bytes(particles: usize) -> u64 {
+    let frame = FRAME_BYTES_PER_PARTICLE * particles as u64;
+    queue_frames_for(frame) as u64 * frame
+}
+
+/// Bytes of the run state file ([`crate::checkpoint`]) a CPU run rewrites after every
+/// recorded frame: its header (with the run's settings, about 512 bytes), the solver's
+/// precision and particle count, positions and velocities at the run's precision, ids
+/// and entities (4 each), and 160 bytes a rigid body. `None` on the GPU backend, which
+/// saves no solver state.
+pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
+    if options.backend == crate::backend::solver::Backend::Gpu {
+        return None;
+    }
+    let real = match options.precision {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    let n = world.particle_count() as u64;
+    Some(512 + 16 + n * (6 * real + 8) + 8 + 160 * world.bodies.len() as u64)
+}
+
+/// Host memory of a GPU run beyond the device buffers, a particle: the world's entity
+/// index (4), the f64 snapshot read back from the staging buffer (48), its conversion
+/// to f32 (12) and one frame in flight to the writer (24).
+pub const GPU_HOST_PER_PARTICLE: usize = 4 + 48 + 12 + 24;
+
+/// The driver's own resident memory on lavapipe (the software Vulkan driver, LLVM
+/// included), measured: 80 MiB. A hardware driver's differs.
+pub const LAVAPIPE_RUNTIME_BYTES: usize = 80 << 20;
+
+/// The peak of a GPU `softsub run`, recording on, with device memory counted as host
+/// memory (as on lavapipe): the buffer plan ([`BufferPlan`](crate::backend::gpu::buffers::BufferPlan),
+/// what the solver allocates, staging for snapshots included) plus
+/// [`GPU_HOST_PER_PARTICLE`] plus [`LAVAPIPE_RUNTIME_BYTES`]. Measured on lavapipe
+/// (2-core container, `.sim` + `.pdc`): 103 823 particles 113.6 MB (estimate 112.3),
+/// 1 030 301 particles 360.7 MB (estimate 364.3).
+pub fn gpu_memory_estimate(world: &World) -> MemoryEstimate {
+    let plan = crate::backend::gpu::buffers::BufferPlan::of(world);
+    let n = world.particle_count();
+    let per = plan.bytes_per_particle() as usize;
+    let plan_fixed = plan.total_bytes().saturating_sub(per as u64 * n as u64) as usize;
+    MemoryEstimate {
+        per_particle: per + GPU_HOST_PER_PARTICLE,
+        fixed: plan_fixed + LAVAPIPE_RUNTIME_BYTES,
+        particles: n,
     }
 }
 
@@ -57,25 +193,29 @@ pub fn available_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// Refuses a world whose CPU state would not fit in the available memory, before any
-/// of it is allocated.
+/// Refuses a world whose run (CPU, or GPU when `options.backend` asks for it) would not fit in the available memory, before any
+/// of it is allocated: the figure is [`memory_estimate`]'s peak (the one `check`
+/// prints), named in the error.
 pub fn check_memory(
     world: &World,
     options: &SolverOptions,
 ) -> Result<(), crate::world::WorldError> {
-    let est = memory_estimate(world, options);
+    let (est, backend) = match options.backend {
+        crate::backend::solver::Backend::Gpu => (gpu_memory_estimate(world), "gpu"),
+        _ => (memory_estimate(world, options), "cpu"),
+    };
     if let Some(avail) = available_memory()
         && est.total() > avail
     {
         return Err(crate::world::WorldError::TooLarge {
             scene: world.scene.name.clone(),
-            backend: "cpu".into(),
+            backend: backend.into(),
             particles: est.particles,
             per_particle: est.per_particle,
             fixed: est.fixed,
             needed: est.total(),
             limit: avail,
-            rule: "the memory this machine has available (MemAvailable)".into(),
+            rule: "the peak `softsub check` prints against the memory this machine has available (MemAvailable)".into(),
         });
     }
     Ok(())

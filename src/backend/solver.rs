@@ -142,6 +142,10 @@ pub trait Solver: Send {
             self.describe()
         )))
     }
+    /// Frees the world's copy of the initial state ([`World::release_initial_state`])
+    /// once the backend holds its own; `world().positions` is empty afterwards. The
+    /// run loop calls it after computing its health bounds.
+    fn release_initial_state(&mut self) {}
     /// The current state now (waits for the device).
     fn snapshot_now(&mut self, frame: u32) -> Result<Snapshot, SimError> {
         let mut earlier = self.take_snapshots(true)?;

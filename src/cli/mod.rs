@@ -12,7 +12,7 @@ pub mod surface;
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
 use crate::model::forces::{ForceEval, NO_FUNCTION};
-use crate::output::{OutputFormats, OutputLayout};
+use crate::output::{FrameRecord, OutputFormats, OutputLayout};
 use crate::run::{RunConfig, simulate_long};
 use crate::scene::load_scene;
 use crate::world::{Integrator, World, WorldOptions};
@@ -245,6 +245,9 @@ pub struct RunArgs {
 pub struct CheckArgs {
     #[command(flatten)]
     pub sim: SimArgs,
+    /// The formats whose size a frame to report, as `run --format` takes them.
+    #[arg(long, default_value = "sim,pdc")]
+    pub format: OutputFormats,
 }
 
 /// Runs the command line; `main` maps the result to an exit code.
@@ -470,8 +473,9 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     let scene_name = world.scene.name.clone();
     let fps = world.scene.frames_per_second;
     let surface_job = if args.format.surface && !args.no_record {
-        let job = crate::surface::SurfaceJob::of_scene(&world.scene);
-        job.check_memory(&world.scene)?;
+        let points = |i| world.fluid_positions(i);
+        let job = crate::surface::SurfaceJob::of_scene_points(&world.scene, points);
+        job.check_memory(points)?;
         Some(job)
     } else {
         None
@@ -572,9 +576,10 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     }
     let written = match out_dir {
         Some(d) => format!(
-            ", {} files ({:.1} MB) in {d}",
+            ", {} files ({:.1} MB, {:.1} MB a frame) in {d}",
             summary.files,
-            summary.bytes as f64 / 1e6
+            summary.bytes as f64 / 1e6,
+            summary.bytes as f64 / 1e6 / (summary.frames as f64 + 1.0)
         ),
         None => ", nothing written (--no-record)".into(),
     };
@@ -587,6 +592,61 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         summary.particle_substeps_per_second,
         written
     );
+    Ok(())
+}
+
+/// `check`'s output lines: each format's bytes a frame (encoded from frame 0) and the
+/// run state rewritten after each frame.
+fn print_output_sizes(
+    world: &World,
+    opts: &SolverOptions,
+    formats: OutputFormats,
+) -> anyhow::Result<()> {
+    let initial = crate::backend::solver::Snapshot {
+        frame: 0,
+        positions: world.positions.clone(),
+        velocities: world.velocities.clone(),
+        bodies: world
+            .bodies
+            .iter()
+            .map(|b| crate::backend::rigid_pass::BodyState::of(&b.body))
+            .collect(),
+    };
+    let frame = FrameRecord::from_snapshot_owned(initial, world);
+    let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
+        .bodies
+        .iter()
+        .map(|b| (b.body.name.as_str(), &*b.mesh))
+        .collect();
+    let stage = crate::output::stage_info::StageInfo::from_scene(&world.scene, &meshes);
+    let sizes =
+        crate::output::frame_size::frame_sizes(formats, &frame, &world.scene.name, Some(&stage))
+            .context("encoding frame 0 to size the output")?;
+    let total: u64 = sizes.iter().map(|s| s.bytes).sum();
+    let parts: Vec<String> = sizes
+        .iter()
+        .map(|s| format!("{} {:.2} MB", s.format, s.bytes as f64 / 1e6))
+        .collect();
+    let frames = world.scene.frames as u64 + 1;
+    println!(
+        "  output ({formats}): about {:.2} MB a frame ({}), {:.1} MB for frames 0..={}{}",
+        total as f64 / 1e6,
+        parts.join(", "),
+        (total * frames) as f64 / 1e6,
+        world.scene.frames,
+        if formats.surface {
+            "; surface meshes not counted (their size follows the shape)"
+        } else {
+            ""
+        }
+    );
+    if let Some(state) = crate::backend::memory::run_state_bytes(world, opts) {
+        println!(
+            "  run state `{}`: {:.2} MB, rewritten after every frame (--backend cpu)",
+            crate::checkpoint::STATE_FILE,
+            state as f64 / 1e6
+        );
+    }
     Ok(())
 }
 
@@ -714,28 +774,40 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     );
     let opts = options(&args.sim);
     let est = crate::backend::memory::memory_estimate(&world, &opts);
+    let parts = crate::backend::memory::cpu_parts(&world, &opts);
     println!(
-        "  memory: about {:.1} MB on the CPU ({} bytes per particle + {} fixed)",
+        "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed; \
+         a particle's substeps: state {}, scratch {}, Verlet list {} (+{} while rebuilt), world {}, frame in flight {}); \
+         up to {:.1} MB more while the disk falls behind (the writer's queue)",
         est.total() as f64 / 1e6,
         est.per_particle,
-        est.fixed
+        est.fixed as f64 / 1e6,
+        parts.state,
+        parts.scratch,
+        parts.list,
+        parts.list_build,
+        parts.world,
+        parts.frame,
+        crate::backend::memory::writer_queue_bytes(world.particle_count()) as f64 / 1e6
     );
     // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
-    // against the device's limits when the solver starts.
+    // against the device's limits when the solver starts; the run's peak adds the host
+    // side and (lavapipe) the driver.
     let plan = crate::backend::gpu::buffers::BufferPlan::of(&world);
-    let gpu_total = plan.total_bytes();
-    let gpu_per = plan.bytes_per_particle();
+    let gpu = crate::backend::memory::gpu_memory_estimate(&world);
     println!(
-        "  memory: about {:.1} MB on the GPU ({} bytes per particle + {} fixed; largest buffer {})",
-        gpu_total as f64 / 1e6,
-        gpu_per,
-        gpu_total.saturating_sub(gpu_per * world.particle_count() as u64),
+        "  memory: about {:.1} MB peak on the GPU, recording, device memory counted as host memory as on lavapipe ({} bytes per particle + {} fixed; buffers {:.1} MB, largest {})",
+        gpu.total() as f64 / 1e6,
+        gpu.per_particle,
+        gpu.fixed,
+        plan.total_bytes() as f64 / 1e6,
         plan.largest().map_or("none".to_string(), |b| format!(
             "`{}`, {:.1} MB",
             b.name,
             b.size as f64 / 1e6
         ))
     );
+    print_output_sizes(&world, &opts, args.format)?;
     let report = crate::analysis::stability::assess_with(&world, args.sim.integrator);
     for s in &report.substances {
         println!(

@@ -70,7 +70,7 @@ pub fn surface_command(
         job = job.with_cell_size(c);
     }
     job = job.with_volume_control(!args.no_volume_control);
-    job.check_memory(&run.scene)?;
+    job.check_memory(|i| &run.scene.fluids[i].positions)?;
     let other = args
         .plot
         .as_ref()

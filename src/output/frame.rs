@@ -1,5 +1,6 @@
 //! What one recorded frame holds: [`FrameRecord`] (built from a solver's
-//! [`Snapshot`] by [`FrameRecord::from_snapshot`]), [`FluidFrame`], [`ObjectFrame`].
+//! [`Snapshot`] by [`FrameRecord::from_snapshot`], or by [`FrameRecord::from_snapshot_owned`]
+//! which frees the snapshot as it converts), [`FluidFrame`], [`ObjectFrame`].
 
 use crate::backend::solver::Snapshot;
 use crate::model::forces::EntityKind;
@@ -50,6 +51,66 @@ pub struct ObjectFrame {
 }
 
 impl FrameRecord {
+    /// [`from_snapshot`](Self::from_snapshot), consuming the snapshot: its f64 positions
+    /// (24 bytes a particle) are freed once converted, before the velocities are
+    /// converted, so the conversion holds at most 48 + 12 bytes a particle at once
+    /// instead of 48 + 24 (part of the run's peak, see [`crate::backend::memory`]).
+    pub fn from_snapshot_owned(snapshot: Snapshot, world: &World) -> FrameRecord {
+        let f32x3 = |v: &[f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
+        let Snapshot {
+            frame,
+            positions,
+            velocities,
+            bodies,
+        } = snapshot;
+        let fluids: Vec<_> = world
+            .entities
+            .iter()
+            .filter(|e| e.kind == EntityKind::Fluid)
+            .collect();
+        let range = |e: &crate::world::Entity| e.first as usize..(e.first + e.count) as usize;
+        let mut pos: Vec<Vec<[f32; 3]>> = fluids
+            .iter()
+            .map(|e| positions[range(e)].iter().map(f32x3).collect())
+            .collect();
+        drop(positions);
+        let mut vel: Vec<Vec<[f32; 3]>> = fluids
+            .iter()
+            .map(|e| velocities[range(e)].iter().map(f32x3).collect())
+            .collect();
+        drop(velocities);
+        let fluids = fluids
+            .iter()
+            .zip(pos.drain(..).zip(vel.drain(..)))
+            .map(|(e, (positions, velocities))| FluidFrame {
+                name: e.name.clone(),
+                positions,
+                velocities,
+                first_id: e.first,
+            })
+            .collect();
+        FrameRecord {
+            number: frame,
+            time: frame as f64 * world.frame_time(),
+            fluids,
+            objects: object_frames(world, &bodies),
+        }
+    }
+
+    /// Bytes a record of `particles` fluid particles takes in memory (24 each: `f32`
+    /// positions and velocities), [`FrameRecord::heap_bytes`] before it exists.
+    pub fn bytes_for(particles: usize) -> u64 {
+        crate::backend::memory::FRAME_BYTES_PER_PARTICLE * particles as u64
+    }
+
+    /// Bytes the record's particle arrays take in memory (24 a fluid particle).
+    pub fn heap_bytes(&self) -> u64 {
+        self.fluids
+            .iter()
+            .map(|f| ((f.positions.len() + f.velocities.len()) * 12) as u64)
+            .sum()
+    }
+
     /// The frame's output record, one [`FluidFrame`] per fluid and one [`ObjectFrame`]
     /// per object (its origin, rotation `x y z w`, `UniformScale`, and the mesh
     /// [`object_mesh_filename`] names).
@@ -74,18 +135,26 @@ impl FrameRecord {
             number: s.frame,
             time: s.frame as f64 * world.frame_time(),
             fluids,
-            objects: world
-                .bodies
-                .iter()
-                .zip(&s.bodies)
-                .map(|(b, s)| ObjectFrame {
-                    name: b.body.name.clone(),
-                    uniform_scale: b.uniform_scale,
-                    position: s.origin,
-                    rotation: s.rotation,
-                    filename: object_mesh_filename(&world.scene.name, &b.body.name),
-                })
-                .collect(),
+            objects: object_frames(world, &s.bodies),
         }
     }
+}
+
+/// One [`ObjectFrame`] per body of `world`, where `bodies` says it is.
+fn object_frames(
+    world: &World,
+    bodies: &[crate::backend::rigid_pass::BodyState],
+) -> Vec<ObjectFrame> {
+    world
+        .bodies
+        .iter()
+        .zip(bodies)
+        .map(|(b, s)| ObjectFrame {
+            name: b.body.name.clone(),
+            uniform_scale: b.uniform_scale,
+            position: s.origin,
+            rotation: s.rotation,
+            filename: object_mesh_filename(&world.scene.name, &b.body.name),
+        })
+        .collect()
 }

@@ -29,6 +29,7 @@
 pub mod clean;
 pub mod error;
 pub mod frame;
+pub mod frame_size;
 pub mod geo;
 pub mod interchange;
 pub mod layout;

@@ -28,8 +28,11 @@
 //!
 //! # Back-pressure
 //! Frames travel to the writer thread through a bounded channel
-//! ([`DEFAULT_QUEUE_FRAMES`] frames): when the disk is slower than the simulation,
-//! [`FrameWriter::submit`] blocks instead of queueing frames without bound.
+//! ([`DEFAULT_QUEUE_FRAMES`] frames; the run loop queues fewer large frames:
+//! [`crate::backend::memory::queue_frames_for`] keeps the queue under 16 MiB): when the disk is slower than the
+//! simulation, [`FrameWriter::submit`] blocks instead of queueing frames without bound.
+//! Frames alive at once: the queue's, plus the one being written, plus the one the
+//! caller is handing over.
 
 use std::collections::HashSet;
 use std::fs::{self, File};
@@ -48,7 +51,7 @@ use super::{pdc, sim};
 
 /// Frames the channel to the writer thread holds before [`FrameWriter::submit`] blocks
 /// (plus the one being written).
-pub const DEFAULT_QUEUE_FRAMES: usize = 4;
+pub const DEFAULT_QUEUE_FRAMES: usize = crate::backend::memory::QUEUE_FRAMES;
 
 /// What a [`FrameWriter`] wrote.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -245,6 +248,16 @@ impl FrameWriter {
         layout: OutputLayout,
         queue_frames: usize,
     ) -> Result<FrameWriter, OutputError> {
+        Self::start_throttled(layout, queue_frames, Duration::ZERO)
+    }
+
+    /// [`start_with_queue`](Self::start_with_queue) on a slow disk: the thread waits
+    /// `per_frame` before writing each frame (tests of the back-pressure; 0 for none).
+    pub fn start_throttled(
+        layout: OutputLayout,
+        queue_frames: usize,
+        per_frame: Duration,
+    ) -> Result<FrameWriter, OutputError> {
         let (sender, receiver) = mpsc::sync_channel::<Job>(queue_frames);
         let failure: Failure = Arc::new(Mutex::new(None));
         let thread_failure = Arc::clone(&failure);
@@ -255,7 +268,12 @@ impl FrameWriter {
                 let mut interchange = InterchangeWriters::new();
                 for job in receiver {
                     let frame = match job {
-                        Job::Frame(frame) => frame,
+                        Job::Frame(frame) => {
+                            if !per_frame.is_zero() {
+                                std::thread::sleep(per_frame);
+                            }
+                            frame
+                        }
                         Job::After(task) => match task() {
                             Ok(bytes) => {
                                 stats.bytes += bytes;

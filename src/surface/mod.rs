@@ -60,13 +60,19 @@ pub struct SurfaceSettings {
 impl SurfaceSettings {
     /// The settings of `fluid`: its `<Surface>` attributes, or the spec's defaults.
     pub fn of(fluid: &FluidDesc) -> SurfaceSettings {
+        SurfaceSettings::of_points(fluid, &fluid.positions)
+    }
+
+    /// [`SurfaceSettings::of`] with the fluid's initial particles at `points` (length):
+    /// a world keeps the only copy of them ([`crate::world::World::positions`]).
+    pub fn of_points(fluid: &FluidDesc, points: &[[f64; 3]]) -> SurfaceSettings {
         let d = fluid.particle_size;
         let sd = &fluid.surface;
         let radius = sd.radius.unwrap_or(DEFAULT_RADIUS_FACTOR * d);
         let threshold = sd.threshold.unwrap_or(DEFAULT_THRESHOLD);
         let spacing = sd
             .lattice_spacing
-            .or_else(|| median_nearest_distance(&fluid.positions, 2.0 * d.max(radius)))
+            .or_else(|| median_nearest_distance(points, 2.0 * d.max(radius)))
             .unwrap_or(d);
         SurfaceSettings {
             name: fluid.name.clone(),
@@ -327,8 +333,19 @@ pub struct SurfaceJob {
 impl SurfaceJob {
     /// The job of `scene`: each fluid's [`SurfaceSettings::of`], the container.
     pub fn of_scene(scene: &SceneDesc) -> SurfaceJob {
+        SurfaceJob::of_scene_points(scene, |i| &scene.fluids[i].positions)
+    }
+
+    /// [`SurfaceJob::of_scene`] with fluid `i`'s initial particles at `points(i)`
+    /// (a world's, once the scene's own arrays have moved into it).
+    pub fn of_scene_points<'a>(
+        scene: &SceneDesc,
+        points: impl Fn(usize) -> &'a [[f64; 3]],
+    ) -> SurfaceJob {
         SurfaceJob {
-            fluids: scene.fluids.iter().map(SurfaceSettings::of).collect(),
+            fluids: (scene.fluids.iter().enumerate())
+                .map(|(i, f)| SurfaceSettings::of_points(f, points(i)))
+                .collect(),
             walls: scene.environment.as_ref().map(|e| (e.min(), e.max())),
         }
     }
@@ -349,10 +366,14 @@ impl SurfaceJob {
         self
     }
 
-    /// Checks every fluid of `scene` (its initial positions) against the memory.
-    pub fn check_memory(&self, scene: &SceneDesc) -> Result<(), SurfaceError> {
-        for (f, s) in scene.fluids.iter().zip(&self.fluids) {
-            check_memory(&f.positions, s)?;
+    /// Checks every fluid (fluid `i`'s initial particles at `points(i)`) against the
+    /// memory.
+    pub fn check_memory<'a>(
+        &self,
+        points: impl Fn(usize) -> &'a [[f64; 3]],
+    ) -> Result<(), SurfaceError> {
+        for (i, s) in self.fluids.iter().enumerate() {
+            check_memory(points(i), s)?;
         }
         Ok(())
     }

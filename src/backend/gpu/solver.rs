@@ -746,6 +746,10 @@ impl Solver for GpuSolver {
         Ok(self.run_substeps(s)?)
     }
 
+    fn release_initial_state(&mut self) {
+        self.world.release_initial_state();
+    }
+
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
         Ok(self.request(frame)?)
     }
