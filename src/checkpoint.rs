@@ -114,21 +114,12 @@ impl RunState {
 
     /// Everything before the solver state's bytes (the fields, the flag, the length).
     fn header(&self) -> Vec<u8> {
-        let mut w = StateWriter::default();
-        w.bytes.extend_from_slice(MAGIC);
-        w.u32(VERSION);
-        w.str(&self.fingerprint.hash);
-        w.str(&self.fingerprint.settings);
-        w.u32(self.last_frame);
-        w.u32(self.threads);
-        match &self.solver {
-            Some(s) => {
-                w.bytes.push(1);
-                w.u64(s.len() as u64);
-            }
-            None => w.bytes.push(0),
-        }
-        w.bytes
+        header(
+            &self.fingerprint,
+            self.last_frame,
+            self.threads,
+            self.solver.as_ref().map(|s| s.len() as u64),
+        )
     }
 
     /// Parses [`Self::encode`]'s bytes; `path` is for messages.
@@ -231,6 +222,112 @@ impl RunState {
             }),
         }
     }
+}
+
+/// A state file's bytes before the solver state: magic, version, the fields, the
+/// solver-state flag and, with one, its length.
+fn header(
+    fingerprint: &Fingerprint,
+    last_frame: u32,
+    threads: u32,
+    solver: Option<u64>,
+) -> Vec<u8> {
+    let mut w = StateWriter::default();
+    w.bytes.extend_from_slice(MAGIC);
+    w.u32(VERSION);
+    w.str(&fingerprint.hash);
+    w.str(&fingerprint.settings);
+    w.u32(last_frame);
+    w.u32(threads);
+    match solver {
+        Some(len) => {
+            w.bytes.push(1);
+            w.u64(len);
+        }
+        None => w.bytes.push(0),
+    }
+    w.bytes
+}
+
+/// What a streamed state file holds besides the solver's bytes.
+#[derive(Debug, Clone)]
+pub struct StateFields {
+    pub fingerprint: Fingerprint,
+    /// Frames `0..=last_frame` are complete in every format.
+    pub last_frame: u32,
+    /// Rayon threads of the run.
+    pub threads: u32,
+}
+
+/// Writes the state file [`RunState::encode`] would give for `fields` and the solver's
+/// bytes to `tmp` (a [`pending_path`] of `path`), streaming the solver's bytes:
+/// `solver(sink)` hands them to `sink` in pieces and returns whether it has a state
+/// (then it is called twice, once to count the bytes, once to write them; both calls
+/// must give the same bytes). Nothing of the state is held beyond the piece in hand.
+/// [`publish`] then renames the file over `path`. Returns the bytes written; on error
+/// `tmp` is removed.
+pub fn write_streamed<E>(
+    fields: &StateFields,
+    tmp: &Path,
+    path: &Path,
+    mut solver: impl FnMut(&mut dyn FnMut(&[u8])) -> Result<bool, E>,
+) -> Result<Result<u64, CheckpointError>, E> {
+    use std::io::Write;
+    let mut len = 0u64;
+    let has = solver(&mut |b| len += b.len() as u64)?;
+    let head = header(
+        &fields.fingerprint,
+        fields.last_frame,
+        fields.threads,
+        has.then_some(len),
+    );
+    let file = match std::fs::File::create(tmp) {
+        Ok(f) => f,
+        Err(source) => {
+            return Ok(Err(CheckpointError::Write {
+                path: path.to_path_buf(),
+                source,
+            }));
+        }
+    };
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+    let mut sum = Fnv::default();
+    let mut failed: Option<std::io::Error> = None;
+    let mut written = 0u64;
+    let mut put = |b: &[u8]| {
+        sum.write(b);
+        written += b.len() as u64;
+        if failed.is_none()
+            && let Err(e) = out.write_all(b)
+        {
+            failed = Some(e);
+        }
+    };
+    put(&head);
+    if has {
+        solver(&mut put)?;
+    }
+    let body = written - head.len() as u64;
+    let tail = sum.0.to_le_bytes();
+    let result = match failed {
+        Some(e) => Err(e),
+        None if has && body != len => Err(std::io::Error::other(format!(
+            "the solver state changed between two reads ({len} then {body} bytes)"
+        ))),
+        None => out
+            .write_all(&tail)
+            .and_then(|()| out.into_inner().map(drop).map_err(|e| e.into_error())),
+    };
+    Ok(match result {
+        Ok(()) => Ok(written + 8),
+        Err(source) => {
+            let _ = std::fs::remove_file(tmp);
+            Err(CheckpointError::Write {
+                path: path.to_path_buf(),
+                source,
+            })
+        }
+    })
 }
 
 /// Where the state for `path` is written before [`publish`] renames it: a writer

@@ -10,7 +10,7 @@ use crate::analysis::health::{HealthBounds, check_health};
 use crate::backend::error::SimError;
 use crate::backend::memory::queue_frames_for;
 use crate::backend::solver::{Snapshot, Solver};
-use crate::checkpoint::{Fingerprint, RunState};
+use crate::checkpoint::{Fingerprint, StateFields};
 use crate::output::geo::write_object_meshes;
 use crate::output::stage_info::StageInfo;
 use crate::output::{FrameRecord, FrameWriter, OutputError, OutputLayout};
@@ -182,16 +182,16 @@ pub fn simulate_long(
                    f: u32|
      -> Result<(), RunError> {
         if let Some(cp) = checkpoint.as_ref() {
-            let state = RunState {
+            let fields = StateFields {
                 fingerprint: cp.fingerprint.clone(),
                 last_frame: f,
                 threads: cp.threads,
-                solver: solver.save_state()?,
             };
             let tmp = crate::checkpoint::pending_path(&cp.path, Some(f));
-            let bytes = state
-                .write_unpublished(&tmp, &cp.path)
-                .map_err(|e| checkpoint_write_error(e, f))?;
+            let bytes = crate::checkpoint::write_streamed(&fields, &tmp, &cp.path, |sink| {
+                solver.save_state_to(sink)
+            })?
+            .map_err(|e| checkpoint_write_error(e, f))?;
             pending.push_back((f, tmp, bytes));
         }
         Ok(())

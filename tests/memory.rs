@@ -3,8 +3,8 @@
 //! Each test writes a lattice scene, asks `softsub check` for its CPU peak estimate,
 //! then runs `softsub run --backend cpu` (recording `.sim` + `.pdc`) as a child and
 //! polls its `VmHWM` (peak resident set) in `/proc/<pid>/status` until it exits. The
-//! estimate must be within 15 % of the measured peak, and the measured peak within
-//! 200 bytes a particle plus 8 MiB. Linux only (`/proc`; skipped elsewhere, failing
+//! estimate must be within 15 % of the measured peak, and the measured peak less the
+//! fixed part `check` states within 200 bytes a particle. Linux only (`/proc`; skipped elsewhere, failing
 //! under `CI`).
 
 mod common;
@@ -135,14 +135,25 @@ fn compare(side: u32, backend: &str) {
         (0.85..=1.15).contains(&ratio),
         "check's {estimate} bytes is not within 15 % of the measured peak {peak}"
     );
-    if backend != "cpu" {
+    // The bound is for large runs (1 M and 4 M particles), where the fixed part
+    // is small beside the particles' share.
+    if backend != "cpu" || particles < 1e6 {
         return;
     }
-    // The fixed part: softsub::backend::memory::RUNTIME_FIXED_BYTES (8 MiB).
-    let fixed = 8.0 * 1024.0 * 1024.0;
+    // The fixed part `check` states: the grid's buckets and tables
+    // (`World::fixed_bytes`, set by the container's size, not the particle count) and
+    // the runtime's 8 MiB.
+    let report = check_report(&scene);
+    let fixed = mb_after(&report, "peak on the CPU", "per particle + ");
     assert!(
-        peak <= 200.0 * particles + fixed,
-        "peak {peak} bytes over 200 B/particle + {fixed} fixed"
+        fixed < 0.2 * peak,
+        "the fixed part {fixed} is most of the peak {peak}: the test measures nothing"
+    );
+    let per = (peak - fixed) / particles;
+    eprintln!("  peak less the fixed part: {per:.0} B/particle");
+    assert!(
+        per <= 200.0,
+        "peak {peak} bytes less {fixed} fixed is {per:.0} B/particle, over 200"
     );
 }
 

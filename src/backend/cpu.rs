@@ -231,16 +231,27 @@ impl<T: Real> ForceCtx<'_, T> {
             });
     }
 
+    /// Pair-once: the particles are split into one range per part; part 0 sums into
+    /// `acc` itself, part `t > 0` into `buffers[t - 1]` (so `threads - 1` buffers of
+    /// `3 × real` bytes a particle), then `acc` adds the buffers in order.
     fn pair_once<const MULTI: bool, const VISC: bool, const DAMP: bool>(
         &self,
         buffers: &mut [Vec<V3<T>>],
         acc: &mut [V3<T>],
     ) {
         let n = self.pos.len();
-        let parts = buffers.len().max(1);
-        buffers.par_iter_mut().enumerate().for_each(|(t, buf)| {
-            buf.clear();
-            buf.resize(n, [T::zero(); 3]);
+        let parts = buffers.len() + 1;
+        let mut targets: Vec<&mut [V3<T>]> = Vec::with_capacity(parts);
+        targets.push(acc);
+        targets.extend(buffers.iter_mut().map(|b| {
+            b.clear();
+            b.resize(n, [T::zero(); 3]);
+            &mut b[..]
+        }));
+        targets.into_par_iter().enumerate().for_each(|(t, buf)| {
+            if t == 0 {
+                buf.fill([T::zero(); 3]);
+            }
             let (lo, hi) = (t * n / parts, (t + 1) * n / parts);
             let mut cache = NeighbourRanges::empty();
             for i in lo..hi {
@@ -255,12 +266,15 @@ impl<T: Real> ForceCtx<'_, T> {
                 *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
             }
         });
+        if buffers.is_empty() {
+            return;
+        }
         let bufs: &[Vec<V3<T>>] = buffers;
         acc.par_iter_mut()
             .enumerate()
             .with_min_len(4096)
             .for_each(|(i, a)| {
-                let mut s = [T::zero(); 3];
+                let mut s = *a;
                 for b in bufs {
                     s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
                 }
@@ -427,7 +441,7 @@ impl<T: Real> CpuSolver<T> {
             id2: Vec::new(),
             ent2: Vec::new(),
             buffers: if options.pair_mode == PairMode::PairOnce {
-                (0..threads).map(|_| Vec::new()).collect()
+                (1..threads).map(|_| Vec::new()).collect()
             } else {
                 Vec::new()
             },
@@ -513,6 +527,11 @@ impl<T: Real> CpuSolver<T> {
     /// builds the list through a counting sort by the list's grid.
     fn rebuild_list(&mut self) {
         self.sort();
+        // The sort's second buffers are needed again only at the next rebuild: freed
+        // meanwhile (`pos2` becomes the list's reference positions below).
+        self.vel2 = Vec::new();
+        self.id2 = Vec::new();
+        self.ent2 = Vec::new();
         let rules = &self.world.rules;
         let half = self.options.pair_mode == PairMode::PairOnce;
         let pos = &self.pos;
@@ -714,12 +733,20 @@ impl<T: Real> Solver for CpuSolver<T> {
     /// entities: the sort is stable, so the order a substep starts from changes the
     /// sums' rounding) and the bodies' state. Everything else a substep reads is
     /// rebuilt by the substep itself (keys, bucket starts, forces, per-thread buffers).
-    fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {
+    fn save_state_to(&mut self, sink: &mut dyn FnMut(&[u8])) -> Result<bool, SimError> {
         // The Verlet list's order and build time shape the sums' rounding: a run that
         // saves its state rebuilds the list at the next substep, as a resumed run
         // does, so that resuming stays bit for bit.
         self.list_valid = false;
+        // Handed over a piece at a time.
+        const PIECE: usize = 1 << 20;
         let mut w = StateWriter::default();
+        let flush = |w: &mut StateWriter, sink: &mut dyn FnMut(&[u8]), force: bool| {
+            if force || w.bytes.len() >= PIECE {
+                sink(&w.bytes);
+                w.bytes.clear();
+            }
+        };
         w.str(T::NAME);
         w.u64(self.pos.len() as u64);
         let f32_state = T::NAME == "f32";
@@ -731,12 +758,15 @@ impl<T: Real> Solver for CpuSolver<T> {
                     w.f64(x.f64());
                 }
             }
+            flush(&mut w, sink, false);
         }
         for &i in self.id.iter().chain(&self.ent) {
             w.u32(i);
+            flush(&mut w, sink, false);
         }
         self.bodies.save_state(&mut w);
-        Ok(Some(w.bytes))
+        flush(&mut w, sink, true);
+        Ok(true)
     }
 
     fn restore_state(&mut self, state: &[u8]) -> Result<(), SimError> {

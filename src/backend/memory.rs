@@ -52,14 +52,15 @@ pub struct CpuParts {
     /// entities (4 each), the counting sort's keys and order (4 each).
     pub state: usize,
     /// The substep's scratch: the sort's second buffers of positions, velocities, ids
-    /// and entities, and pair-once's per-thread force buffers (`3 × real` a thread).
+    /// and entities, and pair-once's per-thread force buffers (`3 × real` for each
+    /// thread but the first, which sums into the forces). With the Verlet list the
+    /// second buffers live only through a rebuild's sort (the position buffer stays as
+    /// the list's reference positions); the list's own build then holds its sort's keys
+    /// and order (8), less than the buffers it freed, and fills the list in place.
     pub scratch: usize,
     /// The Verlet list, when the scene has no dynamic body: row offsets and each
     /// particle's row (4 each) and its candidates (4 each).
     pub list: usize,
-    /// What a list rebuild holds besides the list: the candidates found, before they
-    /// are copied into the list, and its own counting sort's keys, order and counts.
-    pub list_build: usize,
     /// The world's entity index (4), kept for the frame records.
     pub world: usize,
     /// One frame in flight to the writer (24: `f32` positions and velocities), written
@@ -70,7 +71,7 @@ pub struct CpuParts {
 impl CpuParts {
     /// The substeps' peak a particle: every part at once.
     pub fn substeps(&self) -> usize {
-        self.state + self.scratch + self.list + self.list_build + self.world + self.frame
+        self.state + self.scratch + self.list + self.world + self.frame
     }
 }
 
@@ -83,54 +84,88 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     let threads = rayon::current_num_threads().max(1);
     let mut scratch = 3 * real * 2 + 4 * 2;
     if options.pair_mode == PairMode::PairOnce {
-        scratch += 3 * real * threads;
+        scratch += 3 * real * (threads - 1);
     }
-    let (list, list_build) = if world.has_dynamic_bodies() {
-        (0, 0)
+    let list = if world.has_dynamic_bodies() {
+        0
     } else {
         let half = options.pair_mode == PairMode::PairOnce;
         let candidates = crate::backend::verlet::estimated_candidates(world, half);
-        let listed = (candidates * 4.0).ceil() as usize;
-        (8 + listed, listed + 12)
+        8 + (candidates * 4.0).ceil() as usize
     };
     CpuParts {
         state: 3 * real * 3 + 4 * 2 + 4 * 2,
         scratch,
         list,
-        list_build,
         world: 4,
         frame: FRAME_BYTES_PER_PARTICLE as usize,
     }
 }
 
 /// The peak resident memory of a CPU `softsub run` of `world`, recording on (the
-/// figure `check` prints and [`check_memory`] refuses by). Per particle, the larger
-/// of two phases:
+/// figure `check` prints and [`check_memory`] refuses by). Per particle, the largest
+/// of three phases:
 ///
-/// - the substeps: every part of [`cpu_parts`] at once. Frames queued for the writer
-///   beyond the one in flight are not counted: the queue fills only while the disk is
-///   slower than the solver, and then holds at most [`writer_queue_bytes`] (16 MiB at
-///   most; `check` prints it beside this figure);
-///   a snapshot is built only after the substep's scratch is freed
-///   (`CpuSolver::request_snapshot`), and a frame's run state is streamed to its file
-///   after the frame is handed over ([`crate::run::simulate_long`]), so neither adds to
-///   this peak;
+/// - the substeps: every part of [`cpu_parts`] at once;
+/// - a recorded frame's end: the state, the list with its reference positions (the
+///   substep's other scratch is freed first, `CpuSolver::request_snapshot`), the entity
+///   index, the snapshot (48: `f64` positions and velocities, by id) and its conversion
+///   into the `f32` frame record (12 more at once: [`SNAPSHOT_PEAK_PER_PARTICLE`]). The
+///   frame's run state is streamed to its file a piece at a time afterwards
+///   ([`crate::run::simulate_long`]) and adds nothing;
 /// - the start: the state without scratch, the entity index, the frame-0 snapshot
-///   (48: `f64` positions and velocities) and the health bound's energy sum over it
-///   (36: an `f64` sorted copy, keys, order, entities).
+///   and the health bound's energy sum over it (36: an `f64` sorted copy, keys,
+///   order, entities).
+///
+/// Not counted: frames waiting for the writer beyond the one in flight, and the
+/// previous frame still being written at a frame's end: both happen only while the disk
+/// is slower than the solver, and then add at most [`writer_queue_bytes`] plus one
+/// frame (`check` prints it beside this figure).
 ///
 /// Fixed: the world's tables, rules and grid buckets ([`World::fixed_bytes`]) and
-/// [`RUNTIME_FIXED_BYTES`]. Measured figures
-/// are in the README ("Memory of large runs", `benches/memory.sh`) and checked by
-/// `tests/memory.rs`.
+/// [`RUNTIME_FIXED_BYTES`]. Measured figures are in the README ("Memory of large
+/// runs", `benches/memory.sh`) and checked by `tests/memory.rs`.
 pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate {
-    let parts = cpu_parts(world, options);
-    let start = parts.state + parts.world + 48 + 36;
+    let p = cpu_phases(world, options);
     MemoryEstimate {
-        per_particle: parts.substeps().max(start),
+        per_particle: p.substeps.max(p.frame_end).max(p.start),
         fixed: world.fixed_bytes() + RUNTIME_FIXED_BYTES,
         particles: world.particle_count(),
     }
+}
+
+/// Bytes a particle in each phase of a CPU run ([`memory_estimate`] takes the largest).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuPhases {
+    pub substeps: usize,
+    pub frame_end: usize,
+    pub start: usize,
+}
+
+/// The three phases of [`memory_estimate`], a particle.
+pub fn cpu_phases(world: &World, options: &SolverOptions) -> CpuPhases {
+    let parts = cpu_parts(world, options);
+    let real = match options.precision {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    let reference = if parts.list > 0 { 3 * real } else { 0 };
+    CpuPhases {
+        substeps: parts.substeps(),
+        frame_end: parts.state + parts.list + reference + parts.world + SNAPSHOT_PEAK_PER_PARTICLE,
+        start: parts.state + parts.world + 48 + 36,
+    }
+}
+
+/// A snapshot (`f64` positions and velocities, 48 bytes a particle) and the part of
+/// its `f32` frame record converted while it is freed (12): the most a frame's
+/// hand-over holds at once (`FrameRecord::from_snapshot_owned`).
+pub const SNAPSHOT_PEAK_PER_PARTICLE: usize = 48 + 12;
+
+/// The most a run holds beyond [`memory_estimate`] while the disk is slower than the
+/// solver: the writer's queue ([`writer_queue_bytes`]) and the frame being written.
+pub fn slow_disk_bytes(particles: usize) -> u64 {
+    writer_queue_bytes(particles) + FRAME_BYTES_PER_PARTICLE * particles as u64
 }
 
 /// The most the writer's queue holds for frames of `particles` fluid particles when

@@ -131,7 +131,17 @@ pub trait Solver: Send {
     /// Everything a later [`Self::restore_state`] needs to continue bit for bit, as
     /// opaque bytes (a checkpoint stores them); `None` when this backend cannot resume.
     fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {
-        Ok(None)
+        let mut bytes = Vec::new();
+        let saved = self.save_state_to(&mut |b| bytes.extend_from_slice(b))?;
+        Ok(saved.then_some(bytes))
+    }
+    /// [`Self::save_state`]'s bytes handed to `sink` in pieces (a checkpoint streams
+    /// them to its file, so the whole state is never held a second time); returns
+    /// `false`, having written nothing, when this backend cannot resume. Two calls on
+    /// an unchanged solver give the same bytes.
+    fn save_state_to(&mut self, sink: &mut dyn FnMut(&[u8])) -> Result<bool, SimError> {
+        let _ = sink;
+        Ok(false)
     }
     /// Replaces the state by one [`Self::save_state`] returned (same scene, backend and
     /// precision). On error the state is unchanged.

@@ -41,13 +41,20 @@ pub fn list_grid(world: &World) -> GridParams {
     GridParams::new(rc + skin_of(rc), world.particle_count(), lo, hi)
 }
 
-/// Candidate neighbours in compressed rows: particle `i`'s are
-/// `neighbours[offsets[r]..offsets[r + 1]]` with `r = place[i]` (indices as the caller
-/// numbers its particles; rows in the list grid's sorted order).
+/// Candidate neighbours in compressed rows, kept in blocks of `BUILD_CHUNK` (2048) rows (one
+/// per parallel task of the build): particle `i`'s are row `r = place[i]` of block
+/// `r / BUILD_CHUNK`, `blocks[b][offsets[r + b]..offsets[r + b + 1]]` (indices as the
+/// caller numbers its particles; rows in the list grid's sorted order; each block's
+/// offsets start at 0).
+///
+/// Each block is filled in place by its task and kept across builds (cleared, its
+/// capacity reused), so a rebuild holds nothing beyond the list itself but the sort's
+/// keys and order: no concatenated copy of the candidates exists at any time.
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
+    /// Per block, its rows' offsets: `BUILD_CHUNK + 1` entries a full block.
     offsets: Vec<u32>,
-    neighbours: Vec<u32>,
+    blocks: Vec<Vec<u32>>,
     /// The row of each particle (rows are in the list grid's order).
     place: Vec<u32>,
     /// Whether only `j > i` is listed (each unordered pair once).
@@ -73,58 +80,62 @@ impl NeighbourList {
         let (order, starts) = (sort.order(), sort.starts());
         let r2 = (radius * radius) as f32;
         let chunks = n.div_ceil(BUILD_CHUNK);
-        let scan = |c: usize| {
-            let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
-            let mut cache = NeighbourRanges::empty();
-            let mut list = Vec::with_capacity((hi - lo) * 32);
-            let mut counts = Vec::with_capacity(hi - lo);
-            for i in lo..hi {
-                let oi = order[i] as usize;
-                let p = position(oi);
-                let before = list.len();
-                let mut visit = |s: usize, e: usize| {
-                    for (j, &oj) in order.iter().enumerate().take(e).skip(s) {
-                        if j == i {
-                            continue;
-                        }
-                        let oj = oj as usize;
-                        let q = position(oj);
-                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && keep(oi, oj) {
-                            list.push(oj as u32);
-                        }
-                    }
-                };
-                let cell = grid.cell_of(p);
-                if half {
-                    grid::for_each_candidate_range::<true>(
-                        grid, starts, &mut cache, i, cell, &mut visit,
-                    );
-                } else {
-                    grid::for_each_candidate_range::<false>(
-                        grid, starts, &mut cache, i, cell, &mut visit,
-                    );
-                }
-                counts.push((list.len() - before) as u32);
-            }
-            (list, counts)
-        };
-        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..chunks).into_par_iter().map(scan).collect();
         self.half = half;
-        self.offsets.clear();
-        self.offsets.reserve_exact(n + 1);
-        self.neighbours.clear();
-        self.neighbours
-            .reserve_exact(parts.iter().map(|p| p.0.len()).sum::<usize>());
-        let mut at = 0u32;
-        self.offsets.push(0);
-        for (list, counts) in &parts {
-            for &c in counts {
-                at += c;
-                self.offsets.push(at);
-            }
-            self.neighbours.extend_from_slice(list);
+        self.blocks.resize_with(chunks, Vec::new);
+        self.blocks.truncate(chunks);
+        self.offsets.resize(n + chunks, 0);
+        self.offsets.truncate(n + chunks);
+        // Block c's offsets are entries `c * (BUILD_CHUNK + 1)..` (its rows plus one).
+        let mut offset_parts: Vec<&mut [u32]> = Vec::with_capacity(chunks);
+        let mut rest = &mut self.offsets[..];
+        for c in 0..chunks {
+            let rows = ((c + 1) * BUILD_CHUNK).min(n) - c * BUILD_CHUNK;
+            let (head, tail) = rest.split_at_mut(rows + 1);
+            offset_parts.push(head);
+            rest = tail;
         }
+        self.blocks
+            .par_iter_mut()
+            .zip(offset_parts.into_par_iter())
+            .enumerate()
+            .for_each(|(c, (list, offsets))| {
+                let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
+                let mut cache = NeighbourRanges::empty();
+                list.clear();
+                if list.capacity() == 0 {
+                    // A first guess: the list grows from it, then keeps its size.
+                    list.reserve((hi - lo) * 16);
+                }
+                offsets[0] = 0;
+                for (row, i) in (lo..hi).enumerate() {
+                    let oi = order[i] as usize;
+                    let p = position(oi);
+                    let mut visit = |s: usize, e: usize| {
+                        for (j, &oj) in order.iter().enumerate().take(e).skip(s) {
+                            if j == i {
+                                continue;
+                            }
+                            let oj = oj as usize;
+                            let q = position(oj);
+                            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && keep(oi, oj) {
+                                list.push(oj as u32);
+                            }
+                        }
+                    };
+                    let cell = grid.cell_of(p);
+                    if half {
+                        grid::for_each_candidate_range::<true>(
+                            grid, starts, &mut cache, i, cell, &mut visit,
+                        );
+                    } else {
+                        grid::for_each_candidate_range::<false>(
+                            grid, starts, &mut cache, i, cell, &mut visit,
+                        );
+                    }
+                    offsets[row + 1] = list.len() as u32;
+                }
+            });
         self.place.resize(n, 0);
         for (s, &o) in order.iter().enumerate() {
             self.place[o as usize] = s as u32;
@@ -135,7 +146,9 @@ impl NeighbourList {
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
         let r = self.place[i] as usize;
-        &self.neighbours[self.offsets[r] as usize..self.offsets[r + 1] as usize]
+        let b = r / BUILD_CHUNK;
+        let at = r + b;
+        &self.blocks[b][self.offsets[at] as usize..self.offsets[at + 1] as usize]
     }
 
     /// Whether each unordered pair is listed once (`j > i`).
@@ -145,17 +158,20 @@ impl NeighbourList {
 
     /// Listed candidates in all.
     pub fn len(&self) -> usize {
-        self.neighbours.len()
+        self.blocks.iter().map(Vec::len).sum()
     }
 
     /// Whether nothing is listed.
     pub fn is_empty(&self) -> bool {
-        self.neighbours.is_empty()
+        self.len() == 0
     }
 
-    /// Bytes held (capacity of both arrays).
+    /// Bytes held (capacity of every array).
     pub fn bytes(&self) -> usize {
-        (self.offsets.capacity() + self.neighbours.capacity() + self.place.capacity()) * 4
+        (self.offsets.capacity()
+            + self.place.capacity()
+            + self.blocks.iter().map(Vec::capacity).sum::<usize>())
+            * 4
     }
 }
 

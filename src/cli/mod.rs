@@ -775,20 +775,25 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let opts = options(&args.sim);
     let est = crate::backend::memory::memory_estimate(&world, &opts);
     let parts = crate::backend::memory::cpu_parts(&world, &opts);
+    let phases = crate::backend::memory::cpu_phases(&world, &opts);
     println!(
-        "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed; \
-         a particle's substeps: state {}, scratch {}, Verlet list {} (+{} while rebuilt), world {}, frame in flight {}); \
-         up to {:.1} MB more while the disk falls behind (the writer's queue)",
+        "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed); \
+         a particle: substeps {} (state {}, scratch {}, Verlet list {}, world {}, frame in flight {}), \
+         a frame's end {} (snapshot and its conversion {}), start {}; \
+         up to {:.1} MB more while the disk falls behind (the writer's queue and the frame being written)",
         est.total() as f64 / 1e6,
         est.per_particle,
         est.fixed as f64 / 1e6,
+        phases.substeps,
         parts.state,
         parts.scratch,
         parts.list,
-        parts.list_build,
         parts.world,
         parts.frame,
-        crate::backend::memory::writer_queue_bytes(world.particle_count()) as f64 / 1e6
+        phases.frame_end,
+        crate::backend::memory::SNAPSHOT_PEAK_PER_PARTICLE,
+        phases.start,
+        crate::backend::memory::slow_disk_bytes(world.particle_count()) as f64 / 1e6
     );
     // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
     // against the device's limits when the solver starts; the run's peak adds the host
