@@ -521,3 +521,21 @@ fn body_grid_contacts_match_the_solver_grid() {
     }
     assert!(cpu.states()[0].linear_velocity[0] < 1.0, "no impulse on a");
 }
+
+/// A frame record built by consuming a snapshot (the run loop's way, freeing the
+/// snapshot block by block) equals the one built from a borrowed snapshot: four fluids
+/// and two objects (fig501), after a frame of motion.
+#[test]
+fn frame_from_an_owned_snapshot_equals_the_borrowed_one() {
+    use softsub::output::FrameRecord;
+    let scene = softsub::scene::load_scene(Path::new("scenes/fig501-interactions.scene")).unwrap();
+    let world = World::from_scene(scene, WorldOptions::default()).unwrap();
+    let mut solver = CpuSolver::<f32>::new(world, SolverOptions::default());
+    solver.step_frame(1).unwrap();
+    let s = solver.snapshot_now(1).unwrap();
+    let borrowed = FrameRecord::from_snapshot(&s, solver.world());
+    let owned = FrameRecord::from_snapshot_owned(s, solver.world());
+    assert_eq!(owned.fluids.len(), 4);
+    assert_eq!(owned.objects.len(), 2);
+    assert_eq!(owned, borrowed);
+}

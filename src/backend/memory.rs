@@ -109,8 +109,8 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
 /// - the substeps: every part of [`cpu_parts`] at once;
 /// - a recorded frame's end: the state, the list with its reference positions (the
 ///   substep's other scratch is freed first, `CpuSolver::request_snapshot`), the entity
-///   index, the snapshot (48: `f64` positions and velocities, by id) and its conversion
-///   into the `f32` frame record (12 more at once: [`SNAPSHOT_PEAK_PER_PARTICLE`]). The
+///   index, and the snapshot (48: `f64` positions and velocities, by id) turning into
+///   the `f32` frame record ([`SNAPSHOT_PEAK_PER_PARTICLE`]). The
 ///   frame's run state is streamed to its file a piece at a time afterwards
 ///   ([`crate::run::simulate_long`]) and adds nothing;
 /// - the start: the state without scratch, the entity index, the frame-0 snapshot
@@ -157,10 +157,10 @@ pub fn cpu_phases(world: &World, options: &SolverOptions) -> CpuPhases {
     }
 }
 
-/// A snapshot (`f64` positions and velocities, 48 bytes a particle) and the part of
-/// its `f32` frame record converted while it is freed (12): the most a frame's
-/// hand-over holds at once (`FrameRecord::from_snapshot_owned`).
-pub const SNAPSHOT_PEAK_PER_PARTICLE: usize = 48 + 12;
+/// A snapshot (`f64` positions and velocities, 48 bytes a particle): the most a frame's
+/// hand-over holds at once, since its conversion into the `f32` frame record frees
+/// it block by block as it fills the record (`FrameRecord::from_snapshot_owned`).
+pub const SNAPSHOT_PEAK_PER_PARTICLE: usize = 48;
 
 /// The most a run holds beyond [`memory_estimate`] while the disk is slower than the
 /// solver: the writer's queue ([`writer_queue_bytes`]) and the frame being written.
@@ -194,9 +194,11 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
 }
 
 /// Host memory of a GPU run beyond the device buffers, a particle: the world's entity
-/// index (4), the f64 snapshot read back from the staging buffer (48), its conversion
-/// to f32 (12) and one frame in flight to the writer (24).
-pub const GPU_HOST_PER_PARTICLE: usize = 4 + 48 + 12 + 24;
+/// index (4) and, at a frame's end, the `f64` snapshot read back from the staging
+/// buffer turning into the frame record ([`SNAPSHOT_PEAK_PER_PARTICLE`]); during the
+/// substeps only the frame in flight to the writer (24) is held, less. Frames held
+/// while the disk is slower than the GPU are [`slow_disk_bytes`], as on the CPU.
+pub const GPU_HOST_PER_PARTICLE: usize = 4 + SNAPSHOT_PEAK_PER_PARTICLE;
 
 /// The driver's own resident memory on lavapipe (the software Vulkan driver, LLVM
 /// included), measured: 80 MiB. A hardware driver's differs.
@@ -205,9 +207,8 @@ pub const LAVAPIPE_RUNTIME_BYTES: usize = 80 << 20;
 /// The peak of a GPU `softsub run`, recording on, with device memory counted as host
 /// memory (as on lavapipe): the buffer plan ([`BufferPlan`](crate::backend::gpu::buffers::BufferPlan),
 /// what the solver allocates, staging for snapshots included) plus
-/// [`GPU_HOST_PER_PARTICLE`] plus [`LAVAPIPE_RUNTIME_BYTES`]. Measured on lavapipe
-/// (2-core container, `.sim` + `.pdc`): 103 823 particles 113.6 MB (estimate 112.3),
-/// 1 030 301 particles 360.7 MB (estimate 364.3).
+/// [`GPU_HOST_PER_PARTICLE`] plus [`LAVAPIPE_RUNTIME_BYTES`]. Measured figures: the
+/// README ("Memory of large runs"); `tests/memory.rs` compares them.
 pub fn gpu_memory_estimate(world: &World) -> MemoryEstimate {
     let plan = crate::backend::gpu::buffers::BufferPlan::of(world);
     let n = world.particle_count();

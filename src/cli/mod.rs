@@ -779,7 +779,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     println!(
         "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed); \
          a particle: substeps {} (state {}, scratch {}, Verlet list {}, world {}, frame in flight {}), \
-         a frame's end {} (snapshot and its conversion {}), start {}; \
+         a frame's end {} (the snapshot turning into the frame record {}), start {}; \
          up to {:.1} MB more while the disk falls behind (the writer's queue and the frame being written)",
         est.total() as f64 / 1e6,
         est.per_particle,

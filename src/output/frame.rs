@@ -51,16 +51,16 @@ pub struct ObjectFrame {
 }
 
 impl FrameRecord {
-    /// [`from_snapshot`](Self::from_snapshot), consuming the snapshot: its f64 positions
-    /// (24 bytes a particle) are freed once converted, before the velocities are
-    /// converted, so the conversion holds at most 48 + 12 bytes a particle at once
-    /// instead of 48 + 24 (part of the run's peak, see [`crate::backend::memory`]).
+    /// [`from_snapshot`](Self::from_snapshot), consuming the snapshot: its `f64` arrays
+    /// are converted from the end, a block at a time, each block's memory returned as
+    /// soon as it is converted ([`convert_freeing`]), so the conversion never holds
+    /// more than the snapshot's 48 bytes a particle (plus one block) at once (part of
+    /// the run's peak, see [`crate::backend::memory`]).
     pub fn from_snapshot_owned(snapshot: Snapshot, world: &World) -> FrameRecord {
-        let f32x3 = |v: &[f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
         let Snapshot {
             frame,
-            positions,
-            velocities,
+            mut positions,
+            mut velocities,
             bodies,
         } = snapshot;
         let fluids: Vec<_> = world
@@ -68,20 +68,23 @@ impl FrameRecord {
             .iter()
             .filter(|e| e.kind == EntityKind::Fluid)
             .collect();
-        let range = |e: &crate::world::Entity| e.first as usize..(e.first + e.count) as usize;
-        let mut pos: Vec<Vec<[f32; 3]>> = fluids
-            .iter()
-            .map(|e| positions[range(e)].iter().map(f32x3).collect())
-            .collect();
-        drop(positions);
-        let mut vel: Vec<Vec<[f32; 3]>> = fluids
-            .iter()
-            .map(|e| velocities[range(e)].iter().map(f32x3).collect())
-            .collect();
-        drop(velocities);
+        // Fluids come first and in order (`World::entities`): the last fluid's range
+        // is the tail once the objects' particles are dropped.
+        let convert = |all: &mut Vec<[f64; 3]>| -> Vec<Vec<[f32; 3]>> {
+            let mut out: Vec<Vec<[f32; 3]>> = vec![Vec::new(); fluids.len()];
+            for (k, e) in fluids.iter().enumerate().rev() {
+                let end = ((e.first + e.count) as usize).min(all.len());
+                all.truncate(end);
+                out[k] = convert_freeing(all, (e.first as usize).min(end));
+            }
+            *all = Vec::new();
+            out
+        };
+        let pos = convert(&mut positions);
+        let vel = convert(&mut velocities);
         let fluids = fluids
             .iter()
-            .zip(pos.drain(..).zip(vel.drain(..)))
+            .zip(pos.into_iter().zip(vel))
             .map(|(e, (positions, velocities))| FluidFrame {
                 name: e.name.clone(),
                 positions,
@@ -140,6 +143,31 @@ impl FrameRecord {
     }
 }
 
+/// Elements converted between two releases of [`convert_freeing`]'s source: 65 536
+/// (1.5 MiB of `f64` triples).
+const CONVERT_BLOCK: usize = 1 << 16;
+
+/// Converts `src[start..]` to `f32` and removes it from `src`, from the end a block at a
+/// time, shrinking `src`'s allocation after each block so that its memory goes back to
+/// the allocator (and, for large arrays, the system) while the `f32` copy fills. The
+/// copy starts as zeroed memory, which the system maps only where it is written.
+pub fn convert_freeing(src: &mut Vec<[f64; 3]>, start: usize) -> Vec<[f32; 3]> {
+    let start = start.min(src.len());
+    let n = src.len() - start;
+    let mut out = vec![[0.0f32; 3]; n];
+    let mut end = src.len();
+    while end > start {
+        let lo = end.saturating_sub(CONVERT_BLOCK).max(start);
+        for (o, v) in out[lo - start..end - start].iter_mut().zip(&src[lo..end]) {
+            *o = [v[0] as f32, v[1] as f32, v[2] as f32];
+        }
+        src.truncate(lo);
+        src.shrink_to_fit();
+        end = lo;
+    }
+    out
+}
+
 /// One [`ObjectFrame`] per body of `world`, where `bodies` says it is.
 fn object_frames(
     world: &World,
@@ -157,4 +185,29 @@ fn object_frames(
             filename: object_mesh_filename(&world.scene.name, &b.body.name),
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::convert_freeing;
+
+    #[test]
+    fn convert_freeing_converts_the_tail_and_removes_it() {
+        for (n, start) in [(0, 0), (1, 0), (5, 2), (70_001, 3), (200_000, 131_073)] {
+            let src: Vec<[f64; 3]> = (0..n)
+                .map(|i| [i as f64 * 0.5, -(i as f64), 1.0 / (i as f64 + 1.0)])
+                .collect();
+            let mut v = src.clone();
+            let out = convert_freeing(&mut v, start);
+            assert_eq!(v, src[..start], "n {n} start {start}: the head stays");
+            assert_eq!(out.len(), n - start);
+            for (o, s) in out.iter().zip(&src[start..]) {
+                assert_eq!(
+                    *o,
+                    [s[0] as f32, s[1] as f32, s[2] as f32],
+                    "n {n} start {start}"
+                );
+            }
+        }
+    }
 }
