@@ -5,7 +5,9 @@
 //! - `cpu_pass/<pass>/100k`: sort (hash + count + prefix sum + scatter), forces,
 //!   integrate, readback (a snapshot by id);
 //! - `gpu_pass` (printed): the GPU substep pass by pass, one submission each, and the
-//!   readback of a frame (request + wait), on the first adapter;
+//!   readback of a frame (request + wait), on the first adapter, for the shared block
+//!   and the LAMMPS comparison's lattice (`benches/lattice-100k.scene`); a substep
+//!   without a rebuild of the Verlet list and one with (forced);
 //! - `scaling/<backend>/N`: one whole substep for N = 10k … 2M (GPU up to
 //!   `SOFTSUB_BENCH_MAX`, default 100k: lavapipe is slow);
 //! - `specialise/<case>`: the forces pass at 100k with and without viscosity, one fluid
@@ -59,35 +61,65 @@ fn gpu_passes(_c: &mut Criterion) {
         eprintln!("gpu_pass: no GPU adapter, skipped");
         return;
     };
+    let adapter = ctx.adapter.clone();
+    drop(ctx);
+    for (what, w) in [
+        ("block", world(block_scene(100_000))),
+        ("lattice", common::lattice_world(0.0)),
+    ] {
+        gpu_profile(&adapter, what, w);
+    }
+}
+
+/// Prints the best of 5 of each pass of one substep of `w` (and of the readback).
+fn gpu_profile(adapter: &wgpu::Adapter, what: &str, w: World) {
+    let Ok(ctx) = GpuContext::from_adapter(adapter.clone()) else {
+        return;
+    };
     let name = ctx.info.name.clone();
-    let w = world(block_scene(100_000));
     let n = w.particle_count();
     let Ok(mut gpu) = GpuSolver::new(ctx, w, SolverOptions::default()) else {
         return;
     };
-    let mut best: Vec<(&'static str, Duration)> = Vec::new();
-    for _ in 0..5 {
-        let passes = gpu.profile_substep().expect("profile");
-        if best.is_empty() {
-            best = passes;
-        } else {
-            for (b, p) in best.iter_mut().zip(passes) {
-                b.1 = b.1.min(p.1);
+    // The first substep builds the list (where it runs): the best of 5 later ones
+    // times the substep without a rebuild, the best of 3 forced ones with it.
+    gpu.profile_substep().expect("profile");
+    let best_of = |gpu: &mut GpuSolver, k: usize, rebuild: bool| {
+        let mut best: Vec<(&'static str, Duration)> = Vec::new();
+        for _ in 0..k {
+            if rebuild {
+                gpu.force_rebuild();
+            }
+            let passes = gpu.profile_substep().expect("profile");
+            if best.is_empty() {
+                best = passes;
+            } else {
+                for (b, p) in best.iter_mut().zip(passes) {
+                    b.1 = b.1.min(p.1);
+                }
             }
         }
-    }
+        best
+    };
+    let best = best_of(&mut gpu, 5, false);
+    let rebuilt = best_of(&mut gpu, 3, true);
     let mut readback = Duration::MAX;
     for f in 0..5 {
         let t = Instant::now();
         gpu.snapshot_now(f).expect("snapshot");
         readback = readback.min(t.elapsed());
     }
-    eprintln!("gpu_pass on {name}, {n} particles, best of 5, one submission per pass:");
-    for (pass, t) in &best {
-        eprintln!("  {pass:>10}: {:>9.3} ms", t.as_secs_f64() * 1e3);
+    eprintln!("gpu_pass on {name}, {what}, {n} particles, best of 5, one submission per pass:");
+    eprintln!("  {:>12}  {:>9}  {:>12}", "pass", "substep", "with rebuild");
+    for ((pass, t), (_, r)) in best.iter().zip(&rebuilt) {
+        eprintln!(
+            "  {pass:>12}: {:>9.3}  {:>9.3} ms",
+            t.as_secs_f64() * 1e3,
+            r.as_secs_f64() * 1e3
+        );
     }
     eprintln!(
-        "  {:>10}: {:>9.3} ms",
+        "  {:>12}: {:>9.3} ms",
         "readback",
         readback.as_secs_f64() * 1e3
     );

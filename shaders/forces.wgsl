@@ -7,6 +7,15 @@
 // constants and `common.wgsl`. Specialised by override constants: MULTI (more than
 // one entity: look rules up), VISC (a viscosity term), DAMP (a damping term).
 // `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/gpu_layout.rs`).
+//
+// Two entry points share the pair evaluation (`pair_force`): `main` walks the 27 cells
+// of the world grid (`starts`; the path with dynamic bodies, which sorts every substep),
+// `listed` reads particle `i`'s candidates from the Verlet list of
+// `shaders/neighbours.wgsl` (`list[s * n + i]`, `list_count[i]` of them): every lane of
+// a uniform block runs the same trip count and a warp's loads are consecutive words.
+// A particle whose candidates overflowed the list's slots walks the 27 cells of the
+// LIST grid (`L`, `order`, `list_starts`) around its position at the build
+// (`ref_pos`) instead: no pair is ever dropped. `main` binds placeholders for the list.
 
 struct TableRef {
     offset: u32,
@@ -21,6 +30,13 @@ struct PairRule {
     damping: f32,
     cutoff2: f32,
     table: TableRef,
+}
+
+struct ListParams {
+    n: u32,
+    slots: u32,
+    rebuild2: f32,
+    radius2: f32,
 }
 
 override MULTI: bool = true;
@@ -39,6 +55,13 @@ const TAU: f32 = 6.28318530717958647692;
 @group(0) @binding(6) var<storage, read> rules: array<PairRule>;
 @group(0) @binding(7) var<storage, read> tables: array<f32>;
 @group(0) @binding(8) var<storage, read_write> force: array<vec4<f32>>;
+@group(0) @binding(9) var<uniform> L: SimParams;
+@group(0) @binding(10) var<uniform> Q: ListParams;
+@group(0) @binding(11) var<storage, read> list: array<u32>;
+@group(0) @binding(12) var<storage, read> list_count: array<u32>;
+@group(0) @binding(13) var<storage, read> ref_pos: array<vec4<f32>>;
+@group(0) @binding(14) var<storage, read> order: array<u32>;
+@group(0) @binding(15) var<storage, read> list_starts: array<u32>;
 
 // `forces::table_lookup`.
 fn table_lookup(t: TableRef, r: f32) -> f32 {
@@ -73,6 +96,48 @@ fn coincident_direction(id_i: u32, id_j: u32) -> vec3<f32> {
     return -d;
 }
 
+// What particle `i` (at `p`, velocity `vi`, entity `ei`, id `id_i`) feels from `j`:
+// the distance test against the largest cut-off (which also rejects a far particle
+// sharing a bucket through the periodic hash), the pair's rule (none, or beyond its
+// own cut-off: nothing), then the force. `rule0` is the one rule when !MULTI.
+fn pair_force(p: vec3<f32>, vi: vec3<f32>, ei: u32, id_i: u32, rule0: PairRule, j: u32) -> vec3<f32> {
+    let q = pos[j].xyz;
+    let d = q - p;
+    let r2 = dot(d, d);
+    if (!(r2 < P.max_cutoff2)) {
+        return vec3<f32>(0.0);
+    }
+    var rule: PairRule;
+    if (MULTI) {
+        rule = rules[ei * P.entity_count + ent[j]];
+    } else {
+        rule = rule0;
+    }
+    if (rule.function == NO_FUNCTION || !(r2 < rule.cutoff2)) {
+        return vec3<f32>(0.0);
+    }
+    let r = sqrt(r2);
+    var n: vec3<f32>;
+    if (r > 0.0) {
+        let inv = 1.0 / r;
+        n = d * inv;
+    } else {
+        n = coincident_direction(id_i, id[j]);
+    }
+    let f = table_lookup(rule.table, r);
+    var out = -f * n;
+    if (VISC || DAMP) {
+        let dv = vel[j].xyz - vi;
+        if (VISC) {
+            out = out + rule.viscosity * dv;
+        }
+        if (DAMP) {
+            out = out + (rule.damping * dot(dv, n)) * n;
+        }
+    }
+    return out;
+}
+
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) lid: u32) {
@@ -95,8 +160,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (!MULTI) {
         rule0 = rules[0];
     }
-    let max_cutoff2 = P.max_cutoff2;
-    let entity_count = P.entity_count;
     let c = cell_of(p, P.inv_cell);
     var sum = vec3<f32>(0.0);
     // The 27 cells as 9 rows along x. With the periodic hash (every axis at least 4
@@ -128,41 +191,62 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                     if (j == i) {
                         continue;
                     }
-                    let q = pos[j].xyz;
-                    let d = q - p;
-                    let r2 = dot(d, d);
-                    if (!(r2 < max_cutoff2)) {
-                        continue;
-                    }
-                    var rule: PairRule;
-                    if (MULTI) {
-                        rule = rules[ei * entity_count + ent[j]];
-                    } else {
-                        rule = rule0;
-                    }
-                    if (rule.function == NO_FUNCTION || !(r2 < rule.cutoff2)) {
-                        continue;
-                    }
-                    let r = sqrt(r2);
-                    var n: vec3<f32>;
-                    if (r > 0.0) {
-                        let inv = 1.0 / r;
-                        n = d * inv;
-                    } else {
-                        n = coincident_direction(id_i, id[j]);
-                    }
-                    let f = table_lookup(rule.table, r);
-                    var out = -f * n;
-                    if (VISC || DAMP) {
-                        let dv = vel[j].xyz - vi;
-                        if (VISC) {
-                            out = out + rule.viscosity * dv;
+                    sum = sum + pair_force(p, vi, ei, id_i, rule0, j);
+                }
+            }
+        }
+    }
+    force[i] = vec4<f32>(sum, 0.0);
+}
+
+// `bucket_of_cell` on the list grid `L`.
+fn list_bucket(c: vec3<i32>) -> u32 {
+    return (bitcast<u32>(c.x) & L.mask_x) | ((bitcast<u32>(c.y) & L.mask_y) << L.shift_y)
+        | ((bitcast<u32>(c.z) & L.mask_z) << L.shift_z);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+          @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= P.n) {
+        return;
+    }
+    let p = pos[i].xyz;
+    var vi = vec3<f32>(0.0);
+    if (VISC || DAMP) {
+        vi = vel[i].xyz;
+    }
+    var ei = 0u;
+    if (MULTI) {
+        ei = ent[i];
+    }
+    let id_i = id[i];
+    var rule0: PairRule;
+    if (!MULTI) {
+        rule0 = rules[0];
+    }
+    let n = P.n;
+    let count = list_count[i];
+    var sum = vec3<f32>(0.0);
+    if (count <= Q.slots) {
+        for (var s = 0u; s < count; s++) {
+            sum = sum + pair_force(p, vi, ei, id_i, rule0, list[s * n + i]);
+        }
+    } else {
+        // Overflow: every candidate of the 27 list-grid cells around the position at
+        // the build (they hold every particle within cut-off + skin of it then).
+        let c = cell_of(ref_pos[i].xyz, L.inv_cell);
+        for (var oz = -1; oz <= 1; oz++) {
+            for (var oy = -1; oy <= 1; oy++) {
+                for (var ox = -1; ox <= 1; ox++) {
+                    let b = list_bucket(vec3<i32>(c.x + ox, c.y + oy, c.z + oz));
+                    for (var k = list_starts[b]; k < list_starts[b + 1u]; k++) {
+                        let j = order[k];
+                        if (j != i) {
+                            sum = sum + pair_force(p, vi, ei, id_i, rule0, j);
                         }
-                        if (DAMP) {
-                            out = out + (rule.damping * dot(dv, n)) * n;
-                        }
                     }
-                    sum = sum + out;
                 }
             }
         }

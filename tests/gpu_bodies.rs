@@ -434,6 +434,8 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
         let mut want = vec!["hash", "prefix_sum", "scatter", "forces", "integrate"];
         if dynamic {
             want.push("bodies");
+        } else {
+            want.push("neighbours");
         }
         assert_eq!(modules, want, "{name}: one module per source");
         assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");

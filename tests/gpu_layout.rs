@@ -16,6 +16,7 @@
 use softsub::backend::gpu::bodies::{BodyRange, BodyTransform};
 use softsub::backend::gpu::kernel::{ALL_SHADERS, BindingKind, Shader};
 use softsub::backend::gpu::layout::{ScanParams, SimParams, WORKGROUP_SIZE};
+use softsub::backend::gpu::neighbours::ListParams;
 use softsub::model::forces::{PairRule, TableRef};
 use softsub::render::common::Globals;
 use std::collections::BTreeSet;
@@ -71,6 +72,7 @@ fn rust_layouts() -> Vec<RustLayout> {
         rust_layout!(PairRule, [function, viscosity, damping, cutoff2, table]),
         rust_layout!(BodyTransform, [r0, r1, r2, com, v, w]),
         rust_layout!(BodyRange, [first, count, _pad0, _pad1]),
+        rust_layout!(ListParams, [n, slots, rebuild2, radius2]),
     ]
 }
 

@@ -33,6 +33,8 @@ pub enum Usage {
     Uniform,
     /// Mapped for reading on the CPU; copied into.
     Staging,
+    /// Bound as storage (a kernel writes it) and read as indirect dispatch arguments.
+    Indirect,
 }
 
 impl Usage {
@@ -43,6 +45,7 @@ impl Usage {
             Usage::Storage => B::STORAGE | B::COPY_DST | B::COPY_SRC,
             Usage::Uniform => B::UNIFORM | B::COPY_DST,
             Usage::Staging => B::MAP_READ | B::COPY_DST,
+            Usage::Indirect => B::STORAGE | B::INDIRECT | B::COPY_DST | B::COPY_SRC,
         }
     }
 
@@ -51,7 +54,7 @@ impl Usage {
     pub fn padded(self, raw: u64) -> u64 {
         let unit = match self {
             Usage::Uniform => 16,
-            Usage::Storage | Usage::Staging => 4,
+            Usage::Storage | Usage::Staging | Usage::Indirect => 4,
         };
         raw.max(unit).next_multiple_of(unit)
     }
@@ -100,11 +103,17 @@ impl BufferPlan {
     /// Adds the per-level parameters and block sums of a prefix sum over `n` elements
     /// (`scan params {k}`, `scan block sums {k}`, level 0 first).
     pub fn add_scan(&mut self, n: u32) {
+        self.add_scan_named("scan", n);
+    }
+
+    /// [`Self::add_scan`] with the buffers named `{prefix} params {k}` and
+    /// `{prefix} block sums {k}` (a second scan of another length).
+    pub fn add_scan_named(&mut self, prefix: &str, n: u32) {
         for (k, len) in prefix_sum::level_lengths(n).into_iter().enumerate() {
             let blocks = prefix_sum::blocks_for(len) as u64;
             let params = std::mem::size_of::<super::layout::ScanParams>() as u64;
             self.add(
-                format!("scan params {k}"),
+                format!("{prefix} params {k}"),
                 "16 bytes",
                 Usage::Uniform,
                 0,
@@ -112,7 +121,7 @@ impl BufferPlan {
                 params,
             );
             self.add(
-                format!("scan block sums {k}"),
+                format!("{prefix} block sums {k}"),
                 "4 bytes × blocks of the level",
                 Usage::Storage,
                 0,
@@ -122,8 +131,19 @@ impl BufferPlan {
         }
     }
 
-    /// The buffers of `world` on the GPU backend.
+    /// The buffers of `world` on the GPU backend (with the Verlet list's
+    /// [`super::neighbours::list_slots`] where it runs).
     pub fn of(world: &World) -> BufferPlan {
+        let slots = if super::neighbours::uses_list(world) {
+            super::neighbours::list_slots(world)
+        } else {
+            0
+        };
+        BufferPlan::of_with_slots(world, slots)
+    }
+
+    /// [`Self::of`] with `slots` slots per particle in the list (where it runs).
+    pub fn of_with_slots(world: &World, slots: u32) -> BufferPlan {
         let n = world.particle_count() as u64;
         let buckets = world.grid.bucket_count as u64;
         let entities = world.entities.len() as u64;
@@ -184,6 +204,16 @@ impl BufferPlan {
             );
         }
         p.add_scan(world.grid.bucket_count + 1);
+        if super::neighbours::uses_list(world) {
+            super::neighbours::add_to_plan(&mut p, world, slots);
+        } else if !world.rules.functions.is_empty() {
+            // The force kernel's list bindings, unused by its cell walk.
+            let sim = std::mem::size_of::<SimParams>() as u64;
+            let lp = std::mem::size_of::<super::neighbours::ListParams>() as u64;
+            p.add("list params", "SimParams", Usage::Uniform, n, 0, sim);
+            p.add("list settings", "ListParams", Usage::Uniform, n, 0, lp);
+            p.add("list placeholder", "4 bytes", Usage::Storage, n, 0, 4);
+        }
         if world.has_dynamic_bodies() {
             let nb = world.bodies.len() as u64;
             p.add(
@@ -268,7 +298,7 @@ impl BufferPlan {
         for b in &self.buffers {
             let what = format!("`{}` ({})", b.name, b.rule);
             let binding = match b.usage {
-                Usage::Storage => Some((
+                Usage::Storage | Usage::Indirect => Some((
                     limits.max_storage_buffer_binding_size,
                     "max_storage_buffer_binding_size",
                 )),

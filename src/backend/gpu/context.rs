@@ -288,10 +288,22 @@ impl GpuContext {
         bg: &wgpu::BindGroup,
         n: u32,
     ) {
+        self.record_per_element_with(pass, pipeline, bg, n, &mut Direct);
+    }
+
+    /// [`Self::record_per_element`] through `d` (direct, or indirect from a buffer).
+    pub fn record_per_element_with(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        pipeline: &wgpu::ComputePipeline,
+        bg: &wgpu::BindGroup,
+        n: u32,
+        d: &mut impl Dispatch,
+    ) {
         let (x, y) = self.dispatch(super::layout::groups_for(n));
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        d.dispatch(pass, x, y);
     }
 
     /// Records one compute pass with `record` and submits it (tests, setup).
@@ -343,5 +355,22 @@ impl GpuContext {
         };
         staging.unmap();
         Ok(out)
+    }
+}
+
+/// How a recorded dispatch of `(x, y, 1)` workgroups is issued: [`Direct`], or from
+/// an indirect-arguments buffer (`super::neighbours::Indirect`, whose arguments a
+/// kernel writes on the device), or only listed (`super::neighbours::Collect`).
+pub trait Dispatch {
+    /// Issues (or lists) the dispatch of `(x, y, 1)` workgroups on `pass`.
+    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32);
+}
+
+/// Dispatches as given.
+pub struct Direct;
+
+impl Dispatch for Direct {
+    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32) {
+        pass.dispatch_workgroups(x, y, 1);
     }
 }

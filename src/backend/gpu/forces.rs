@@ -1,7 +1,12 @@
-//! Pass 5 on the GPU: forces gathered over the 27 neighbour cells
-//! (`shaders/forces.wgsl`), with the same sampled tables as the CPU. The pipeline is
-//! specialised to the scene: one entity → no rule lookup, no viscosity → no
-//! viscosity term, no damping → no damping term.
+//! Pass 5 on the GPU: forces gathered over the 27 neighbour cells, or over the Verlet
+//! list of [`super::neighbours`] (`shaders/forces.wgsl`, entry points `main` and
+//! `listed`), with the same sampled tables as the CPU. The pipelines are specialised
+//! to the scene: one entity → no rule lookup, no viscosity → no viscosity term, no
+//! damping → no damping term.
+//!
+//! Entry points: [`ForcesKernel`] ([`ForcesKernel::bind`] with [`ListBindings`],
+//! [`ForcesKernel::record`], [`ForcesKernel::record_listed`],
+//! [`ForcesKernel::run_alone`]), [`ForceSpec`].
 
 use super::GpuError;
 use super::context::GpuContext;
@@ -27,9 +32,62 @@ pub const SHADER: Shader = Shader {
         read("rules"),
         read("tables"),
         read_write("force"),
+        uniform("L"),
+        uniform("Q"),
+        read("list"),
+        read("list_count"),
+        read("ref_pos"),
+        read("order"),
+        read("list_starts"),
     ],
-    entry_points: &["main"],
+    entry_points: &["main", "listed"],
 };
+
+/// The list's buffers as the force kernel binds them (`L` the list grid's
+/// [`SimParams`], `Q` the [`super::neighbours::ListParams`]); for the cell walk alone,
+/// [`ListBindings::placeholders`].
+#[derive(Clone, Copy)]
+pub struct ListBindings<'a> {
+    pub l: &'a wgpu::Buffer,
+    pub q: &'a wgpu::Buffer,
+    pub list: &'a wgpu::Buffer,
+    pub list_count: &'a wgpu::Buffer,
+    pub ref_pos: &'a wgpu::Buffer,
+    pub order: &'a wgpu::Buffer,
+    pub list_starts: &'a wgpu::Buffer,
+}
+
+impl<'a> ListBindings<'a> {
+    /// The uniforms `l`, `q` and one `placeholder` storage buffer for every array
+    /// (the `main` entry point reads none of them).
+    pub fn placeholders(
+        l: &'a wgpu::Buffer,
+        q: &'a wgpu::Buffer,
+        placeholder: &'a wgpu::Buffer,
+    ) -> Self {
+        ListBindings {
+            l,
+            q,
+            list: placeholder,
+            list_count: placeholder,
+            ref_pos: placeholder,
+            order: placeholder,
+            list_starts: placeholder,
+        }
+    }
+
+    fn named(&self) -> [(&'static str, &'a wgpu::Buffer); 7] {
+        [
+            ("L", self.l),
+            ("Q", self.q),
+            ("list", self.list),
+            ("list_count", self.list_count),
+            ("ref_pos", self.ref_pos),
+            ("order", self.order),
+            ("list_starts", self.list_starts),
+        ]
+    }
+}
 
 /// What the force pipeline is specialised for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,6 +113,7 @@ impl ForceSpec {
 pub struct ForcesKernel {
     pub kernel: Kernel,
     pipeline: wgpu::ComputePipeline,
+    listed: wgpu::ComputePipeline,
     pub spec: ForceSpec,
 }
 
@@ -68,14 +127,16 @@ impl ForcesKernel {
             ("DAMP", b(spec.damping)),
         ];
         let pipeline = kernel.pipeline(ctx, "main", &constants)?;
+        let listed = kernel.pipeline(ctx, "listed", &constants)?;
         Ok(ForcesKernel {
             kernel,
             pipeline,
+            listed,
             spec,
         })
     }
 
-    /// Binds the force pass over the sorted `set`.
+    /// Binds the force pass over the sorted `set` (and the list's buffers).
     #[allow(clippy::too_many_arguments)]
     pub fn bind(
         &self,
@@ -86,6 +147,7 @@ impl ForcesKernel {
         rules: &wgpu::Buffer,
         tables: &wgpu::Buffer,
         force: &wgpu::Buffer,
+        list: ListBindings<'_>,
     ) -> Result<wgpu::BindGroup, GpuError> {
         let mut b = vec![
             ("P", params),
@@ -95,7 +157,19 @@ impl ForcesKernel {
             ("force", force),
         ];
         b.extend(set.bindings(ParticleSet::NAMES));
+        b.extend(list.named());
         self.kernel.bind(ctx, &b)
+    }
+
+    /// Records the forces from the Verlet list (`listed`) over `n` particles.
+    pub fn record_listed(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        n: u32,
+    ) {
+        ctx.record_per_element(pass, &self.listed, bg, n);
     }
 
     pub fn record(
@@ -132,7 +206,11 @@ impl ForcesKernel {
         let rb = ctx.storage_init("rules", cast_slice(rules));
         let tb = ctx.storage_init("tables", cast_slice(tables));
         let fb = ctx.storage("force", n as u64 * 16);
-        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb)?;
+        let lp = ctx.uniform("list params", bytemuck::bytes_of(params));
+        let lq = ctx.uniform("list settings", &[0u8; 16]);
+        let ph = ctx.storage("list placeholder", 4);
+        let list = ListBindings::placeholders(&lp, &lq, &ph);
+        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb, list)?;
         ctx.submit_pass(|pass| k.record(ctx, pass, &bg, n as u32));
         let bytes = ctx.read_back(&fb, n as u64 * 16)?;
         let v: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);

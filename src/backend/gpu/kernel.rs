@@ -92,11 +92,12 @@ pub struct Shader {
 pub const COMMON_SOURCE: &str = include_str!("../../../shaders/common.wgsl");
 
 /// Every kernel's shader, in pass order.
-pub const ALL_SHADERS: [&Shader; 6] = [
+pub const ALL_SHADERS: [&Shader; 7] = [
     &super::bodies::SHADER,
     &super::hash::SHADER,
     &super::prefix_sum::SHADER,
     &super::scatter::SHADER,
+    &super::neighbours::SHADER,
     &super::forces::SHADER,
     &super::integrate::SHADER,
 ];

@@ -29,6 +29,7 @@ pub mod hash;
 pub mod integrate;
 pub mod kernel;
 pub mod layout;
+pub mod neighbours;
 pub mod prefix_sum;
 pub mod scatter;
 pub mod solver;

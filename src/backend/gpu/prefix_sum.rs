@@ -85,6 +85,19 @@ impl PrefixSum {
         n: u32,
         buffers: &Buffers,
     ) -> Result<ScanPlan, GpuError> {
+        self.plan_named(ctx, data, n, buffers, "scan")
+    }
+
+    /// [`Self::plan`] on the level buffers [`BufferPlan::add_scan_named`]`(prefix, n)`
+    /// added (`{prefix} params {k}`, `{prefix} block sums {k}`).
+    pub fn plan_named(
+        &self,
+        ctx: &GpuContext,
+        data: &wgpu::Buffer,
+        n: u32,
+        buffers: &Buffers,
+        prefix: &str,
+    ) -> Result<ScanPlan, GpuError> {
         let mut levels = Vec::new();
         for (k, len) in level_lengths(n).into_iter().enumerate() {
             let params = ScanParams {
@@ -93,19 +106,19 @@ impl PrefixSum {
                 _pad1: 0,
                 _pad2: 0,
             };
-            let name = format!("scan params {k}");
+            let name = format!("{prefix} params {k}");
             buffers.write(ctx, &name, bytemuck::bytes_of(&params))?;
             let src = if k == 0 {
                 data
             } else {
-                buffers.get(&format!("scan block sums {}", k - 1))?
+                buffers.get(&format!("{prefix} block sums {}", k - 1))?
             };
             let bg = self.kernel.bind(
                 ctx,
                 &[
                     ("S", buffers.get(&name)?),
                     ("data", src),
-                    ("sums", buffers.get(&format!("scan block sums {k}"))?),
+                    ("sums", buffers.get(&format!("{prefix} block sums {k}"))?),
                 ],
             )?;
             levels.push((len, bg));
@@ -115,18 +128,30 @@ impl PrefixSum {
 
     /// Records the whole scan: scan every level bottom-up, add back top-down.
     pub fn record(&self, ctx: &GpuContext, pass: &mut wgpu::ComputePass<'_>, plan: &ScanPlan) {
+        self.record_with(ctx, pass, plan, &mut super::context::Direct);
+    }
+
+    /// [`Self::record`] through the dispatcher `d` (one dispatch per level and per
+    /// add-back).
+    pub fn record_with(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        plan: &ScanPlan,
+        d: &mut impl super::context::Dispatch,
+    ) {
         pass.set_pipeline(&self.scan);
         for (n, bg) in &plan.levels {
             let (x, y) = ctx.dispatch(blocks_for(*n));
             pass.set_bind_group(0, bg, &[]);
-            pass.dispatch_workgroups(x, y, 1);
+            d.dispatch(pass, x, y);
         }
         if plan.levels.len() > 1 {
             pass.set_pipeline(&self.add);
             for (n, bg) in plan.levels[..plan.levels.len() - 1].iter().rev() {
                 let (x, y) = ctx.dispatch(groups_for(*n));
                 pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups(x, y, 1);
+                d.dispatch(pass, x, y);
             }
         }
     }

@@ -132,7 +132,19 @@ impl ScatterKernel {
         bg: &wgpu::BindGroup,
         n: u32,
     ) {
-        ctx.record_per_element(pass, &self.pipeline, bg, n);
+        self.record_with(ctx, pass, bg, n, &mut super::context::Direct);
+    }
+
+    /// [`Self::record`] through the dispatcher `d`.
+    pub fn record_with(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        n: u32,
+        d: &mut impl super::context::Dispatch,
+    ) {
+        ctx.record_per_element_with(pass, &self.pipeline, bg, n, d);
     }
 
     /// For conformance tests: scatters ids `0..n` (with keys, slots and the bucket

@@ -13,10 +13,11 @@
 use super::bodies::GpuBodies;
 use super::buffers::BufferPlan;
 use super::context::GpuContext;
-use super::forces::{ForceSpec, ForcesKernel};
+use super::forces::{ForceSpec, ForcesKernel, ListBindings};
 use super::hash::HashKernel;
 use super::integrate::IntegrateKernel;
 use super::layout::SimParams;
+use super::neighbours::{Collect, Indirect, NeighboursKernel, Step};
 use super::prefix_sum::{PrefixSum, ScanPlan};
 use super::scatter::{ParticleSet, ScatterKernel};
 use super::{GpuError, sim_params, to_vec4};
@@ -41,7 +42,15 @@ pub enum Pass {
     PrefixSum,
     /// Move the current set into bucket order, into the other set.
     Scatter,
-    /// Forces on the sorted set.
+    /// The Verlet list: has a particle moved too far? Then the rebuild's indirect
+    /// dispatches get their sizes, else zero (on the device).
+    ListCheck,
+    /// The list's rebuild, first part (indirect): the world-grid sort into set 1, copied
+    /// back into set 0, and the list grid's sort of indices.
+    ListSort,
+    /// The list's rebuild, second part (indirect): the list itself.
+    ListBuild,
+    /// Forces on the sorted set (from the list where it runs).
     Forces,
     /// Euler and the walls, in place on the sorted set.
     Integrate,
@@ -51,13 +60,19 @@ pub enum Pass {
 
 impl Pass {
     /// The passes of a substep: the body passes only with dynamic bodies, the forces
-    /// only when the scene has force functions.
+    /// only when the scene has force functions; with forces and without dynamic
+    /// bodies, the Verlet list's passes instead of the per-substep sort
+    /// ([`super::neighbours::uses_list`]).
     pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
         let mut out = Vec::new();
         if bodies {
             out.push(Pass::BodiesPlace);
         }
-        out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
+        if forces && !bodies {
+            out.extend([Pass::ListCheck, Pass::ListSort, Pass::ListBuild]);
+        } else {
+            out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
+        }
         if forces {
             out.push(Pass::Forces);
         }
@@ -75,6 +90,9 @@ impl Pass {
             Pass::Hash => "hash+count",
             Pass::PrefixSum => "prefix sum",
             Pass::Scatter => "scatter",
+            Pass::ListCheck => "list check",
+            Pass::ListSort => "list sorts",
+            Pass::ListBuild => "list build",
             Pass::Forces => "forces",
             Pass::Integrate => "integrate",
             Pass::BodiesReduce => "bodies reduce+read",
@@ -130,6 +148,8 @@ pub struct GpuSolver {
     bg_integrate: [wgpu::BindGroup; 2],
     /// The dynamic bodies (`None` without: then nothing of them runs).
     bodies: Option<GpuBodies>,
+    /// The Verlet list (`None` where it does not run: then the sets alternate).
+    list: Option<GpuList>,
     /// Which set holds the current state.
     cur: usize,
     staging: [wgpu::Buffer; 2],
@@ -137,6 +157,157 @@ pub struct GpuSolver {
     pending: VecDeque<Pending>,
     ready: Vec<Snapshot>,
     in_flight: VecDeque<wgpu::SubmissionIndex>,
+}
+
+/// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]).
+struct GpuList {
+    kernel: NeighboursKernel,
+    /// Every list step but `decide` (`counts` = the world's bucket starts).
+    bg: wgpu::BindGroup,
+    /// `decide` (`args` = the indirect arguments).
+    bg_decide: wgpu::BindGroup,
+    /// `clear` of the list grid's counts.
+    bg_clear_list: wgpu::BindGroup,
+    /// The hash of set 1 on the list grid.
+    bg_hash: wgpu::BindGroup,
+    scan_plan: ScanPlan,
+    bg_forces: wgpu::BindGroup,
+    args: wgpu::Buffer,
+    flags: wgpu::Buffer,
+    list: wgpu::Buffer,
+    count: wgpu::Buffer,
+    list_buckets: u32,
+    slots: u32,
+    /// Dispatches of a rebuild (the last one is the build).
+    dispatches: u64,
+}
+
+impl GpuList {
+    /// The list's kernels and bind groups on the plan's `buffers` (set 0 the state,
+    /// set 1 the reference); writes its parameters and raises the rebuild flag (the
+    /// first substep builds).
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        ctx: &GpuContext,
+        world: &World,
+        buffers: &super::buffers::Buffers,
+        sets: &[ParticleSet; 2],
+        forces: &ForcesKernel,
+        slots: u32,
+        hash: &HashKernel,
+        scan: &PrefixSum,
+    ) -> Result<GpuList, GpuError> {
+        let b = |name: &str| buffers.get(name);
+        let lp = super::neighbours::list_sim_params(world);
+        let lq = super::neighbours::list_params(world, slots);
+        buffers.write(ctx, "list params", bytemuck::bytes_of(&lp))?;
+        buffers.write(ctx, "list settings", bytemuck::bytes_of(&lq))?;
+        let flags: [u32; 4] = [1, 0, 0, 0];
+        buffers.write(ctx, "list flags", bytemuck::cast_slice(&flags))?;
+        let kernel = NeighboursKernel::new(ctx)?;
+        let (s0, s1) = (&sets[0], &sets[1]);
+        let common = |args: &'static str, counts: &str, starts: &str| {
+            Ok::<_, GpuError>(vec![
+                ("P", b("list params")?),
+                ("Q", b("list settings")?),
+                ("pos", &s0.pos),
+                ("vel", &s0.vel),
+                ("ent", &s0.ent),
+                ("id", &s0.id),
+                ("ref_pos", &s1.pos),
+                ("ref_vel", &s1.vel),
+                ("ref_ent", &s1.ent),
+                ("ref_id", &s1.id),
+                ("keys", b("keys")?),
+                ("slots", b("slots")?),
+                ("list_starts", b(starts)?),
+                ("order", b("list order")?),
+                ("list", b("list")?),
+                ("list_count", b("list count")?),
+                ("rules", b("rules")?),
+                ("flags", b("list flags")?),
+                ("args", b(args)?),
+                ("args_full", b("list args full")?),
+                ("counts", b(counts)?),
+            ])
+        };
+        let bg = kernel.bind(
+            ctx,
+            &common("list scratch", "bucket starts", "list starts")?,
+        )?;
+        let bg_decide = kernel.bind(ctx, &common("list args", "bucket starts", "list starts")?)?;
+        let bg_clear_list = kernel.bind(
+            ctx,
+            &common("list scratch", "list starts", "list placeholder")?,
+        )?;
+        let bg_hash = hash.kernel.bind(
+            ctx,
+            &[
+                ("P", b("list params")?),
+                ("pos", &s1.pos),
+                ("keys", b("keys")?),
+                ("slots", b("slots")?),
+                ("counts", b("list starts")?),
+            ],
+        )?;
+        let list_buckets = lp.bucket_count;
+        let scan_plan = scan.plan_named(
+            ctx,
+            b("list starts")?,
+            list_buckets + 1,
+            buffers,
+            "list scan",
+        )?;
+        let lb = ListBindings {
+            l: b("list params")?,
+            q: b("list settings")?,
+            list: b("list")?,
+            list_count: b("list count")?,
+            ref_pos: &s1.pos,
+            order: b("list order")?,
+            list_starts: b("list starts")?,
+        };
+        let bg_forces = forces.bind(
+            ctx,
+            b("sim params")?,
+            s0,
+            b("bucket starts")?,
+            b("rules")?,
+            b("tables")?,
+            b("force")?,
+            lb,
+        )?;
+        Ok(GpuList {
+            kernel,
+            bg,
+            bg_decide,
+            bg_clear_list,
+            bg_hash,
+            scan_plan,
+            bg_forces,
+            args: b("list args")?.clone(),
+            flags: b("list flags")?.clone(),
+            list: b("list")?.clone(),
+            count: b("list count")?.clone(),
+            list_buckets,
+            slots,
+            dispatches: super::neighbours::rebuild_dispatches(
+                world.grid.bucket_count,
+                list_buckets,
+            ),
+        })
+    }
+}
+
+/// What the Verlet list has done so far ([`GpuSolver::list_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ListStats {
+    /// Slots per particle.
+    pub slots: u32,
+    /// Rebuilds so far (the first substep's included).
+    pub rebuilds: u32,
+    /// Particles with more candidates than slots at the last build.
+    pub overflowed: u32,
 }
 
 /// `[f(0)?, f(1)?]`: one value per particle set.
@@ -148,7 +319,23 @@ impl GpuSolver {
     /// Uploads `world` to the device of `ctx`: checks its [`BufferPlan`] against the
     /// device's limits, allocates it, uploads the state and builds the passes.
     pub fn new(ctx: GpuContext, world: World, options: SolverOptions) -> Result<Self, GpuError> {
-        let plan = BufferPlan::of(&world);
+        let slots = if super::neighbours::uses_list(&world) {
+            super::neighbours::list_slots(&world)
+        } else {
+            0
+        };
+        GpuSolver::with_list_slots(ctx, world, options, slots)
+    }
+
+    /// [`Self::new`] with `slots` slots per particle in the Verlet list (where it runs;
+    /// fewer than a scene needs makes the overflowing particles walk their cells).
+    pub fn with_list_slots(
+        ctx: GpuContext,
+        world: World,
+        options: SolverOptions,
+        list_slots: u32,
+    ) -> Result<Self, GpuError> {
+        let plan = BufferPlan::of_with_slots(&world, list_slots);
         plan.check_limits(&ctx.limits)?;
         let n = world.particle_count();
         let params = sim_params(&world);
@@ -229,11 +416,19 @@ impl GpuSolver {
             ("starts", starts),
         ];
         let bg_scatter = both(|s| scatter.bind(&ctx, sorting, &sets[s], &sets[1 - s]))?;
+        let listed = super::neighbours::uses_list(&world);
         let bg_forces = match &forces {
-            Some(k) => Some(both(|s| {
-                k.bind(&ctx, params_buf, &sets[s], starts, rules, tables, force)
-            })?),
-            None => None,
+            Some(k) if !listed => {
+                let ph = ListBindings::placeholders(
+                    b("list params")?,
+                    b("list settings")?,
+                    b("list placeholder")?,
+                );
+                Some(both(|s| {
+                    k.bind(&ctx, params_buf, &sets[s], starts, rules, tables, force, ph)
+                })?)
+            }
+            _ => None,
         };
         let bg_integrate = both(|s| {
             let set = &sets[s];
@@ -253,9 +448,15 @@ impl GpuSolver {
             None
         };
         let passes = Pass::list(bodies.is_some(), forces.is_some());
+        let list = match &forces {
+            Some(k) if listed => Some(GpuList::new(
+                &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan,
+            )?),
+            _ => None,
+        };
         let (starts, force) = (starts.clone(), force.clone());
         ctx.check()?;
-        Ok(GpuSolver {
+        let solver = GpuSolver {
             world,
             options,
             params,
@@ -275,6 +476,7 @@ impl GpuSolver {
             bg_forces,
             bg_integrate,
             bodies,
+            list,
             cur: 0,
             staging,
             busy: [false; 2],
@@ -283,7 +485,10 @@ impl GpuSolver {
             in_flight: VecDeque::new(),
             _buffers: buffers,
             ctx,
-        })
+        };
+        solver.plan_list_dispatches()?;
+        solver.ctx.check()?;
+        Ok(solver)
     }
 
     /// The device context.
@@ -316,7 +521,9 @@ impl GpuSolver {
     /// Records `pass` of a substep from set `cur` (the sorted state lands in
     /// `1 - cur`) into the compute pass `cp`.
     fn record(&self, pass: Pass, cp: &mut wgpu::ComputePass<'_>, cur: usize) {
-        let (ctx, n, next) = (&self.ctx, self.n, 1 - cur);
+        let (ctx, n) = (&self.ctx, self.n);
+        // With the list the state stays in set 0.
+        let next = if self.list.is_some() { 0 } else { 1 - cur };
         match pass {
             Pass::BodiesPlace => {
                 if let Some(b) = &self.bodies {
@@ -326,11 +533,16 @@ impl GpuSolver {
             Pass::Hash => self.hash.record(ctx, cp, &self.bg_hash[cur], n),
             Pass::PrefixSum => self.scan.record(ctx, cp, &self.scan_plan),
             Pass::Scatter => self.scatter.record(ctx, cp, &self.bg_scatter[cur], n),
-            Pass::Forces => {
-                if let (Some(k), Some(bg)) = (&self.forces, &self.bg_forces) {
-                    k.record(ctx, cp, &bg[next], n);
+            Pass::ListCheck | Pass::ListSort | Pass::ListBuild => {
+                if let Some(l) = &self.list {
+                    self.record_list(l, pass, cp);
                 }
             }
+            Pass::Forces => match (&self.forces, &self.bg_forces, &self.list) {
+                (Some(k), _, Some(l)) => k.record_listed(ctx, cp, &l.bg_forces, n),
+                (Some(k), Some(bg), None) => k.record(ctx, cp, &bg[next], n),
+                _ => {}
+            },
             Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate[next], n),
             Pass::BodiesReduce => {
                 if let Some(b) = &self.bodies {
@@ -338,6 +550,131 @@ impl GpuSolver {
                 }
             }
         }
+    }
+
+    /// Records the list's `pass` ([`Pass::ListCheck`], [`Pass::ListSort`],
+    /// [`Pass::ListBuild`]); the rebuild's dispatches read their sizes from the
+    /// indirect arguments `decide` wrote.
+    fn record_list(&self, l: &GpuList, pass: Pass, cp: &mut wgpu::ComputePass<'_>) {
+        let ctx = &self.ctx;
+        match pass {
+            Pass::ListCheck => {
+                l.kernel.record(
+                    ctx,
+                    cp,
+                    &l.bg,
+                    Step::Check,
+                    self.n,
+                    &mut super::context::Direct,
+                );
+                l.kernel.record_decide(cp, &l.bg_decide);
+            }
+            Pass::ListSort => {
+                let mut d = Indirect {
+                    args: &l.args,
+                    next: 0,
+                };
+                self.record_list_sort(l, cp, &mut d);
+            }
+            Pass::ListBuild => {
+                let mut d = Indirect {
+                    args: &l.args,
+                    next: 12 * (l.dispatches - 1),
+                };
+                l.kernel.record(ctx, cp, &l.bg, Step::Build, self.n, &mut d);
+            }
+            _ => {}
+        }
+    }
+
+    /// The rebuild's sorts through `d`: the world grid's (clear, hash, scan, scatter
+    /// into set 1), the copy back into set 0, the list grid's (clear, hash of set 1,
+    /// scan, place).
+    fn record_list_sort(
+        &self,
+        l: &GpuList,
+        cp: &mut wgpu::ComputePass<'_>,
+        d: &mut impl super::context::Dispatch,
+    ) {
+        let (ctx, n) = (&self.ctx, self.n);
+        let k = &l.kernel;
+        k.record(ctx, cp, &l.bg, Step::Clear, self.params.bucket_count + 1, d);
+        self.hash.record_with(ctx, cp, &self.bg_hash[0], n, d);
+        self.scan.record_with(ctx, cp, &self.scan_plan, d);
+        self.scatter.record_with(ctx, cp, &self.bg_scatter[0], n, d);
+        k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
+        k.record(
+            ctx,
+            cp,
+            &l.bg_clear_list,
+            Step::Clear,
+            l.list_buckets + 1,
+            d,
+        );
+        self.hash.record_with(ctx, cp, &l.bg_hash, n, d);
+        self.scan.record_with(ctx, cp, &l.scan_plan, d);
+        k.record(ctx, cp, &l.bg, Step::Place, n, d);
+    }
+
+    /// Fills the list's `list args full` with the rebuild's dispatch sizes, listed by
+    /// recording it once (never submitted) through [`Collect`].
+    fn plan_list_dispatches(&self) -> Result<(), GpuError> {
+        let Some(l) = &self.list else {
+            return Ok(());
+        };
+        let mut c = Collect::default();
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut cp = enc.begin_compute_pass(&Default::default());
+            self.record_list_sort(l, &mut cp, &mut c);
+            l.kernel
+                .record(&self.ctx, &mut cp, &l.bg, Step::Build, self.n, &mut c);
+        }
+        drop(enc);
+        if c.0.len() as u64 != 3 * l.dispatches {
+            return Err(GpuError::Validation(format!(
+                "the list's rebuild records {} dispatches, its plan {}",
+                c.0.len() / 3,
+                l.dispatches
+            )));
+        }
+        self._buffers
+            .write(&self.ctx, "list args full", bytemuck::cast_slice(&c.0))
+    }
+
+    /// Makes the next substep rebuild the Verlet list (nothing without one).
+    pub fn force_rebuild(&self) {
+        if let Some(l) = &self.list {
+            self.ctx
+                .queue
+                .write_buffer(&l.flags, 0, bytemuck::bytes_of(&1u32));
+        }
+    }
+
+    /// The list's counters (blocking; `None` where no list runs).
+    pub fn list_stats(&self) -> Result<Option<ListStats>, GpuError> {
+        let Some(l) = &self.list else {
+            return Ok(None);
+        };
+        let f = super::read_u32(&self.ctx, &l.flags, 3)?;
+        Ok(Some(ListStats {
+            slots: l.slots,
+            rebuilds: f[1],
+            overflowed: f[2],
+        }))
+    }
+
+    /// The list as built (blocking; for tests): `(slots, list, counts)`, slot `s` of
+    /// row `i` (the state's order) at `list[s * n + i]`, `counts[i]` candidates in all
+    /// (more than `slots` when it overflowed). `None` where no list runs.
+    pub fn read_list(&self) -> Result<Option<(u32, Vec<u32>, Vec<u32>)>, GpuError> {
+        let Some(l) = &self.list else {
+            return Ok(None);
+        };
+        let n = self.n as usize;
+        let list = super::read_u32(&self.ctx, &l.list, n * l.slots as usize)?;
+        let count = super::read_u32(&self.ctx, &l.count, n)?;
+        Ok(Some((l.slots, list, count)))
     }
 
     /// Records what `pass` needs on the encoder after its compute pass.
@@ -381,7 +718,7 @@ impl GpuSolver {
     /// sums): the sorted set becomes the current one, and the CPU rigid step runs.
     /// True when it ran.
     fn end_substep(&mut self, sums: &[crate::backend::rigid_pass::ForceTorque]) -> bool {
-        if self.n > 0 {
+        if self.n > 0 && self.list.is_none() {
             self.cur = 1 - self.cur;
         }
         match self.bodies.as_mut() {
@@ -521,7 +858,7 @@ impl GpuSolver {
             });
         for _ in 0..count {
             self.encode_substep(&mut enc, self.cur);
-            if self.n > 0 {
+            if self.n > 0 && self.list.is_none() {
                 self.cur = 1 - self.cur;
             }
         }

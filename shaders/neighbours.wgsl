@@ -1,0 +1,194 @@
+// The GPU Verlet neighbour list: candidates within the cut-off plus a skin, built from
+// a counting sort and reused across substeps while no particle has moved more than
+// half the skin; the device decides each rebuild (no read-back). CPU twin:
+// `src/backend/verlet.rs` (`NeighbourList::build`, `max_displacement2`). Owned by
+// `src/backend/gpu/neighbours.rs`; preceded by the generated constants and
+// `common.wgsl`. Here `P` is the LIST grid's parameters (cells of cut-off + skin);
+// `pos`/`vel`/`ent`/`id` are the current state (set 0), `ref_*` the state at the last
+// build in the same order (set 1: the sort's output, which nothing else writes).
+//
+// Entry points, in the order a substep runs them:
+// - `check`: any particle moved more than the rebuild distance (or NaN) → `flags[0]`;
+// - `decide` (one thread): the rebuild's indirect dispatches get their sizes
+//   (`args_full`) or zero, and the flag is cleared;
+// - (indirect, on a rebuild) `clear` the bucket counts, the world-grid sort into set 1,
+//   `copy_back` into set 0, `clear` + hash + scan on the list grid, `place` (the list
+//   grid's order), `build` (the list: slot `s` of particle `i` at `list[s * n + i]`,
+//   so the lanes of a warp read consecutive words).
+// `flags`: [0] rebuild wanted, [1] rebuilds so far, [2] particles whose candidates
+// overflowed the list's slots at the last build (the force pass walks their cells).
+
+struct TableRef {
+    offset: u32,
+    len: u32,
+    inv_dr: f32,
+    cutoff: f32,
+}
+
+struct PairRule {
+    function: u32,
+    viscosity: f32,
+    damping: f32,
+    cutoff2: f32,
+    table: TableRef,
+}
+
+struct ListParams {
+    n: u32,
+    slots: u32,
+    rebuild2: f32,
+    radius2: f32,
+}
+
+const NO_FUNCTION: u32 = 0xFFFFFFFFu;
+
+@group(0) @binding(0) var<uniform> P: SimParams;
+@group(0) @binding(1) var<uniform> Q: ListParams;
+@group(0) @binding(2) var<storage, read_write> pos: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> vel: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> ent: array<u32>;
+@group(0) @binding(5) var<storage, read_write> id: array<u32>;
+@group(0) @binding(6) var<storage, read> ref_pos: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read> ref_vel: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read> ref_ent: array<u32>;
+@group(0) @binding(9) var<storage, read> ref_id: array<u32>;
+@group(0) @binding(10) var<storage, read> keys: array<u32>;
+@group(0) @binding(11) var<storage, read> slots: array<u32>;
+@group(0) @binding(12) var<storage, read> list_starts: array<u32>;
+@group(0) @binding(13) var<storage, read_write> order: array<u32>;
+@group(0) @binding(14) var<storage, read_write> list: array<u32>;
+@group(0) @binding(15) var<storage, read_write> list_count: array<u32>;
+@group(0) @binding(16) var<storage, read> rules: array<PairRule>;
+@group(0) @binding(17) var<storage, read_write> flags: array<atomic<u32>>;
+@group(0) @binding(18) var<storage, read_write> args: array<u32>;
+@group(0) @binding(19) var<storage, read> args_full: array<u32>;
+@group(0) @binding(20) var<storage, read_write> counts: array<u32>;
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+         @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= Q.n) {
+        return;
+    }
+    let d = pos[i].xyz - ref_pos[i].xyz;
+    // `!(a <= b)` is also true for NaN: a diverged state always rebuilds.
+    if (!(dot(d, d) <= Q.rebuild2)) {
+        atomicStore(&flags[0], 1u);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn decide(@builtin(local_invocation_index) lid: u32) {
+    if (lid != 0u) {
+        return;
+    }
+    let rebuild = atomicLoad(&flags[0]) != 0u;
+    let len = arrayLength(&args_full);
+    for (var k = 0u; k < len; k++) {
+        args[k] = select(0u, args_full[k], rebuild);
+    }
+    if (rebuild) {
+        atomicAdd(&flags[1], 1u);
+        atomicStore(&flags[2], 0u);
+    }
+    atomicStore(&flags[0], 0u);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+         @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i < arrayLength(&counts)) {
+        counts[i] = 0u;
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn copy_back(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+             @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= Q.n) {
+        return;
+    }
+    pos[i] = ref_pos[i];
+    vel[i] = ref_vel[i];
+    ent[i] = ref_ent[i];
+    id[i] = ref_id[i];
+}
+
+// The list grid's scatter, of indices only: `order` lists the particles (indices of
+// the world-sorted state) bucket by bucket of the list grid.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn place(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+         @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= Q.n) {
+        return;
+    }
+    order[list_starts[keys[i]] + slots[i]] = i;
+}
+
+// Particle `i`'s candidates: every `j != i` within `radius` (cut-off + skin) of it at
+// the build, for which a rule is in force, over the 27 list-grid cells around it (as 9
+// rows of 3 consecutive buckets, or 3 single buckets where a row wraps the period, as in
+// `forces.wgsl`). The first `slots` are stored; `list_count` is the full count.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn build(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+         @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wid, nwg, lid);
+    if (i >= Q.n) {
+        return;
+    }
+    let p = ref_pos[i].xyz;
+    let row_of_rules = ref_ent[i] * P.entity_count;
+    let c = cell_of(p, P.inv_cell);
+    let x0 = c.x - 1;
+    let wraps = (bitcast<u32>(x0) & P.mask_x) + 2u > P.mask_x;
+    let n = Q.n;
+    let cap = Q.slots;
+    let radius2 = Q.radius2;
+    var count = 0u;
+    for (var oz = -1; oz <= 1; oz++) {
+        for (var oy = -1; oy <= 1; oy++) {
+            let b0 = bucket_of_cell(vec3<i32>(x0, c.y + oy, c.z + oz));
+            var segments = 1;
+            if (wraps) {
+                segments = 3;
+            }
+            for (var sgm = 0; sgm < segments; sgm++) {
+                var s: u32;
+                var e: u32;
+                if (wraps) {
+                    let b = bucket_of_cell(vec3<i32>(x0 + sgm, c.y + oy, c.z + oz));
+                    s = list_starts[b];
+                    e = list_starts[b + 1u];
+                } else {
+                    s = list_starts[b0];
+                    e = list_starts[b0 + 3u];
+                }
+                for (var k = s; k < e; k++) {
+                    let j = order[k];
+                    if (j == i) {
+                        continue;
+                    }
+                    let d = ref_pos[j].xyz - p;
+                    if (!(dot(d, d) < radius2)) {
+                        continue;
+                    }
+                    if (rules[row_of_rules + ref_ent[j]].function == NO_FUNCTION) {
+                        continue;
+                    }
+                    if (count < cap) {
+                        list[count * n + i] = j;
+                    }
+                    count++;
+                }
+            }
+        }
+    }
+    list_count[i] = count;
+    if (count > cap) {
+        atomicAdd(&flags[2], 1u);
+    }
+}

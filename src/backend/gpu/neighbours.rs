@@ -1,0 +1,299 @@
+//! The GPU Verlet neighbour list (`shaders/neighbours.wgsl`): the candidates of each
+//! particle within the cut-off plus a skin, in a fixed number of slots per particle,
+//! rebuilt on the device only when some particle has moved more than half the skin
+//! (the CPU twin is [`crate::backend::verlet`], same skin, same rebuild distance).
+//!
+//! Entry points: [`uses_list`] (which scenes run it: no dynamic bodies, some force),
+//! [`list_slots`] (slots per particle), [`add_to_plan`] (its buffers in the
+//! [`BufferPlan`]), [`NeighboursKernel`] (the pipelines and [`NeighboursKernel::bind`]),
+//! [`ListParams`] (mirrored in WGSL), the dispatchers [`Indirect`] and [`Collect`],
+//! [`rebuild_dispatches`].
+//!
+//! A substep with the list: `check` (moved too far, or NaN → flag) → `decide` (one
+//! thread writes the indirect arguments of the rebuild: their sizes, or zero) → the
+//! rebuild, every dispatch indirect: the world-grid counting sort into set 1 (so the
+//! bucket starts equal the CPU's), copied back into set 0, a second counting sort of
+//! indices on the list grid (cells of cut-off + skin), the list `build` → the forces
+//! from the list (`forces.wgsl` `listed`) → the integration in place. Set 0 always
+//! holds the state; set 1 keeps the state at the last build (the reference positions).
+//! No read-back: the device decides. A particle with more candidates than slots is
+//! counted (`flags[2]`) and its forces walk the list grid's cells instead, so no pair
+//! is dropped; the slots are chosen from the scene (a sample of its initial state, +25
+//! %) and capped so the list fits a 128 MiB binding (WebGPU's default, lavapipe's
+//! limit): at a million particles and more, fewer slots, more particles walk.
+
+use super::GpuError;
+use super::buffers::{BufferPlan, Usage};
+use super::context::{Dispatch, GpuContext};
+use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
+use super::layout::SimParams;
+use super::prefix_sum;
+use crate::world::World;
+use bytemuck::{Pod, Zeroable};
+
+/// `shaders/neighbours.wgsl`; `P` is the list grid's [`SimParams`].
+pub const SHADER: Shader = Shader {
+    name: "neighbours",
+    source: include_str!("../../../shaders/neighbours.wgsl"),
+    prelude: Prelude::Common,
+    constants: &[],
+    bindings: &[
+        uniform("P"),
+        uniform("Q"),
+        read_write("pos"),
+        read_write("vel"),
+        read_write("ent"),
+        read_write("id"),
+        read("ref_pos"),
+        read("ref_vel"),
+        read("ref_ent"),
+        read("ref_id"),
+        read("keys"),
+        read("slots"),
+        read("list_starts"),
+        read_write("order"),
+        read_write("list"),
+        read_write("list_count"),
+        read("rules"),
+        read_write("flags"),
+        read_write("args"),
+        read("args_full"),
+        read_write("counts"),
+    ],
+    entry_points: &["check", "decide", "clear", "copy_back", "place", "build"],
+};
+
+/// The list's settings. Mirrored in WGSL as `ListParams` (`neighbours.wgsl`,
+/// `forces.wgsl`), 16 bytes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct ListParams {
+    /// Number of particles.
+    pub n: u32,
+    /// Slots per particle (`list[s * n + i]`, `s < slots`).
+    pub slots: u32,
+    /// The rebuild distance squared (length²): `(REBUILD_MARGIN · skin / 2)²`.
+    pub rebuild2: f32,
+    /// The list's radius squared (length²): `(cut-off + skin)²`.
+    pub radius2: f32,
+}
+
+/// Most slots per particle.
+pub const MAX_SLOTS: u32 = 64;
+/// Fewest slots per particle chosen from a scene (unless the binding limit forces
+/// fewer).
+pub const MIN_SLOTS: u32 = 8;
+/// The largest list binding planned (bytes): WebGPU's default
+/// `max_storage_buffer_binding_size`, lavapipe's.
+pub const LIST_BINDING_BYTES: u64 = 128 << 20;
+/// Words of `list flags`: rebuild wanted, rebuilds so far, overflowed particles, unused.
+pub const FLAG_WORDS: u64 = 4;
+
+/// Whether the GPU solver of `world` runs the list: no dynamic bodies (their passes
+/// walk the per-substep sort) and some force function.
+pub fn uses_list(world: &World) -> bool {
+    !world.has_dynamic_bodies() && !world.rules.functions.is_empty()
+}
+
+/// Slots per particle for `world`: the mean candidates of a sample of its initial
+/// state ([`crate::backend::verlet::estimated_candidates`]) + 25 %, a multiple of 4
+/// within [`MIN_SLOTS`]..=[`MAX_SLOTS`], at most what fits [`LIST_BINDING_BYTES`]
+/// (possibly 0: then every particle walks the cells).
+pub fn list_slots(world: &World) -> u32 {
+    let est = crate::backend::verlet::estimated_candidates(world, false);
+    let want = ((est * 1.25).ceil().clamp(0.0, MAX_SLOTS as f64) as u32)
+        .next_multiple_of(4)
+        .clamp(MIN_SLOTS, MAX_SLOTS);
+    let n = world.particle_count().max(1) as u64;
+    let fit = (LIST_BINDING_BYTES / (4 * n)).min(MAX_SLOTS as u64) as u32;
+    want.min(fit)
+}
+
+/// The list's settings for `world` with `slots` slots.
+pub fn list_params(world: &World, slots: u32) -> ListParams {
+    let rc = world.rules.max_cutoff;
+    let skin = crate::backend::verlet::skin_of(rc);
+    let rebuild = crate::backend::verlet::REBUILD_MARGIN * skin / 2.0;
+    ListParams {
+        n: world.particle_count() as u32,
+        slots,
+        rebuild2: (rebuild * rebuild) as f32,
+        radius2: ((rc + skin) * (rc + skin)) as f32,
+    }
+}
+
+/// The world's [`SimParams`] on the list grid ([`crate::backend::verlet::list_grid`]).
+pub fn list_sim_params(world: &World) -> SimParams {
+    let g = crate::backend::verlet::list_grid(world);
+    let mut p = super::sim_params(world);
+    p.bucket_count = g.bucket_count;
+    p.mask_x = g.mask_x;
+    p.mask_y = g.mask_y;
+    p.mask_z = g.mask_z;
+    p.shift_y = g.shift_y;
+    p.shift_z = g.shift_z;
+    p.cell_size = g.cell_size();
+    p.inv_cell = g.inv_cell();
+    p
+}
+
+/// Dispatches of one rebuild over `world_buckets + 1` and `list_buckets + 1` bucket
+/// counts: clear, hash, scan, scatter, copy back, clear, hash, scan, place, build.
+pub fn rebuild_dispatches(world_buckets: u32, list_buckets: u32) -> u64 {
+    let scan = |n: u32| 2 * prefix_sum::level_lengths(n).len() as u64 - 1;
+    8 + scan(world_buckets + 1) + scan(list_buckets + 1)
+}
+
+/// Adds the list's buffers for `world` with `slots` slots to `p`.
+pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
+    let n = world.particle_count() as u64;
+    let lb = crate::backend::verlet::list_grid(world).bucket_count;
+    let sim = std::mem::size_of::<SimParams>() as u64;
+    let lp = std::mem::size_of::<ListParams>() as u64;
+    p.add("list params", "SimParams", Usage::Uniform, n, 0, sim);
+    p.add("list settings", "ListParams", Usage::Uniform, n, 0, lp);
+    p.add(
+        "list",
+        "4 bytes × slots × particles",
+        Usage::Storage,
+        n,
+        4 * slots as u64,
+        0,
+    );
+    p.add("list count", "4 bytes × particles", Usage::Storage, n, 4, 0);
+    p.add("list order", "4 bytes × particles", Usage::Storage, n, 4, 0);
+    p.add(
+        "list starts",
+        "4 bytes × (list buckets + 1)",
+        Usage::Storage,
+        n,
+        0,
+        (lb as u64 + 1) * 4,
+    );
+    p.add_scan_named("list scan", lb + 1);
+    p.add(
+        "list flags",
+        "16 bytes",
+        Usage::Storage,
+        n,
+        0,
+        FLAG_WORDS * 4,
+    );
+    let args = 12 * rebuild_dispatches(world.grid.bucket_count, lb);
+    p.add(
+        "list args",
+        "12 bytes × rebuild dispatches",
+        Usage::Indirect,
+        n,
+        0,
+        args,
+    );
+    p.add(
+        "list args full",
+        "12 bytes × rebuild dispatches",
+        Usage::Storage,
+        n,
+        0,
+        args,
+    );
+    p.add("list placeholder", "4 bytes", Usage::Storage, n, 0, 4);
+    p.add("list scratch", "4 bytes", Usage::Storage, n, 0, 4);
+}
+
+/// Issues each dispatch from the next 12 bytes of an indirect-arguments buffer.
+pub struct Indirect<'a> {
+    pub args: &'a wgpu::Buffer,
+    /// Byte offset of the next dispatch's arguments.
+    pub next: u64,
+}
+
+impl Dispatch for Indirect<'_> {
+    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, _x: u32, _y: u32) {
+        pass.dispatch_workgroups_indirect(self.args, self.next);
+        self.next += 12;
+    }
+}
+
+/// Lists each dispatch's `(x, y, 1)` instead of issuing it (the arguments
+/// [`Indirect`] will read, in the same order).
+#[derive(Default)]
+pub struct Collect(pub Vec<u32>);
+
+impl Dispatch for Collect {
+    fn dispatch(&mut self, _pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32) {
+        self.0.extend([x, y, 1]);
+    }
+}
+
+/// The list's pipelines.
+pub struct NeighboursKernel {
+    pub kernel: Kernel,
+    check: wgpu::ComputePipeline,
+    decide: wgpu::ComputePipeline,
+    clear: wgpu::ComputePipeline,
+    copy_back: wgpu::ComputePipeline,
+    place: wgpu::ComputePipeline,
+    build: wgpu::ComputePipeline,
+}
+
+/// One of the list's per-element entry points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    Check,
+    Clear,
+    CopyBack,
+    Place,
+    Build,
+}
+
+impl NeighboursKernel {
+    pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
+        let kernel = Kernel::new(ctx, &SHADER)?;
+        let p = |e: &str| kernel.pipeline(ctx, e, &[]);
+        Ok(NeighboursKernel {
+            check: p("check")?,
+            decide: p("decide")?,
+            clear: p("clear")?,
+            copy_back: p("copy_back")?,
+            place: p("place")?,
+            build: p("build")?,
+            kernel,
+        })
+    }
+
+    /// A bind group of every binding (by name).
+    pub fn bind(
+        &self,
+        ctx: &GpuContext,
+        buffers: &[(&str, &wgpu::Buffer)],
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        self.kernel.bind(ctx, buffers)
+    }
+
+    /// Records `step` over `n` elements through `d`.
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        step: Step,
+        n: u32,
+        d: &mut impl Dispatch,
+    ) {
+        let p = match step {
+            Step::Check => &self.check,
+            Step::Clear => &self.clear,
+            Step::CopyBack => &self.copy_back,
+            Step::Place => &self.place,
+            Step::Build => &self.build,
+        };
+        ctx.record_per_element_with(pass, p, bg, n, d);
+    }
+
+    /// Records `decide` (one workgroup, direct).
+    pub fn record_decide(&self, pass: &mut wgpu::ComputePass<'_>, bg: &wgpu::BindGroup) {
+        pass.set_pipeline(&self.decide);
+        pass.set_bind_group(0, bg, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+    }
+}
