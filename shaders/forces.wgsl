@@ -205,6 +205,44 @@ fn list_bucket(c: vec3<i32>) -> u32 {
         | ((bitcast<u32>(c.z) & L.mask_z) << L.shift_z);
 }
 
+// `pair_force` without a branch, for any pair not coincident: the lanes of a SIMD
+// group (a software GPU) or warp run the same instructions for every candidate, and a
+// candidate out of range or coincident adds an exact zero (`select`). Returns the
+// force in `xyz` and, in `w`, 1 where the pair is coincident and in range (then the
+// caller evaluates it with `pair_force`).
+fn pair_force_flat(p: vec3<f32>, vi: vec3<f32>, ei: u32, rule0: PairRule, j: u32) -> vec4<f32> {
+    let d = pos[j].xyz - p;
+    let r2 = dot(d, d);
+    var rule: PairRule;
+    if (MULTI) {
+        rule = rules[ei * P.entity_count + ent[j]];
+    } else {
+        rule = rule0;
+    }
+    let in_range = r2 < P.max_cutoff2 && rule.function != NO_FUNCTION && r2 < rule.cutoff2;
+    let r = sqrt(r2);
+    let n = d * select(0.0, 1.0 / r, r > 0.0);
+    let t = rule.table;
+    let x = r * t.inv_dr;
+    let k = min(u32(min(x, f32(t.len))), t.len - 2u);
+    let frac = x - f32(k);
+    let a = tables[t.offset + k];
+    let b = tables[t.offset + k + 1u];
+    let f = select(0.0, a + (b - a) * frac, r < t.cutoff);
+    var out = -f * n;
+    if (VISC || DAMP) {
+        let dv = vel[j].xyz - vi;
+        if (VISC) {
+            out = out + rule.viscosity * dv;
+        }
+        if (DAMP) {
+            out = out + (rule.damping * dot(dv, n)) * n;
+        }
+    }
+    let keep = in_range && r2 > 0.0;
+    return vec4<f32>(select(vec3<f32>(0.0), out, keep), select(0.0, 1.0, in_range && !(r2 > 0.0)));
+}
+
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
           @builtin(local_invocation_index) lid: u32) {
@@ -230,8 +268,21 @@ fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     let count = list_count[i];
     var sum = vec3<f32>(0.0);
     if (count <= Q.slots) {
+        var coincident = 0.0;
         for (var s = 0u; s < count; s++) {
-            sum = sum + pair_force(p, vi, ei, id_i, rule0, list[s * n + i]);
+            let f = pair_force_flat(p, vi, ei, rule0, list[s * n + i]);
+            sum = sum + f.xyz;
+            coincident = max(coincident, f.w);
+        }
+        // Coincident pairs (rare): a second pass over the list, whose trip count is 0
+        // unless this particle has one, adds them with their direction.
+        let again = select(0u, count, coincident > 0.0);
+        for (var s = 0u; s < again; s++) {
+            let j = list[s * n + i];
+            let d = pos[j].xyz - p;
+            if (dot(d, d) == 0.0) {
+                sum = sum + pair_force(p, vi, ei, id_i, rule0, j);
+            }
         }
     } else {
         // Overflow: every candidate of the 27 list-grid cells around the position at
