@@ -287,14 +287,27 @@ fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     } else {
         // Overflow: every candidate of the 27 list-grid cells around the position at
         // the build (they hold every particle within cut-off + skin of it then).
+        // Branch-free as above; a coincident pair (or the particle itself, at
+        // distance 0) marks the cell for a second, exact pass.
         let c = cell_of(ref_pos[i].xyz, L.inv_cell);
         for (var oz = -1; oz <= 1; oz++) {
             for (var oy = -1; oy <= 1; oy++) {
                 for (var ox = -1; ox <= 1; ox++) {
                     let b = list_bucket(vec3<i32>(c.x + ox, c.y + oy, c.z + oz));
-                    for (var k = list_starts[b]; k < list_starts[b + 1u]; k++) {
+                    let s = list_starts[b];
+                    let e = list_starts[b + 1u];
+                    var coincident = 0.0;
+                    for (var k = s; k < e; k++) {
                         let j = order[k];
-                        if (j != i) {
+                        let f = pair_force_flat(p, vi, ei, rule0, j);
+                        sum = sum + f.xyz;
+                        coincident = max(coincident, select(f.w, 0.0, j == i));
+                    }
+                    let again = select(s, e, coincident > 0.0);
+                    for (var k = s; k < again; k++) {
+                        let j = order[k];
+                        let d = pos[j].xyz - p;
+                        if (j != i && dot(d, d) == 0.0) {
                             sum = sum + pair_force(p, vi, ei, id_i, rule0, j);
                         }
                     }

@@ -42,6 +42,10 @@ struct ListParams {
 
 const NO_FUNCTION: u32 = 0xFFFFFFFFu;
 
+// More than one entity: look each pair's rule up (one entity: the one rule is in
+// force, the forces exist).
+override MULTI: bool = true;
+
 @group(0) @binding(0) var<uniform> P: SimParams;
 @group(0) @binding(1) var<uniform> Q: ListParams;
 @group(0) @binding(2) var<storage, read_write> pos: array<vec4<f32>>;
@@ -167,22 +171,19 @@ fn build(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
                     s = list_starts[b0];
                     e = list_starts[b0 + 3u];
                 }
+                // Branch-free but for the store (a software GPU runs both sides of a
+                // branch anyway).
                 for (var k = s; k < e; k++) {
                     let j = order[k];
-                    if (j == i) {
-                        continue;
-                    }
                     let d = ref_pos[j].xyz - p;
-                    if (!(dot(d, d) < radius2)) {
-                        continue;
+                    var keep = j != i && dot(d, d) < radius2;
+                    if (MULTI) {
+                        keep = keep && rules[row_of_rules + ref_ent[j]].function != NO_FUNCTION;
                     }
-                    if (rules[row_of_rules + ref_ent[j]].function == NO_FUNCTION) {
-                        continue;
-                    }
-                    if (count < cap) {
+                    if (keep && count < cap) {
                         list[count * n + i] = j;
                     }
-                    count++;
+                    count += select(0u, 1u, keep);
                 }
             }
         }

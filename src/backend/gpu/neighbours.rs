@@ -18,8 +18,8 @@
 //! holds the state; set 1 keeps the state at the last build (the reference positions).
 //! No read-back: the device decides. A particle with more candidates than slots is
 //! counted (`flags[2]`) and its forces walk the list grid's cells instead, so no pair
-//! is dropped; the slots are chosen from the scene (a sample of its initial state, +25
-//! %) and capped so the list fits a 128 MiB binding (WebGPU's default, lavapipe's
+//! is dropped; the slots are chosen from the scene (a sample of its initial state,
+//! × [`HEADROOM`]) and capped so the list fits a 128 MiB binding (WebGPU's default, lavapipe's
 //! limit): at a million particles and more, fewer slots, more particles walk.
 
 use super::GpuError;
@@ -78,6 +78,10 @@ pub struct ListParams {
     pub radius2: f32,
 }
 
+/// Slots per particle over the mean candidates of the initial state: a melting
+/// lattice or a compressed fluid grows its candidates, and a particle that overflows
+/// walks its cells (slower; measured on the moving lattice, README "Performance").
+pub const HEADROOM: f64 = 1.5;
 /// Most slots per particle.
 pub const MAX_SLOTS: u32 = 64;
 /// Fewest slots per particle chosen from a scene (unless the binding limit forces
@@ -96,12 +100,12 @@ pub fn uses_list(world: &World) -> bool {
 }
 
 /// Slots per particle for `world`: the mean candidates of a sample of its initial
-/// state ([`crate::backend::verlet::estimated_candidates`]) + 25 %, a multiple of 4
+/// state ([`crate::backend::verlet::estimated_candidates`]) × [`HEADROOM`], a multiple of 4
 /// within [`MIN_SLOTS`]..=[`MAX_SLOTS`], at most what fits [`LIST_BINDING_BYTES`]
 /// (possibly 0: then every particle walks the cells).
 pub fn list_slots(world: &World) -> u32 {
     let est = crate::backend::verlet::estimated_candidates(world, false);
-    let want = ((est * 1.25).ceil().clamp(0.0, MAX_SLOTS as f64) as u32)
+    let want = ((est * HEADROOM).ceil().clamp(0.0, MAX_SLOTS as f64) as u32)
         .next_multiple_of(4)
         .clamp(MIN_SLOTS, MAX_SLOTS);
     let n = world.particle_count().max(1) as u64;
@@ -247,9 +251,11 @@ pub enum Step {
 }
 
 impl NeighboursKernel {
-    pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
+    /// The pipelines; `multi`: more than one entity (the build looks rules up).
+    pub fn new(ctx: &GpuContext, multi: bool) -> Result<Self, GpuError> {
         let kernel = Kernel::new(ctx, &SHADER)?;
-        let p = |e: &str| kernel.pipeline(ctx, e, &[]);
+        let m = [("MULTI", if multi { 1.0 } else { 0.0 })];
+        let p = |e: &str| kernel.pipeline(ctx, e, &m);
         Ok(NeighboursKernel {
             check: p("check")?,
             decide: p("decide")?,

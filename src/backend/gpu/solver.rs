@@ -204,7 +204,7 @@ impl GpuList {
         buffers.write(ctx, "list settings", bytemuck::bytes_of(&lq))?;
         let flags: [u32; 4] = [1, 0, 0, 0];
         buffers.write(ctx, "list flags", bytemuck::cast_slice(&flags))?;
-        let kernel = NeighboursKernel::new(ctx)?;
+        let kernel = NeighboursKernel::new(ctx, forces.spec.multi)?;
         let (s0, s1) = (&sets[0], &sets[1]);
         let common = |args: &'static str, counts: &str, starts: &str| {
             Ok::<_, GpuError>(vec![
