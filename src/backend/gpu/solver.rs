@@ -299,6 +299,9 @@ impl GpuList {
     }
 }
 
+/// The list as read back ([`GpuSolver::read_list`]): `(slots, list, counts)`.
+pub type ListContents = (u32, Vec<u32>, Vec<u32>);
+
 /// What the Verlet list has done so far ([`GpuSolver::list_stats`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ListStats {
@@ -667,7 +670,7 @@ impl GpuSolver {
     /// The list as built (blocking; for tests): `(slots, list, counts)`, slot `s` of
     /// row `i` (the state's order) at `list[s * n + i]`, `counts[i]` candidates in all
     /// (more than `slots` when it overflowed). `None` where no list runs.
-    pub fn read_list(&self) -> Result<Option<(u32, Vec<u32>, Vec<u32>)>, GpuError> {
+    pub fn read_list(&self) -> Result<Option<ListContents>, GpuError> {
         let Some(l) = &self.list else {
             return Ok(None);
         };
