@@ -286,7 +286,9 @@ fn the_device_rebuilds_when_a_particle_moved_half_the_skin() {
 fn the_plan_sizes_the_list_within_a_binding() {
     use softsub::backend::gpu::buffers::BufferPlan;
     let w = world(Dist::Uniform, 5000, false);
-    let k = neighbours::list_slots(&w);
+    let k = neighbours::list_slots(&w, neighbours::LIST_BINDING_BYTES);
+    // A million particles in 128 MiB: at most 33 slots.
+    assert!(4 * 1_000_000 * 33 <= neighbours::LIST_BINDING_BYTES);
     assert!(
         (neighbours::MIN_SLOTS..=neighbours::MAX_SLOTS).contains(&k),
         "{k}"

@@ -132,10 +132,11 @@ impl BufferPlan {
     }
 
     /// The buffers of `world` on the GPU backend (with the Verlet list's
-    /// [`super::neighbours::list_slots`] where it runs).
+    /// [`super::neighbours::list_slots`] for a 128 MiB storage binding where it runs;
+    /// the solver sizes the list for its device: [`Self::of_with_slots`]).
     pub fn of(world: &World) -> BufferPlan {
         let slots = if super::neighbours::uses_list(world) {
-            super::neighbours::list_slots(world)
+            super::neighbours::list_slots(world, super::neighbours::LIST_BINDING_BYTES)
         } else {
             0
         };

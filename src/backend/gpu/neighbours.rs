@@ -101,15 +101,17 @@ pub fn uses_list(world: &World) -> bool {
 
 /// Slots per particle for `world`: the mean candidates of a sample of its initial
 /// state ([`crate::backend::verlet::estimated_candidates`]) × [`HEADROOM`], a multiple of 4
-/// within [`MIN_SLOTS`]..=[`MAX_SLOTS`], at most what fits [`LIST_BINDING_BYTES`]
-/// (possibly 0: then every particle walks the cells).
-pub fn list_slots(world: &World) -> u32 {
+/// within [`MIN_SLOTS`]..=[`MAX_SLOTS`],
+/// and at most what fits a binding of `max_binding` bytes (possibly 0: then every
+/// particle walks the cells). [`BufferPlan::of`] (what `softsub check` prints) assumes
+/// [`LIST_BINDING_BYTES`]; the solver passes its device's limit.
+pub fn list_slots(world: &World, max_binding: u64) -> u32 {
     let est = crate::backend::verlet::estimated_candidates(world, false);
     let want = ((est * HEADROOM).ceil().clamp(0.0, MAX_SLOTS as f64) as u32)
         .next_multiple_of(4)
         .clamp(MIN_SLOTS, MAX_SLOTS);
     let n = world.particle_count().max(1) as u64;
-    let fit = (LIST_BINDING_BYTES / (4 * n)).min(MAX_SLOTS as u64) as u32;
+    let fit = (max_binding / (4 * n)).min(MAX_SLOTS as u64) as u32;
     want.min(fit)
 }
 

@@ -323,7 +323,9 @@ impl GpuSolver {
     /// device's limits, allocates it, uploads the state and builds the passes.
     pub fn new(ctx: GpuContext, world: World, options: SolverOptions) -> Result<Self, GpuError> {
         let slots = if super::neighbours::uses_list(&world) {
-            super::neighbours::list_slots(&world)
+            let l = &ctx.limits;
+            let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+            super::neighbours::list_slots(&world, binding)
         } else {
             0
         };
