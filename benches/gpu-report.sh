@@ -28,7 +28,7 @@ bin=target/release/softsub
 
 log "GPU tests"
 tests_ok=yes
-CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes >"$work/tests.log" 2>&1 || tests_ok=no
+CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes --test gpu_neighbours >"$work/tests.log" 2>&1 || tests_ok=no
 tail -n 5 "$work/tests.log" >&2
 
 # A lattice scene of about $1 particles: nx = nz = round(cbrt(N)), ny = N / nx².
@@ -76,7 +76,7 @@ rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
   echo
   echo "- date: $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
   echo "- GPU: $gpu"
-  echo "- GPU tests (gpu_conformance, gpu_scenes, CI=true): $tests_ok"
+  echo "- GPU tests (gpu_conformance, gpu_scenes, gpu_neighbours, CI=true): $tests_ok"
   echo "- workload: lattice at spacing 1, cut-off 1.6, 8 substeps/frame, $frames vs 1 frames, --backend gpu --no-record"
   echo
   echo "| particles | result |"
