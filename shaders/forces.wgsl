@@ -226,12 +226,21 @@ fn pair_force_flat(p: vec3<f32>, vi: vec3<f32>, ei: u32, rule0: PairRule, j: u32
     let x = r * t.inv_dr;
     let k = min(u32(min(x, f32(t.len))), t.len - 2u);
     let frac = x - f32(k);
-    let a = tables[t.offset + k];
-    let b = tables[t.offset + k + 1u];
+    // The gathers only for lanes in range (a masked-off lane loads nothing).
+    var a = 0.0;
+    var b = 0.0;
+    var vj = vi;
+    if (in_range) {
+        a = tables[t.offset + k];
+        b = tables[t.offset + k + 1u];
+        if (VISC || DAMP) {
+            vj = vel[j].xyz;
+        }
+    }
     let f = select(0.0, a + (b - a) * frac, r < t.cutoff);
     var out = -f * n;
     if (VISC || DAMP) {
-        let dv = vel[j].xyz - vi;
+        let dv = vj - vi;
         if (VISC) {
             out = out + rule.viscosity * dv;
         }
