@@ -287,8 +287,9 @@ fn the_plan_sizes_the_list_within_a_binding() {
     use softsub::backend::gpu::buffers::BufferPlan;
     let w = world(Dist::Uniform, 5000, false);
     let k = neighbours::list_slots(&w, neighbours::LIST_BINDING_BYTES);
-    // A million particles in 128 MiB: at most 33 slots.
-    assert!(4 * 1_000_000 * 33 <= neighbours::LIST_BINDING_BYTES);
+    // A smaller binding caps the slots (0: every particle walks its cells).
+    assert_eq!(neighbours::list_slots(&w, 4 * 5000 * 10), k.min(10));
+    assert_eq!(neighbours::list_slots(&w, 4 * 5000 - 1), 0);
     assert!(
         (neighbours::MIN_SLOTS..=neighbours::MAX_SLOTS).contains(&k),
         "{k}"
