@@ -125,6 +125,7 @@ pub fn simulate_long(
     let world = solver.world();
     let (particles, substeps) = (world.particle_count(), world.substeps);
     let mut geo = (0, 0);
+    let mut large_frames = false;
     let writer = match config.layout {
         Some(layout) => {
             let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
@@ -140,11 +141,19 @@ pub fn simulate_long(
             };
             // Large frames queue fewer (the queue is bounded in bytes too).
             let queue = queue_frames_for(FrameRecord::bytes_for(particles));
+            large_frames = queue == 0;
             Some(FrameWriter::start_with_queue(layout, queue)?)
         }
         None => None,
     };
     let recording = writer.is_some();
+    // With large frames (no queue) the run holds one frame at a time: a snapshot is
+    // built or read back only once the frame before it is written.
+    let wait_written = || {
+        if large_frames && let Some(w) = writer.as_ref() {
+            w.wait_written();
+        }
+    };
     let checkpoint = if recording { long.checkpoint } else { None };
     let first = long.resume_from.unwrap_or(0);
     let start = Instant::now();
@@ -170,10 +179,16 @@ pub fn simulate_long(
                          delivered: &mut Option<u32>,
                          wait: bool|
      -> Result<(), RunError> {
-        for s in solver.take_snapshots(wait)? {
+        // One at a time: each is handed over (and freed) before the next is taken;
+        // with large frames, only once the writer has written the one before (a GPU
+        // converts a snapshot from its staging buffer when it is taken).
+        loop {
+            wait_written();
+            let Some(s) = solver.take_snapshot(wait)? else {
+                return Ok(());
+            };
             deliver(solver, delivered, s)?;
         }
-        Ok(())
     };
     // Writes frame `f`'s solver state to its pending file now (the state is dropped at
     // once), to be published after the frame's files.
@@ -234,6 +249,9 @@ pub fn simulate_long(
                 solver.step_frame(f)?;
                 let check = config.check_every > 0 && f % config.check_every == 0;
                 if recording || check || f == config.frames {
+                    // Large frames: the previous frame is written and freed before
+                    // this one's snapshot is built (see `deliver_ready`).
+                    wait_written();
                     solver.request_snapshot(f)?;
                 }
                 // The snapshot is handed over (a CPU's at once) before the state is

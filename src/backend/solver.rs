@@ -128,6 +128,10 @@ pub trait Solver: Send {
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError>;
     /// Snapshots that are ready, oldest first; with `wait`, every requested one.
     fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError>;
+    /// The oldest requested snapshot if it is ready (with `wait`, waited for), one at a
+    /// time: a run loop that hands each to the writer before taking the next holds one
+    /// snapshot at once, where [`Self::take_snapshots`] may return several.
+    fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError>;
     /// Everything a later [`Self::restore_state`] needs to continue bit for bit, as
     /// opaque bytes (a checkpoint stores them); `None` when this backend cannot resume.
     fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {

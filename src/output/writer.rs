@@ -233,6 +233,44 @@ pub struct FrameWriter {
     sender: Option<SyncSender<Job>>,
     handle: Option<JoinHandle<WriteStats>>,
     failure: Failure,
+    unwritten: Unwritten,
+}
+
+/// Frames submitted and not yet written, shared with the writer thread, and whether
+/// the thread has ended (then nobody waits for it).
+#[derive(Debug, Clone, Default)]
+struct Unwritten(Arc<(Mutex<(u64, bool)>, std::sync::Condvar)>);
+
+impl Unwritten {
+    fn change(&self, f: impl FnOnce(&mut (u64, bool))) {
+        let (m, c) = &*self.0;
+        f(&mut m.lock().unwrap_or_else(PoisonError::into_inner));
+        c.notify_all();
+    }
+    fn add(&self) {
+        self.change(|s| s.0 += 1);
+    }
+    fn sub(&self) {
+        self.change(|s| s.0 = s.0.saturating_sub(1));
+    }
+    fn wait_zero(&self) {
+        let (m, c) = &*self.0;
+        let mut s = m.lock().unwrap_or_else(PoisonError::into_inner);
+        while s.0 > 0 && !s.1 {
+            s = c.wait(s).unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+    /// A guard that, dropped when the thread ends (a panic too), releases every waiter
+    /// for good.
+    fn on_exit(&self) -> impl Drop + use<> {
+        struct Exit(Unwritten);
+        impl Drop for Exit {
+            fn drop(&mut self) {
+                self.0.change(|s| s.1 = true);
+            }
+        }
+        Exit(self.clone())
+    }
 }
 
 impl FrameWriter {
@@ -261,9 +299,13 @@ impl FrameWriter {
         let (sender, receiver) = mpsc::sync_channel::<Job>(queue_frames);
         let failure: Failure = Arc::new(Mutex::new(None));
         let thread_failure = Arc::clone(&failure);
+        let unwritten = Unwritten::default();
+        let thread_unwritten = unwritten.clone();
         let handle = std::thread::Builder::new()
             .name("softsub-output".into())
             .spawn(move || {
+                // However the thread ends, nobody waits for it any more.
+                let _done = thread_unwritten.on_exit();
                 let mut stats = WriteStats::default();
                 let mut interchange = InterchangeWriters::new();
                 for job in receiver {
@@ -289,15 +331,18 @@ impl FrameWriter {
                         },
                     };
                     let started = Instant::now();
-                    match write_frame(&layout, &mut interchange, &frame) {
+                    let written = write_frame(&layout, &mut interchange, &frame);
+                    let number = frame.number;
+                    drop(frame);
+                    thread_unwritten.sub();
+                    match written {
                         Ok((files, bytes)) => {
                             stats.frames += 1;
                             stats.files += files as u64;
                             stats.bytes += bytes;
                             stats.busy += started.elapsed();
                             log::debug!(
-                                "wrote frame {} ({files} files, {bytes} bytes) in {:?}",
-                                frame.number,
+                                "wrote frame {number} ({files} files, {bytes} bytes) in {:?}",
                                 started.elapsed()
                             );
                         }
@@ -317,7 +362,15 @@ impl FrameWriter {
             sender: Some(sender),
             handle: Some(handle),
             failure,
+            unwritten,
         })
+    }
+
+    /// Waits until every frame submitted so far is written and freed (or the writer
+    /// has stopped). The run loop calls it before a large frame's snapshot is built,
+    /// so that a snapshot and the previous frame are never held at once.
+    pub fn wait_written(&self) {
+        self.unwritten.wait_zero();
     }
 
     /// Queues `frame` for writing; blocks while the queue is full (back-pressure).
@@ -325,7 +378,12 @@ impl FrameWriter {
     /// Errors: the writer thread's error, if it has failed (on this frame's
     /// predecessors; this frame is then not written); [`OutputError::WriterPanicked`].
     pub fn submit(&self, frame: FrameRecord) -> Result<(), OutputError> {
-        self.send(Job::Frame(frame))
+        self.unwritten.add();
+        let sent = self.send(Job::Frame(frame));
+        if sent.is_err() {
+            self.unwritten.sub();
+        }
+        sent
     }
 
     /// Queues `task` to run on the writer thread once every frame submitted before it

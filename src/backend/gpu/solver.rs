@@ -1047,6 +1047,22 @@ impl GpuSolver {
         self.ctx.check()?;
         Ok(std::mem::take(&mut self.ready))
     }
+
+    /// [`Self::take`], the oldest one only: a snapshot is converted from its staging
+    /// buffer only when it is taken (unless a request needed its buffer first).
+    fn take_one(&mut self, wait: bool) -> Result<Option<Snapshot>, GpuError> {
+        if self.ready.is_empty() {
+            let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+            if let Some(p) = self.pending.front() {
+                let ready = p.done.lock().map(|d| d.is_some()).unwrap_or(true);
+                if ready || wait {
+                    self.finish_oldest()?;
+                }
+            }
+        }
+        self.ctx.check()?;
+        Ok((!self.ready.is_empty()).then(|| self.ready.remove(0)))
+    }
 }
 
 impl Solver for GpuSolver {
@@ -1098,5 +1114,9 @@ impl Solver for GpuSolver {
 
     fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError> {
         Ok(self.take(wait)?)
+    }
+
+    fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError> {
+        Ok(self.take_one(wait)?)
     }
 }
