@@ -14,13 +14,22 @@ use softsub::backend::solver::{PairMode, SolverOptions};
 use softsub::model::real::Real;
 use softsub::world::{World, WorldOptions};
 
-fn moving_world(speed: f64) -> World {
-    let pts = common::lattice([0.0, 0.0, 0.0], [16, 12, 16], 1.0, 0.15, 7);
-    let (a, b): (Vec<_>, Vec<_>) = pts.iter().enumerate().partition(|(k, _)| k % 2 == 0);
-    let mut f2 = common::fluid("b", b.into_iter().map(|(_, p)| *p).collect());
-    f2.function.distance = 1.3;
-    let f1 = common::fluid("a", a.into_iter().map(|(_, p)| *p).collect());
-    let mut scene = common::scene([0.0, -9.81, 0.0], vec![f1, f2]);
+/// Two fluids (per-pair rules: the scalar pass), or one fluid with every 50th particle
+/// doubled on the same spot (coincident pairs; the AVX-512 pass where the machine has it).
+fn moving_world(speed: f64, two_fluids: bool) -> World {
+    let mut pts = common::lattice([0.0, 0.0, 0.0], [16, 12, 16], 1.0, 0.15, 7);
+    let fluids = if two_fluids {
+        let (a, b): (Vec<_>, Vec<_>) = pts.iter().enumerate().partition(|(k, _)| k % 2 == 0);
+        let mut f2 = common::fluid("b", b.into_iter().map(|(_, p)| *p).collect());
+        f2.function.distance = 1.3;
+        let f1 = common::fluid("a", a.into_iter().map(|(_, p)| *p).collect());
+        vec![f1, f2]
+    } else {
+        let doubles: Vec<_> = pts.iter().step_by(50).copied().collect();
+        pts.extend(doubles);
+        vec![common::fluid("a", pts)]
+    };
+    let mut scene = common::scene([0.0, -9.81, 0.0], fluids);
     let mut env = common::container(18.0, 14.0, 18.0);
     env.reflective = true;
     scene.environment = Some(env);
@@ -35,7 +44,13 @@ fn moving_world(speed: f64) -> World {
 }
 
 fn check<T: Real>(mode: PairMode, tol: f64) {
-    let world = moving_world(1.5);
+    check_world::<T>(mode, tol, true, true);
+}
+
+/// Along the run, the listed forces against the search's; with `simd` the listed pass
+/// may take the AVX-512 kernel.
+fn check_world<T: Real>(mode: PairMode, tol: f64, two_fluids: bool, simd: bool) {
+    let world = moving_world(1.5, two_fluids);
     let mut s = CpuSolver::<T>::new(
         world,
         SolverOptions {
@@ -43,6 +58,7 @@ fn check<T: Real>(mode: PairMode, tol: f64) {
             ..Default::default()
         },
     );
+    s.set_simd(simd);
     let steps = 150;
     let mut worst = 0.0f64;
     for step in 0..steps {
@@ -92,4 +108,89 @@ fn listed_forces_are_the_searched_ones_f64() {
 fn listed_forces_are_the_searched_ones_f32() {
     check::<f32>(PairMode::PairOnce, 1e-4);
     check::<f32>(PairMode::Gather, 1e-4);
+}
+
+/// One fluid (the AVX-512 pass where the machine has it, else the scalar one) with
+/// coincident pairs: the same pairs as the search, in both pair modes, and the AVX-512
+/// pass against the scalar listed pass.
+#[test]
+fn listed_forces_one_fluid_f32() {
+    check_world::<f32>(PairMode::PairOnce, 1e-4, false, true);
+    check_world::<f32>(PairMode::Gather, 1e-4, false, true);
+    check_world::<f32>(PairMode::PairOnce, 1e-4, false, false);
+    let world = moving_world(1.5, false);
+    for mode in [PairMode::PairOnce, PairMode::Gather] {
+        let opts = SolverOptions {
+            pair_mode: mode,
+            ..Default::default()
+        };
+        let mut fast = CpuSolver::<f32>::new(world.clone(), opts);
+        for _ in 0..20 {
+            fast.compute_forces_listed();
+            // The same state and list through the scalar pass.
+            let mut scalar = fast.clone();
+            scalar.set_simd(false);
+            scalar.compute_forces_listed();
+            let (a, b) = (fast.forces_by_id(), scalar.forces_by_id());
+            for (i, (a, b)) in a.iter().zip(&b).enumerate() {
+                let err =
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+                let size = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt() + 1.0;
+                assert!(
+                    err <= 1e-4 * size && a.iter().all(|x| x.is_finite()),
+                    "{mode:?}: particle {i}: {a:?} vs {b:?}"
+                );
+            }
+            fast.integrate();
+        }
+    }
+}
+
+#[test]
+fn listed_forces_one_fluid_f64() {
+    check_world::<f64>(PairMode::PairOnce, 1e-12, false, true);
+}
+
+/// One pair at a time (distances from 0, coincident, to beyond the cut-off, random
+/// velocities): the AVX-512 pass's force is bit for bit the scalar pass's, in both pair
+/// modes (a row's sum of one force is that force).
+#[test]
+fn one_pair_bit_for_bit_f32() {
+    let mut rng = common::Rng(5);
+    for k in 0..400 {
+        let r = if k == 0 { 0.0 } else { rng.next() * 1.8 };
+        let dir = [rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5];
+        let len = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        let a = [rng.next() * 3.0, rng.next() * 3.0 + 1.0, rng.next() * 3.0];
+        let b = [
+            a[0] + r * dir[0] / len,
+            a[1] + r * dir[1] / len,
+            a[2] + r * dir[2] / len,
+        ];
+        let mut scene = common::scene([0.0, 0.0, 0.0], vec![common::fluid("a", vec![a, b])]);
+        scene.environment = Some(common::container(10.0, 10.0, 10.0));
+        let mut world = World::from_scene(scene, WorldOptions::default()).expect("world");
+        for v in world.velocities.iter_mut() {
+            *v = [rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5];
+        }
+        for mode in [PairMode::PairOnce, PairMode::Gather] {
+            let opts = SolverOptions {
+                pair_mode: mode,
+                ..Default::default()
+            };
+            let mut fast = CpuSolver::<f32>::new(world.clone(), opts);
+            fast.compute_forces_listed();
+            let mut scalar = fast.clone();
+            scalar.set_simd(false);
+            scalar.compute_forces_listed();
+            let (f, g) = (fast.forces_by_id(), scalar.forces_by_id());
+            for (x, y) in f.iter().flatten().zip(g.iter().flatten()) {
+                assert_eq!(
+                    x.to_bits(),
+                    y.to_bits(),
+                    "{mode:?}, r = {r}: {f:?} vs {g:?}"
+                );
+            }
+        }
+    }
 }

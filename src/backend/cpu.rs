@@ -220,13 +220,7 @@ impl<T: Real> ForceCtx<'_, T> {
             .for_each(|(c, chunk)| {
                 let mut cache = NeighbourRanges::empty();
                 for (k, a) in chunk.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    let mut sum = [T::zero(); 3];
-                    self.for_each::<MULTI, false>(i, &mut cache, |j, d, r2, rule| {
-                        let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
-                        sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
-                    });
-                    *a = sum;
+                    *a = self.row_full::<MULTI, VISC, DAMP>(c * CHUNK + k, &mut cache);
                 }
             });
     }
@@ -244,29 +238,60 @@ impl<T: Real> ForceCtx<'_, T> {
             let (lo, hi) = (t * n / parts, (t + 1) * n / parts);
             let mut cache = NeighbourRanges::empty();
             for i in lo..hi {
-                let mut sum = [T::zero(); 3];
-                self.for_each::<MULTI, true>(i, &mut cache, |j, d, r2, rule| {
-                    let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
-                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
-                    let b = &mut buf[j];
-                    *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
-                });
-                let b = &mut buf[i];
-                *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
+                self.row_half::<MULTI, VISC, DAMP>(i, &mut cache, buf);
             }
         });
-        let bufs: &[Vec<V3<T>>] = buffers;
-        acc.par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, a)| {
-                let mut s = [T::zero(); 3];
-                for b in bufs {
-                    s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
-                }
-                *a = s;
-            });
+        sum_buffers(buffers, acc);
     }
+
+    /// The force on particle `i` from all its neighbours (gather).
+    #[inline(always)]
+    fn row_full<const MULTI: bool, const VISC: bool, const DAMP: bool>(
+        &self,
+        i: usize,
+        cache: &mut NeighbourRanges,
+    ) -> V3<T> {
+        let mut sum = [T::zero(); 3];
+        self.for_each::<MULTI, false>(i, cache, |j, d, r2, rule| {
+            let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+            sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+        });
+        sum
+    }
+
+    /// Pair-once: each pair `(i, j > i)` evaluated once, `+f` into `buf[i]`, `-f` into
+    /// `buf[j]`.
+    #[inline(always)]
+    fn row_half<const MULTI: bool, const VISC: bool, const DAMP: bool>(
+        &self,
+        i: usize,
+        cache: &mut NeighbourRanges,
+        buf: &mut [V3<T>],
+    ) {
+        let mut sum = [T::zero(); 3];
+        self.for_each::<MULTI, true>(i, cache, |j, d, r2, rule| {
+            let f = self.force::<VISC, DAMP>(i, j, d, r2, rule);
+            sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+            let b = &mut buf[j];
+            *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
+        });
+        let b = &mut buf[i];
+        *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
+    }
+}
+
+/// `acc[i]` = the sum over the per-thread buffers of pair-once.
+fn sum_buffers<T: Real>(bufs: &[Vec<V3<T>>], acc: &mut [V3<T>]) {
+    acc.par_iter_mut()
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(i, a)| {
+            let mut s = [T::zero(); 3];
+            for b in bufs {
+                s = [s[0] + b[i][0], s[1] + b[i][1], s[2] + b[i][2]];
+            }
+            *a = s;
+        });
 }
 
 /// Integrates one particle over `dt` (time) from its force `f` and inverse mass, then
@@ -394,6 +419,11 @@ pub struct CpuSolver<T: Real> {
     list_valid: bool,
     /// Times the list was built.
     rebuilds: u64,
+    /// Whether the listed force pass may take [`simd`] (see [`CpuSolver::set_simd`]).
+    simd: bool,
+    /// Whether substeps run through the Verlet list (default) or sort and search every
+    /// substep (see [`CpuSolver::set_listed`]).
+    listed: bool,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -410,7 +440,7 @@ impl<T: Real> CpuSolver<T> {
         let walls = world.walls.as_ref().map(WallsT::new);
         let gravity = c(&world.gravity);
         let threads = rayon::current_num_threads().max(1);
-        CpuSolver {
+        let mut s = CpuSolver {
             fluid_count: world.fluid_count as u32,
             bodies: RigidPass::new(&world),
             pos,
@@ -437,9 +467,13 @@ impl<T: Real> CpuSolver<T> {
             skin: verlet::skin_of(world.rules.max_cutoff),
             list_valid: false,
             rebuilds: 0,
+            simd: true,
+            listed: true,
             world,
             options,
-        }
+        };
+        s.bodies.refresh_slots(&s.ent);
+        s
     }
 
     /// Sorted-order views, for tests: (positions, velocities, ids, bucket starts), the
@@ -449,6 +483,21 @@ impl<T: Real> CpuSolver<T> {
         (&self.pos, &self.vel, &self.id, self.sort.starts())
     }
 
+    /// Whether the listed force pass may use the AVX-512 kernel where the machine has it
+    /// (default `true`; `false` runs the scalar pass, for comparisons). Both give the same
+    /// per-pair forces; the sums' order differs.
+    pub fn set_simd(&mut self, on: bool) {
+        self.simd = on;
+    }
+
+    /// Whether [`Solver::substep`] runs the force pass through the Verlet list (default
+    /// `true`) or sorts and searches the grid every substep (`false`, the reference it
+    /// replaced, for comparisons). Bodies' contacts then take the body particles' own
+    /// grid or the world's sort respectively.
+    pub fn set_listed(&mut self, on: bool) {
+        self.listed = on;
+    }
+
     /// How many times the Verlet list was built.
     pub fn list_rebuilds(&self) -> u64 {
         self.rebuilds
@@ -456,7 +505,7 @@ impl<T: Real> CpuSolver<T> {
 
     /// Bytes the Verlet list holds now.
     pub fn list_bytes(&self) -> usize {
-        self.list.bytes()
+        self.list.heap_bytes()
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
@@ -487,6 +536,7 @@ impl<T: Real> CpuSolver<T> {
         std::mem::swap(&mut self.vel, &mut self.vel2);
         std::mem::swap(&mut self.id, &mut self.id2);
         std::mem::swap(&mut self.ent, &mut self.ent2);
+        self.bodies.refresh_slots(&self.ent);
     }
 
     /// Pass 5: forces on every particle into `acc` by the per-substep search of the
@@ -509,10 +559,27 @@ impl<T: Real> CpuSolver<T> {
         self.forces(true);
     }
 
-    /// Sorts the state (the world's grid, as every substep without the list) and
-    /// builds the list through a counting sort by the list's grid.
+    /// Builds the list: sorts the state by the world's grid (as every substep without
+    /// the list: its bucket starts stay the GPU's), then by the list's grid (cells of
+    /// the cut-off plus the skin; the state stays in this order while the list lives, so
+    /// that rows are read in order and candidates lie near), then lists the pairs.
     fn rebuild_list(&mut self) {
         self.sort();
+        let n = self.pos.len();
+        let mut by_list = CountingSort::default();
+        let g = self.list_grid;
+        let pos = &self.pos;
+        by_list.sort(&g, n, |i| f32x3(pos[i]));
+        let order = by_list.order();
+        permute(&self.pos, order, &mut self.pos2);
+        permute(&self.vel, order, &mut self.vel2);
+        permute(&self.id, order, &mut self.id2);
+        permute(&self.ent, order, &mut self.ent2);
+        std::mem::swap(&mut self.pos, &mut self.pos2);
+        std::mem::swap(&mut self.vel, &mut self.vel2);
+        std::mem::swap(&mut self.id, &mut self.id2);
+        std::mem::swap(&mut self.ent, &mut self.ent2);
+        self.bodies.refresh_slots(&self.ent);
         let rules = &self.world.rules;
         let half = self.options.pair_mode == PairMode::PairOnce;
         let pos = &self.pos;
@@ -527,15 +594,32 @@ impl<T: Real> CpuSolver<T> {
             r.function != NO_FUNCTION
         };
         let radius = rules.max_cutoff + self.skin;
-        let g = self.list_grid;
-        self.list
-            .build(&g, pos.len(), radius, half, |i| f32x3(pos[i]), keep);
+        self.list.build(
+            &g,
+            by_list.starts(),
+            n,
+            radius,
+            half,
+            |i| f32x3(pos[i]),
+            keep,
+        );
         self.pos2.clone_from(&self.pos);
         self.list_valid = true;
         self.rebuilds += 1;
     }
 
     fn forces(&mut self, listed: bool) {
+        let n = self.pos.len();
+        self.acc.resize(n, [T::zero(); 3]);
+        if self.world.rules.functions.is_empty() {
+            self.acc.iter_mut().for_each(|a| *a = [T::zero(); 3]);
+            return;
+        }
+        let visc = self.world.rules.any_viscosity();
+        let damp = self.world.rules.any_damping();
+        if listed && self.simd_forces(visc, damp) {
+            return;
+        }
         let rules = &self.world.rules;
         let multi = rules.entity_count > 1;
         let ctx = ForceCtx {
@@ -553,14 +637,7 @@ impl<T: Real> CpuSolver<T> {
             max_cutoff2: T::of(rules.max_cutoff * rules.max_cutoff),
             list: if listed { Some(&self.list) } else { None },
         };
-        let visc = rules.any_viscosity();
-        let damp = rules.any_damping();
         let acc = &mut self.acc;
-        acc.resize(self.pos.len(), [T::zero(); 3]);
-        if rules.functions.is_empty() {
-            acc.iter_mut().for_each(|a| *a = [T::zero(); 3]);
-            return;
-        }
         macro_rules! dispatch {
             ($m:literal, $v:literal, $d:literal) => {
                 match self.options.pair_mode {
@@ -578,6 +655,87 @@ impl<T: Real> CpuSolver<T> {
             (true, false, true) => dispatch!(true, false, true),
             (true, true, true) => dispatch!(true, true, true),
         }
+    }
+
+    /// The listed force pass through [`simd`] when it applies (`f32`, one entity,
+    /// sampled tables, a machine with AVX-512); `false` where it does not (the scalar
+    /// pass runs instead).
+    #[cfg(target_arch = "x86_64")]
+    fn simd_forces(&mut self, visc: bool, damp: bool) -> bool {
+        use std::any::Any;
+        let rules = &self.world.rules;
+        if rules.entity_count != 1
+            || self.world.force_eval == ForceEval::Analytic
+            || rules.rules[0].function == NO_FUNCTION
+            || !self.simd
+            || !simd::available()
+        {
+            return false;
+        }
+        let (Some(pos), Some(vel)) = (
+            (&self.pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+            (&self.vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+        ) else {
+            return false;
+        };
+        let rows = simd::Rows {
+            pos,
+            vel,
+            id: &self.id,
+            offsets: self.list.offsets(),
+            neighbours: self.list.neighbours(),
+            tables: &rules.tables.values,
+            rule: rules.rules[0],
+            max_cutoff2: (rules.max_cutoff * rules.max_cutoff) as f32,
+        };
+        let n = pos.len();
+        macro_rules! run {
+            ($half:literal, $out:expr, $lo:expr, $hi:expr) => {
+                // SAFETY: simd::available() checked AVX-512F above.
+                unsafe {
+                    match (visc, damp) {
+                        (false, false) => rows.run::<$half, false, false>($lo, $hi, $out),
+                        (true, false) => rows.run::<$half, true, false>($lo, $hi, $out),
+                        (false, true) => rows.run::<$half, false, true>($lo, $hi, $out),
+                        (true, true) => rows.run::<$half, true, true>($lo, $hi, $out),
+                    }
+                }
+            };
+        }
+        match self.options.pair_mode {
+            PairMode::PairOnce => {
+                let parts = self.buffers.len().max(1);
+                self.buffers
+                    .par_iter_mut()
+                    .enumerate()
+                    .for_each(|(t, buf)| {
+                        buf.clear();
+                        buf.resize(n, [T::zero(); 3]);
+                        if let Some(out) = (buf as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>() {
+                            run!(true, out, t * n / parts, (t + 1) * n / parts);
+                        }
+                    });
+                sum_buffers(&self.buffers, &mut self.acc);
+            }
+            PairMode::Gather => {
+                let Some(acc) = (&mut self.acc as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()
+                else {
+                    return false;
+                };
+                acc.par_chunks_mut(CHUNK)
+                    .enumerate()
+                    .for_each(|(c, chunk)| {
+                        let lo = c * CHUNK;
+                        run!(false, chunk, lo, lo + chunk.len());
+                    });
+            }
+        }
+        true
+    }
+
+    #[cfg(not(target_arch = "x86_64"))]
+    fn simd_forces(&mut self, _visc: bool, _damp: bool) -> bool {
+        false
     }
 
     /// The rigid bodies (their current state), in scene order.
@@ -620,14 +778,19 @@ impl<T: Real> CpuSolver<T> {
 
     /// The rigid-body passes of one substep, after the fluid integration: forces into
     /// the bodies, body integration, body–body contacts, walls. See [`crate::backend::rigid_pass`].
-    fn rigid_body_pass(&mut self) {
+    fn rigid_body_pass(&mut self, listed: bool) {
         let b = &mut self.bodies;
         b.apply_particle_forces(&self.acc, &self.id, &self.ent);
-        let candidates = ContactCandidates::Sorted {
-            starts: self.sort.starts(),
-            pos: &self.pos,
-            id: &self.id,
-            ent: &self.ent,
+        let candidates = if listed {
+            // No world-grid sort this substep: a grid of the body particles alone.
+            ContactCandidates::Bodies(b.body_grid())
+        } else {
+            ContactCandidates::Sorted {
+                starts: self.sort.starts(),
+                pos: &self.pos,
+                id: &self.id,
+                ent: &self.ent,
+            }
         };
         b.step(&self.world, candidates);
     }
@@ -696,16 +859,16 @@ impl<T: Real> Solver for CpuSolver<T> {
             self.bodies
                 .place_particles(&mut self.pos, &mut self.vel, &self.id, &self.ent);
         }
-        if bodies {
-            // The body contacts walk the world grid's sort: the per-substep search.
+        if self.listed {
+            // Object particles moved with their bodies are in the rebuild test like any.
+            self.compute_forces_listed();
+        } else {
             self.sort();
             self.compute_forces();
-        } else {
-            self.compute_forces_listed();
         }
         self.integrate();
         if bodies {
-            self.rigid_body_pass();
+            self.rigid_body_pass(self.listed);
         }
         Ok(())
     }
@@ -804,6 +967,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         self.bodies = bodies;
         self.pending.clear();
         self.list_valid = false;
+        self.bodies.refresh_slots(&self.ent);
         Ok(())
     }
 
@@ -815,5 +979,239 @@ impl<T: Real> Solver for CpuSolver<T> {
 
     fn take_snapshots(&mut self, _wait: bool) -> Result<Vec<Snapshot>, SimError> {
         Ok(std::mem::take(&mut self.pending))
+    }
+}
+
+/// The listed force pass in `f32` with AVX-512 (x86-64 machines that have it, detected
+/// at run time; others take the scalar pass): one row of the Verlet list, up to 16
+/// candidates, per step of 16 lanes. Each lane makes exactly the scalar pass's
+/// operations ([`pair_force`] with the one rule of a one-entity scene, table lookup), so
+/// every pair's force is bit for bit the scalar one; only the order in which a row's
+/// forces are summed differs (lanes, then a fixed horizontal sum). Coincident particles
+/// (`r = 0`) take their direction from their ids, as in the scalar pass.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::{PairRule, coincident_direction};
+    use std::arch::x86_64::*;
+
+    /// Whether this machine runs the AVX-512 pass.
+    pub(super) fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+
+    /// The inputs of the pass (sorted state, the list's rows, the one rule).
+    pub(super) struct Rows<'a> {
+        pub pos: &'a [[f32; 3]],
+        pub vel: &'a [[f32; 3]],
+        pub id: &'a [u32],
+        pub offsets: &'a [u32],
+        pub neighbours: &'a [u32],
+        pub tables: &'a [f32],
+        pub rule: PairRule,
+        pub max_cutoff2: f32,
+    }
+
+    impl Rows<'_> {
+        /// Rows `lo..hi`. With `HALF` (pair-once, a half list) `+f` of each pair goes to
+        /// `out[i]`, `-f` to `out[j]`; without (gather, a full list) `out[i - lo]` is set
+        /// to the row's sum.
+        ///
+        /// # Safety
+        /// The machine has AVX-512F ([`available`]).
+        #[target_feature(enable = "avx512f")]
+        pub(super) unsafe fn run<const HALF: bool, const VISC: bool, const DAMP: bool>(
+            &self,
+            lo: usize,
+            hi: usize,
+            out: &mut [[f32; 3]],
+        ) {
+            let n = self.pos.len();
+            // What makes every gather and scatter below in bounds: the list's entries are
+            // below n (checked at its build), the table refs inside their array.
+            assert!(
+                self.vel.len() == n
+                    && self.id.len() == n
+                    && self.offsets.len() == n + 1
+                    && hi <= n
+                    && lo <= hi
+            );
+            assert!(if HALF {
+                out.len() == n
+            } else {
+                out.len() == hi - lo
+            });
+            let t = self.rule.table;
+            assert!(t.len >= 2 && (t.offset + t.len) as usize <= self.tables.len());
+            let pos = self.pos.as_ptr() as *const f32;
+            let vel = self.vel.as_ptr() as *const f32;
+            let zero = _mm512_setzero_ps();
+            let one = _mm512_set1_ps(1.0);
+            let sign = _mm512_set1_epi32(i32::MIN);
+            let maxc2 = _mm512_set1_ps(self.max_cutoff2);
+            let cut2 = _mm512_set1_ps(self.rule.cutoff2);
+            let tcut = _mm512_set1_ps(t.cutoff);
+            let inv_dr = _mm512_set1_ps(t.inv_dr);
+            let last = _mm512_set1_epi32((t.len - 2) as i32);
+            let toff = _mm512_set1_epi32(t.offset as i32);
+            let visc = _mm512_set1_ps(self.rule.viscosity);
+            let damp = _mm512_set1_ps(self.rule.damping);
+            for i in lo..hi {
+                let (s, e) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
+                let row = &self.neighbours[s..e];
+                let p = self.pos[i];
+                let (px, py, pz) = (
+                    _mm512_set1_ps(p[0]),
+                    _mm512_set1_ps(p[1]),
+                    _mm512_set1_ps(p[2]),
+                );
+                let v = self.vel[i];
+                let (vx, vy, vz) = (
+                    _mm512_set1_ps(v[0]),
+                    _mm512_set1_ps(v[1]),
+                    _mm512_set1_ps(v[2]),
+                );
+                let (mut ax, mut ay, mut az) = (zero, zero, zero);
+                for block in row.chunks(16) {
+                    let m: __mmask16 = ((1u32 << block.len()) - 1) as u16;
+                    // SAFETY: lanes beyond the block are masked off.
+                    let j = unsafe { _mm512_maskz_loadu_epi32(m, block.as_ptr() as *const i32) };
+                    let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
+                    // SAFETY: 3 j + 2 < 3 n for every listed j < n.
+                    let (xj, yj, zj) = unsafe {
+                        (
+                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos),
+                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos.add(1)),
+                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos.add(2)),
+                        )
+                    };
+                    let dx = _mm512_sub_ps(xj, px);
+                    let dy = _mm512_sub_ps(yj, py);
+                    let dz = _mm512_sub_ps(zj, pz);
+                    let r2 = _mm512_add_ps(
+                        _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+                        _mm512_mul_ps(dz, dz),
+                    );
+                    let mk = m
+                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, maxc2)
+                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, cut2);
+                    if mk == 0 {
+                        continue;
+                    }
+                    let r = _mm512_sqrt_ps(r2);
+                    let inv = _mm512_div_ps(one, r);
+                    let mut nx = _mm512_mul_ps(dx, inv);
+                    let mut ny = _mm512_mul_ps(dy, inv);
+                    let mut nz = _mm512_mul_ps(dz, inv);
+                    let coincident = mk & _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(r2, zero);
+                    if coincident != 0 {
+                        // Particles on top of each other: the direction from their ids.
+                        let (mut ux, mut uy, mut uz) = ([0f32; 16], [0f32; 16], [0f32; 16]);
+                        // SAFETY: 16-lane stores into 16-float arrays.
+                        unsafe {
+                            _mm512_storeu_ps(ux.as_mut_ptr(), nx);
+                            _mm512_storeu_ps(uy.as_mut_ptr(), ny);
+                            _mm512_storeu_ps(uz.as_mut_ptr(), nz);
+                        }
+                        for l in 0..block.len() {
+                            if coincident & (1 << l) != 0 {
+                                let c =
+                                    coincident_direction(self.id[i], self.id[block[l] as usize]);
+                                (ux[l], uy[l], uz[l]) = (c[0], c[1], c[2]);
+                            }
+                        }
+                        // SAFETY: 16-lane loads from 16-float arrays.
+                        unsafe {
+                            nx = _mm512_loadu_ps(ux.as_ptr());
+                            ny = _mm512_loadu_ps(uy.as_ptr());
+                            nz = _mm512_loadu_ps(uz.as_ptr());
+                        }
+                    }
+                    // table_lookup: zero at and beyond the table's cut-off.
+                    let mt = mk & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r, tcut);
+                    let x = _mm512_mul_ps(r, inv_dr);
+                    let k = _mm512_min_epu32(_mm512_cvttps_epu32(x), last);
+                    let frac = _mm512_sub_ps(x, _mm512_cvtepu32_ps(k));
+                    let at = _mm512_add_epi32(toff, k);
+                    // SAFETY: offset + k + 1 < offset + len, inside the table array.
+                    let (a, b) = unsafe {
+                        (
+                            _mm512_mask_i32gather_ps::<4>(zero, mt, at, self.tables.as_ptr()),
+                            _mm512_mask_i32gather_ps::<4>(
+                                zero,
+                                mt,
+                                at,
+                                self.tables.as_ptr().add(1),
+                            ),
+                        )
+                    };
+                    let f = _mm512_add_ps(a, _mm512_mul_ps(_mm512_sub_ps(b, a), frac));
+                    let negf = _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(f), sign));
+                    let mut ox = _mm512_mul_ps(negf, nx);
+                    let mut oy = _mm512_mul_ps(negf, ny);
+                    let mut oz = _mm512_mul_ps(negf, nz);
+                    if VISC || DAMP {
+                        // SAFETY: as the positions.
+                        let (wx, wy, wz) = unsafe {
+                            (
+                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel),
+                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel.add(1)),
+                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel.add(2)),
+                            )
+                        };
+                        let dvx = _mm512_sub_ps(wx, vx);
+                        let dvy = _mm512_sub_ps(wy, vy);
+                        let dvz = _mm512_sub_ps(wz, vz);
+                        if VISC {
+                            ox = _mm512_add_ps(ox, _mm512_mul_ps(visc, dvx));
+                            oy = _mm512_add_ps(oy, _mm512_mul_ps(visc, dvy));
+                            oz = _mm512_add_ps(oz, _mm512_mul_ps(visc, dvz));
+                        }
+                        if DAMP {
+                            let dn = _mm512_add_ps(
+                                _mm512_add_ps(_mm512_mul_ps(dvx, nx), _mm512_mul_ps(dvy, ny)),
+                                _mm512_mul_ps(dvz, nz),
+                            );
+                            let c = _mm512_mul_ps(damp, dn);
+                            ox = _mm512_add_ps(ox, _mm512_mul_ps(c, nx));
+                            oy = _mm512_add_ps(oy, _mm512_mul_ps(c, ny));
+                            oz = _mm512_add_ps(oz, _mm512_mul_ps(c, nz));
+                        }
+                    }
+                    ax = _mm512_mask_add_ps(ax, mk, ax, ox);
+                    ay = _mm512_mask_add_ps(ay, mk, ay, oy);
+                    az = _mm512_mask_add_ps(az, mk, az, oz);
+                    if HALF {
+                        // -f into each j within the cut-off: scalar read-modify-writes (a
+                        // later row's loads of the same places then forward from these
+                        // stores, which a scatter followed by a gather would not).
+                        let (mut fx, mut fy, mut fz) = ([0f32; 16], [0f32; 16], [0f32; 16]);
+                        // SAFETY: 16-lane stores into 16-float arrays.
+                        unsafe {
+                            _mm512_storeu_ps(fx.as_mut_ptr(), ox);
+                            _mm512_storeu_ps(fy.as_mut_ptr(), oy);
+                            _mm512_storeu_ps(fz.as_mut_ptr(), oz);
+                        }
+                        let mut bits = mk as u32;
+                        while bits != 0 {
+                            let l = bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
+                            let b = &mut out[block[l] as usize];
+                            *b = [b[0] - fx[l], b[1] - fy[l], b[2] - fz[l]];
+                        }
+                    }
+                }
+                let sum = [
+                    _mm512_reduce_add_ps(ax),
+                    _mm512_reduce_add_ps(ay),
+                    _mm512_reduce_add_ps(az),
+                ];
+                if HALF {
+                    let b = &mut out[i];
+                    *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
+                } else {
+                    out[i - lo] = sum;
+                }
+            }
+        }
     }
 }

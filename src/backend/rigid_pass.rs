@@ -139,6 +139,10 @@ pub struct RigidPass {
     /// Two bodies or more, one dynamic: the body–body contact search runs.
     contacts: bool,
     grid: GridParams,
+    /// The solver's places (sorted order) that hold a dynamic body's particle, in
+    /// increasing order ([`RigidPass::refresh_slots`], after every reordering): the
+    /// per-particle passes visit only these.
+    slots: Vec<u32>,
 }
 
 impl RigidPass {
@@ -158,7 +162,33 @@ impl RigidPass {
             active: world.has_dynamic_bodies(),
             contacts: world.contact_distance() > 0.0,
             grid: world.grid,
+            slots: Vec::new(),
         }
+    }
+
+    /// Finds the places of the dynamic bodies' particles in the solver's arrays: `ent`
+    /// is the entity of each place. Call after every reordering of those arrays.
+    pub fn refresh_slots(&mut self, ent: &[u32]) {
+        self.slots.clear();
+        if !self.active {
+            return;
+        }
+        let dynamic: Vec<bool> = self.bodies.iter().map(|b| b.is_dynamic).collect();
+        let fluids = self.fluid_count;
+        self.slots.extend(
+            ent.iter()
+                .enumerate()
+                .filter(|(_, e)| {
+                    e.checked_sub(fluids)
+                        .is_some_and(|k| dynamic.get(k as usize) == Some(&true))
+                })
+                .map(|(i, _)| i as u32),
+        );
+    }
+
+    /// Bytes held by the slots (capacity).
+    pub fn heap_bytes(&self) -> usize {
+        self.slots.capacity() * 4
     }
 
     /// True when some body is dynamic (otherwise the solver skips every pass).
@@ -237,7 +267,8 @@ impl RigidPass {
     }
 
     /// Step 1: positions and velocities of every dynamic body's particles from its
-    /// transform. `pos`, `vel`, `id`, `ent` are the solver's arrays (any order).
+    /// transform. `pos`, `vel`, `id`, `ent` are the solver's arrays (any order, the
+    /// slots refreshed for it: [`RigidPass::refresh_slots`]); only the slots are visited.
     pub fn place_particles<T: Real>(
         &self,
         pos: &mut [[T; 3]],
@@ -246,43 +277,35 @@ impl RigidPass {
         ent: &[u32],
     ) {
         let c = |v: DVec3| [T::of(v.x), T::of(v.y), T::of(v.z)];
-        pos.par_iter_mut()
-            .zip(vel.par_iter_mut())
-            .enumerate()
-            .with_min_len(CHUNK)
-            .for_each(|(i, (x, v))| {
-                let Some(k) = self.body_of(ent[i]) else {
-                    return;
-                };
-                let b = &self.bodies[k];
-                if !b.is_dynamic {
-                    return;
-                }
-                let p = self.particle_position(k, id[i]);
-                *x = c(p);
-                *v = c(b.velocity_at(p));
-            });
+        for &i in &self.slots {
+            let i = i as usize;
+            let Some(k) = self.body_of(ent[i]) else {
+                continue;
+            };
+            let p = self.particle_position(k, id[i]);
+            pos[i] = c(p);
+            vel[i] = c(self.bodies[k].velocity_at(p));
+        }
     }
 
     /// Step 3: the force (mass·length/time²) on each object particle, `force[i]` for
     /// sorted place `i`, summed per body into its force and its torque about the centre
-    /// of mass. The sum is deterministic (fixed chunks, merged in order).
+    /// of mass. Only the slots are visited ([`RigidPass::refresh_slots`]); the sum is
+    /// deterministic (fixed chunks of slots, merged in order).
     pub fn apply_particle_forces<T: Real>(&mut self, force: &[[T; 3]], id: &[u32], ent: &[u32]) {
         let nb = self.bodies.len();
         let this = &*self;
-        let partial: Vec<Vec<(DVec3, DVec3)>> = force
+        let partial: Vec<Vec<(DVec3, DVec3)>> = self
+            .slots
             .par_chunks(CHUNK)
-            .enumerate()
-            .map(|(c, chunk)| {
+            .map(|chunk| {
                 let mut sums = vec![(DVec3::ZERO, DVec3::ZERO); nb];
-                for (k, f) in chunk.iter().enumerate() {
-                    let i = c * CHUNK + k;
+                for &i in chunk {
+                    let i = i as usize;
                     let Some(b) = this.body_of(ent[i]) else {
                         continue;
                     };
-                    if !this.bodies[b].is_dynamic {
-                        continue;
-                    }
+                    let f = force[i];
                     let f = DVec3::new(f[0].f64(), f[1].f64(), f[2].f64());
                     let body = &this.bodies[b];
                     let r = body.orientation * body.points[(id[i] - this.info[b].first) as usize];

@@ -42,35 +42,35 @@ pub fn list_grid(world: &World) -> GridParams {
 }
 
 /// Candidate neighbours in compressed rows: particle `i`'s are
-/// `neighbours[offsets[r]..offsets[r + 1]]` with `r = place[i]` (indices as the caller
-/// numbers its particles; rows in the list grid's sorted order).
+/// `neighbours[offsets[i]..offsets[i + 1]]`. The particles are numbered in the list
+/// grid's sorted order (the caller keeps its state in that order while the list lives),
+/// so row `i` is read right after row `i - 1` and its candidates lie near `i` in memory.
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
     offsets: Vec<u32>,
     neighbours: Vec<u32>,
-    /// The row of each particle (rows are in the list grid's order).
-    place: Vec<u32>,
     /// Whether only `j > i` is listed (each unordered pair once).
     half: bool,
 }
 
 impl NeighbourList {
     /// Builds the list of the `n` particles whose `f32` positions `position(i)` gives,
-    /// through a counting sort by `grid` (its cells at least `radius`): for each
-    /// particle `i`, every `j` (with `half`, each unordered pair once) lying strictly
-    /// within `radius` (length) of it for which `keep(i, j)` (a rule in force).
+    /// already sorted by `grid` (its cells at least `radius`; `starts` the sort's bucket
+    /// starts, [`grid::CountingSort::starts`]): for each particle `i`, every `j` (with
+    /// `half`, only `j > i`: each unordered pair once) lying strictly within `radius`
+    /// (length) of it for which `keep(i, j)` (a rule in force). Rows are built in
+    /// parallel chunks, then concatenated.
+    #[allow(clippy::too_many_arguments)] // the grid, its sort and the particles: one value each
     pub fn build(
         &mut self,
         grid: &GridParams,
+        starts: &[u32],
         n: usize,
         radius: f64,
         half: bool,
         position: impl Fn(usize) -> [f32; 3] + Sync,
         keep: impl Fn(usize, usize) -> bool + Sync,
     ) {
-        let mut sort = grid::CountingSort::default();
-        sort.sort(grid, n, &position);
-        let (order, starts) = (sort.order(), sort.starts());
         let r2 = (radius * radius) as f32;
         let chunks = n.div_ceil(BUILD_CHUNK);
         let scan = |c: usize| {
@@ -79,21 +79,21 @@ impl NeighbourList {
             let mut list = Vec::with_capacity((hi - lo) * 32);
             let mut counts = Vec::with_capacity(hi - lo);
             for i in lo..hi {
-                let oi = order[i] as usize;
-                let p = position(oi);
+                let p = position(i);
                 let before = list.len();
+                // Branch-free: every candidate is written, the count advances on a hit.
                 let mut visit = |s: usize, e: usize| {
-                    for (j, &oj) in order.iter().enumerate().take(e).skip(s) {
-                        if j == i {
-                            continue;
-                        }
-                        let oj = oj as usize;
-                        let q = position(oj);
+                    let at = list.len();
+                    list.resize(at + (e - s), 0);
+                    let out = &mut list[at..];
+                    let mut m = 0;
+                    for j in s..e {
+                        let q = position(j);
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && keep(oi, oj) {
-                            list.push(oj as u32);
-                        }
+                        out[m] = j as u32;
+                        m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && j != i) as usize;
                     }
+                    list.truncate(at + m);
                 };
                 let cell = grid.cell_of(p);
                 if half {
@@ -105,6 +105,14 @@ impl NeighbourList {
                         grid, starts, &mut cache, i, cell, &mut visit,
                     );
                 }
+                // The rule test on the hits only (a few of the candidates).
+                let mut m = before;
+                for k in before..list.len() {
+                    let j = list[k];
+                    list[m] = j;
+                    m += keep(i, j as usize) as usize;
+                }
+                list.truncate(m);
                 counts.push((list.len() - before) as u32);
             }
             (list, counts)
@@ -125,17 +133,22 @@ impl NeighbourList {
             }
             self.neighbours.extend_from_slice(list);
         }
-        self.place.resize(n, 0);
-        for (s, &o) in order.iter().enumerate() {
-            self.place[o as usize] = s as u32;
-        }
     }
 
-    /// The candidates of sorted place `i`.
+    /// The candidates of particle `i`.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        let r = self.place[i] as usize;
-        &self.neighbours[self.offsets[r] as usize..self.offsets[r + 1] as usize]
+        &self.neighbours[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// Row starts: row `i` is `neighbours()[offsets()[i]..offsets()[i + 1]]`.
+    pub fn offsets(&self) -> &[u32] {
+        &self.offsets
+    }
+
+    /// Every row's candidates, concatenated.
+    pub fn neighbours(&self) -> &[u32] {
+        &self.neighbours
     }
 
     /// Whether each unordered pair is listed once (`j > i`).
@@ -154,8 +167,8 @@ impl NeighbourList {
     }
 
     /// Bytes held (capacity of both arrays).
-    pub fn bytes(&self) -> usize {
-        (self.offsets.capacity() + self.neighbours.capacity() + self.place.capacity()) * 4
+    pub fn heap_bytes(&self) -> usize {
+        (self.offsets.capacity() + self.neighbours.capacity()) * 4
     }
 }
 
