@@ -3,19 +3,28 @@
 //! Entry point: [`CpuSolver`] (implements [`Solver`]); [`CpuSolver::substep`] is the whole
 //! substep, top to bottom:
 //!
-//! 1. **sort** — key per particle, count per bucket, exclusive prefix sum, scatter the
-//!    state into bucket order ([`crate::model::grid`]'s passes; the GPU runs the same four);
-//! 2. **forces** — every particle sums the forces of its neighbours in the 27 cells
-//!    around it ([`PairMode::Gather`]), or each pair is evaluated once and applied to
-//!    both ([`PairMode::PairOnce`]); [`pair_force`] is the formula;
+//! 1. **neighbours** — through the Verlet list ([`crate::backend::verlet`], the default):
+//!    reused while no particle has moved half the skin since its build; a rebuild sorts
+//!    the state by the world's grid ([`crate::model::grid`]'s passes; the GPU runs the same
+//!    four), then by the list's grid (the state stays in that order while the list
+//!    lives), then lists the pairs. Without the list ([`CpuSolver::set_listed`]) every
+//!    substep sorts and searches the 27 cells around each particle;
+//! 2. **forces** — each pair is evaluated once and applied to both
+//!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
+//!    ([`PairMode::Gather`]); [`pair_force`] is the formula. In `f32`, one entity and
+//!    sampled tables, the listed pass runs 16 candidates at a time with AVX-512 where the
+//!    machine has it (`simd`, each pair's force bit for bit the scalar one);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
 //!    ([`integrate_particle`]), for fluid particles; object particles move with their
 //!    bodies.
 //!
 //! With dynamic rigid bodies ([`World::has_dynamic_bodies`]), [`crate::backend::rigid_pass`] adds:
-//! before the sort, each body's particles are placed from its transform; after the
-//! integration, the forces on each body's particles become the body's force and torque,
-//! the bodies integrate, then collide with each other and with the walls. A scene
+//! before the forces, each body's particles are placed from its transform (their motion
+//! counts in the list's rebuild test like any particle's); after the integration, the
+//! forces on each body's particles become the body's force and torque, the bodies
+//! integrate, then collide with each other (candidates from a grid of the body particles
+//! alone, or the world's sort without the list) and with the walls. Those passes visit
+//! only the bodies' places ([`RigidPass::refresh_slots`] after every reordering). A scene
 //! without dynamic bodies runs none of this.
 //!
 //! State is kept in sorted order as structure of arrays; `id` maps a sorted place back to
@@ -503,6 +512,42 @@ impl<T: Real> CpuSolver<T> {
         self.rebuilds
     }
 
+    /// The rebuild test's measure: the largest squared displacement (length²) of any
+    /// particle since the list's build (infinite for a NaN position).
+    pub fn max_displacement2(&self) -> f64 {
+        verlet::max_displacement2(&self.pos, &self.pos2)
+    }
+
+    /// Every persistent array the solver holds, by name, in bytes (capacities): the
+    /// state, the list, the scratch. Per-substep temporaries (the build's chunks, the
+    /// list grid's sort, a snapshot) are not held and not counted.
+    pub fn memory_breakdown(&self) -> Vec<(&'static str, usize)> {
+        fn b<X>(v: &Vec<X>) -> usize {
+            v.capacity() * std::mem::size_of::<X>()
+        }
+        vec![
+            ("pos", b(&self.pos)),
+            ("vel", b(&self.vel)),
+            ("id", b(&self.id)),
+            ("ent", b(&self.ent)),
+            ("acc", b(&self.acc)),
+            ("inv_mass", b(&self.inv_mass)),
+            ("sort (keys, starts, cursor, order)", self.sort.heap_bytes()),
+            ("pos2 (positions at the list's build)", b(&self.pos2)),
+            ("vel2", b(&self.vel2)),
+            ("id2", b(&self.id2)),
+            ("ent2", b(&self.ent2)),
+            ("pair-once buffers", self.buffers.iter().map(b).sum()),
+            ("list (offsets, neighbours)", self.list.heap_bytes()),
+            ("body slots", self.bodies.heap_bytes()),
+        ]
+    }
+
+    /// Bytes held by every persistent array ([`Self::memory_breakdown`]'s sum).
+    pub fn heap_bytes(&self) -> usize {
+        self.memory_breakdown().iter().map(|(_, n)| n).sum()
+    }
+
     /// Bytes the Verlet list holds now.
     pub fn list_bytes(&self) -> usize {
         self.list.heap_bytes()
@@ -563,7 +608,7 @@ impl<T: Real> CpuSolver<T> {
     /// the list: its bucket starts stay the GPU's), then by the list's grid (cells of
     /// the cut-off plus the skin; the state stays in this order while the list lives, so
     /// that rows are read in order and candidates lie near), then lists the pairs.
-    fn rebuild_list(&mut self) {
+    pub fn rebuild_list(&mut self) {
         self.sort();
         let n = self.pos.len();
         let mut by_list = CountingSort::default();
@@ -594,15 +639,17 @@ impl<T: Real> CpuSolver<T> {
             r.function != NO_FUNCTION
         };
         let radius = rules.max_cutoff + self.skin;
-        self.list.build(
-            &g,
-            by_list.starts(),
-            n,
-            radius,
-            half,
-            |i| f32x3(pos[i]),
-            keep,
-        );
+        let converted: Vec<[f32; 3]>;
+        let positions: &[[f32; 3]] =
+            match (pos as &dyn std::any::Any).downcast_ref::<Vec<[f32; 3]>>() {
+                Some(p) => p,
+                None => {
+                    converted = pos.iter().map(|p| f32x3(*p)).collect();
+                    &converted
+                }
+            };
+        self.list
+            .build(&g, by_list.starts(), positions, radius, half, keep);
         self.pos2.clone_from(&self.pos);
         self.list_valid = true;
         self.rebuilds += 1;
@@ -851,8 +898,9 @@ impl<T: Real> Solver for CpuSolver<T> {
         &self.world
     }
 
-    /// One substep: (place the bodies' particles), sort, forces, integrate the fluids,
-    /// (the rigid-body pass). The bracketed steps run only with dynamic bodies.
+    /// One substep: (place the bodies' particles), forces through the list (rebuilt when
+    /// due) or sort + search, integrate the fluids, (the rigid-body pass). The bracketed
+    /// steps run only with dynamic bodies.
     fn substep(&mut self) -> Result<(), SimError> {
         let bodies = self.bodies.active();
         if bodies {

@@ -54,23 +54,26 @@ pub struct NeighbourList {
 }
 
 impl NeighbourList {
-    /// Builds the list of the `n` particles whose `f32` positions `position(i)` gives,
-    /// already sorted by `grid` (its cells at least `radius`; `starts` the sort's bucket
+    /// Builds the list of the particles at `positions` (length, `f32`), already sorted
+    /// by `grid` (its cells at least `radius`; `starts` the sort's bucket
     /// starts, [`grid::CountingSort::starts`]): for each particle `i`, every `j` (with
     /// `half`, only `j > i`: each unordered pair once) lying strictly within `radius`
     /// (length) of it for which `keep(i, j)` (a rule in force). Rows are built in
-    /// parallel chunks, then concatenated.
+    /// parallel chunks, then concatenated; the distance tests run 16 at a time with
+    /// AVX-512 where the machine has it (the same `f32` operations, so the same list).
     #[allow(clippy::too_many_arguments)] // the grid, its sort and the particles: one value each
     pub fn build(
         &mut self,
         grid: &GridParams,
         starts: &[u32],
-        n: usize,
+        positions: &[[f32; 3]],
         radius: f64,
         half: bool,
-        position: impl Fn(usize) -> [f32; 3] + Sync,
         keep: impl Fn(usize, usize) -> bool + Sync,
     ) {
+        let n = positions.len();
+        #[cfg(target_arch = "x86_64")]
+        let wide = std::arch::is_x86_feature_detected!("avx512f");
         let r2 = (radius * radius) as f32;
         let chunks = n.div_ceil(BUILD_CHUNK);
         let scan = |c: usize| {
@@ -79,16 +82,23 @@ impl NeighbourList {
             let mut list = Vec::with_capacity((hi - lo) * 32);
             let mut counts = Vec::with_capacity(hi - lo);
             for i in lo..hi {
-                let p = position(i);
+                let p = positions[i];
                 let before = list.len();
                 // Branch-free: every candidate is written, the count advances on a hit.
                 let mut visit = |s: usize, e: usize| {
                     let at = list.len();
-                    list.resize(at + (e - s), 0);
+                    list.resize(at + (e - s) + 16, 0);
                     let out = &mut list[at..];
+                    #[cfg(target_arch = "x86_64")]
+                    if wide {
+                        // SAFETY: AVX-512F detected; s..e within positions; out has
+                        // e - s + 16 places.
+                        let m = unsafe { wide_scan(positions, p, s, e, i, r2, out) };
+                        list.truncate(at + m);
+                        return;
+                    }
                     let mut m = 0;
-                    for j in s..e {
-                        let q = position(j);
+                    for (j, q) in positions.iter().enumerate().take(e).skip(s) {
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                         out[m] = j as u32;
                         m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && j != i) as usize;
@@ -170,6 +180,71 @@ impl NeighbourList {
     pub fn heap_bytes(&self) -> usize {
         (self.offsets.capacity() + self.neighbours.capacity()) * 4
     }
+}
+
+/// The build's distance tests over sorted places `s..e` against `p` (the particle at
+/// place `i`, skipped), 16 at a time: the places within `r2` (length²) are written to
+/// `out` in order (compress-store); returns how many. Each lane computes
+/// `(dx² + dy²) + dz² < r2` as the scalar loop does.
+///
+/// # Safety
+/// The machine has AVX-512F; `s <= e <= positions.len()`; `out.len() >= e - s + 16`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn wide_scan(
+    positions: &[[f32; 3]],
+    p: [f32; 3],
+    s: usize,
+    e: usize,
+    i: usize,
+    r2: f32,
+    out: &mut [u32],
+) -> usize {
+    use std::arch::x86_64::*;
+    debug_assert!(s <= e && e <= positions.len() && out.len() >= e - s + 16);
+    let base = positions.as_ptr() as *const f32;
+    let (px, py, pz) = (
+        _mm512_set1_ps(p[0]),
+        _mm512_set1_ps(p[1]),
+        _mm512_set1_ps(p[2]),
+    );
+    let rr = _mm512_set1_ps(r2);
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let me = _mm512_set1_epi32(i as i32);
+    let mut m = 0usize;
+    let mut j0 = s;
+    while j0 < e {
+        let len = (e - j0).min(16);
+        let live: __mmask16 = ((1u32 << len) - 1) as u16;
+        let j = _mm512_add_epi32(_mm512_set1_epi32(j0 as i32), lane);
+        let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
+        let zero = _mm512_setzero_ps();
+        // SAFETY: the live lanes are places below e <= positions.len().
+        let (x, y, z) = unsafe {
+            (
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base),
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(1)),
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(2)),
+            )
+        };
+        let (dx, dy, dz) = (
+            _mm512_sub_ps(x, px),
+            _mm512_sub_ps(y, py),
+            _mm512_sub_ps(z, pz),
+        );
+        let d2 = _mm512_add_ps(
+            _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+            _mm512_mul_ps(dz, dz),
+        );
+        let hit = live & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d2, rr) & _mm512_cmpneq_epi32_mask(j, me);
+        // SAFETY: at most 16 stores from out[m], and m + 16 <= (j0 - s) + 16 <= out.len().
+        unsafe {
+            _mm512_mask_compressstoreu_epi32(out.as_mut_ptr().add(m) as *mut i32, hit, j);
+        }
+        m += hit.count_ones() as usize;
+        j0 += 16;
+    }
+    m
 }
 
 /// The largest squared displacement (length²) between `now` and `then` (same order);

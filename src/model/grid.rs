@@ -347,6 +347,15 @@ impl CountingSort {
         &self.starts
     }
 
+    /// Bytes held by its four arrays (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        (self.keys.capacity()
+            + self.starts.capacity()
+            + self.cursor.capacity()
+            + self.order.capacity())
+            * 4
+    }
+
     /// `values` in sorted order.
     pub fn permute<V: Copy>(&self, values: &[V]) -> Vec<V> {
         self.order.iter().map(|&o| values[o as usize]).collect()
