@@ -51,15 +51,16 @@ pub struct CpuParts {
     /// The solver's state: positions, velocities and forces (`3 × real` each), ids and
     /// entities (4 each), the counting sort's keys and order (4 each).
     pub state: usize,
-    /// The substep's scratch: the sort's second buffers of positions, velocities, ids
-    /// and entities, and pair-once's per-thread force buffers (`3 × real` for each
-    /// thread but the first, which sums into the forces). With the Verlet list the
-    /// second buffers live only through a rebuild's sort (the position buffer stays as
-    /// the list's reference positions); the list's own build then holds its sort's keys
-    /// and order (8), less than the buffers it freed, and fills the list in place.
+    /// The substep's scratch: the sorts' second buffers of positions, velocities, ids
+    /// and entities (`3 × real` and 4 each), the list grid's sort order and keys at a
+    /// rebuild (8), and pair-once's per-thread force buffers (`3 × real` for each thread
+    /// but the first, which sums into the forces). With the Verlet list the second
+    /// buffers live only through a rebuild's sorts (the position buffer stays, as the
+    /// list's reference positions), and the list is refilled in place, a wave of rows
+    /// at a time.
     pub scratch: usize,
-    /// The Verlet list, when the scene has no dynamic body: row offsets and each
-    /// particle's row (4 each) and its candidates (4 each).
+    /// The Verlet list, when the scene has no dynamic body: row offsets (4; the state
+    /// is kept in the list's order, so rows need no index) and the candidates (4 each).
     pub list: usize,
     /// The world's entity index (4), kept for the frame records.
     pub world: usize,
@@ -82,17 +83,13 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
         Precision::F64 => 8,
     };
     let threads = rayon::current_num_threads().max(1);
-    let mut scratch = 3 * real * 2 + 4 * 2;
+    let mut scratch = 3 * real * 2 + 4 * 2 + 8;
     if options.pair_mode == PairMode::PairOnce {
         scratch += 3 * real * (threads - 1);
     }
-    let list = if world.has_dynamic_bodies() {
-        0
-    } else {
-        let half = options.pair_mode == PairMode::PairOnce;
-        let candidates = crate::backend::verlet::estimated_candidates(world, half);
-        8 + (candidates * 4.0).ceil() as usize
-    };
+    let half = options.pair_mode == PairMode::PairOnce;
+    let candidates = crate::backend::verlet::estimated_candidates(world, half);
+    let list = 4 + (candidates * 4.0).ceil() as usize;
     CpuParts {
         state: 3 * real * 3 + 4 * 2 + 4 * 2,
         scratch,

@@ -41,114 +41,131 @@ pub fn list_grid(world: &World) -> GridParams {
     GridParams::new(rc + skin_of(rc), world.particle_count(), lo, hi)
 }
 
-/// Candidate neighbours in compressed rows, kept in blocks of `BUILD_CHUNK` (2048) rows (one
-/// per parallel task of the build): particle `i`'s are row `r = place[i]` of block
-/// `r / BUILD_CHUNK`, `blocks[b][offsets[r + b]..offsets[r + b + 1]]` (indices as the
-/// caller numbers its particles; rows in the list grid's sorted order; each block's
-/// offsets start at 0).
-///
-/// Each block is filled in place by its task and kept across builds (cleared, its
-/// capacity reused), so a rebuild holds nothing beyond the list itself but the sort's
-/// keys and order: no concatenated copy of the candidates exists at any time.
+/// Candidate neighbours in compressed rows: particle `i`'s are
+/// `neighbours[offsets[i]..offsets[i + 1]]`. The particles are numbered in the list
+/// grid's sorted order (the caller keeps its state in that order while the list lives),
+/// so row `i` is read right after row `i - 1` and its candidates lie near `i` in memory.
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
-    /// Per block, its rows' offsets: `BUILD_CHUNK + 1` entries a full block.
     offsets: Vec<u32>,
-    blocks: Vec<Vec<u32>>,
-    /// The row of each particle (rows are in the list grid's order).
-    place: Vec<u32>,
+    neighbours: Vec<u32>,
     /// Whether only `j > i` is listed (each unordered pair once).
     half: bool,
 }
 
 impl NeighbourList {
-    /// Builds the list of the `n` particles whose `f32` positions `position(i)` gives,
-    /// through a counting sort by `grid` (its cells at least `radius`): for each
-    /// particle `i`, every `j` (with `half`, each unordered pair once) lying strictly
-    /// within `radius` (length) of it for which `keep(i, j)` (a rule in force).
+    /// Builds the list of the particles at `positions` (length, `f32`), already sorted
+    /// by `grid` (its cells at least `radius`; `starts` the sort's bucket
+    /// starts, [`grid::CountingSort::starts`]): for each particle `i`, every `j` (with
+    /// `half`, only `j > i`: each unordered pair once) lying strictly within `radius`
+    /// (length) of it for which `keep(i, j)` (a rule in force). Rows are built in
+    /// parallel chunks, a wave of chunks at a time appended to the list; the distance tests run 16 at a time with
+    /// AVX-512 where the machine has it (the same `f32` operations, so the same list).
+    #[allow(clippy::too_many_arguments)] // the grid, its sort and the particles: one value each
     pub fn build(
         &mut self,
         grid: &GridParams,
-        n: usize,
+        starts: &[u32],
+        positions: &[[f32; 3]],
         radius: f64,
         half: bool,
-        position: impl Fn(usize) -> [f32; 3] + Sync,
         keep: impl Fn(usize, usize) -> bool + Sync,
     ) {
-        let mut sort = grid::CountingSort::default();
-        sort.sort(grid, n, &position);
-        let (order, starts) = (sort.order(), sort.starts());
+        let n = positions.len();
+        #[cfg(target_arch = "x86_64")]
+        let wide = std::arch::is_x86_feature_detected!("avx512f");
         let r2 = (radius * radius) as f32;
         let chunks = n.div_ceil(BUILD_CHUNK);
-        self.half = half;
-        self.blocks.resize_with(chunks, Vec::new);
-        self.blocks.truncate(chunks);
-        self.offsets.resize(n + chunks, 0);
-        self.offsets.truncate(n + chunks);
-        // Block c's offsets are entries `c * (BUILD_CHUNK + 1)..` (its rows plus one).
-        let mut offset_parts: Vec<&mut [u32]> = Vec::with_capacity(chunks);
-        let mut rest = &mut self.offsets[..];
-        for c in 0..chunks {
-            let rows = ((c + 1) * BUILD_CHUNK).min(n) - c * BUILD_CHUNK;
-            let (head, tail) = rest.split_at_mut(rows + 1);
-            offset_parts.push(head);
-            rest = tail;
-        }
-        self.blocks
-            .par_iter_mut()
-            .zip(offset_parts.into_par_iter())
-            .enumerate()
-            .for_each(|(c, (list, offsets))| {
-                let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
-                let mut cache = NeighbourRanges::empty();
-                list.clear();
-                if list.capacity() == 0 {
-                    // A first guess: the list grows from it, then keeps its size.
-                    list.reserve((hi - lo) * 16);
-                }
-                offsets[0] = 0;
-                for (row, i) in (lo..hi).enumerate() {
-                    let oi = order[i] as usize;
-                    let p = position(oi);
-                    let mut visit = |s: usize, e: usize| {
-                        for (j, &oj) in order.iter().enumerate().take(e).skip(s) {
-                            if j == i {
-                                continue;
-                            }
-                            let oj = oj as usize;
-                            let q = position(oj);
-                            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && keep(oi, oj) {
-                                list.push(oj as u32);
-                            }
-                        }
-                    };
-                    let cell = grid.cell_of(p);
-                    if half {
-                        grid::for_each_candidate_range::<true>(
-                            grid, starts, &mut cache, i, cell, &mut visit,
-                        );
-                    } else {
-                        grid::for_each_candidate_range::<false>(
-                            grid, starts, &mut cache, i, cell, &mut visit,
-                        );
+        let scan = |c: usize| {
+            let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
+            let mut cache = NeighbourRanges::empty();
+            let mut list = Vec::with_capacity((hi - lo) * 32);
+            let mut counts = Vec::with_capacity(hi - lo);
+            for i in lo..hi {
+                let p = positions[i];
+                let before = list.len();
+                // Branch-free: every candidate is written, the count advances on a hit.
+                let mut visit = |s: usize, e: usize| {
+                    let at = list.len();
+                    list.resize(at + (e - s) + 16, 0);
+                    let out = &mut list[at..];
+                    #[cfg(target_arch = "x86_64")]
+                    if wide {
+                        // SAFETY: AVX-512F detected; s..e within positions; out has
+                        // e - s + 16 places.
+                        let m = unsafe { wide_scan(positions, p, s, e, i, r2, out) };
+                        list.truncate(at + m);
+                        return;
                     }
-                    offsets[row + 1] = list.len() as u32;
+                    let mut m = 0;
+                    for (j, q) in positions.iter().enumerate().take(e).skip(s) {
+                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                        out[m] = j as u32;
+                        m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && j != i) as usize;
+                    }
+                    list.truncate(at + m);
+                };
+                let cell = grid.cell_of(p);
+                if half {
+                    grid::for_each_candidate_range::<true>(
+                        grid, starts, &mut cache, i, cell, &mut visit,
+                    );
+                } else {
+                    grid::for_each_candidate_range::<false>(
+                        grid, starts, &mut cache, i, cell, &mut visit,
+                    );
                 }
-            });
-        self.place.resize(n, 0);
-        for (s, &o) in order.iter().enumerate() {
-            self.place[o as usize] = s as u32;
+                // The rule test on the hits only (a few of the candidates).
+                let mut m = before;
+                for k in before..list.len() {
+                    let j = list[k];
+                    list[m] = j;
+                    m += keep(i, j as usize) as usize;
+                }
+                list.truncate(m);
+                counts.push((list.len() - before) as u32);
+            }
+            (list, counts)
+        };
+        self.half = half;
+        self.offsets.clear();
+        self.offsets.reserve_exact(n + 1);
+        // The last build's capacity is reused; the chunks are scanned a wave at a time
+        // and appended, so a build holds one wave's rows beside the list, never a
+        // second copy of it (the list's memory, `crate::backend::memory`).
+        self.neighbours.clear();
+        let mut at = 0u32;
+        self.offsets.push(0);
+        let wave = 4 * rayon::current_num_threads().max(1);
+        for first in (0..chunks).step_by(wave) {
+            let parts: Vec<(Vec<u32>, Vec<u32>)> = (first..(first + wave).min(chunks))
+                .into_par_iter()
+                .map(scan)
+                .collect();
+            for (list, counts) in &parts {
+                for &c in counts {
+                    at += c;
+                    self.offsets.push(at);
+                }
+                self.neighbours.extend_from_slice(list);
+            }
         }
     }
 
-    /// The candidates of sorted place `i`.
+    /// The candidates of particle `i`.
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        let r = self.place[i] as usize;
-        let b = r / BUILD_CHUNK;
-        let at = r + b;
-        &self.blocks[b][self.offsets[at] as usize..self.offsets[at + 1] as usize]
+        &self.neighbours[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// Row starts: row `i` is `neighbours()[offsets()[i]..offsets()[i + 1]]`.
+    pub fn offsets(&self) -> &[u32] {
+        &self.offsets
+    }
+
+    /// Every row's candidates, concatenated.
+    pub fn neighbours(&self) -> &[u32] {
+        &self.neighbours
     }
 
     /// Whether each unordered pair is listed once (`j > i`).
@@ -158,21 +175,83 @@ impl NeighbourList {
 
     /// Listed candidates in all.
     pub fn len(&self) -> usize {
-        self.blocks.iter().map(Vec::len).sum()
+        self.neighbours.len()
     }
 
     /// Whether nothing is listed.
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.neighbours.is_empty()
     }
 
-    /// Bytes held (capacity of every array).
-    pub fn bytes(&self) -> usize {
-        (self.offsets.capacity()
-            + self.place.capacity()
-            + self.blocks.iter().map(Vec::capacity).sum::<usize>())
-            * 4
+    /// Bytes held (capacity of both arrays).
+    pub fn heap_bytes(&self) -> usize {
+        (self.offsets.capacity() + self.neighbours.capacity()) * 4
     }
+}
+
+/// The build's distance tests over sorted places `s..e` against `p` (the particle at
+/// place `i`, skipped), 16 at a time: the places within `r2` (length²) are written to
+/// `out` in order (compress-store); returns how many. Each lane computes
+/// `(dx² + dy²) + dz² < r2` as the scalar loop does.
+///
+/// # Safety
+/// The machine has AVX-512F; `s <= e <= positions.len()`; `out.len() >= e - s + 16`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn wide_scan(
+    positions: &[[f32; 3]],
+    p: [f32; 3],
+    s: usize,
+    e: usize,
+    i: usize,
+    r2: f32,
+    out: &mut [u32],
+) -> usize {
+    use std::arch::x86_64::*;
+    debug_assert!(s <= e && e <= positions.len() && out.len() >= e - s + 16);
+    let base = positions.as_ptr() as *const f32;
+    let (px, py, pz) = (
+        _mm512_set1_ps(p[0]),
+        _mm512_set1_ps(p[1]),
+        _mm512_set1_ps(p[2]),
+    );
+    let rr = _mm512_set1_ps(r2);
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let me = _mm512_set1_epi32(i as i32);
+    let mut m = 0usize;
+    let mut j0 = s;
+    while j0 < e {
+        let len = (e - j0).min(16);
+        let live: __mmask16 = ((1u32 << len) - 1) as u16;
+        let j = _mm512_add_epi32(_mm512_set1_epi32(j0 as i32), lane);
+        let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
+        let zero = _mm512_setzero_ps();
+        // SAFETY: the live lanes are places below e <= positions.len().
+        let (x, y, z) = unsafe {
+            (
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base),
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(1)),
+                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(2)),
+            )
+        };
+        let (dx, dy, dz) = (
+            _mm512_sub_ps(x, px),
+            _mm512_sub_ps(y, py),
+            _mm512_sub_ps(z, pz),
+        );
+        let d2 = _mm512_add_ps(
+            _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+            _mm512_mul_ps(dz, dz),
+        );
+        let hit = live & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d2, rr) & _mm512_cmpneq_epi32_mask(j, me);
+        // SAFETY: at most 16 stores from out[m], and m + 16 <= (j0 - s) + 16 <= out.len().
+        unsafe {
+            _mm512_mask_compressstoreu_epi32(out.as_mut_ptr().add(m) as *mut i32, hit, j);
+        }
+        m += hit.count_ones() as usize;
+        j0 += 16;
+    }
+    m
 }
 
 /// The largest squared displacement (length²) between `now` and `then` (same order);
