@@ -162,6 +162,8 @@ pub fn simulate_long(
     // State files written for recorded frames, waiting for their frame's files (a GPU
     // delivers snapshots later than it computes them).
     let mut pending: VecDeque<Pending> = VecDeque::new();
+    // Every pending state file written, for the clean-up after a failed write.
+    let written_states: std::cell::RefCell<Vec<PathBuf>> = Default::default();
     let deliver = |solver: &mut dyn Solver,
                    delivered: &mut Option<u32>,
                    s: Snapshot|
@@ -207,6 +209,7 @@ pub fn simulate_long(
                 solver.save_state_to(sink)
             })?
             .map_err(|e| checkpoint_write_error(e, f))?;
+            written_states.borrow_mut().push(tmp.clone());
             pending.push_back((f, tmp, bytes));
         }
         Ok(())
@@ -282,8 +285,14 @@ pub fn simulate_long(
         let _ = solver.take_snapshots(true);
     }
     let stats = writer.map(|w| w.finish());
-    // States whose frame never reached the disk are not published.
-    for (_, tmp, _) in pending {
+    // States whose frame never reached the disk are not published: those still
+    // waiting, and those whose publication the writer dropped when it failed (a
+    // published one is renamed away, so it is no longer there to remove).
+    for tmp in written_states
+        .borrow()
+        .iter()
+        .chain(pending.iter().map(|(_, t, _)| t))
+    {
         let _ = std::fs::remove_file(tmp);
     }
     let seconds = start.elapsed().as_secs_f64();
