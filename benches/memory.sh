@@ -15,8 +15,8 @@ BACKENDS=${BACKENDS:-cpu gpu}
 SIDES=${*:-46 100 159}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-echo "| backend | particles | check (MB) | peak VmHWM (MB) | B/particle | check/peak | particle-substeps/s |"
-echo "|---|---:|---:|---:|---:|---:|---:|"
+echo "| backend | particles | check (MB) | peak VmHWM (MB) | B/particle | fixed (MB) | B/particle less fixed | check/peak | particle-substeps/s |"
+echo "|---|---:|---:|---:|---:|---:|---:|---:|---:|"
 for side in $SIDES; do
   h=$((side / 2)); w=$((side * 2))
   scene=$work/lattice$side.scene
@@ -35,6 +35,7 @@ SCENE
   for backend in $BACKENDS; do
     up=$(echo "$backend" | tr a-z A-Z)
     est=$(echo "$check" | awk -v b="peak on the $up" 'index($0, b) {print $3}')
+    fixed=$(echo "$check" | awk -v b="peak on the $up" 'index($0, b) {sub(/.*per particle \+ /, ""); print $1}')
     "$B" run --backend "$backend" --out "$work/out" "$scene" > "$work/log" 2>&1 &
     pid=$!; hwm=0
     while kill -0 $pid 2>/dev/null; do
@@ -42,10 +43,10 @@ SCENE
       [ -n "$h" ] && hwm=$h
       sleep 0.05
     done
-    if ! wait $pid; then echo "| $backend | $n | $est | failed: $(tail -1 "$work/log") | | | |"; continue; fi
+    if ! wait $pid; then echo "| $backend | $n | $est | failed: $(tail -1 "$work/log") | | | | | |"; continue; fi
     rate=$(grep -o '[0-9.e+]* particle-substeps/s' "$work/log" | awk '{print $1}')
-    awk -v b="$backend" -v n="$n" -v e="$est" -v k="$hwm" -v r="$rate" 'BEGIN {
-      peak = k * 1024; printf "| %s | %d | %.1f | %.1f | %.0f | %.3f | %s |\n", b, n, e, peak / 1e6, peak / n, e * 1e6 / peak, r }'
+    awk -v b="$backend" -v n="$n" -v e="$est" -v k="$hwm" -v r="$rate" -v f="$fixed" 'BEGIN {
+      peak = k * 1024; printf "| %s | %d | %.1f | %.1f | %.0f | %.1f | %.0f | %.3f | %s |\n", b, n, e, peak / 1e6, peak / n, f, (peak - f * 1e6) / n, e * 1e6 / peak, r }'
     rm -rf "$work/out"
   done
 done

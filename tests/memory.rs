@@ -172,6 +172,16 @@ fn check_matches_gpu_peak_at_100k() {
     compare(46, "gpu");
 }
 
+/// lavapipe at 1 030 301 particles (its 128 MiB binding limit allows up to about 3.7 M:
+/// the snapshot staging buffer is 36 bytes a particle). About 20 s.
+#[test]
+fn check_matches_gpu_peak_at_1m() {
+    if common::gpu_or_skip("the GPU memory comparison at 1 M particles").is_none() {
+        return;
+    }
+    compare(100, "gpu");
+}
+
 /// About 20 s on the 2-core development container.
 #[test]
 fn check_matches_peak_at_1m() {

@@ -801,10 +801,10 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let plan = crate::backend::gpu::buffers::BufferPlan::of(&world);
     let gpu = crate::backend::memory::gpu_memory_estimate(&world);
     println!(
-        "  memory: about {:.1} MB peak on the GPU, recording, device memory counted as host memory as on lavapipe ({} bytes per particle + {} fixed; buffers {:.1} MB, largest {})",
+        "  memory: about {:.1} MB peak on the GPU, recording, device memory counted as host memory as on lavapipe ({} bytes per particle + {:.1} MB fixed; buffers {:.1} MB, largest {})",
         gpu.total() as f64 / 1e6,
         gpu.per_particle,
-        gpu.fixed,
+        gpu.fixed as f64 / 1e6,
         plan.total_bytes() as f64 / 1e6,
         plan.largest().map_or("none".to_string(), |b| format!(
             "`{}`, {:.1} MB",

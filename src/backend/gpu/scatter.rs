@@ -85,9 +85,14 @@ impl ParticleSet {
         ent: &[u32],
         id: &[u32],
     ) {
+        // In pieces, each submitted and waited for: wgpu stages a write in memory of
+        // its own until the submission that uses it is done, so one write of the
+        // whole state would hold a second copy of it (40 bytes a particle).
         let w = |b: &wgpu::Buffer, d: &[u8]| {
-            if !d.is_empty() {
-                ctx.queue.write_buffer(b, 0, d);
+            for (k, piece) in d.chunks(UPLOAD_PIECE).enumerate() {
+                ctx.queue.write_buffer(b, (k * UPLOAD_PIECE) as u64, piece);
+                ctx.queue.submit([]);
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             }
         };
         w(&self.pos, cast_slice(pos));
@@ -96,6 +101,9 @@ impl ParticleSet {
         w(&self.id, cast_slice(id));
     }
 }
+
+/// Bytes of the initial state written to the device at once (a multiple of 4): 4 MiB.
+const UPLOAD_PIECE: usize = 4 << 20;
 
 /// The scatter kernel.
 pub struct ScatterKernel {
