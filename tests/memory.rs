@@ -182,6 +182,17 @@ fn check_matches_gpu_peak_at_1m() {
     compare(100, "gpu");
 }
 
+/// The largest lattice lavapipe's 128 MiB binding limit takes in this family,
+/// 3 442 951 particles (the snapshot staging buffer, 36 B/particle, is 124 MB; the list
+/// gets 8 slots and most particles walk their cells). About 100 s.
+#[test]
+fn check_matches_gpu_peak_at_the_largest_lavapipe_count() {
+    if common::gpu_or_skip("the GPU memory comparison at 3.4 M particles").is_none() {
+        return;
+    }
+    compare(150, "gpu");
+}
+
 /// About 20 s on the 2-core development container.
 #[test]
 fn check_matches_peak_at_1m() {
