@@ -177,38 +177,24 @@ impl RunState {
     /// Writes the state to `path` atomically (`.<name>.tmp-<pid>`, then a rename).
     /// Returns the bytes written.
     pub fn write(&self, path: &Path) -> Result<u64, CheckpointError> {
+        let fields = StateFields {
+            fingerprint: self.fingerprint.clone(),
+            last_frame: self.last_frame,
+            threads: self.threads,
+        };
         let tmp = pending_path(path, None);
-        let n = self.write_unpublished(&tmp, path)?;
+        let solver = |sink: &mut dyn FnMut(&[u8])| {
+            if let Some(s) = &self.solver {
+                sink(s);
+            }
+            Ok::<bool, std::convert::Infallible>(self.solver.is_some())
+        };
+        let n = match write_streamed(&fields, &tmp, path, solver) {
+            Ok(written) => written?,
+            Err(never) => match never {},
+        };
         publish(&tmp, path)?;
         Ok(n)
-    }
-
-    /// Writes the file's bytes to `tmp` (a [`pending_path`] of `path`), streamed: the
-    /// solver state is not copied a second time. [`publish`] then renames it over
-    /// `path`. `path` is for messages. Returns the bytes written; on error `tmp` is
-    /// removed.
-    pub fn write_unpublished(&self, tmp: &Path, path: &Path) -> Result<u64, CheckpointError> {
-        use std::io::Write;
-        let header = self.header();
-        let body: &[u8] = self.solver.as_deref().unwrap_or(&[]);
-        let mut sum = Fnv::default();
-        sum.write(&header);
-        sum.write(body);
-        let result = std::fs::File::create(tmp).and_then(|f| {
-            let mut out = std::io::BufWriter::new(f);
-            out.write_all(&header)?;
-            out.write_all(body)?;
-            out.write_all(&sum.0.to_le_bytes())?;
-            out.into_inner().map(drop).map_err(|e| e.into_error())
-        });
-        result.map_err(|source| {
-            let _ = std::fs::remove_file(tmp);
-            CheckpointError::Write {
-                path: path.to_path_buf(),
-                source,
-            }
-        })?;
-        Ok((header.len() + body.len() + 8) as u64)
     }
 
     /// Reads and checks the state at `path`; `Ok(None)` when there is none.
@@ -342,7 +328,7 @@ pub fn pending_path(path: &Path, frame: Option<u32>) -> PathBuf {
     path.with_file_name(format!(".{name}{tag}.tmp-{}", std::process::id()))
 }
 
-/// Renames a [`RunState::write_unpublished`] file over `path` (atomic); on error the
+/// Renames a [`write_streamed`] file over `path` (atomic); on error the
 /// pending file is removed.
 pub fn publish(tmp: &Path, path: &Path) -> Result<(), CheckpointError> {
     std::fs::rename(tmp, path).map_err(|source| {

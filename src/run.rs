@@ -111,9 +111,13 @@ pub fn simulate_long(
 ) -> Result<RunSummary, RunError> {
     // The health bounds come from the initial state: the frame-0 snapshot (recorded
     // too), or, resuming, the world's copy (the solver holds a later state).
+    // The world's copy is released before the snapshot is taken, so the two are not
+    // held at once.
     let mut initial = None;
     let bounds = if long.resume_from.is_some() {
-        HealthBounds::of(solver.world())
+        let bounds = HealthBounds::of(solver.world());
+        solver.release_initial_state();
+        bounds
     } else {
         solver.release_initial_state();
         let s = solver.snapshot_now(0)?;
@@ -121,7 +125,6 @@ pub fn simulate_long(
         initial = Some(s);
         bounds
     };
-    solver.release_initial_state();
     let world = solver.world();
     let (particles, substeps) = (world.particle_count(), world.substeps);
     let mut geo = (0, 0);
@@ -162,8 +165,9 @@ pub fn simulate_long(
     // State files written for recorded frames, waiting for their frame's files (a GPU
     // delivers snapshots later than it computes them).
     let mut pending: VecDeque<Pending> = VecDeque::new();
-    // Every pending state file written, for the clean-up after a failed write.
-    let written_states: std::cell::RefCell<Vec<PathBuf>> = Default::default();
+    // Every pending state file written (those in `pending` too), for the clean-up
+    // after a failed write.
+    let mut written_states: Vec<PathBuf> = Vec::new();
     let deliver = |solver: &mut dyn Solver,
                    delivered: &mut Option<u32>,
                    s: Snapshot|
@@ -194,9 +198,9 @@ pub fn simulate_long(
     };
     // Writes frame `f`'s solver state to its pending file now (the state is dropped at
     // once), to be published after the frame's files.
-    let capture = |solver: &mut dyn Solver,
-                   pending: &mut VecDeque<Pending>,
-                   f: u32|
+    let mut capture = |solver: &mut dyn Solver,
+                       pending: &mut VecDeque<Pending>,
+                       f: u32|
      -> Result<(), RunError> {
         if let Some(cp) = checkpoint.as_ref() {
             let fields = StateFields {
@@ -209,7 +213,7 @@ pub fn simulate_long(
                 solver.save_state_to(sink)
             })?
             .map_err(|e| checkpoint_write_error(e, f))?;
-            written_states.borrow_mut().push(tmp.clone());
+            written_states.push(tmp.clone());
             pending.push_back((f, tmp, bytes));
         }
         Ok(())
@@ -288,11 +292,7 @@ pub fn simulate_long(
     // States whose frame never reached the disk are not published: those still
     // waiting, and those whose publication the writer dropped when it failed (a
     // published one is renamed away, so it is no longer there to remove).
-    for tmp in written_states
-        .borrow()
-        .iter()
-        .chain(pending.iter().map(|(_, t, _)| t))
-    {
+    for tmp in &written_states {
         let _ = std::fs::remove_file(tmp);
     }
     let seconds = start.elapsed().as_secs_f64();

@@ -34,13 +34,7 @@ impl HealthBounds {
     /// Copies the world's initial state (48 bytes a particle) for the computation; a
     /// run uses [`HealthBounds::of_state`] on its frame-0 snapshot instead.
     pub fn of(world: &World) -> HealthBounds {
-        let initial = Snapshot {
-            frame: 0,
-            positions: world.positions.clone(),
-            velocities: world.velocities.clone(),
-            bodies: Vec::new(),
-        };
-        HealthBounds::of_state(world, &initial)
+        HealthBounds::of_state(world, &Snapshot::initial(world))
     }
 
     /// [`HealthBounds::of`] from `initial`, the state at frame 0 (a solver's first

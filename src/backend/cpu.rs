@@ -1078,10 +1078,6 @@ impl<T: Real> Solver for CpuSolver<T> {
         Ok(())
     }
 
-    fn take_snapshots(&mut self, _wait: bool) -> Result<Vec<Snapshot>, SimError> {
-        Ok(std::mem::take(&mut self.pending))
-    }
-
     fn take_snapshot(&mut self, _wait: bool) -> Result<Option<Snapshot>, SimError> {
         Ok((!self.pending.is_empty()).then(|| self.pending.remove(0)))
     }

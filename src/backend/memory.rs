@@ -2,7 +2,7 @@
 //! backend), [`available_memory`], and [`check_memory`] (refuse a world that would not
 //! fit).
 
-use crate::backend::solver::{PairMode, Precision, SolverOptions};
+use crate::backend::solver::{PairMode, SolverOptions};
 use crate::world::World;
 
 /// Bytes a backend allocates for a world.
@@ -78,10 +78,7 @@ impl CpuParts {
 
 /// The parts of a CPU run of `world` a particle ([`CpuParts`]).
 pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
-    let real = match options.precision {
-        Precision::F32 => 4,
-        Precision::F64 => 8,
-    };
+    let real = options.precision.bytes();
     let threads = rayon::current_num_threads().max(1);
     let mut scratch = 3 * real * 2 + 4 * 2 + 8;
     if options.pair_mode == PairMode::PairOnce {
@@ -142,11 +139,9 @@ pub struct CpuPhases {
 /// The three phases of [`memory_estimate`], a particle.
 pub fn cpu_phases(world: &World, options: &SolverOptions) -> CpuPhases {
     let parts = cpu_parts(world, options);
-    let real = match options.precision {
-        Precision::F32 => 4,
-        Precision::F64 => 8,
-    };
-    let reference = if parts.list > 0 { 3 * real } else { 0 };
+    let real = options.precision.bytes();
+    // The list's reference positions stay through a snapshot.
+    let reference = 3 * real;
     CpuPhases {
         substeps: parts.substeps(),
         frame_end: parts.state + parts.list + reference + parts.world + SNAPSHOT_PEAK_PER_PARTICLE,
@@ -182,12 +177,9 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
     if options.backend == crate::backend::solver::Backend::Gpu {
         return None;
     }
-    let real = match options.precision {
-        Precision::F32 => 4,
-        Precision::F64 => 8,
-    };
+    let real = options.precision.bytes();
     let n = world.particle_count() as u64;
-    Some(512 + 16 + n * (6 * real + 8) + 8 + 160 * world.bodies.len() as u64)
+    Some(512 + 16 + n * (6 * real as u64 + 8) + 8 + 160 * world.bodies.len() as u64)
 }
 
 /// Host memory of a GPU run beyond the device buffers, a particle: the world's entity

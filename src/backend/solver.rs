@@ -41,6 +41,16 @@ pub enum Precision {
     F64,
 }
 
+impl Precision {
+    /// Bytes of one real number at this precision.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        }
+    }
+}
+
 impl std::fmt::Display for Precision {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
@@ -106,6 +116,23 @@ pub struct Snapshot {
     pub bodies: Vec<BodyState>,
 }
 
+impl Snapshot {
+    /// The world's initial state as frame 0 (a copy of its positions and velocities,
+    /// 48 bytes a particle; each body where the scene places it).
+    pub fn initial(world: &World) -> Snapshot {
+        Snapshot {
+            frame: 0,
+            positions: world.positions.clone(),
+            velocities: world.velocities.clone(),
+            bodies: world
+                .bodies
+                .iter()
+                .map(|b| BodyState::of(&b.body))
+                .collect(),
+        }
+    }
+}
+
 /// A backend: owns the evolving state of a [`World`].
 pub trait Solver: Send {
     /// One line: backend, device, precision, options.
@@ -126,12 +153,18 @@ pub trait Solver: Send {
     /// Asks for a snapshot of the current state, labelled `frame`. A GPU backend copies
     /// it aside and reads it back while later frames run.
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError>;
-    /// Snapshots that are ready, oldest first; with `wait`, every requested one.
-    fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError>;
     /// The oldest requested snapshot if it is ready (with `wait`, waited for), one at a
     /// time: a run loop that hands each to the writer before taking the next holds one
     /// snapshot at once, where [`Self::take_snapshots`] may return several.
     fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError>;
+    /// Snapshots that are ready, oldest first; with `wait`, every requested one.
+    fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError> {
+        let mut out = Vec::new();
+        while let Some(s) = self.take_snapshot(wait)? {
+            out.push(s);
+        }
+        Ok(out)
+    }
     /// Everything a later [`Self::restore_state`] needs to continue bit for bit, as
     /// opaque bytes (a checkpoint stores them); `None` when this backend cannot resume.
     fn save_state(&mut self) -> Result<Option<Vec<u8>>, SimError> {

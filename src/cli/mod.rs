@@ -602,16 +602,7 @@ fn print_output_sizes(
     opts: &SolverOptions,
     formats: OutputFormats,
 ) -> anyhow::Result<()> {
-    let initial = crate::backend::solver::Snapshot {
-        frame: 0,
-        positions: world.positions.clone(),
-        velocities: world.velocities.clone(),
-        bodies: world
-            .bodies
-            .iter()
-            .map(|b| crate::backend::rigid_pass::BodyState::of(&b.body))
-            .collect(),
-    };
+    let initial = crate::backend::solver::Snapshot::initial(world);
     let frame = FrameRecord::from_snapshot_owned(initial, world);
     let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
         .bodies

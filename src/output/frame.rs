@@ -101,17 +101,9 @@ impl FrameRecord {
     }
 
     /// Bytes a record of `particles` fluid particles takes in memory (24 each: `f32`
-    /// positions and velocities), [`FrameRecord::heap_bytes`] before it exists.
+    /// positions and velocities), before it exists.
     pub fn bytes_for(particles: usize) -> u64 {
         crate::backend::memory::FRAME_BYTES_PER_PARTICLE * particles as u64
-    }
-
-    /// Bytes the record's particle arrays take in memory (24 a fluid particle).
-    pub fn heap_bytes(&self) -> u64 {
-        self.fluids
-            .iter()
-            .map(|f| ((f.positions.len() + f.velocities.len()) * 12) as u64)
-            .sum()
     }
 
     /// The frame's output record, one [`FluidFrame`] per fluid and one [`ObjectFrame`]

@@ -1035,21 +1035,9 @@ impl GpuSolver {
         self.ctx.check()
     }
 
-    fn take(&mut self, wait: bool) -> Result<Vec<Snapshot>, GpuError> {
-        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
-        while let Some(p) = self.pending.front() {
-            let ready = p.done.lock().map(|d| d.is_some()).unwrap_or(true);
-            if !ready && !wait {
-                break;
-            }
-            self.finish_oldest()?;
-        }
-        self.ctx.check()?;
-        Ok(std::mem::take(&mut self.ready))
-    }
-
-    /// [`Self::take`], the oldest one only: a snapshot is converted from its staging
-    /// buffer only when it is taken (unless a request needed its buffer first).
+    /// The oldest requested snapshot if it is read back (with `wait`, waited for): a
+    /// snapshot is converted from its staging buffer only when it is taken (unless a
+    /// request needed its buffer first).
     fn take_one(&mut self, wait: bool) -> Result<Option<Snapshot>, GpuError> {
         if self.ready.is_empty() {
             let _ = self.ctx.device.poll(wgpu::PollType::Poll);
@@ -1110,10 +1098,6 @@ impl Solver for GpuSolver {
 
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
         Ok(self.request(frame)?)
-    }
-
-    fn take_snapshots(&mut self, wait: bool) -> Result<Vec<Snapshot>, SimError> {
-        Ok(self.take(wait)?)
     }
 
     fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError> {
