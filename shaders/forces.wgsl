@@ -213,13 +213,18 @@ fn list_bucket(c: vec3<i32>) -> u32 {
 fn pair_force_flat(p: vec3<f32>, vi: vec3<f32>, ei: u32, rule0: PairRule, j: u32) -> vec4<f32> {
     let d = pos[j].xyz - p;
     let r2 = dot(d, d);
+    let near = r2 < P.max_cutoff2;
     var rule: PairRule;
     if (MULTI) {
-        rule = rules[ei * P.entity_count + ent[j]];
+        // The rule only for lanes within the largest cut-off (a masked-off lane loads
+        // nothing; the others keep a zero rule, out of range below).
+        if (near) {
+            rule = rules[ei * P.entity_count + ent[j]];
+        }
     } else {
         rule = rule0;
     }
-    let in_range = r2 < P.max_cutoff2 && rule.function != NO_FUNCTION && r2 < rule.cutoff2;
+    let in_range = near && rule.function != NO_FUNCTION && r2 < rule.cutoff2;
     let r = sqrt(r2);
     let n = d * select(0.0, 1.0 / r, r > 0.0);
     let t = rule.table;

@@ -185,14 +185,8 @@ fn dropped_sphere_rebounds_like_on_the_cpu() {
     assert!(bounced, "the sphere never bounced within 48 frames");
 }
 
-/// The CPU test `moving_fluid_pushes_a_dynamic_box` on both backends: after 48
-/// frames the box's velocity agrees within 5 % of its speed, and it moved; the box's
-/// particles in the snapshots agree within 1e-3.
-#[test]
-fn moving_fluid_pushes_a_box_like_on_the_cpu() {
-    if gpu().is_none() {
-        return;
-    }
+/// A 4×4×4 jet of fluid at 3 m/s towards a dynamic 2 m box of mass 20 at rest.
+fn jet_and_box() -> SceneDesc {
     let mut f = fluid("jet", lattice([-6.0, -1.5, -1.5], [4, 4, 4], 1.0, 0.0, 3));
     f.initial_speed = [3.0, 0.0, 0.0];
     let mut sc = scene([0.0; 3], vec![f]);
@@ -214,6 +208,18 @@ fn moving_fluid_pushes_a_box_like_on_the_cpu() {
         mass: 20.0,
         is_dynamic: true,
     }];
+    sc
+}
+
+/// The CPU test `moving_fluid_pushes_a_dynamic_box` on both backends: after 48
+/// frames the box's velocity agrees within 5 % of its speed, and it moved; the box's
+/// particles in the snapshots agree within 1e-3.
+#[test]
+fn moving_fluid_pushes_a_box_like_on_the_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let sc = jet_and_box();
     let run = |backend| {
         let mut s = solver(sc.clone(), 32, backend);
         for f in 1..=48 {
@@ -434,11 +440,59 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
         let mut want = vec!["hash", "prefix_sum", "scatter", "forces", "integrate"];
         if dynamic {
             want.push("bodies");
-        } else {
-            want.push("neighbours");
         }
+        want.push("neighbours");
         assert_eq!(modules, want, "{name}: one module per source");
-        assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");
+        assert_eq!(
+            s.passes(),
+            Pass::list(dynamic, true, true).as_slice(),
+            "{name}"
+        );
         assert_eq!(s.passes().contains(&Pass::BodiesReduce), dynamic);
     }
+}
+
+/// A substep with dynamic bodies gives the same result whether its read-back of the
+/// bodies' sums overlaps the integration (two submissions) or not (one): the jet
+/// pushing the box, 48 frames of 32 substeps through the Verlet list. (GPU runs are
+/// not bit for bit reproducible: the counting sort's order within a bucket follows its
+/// atomics, so the sums' rounding varies; a read of stale or missing sums would not
+/// stay within this bound.)
+#[test]
+fn overlapped_read_back_changes_nothing() {
+    use softsub::backend::gpu::solver::GpuSolver;
+    let run = |overlap: bool| {
+        let ctx = gpu()?;
+        let w = World::from_scene(
+            jet_and_box(),
+            WorldOptions {
+                substeps: Some(32),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut s = GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+        assert!(s.runs_body_passes() && s.list_stats().unwrap().is_some());
+        s.set_overlap(overlap);
+        for f in 1..=48 {
+            s.step_frame(f).unwrap();
+        }
+        Some(s.snapshot_now(48).unwrap().bodies[0])
+    };
+    let (Some(on), Some(off)) = (run(true), run(false)) else {
+        return;
+    };
+    let (a, b) = (on.linear_velocity, off.linear_velocity);
+    assert!(
+        b[0] * 20.0 > 0.1 * 64.0 * 3.0,
+        "the box barely moved: {b:?}"
+    );
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    assert!(
+        len(d) <= 1e-3 * len(b),
+        "box velocity overlapped {a:?}, not {b:?}"
+    );
+    let (p, q) = (on.centre_of_mass, off.centre_of_mass);
+    let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+    assert!(len(d) <= 1e-4, "box position overlapped {p:?}, not {q:?}");
 }

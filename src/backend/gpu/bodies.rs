@@ -325,13 +325,31 @@ impl GpuBodies {
     }
 
     /// Maps the staging buffer after the submission that copied into it and returns
-    /// the per-body `(force, torque)` sums (blocking).
+    /// the per-body `(force, torque)` sums (blocking until every submission is done).
     pub fn read_sums(&self, ctx: &GpuContext) -> Result<Vec<ForceTorque>, GpuError> {
+        self.read_sums_when(ctx, None)
+    }
+
+    /// [`Self::read_sums`], waiting only for submission `copied` (the one that copied
+    /// the sums): later submissions keep running meanwhile.
+    pub fn read_sums_after(
+        &self,
+        ctx: &GpuContext,
+        copied: wgpu::SubmissionIndex,
+    ) -> Result<Vec<ForceTorque>, GpuError> {
+        self.read_sums_when(ctx, Some(copied))
+    }
+
+    fn read_sums_when(
+        &self,
+        ctx: &GpuContext,
+        copied: Option<wgpu::SubmissionIndex>,
+    ) -> Result<Vec<ForceTorque>, GpuError> {
         let nb = self.count as usize;
         if nb == 0 {
             return Ok(Vec::new());
         }
-        ctx.map_blocking(&self.staging, "reading the body sums", |bytes| {
+        ctx.map_blocking_after(&self.staging, copied, "reading the body sums", |bytes| {
             let v: &[[f32; 4]] = cast_slice(&bytes[..nb * 32]);
             let d = |a: [f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
             (0..nb).map(|b| (d(v[2 * b]), d(v[2 * b + 1]))).collect()

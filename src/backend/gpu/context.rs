@@ -162,6 +162,17 @@ impl GpuContext {
         self.check()
     }
 
+    /// Waits for submission `idx` (and those before it) only.
+    pub fn wait_for(&self, idx: wgpu::SubmissionIndex) -> Result<(), GpuError> {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: None,
+            })
+            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+        self.check()
+    }
+
     /// One line describing the device.
     pub fn describe(&self) -> String {
         format!(
@@ -338,12 +349,27 @@ impl GpuContext {
         what: &str,
         read: impl FnOnce(&[u8]) -> T,
     ) -> Result<T, GpuError> {
+        self.map_blocking_after(staging, None, what, read)
+    }
+
+    /// [`Self::map_blocking`] waiting for submission `after` only (`None`: for every
+    /// submission): the one that wrote `staging`, so that later ones keep running.
+    pub fn map_blocking_after<T>(
+        &self,
+        staging: &wgpu::Buffer,
+        after: Option<wgpu::SubmissionIndex>,
+        what: &str,
+        read: impl FnOnce(&[u8]) -> T,
+    ) -> Result<T, GpuError> {
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.wait()?;
+        match after {
+            None => self.wait()?,
+            Some(idx) => self.wait_for(idx)?,
+        }
         rx.recv()
             .map_err(|_| GpuError::DeviceLost(format!("{what}: the map never completed")))?
             .map_err(|e| GpuError::DeviceLost(format!("{what}: {e}")))?;

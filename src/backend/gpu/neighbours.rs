@@ -3,7 +3,7 @@
 //! rebuilt on the device only when some particle has moved more than half the skin
 //! (the CPU twin is [`crate::backend::verlet`], same skin, same rebuild distance).
 //!
-//! Entry points: [`uses_list`] (which scenes run it: no dynamic bodies, some force),
+//! Entry points: [`uses_list`] (which scenes run it: those with some force),
 //! [`list_slots`] (slots per particle), [`add_to_plan`] (its buffers in the
 //! [`BufferPlan`]), [`NeighboursKernel`] (the pipelines and [`NeighboursKernel::bind`]),
 //! [`ListParams`] (mirrored in WGSL), the dispatchers [`Indirect`] and [`Collect`],
@@ -93,10 +93,11 @@ pub const LIST_BINDING_BYTES: u64 = 128 << 20;
 /// Words of `list flags`: rebuild wanted, rebuilds so far, overflowed particles, unused.
 pub const FLAG_WORDS: u64 = 4;
 
-/// Whether the GPU solver of `world` runs the list: no dynamic bodies (their passes
-/// walk the per-substep sort) and some force function.
+/// Whether the GPU solver of `world` runs the list: some force function (dynamic
+/// bodies included: their particles are placed before the rebuild test, which counts
+/// them like any, and `bodies.wgsl`'s `invert` follows every substep's order).
 pub fn uses_list(world: &World) -> bool {
-    !world.has_dynamic_bodies() && !world.rules.functions.is_empty()
+    !world.rules.functions.is_empty()
 }
 
 /// Slots per particle for `world`: the mean candidates of a sample of its initial

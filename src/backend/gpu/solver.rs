@@ -60,15 +60,16 @@ pub enum Pass {
 
 impl Pass {
     /// The passes of a substep: the body passes only with dynamic bodies, the forces
-    /// only when the scene has force functions; with forces and without dynamic
-    /// bodies, the Verlet list's passes instead of the per-substep sort
-    /// ([`super::neighbours::uses_list`]).
-    pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
+    /// only when the scene has force functions; with forces, the Verlet list's passes
+    /// instead of the per-substep sort ([`super::neighbours::uses_list`]). The bodies'
+    /// reduction comes right after the forces, before the integration, so that its
+    /// sums can be read back while the integration runs ([`Pass::ends_read_back`]).
+    pub fn list(bodies: bool, forces: bool, listed: bool) -> Vec<Pass> {
         let mut out = Vec::new();
         if bodies {
             out.push(Pass::BodiesPlace);
         }
-        if forces && !bodies {
+        if listed {
             out.extend([Pass::ListCheck, Pass::ListSort, Pass::ListBuild]);
         } else {
             out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
@@ -76,11 +77,17 @@ impl Pass {
         if forces {
             out.push(Pass::Forces);
         }
-        out.push(Pass::Integrate);
         if bodies {
             out.push(Pass::BodiesReduce);
         }
+        out.push(Pass::Integrate);
         out
+    }
+
+    /// The last pass of a substep's first submission when the scene has dynamic
+    /// bodies: what follows it (the integration) runs while the CPU reads the sums.
+    pub fn ends_read_back(self) -> bool {
+        self == Pass::BodiesReduce
     }
 
     /// The name [`GpuSolver::profile_substep`] reports.
@@ -157,6 +164,9 @@ pub struct GpuSolver {
     pending: VecDeque<Pending>,
     ready: Vec<Snapshot>,
     in_flight: VecDeque<wgpu::SubmissionIndex>,
+    /// With dynamic bodies: submit a substep in two parts and read the bodies' sums
+    /// back after the first while the device integrates ([`Self::set_overlap`]).
+    overlap: bool,
 }
 
 /// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]).
@@ -452,7 +462,7 @@ impl GpuSolver {
         } else {
             None
         };
-        let passes = Pass::list(bodies.is_some(), forces.is_some());
+        let passes = Pass::list(bodies.is_some(), forces.is_some(), listed);
         let list = match &forces {
             Some(k) if listed => Some(GpuList::new(
                 &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan,
@@ -488,6 +498,9 @@ impl GpuSolver {
             pending: VecDeque::new(),
             ready: Vec::new(),
             in_flight: VecDeque::new(),
+            // A software device runs on the CPU's own cores: nothing to overlap
+            // (measured no faster on lavapipe, one more submission a substep).
+            overlap: ctx.info.device_type != wgpu::DeviceType::Cpu,
             _buffers: buffers,
             ctx,
         };
@@ -692,10 +705,16 @@ impl GpuSolver {
     /// Records one substep from set `cur` into `enc`: the pass list in one compute
     /// pass, with what the passes need before and after it.
     fn encode_substep(&self, enc: &mut wgpu::CommandEncoder, cur: usize) {
+        self.encode_passes(enc, &self.passes, cur);
+    }
+
+    /// Records `passes` (a run of the substep's pass list) from set `cur` into `enc`,
+    /// in one compute pass.
+    fn encode_passes(&self, enc: &mut wgpu::CommandEncoder, passes: &[Pass], cur: usize) {
         if self.n == 0 {
             return;
         }
-        for &p in &self.passes {
+        for &p in passes {
             self.encode_before(p, enc);
         }
         {
@@ -703,11 +722,11 @@ impl GpuSolver {
                 label: Some("substep"),
                 timestamp_writes: None,
             });
-            for &p in &self.passes {
+            for &p in passes {
                 self.record(p, &mut cp, cur);
             }
         }
-        for &p in &self.passes {
+        for &p in passes {
             self.encode_after(p, enc);
         }
     }
@@ -736,23 +755,49 @@ impl GpuSolver {
     }
 
     /// One substep with dynamic bodies: the transforms up, the passes in one
-    /// submission, the per-body sums back (blocking), the CPU rigid step.
+    /// submission, or with [`Self::set_overlap`] in two (up to the bodies' reduction
+    /// and its copy, then the rest: the integration), the per-body sums back as soon as
+    /// the submission holding their copy is done (blocking; with the overlap, while the
+    /// device integrates), the CPU rigid step.
     fn body_substep(&mut self) -> Result<(), GpuError> {
         self.begin_substep();
-        let mut enc = self
-            .ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("body substep"),
-            });
-        self.encode_substep(&mut enc, self.cur);
-        self.ctx.queue.submit([enc.finish()]);
+        let split = self
+            .passes
+            .iter()
+            .position(|p| p.ends_read_back())
+            .map_or(self.passes.len(), |k| k + 1);
+        let split = if self.overlap {
+            split
+        } else {
+            self.passes.len()
+        };
+        let (first, rest) = self.passes.split_at(split);
+        let submit = |passes: &[Pass], label: &str| {
+            let mut enc = self
+                .ctx
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+            self.encode_passes(&mut enc, passes, self.cur);
+            self.ctx.queue.submit([enc.finish()])
+        };
+        let reduced = submit(first, "body substep");
+        if !rest.is_empty() {
+            submit(rest, "body substep, after the read-back");
+        }
         let sums = match &self.bodies {
-            Some(b) => b.read_sums(&self.ctx)?,
+            Some(b) => b.read_sums_after(&self.ctx, reduced)?,
             None => Vec::new(),
         };
         self.end_substep(&sums);
         Ok(())
+    }
+
+    /// Whether a substep with dynamic bodies overlaps the read-back of the bodies'
+    /// sums and the CPU rigid step with the device's integration (two submissions a
+    /// substep). On by default on hardware devices, off on software ones (lavapipe:
+    /// the device's threads are the CPU's cores). The results are the same either way.
+    pub fn set_overlap(&mut self, on: bool) {
+        self.overlap = on;
     }
 
     /// True when the scene has dynamic bodies and the body passes run (one
@@ -879,14 +924,7 @@ impl GpuSolver {
     }
 
     fn wait_for(&self, idx: wgpu::SubmissionIndex) -> Result<(), GpuError> {
-        self.ctx
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(idx),
-                timeout: None,
-            })
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
-        self.ctx.check()
+        self.ctx.wait_for(idx)
     }
 
     /// Reads the forces of the last substep, by particle id (blocking; for tests).
