@@ -194,3 +194,25 @@ fn one_pair_bit_for_bit_f32() {
         }
     }
 }
+
+/// The integration's on-the-way measure of the displacement since the build is the
+/// rebuild test's own (`max_displacement2` of the state it leaves), after every
+/// substep of a moving run with rebuilds, `f32` and `f64`; NaN counts as infinite.
+#[test]
+fn integration_measures_the_rebuild_test_exactly() {
+    use softsub::backend::solver::Solver;
+    fn run<T: Real>() {
+        let mut s = CpuSolver::<T>::new(moving_world(1.5, false), SolverOptions::default());
+        for k in 0..120 {
+            s.substep().expect("substep");
+            assert_eq!(
+                s.measured_displacement2(),
+                Some(s.max_displacement2()),
+                "substep {k}"
+            );
+        }
+        assert!(s.list_rebuilds() > 2, "{} builds", s.list_rebuilds());
+    }
+    run::<f32>();
+    run::<f64>();
+}

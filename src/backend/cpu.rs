@@ -443,6 +443,10 @@ pub struct CpuSolver<T: Real> {
     list_valid: bool,
     /// Times the list was built.
     rebuilds: u64,
+    /// The largest squared displacement (length²) since the list's build as the last
+    /// integration measured it on its way (`None`: unknown, the rebuild test measures
+    /// it). Taken by the next rebuild test where no dynamic body moved particles since.
+    moved2: Option<f64>,
     /// Whether the listed force pass may take [`simd`] (see [`CpuSolver::set_simd`]).
     simd: bool,
     /// Whether substeps run through the Verlet list (default) or sort and search every
@@ -490,6 +494,7 @@ impl<T: Real> CpuSolver<T> {
             list_grid: verlet::list_grid(&world),
             skin: verlet::skin_of(world.rules.max_cutoff),
             list_valid: false,
+            moved2: None,
             rebuilds: 0,
             simd: true,
             listed: true,
@@ -531,6 +536,13 @@ impl<T: Real> CpuSolver<T> {
     /// particle since the list's build (infinite for a NaN position).
     pub fn max_displacement2(&self) -> f64 {
         verlet::max_displacement2(&self.pos, &self.pos2)
+    }
+
+    /// What the last integration measured of [`Self::max_displacement2`] on its way
+    /// (`None` where it did not: no valid list, or dynamic bodies), for the next
+    /// substep's rebuild test.
+    pub fn measured_displacement2(&self) -> Option<f64> {
+        self.moved2
     }
 
     /// Every persistent array the solver holds, by name, in bytes (capacities): the
@@ -611,8 +623,12 @@ impl<T: Real> CpuSolver<T> {
     /// [`Self::sort`] + [`Self::compute_forces`], summed in another order.
     pub fn compute_forces_listed(&mut self) {
         let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
-        // Never NaN: a NaN displacement counts as infinite.
-        let moved2 = verlet::max_displacement2(&self.pos, &self.pos2);
+        // Never NaN: a NaN displacement counts as infinite. The integration measured
+        // it unless dynamic bodies have placed their particles since.
+        let moved2 = match self.moved2.take() {
+            Some(m) if !self.bodies.active() => m,
+            _ => verlet::max_displacement2(&self.pos, &self.pos2),
+        };
         if !self.list_valid || moved2 >= limit * limit {
             self.rebuild_list();
         }
@@ -671,6 +687,7 @@ impl<T: Real> CpuSolver<T> {
         self.list
             .build(&g, by_list.starts(), positions, radius, half, keep);
         self.pos2.clone_from(&self.pos);
+        self.moved2 = None;
         self.list_valid = true;
         self.rebuilds += 1;
     }
@@ -814,7 +831,9 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// Pass 6: integrate every fluid particle and apply the walls (object particles
-    /// move with their bodies).
+    /// move with their bodies). Through a valid Verlet list it also measures, on the
+    /// way, the largest displacement since the list's build for the next substep's
+    /// rebuild test (one pass over the state instead of two).
     pub fn integrate(&mut self) {
         let fluids = self.fluid_count;
         let dt = T::of(self.world.dt);
@@ -824,15 +843,8 @@ impl<T: Real> CpuSolver<T> {
         let inv_mass = &self.inv_mass;
         let ent = &self.ent;
         let acc = &self.acc;
-        self.pos
-            .par_iter_mut()
-            .zip(self.vel.par_iter_mut())
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, (x, v))| {
-                if ent[i] >= fluids {
-                    return;
-                }
+        let step = |i: usize, x: &mut V3<T>, v: &mut V3<T>| {
+            if ent[i] < fluids {
                 integrate_particle(
                     x,
                     v,
@@ -843,7 +855,29 @@ impl<T: Real> CpuSolver<T> {
                     integ,
                     walls.as_ref(),
                 );
-            });
+            }
+        };
+        let states = self
+            .pos
+            .par_iter_mut()
+            .zip(self.vel.par_iter_mut())
+            .enumerate()
+            .with_min_len(4096);
+        let at_build = &self.pos2;
+        let measure = self.listed && self.list_valid && !self.bodies.active();
+        self.moved2 = if measure && at_build.len() == ent.len() {
+            Some(
+                states
+                    .map(|(i, (x, v))| {
+                        step(i, x, v);
+                        verlet::displacement2(x, &at_build[i])
+                    })
+                    .reduce(|| 0.0, f64::max),
+            )
+        } else {
+            states.for_each(|(i, (x, v))| step(i, x, v));
+            None
+        };
     }
 
     /// The rigid-body passes of one substep, after the fluid integration: forces into

@@ -260,16 +260,21 @@ pub fn max_displacement2<T: crate::model::real::Real>(now: &[[T; 3]], then: &[[T
     now.par_iter()
         .zip(then.par_iter())
         .with_min_len(8192)
-        .map(|(a, b)| {
-            let d = [
-                (a[0] - b[0]).f64(),
-                (a[1] - b[1]).f64(),
-                (a[2] - b[2]).f64(),
-            ];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            if r2.is_nan() { f64::INFINITY } else { r2 }
-        })
+        .map(|(a, b)| displacement2(a, b))
         .reduce(|| 0.0, f64::max)
+}
+
+/// The squared displacement (length²) from `then` to `now`, infinity where it is NaN:
+/// one particle's term of [`max_displacement2`].
+#[inline(always)]
+pub fn displacement2<T: crate::model::real::Real>(now: &[T; 3], then: &[T; 3]) -> f64 {
+    let d = [
+        (now[0] - then[0]).f64(),
+        (now[1] - then[1]).f64(),
+        (now[2] - then[2]).f64(),
+    ];
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    if r2.is_nan() { f64::INFINITY } else { r2 }
 }
 
 /// Candidates per particle of a list built on `world` (a sample of up to 4096
