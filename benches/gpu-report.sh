@@ -8,27 +8,49 @@
 # particles: a simple-cubic lattice at spacing 1 in a closed box, cut-off 1.6, 8
 # substeps a frame. Rate = N × 8 × (F − 1) / (t_F − t_1), from two runs of F and 1
 # frames with `--no-record` (start-up and world building cancel out).
+#
+# Settings (environment): SIZES (particle counts, default "100000 1000000 4000000"),
+# FRAMES (default 25), CAP (the largest count tried, default 40000000: above the
+# 20 M goal, and a world of that size builds in well under the run timeout), RUN_TIMEOUT
+# (seconds a run may take, default 120), BUDGET (seconds after which no further size is
+# started, default 420). ANY_GPU=1 runs without nvidia-smi (a dry run on any adapter,
+# lavapipe included), with MEM_MIB for the device's memory (default 2048).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 report="${REPORT:-gpu-report.md}"
 frames="${FRAMES:-25}"
+sizes="${SIZES:-100000 1000000 4000000}"
+cap="${CAP:-40000000}"
+run_timeout="${RUN_TIMEOUT:-120}"
+budget="${BUDGET:-420}"
+start=$(date +%s)
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
 log() { echo "[gpu-report] $*" >&2; }
 
-command -v nvidia-smi >/dev/null || { echo "gpu-report: no nvidia-smi: this script wants an NVIDIA GPU" >&2; exit 2; }
-gpu="$(nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | head -1)"
-mem_mib="$(nvidia-smi --query-gpu=memory.total --format=csv,noheader,nounits | head -1 | tr -d ' ')"
+if [ "${ANY_GPU:-}" = 1 ]; then
+  gpu="any adapter (ANY_GPU=1)"
+  mem_mib="${MEM_MIB:-2048}"
+else
+  command -v nvidia-smi >/dev/null || { echo "gpu-report: no nvidia-smi: this script wants an NVIDIA GPU (ANY_GPU=1 for a dry run)" >&2; exit 2; }
+  gpu="$(nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | head -1)"
+  mem_mib="$(nvidia-smi --query-gpu=memory.total --format=csv,noheader,nounits | head -1 | tr -d ' ')"
+fi
 log "GPU: $gpu"
+over_budget() { [ $(( $(date +%s) - start )) -gt "$budget" ]; }
 
 log "building (release)"
 cargo build --release --locked -q
 bin=target/release/softsub
+if [ "${ANY_GPU:-}" = 1 ]; then
+  gpu="$gpu: $("$bin" info 2>/dev/null | head -1 || echo 'no adapter listed')"
+  log "GPU: $gpu"
+fi
 
 log "GPU tests"
 tests_ok=yes
-CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes --test gpu_neighbours >"$work/tests.log" 2>&1 || tests_ok=no
+CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes --test gpu_neighbours --test gpu_bodies >"$work/tests.log" 2>&1 || tests_ok=no
 tail -n 5 "$work/tests.log" >&2
 
 # A lattice scene of about $1 particles: nx = nz = round(cbrt(N)), ny = N / nx².
@@ -55,7 +77,7 @@ SCENE
 secs() { # seconds a run of $2 frames of scene $1 takes, or "fail"
   local t0 t1
   t0=$(date +%s.%N)
-  if timeout 150 "$bin" run "$1" --frames "$2" --backend gpu --no-record -q >"$work/run.log" 2>&1; then
+  if timeout "$run_timeout" "$bin" run "$1" --frames "$2" --backend gpu --no-record -q >"$work/run.log" 2>&1; then
     t1=$(date +%s.%N); python3 -c "print($t1 - $t0)"
   else
     echo fail
@@ -76,26 +98,35 @@ rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
   echo
   echo "- date: $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
   echo "- GPU: $gpu"
-  echo "- GPU tests (gpu_conformance, gpu_scenes, gpu_neighbours, CI=true): $tests_ok"
+  echo "- GPU tests (gpu_conformance, gpu_scenes, gpu_neighbours, gpu_bodies, CI=true): $tests_ok"
   echo "- workload: lattice at spacing 1, cut-off 1.6, 8 substeps/frame, $frames vs 1 frames, --backend gpu --no-record"
   echo
   echo "| particles | result |"
   echo "|---:|---|"
-  for n in 100000 1000000 4000000; do
+  for n in $sizes; do
+    if over_budget; then echo "| $n | skipped: past the ${budget} s budget |"; continue; fi
     log "measuring $n"
-    echo "| $n | $(rate $n) |"
+    echo "| $n | $(rate "$n") |"
   done
-  # The largest that fits: from the GPU's memory and `softsub check`'s bytes per
-  # particle (90 % of the card), tried downwards until a run succeeds.
-  per=$("$bin" check "$(scene_for 100000)" | grep -oE 'on the GPU \([0-9]+ bytes per particle' | grep -oE '[0-9]+' | head -1)
-  max=$(python3 -c "print(int($mem_mib * 1048576 * 0.9 / $per))")
-  for n in $max $((max * 3 / 4)) $((max / 2)); do
-    log "trying the largest: $n ($per B/particle on the GPU)"
-    r=$(rate "$n")
-    echo "| $n (largest tried, $per B/particle) | $r |"
-    case "$r" in fail*) ;; *) break ;; esac
-  done
+  # The largest that fits: from the GPU's memory and `softsub check`'s device buffers
+  # for 1 M particles (90 % of the card, at most CAP), tried downwards until a run
+  # succeeds.
+  mb=$("$bin" check "$(scene_for 1000000)" | grep -oE 'buffers [0-9.]+ MB' | grep -oE '[0-9.]+' | head -1 || true)
+  if [ -z "$mb" ]; then
+    echo "| largest | not tried: \`softsub check\` printed no device buffer size |"
+  else
+    per=$(python3 -c "print(max(1, round($mb * 1e6 / 1e6)))")
+    max=$(python3 -c "print(min($cap, int($mem_mib * 1048576 * 0.9 / $per)))")
+    for n in $max $((max * 3 / 4)) $((max / 2)); do
+      if over_budget; then echo "| $n (largest) | skipped: past the ${budget} s budget |"; break; fi
+      log "trying the largest: $n (about $per B/particle of device buffers)"
+      r=$(rate "$n")
+      echo "| $n (largest tried, about $per B/particle) | $r |"
+      case "$r" in fail*) ;; *) break ;; esac
+    done
+  fi
   echo
   echo "Goals (issue 13): 3e9 particle-substeps/s at 4 M; 20 M particles on one card."
+  echo "Total time: $(( $(date +%s) - start )) s."
 } >"$report"
 cat "$report"
