@@ -217,9 +217,15 @@ fn pair_force_flat(p: vec3<f32>, vi: vec3<f32>, ei: u32, rule0: PairRule, j: u32
     var rule: PairRule;
     if (MULTI) {
         // The rule only for lanes within the largest cut-off (a masked-off lane loads
-        // nothing; the others keep a zero rule, out of range below).
+        // nothing; the others keep a zero rule, out of range below), and only where
+        // `j` is of another entity: `rule0` is then `i`'s entity with itself.
         if (near) {
-            rule = rules[ei * P.entity_count + ent[j]];
+            let ej = ent[j];
+            if (ej == ei) {
+                rule = rule0;
+            } else {
+                rule = rules[ei * P.entity_count + ej];
+            }
         }
     } else {
         rule = rule0;
@@ -274,10 +280,9 @@ fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         ei = ent[i];
     }
     let id_i = id[i];
-    var rule0: PairRule;
-    if (!MULTI) {
-        rule0 = rules[0];
-    }
+    // One entity: the one rule; several: `i`'s entity with itself (the flat pair code
+    // takes it for neighbours of the same entity).
+    let rule0 = rules[ei * P.entity_count + ei];
     let n = P.n;
     let count = list_count[i];
     var sum = vec3<f32>(0.0);
