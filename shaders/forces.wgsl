@@ -9,7 +9,8 @@
 // `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/gpu_layout.rs`).
 //
 // Two entry points share the pair evaluation (`pair_force`): `main` walks the 27 cells
-// of the world grid (`starts`; the path with dynamic bodies, which sorts every substep),
+// of the world grid (`starts`: the kernel twin of the CPU's per-substep search, run by the
+// conformance tests; the solver runs `listed`),
 // `listed` reads particle `i`'s candidates from the Verlet list of
 // `shaders/neighbours.wgsl` (`list[s * n + i]`, `list_count[i]` of them): every lane of
 // a uniform block runs the same trip count and a warp's loads are consecutive words.

@@ -443,11 +443,7 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
         }
         want.push("neighbours");
         assert_eq!(modules, want, "{name}: one module per source");
-        assert_eq!(
-            s.passes(),
-            Pass::list(dynamic, true, true).as_slice(),
-            "{name}"
-        );
+        assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");
         assert_eq!(s.passes().contains(&Pass::BodiesReduce), dynamic);
     }
 }

@@ -59,7 +59,7 @@ pub struct CpuParts {
     /// list's reference positions), and the list is refilled in place, a wave of rows
     /// at a time.
     pub scratch: usize,
-    /// The Verlet list, when the scene has no dynamic body: row offsets (4; the state
+    /// The Verlet list (every scene with forces): row offsets (4; the state
     /// is kept in the list's order, so rows need no index) and the candidates (4 each).
     pub list: usize,
     /// The world's entity index (4), kept for the frame records.

@@ -207,13 +207,6 @@ impl BufferPlan {
         p.add_scan(world.grid.bucket_count + 1);
         if super::neighbours::uses_list(world) {
             super::neighbours::add_to_plan(&mut p, world, slots);
-        } else if !world.rules.functions.is_empty() {
-            // The force kernel's list bindings, unused by its cell walk.
-            let sim = std::mem::size_of::<SimParams>() as u64;
-            let lp = std::mem::size_of::<super::neighbours::ListParams>() as u64;
-            p.add("list params", "SimParams", Usage::Uniform, n, 0, sim);
-            p.add("list settings", "ListParams", Usage::Uniform, n, 0, lp);
-            p.add("list placeholder", "4 bytes", Usage::Storage, n, 0, 4);
         }
         if world.has_dynamic_bodies() {
             let nb = world.bodies.len() as u64;

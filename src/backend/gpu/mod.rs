@@ -9,12 +9,14 @@
 //! [`solver::Pass`]: key and atomic count per particle ([`hash`]) → exclusive prefix
 //! sum over the buckets ([`prefix_sum`]) → scatter into bucket order ([`scatter`]) →
 //! forces gathered over the 27 neighbour cells ([`forces`]) → Euler and the walls
-//! ([`integrate`]). Without dynamic bodies (and with forces) the sort and the cell
-//! walk give way to a Verlet list ([`neighbours`]): a device-side displacement check
-//! decides, through indirect dispatch, whether this substep sorts and rebuilds the
-//! list; the forces read it (`forces.wgsl` `listed`). With dynamic rigid bodies, [`bodies`] places their particles before
-//! the hash and sums the forces on them per body after the integration; the sums come
-//! back every substep for the CPU's [`crate::backend::rigid_pass::RigidPass`] (one
+//! ([`integrate`]). With forces the sort and the cell walk give way to a Verlet list
+//! ([`neighbours`]): a device-side displacement check decides, through indirect
+//! dispatch, whether this substep sorts and rebuilds the list; the forces read it
+//! (`forces.wgsl` `listed`; its cell walk `main` is the kernel twin of the CPU's
+//! per-substep search, run by the conformance tests). With dynamic rigid bodies,
+//! [`bodies`] places their particles before the list's check and sums the forces on
+//! them per body before the integration; the sums come back every substep for the
+//! CPU's [`crate::backend::rigid_pass::RigidPass`] (one
 //! submission per substep, not per frame). [`solver::GpuSolver`] owns the buffers and
 //! batches a frame's substeps into one submission; snapshots are copied into one of
 //! two staging buffers and read back while later frames run.

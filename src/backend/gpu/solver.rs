@@ -59,23 +59,25 @@ pub enum Pass {
 }
 
 impl Pass {
-    /// The passes of a substep: the body passes only with dynamic bodies, the forces
-    /// only when the scene has force functions; with forces, the Verlet list's passes
-    /// instead of the per-substep sort ([`super::neighbours::uses_list`]). The bodies'
+    /// The passes of a substep: the body passes only with dynamic bodies; with force
+    /// functions the Verlet list's passes and the forces from the list
+    /// ([`super::neighbours::uses_list`]), without them the sort alone. The bodies'
     /// reduction comes right after the forces, before the integration, so that its
     /// sums can be read back while the integration runs ([`Pass::ends_read_back`]).
-    pub fn list(bodies: bool, forces: bool, listed: bool) -> Vec<Pass> {
+    pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
         let mut out = Vec::new();
         if bodies {
             out.push(Pass::BodiesPlace);
         }
-        if listed {
-            out.extend([Pass::ListCheck, Pass::ListSort, Pass::ListBuild]);
+        if forces {
+            out.extend([
+                Pass::ListCheck,
+                Pass::ListSort,
+                Pass::ListBuild,
+                Pass::Forces,
+            ]);
         } else {
             out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
-        }
-        if forces {
-            out.push(Pass::Forces);
         }
         if bodies {
             out.push(Pass::BodiesReduce);
@@ -151,7 +153,6 @@ pub struct GpuSolver {
     integrate: IntegrateKernel,
     bg_hash: [wgpu::BindGroup; 2],
     bg_scatter: [wgpu::BindGroup; 2],
-    bg_forces: Option<[wgpu::BindGroup; 2]>,
     bg_integrate: [wgpu::BindGroup; 2],
     /// The dynamic bodies (`None` without: then nothing of them runs).
     bodies: Option<GpuBodies>,
@@ -411,7 +412,7 @@ impl GpuSolver {
             options.integrator == Integrator::SemiImplicit,
             world.walls.is_some(),
         )?;
-        let (rules, tables, inv_mass_buf) = (b("rules")?, b("tables")?, b("inverse masses")?);
+        let inv_mass_buf = b("inverse masses")?;
         let bg_hash = both(|s| {
             hash.kernel.bind(
                 &ctx,
@@ -431,20 +432,6 @@ impl GpuSolver {
             ("starts", starts),
         ];
         let bg_scatter = both(|s| scatter.bind(&ctx, sorting, &sets[s], &sets[1 - s]))?;
-        let listed = super::neighbours::uses_list(&world);
-        let bg_forces = match &forces {
-            Some(k) if !listed => {
-                let ph = ListBindings::placeholders(
-                    b("list params")?,
-                    b("list settings")?,
-                    b("list placeholder")?,
-                );
-                Some(both(|s| {
-                    k.bind(&ctx, params_buf, &sets[s], starts, rules, tables, force, ph)
-                })?)
-            }
-            _ => None,
-        };
         let bg_integrate = both(|s| {
             let set = &sets[s];
             integrate.bind(
@@ -462,9 +449,9 @@ impl GpuSolver {
         } else {
             None
         };
-        let passes = Pass::list(bodies.is_some(), forces.is_some(), listed);
+        let passes = Pass::list(bodies.is_some(), forces.is_some());
         let list = match &forces {
-            Some(k) if listed => Some(GpuList::new(
+            Some(k) => Some(GpuList::new(
                 &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan,
             )?),
             _ => None,
@@ -488,7 +475,6 @@ impl GpuSolver {
             integrate,
             bg_hash,
             bg_scatter,
-            bg_forces,
             bg_integrate,
             bodies,
             list,
@@ -556,11 +542,11 @@ impl GpuSolver {
                     self.record_list(l, pass, cp);
                 }
             }
-            Pass::Forces => match (&self.forces, &self.bg_forces, &self.list) {
-                (Some(k), _, Some(l)) => k.record_listed(ctx, cp, &l.bg_forces, n),
-                (Some(k), Some(bg), None) => k.record(ctx, cp, &bg[next], n),
-                _ => {}
-            },
+            Pass::Forces => {
+                if let (Some(k), Some(l)) = (&self.forces, &self.list) {
+                    k.record_listed(ctx, cp, &l.bg_forces, n);
+                }
+            }
             Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate[next], n),
             Pass::BodiesReduce => {
                 if let Some(b) = &self.bodies {
