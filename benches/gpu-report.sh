@@ -15,6 +15,12 @@
 # (seconds a run may take, default 120), BUDGET (seconds after which no further size is
 # started, default 420). ANY_GPU=1 runs without nvidia-smi (a dry run on any adapter,
 # lavapipe included), with MEM_MIB for the device's memory (default 2048).
+#
+# For a GPU machine without Rust: PREPARE=DIR here builds softsub and the GPU tests and
+# puts stripped copies in DIR (about 45 MB) with the path they were built at; there,
+# PREBUILT=DIR runs those instead of building (the tests find the scenes and the
+# binary at the path they were built at: where it does not exist it is linked to this
+# checkout, and target/release/softsub is put in place).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 report="${REPORT:-gpu-report.md}"
@@ -28,6 +34,28 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
 log() { echo "[gpu-report] $*" >&2; }
+gpu_tests="gpu_conformance gpu_scenes gpu_neighbours gpu_bodies"
+
+if [ -n "${PREPARE:-}" ]; then
+  log "preparing $PREPARE (release build, stripped)"
+  cargo build --release --locked -q
+  mkdir -p "$PREPARE"
+  cp target/release/softsub "$PREPARE/softsub"
+  for t in $gpu_tests; do
+    exe=$(cargo test --release --locked -q --no-run --test "$t" --message-format=json 2>/dev/null |
+      python3 -c 'import sys, json
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == ["test"]:
+        print(m["executable"])' | tail -n 1)
+    [ -n "$exe" ] || { echo "gpu-report: no test binary for $t" >&2; exit 2; }
+    cp "$exe" "$PREPARE/$t"
+  done
+  strip "$PREPARE"/* 2>/dev/null || log "strip failed: the copies keep their debug information"
+  pwd >"$PREPARE/built-at"
+  du -sh "$PREPARE" >&2
+  exit 0
+fi
 
 if [ "${ANY_GPU:-}" = 1 ]; then
   gpu="any adapter (ANY_GPU=1)"
@@ -40,9 +68,20 @@ fi
 log "GPU: $gpu"
 over_budget() { [ $(( $(date +%s) - start )) -gt "$budget" ]; }
 
-log "building (release)"
-cargo build --release --locked -q
-bin=target/release/softsub
+if [ -n "${PREBUILT:-}" ]; then
+  bin="$(cd "$PREBUILT" && pwd)/softsub"
+  built_at="$(cat "$PREBUILT/built-at")"
+  if [ "$built_at" != "$(pwd)" ] && [ ! -e "$built_at" ]; then
+    mkdir -p "$(dirname "$built_at")"
+    ln -s "$(pwd)" "$built_at"
+  fi
+  mkdir -p "$built_at/target/release"
+  [ -x "$built_at/target/release/softsub" ] || cp "$bin" "$built_at/target/release/softsub"
+else
+  log "building (release)"
+  cargo build --release --locked -q
+  bin=target/release/softsub
+fi
 if [ "${ANY_GPU:-}" = 1 ]; then
   gpu="$gpu: $("$bin" info 2>/dev/null | head -1 || echo 'no adapter listed')"
   log "GPU: $gpu"
@@ -50,8 +89,14 @@ fi
 
 log "GPU tests"
 tests_ok=yes
-CI=true cargo test --release --locked -q --test gpu_conformance --test gpu_scenes --test gpu_neighbours --test gpu_bodies >"$work/tests.log" 2>&1 || tests_ok=no
-tail -n 5 "$work/tests.log" >&2
+if [ -n "${PREBUILT:-}" ]; then
+  for t in $gpu_tests; do
+    CI=true "$PREBUILT/$t" -q >>"$work/tests.log" 2>&1 || tests_ok=no
+  done
+else
+  CI=true cargo test --release --locked -q $(printf -- '--test %s ' $gpu_tests) >"$work/tests.log" 2>&1 || tests_ok=no
+fi
+grep -E '^test result|FAILED|panicked' "$work/tests.log" >&2 || tail -n 5 "$work/tests.log" >&2
 
 # A lattice scene of about $1 particles: nx = nz = round(cbrt(N)), ny = N / nx².
 scene_for() {
@@ -98,7 +143,7 @@ rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
   echo
   echo "- date: $(date -u +%FT%TZ), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
   echo "- GPU: $gpu"
-  echo "- GPU tests (gpu_conformance, gpu_scenes, gpu_neighbours, gpu_bodies, CI=true): $tests_ok"
+  echo "- GPU tests ($gpu_tests, CI=true): $tests_ok"
   echo "- workload: lattice at spacing 1, cut-off 1.6, 8 substeps/frame, $frames vs 1 frames, --backend gpu --no-record"
   echo
   echo "| particles | result |"
