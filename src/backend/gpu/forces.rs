@@ -1,6 +1,7 @@
-//! Pass 5 on the GPU: forces gathered over the 27 neighbour cells, or over the Verlet
-//! list of [`super::neighbours`] (`shaders/forces.wgsl`, entry points `main` and
-//! `listed`), with the same sampled tables as the CPU. The pipelines are specialised
+//! Pass 5 on the GPU: forces gathered over the Verlet list of [`super::neighbours`]
+//! (the solver's path), or over the 27 neighbour cells (the conformance tests' kernel
+//! twin of the CPU's per-substep search) (`shaders/forces.wgsl`, entry points `listed`
+//! and `main`), with the same sampled tables as the CPU. The pipelines are specialised
 //! to the scene: one entity → no rule lookup, no viscosity → no viscosity term, no
 //! damping → no damping term.
 //!
@@ -172,6 +173,8 @@ impl ForcesKernel {
         ctx.record_per_element(pass, &self.listed, bg, n);
     }
 
+    /// Records the cell walk (`main`) over `n` particles: the conformance tests' kernel
+    /// twin of the CPU's per-substep search (the solver runs [`Self::record_listed`]).
     pub fn record(
         &self,
         ctx: &GpuContext,
