@@ -214,7 +214,6 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {{
             1 => pos_b.as_entire_binding(),
             3 => wgpu::BindingResource::TextureView(&pview),
             4 => wgpu::BindingResource::TextureView(&lview),
-            5 => tab_b.as_entire_binding(),
             _ => tab_b.as_entire_binding(),
         };
         let mut entries = vec![wgpu::BindGroupEntry {

@@ -445,7 +445,8 @@ pub struct CpuSolver<T: Real> {
     rebuilds: u64,
     /// The largest squared displacement (length²) since the list's build as the last
     /// integration measured it on its way (`None`: unknown, the rebuild test measures
-    /// it). Taken by the next rebuild test where no dynamic body moved particles since.
+    /// it; the integration leaves it unknown where dynamic bodies place particles after
+    /// it). Taken by the next rebuild test.
     moved2: Option<f64>,
     /// Whether the listed force pass may take [`simd`] (see [`CpuSolver::set_simd`]).
     simd: bool,
@@ -623,12 +624,12 @@ impl<T: Real> CpuSolver<T> {
     /// [`Self::sort`] + [`Self::compute_forces`], summed in another order.
     pub fn compute_forces_listed(&mut self) {
         let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
-        // Never NaN: a NaN displacement counts as infinite. The integration measured
-        // it unless dynamic bodies have placed their particles since.
-        let moved2 = match self.moved2.take() {
-            Some(m) if !self.bodies.active() => m,
-            _ => verlet::max_displacement2(&self.pos, &self.pos2),
-        };
+        // Never NaN: a NaN displacement counts as infinite. Measured by the last
+        // integration where it could (no dynamic body places particles after it).
+        let moved2 = self
+            .moved2
+            .take()
+            .unwrap_or_else(|| verlet::max_displacement2(&self.pos, &self.pos2));
         if !self.list_valid || moved2 >= limit * limit {
             self.rebuild_list();
         }
@@ -1146,6 +1147,37 @@ mod simd {
         pub max_cutoff2: f32,
     }
 
+    /// Lanes `m` of `record[j] - own`, component by component, for the 3-float records
+    /// at `base` (`j3` = 3 j per lane); masked-off lanes give `0 - own`.
+    ///
+    /// # Safety
+    /// The machine has AVX-512F, and `base + 3 j + 2` is inside the records for every
+    /// lane in `m`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn gathered_minus(
+        m: __mmask16,
+        j3: __m512i,
+        base: *const f32,
+        own: [__m512; 3],
+    ) -> [__m512; 3] {
+        let zero = _mm512_setzero_ps();
+        // SAFETY: the caller's.
+        unsafe {
+            [
+                _mm512_sub_ps(_mm512_mask_i32gather_ps::<4>(zero, m, j3, base), own[0]),
+                _mm512_sub_ps(
+                    _mm512_mask_i32gather_ps::<4>(zero, m, j3, base.add(1)),
+                    own[1],
+                ),
+                _mm512_sub_ps(
+                    _mm512_mask_i32gather_ps::<4>(zero, m, j3, base.add(2)),
+                    own[2],
+                ),
+            ]
+        }
+    }
+
     impl Rows<'_> {
         /// Rows `lo..hi`. With `HALF` (pair-once, a half list) `+f` of each pair goes to
         /// `out[i]`, `-f` to `out[j]`; without (gather, a full list) `out[i - lo]` is set
@@ -1212,16 +1244,7 @@ mod simd {
                     let j = unsafe { _mm512_maskz_loadu_epi32(m, block.as_ptr() as *const i32) };
                     let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
                     // SAFETY: 3 j + 2 < 3 n for every listed j < n.
-                    let (xj, yj, zj) = unsafe {
-                        (
-                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos),
-                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos.add(1)),
-                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, pos.add(2)),
-                        )
-                    };
-                    let dx = _mm512_sub_ps(xj, px);
-                    let dy = _mm512_sub_ps(yj, py);
-                    let dz = _mm512_sub_ps(zj, pz);
+                    let [dx, dy, dz] = unsafe { gathered_minus(m, j3, pos, [px, py, pz]) };
                     let r2 = _mm512_add_ps(
                         _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
                         _mm512_mul_ps(dz, dz),
@@ -1286,16 +1309,7 @@ mod simd {
                     let mut oz = _mm512_mul_ps(negf, nz);
                     if VISC || DAMP {
                         // SAFETY: as the positions.
-                        let (wx, wy, wz) = unsafe {
-                            (
-                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel),
-                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel.add(1)),
-                                _mm512_mask_i32gather_ps::<4>(zero, mk, j3, vel.add(2)),
-                            )
-                        };
-                        let dvx = _mm512_sub_ps(wx, vx);
-                        let dvy = _mm512_sub_ps(wy, vy);
-                        let dvz = _mm512_sub_ps(wz, vz);
+                        let [dvx, dvy, dvz] = unsafe { gathered_minus(mk, j3, vel, [vx, vy, vz]) };
                         if VISC {
                             ox = _mm512_add_ps(ox, _mm512_mul_ps(visc, dvx));
                             oy = _mm512_add_ps(oy, _mm512_mul_ps(visc, dvy));

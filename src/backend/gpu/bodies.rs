@@ -325,22 +325,10 @@ impl GpuBodies {
     }
 
     /// Maps the staging buffer after the submission that copied into it and returns
-    /// the per-body `(force, torque)` sums (blocking until every submission is done).
-    pub fn read_sums(&self, ctx: &GpuContext) -> Result<Vec<ForceTorque>, GpuError> {
-        self.read_sums_when(ctx, None)
-    }
-
-    /// [`Self::read_sums`], waiting only for submission `copied` (the one that copied
-    /// the sums): later submissions keep running meanwhile.
-    pub fn read_sums_after(
-        &self,
-        ctx: &GpuContext,
-        copied: wgpu::SubmissionIndex,
-    ) -> Result<Vec<ForceTorque>, GpuError> {
-        self.read_sums_when(ctx, Some(copied))
-    }
-
-    fn read_sums_when(
+    /// the per-body `(force, torque)` sums (blocking): waiting for submission `copied`
+    /// only where given (the one that copied the sums: later ones keep running), else
+    /// for every submission.
+    pub fn read_sums(
         &self,
         ctx: &GpuContext,
         copied: Option<wgpu::SubmissionIndex>,

@@ -750,13 +750,8 @@ impl GpuSolver {
         let split = self
             .passes
             .iter()
-            .position(|p| p.ends_read_back())
+            .position(|p| self.overlap && p.ends_read_back())
             .map_or(self.passes.len(), |k| k + 1);
-        let split = if self.overlap {
-            split
-        } else {
-            self.passes.len()
-        };
         let (first, rest) = self.passes.split_at(split);
         let submit = |passes: &[Pass], label: &str| {
             let mut enc = self
@@ -771,7 +766,7 @@ impl GpuSolver {
             submit(rest, "body substep, after the read-back");
         }
         let sums = match &self.bodies {
-            Some(b) => b.read_sums_after(&self.ctx, reduced)?,
+            Some(b) => b.read_sums(&self.ctx, Some(reduced))?,
             None => Vec::new(),
         };
         self.end_substep(&sums);
@@ -863,7 +858,7 @@ impl GpuSolver {
             self.encode_after(p, &mut enc);
             self.ctx.queue.submit([enc.finish()]);
             match (p, &self.bodies) {
-                (Pass::BodiesReduce, Some(b)) => sums = b.read_sums(&self.ctx)?,
+                (Pass::BodiesReduce, Some(b)) => sums = b.read_sums(&self.ctx, None)?,
                 _ => self.ctx.wait()?,
             }
             out.push((p.name(), t.elapsed()));
@@ -879,7 +874,7 @@ impl GpuSolver {
     pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
         if self.bodies.is_some() {
             while let Some(old) = self.in_flight.pop_front() {
-                self.wait_for(old)?;
+                self.ctx.wait_for(old)?;
             }
             for _ in 0..count {
                 self.body_substep()?;
@@ -902,15 +897,11 @@ impl GpuSolver {
         self.in_flight.push_back(idx);
         while self.in_flight.len() > MAX_FRAMES_IN_FLIGHT {
             if let Some(old) = self.in_flight.pop_front() {
-                self.wait_for(old)?;
+                self.ctx.wait_for(old)?;
             }
         }
         let _ = self.ctx.device.poll(wgpu::PollType::Poll);
         self.ctx.check()
-    }
-
-    fn wait_for(&self, idx: wgpu::SubmissionIndex) -> Result<(), GpuError> {
-        self.ctx.wait_for(idx)
     }
 
     /// Reads the forces of the last substep, by particle id (blocking; for tests).
@@ -946,7 +937,7 @@ impl GpuSolver {
         };
         let mut state = p.done.lock().ok().and_then(|mut d| d.take());
         if state.is_none() {
-            self.wait_for(p.submission.clone())?;
+            self.ctx.wait_for(p.submission.clone())?;
             state = p.done.lock().ok().and_then(|mut d| d.take());
         }
         match state {
