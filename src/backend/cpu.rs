@@ -1148,7 +1148,9 @@ mod simd {
     }
 
     /// Lanes `m` of `record[j] - own`, component by component, for the 3-float records
-    /// at `base` (`j3` = 3 j per lane); masked-off lanes give `0 - own`.
+    /// at `base` (`j3` = 3 j per lane); masked-off lanes give `0 - own`. `x` and `y` come
+    /// in one 8-byte load a lane ([`gathered_pairs`]), `z` in a 4-byte one: 24 loads for
+    /// 16 lanes where three 4-byte gathers make 48.
     ///
     /// # Safety
     /// The machine has AVX-512F, and `base + 3 j + 2` is inside the records for every
@@ -1161,21 +1163,73 @@ mod simd {
         base: *const f32,
         own: [__m512; 3],
     ) -> [__m512; 3] {
-        let zero = _mm512_setzero_ps();
-        // SAFETY: the caller's.
+        // SAFETY: the caller's; `x, y` of record j are `base[3 j]` and `base[3 j + 1]`.
         unsafe {
+            let [x, y] = gathered_pairs(m, j3, base);
+            let z = _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m, j3, base.add(2));
             [
-                _mm512_sub_ps(_mm512_mask_i32gather_ps::<4>(zero, m, j3, base), own[0]),
-                _mm512_sub_ps(
-                    _mm512_mask_i32gather_ps::<4>(zero, m, j3, base.add(1)),
-                    own[1],
-                ),
-                _mm512_sub_ps(
-                    _mm512_mask_i32gather_ps::<4>(zero, m, j3, base.add(2)),
-                    own[2],
-                ),
+                _mm512_sub_ps(x, own[0]),
+                _mm512_sub_ps(y, own[1]),
+                _mm512_sub_ps(z, own[2]),
             ]
         }
+    }
+
+    /// Lanes `m` of `(base[at], base[at + 1])` as two vectors (the first floats, the
+    /// second floats; masked-off lanes give 0): one 8-byte gather per 8 lanes instead of
+    /// a 4-byte gather per float, then the pairs split apart (the same values loaded).
+    ///
+    /// # Safety
+    /// The machine has AVX-512F, and `base + at + 1` is readable for every lane in `m`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn gathered_pairs(m: __mmask16, at: __m512i, base: *const f32) -> [__m512; 2] {
+        let zero = _mm512_setzero_pd();
+        let base = base as *const f64;
+        // SAFETY: the caller's; lanes 0–7 of `at` with mask bits 0–7, lanes 8–15 with
+        // bits 8–15 (the scale 4 counts `at` in floats).
+        let (lo, hi) = unsafe {
+            (
+                _mm512_mask_i32gather_pd::<4>(zero, m as u8, _mm512_castsi512_si256(at), base),
+                _mm512_mask_i32gather_pd::<4>(
+                    zero,
+                    (m >> 8) as u8,
+                    _mm512_extracti64x4_epi64::<1>(at),
+                    base,
+                ),
+            )
+        };
+        let (lo, hi) = (_mm512_castpd_ps(lo), _mm512_castpd_ps(hi));
+        let first = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+        let second = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+        [
+            _mm512_permutex2var_ps(lo, first, hi),
+            _mm512_permutex2var_ps(lo, second, hi),
+        ]
+    }
+
+    /// The three sums `[Σ x, Σ y, Σ z]` of the lanes, each summed in the tree order of
+    /// `_mm512_reduce_add_ps` (halves of 8, of 4, then `(s0 + s2) + (s1 + s3)`), the
+    /// three reductions sharing their last steps.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn reduce3(x: __m512, y: __m512, z: __m512) -> [f32; 3] {
+        let h8 = |a: __m512| {
+            _mm256_add_ps(
+                _mm512_castps512_ps256(a),
+                _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(a))),
+            )
+        };
+        let h4 = |a: __m256| _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps::<1>(a));
+        let (x, y, z) = (h4(h8(x)), h4(h8(y)), h4(h8(z)));
+        // [x0 + x2, x1 + x3, y0 + y2, y1 + y3] and [z0 + z2, z1 + z3, ..]
+        let xy = _mm_add_ps(_mm_movelh_ps(x, y), _mm_movehl_ps(y, x));
+        let z = _mm_add_ps(z, _mm_movehl_ps(z, z));
+        let s = _mm_hadd_ps(xy, z);
+        let mut out = [0f32; 4];
+        // SAFETY: a 4-lane store into 4 floats.
+        unsafe { _mm_storeu_ps(out.as_mut_ptr(), s) };
+        [out[0], out[1], out[2]]
     }
 
     impl Rows<'_> {
@@ -1291,17 +1345,7 @@ mod simd {
                     let frac = _mm512_sub_ps(x, _mm512_cvtepu32_ps(k));
                     let at = _mm512_add_epi32(toff, k);
                     // SAFETY: offset + k + 1 < offset + len, inside the table array.
-                    let (a, b) = unsafe {
-                        (
-                            _mm512_mask_i32gather_ps::<4>(zero, mt, at, self.tables.as_ptr()),
-                            _mm512_mask_i32gather_ps::<4>(
-                                zero,
-                                mt,
-                                at,
-                                self.tables.as_ptr().add(1),
-                            ),
-                        )
-                    };
+                    let [a, b] = unsafe { gathered_pairs(mt, at, self.tables.as_ptr()) };
                     let f = _mm512_add_ps(a, _mm512_mul_ps(_mm512_sub_ps(b, a), frac));
                     let negf = _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(f), sign));
                     let mut ox = _mm512_mul_ps(negf, nx);
@@ -1330,36 +1374,144 @@ mod simd {
                     ay = _mm512_mask_add_ps(ay, mk, ay, oy);
                     az = _mm512_mask_add_ps(az, mk, az, oz);
                     if HALF {
-                        // -f into each j within the cut-off: scalar read-modify-writes (a
-                        // later row's loads of the same places then forward from these
-                        // stores, which a scatter followed by a gather would not).
+                        // -f into each j of the block, a scalar read-modify-write per lane
+                        // (a later row's loads of the same places then forward from these
+                        // stores, which a scatter followed by a gather would not). Lanes
+                        // beyond the cut-off subtract +0, which changes no value: the
+                        // loop runs the block's length, which varies far less from row to
+                        // row than its hits do (fewer mispredicted exits).
                         let (mut fx, mut fy, mut fz) = ([0f32; 16], [0f32; 16], [0f32; 16]);
                         // SAFETY: 16-lane stores into 16-float arrays.
                         unsafe {
-                            _mm512_storeu_ps(fx.as_mut_ptr(), ox);
-                            _mm512_storeu_ps(fy.as_mut_ptr(), oy);
-                            _mm512_storeu_ps(fz.as_mut_ptr(), oz);
+                            _mm512_storeu_ps(fx.as_mut_ptr(), _mm512_maskz_mov_ps(mk, ox));
+                            _mm512_storeu_ps(fy.as_mut_ptr(), _mm512_maskz_mov_ps(mk, oy));
+                            _mm512_storeu_ps(fz.as_mut_ptr(), _mm512_maskz_mov_ps(mk, oz));
                         }
-                        let mut bits = mk as u32;
-                        while bits != 0 {
-                            let l = bits.trailing_zeros() as usize;
-                            bits &= bits - 1;
-                            let b = &mut out[block[l] as usize];
+                        for (l, &j) in block.iter().enumerate() {
+                            // SAFETY: every listed j < n = out.len() (asserted above).
+                            let b = unsafe { out.get_unchecked_mut(j as usize) };
                             *b = [b[0] - fx[l], b[1] - fy[l], b[2] - fz[l]];
                         }
                     }
                 }
-                let sum = [
-                    _mm512_reduce_add_ps(ax),
-                    _mm512_reduce_add_ps(ay),
-                    _mm512_reduce_add_ps(az),
-                ];
+                let sum = reduce3(ax, ay, az);
                 if HALF {
                     let b = &mut out[i];
                     *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
                 } else {
                     out[i - lo] = sum;
                 }
+            }
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        /// A few thousand floats of mixed signs and magnitudes, signed zeros among them.
+        fn values(seed: u64, n: usize) -> Vec<f32> {
+            let mut x = seed;
+            (0..n)
+                .map(|k| {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let u = (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5;
+                    match k % 7 {
+                        0 => 0.0,
+                        1 => -0.0,
+                        2 => u * 1e-6,
+                        3 => u * 1e6,
+                        _ => u,
+                    }
+                })
+                .collect()
+        }
+
+        #[test]
+        fn reduce3_sums_as_reduce_add_ps_bit_for_bit() {
+            if !available() {
+                eprintln!("SKIP: this machine has no AVX-512F");
+                return;
+            }
+            let v = values(3, 48 * 200);
+            for c in v.chunks_exact(48) {
+                // SAFETY: AVX-512F checked; 16-float loads from 48 floats.
+                let (got, want) = unsafe {
+                    let (x, y, z) = (
+                        _mm512_loadu_ps(c.as_ptr()),
+                        _mm512_loadu_ps(c.as_ptr().add(16)),
+                        _mm512_loadu_ps(c.as_ptr().add(32)),
+                    );
+                    (
+                        reduce3(x, y, z),
+                        [
+                            _mm512_reduce_add_ps(x),
+                            _mm512_reduce_add_ps(y),
+                            _mm512_reduce_add_ps(z),
+                        ],
+                    )
+                };
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{c:?}");
+            }
+        }
+
+        #[test]
+        fn pair_gathers_load_what_single_gathers_load() {
+            if !available() {
+                eprintln!("SKIP: this machine has no AVX-512F");
+                return;
+            }
+            let table = values(9, 301);
+            let records = values(11, 3 * 97);
+            for (k, m) in [
+                0xffffu16, 0x0001, 0x8000, 0x00ff, 0xff00, 0x5a5a, 0x0000, 0x7ffe,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                // Lane l reads pair at[l] (any place but the last) and record j[l].
+                let at: Vec<i32> = (0..16).map(|l| ((l * 37 + k * 11) % 300) as i32).collect();
+                let j: Vec<i32> = (0..16).map(|l| ((l * 13 + k * 5) % 97) as i32).collect();
+                let own = [0.25f32, -1.5, 3.0];
+                // SAFETY: AVX-512F checked; every index reads inside its array.
+                let (pairs, minus, want_pairs, want_minus) = unsafe {
+                    let at = _mm512_loadu_si512(at.as_ptr() as *const _);
+                    let j = _mm512_loadu_si512(j.as_ptr() as *const _);
+                    let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
+                    let zero = _mm512_setzero_ps();
+                    let ownv = own.map(|x| _mm512_set1_ps(x));
+                    let t = table.as_ptr();
+                    let r = records.as_ptr();
+                    let want_minus = [0, 1, 2].map(|c| {
+                        _mm512_sub_ps(
+                            _mm512_mask_i32gather_ps::<4>(zero, m, j3, r.add(c)),
+                            ownv[c],
+                        )
+                    });
+                    (
+                        gathered_pairs(m, at, t),
+                        gathered_minus(m, j3, r, ownv),
+                        [
+                            _mm512_mask_i32gather_ps::<4>(zero, m, at, t),
+                            _mm512_mask_i32gather_ps::<4>(zero, m, at, t.add(1)),
+                        ],
+                        want_minus,
+                    )
+                };
+                let bits = |v: &[__m512]| -> Vec<u32> {
+                    v.iter()
+                        .flat_map(|x| {
+                            let mut a = [0f32; 16];
+                            // SAFETY: a 16-lane store into 16 floats.
+                            unsafe { _mm512_storeu_ps(a.as_mut_ptr(), *x) };
+                            a.map(f32::to_bits)
+                        })
+                        .collect()
+                };
+                assert_eq!(bits(&pairs), bits(&want_pairs), "mask {m:#x}, at {at:?}");
+                assert_eq!(bits(&minus), bits(&want_minus), "mask {m:#x}, j {j:?}");
             }
         }
     }
