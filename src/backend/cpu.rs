@@ -16,7 +16,8 @@
 //!    machine has it (`simd`, each pair's force bit for bit the scalar one);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
 //!    ([`integrate_particle`]), for fluid particles; object particles move with their
-//!    bodies.
+//!    bodies. In `f32` it runs 16 particles at a time with AVX-512 where the machine has
+//!    it (`simd`, bit for bit the scalar pass).
 //!
 //! With dynamic rigid bodies ([`World::has_dynamic_bodies`]), [`crate::backend::rigid_pass`] adds:
 //! before the forces, each body's particles are placed from its transform (their motion
@@ -40,6 +41,8 @@ use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
 
 /// Particles per parallel task of the gather pass.
 const CHUNK: usize = 512;
+/// Particles per parallel task of the AVX-512 integration (a multiple of 16).
+const INTEGRATE_CHUNK: usize = 4096;
 /// Listed candidates per block of the branch-free distance pass.
 const LIST_BLOCK: usize = 64;
 use crate::backend::error::SimError;
@@ -513,9 +516,10 @@ impl<T: Real> CpuSolver<T> {
         (&self.pos, &self.vel, &self.id, self.sort.starts())
     }
 
-    /// Whether the listed force pass may use the AVX-512 kernel where the machine has it
-    /// (default `true`; `false` runs the scalar pass, for comparisons). Both give the same
-    /// per-pair forces; the sums' order differs.
+    /// Whether the listed force pass and the integration may use their AVX-512 kernels
+    /// where the machine has them (default `true`; `false` runs the scalar passes, for
+    /// comparisons). Both give the same per-pair forces (the sums' order differs) and
+    /// the same integration, bit for bit.
     pub fn set_simd(&mut self, on: bool) {
         self.simd = on;
     }
@@ -836,6 +840,12 @@ impl<T: Real> CpuSolver<T> {
     /// way, the largest displacement since the list's build for the next substep's
     /// rebuild test (one pass over the state instead of two).
     pub fn integrate(&mut self) {
+        let measure = self.listed && self.list_valid && !self.bodies.active();
+        #[cfg(target_arch = "x86_64")]
+        if let Some(moved2) = self.simd_integrate(measure && self.pos2.len() == self.ent.len()) {
+            self.moved2 = moved2;
+            return;
+        }
         let fluids = self.fluid_count;
         let dt = T::of(self.world.dt);
         let g = self.gravity;
@@ -865,7 +875,6 @@ impl<T: Real> CpuSolver<T> {
             .enumerate()
             .with_min_len(4096);
         let at_build = &self.pos2;
-        let measure = self.listed && self.list_valid && !self.bodies.active();
         self.moved2 = if measure && at_build.len() == ent.len() {
             Some(
                 states
@@ -879,6 +888,53 @@ impl<T: Real> CpuSolver<T> {
             states.for_each(|(i, (x, v))| step(i, x, v));
             None
         };
+    }
+
+    /// [`Self::integrate`] through [`simd::Integration`] where it applies (`f32`, a
+    /// machine with AVX-512, [`Self::set_simd`] on): the integration's measure (see
+    /// [`Self::measured_displacement2`]) when it ran, `None` where it did not.
+    #[cfg(target_arch = "x86_64")]
+    fn simd_integrate(&mut self, measure: bool) -> Option<Option<f64>> {
+        use std::any::Any;
+        if !self.simd || !simd::available() {
+            return None;
+        }
+        fn any<X: 'static>(v: &X) -> Option<&Vec<[f32; 3]>> {
+            (v as &dyn Any).downcast_ref::<Vec<[f32; 3]>>()
+        }
+        let (acc, at_build) = (any(&self.acc)?, any(&self.pos2)?);
+        let inv_mass = (&self.inv_mass as &dyn Any).downcast_ref::<Vec<f32>>()?;
+        let walls = (&self.walls as &dyn Any).downcast_ref::<Option<WallsT<f32>>>()?;
+        let it = simd::Integration {
+            acc,
+            ent: &self.ent,
+            inv_mass,
+            fluids: self.fluid_count,
+            gravity: f32x3(self.gravity),
+            dt: self.world.dt as f32,
+            integrator: self.options.integrator,
+            walls: walls.as_ref(),
+            at_build: measure.then_some(&at_build[..]),
+        };
+        let pos = (&mut self.pos as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
+        let vel = (&mut self.vel as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
+        let semi = it.integrator == Integrator::SemiImplicit;
+        let moved2 = pos
+            .par_chunks_mut(INTEGRATE_CHUNK)
+            .zip(vel.par_chunks_mut(INTEGRATE_CHUNK))
+            .enumerate()
+            .map(|(c, (p, v))| {
+                // SAFETY: simd::available() checked AVX-512F above.
+                unsafe {
+                    if semi {
+                        it.chunk::<true>(c * INTEGRATE_CHUNK, p, v)
+                    } else {
+                        it.chunk::<false>(c * INTEGRATE_CHUNK, p, v)
+                    }
+                }
+            })
+            .reduce(|| 0.0, f64::max);
+        Some(measure.then_some(moved2))
     }
 
     /// The rigid-body passes of one substep, after the fluid integration: forces into
@@ -1127,7 +1183,8 @@ impl<T: Real> Solver for CpuSolver<T> {
 /// (`r = 0`) take their direction from their ids, as in the scalar pass.
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use super::{PairRule, coincident_direction};
+    use super::{PairRule, WallsT, coincident_direction, verlet};
+    use crate::world::Integrator;
     use std::arch::x86_64::*;
 
     /// Whether this machine runs the AVX-512 pass.
@@ -1230,6 +1287,227 @@ mod simd {
         // SAFETY: a 4-lane store into 4 floats.
         unsafe { _mm_storeu_ps(out.as_mut_ptr(), s) };
         [out[0], out[1], out[2]]
+    }
+
+    /// The integration's inputs (sorted `f32` state) for [`Integration::chunk`]: the
+    /// AVX-512 twin of [`super::integrate_particle`] and [`verlet::displacement2`].
+    pub(super) struct Integration<'a> {
+        pub acc: &'a [[f32; 3]],
+        pub ent: &'a [u32],
+        /// Per entity (1/mass).
+        pub inv_mass: &'a [f32],
+        /// Entities below this are fluids and integrate.
+        pub fluids: u32,
+        pub gravity: [f32; 3],
+        /// The substep (time).
+        pub dt: f32,
+        pub integrator: Integrator,
+        pub walls: Option<&'a WallsT<f32>>,
+        /// The positions at the list's build, where the displacement is measured.
+        pub at_build: Option<&'a [[f32; 3]]>,
+    }
+
+    /// Lane `l` of `a`'s three vectors (48 floats, 16 records of 3) split into one
+    /// vector per component: `[x, y, z]`, lane `l` of each from record `l`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn split3(a: [__m512; 3]) -> [__m512; 3] {
+        // Component c of record l is float 3 l + c: the floats below 32 come from the
+        // first two vectors, the rest from the third.
+        let pick = |c: usize| {
+            let (mut first, mut second) = ([0i32; 16], [0i32; 16]);
+            for l in 0..16 {
+                let e = 3 * l + c;
+                (first[l], second[l]) = if e < 32 {
+                    (e as i32, l as i32)
+                } else {
+                    (0, (16 + e - 32) as i32)
+                };
+            }
+            // SAFETY: 16-lane loads from 16-int arrays.
+            unsafe {
+                (
+                    _mm512_loadu_si512(first.as_ptr() as *const _),
+                    _mm512_loadu_si512(second.as_ptr() as *const _),
+                )
+            }
+        };
+        [0, 1, 2].map(|c| {
+            let (first, second) = pick(c);
+            _mm512_permutex2var_ps(_mm512_permutex2var_ps(a[0], first, a[1]), second, a[2])
+        })
+    }
+
+    /// `v` laid out like three vectors of 16 records of 3: the vector `k` whose lane `l`
+    /// holds `v[(16 k + l) % 3]`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn records3(v: [f32; 3]) -> [__m512; 3] {
+        [0, 1, 2].map(|k| {
+            let lanes: [f32; 16] = std::array::from_fn(|l| v[(16 * k + l) % 3]);
+            // SAFETY: a 16-lane load from 16 floats.
+            unsafe { _mm512_loadu_ps(lanes.as_ptr()) }
+        })
+    }
+
+    impl Integration<'_> {
+        /// Integrates the sorted places `lo..lo + pos.len()` (`pos`, `vel` theirs) and
+        /// returns the largest squared displacement since the list's build among them
+        /// (length², NaN as infinite; 0 where not measured). Every value is bit for bit
+        /// the scalar pass's: 16 records at a time in their own layout (`a = F / m + g`
+        /// and both Euler updates are per component); a block holding an object
+        /// particle, or one that crossed a wall, takes the scalar code for its walls and
+        /// its measure; the measure splits the components apart to sum them in `f64`.
+        ///
+        /// # Safety
+        /// The machine has AVX-512F ([`available`]).
+        #[target_feature(enable = "avx512f")]
+        pub(super) unsafe fn chunk<const SEMI: bool>(
+            &self,
+            lo: usize,
+            pos: &mut [[f32; 3]],
+            vel: &mut [[f32; 3]],
+        ) -> f64 {
+            let n = pos.len();
+            assert!(
+                vel.len() == n
+                    && lo + n <= self.acc.len()
+                    && lo + n <= self.ent.len()
+                    && self.at_build.is_none_or(|b| lo + n <= b.len())
+                    && self.fluids as usize <= self.inv_mass.len()
+            );
+            let scalar = |i: usize, x: &mut [f32; 3], v: &mut [f32; 3], walls_only: bool| {
+                let e = self.ent[lo + i];
+                if walls_only {
+                    if let Some(w) = self.walls
+                        && e < self.fluids
+                    {
+                        super::apply_walls(x, v, w);
+                    }
+                } else if e < self.fluids {
+                    super::integrate_particle(
+                        x,
+                        v,
+                        self.acc[lo + i],
+                        self.inv_mass[e as usize],
+                        self.gravity,
+                        self.dt,
+                        self.integrator,
+                        self.walls,
+                    );
+                }
+                self.at_build
+                    .map_or(0.0, |b| verlet::displacement2(x, &b[lo + i]))
+            };
+            let dt = _mm512_set1_ps(self.dt);
+            let g = records3(self.gravity);
+            let (lo_wall, hi_wall) = match self.walls {
+                Some(w) => (records3(w.min), records3(w.max)),
+                None => {
+                    let inf = [f32::INFINITY; 3];
+                    (records3(inf.map(|x| -x)), records3(inf))
+                }
+            };
+            let fluids = _mm512_set1_epi32(self.fluids as i32);
+            // Lane l of vector k belongs to record (16 k + l) / 3.
+            let owner: [__m512i; 3] = [0, 1, 2].map(|k| {
+                let lanes: [i32; 16] = std::array::from_fn(|l| ((16 * k + l) / 3) as i32);
+                // SAFETY: a 16-lane load from 16 ints.
+                unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) }
+            });
+            let mut moved = _mm512_setzero_pd();
+            let mut moved_scalar = 0.0f64;
+            let blocks = n / 16;
+            for b in 0..blocks {
+                let at = lo + 16 * b;
+                // SAFETY: at + 16 <= lo + n <= ent.len().
+                let e = unsafe { _mm512_loadu_si512(self.ent.as_ptr().add(at) as *const _) };
+                if _mm512_cmplt_epu32_mask(e, fluids) != 0xffff {
+                    // An object particle among them.
+                    for i in 16 * b..16 * b + 16 {
+                        let (x, v) = (&mut pos[i], &mut vel[i]);
+                        moved_scalar = moved_scalar.max(scalar(i, x, v, false));
+                    }
+                    continue;
+                }
+                // SAFETY: every lane's entity is below fluids <= inv_mass.len().
+                let im = unsafe { _mm512_i32gather_ps::<4>(e, self.inv_mass.as_ptr()) };
+                // SAFETY: records at..at + 16 of each array (48 floats from float 3 at,
+                // in bounds by the assertion above); p and v are this chunk's.
+                unsafe {
+                    let p = pos.as_mut_ptr().add(16 * b) as *mut f32;
+                    let v = vel.as_mut_ptr().add(16 * b) as *mut f32;
+                    let f = self.acc.as_ptr().add(at) as *const f32;
+                    let mut hit = 0u16;
+                    for k in 0..3 {
+                        let (pk, vk) = (p.add(16 * k), v.add(16 * k));
+                        let a = _mm512_add_ps(
+                            _mm512_mul_ps(
+                                _mm512_loadu_ps(f.add(16 * k)),
+                                _mm512_permutexvar_ps(owner[k], im),
+                            ),
+                            g[k],
+                        );
+                        let (mut x, mut w) = (_mm512_loadu_ps(pk), _mm512_loadu_ps(vk));
+                        if SEMI {
+                            w = _mm512_add_ps(w, _mm512_mul_ps(a, dt));
+                            x = _mm512_add_ps(x, _mm512_mul_ps(w, dt));
+                        } else {
+                            x = _mm512_add_ps(x, _mm512_mul_ps(w, dt));
+                            w = _mm512_add_ps(w, _mm512_mul_ps(a, dt));
+                        }
+                        hit |= _mm512_cmp_ps_mask::<_CMP_LT_OQ>(x, lo_wall[k])
+                            | _mm512_cmp_ps_mask::<_CMP_GT_OQ>(x, hi_wall[k]);
+                        _mm512_storeu_ps(pk, x);
+                        _mm512_storeu_ps(vk, w);
+                    }
+                    if hit != 0 {
+                        // Some particle crossed a wall: the walls and the measure as the
+                        // scalar pass has them, on the integrated records.
+                        for i in 16 * b..16 * b + 16 {
+                            let (x, v) = (&mut pos[i], &mut vel[i]);
+                            moved_scalar = moved_scalar.max(scalar(i, x, v, true));
+                        }
+                        continue;
+                    }
+                    let Some(build) = self.at_build else {
+                        continue;
+                    };
+                    let q = build.as_ptr().add(at) as *const f32;
+                    let d = [0, 1, 2].map(|k| {
+                        _mm512_sub_ps(
+                            _mm512_loadu_ps(p.add(16 * k)),
+                            _mm512_loadu_ps(q.add(16 * k)),
+                        )
+                    });
+                    let [dx, dy, dz] = split3(d);
+                    let wide = |c: __m512, upper: bool| {
+                        let c = _mm512_castps_pd(c);
+                        let h = if upper {
+                            _mm512_extractf64x4_pd::<1>(c)
+                        } else {
+                            _mm512_castpd512_pd256(c)
+                        };
+                        _mm512_cvtps_pd(_mm256_castpd_ps(h))
+                    };
+                    for upper in [false, true] {
+                        let (x, y, z) = (wide(dx, upper), wide(dy, upper), wide(dz, upper));
+                        let r2 = _mm512_add_pd(
+                            _mm512_add_pd(_mm512_mul_pd(x, x), _mm512_mul_pd(y, y)),
+                            _mm512_mul_pd(z, z),
+                        );
+                        let nan = _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(r2, r2);
+                        let r2 = _mm512_mask_mov_pd(r2, nan, _mm512_set1_pd(f64::INFINITY));
+                        moved = _mm512_max_pd(moved, r2);
+                    }
+                }
+            }
+            for i in 16 * blocks..n {
+                let (x, v) = (&mut pos[i], &mut vel[i]);
+                moved_scalar = moved_scalar.max(scalar(i, x, v, false));
+            }
+            moved_scalar.max(_mm512_reduce_max_pd(moved))
+        }
     }
 
     impl Rows<'_> {
@@ -1454,6 +1732,112 @@ mod simd {
                     )
                 };
                 assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{c:?}");
+            }
+        }
+
+        #[test]
+        fn integration_is_the_scalar_one_bit_for_bit() {
+            if !available() {
+                eprintln!("SKIP: this machine has no AVX-512F");
+                return;
+            }
+            // 16 blocks and a tail; objects in some blocks; particles leaving the box
+            // on every side, moving in and out; a NaN; with and without walls and the
+            // measure, both integrators.
+            let n = 16 * 16 + 7;
+            let v = values(21, 12 * n);
+            let rec = |k: usize| -> Vec<[f32; 3]> {
+                (0..n)
+                    .map(|i| std::array::from_fn(|c| v[(3 * n) * k + 3 * i + c]))
+                    .collect()
+            };
+            let mut pos: Vec<[f32; 3]> = rec(0).iter().map(|p| p.map(|x| 4.0 * x)).collect();
+            let vel: Vec<[f32; 3]> = rec(1)
+                .iter()
+                .map(|p| p.map(|x| (x * 1e3).clamp(-50.0, 50.0)))
+                .collect();
+            let acc = rec(2);
+            let at_build = rec(3);
+            pos[40][1] = f32::NAN;
+            let ent: Vec<u32> = (0..n as u32)
+                .map(|i| if i % 97 == 5 { 3 } else { i % 3 })
+                .collect();
+            let inv_mass = [1.0, 0.5, 3.0, 2.0];
+            let w = WallsT {
+                min: [-1.0, -1.5, -1.0],
+                max: [1.0, 1.2, 1.5],
+                normal_attenuation: 0.3,
+                tangent_attenuation: 0.0,
+            };
+            for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
+                for walls in [Some(&w), None] {
+                    for measure in [true, false] {
+                        let it = Integration {
+                            acc: &acc,
+                            ent: &ent,
+                            inv_mass: &inv_mass,
+                            fluids: 3,
+                            gravity: [0.0, -9.81, 0.25],
+                            dt: 1.0 / 192.0,
+                            integrator,
+                            walls,
+                            at_build: measure.then_some(&at_build[..]),
+                        };
+                        let (mut p, mut q) = (pos.clone(), vel.clone());
+                        let (lo, hi) = (32, n);
+                        // SAFETY: AVX-512F checked.
+                        let got = unsafe {
+                            if integrator == Integrator::SemiImplicit {
+                                it.chunk::<true>(lo, &mut p[lo..hi], &mut q[lo..hi])
+                            } else {
+                                it.chunk::<false>(lo, &mut p[lo..hi], &mut q[lo..hi])
+                            }
+                        };
+                        let (mut pw, mut qw) = (pos.clone(), vel.clone());
+                        let mut want = 0.0f64;
+                        for i in lo..hi {
+                            if ent[i] < 3 {
+                                super::super::integrate_particle(
+                                    &mut pw[i],
+                                    &mut qw[i],
+                                    acc[i],
+                                    inv_mass[ent[i] as usize],
+                                    it.gravity,
+                                    it.dt,
+                                    integrator,
+                                    walls,
+                                );
+                            }
+                            if measure {
+                                want = want.max(verlet::displacement2(&pw[i], &at_build[i]));
+                            }
+                        }
+                        let case = format!(
+                            "{integrator:?}, walls {}, measure {measure}",
+                            walls.is_some()
+                        );
+                        assert_eq!(got.to_bits(), want.to_bits(), "{case}: {got} vs {want}");
+                        let bits = |a: &[[f32; 3]]| -> Vec<u32> {
+                            a.iter().flatten().map(|x| x.to_bits()).collect()
+                        };
+                        for i in 0..n {
+                            assert_eq!(
+                                bits(&p[i..=i]),
+                                bits(&pw[i..=i]),
+                                "{case}: position {i}: {:?} vs {:?}",
+                                p[i],
+                                pw[i]
+                            );
+                            assert_eq!(
+                                bits(&q[i..=i]),
+                                bits(&qw[i..=i]),
+                                "{case}: velocity {i}: {:?} vs {:?}",
+                                q[i],
+                                qw[i]
+                            );
+                        }
+                    }
+                }
             }
         }
 
