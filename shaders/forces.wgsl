@@ -15,8 +15,8 @@
 // `shaders/neighbours.wgsl` (`list[s * n + i]`, `list_count[i]` of them): every lane of
 // a uniform block runs the same trip count and a warp's loads are consecutive words.
 // A particle whose candidates overflowed the list's slots walks the 27 cells of the
-// LIST grid (`L`, `order`, `list_starts`) around its position at the build
-// (`ref_pos`) instead: no pair is ever dropped. `main` binds placeholders for the list.
+// LIST grid (`L`, `list_starts`: the state is in its order while the list lives)
+// around its position at the build (`ref_pos`) instead: no pair is ever dropped. `main` binds placeholders for the list.
 
 struct TableRef {
     offset: u32,
@@ -61,8 +61,7 @@ const TAU: f32 = 6.28318530717958647692;
 @group(0) @binding(11) var<storage, read> list: array<u32>;
 @group(0) @binding(12) var<storage, read> list_count: array<u32>;
 @group(0) @binding(13) var<storage, read> ref_pos: array<vec4<f32>>;
-@group(0) @binding(14) var<storage, read> order: array<u32>;
-@group(0) @binding(15) var<storage, read> list_starts: array<u32>;
+@group(0) @binding(14) var<storage, read> list_starts: array<u32>;
 
 // `forces::table_lookup`.
 fn table_lookup(t: TableRef, r: f32) -> f32 {
@@ -317,15 +316,13 @@ fn listed(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
                     let s = list_starts[b];
                     let e = list_starts[b + 1u];
                     var coincident = 0.0;
-                    for (var k = s; k < e; k++) {
-                        let j = order[k];
+                    for (var j = s; j < e; j++) {
                         let f = pair_force_flat(p, vi, ei, rule0, j);
                         sum = sum + f.xyz;
                         coincident = max(coincident, select(f.w, 0.0, j == i));
                     }
                     let again = select(s, e, coincident > 0.0);
-                    for (var k = s; k < again; k++) {
-                        let j = order[k];
+                    for (var j = s; j < again; j++) {
                         let d = pos[j].xyz - p;
                         if (j != i && dot(d, d) == 0.0) {
                             sum = sum + pair_force(p, vi, ei, id_i, rule0, j);

@@ -11,10 +11,11 @@
 // - `check`: any particle moved more than the rebuild distance (or NaN) → `flags[0]`;
 // - `decide` (one thread): the rebuild's indirect dispatches get their sizes
 //   (`args_full`) or zero, and the flag is cleared;
-// - (indirect, on a rebuild) `clear` the bucket counts, the world-grid sort into set 1,
-//   `copy_back` into set 0, `clear` + hash + scan on the list grid, `place` (the list
-//   grid's order), `build` (the list: slot `s` of particle `i` at `list[s * n + i]`,
-//   so the lanes of a warp read consecutive words).
+// - (indirect, on a rebuild) `clear` the list grid's bucket counts, its counting sort
+//   (`hash.wgsl`, `prefix_sum.wgsl`, `scatter.wgsl`) of set 0 into set 1, `copy_back`
+//   into set 0, `build` (the list: slot `s` of particle `i` at `list[s * n + i]`, so
+//   the lanes of a warp read consecutive words). The state is in the list grid's
+//   order while the list lives, so a cell's candidates are consecutive places.
 // `flags`: [0] rebuild wanted, [1] rebuilds so far, [2] particles whose candidates
 // overflowed the list's slots at the last build (the force pass walks their cells).
 
@@ -56,17 +57,14 @@ override MULTI: bool = true;
 @group(0) @binding(7) var<storage, read> ref_vel: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read> ref_ent: array<u32>;
 @group(0) @binding(9) var<storage, read> ref_id: array<u32>;
-@group(0) @binding(10) var<storage, read> keys: array<u32>;
-@group(0) @binding(11) var<storage, read> slots: array<u32>;
-@group(0) @binding(12) var<storage, read> list_starts: array<u32>;
-@group(0) @binding(13) var<storage, read_write> order: array<u32>;
-@group(0) @binding(14) var<storage, read_write> list: array<u32>;
-@group(0) @binding(15) var<storage, read_write> list_count: array<u32>;
-@group(0) @binding(16) var<storage, read> rules: array<PairRule>;
-@group(0) @binding(17) var<storage, read_write> flags: array<atomic<u32>>;
-@group(0) @binding(18) var<storage, read_write> args: array<u32>;
-@group(0) @binding(19) var<storage, read> args_full: array<u32>;
-@group(0) @binding(20) var<storage, read_write> counts: array<u32>;
+@group(0) @binding(10) var<storage, read> list_starts: array<u32>;
+@group(0) @binding(11) var<storage, read_write> list: array<u32>;
+@group(0) @binding(12) var<storage, read_write> list_count: array<u32>;
+@group(0) @binding(13) var<storage, read> rules: array<PairRule>;
+@group(0) @binding(14) var<storage, read_write> flags: array<atomic<u32>>;
+@group(0) @binding(15) var<storage, read_write> args: array<u32>;
+@group(0) @binding(16) var<storage, read> args_full: array<u32>;
+@group(0) @binding(17) var<storage, read_write> counts: array<u32>;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -121,20 +119,9 @@ fn copy_back(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     id[i] = ref_id[i];
 }
 
-// The list grid's scatter, of indices only: `order` lists the particles (indices of
-// the world-sorted state) bucket by bucket of the list grid.
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn place(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-         @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wid, nwg, lid);
-    if (i >= Q.n) {
-        return;
-    }
-    order[list_starts[keys[i]] + slots[i]] = i;
-}
-
 // Particle `i`'s candidates: every `j != i` within `radius` (cut-off + skin) of it at
-// the build, for which a rule is in force, over the 27 list-grid cells around it (as 9
+// the build (places of the list-grid-sorted state), for which a rule is in force, over
+// the 27 list-grid cells around it (as 9
 // rows of 3 consecutive buckets, or 3 single buckets where a row wraps the period, as in
 // `forces.wgsl`). The first `slots` are stored; `list_count` is the full count.
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -171,19 +158,28 @@ fn build(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
                     s = list_starts[b0];
                     e = list_starts[b0 + 3u];
                 }
-                // Branch-free but for the store (a software GPU runs both sides of a
-                // branch anyway).
-                for (var k = s; k < e; k++) {
-                    let j = order[k];
-                    let d = ref_pos[j].xyz - p;
-                    var keep = j != i && dot(d, d) < radius2;
-                    if (MULTI) {
-                        keep = keep && rules[row_of_rules + ref_ent[j]].function != NO_FUNCTION;
+                // 32 candidates at a time: the tests branch-free into a mask, then one
+                // store per hit (a software GPU runs a store's lanes one by one, so
+                // the stores follow the hits, not the candidates).
+                for (var j0 = s; j0 < e; j0 += 32u) {
+                    let m = min(e - j0, 32u);
+                    var hits = 0u;
+                    for (var k = 0u; k < m; k++) {
+                        let j = j0 + k;
+                        let d = ref_pos[j].xyz - p;
+                        var keep = j != i && dot(d, d) < radius2;
+                        if (MULTI) {
+                            keep = keep && rules[row_of_rules + ref_ent[j]].function != NO_FUNCTION;
+                        }
+                        hits |= select(0u, 1u << k, keep);
                     }
-                    if (keep && count < cap) {
-                        list[count * n + i] = j;
+                    while (hits != 0u) {
+                        if (count < cap) {
+                            list[count * n + i] = j0 + firstTrailingBit(hits);
+                        }
+                        count += 1u;
+                        hits &= hits - 1u;
                     }
-                    count += select(0u, 1u, keep);
                 }
             }
         }

@@ -5,9 +5,9 @@
 //!
 //! 1. **neighbours** — through the Verlet list ([`crate::backend::verlet`], the default):
 //!    reused while no particle has moved half the skin since its build; a rebuild sorts
-//!    the state by the world's grid ([`crate::model::grid`]'s passes; the GPU runs the same
-//!    four), then by the list's grid (the state stays in that order while the list
-//!    lives), then lists the pairs. Without the list ([`CpuSolver::set_listed`]) every
+//!    the state by the list's grid ([`crate::model::grid`]'s passes; the GPU runs the
+//!    same four; the state stays in that order while the list lives), then lists the
+//!    pairs. Without the list ([`CpuSolver::set_listed`]) every
 //!    substep sorts and searches the 27 cells around each particle;
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
@@ -599,8 +599,13 @@ impl<T: Real> CpuSolver<T> {
     /// Pass 1–4: sort the state into bucket order and build the bucket starts (the
     /// world's grid). Invalidates the Verlet list.
     pub fn sort(&mut self) {
+        self.sort_by(self.world.grid);
+    }
+
+    /// Sorts the state into bucket order on `g` (the sort's starts are `g`'s).
+    /// Invalidates the Verlet list.
+    fn sort_by(&mut self, g: GridParams) {
         self.list_valid = false;
-        let g = self.world.grid;
         let n = self.pos.len();
         let pos = &self.pos;
         self.sort.sort(&g, n, |i| f32x3(pos[i]));
@@ -640,27 +645,13 @@ impl<T: Real> CpuSolver<T> {
         self.forces(true);
     }
 
-    /// Builds the list: sorts the state by the world's grid (as every substep without
-    /// the list: its bucket starts stay the GPU's), then by the list's grid (cells of
-    /// the cut-off plus the skin; the state stays in this order while the list lives, so
-    /// that rows are read in order and candidates lie near), then lists the pairs.
+    /// Builds the list: sorts the state by the list's grid (cells of the cut-off plus
+    /// the skin; the state stays in this order while the list lives, so that rows are
+    /// read in order and candidates lie near; the sort's bucket starts are the GPU's at
+    /// the same build), then lists the pairs.
     pub fn rebuild_list(&mut self) {
-        self.sort();
-        let n = self.pos.len();
-        let mut by_list = CountingSort::default();
         let g = self.list_grid;
-        let pos = &self.pos;
-        by_list.sort(&g, n, |i| f32x3(pos[i]));
-        let order = by_list.order();
-        permute(&self.pos, order, &mut self.pos2);
-        permute(&self.vel, order, &mut self.vel2);
-        permute(&self.id, order, &mut self.id2);
-        permute(&self.ent, order, &mut self.ent2);
-        std::mem::swap(&mut self.pos, &mut self.pos2);
-        std::mem::swap(&mut self.vel, &mut self.vel2);
-        std::mem::swap(&mut self.id, &mut self.id2);
-        std::mem::swap(&mut self.ent, &mut self.ent2);
-        self.bodies.refresh_slots(&self.ent);
+        self.sort_by(g);
         // The sorts' second buffers are needed again only at the next rebuild: freed
         // meanwhile (`pos2` becomes the list's reference positions below).
         self.vel2 = Vec::new();
@@ -690,7 +681,7 @@ impl<T: Real> CpuSolver<T> {
                 }
             };
         self.list
-            .build(&g, by_list.starts(), positions, radius, half, keep);
+            .build(&g, self.sort.starts(), positions, radius, half, keep);
         self.pos2.clone_from(&self.pos);
         self.moved2 = None;
         self.list_valid = true;

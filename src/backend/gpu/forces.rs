@@ -38,7 +38,6 @@ pub const SHADER: Shader = Shader {
         read("list"),
         read("list_count"),
         read("ref_pos"),
-        read("order"),
         read("list_starts"),
     ],
     entry_points: &["main", "listed"],
@@ -54,7 +53,6 @@ pub struct ListBindings<'a> {
     pub list: &'a wgpu::Buffer,
     pub list_count: &'a wgpu::Buffer,
     pub ref_pos: &'a wgpu::Buffer,
-    pub order: &'a wgpu::Buffer,
     pub list_starts: &'a wgpu::Buffer,
 }
 
@@ -72,19 +70,17 @@ impl<'a> ListBindings<'a> {
             list: placeholder,
             list_count: placeholder,
             ref_pos: placeholder,
-            order: placeholder,
             list_starts: placeholder,
         }
     }
 
-    fn named(&self) -> [(&'static str, &'a wgpu::Buffer); 7] {
+    fn named(&self) -> [(&'static str, &'a wgpu::Buffer); 6] {
         [
             ("L", self.l),
             ("Q", self.q),
             ("list", self.list),
             ("list_count", self.list_count),
             ("ref_pos", self.ref_pos),
-            ("order", self.order),
             ("list_starts", self.list_starts),
         ]
     }

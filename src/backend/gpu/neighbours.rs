@@ -11,11 +11,12 @@
 //!
 //! A substep with the list: `check` (moved too far, or NaN → flag) → `decide` (one
 //! thread writes the indirect arguments of the rebuild: their sizes, or zero) → the
-//! rebuild, every dispatch indirect: the world-grid counting sort into set 1 (so the
-//! bucket starts equal the CPU's), copied back into set 0, a second counting sort of
-//! indices on the list grid (cells of cut-off + skin), the list `build` → the forces
+//! rebuild, every dispatch indirect: the counting sort of set 0 on the list grid (cells
+//! of cut-off + skin; its bucket starts equal the CPU's) into set 1, copied back into
+//! set 0, the list `build` (a cell's candidates are consecutive places) → the forces
 //! from the list (`forces.wgsl` `listed`) → the integration in place. Set 0 always
-//! holds the state; set 1 keeps the state at the last build (the reference positions).
+//! holds the state, in the list grid's order while the list lives; set 1 keeps the
+//! state at the last build (the reference positions).
 //! No read-back: the device decides. A particle with more candidates than slots is
 //! counted (`flags[2]`) and its forces walk the list grid's cells instead, so no pair
 //! is dropped; the slots are chosen from the scene (a sample of its initial state,
@@ -48,10 +49,7 @@ pub const SHADER: Shader = Shader {
         read("ref_vel"),
         read("ref_ent"),
         read("ref_id"),
-        read("keys"),
-        read("slots"),
         read("list_starts"),
-        read_write("order"),
         read_write("list"),
         read_write("list_count"),
         read("rules"),
@@ -60,7 +58,7 @@ pub const SHADER: Shader = Shader {
         read("args_full"),
         read_write("counts"),
     ],
-    entry_points: &["check", "decide", "clear", "copy_back", "place", "build"],
+    entry_points: &["check", "decide", "clear", "copy_back", "build"],
 };
 
 /// The list's settings. Mirrored in WGSL as `ListParams` (`neighbours.wgsl`,
@@ -144,11 +142,11 @@ pub fn list_sim_params(world: &World) -> SimParams {
     p
 }
 
-/// Dispatches of one rebuild over `world_buckets + 1` and `list_buckets + 1` bucket
-/// counts: clear, hash, scan, scatter, copy back, clear, hash, scan, place, build.
-pub fn rebuild_dispatches(world_buckets: u32, list_buckets: u32) -> u64 {
+/// Dispatches of one rebuild over `list_buckets + 1` bucket counts: clear, hash, scan,
+/// scatter, copy back, build.
+pub fn rebuild_dispatches(list_buckets: u32) -> u64 {
     let scan = |n: u32| 2 * prefix_sum::level_lengths(n).len() as u64 - 1;
-    8 + scan(world_buckets + 1) + scan(list_buckets + 1)
+    5 + scan(list_buckets + 1)
 }
 
 /// Adds the list's buffers for `world` with `slots` slots to `p`.
@@ -168,7 +166,6 @@ pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
         0,
     );
     p.add("list count", "4 bytes × particles", Usage::Storage, n, 4, 0);
-    p.add("list order", "4 bytes × particles", Usage::Storage, n, 4, 0);
     p.add(
         "list starts",
         "4 bytes × (list buckets + 1)",
@@ -186,7 +183,7 @@ pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
         0,
         FLAG_WORDS * 4,
     );
-    let args = 12 * rebuild_dispatches(world.grid.bucket_count, lb);
+    let args = 12 * rebuild_dispatches(lb);
     p.add(
         "list args",
         "12 bytes × rebuild dispatches",
@@ -239,7 +236,6 @@ pub struct NeighboursKernel {
     decide: wgpu::ComputePipeline,
     clear: wgpu::ComputePipeline,
     copy_back: wgpu::ComputePipeline,
-    place: wgpu::ComputePipeline,
     build: wgpu::ComputePipeline,
 }
 
@@ -249,7 +245,6 @@ pub enum Step {
     Check,
     Clear,
     CopyBack,
-    Place,
     Build,
 }
 
@@ -264,7 +259,6 @@ impl NeighboursKernel {
             decide: p("decide")?,
             clear: p("clear")?,
             copy_back: p("copy_back")?,
-            place: p("place")?,
             build: p("build")?,
             kernel,
         })
@@ -293,7 +287,6 @@ impl NeighboursKernel {
             Step::Check => &self.check,
             Step::Clear => &self.clear,
             Step::CopyBack => &self.copy_back,
-            Step::Place => &self.place,
             Step::Build => &self.build,
         };
         ctx.record_per_element_with(pass, p, bg, n, d);

@@ -45,8 +45,8 @@ pub enum Pass {
     /// The Verlet list: has a particle moved too far? Then the rebuild's indirect
     /// dispatches get their sizes, else zero (on the device).
     ListCheck,
-    /// The list's rebuild, first part (indirect): the world-grid sort into set 1, copied
-    /// back into set 0, and the list grid's sort of indices.
+    /// The list's rebuild, first part (indirect): the list grid's counting sort of set 0
+    /// into set 1, copied back into set 0.
     ListSort,
     /// The list's rebuild, second part (indirect): the list itself.
     ListBuild,
@@ -173,15 +173,19 @@ pub struct GpuSolver {
 /// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]).
 struct GpuList {
     kernel: NeighboursKernel,
-    /// Every list step but `decide` (`counts` = the world's bucket starts).
+    /// `check`, `copy_back` and `build` (`counts` unused: the world's bucket starts).
     bg: wgpu::BindGroup,
     /// `decide` (`args` = the indirect arguments).
     bg_decide: wgpu::BindGroup,
     /// `clear` of the list grid's counts.
     bg_clear_list: wgpu::BindGroup,
-    /// The hash of set 1 on the list grid.
+    /// The hash of set 0 on the list grid.
     bg_hash: wgpu::BindGroup,
     scan_plan: ScanPlan,
+    /// The scatter of set 0 into set 1 on the list grid.
+    bg_scatter: wgpu::BindGroup,
+    /// The list grid's bucket starts (`list buckets + 1`).
+    starts: wgpu::Buffer,
     bg_forces: wgpu::BindGroup,
     args: wgpu::Buffer,
     flags: wgpu::Buffer,
@@ -207,6 +211,7 @@ impl GpuList {
         slots: u32,
         hash: &HashKernel,
         scan: &PrefixSum,
+        scatter: &ScatterKernel,
     ) -> Result<GpuList, GpuError> {
         let b = |name: &str| buffers.get(name);
         let lp = super::neighbours::list_sim_params(world);
@@ -229,10 +234,7 @@ impl GpuList {
                 ("ref_vel", &s1.vel),
                 ("ref_ent", &s1.ent),
                 ("ref_id", &s1.id),
-                ("keys", b("keys")?),
-                ("slots", b("slots")?),
                 ("list_starts", b(starts)?),
-                ("order", b("list order")?),
                 ("list", b("list")?),
                 ("list_count", b("list count")?),
                 ("rules", b("rules")?),
@@ -255,7 +257,7 @@ impl GpuList {
             ctx,
             &[
                 ("P", b("list params")?),
-                ("pos", &s1.pos),
+                ("pos", &s0.pos),
                 ("keys", b("keys")?),
                 ("slots", b("slots")?),
                 ("counts", b("list starts")?),
@@ -269,13 +271,19 @@ impl GpuList {
             buffers,
             "list scan",
         )?;
+        let sorting = [
+            ("P", b("list params")?),
+            ("keys", b("keys")?),
+            ("slots", b("slots")?),
+            ("starts", b("list starts")?),
+        ];
+        let bg_scatter = scatter.bind(ctx, sorting, s0, s1)?;
         let lb = ListBindings {
             l: b("list params")?,
             q: b("list settings")?,
             list: b("list")?,
             list_count: b("list count")?,
             ref_pos: &s1.pos,
-            order: b("list order")?,
             list_starts: b("list starts")?,
         };
         let bg_forces = forces.bind(
@@ -295,6 +303,8 @@ impl GpuList {
             bg_clear_list,
             bg_hash,
             scan_plan,
+            bg_scatter,
+            starts: b("list starts")?.clone(),
             bg_forces,
             args: b("list args")?.clone(),
             flags: b("list flags")?.clone(),
@@ -302,10 +312,7 @@ impl GpuList {
             count: b("list count")?.clone(),
             list_buckets,
             slots,
-            dispatches: super::neighbours::rebuild_dispatches(
-                world.grid.bucket_count,
-                list_buckets,
-            ),
+            dispatches: super::neighbours::rebuild_dispatches(list_buckets),
         })
     }
 }
@@ -452,7 +459,7 @@ impl GpuSolver {
         let passes = Pass::list(bodies.is_some(), forces.is_some());
         let list = match &forces {
             Some(k) => Some(GpuList::new(
-                &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan,
+                &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan, &scatter,
             )?),
             _ => None,
         };
@@ -591,9 +598,8 @@ impl GpuSolver {
         }
     }
 
-    /// The rebuild's sorts through `d`: the world grid's (clear, hash, scan, scatter
-    /// into set 1), the copy back into set 0, the list grid's (clear, hash of set 1,
-    /// scan, place).
+    /// The rebuild's sort through `d`: the list grid's counting sort of set 0 (clear,
+    /// hash, scan, scatter into set 1), copied back into set 0.
     fn record_list_sort(
         &self,
         l: &GpuList,
@@ -602,11 +608,6 @@ impl GpuSolver {
     ) {
         let (ctx, n) = (&self.ctx, self.n);
         let k = &l.kernel;
-        k.record(ctx, cp, &l.bg, Step::Clear, self.params.bucket_count + 1, d);
-        self.hash.record_with(ctx, cp, &self.bg_hash[0], n, d);
-        self.scan.record_with(ctx, cp, &self.scan_plan, d);
-        self.scatter.record_with(ctx, cp, &self.bg_scatter[0], n, d);
-        k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
         k.record(
             ctx,
             cp,
@@ -617,7 +618,8 @@ impl GpuSolver {
         );
         self.hash.record_with(ctx, cp, &l.bg_hash, n, d);
         self.scan.record_with(ctx, cp, &l.scan_plan, d);
-        k.record(ctx, cp, &l.bg, Step::Place, n, d);
+        self.scatter.record_with(ctx, cp, &l.bg_scatter, n, d);
+        k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
     }
 
     /// Fills the list's `list args full` with the rebuild's dispatch sizes, listed by
@@ -917,16 +919,18 @@ impl GpuSolver {
         Ok(out)
     }
 
-    /// The current bucket starts (`bucket_count + 1` entries) and ids in sorted order
-    /// (blocking; for tests).
+    /// The ids in the current order and the bucket starts of the last sort (blocking;
+    /// for tests): with the Verlet list, the list grid's at its last build (`list
+    /// buckets + 1` entries: the state is in that order), else the world grid's
+    /// (`bucket_count + 1`) of this substep.
     pub fn sorted_ids_and_starts(&self) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
         let n = self.n as usize;
         let ids = super::read_u32(&self.ctx, &self.sets[self.cur].id, n)?;
-        let starts = super::read_u32(
-            &self.ctx,
-            &self.starts,
-            self.params.bucket_count as usize + 1,
-        )?;
+        let (buf, len) = match &self.list {
+            Some(l) => (&l.starts, l.list_buckets as usize + 1),
+            None => (&self.starts, self.params.bucket_count as usize + 1),
+        };
+        let starts = super::read_u32(&self.ctx, buf, len)?;
         Ok((ids, starts))
     }
 
