@@ -12,8 +12,8 @@
 // - `decide` (one thread): the rebuild's indirect dispatches get their sizes
 //   (`args_full`) or zero, and the flag is cleared;
 // - (indirect, on a rebuild) `clear` the list grid's bucket counts, its counting sort
-//   (`hash.wgsl`, `prefix_sum.wgsl`, `scatter.wgsl`) of set 0 into set 1, `copy_back`
-//   into set 0, `build` (the list: slot `s` of particle `i` at `list[s * n + i]`, so
+//   (`hash.wgsl`, `prefix_sum.wgsl`, `scatter.wgsl`) of set 0 into set 1, `settle`
+//   (each bucket in id order), `copy_back` into set 0, `build` (the list: slot `s` of particle `i` at `list[s * n + i]`, so
 //   the lanes of a warp read consecutive words). The state is in the list grid's
 //   order while the list lives, so a cell's candidates are consecutive places.
 // `flags`: [0] rebuild wanted, [1] rebuilds so far, [2] particles whose candidates
@@ -53,10 +53,10 @@ override MULTI: bool = true;
 @group(0) @binding(3) var<storage, read_write> vel: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> ent: array<u32>;
 @group(0) @binding(5) var<storage, read_write> id: array<u32>;
-@group(0) @binding(6) var<storage, read> ref_pos: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read> ref_vel: array<vec4<f32>>;
-@group(0) @binding(8) var<storage, read> ref_ent: array<u32>;
-@group(0) @binding(9) var<storage, read> ref_id: array<u32>;
+@group(0) @binding(6) var<storage, read_write> ref_pos: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> ref_vel: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read_write> ref_ent: array<u32>;
+@group(0) @binding(9) var<storage, read_write> ref_id: array<u32>;
 @group(0) @binding(10) var<storage, read> list_starts: array<u32>;
 @group(0) @binding(11) var<storage, read_write> list: array<u32>;
 @group(0) @binding(12) var<storage, read_write> list_count: array<u32>;
@@ -103,6 +103,42 @@ fn clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let i = linear_index(wid, nwg, lid);
     if (i < arrayLength(&counts)) {
         counts[i] = 0u;
+    }
+}
+
+// One thread per list-grid bucket, after the scatter: the bucket's particles in set 1
+// put in id order (an insertion sort; a bucket holds a few), so that the state's
+// order after a rebuild, and with it every sum's rounding, is the same on every run
+// (the scatter's order within a bucket follows its atomics).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn settle(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+          @builtin(local_invocation_index) lid: u32) {
+    let b = linear_index(wid, nwg, lid);
+    if (b >= P.bucket_count) {
+        return;
+    }
+    let s = list_starts[b];
+    let e = list_starts[b + 1u];
+    for (var k = s + 1u; k < e; k++) {
+        let key = ref_id[k];
+        if (ref_id[k - 1u] < key) {
+            continue;
+        }
+        let p = ref_pos[k];
+        let v = ref_vel[k];
+        let en = ref_ent[k];
+        var m = k;
+        while (m > s && ref_id[m - 1u] > key) {
+            ref_pos[m] = ref_pos[m - 1u];
+            ref_vel[m] = ref_vel[m - 1u];
+            ref_ent[m] = ref_ent[m - 1u];
+            ref_id[m] = ref_id[m - 1u];
+            m -= 1u;
+        }
+        ref_pos[m] = p;
+        ref_vel[m] = v;
+        ref_ent[m] = en;
+        ref_id[m] = key;
     }
 }
 

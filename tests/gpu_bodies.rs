@@ -448,12 +448,11 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
     }
 }
 
-/// A substep with dynamic bodies gives the same result whether its read-back of the
-/// bodies' sums overlaps the integration (two submissions) or not (one): the jet
-/// pushing the box, 48 frames of 32 substeps through the Verlet list. (GPU runs are
-/// not bit for bit reproducible: the counting sort's order within a bucket follows its
-/// atomics, so the sums' rounding varies; a read of stale or missing sums would not
-/// stay within this bound.)
+/// A substep with dynamic bodies gives the same result, bit for bit, whether its
+/// read-back of the bodies' sums overlaps the integration (two submissions) or not
+/// (one): the jet pushing the box, 48 frames of 32 substeps through the Verlet list.
+/// (GPU runs repeat bit for bit: `tests/gpu_neighbours.rs::gpu_runs_repeat_bit_for_bit`;
+/// a read of stale or missing sums would change the box.)
 #[test]
 fn overlapped_read_back_changes_nothing() {
     use softsub::backend::gpu::solver::GpuSolver;
@@ -473,22 +472,24 @@ fn overlapped_read_back_changes_nothing() {
         for f in 1..=48 {
             s.step_frame(f).unwrap();
         }
-        Some(s.snapshot_now(48).unwrap().bodies[0])
+        Some(s.snapshot_now(48).unwrap())
     };
     let (Some(on), Some(off)) = (run(true), run(false)) else {
         return;
     };
-    let (a, b) = (on.linear_velocity, off.linear_velocity);
+    let b = off.bodies[0].linear_velocity;
     assert!(
         b[0] * 20.0 > 0.1 * 64.0 * 3.0,
         "the box barely moved: {b:?}"
     );
-    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    assert!(
-        len(d) <= 1e-3 * len(b),
-        "box velocity overlapped {a:?}, not {b:?}"
+    let (x, y) = (on.bodies[0], off.bodies[0]);
+    assert_eq!(
+        (x.linear_velocity, x.centre_of_mass, x.angular_velocity),
+        (y.linear_velocity, y.centre_of_mass, y.angular_velocity),
+        "the box, overlapped against not"
     );
-    let (p, q) = (on.centre_of_mass, off.centre_of_mass);
-    let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-    assert!(len(d) <= 1e-4, "box position overlapped {p:?}, not {q:?}");
+    assert!(
+        on.positions == off.positions && on.velocities == off.velocities,
+        "the particles, overlapped against not"
+    );
 }

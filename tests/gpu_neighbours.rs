@@ -9,7 +9,8 @@
 //! - the forces through the list (slots as chosen, too few: overflow, none at all)
 //!   equal `CpuSolver<f32>`'s within `tests/gpu_conformance.rs`'s tolerance;
 //! - the device rebuilds exactly on the substeps where the CPU rule (some particle
-//!   moved more than `REBUILD_MARGIN × skin / 2` since the last build) says so.
+//!   moved more than `REBUILD_MARGIN × skin / 2` since the last build) says so;
+//! - two runs of a scene end bit for bit the same (each rebuild's buckets in id order).
 //!
 //! Run on lavapipe: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
 //! CI=true cargo test --release --test gpu_neighbours`. Without an adapter the tests
@@ -278,6 +279,49 @@ fn the_device_rebuilds_when_a_particle_moved_half_the_skin() {
     g.force_rebuild();
     g.substep().unwrap();
     assert_eq!(g.list_stats().unwrap().unwrap().rebuilds, 2);
+}
+
+/// Two runs of the same scene from fresh solvers end bit for bit the same: each rebuild
+/// puts every list-grid bucket in id order (`settle`), so the state's order, and with
+/// it every sum's rounding, does not follow the sort's atomics. Clustered moving
+/// particles, one fluid and two (rule lookup), many rebuilds.
+#[test]
+fn gpu_runs_repeat_bit_for_bit() {
+    let Some(ctx) = gpu() else { return };
+    for two in [false, true] {
+        let mut w = world(Dist::Clustered, 3001, two);
+        for v in w.velocities.iter_mut() {
+            *v = v.map(|x| 40.0 * x);
+        }
+        let run = || {
+            let mut g = solver(&ctx, &w, None);
+            for _ in 0..60 {
+                g.substep().unwrap();
+            }
+            let rebuilds = g.list_stats().unwrap().unwrap().rebuilds;
+            (g.snapshot_now(0).unwrap(), rebuilds)
+        };
+        let (a, ra) = run();
+        let (b, rb) = run();
+        assert!(ra > 10, "two={two}: the run rebuilds too rarely ({ra})");
+        assert_eq!(ra, rb, "two={two}: rebuilds");
+        let bits = |s: &softsub::backend::solver::Snapshot| -> Vec<u64> {
+            s.positions
+                .iter()
+                .chain(&s.velocities)
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        let (x, y) = (bits(&a), bits(&b));
+        let differ = x.iter().zip(&y).filter(|(p, q)| p != q).count();
+        assert_eq!(
+            differ,
+            0,
+            "two={two}: {differ} of {} values differ",
+            x.len()
+        );
+    }
 }
 
 /// The plan holds the list's buffers, each within a 128 MiB binding, with the slots

@@ -45,10 +45,10 @@ pub const SHADER: Shader = Shader {
         read_write("vel"),
         read_write("ent"),
         read_write("id"),
-        read("ref_pos"),
-        read("ref_vel"),
-        read("ref_ent"),
-        read("ref_id"),
+        read_write("ref_pos"),
+        read_write("ref_vel"),
+        read_write("ref_ent"),
+        read_write("ref_id"),
         read("list_starts"),
         read_write("list"),
         read_write("list_count"),
@@ -58,7 +58,7 @@ pub const SHADER: Shader = Shader {
         read("args_full"),
         read_write("counts"),
     ],
-    entry_points: &["check", "decide", "clear", "copy_back", "build"],
+    entry_points: &["check", "decide", "clear", "settle", "copy_back", "build"],
 };
 
 /// The list's settings. Mirrored in WGSL as `ListParams` (`neighbours.wgsl`,
@@ -143,10 +143,10 @@ pub fn list_sim_params(world: &World) -> SimParams {
 }
 
 /// Dispatches of one rebuild over `list_buckets + 1` bucket counts: clear, hash, scan,
-/// scatter, copy back, build.
+/// scatter, settle, copy back, build.
 pub fn rebuild_dispatches(list_buckets: u32) -> u64 {
     let scan = |n: u32| 2 * prefix_sum::level_lengths(n).len() as u64 - 1;
-    5 + scan(list_buckets + 1)
+    6 + scan(list_buckets + 1)
 }
 
 /// Adds the list's buffers for `world` with `slots` slots to `p`.
@@ -235,6 +235,7 @@ pub struct NeighboursKernel {
     check: wgpu::ComputePipeline,
     decide: wgpu::ComputePipeline,
     clear: wgpu::ComputePipeline,
+    settle: wgpu::ComputePipeline,
     copy_back: wgpu::ComputePipeline,
     build: wgpu::ComputePipeline,
 }
@@ -244,6 +245,8 @@ pub struct NeighboursKernel {
 pub enum Step {
     Check,
     Clear,
+    /// Per list-grid bucket: set 1's particles in id order.
+    Settle,
     CopyBack,
     Build,
 }
@@ -258,6 +261,7 @@ impl NeighboursKernel {
             check: p("check")?,
             decide: p("decide")?,
             clear: p("clear")?,
+            settle: p("settle")?,
             copy_back: p("copy_back")?,
             build: p("build")?,
             kernel,
@@ -286,6 +290,7 @@ impl NeighboursKernel {
         let p = match step {
             Step::Check => &self.check,
             Step::Clear => &self.clear,
+            Step::Settle => &self.settle,
             Step::CopyBack => &self.copy_back,
             Step::Build => &self.build,
         };

@@ -599,7 +599,8 @@ impl GpuSolver {
     }
 
     /// The rebuild's sort through `d`: the list grid's counting sort of set 0 (clear,
-    /// hash, scan, scatter into set 1), copied back into set 0.
+    /// hash, scan, scatter into set 1), each bucket put in id order (so that runs
+    /// repeat bit for bit), copied back into set 0.
     fn record_list_sort(
         &self,
         l: &GpuList,
@@ -619,6 +620,7 @@ impl GpuSolver {
         self.hash.record_with(ctx, cp, &l.bg_hash, n, d);
         self.scan.record_with(ctx, cp, &l.scan_plan, d);
         self.scatter.record_with(ctx, cp, &l.bg_scatter, n, d);
+        k.record(ctx, cp, &l.bg, Step::Settle, l.list_buckets, d);
         k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
     }
 
