@@ -51,9 +51,9 @@ pub struct CpuParts {
     /// The solver's state: positions, velocities and forces (`3 × real` each), ids and
     /// entities (4 each), the counting sort's keys and order (4 each).
     pub state: usize,
-    /// The substep's scratch: the sorts' second buffers of positions, velocities, ids
-    /// and entities (`3 × real` and 4 each), the list grid's sort order and keys at a
-    /// rebuild (8), and pair-once's per-thread force buffers (`3 × real` for each thread
+    /// The substep's scratch: the sort's second buffers of positions, velocities, ids
+    /// and entities (`3 × real` and 4 each; a rebuild sorts once, on the list's grid,
+    /// with the state's counting sort), and pair-once's per-thread force buffers (`3 × real` for each thread
     /// but the first, which sums into the forces). With the Verlet list the second
     /// buffers live only through a rebuild's sorts (the position buffer stays, as the
     /// list's reference positions), and the list is refilled in place, a wave of rows
@@ -80,7 +80,7 @@ impl CpuParts {
 pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     let real = options.precision.bytes();
     let threads = rayon::current_num_threads().max(1);
-    let mut scratch = 3 * real * 2 + 4 * 2 + 8;
+    let mut scratch = 3 * real * 2 + 4 * 2;
     if options.pair_mode == PairMode::PairOnce {
         scratch += 3 * real * (threads - 1);
     }

@@ -4,10 +4,11 @@
 //! [`RigidPass`] integrates the bodies and answers their contacts.
 //!
 //! Per substep ([`super::solver::GpuSolver`]): [`GpuBodies::write_transforms`] →
-//! `place` (on the current set, before the hash) → hash, prefix sum, scatter, forces,
-//! integrate (object particles are skipped by their negative inverse mass) →
-//! `invert` + `reduce` (on the sorted set) → copy the sums to a staging buffer →
-//! submit and wait → [`GpuBodies::rigid_step`]: [`RigidPass::apply_body_forces`],
+//! `place` (on the state, before the Verlet list's rebuild test, which counts the
+//! placed particles like any) → the list's test and, when due, its rebuild → forces →
+//! `invert` + `reduce` → copy the sums to a staging buffer → integrate (object
+//! particles are skipped by their negative inverse mass) → wait for the sums →
+//! [`GpuBodies::rigid_step`]: [`RigidPass::apply_body_forces`],
 //! [`RigidPass::body_grid`] (before the integration), [`RigidPass::integrate`],
 //! [`RigidPass::collide_bodies_in`], [`RigidPass::collide_walls`].
 //! A scene with no dynamic body creates none of this (its buffers are in the
