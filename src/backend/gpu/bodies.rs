@@ -222,7 +222,8 @@ impl BodiesKernel {
 pub struct GpuBodies {
     pub rigid: RigidPass,
     pub kernel: BodiesKernel,
-    pub bg: [wgpu::BindGroup; 2],
+    /// The bind group on the state (set 0).
+    pub bg: wgpu::BindGroup,
     transforms: wgpu::Buffer,
     sums: wgpu::Buffer,
     staging: wgpu::Buffer,
@@ -284,10 +285,7 @@ impl GpuBodies {
             ("ranges", buffers.get("body ranges")?),
             ("sums", buffers.get("body sums")?),
         ];
-        let bg = [
-            kernel.bind(ctx, &sets[0], &named)?,
-            kernel.bind(ctx, &sets[1], &named)?,
-        ];
+        let bg = kernel.bind(ctx, &sets[0], &named)?;
         Ok(GpuBodies {
             rigid,
             kernel,

@@ -146,7 +146,6 @@ impl BufferPlan {
     /// [`Self::of`] with `slots` slots per particle in the list (where it runs).
     pub fn of_with_slots(world: &World, slots: u32) -> BufferPlan {
         let n = world.particle_count() as u64;
-        let buckets = world.grid.bucket_count as u64;
         let entities = world.entities.len() as u64;
         let mut p = BufferPlan::default();
         let sim = std::mem::size_of::<SimParams>() as u64;
@@ -160,14 +159,6 @@ impl BufferPlan {
         }
         p.add("keys", "4 bytes × particles", Usage::Storage, n, 4, 0);
         p.add("slots", "4 bytes × particles", Usage::Storage, n, 4, 0);
-        p.add(
-            "bucket starts",
-            "4 bytes × (buckets + 1)",
-            Usage::Storage,
-            n,
-            0,
-            (buckets + 1) * 4,
-        );
         p.add("force", "16 bytes × particles", Usage::Storage, n, 16, 0);
         let rule = std::mem::size_of::<crate::model::forces::PairRule>() as u64;
         p.add(
@@ -204,7 +195,6 @@ impl BufferPlan {
                 0,
             );
         }
-        p.add_scan(world.grid.bucket_count + 1);
         if super::neighbours::uses_list(world) {
             super::neighbours::add_to_plan(&mut p, world, slots);
         }

@@ -1,7 +1,9 @@
 //! [`GpuSolver`]: the GPU backend's [`Solver`]. Owns the device buffers and the
 //! kernels; a frame's substeps are recorded into one command encoder and submitted
-//! once. The particle arrays are double-buffered (the scatter writes the other set;
-//! forces and integration run in place on it), so nothing is copied back.
+//! once. The state lives in particle set 0, sorted only at the Verlet list's rebuilds
+//! (into set 1, which then keeps the build's state as the list's reference, and copied
+//! back); forces and integration run in place on it. A scene without forces never
+//! sorts: nothing reads neighbours.
 //! Snapshots are copied into one of two staging buffers and mapped asynchronously,
 //! so recording never stalls the device.
 //!
@@ -34,14 +36,8 @@ const MAX_FRAMES_IN_FLIGHT: usize = 2;
 /// One pass of a GPU substep, in the order [`Pass::list`] gives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pass {
-    /// Place the dynamic bodies' particles (on the current set).
+    /// Place the dynamic bodies' particles (on the state, set 0).
     BodiesPlace,
-    /// Clear the bucket counts, then key and count each particle.
-    Hash,
-    /// Exclusive prefix sum of the counts: the bucket starts.
-    PrefixSum,
-    /// Move the current set into bucket order, into the other set.
-    Scatter,
     /// The Verlet list: has a particle moved too far? Then the rebuild's indirect
     /// dispatches get their sizes, else zero (on the device).
     ListCheck,
@@ -61,9 +57,10 @@ pub enum Pass {
 impl Pass {
     /// The passes of a substep: the body passes only with dynamic bodies; with force
     /// functions the Verlet list's passes and the forces from the list
-    /// ([`super::neighbours::uses_list`]), without them the sort alone. The bodies'
-    /// reduction comes right after the forces, before the integration, so that its
-    /// sums can be read back while the integration runs ([`Pass::ends_read_back`]).
+    /// ([`super::neighbours::uses_list`]); without them no neighbour search at all
+    /// (nothing reads neighbours). The bodies' reduction comes right after the forces,
+    /// before the integration, so that its sums can be read back while the integration
+    /// runs ([`Pass::ends_read_back`]).
     pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
         let mut out = Vec::new();
         if bodies {
@@ -76,8 +73,6 @@ impl Pass {
                 Pass::ListBuild,
                 Pass::Forces,
             ]);
-        } else {
-            out.extend([Pass::Hash, Pass::PrefixSum, Pass::Scatter]);
         }
         if bodies {
             out.push(Pass::BodiesReduce);
@@ -96,9 +91,6 @@ impl Pass {
     pub fn name(self) -> &'static str {
         match self {
             Pass::BodiesPlace => "bodies place",
-            Pass::Hash => "hash+count",
-            Pass::PrefixSum => "prefix sum",
-            Pass::Scatter => "scatter",
             Pass::ListCheck => "list check",
             Pass::ListSort => "list sorts",
             Pass::ListBuild => "list build",
@@ -142,24 +134,20 @@ pub struct GpuSolver {
     passes: Vec<Pass>,
     /// Every buffer of the scene's plan (the fields below are handles into it).
     _buffers: super::buffers::Buffers,
+    /// Set 0 holds the state; set 1 the Verlet list's reference (the state at its last
+    /// build: a rebuild's sort writes it, then copies it back into set 0).
     sets: [ParticleSet; 2],
-    starts: wgpu::Buffer,
     force: wgpu::Buffer,
     hash: HashKernel,
     scan: PrefixSum,
-    scan_plan: ScanPlan,
     scatter: ScatterKernel,
     forces: Option<ForcesKernel>,
     integrate: IntegrateKernel,
-    bg_hash: [wgpu::BindGroup; 2],
-    bg_scatter: [wgpu::BindGroup; 2],
-    bg_integrate: [wgpu::BindGroup; 2],
+    bg_integrate: wgpu::BindGroup,
     /// The dynamic bodies (`None` without: then nothing of them runs).
     bodies: Option<GpuBodies>,
-    /// The Verlet list (`None` where it does not run: then the sets alternate).
+    /// The Verlet list (`None` where it does not run: a scene without forces).
     list: Option<GpuList>,
-    /// Which set holds the current state.
-    cur: usize,
     staging: [wgpu::Buffer; 2],
     busy: [bool; 2],
     pending: VecDeque<Pending>,
@@ -173,7 +161,7 @@ pub struct GpuSolver {
 /// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]).
 struct GpuList {
     kernel: NeighboursKernel,
-    /// `check`, `copy_back` and `build` (`counts` unused: the world's bucket starts).
+    /// `check`, `settle`, `copy_back` and `build` (`counts` unused: a placeholder).
     bg: wgpu::BindGroup,
     /// `decide` (`args` = the indirect arguments).
     bg_decide: wgpu::BindGroup,
@@ -246,9 +234,12 @@ impl GpuList {
         };
         let bg = kernel.bind(
             ctx,
-            &common("list scratch", "bucket starts", "list starts")?,
+            &common("list scratch", "list placeholder", "list starts")?,
         )?;
-        let bg_decide = kernel.bind(ctx, &common("list args", "bucket starts", "list starts")?)?;
+        let bg_decide = kernel.bind(
+            ctx,
+            &common("list args", "list placeholder", "list starts")?,
+        )?;
         let bg_clear_list = kernel.bind(
             ctx,
             &common("list scratch", "list starts", "list placeholder")?,
@@ -290,7 +281,7 @@ impl GpuList {
             ctx,
             b("sim params")?,
             s0,
-            b("bucket starts")?,
+            b("list placeholder")?,
             b("rules")?,
             b("tables")?,
             b("force")?,
@@ -329,11 +320,6 @@ pub struct ListStats {
     pub rebuilds: u32,
     /// Particles with more candidates than slots at the last build.
     pub overflowed: u32,
-}
-
-/// `[f(0)?, f(1)?]`: one value per particle set.
-fn both<T>(f: impl Fn(usize) -> Result<T, GpuError>) -> Result<[T; 2], GpuError> {
-    Ok([f(0)?, f(1)?])
 }
 
 impl GpuSolver {
@@ -397,17 +383,10 @@ impl GpuSolver {
             b("snapshot staging 0")?.clone(),
             b("snapshot staging 1")?.clone(),
         ];
-        let (params_buf, keys, slots, starts, force) = (
-            b("sim params")?,
-            b("keys")?,
-            b("slots")?,
-            b("bucket starts")?,
-            b("force")?,
-        );
+        let (params_buf, force) = (b("sim params")?, b("force")?);
 
         let hash = HashKernel::new(&ctx)?;
         let scan = PrefixSum::new(&ctx)?;
-        let scan_plan = scan.plan(&ctx, starts, params.bucket_count + 1, &buffers)?;
         let scatter = ScatterKernel::new(&ctx)?;
         let forces = if world.rules.functions.is_empty() {
             None
@@ -420,37 +399,16 @@ impl GpuSolver {
             world.walls.is_some(),
         )?;
         let inv_mass_buf = b("inverse masses")?;
-        let bg_hash = both(|s| {
-            hash.kernel.bind(
-                &ctx,
-                &[
-                    ("P", params_buf),
-                    ("pos", &sets[s].pos),
-                    ("keys", keys),
-                    ("slots", slots),
-                    ("counts", starts),
-                ],
-            )
-        })?;
-        let sorting = [
-            ("P", params_buf),
-            ("keys", keys),
-            ("slots", slots),
-            ("starts", starts),
-        ];
-        let bg_scatter = both(|s| scatter.bind(&ctx, sorting, &sets[s], &sets[1 - s]))?;
-        let bg_integrate = both(|s| {
-            let set = &sets[s];
-            integrate.bind(
-                &ctx,
-                params_buf,
-                &set.pos,
-                &set.vel,
-                &set.ent,
-                force,
-                inv_mass_buf,
-            )
-        })?;
+        let set = &sets[0];
+        let bg_integrate = integrate.bind(
+            &ctx,
+            params_buf,
+            &set.pos,
+            &set.vel,
+            &set.ent,
+            force,
+            inv_mass_buf,
+        )?;
         let bodies = if world.has_dynamic_bodies() {
             Some(GpuBodies::new(&ctx, &world, &buffers, &sets)?)
         } else {
@@ -463,7 +421,7 @@ impl GpuSolver {
             )?),
             _ => None,
         };
-        let (starts, force) = (starts.clone(), force.clone());
+        let force = force.clone();
         ctx.check()?;
         let solver = GpuSolver {
             world,
@@ -472,20 +430,15 @@ impl GpuSolver {
             n: n as u32,
             passes,
             sets,
-            starts,
             force,
             hash,
             scan,
-            scan_plan,
             scatter,
             forces,
             integrate,
-            bg_hash,
-            bg_scatter,
             bg_integrate,
             bodies,
             list,
-            cur: 0,
             staging,
             busy: [false; 2],
             pending: VecDeque::new(),
@@ -512,38 +465,20 @@ impl GpuSolver {
         &self.params
     }
 
-    /// Levels of the bucket prefix sum.
-    pub fn scan_levels(&self) -> usize {
-        self.scan_plan.level_count()
-    }
-
     /// The passes of a substep, in order.
     pub fn passes(&self) -> &[Pass] {
         &self.passes
     }
 
-    /// Records what `pass` needs on the encoder before the compute pass holding it.
-    fn encode_before(&self, pass: Pass, enc: &mut wgpu::CommandEncoder) {
-        if pass == Pass::Hash {
-            enc.clear_buffer(&self.starts, 0, None);
-        }
-    }
-
-    /// Records `pass` of a substep from set `cur` (the sorted state lands in
-    /// `1 - cur`) into the compute pass `cp`.
-    fn record(&self, pass: Pass, cp: &mut wgpu::ComputePass<'_>, cur: usize) {
+    /// Records `pass` of a substep (on the state, set 0) into the compute pass `cp`.
+    fn record(&self, pass: Pass, cp: &mut wgpu::ComputePass<'_>) {
         let (ctx, n) = (&self.ctx, self.n);
-        // With the list the state stays in set 0.
-        let next = if self.list.is_some() { 0 } else { 1 - cur };
         match pass {
             Pass::BodiesPlace => {
                 if let Some(b) = &self.bodies {
-                    b.kernel.record_place(ctx, cp, &b.bg[cur], n);
+                    b.kernel.record_place(ctx, cp, &b.bg, n);
                 }
             }
-            Pass::Hash => self.hash.record(ctx, cp, &self.bg_hash[cur], n),
-            Pass::PrefixSum => self.scan.record(ctx, cp, &self.scan_plan),
-            Pass::Scatter => self.scatter.record(ctx, cp, &self.bg_scatter[cur], n),
             Pass::ListCheck | Pass::ListSort | Pass::ListBuild => {
                 if let Some(l) = &self.list {
                     self.record_list(l, pass, cp);
@@ -554,10 +489,10 @@ impl GpuSolver {
                     k.record_listed(ctx, cp, &l.bg_forces, n);
                 }
             }
-            Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate[next], n),
+            Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate, n),
             Pass::BodiesReduce => {
                 if let Some(b) = &self.bodies {
-                    b.kernel.record_reduce(ctx, cp, &b.bg[next], n, b.count());
+                    b.kernel.record_reduce(ctx, cp, &b.bg, n, b.count());
                 }
             }
         }
@@ -692,20 +627,17 @@ impl GpuSolver {
         }
     }
 
-    /// Records one substep from set `cur` into `enc`: the pass list in one compute
-    /// pass, with what the passes need before and after it.
-    fn encode_substep(&self, enc: &mut wgpu::CommandEncoder, cur: usize) {
-        self.encode_passes(enc, &self.passes, cur);
+    /// Records one substep into `enc`: the pass list in one compute pass, with what
+    /// the passes need after it.
+    fn encode_substep(&self, enc: &mut wgpu::CommandEncoder) {
+        self.encode_passes(enc, &self.passes);
     }
 
-    /// Records `passes` (a run of the substep's pass list) from set `cur` into `enc`,
-    /// in one compute pass.
-    fn encode_passes(&self, enc: &mut wgpu::CommandEncoder, passes: &[Pass], cur: usize) {
+    /// Records `passes` (a run of the substep's pass list) into `enc`, in one compute
+    /// pass.
+    fn encode_passes(&self, enc: &mut wgpu::CommandEncoder, passes: &[Pass]) {
         if self.n == 0 {
             return;
-        }
-        for &p in passes {
-            self.encode_before(p, enc);
         }
         {
             let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -713,7 +645,7 @@ impl GpuSolver {
                 timestamp_writes: None,
             });
             for &p in passes {
-                self.record(p, &mut cp, cur);
+                self.record(p, &mut cp);
             }
         }
         for &p in passes {
@@ -729,12 +661,8 @@ impl GpuSolver {
     }
 
     /// After a substep's last submission (and, with bodies, the read-back of their
-    /// sums): the sorted set becomes the current one, and the CPU rigid step runs.
-    /// True when it ran.
+    /// sums): the CPU rigid step runs. True when it ran.
     fn end_substep(&mut self, sums: &[crate::backend::rigid_pass::ForceTorque]) -> bool {
-        if self.n > 0 && self.list.is_none() {
-            self.cur = 1 - self.cur;
-        }
         match self.bodies.as_mut() {
             Some(b) => {
                 b.rigid_step(sums, &self.world);
@@ -762,7 +690,7 @@ impl GpuSolver {
                 .ctx
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-            self.encode_passes(&mut enc, passes, self.cur);
+            self.encode_passes(&mut enc, passes);
             self.ctx.queue.submit([enc.finish()])
         };
         let reduced = submit(first, "body substep");
@@ -854,10 +782,9 @@ impl GpuSolver {
         for &p in &self.passes {
             let t = std::time::Instant::now();
             let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            self.encode_before(p, &mut enc);
             {
                 let mut cp = enc.begin_compute_pass(&Default::default());
-                self.record(p, &mut cp, self.cur);
+                self.record(p, &mut cp);
             }
             self.encode_after(p, &mut enc);
             self.ctx.queue.submit([enc.finish()]);
@@ -892,10 +819,7 @@ impl GpuSolver {
                 label: Some("substeps"),
             });
         for _ in 0..count {
-            self.encode_substep(&mut enc, self.cur);
-            if self.n > 0 && self.list.is_none() {
-                self.cur = 1 - self.cur;
-            }
+            self.encode_substep(&mut enc);
         }
         let idx = self.ctx.queue.submit([enc.finish()]);
         self.in_flight.push_back(idx);
@@ -912,7 +836,7 @@ impl GpuSolver {
     pub fn forces_by_id(&self) -> Result<Vec<[f64; 3]>, GpuError> {
         let n = self.n as usize;
         let f = self.ctx.read_back(&self.force, n as u64 * 16)?;
-        let ids = super::read_u32(&self.ctx, &self.sets[self.cur].id, n)?;
+        let ids = super::read_u32(&self.ctx, &self.sets[0].id, n)?;
         let f: &[[f32; 4]] = cast_slice(&f[..n * 16]);
         let mut out = vec![[0.0; 3]; n];
         for (k, &id) in ids.iter().enumerate() {
@@ -922,17 +846,16 @@ impl GpuSolver {
     }
 
     /// The ids in the current order and the bucket starts of the last sort (blocking;
-    /// for tests): with the Verlet list, the list grid's at its last build (`list
-    /// buckets + 1` entries: the state is in that order), else the world grid's
-    /// (`bucket_count + 1`) of this substep.
+    /// for tests): the list grid's at the Verlet list's last build (`list buckets + 1`
+    /// entries: the state is in that order); none without the list (a scene without
+    /// forces never sorts).
     pub fn sorted_ids_and_starts(&self) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
         let n = self.n as usize;
-        let ids = super::read_u32(&self.ctx, &self.sets[self.cur].id, n)?;
-        let (buf, len) = match &self.list {
-            Some(l) => (&l.starts, l.list_buckets as usize + 1),
-            None => (&self.starts, self.params.bucket_count as usize + 1),
+        let ids = super::read_u32(&self.ctx, &self.sets[0].id, n)?;
+        let starts = match &self.list {
+            Some(l) => super::read_u32(&self.ctx, &l.starts, l.list_buckets as usize + 1)?,
+            None => Vec::new(),
         };
-        let starts = super::read_u32(&self.ctx, buf, len)?;
         Ok((ids, starts))
     }
 
@@ -1022,7 +945,7 @@ impl GpuSolver {
             }
         };
         let n = self.n as u64;
-        let set = &self.sets[self.cur];
+        let set = &self.sets[0];
         let dst = &self.staging[slot];
         let mut enc = self
             .ctx
