@@ -831,9 +831,12 @@ impl<T: Real> CpuSolver<T> {
     /// way, the largest displacement since the list's build for the next substep's
     /// rebuild test (one pass over the state instead of two).
     pub fn integrate(&mut self) {
-        let measure = self.listed && self.list_valid && !self.bodies.active();
+        let measure = self.listed
+            && self.list_valid
+            && !self.bodies.active()
+            && self.pos2.len() == self.ent.len();
         #[cfg(target_arch = "x86_64")]
-        if let Some(moved2) = self.simd_integrate(measure && self.pos2.len() == self.ent.len()) {
+        if let Some(moved2) = self.simd_integrate(measure) {
             self.moved2 = moved2;
             return;
         }
@@ -866,7 +869,7 @@ impl<T: Real> CpuSolver<T> {
             .enumerate()
             .with_min_len(4096);
         let at_build = &self.pos2;
-        self.moved2 = if measure && at_build.len() == ent.len() {
+        self.moved2 = if measure {
             Some(
                 states
                     .map(|(i, (x, v))| {
@@ -1298,35 +1301,50 @@ mod simd {
         pub at_build: Option<&'a [[f32; 3]]>,
     }
 
-    /// Lane `l` of `a`'s three vectors (48 floats, 16 records of 3) split into one
-    /// vector per component: `[x, y, z]`, lane `l` of each from record `l`.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    fn split3(a: [__m512; 3]) -> [__m512; 3] {
-        // Component c of record l is float 3 l + c: the floats below 32 come from the
-        // first two vectors, the rest from the third.
-        let pick = |c: usize| {
-            let (mut first, mut second) = ([0i32; 16], [0i32; 16]);
-            for l in 0..16 {
-                let e = 3 * l + c;
-                (first[l], second[l]) = if e < 32 {
-                    (e as i32, l as i32)
-                } else {
-                    (0, (16 + e - 32) as i32)
-                };
+    /// The permutations that split three vectors of 16 records of 3 (48 floats) into
+    /// one vector per component ([`Split3::apply`]); built once per chunk, outside the
+    /// per-block loop.
+    struct Split3 {
+        /// Per component: the lanes taken from the first two vectors, then the ones
+        /// from the third.
+        first: [__m512i; 3],
+        second: [__m512i; 3],
+    }
+
+    impl Split3 {
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn new() -> Self {
+            // Component c of record l is float 3 l + c: the floats below 32 come from
+            // the first two vectors, the rest from the third.
+            let pick = |c: usize, from_third: bool| {
+                let lanes: [i32; 16] = std::array::from_fn(|l| {
+                    let e = 3 * l + c;
+                    match (e < 32, from_third) {
+                        (true, false) => e as i32,
+                        (false, false) => 0,
+                        (true, true) => l as i32,
+                        (false, true) => (16 + e - 32) as i32,
+                    }
+                });
+                // SAFETY: a 16-lane load from 16 ints.
+                unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) }
+            };
+            Split3 {
+                first: [0, 1, 2].map(|c| pick(c, false)),
+                second: [0, 1, 2].map(|c| pick(c, true)),
             }
-            // SAFETY: 16-lane loads from 16-int arrays.
-            unsafe {
-                (
-                    _mm512_loadu_si512(first.as_ptr() as *const _),
-                    _mm512_loadu_si512(second.as_ptr() as *const _),
-                )
-            }
-        };
-        [0, 1, 2].map(|c| {
-            let (first, second) = pick(c);
-            _mm512_permutex2var_ps(_mm512_permutex2var_ps(a[0], first, a[1]), second, a[2])
-        })
+        }
+
+        /// `a`'s records as `[x, y, z]`, lane `l` of each from record `l`.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        fn apply(&self, a: [__m512; 3]) -> [__m512; 3] {
+            [0, 1, 2].map(|c| {
+                let two = _mm512_permutex2var_ps(a[0], self.first[c], a[1]);
+                _mm512_permutex2var_ps(two, self.second[c], a[2])
+            })
+        }
     }
 
     /// `v` laid out like three vectors of 16 records of 3: the vector `k` whose lane `l`
@@ -1406,6 +1424,7 @@ mod simd {
                 // SAFETY: a 16-lane load from 16 ints.
                 unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) }
             });
+            let split = Split3::new();
             let mut moved = _mm512_setzero_pd();
             let mut moved_scalar = 0.0f64;
             let blocks = n / 16;
@@ -1471,7 +1490,7 @@ mod simd {
                             _mm512_loadu_ps(q.add(16 * k)),
                         )
                     });
-                    let [dx, dy, dz] = split3(d);
+                    let [dx, dy, dz] = split.apply(d);
                     let wide = |c: __m512, upper: bool| {
                         let c = _mm512_castps_pd(c);
                         let h = if upper {
@@ -1657,7 +1676,9 @@ mod simd {
                             _mm512_storeu_ps(fz.as_mut_ptr(), _mm512_maskz_mov_ps(mk, oz));
                         }
                         for (l, &j) in block.iter().enumerate() {
-                            // SAFETY: every listed j < n = out.len() (asserted above).
+                            // SAFETY: j < n = out.len(): the list was built over these n
+                            // places (offsets.len() == n + 1, asserted above) and lists
+                            // only places it scanned.
                             let b = unsafe { out.get_unchecked_mut(j as usize) };
                             *b = [b[0] - fx[l], b[1] - fy[l], b[2] - fz[l]];
                         }

@@ -232,12 +232,13 @@ pub struct GpuBodies {
 
 impl GpuBodies {
     /// The body state of `world` (which has dynamic bodies) on the body buffers of
-    /// `buffers` (its plan's), bound to both `sets`; uploads their initial contents.
+    /// `buffers` (its plan's), bound to the state's particle set `state`; uploads their
+    /// initial contents.
     pub fn new(
         ctx: &GpuContext,
         world: &World,
         buffers: &Buffers,
-        sets: &[ParticleSet; 2],
+        state: &ParticleSet,
     ) -> Result<Self, GpuError> {
         let nb = world.bodies.len();
         let max_groups = ctx.limits.max_compute_workgroups_per_dimension;
@@ -285,7 +286,7 @@ impl GpuBodies {
             ("ranges", buffers.get("body ranges")?),
             ("sums", buffers.get("body sums")?),
         ];
-        let bg = kernel.bind(ctx, &sets[0], &named)?;
+        let bg = kernel.bind(ctx, state, &named)?;
         Ok(GpuBodies {
             rigid,
             kernel,

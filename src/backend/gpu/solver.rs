@@ -399,18 +399,17 @@ impl GpuSolver {
             world.walls.is_some(),
         )?;
         let inv_mass_buf = b("inverse masses")?;
-        let set = &sets[0];
         let bg_integrate = integrate.bind(
             &ctx,
             params_buf,
-            &set.pos,
-            &set.vel,
-            &set.ent,
+            &sets[0].pos,
+            &sets[0].vel,
+            &sets[0].ent,
             force,
             inv_mass_buf,
         )?;
         let bodies = if world.has_dynamic_bodies() {
-            Some(GpuBodies::new(&ctx, &world, &buffers, &sets)?)
+            Some(GpuBodies::new(&ctx, &world, &buffers, &sets[0])?)
         } else {
             None
         };
