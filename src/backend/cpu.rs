@@ -12,8 +12,11 @@
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
 //!    ([`PairMode::Gather`]); [`pair_force`] is the formula. In `f32`, one entity and
-//!    sampled tables, the listed pass runs 16 candidates at a time with AVX-512 where the
-//!    machine has it (`simd`, each pair's force bit for bit the scalar one);
+//!    sampled tables, on a machine with AVX-512, the listed pass is vectorised
+//!    (each pair's force bit for bit the scalar one): pair-once runs over cluster
+//!    pairs ([`cluster`]: four sorted neighbours a cluster, a cluster pair's 16 pairs
+//!    a vector, the list built as clusters and their partners; [`clusters_apply`]),
+//!    gather over 16 of a particle's listed candidates at a time (`simd`);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
 //!    ([`integrate_particle`]), for fluid particles; object particles move with their
 //!    bodies. In `f32` it runs 16 particles at a time with AVX-512 where the machine has
@@ -51,6 +54,8 @@ use crate::model::real::Real;
 use crate::model::walls::Walls;
 use crate::world::{Integrator, World};
 use rayon::prelude::*;
+
+pub mod cluster;
 
 type V3<T> = [T; 3];
 
@@ -303,6 +308,34 @@ impl<T: Real> ForceCtx<'_, T> {
     }
 }
 
+/// Whether a CPU run of `world` with `options` takes the cluster-pair force pass
+/// ([`cluster`], where the AVX-512 passes are allowed, the default): pair-once, `f32`,
+/// one entity with a sampled function, on a machine with AVX-512F.
+pub fn clusters_apply(world: &World, options: &SolverOptions) -> bool {
+    let rules = &world.rules;
+    options.pair_mode == PairMode::PairOnce
+        && options.precision == crate::backend::solver::Precision::F32
+        && rules.entity_count == 1
+        && world.force_eval != ForceEval::Analytic
+        && rules
+            .rules
+            .first()
+            .is_some_and(|r| r.function != NO_FUNCTION)
+        && avx512()
+}
+
+/// Whether this machine has AVX-512F (the `simd` passes and [`cluster`]).
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        simd::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// `acc[i] += ` each of pair-once's per-thread buffers in order (`acc` holds the first
 /// part's sums).
 fn add_buffers<T: Real>(bufs: &[Vec<V3<T>>], acc: &mut [V3<T>]) {
@@ -437,6 +470,11 @@ pub struct CpuSolver<T: Real> {
     pending: Vec<Snapshot>,
     /// The Verlet list (used when no body is dynamic), see [`crate::backend::verlet`].
     list: NeighbourList,
+    /// The cluster-pair list, built instead of `list` where the cluster pass applies
+    /// ([`CpuSolver::clustered`]), see [`cluster`].
+    clusters: cluster::ClusterList,
+    /// Whether the last build made `clusters` (else `list`).
+    built_clusters: bool,
     /// The grid the list is built on (cells of the cut-off plus the skin).
     list_grid: GridParams,
     /// Skin (length).
@@ -495,6 +533,8 @@ impl<T: Real> CpuSolver<T> {
             },
             pending: Vec::new(),
             list: NeighbourList::default(),
+            clusters: cluster::ClusterList::default(),
+            built_clusters: false,
             list_grid: verlet::list_grid(&world),
             skin: verlet::skin_of(world.rules.max_cutoff),
             list_valid: false,
@@ -571,6 +611,10 @@ impl<T: Real> CpuSolver<T> {
             ("ent2", b(&self.ent2)),
             ("pair-once buffers", self.buffers.iter().map(b).sum()),
             ("list (offsets, neighbours)", self.list.heap_bytes()),
+            (
+                "cluster list (starts, offsets, partners)",
+                self.clusters.heap_bytes(),
+            ),
             ("body slots", self.bodies.heap_bytes()),
         ]
     }
@@ -582,7 +626,25 @@ impl<T: Real> CpuSolver<T> {
 
     /// Bytes the Verlet list holds now.
     pub fn list_bytes(&self) -> usize {
-        self.list.heap_bytes()
+        self.list.heap_bytes() + self.clusters.heap_bytes()
+    }
+
+    /// Whether the listed force pass runs over cluster pairs ([`cluster`]):
+    /// [`clusters_apply`] to the world and options, and the AVX-512 passes allowed
+    /// ([`Self::set_simd`]). The list is then built as clusters and their partners
+    /// instead of particle rows.
+    pub fn clustered(&self) -> bool {
+        // The solver's own real type decides (a caller may pair `f64` with options
+        // left at their default precision).
+        let options = SolverOptions {
+            precision: if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
+                crate::backend::solver::Precision::F32
+            } else {
+                crate::backend::solver::Precision::F64
+            },
+            ..self.options
+        };
+        self.simd && clusters_apply(&self.world, &options)
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
@@ -639,7 +701,7 @@ impl<T: Real> CpuSolver<T> {
             .moved2
             .take()
             .unwrap_or_else(|| verlet::max_displacement2(&self.pos, &self.pos2));
-        if !self.list_valid || moved2 >= limit * limit {
+        if !self.list_valid || moved2 >= limit * limit || self.built_clusters != self.clustered() {
             self.rebuild_list();
         }
         self.forces(true);
@@ -651,6 +713,9 @@ impl<T: Real> CpuSolver<T> {
     /// the same build), then lists the pairs.
     pub fn rebuild_list(&mut self) {
         let g = self.list_grid;
+        // The cluster pass's packed state and forces are made again after the build:
+        // freed first, so that they never meet the sort's second buffers.
+        self.clusters.free_scratch();
         self.sort_by(g);
         // The sorts' second buffers are needed again only at the next rebuild: freed
         // meanwhile (`pos2` becomes the list's reference positions below).
@@ -680,8 +745,16 @@ impl<T: Real> CpuSolver<T> {
                     &converted
                 }
             };
-        self.list
-            .build(&g, self.sort.starts(), positions, radius, half, keep);
+        self.built_clusters = self.clustered();
+        if self.built_clusters {
+            self.list = NeighbourList::default();
+            self.clusters
+                .build(&g, self.sort.starts(), positions, radius);
+        } else {
+            self.clusters.clear();
+            self.list
+                .build(&g, self.sort.starts(), positions, radius, half, keep);
+        }
         self.pos2.clone_from(&self.pos);
         self.moved2 = None;
         self.list_valid = true;
@@ -737,9 +810,10 @@ impl<T: Real> CpuSolver<T> {
         }
     }
 
-    /// The listed force pass through [`simd`] when it applies (`f32`, one entity,
-    /// sampled tables, a machine with AVX-512); `false` where it does not (the scalar
-    /// pass runs instead).
+    /// The listed force pass with AVX-512 when it applies (`f32`, one entity, sampled
+    /// tables, a machine with AVX-512): pair-once over the cluster pairs of
+    /// [`cluster`], gather over the particle rows ([`simd::Rows`]); `false` where it
+    /// does not (the scalar pass runs instead).
     #[cfg(target_arch = "x86_64")]
     fn simd_forces(&mut self, visc: bool, damp: bool) -> bool {
         use std::any::Any;
@@ -749,67 +823,57 @@ impl<T: Real> CpuSolver<T> {
             || rules.rules[0].function == NO_FUNCTION
             || !self.simd
             || !simd::available()
+            || (self.options.pair_mode == PairMode::PairOnce && !self.built_clusters)
         {
             return false;
         }
-        let (Some(pos), Some(vel)) = (
+        let (Some(pos), Some(vel), Some(acc)) = (
             (&self.pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
             (&self.vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+            (&mut self.acc as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
         ) else {
             return false;
         };
-        let rows = simd::Rows {
-            pos,
-            vel,
-            id: &self.id,
-            offsets: self.list.offsets(),
-            neighbours: self.list.neighbours(),
-            tables: &rules.tables.values,
-            rule: rules.rules[0],
-            max_cutoff2: (rules.max_cutoff * rules.max_cutoff) as f32,
-        };
-        let n = pos.len();
-        macro_rules! run {
-            ($half:literal, $out:expr, $lo:expr, $hi:expr) => {
+        let max_cutoff2 = (rules.max_cutoff * rules.max_cutoff) as f32;
+        // SAFETY: simd::available() checked AVX-512F above.
+        let pair = unsafe { simd::Pair::new(&rules.rules[0], max_cutoff2, &rules.tables.values) };
+        let id = &self.id;
+        match self.options.pair_mode {
+            PairMode::PairOnce => {
+                let (c, parts) = (&mut self.clusters, self.buffers.len() + 1);
                 // SAFETY: simd::available() checked AVX-512F above.
                 unsafe {
                     match (visc, damp) {
-                        (false, false) => rows.run::<$half, false, false>($lo, $hi, $out),
-                        (true, false) => rows.run::<$half, true, false>($lo, $hi, $out),
-                        (false, true) => rows.run::<$half, false, true>($lo, $hi, $out),
-                        (true, true) => rows.run::<$half, true, true>($lo, $hi, $out),
+                        (false, false) => c.forces::<false, false>(pos, vel, id, &pair, parts, acc),
+                        (true, false) => c.forces::<true, false>(pos, vel, id, &pair, parts, acc),
+                        (false, true) => c.forces::<false, true>(pos, vel, id, &pair, parts, acc),
+                        (true, true) => c.forces::<true, true>(pos, vel, id, &pair, parts, acc),
                     }
                 }
-            };
-        }
-        match self.options.pair_mode {
-            PairMode::PairOnce => {
-                // Part 0 sums into the forces, part t > 0 into buffer t - 1.
-                let parts = self.buffers.len() + 1;
-                let mut targets: Vec<&mut Vec<[f32; 3]>> = Vec::with_capacity(parts);
-                for b in std::iter::once(&mut self.acc).chain(self.buffers.iter_mut()) {
-                    match (b as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>() {
-                        Some(out) => targets.push(out),
-                        None => return false,
-                    }
-                }
-                targets.into_par_iter().enumerate().for_each(|(t, out)| {
-                    out.clear();
-                    out.resize(n, [0.0; 3]);
-                    run!(true, out, t * n / parts, (t + 1) * n / parts);
-                });
-                add_buffers(&self.buffers, &mut self.acc);
             }
             PairMode::Gather => {
-                let Some(acc) = (&mut self.acc as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()
-                else {
-                    return false;
+                let rows = simd::Rows {
+                    pos,
+                    vel,
+                    id,
+                    offsets: self.list.offsets(),
+                    neighbours: self.list.neighbours(),
+                    pair: &pair,
                 };
                 acc.par_chunks_mut(CHUNK)
                     .enumerate()
                     .for_each(|(c, chunk)| {
                         let lo = c * CHUNK;
-                        run!(false, chunk, lo, lo + chunk.len());
+                        let hi = lo + chunk.len();
+                        // SAFETY: simd::available() checked AVX-512F above.
+                        unsafe {
+                            match (visc, damp) {
+                                (false, false) => rows.run::<false, false>(lo, hi, chunk),
+                                (true, false) => rows.run::<true, false>(lo, hi, chunk),
+                                (false, true) => rows.run::<false, true>(lo, hi, chunk),
+                                (true, true) => rows.run::<true, true>(lo, hi, chunk),
+                            }
+                        }
                     });
             }
         }
@@ -1143,8 +1207,8 @@ impl<T: Real> Solver for CpuSolver<T> {
     }
 
     /// Frees the substep's scratch (the sort's second buffers and pair-once's
-    /// per-thread force buffers, 32 + 12 × threads bytes a particle at `f32`; the next
-    /// substep allocates them again) before building the snapshot, so that a snapshot
+    /// per-thread force buffers, 32 + 12 × threads bytes a particle at `f32`, or the
+    /// cluster pass's packed state and forces; the next substep allocates them again) before building the snapshot, so that a snapshot
     /// and the frame being written do not add to the substep's peak (see
     /// [`crate::backend::memory`]). The Verlet list's reference positions (`pos2`
     /// while the list is valid) stay.
@@ -1158,6 +1222,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         for b in &mut self.buffers {
             *b = Vec::new();
         }
+        self.clusters.free_scratch();
         let s = self.snapshot(frame);
         self.pending.push(s);
         Ok(())
@@ -1169,8 +1234,9 @@ impl<T: Real> Solver for CpuSolver<T> {
 }
 
 /// The listed force pass in `f32` with AVX-512 (x86-64 machines that have it, detected
-/// at run time; others take the scalar pass): one row of the Verlet list, up to 16
-/// candidates, per step of 16 lanes. Each lane makes exactly the scalar pass's
+/// at run time; others take the scalar pass): [`Pair`](simd::Pair), the force of 16
+/// pairs at once, shared with [`cluster`]; the gather pass over one row of the Verlet
+/// list, up to 16 candidates, per step of 16 lanes; the integration. Each lane makes exactly the scalar pass's
 /// operations ([`pair_force`] with the one rule of a one-entity scene, table lookup), so
 /// every pair's force is bit for bit the scalar one; only the order in which a row's
 /// forces are summed differs (lanes, then a fixed horizontal sum). Coincident particles
@@ -1186,16 +1252,14 @@ mod simd {
         std::arch::is_x86_feature_detected!("avx512f")
     }
 
-    /// The inputs of the pass (sorted state, the list's rows, the one rule).
+    /// The inputs of the gather pass (sorted state, the list's rows, the one rule).
     pub(super) struct Rows<'a> {
         pub pos: &'a [[f32; 3]],
         pub vel: &'a [[f32; 3]],
         pub id: &'a [u32],
         pub offsets: &'a [u32],
         pub neighbours: &'a [u32],
-        pub tables: &'a [f32],
-        pub rule: PairRule,
-        pub max_cutoff2: f32,
+        pub pair: &'a Pair<'a>,
     }
 
     /// Lanes `m` of `record[j] - own`, component by component, for the 3-float records
@@ -1520,50 +1584,212 @@ mod simd {
         }
     }
 
+    /// `|d|²` of each lane, `(x² + y²) + z²` (the scalar pass's order).
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn norm2(d: [__m512; 3]) -> __m512 {
+        _mm512_add_ps(
+            _mm512_add_ps(_mm512_mul_ps(d[0], d[0]), _mm512_mul_ps(d[1], d[1])),
+            _mm512_mul_ps(d[2], d[2]),
+        )
+    }
+
+    /// The one rule of a one-entity scene as vectors: the pair force of 16 lanes at
+    /// once, each lane's bit for bit [`super::pair_force`] (sampled table). Shared by
+    /// the row pass ([`Rows::run`]) and the cluster-pair pass ([`super::cluster`]).
+    pub(super) struct Pair<'a> {
+        one: __m512,
+        sign: __m512i,
+        maxc2: __m512,
+        cut2: __m512,
+        tcut: __m512,
+        inv_dr: __m512,
+        last: __m512i,
+        toff: __m512i,
+        visc: __m512,
+        damp: __m512,
+        tables: &'a [f32],
+        /// The rule itself, for the scalar pass over coincident pairs.
+        pub rule: PairRule,
+    }
+
+    impl<'a> Pair<'a> {
+        /// The vectors of `rule` (its table inside `tables`: asserted, what makes the
+        /// table gathers of [`Pair::force`] in bounds) and the largest cut-off squared
+        /// (length²).
+        #[target_feature(enable = "avx512f")]
+        pub(super) fn new(rule: &PairRule, max_cutoff2: f32, tables: &'a [f32]) -> Pair<'a> {
+            let t = rule.table;
+            assert!(t.len >= 2 && (t.offset + t.len) as usize <= tables.len());
+            Pair {
+                one: _mm512_set1_ps(1.0),
+                sign: _mm512_set1_epi32(i32::MIN),
+                maxc2: _mm512_set1_ps(max_cutoff2),
+                cut2: _mm512_set1_ps(rule.cutoff2),
+                tcut: _mm512_set1_ps(t.cutoff),
+                inv_dr: _mm512_set1_ps(t.inv_dr),
+                last: _mm512_set1_epi32((t.len - 2) as i32),
+                toff: _mm512_set1_epi32(t.offset as i32),
+                visc: _mm512_set1_ps(rule.viscosity),
+                damp: _mm512_set1_ps(rule.damping),
+                tables,
+                rule: *rule,
+            }
+        }
+
+        /// The table array the rule's table is in.
+        pub(super) fn tables(&self) -> &'a [f32] {
+            self.tables
+        }
+
+        /// The lanes of `m` whose squared distance `r2` is within the cut-offs.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub(super) fn in_range(&self, m: __mmask16, r2: __m512) -> __mmask16 {
+            m & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, self.maxc2)
+                & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, self.cut2)
+        }
+
+        /// The lanes of `mk` where the pair is coincident (`r2 == 0`): [`Pair::force`]
+        /// needs their direction from the particles' ids.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub(super) fn coincident(&self, mk: __mmask16, r2: __m512) -> __mmask16 {
+            mk & _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(r2, _mm512_setzero_ps())
+        }
+
+        /// The distance `r` (length) and the direction `n = d / r` of each lane, from
+        /// `d = x_j - x_i` and `r2 = |d|²` (a coincident lane's `n` is not finite).
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub(super) fn direction(&self, d: [__m512; 3], r2: __m512) -> (__m512, [__m512; 3]) {
+            let r = _mm512_sqrt_ps(r2);
+            let inv = _mm512_div_ps(self.one, r);
+            let n = [
+                _mm512_mul_ps(d[0], inv),
+                _mm512_mul_ps(d[1], inv),
+                _mm512_mul_ps(d[2], inv),
+            ];
+            (r, n)
+        }
+
+        /// The force on `i` from `j` in the lanes of `mk` (`+0` elsewhere), from the
+        /// distance `r` and direction `n` of [`Pair::direction`] (coincident lanes' `n`
+        /// set from their ids, or those lanes left out of `mk`) and `dv = v_j - v_i`
+        /// (length/time; read only with `VISC` or `DAMP`).
+        ///
+        /// # Safety
+        /// The machine has AVX-512F.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        pub(super) unsafe fn force<const VISC: bool, const DAMP: bool>(
+            &self,
+            mk: __mmask16,
+            r: __m512,
+            n: [__m512; 3],
+            dv: [__m512; 3],
+        ) -> [__m512; 3] {
+            // table_lookup: zero at and beyond the table's cut-off.
+            let mt = mk & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r, self.tcut);
+            let x = _mm512_mul_ps(r, self.inv_dr);
+            let k = _mm512_min_epu32(_mm512_cvttps_epu32(x), self.last);
+            let frac = _mm512_sub_ps(x, _mm512_cvtepu32_ps(k));
+            let at = _mm512_add_epi32(self.toff, k);
+            // SAFETY: offset + k + 1 < offset + len, inside the table array (`new`).
+            let [a, b] = unsafe { gathered_pairs(mt, at, self.tables.as_ptr()) };
+            let f = _mm512_add_ps(a, _mm512_mul_ps(_mm512_sub_ps(b, a), frac));
+            let negf = _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(f), self.sign));
+            let mut o = [
+                _mm512_mul_ps(negf, n[0]),
+                _mm512_mul_ps(negf, n[1]),
+                _mm512_mul_ps(negf, n[2]),
+            ];
+            if VISC {
+                for c in 0..3 {
+                    o[c] = _mm512_add_ps(o[c], _mm512_mul_ps(self.visc, dv[c]));
+                }
+            }
+            if DAMP {
+                let dn = norm_dot(dv, n);
+                let c = _mm512_mul_ps(self.damp, dn);
+                for (o, n) in o.iter_mut().zip(n) {
+                    *o = _mm512_add_ps(*o, _mm512_mul_ps(c, n));
+                }
+            }
+            [
+                _mm512_maskz_mov_ps(mk, o[0]),
+                _mm512_maskz_mov_ps(mk, o[1]),
+                _mm512_maskz_mov_ps(mk, o[2]),
+            ]
+        }
+    }
+
+    /// Particles on top of each other: the direction of each lane of `same` is
+    /// `direction(lane)` ([`coincident_direction`] of its ids).
+    #[cold]
+    #[inline(never)]
+    #[target_feature(enable = "avx512f")]
+    fn set_coincident(
+        n: &mut [__m512; 3],
+        same: __mmask16,
+        mut direction: impl FnMut(usize) -> [f32; 3],
+    ) {
+        let mut u = [[0f32; 16]; 3];
+        for (c, u) in u.iter_mut().enumerate() {
+            // SAFETY: a 16-lane store into 16 floats.
+            unsafe { _mm512_storeu_ps(u.as_mut_ptr(), n[c]) };
+        }
+        let mut lanes = same as u32;
+        while lanes != 0 {
+            let l = lanes.trailing_zeros() as usize;
+            let c = direction(l);
+            (u[0][l], u[1][l], u[2][l]) = (c[0], c[1], c[2]);
+            lanes &= lanes - 1;
+        }
+        for (c, u) in u.iter().enumerate() {
+            // SAFETY: a 16-lane load from 16 floats.
+            n[c] = unsafe { _mm512_loadu_ps(u.as_ptr()) };
+        }
+    }
+
+    /// `a · b` of each lane, `(x + y) + z`.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn norm_dot(a: [__m512; 3], b: [__m512; 3]) -> __m512 {
+        _mm512_add_ps(
+            _mm512_add_ps(_mm512_mul_ps(a[0], b[0]), _mm512_mul_ps(a[1], b[1])),
+            _mm512_mul_ps(a[2], b[2]),
+        )
+    }
+
     impl Rows<'_> {
-        /// Rows `lo..hi`. With `HALF` (pair-once, a half list) `+f` of each pair goes to
-        /// `out[i]`, `-f` to `out[j]`; without (gather, a full list) `out[i - lo]` is set
-        /// to the row's sum.
+        /// Rows `lo..hi` of a full list (gather): `out[i - lo]` is set to row `i`'s sum.
+        /// (Pair-once takes [`super::cluster`].)
         ///
         /// # Safety
         /// The machine has AVX-512F ([`available`]).
         #[target_feature(enable = "avx512f")]
-        pub(super) unsafe fn run<const HALF: bool, const VISC: bool, const DAMP: bool>(
+        pub(super) unsafe fn run<const VISC: bool, const DAMP: bool>(
             &self,
             lo: usize,
             hi: usize,
             out: &mut [[f32; 3]],
         ) {
             let n = self.pos.len();
-            // What makes every gather and scatter below in bounds: the list's entries are
-            // below n (checked at its build), the table refs inside their array.
+            // What makes every gather below in bounds: the list's entries are below n
+            // (checked at its build), the table refs inside their array (`Pair::new`).
             assert!(
                 self.vel.len() == n
                     && self.id.len() == n
                     && self.offsets.len() == n + 1
                     && hi <= n
                     && lo <= hi
+                    && out.len() == hi - lo
             );
-            assert!(if HALF {
-                out.len() == n
-            } else {
-                out.len() == hi - lo
-            });
-            let t = self.rule.table;
-            assert!(t.len >= 2 && (t.offset + t.len) as usize <= self.tables.len());
+            let pair = self.pair;
             let pos = self.pos.as_ptr() as *const f32;
             let vel = self.vel.as_ptr() as *const f32;
             let zero = _mm512_setzero_ps();
-            let one = _mm512_set1_ps(1.0);
-            let sign = _mm512_set1_epi32(i32::MIN);
-            let maxc2 = _mm512_set1_ps(self.max_cutoff2);
-            let cut2 = _mm512_set1_ps(self.rule.cutoff2);
-            let tcut = _mm512_set1_ps(t.cutoff);
-            let inv_dr = _mm512_set1_ps(t.inv_dr);
-            let last = _mm512_set1_epi32((t.len - 2) as i32);
-            let toff = _mm512_set1_epi32(t.offset as i32);
-            let visc = _mm512_set1_ps(self.rule.viscosity);
-            let damp = _mm512_set1_ps(self.rule.damping);
             for i in lo..hi {
                 let (s, e) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
                 let row = &self.neighbours[s..e];
@@ -1587,110 +1813,31 @@ mod simd {
                     let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
                     // SAFETY: 3 j + 2 < 3 n for every listed j < n.
                     let [dx, dy, dz] = unsafe { gathered_minus(m, j3, pos, [px, py, pz]) };
-                    let r2 = _mm512_add_ps(
-                        _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
-                        _mm512_mul_ps(dz, dz),
-                    );
-                    let mk = m
-                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, maxc2)
-                        & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r2, cut2);
+                    let r2 = norm2([dx, dy, dz]);
+                    let mk = pair.in_range(m, r2);
                     if mk == 0 {
                         continue;
                     }
-                    let r = _mm512_sqrt_ps(r2);
-                    let inv = _mm512_div_ps(one, r);
-                    let mut nx = _mm512_mul_ps(dx, inv);
-                    let mut ny = _mm512_mul_ps(dy, inv);
-                    let mut nz = _mm512_mul_ps(dz, inv);
-                    let coincident = mk & _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(r2, zero);
-                    if coincident != 0 {
-                        // Particles on top of each other: the direction from their ids.
-                        let (mut ux, mut uy, mut uz) = ([0f32; 16], [0f32; 16], [0f32; 16]);
-                        // SAFETY: 16-lane stores into 16-float arrays.
-                        unsafe {
-                            _mm512_storeu_ps(ux.as_mut_ptr(), nx);
-                            _mm512_storeu_ps(uy.as_mut_ptr(), ny);
-                            _mm512_storeu_ps(uz.as_mut_ptr(), nz);
-                        }
-                        for l in 0..block.len() {
-                            if coincident & (1 << l) != 0 {
-                                let c =
-                                    coincident_direction(self.id[i], self.id[block[l] as usize]);
-                                (ux[l], uy[l], uz[l]) = (c[0], c[1], c[2]);
-                            }
-                        }
-                        // SAFETY: 16-lane loads from 16-float arrays.
-                        unsafe {
-                            nx = _mm512_loadu_ps(ux.as_ptr());
-                            ny = _mm512_loadu_ps(uy.as_ptr());
-                            nz = _mm512_loadu_ps(uz.as_ptr());
-                        }
-                    }
-                    // table_lookup: zero at and beyond the table's cut-off.
-                    let mt = mk & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(r, tcut);
-                    let x = _mm512_mul_ps(r, inv_dr);
-                    let k = _mm512_min_epu32(_mm512_cvttps_epu32(x), last);
-                    let frac = _mm512_sub_ps(x, _mm512_cvtepu32_ps(k));
-                    let at = _mm512_add_epi32(toff, k);
-                    // SAFETY: offset + k + 1 < offset + len, inside the table array.
-                    let [a, b] = unsafe { gathered_pairs(mt, at, self.tables.as_ptr()) };
-                    let f = _mm512_add_ps(a, _mm512_mul_ps(_mm512_sub_ps(b, a), frac));
-                    let negf = _mm512_castsi512_ps(_mm512_xor_si512(_mm512_castps_si512(f), sign));
-                    let mut ox = _mm512_mul_ps(negf, nx);
-                    let mut oy = _mm512_mul_ps(negf, ny);
-                    let mut oz = _mm512_mul_ps(negf, nz);
-                    if VISC || DAMP {
+                    let dv = if VISC || DAMP {
                         // SAFETY: as the positions.
-                        let [dvx, dvy, dvz] = unsafe { gathered_minus(mk, j3, vel, [vx, vy, vz]) };
-                        if VISC {
-                            ox = _mm512_add_ps(ox, _mm512_mul_ps(visc, dvx));
-                            oy = _mm512_add_ps(oy, _mm512_mul_ps(visc, dvy));
-                            oz = _mm512_add_ps(oz, _mm512_mul_ps(visc, dvz));
-                        }
-                        if DAMP {
-                            let dn = _mm512_add_ps(
-                                _mm512_add_ps(_mm512_mul_ps(dvx, nx), _mm512_mul_ps(dvy, ny)),
-                                _mm512_mul_ps(dvz, nz),
-                            );
-                            let c = _mm512_mul_ps(damp, dn);
-                            ox = _mm512_add_ps(ox, _mm512_mul_ps(c, nx));
-                            oy = _mm512_add_ps(oy, _mm512_mul_ps(c, ny));
-                            oz = _mm512_add_ps(oz, _mm512_mul_ps(c, nz));
-                        }
+                        unsafe { gathered_minus(mk, j3, vel, [vx, vy, vz]) }
+                    } else {
+                        [zero; 3]
+                    };
+                    let (r, mut n) = pair.direction([dx, dy, dz], r2);
+                    let same = pair.coincident(mk, r2);
+                    if same != 0 {
+                        set_coincident(&mut n, same, |l| {
+                            coincident_direction(self.id[i], self.id[block[l] as usize])
+                        });
                     }
+                    // SAFETY: AVX-512F (this function's).
+                    let [ox, oy, oz] = unsafe { pair.force::<VISC, DAMP>(mk, r, n, dv) };
                     ax = _mm512_mask_add_ps(ax, mk, ax, ox);
                     ay = _mm512_mask_add_ps(ay, mk, ay, oy);
                     az = _mm512_mask_add_ps(az, mk, az, oz);
-                    if HALF {
-                        // -f into each j of the block, a scalar read-modify-write per lane
-                        // (a later row's loads of the same places then forward from these
-                        // stores, which a scatter followed by a gather would not). Lanes
-                        // beyond the cut-off subtract +0, which changes no value: the
-                        // loop runs the block's length, which varies far less from row to
-                        // row than its hits do (fewer mispredicted exits).
-                        let (mut fx, mut fy, mut fz) = ([0f32; 16], [0f32; 16], [0f32; 16]);
-                        // SAFETY: 16-lane stores into 16-float arrays.
-                        unsafe {
-                            _mm512_storeu_ps(fx.as_mut_ptr(), _mm512_maskz_mov_ps(mk, ox));
-                            _mm512_storeu_ps(fy.as_mut_ptr(), _mm512_maskz_mov_ps(mk, oy));
-                            _mm512_storeu_ps(fz.as_mut_ptr(), _mm512_maskz_mov_ps(mk, oz));
-                        }
-                        for (l, &j) in block.iter().enumerate() {
-                            // SAFETY: j < n = out.len(): the list was built over these n
-                            // places (offsets.len() == n + 1, asserted above) and lists
-                            // only places it scanned.
-                            let b = unsafe { out.get_unchecked_mut(j as usize) };
-                            *b = [b[0] - fx[l], b[1] - fy[l], b[2] - fz[l]];
-                        }
-                    }
                 }
-                let sum = reduce3(ax, ay, az);
-                if HALF {
-                    let b = &mut out[i];
-                    *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
-                } else {
-                    out[i - lo] = sum;
-                }
+                out[i - lo] = reduce3(ax, ay, az);
             }
         }
     }

@@ -57,10 +57,15 @@ pub struct CpuParts {
     /// but the first, which sums into the forces). With the Verlet list the second
     /// buffers live only through a rebuild's sorts (the position buffer stays, as the
     /// list's reference positions), and the list is refilled in place, a wave of rows
-    /// at a time.
+    /// at a time. The cluster pass ([`crate::backend::cpu::cluster`]) holds instead of
+    /// the per-thread buffers its packed positions and velocities and a packed force
+    /// array a thread (64 bytes a cluster each), freed before a rebuild's sort: the
+    /// larger of the second buffers and those with the reference positions counts.
     pub scratch: usize,
     /// The Verlet list (every scene with forces): row offsets (4; the state
-    /// is kept in the list's order, so rows need no index) and the candidates (4 each).
+    /// is kept in the list's order, so rows need no index) and the candidates (4 each);
+    /// on the cluster pass ([`crate::backend::cpu::cluster`]) each cluster's start and
+    /// row offset (4 each) and its partner clusters (4 each).
     pub list: usize,
     /// The world's entity index (4), kept for the frame records.
     pub world: usize,
@@ -81,12 +86,25 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     let real = options.precision.bytes();
     let threads = rayon::current_num_threads().max(1);
     let mut scratch = 3 * real * 2 + 4 * 2;
-    if options.pair_mode == PairMode::PairOnce {
-        scratch += 3 * real * (threads - 1);
-    }
-    let half = options.pair_mode == PairMode::PairOnce;
-    let candidates = crate::backend::verlet::estimated_candidates(world, half);
-    let list = 4 + (candidates * 4.0).ceil() as usize;
+    let list = if crate::backend::cpu::clusters_apply(world, options) {
+        // The cluster pass: its packed positions and velocities and one packed force
+        // array a thread (a 64-byte block a cluster each) instead of the per-thread
+        // buffers; the list holds each cluster's start and row offset and the partners
+        // (4 bytes each).
+        // A rebuild frees them before its sort, so they never meet the sort's second
+        // buffers: the larger of those and the reference positions with them counts.
+        let (clusters, partners) = crate::backend::cpu::cluster::estimated_per_particle(world);
+        let packed = (clusters * 64.0 * (2 + threads) as f64).ceil() as usize;
+        scratch = scratch.max(3 * real + packed);
+        (clusters * 8.0 + partners * 4.0).ceil() as usize
+    } else {
+        if options.pair_mode == PairMode::PairOnce {
+            scratch += 3 * real * (threads - 1);
+        }
+        let half = options.pair_mode == PairMode::PairOnce;
+        let candidates = crate::backend::verlet::estimated_candidates(world, half);
+        4 + (candidates * 4.0).ceil() as usize
+    };
     CpuParts {
         state: 3 * real * 3 + 4 * 2 + 4 * 2,
         scratch,

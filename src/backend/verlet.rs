@@ -3,6 +3,11 @@
 //! [`crate::model::grid::for_each_candidate_range`], the one neighbour iterator) and
 //! reused across substeps while no particle has moved more than half the skin.
 //!
+//! Where the CPU's cluster pass applies ([`crate::backend::cpu::clusters_apply`]) the
+//! list is built as clusters of sorted neighbours and their partners instead
+//! ([`crate::backend::cpu::cluster::ClusterList`]), on the same grid, with the same
+//! skin and rebuild test.
+//!
 //! Entry points: [`NeighbourList::build`] (the list, compressed rows), [`NeighbourList::of`]
 //! (one particle's candidates), [`list_grid`] (the grid the list is built on: cells of
 //! the cut-off plus the skin), [`skin_of`] and [`max_displacement2`] (the rebuild test).
