@@ -113,11 +113,6 @@ impl ClusterList {
         self.starts.len().saturating_sub(1)
     }
 
-    /// Listed cluster pairs.
-    pub fn pairs(&self) -> usize {
-        self.partners.len()
-    }
-
     /// Bytes held (capacities).
     pub fn heap_bytes(&self) -> usize {
         4 * (self.starts.capacity() + self.offsets.capacity() + self.partners.capacity())
