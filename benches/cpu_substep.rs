@@ -7,7 +7,7 @@
 //! `lattice_100k`: the LAMMPS comparison's lattice (`benches/lattice-100k.scene`) at
 //! rest and moving (T = 0.5), each solver evolving across iterations: `listed` is the
 //! substep as run (Verlet list, rebuilt when some particle moved half the skin; the
-//! AVX-512 force pass where the machine has it), `scalar` the same with the scalar
+//! AVX-512 cluster-pair pass where the machine has it), `scalar` the same with the scalar
 //! force pass, `search` the per-substep sort and grid search the list replaced.
 //! `lattice_phases`: the substep's parts on the resting lattice (force pass through a
 //! built list, integration, the rebuild test, a rebuild, a snapshot). `body_100k`: the
