@@ -24,12 +24,10 @@
 //! the particle list ([`crate::backend::verlet`]) would hold; each substep tests every
 //! lane against the cut-off.
 
-use super::simd::{Pair, norm2};
 use crate::backend::verlet;
 use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
 use crate::world::World;
 use rayon::prelude::*;
-use std::arch::x86_64::*;
 
 /// Particles a cluster holds at most (a 16-lane vector holds 4 × 4 pairs).
 pub const CLUSTER: usize = 4;
@@ -247,254 +245,10 @@ impl ClusterList {
         out.dedup();
     }
 
-    /// The forces on every place into `acc` (sorted order, mass·length/time²): packs
-    /// the state ([`Self::pack`]), runs `parts` shares of the i-clusters in parallel,
-    /// each into its own packed forces ([`Self::run`]), and sums those in part order
-    /// ([`Self::unpack_sum`]).
-    ///
-    /// # Safety
-    /// The machine has AVX-512F.
-    #[allow(clippy::too_many_arguments)] // the state, the rule, the split: one value each
-    pub(super) unsafe fn forces<const VISC: bool, const DAMP: bool>(
-        &mut self,
-        pos: &[[f32; 3]],
-        vel: &[[f32; 3]],
-        id: &[u32],
-        pair: &Pair<'_>,
-        parts: usize,
-        acc: &mut [[f32; 3]],
-    ) {
-        self.pack(pos, vel);
-        let mut out = std::mem::take(&mut self.parts);
-        out.resize_with(parts.max(1), Vec::new);
-        let c = self.clusters();
-        let k = out.len();
-        out.par_iter_mut().enumerate().for_each(|(t, out)| {
-            // SAFETY: the caller's.
-            unsafe { self.run::<VISC, DAMP>(id, pair, t * c / k, (t + 1) * c / k, out) }
-        });
-        // SAFETY: the caller's.
-        unsafe { self.unpack_sum(&out, acc) };
-        self.parts = out;
-    }
-
-    /// Packs the state (sorted order) into [`Block`]s, one a cluster, for
-    /// [`Self::run`] ([`pack`]).
-    fn pack(&mut self, pos: &[[f32; 3]], vel: &[[f32; 3]]) {
-        pack(&self.starts, pos, &mut self.packed_pos);
-        pack(&self.starts, vel, &mut self.packed_vel);
-    }
-
-    /// The packed forces of every part summed (in part order) and unpacked into `acc`
-    /// (sorted order, one per place).
-    ///
-    /// # Safety
-    /// The machine has AVX-512F.
-    #[target_feature(enable = "avx512f")]
-    unsafe fn unpack_sum(&self, parts: &[Vec<Block>], acc: &mut [[f32; 3]]) {
-        let starts = &self.starts;
-        let c = self.clusters();
-        assert!(acc.len() == starts[c] as usize && parts.iter().all(|p| p.len() == c));
-        // The places of each chunk of clusters, in order.
-        let mut rest = acc;
-        let mut pieces = Vec::with_capacity(c.div_ceil(PACK_CHUNK));
-        for k in 0..c.div_ceil(PACK_CHUNK) {
-            let (lo, hi) = (k * PACK_CHUNK, ((k + 1) * PACK_CHUNK).min(c));
-            let len = (starts[hi] - starts[lo]) as usize;
-            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
-            rest = tail;
-            pieces.push((lo, hi, piece));
-        }
-        pieces.into_par_iter().for_each(|(lo, hi, piece)| {
-            // SAFETY: AVX-512F (the caller's); each cluster's 3 n floats of `piece`.
-            unsafe { unpack_chunk(starts, parts, lo, hi, piece) }
-        });
-    }
-
-    /// Pair-once over the i-clusters `lo..hi` of the packed state ([`Self::pack`]):
-    /// `+f` of each pair into `out[I]`, `-f` into `out[J]` (`out`: a [`Block`] a
-    /// cluster, zeroed here first; mass·length/time²). `id`: the particle ids (sorted
-    /// order), for coincident pairs.
-    ///
-    /// # Safety
-    /// The machine has AVX-512F.
-    #[target_feature(enable = "avx512f")]
-    unsafe fn run<const VISC: bool, const DAMP: bool>(
-        &self,
-        id: &[u32],
-        pair: &Pair<'_>,
-        lo: usize,
-        hi: usize,
-        out: &mut Vec<Block>,
-    ) {
-        let c = self.clusters();
-        // What keeps every load and store below in bounds: one block a cluster, partners
-        // are clusters (built so), the clusters cover the id array.
-        assert!(
-            self.packed_pos.len() == c
-                && self.packed_vel.len() == c
-                && self.offsets.len() == c + 1
-                && self.starts.last().map(|&e| e as usize) == Some(id.len())
-                && hi <= c
-                && lo <= hi
-        );
-        out.clear();
-        out.resize(c, Block::default());
-        let pos = self.packed_pos.as_ptr() as *const f32;
-        let vel = self.packed_vel.as_ptr() as *const f32;
-        let dst = out.as_mut_ptr() as *mut f32;
-        let zero = _mm512_setzero_ps();
-        // The i side's sums (each 128-bit group's lanes alike) into [x0..x3, y0..y3, z0..z3].
-        let i_xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
-        let i_z = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 16, 20, 24, 28, 0, 0, 0, 0);
-        const RECORD: __mmask16 = 0x0FFF;
-        let mut coincident = false;
-        for ci in lo..hi {
-            let si = self.starts[ci] as usize;
-            let ni = self.starts[ci + 1] as usize - si;
-            // SAFETY: block ci < c of the packed state.
-            let (p, v) = unsafe { (i_rows(pos.add(16 * ci)), i_rows(vel.add(16 * ci))) };
-            let lanes_i = ((1u32 << (4 * ni)) - 1) as u16;
-            let mut acc = [zero; 3];
-            let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
-            for &cj in &self.partners[s..e] {
-                let cj = cj as usize;
-                let sj = self.starts[cj] as usize;
-                let nj = self.starts[cj + 1] as usize - sj;
-                let mut m = lanes_i & (((1u32 << nj) - 1) * 0x1111) as u16;
-                if cj == ci {
-                    // Within the cluster: j > i only (lanes b > a).
-                    m &= WITHIN;
-                }
-                let (q, w) = (pos.wrapping_add(16 * cj), vel.wrapping_add(16 * cj));
-                // SAFETY: block cj < c of the packed state.
-                let d = unsafe { j_rows(q, p) };
-                let r2 = norm2(d);
-                let mk = pair.in_range(m, r2);
-                if mk == 0 {
-                    continue;
-                }
-                let dv = if VISC || DAMP {
-                    // SAFETY: as the positions.
-                    unsafe { j_rows(w, v) }
-                } else {
-                    [zero; 3]
-                };
-                let (r, n) = pair.direction(d, r2);
-                // Coincident pairs (rare) are left to `coincident_pairs`.
-                let same = pair.coincident(mk, r2);
-                coincident |= same != 0;
-                // SAFETY: AVX-512F (this function's).
-                let [x, y, z] = unsafe { pair.force::<VISC, DAMP>(mk & !same, r, n, dv) };
-                acc = [
-                    _mm512_add_ps(acc[0], x),
-                    _mm512_add_ps(acc[1], y),
-                    _mm512_add_ps(acc[2], z),
-                ];
-                // -f into the j-cluster: each component summed over a (the four 128-bit
-                // groups, (g0 + g2) + (g1 + g3)) into [Σx, Σy, Σz, _].
-                let xy = _mm512_add_ps(
-                    _mm512_shuffle_f32x4::<0x44>(x, y),
-                    _mm512_shuffle_f32x4::<0xEE>(x, y),
-                );
-                let zz = _mm512_add_ps(z, _mm512_shuffle_f32x4::<0x4E>(z, z));
-                let f = _mm512_add_ps(
-                    _mm512_shuffle_f32x4::<0x08>(xy, zz),
-                    _mm512_shuffle_f32x4::<0x5D>(xy, zz),
-                );
-                // SAFETY: block cj < c of `out` (64-byte aligned).
-                unsafe {
-                    let at = dst.add(16 * cj);
-                    _mm512_mask_store_ps(at, RECORD, _mm512_sub_ps(_mm512_load_ps(at), f));
-                }
-            }
-            // +f into the i-cluster: the sums over b (within each 128-bit group).
-            let [x, y, z] = acc.map(|x| {
-                let x = _mm512_add_ps(x, _mm512_permute_ps::<0xB1>(x));
-                _mm512_add_ps(x, _mm512_permute_ps::<0x4E>(x))
-            });
-            let f = _mm512_permutex2var_ps(_mm512_permutex2var_ps(x, i_xy, y), i_z, z);
-            // SAFETY: block ci < c of `out`.
-            unsafe {
-                let at = dst.add(16 * ci);
-                _mm512_mask_store_ps(at, RECORD, _mm512_add_ps(_mm512_load_ps(at), f));
-            }
-        }
-        if coincident {
-            self.coincident_pairs::<VISC, DAMP>(id, pair, lo, hi, out);
-        }
-    }
-
-    /// The pairs of `run`'s range lying on top of each other (within the cut-off at
-    /// distance 0), which it leaves out: their force along the direction their ids
-    /// give ([`super::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
-    #[cold]
-    #[inline(never)]
-    fn coincident_pairs<const VISC: bool, const DAMP: bool>(
-        &self,
-        id: &[u32],
-        pair: &Pair<'_>,
-        lo: usize,
-        hi: usize,
-        out: &mut [Block],
-    ) {
-        let rule = &pair.rule;
-        let tables = pair.tables();
-        let at = |b: &Block, a: usize| [b.0[a], b.0[4 + a], b.0[8 + a]];
-        for ci in lo..hi {
-            let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
-            for &cj in &self.partners[s..e] {
-                let cj = cj as usize;
-                let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
-                let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
-                for a in 0..ni {
-                    for b in 0..nj {
-                        if cj == ci && b <= a {
-                            continue;
-                        }
-                        let (p, q) = (at(&self.packed_pos[ci], a), at(&self.packed_pos[cj], b));
-                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        // Distance 0 (not NaN), within a positive cut-off.
-                        if r2 != 0.0 || rule.cutoff2 <= 0.0 {
-                            continue;
-                        }
-                        let (v, w) = (at(&self.packed_vel[ci], a), at(&self.packed_vel[cj], b));
-                        let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
-                        let f = super::pair_force::<f32, VISC, DAMP>(
-                            d,
-                            r2,
-                            dv,
-                            rule,
-                            || (id[si + a], id[sj + b]),
-                            tables,
-                            &[],
-                            false,
-                        );
-                        for (c, f) in f.iter().enumerate() {
-                            out[ci].0[4 * c + a] += f;
-                            out[cj].0[4 * c + b] -= f;
-                        }
-                    }
-                }
-            }
-        }
-    }
-
     /// The particles of cluster `k`.
     fn cluster_len(&self, k: usize) -> usize {
         (self.starts[k + 1] - self.starts[k]) as usize
     }
-}
-
-/// `[x0..x3, y0..y3, z0..z3, 0 × 4]` from a cluster's 12 floats `[x0, y0, z0, x1, ..]`.
-const PACK: [i32; 16] = [0, 3, 6, 9, 1, 4, 7, 10, 2, 5, 8, 11, 0, 0, 0, 0];
-/// The inverse of [`PACK`] (its last four lanes unused).
-const UNPACK: [i32; 16] = [0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11, 0, 0, 0, 0];
-
-/// The mask of a cluster of `k` particles' `3 k` floats.
-fn records(k: usize) -> __mmask16 {
-    ((1u32 << (3 * k)) - 1) as u16
 }
 
 /// Packs `src` (one record a sorted place) into `out`, a [`Block`] a cluster of
@@ -512,7 +266,7 @@ fn pack(starts: &[u32], src: &[[f32; 3]], out: &mut Vec<Block>) {
             #[cfg(target_arch = "x86_64")]
             if wide {
                 // SAFETY: AVX-512F detected; the clusters lie inside `src` (asserted).
-                unsafe { pack_chunk(starts, src, lo, blocks) };
+                unsafe { wide::pack_chunk(starts, src, lo, blocks) };
                 return;
             }
             for (l, b) in blocks.iter_mut().enumerate() {
@@ -524,63 +278,6 @@ fn pack(starts: &[u32], src: &[[f32; 3]], out: &mut Vec<Block>) {
                 b.0 = v;
             }
         });
-}
-
-/// [`pack`] of clusters `lo..` into `blocks`: one masked load and one permutation a
-/// cluster.
-///
-/// # Safety
-/// The machine has AVX-512F; every cluster's places lie inside `src`.
-#[target_feature(enable = "avx512f")]
-unsafe fn pack_chunk(starts: &[u32], src: &[[f32; 3]], lo: usize, blocks: &mut [Block]) {
-    // SAFETY: 16-lane loads from 16 ints.
-    let idx = unsafe { _mm512_loadu_si512(PACK.as_ptr() as *const _) };
-    let base = src.as_ptr() as *const f32;
-    for (l, b) in blocks.iter_mut().enumerate() {
-        let s = starts[lo + l] as usize;
-        let n = starts[lo + l + 1] as usize - s;
-        // SAFETY: the cluster's 3 n floats, lanes beyond masked off; an aligned block.
-        unsafe {
-            let v = _mm512_maskz_loadu_ps(records(n), base.add(3 * s));
-            _mm512_store_ps(
-                b.0.as_mut_ptr(),
-                _mm512_maskz_permutexvar_ps(0x0FFF, idx, v),
-            );
-        }
-    }
-}
-
-/// The packed forces of clusters `lo..hi`, summed over `parts` in order, unpacked into
-/// `piece` (the places of those clusters).
-///
-/// # Safety
-/// The machine has AVX-512F; `piece` holds exactly the places of clusters `lo..hi`.
-#[target_feature(enable = "avx512f")]
-unsafe fn unpack_chunk(
-    starts: &[u32],
-    parts: &[Vec<Block>],
-    lo: usize,
-    hi: usize,
-    piece: &mut [[f32; 3]],
-) {
-    // SAFETY: 16-lane loads from 16 ints.
-    let idx = unsafe { _mm512_loadu_si512(UNPACK.as_ptr() as *const _) };
-    let base = starts[lo] as usize;
-    let dst = piece.as_mut_ptr() as *mut f32;
-    for ci in lo..hi {
-        // SAFETY: block ci of each part (one a cluster, asserted by the caller); the
-        // cluster's 3 n floats of `piece`, masked.
-        unsafe {
-            let mut f = _mm512_load_ps(parts[0][ci].0.as_ptr());
-            for p in &parts[1..] {
-                f = _mm512_add_ps(f, _mm512_load_ps(p[ci].0.as_ptr()));
-            }
-            let s = starts[ci] as usize;
-            let n = starts[ci + 1] as usize - s;
-            let at = dst.add(3 * (s - base));
-            _mm512_mask_storeu_ps(at, records(n), _mm512_permutexvar_ps(idx, f));
-        }
-    }
 }
 
 /// Pushes onto `partners` each cluster of `candidates` holding a particle strictly
@@ -598,7 +295,7 @@ fn near_clusters(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: AVX-512F detected; candidates are clusters of `packed`.
-        unsafe { near_clusters_wide(packed, &len, i, candidates, r2, partners) };
+        unsafe { wide::near_clusters_wide(packed, &len, i, candidates, r2, partners) };
         return;
     }
     let at = |k: usize, a: usize| {
@@ -622,93 +319,412 @@ fn near_clusters(
     }
 }
 
-/// [`near_clusters`] with AVX-512: a cluster pair's 16 distances in one vector.
-///
-/// # Safety
-/// The machine has AVX-512F; `i` and every candidate index `packed`.
-#[target_feature(enable = "avx512f")]
-unsafe fn near_clusters_wide(
-    packed: &[Block],
-    len: &dyn Fn(usize) -> usize,
-    i: usize,
-    candidates: &[u32],
-    r2: f32,
-    partners: &mut Vec<u32>,
-) {
-    let bound = _mm512_set1_ps(r2);
-    // SAFETY: the caller's: blocks i and j of `packed`.
-    let p = unsafe { i_rows(packed[i].0.as_ptr()) };
-    let lanes_i = ((1u32 << (4 * len(i))) - 1) as u16;
-    for &j in candidates {
-        let j = j as usize;
-        let mut m = lanes_i & (((1u32 << len(j)) - 1) * 0x1111) as u16;
-        if j == i {
-            m &= WITHIN;
+/// The AVX-512 half of the pass (x86-64): the pass itself, packing and unpacking, the
+/// build's 16-pair distance test.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::super::simd::{Pair, norm2};
+    use super::{Block, ClusterList, PACK_CHUNK, pack};
+    use rayon::prelude::*;
+    use std::arch::x86_64::*;
+
+    impl ClusterList {
+        /// The forces on every place into `acc` (sorted order, mass·length/time²): packs
+        /// the state ([`Self::pack`]), runs `parts` shares of the i-clusters in parallel,
+        /// each into its own packed forces ([`Self::run`]), and sums those in part order
+        /// ([`Self::unpack_sum`]).
+        ///
+        /// # Safety
+        /// The machine has AVX-512F.
+        #[allow(clippy::too_many_arguments)] // the state, the rule, the split: one value each
+        pub(in crate::backend::cpu) unsafe fn forces<const VISC: bool, const DAMP: bool>(
+            &mut self,
+            pos: &[[f32; 3]],
+            vel: &[[f32; 3]],
+            id: &[u32],
+            pair: &Pair<'_>,
+            parts: usize,
+            acc: &mut [[f32; 3]],
+        ) {
+            self.pack(pos, vel);
+            let mut out = std::mem::take(&mut self.parts);
+            out.resize_with(parts.max(1), Vec::new);
+            let c = self.clusters();
+            let k = out.len();
+            out.par_iter_mut().enumerate().for_each(|(t, out)| {
+                // SAFETY: the caller's.
+                unsafe { self.run::<VISC, DAMP>(id, pair, t * c / k, (t + 1) * c / k, out) }
+            });
+            // SAFETY: the caller's.
+            unsafe { self.unpack_sum(&out, acc) };
+            self.parts = out;
         }
-        // SAFETY: as above.
-        let d = unsafe { j_rows(packed[j].0.as_ptr(), p) };
-        let near = m & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(norm2(d), bound);
-        if near != 0 {
-            partners.push(j as u32);
+
+        /// Packs the state (sorted order) into [`Block`]s, one a cluster, for
+        /// [`Self::run`] ([`pack`]).
+        fn pack(&mut self, pos: &[[f32; 3]], vel: &[[f32; 3]]) {
+            pack(&self.starts, pos, &mut self.packed_pos);
+            pack(&self.starts, vel, &mut self.packed_vel);
+        }
+
+        /// The packed forces of every part summed (in part order) and unpacked into `acc`
+        /// (sorted order, one per place).
+        ///
+        /// # Safety
+        /// The machine has AVX-512F.
+        #[target_feature(enable = "avx512f")]
+        unsafe fn unpack_sum(&self, parts: &[Vec<Block>], acc: &mut [[f32; 3]]) {
+            let starts = &self.starts;
+            let c = self.clusters();
+            assert!(acc.len() == starts[c] as usize && parts.iter().all(|p| p.len() == c));
+            // The places of each chunk of clusters, in order.
+            let mut rest = acc;
+            let mut pieces = Vec::with_capacity(c.div_ceil(PACK_CHUNK));
+            for k in 0..c.div_ceil(PACK_CHUNK) {
+                let (lo, hi) = (k * PACK_CHUNK, ((k + 1) * PACK_CHUNK).min(c));
+                let len = (starts[hi] - starts[lo]) as usize;
+                let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
+                rest = tail;
+                pieces.push((lo, hi, piece));
+            }
+            pieces.into_par_iter().for_each(|(lo, hi, piece)| {
+                // SAFETY: AVX-512F (the caller's); each cluster's 3 n floats of `piece`.
+                unsafe { unpack_chunk(starts, parts, lo, hi, piece) }
+            });
+        }
+
+        /// Pair-once over the i-clusters `lo..hi` of the packed state ([`Self::pack`]):
+        /// `+f` of each pair into `out[I]`, `-f` into `out[J]` (`out`: a [`Block`] a
+        /// cluster, zeroed here first; mass·length/time²). `id`: the particle ids (sorted
+        /// order), for coincident pairs.
+        ///
+        /// # Safety
+        /// The machine has AVX-512F.
+        #[target_feature(enable = "avx512f")]
+        unsafe fn run<const VISC: bool, const DAMP: bool>(
+            &self,
+            id: &[u32],
+            pair: &Pair<'_>,
+            lo: usize,
+            hi: usize,
+            out: &mut Vec<Block>,
+        ) {
+            let c = self.clusters();
+            // What keeps every load and store below in bounds: one block a cluster, partners
+            // are clusters (built so), the clusters cover the id array.
+            assert!(
+                self.packed_pos.len() == c
+                    && self.packed_vel.len() == c
+                    && self.offsets.len() == c + 1
+                    && self.starts.last().map(|&e| e as usize) == Some(id.len())
+                    && hi <= c
+                    && lo <= hi
+            );
+            out.clear();
+            out.resize(c, Block::default());
+            let pos = self.packed_pos.as_ptr() as *const f32;
+            let vel = self.packed_vel.as_ptr() as *const f32;
+            let dst = out.as_mut_ptr() as *mut f32;
+            let zero = _mm512_setzero_ps();
+            // The i side's sums (each 128-bit group's lanes alike) into [x0..x3, y0..y3, z0..z3].
+            let i_xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
+            let i_z = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 16, 20, 24, 28, 0, 0, 0, 0);
+            const RECORD: __mmask16 = 0x0FFF;
+            let mut coincident = false;
+            for ci in lo..hi {
+                let si = self.starts[ci] as usize;
+                let ni = self.starts[ci + 1] as usize - si;
+                // SAFETY: block ci < c of the packed state.
+                let (p, v) = unsafe { (i_rows(pos.add(16 * ci)), i_rows(vel.add(16 * ci))) };
+                let lanes_i = ((1u32 << (4 * ni)) - 1) as u16;
+                let mut acc = [zero; 3];
+                let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
+                for &cj in &self.partners[s..e] {
+                    let cj = cj as usize;
+                    let sj = self.starts[cj] as usize;
+                    let nj = self.starts[cj + 1] as usize - sj;
+                    let mut m = lanes_i & (((1u32 << nj) - 1) * 0x1111) as u16;
+                    if cj == ci {
+                        // Within the cluster: j > i only (lanes b > a).
+                        m &= WITHIN;
+                    }
+                    let (q, w) = (pos.wrapping_add(16 * cj), vel.wrapping_add(16 * cj));
+                    // SAFETY: block cj < c of the packed state.
+                    let d = unsafe { j_rows(q, p) };
+                    let r2 = norm2(d);
+                    let mk = pair.in_range(m, r2);
+                    if mk == 0 {
+                        continue;
+                    }
+                    let dv = if VISC || DAMP {
+                        // SAFETY: as the positions.
+                        unsafe { j_rows(w, v) }
+                    } else {
+                        [zero; 3]
+                    };
+                    let (r, n) = pair.direction(d, r2);
+                    // Coincident pairs (rare) are left to `coincident_pairs`.
+                    let same = pair.coincident(mk, r2);
+                    coincident |= same != 0;
+                    // SAFETY: AVX-512F (this function's).
+                    let [x, y, z] = unsafe { pair.force::<VISC, DAMP>(mk & !same, r, n, dv) };
+                    acc = [
+                        _mm512_add_ps(acc[0], x),
+                        _mm512_add_ps(acc[1], y),
+                        _mm512_add_ps(acc[2], z),
+                    ];
+                    // -f into the j-cluster: each component summed over a (the four 128-bit
+                    // groups, (g0 + g2) + (g1 + g3)) into [Σx, Σy, Σz, _].
+                    let xy = _mm512_add_ps(
+                        _mm512_shuffle_f32x4::<0x44>(x, y),
+                        _mm512_shuffle_f32x4::<0xEE>(x, y),
+                    );
+                    let zz = _mm512_add_ps(z, _mm512_shuffle_f32x4::<0x4E>(z, z));
+                    let f = _mm512_add_ps(
+                        _mm512_shuffle_f32x4::<0x08>(xy, zz),
+                        _mm512_shuffle_f32x4::<0x5D>(xy, zz),
+                    );
+                    // SAFETY: block cj < c of `out` (64-byte aligned).
+                    unsafe {
+                        let at = dst.add(16 * cj);
+                        _mm512_mask_store_ps(at, RECORD, _mm512_sub_ps(_mm512_load_ps(at), f));
+                    }
+                }
+                // +f into the i-cluster: the sums over b (within each 128-bit group).
+                let [x, y, z] = acc.map(|x| {
+                    let x = _mm512_add_ps(x, _mm512_permute_ps::<0xB1>(x));
+                    _mm512_add_ps(x, _mm512_permute_ps::<0x4E>(x))
+                });
+                let f = _mm512_permutex2var_ps(_mm512_permutex2var_ps(x, i_xy, y), i_z, z);
+                // SAFETY: block ci < c of `out`.
+                unsafe {
+                    let at = dst.add(16 * ci);
+                    _mm512_mask_store_ps(at, RECORD, _mm512_add_ps(_mm512_load_ps(at), f));
+                }
+            }
+            if coincident {
+                self.coincident_pairs::<VISC, DAMP>(id, pair, lo, hi, out);
+            }
+        }
+
+        /// The pairs of `run`'s range lying on top of each other (within the cut-off at
+        /// distance 0), which it leaves out: their force along the direction their ids
+        /// give ([`super::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
+        #[cold]
+        #[inline(never)]
+        fn coincident_pairs<const VISC: bool, const DAMP: bool>(
+            &self,
+            id: &[u32],
+            pair: &Pair<'_>,
+            lo: usize,
+            hi: usize,
+            out: &mut [Block],
+        ) {
+            let rule = &pair.rule;
+            let tables = pair.tables();
+            let at = |b: &Block, a: usize| [b.0[a], b.0[4 + a], b.0[8 + a]];
+            for ci in lo..hi {
+                let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
+                for &cj in &self.partners[s..e] {
+                    let cj = cj as usize;
+                    let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
+                    let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
+                    for a in 0..ni {
+                        for b in 0..nj {
+                            if cj == ci && b <= a {
+                                continue;
+                            }
+                            let (p, q) = (at(&self.packed_pos[ci], a), at(&self.packed_pos[cj], b));
+                            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            // Distance 0 (not NaN), within a positive cut-off.
+                            if r2 != 0.0 || rule.cutoff2 <= 0.0 {
+                                continue;
+                            }
+                            let (v, w) = (at(&self.packed_vel[ci], a), at(&self.packed_vel[cj], b));
+                            let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
+                            let f = super::super::pair_force::<f32, VISC, DAMP>(
+                                d,
+                                r2,
+                                dv,
+                                rule,
+                                || (id[si + a], id[sj + b]),
+                                tables,
+                                &[],
+                                false,
+                            );
+                            for (c, f) in f.iter().enumerate() {
+                                out[ci].0[4 * c + a] += f;
+                                out[cj].0[4 * c + b] -= f;
+                            }
+                        }
+                    }
+                }
+            }
         }
     }
-}
 
-/// Lanes `l = 4 a + b` with `b > a`: the pairs within one cluster, each once.
-const WITHIN: __mmask16 = 0b0000_1000_1100_1110;
+    /// `[x0..x3, y0..y3, z0..z3, 0 × 4]` from a cluster's 12 floats `[x0, y0, z0, x1, ..]`.
+    const PACK: [i32; 16] = [0, 3, 6, 9, 1, 4, 7, 10, 2, 5, 8, 11, 0, 0, 0, 0];
 
-/// The i side of a cluster pair from a packed block: lane `4 a + b` holds particle
-/// `a`'s `[x, y, z]`.
-///
-/// # Safety
-/// The machine has AVX-512F; `block` points at a [`Block`].
-#[inline]
-#[target_feature(enable = "avx512f")]
-unsafe fn i_rows(block: *const f32) -> [__m512; 3] {
-    let of = |c: i32| {
-        _mm512_setr_epi32(
-            c,
-            c,
-            c,
-            c,
-            c + 1,
-            c + 1,
-            c + 1,
-            c + 1,
-            c + 2,
-            c + 2,
-            c + 2,
-            c + 2,
-            c + 3,
-            c + 3,
-            c + 3,
-            c + 3,
-        )
-    };
-    // SAFETY: the caller's.
-    let v = unsafe { _mm512_load_ps(block) };
-    [
-        _mm512_permutexvar_ps(of(0), v),
-        _mm512_permutexvar_ps(of(4), v),
-        _mm512_permutexvar_ps(of(8), v),
-    ]
-}
+    /// The inverse of [`PACK`] (its last four lanes unused).
+    const UNPACK: [i32; 16] = [0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11, 0, 0, 0, 0];
 
-/// The j side of a cluster pair from a packed block, minus `own` (the i side): lane
-/// `4 a + b` holds particle `b`'s component minus `own`'s lane.
-///
-/// # Safety
-/// The machine has AVX-512F; `block` points at a [`Block`].
-#[inline]
-#[target_feature(enable = "avx512f")]
-unsafe fn j_rows(block: *const f32, own: [__m512; 3]) -> [__m512; 3] {
-    // SAFETY: the caller's; each 4-float row 16-byte aligned.
-    unsafe {
+    /// The mask of a cluster of `k` particles' `3 k` floats.
+    fn records(k: usize) -> __mmask16 {
+        ((1u32 << (3 * k)) - 1) as u16
+    }
+
+    /// [`pack`] of clusters `lo..` into `blocks`: one masked load and one permutation a
+    /// cluster.
+    ///
+    /// # Safety
+    /// The machine has AVX-512F; every cluster's places lie inside `src`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn pack_chunk(
+        starts: &[u32],
+        src: &[[f32; 3]],
+        lo: usize,
+        blocks: &mut [Block],
+    ) {
+        // SAFETY: 16-lane loads from 16 ints.
+        let idx = unsafe { _mm512_loadu_si512(PACK.as_ptr() as *const _) };
+        let base = src.as_ptr() as *const f32;
+        for (l, b) in blocks.iter_mut().enumerate() {
+            let s = starts[lo + l] as usize;
+            let n = starts[lo + l + 1] as usize - s;
+            // SAFETY: the cluster's 3 n floats, lanes beyond masked off; an aligned block.
+            unsafe {
+                let v = _mm512_maskz_loadu_ps(records(n), base.add(3 * s));
+                _mm512_store_ps(
+                    b.0.as_mut_ptr(),
+                    _mm512_maskz_permutexvar_ps(0x0FFF, idx, v),
+                );
+            }
+        }
+    }
+
+    /// The packed forces of clusters `lo..hi`, summed over `parts` in order, unpacked into
+    /// `piece` (the places of those clusters).
+    ///
+    /// # Safety
+    /// The machine has AVX-512F; `piece` holds exactly the places of clusters `lo..hi`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn unpack_chunk(
+        starts: &[u32],
+        parts: &[Vec<Block>],
+        lo: usize,
+        hi: usize,
+        piece: &mut [[f32; 3]],
+    ) {
+        // SAFETY: 16-lane loads from 16 ints.
+        let idx = unsafe { _mm512_loadu_si512(UNPACK.as_ptr() as *const _) };
+        let base = starts[lo] as usize;
+        let dst = piece.as_mut_ptr() as *mut f32;
+        for ci in lo..hi {
+            // SAFETY: block ci of each part (one a cluster, asserted by the caller); the
+            // cluster's 3 n floats of `piece`, masked.
+            unsafe {
+                let mut f = _mm512_load_ps(parts[0][ci].0.as_ptr());
+                for p in &parts[1..] {
+                    f = _mm512_add_ps(f, _mm512_load_ps(p[ci].0.as_ptr()));
+                }
+                let s = starts[ci] as usize;
+                let n = starts[ci + 1] as usize - s;
+                let at = dst.add(3 * (s - base));
+                _mm512_mask_storeu_ps(at, records(n), _mm512_permutexvar_ps(idx, f));
+            }
+        }
+    }
+
+    /// [`near_clusters`] with AVX-512: a cluster pair's 16 distances in one vector.
+    ///
+    /// # Safety
+    /// The machine has AVX-512F; `i` and every candidate index `packed`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn near_clusters_wide(
+        packed: &[Block],
+        len: &dyn Fn(usize) -> usize,
+        i: usize,
+        candidates: &[u32],
+        r2: f32,
+        partners: &mut Vec<u32>,
+    ) {
+        let bound = _mm512_set1_ps(r2);
+        // SAFETY: the caller's: blocks i and j of `packed`.
+        let p = unsafe { i_rows(packed[i].0.as_ptr()) };
+        let lanes_i = ((1u32 << (4 * len(i))) - 1) as u16;
+        for &j in candidates {
+            let j = j as usize;
+            let mut m = lanes_i & (((1u32 << len(j)) - 1) * 0x1111) as u16;
+            if j == i {
+                m &= WITHIN;
+            }
+            // SAFETY: as above.
+            let d = unsafe { j_rows(packed[j].0.as_ptr(), p) };
+            let near = m & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(norm2(d), bound);
+            if near != 0 {
+                partners.push(j as u32);
+            }
+        }
+    }
+
+    /// Lanes `l = 4 a + b` with `b > a`: the pairs within one cluster, each once.
+    const WITHIN: __mmask16 = 0b0000_1000_1100_1110;
+
+    /// The i side of a cluster pair from a packed block: lane `4 a + b` holds particle
+    /// `a`'s `[x, y, z]`.
+    ///
+    /// # Safety
+    /// The machine has AVX-512F; `block` points at a [`Block`].
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn i_rows(block: *const f32) -> [__m512; 3] {
+        let of = |c: i32| {
+            _mm512_setr_epi32(
+                c,
+                c,
+                c,
+                c,
+                c + 1,
+                c + 1,
+                c + 1,
+                c + 1,
+                c + 2,
+                c + 2,
+                c + 2,
+                c + 2,
+                c + 3,
+                c + 3,
+                c + 3,
+                c + 3,
+            )
+        };
+        // SAFETY: the caller's.
+        let v = unsafe { _mm512_load_ps(block) };
         [
-            _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block)), own[0]),
-            _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(4))), own[1]),
-            _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(8))), own[2]),
+            _mm512_permutexvar_ps(of(0), v),
+            _mm512_permutexvar_ps(of(4), v),
+            _mm512_permutexvar_ps(of(8), v),
         ]
+    }
+
+    /// The j side of a cluster pair from a packed block, minus `own` (the i side): lane
+    /// `4 a + b` holds particle `b`'s component minus `own`'s lane.
+    ///
+    /// # Safety
+    /// The machine has AVX-512F; `block` points at a [`Block`].
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn j_rows(block: *const f32, own: [__m512; 3]) -> [__m512; 3] {
+        // SAFETY: the caller's; each 4-float row 16-byte aligned.
+        unsafe {
+            [
+                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block)), own[0]),
+                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(4))), own[1]),
+                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(8))), own[2]),
+            ]
+        }
     }
 }
 
@@ -830,8 +846,10 @@ mod tests {
 
     /// The pass's forces against every pair summed by the scalar formula, in one part
     /// and in three: viscosity and damping on, coincident pairs among them.
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn forces_are_the_pair_sums() {
+        use super::super::simd::Pair;
         if !std::arch::is_x86_feature_detected!("avx512f") {
             eprintln!("SKIP: this machine has no AVX-512F");
             return;
