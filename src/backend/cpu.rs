@@ -1070,6 +1070,16 @@ impl<T: Real> Solver for CpuSolver<T> {
         &self.world
     }
 
+    /// The frame's substeps, run from inside the thread pool: the caller's thread hands
+    /// the frame to a worker once, instead of every parallel pass of every substep being
+    /// handed over and waited for (a wake-up each; on one thread, the whole frame then
+    /// runs on the one worker without any).
+    fn step_frame(&mut self, frame: u32) -> Result<(), SimError> {
+        let _ = frame;
+        let substeps = self.world.substeps;
+        rayon::scope(|_| (0..substeps).try_for_each(|_| self.substep()))
+    }
+
     /// One substep: (place the bodies' particles), forces through the list (rebuilt when
     /// due) or sort + search, integrate the fluids, (the rigid-body pass). The bracketed
     /// steps run only with dynamic bodies.
