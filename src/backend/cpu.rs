@@ -1218,7 +1218,8 @@ impl<T: Real> Solver for CpuSolver<T> {
 
     /// Frees the substep's scratch (the sort's second buffers and pair-once's
     /// per-thread force buffers, 32 + 12 × threads bytes a particle at `f32`, or the
-    /// cluster pass's packed state and forces; the next substep allocates them again) before building the snapshot, so that a snapshot
+    /// cluster pass's packed state and forces; the next substep allocates them again)
+    /// before building the snapshot, so that a snapshot
     /// and the frame being written do not add to the substep's peak (see
     /// [`crate::backend::memory`]). The Verlet list's reference positions (`pos2`
     /// while the list is valid) stay.
@@ -1246,11 +1247,12 @@ impl<T: Real> Solver for CpuSolver<T> {
 /// The listed force pass in `f32` with AVX-512 (x86-64 machines that have it, detected
 /// at run time; others take the scalar pass): [`Pair`](simd::Pair), the force of 16
 /// pairs at once, shared with [`cluster`]; the gather pass over one row of the Verlet
-/// list, up to 16 candidates, per step of 16 lanes; the integration. Each lane makes exactly the scalar pass's
-/// operations ([`pair_force`] with the one rule of a one-entity scene, table lookup), so
-/// every pair's force is bit for bit the scalar one; only the order in which a row's
-/// forces are summed differs (lanes, then a fixed horizontal sum). Coincident particles
-/// (`r = 0`) take their direction from their ids, as in the scalar pass.
+/// list, up to 16 candidates, per step of 16 lanes; the integration. Each lane makes
+/// exactly the scalar pass's operations ([`pair_force`] with the one rule of a
+/// one-entity scene, table lookup), so every pair's force is bit for bit the scalar
+/// one; only the order in which the forces are summed differs (lanes, then a fixed
+/// horizontal sum). Coincident particles (`r = 0`) take their direction from their ids,
+/// as in the scalar pass.
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use super::{PairRule, WallsT, coincident_direction, verlet};
