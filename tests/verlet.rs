@@ -216,3 +216,28 @@ fn integration_measures_the_rebuild_test_exactly() {
     run::<f32>();
     run::<f64>();
 }
+
+/// The cluster-pair pass is taken exactly where it applies: `f32`, pair-once, one
+/// fluid, the AVX-512 passes allowed, on a machine with AVX-512F; never with two
+/// fluids, `f64`, the gather mode or the AVX-512 passes off.
+#[test]
+fn cluster_pass_where_it_applies() {
+    #[cfg(target_arch = "x86_64")]
+    let wide = std::arch::is_x86_feature_detected!("avx512f");
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide = false;
+    let one = moving_world(0.5, false);
+    let two = moving_world(0.5, true);
+    let opts = |mode| SolverOptions {
+        pair_mode: mode,
+        ..Default::default()
+    };
+    let f32_one = CpuSolver::<f32>::new(one.clone(), opts(PairMode::PairOnce));
+    assert_eq!(f32_one.clustered(), wide, "f32, one fluid, pair-once");
+    let mut off = f32_one.clone();
+    off.set_simd(false);
+    assert!(!off.clustered(), "AVX-512 passes off");
+    assert!(!CpuSolver::<f64>::new(one.clone(), opts(PairMode::PairOnce)).clustered());
+    assert!(!CpuSolver::<f32>::new(one, opts(PairMode::Gather)).clustered());
+    assert!(!CpuSolver::<f32>::new(two, opts(PairMode::PairOnce)).clustered());
+}
