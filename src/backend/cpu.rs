@@ -310,12 +310,18 @@ impl<T: Real> ForceCtx<'_, T> {
 
 /// Whether a CPU run of `world` with `options` takes the cluster-pair force pass
 /// ([`cluster`], where the AVX-512 passes are allowed, the default): pair-once, `f32`,
-/// one entity with a sampled function, on a machine with AVX-512F.
+/// and [`vectorised`].
 pub fn clusters_apply(world: &World, options: &SolverOptions) -> bool {
-    let rules = &world.rules;
     options.pair_mode == PairMode::PairOnce
         && options.precision == crate::backend::solver::Precision::F32
-        && rules.entity_count == 1
+        && vectorised(world)
+}
+
+/// Whether the listed force pass of `world` can run with AVX-512 (in `f32`): one entity
+/// with a sampled function, on a machine with AVX-512F.
+fn vectorised(world: &World) -> bool {
+    let rules = &world.rules;
+    rules.entity_count == 1
         && world.force_eval != ForceEval::Analytic
         && rules
             .rules
@@ -634,17 +640,16 @@ impl<T: Real> CpuSolver<T> {
     /// ([`Self::set_simd`]). The list is then built as clusters and their partners
     /// instead of particle rows.
     pub fn clustered(&self) -> bool {
-        // The solver's own real type decides (a caller may pair `f64` with options
-        // left at their default precision).
-        let options = SolverOptions {
-            precision: if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>() {
-                crate::backend::solver::Precision::F32
-            } else {
-                crate::backend::solver::Precision::F64
-            },
-            ..self.options
-        };
-        self.simd && clusters_apply(&self.world, &options)
+        self.options.pair_mode == PairMode::PairOnce && self.vectorised()
+    }
+
+    /// Whether the listed force pass runs with AVX-512: [`vectorised`], the AVX-512
+    /// passes allowed, and this solver in `f32` (its own real type decides: a caller
+    /// may pair `f64` with options left at their default precision).
+    fn vectorised(&self) -> bool {
+        self.simd
+            && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
+            && vectorised(&self.world)
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
@@ -818,11 +823,7 @@ impl<T: Real> CpuSolver<T> {
     fn simd_forces(&mut self, visc: bool, damp: bool) -> bool {
         use std::any::Any;
         let rules = &self.world.rules;
-        if rules.entity_count != 1
-            || self.world.force_eval == ForceEval::Analytic
-            || rules.rules[0].function == NO_FUNCTION
-            || !self.simd
-            || !simd::available()
+        if !self.vectorised()
             || (self.options.pair_mode == PairMode::PairOnce && !self.built_clusters)
         {
             return false;
@@ -835,13 +836,13 @@ impl<T: Real> CpuSolver<T> {
             return false;
         };
         let max_cutoff2 = (rules.max_cutoff * rules.max_cutoff) as f32;
-        // SAFETY: simd::available() checked AVX-512F above.
+        // SAFETY: `vectorised` checked AVX-512F above (`avx512`).
         let pair = unsafe { simd::Pair::new(&rules.rules[0], max_cutoff2, &rules.tables.values) };
         let id = &self.id;
         match self.options.pair_mode {
             PairMode::PairOnce => {
                 let (c, parts) = (&mut self.clusters, self.buffers.len() + 1);
-                // SAFETY: simd::available() checked AVX-512F above.
+                // SAFETY: as above.
                 unsafe {
                     match (visc, damp) {
                         (false, false) => c.forces::<false, false>(pos, vel, id, &pair, parts, acc),
@@ -865,7 +866,7 @@ impl<T: Real> CpuSolver<T> {
                     .for_each(|(c, chunk)| {
                         let lo = c * CHUNK;
                         let hi = lo + chunk.len();
-                        // SAFETY: simd::available() checked AVX-512F above.
+                        // SAFETY: as above.
                         unsafe {
                             match (visc, damp) {
                                 (false, false) => rows.run::<false, false>(lo, hi, chunk),

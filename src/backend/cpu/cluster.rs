@@ -96,6 +96,11 @@ pub fn estimated_per_particle(world: &World) -> (f64, f64) {
     (c as f64 / n as f64, per_cluster * c as f64 / n as f64)
 }
 
+/// The particles of cluster `k` of `starts` (the list's cluster starts).
+fn len_of(starts: &[u32], k: usize) -> usize {
+    (starts[k + 1] - starts[k]) as usize
+}
+
 /// Clusters per parallel task of packing and unpacking.
 const PACK_CHUNK: usize = 4096;
 
@@ -157,13 +162,13 @@ impl ClusterList {
                 let mut candidates = Vec::with_capacity(128);
                 let mut lens = Vec::with_capacity(hi - lo);
                 let mut partners = Vec::with_capacity((hi - lo) * 16);
+                let near = Near {
+                    grid,
+                    bucket_starts,
+                    positions,
+                    cluster_at,
+                };
                 for i in lo..hi {
-                    let near = Near {
-                        grid,
-                        bucket_starts,
-                        positions,
-                        cluster_at,
-                    };
                     this.candidates(&near, i, &mut cache, &mut candidates);
                     let before = partners.len();
                     near_clusters(packed, &this.starts, i, &candidates, r2, &mut partners);
@@ -247,7 +252,7 @@ impl ClusterList {
 
     /// The particles of cluster `k`.
     fn cluster_len(&self, k: usize) -> usize {
-        (self.starts[k + 1] - self.starts[k]) as usize
+        len_of(&self.starts, k)
     }
 }
 
@@ -291,13 +296,13 @@ fn near_clusters(
     r2: f32,
     partners: &mut Vec<u32>,
 ) {
-    let len = |k: usize| (starts[k + 1] - starts[k]) as usize;
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: AVX-512F detected; candidates are clusters of `packed`.
-        unsafe { wide::near_clusters_wide(packed, &len, i, candidates, r2, partners) };
+        unsafe { wide::near_clusters_wide(packed, starts, i, candidates, r2, partners) };
         return;
     }
+    let len = |k: usize| len_of(starts, k);
     let at = |k: usize, a: usize| {
         let b = &packed[k].0;
         [b[a], b[4 + a], b[8 + a]]
@@ -324,7 +329,7 @@ fn near_clusters(
 #[cfg(target_arch = "x86_64")]
 mod wide {
     use super::super::simd::{Pair, norm2};
-    use super::{Block, ClusterList, PACK_CHUNK, pack};
+    use super::{Block, ClusterList, PACK_CHUNK, len_of, pack};
     use rayon::prelude::*;
     use std::arch::x86_64::*;
 
@@ -436,18 +441,13 @@ mod wide {
                 let ni = self.starts[ci + 1] as usize - si;
                 // SAFETY: block ci < c of the packed state.
                 let (p, v) = unsafe { (i_rows(pos.add(16 * ci)), i_rows(vel.add(16 * ci))) };
-                let lanes_i = ((1u32 << (4 * ni)) - 1) as u16;
                 let mut acc = [zero; 3];
                 let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
                 for &cj in &self.partners[s..e] {
                     let cj = cj as usize;
                     let sj = self.starts[cj] as usize;
                     let nj = self.starts[cj + 1] as usize - sj;
-                    let mut m = lanes_i & (((1u32 << nj) - 1) * 0x1111) as u16;
-                    if cj == ci {
-                        // Within the cluster: j > i only (lanes b > a).
-                        m &= WITHIN;
-                    }
+                    let m = pair_lanes(ni, nj, cj == ci);
                     let (q, w) = (pos.wrapping_add(16 * cj), vel.wrapping_add(16 * cj));
                     // SAFETY: block cj < c of the packed state.
                     let d = unsafe { j_rows(q, p) };
@@ -525,9 +525,9 @@ mod wide {
             let at = |b: &Block, a: usize| [b.0[a], b.0[4 + a], b.0[8 + a]];
             for ci in lo..hi {
                 let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
+                let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
                 for &cj in &self.partners[s..e] {
                     let cj = cj as usize;
-                    let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
                     let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
                     for a in 0..ni {
                         for b in 0..nj {
@@ -644,7 +644,7 @@ mod wide {
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn near_clusters_wide(
         packed: &[Block],
-        len: &dyn Fn(usize) -> usize,
+        starts: &[u32],
         i: usize,
         candidates: &[u32],
         r2: f32,
@@ -653,13 +653,9 @@ mod wide {
         let bound = _mm512_set1_ps(r2);
         // SAFETY: the caller's: blocks i and j of `packed`.
         let p = unsafe { i_rows(packed[i].0.as_ptr()) };
-        let lanes_i = ((1u32 << (4 * len(i))) - 1) as u16;
         for &j in candidates {
             let j = j as usize;
-            let mut m = lanes_i & (((1u32 << len(j)) - 1) * 0x1111) as u16;
-            if j == i {
-                m &= WITHIN;
-            }
+            let m = pair_lanes(len_of(starts, i), len_of(starts, j), j == i);
             // SAFETY: as above.
             let d = unsafe { j_rows(packed[j].0.as_ptr(), p) };
             let near = m & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(norm2(d), bound);
@@ -671,6 +667,14 @@ mod wide {
 
     /// Lanes `l = 4 a + b` with `b > a`: the pairs within one cluster, each once.
     const WITHIN: __mmask16 = 0b0000_1000_1100_1110;
+
+    /// The lanes `4 a + b` of an i-cluster of `ni` particles against a j-cluster of
+    /// `nj` (`a < ni`, `b < nj`); within one cluster (`same`) only `b > a`.
+    #[inline]
+    fn pair_lanes(ni: usize, nj: usize, same: bool) -> __mmask16 {
+        let m = ((1u32 << (4 * ni)) - 1) as u16 & (((1u32 << nj) - 1) * 0x1111) as u16;
+        if same { m & WITHIN } else { m }
+    }
 
     /// The i side of a cluster pair from a packed block: lane `4 a + b` holds particle
     /// `a`'s `[x, y, z]`.
