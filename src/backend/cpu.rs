@@ -310,7 +310,7 @@ impl<T: Real> ForceCtx<'_, T> {
 
 /// Whether a CPU run of `world` with `options` takes the cluster-pair force pass
 /// ([`cluster`], where the AVX-512 passes are allowed, the default): pair-once, `f32`,
-/// and [`vectorised`].
+/// one entity with a sampled function, on a machine with AVX-512F.
 pub fn clusters_apply(world: &World, options: &SolverOptions) -> bool {
     options.pair_mode == PairMode::PairOnce
         && options.precision == crate::backend::solver::Precision::F32
