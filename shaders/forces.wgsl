@@ -16,7 +16,8 @@
 // a uniform block runs the same trip count and a warp's loads are consecutive words.
 // A particle whose candidates overflowed the list's slots walks the 27 cells of the
 // LIST grid (`L`, `list_starts`: the state is in its order while the list lives)
-// around its position at the build (`ref_pos`) instead: no pair is ever dropped. `main` binds placeholders for the list.
+// around its position at the build (`ref_pos`) instead: no pair is ever dropped.
+// `main` binds placeholders for the list.
 
 struct TableRef {
     offset: u32,

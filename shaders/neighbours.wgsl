@@ -13,9 +13,10 @@
 //   (`args_full`) or zero, and the flag is cleared;
 // - (indirect, on a rebuild) `clear` the list grid's bucket counts, its counting sort
 //   (`hash.wgsl`, `prefix_sum.wgsl`, `scatter.wgsl`) of set 0 into set 1, `settle`
-//   (each bucket in id order), `copy_back` into set 0, `build` (the list: slot `s` of particle `i` at `list[s * n + i]`, so
-//   the lanes of a warp read consecutive words). The state is in the list grid's
-//   order while the list lives, so a cell's candidates are consecutive places.
+//   (each bucket in id order), `copy_back` into set 0, `build` (the list: slot `s` of
+//   particle `i` at `list[s * n + i]`, so the lanes of a warp read consecutive words).
+//   The state is in the list grid's order while the list lives, so a cell's candidates
+//   are consecutive places.
 // `flags`: [0] rebuild wanted, [1] rebuilds so far, [2] particles whose candidates
 // overflowed the list's slots at the last build (the force pass walks their cells).
 
@@ -157,9 +158,9 @@ fn copy_back(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 
 // Particle `i`'s candidates: every `j != i` within `radius` (cut-off + skin) of it at
 // the build (places of the list-grid-sorted state), for which a rule is in force, over
-// the 27 list-grid cells around it (as 9
-// rows of 3 consecutive buckets, or 3 single buckets where a row wraps the period, as in
-// `forces.wgsl`). The first `slots` are stored; `list_count` is the full count.
+// the 27 list-grid cells around it (as 9 rows of 3 consecutive buckets, or 3 single
+// buckets where a row wraps the period, as in `forces.wgsl`). The first `slots` are
+// stored; `list_count` is the full count.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn build(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
          @builtin(local_invocation_index) lid: u32) {

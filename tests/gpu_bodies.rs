@@ -437,15 +437,34 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
             "{name}"
         );
         let modules = s.context().compiled_modules();
-        let mut want = vec!["hash", "prefix_sum", "scatter", "forces", "integrate"];
+        let mut want = vec!["forces", "integrate"];
         if dynamic {
             want.push("bodies");
         }
-        want.push("neighbours");
+        // The list's own kernels, its counting sort's among them.
+        want.extend(["neighbours", "hash", "prefix_sum", "scatter"]);
         assert_eq!(modules, want, "{name}: one module per source");
         assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");
         assert_eq!(s.passes().contains(&Pass::BodiesReduce), dynamic);
     }
+    // Without forces nothing sorts: no list, so none of its kernels is compiled.
+    let Some(ctx) = gpu() else {
+        return;
+    };
+    let text = r#"<Scene Name="drop" FramesPerSecond="24">
+  <Environment Width="20" Height="30" Depth="20"/>
+  <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5" InitialPosition="0 6 0"
+          Mass="2"/>
+</Scene>"#;
+    let scene = parse_scene_str(text, Path::new("drop.scene")).unwrap();
+    let w = World::from_scene(scene, WorldOptions::default()).unwrap();
+    let s = GpuSolver::new(ctx, w, SolverOptions::default()).unwrap();
+    assert_eq!(
+        s.context().compiled_modules(),
+        ["integrate", "bodies"],
+        "a scene without forces: one module per source"
+    );
+    assert_eq!(s.passes(), Pass::list(true, false).as_slice());
 }
 
 /// A substep with dynamic bodies gives the same result, bit for bit, whether its

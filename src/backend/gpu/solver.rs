@@ -138,9 +138,6 @@ pub struct GpuSolver {
     /// build: a rebuild's sort writes it, then copies it back into set 0).
     sets: [ParticleSet; 2],
     force: wgpu::Buffer,
-    hash: HashKernel,
-    scan: PrefixSum,
-    scatter: ScatterKernel,
     forces: Option<ForcesKernel>,
     integrate: IntegrateKernel,
     bg_integrate: wgpu::BindGroup,
@@ -158,9 +155,13 @@ pub struct GpuSolver {
     overlap: bool,
 }
 
-/// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]).
+/// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]); the
+/// counting sort's kernels are the rebuild's alone.
 struct GpuList {
     kernel: NeighboursKernel,
+    hash: HashKernel,
+    scan: PrefixSum,
+    scatter: ScatterKernel,
     /// `check`, `settle`, `copy_back` and `build` (`counts` unused: a placeholder).
     bg: wgpu::BindGroup,
     /// `decide` (`args` = the indirect arguments).
@@ -189,7 +190,6 @@ impl GpuList {
     /// The list's kernels and bind groups on the plan's `buffers` (set 0 the state,
     /// set 1 the reference); writes its parameters and raises the rebuild flag (the
     /// first substep builds).
-    #[allow(clippy::too_many_arguments)]
     fn new(
         ctx: &GpuContext,
         world: &World,
@@ -197,9 +197,6 @@ impl GpuList {
         sets: &[ParticleSet; 2],
         forces: &ForcesKernel,
         slots: u32,
-        hash: &HashKernel,
-        scan: &PrefixSum,
-        scatter: &ScatterKernel,
     ) -> Result<GpuList, GpuError> {
         let b = |name: &str| buffers.get(name);
         let lp = super::neighbours::list_sim_params(world);
@@ -209,6 +206,11 @@ impl GpuList {
         let flags: [u32; 4] = [1, 0, 0, 0];
         buffers.write(ctx, "list flags", bytemuck::cast_slice(&flags))?;
         let kernel = NeighboursKernel::new(ctx, forces.spec.multi)?;
+        let (hash, scan, scatter) = (
+            HashKernel::new(ctx)?,
+            PrefixSum::new(ctx)?,
+            ScatterKernel::new(ctx)?,
+        );
         let (s0, s1) = (&sets[0], &sets[1]);
         let common = |args: &'static str, counts: &str, starts: &str| {
             Ok::<_, GpuError>(vec![
@@ -289,6 +291,9 @@ impl GpuList {
         )?;
         Ok(GpuList {
             kernel,
+            hash,
+            scan,
+            scatter,
             bg,
             bg_decide,
             bg_clear_list,
@@ -385,9 +390,6 @@ impl GpuSolver {
         ];
         let (params_buf, force) = (b("sim params")?, b("force")?);
 
-        let hash = HashKernel::new(&ctx)?;
-        let scan = PrefixSum::new(&ctx)?;
-        let scatter = ScatterKernel::new(&ctx)?;
         let forces = if world.rules.functions.is_empty() {
             None
         } else {
@@ -415,9 +417,7 @@ impl GpuSolver {
         };
         let passes = Pass::list(bodies.is_some(), forces.is_some());
         let list = match &forces {
-            Some(k) => Some(GpuList::new(
-                &ctx, &world, &buffers, &sets, k, list_slots, &hash, &scan, &scatter,
-            )?),
+            Some(k) => Some(GpuList::new(&ctx, &world, &buffers, &sets, k, list_slots)?),
             _ => None,
         };
         let force = force.clone();
@@ -430,9 +430,6 @@ impl GpuSolver {
             passes,
             sets,
             force,
-            hash,
-            scan,
-            scatter,
             forces,
             integrate,
             bg_integrate,
@@ -551,9 +548,9 @@ impl GpuSolver {
             l.list_buckets + 1,
             d,
         );
-        self.hash.record_with(ctx, cp, &l.bg_hash, n, d);
-        self.scan.record_with(ctx, cp, &l.scan_plan, d);
-        self.scatter.record_with(ctx, cp, &l.bg_scatter, n, d);
+        l.hash.record_with(ctx, cp, &l.bg_hash, n, d);
+        l.scan.record_with(ctx, cp, &l.scan_plan, d);
+        l.scatter.record_with(ctx, cp, &l.bg_scatter, n, d);
         k.record(ctx, cp, &l.bg, Step::Settle, l.list_buckets, d);
         k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
     }
