@@ -1265,6 +1265,22 @@ mod simd {
         std::arch::is_x86_feature_detected!("avx512f")
     }
 
+    /// For a test of an AVX-512 pass: whether this machine can run it. Without
+    /// AVX-512F it prints a SKIP line and says no, except in CI (`CI` set), where the
+    /// passes must be tested and it fails instead.
+    #[cfg(test)]
+    pub(super) fn testable(test: &str) -> bool {
+        if available() {
+            return true;
+        }
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{test}: CI must test the AVX-512 passes, and this machine has no AVX-512F"
+        );
+        eprintln!("SKIP {test}: this machine has no AVX-512F");
+        false
+    }
+
     /// The inputs of the gather pass (sorted state, the list's rows, the one rule).
     pub(super) struct Rows<'a> {
         pub pos: &'a [[f32; 3]],
@@ -1881,8 +1897,7 @@ mod simd {
 
         #[test]
         fn reduce3_sums_as_reduce_add_ps_bit_for_bit() {
-            if !available() {
-                eprintln!("SKIP: this machine has no AVX-512F");
+            if !testable("reduce3_sums_as_reduce_add_ps_bit_for_bit") {
                 return;
             }
             let v = values(3, 48 * 200);
@@ -1909,8 +1924,7 @@ mod simd {
 
         #[test]
         fn integration_is_the_scalar_one_bit_for_bit() {
-            if !available() {
-                eprintln!("SKIP: this machine has no AVX-512F");
+            if !testable("integration_is_the_scalar_one_bit_for_bit") {
                 return;
             }
             // 16 blocks and a tail; objects in some blocks; particles leaving the box
@@ -2015,8 +2029,7 @@ mod simd {
 
         #[test]
         fn pair_gathers_load_what_single_gathers_load() {
-            if !available() {
-                eprintln!("SKIP: this machine has no AVX-512F");
+            if !testable("pair_gathers_load_what_single_gathers_load") {
                 return;
             }
             let table = values(9, 301);

@@ -854,8 +854,7 @@ mod tests {
     #[test]
     fn forces_are_the_pair_sums() {
         use super::super::simd::Pair;
-        if !std::arch::is_x86_feature_detected!("avx512f") {
-            eprintln!("SKIP: this machine has no AVX-512F");
+        if !super::super::simd::testable("forces_are_the_pair_sums") {
             return;
         }
         let cutoff = 1.1f32;
