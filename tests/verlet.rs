@@ -241,3 +241,57 @@ fn cluster_pass_where_it_applies() {
     assert!(!CpuSolver::<f32>::new(one, opts(PairMode::Gather)).clustered());
     assert!(!CpuSolver::<f32>::new(two, opts(PairMode::PairOnce)).clustered());
 }
+
+/// A frame's end keeps the cluster pass's packed positions and velocities and frees
+/// its packed forces (`request_snapshot`), frame after frame: the pass's scratch is two
+/// blocks a cluster after a snapshot and two plus one a part (a thread) during the
+/// substeps, and what is kept is about what `backend::memory` counts for it
+/// (`CpuParts::kept`, from an estimate of the cluster count). Without the cluster pass
+/// there is no such scratch, and the model keeps nothing.
+#[test]
+fn a_frame_end_keeps_the_packed_state_the_model_counts() {
+    use softsub::backend::solver::Solver;
+    let world = moving_world(0.0, false);
+    let n = world.particle_count() as f64;
+    let opts = SolverOptions::default();
+    let parts = softsub::backend::memory::cpu_parts(&world, &opts);
+    let threads = rayon::current_num_threads().max(1);
+    let mut s = CpuSolver::<f32>::new(world, opts);
+    let scratch = |s: &CpuSolver<f32>| {
+        s.memory_breakdown()
+            .into_iter()
+            .find(|(what, _)| what.starts_with("cluster pass scratch"))
+            .map(|(_, bytes)| bytes)
+    };
+    for frame in 0..3 {
+        s.step_frame(frame).expect("frame");
+        let during = scratch(&s).expect("the breakdown names the pass's scratch");
+        s.request_snapshot(frame + 1).expect("snapshot");
+        let kept = scratch(&s).expect("the breakdown names the pass's scratch");
+        if !s.clustered() {
+            assert_eq!(
+                (during, kept, parts.kept),
+                (0, 0, 0),
+                "no cluster pass: {parts:?}"
+            );
+            continue;
+        }
+        // Two blocks a cluster kept, (2 + threads) during the substeps.
+        assert!(
+            kept > 0 && kept % 128 == 0,
+            "frame {frame}: {kept} bytes kept"
+        );
+        let clusters = kept / 128;
+        assert_eq!(
+            during,
+            64 * clusters * (2 + threads),
+            "frame {frame}: {clusters} clusters, {threads} threads"
+        );
+        let model = parts.kept as f64;
+        assert!(
+            (kept as f64 / n - model).abs() <= 0.25 * model,
+            "frame {frame}: {:.1} B/particle kept, the model {model} ({parts:?})",
+            kept as f64 / n
+        );
+    }
+}

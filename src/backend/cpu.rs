@@ -619,7 +619,11 @@ impl<T: Real> CpuSolver<T> {
             ("list (offsets, neighbours)", self.list.heap_bytes()),
             (
                 "cluster list (starts, offsets, partners)",
-                self.clusters.heap_bytes(),
+                self.clusters.list_bytes(),
+            ),
+            (
+                "cluster pass scratch (packed positions, velocities, forces)",
+                self.clusters.scratch_bytes(),
             ),
             ("body slots", self.bodies.heap_bytes()),
         ]
@@ -1219,11 +1223,14 @@ impl<T: Real> Solver for CpuSolver<T> {
 
     /// Frees the substep's scratch (the sort's second buffers and pair-once's
     /// per-thread force buffers, 32 + 12 × threads bytes a particle at `f32`, or the
-    /// cluster pass's packed state and forces; the next substep allocates them again)
-    /// before building the snapshot, so that a snapshot
-    /// and the frame being written do not add to the substep's peak (see
-    /// [`crate::backend::memory`]). The Verlet list's reference positions (`pos2`
-    /// while the list is valid) stay.
+    /// cluster pass's packed forces; the next substep allocates them again) before
+    /// building the snapshot, so that a snapshot and the frame being written do not add
+    /// to the substep's peak (see [`crate::backend::memory`]). The Verlet list's
+    /// reference positions (`pos2` while the list is valid) and the cluster pass's
+    /// packed state stay: the next substep overwrites the packed state in place
+    /// instead of faulting its pages in again (a quarter of a one-thread run's page
+    /// faults), and with it a frame's end still holds less than a substep from two
+    /// threads on.
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
         if !self.list_valid {
             self.pos2 = Vec::new();
@@ -1234,7 +1241,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         for b in &mut self.buffers {
             *b = Vec::new();
         }
-        self.clusters.free_scratch();
+        self.clusters.free_forces();
         let s = self.snapshot(frame);
         self.pending.push(s);
         Ok(())

@@ -62,6 +62,10 @@ pub struct CpuParts {
     /// array a thread (64 bytes a cluster each), freed before a rebuild's sort: the
     /// larger of the second buffers and those with the reference positions counts.
     pub scratch: usize,
+    /// Of [`Self::scratch`], what a frame's end keeps: the cluster pass's packed
+    /// positions and velocities (64 bytes a cluster each; 0 without the pass), which
+    /// the next substep overwrites in place instead of faulting them in again.
+    pub kept: usize,
     /// The Verlet list (every scene with forces): row offsets (4; the state
     /// is kept in the list's order, so rows need no index) and the candidates (4 each);
     /// on the cluster pass ([`crate::backend::cpu::cluster`]) each cluster's start and
@@ -86,6 +90,7 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     let real = options.precision.bytes();
     let threads = rayon::current_num_threads().max(1);
     let mut scratch = 3 * real * 2 + 4 * 2;
+    let mut kept = 0;
     let list = if crate::backend::cpu::clusters_apply(world, options) {
         // The cluster pass: its packed positions and velocities and one packed force
         // array a thread (a 64-byte block a cluster each) instead of the per-thread
@@ -96,6 +101,7 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
         let (clusters, partners) = crate::backend::cpu::cluster::estimated_per_particle(world);
         let packed = (clusters * 64.0 * (2 + threads) as f64).ceil() as usize;
         scratch = scratch.max(3 * real + packed);
+        kept = (clusters * 64.0 * 2.0).ceil() as usize;
         (clusters * 8.0 + partners * 4.0).ceil() as usize
     } else {
         if options.pair_mode == PairMode::PairOnce {
@@ -108,6 +114,7 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
     CpuParts {
         state: 3 * real * 3 + 4 * 2 + 4 * 2,
         scratch,
+        kept,
         list,
         world: 4,
         frame: FRAME_BYTES_PER_PARTICLE as usize,
@@ -119,9 +126,9 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
 /// of three phases:
 ///
 /// - the substeps: every part of [`cpu_parts`] at once;
-/// - a recorded frame's end: the state, the list with its reference positions (the
-///   substep's other scratch is freed first, `CpuSolver::request_snapshot`), the entity
-///   index, and the snapshot (48: `f64` positions and velocities, by id) turning into
+/// - a recorded frame's end: the state, the list with its reference positions and the
+///   cluster pass's packed state ([`CpuParts::kept`]; the substep's other scratch is
+///   freed first, `CpuSolver::request_snapshot`), the entity index, and the snapshot (48: `f64` positions and velocities, by id) turning into
 ///   the `f32` frame record ([`SNAPSHOT_PEAK_PER_PARTICLE`]). The
 ///   frame's run state is streamed to its file a piece at a time afterwards
 ///   ([`crate::run::simulate_long`]) and adds nothing;
@@ -162,7 +169,12 @@ pub fn cpu_phases(world: &World, options: &SolverOptions) -> CpuPhases {
     let reference = 3 * real;
     CpuPhases {
         substeps: parts.substeps(),
-        frame_end: parts.state + parts.list + reference + parts.world + SNAPSHOT_PEAK_PER_PARTICLE,
+        frame_end: parts.state
+            + parts.list
+            + reference
+            + parts.kept
+            + parts.world
+            + SNAPSHOT_PEAK_PER_PARTICLE,
         start: parts.state + parts.world + 48 + 36,
     }
 }

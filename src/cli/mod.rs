@@ -770,7 +770,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     println!(
         "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed); \
          a particle: substeps {} (state {}, scratch {}, Verlet list {}, world {}, frame in flight {}), \
-         a frame's end {} (the snapshot turning into the frame record {}), start {}; \
+         a frame's end {} (the snapshot turning into the frame record {}, the packed state kept {}), start {}; \
          up to {:.1} MB more while the disk falls behind (the writer's queue and the frame being written)",
         est.total() as f64 / 1e6,
         est.per_particle,
@@ -783,6 +783,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         parts.frame,
         phases.frame_end,
         crate::backend::memory::SNAPSHOT_PEAK_PER_PARTICLE,
+        parts.kept,
         phases.start,
         crate::backend::memory::slow_disk_bytes(world.particle_count()) as f64 / 1e6
     );

@@ -116,10 +116,21 @@ impl ClusterList {
         self.starts.len().saturating_sub(1)
     }
 
-    /// Bytes held (capacities).
+    /// Bytes held (capacities): [`Self::list_bytes`] + [`Self::scratch_bytes`].
     pub fn heap_bytes(&self) -> usize {
+        self.list_bytes() + self.scratch_bytes()
+    }
+
+    /// Bytes the list itself holds (capacities): the clusters' starts, the partner
+    /// rows' offsets and the partners.
+    pub fn list_bytes(&self) -> usize {
         4 * (self.starts.capacity() + self.offsets.capacity() + self.partners.capacity())
-            + 64 * (self.packed_pos.capacity() + self.packed_vel.capacity())
+    }
+
+    /// Bytes the pass's scratch holds (capacities): the packed positions and
+    /// velocities and each part's packed forces, a [`Block`] a cluster each.
+    pub fn scratch_bytes(&self) -> usize {
+        64 * (self.packed_pos.capacity() + self.packed_vel.capacity())
             + 64 * self.parts.iter().map(Vec::capacity).sum::<usize>()
     }
 
@@ -128,6 +139,12 @@ impl ClusterList {
     pub fn free_scratch(&mut self) {
         self.packed_pos = Vec::new();
         self.packed_vel = Vec::new();
+        self.parts = Vec::new();
+    }
+
+    /// Frees the pass's packed forces only (a thread's each), keeping the packed state
+    /// for the next pass to overwrite in place.
+    pub fn free_forces(&mut self) {
         self.parts = Vec::new();
     }
 
