@@ -1,13 +1,22 @@
 //! What a divergent load costs on the device: the force kernel's access pattern (26
 //! list slots per particle, slot-major, a lattice's neighbour offsets) over 100,000
-//! particles, one kernel per way of loading, each the best of 10 single-dispatch runs.
-//! Storage buffers (what the solver uses), a sampled texture for the positions and the
-//! list (`textureLoad`), a uniform buffer for a 4096-sample table.
+//! particles, one kernel per way of loading, each the best of 10 dispatches (in turns,
+//! below). Storage buffers (what the solver uses), a sampled texture for the positions
+//! and the list (`textureLoad`), a uniform buffer for a 4096-sample table.
 //!
-//! `cargo bench --bench gpu_loads` (prints a table; no criterion). On lavapipe (Mesa
-//! 22.3) every storage-buffer load of a non-uniform address is a loop over the SIMD
-//! lanes, so the force pass costs about its loads: see the README's "Where issue 13
-//! stands". Without an adapter it says so and does nothing.
+//! Last, the floor under any per-particle list kernel: the listed kernel's pair
+//! arithmetic (`forces.wgsl`'s `pair_force_flat`: distance, `sqrt`, `1/r`, the table's
+//! index and interpolation, viscosity, damping, the branch-free selects) over the same
+//! 26 candidates a particle, with each neighbour's position and velocity made from the
+//! particle's own (a lattice offset: nothing loaded), once with the two table samples
+//! from a uniform buffer and once with none (a formula in their place, no load at all).
+//!
+//! `cargo bench --bench gpu_loads` (prints a table; no criterion). The kernels run in
+//! turns, ten rounds, and each reports its best dispatch, so that a noisy machine's
+//! slow phases fall on all of them. On lavapipe (Mesa 22.3) every storage-buffer load
+//! of a non-uniform address is a loop over the SIMD lanes, so the force pass costs
+//! about its loads: see the README's "Where issue 13 stands". Without an adapter it
+//! says so and does nothing.
 
 use softsub::backend::gpu::context::GpuContext;
 use std::time::Instant;
@@ -39,7 +48,7 @@ fn at(j: u32) -> vec2<i32> { return vec2<i32>(i32(j % W), i32(j / W)); }
 "#;
 
 /// (what, loop body, the bindings it reads besides `outp`).
-const KERNELS: [(&str, &str, &[u32]); 8] = [
+const KERNELS: [(&str, &str, &[u32]); 10] = [
     (
         "storage list only",
         "let j = list[s * N + i]; sum += vec4<f32>(f32(j));",
@@ -80,7 +89,56 @@ const KERNELS: [(&str, &str, &[u32]); 8] = [
         "let j = textureLoad(ltex, at(s * N + i), 0).x; let p = textureLoad(ptex, at(j), 0); let t = u32(p.x * 3000.0); sum += p + vec4<f32>(tabu[t / 4u][t % 4u] + tabu[(t + 1u) / 4u][(t + 1u) % 4u]);",
         &[3, 4, 6],
     ),
+    (
+        "pair arithmetic, 2 uniform table samples, nothing else loaded",
+        "sum += pair(p, v, s, true);",
+        &[6],
+    ),
+    (
+        "pair arithmetic alone (no load at all)",
+        "sum += pair(p, v, s, false);",
+        &[6],
+    ),
 ];
+
+/// The listed kernel's pair code (`pair_force_flat` for one entity with viscosity and
+/// damping, the lattice's cut-off 1.6, a 1024-sample table), for a neighbour at the
+/// `s`-th lattice offset (scaled per particle) of `p`: nothing is loaded but, with
+/// `table`, the two samples from the uniform buffer.
+const PAIR: &str = r#"
+const CUTOFF: f32 = 1.6;
+const LEN: u32 = 1024u;
+fn pair(p: vec4<f32>, v: vec4<f32>, s: u32, table: bool) -> vec4<f32> {
+    // The 26 cells around a lattice site, made from `s` (a constant array indexed by a
+    // variable would be copied to each lane's memory).
+    let t = s + select(0u, 1u, s >= 13u);
+    let o = vec3<f32>(f32(t % 3u) - 1.0, f32(t / 3u % 3u) - 1.0, f32(t / 9u) - 1.0) * p.w;
+    let d = (p.xyz + o) - p.xyz;
+    let r2 = dot(d, d);
+    let in_range = r2 < CUTOFF * CUTOFF;
+    let r = sqrt(r2);
+    let n = d * select(0.0, 1.0 / r, r > 0.0);
+    let x = r * (f32(LEN - 1u) / CUTOFF);
+    let k = min(u32(min(x, f32(LEN))), LEN - 2u);
+    let frac = x - f32(k);
+    var a = 0.0;
+    var b = 0.0;
+    if (in_range) {
+        if (table) {
+            a = tabu[k / 4u][k % 4u];
+            b = tabu[(k + 1u) / 4u][(k + 1u) % 4u];
+        } else {
+            a = frac * 0.5;
+            b = frac - 0.25;
+        }
+    }
+    let f = select(0.0, a + (b - a) * frac, r < CUTOFF);
+    let dv = (v.xyz + 0.1 * o) - v.xyz;
+    let out = -f * n + 0.5 * dv + (0.25 * dot(dv, n)) * n;
+    let keep = in_range && r2 > 0.0;
+    return vec4<f32>(select(vec3<f32>(0.0), out, keep), select(0.0, 1.0, in_range && !(r2 > 0.0)));
+}
+"#;
 
 fn texture(
     ctx: &GpuContext,
@@ -182,17 +240,20 @@ fn main() {
         ltex.create_view(&Default::default()),
     );
     println!(
-        "gpu_loads on {}: {N} particles × {SLOTS} slots, best of 10 dispatches",
+        "gpu_loads on {}: {N} particles × {SLOTS} slots, best of 10 dispatches in turns",
         ctx.info.name
     );
+    let mut runs = Vec::new();
     for (what, body, reads) in KERNELS {
         let src = format!(
-            "const N: u32 = {N}u; const K: u32 = {SLOTS}u; const W: u32 = {WIDTH}u;\n{DECLARATIONS}
+            "const N: u32 = {N}u; const K: u32 = {SLOTS}u; const W: u32 = {WIDTH}u;\n{DECLARATIONS}{PAIR}
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {{
     let i = g.x;
     if (i >= N) {{ return; }}
     var sum = vec4<f32>(0.0);
+    let p = vec4<f32>(f32(i % 50u), f32(i / 50u % 50u), f32(i / 2500u), 1.0 + 0.01 * f32(i % 7u));
+    let v = vec4<f32>(0.01 * f32(i % 13u), 0.0, 0.0, 0.0);
     for (var s = 0u; s < K; s++) {{ {body} }}
     outp[i] = sum;
 }}"
@@ -229,14 +290,17 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {{
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
-        let mut best = f64::MAX;
-        for _ in 0..10 {
+        runs.push((what, pipeline, bg));
+    }
+    let mut best = vec![f64::MAX; runs.len()];
+    for _ in 0..10 {
+        for ((what, pipeline, bg), best) in runs.iter().zip(&mut best) {
             let t = Instant::now();
             let mut enc = dev.create_command_encoder(&Default::default());
             {
                 let mut cp = enc.begin_compute_pass(&Default::default());
-                cp.set_pipeline(&pipeline);
-                cp.set_bind_group(0, &bg, &[]);
+                cp.set_pipeline(pipeline);
+                cp.set_bind_group(0, bg, &[]);
                 cp.dispatch_workgroups(N.div_ceil(64), 1, 1);
             }
             ctx.queue.submit([enc.finish()]);
@@ -244,8 +308,10 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {{
                 eprintln!("gpu_loads: {what}: {e}");
                 return;
             }
-            best = best.min(t.elapsed().as_secs_f64() * 1e3);
+            *best = best.min(t.elapsed().as_secs_f64() * 1e3);
         }
-        println!("  {what:58} {best:7.2} ms");
+    }
+    for ((what, _, _), best) in runs.iter().zip(&best) {
+        println!("  {what:62} {best:7.2} ms");
     }
 }
