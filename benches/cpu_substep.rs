@@ -8,7 +8,10 @@
 //! rest and moving (T = 0.5), each solver evolving across iterations: `listed` is the
 //! substep as run (Verlet list, rebuilt when some particle moved half the skin; the
 //! AVX-512 cluster-pair pass where the machine has it), `scalar` the same with the scalar
-//! force pass, `search` the per-substep sort and grid search the list replaced.
+//! force pass, `listed_frame` the listed substeps a frame at a time as a run steps them
+//! (`Solver::step_frame`: one hand-over to the thread pool a frame; its throughput
+//! still counts particle-substeps), `search` the per-substep sort and grid search the
+//! list replaced.
 //! `lattice_phases`: the substep's parts on the resting lattice (force pass through a
 //! built list, integration, the rebuild test, a rebuild, a snapshot). `body_100k`: the
 //! resting lattice with one small dynamic body (a sphere of 33 particles) far away,
@@ -104,6 +107,18 @@ fn lattice(c: &mut Criterion) {
                 );
             }
         }
+        // A frame as a run steps it: its substeps from inside the thread pool
+        // (`step_frame`), so the pool is handed the work once a frame, not once a pass.
+        let per_frame = world.substeps as u64;
+        let mut frames = CpuSolver::<f32>::new(world.clone(), SolverOptions::default());
+        frames.substep().expect("substep");
+        group.throughput(Throughput::Elements(
+            world.particle_count() as u64 * per_frame,
+        ));
+        group.bench_function(BenchmarkId::new("listed_frame", case), |b| {
+            bench_evolving(b, &mut frames, |s| s.step_frame(0).expect("frame"))
+        });
+        group.throughput(Throughput::Elements(world.particle_count() as u64));
         let mut search = CpuSolver::<f32>::new(world, SolverOptions::default());
         search.set_listed(false);
         search.substep().expect("substep");
