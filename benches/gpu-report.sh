@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # GPU report for a machine with an NVIDIA GPU (issue 13): builds softsub, runs the GPU
 # tests, measures particle-substeps/s on the GPU backend at 100 k, 1 M and 4 M particles
-# and the largest lattice that fits, and writes `gpu-report.md` (override with
-# REPORT=path). Budget: under 8 minutes on an H100.
+# and the largest lattice that fits, then (within the budget) where a substep's time
+# goes: each pass on its own (`benches/passes.rs`, gpu_pass) and the force kernel's loads
+# against its arithmetic (`benches/gpu_loads.rs`), and writes `gpu-report.md` (override
+# with REPORT=path). Budget: under 8 minutes on an H100.
 #
 # Workload: the LAMMPS comparison's lattice (benches/lattice-100k.scene) scaled to N
 # particles: a simple-cubic lattice at spacing 1 in a closed box, cut-off 1.6, 8
@@ -16,8 +18,8 @@
 # started, default 420). ANY_GPU=1 runs without nvidia-smi (a dry run on any adapter,
 # lavapipe included), with MEM_MIB for the device's memory (default 2048).
 #
-# For a GPU machine without Rust: PREPARE=DIR here builds softsub and the GPU tests and
-# puts stripped copies in DIR (about 45 MB) with the path they were built at; there,
+# For a GPU machine without Rust: PREPARE=DIR here builds softsub, the GPU tests and the
+# two benches and puts stripped copies in DIR with the path they were built at; there,
 # PREBUILT=DIR runs those instead of building (the tests find the scenes and the
 # binary at the path they were built at: where it does not exist it is linked to this
 # checkout, and target/release/softsub is put in place).
@@ -35,6 +37,19 @@ trap 'rm -rf "$work"' EXIT
 
 log() { echo "[gpu-report] $*" >&2; }
 gpu_tests="gpu_conformance gpu_scenes gpu_neighbours gpu_bodies"
+profile_benches="passes gpu_loads"
+
+# The executable cargo builds for target $2 of kind $1 (test, bench), built first.
+artifact() {
+  local kind=$1 name=$2 cmd=(test --release)
+  [ "$kind" = bench ] && cmd=(bench)
+  cargo "${cmd[@]}" --locked -q --no-run "--$kind" "$name" --message-format=json 2>/dev/null |
+    KIND="$kind" python3 -c 'import os, sys, json
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == [os.environ["KIND"]]:
+        print(m["executable"])' | tail -n 1
+}
 
 if [ -n "${PREPARE:-}" ]; then
   log "preparing $PREPARE (release build, stripped)"
@@ -42,14 +57,14 @@ if [ -n "${PREPARE:-}" ]; then
   mkdir -p "$PREPARE"
   cp target/release/softsub "$PREPARE/softsub"
   for t in $gpu_tests; do
-    exe=$(cargo test --release --locked -q --no-run --test "$t" --message-format=json 2>/dev/null |
-      python3 -c 'import sys, json
-for line in sys.stdin:
-    m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == ["test"]:
-        print(m["executable"])' | tail -n 1)
+    exe=$(artifact test "$t")
     [ -n "$exe" ] || { echo "gpu-report: no test binary for $t" >&2; exit 2; }
     cp "$exe" "$PREPARE/$t"
+  done
+  for b in $profile_benches; do
+    exe=$(artifact bench "$b")
+    [ -n "$exe" ] || { echo "gpu-report: no bench binary for $b" >&2; exit 2; }
+    cp "$exe" "$PREPARE/bench-$b"
   done
   strip "$PREPARE"/* 2>/dev/null || log "strip failed: the copies keep their debug information"
   pwd >"$PREPARE/built-at"
@@ -138,6 +153,24 @@ rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
   python3 -c "print(f'{$n} particles: {$n * 8 * ($frames - 1) / ($tf - $t1):.3e} particle-substeps/s ({$tf - $t1:.2f} s for {8 * ($frames - 1)} substeps)')"
 }
 
+# Where a substep's time goes (stdout; stderr too, where gpu_pass prints its table): the
+# passes one submission each, then the force kernel's loads against its arithmetic.
+profile() {
+  local b exe
+  for b in $profile_benches; do
+    if [ -n "${PREBUILT:-}" ]; then
+      exe="$PREBUILT/bench-$b"
+    else
+      exe=$(artifact bench "$b")
+    fi
+    [ -n "$exe" ] || { echo "$b: no bench binary"; continue; }
+    case "$b" in
+      passes) timeout "$run_timeout" "$exe" --bench gpu_pass 2>&1 | sed -n '/^gpu_pass/,/readback/p' || echo "$b: failed or timed out" ;;
+      *) timeout "$run_timeout" "$exe" 2>&1 || echo "$b: failed or timed out" ;;
+    esac
+  done
+}
+
 {
   echo "# softsub GPU report"
   echo
@@ -169,6 +202,17 @@ rate() { # particle-substeps/s at about $1 particles, or "fail: reason"
       echo "| $n (largest tried, about $per B/particle) | $r |"
       case "$r" in fail*) ;; *) break ;; esac
     done
+  fi
+  echo
+  echo "## Where a substep's time goes"
+  echo
+  if over_budget; then
+    echo "Skipped: past the ${budget} s budget."
+  else
+    log "profiling the passes and the force kernel's loads"
+    echo '```text'
+    profile
+    echo '```'
   fi
   echo
   echo "Goals (issue 13): 3e9 particle-substeps/s at 4 M; 20 M particles on one card."
