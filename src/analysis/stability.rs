@@ -275,10 +275,11 @@ pub fn likely_cause(world: &World, e: &Entity) -> String {
     }
 }
 
-/// The calibration scene of the stability map (`src/stability_map.md`): a jittered
-/// 5×5×5 Lennard-Jones lattice at rest spacing 1 (or, with `pair`, two particles 0.9
-/// apart), unit mass, `MinimumForce = -amplitude`, `MaximumForce = 10 amplitude`, no
-/// gravity and no walls, so total energy can only fall and a rise is the integrator's.
+/// The calibration scene of the stability map (`src/analysis/stability_map.md`): a
+/// jittered 5×5×5 Lennard-Jones lattice at rest spacing 1 (or, with `pair`, two
+/// particles 0.9 apart), unit mass, `MinimumForce = -amplitude`, `MaximumForce = 10
+/// amplitude`, no gravity and no walls, so total energy can only fall and a rise is the
+/// integrator's.
 pub fn calibration_scene(viscosity: f64, amplitude: f64, reach: f64, pair: bool) -> SceneDesc {
     let mut positions = Vec::new();
     if pair {
