@@ -1624,10 +1624,7 @@ mod simd {
     #[inline]
     #[target_feature(enable = "avx512f")]
     pub(super) fn norm2(d: [__m512; 3]) -> __m512 {
-        _mm512_add_ps(
-            _mm512_add_ps(_mm512_mul_ps(d[0], d[0]), _mm512_mul_ps(d[1], d[1])),
-            _mm512_mul_ps(d[2], d[2]),
-        )
+        norm_dot(d, d)
     }
 
     /// The one rule of a one-entity scene as vectors: the pair force of 16 lanes at

@@ -128,9 +128,9 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
 /// - the substeps: every part of [`cpu_parts`] at once;
 /// - a recorded frame's end: the state, the list with its reference positions and the
 ///   cluster pass's packed state ([`CpuParts::kept`]; the substep's other scratch is
-///   freed first, `CpuSolver::request_snapshot`), the entity index, and the snapshot (48: `f64` positions and velocities, by id) turning into
-///   the `f32` frame record ([`SNAPSHOT_PEAK_PER_PARTICLE`]). The
-///   frame's run state is streamed to its file a piece at a time afterwards
+///   freed first, `CpuSolver::request_snapshot`), the entity index, and the snapshot
+///   (48: `f64` positions and velocities, by id) turning into the `f32` frame record
+///   ([`SNAPSHOT_PEAK_PER_PARTICLE`]). The frame's run state is streamed to its file a piece at a time afterwards
 ///   ([`crate::run::simulate_long`]) and adds nothing;
 /// - the start: the state without scratch, the entity index, the frame-0 snapshot
 ///   and the health bound's energy sum over it (36: an `f64` sorted copy, keys,

@@ -110,6 +110,13 @@ const PACK_CHUNK: usize = 4096;
 #[repr(C, align(64))]
 pub struct Block(pub [f32; 16]);
 
+impl Block {
+    /// Particle `a`'s `[x, y, z]`.
+    fn record(&self, a: usize) -> [f32; 3] {
+        [self.0[a], self.0[4 + a], self.0[8 + a]]
+    }
+}
+
 impl ClusterList {
     /// How many clusters there are.
     pub fn clusters(&self) -> usize {
@@ -320,10 +327,7 @@ fn near_clusters(
         return;
     }
     let len = |k: usize| len_of(starts, k);
-    let at = |k: usize, a: usize| {
-        let b = &packed[k].0;
-        [b[a], b[4 + a], b[8 + a]]
-    };
+    let at = |k: usize, a: usize| packed[k].record(a);
     for &j in candidates {
         let j = j as usize;
         let near = (0..len(i)).any(|a| {
@@ -454,16 +458,14 @@ mod wide {
             const RECORD: __mmask16 = 0x0FFF;
             let mut coincident = false;
             for ci in lo..hi {
-                let si = self.starts[ci] as usize;
-                let ni = self.starts[ci + 1] as usize - si;
+                let ni = self.cluster_len(ci);
                 // SAFETY: block ci < c of the packed state.
                 let (p, v) = unsafe { (i_rows(pos.add(16 * ci)), i_rows(vel.add(16 * ci))) };
                 let mut acc = [zero; 3];
                 let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
                 for &cj in &self.partners[s..e] {
                     let cj = cj as usize;
-                    let sj = self.starts[cj] as usize;
-                    let nj = self.starts[cj + 1] as usize - sj;
+                    let nj = self.cluster_len(cj);
                     let m = pair_lanes(ni, nj, cj == ci);
                     let (q, w) = (pos.wrapping_add(16 * cj), vel.wrapping_add(16 * cj));
                     // SAFETY: block cj < c of the packed state.
@@ -539,7 +541,6 @@ mod wide {
         ) {
             let rule = &pair.rule;
             let tables = pair.tables();
-            let at = |b: &Block, a: usize| [b.0[a], b.0[4 + a], b.0[8 + a]];
             for ci in lo..hi {
                 let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
                 let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
@@ -551,14 +552,16 @@ mod wide {
                             if cj == ci && b <= a {
                                 continue;
                             }
-                            let (p, q) = (at(&self.packed_pos[ci], a), at(&self.packed_pos[cj], b));
+                            let (p, q) =
+                                (self.packed_pos[ci].record(a), self.packed_pos[cj].record(b));
                             let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                             // Distance 0 (not NaN), within a positive cut-off.
                             if r2 != 0.0 || rule.cutoff2 <= 0.0 {
                                 continue;
                             }
-                            let (v, w) = (at(&self.packed_vel[ci], a), at(&self.packed_vel[cj], b));
+                            let (v, w) =
+                                (self.packed_vel[ci].record(a), self.packed_vel[cj].record(b));
                             let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
                             let f = super::super::pair_force::<f32, VISC, DAMP>(
                                 d,
@@ -608,8 +611,7 @@ mod wide {
         let idx = unsafe { _mm512_loadu_si512(PACK.as_ptr() as *const _) };
         let base = src.as_ptr() as *const f32;
         for (l, b) in blocks.iter_mut().enumerate() {
-            let s = starts[lo + l] as usize;
-            let n = starts[lo + l + 1] as usize - s;
+            let (s, n) = (starts[lo + l] as usize, len_of(starts, lo + l));
             // SAFETY: the cluster's 3 n floats, lanes beyond masked off; an aligned block.
             unsafe {
                 let v = _mm512_maskz_loadu_ps(records(n), base.add(3 * s));
@@ -646,8 +648,7 @@ mod wide {
                 for p in &parts[1..] {
                     f = _mm512_add_ps(f, _mm512_load_ps(p[ci].0.as_ptr()));
                 }
-                let s = starts[ci] as usize;
-                let n = starts[ci + 1] as usize - s;
+                let (s, n) = (starts[ci] as usize, len_of(starts, ci));
                 let at = dst.add(3 * (s - base));
                 _mm512_mask_storeu_ps(at, records(n), _mm512_permutexvar_ps(idx, f));
             }
