@@ -11,6 +11,7 @@
 //! |---|---|---|
 //! | [`scene`] | the input: `.scene` parsing, validation, parameter table, generators | [`scene::load_scene`], [`scene::params::PARAMS`] |
 //! | [`geometry`] | OBJ meshes and the ray-parity voxelizer | [`geometry::mesh::load_obj`], [`geometry::voxelize::voxelize`] |
+//! | [`simd`] | the portable SIMD layer: instruction-set levels, runtime dispatch, the per-level primitives the CPU kernels use | [`simd::chosen`], [`simd::dispatch`], [`simd::Lanes`] |
 //! | [`model`] | what every backend shares: force functions and tables, the hashed grid, walls, the `Real` trait | [`model::forces::InteractionRules`], [`model::grid`] |
 //! | [`bodies`] | rigid bodies: state and integration, inertia tensors, impulse contacts | [`bodies::body::RigidBody`] |
 //! | [`world`] | a scene resolved into particles, entities, rules and bodies | [`world::World::from_scene`] |
@@ -40,5 +41,6 @@ pub mod recorded;
 pub mod render;
 pub mod run;
 pub mod scene;
+pub mod simd;
 pub mod surface;
 pub mod world;

@@ -15,7 +15,7 @@ use softsub::model::real::Real;
 use softsub::world::{World, WorldOptions};
 
 /// Two fluids (per-pair rules: the scalar pass), or one fluid with every 50th particle
-/// doubled on the same spot (coincident pairs; the AVX-512 pass where the machine has it).
+/// doubled on the same spot (coincident pairs; the vector passes where the level has them).
 fn moving_world(speed: f64, two_fluids: bool) -> World {
     let mut pts = common::lattice([0.0, 0.0, 0.0], [16, 12, 16], 1.0, 0.15, 7);
     let fluids = if two_fluids {
@@ -48,7 +48,7 @@ fn check<T: Real>(mode: PairMode, tol: f64) {
 }
 
 /// Along the run, the listed forces against the search's; with `simd` the listed pass
-/// may take the AVX-512 kernel.
+/// may take the vector kernels at the chosen level.
 fn check_world<T: Real>(mode: PairMode, tol: f64, two_fluids: bool, simd: bool) {
     let world = moving_world(1.5, two_fluids);
     let mut s = CpuSolver::<T>::new(
@@ -110,21 +110,26 @@ fn listed_forces_are_the_searched_ones_f32() {
     check::<f32>(PairMode::Gather, 1e-4);
 }
 
-/// One fluid (the AVX-512 pass where the machine has it, else the scalar one) with
-/// coincident pairs: the same pairs as the search, in both pair modes, and the AVX-512
-/// pass against the scalar listed pass.
+/// One fluid (the vector passes at the chosen SIMD level, else the scalar one) with
+/// coincident pairs: the same pairs as the search, in both pair modes, and the vector
+/// passes at every level this machine runs against the scalar listed pass.
 #[test]
 fn listed_forces_one_fluid_f32() {
     check_world::<f32>(PairMode::PairOnce, 1e-4, false, true);
     check_world::<f32>(PairMode::Gather, 1e-4, false, true);
     check_world::<f32>(PairMode::PairOnce, 1e-4, false, false);
     let world = moving_world(1.5, false);
-    for mode in [PairMode::PairOnce, PairMode::Gather] {
+    let levels = softsub::simd::vector_levels_for_test("listed_forces_one_fluid_f32");
+    for (mode, level) in [PairMode::PairOnce, PairMode::Gather]
+        .into_iter()
+        .flat_map(|m| levels.iter().map(move |l| (m, *l)))
+    {
         let opts = SolverOptions {
             pair_mode: mode,
             ..Default::default()
         };
         let mut fast = CpuSolver::<f32>::new(world.clone(), opts);
+        fast.set_level(level);
         for _ in 0..20 {
             fast.compute_forces_listed();
             // The same state and list through the scalar pass.
@@ -138,7 +143,7 @@ fn listed_forces_one_fluid_f32() {
                 let size = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt() + 1.0;
                 assert!(
                     err <= 1e-4 * size && a.iter().all(|x| x.is_finite()),
-                    "{mode:?}: particle {i}: {a:?} vs {b:?}"
+                    "{mode:?} at {level}: particle {i}: {a:?} vs {b:?}"
                 );
             }
             fast.integrate();
@@ -152,10 +157,11 @@ fn listed_forces_one_fluid_f64() {
 }
 
 /// One pair at a time (distances from 0, coincident, to beyond the cut-off, random
-/// velocities): the AVX-512 pass's force is bit for bit the scalar pass's, in both pair
-/// modes (a row's sum of one force is that force).
+/// velocities): the vector passes' force, at every level this machine runs, is bit for
+/// bit the scalar pass's, in both pair modes (a row's sum of one force is that force).
 #[test]
 fn one_pair_bit_for_bit_f32() {
+    let levels = softsub::simd::vector_levels_for_test("one_pair_bit_for_bit_f32");
     let mut rng = common::Rng(5);
     for k in 0..400 {
         let r = if k == 0 { 0.0 } else { rng.next() * 1.8 };
@@ -173,12 +179,16 @@ fn one_pair_bit_for_bit_f32() {
         for v in world.velocities.iter_mut() {
             *v = [rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5];
         }
-        for mode in [PairMode::PairOnce, PairMode::Gather] {
+        for (mode, level) in [PairMode::PairOnce, PairMode::Gather]
+            .into_iter()
+            .flat_map(|m| levels.iter().map(move |l| (m, *l)))
+        {
             let opts = SolverOptions {
                 pair_mode: mode,
                 ..Default::default()
             };
             let mut fast = CpuSolver::<f32>::new(world.clone(), opts);
+            fast.set_level(level);
             fast.compute_forces_listed();
             let mut scalar = fast.clone();
             scalar.set_simd(false);
@@ -188,7 +198,7 @@ fn one_pair_bit_for_bit_f32() {
                 assert_eq!(
                     x.to_bits(),
                     y.to_bits(),
-                    "{mode:?}, r = {r}: {f:?} vs {g:?}"
+                    "{mode:?} at {level}, r = {r}: {f:?} vs {g:?}"
                 );
             }
         }
@@ -218,14 +228,11 @@ fn integration_measures_the_rebuild_test_exactly() {
 }
 
 /// The cluster-pair pass is taken exactly where it applies: `f32`, pair-once, one
-/// fluid, the AVX-512 passes allowed, on a machine with AVX-512F; never with two
-/// fluids, `f64`, the gather mode or the AVX-512 passes off.
+/// fluid, a vector SIMD level; never with two fluids, `f64`, the gather mode or the
+/// scalar level.
 #[test]
 fn cluster_pass_where_it_applies() {
-    #[cfg(target_arch = "x86_64")]
-    let wide = std::arch::is_x86_feature_detected!("avx512f");
-    #[cfg(not(target_arch = "x86_64"))]
-    let wide = false;
+    let wide = softsub::simd::chosen() != softsub::simd::Level::Scalar;
     let one = moving_world(0.5, false);
     let two = moving_world(0.5, true);
     let opts = |mode| SolverOptions {
@@ -236,7 +243,7 @@ fn cluster_pass_where_it_applies() {
     assert_eq!(f32_one.clustered(), wide, "f32, one fluid, pair-once");
     let mut off = f32_one.clone();
     off.set_simd(false);
-    assert!(!off.clustered(), "AVX-512 passes off");
+    assert!(!off.clustered(), "vector kernels off");
     assert!(!CpuSolver::<f64>::new(one.clone(), opts(PairMode::PairOnce)).clustered());
     assert!(!CpuSolver::<f32>::new(one, opts(PairMode::Gather)).clustered());
     assert!(!CpuSolver::<f32>::new(two, opts(PairMode::PairOnce)).clustered());

@@ -19,6 +19,7 @@
 //! is the per-substep search's (only the order of summation differs).
 
 use crate::model::grid::{self, GridParams, NeighbourRanges};
+use crate::simd::{Kernel, Lanes, Level};
 use crate::world::World;
 use rayon::prelude::*;
 
@@ -64,8 +65,9 @@ impl NeighbourList {
     /// starts, [`grid::CountingSort::starts`]): for each particle `i`, every `j` (with
     /// `half`, only `j > i`: each unordered pair once) lying strictly within `radius`
     /// (length) of it for which `keep(i, j)` (a rule in force). Rows are built in
-    /// parallel chunks, a wave of chunks at a time appended to the list; the distance tests run 16 at a time with
-    /// AVX-512 where the machine has it (the same `f32` operations, so the same list).
+    /// parallel chunks, a wave of chunks at a time appended to the list; the distance
+    /// tests run `LANES` at a time at `level` ([`crate::simd`]; the same `f32`
+    /// operations at every level, so the same list).
     #[allow(clippy::too_many_arguments)] // the grid, its sort and the particles: one value each
     pub fn build(
         &mut self,
@@ -75,62 +77,33 @@ impl NeighbourList {
         radius: f64,
         half: bool,
         keep: impl Fn(usize, usize) -> bool + Sync,
+        level: Level,
     ) {
         let n = positions.len();
-        #[cfg(target_arch = "x86_64")]
-        let wide = std::arch::is_x86_feature_detected!("avx512f");
-        let r2 = (radius * radius) as f32;
         let chunks = n.div_ceil(BUILD_CHUNK);
         let scan = |c: usize| {
-            let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(n));
-            let mut cache = NeighbourRanges::empty();
-            let mut list = Vec::with_capacity((hi - lo) * 32);
-            let mut counts = Vec::with_capacity(hi - lo);
-            for i in lo..hi {
-                let p = positions[i];
-                let before = list.len();
-                // Branch-free: every candidate is written, the count advances on a hit.
-                let mut visit = |s: usize, e: usize| {
-                    let at = list.len();
-                    list.resize(at + (e - s) + 16, 0);
-                    let out = &mut list[at..];
-                    #[cfg(target_arch = "x86_64")]
-                    if wide {
-                        // SAFETY: AVX-512F detected; s..e within positions; out has
-                        // e - s + 16 places.
-                        let m = unsafe { wide_scan(positions, p, s, e, i, r2, out) };
-                        list.truncate(at + m);
-                        return;
-                    }
+            let chunk = ScanChunk {
+                grid,
+                starts,
+                positions,
+                r2: (radius * radius) as f32,
+                half,
+                keep: &keep,
+                lo: c * BUILD_CHUNK,
+                hi: ((c + 1) * BUILD_CHUNK).min(n),
+            };
+            crate::simd::dispatch(level, chunk).unwrap_or_else(|| {
+                chunk.rows(|p, s, e, i, out| {
                     let mut m = 0;
                     for (j, q) in positions.iter().enumerate().take(e).skip(s) {
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                         out[m] = j as u32;
-                        m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 && j != i) as usize;
+                        m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < chunk.r2 && j != i)
+                            as usize;
                     }
-                    list.truncate(at + m);
-                };
-                let cell = grid.cell_of(p);
-                if half {
-                    grid::for_each_candidate_range::<true>(
-                        grid, starts, &mut cache, i, cell, &mut visit,
-                    );
-                } else {
-                    grid::for_each_candidate_range::<false>(
-                        grid, starts, &mut cache, i, cell, &mut visit,
-                    );
-                }
-                // The rule test on the hits only (a few of the candidates).
-                let mut m = before;
-                for k in before..list.len() {
-                    let j = list[k];
-                    list[m] = j;
-                    m += keep(i, j as usize) as usize;
-                }
-                list.truncate(m);
-                counts.push((list.len() - before) as u32);
-            }
-            (list, counts)
+                    m
+                })
+            })
         };
         self.half = half;
         self.offsets.clear();
@@ -194,69 +167,136 @@ impl NeighbourList {
     }
 }
 
-/// The build's distance tests over sorted places `s..e` against `p` (the particle at
-/// place `i`, skipped), 16 at a time: the places within `r2` (length²) are written to
-/// `out` in order (compress-store); returns how many. Each lane computes
-/// `(dx² + dy²) + dz² < r2` as the scalar loop does.
-///
-/// # Safety
-/// The machine has AVX-512F; `s <= e <= positions.len()`; `out.len() >= e - s + 16`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn wide_scan(
-    positions: &[[f32; 3]],
-    p: [f32; 3],
-    s: usize,
-    e: usize,
-    i: usize,
+/// One parallel chunk of [`NeighbourList::build`]: the rows of particles `lo..hi`
+/// (their candidates, concatenated, and each row's count).
+struct ScanChunk<'a, K> {
+    grid: &'a GridParams,
+    starts: &'a [u32],
+    positions: &'a [[f32; 3]],
+    /// The list's radius squared (length²).
     r2: f32,
-    out: &mut [u32],
-) -> usize {
-    use std::arch::x86_64::*;
-    debug_assert!(s <= e && e <= positions.len() && out.len() >= e - s + 16);
-    let base = positions.as_ptr() as *const f32;
-    let (px, py, pz) = (
-        _mm512_set1_ps(p[0]),
-        _mm512_set1_ps(p[1]),
-        _mm512_set1_ps(p[2]),
-    );
-    let rr = _mm512_set1_ps(r2);
-    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    let me = _mm512_set1_epi32(i as i32);
-    let mut m = 0usize;
-    let mut j0 = s;
-    while j0 < e {
-        let len = (e - j0).min(16);
-        let live: __mmask16 = ((1u32 << len) - 1) as u16;
-        let j = _mm512_add_epi32(_mm512_set1_epi32(j0 as i32), lane);
-        let j3 = _mm512_add_epi32(j, _mm512_slli_epi32::<1>(j));
-        let zero = _mm512_setzero_ps();
-        // SAFETY: the live lanes are places below e <= positions.len().
-        let (x, y, z) = unsafe {
-            (
-                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base),
-                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(1)),
-                _mm512_mask_i32gather_ps::<4>(zero, live, j3, base.add(2)),
-            )
-        };
-        let (dx, dy, dz) = (
-            _mm512_sub_ps(x, px),
-            _mm512_sub_ps(y, py),
-            _mm512_sub_ps(z, pz),
-        );
-        let d2 = _mm512_add_ps(
-            _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
-            _mm512_mul_ps(dz, dz),
-        );
-        let hit = live & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d2, rr) & _mm512_cmpneq_epi32_mask(j, me);
-        // SAFETY: at most 16 stores from out[m], and m + 16 <= (j0 - s) + 16 <= out.len().
-        unsafe {
-            _mm512_mask_compressstoreu_epi32(out.as_mut_ptr().add(m) as *mut i32, hit, j);
-        }
-        m += hit.count_ones() as usize;
-        j0 += 16;
+    half: bool,
+    keep: &'a K,
+    lo: usize,
+    hi: usize,
+}
+
+impl<K> Clone for ScanChunk<'_, K> {
+    fn clone(&self) -> Self {
+        *self
     }
-    m
+}
+impl<K> Copy for ScanChunk<'_, K> {}
+
+impl<K: Fn(usize, usize) -> bool> ScanChunk<'_, K> {
+    /// The rows, `range(p, s, e, i, out)` writing the places of `s..e` strictly within
+    /// the radius of `p` (the particle at place `i`, skipped) to `out` in order and
+    /// returning how many (`out` holds `e - s + 16` places).
+    #[inline(always)]
+    fn rows(
+        &self,
+        mut range: impl FnMut([f32; 3], usize, usize, usize, &mut [u32]) -> usize,
+    ) -> (Vec<u32>, Vec<u32>) {
+        let (lo, hi) = (self.lo, self.hi);
+        let mut cache = NeighbourRanges::empty();
+        let mut list = Vec::with_capacity((hi - lo) * 32);
+        let mut counts = Vec::with_capacity(hi - lo);
+        for i in lo..hi {
+            let p = self.positions[i];
+            let before = list.len();
+            // Branch-free: every candidate is written, the count advances on a hit.
+            let mut visit = |s: usize, e: usize| {
+                let at = list.len();
+                list.resize(at + (e - s) + 16, 0);
+                let m = range(p, s, e, i, &mut list[at..]);
+                list.truncate(at + m);
+            };
+            let cell = self.grid.cell_of(p);
+            if self.half {
+                grid::for_each_candidate_range::<true>(
+                    self.grid,
+                    self.starts,
+                    &mut cache,
+                    i,
+                    cell,
+                    &mut visit,
+                );
+            } else {
+                grid::for_each_candidate_range::<false>(
+                    self.grid,
+                    self.starts,
+                    &mut cache,
+                    i,
+                    cell,
+                    &mut visit,
+                );
+            }
+            // The rule test on the hits only (a few of the candidates).
+            let mut m = before;
+            for k in before..list.len() {
+                let j = list[k];
+                list[m] = j;
+                m += (self.keep)(i, j as usize) as usize;
+            }
+            list.truncate(m);
+            counts.push((list.len() - before) as u32);
+        }
+        (list, counts)
+    }
+}
+
+impl<K: Fn(usize, usize) -> bool> Kernel for ScanChunk<'_, K> {
+    type Output = (Vec<u32>, Vec<u32>);
+
+    /// The distance tests `LANES` places at a time: each lane computes
+    /// `(dx² + dy²) + dz² < r2` as the scalar loop does.
+    #[inline(always)]
+    fn run<S: Lanes>(self, s: S) -> Self::Output {
+        let w = S::LEVEL.lanes();
+        let positions = self.positions;
+        let base = positions.as_ptr() as *const f32;
+        let rr = s.splat_f32s(self.r2);
+        let (iota, three) = (s.iota(), s.splat_u32s(3));
+        self.rows(
+            #[inline(always)]
+            |p, a, e, i, out| {
+                assert!(a <= e && e <= positions.len() && out.len() >= e - a + 16);
+                let own = p.map(|x| s.splat_f32s(x));
+                let mut m = 0usize;
+                let mut j0 = a;
+                while j0 < e {
+                    let len = (e - j0).min(w);
+                    let live = (1u64 << len) - 1;
+                    let j = s.add_u32s(s.splat_u32s(j0 as u32), iota);
+                    let j3 = s.mul_u32s(j, three);
+                    let mask = s.mask_of(live);
+                    // SAFETY: the live lanes are places below e <= positions.len().
+                    let d = unsafe {
+                        [
+                            s.sub_f32s(s.gather(base, j3, mask), own[0]),
+                            s.sub_f32s(s.gather(base.add(1), j3, mask), own[1]),
+                            s.sub_f32s(s.gather(base.add(2), j3, mask), own[2]),
+                        ]
+                    };
+                    let d2 = s.add_f32s(
+                        s.add_f32s(s.mul_f32s(d[0], d[0]), s.mul_f32s(d[1], d[1])),
+                        s.mul_f32s(d[2], d[2]),
+                    );
+                    let mut hit = live & s.bits(s.less_than_f32s(d2, rr));
+                    if (j0..j0 + len).contains(&i) {
+                        hit &= !(1u64 << (i - j0));
+                    }
+                    while hit != 0 {
+                        out[m] = (j0 + hit.trailing_zeros() as usize) as u32;
+                        m += 1;
+                        hit &= hit - 1;
+                    }
+                    j0 += w;
+                }
+                m
+            },
+        )
+    }
 }
 
 /// The largest squared displacement (length²) between `now` and `then` (same order);

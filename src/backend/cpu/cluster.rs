@@ -1,12 +1,13 @@
-//! Cluster pairs: the CPU's pair-once force pass in `f32` with AVX-512 over groups of
-//! up to four consecutive sorted particles of one list-grid bucket (GROMACS's "4×4"
-//! scheme). One 16-lane vector holds every pair of an i-cluster and a j-cluster (lane
-//! `4 a + b`: particles `a` and `b`). Each substep packs the state into a 64-byte
-//! [`Block`] a cluster, `[x0..x3, y0..y3, z0..z3]`, so a j-cluster's coordinates come
-//! in three broadcast loads (no gathers: only the table samples are gathered), and its
-//! `-f` goes back in one read-modify-write of its block; the forces are unpacked into
-//! the solver's order at the end. Each lane's force is `simd::Pair::force`, bit for bit the
-//! scalar pass's; coincident pairs (distance 0) take a scalar pass of their own.
+//! Cluster pairs: the CPU's pair-once force pass in `f32` with the vector kernels
+//! ([`crate::simd`]) over groups of up to four consecutive sorted particles of one
+//! list-grid bucket (GROMACS's "4×4" scheme). A cluster pair's 16 pairs (lane
+//! `4 a + b`: particles `a` and `b`) take one vector with AVX-512, two with AVX2, four
+//! with NEON. Each substep packs the state into a 64-byte [`Block`] a cluster,
+//! `[x0..x3, y0..y3, z0..z3]`, so a j-cluster's coordinates come in three broadcast
+//! loads (no gathers: only the table samples are gathered), and its `-f` goes back in
+//! one read-modify-write of its block; the forces are unpacked into the solver's order
+//! at the end. Each lane's force is [`VPair::force`], bit for bit the scalar pass's;
+//! coincident pairs (distance 0) take a scalar pass of their own.
 //!
 //! The price: about a fifth of a cluster pair's 16 lanes are within the cut-off (the
 //! lattice of `benches/lattice-100k.scene`: 12.8 listed cluster pairs a cluster against
@@ -24,8 +25,11 @@
 //! the particle list ([`crate::backend::verlet`]) would hold; each substep tests every
 //! lane against the cut-off.
 
+use super::vector::{VPair, add3, any, norm_dot, sub3};
 use crate::backend::verlet;
+use crate::model::forces::PairRule;
 use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
+use crate::simd::{Kernel, Lanes, Level};
 use crate::world::World;
 use rayon::prelude::*;
 
@@ -115,6 +119,18 @@ impl Block {
     fn record(&self, a: usize) -> [f32; 3] {
         [self.0[a], self.0[4 + a], self.0[8 + a]]
     }
+
+    /// Component `c`'s four values.
+    #[inline(always)]
+    fn row(&self, c: usize) -> &[f32; 4] {
+        &bytemuck::cast_ref::<[f32; 16], [[f32; 4]; 4]>(&self.0)[c]
+    }
+
+    /// The four components' rows (the last is padding).
+    #[inline(always)]
+    fn rows_mut(&mut self) -> &mut [[f32; 4]; 4] {
+        bytemuck::cast_mut(&mut self.0)
+    }
 }
 
 impl ClusterList {
@@ -164,12 +180,15 @@ impl ClusterList {
     /// (`bucket_starts`: the sort's, [`grid::CountingSort::starts`]; cells at least
     /// `radius`), and lists, for each, every cluster `J ≥ I` holding a particle strictly
     /// within `radius` (length) of one of its own (within one cluster, `j > i`).
+    /// The distance tests run at `level` (the same `f32` operations at every level, so
+    /// the same list).
     pub fn build(
         &mut self,
         grid: &GridParams,
         bucket_starts: &[u32],
         positions: &[[f32; 3]],
         radius: f64,
+        level: Level,
     ) {
         let cluster_at = self.form(bucket_starts, positions.len());
         let count = self.clusters();
@@ -182,23 +201,25 @@ impl ClusterList {
             .into_par_iter()
             .map(|c| {
                 let (lo, hi) = (c * BUILD_CHUNK, ((c + 1) * BUILD_CHUNK).min(count));
-                let mut cache = NeighbourRanges::empty();
-                let mut candidates = Vec::with_capacity(128);
-                let mut lens = Vec::with_capacity(hi - lo);
-                let mut partners = Vec::with_capacity((hi - lo) * 16);
                 let near = Near {
                     grid,
                     bucket_starts,
                     positions,
                     cluster_at,
                 };
-                for i in lo..hi {
-                    this.candidates(&near, i, &mut cache, &mut candidates);
-                    let before = partners.len();
-                    near_clusters(packed, &this.starts, i, &candidates, r2, &mut partners);
-                    lens.push((partners.len() - before) as u32);
-                }
-                (lens, partners)
+                let rows = BuildRows {
+                    list: this,
+                    near: &near,
+                    packed,
+                    lo,
+                    hi,
+                    r2,
+                };
+                crate::simd::dispatch(level, rows.clone()).unwrap_or_else(|| {
+                    rows.each(|i, candidates, partners| {
+                        near_clusters(packed, &this.starts, i, candidates, r2, partners)
+                    })
+                })
             })
             .collect();
         self.packed_pos = own;
@@ -281,23 +302,15 @@ impl ClusterList {
 }
 
 /// Packs `src` (one record a sorted place) into `out`, a [`Block`] a cluster of
-/// `starts` (padding lanes 0); with AVX-512 where the machine has it.
+/// `starts` (padding lanes 0).
 fn pack(starts: &[u32], src: &[[f32; 3]], out: &mut Vec<Block>) {
     let c = starts.len().saturating_sub(1);
     assert!(starts.last().is_none_or(|&e| e as usize == src.len()));
     out.resize(c, Block::default());
-    #[cfg(target_arch = "x86_64")]
-    let wide = std::arch::is_x86_feature_detected!("avx512f");
     out.par_chunks_mut(PACK_CHUNK)
         .enumerate()
         .for_each(|(k, blocks)| {
             let lo = k * PACK_CHUNK;
-            #[cfg(target_arch = "x86_64")]
-            if wide {
-                // SAFETY: AVX-512F detected; the clusters lie inside `src` (asserted).
-                unsafe { wide::pack_chunk(starts, src, lo, blocks) };
-                return;
-            }
             for (l, b) in blocks.iter_mut().enumerate() {
                 let (s, e) = (starts[lo + l] as usize, starts[lo + l + 1] as usize);
                 let mut v = [0f32; 16];
@@ -309,9 +322,76 @@ fn pack(starts: &[u32], src: &[[f32; 3]], out: &mut Vec<Block>) {
         });
 }
 
+/// Lanes `l = 4 a + b` with `b > a`: the pairs within one cluster, each once.
+const WITHIN: u16 = 0b0000_1000_1100_1110;
+
+/// The lanes `4 a + b` of an i-cluster of `ni` particles against a j-cluster of `nj`
+/// (`a < ni`, `b < nj`); within one cluster (`same`) only `b > a`.
+#[inline(always)]
+fn pair_lanes(ni: usize, nj: usize, same: bool) -> u16 {
+    let m = ((1u32 << (4 * ni)) - 1) as u16 & (((1u32 << nj) - 1) * 0x1111) as u16;
+    if same { m & WITHIN } else { m }
+}
+
+/// Vectors of `LANES` lanes a cluster pair's 16 lanes take (1, 2 or 4).
+#[inline(always)]
+fn vectors<S: Lanes>() -> usize {
+    let w = S::LEVEL.lanes();
+    assert!((4..=16).contains(&w) && 16 % w == 0, "{w} lanes");
+    16 / w
+}
+
+/// The masks of [`pair_lanes`] for every cluster length and `same`, split into the
+/// pair's vectors: `[ni - 1][nj - 1][same][vector]`.
+type LaneMasks<M> = [[[[M; 4]; 2]; 4]; 4];
+
+#[inline(always)]
+fn lane_masks<S: Lanes>(s: S) -> LaneMasks<S::m32s> {
+    let w = S::LEVEL.lanes();
+    let mut out = [[[[s.mask_of(0); 4]; 2]; 4]; 4];
+    for (ni, by_j) in out.iter_mut().enumerate() {
+        for (nj, by_same) in by_j.iter_mut().enumerate() {
+            for (same, by_v) in by_same.iter_mut().enumerate() {
+                let bits = pair_lanes(ni + 1, nj + 1, same == 1) as u64;
+                for (v, m) in by_v.iter_mut().enumerate().take(vectors::<S>()) {
+                    *m = s.mask_of((bits >> (v * w)) & ((1u64 << w) - 1));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The i side of a cluster pair from a packed block, vector by vector: lane `l` of
+/// vector `v` holds particle `(LANES v + l) / 4`'s `[x, y, z]`.
+#[inline(always)]
+fn i_rows<S: Lanes>(s: S, block: &Block) -> [[S::f32s; 3]; 4] {
+    let w = S::LEVEL.lanes();
+    let mut rows = [[0f32; 16]; 3];
+    for (c, row) in rows.iter_mut().enumerate() {
+        for (g, x) in row.iter_mut().enumerate() {
+            *x = block.0[4 * c + g / 4];
+        }
+    }
+    let zero = s.splat_f32s(0.0);
+    let mut out = [[zero; 3]; 4];
+    for (v, o) in out.iter_mut().enumerate().take(vectors::<S>()) {
+        // SAFETY: LANES (v + 1) <= 16 floats of each row.
+        *o = [0, 1, 2].map(|c| unsafe { s.load(rows[c].as_ptr().add(v * w)) });
+    }
+    out
+}
+
+/// The j side of a cluster pair from a packed block: lane `l` holds particle `l % 4`'s
+/// `[x, y, z]`.
+#[inline(always)]
+fn j_rows<S: Lanes>(s: S, block: &Block) -> [S::f32s; 3] {
+    [0, 1, 2].map(|c| s.tile4(block.row(c)))
+}
+
 /// Pushes onto `partners` each cluster of `candidates` holding a particle strictly
 /// within `r2` (length²) of one of cluster `i`'s (within `i` itself, `j > i`), from the
-/// packed positions; 16 pairs at a time with AVX-512 where the machine has it.
+/// packed positions: the scalar test.
 fn near_clusters(
     packed: &[Block],
     starts: &[u32],
@@ -320,12 +400,6 @@ fn near_clusters(
     r2: f32,
     partners: &mut Vec<u32>,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: AVX-512F detected; candidates are clusters of `packed`.
-        unsafe { wide::near_clusters_wide(packed, starts, i, candidates, r2, partners) };
-        return;
-    }
     let len = |k: usize| len_of(starts, k);
     let at = |k: usize, a: usize| packed[k].record(a);
     for &j in candidates {
@@ -345,407 +419,331 @@ fn near_clusters(
     }
 }
 
-/// The AVX-512 half of the pass (x86-64): the pass itself, packing and unpacking, the
-/// build's 16-pair distance test.
-#[cfg(target_arch = "x86_64")]
-mod wide {
-    use super::super::simd::{Pair, norm2};
-    use super::{Block, ClusterList, PACK_CHUNK, len_of, pack};
-    use rayon::prelude::*;
-    use std::arch::x86_64::*;
-
-    impl ClusterList {
-        /// The forces on every place into `acc` (sorted order, mass·length/time²): packs
-        /// the state ([`Self::pack`]), runs `parts` shares of the i-clusters in parallel,
-        /// each into its own packed forces ([`Self::run`]), and sums those in part order
-        /// ([`Self::unpack_sum`]).
-        ///
-        /// # Safety
-        /// The machine has AVX-512F.
-        #[allow(clippy::too_many_arguments)] // the state, the rule, the split: one value each
-        pub(in crate::backend::cpu) unsafe fn forces<const VISC: bool, const DAMP: bool>(
-            &mut self,
-            pos: &[[f32; 3]],
-            vel: &[[f32; 3]],
-            id: &[u32],
-            pair: &Pair<'_>,
-            parts: usize,
-            acc: &mut [[f32; 3]],
-        ) {
-            self.pack(pos, vel);
-            let mut out = std::mem::take(&mut self.parts);
-            out.resize_with(parts.max(1), Vec::new);
-            let c = self.clusters();
-            let k = out.len();
-            out.par_iter_mut().enumerate().for_each(|(t, out)| {
-                // SAFETY: the caller's.
-                unsafe { self.run::<VISC, DAMP>(id, pair, t * c / k, (t + 1) * c / k, out) }
-            });
-            // SAFETY: the caller's.
-            unsafe { self.unpack_sum(&out, acc) };
-            self.parts = out;
+/// [`near_clusters`] with vectors: a cluster pair's 16 distances in one to four
+/// vectors, the same `f32` operations lane by lane.
+#[inline(always)]
+fn near_clusters_vec<S: Lanes>(
+    s: S,
+    masks: &LaneMasks<S::m32s>,
+    packed: &[Block],
+    starts: &[u32],
+    i: usize,
+    candidates: &[u32],
+    r2: f32,
+    partners: &mut Vec<u32>,
+) {
+    let bound = s.splat_f32s(r2);
+    let p = i_rows(s, &packed[i]);
+    let ni = len_of(starts, i);
+    for &j in candidates {
+        let j = j as usize;
+        let m = &masks[ni - 1][len_of(starts, j) - 1][(j == i) as usize];
+        let q = j_rows(s, &packed[j]);
+        let near = (0..vectors::<S>()).any(|v| {
+            let d = sub3(s, q, p[v]);
+            any(s, s.and_m32s(m[v], s.less_than_f32s(norm_dot(s, d, d), bound)))
+        });
+        if near {
+            partners.push(j as u32);
         }
+    }
+}
 
-        /// Packs the state (sorted order) into [`Block`]s, one a cluster, for
-        /// [`Self::run`] ([`pack`]).
-        fn pack(&mut self, pos: &[[f32; 3]], vel: &[[f32; 3]]) {
-            pack(&self.starts, pos, &mut self.packed_pos);
-            pack(&self.starts, vel, &mut self.packed_vel);
+/// The build's rows of i-clusters `lo..hi`: each one's partners' count and the
+/// partners, in order.
+#[derive(Clone, Copy)]
+struct BuildRows<'a> {
+    list: &'a ClusterList,
+    near: &'a Near<'a>,
+    packed: &'a [Block],
+    lo: usize,
+    hi: usize,
+    r2: f32,
+}
+
+impl BuildRows<'_> {
+    /// The rows, `test(i, candidates, partners)` pushing cluster `i`'s partners among
+    /// its candidates.
+    #[inline(always)]
+    fn each(&self, mut test: impl FnMut(usize, &[u32], &mut Vec<u32>)) -> (Vec<u32>, Vec<u32>) {
+        let (lo, hi) = (self.lo, self.hi);
+        let mut cache = NeighbourRanges::empty();
+        let mut candidates = Vec::with_capacity(128);
+        let mut lens = Vec::with_capacity(hi - lo);
+        let mut partners = Vec::with_capacity((hi - lo) * 16);
+        for i in lo..hi {
+            self.list
+                .candidates(self.near, i, &mut cache, &mut candidates);
+            let before = partners.len();
+            test(i, &candidates, &mut partners);
+            lens.push((partners.len() - before) as u32);
         }
+        (lens, partners)
+    }
+}
 
-        /// The packed forces of every part summed (in part order) and unpacked into `acc`
-        /// (sorted order, one per place).
-        ///
-        /// # Safety
-        /// The machine has AVX-512F.
-        #[target_feature(enable = "avx512f")]
-        unsafe fn unpack_sum(&self, parts: &[Vec<Block>], acc: &mut [[f32; 3]]) {
-            let starts = &self.starts;
-            let c = self.clusters();
-            assert!(acc.len() == starts[c] as usize && parts.iter().all(|p| p.len() == c));
-            // The places of each chunk of clusters, in order.
-            let mut rest = acc;
-            let mut pieces = Vec::with_capacity(c.div_ceil(PACK_CHUNK));
-            for k in 0..c.div_ceil(PACK_CHUNK) {
-                let (lo, hi) = (k * PACK_CHUNK, ((k + 1) * PACK_CHUNK).min(c));
-                let len = (starts[hi] - starts[lo]) as usize;
-                let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
-                rest = tail;
-                pieces.push((lo, hi, piece));
-            }
-            pieces.into_par_iter().for_each(|(lo, hi, piece)| {
-                // SAFETY: AVX-512F (the caller's); each cluster's 3 n floats of `piece`.
-                unsafe { unpack_chunk(starts, parts, lo, hi, piece) }
-            });
-        }
+impl Kernel for BuildRows<'_> {
+    type Output = (Vec<u32>, Vec<u32>);
 
-        /// Pair-once over the i-clusters `lo..hi` of the packed state ([`Self::pack`]):
-        /// `+f` of each pair into `out[I]`, `-f` into `out[J]` (`out`: a [`Block`] a
-        /// cluster, zeroed here first; mass·length/time²). `id`: the particle ids (sorted
-        /// order), for coincident pairs.
-        ///
-        /// # Safety
-        /// The machine has AVX-512F.
-        #[target_feature(enable = "avx512f")]
-        unsafe fn run<const VISC: bool, const DAMP: bool>(
-            &self,
-            id: &[u32],
-            pair: &Pair<'_>,
-            lo: usize,
-            hi: usize,
-            out: &mut Vec<Block>,
-        ) {
-            let c = self.clusters();
-            // What keeps every load and store below in bounds: one block a cluster, partners
-            // are clusters (built so), the clusters cover the id array.
-            assert!(
-                self.packed_pos.len() == c
-                    && self.packed_vel.len() == c
-                    && self.offsets.len() == c + 1
-                    && self.starts.last().map(|&e| e as usize) == Some(id.len())
-                    && hi <= c
-                    && lo <= hi
-            );
-            out.clear();
-            out.resize(c, Block::default());
-            let pos = self.packed_pos.as_ptr() as *const f32;
-            let vel = self.packed_vel.as_ptr() as *const f32;
-            let dst = out.as_mut_ptr() as *mut f32;
-            let zero = _mm512_setzero_ps();
-            // The i side's sums (each 128-bit group's lanes alike) into [x0..x3, y0..y3, z0..z3].
-            let i_xy = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
-            let i_z = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 16, 20, 24, 28, 0, 0, 0, 0);
-            const RECORD: __mmask16 = 0x0FFF;
-            let mut coincident = false;
-            for ci in lo..hi {
-                let ni = self.cluster_len(ci);
-                // SAFETY: block ci < c of the packed state.
-                let (p, v) = unsafe { (i_rows(pos.add(16 * ci)), i_rows(vel.add(16 * ci))) };
-                let mut acc = [zero; 3];
-                let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
-                for &cj in &self.partners[s..e] {
-                    let cj = cj as usize;
-                    let nj = self.cluster_len(cj);
-                    let m = pair_lanes(ni, nj, cj == ci);
-                    let (q, w) = (pos.wrapping_add(16 * cj), vel.wrapping_add(16 * cj));
-                    // SAFETY: block cj < c of the packed state.
-                    let d = unsafe { j_rows(q, p) };
-                    let r2 = norm2(d);
-                    let mk = pair.in_range(m, r2);
-                    if mk == 0 {
+    #[inline(always)]
+    fn run<S: Lanes>(self, s: S) -> Self::Output {
+        let masks = lane_masks(s);
+        let (packed, starts, r2) = (self.packed, &self.list.starts[..], self.r2);
+        self.each(
+            #[inline(always)]
+            |i, candidates, partners| {
+                near_clusters_vec(s, &masks, packed, starts, i, candidates, r2, partners)
+            },
+        )
+    }
+}
+
+/// What the cluster pass evaluates: the one rule of a one-entity scene (a sampled
+/// table in `tables`), the largest cut-off squared (length²), the SIMD level.
+pub struct Pass<'a> {
+    pub rule: &'a PairRule,
+    pub max_cutoff2: f32,
+    pub tables: &'a [f32],
+    pub level: Level,
+}
+
+/// Pair-once over the i-clusters `lo..hi` of the packed state: `+f` of each pair into
+/// `out[I]`, `-f` into `out[J]` (`out`: a [`Block`] a cluster, zeroed; mass·length/
+/// time²). Returns whether it met coincident pairs, which it leaves out (for
+/// [`ClusterList::coincident_pairs`]).
+struct RunPart<'a, const VISC: bool, const DAMP: bool> {
+    list: &'a ClusterList,
+    pass: &'a Pass<'a>,
+    lo: usize,
+    hi: usize,
+    out: &'a mut [Block],
+}
+
+impl<const VISC: bool, const DAMP: bool> Kernel for RunPart<'_, VISC, DAMP> {
+    type Output = bool;
+
+    #[inline(always)]
+    fn run<S: Lanes>(self, s: S) -> bool {
+        let (list, out) = (self.list, self.out);
+        let c = list.clusters();
+        // One block a cluster of each array; partners are clusters (built so).
+        assert!(
+            list.packed_pos.len() == c
+                && list.packed_vel.len() == c
+                && out.len() == c
+                && list.offsets.len() == c + 1
+                && self.hi <= c
+        );
+        let pair = VPair::new(s, self.pass.rule, self.pass.max_cutoff2, self.pass.tables);
+        let masks = lane_masks(s);
+        let nv = vectors::<S>();
+        let zero = s.splat_f32s(0.0);
+        let mut coincident = false;
+        for ci in self.lo..self.hi {
+            let ni = list.cluster_len(ci);
+            let p = i_rows(s, &list.packed_pos[ci]);
+            let vi = if VISC || DAMP {
+                i_rows(s, &list.packed_vel[ci])
+            } else {
+                [[zero; 3]; 4]
+            };
+            let mut acc = [[zero; 3]; 4];
+            let (a, e) = (list.offsets[ci] as usize, list.offsets[ci + 1] as usize);
+            for &cj in &list.partners[a..e] {
+                let cj = cj as usize;
+                let m = &masks[ni - 1][list.cluster_len(cj) - 1][(cj == ci) as usize];
+                let q = j_rows(s, &list.packed_pos[cj]);
+                let w = if VISC || DAMP {
+                    j_rows(s, &list.packed_vel[cj])
+                } else {
+                    [zero; 3]
+                };
+                let mut fj = [zero; 3];
+                let mut touched = false;
+                for v in 0..nv {
+                    let d = sub3(s, q, p[v]);
+                    let r2 = norm_dot(s, d, d);
+                    let mut mk = pair.in_range(m[v], r2);
+                    if !any(s, mk) {
                         continue;
                     }
                     let dv = if VISC || DAMP {
-                        // SAFETY: as the positions.
-                        unsafe { j_rows(w, v) }
+                        sub3(s, w, vi[v])
                     } else {
                         [zero; 3]
                     };
                     let (r, n) = pair.direction(d, r2);
                     // Coincident pairs (rare) are left to `coincident_pairs`.
                     let same = pair.coincident(mk, r2);
-                    coincident |= same != 0;
-                    // SAFETY: AVX-512F (this function's).
-                    let [x, y, z] = unsafe { pair.force::<VISC, DAMP>(mk & !same, r, n, dv) };
-                    acc = [
-                        _mm512_add_ps(acc[0], x),
-                        _mm512_add_ps(acc[1], y),
-                        _mm512_add_ps(acc[2], z),
-                    ];
-                    // -f into the j-cluster: each component summed over a (the four 128-bit
-                    // groups, (g0 + g2) + (g1 + g3)) into [Σx, Σy, Σz, _].
-                    let xy = _mm512_add_ps(
-                        _mm512_shuffle_f32x4::<0x44>(x, y),
-                        _mm512_shuffle_f32x4::<0xEE>(x, y),
-                    );
-                    let zz = _mm512_add_ps(z, _mm512_shuffle_f32x4::<0x4E>(z, z));
-                    let f = _mm512_add_ps(
-                        _mm512_shuffle_f32x4::<0x08>(xy, zz),
-                        _mm512_shuffle_f32x4::<0x5D>(xy, zz),
-                    );
-                    // SAFETY: block cj < c of `out` (64-byte aligned).
-                    unsafe {
-                        let at = dst.add(16 * cj);
-                        _mm512_mask_store_ps(at, RECORD, _mm512_sub_ps(_mm512_load_ps(at), f));
+                    if any(s, same) {
+                        coincident = true;
+                        mk = s.and_m32s(mk, s.not_m32s(same));
+                    }
+                    let f = pair.force::<VISC, DAMP>(mk, r, n, dv);
+                    acc[v] = add3(s, acc[v], f);
+                    fj = add3(s, fj, f);
+                    touched = true;
+                }
+                if touched {
+                    // -f into the j-cluster: each component summed over a.
+                    let rows = out[cj].rows_mut();
+                    for (row, f) in rows.iter_mut().zip(fj) {
+                        s.add_groups4(row, s.neg_f32s(f));
                     }
                 }
-                // +f into the i-cluster: the sums over b (within each 128-bit group).
-                let [x, y, z] = acc.map(|x| {
-                    let x = _mm512_add_ps(x, _mm512_permute_ps::<0xB1>(x));
-                    _mm512_add_ps(x, _mm512_permute_ps::<0x4E>(x))
-                });
-                let f = _mm512_permutex2var_ps(_mm512_permutex2var_ps(x, i_xy, y), i_z, z);
-                // SAFETY: block ci < c of `out`.
-                unsafe {
-                    let at = dst.add(16 * ci);
-                    _mm512_mask_store_ps(at, RECORD, _mm512_add_ps(_mm512_load_ps(at), f));
+            }
+            // +f into the i-cluster: the sums over b of each particle a.
+            let mut sums = [[0f32; 16]; 3];
+            for (v, acc) in acc.iter().enumerate().take(nv) {
+                for (c, sum) in sums.iter_mut().enumerate() {
+                    // SAFETY: LANES (v + 1) <= 16 floats.
+                    unsafe { s.store(sum.as_mut_ptr().add(v * S::LEVEL.lanes()), acc[c]) };
                 }
             }
-            if coincident {
-                self.coincident_pairs::<VISC, DAMP>(id, pair, lo, hi, out);
+            let block = &mut out[ci].0;
+            for a in 0..ni {
+                for (c, g) in sums.iter().enumerate() {
+                    let g = &g[4 * a..4 * a + 4];
+                    block[4 * c + a] += (g[0] + g[1]) + (g[2] + g[3]);
+                }
             }
         }
+        coincident
+    }
+}
 
-        /// The pairs of `run`'s range lying on top of each other (within the cut-off at
-        /// distance 0), which it leaves out: their force along the direction their ids
-        /// give ([`super::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
-        #[cold]
-        #[inline(never)]
-        fn coincident_pairs<const VISC: bool, const DAMP: bool>(
-            &self,
-            id: &[u32],
-            pair: &Pair<'_>,
-            lo: usize,
-            hi: usize,
-            out: &mut [Block],
-        ) {
-            let rule = &pair.rule;
-            let tables = pair.tables();
+impl ClusterList {
+    /// The forces on every place into `acc` (sorted order, mass·length/time²) at the
+    /// pass's SIMD level (a vector level this machine runs): packs the state
+    /// ([`Self::pack`]), runs `parts` shares of the i-clusters in parallel, each into
+    /// its own packed forces ([`RunPart`]), and sums those in part order
+    /// ([`Self::unpack_sum`]).
+    pub(in crate::backend::cpu) fn forces<const VISC: bool, const DAMP: bool>(
+        &mut self,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        id: &[u32],
+        pass: &Pass<'_>,
+        parts: usize,
+        acc: &mut [[f32; 3]],
+    ) {
+        self.pack(pos, vel);
+        let mut out = std::mem::take(&mut self.parts);
+        out.resize_with(parts.max(1), Vec::new);
+        let c = self.clusters();
+        let k = out.len();
+        let this = &*self;
+        out.par_iter_mut().enumerate().for_each(|(t, out)| {
+            let (lo, hi) = (t * c / k, (t + 1) * c / k);
+            out.clear();
+            out.resize(c, Block::default());
+            let part = RunPart::<VISC, DAMP> {
+                list: this,
+                pass,
+                lo,
+                hi,
+                out,
+            };
+            let coincident = crate::simd::dispatch(pass.level, part)
+                .expect("the cluster pass runs at a vector level this machine has");
+            if coincident {
+                this.coincident_pairs::<VISC, DAMP>(id, pass, lo, hi, out);
+            }
+        });
+        self.unpack_sum(&out, acc);
+        self.parts = out;
+    }
+
+    /// Packs the state (sorted order) into [`Block`]s, one a cluster ([`pack`]).
+    fn pack(&mut self, pos: &[[f32; 3]], vel: &[[f32; 3]]) {
+        pack(&self.starts, pos, &mut self.packed_pos);
+        pack(&self.starts, vel, &mut self.packed_vel);
+    }
+
+    /// The packed forces of every part summed (in part order) and unpacked into `acc`
+    /// (sorted order, one per place).
+    fn unpack_sum(&self, parts: &[Vec<Block>], acc: &mut [[f32; 3]]) {
+        let starts = &self.starts;
+        let c = self.clusters();
+        assert!(acc.len() == starts[c] as usize && parts.iter().all(|p| p.len() == c));
+        // The places of each chunk of clusters, in order.
+        let mut rest = acc;
+        let mut pieces = Vec::with_capacity(c.div_ceil(PACK_CHUNK));
+        for k in 0..c.div_ceil(PACK_CHUNK) {
+            let (lo, hi) = (k * PACK_CHUNK, ((k + 1) * PACK_CHUNK).min(c));
+            let len = (starts[hi] - starts[lo]) as usize;
+            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
+            rest = tail;
+            pieces.push((lo, hi, piece));
+        }
+        pieces.into_par_iter().for_each(|(lo, hi, piece)| {
+            let base = starts[lo] as usize;
             for ci in lo..hi {
-                let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
-                let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
-                for &cj in &self.partners[s..e] {
-                    let cj = cj as usize;
-                    let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
-                    for a in 0..ni {
-                        for b in 0..nj {
-                            if cj == ci && b <= a {
-                                continue;
-                            }
-                            let (p, q) =
-                                (self.packed_pos[ci].record(a), self.packed_pos[cj].record(b));
-                            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            // Distance 0 (not NaN), within a positive cut-off.
-                            if r2 != 0.0 || rule.cutoff2 <= 0.0 {
-                                continue;
-                            }
-                            let (v, w) =
-                                (self.packed_vel[ci].record(a), self.packed_vel[cj].record(b));
-                            let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
-                            let f = super::super::pair_force::<f32, VISC, DAMP>(
-                                d,
-                                r2,
-                                dv,
-                                rule,
-                                || (id[si + a], id[sj + b]),
-                                tables,
-                                &[],
-                                false,
-                            );
-                            for (c, f) in f.iter().enumerate() {
-                                out[ci].0[4 * c + a] += f;
-                                out[cj].0[4 * c + b] -= f;
-                            }
+                let mut f = parts[0][ci].0;
+                for p in &parts[1..] {
+                    for (x, y) in f.iter_mut().zip(&p[ci].0) {
+                        *x += y;
+                    }
+                }
+                let s = starts[ci] as usize - base;
+                for (a, r) in piece[s..s + len_of(starts, ci)].iter_mut().enumerate() {
+                    *r = [f[a], f[4 + a], f[8 + a]];
+                }
+            }
+        });
+    }
+
+    /// The pairs of a [`RunPart`]'s range lying on top of each other (within the
+    /// cut-off at distance 0), which it leaves out: their force along the direction
+    /// their ids give ([`super::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
+    #[cold]
+    #[inline(never)]
+    fn coincident_pairs<const VISC: bool, const DAMP: bool>(
+        &self,
+        id: &[u32],
+        pass: &Pass<'_>,
+        lo: usize,
+        hi: usize,
+        out: &mut [Block],
+    ) {
+        let (rule, tables) = (pass.rule, pass.tables);
+        for ci in lo..hi {
+            let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
+            let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
+            for &cj in &self.partners[s..e] {
+                let cj = cj as usize;
+                let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
+                for a in 0..ni {
+                    for b in 0..nj {
+                        if cj == ci && b <= a {
+                            continue;
+                        }
+                        let (p, q) = (self.packed_pos[ci].record(a), self.packed_pos[cj].record(b));
+                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        // Distance 0 (not NaN), within a positive cut-off.
+                        if r2 != 0.0 || rule.cutoff2 <= 0.0 {
+                            continue;
+                        }
+                        let (v, w) = (self.packed_vel[ci].record(a), self.packed_vel[cj].record(b));
+                        let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
+                        let f = super::pair_force::<f32, VISC, DAMP>(
+                            d,
+                            r2,
+                            dv,
+                            rule,
+                            || (id[si + a], id[sj + b]),
+                            tables,
+                            &[],
+                            false,
+                        );
+                        for (c, f) in f.iter().enumerate() {
+                            out[ci].0[4 * c + a] += f;
+                            out[cj].0[4 * c + b] -= f;
                         }
                     }
                 }
             }
-        }
-    }
-
-    /// `[x0..x3, y0..y3, z0..z3, 0 × 4]` from a cluster's 12 floats `[x0, y0, z0, x1, ..]`.
-    const PACK: [i32; 16] = [0, 3, 6, 9, 1, 4, 7, 10, 2, 5, 8, 11, 0, 0, 0, 0];
-
-    /// The inverse of [`PACK`] (its last four lanes unused).
-    const UNPACK: [i32; 16] = [0, 4, 8, 1, 5, 9, 2, 6, 10, 3, 7, 11, 0, 0, 0, 0];
-
-    /// The mask of a cluster of `k` particles' `3 k` floats.
-    fn records(k: usize) -> __mmask16 {
-        ((1u32 << (3 * k)) - 1) as u16
-    }
-
-    /// [`pack`] of clusters `lo..` into `blocks`: one masked load and one permutation a
-    /// cluster.
-    ///
-    /// # Safety
-    /// The machine has AVX-512F; every cluster's places lie inside `src`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn pack_chunk(
-        starts: &[u32],
-        src: &[[f32; 3]],
-        lo: usize,
-        blocks: &mut [Block],
-    ) {
-        // SAFETY: 16-lane loads from 16 ints.
-        let idx = unsafe { _mm512_loadu_si512(PACK.as_ptr() as *const _) };
-        let base = src.as_ptr() as *const f32;
-        for (l, b) in blocks.iter_mut().enumerate() {
-            let (s, n) = (starts[lo + l] as usize, len_of(starts, lo + l));
-            // SAFETY: the cluster's 3 n floats, lanes beyond masked off; an aligned block.
-            unsafe {
-                let v = _mm512_maskz_loadu_ps(records(n), base.add(3 * s));
-                _mm512_store_ps(
-                    b.0.as_mut_ptr(),
-                    _mm512_maskz_permutexvar_ps(0x0FFF, idx, v),
-                );
-            }
-        }
-    }
-
-    /// The packed forces of clusters `lo..hi`, summed over `parts` in order, unpacked into
-    /// `piece` (the places of those clusters).
-    ///
-    /// # Safety
-    /// The machine has AVX-512F; `piece` holds exactly the places of clusters `lo..hi`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn unpack_chunk(
-        starts: &[u32],
-        parts: &[Vec<Block>],
-        lo: usize,
-        hi: usize,
-        piece: &mut [[f32; 3]],
-    ) {
-        // SAFETY: 16-lane loads from 16 ints.
-        let idx = unsafe { _mm512_loadu_si512(UNPACK.as_ptr() as *const _) };
-        let base = starts[lo] as usize;
-        let dst = piece.as_mut_ptr() as *mut f32;
-        for ci in lo..hi {
-            // SAFETY: block ci of each part (one a cluster, asserted by the caller); the
-            // cluster's 3 n floats of `piece`, masked.
-            unsafe {
-                let mut f = _mm512_load_ps(parts[0][ci].0.as_ptr());
-                for p in &parts[1..] {
-                    f = _mm512_add_ps(f, _mm512_load_ps(p[ci].0.as_ptr()));
-                }
-                let (s, n) = (starts[ci] as usize, len_of(starts, ci));
-                let at = dst.add(3 * (s - base));
-                _mm512_mask_storeu_ps(at, records(n), _mm512_permutexvar_ps(idx, f));
-            }
-        }
-    }
-
-    /// [`near_clusters`] with AVX-512: a cluster pair's 16 distances in one vector.
-    ///
-    /// # Safety
-    /// The machine has AVX-512F; `i` and every candidate index `packed`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn near_clusters_wide(
-        packed: &[Block],
-        starts: &[u32],
-        i: usize,
-        candidates: &[u32],
-        r2: f32,
-        partners: &mut Vec<u32>,
-    ) {
-        let bound = _mm512_set1_ps(r2);
-        // SAFETY: the caller's: blocks i and j of `packed`.
-        let p = unsafe { i_rows(packed[i].0.as_ptr()) };
-        for &j in candidates {
-            let j = j as usize;
-            let m = pair_lanes(len_of(starts, i), len_of(starts, j), j == i);
-            // SAFETY: as above.
-            let d = unsafe { j_rows(packed[j].0.as_ptr(), p) };
-            let near = m & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(norm2(d), bound);
-            if near != 0 {
-                partners.push(j as u32);
-            }
-        }
-    }
-
-    /// Lanes `l = 4 a + b` with `b > a`: the pairs within one cluster, each once.
-    const WITHIN: __mmask16 = 0b0000_1000_1100_1110;
-
-    /// The lanes `4 a + b` of an i-cluster of `ni` particles against a j-cluster of
-    /// `nj` (`a < ni`, `b < nj`); within one cluster (`same`) only `b > a`.
-    #[inline]
-    fn pair_lanes(ni: usize, nj: usize, same: bool) -> __mmask16 {
-        let m = ((1u32 << (4 * ni)) - 1) as u16 & (((1u32 << nj) - 1) * 0x1111) as u16;
-        if same { m & WITHIN } else { m }
-    }
-
-    /// The i side of a cluster pair from a packed block: lane `4 a + b` holds particle
-    /// `a`'s `[x, y, z]`.
-    ///
-    /// # Safety
-    /// The machine has AVX-512F; `block` points at a [`Block`].
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn i_rows(block: *const f32) -> [__m512; 3] {
-        let of = |c: i32| {
-            _mm512_setr_epi32(
-                c,
-                c,
-                c,
-                c,
-                c + 1,
-                c + 1,
-                c + 1,
-                c + 1,
-                c + 2,
-                c + 2,
-                c + 2,
-                c + 2,
-                c + 3,
-                c + 3,
-                c + 3,
-                c + 3,
-            )
-        };
-        // SAFETY: the caller's.
-        let v = unsafe { _mm512_load_ps(block) };
-        [
-            _mm512_permutexvar_ps(of(0), v),
-            _mm512_permutexvar_ps(of(4), v),
-            _mm512_permutexvar_ps(of(8), v),
-        ]
-    }
-
-    /// The j side of a cluster pair from a packed block, minus `own` (the i side): lane
-    /// `4 a + b` holds particle `b`'s component minus `own`'s lane.
-    ///
-    /// # Safety
-    /// The machine has AVX-512F; `block` points at a [`Block`].
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn j_rows(block: *const f32, own: [__m512; 3]) -> [__m512; 3] {
-        // SAFETY: the caller's; each 4-float row 16-byte aligned.
-        unsafe {
-            [
-                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block)), own[0]),
-                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(4))), own[1]),
-                _mm512_sub_ps(_mm512_broadcast_f32x4(_mm_load_ps(block.add(8))), own[2]),
-            ]
         }
     }
 }
@@ -803,12 +801,23 @@ mod tests {
     /// clusters cover the places in order, one to four each, never two buckets.
     #[test]
     fn every_pair_within_the_radius_is_listed_once() {
+        let levels = crate::simd::vector_levels_for_test("every_pair_within_the_radius_is_listed_once");
         let radius = 1.3;
         for pattern in 0..3 {
             for n in SIZES {
                 let (p, starts, g) = sorted(&points(pattern, n, n as u64 + 7), radius);
                 let mut list = ClusterList::default();
-                list.build(&g, &starts, &p, radius);
+                list.build(&g, &starts, &p, radius, Level::Scalar);
+                // Every vector level lists exactly the scalar test's pairs.
+                for &level in &levels {
+                    let mut other = ClusterList::default();
+                    other.build(&g, &starts, &p, radius, level);
+                    assert_eq!(
+                        (&other.starts, &other.offsets, &other.partners),
+                        (&list.starts, &list.offsets, &list.partners),
+                        "{pattern}/{n}: the {level} build differs from the scalar one"
+                    );
+                }
                 let c = list.clusters();
                 let of: Vec<usize> = (0..c)
                     .flat_map(|k| {
@@ -868,13 +877,9 @@ mod tests {
 
     /// The pass's forces against every pair summed by the scalar formula, in one part
     /// and in three: viscosity and damping on, coincident pairs among them.
-    #[cfg(target_arch = "x86_64")]
     #[test]
     fn forces_are_the_pair_sums() {
-        use super::super::simd::Pair;
-        if !super::super::simd::testable("forces_are_the_pair_sums") {
-            return;
-        }
+        let levels = crate::simd::vector_levels_for_test("forces_are_the_pair_sums");
         let cutoff = 1.1f32;
         let len = 64u32;
         let tables: Vec<f32> = (0..len)
@@ -910,7 +915,7 @@ mod tests {
                             continue;
                         }
                         let dv = [v[b][0] - v[a][0], v[b][1] - v[a][1], v[b][2] - v[a][2]];
-                        let f = super::super::pair_force::<f32, true, true>(
+                        let f = crate::backend::cpu::pair_force::<f32, true, true>(
                             d,
                             r2,
                             dv,
@@ -926,20 +931,23 @@ mod tests {
                         }
                     }
                 }
-                let mut list = ClusterList::default();
-                list.build(&g, &starts, &p, radius);
-                // SAFETY: AVX-512F detected above.
-                let pair = unsafe { Pair::new(&rule, rule.cutoff2, &tables) };
-                for parts in [1, 3] {
+                for (&level, parts) in levels.iter().flat_map(|l| [(l, 1), (l, 3)].into_iter()) {
+                    let mut list = ClusterList::default();
+                    list.build(&g, &starts, &p, radius, level);
+                    let pass = Pass {
+                        rule: &rule,
+                        max_cutoff2: rule.cutoff2,
+                        tables: &tables,
+                        level,
+                    };
                     let mut got = vec![[f32::NAN; 3]; n];
-                    // SAFETY: AVX-512F detected above.
-                    unsafe { list.forces::<true, true>(&p, &v, &id, &pair, parts, &mut got) };
+                    list.forces::<true, true>(&p, &v, &id, &pass, parts, &mut got);
                     for a in 0..n {
                         for c in 0..3 {
                             let (x, y) = (got[a][c], want[a][c]);
                             assert!(
                                 (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
-                                "{pattern}/{n}/{parts} parts: place {a} at {:?}: {:?} against {:?}",
+                                "{level} {pattern}/{n}/{parts} parts: place {a} at {:?}: {:?} against {:?}",
                                 p[a],
                                 got[a],
                                 want[a]
