@@ -256,6 +256,23 @@ pub trait Lanes: Simd {
     /// `base.add(idx[l])` is readable for every lane `l` of `m`.
     unsafe fn gather(self, base: *const f32, idx: Self::u32s, m: Self::m32s) -> Self::f32s;
 
+    /// Lanes `m` of `(base[idx[l]], base[idx[l] + 1])` as two vectors (the first
+    /// floats, the second floats; 0 elsewhere): the same values as two
+    /// [`Lanes::gather`]s, where a level can load each pair at once.
+    ///
+    /// # Safety
+    /// `base.add(idx[l] + 1)` is readable for every lane `l` of `m`.
+    #[inline(always)]
+    unsafe fn gather_pairs(
+        self,
+        base: *const f32,
+        idx: Self::u32s,
+        m: Self::m32s,
+    ) -> [Self::f32s; 2] {
+        // SAFETY: the caller's.
+        unsafe { [self.gather(base, idx, m), self.gather(base.add(1), idx, m)] }
+    }
+
     /// `x` truncated towards zero to an integer, lane by lane, for `0 <= x < 2^31`
     /// (what `x as u32` gives there; other lanes are unspecified).
     fn trunc_index(self, x: Self::f32s) -> Self::u32s;
@@ -314,7 +331,7 @@ mod x86 {
     use super::{Lanes, Level};
     use bytemuck::cast;
     use pulp::x86::{V3, V4};
-    use std::arch::x86_64::{__m128, __m256, __m256i, __m512, __m512i};
+    use std::arch::x86_64::{__m128, __m128i, __m256, __m256d, __m256i, __m512, __m512i};
 
     impl Lanes for V3 {
         const LEVEL: Level = Level::Avx2;
@@ -340,9 +357,55 @@ mod x86 {
             let zero = self.avx._mm256_setzero_ps();
             // SAFETY: the caller's (masked-off lanes read nothing).
             cast(unsafe {
-                self.avx2
-                    ._mm256_mask_i32gather_ps::<4>(zero, base, cast::<_, __m256i>(idx), cast(m))
+                self.avx2._mm256_mask_i32gather_ps::<4>(
+                    zero,
+                    base,
+                    cast::<_, __m256i>(idx),
+                    cast(m),
+                )
             })
+        }
+
+        #[inline(always)]
+        unsafe fn gather_pairs(
+            self,
+            base: *const f32,
+            idx: pulp::u32x8,
+            m: pulp::m32x8,
+        ) -> [pulp::f32x8; 2] {
+            // One 8-byte gather a half (the scale 4 counts idx in floats), masks widened
+            // to 64 bits, then the pairs split apart.
+            let (avx, avx2) = (self.avx, self.avx2);
+            let (idx, m): (__m256i, __m256i) = (cast(idx), cast(m));
+            let zero = avx._mm256_setzero_pd();
+            let wide = |k: __m128i| cast::<__m256i, __m256d>(avx2._mm256_cvtepi32_epi64(k));
+            let base = base as *const f64;
+            // SAFETY: the caller's (masked-off lanes read nothing).
+            let (lo, hi) = unsafe {
+                (
+                    avx2._mm256_mask_i32gather_pd::<4>(
+                        zero,
+                        base,
+                        avx._mm256_castsi256_si128(idx),
+                        wide(avx._mm256_castsi256_si128(m)),
+                    ),
+                    avx2._mm256_mask_i32gather_pd::<4>(
+                        zero,
+                        base,
+                        avx2._mm256_extracti128_si256::<1>(idx),
+                        wide(avx2._mm256_extracti128_si256::<1>(m)),
+                    ),
+                )
+            };
+            let (lo, hi) = (avx._mm256_castpd_ps(lo), avx._mm256_castpd_ps(hi));
+            // [a0 a1 a4 a5 | a2 a3 a6 a7], then the 64-bit quarters in order.
+            let order = |v: __m256| -> pulp::f32x8 {
+                cast(avx2._mm256_permute4x64_pd::<0b11_01_10_00>(avx._mm256_castps_pd(v)))
+            };
+            [
+                order(avx._mm256_shuffle_ps::<0b10_00_10_00>(lo, hi)),
+                order(avx._mm256_shuffle_ps::<0b11_01_11_01>(lo, hi)),
+            ]
         }
 
         #[inline(always)]
@@ -395,22 +458,54 @@ mod x86 {
         }
 
         #[inline(always)]
-        unsafe fn gather(
+        unsafe fn gather(self, base: *const f32, idx: pulp::u32x16, m: pulp::b16) -> pulp::f32x16 {
+            let zero = self.avx512f._mm512_setzero_ps();
+            // SAFETY: the caller's (masked-off lanes read nothing).
+            cast(unsafe {
+                self.avx512f
+                    ._mm512_mask_i32gather_ps::<4>(zero, m.0, cast::<_, __m512i>(idx), base)
+            })
+        }
+
+        #[inline(always)]
+        unsafe fn gather_pairs(
             self,
             base: *const f32,
             idx: pulp::u32x16,
             m: pulp::b16,
-        ) -> pulp::f32x16 {
-            let zero = self.avx512f._mm512_setzero_ps();
+        ) -> [pulp::f32x16; 2] {
+            // One 8-byte gather a half (lanes 0-7 with mask bits 0-7, 8-15 with 8-15;
+            // the scale 4 counts idx in floats), then the pairs split apart.
+            let f = self.avx512f;
+            let idx: __m512i = cast(idx);
+            let zero = f._mm512_setzero_pd();
+            let base = base as *const f64;
             // SAFETY: the caller's (masked-off lanes read nothing).
-            cast(unsafe {
-                self.avx512f._mm512_mask_i32gather_ps::<4>(
-                    zero,
-                    m.0,
-                    cast::<_, __m512i>(idx),
-                    base,
+            let (lo, hi) = unsafe {
+                (
+                    f._mm512_mask_i32gather_pd::<4>(
+                        zero,
+                        m.0 as u8,
+                        f._mm512_castsi512_si256(idx),
+                        base,
+                    ),
+                    f._mm512_mask_i32gather_pd::<4>(
+                        zero,
+                        (m.0 >> 8) as u8,
+                        f._mm512_extracti64x4_epi64::<1>(idx),
+                        base,
+                    ),
                 )
-            })
+            };
+            let (lo, hi) = (f._mm512_castpd_ps(lo), f._mm512_castpd_ps(hi));
+            let first: __m512i =
+                cast([0i32, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30]);
+            let second: __m512i =
+                cast([1i32, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31]);
+            [
+                cast(f._mm512_permutex2var_ps(lo, first, hi)),
+                cast(f._mm512_permutex2var_ps(lo, second, hi)),
+            ]
         }
 
         #[inline(always)]
@@ -553,8 +648,8 @@ mod tests {
                 let mut out = [1.0f32, 2.0, 3.0, 4.0];
                 s.add_groups4(&mut out, vv);
                 for b in 0..4 {
-                    let want: f32 = [1.0f32, 2.0, 3.0, 4.0][b]
-                        + (0..w / 4).map(|t| v[4 * t + b]).sum::<f32>();
+                    let want: f32 =
+                        [1.0f32, 2.0, 3.0, 4.0][b] + (0..w / 4).map(|t| v[4 * t + b]).sum::<f32>();
                     assert_eq!(out[b], want, "{:?} group {b}", S::LEVEL);
                 }
                 let table: Vec<f32> = (0..40).map(|k| k as f32 * 1.25).collect();
@@ -562,6 +657,23 @@ mod tests {
                 for bits in [0u64, 1, 0b1010, (1u64 << w) - 1, 1u64 << (w - 1)] {
                     let m = s.mask_of(bits);
                     assert_eq!(s.bits(m), bits, "{:?}", S::LEVEL);
+                    // SAFETY: every index + 1 < 40 (the last lane's 7 (w - 1) % 40 < 39).
+                    let [pa, pb] =
+                        unsafe { s.gather_pairs(table.as_ptr(), s.load_u32(idx.as_ptr()), m) };
+                    let (pa, pb): (Vec<f32>, Vec<f32>) = (
+                        bytemuck::cast_slice(&[pa]).to_vec(),
+                        bytemuck::cast_slice(&[pb]).to_vec(),
+                    );
+                    for l in 0..w {
+                        let on = bits >> l & 1 == 1;
+                        let i = idx[l] as usize;
+                        let want = if on {
+                            (table[i], table[i + 1])
+                        } else {
+                            (0.0, 0.0)
+                        };
+                        assert_eq!((pa[l], pb[l]), want, "{:?} pair lane {l}", S::LEVEL);
+                    }
                     // SAFETY: every index < 40.
                     let g = unsafe { s.gather(table.as_ptr(), s.load_u32(idx.as_ptr()), m) };
                     let g: Vec<f32> = bytemuck::cast_slice(&[g]).to_vec();

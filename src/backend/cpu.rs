@@ -419,8 +419,15 @@ impl<T: Real> CpuSolver<T> {
                 .build(&g, self.sort.starts(), positions, radius, self.level);
         } else {
             self.clusters.clear();
-            self.list
-                .build(&g, self.sort.starts(), positions, radius, half, keep, self.level);
+            self.list.build(
+                &g,
+                self.sort.starts(),
+                positions,
+                radius,
+                half,
+                keep,
+                self.level,
+            );
         }
         self.pos2.clone_from(&self.pos);
         self.moved2 = None;
@@ -534,19 +541,35 @@ impl<T: Real> CpuSolver<T> {
                         let ran = match (visc, damp) {
                             (false, false) => crate::simd::dispatch(
                                 level,
-                                vector::RowsRun::<false, false> { rows: &rows, lo, out },
+                                vector::RowsRun::<false, false> {
+                                    rows: &rows,
+                                    lo,
+                                    out,
+                                },
                             ),
                             (true, false) => crate::simd::dispatch(
                                 level,
-                                vector::RowsRun::<true, false> { rows: &rows, lo, out },
+                                vector::RowsRun::<true, false> {
+                                    rows: &rows,
+                                    lo,
+                                    out,
+                                },
                             ),
                             (false, true) => crate::simd::dispatch(
                                 level,
-                                vector::RowsRun::<false, true> { rows: &rows, lo, out },
+                                vector::RowsRun::<false, true> {
+                                    rows: &rows,
+                                    lo,
+                                    out,
+                                },
                             ),
                             (true, true) => crate::simd::dispatch(
                                 level,
-                                vector::RowsRun::<true, true> { rows: &rows, lo, out },
+                                vector::RowsRun::<true, true> {
+                                    rows: &rows,
+                                    lo,
+                                    out,
+                                },
                             ),
                         };
                         ran.expect("set_level keeps a level this machine runs");

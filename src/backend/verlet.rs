@@ -98,8 +98,8 @@ impl NeighbourList {
                     for (j, q) in positions.iter().enumerate().take(e).skip(s) {
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                         out[m] = j as u32;
-                        m += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < chunk.r2 && j != i)
-                            as usize;
+                        m +=
+                            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < chunk.r2 && j != i) as usize;
                     }
                     m
                 })

@@ -441,7 +441,10 @@ fn near_clusters_vec<S: Lanes>(
         let q = j_rows(s, &packed[j]);
         let near = (0..vectors::<S>()).any(|v| {
             let d = sub3(s, q, p[v]);
-            any(s, s.and_m32s(m[v], s.less_than_f32s(norm_dot(s, d, d), bound)))
+            any(
+                s,
+                s.and_m32s(m[v], s.less_than_f32s(norm_dot(s, d, d), bound)),
+            )
         });
         if near {
             partners.push(j as u32);
@@ -801,7 +804,8 @@ mod tests {
     /// clusters cover the places in order, one to four each, never two buckets.
     #[test]
     fn every_pair_within_the_radius_is_listed_once() {
-        let levels = crate::simd::vector_levels_for_test("every_pair_within_the_radius_is_listed_once");
+        let levels =
+            crate::simd::vector_levels_for_test("every_pair_within_the_radius_is_listed_once");
         let radius = 1.3;
         for pattern in 0..3 {
             for n in SIZES {

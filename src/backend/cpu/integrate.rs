@@ -91,4 +91,3 @@ pub fn apply_walls<T: Real>(x: &mut V3<T>, v: &mut V3<T>, w: &WallsT<T>) {
         }
     }
 }
-

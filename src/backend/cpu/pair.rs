@@ -7,7 +7,9 @@
 
 use super::V3;
 use crate::backend::verlet::NeighbourList;
-use crate::model::forces::{ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup};
+use crate::model::forces::{
+    ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
+};
 use crate::model::grid::{self, GridParams, NeighbourRanges};
 use crate::model::real::Real;
 use rayon::prelude::*;
@@ -189,7 +191,10 @@ impl<T: Real> ForceCtx<'_, T> {
         )
     }
 
-    pub(super) fn gather<const MULTI: bool, const VISC: bool, const DAMP: bool>(&self, acc: &mut [V3<T>]) {
+    pub(super) fn gather<const MULTI: bool, const VISC: bool, const DAMP: bool>(
+        &self,
+        acc: &mut [V3<T>],
+    ) {
         acc.par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, chunk)| {

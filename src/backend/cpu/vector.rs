@@ -60,7 +60,11 @@ pub fn any<S: Lanes>(s: S, m: S::m32s) -> bool {
 /// The mask of the first `len` lanes (`len <= LANES`).
 #[inline(always)]
 pub fn first_lanes<S: Lanes>(s: S, len: usize) -> S::m32s {
-    s.mask_of(if len >= 64 { u64::MAX } else { (1u64 << len) - 1 })
+    s.mask_of(if len >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << len) - 1
+    })
 }
 
 /// The one rule of a one-entity scene as vectors: the pair force of `LANES` lanes at
@@ -111,7 +115,10 @@ impl<'a, S: Lanes> VPair<'a, S> {
         let s = self.s;
         s.and_m32s(
             m,
-            s.and_m32s(s.less_than_f32s(r2, self.maxc2), s.less_than_f32s(r2, self.cut2)),
+            s.and_m32s(
+                s.less_than_f32s(r2, self.maxc2),
+                s.less_than_f32s(r2, self.cut2),
+            ),
         )
     }
 
@@ -154,7 +161,7 @@ impl<'a, S: Lanes> VPair<'a, S> {
         let base = self.tables.as_ptr();
         // SAFETY: offset + k + 1 < offset + len <= tables.len() (`new`), for every
         // lane of `mt`.
-        let (a, b) = unsafe { (s.gather(base, at, mt), s.gather(base.add(1), at, mt)) };
+        let [a, b] = unsafe { s.gather_pairs(base, at, mt) };
         let f = s.add_f32s(a, s.mul_f32s(s.sub_f32s(b, a), frac));
         let negf = s.neg_f32s(f);
         let mut o = n.map(|c| s.mul_f32s(negf, c));
@@ -177,7 +184,11 @@ impl<'a, S: Lanes> VPair<'a, S> {
 /// `direction(lane)` ([`coincident_direction`] of its ids).
 #[cold]
 #[inline(never)]
-fn coincident_lanes(same: u64, mut direction: impl FnMut(usize) -> [f32; 3], u: &mut [[f32; 16]; 3]) {
+fn coincident_lanes(
+    same: u64,
+    mut direction: impl FnMut(usize) -> [f32; 3],
+    u: &mut [[f32; 16]; 3],
+) {
     let mut lanes = same;
     while lanes != 0 {
         let l = lanes.trailing_zeros() as usize;
@@ -219,9 +230,7 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RowsRun<'_, '_, VISC, DAMP> 
         let (lo, hi) = (self.lo, self.lo + self.out.len());
         // What makes every gather below in bounds: the list's entries are below n
         // (checked at its build), the table inside its array (`VPair::new`).
-        assert!(
-            r.vel.len() == n && r.id.len() == n && r.offsets.len() == n + 1 && hi <= n
-        );
+        assert!(r.vel.len() == n && r.id.len() == n && r.offsets.len() == n + 1 && hi <= n);
         let pair = VPair::new(s, r.rule, r.max_cutoff2, r.tables);
         let pos = r.pos.as_ptr() as *const f32;
         let vel = r.vel.as_ptr() as *const f32;
@@ -373,10 +382,7 @@ impl Kernel for IntegrateChunk<'_, '_> {
         let g = pattern(it.gravity);
         let (lo_wall, hi_wall) = match it.walls {
             Some(wl) => (pattern(wl.min), pattern(wl.max)),
-            None => (
-                pattern([f32::NEG_INFINITY; 3]),
-                pattern([f32::INFINITY; 3]),
-            ),
+            None => (pattern([f32::NEG_INFINITY; 3]), pattern([f32::INFINITY; 3])),
         };
         let semi = it.integrator == Integrator::SemiImplicit;
         let mut moved = 0.0f64;
@@ -411,7 +417,10 @@ impl Kernel for IntegrateChunk<'_, '_> {
                     }
                     hit |= any(
                         s,
-                        s.or_m32s(s.less_than_f32s(x, lo_wall[k]), s.greater_than_f32s(x, hi_wall[k])),
+                        s.or_m32s(
+                            s.less_than_f32s(x, lo_wall[k]),
+                            s.greater_than_f32s(x, hi_wall[k]),
+                        ),
                     );
                     s.store(pk, x);
                     s.store(vk, u);
@@ -573,8 +582,16 @@ mod tests {
                     let within = r2 < rule.cutoff2 && r2 != 0.0;
                     assert_eq!(g.is_some(), within, "{level} pair {k}: d {d:?}, r2 {r2}");
                     if let Some(g) = g {
-                        let want =
-                            pair_force::<f32, true, true>(*d, r2, *dv, &rule, || (0, 1), &tables, &[], false);
+                        let want = pair_force::<f32, true, true>(
+                            *d,
+                            r2,
+                            *dv,
+                            &rule,
+                            || (0, 1),
+                            &tables,
+                            &[],
+                            false,
+                        );
                         assert_eq!(
                             g.map(f32::to_bits),
                             want.map(f32::to_bits),
