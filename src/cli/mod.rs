@@ -1,8 +1,9 @@
-//! The command line: `softsub run | check | tradeoff | info | export`.
+//! The command line: `softsub run | check | tradeoff | info | voxelize | params | export | render | view | surface | wedge`.
 //!
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
+pub mod info;
 pub mod interrupt;
 pub mod logging;
 pub mod process;
@@ -253,11 +254,15 @@ pub struct CheckArgs {
 /// Runs the command line; `main` maps the result to an exit code.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let multi = crate::cli::logging::init(cli.quiet, cli.verbose);
+    // A bad SOFTSUB_SIMD is refused before anything runs (`info` reports it instead).
+    if !matches!(cli.command, Command::Info) {
+        crate::simd::from_env()?;
+    }
     match cli.command {
         Command::Run(args) => run_scene(args, &multi, cli.quiet),
         Command::Check(args) => check_scene(args),
         Command::Tradeoff(args) => tradeoff(args),
-        Command::Info => crate::backend::gpu::print_adapters(),
+        Command::Info => crate::cli::info::info(),
         Command::Voxelize(args) => voxelize(args),
         Command::Export(args) => export_run(args, &multi, cli.quiet),
         Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
