@@ -11,16 +11,19 @@
 //!    substep sorts and searches the 27 cells around each particle;
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
-//!    ([`PairMode::Gather`]); [`pair_force`] is the formula. In `f32`, one entity and
-//!    sampled tables, on a machine with AVX-512, the listed pass is vectorised
-//!    (each pair's force bit for bit the scalar one): pair-once runs over cluster
-//!    pairs ([`cluster`]: four sorted neighbours a cluster, a cluster pair's 16 pairs
-//!    a vector, the list built as clusters and their partners; [`clusters_apply`]),
-//!    gather over 16 of a particle's listed candidates at a time (`simd`);
+//!    ([`PairMode::Gather`]); [`pair_force`] is the formula, `pair.rs` the scalar pass
+//!    (the reference). In `f32`, one entity and sampled tables, at a vector SIMD level
+//!    ([`crate::simd`]: AVX-512, AVX2 or NEON, the best the machine has unless
+//!    `SOFTSUB_SIMD` forces a lower one; [`CpuSolver::set_level`]), the listed pass runs
+//!    the vector kernels written once for every level (each pair's force bit for bit the
+//!    scalar one): pair-once over cluster pairs ([`cluster`]: four sorted neighbours a
+//!    cluster, a cluster pair's 16 pairs in one to four vectors, the list built as
+//!    clusters and their partners; [`clusters_apply`]), gather over a particle's listed
+//!    candidates, a vector at a time (`vector.rs`);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
-//!    ([`integrate_particle`]), for fluid particles; object particles move with their
-//!    bodies. In `f32` it runs 16 particles at a time with AVX-512 where the machine has
-//!    it (`simd`, bit for bit the scalar pass).
+//!    ([`integrate_particle`], `integrate.rs`), for fluid particles; object particles
+//!    move with their bodies. In `f32` at a vector level it runs a vector of particles
+//!    at a time (`vector.rs`, bit for bit the scalar pass).
 //!
 //! With dynamic rigid bodies ([`World::has_dynamic_bodies`]), [`crate::backend::rigid_pass`] adds:
 //! before the forces, each body's particles are placed from its transform (their motion
@@ -96,7 +99,7 @@ pub struct CpuSolver<T: Real> {
     /// Entity of each sorted place.
     ent: Vec<u32>,
     /// Force on each sorted place (mass·length/time²).
-    acc: Vec<V3<T>>,
+    force: Vec<V3<T>>,
     inv_mass: Vec<T>,
     walls: Option<WallsT<T>>,
     gravity: V3<T>,
@@ -163,7 +166,7 @@ impl<T: Real> CpuSolver<T> {
             vel,
             id: (0..n as u32).collect(),
             ent: world.entity_of.clone(),
-            acc: vec![[T::zero(); 3]; n],
+            force: vec![[T::zero(); 3]; n],
             inv_mass,
             walls,
             gravity,
@@ -267,7 +270,7 @@ impl<T: Real> CpuSolver<T> {
             ("vel", b(&self.vel)),
             ("id", b(&self.id)),
             ("ent", b(&self.ent)),
-            ("acc", b(&self.acc)),
+            ("force", b(&self.force)),
             ("inv_mass", b(&self.inv_mass)),
             ("sort (keys, starts, cursor, order)", self.sort.heap_bytes()),
             ("pos2 (positions at the list's build)", b(&self.pos2)),
@@ -319,7 +322,7 @@ impl<T: Real> CpuSolver<T> {
     pub fn forces_by_id(&self) -> Vec<[f64; 3]> {
         let mut out = vec![[0.0; 3]; self.pos.len()];
         for (k, &id) in self.id.iter().enumerate() {
-            let a = self.acc[k];
+            let a = self.force[k];
             out[id as usize] = [a[0].f64(), a[1].f64(), a[2].f64()];
         }
         out
@@ -437,9 +440,9 @@ impl<T: Real> CpuSolver<T> {
 
     fn forces(&mut self, listed: bool) {
         let n = self.pos.len();
-        self.acc.resize(n, [T::zero(); 3]);
+        self.force.resize(n, [T::zero(); 3]);
         if self.world.rules.functions.is_empty() {
-            self.acc.iter_mut().for_each(|a| *a = [T::zero(); 3]);
+            self.force.iter_mut().for_each(|a| *a = [T::zero(); 3]);
             return;
         }
         let visc = self.world.rules.any_viscosity();
@@ -464,7 +467,7 @@ impl<T: Real> CpuSolver<T> {
             max_cutoff2: T::of(rules.max_cutoff * rules.max_cutoff),
             list: if listed { Some(&self.list) } else { None },
         };
-        let acc = &mut self.acc;
+        let acc = &mut self.force;
         macro_rules! dispatch {
             ($m:literal, $v:literal, $d:literal) => {
                 match self.options.pair_mode {
@@ -499,7 +502,7 @@ impl<T: Real> CpuSolver<T> {
         let (Some(pos), Some(vel), Some(acc)) = (
             (&self.pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
             (&self.vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
-            (&mut self.acc as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
+            (&mut self.force as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
         ) else {
             return false;
         };
@@ -604,7 +607,7 @@ impl<T: Real> CpuSolver<T> {
         let walls = self.walls;
         let inv_mass = &self.inv_mass;
         let ent = &self.ent;
-        let acc = &self.acc;
+        let acc = &self.force;
         let step = |i: usize, x: &mut V3<T>, v: &mut V3<T>| {
             if ent[i] < fluids {
                 integrate_particle(
@@ -652,7 +655,7 @@ impl<T: Real> CpuSolver<T> {
         fn any<X: 'static>(v: &X) -> Option<&Vec<[f32; 3]>> {
             (v as &dyn Any).downcast_ref::<Vec<[f32; 3]>>()
         }
-        let (acc, at_build) = (any(&self.acc)?, any(&self.pos2)?);
+        let (acc, at_build) = (any(&self.force)?, any(&self.pos2)?);
         let inv_mass = (&self.inv_mass as &dyn Any).downcast_ref::<Vec<f32>>()?;
         let walls = (&self.walls as &dyn Any).downcast_ref::<Option<WallsT<f32>>>()?;
         let it = vector::Integration {
@@ -691,7 +694,7 @@ impl<T: Real> CpuSolver<T> {
     /// the bodies, body integration, body–body contacts, walls. See [`crate::backend::rigid_pass`].
     fn rigid_body_pass(&mut self, listed: bool) {
         let b = &mut self.bodies;
-        b.apply_particle_forces(&self.acc, &self.id, &self.ent);
+        b.apply_particle_forces(&self.force, &self.id, &self.ent);
         let candidates = if listed {
             // No world-grid sort this substep: a grid of the body particles alone.
             ContactCandidates::Bodies(b.body_grid())

@@ -192,6 +192,10 @@ impl<K: Fn(usize, usize) -> bool> ScanChunk<'_, K> {
     /// The rows, `range(p, s, e, i, out)` writing the places of `s..e` strictly within
     /// the radius of `p` (the particle at place `i`, skipped) to `out` in order and
     /// returning how many (`out` holds `e - s + 16` places).
+    ///
+    /// The candidate ranges are collected first and `range` runs outside the grid's
+    /// iterator, so that a vector kernel's `range` is inlined into it (a closure the
+    /// iterator calls would be compiled without the level's target features).
     #[inline(always)]
     fn rows(
         &self,
@@ -201,16 +205,12 @@ impl<K: Fn(usize, usize) -> bool> ScanChunk<'_, K> {
         let mut cache = NeighbourRanges::empty();
         let mut list = Vec::with_capacity((hi - lo) * 32);
         let mut counts = Vec::with_capacity(hi - lo);
+        let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(32);
         for i in lo..hi {
             let p = self.positions[i];
             let before = list.len();
-            // Branch-free: every candidate is written, the count advances on a hit.
-            let mut visit = |s: usize, e: usize| {
-                let at = list.len();
-                list.resize(at + (e - s) + 16, 0);
-                let m = range(p, s, e, i, &mut list[at..]);
-                list.truncate(at + m);
-            };
+            ranges.clear();
+            let mut visit = |s: usize, e: usize| ranges.push((s, e));
             let cell = self.grid.cell_of(p);
             if self.half {
                 grid::for_each_candidate_range::<true>(
@@ -230,6 +230,13 @@ impl<K: Fn(usize, usize) -> bool> ScanChunk<'_, K> {
                     cell,
                     &mut visit,
                 );
+            }
+            // Branch-free: every candidate is written, the count advances on a hit.
+            for &(s, e) in &ranges {
+                let at = list.len();
+                list.resize(at + (e - s) + 16, 0);
+                let m = range(p, s, e, i, &mut list[at..]);
+                list.truncate(at + m);
             }
             // The rule test on the hits only (a few of the candidates).
             let mut m = before;

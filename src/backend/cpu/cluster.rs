@@ -215,7 +215,7 @@ impl ClusterList {
                     hi,
                     r2,
                 };
-                crate::simd::dispatch(level, rows.clone()).unwrap_or_else(|| {
+                crate::simd::dispatch(level, rows).unwrap_or_else(|| {
                     rows.each(|i, candidates, partners| {
                         near_clusters(packed, &this.starts, i, candidates, r2, partners)
                     })
@@ -377,7 +377,13 @@ fn i_rows<S: Lanes>(s: S, block: &Block) -> [[S::f32s; 3]; 4] {
     let mut out = [[zero; 3]; 4];
     for (v, o) in out.iter_mut().enumerate().take(vectors::<S>()) {
         // SAFETY: LANES (v + 1) <= 16 floats of each row.
-        *o = [0, 1, 2].map(|c| unsafe { s.load(rows[c].as_ptr().add(v * w)) });
+        *o = unsafe {
+            [
+                s.load(rows[0].as_ptr().add(v * w)),
+                s.load(rows[1].as_ptr().add(v * w)),
+                s.load(rows[2].as_ptr().add(v * w)),
+            ]
+        };
     }
     out
 }
@@ -386,7 +392,11 @@ fn i_rows<S: Lanes>(s: S, block: &Block) -> [[S::f32s; 3]; 4] {
 /// `[x, y, z]`.
 #[inline(always)]
 fn j_rows<S: Lanes>(s: S, block: &Block) -> [S::f32s; 3] {
-    [0, 1, 2].map(|c| s.tile4(block.row(c)))
+    [
+        s.tile4(block.row(0)),
+        s.tile4(block.row(1)),
+        s.tile4(block.row(2)),
+    ]
 }
 
 /// Pushes onto `partners` each cluster of `candidates` holding a particle strictly
@@ -412,39 +422,6 @@ fn near_clusters(
                 let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                 d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2
             })
-        });
-        if near {
-            partners.push(j as u32);
-        }
-    }
-}
-
-/// [`near_clusters`] with vectors: a cluster pair's 16 distances in one to four
-/// vectors, the same `f32` operations lane by lane.
-#[inline(always)]
-fn near_clusters_vec<S: Lanes>(
-    s: S,
-    masks: &LaneMasks<S::m32s>,
-    packed: &[Block],
-    starts: &[u32],
-    i: usize,
-    candidates: &[u32],
-    r2: f32,
-    partners: &mut Vec<u32>,
-) {
-    let bound = s.splat_f32s(r2);
-    let p = i_rows(s, &packed[i]);
-    let ni = len_of(starts, i);
-    for &j in candidates {
-        let j = j as usize;
-        let m = &masks[ni - 1][len_of(starts, j) - 1][(j == i) as usize];
-        let q = j_rows(s, &packed[j]);
-        let near = (0..vectors::<S>()).any(|v| {
-            let d = sub3(s, q, p[v]);
-            any(
-                s,
-                s.and_m32s(m[v], s.less_than_f32s(norm_dot(s, d, d), bound)),
-            )
         });
         if near {
             partners.push(j as u32);
@@ -488,14 +465,36 @@ impl BuildRows<'_> {
 impl Kernel for BuildRows<'_> {
     type Output = (Vec<u32>, Vec<u32>);
 
+    /// [`near_clusters`] with vectors: a cluster pair's 16 distances in one to four
+    /// vectors, the same `f32` operations lane by lane.
     #[inline(always)]
     fn run<S: Lanes>(self, s: S) -> Self::Output {
         let masks = lane_masks(s);
-        let (packed, starts, r2) = (self.packed, &self.list.starts[..], self.r2);
+        let (packed, starts) = (self.packed, &self.list.starts[..]);
+        let bound = s.splat_f32s(self.r2);
         self.each(
             #[inline(always)]
             |i, candidates, partners| {
-                near_clusters_vec(s, &masks, packed, starts, i, candidates, r2, partners)
+                let p = i_rows(s, &packed[i]);
+                let ni = len_of(starts, i);
+                for &j in candidates {
+                    let j = j as usize;
+                    let m = &masks[ni - 1][len_of(starts, j) - 1][(j == i) as usize];
+                    let q = j_rows(s, &packed[j]);
+                    let near = (0..vectors::<S>()).any(
+                        #[inline(always)]
+                        |v| {
+                            let d = sub3(s, q, p[v]);
+                            any(
+                                s,
+                                s.and_m32s(m[v], s.less_than_f32s(norm_dot(s, d, d), bound)),
+                            )
+                        },
+                    );
+                    if near {
+                        partners.push(j as u32);
+                    }
+                }
             },
         )
     }

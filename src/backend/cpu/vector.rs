@@ -51,6 +51,22 @@ pub fn add3<S: Lanes>(s: S, a: [S::f32s; 3], b: [S::f32s; 3]) -> [S::f32s; 3] {
     ]
 }
 
+/// Lanes `m` of the records `base[j3[l]..j3[l] + 3]` as `[x, y, z]` (0 elsewhere).
+///
+/// # Safety
+/// `base.add(j3[l] + 2)` is readable for every lane `l` of `m`.
+#[inline(always)]
+unsafe fn gather3<S: Lanes>(s: S, base: *const f32, j3: S::u32s, m: S::m32s) -> [S::f32s; 3] {
+    // SAFETY: the caller's.
+    unsafe {
+        [
+            s.gather(base, j3, m),
+            s.gather(base.add(1), j3, m),
+            s.gather(base.add(2), j3, m),
+        ]
+    }
+}
+
 /// Whether any lane of `m` is set.
 #[inline(always)]
 pub fn any<S: Lanes>(s: S, m: S::m32s) -> bool {
@@ -136,7 +152,14 @@ impl<'a, S: Lanes> VPair<'a, S> {
         let s = self.s;
         let r = s.sqrt_f32s(r2);
         let inv = s.div_f32s(self.one, r);
-        (r, d.map(|c| s.mul_f32s(c, inv)))
+        (
+            r,
+            [
+                s.mul_f32s(d[0], inv),
+                s.mul_f32s(d[1], inv),
+                s.mul_f32s(d[2], inv),
+            ],
+        )
     }
 
     /// The force on `i` from `j` in the lanes of `mk` (`+0` elsewhere), from the
@@ -164,7 +187,11 @@ impl<'a, S: Lanes> VPair<'a, S> {
         let [a, b] = unsafe { s.gather_pairs(base, at, mt) };
         let f = s.add_f32s(a, s.mul_f32s(s.sub_f32s(b, a), frac));
         let negf = s.neg_f32s(f);
-        let mut o = n.map(|c| s.mul_f32s(negf, c));
+        let mut o = [
+            s.mul_f32s(negf, n[0]),
+            s.mul_f32s(negf, n[1]),
+            s.mul_f32s(negf, n[2]),
+        ];
         if VISC {
             for c in 0..3 {
                 o[c] = s.add_f32s(o[c], s.mul_f32s(self.visc, dv[c]));
@@ -176,7 +203,11 @@ impl<'a, S: Lanes> VPair<'a, S> {
                 *o = s.add_f32s(*o, s.mul_f32s(c, n));
             }
         }
-        o.map(|o| s.select_f32s(mk, o, self.zero))
+        [
+            s.select_f32s(mk, o[0], self.zero),
+            s.select_f32s(mk, o[1], self.zero),
+            s.select_f32s(mk, o[2], self.zero),
+        ]
     }
 }
 
@@ -240,8 +271,8 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RowsRun<'_, '_, VISC, DAMP> 
         for i in lo..hi {
             let (a, e) = (r.offsets[i] as usize, r.offsets[i + 1] as usize);
             let row = &r.neighbours[a..e];
-            let p = r.pos[i].map(|x| s.splat_f32s(x));
-            let v = r.vel[i].map(|x| s.splat_f32s(x));
+            let splat3 = |x: [f32; 3]| [s.splat_f32s(x[0]), s.splat_f32s(x[1]), s.splat_f32s(x[2])];
+            let (p, v) = (splat3(r.pos[i]), splat3(r.vel[i]));
             let mut acc = [zero; 3];
             for block in row.chunks(w) {
                 let m = first_lanes(s, block.len());
@@ -251,22 +282,16 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RowsRun<'_, '_, VISC, DAMP> 
                 let j = unsafe { s.load_u32(idx.as_ptr()) };
                 let j3 = s.mul_u32s(j, three);
                 // SAFETY: 3 j + 2 < 3 n for every listed j < n (masked-off lanes read
-                // nothing).
-                let gather3 = |base: *const f32, m: S::m32s| unsafe {
-                    [
-                        s.gather(base, j3, m),
-                        s.gather(base.add(1), j3, m),
-                        s.gather(base.add(2), j3, m),
-                    ]
-                };
-                let d = sub3(s, gather3(pos, m), p);
+                // nothing), for the positions here and the velocities below.
+                let d = sub3(s, unsafe { gather3(s, pos, j3, m) }, p);
                 let r2 = norm_dot(s, d, d);
                 let mk = pair.in_range(m, r2);
                 if !any(s, mk) {
                     continue;
                 }
                 let dv = if VISC || DAMP {
-                    sub3(s, gather3(vel, mk), v)
+                    // SAFETY: as above.
+                    sub3(s, unsafe { gather3(s, vel, j3, mk) }, v)
                 } else {
                     [zero; 3]
                 };
@@ -284,11 +309,22 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RowsRun<'_, '_, VISC, DAMP> 
                         &mut u,
                     );
                     // SAFETY: as above.
-                    nrm = [0, 1, 2].map(|c| unsafe { s.load(u[c].as_ptr()) });
+                    // SAFETY: as above.
+                    nrm = unsafe {
+                        [
+                            s.load(u[0].as_ptr()),
+                            s.load(u[1].as_ptr()),
+                            s.load(u[2].as_ptr()),
+                        ]
+                    };
                 }
                 acc = add3(s, acc, pair.force::<VISC, DAMP>(mk, dist, nrm, dv));
             }
-            self.out[i - lo] = acc.map(|a| s.reduce_sum_f32s(a));
+            self.out[i - lo] = [
+                s.reduce_sum_f32s(acc[0]),
+                s.reduce_sum_f32s(acc[1]),
+                s.reduce_sum_f32s(acc[2]),
+            ];
         }
     }
 }
@@ -538,9 +574,7 @@ mod tests {
                     unsafe { s.store(o[c].as_mut_ptr(), f[c]) };
                 }
                 let bits = s.bits(mk);
-                for l in 0..chunk.len() {
-                    out.push((bits >> l & 1 == 1).then(|| [o[0][l], o[1][l], o[2][l]]));
-                }
+                out.extend((0..chunk.len()).map(|l| (bits >> l & 1 == 1).then(|| o.map(|c| c[l]))));
             }
             out
         }
