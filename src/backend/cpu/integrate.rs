@@ -2,12 +2,17 @@
 //! reference the vector integration ([`super::vector::IntegrateChunk`]) agrees with.
 //!
 //! Entry points: [`integrate_particle`] (one particle, the CPU twin of
-//! `shaders/integrate.wgsl`), [`WallsT`] and [`apply_walls`] (the container).
+//! `shaders/integrate.wgsl`), [`WallsT`] and [`apply_walls`] (the container), and
+//! [`CpuSolver::integrate`], the integration phase of the solver's substep.
 
-use super::V3;
+use super::pair::f32x3;
+use super::{CpuSolver, V3, VECTOR_CHUNK, vector};
+use crate::backend::verlet;
 use crate::model::real::Real;
 use crate::model::walls::Walls;
+use crate::simd::Level;
 use crate::world::Integrator;
+use rayon::prelude::*;
 
 /// Integrates one particle over `dt` (time) from its force `f` and inverse mass, then
 /// applies the walls. The CPU twin of `shaders/integrate.wgsl`.
@@ -89,5 +94,110 @@ pub fn apply_walls<T: Real>(x: &mut V3<T>, v: &mut V3<T>, w: &WallsT<T>) {
             v[a] = v[a] * w.tangent_attenuation;
             v[b] = v[b] * w.tangent_attenuation;
         }
+    }
+}
+
+impl<T: Real> CpuSolver<T> {
+    /// Pass 6: integrate every fluid particle and apply the walls (object particles
+    /// move with their bodies). Through a valid Verlet list it also measures, on the
+    /// way, the largest displacement since the list's build for the next substep's
+    /// rebuild test (one pass over the state instead of two).
+    pub fn integrate(&mut self) {
+        let measure = self.listed
+            && self.list_valid
+            && !self.bodies.active()
+            && self.pos2.len() == self.ent.len();
+        if let Some(moved2) = self.simd_integrate(measure) {
+            self.moved2 = moved2;
+            return;
+        }
+        let fluids = self.fluid_count;
+        let dt = T::of(self.world.dt);
+        let g = self.gravity;
+        let integ = self.options.integrator;
+        let walls = self.walls;
+        let inv_mass = &self.inv_mass;
+        let ent = &self.ent;
+        let acc = &self.force;
+        let step = |i: usize, x: &mut V3<T>, v: &mut V3<T>| {
+            if ent[i] < fluids {
+                integrate_particle(
+                    x,
+                    v,
+                    acc[i],
+                    inv_mass[ent[i] as usize],
+                    g,
+                    dt,
+                    integ,
+                    walls.as_ref(),
+                );
+            }
+        };
+        let states = self
+            .pos
+            .par_iter_mut()
+            .zip(self.vel.par_iter_mut())
+            .enumerate()
+            .with_min_len(4096);
+        let at_build = &self.pos2;
+        self.moved2 = if measure {
+            Some(
+                states
+                    .map(|(i, (x, v))| {
+                        step(i, x, v);
+                        verlet::displacement2(x, &at_build[i])
+                    })
+                    .reduce(|| 0.0, f64::max),
+            )
+        } else {
+            states.for_each(|(i, (x, v))| step(i, x, v));
+            None
+        };
+    }
+
+    /// [`Self::integrate`] through [`vector::IntegrateChunk`] where it applies (`f32`,
+    /// a vector level): the integration's measure (see
+    /// [`Self::measured_displacement2`]) when it ran, `None` where it did not.
+    fn simd_integrate(&mut self, measure: bool) -> Option<Option<f64>> {
+        use std::any::Any;
+        if self.level == Level::Scalar {
+            return None;
+        }
+        fn any<X: 'static>(v: &X) -> Option<&Vec<[f32; 3]>> {
+            (v as &dyn Any).downcast_ref::<Vec<[f32; 3]>>()
+        }
+        let (acc, at_build) = (any(&self.force)?, any(&self.pos2)?);
+        let inv_mass = (&self.inv_mass as &dyn Any).downcast_ref::<Vec<f32>>()?;
+        let walls = (&self.walls as &dyn Any).downcast_ref::<Option<WallsT<f32>>>()?;
+        let it = vector::Integration {
+            acc,
+            ent: &self.ent,
+            inv_mass,
+            fluids: self.fluid_count,
+            gravity: f32x3(self.gravity),
+            dt: self.world.dt as f32,
+            integrator: self.options.integrator,
+            walls: walls.as_ref(),
+            at_build: measure.then_some(&at_build[..]),
+        };
+        let pos = (&mut self.pos as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
+        let vel = (&mut self.vel as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
+        let level = self.level;
+        let moved2 = pos
+            .par_chunks_mut(VECTOR_CHUNK)
+            .zip(vel.par_chunks_mut(VECTOR_CHUNK))
+            .enumerate()
+            .map(|(c, (pos, vel))| {
+                let chunk = vector::IntegrateChunk {
+                    it: &it,
+                    lo: c * VECTOR_CHUNK,
+                    pos,
+                    vel,
+                };
+                crate::simd::dispatch(level, chunk)
+                    .expect("set_level keeps a level this machine runs")
+            })
+            .reduce(|| 0.0, f64::max);
+        Some(measure.then_some(moved2))
     }
 }
