@@ -15,19 +15,21 @@
 //! field at its farthest corner) or below it everywhere (at its nearest point) is
 //! skipped; the others get their `(B+1)³` node values and are marched.
 //!
-//! # Cases without ambiguity
-//! Each cube is cut into the 6 tetrahedra around its main diagonal (Kuhn's triangulation,
-//! the same in every cube, so neighbouring cubes agree on the diagonals of their shared
-//! faces) and each tetrahedron is marched: one triangle where one corner differs from the
-//! other three, two where two differ. A tetrahedron has no ambiguous case, so the mesh is
-//! closed and manifold by construction, with no table to get wrong; the 16 cases are
-//! computed, not tabulated. Vertices sit on grid edges (axis edges, face diagonals and the
-//! cube diagonal) and are shared by key (edge's lower node, direction), so a vertex on a
-//! block or superblock face is one vertex. Each vertex is first interpolated linearly,
-//! kept strictly inside its edge, then moved by one Newton step along the edge on the
-//! exact field; its normal is the field's gradient there (the wall's normal where the
-//! wall clips). Node values are summed over particles in index order wherever computed,
-//! so two superblocks sharing a node agree on its sign to the bit.
+//! # Cases and vertices
+//! Each cell is marched as a cube (no tetrahedra): its 8 corner signs pick one of 256
+//! cases, whose polygons come from a table *built* at start-up (`loop_table`) from one
+//! face rule: on every face each inside corner is cut off on its own, so a face with two
+//! inside corners diagonally opposite (the ambiguous case) is split the same way from
+//! both cubes that share it. The loops of crossings are therefore matched across every
+//! shared face and the mesh is closed and manifold by construction; each loop is fanned
+//! into triangles from the vertex that gives the best smallest angle (`fan`).
+//! Vertices sit on the cells' axis edges only and are shared by key (edge's lower node,
+//! axis), so a vertex on a block or superblock face is one vertex. Each vertex is placed
+//! on the exact level set along its edge by a few regula falsi (Illinois) steps
+//! bracketed by the edge's two node values (`place_vertex`), then kept 1e-3 of the
+//! edge from its ends; its normal is the field's gradient there (the wall's normal where
+//! the wall clips). Node values are summed over particles in index order wherever
+//! computed, so two superblocks sharing a node agree on its sign to the bit.
 
 use rayon::prelude::*;
 
