@@ -1,6 +1,7 @@
-//! `softsub export SIMDIR --format usd,ply,vtk [--frames A..B] [--out DIR]`: the USD,
-//! PLY and VTK files of a run already on disk, from its `.sim` frames (velocities from
-//! the `.pdc` caches where present, else none).
+//! `softsub export SIMDIR --format usd,ply,vtk,surface [--frames A..B] [--out DIR]`: the
+//! USD, PLY, VTK and surface files of a run already on disk, from its `.sim` frames
+//! (velocities from the `.pdc` caches where present, else none; with `surface` and `usd`
+//! the stage holds the meshes too, as a run's does).
 //!
 //! Entry points: [`export`] (reads the frames with [`crate::recorded::RecordedRun`] and
 //! writes them through the same [`crate::output::writer::FrameWriter`] as `run --format`, so an
@@ -21,7 +22,7 @@ use crate::recorded::{FrameRange, RecordedError, RecordedRun};
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     /// `--format` names a format export cannot write.
-    #[error("export writes usd, ply and vtk; `{0}` is the run's own input format")]
+    #[error("export writes usd, ply, vtk and surface; `{0}` is the run's own input format")]
     InputFormat(&'static str),
     /// Reading the recorded run failed (names the file).
     #[error(transparent)]
@@ -62,7 +63,7 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
     info
 }
 
-/// Writes `formats` (only `usd`, `ply`, `vtk`) of the frames `range` (all without one)
+/// Writes `formats` (only `usd`, `ply`, `vtk`, `surface`) of the frames `range` (all without one)
 /// of `run` into `out` (default: the sim folder itself), atomically per file, on a
 /// writer thread while the next frame is read. `progress(done, total)` after each
 /// frame. Returns what was written and the frames exported.
@@ -90,14 +91,24 @@ pub fn export(
     };
     let first = run.read_frame(first_n)?;
     let out_dir = out.unwrap_or_else(|| run.sim_dir.clone());
-    let layout = OutputLayout::new(
+    let mut info = stage_info(run, &first);
+    let mut layout = OutputLayout::new(
         &run.scene_path,
         &run.scene.name,
         run.scene.frames_per_second,
         Some(out_dir),
         formats,
-    )?
-    .with_stage_info(stage_info(run, &first));
+    )?;
+    if formats.surface {
+        // As `softsub surface` and `run --format surface` make them (refused before
+        // anything is written when the machine cannot hold them).
+        let job = crate::surface::SurfaceJob::of_scene(&run.scene);
+        job.check_memory(|i| &run.scene.fluids[i].positions)
+            .map_err(OutputError::Surface)?;
+        info.surfaced = run.scene.fluids.iter().map(|f| f.name.clone()).collect();
+        layout = layout.with_surface(job);
+    }
+    let layout = layout.with_stage_info(info);
     layout.prepare()?;
     let writer = FrameWriter::start(layout)?;
     let total = frames.len();

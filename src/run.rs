@@ -71,8 +71,19 @@ pub struct RunSummary {
     pub substeps_per_frame: u32,
     /// Wall time of the whole loop (seconds), writing included.
     pub seconds: f64,
-    /// Particle-substeps per second over the loop.
+    /// Particle-substeps per second over the loop (wall time, writing included).
     pub particle_substeps_per_second: f64,
+    /// Of `seconds`, the time the loop did not spend waiting for the writer thread
+    /// (a full queue, a large frame's turn, the last frames at the end): the solver's
+    /// own time, with the writer thread competing for the cores.
+    pub solver_seconds: f64,
+    /// Particle-substeps per second of `solver_seconds`.
+    pub solver_particle_substeps_per_second: f64,
+    /// Seconds the writer thread spent making surfaces (the `surface` format), all
+    /// frames together (0 without it).
+    pub mesher_seconds: f64,
+    /// Frames the writer wrote (the meshed frames, with `surface`).
+    pub written_frames: u64,
     /// Files written (0 with `--no-record`).
     pub files: u64,
     /// Bytes written.
@@ -138,7 +149,11 @@ pub fn simulate_long(
                 .collect();
             geo = write_object_meshes(&layout, &meshes)?;
             let layout = if layout.formats().usd && layout.stage_info().is_none() {
-                layout.with_stage_info(StageInfo::from_scene(&world.scene, &meshes))
+                let mut info = StageInfo::from_scene(&world.scene, &meshes);
+                if layout.formats().surface {
+                    info.surfaced = world.scene.fluids.iter().map(|f| f.name.clone()).collect();
+                }
+                layout.with_stage_info(info)
             } else {
                 layout
             };
@@ -150,11 +165,18 @@ pub fn simulate_long(
         None => None,
     };
     let recording = writer.is_some();
+    // Time spent waiting for the writer thread (not the solver's).
+    let waited = std::cell::Cell::new(std::time::Duration::ZERO);
+    let timed = |f: &mut dyn FnMut()| {
+        let t = Instant::now();
+        f();
+        waited.set(waited.get() + t.elapsed());
+    };
     // With large frames (no queue) the run holds one frame at a time: a snapshot is
     // built or read back only once the frame before it is written.
     let wait_written = || {
         if large_frames && let Some(w) = writer.as_ref() {
-            w.wait_written();
+            timed(&mut || w.wait_written());
         }
     };
     let checkpoint = if recording { long.checkpoint } else { None };
@@ -176,7 +198,15 @@ pub fn simulate_long(
         check_health(world, &s, &bounds)?;
         let frame = s.frame;
         if let Some(w) = writer.as_ref() {
-            w.submit(FrameRecord::from_snapshot_owned(s, world))?;
+            let record = FrameRecord::from_snapshot_owned(s, world);
+            let mut sent = Ok(());
+            let mut record = Some(record);
+            timed(&mut || {
+                if let Some(r) = record.take() {
+                    sent = w.submit(r);
+                }
+            });
+            sent?;
             *delivered = Some(frame);
         }
         Ok(())
@@ -230,11 +260,18 @@ pub fn simulate_long(
                 break;
             };
             let path = cp.path.clone();
-            w.submit_after(Box::new(move || {
+            let mut task: Option<crate::output::writer::AfterTask> = Some(Box::new(move || {
                 crate::checkpoint::publish(&tmp, &path)
                     .map(|()| bytes)
                     .map_err(|e| checkpoint_write_error(e, f))
-            }))?;
+            }));
+            let mut sent = Ok(());
+            timed(&mut || {
+                if let Some(t) = task.take() {
+                    sent = w.submit_after(t);
+                }
+            });
+            sent?;
         }
         Ok(())
     };
@@ -288,7 +325,9 @@ pub fn simulate_long(
         // Keep what was good: frames already read back are written; the rest dropped.
         let _ = solver.take_snapshots(true);
     }
+    let finishing = Instant::now();
     let stats = writer.map(|w| w.finish());
+    waited.set(waited.get() + finishing.elapsed());
     // States whose frame never reached the disk are not published: those still
     // waiting, and those whose publication the writer dropped when it failed (a
     // published one is renamed away, so it is no longer there to remove).
@@ -297,21 +336,32 @@ pub fn simulate_long(
     }
     let seconds = start.elapsed().as_secs_f64();
     result?;
-    let (files, bytes) = match stats {
+    let (files, bytes, mesher_seconds, written_frames) = match stats {
         Some(s) => {
             let s = s?;
-            (s.files + geo.0, s.bytes + geo.1)
+            (
+                s.files + geo.0,
+                s.bytes + geo.1,
+                s.mesher.as_secs_f64(),
+                s.frames,
+            )
         }
-        None => (0, 0),
+        None => (0, 0, 0.0, 0),
     };
     let frames = last_frame - first;
     let work = particles as f64 * frames as f64 * substeps as f64;
+    let solver_seconds = (seconds - waited.get().as_secs_f64()).max(0.0);
+    let rate = |t: f64| if t > 0.0 { work / t } else { 0.0 };
     Ok(RunSummary {
         particles,
         frames,
         substeps_per_frame: substeps,
         seconds,
-        particle_substeps_per_second: if seconds > 0.0 { work / seconds } else { 0.0 },
+        particle_substeps_per_second: rate(seconds),
+        solver_seconds,
+        solver_particle_substeps_per_second: rate(solver_seconds),
+        mesher_seconds,
+        written_frames,
         files,
         bytes,
         last_frame,

@@ -490,3 +490,81 @@ fn a_failed_write_names_the_file_and_keeps_the_frames_before() {
             .unwrap_or_else(|e| panic!("{e}"));
     }
 }
+
+#[test]
+fn surfaces_are_meshes_in_the_usd_stage_equal_to_the_obj_files() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "two-fluids.scene", SCENE);
+    let out = dir.path().join("out");
+    let o = softsub(
+        &[
+            "run",
+            "--backend",
+            "cpu",
+            "--frames",
+            "3",
+            "--format",
+            // pdc: the export takes the velocities from the caches.
+            "sim,pdc,usd,surface",
+            "--out",
+        ],
+        &[&out, &scene],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let args = [
+        "--surfaces",
+        "--formats",
+        "usd",
+        "--velocities",
+        "unchecked",
+        "--expect-start",
+        "0",
+        "--expect-end",
+        "3",
+    ];
+    let report = check(&py, &out, 24.0, &args).unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        report.contains(
+            r#""usd_prims": ["ball", "honey", "honey_surface", "oil", "oil_surface", "ramp"]"#
+        ),
+        "{report}"
+    );
+    // Two fluids of 27 particles, 4 frames: hundreds of triangles each at least.
+    let triangles: usize = report
+        .split(r#""usd_surface_triangles": "#)
+        .nth(1)
+        .and_then(|r| r.split([',', '}']).next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no triangle count: {report}"));
+    assert!(triangles > 8 * 100, "{report}");
+    // The checker sees a stage whose frame-2 mesh is frame 1's.
+    let obj = out.join("surface/honey.0002.obj");
+    let saved = std::fs::read(&obj).unwrap();
+    std::fs::copy(out.join("surface/honey.0001.obj"), &obj).unwrap();
+    let e = check(&py, &out, 24.0, &args).unwrap_err();
+    assert!(e.contains("MISMATCH") && e.contains("honey_surface"), "{e}");
+    std::fs::write(&obj, saved).unwrap();
+    // An export of the recorded frames writes the same surfaces and clips.
+    let exported = dir.path().join("exported");
+    let o = softsub(
+        &[
+            "export",
+            "--format",
+            "usd,surface",
+            "--frames",
+            "1..3",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+        ],
+        &[&exported, &out],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["surface/oil.0002.obj", "usd/two-fluids.0003.usda"] {
+        assert!(
+            std::fs::read(exported.join(f)).unwrap() == std::fs::read(out.join(f)).unwrap(),
+            "{f} differs between the run and its export"
+        );
+    }
+}

@@ -66,7 +66,8 @@ pub enum Command {
 pub struct ExportArgs {
     /// The run's output folder (`<SceneName>Sim/` or the `--out DIR` of `run`).
     pub sim_dir: PathBuf,
-    /// What to write: a comma list of `usd`, `ply`, `vtk`.
+    /// What to write: a comma list of `usd`, `ply`, `vtk`, `surface` (with `usd`, the
+    /// surfaces go into the stage too).
     #[arg(long)]
     pub format: OutputFormats,
     /// Only these frames: `A..B` (inclusive) or `A`.
@@ -588,13 +589,33 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         ),
         None => ", nothing written (--no-record)".into(),
     };
+    // The solver's rate leaves out the time it waited for the writer thread; with
+    // surfaces, the mesher's seconds a frame are given apart.
+    let waited = summary.seconds - summary.solver_seconds;
+    let solver = if waited >= 0.01 && waited > 0.01 * summary.seconds {
+        format!(
+            " (the solver's; {:.2} s in all, {:.2} s of it waiting for the writer: {:.3e} particle-substeps/s overall)",
+            summary.seconds, waited, summary.particle_substeps_per_second
+        )
+    } else {
+        String::new()
+    };
+    let mesher = if summary.mesher_seconds > 0.0 {
+        format!(
+            "; surfaces {:.3} s a frame on the writer thread ({} frames)",
+            summary.mesher_seconds / summary.written_frames.max(1) as f64,
+            summary.written_frames
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "{} particles, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{}",
+        "{} particles, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{solver}{mesher}{}",
         summary.particles,
         summary.frames,
         summary.substeps_per_frame,
-        summary.seconds,
-        summary.particle_substeps_per_second,
+        summary.solver_seconds,
+        summary.solver_particle_substeps_per_second,
         written
     );
     Ok(())

@@ -95,13 +95,23 @@ pub fn write_frame_surfaces(
     frame: &FrameRecord,
 ) -> Result<FrameSurfaceStats, OutputError> {
     let surfaces = surface_frame(job, frame).map_err(OutputError::Surface)?;
+    write_surfaces(layout, frame, &surfaces)
+}
+
+/// Writes `surfaces` (one per fluid of `frame`, scene order, from [`surface_frame`]) as
+/// `surface/<fluid>.<frame:04>.obj` under the layout's folder, each atomically.
+pub fn write_surfaces(
+    layout: &OutputLayout,
+    frame: &FrameRecord,
+    surfaces: &[FluidSurface],
+) -> Result<FrameSurfaceStats, OutputError> {
     let dir = layout.sim_dir().join("surface");
     std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
         path: dir.clone(),
         source,
     })?;
     let mut stats = FrameSurfaceStats::default();
-    for (f, s) in frame.fluids.iter().zip(&surfaces) {
+    for (f, s) in frame.fluids.iter().zip(surfaces) {
         check_file_component(&f.name)?;
         let path = surface_path(layout, &f.name, frame.number);
         stats.bytes += write_atomic(&path, frame.number, layout.sync(), |out| {
@@ -112,4 +122,12 @@ pub fn write_frame_surfaces(
         stats.volumes.push((s.volume, s.target_volume));
     }
     Ok(stats)
+}
+
+/// One fluid's surface as the USD stage takes it: vertices as `f32` (as the OBJ writes
+/// them).
+pub fn usd_vertices(surface: &FluidSurface) -> Vec<[f32; 3]> {
+    (surface.mesh.positions.iter())
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect()
 }

@@ -33,6 +33,12 @@
 //! simulation, [`FrameWriter::submit`] blocks instead of queueing frames without bound.
 //! Frames alive at once: the queue's, plus the one being written, plus the one the
 //! caller is handing over.
+//!
+//! # Surfaces
+//! With the `surface` format the writer thread also makes each frame's meshes
+//! ([`crate::surface`]) before writing them (OBJ, and the USD clip's `_surface` meshes),
+//! on a rayon pool of its own, so the solver goes on with the next frames meanwhile,
+//! as far as the queue lets it; [`WriteStats::mesher`] is the time it took.
 
 use std::collections::HashSet;
 use std::fs::{self, File};
@@ -47,6 +53,7 @@ use super::error::OutputError;
 use super::frame::FrameRecord;
 use super::interchange::InterchangeWriters;
 use super::layout::{OutputLayout, check_file_component};
+use super::usd::SurfaceMesh;
 use super::{pdc, sim};
 
 /// Frames the channel to the writer thread holds before [`FrameWriter::submit`] blocks
@@ -62,8 +69,10 @@ pub struct WriteStats {
     pub files: u64,
     /// Bytes written, all files together.
     pub bytes: u64,
-    /// Time the writer thread spent writing (not waiting for frames).
+    /// Time the writer thread spent writing (not waiting for frames), meshing included.
     pub busy: Duration,
+    /// Of `busy`, the time spent making surfaces (the `surface` format).
+    pub mesher: Duration,
 }
 
 /// Writes every file of `frame` that `layout`'s formats ask for, each atomically
@@ -74,14 +83,17 @@ pub struct WriteStats {
 /// names that cannot name distinct `.pdc` files (checked before anything is written);
 /// [`OutputError::CreateDir`]; [`OutputError::Write`] naming the frame and file.
 pub fn write_frame_files(layout: &OutputLayout, frame: &FrameRecord) -> Result<usize, OutputError> {
-    write_frame(layout, &mut InterchangeWriters::new(), frame).map(|(files, _)| files)
+    let mut mesher = Duration::ZERO;
+    write_frame(layout, &mut InterchangeWriters::new(), frame, &mut mesher).map(|(files, _)| files)
 }
 
 /// [`write_frame_files`], also returning the bytes written.
+/// `mesher` gains the time spent making the frame's surfaces.
 fn write_frame(
     layout: &OutputLayout,
     interchange: &mut InterchangeWriters,
     frame: &FrameRecord,
+    mesher: &mut Duration,
 ) -> Result<(usize, u64), OutputError> {
     let formats = layout.formats();
     let mut files = 0;
@@ -115,15 +127,40 @@ fn write_frame(
     let save = |path: &Path, n: u32, encode: &mut dyn FnMut(&mut File) -> io::Result<()>| {
         write_atomic(path, n, layout.sync(), encode)
     };
-    let (f, b) = interchange.write_frame(layout, &save, frame, &[])?;
+    // The surfaces first: the USD clip holds them too.
+    let surfaces = if formats.surface {
+        let job = layout.surface_job().ok_or(OutputError::NoSurfaceSettings)?;
+        let started = Instant::now();
+        let s = super::surface::surface_frame(job, frame).map_err(OutputError::Surface)?;
+        *mesher += started.elapsed();
+        s
+    } else {
+        Vec::new()
+    };
+    let vertices: Vec<Vec<[f32; 3]>> = if formats.usd {
+        surfaces.iter().map(super::surface::usd_vertices).collect()
+    } else {
+        Vec::new()
+    };
+    let meshes: Vec<SurfaceMesh<'_>> = (frame.fluids.iter().zip(&surfaces).zip(&vertices))
+        .map(|((f, s), v)| SurfaceMesh {
+            fluid: &f.name,
+            vertices: v,
+            normals: &s.mesh.normals,
+            triangles: &s.mesh.triangles,
+        })
+        .collect();
+    let (f, b) = interchange.write_frame(layout, &save, frame, &meshes)?;
     files += f;
     bytes += b;
+    drop(meshes);
+    drop(vertices);
     if formats.surface {
-        let job = layout.surface_job().ok_or(OutputError::NoSurfaceSettings)?;
-        let s = super::surface::write_frame_surfaces(layout, job, frame)?;
+        let s = super::surface::write_surfaces(layout, frame, &surfaces)?;
         files += s.files;
         bytes += s.bytes;
     }
+    drop(surfaces);
     if formats.sim {
         let dir = layout.sim_dir();
         create_dir(dir)?;
@@ -138,6 +175,25 @@ fn write_frame(
     }
     bytes += interchange.finish_frame(layout, &save, frame)?;
     Ok((files, bytes))
+}
+
+/// Lowers the calling thread's scheduling priority (Linux: `nice` 10 for this thread
+/// alone), so that the solver's threads run first and the mesher takes the rest.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: plain system calls on the calling thread's own id.
+        let rc = unsafe {
+            let tid = libc::gettid();
+            libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10)
+        };
+        if rc != 0 {
+            log::debug!(
+                "mesher thread: setpriority failed: {}",
+                io::Error::last_os_error()
+            );
+        }
+    }
 }
 
 fn create_dir(dir: &Path) -> Result<(), OutputError> {
@@ -308,6 +364,26 @@ impl FrameWriter {
                 let _done = thread_unwritten.on_exit();
                 let mut stats = WriteStats::default();
                 let mut interchange = InterchangeWriters::new();
+                // Surfaces are made on a pool of their own, at a lower priority: on the
+                // solver's pool (the global one) the solver's parallel loops would queue
+                // behind the mesher's tasks, and at the same priority a small scene's
+                // solver, which wakes its threads many times a frame, would wait for a
+                // time slice at each wake-up.
+                let pool = if layout.formats().surface {
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(rayon::current_num_threads())
+                        .thread_name(|i| format!("softsub-mesher-{i}"))
+                        .start_handler(|_| lower_priority())
+                        .build()
+                        .inspect_err(|e| {
+                            log::warn!(
+                                "no thread pool for the surfaces ({e}): they share the solver's"
+                            )
+                        })
+                        .ok()
+                } else {
+                    None
+                };
                 for job in receiver {
                     let frame = match job {
                         Job::Frame(frame) => {
@@ -331,7 +407,12 @@ impl FrameWriter {
                         },
                     };
                     let started = Instant::now();
-                    let written = write_frame(&layout, &mut interchange, &frame);
+                    let mut mesher = Duration::ZERO;
+                    let mut write = || write_frame(&layout, &mut interchange, &frame, &mut mesher);
+                    let written = match &pool {
+                        Some(p) => p.install(write),
+                        None => write(),
+                    };
                     let number = frame.number;
                     drop(frame);
                     thread_unwritten.sub();
@@ -341,6 +422,7 @@ impl FrameWriter {
                             stats.files += files as u64;
                             stats.bytes += bytes;
                             stats.busy += started.elapsed();
+                            stats.mesher += mesher;
                             log::debug!(
                                 "wrote frame {number} ({files} files, {bytes} bytes) in {:?}",
                                 started.elapsed()

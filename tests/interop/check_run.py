@@ -4,6 +4,10 @@ run's .sim frames and .pdc caches. Used by tests/interop.rs.
 
 usage: check_run.py DIR FPS [--frames A,B,...] [--expect-start N] [--expect-end N]
                             [--velocities pdc|none|unchecked] [--formats usd,ply,vtk]
+                            [--surfaces]
+
+--surfaces: every fluid must also have a UsdGeomMesh <Fluid>_surface whose points,
+normals and triangles at each frame are those of surface/<Fluid>.<frame>.obj in DIR.
 
 DIR is the run's output folder (the .sim files, pdc/, ply/, vtk/, usd/, <Scene>.usd).
 Frames checked: --frames, else every .sim frame in DIR. Exits 1 with a message on the
@@ -85,6 +89,23 @@ def read_pdc(path):
     return attrs
 
 
+def read_obj(path):
+    """The v, vn and f lines of a softsub surface OBJ (f a//a b//b c//c, 1-based)."""
+    v, vn, f = [], [], []
+    with open(path) as fh:
+        for line in fh:
+            parts = line.split()
+            if not parts:
+                continue
+            if parts[0] == "v":
+                v.append([float(x) for x in parts[1:4]])
+            elif parts[0] == "vn":
+                vn.append([float(x) for x in parts[1:4]])
+            elif parts[0] == "f":
+                f.append([int(x.split("/")[0]) - 1 for x in parts[1:]])
+    return np.array(v).reshape(-1, 3), np.array(vn).reshape(-1, 3), f
+
+
 def close(a, b, what, rel=1e-6):
     """Positions within f32 printing precision: the same float32 after a round trip."""
     a = np.asarray(a, dtype=np.float64)
@@ -129,6 +150,7 @@ def main():
     )
     ap.add_argument("--sim-dir", help="where the .sim/.pdc are (default: DIR)")
     ap.add_argument("--formats", default="usd,ply,vtk")
+    ap.add_argument("--surfaces", action="store_true")
     args = ap.parse_args()
     formats = set(args.formats.split(","))
     out = args.dir
@@ -220,6 +242,34 @@ def main():
                 colour = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
                 if not colour or colour.Get(t) is None:
                     fail(f"USD {name} displayColor")
+            if args.surfaces:
+                for fl in f["fluids"]:
+                    name = prim_name(fl["name"] + "_surface")
+                    prim = children.get(name)
+                    if prim is None or not prim.IsA(UsdGeom.Mesh):
+                        fail(f"no UsdGeomMesh {base}/{name}")
+                    mesh = UsdGeom.Mesh(prim)
+                    obj = os.path.join(out, "surface", f"{fl['name']}.{n:04d}.obj")
+                    v, vn, tris = read_obj(obj)
+                    if not tris or any(len(t) != 3 for t in tris):
+                        fail(f"{obj}: not a non-empty triangle mesh")
+                    close(np.array(mesh.GetPointsAttr().Get(t)), v, f"USD {name} points at {n}")
+                    got_n = mesh.GetNormalsAttr().Get(t)
+                    if got_n is None:
+                        fail(f"USD {name} has no normals at {n}")
+                    # The OBJ's normals have 4 decimals.
+                    if np.max(np.abs(np.array(got_n) - vn)) > 1e-4:
+                        fail(f"USD {name} normals at {n} differ from {obj}")
+                    counts = np.array(mesh.GetFaceVertexCountsAttr().Get(t))
+                    if len(counts) != len(tris) or np.any(counts != 3):
+                        fail(f"USD {name} faceVertexCounts at {n}: {len(counts)} faces, {len(tris)} in {obj}")
+                    idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(t))
+                    if not np.array_equal(idx, np.array(tris).reshape(-1)):
+                        fail(f"USD {name} faceVertexIndices at {n} differ from {obj}")
+                    ext = mesh.GetExtentAttr().Get(t)
+                    if ext is None or np.any(np.array(ext[0]) > v.min(axis=0) + 1e-6) or np.any(np.array(ext[1]) < v.max(axis=0) - 1e-6):
+                        fail(f"USD {name} extent at {n} does not hold its points")
+                    report["usd_surface_triangles"] = report.get("usd_surface_triangles", 0) + len(tris)
             xf_cache = UsdGeom.XformCache(t)
             for ob in f["objects"]:
                 name = prim_name(ob["name"])
