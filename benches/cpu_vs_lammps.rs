@@ -7,7 +7,8 @@
 //!    the same lattice (`Loop time`), one thread against one process and two threads
 //!    against two MPI ranks (`mpirun`, where installed), `ROUNDS` rounds.
 //! 2. Every shipped scene, frames 1–25 (the same difference), `--no-record`, two
-//!    threads: the per-particle rate of the small scenes against the lattice's.
+//!    threads, each right after a lattice run: the per-particle rate of the small
+//!    scenes against the lattice's in the same phase of the machine.
 //!
 //! Prints markdown tables naming the CPU. Without LAMMPS (`apt-get install lammps`) or
 //! the shared bench folder it says so and measures what it can.
@@ -198,13 +199,28 @@ fn main() {
         scenes.retain(|p| p.extension().is_some_and(|e| e == "scene"));
         scenes.sort();
         let best = levels.last().copied().unwrap_or("scalar");
-        println!("\nShipped scenes, frames 1–25, 2 threads, SIMD {best}:\n");
-        println!("| scene | M particle-substeps/s |");
-        println!("|---|---:|");
+        // Each scene right after a lattice run, so that the ratio is of one phase of
+        // the machine's speed.
+        let lattice = bench.join("lattice-100k.scene");
+        let lattice = lattice.is_file().then_some(lattice);
+        println!(
+            "\nShipped scenes, frames 1–25, 2 threads, SIMD {best}, each after a lattice run:\n"
+        );
+        println!("| scene | M particle-substeps/s | lattice M/s just before | lattice ÷ scene |");
+        println!("|---|---:|---:|---:|");
         for scene in scenes {
+            let before = lattice.as_deref().and_then(|l| softsub(l, best, 2));
             if let Some(rate) = softsub(&scene, best, 2) {
                 let name = scene.file_name().map(|n| n.to_string_lossy().into_owned());
-                println!("| {} | {:.2} |", name.unwrap_or_default(), rate / 1e6);
+                let (l, ratio) = match before {
+                    Some(l) => (format!("{:.2}", l / 1e6), format!("{:.1}", l / rate)),
+                    None => ("—".into(), "—".into()),
+                };
+                println!(
+                    "| {} | {:.2} | {l} | {ratio} |",
+                    name.unwrap_or_default(),
+                    rate / 1e6
+                );
             }
         }
     }
