@@ -33,17 +33,23 @@ pub enum ExportError {
 }
 
 /// What the USD stage needs for `run`: the scene's widths and colours and each object's
-/// mesh, read from the `Filename` of `first`'s objects (relative to the folder above
-/// the sim folder, where `run` writes `<SceneName>Geo/`). An object whose mesh does not
-/// load gets a transform only (logged).
+/// mesh, read from the `Filename` of `first`'s objects: relative to the sim folder
+/// itself, where `run` writes `<SceneName>Geo/` (`output::layout::object_mesh_filename`),
+/// else to the folder above it (the thesis's layout, `Geo` beside `Sim`). An object
+/// whose mesh does not load gets a transform only (a warning).
 pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
     let mut info = StageInfo::from_scene(&run.scene, &[]);
-    let base = run.sim_dir.parent().unwrap_or(Path::new(""));
+    let above = run.sim_dir.parent().unwrap_or(Path::new(""));
     info.objects = first
         .objects
         .iter()
         .map(|o| {
-            let path = base.join(&o.filename);
+            let inside = run.sim_dir.join(&o.filename);
+            let path = if inside.is_file() || !above.join(&o.filename).is_file() {
+                inside
+            } else {
+                above.join(&o.filename)
+            };
             let mesh = match crate::geometry::mesh::load_obj(&path) {
                 Ok(m) => Some(m),
                 Err(e) => {

@@ -73,6 +73,17 @@ fn softsub(args: &[&str], paths: &[&Path]) -> Output {
     c.output().unwrap()
 }
 
+/// `softsub -q run --backend cpu [--frames N] --format FORMATS --out OUT SCENE`.
+fn run_cpu(scene: &Path, out: &Path, frames: Option<u32>, formats: &str) -> Output {
+    let frames = frames.map(|n| n.to_string());
+    let mut args = vec!["run", "--backend", "cpu"];
+    if let Some(n) = &frames {
+        args.extend(["--frames", n.as_str()]);
+    }
+    args.extend(["--format", formats, "--out"]);
+    softsub(&args, &[out, scene])
+}
+
 fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -103,19 +114,7 @@ fn check(py: &Path, dir: &Path, fps: f64, extra: &[&str]) -> Result<String, Stri
 fn run_two_fluids(dir: &Path, frames: u32) -> PathBuf {
     let scene = write_scene(dir, "two-fluids.scene", SCENE);
     let out = dir.join("out");
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--frames",
-            &frames.to_string(),
-            "--format",
-            "sim,pdc,usd,ply,vtk",
-            "--out",
-        ],
-        &[&out, &scene],
-    );
+    let o = run_cpu(&scene, &out, Some(frames), "sim,pdc,usd,ply,vtk");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     out
 }
@@ -209,17 +208,7 @@ fn a_stopped_run_leaves_a_stage_and_collection_ending_at_its_last_complete_frame
         ),
     );
     let out = dir.path().join("out");
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--format",
-            "sim,pdc,usd,ply,vtk",
-            "--out",
-        ],
-        &[&out, &scene],
-    );
+    let o = run_cpu(&scene, &out, None, "sim,pdc,usd,ply,vtk");
     assert!(!o.status.success(), "the run did not stop");
     let last = std::fs::read_dir(&out)
         .unwrap()
@@ -255,17 +244,7 @@ fn the_shipped_fig501_scene_reads_back_equal_to_its_sim_frames() {
     let out = dir.path().join("fig501");
     // The command (no .pdc, so velocities are not compared here; the tests above
     // compare them with the .pdc caches).
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--format",
-            "sim,usd,ply,vtk",
-            "--out",
-        ],
-        &[&out, &scene],
-    );
+    let o = run_cpu(&scene, &out, None, "sim,usd,ply,vtk");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = check(
         &py,
@@ -343,6 +322,15 @@ fn an_export_equals_the_run_and_a_range_equals_those_frames_of_a_full_export() {
             f.display()
         );
     }
+    // ... and the objects are meshes there as in the run's (the meshes are found in the
+    // sim folder's `<SceneName>Geo/`).
+    let topology = std::fs::read_to_string(full.join("usd/two-fluids.topology.usda")).unwrap();
+    for object in ["ball", "ramp"] {
+        assert!(
+            topology.contains(&format!("def Mesh \"{object}\"")),
+            "the export's {object} is not a mesh:\n{topology}"
+        );
+    }
     // A range: each frame's files equal the full export's; the stage covers the range.
     let part = dir.path().join("part");
     export(&run, &part, &scene, &["--frames", "4..8"]);
@@ -409,19 +397,7 @@ fn an_export_without_pdc_caches_has_no_velocities() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "two-fluids.scene", SCENE);
     let run = dir.path().join("run");
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--frames",
-            "3",
-            "--format",
-            "sim",
-            "--out",
-        ],
-        &[&run, &scene],
-    );
+    let o = run_cpu(&scene, &run, Some(3), "sim");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // No --out: the files land beside the .sim.
     let o = softsub(
@@ -453,19 +429,7 @@ fn a_failed_write_names_the_file_and_keeps_the_frames_before() {
     let blocker = out.join("ply/oil.0003.ply");
     std::fs::create_dir_all(&blocker).unwrap();
     std::fs::write(blocker.join("keep"), "x").unwrap();
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--frames",
-            "6",
-            "--format",
-            "sim,pdc,usd,ply,vtk",
-            "--out",
-        ],
-        &[&out, &scene],
-    );
+    let o = run_cpu(&scene, &out, Some(6), "sim,pdc,usd,ply,vtk");
     assert!(!o.status.success(), "the run did not fail");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -497,20 +461,8 @@ fn surfaces_are_meshes_in_the_usd_stage_equal_to_the_obj_files() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "two-fluids.scene", SCENE);
     let out = dir.path().join("out");
-    let o = softsub(
-        &[
-            "run",
-            "--backend",
-            "cpu",
-            "--frames",
-            "3",
-            "--format",
-            // pdc: the export takes the velocities from the caches.
-            "sim,pdc,usd,surface",
-            "--out",
-        ],
-        &[&out, &scene],
-    );
+    // pdc: the export takes the velocities from the caches.
+    let o = run_cpu(&scene, &out, Some(3), "sim,pdc,usd,surface");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let args = [
         "--surfaces",

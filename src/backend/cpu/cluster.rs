@@ -753,7 +753,6 @@ impl ClusterList {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::forces::{PairRule, TableRef};
 
     /// Points of three patterns in a 6 × 5 × 7 box: uniform, a jittered lattice
     /// (clusters of whole cells), a dense clump with exact duplicates (coincident pairs).
@@ -883,26 +882,7 @@ mod tests {
     #[test]
     fn forces_are_the_pair_sums() {
         let levels = crate::simd::vector_levels_for_test("forces_are_the_pair_sums");
-        let cutoff = 1.1f32;
-        let len = 64u32;
-        let tables: Vec<f32> = (0..len)
-            .map(|k| {
-                let r = k as f32 * cutoff / (len - 1) as f32;
-                (1.0 - r).powi(3) * 5.0 - 0.5
-            })
-            .collect();
-        let rule = PairRule {
-            function: 0,
-            viscosity: 0.3,
-            damping: 0.7,
-            cutoff2: cutoff * cutoff,
-            table: TableRef {
-                offset: 0,
-                len,
-                inv_dr: (len - 1) as f32 / cutoff,
-                cutoff,
-            },
-        };
+        let (rule, tables) = crate::backend::cpu::vector::tests::rule_and_table();
         let radius = 1.3;
         for pattern in 0..3 {
             for n in SIZES {

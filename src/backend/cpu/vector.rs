@@ -485,7 +485,7 @@ impl Kernel for IntegrateChunk<'_, '_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(in crate::backend::cpu) mod tests {
     use super::*;
     use crate::backend::cpu::pair_force;
     use crate::model::forces::TableRef;
@@ -511,7 +511,9 @@ mod tests {
             .collect()
     }
 
-    fn rule_and_table() -> (PairRule, Vec<f32>) {
+    /// A rule with viscosity and damping whose sampled table is the second of two (its
+    /// offset not 0), for the vector kernels' tests here and in `cluster`.
+    pub(in crate::backend::cpu) fn rule_and_table() -> (PairRule, Vec<f32>) {
         let cutoff = 1.1f32;
         let len = 64u32;
         // Two tables: the rule's is the second, so its offset is not 0.
