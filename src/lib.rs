@@ -21,7 +21,7 @@
 //! | [`output`] | frame records and one writer per format (`.sim`, `.pdc`, USD, PLY, VTK, surfaces), atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
 //! | [`export`] | USD, PLY and VTK files from a recorded run | [`export::export`] |
-//! | [`render`] | previews: the impostor renderer, `softsub render`, the live viewer | [`render::command::render_command`], [`render::viewer::view`] |
+//! | [`render`] | previews: the impostor renderer, `softsub render`, the live viewer | [`cli::render::render_command`], [`render::viewer::view`] |
 //! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
 //! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::manifest::write_wedge`] |

@@ -7,8 +7,10 @@ pub mod info;
 pub mod interrupt;
 pub mod logging;
 pub mod process;
+pub mod render;
 pub mod runfolder;
 pub mod surface;
+pub mod view;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
@@ -53,9 +55,9 @@ pub enum Command {
     /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
     /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
-    Render(crate::render::command::RenderArgs),
+    Render(render::RenderArgs),
     /// Simulate a scene live in a window (the thesis's viewer and keys).
-    View(crate::render::viewer::ViewArgs),
+    View(view::ViewArgs),
     /// Make surface meshes (OBJ) from recorded frames.
     Surface(surface::SurfaceArgs),
     /// Write one scene per combination of attribute values, a manifest and (--slurm) job scripts.
@@ -266,8 +268,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info => crate::cli::info::info(),
         Command::Voxelize(args) => voxelize(args),
         Command::Export(args) => export_run(args, &multi, cli.quiet),
-        Command::Render(args) => crate::render::command::render_command(args, &multi, cli.quiet),
-        Command::View(args) => crate::render::viewer::view(args),
+        Command::Render(args) => render::render_command(args, &multi, cli.quiet),
+        Command::View(args) => view::view_command(args),
         Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
         Command::Wedge(args) => wedge(args),
         Command::Params => {

@@ -13,8 +13,8 @@
 //! - [`sheet::contact_sheet`]: a grid of thumbnails with frame numbers;
 //! - [`job::render_simulated`] and [`job::render_records`]: what `softsub render` does
 //!   (simulate, or read recorded frames with [`crate::recorded::RecordedRun`], draw each,
-//!   write `DIR/<SceneName>.<frame4>.png` atomically); [`command`] holds the
-//!   subcommands' arguments;
+//!   write `DIR/<SceneName>.<frame4>.png` atomically); the `render` subcommand's
+//!   arguments are in `crate::cli::render`;
 //! - [`viewer::view`]: what `softsub view` does (a winit window, live simulation, the
 //!   thesis's keys through [`viewer::Controls`], window-free and tested).
 //!
@@ -24,7 +24,6 @@
 //! `render_common.wgsl` (the uniform block and the lighting every shader shares).
 
 pub mod camera;
-pub mod command;
 pub mod common;
 pub mod floor;
 pub mod job;

@@ -11,10 +11,10 @@
 //! writes the frames recorded so far (record mode: every simulated frame is kept in
 //! memory) to `<SceneName>Sim/`; Space pauses, `.` advances one frame, Esc quits.
 
+use super::RenderError;
 use super::camera::{Camera, CameraOverrides, MAX_PITCH};
 use super::renderer::{NO_ADAPTER_HINT, Renderer, map_read, padded_row, unpad};
 use super::scene::RenderScene;
-use super::{RenderError, parse_size};
 use crate::analysis::health::{HealthBounds, check_health};
 use crate::backend::error::SimError;
 use crate::backend::factory::create_solver;
@@ -22,7 +22,6 @@ use crate::backend::solver::Backend;
 use crate::backend::solver::{Solver, SolverOptions};
 use crate::output::{FrameRecord, OutputFormats, OutputLayout, write_frame_files};
 use crate::world::{World, WorldOptions};
-use clap::Args;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -671,31 +670,26 @@ mod window {
     }
 }
 
-/// `softsub view`.
-#[derive(Debug, Args)]
-pub struct ViewArgs {
+/// What `softsub view` opens (the command line's `crate::cli::view::ViewArgs`, parsed).
+#[derive(Debug, Clone)]
+pub struct ViewOptions {
     /// The `.scene` file.
     pub scene: PathBuf,
-    /// Simulating backend: auto, cpu or gpu.
-    #[arg(long, default_value = "auto")]
+    /// Simulating backend.
     pub backend: Backend,
     /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
     pub substeps: Option<u32>,
     /// Close the window after this many simulated frames (scripted use and tests).
-    #[arg(long)]
     pub exit_after: Option<u32>,
     /// Write the window's last image to this PNG when it closes.
-    #[arg(long)]
     pub screenshot: Option<PathBuf>,
-    /// Window size in pixels, `WIDTHxHEIGHT`.
-    #[arg(long, default_value = "960x540")]
-    pub size: String,
+    /// Window size in pixels (width, height).
+    pub size: (u32, u32),
 }
 
-/// `softsub view SCENE`.
-pub fn view(args: ViewArgs) -> anyhow::Result<()> {
-    let (w, h) = parse_size(&args.size)?;
+/// `softsub view SCENE`: a window on the live simulation until it closes.
+pub fn view(args: ViewOptions) -> anyhow::Result<()> {
+    let (w, h) = args.size;
     if !display_available() {
         anyhow::bail!(NO_DISPLAY);
     }

@@ -1,19 +1,19 @@
-//! The `render` subcommand: its arguments and what it does (the CLI registers it in
-//! `crate::cli`).
+//! The `render` subcommand: its arguments and what it does, over the library's
+//! [`crate::render::job`].
 //!
 //! Entry points: [`RenderArgs`] / [`render_command`] (a scene, simulated on the fly, or a
 //! recorded run's folder through [`crate::recorded::RecordedRun`]). `view`'s are in
-//! [`super::viewer`].
+//! [`crate::render::viewer`].
 
-use super::camera::CameraOverrides;
-use super::job::{
-    FramePainter, RenderSettings, default_out_dir, every_kth, render_records, render_simulated,
-    select_frames,
-};
-use super::parse_size;
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, SolverOptions};
 use crate::recorded::RecordedRun;
+use crate::render::camera::CameraOverrides;
+use crate::render::job::{
+    FramePainter, RenderSettings, default_out_dir, every_kth, render_records, render_simulated,
+    select_frames,
+};
+use crate::render::parse_size;
 use crate::scene::load_scene;
 use crate::world::{World, WorldOptions};
 use anyhow::Context;
@@ -48,7 +48,7 @@ pub struct RenderArgs {
     pub sheet: Option<PathBuf>,
     /// Camera position `X,Y,Z` (overrides the scene's `Camera/@Eye`).
     #[arg(long, allow_hyphen_values = true)]
-    pub eye: Option<super::camera::PointArg>,
+    pub eye: Option<crate::render::camera::PointArg>,
     /// Camera `HorizontalAngle` (degrees; positive turns left).
     #[arg(long, allow_hyphen_values = true)]
     pub yaw: Option<f64>,
@@ -219,7 +219,7 @@ pub fn render_recorded_dir(
         &wanted,
         |f| {
             run.read_frame(f)
-                .map_err(|e| super::RenderError::Args(e.to_string()))
+                .map_err(|e| crate::render::RenderError::Args(e.to_string()))
         },
         &mut painter,
         |_| pb.inc(1),
