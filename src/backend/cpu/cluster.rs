@@ -6,7 +6,7 @@
 //! `[x0..x3, y0..y3, z0..z3]`, so a j-cluster's coordinates come in three broadcast
 //! loads (no gathers: only the table samples are gathered), and its `-f` goes back in
 //! one read-modify-write of its block; the forces are unpacked into the solver's order
-//! at the end. Each lane's force is [`VPair::force`], bit for bit the scalar pass's;
+//! at the end. Each lane's force is `vector::VPair::force`, bit for bit the scalar pass's;
 //! coincident pairs (distance 0) take a scalar pass of their own.
 //!
 //! The price: about a fifth of a cluster pair's 16 lanes are within the cut-off (the

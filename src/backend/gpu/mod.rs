@@ -1,7 +1,7 @@
 //! The GPU backend (wgpu compute, WGSL shaders in `shaders/`).
 //!
 //! Entry points: [`create_gpu_solver`] (the [`Solver`] for `--backend gpu`/`auto`),
-//! [`print_adapters`] (`softsub info`), [`buffers::BufferPlan`] (every buffer a scene
+//! [`context::adapters`] (what `softsub info` lists), [`buffers::BufferPlan`] (every buffer a scene
 //! needs: the allocations, `softsub check`'s estimate and the limit checks),
 //! [`GpuError`].
 //!
