@@ -35,10 +35,7 @@ fn main() -> std::process::ExitCode {
             if let Some(code) = softsub::cli::interrupt::exit_code_of(&e) {
                 return std::process::ExitCode::from(code);
             }
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
+            eprintln!("{}", softsub::cli::error_report(&e));
             std::process::ExitCode::FAILURE
         }
     }

@@ -240,3 +240,39 @@ fn voxelize_prints_the_particle_count() {
     assert!(!o.status.success());
     assert!(text(&o.stderr).contains("missing.obj"));
 }
+
+/// A missing scene names the file and its cause once (the message carries its source,
+/// so the chain does not repeat it).
+#[test]
+fn a_missing_scene_gives_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nothere.scene");
+    let o = softsub().arg("run").arg(&missing).output().unwrap();
+    assert!(!o.status.success());
+    let err = text(&o.stderr);
+    assert!(err.contains("nothere.scene"), "{err}");
+    let cause = "No such file or directory";
+    assert_eq!(err.matches(cause).count(), 1, "{err}");
+    assert!(!dir.path().join("nothereSim").exists());
+}
+
+/// A zero count is refused with the rule, not with u32's range.
+#[test]
+fn zero_substeps_are_refused_with_the_rule() {
+    for args in [
+        vec!["run", "--substeps", "0"],
+        vec!["check", "--substeps", "0"],
+    ] {
+        let o = softsub()
+            .args(&args)
+            .arg(scene_path("quick.scene"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = text(&o.stderr);
+        assert!(
+            err.contains("must be at least 1") && !err.contains("4294967295"),
+            "{args:?}: {err}"
+        );
+    }
+}

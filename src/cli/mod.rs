@@ -101,7 +101,7 @@ pub struct WedgeArgs {
     #[arg(long)]
     pub slurm: bool,
     /// CPUs per Slurm task (and RAYON_NUM_THREADS).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 1, value_parser = positive_count)]
     pub cpus: u32,
     /// Slurm partition.
     #[arg(long)]
@@ -110,7 +110,7 @@ pub struct WedgeArgs {
     #[arg(long)]
     pub time: Option<String>,
     /// Frames per task of the frame-parallel steps (render, surface, export).
-    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 50, value_parser = positive_count)]
     pub frames_per_task: u32,
     /// Extra `softsub run` arguments for every variant, after `--` (e.g. `-- --backend cpu`).
     #[arg(last = true)]
@@ -200,7 +200,7 @@ pub struct SimArgs {
     /// The `.scene` file.
     pub scene: PathBuf,
     /// Updates per frame (overrides the scene's `Substeps`; at least 1).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, value_parser = positive_count)]
     pub substeps: Option<u32>,
     /// auto (a hardware GPU if there is one, else the CPU), cpu or gpu.
     #[arg(long, default_value = "auto")]
@@ -863,4 +863,30 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A count that must be at least 1 (`--substeps`, `--cpus`, `--frames-per-task`): a
+/// whole number from 1 to 4,294,967,295.
+fn positive_count(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u64>() {
+        Ok(0) => Err("must be at least 1 (0 would never advance)".into()),
+        Ok(n) => u32::try_from(n).map_err(|_| format!("{n} is larger than 4294967295")),
+        Err(_) => Err(format!("`{s}` is not a whole number (a count from 1 up)")),
+    }
+}
+
+/// What `main` prints for an error: `error: ` and its message, then each cause on a
+/// line of its own, except a cause whose text the line before already holds (an error
+/// that names its source in its own message).
+pub fn error_report(e: &anyhow::Error) -> String {
+    let mut out = format!("error: {e}");
+    let mut last = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !last.contains(&text) {
+            out.push_str(&format!("\n  caused by: {text}"));
+        }
+        last = text;
+    }
+    out
 }
