@@ -255,24 +255,3 @@ fn a_missing_scene_gives_its_cause_once() {
     assert_eq!(err.matches(cause).count(), 1, "{err}");
     assert!(!dir.path().join("nothereSim").exists());
 }
-
-/// A zero count is refused with the rule, not with u32's range.
-#[test]
-fn zero_substeps_are_refused_with_the_rule() {
-    for args in [
-        vec!["run", "--substeps", "0"],
-        vec!["check", "--substeps", "0"],
-    ] {
-        let o = softsub()
-            .args(&args)
-            .arg(scene_path("quick.scene"))
-            .output()
-            .unwrap();
-        assert!(!o.status.success());
-        let err = text(&o.stderr);
-        assert!(
-            err.contains("must be at least 1") && !err.contains("4294967295"),
-            "{args:?}: {err}"
-        );
-    }
-}

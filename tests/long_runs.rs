@@ -269,7 +269,11 @@ fn object_meshes_are_read_during_check_and_their_errors_located() {
 #[test]
 fn bad_flags_are_refused() {
     let q = quick();
-    refused(&q, &["--substeps", "0"], &["--substeps", "0 is not in 1.."]);
+    refused(
+        &q,
+        &["--substeps", "0"],
+        &["--substeps", "must be at least 1"],
+    );
     refused(
         &q,
         &["--table", "1000000000"],
