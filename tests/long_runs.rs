@@ -426,6 +426,19 @@ fn a_second_run_into_a_locked_folder_is_refused_naming_the_holder() {
         err.contains(&format!("pid {}", std::process::id())),
         "{err}"
     );
+    // The holder's start as a date and time (UTC), not seconds since the epoch.
+    let started = err
+        .split("started ")
+        .nth(1)
+        .and_then(|s| s.get(..20))
+        .unwrap_or_else(|| panic!("no start time in: {err}"));
+    assert!(
+        started.len() == 20
+            && started.as_bytes()[4] == b'-'
+            && started.as_bytes()[10] == b'T'
+            && started.ends_with('Z'),
+        "start time `{started}` in: {err}"
+    );
     assert!(!out.join("quick.0000.sim").exists());
     drop(held);
     assert!(

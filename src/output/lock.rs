@@ -93,13 +93,14 @@ impl OutputLock {
             });
         }
         let args: Vec<String> = std::env::args().collect();
+        // RFC 3339 in UTC, to the second (e.g. 2026-12-21T13:38:09Z).
+        let started = jiff::Timestamp::now()
+            .round(jiff::Unit::Second)
+            .map_or_else(|_| "at an unknown time".to_string(), |t| t.to_string());
         let who = format!(
-            "pid {} on {}, started {} s after the Unix epoch: {}",
+            "pid {} on {}, started {started}: {}",
             std::process::id(),
             hostname(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
             args.join(" ")
         );
         file.set_len(0).map_err(io)?;
