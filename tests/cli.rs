@@ -152,12 +152,18 @@ fn check_prints_a_summary() {
         "fluid `jam`: 250 particles",
         "object `ball` (dynamic)",
         "1648 particles in all",
-        "jam ↔ cream",
+        "jam ↔ cream: Lennard-Jones (Amplitude 1, FiniteDistance 1) up to 1.5",
+        "jam ↔ oil: linear (Intercept 28, Slope -20) up to 1.4",
         "memory:",
         "stability",
     ] {
         assert!(s.contains(want), "missing `{want}` in:\n{s}");
     }
+    // The scene's words, not Rust's debug text.
+    assert!(
+        !s.contains("LennardJones {") && !s.contains("finite_distance"),
+        "{s}"
+    );
 }
 
 #[test]

@@ -773,7 +773,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
                 ForceEval::Analytic => String::new(),
             };
             println!(
-                "    {} ↔ {}: {:?} up to {}, clamp [{}, {}], viscosity {}, damping {}{}",
+                "    {} ↔ {}: {} up to {}, clamp [{}, {}], viscosity {}, damping {}{}",
                 world.entities[a as usize].name,
                 world.entities[b as usize].name,
                 f.desc.shape,

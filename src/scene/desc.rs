@@ -93,6 +93,25 @@ pub enum FunctionShape {
     },
 }
 
+/// In the scene file's terms: `Lennard-Jones (Amplitude 2, FiniteDistance 1)`,
+/// `linear (Intercept 28, Slope -20)`.
+impl std::fmt::Display for FunctionShape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Linear { intercept, slope } => {
+                write!(f, "linear (Intercept {intercept}, Slope {slope})")
+            }
+            Self::LennardJones {
+                amplitude,
+                finite_distance,
+            } => write!(
+                f,
+                "Lennard-Jones (Amplitude {amplitude}, FiniteDistance {finite_distance})"
+            ),
+        }
+    }
+}
+
 /// A force function between two particles: a shape, clamped to
 /// `[minimum_force, maximum_force]`, zero for `r >= distance`.
 #[derive(Debug, Clone, Copy, PartialEq)]
