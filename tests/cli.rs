@@ -261,3 +261,31 @@ fn a_missing_scene_gives_its_cause_once() {
     assert_eq!(err.matches(cause).count(), 1, "{err}");
     assert!(!dir.path().join("nothereSim").exists());
 }
+
+/// `-q` keeps warnings: an export whose object mesh is gone says so, and still writes
+/// the stage (the object as a transform).
+#[test]
+fn quiet_still_prints_warnings() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = softsub()
+        .args(["-q", "run", "--backend", "cpu", "--frames", "1", "--out"])
+        .arg(&out)
+        .arg(scene_path("fig501-interactions.scene"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    std::fs::remove_file(out.join("fig501-interactionsGeo/ramp.obj")).unwrap();
+    let o = softsub()
+        .args(["-q", "export", "--format", "usd", "--scene"])
+        .arg(scene_path("fig501-interactions.scene"))
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("object \"ramp\": no mesh for USD") && !err.contains("\"ball\""),
+        "{err}"
+    );
+}

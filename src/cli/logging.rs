@@ -6,11 +6,12 @@
 
 use indicatif::MultiProgress;
 
-/// Verbosity from `-q` / `-v` flags: `quiet` shows errors only, each `-v` one level more
-/// than the default `info`.
+/// Verbosity from `-q` / `-v` flags: `quiet` shows softsub's warnings and errors (a
+/// warning is worth its line: a mesh that did not load, a format left out) and the
+/// graphics stack's errors, each `-v` one level more than the default `info`.
 pub fn init(quiet: bool, verbose: u8) -> MultiProgress {
     let level = if quiet {
-        log::LevelFilter::Error
+        log::LevelFilter::Warn
     } else {
         match verbose {
             0 => log::LevelFilter::Info,
@@ -18,11 +19,16 @@ pub fn init(quiet: bool, verbose: u8) -> MultiProgress {
             _ => log::LevelFilter::Trace,
         }
     };
+    let stack = if quiet {
+        log::LevelFilter::Error
+    } else {
+        log::LevelFilter::Warn
+    };
     let logger = env_logger::Builder::new()
         .filter_level(level)
-        .filter_module("wgpu_core", log::LevelFilter::Warn)
-        .filter_module("wgpu_hal", log::LevelFilter::Warn)
-        .filter_module("naga", log::LevelFilter::Warn)
+        .filter_module("wgpu_core", stack)
+        .filter_module("wgpu_hal", stack)
+        .filter_module("naga", stack)
         .format_timestamp(None)
         .format_target(false)
         .parse_env("SOFTSUB_LOG")
