@@ -289,3 +289,25 @@ fn quiet_still_prints_warnings() {
         "{err}"
     );
 }
+
+/// `run --frames` is a count; a range (what `render`, `surface` and `export` take) is
+/// refused with what to use instead, before anything is written.
+#[test]
+fn a_range_given_to_run_frames_is_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = softsub()
+        .args(["run", "--frames", "10..2", "--out"])
+        .arg(&out)
+        .arg(scene_path("quick.scene"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("how many frames to simulate") && err.contains("--resume"),
+        "{err}"
+    );
+    assert!(!err.contains("invalid digit"), "{err}");
+    assert!(!out.exists());
+}

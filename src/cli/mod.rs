@@ -94,8 +94,9 @@ pub struct WedgeArgs {
     /// Output folder: scenes/, runs/, manifest.json, slurm/.
     #[arg(long)]
     pub out: PathBuf,
-    /// Frames every variant runs (default: the largest `Frames` of the variants).
-    #[arg(long)]
+    /// Frames every variant runs, a count from frame 0 (default: the largest `Frames`
+    /// of the variants).
+    #[arg(long, value_parser = frame_count)]
     pub frames: Option<u32>,
     /// Also write Slurm job-array scripts and slurm/submit.sh.
     #[arg(long)]
@@ -223,8 +224,8 @@ pub struct SimArgs {
 pub struct RunArgs {
     #[command(flatten)]
     pub sim: SimArgs,
-    /// Frames to simulate (overrides the scene's `Frames`).
-    #[arg(long)]
+    /// Frames to simulate from frame 0 (a count; overrides the scene's `Frames`).
+    #[arg(long, value_parser = frame_count)]
     pub frames: Option<u32>,
     /// Output folder (replaces `<SceneName>Sim/` beside the scene).
     #[arg(long)]
@@ -873,6 +874,22 @@ fn positive_count(s: &str) -> Result<u32, String> {
         Ok(n) => u32::try_from(n).map_err(|_| format!("{n} is larger than 4294967295")),
         Err(_) => Err(format!("`{s}` is not a whole number (a count from 1 up)")),
     }
+}
+
+/// `run --frames`: a count of frames from frame 0 (0 simulates none and writes frame
+/// 0). A range, which `render`, `surface` and `export` take, is refused with what to
+/// use instead.
+fn frame_count(s: &str) -> Result<u32, String> {
+    if s.contains("..") {
+        return Err(format!(
+            "run's --frames is how many frames to simulate from frame 0 (e.g. --frames 24), \
+             not a range like `{s}` (render, surface and export take ranges); to go on \
+             from a run's last frame use --resume with a larger --frames"
+        ));
+    }
+    s.trim()
+        .parse::<u32>()
+        .map_err(|_| format!("`{s}` is not a whole number of frames (0 to 4294967295)"))
 }
 
 /// What `main` prints for an error: `error: ` and its message, then each cause on a
