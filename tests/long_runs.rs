@@ -473,9 +473,20 @@ fn foreign_frames_refused_overwrite_replaces_shorter_rerun_leaves_nothing_stale(
         out.join("quick.0006.sim").exists(),
         "refused run removed frames"
     );
-    // Other settings of the same scene are refused too.
-    let o = run(&a, &out, &["--frames", "3", "--substeps", "4"]);
-    assert!(text(&o.stderr).contains("another scene or other settings"));
+    // Other settings of the same scene are refused too, naming the one that differs, and
+    // the refused run leaves no folder of its own formats behind.
+    let o = run(
+        &a,
+        &out,
+        &["--frames", "3", "--substeps", "4", "--format", "sim,ply"],
+    );
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("another scene or other settings")
+            && err.contains("`8 substeps` in its run, `4 substeps` in this one"),
+        "{err}"
+    );
+    assert!(!out.join("ply").exists(), "a refused run left ply/");
     // Frames not written by a run (no state) are refused.
     let loose = dir.path().join("loose");
     std::fs::create_dir_all(&loose).unwrap();
@@ -759,4 +770,26 @@ fn a_second_ctrl_c_stops_at_once() {
         "{}",
         text(&o.stderr)
     );
+}
+
+/// Formats are not settings: the same scene and settings with more formats runs again
+/// (pointing at `export`), while a resume with other formats is refused (its earlier
+/// frames would lack them).
+#[test]
+fn other_formats_of_the_same_run_are_not_other_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_scene(dir.path(), "a.scene", &quick());
+    let out = dir.path().join("out");
+    assert!(run(&a, &out, &["--frames", "3"]).status.success());
+    let o = run(&a, &out, &["--frames", "3", "--format", "sim,pdc,ply"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(out.join("ply/honey.0003.ply").exists());
+    let o = run(&a, &out, &["--frames", "5", "--format", "sim", "--resume"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("written as formats sim,pdc,ply") && err.contains("softsub export"),
+        "{err}"
+    );
+    assert!(!out.join("quick.0004.sim").exists());
 }

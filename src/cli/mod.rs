@@ -490,6 +490,8 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         None
     };
     let mut solver = create_solver(world, options(&args.sim))?;
+    // The folders that were there before this run (a refused run removes only its own).
+    let mut existed: Vec<std::path::PathBuf> = Vec::new();
     let layout = if args.no_record {
         None
     } else {
@@ -504,6 +506,11 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             Some(job) => layout.with_surface(job),
             None => layout,
         };
+        existed = layout
+            .folders()
+            .into_iter()
+            .filter(|d| d.exists())
+            .collect();
         layout.prepare()?;
         Some(layout)
     };
@@ -516,7 +523,19 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             };
             let settings = run_settings(&args, solver.as_ref());
             let fp = runfolder::fingerprint(&args.sim.scene, &settings)?;
-            Some(runfolder::open(l, fp, existing, solver.as_mut())?)
+            match runfolder::open(l, fp, existing, solver.as_mut()) {
+                Ok(f) => Some(f),
+                Err(e) => {
+                    // A refused run leaves nothing: the format folders `prepare` made
+                    // for it go again (only empty ones: remove_dir refuses the rest).
+                    for dir in l.folders().iter().rev() {
+                        if !existed.contains(dir) {
+                            let _ = std::fs::remove_dir(dir);
+                        }
+                    }
+                    return Err(e);
+                }
+            }
         }
         None => None,
     };

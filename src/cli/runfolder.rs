@@ -13,6 +13,11 @@
 //! | frames + state of the same scene and settings | new run (old frames removed first) | continue after the state's frame (later, partial frames removed) | new run (all frames removed) |
 //! | frames + state of another scene or settings | refused | refused | new run (all frames removed) |
 //! | frames without state, or a damaged state | refused | refused | new run (all frames removed) |
+//!
+//! The formats are not settings: the same scene and settings with other formats is a
+//! new run (pointing at `softsub export`, which writes formats without simulating),
+//! and a resume with other formats is refused (its earlier frames would lack them). A
+//! refusal names the settings that differ, or says that the scene file changed.
 
 use crate::backend::solver::Solver;
 use crate::checkpoint::{Fingerprint, RunState, state_path};
@@ -52,17 +57,37 @@ impl RunFolder {
     }
 }
 
-/// The fingerprint of a run: the scene file's bytes and `settings`.
-pub fn fingerprint(scene_path: &Path, settings: &str) -> anyhow::Result<Fingerprint> {
+/// The fingerprint of a run: the scene file's bytes and `settings`, and the bytes (for
+/// [`open`] to tell a changed scene from changed settings).
+pub fn fingerprint(scene_path: &Path, settings: &str) -> anyhow::Result<(Fingerprint, Vec<u8>)> {
     let bytes =
         std::fs::read(scene_path).with_context(|| format!("reading {}", scene_path.display()))?;
-    Ok(Fingerprint::new(&bytes, settings))
+    Ok((Fingerprint::new(&bytes, settings), bytes))
+}
+
+/// The `; `-separated items of two settings texts that differ, as `its run` / `this
+/// run` pairs (an item only one side has is paired with "—").
+fn differing(theirs: &str, ours: &str) -> Vec<(String, String)> {
+    let a: Vec<&str> = theirs.split("; ").collect();
+    let b: Vec<&str> = ours.split("; ").collect();
+    (0..a.len().max(b.len()))
+        .filter_map(|k| {
+            let (x, y) = (a.get(k).copied(), b.get(k).copied());
+            (x != y).then(|| (x.unwrap_or("—").to_string(), y.unwrap_or("—").to_string()))
+        })
+        .collect()
+}
+
+/// Whether an item of the settings text is the formats (not a setting of the
+/// simulation: the frames are the same whatever is written of them).
+fn is_formats(item: &str) -> bool {
+    item.starts_with("formats ")
 }
 
 /// Takes the folder, cleans it and, for `--resume`, restores `solver` (module docs).
 pub fn open(
     layout: &OutputLayout,
-    fingerprint: Fingerprint,
+    (fingerprint, scene_bytes): (Fingerprint, Vec<u8>),
     existing: Existing,
     solver: &mut dyn Solver,
 ) -> anyhow::Result<RunFolder> {
@@ -138,12 +163,46 @@ pub fn open(
         return Ok(fresh(lock));
     };
     if state.fingerprint.hash != fingerprint.hash {
-        bail!(
-            "{} holds frames of another scene or other settings (its run: {}; this run: {}); use --overwrite to replace them, or another --out",
-            dir.display(),
-            state.fingerprint.settings,
-            fingerprint.settings
+        let theirs = &state.fingerprint.settings;
+        let same_scene = Fingerprint::new(&scene_bytes, theirs).hash == state.fingerprint.hash;
+        let diff = differing(theirs, &fingerprint.settings);
+        let export = format!(
+            "`softsub export {} --format ...` writes other formats of its frames without simulating again",
+            dir.display()
         );
+        if same_scene && !diff.is_empty() && diff.iter().all(|(a, _)| is_formats(a)) {
+            let (was, now) = &diff[0];
+            if existing == Existing::Resume {
+                bail!(
+                    "{}: its frames 0..={} were written as {was}; resuming as {now} would leave them without the new formats: resume with its --format, or {export}",
+                    dir.display(),
+                    state.last_frame
+                );
+            }
+            log::info!(
+                "{} holds this run's frames written as {was}: simulating again as {now} ({export})",
+                dir.display()
+            );
+        } else {
+            let what = if diff.is_empty() {
+                "the scene file has changed since its run".to_string()
+            } else {
+                let items: Vec<String> = diff
+                    .iter()
+                    .map(|(a, b)| format!("`{a}` in its run, `{b}` in this one"))
+                    .collect();
+                let scene = if same_scene {
+                    ""
+                } else {
+                    "; the scene file has changed too"
+                };
+                format!("settings differ: {}{scene}", items.join(", "))
+            };
+            bail!(
+                "{} holds frames of another scene or other settings ({what}); use --overwrite to replace them, or another --out",
+                dir.display()
+            );
+        }
     }
     if existing == Existing::Refuse {
         // The same scene and settings again: a new run replaces the old frames, so a

@@ -296,10 +296,9 @@ impl OutputLayout {
             .join(format!("{fluid_name}.{}.pdc", self.tick(frame)))
     }
 
-    /// Creates the output folders the chosen formats need and checks each is writable
-    /// (by creating and removing a probe file), so a run fails before simulating rather
-    /// than at its first frame.
-    pub fn prepare(&self) -> Result<(), OutputError> {
+    /// The folders the chosen formats write into, the sim folder first: what
+    /// [`Self::prepare`] makes.
+    pub fn folders(&self) -> Vec<PathBuf> {
         let mut dirs = vec![self.sim_dir.clone()];
         if self.formats.pdc {
             dirs.push(self.pdc_dir());
@@ -316,7 +315,14 @@ impl OutputLayout {
         if self.formats.surface {
             dirs.push(self.sim_dir.join("surface"));
         }
-        for dir in dirs {
+        dirs
+    }
+
+    /// Creates the output folders the chosen formats need and checks each is writable
+    /// (by creating and removing a probe file), so a run fails before simulating rather
+    /// than at its first frame.
+    pub fn prepare(&self) -> Result<(), OutputError> {
+        for dir in self.folders() {
             std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
                 path: dir.clone(),
                 source,
