@@ -784,6 +784,22 @@ fn other_formats_of_the_same_run_are_not_other_settings() {
     let o = run(&a, &out, &["--frames", "3", "--format", "sim,pdc,ply"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(out.join("ply/honey.0003.ply").exists());
+    // Writer temporaries in any format's folder, whoever left them, go at the next run,
+    // whatever its formats.
+    let stale = [
+        out.join("ply/.honey.0009.ply.tmp-4242"),
+        out.join("usd/.quick.0001.usda.tmp-77"),
+        out.join("surface/.honey.0002.obj.tmp-5"),
+    ];
+    for s in &stale {
+        std::fs::create_dir_all(s.parent().unwrap()).unwrap();
+        std::fs::write(s, "x").unwrap();
+    }
+    let o = run(&a, &out, &["--frames", "3", "--format", "sim,pdc,ply"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    for s in &stale {
+        assert!(!s.exists(), "{} left", s.display());
+    }
     let o = run(&a, &out, &["--frames", "5", "--format", "sim", "--resume"]);
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");

@@ -4,7 +4,8 @@
 //! before anything is simulated. It
 //! 1. takes the folder's lock ([`crate::output::lock::OutputLock`]; a second run is
 //!    refused, naming the holder);
-//! 2. removes writer temporaries (`.*.tmp-<pid>`) whoever left them;
+//! 2. removes writer temporaries (`.*.tmp-<pid>`) whoever left them, in the sim folder
+//!    and every format's folder (`pdc/ usd/ ply/ vtk/ surface/`, `<Scene>Geo/`);
 //! 3. reads the run state ([`crate::checkpoint`]) and decides:
 //!
 //! | folder holds | no flag | `--resume` | `--overwrite` |
@@ -93,8 +94,17 @@ pub fn open(
 ) -> anyhow::Result<RunFolder> {
     let dir = layout.sim_dir();
     let lock = OutputLock::acquire(dir)?;
-    let removed = remove_stale_temporaries(&[dir, &layout.pdc_dir(), layout.geo_dir()])
-        .with_context(|| format!("removing stale temporary files in {}", dir.display()))?;
+    // Every folder a run or an export writes into, whatever this run's formats.
+    let (pdc, usd, ply, vtk) = (
+        layout.pdc_dir(),
+        layout.usd_dir(),
+        layout.ply_dir(),
+        layout.vtk_dir(),
+    );
+    let surface = dir.join("surface");
+    let removed =
+        remove_stale_temporaries(&[dir, &pdc, &usd, &ply, &vtk, &surface, layout.geo_dir()])
+            .with_context(|| format!("removing stale temporary files in {}", dir.display()))?;
     if removed > 0 {
         log::info!(
             "removed {removed} temporary files an earlier run left in {}",
