@@ -135,16 +135,33 @@ fn r_restarts_at_the_initial_frame_and_s_writes_the_frames_recorded_so_far() {
     assert!(apply(Command::Quit, &mut s).unwrap().1);
 }
 
+/// The session holds the scene's last frame instead of simulating past it.
+#[test]
+fn the_session_stops_at_the_scenes_last_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = session(tmp.path());
+    let last = s.world().scene.frames;
+    for _ in 0..last + 3 {
+        s.advance().unwrap();
+    }
+    assert_eq!(s.frame(), last);
+    assert!(s.at_end());
+    assert_eq!(s.recorded.len() as u32, last + 1);
+    apply(Command::Restart, &mut s).unwrap();
+    assert!(!s.at_end());
+}
+
 #[test]
 fn the_title_shows_frame_rates_and_a_stop() {
-    let t = title("quick", 12, 23.5, 1.5e6, false, None);
+    let t = title("quick", 12, 23.5, 1.5e6, false, false, None);
     assert!(
         t.contains("frame 12")
             && t.contains("23.5 frames/s")
             && t.contains("1.500e6 particle-substeps/s")
     );
-    assert!(title("q", 1, 1.0, 1.0, true, None).contains("paused"));
-    assert!(title("q", 1, 1.0, 1.0, false, Some("diverged")).contains("STOPPED: diverged"));
+    assert!(title("q", 1, 1.0, 1.0, true, false, None).contains("paused"));
+    assert!(title("q", 48, 1.0, 1.0, true, true, None).contains("last frame"));
+    assert!(title("q", 1, 1.0, 1.0, false, false, Some("diverged")).contains("STOPPED: diverged"));
 }
 
 fn missing(what: &str) -> bool {

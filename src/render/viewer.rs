@@ -219,10 +219,17 @@ impl Session {
         self.current().number
     }
 
-    /// Simulates one more frame and records it. A divergence stops the session (every
-    /// later call does nothing) and is returned.
+    /// Whether the latest frame is the scene's last (`Frames`): the session then holds
+    /// it, as the thesis's viewer stops at the end (`R` starts again).
+    pub fn at_end(&self) -> bool {
+        self.frame() >= self.initial.scene.frames
+    }
+
+    /// Simulates one more frame and records it; at the scene's last frame it holds
+    /// ([`Self::at_end`]). A divergence stops the session (every later call does
+    /// nothing) and is returned.
     pub fn advance(&mut self) -> Result<(), SimError> {
-        if self.diverged.is_some() {
+        if self.diverged.is_some() || self.at_end() {
             return Ok(());
         }
         let f = self.frame() + 1;
@@ -313,18 +320,21 @@ pub fn apply(cmd: Command, session: &mut Session) -> Result<(Option<String>, boo
     })
 }
 
-/// The window title: scene, frame, frames/s, particle-substeps/s, and the state.
+/// The window title: scene, frame, frames/s, particle-substeps/s, and the state
+/// (stopped by a divergence, at the scene's last frame, paused).
 pub fn title(
     scene: &str,
     frame: u32,
     fps: f64,
     pss: f64,
     paused: bool,
+    at_end: bool,
     diverged: Option<&str>,
 ) -> String {
-    let state = match (diverged, paused) {
-        (Some(d), _) => format!(" — STOPPED: {d}"),
-        (None, true) => " — paused".to_string(),
+    let state = match (diverged, at_end, paused) {
+        (Some(d), _, _) => format!(" — STOPPED: {d}"),
+        (None, true, _) => " — the scene's last frame (R restarts)".to_string(),
+        (None, false, true) => " — paused".to_string(),
         _ => String::new(),
     };
     format!(
@@ -575,6 +585,7 @@ mod window {
                     self.fps.2,
                     self.session.throughput(),
                     self.controls.paused,
+                    self.session.at_end(),
                     self.session.diverged.as_deref(),
                 ));
                 win.request_redraw();
