@@ -46,7 +46,8 @@ pub struct RenderArgs {
     /// Also write a contact sheet of the frames (thumbnails with frame numbers).
     #[arg(long)]
     pub sheet: Option<PathBuf>,
-    /// Camera position `X,Y,Z` (overrides the scene's `Camera/@Eye`).
+    /// Camera position `X,Y,Z`, or `"X Y Z"` quoted as one argument (overrides the
+    /// scene's `Camera/@Eye`; unquoted spaces make three arguments).
     #[arg(long, allow_hyphen_values = true)]
     pub eye: Option<crate::render::camera::PointArg>,
     /// Camera `HorizontalAngle` (degrees; positive turns left).

@@ -49,17 +49,22 @@ pub struct CameraOverrides {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointArg(pub [f64; 3]);
 
+/// `X,Y,Z` as the command line writes vectors, or `"X Y Z"` (quoted, one argument) as
+/// scene files do: commas, spaces or both between the three numbers.
 impl std::str::FromStr for PointArg {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
+        const RULE: &str =
+            "expected three finite numbers X,Y,Z (or \"X Y Z\" in quotes, as in a scene file)";
         let v: Vec<f64> = s
-            .split(',')
-            .map(|t| t.trim().parse::<f64>())
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|t| !t.is_empty())
+            .map(|t| t.parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|_| format!("`{s}`: expected X,Y,Z (three numbers)"))?;
+            .map_err(|_| format!("`{s}`: {RULE}"))?;
         match v[..] {
             [x, y, z] if v.iter().all(|a| a.is_finite()) => Ok(PointArg([x, y, z])),
-            _ => Err(format!("`{s}`: expected X,Y,Z (three finite numbers)")),
+            _ => Err(format!("`{s}`: {RULE}")),
         }
     }
 }
@@ -208,6 +213,20 @@ impl Camera {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Commas as on the command line, spaces as in a scene file, or both; anything but
+    /// three finite numbers is refused with the rule.
+    #[test]
+    fn points_take_commas_or_spaces() {
+        for s in ["0,8,30", "0 8 30", " 0, 8,  30 ", "0,8 30"] {
+            let p: PointArg = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
+            assert_eq!(p.0, [0.0, 8.0, 30.0], "{s}");
+        }
+        for s in ["0,8", "0 8 30 1", "0,,x", "0 8 inf", "", "0,8,NaN"] {
+            let e = s.parse::<PointArg>().map(|p| p.0).unwrap_err();
+            assert!(e.contains("three finite numbers"), "{s}: {e}");
+        }
+    }
 
     fn cam(yaw: f64, pitch: f64) -> Camera {
         Camera {
