@@ -44,11 +44,11 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
         .objects
         .iter()
         .map(|o| {
-            let inside = run.sim_dir.join(&o.filename);
-            let path = if inside.is_file() || !above.join(&o.filename).is_file() {
-                inside
+            let (inside, beside) = (run.sim_dir.join(&o.filename), above.join(&o.filename));
+            let path = if !inside.is_file() && beside.is_file() {
+                beside
             } else {
-                above.join(&o.filename)
+                inside
             };
             let mesh = match crate::geometry::mesh::load_obj(&path) {
                 Ok(m) => Some(m),

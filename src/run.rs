@@ -105,6 +105,15 @@ pub fn simulate(
     simulate_long(solver, config, LongRun::default(), progress)
 }
 
+/// Runs `f`, adding its wall time to `waited` (the run's time spent waiting for the
+/// writer thread), and returns what it returned.
+fn timed<R>(waited: &std::cell::Cell<std::time::Duration>, f: impl FnOnce() -> R) -> R {
+    let t = Instant::now();
+    let r = f();
+    waited.set(waited.get() + t.elapsed());
+    r
+}
+
 /// [`simulate`], stopping early when `long.stop` is set, writing the run state after
 /// each recorded frame (`long.checkpoint`), and starting after `long.resume_from`.
 ///
@@ -167,16 +176,11 @@ pub fn simulate_long(
     let recording = writer.is_some();
     // Time spent waiting for the writer thread (not the solver's).
     let waited = std::cell::Cell::new(std::time::Duration::ZERO);
-    let timed = |f: &mut dyn FnMut()| {
-        let t = Instant::now();
-        f();
-        waited.set(waited.get() + t.elapsed());
-    };
     // With large frames (no queue) the run holds one frame at a time: a snapshot is
     // built or read back only once the frame before it is written.
     let wait_written = || {
         if large_frames && let Some(w) = writer.as_ref() {
-            timed(&mut || w.wait_written());
+            timed(&waited, || w.wait_written());
         }
     };
     let checkpoint = if recording { long.checkpoint } else { None };
@@ -199,14 +203,7 @@ pub fn simulate_long(
         let frame = s.frame;
         if let Some(w) = writer.as_ref() {
             let record = FrameRecord::from_snapshot_owned(s, world);
-            let mut sent = Ok(());
-            let mut record = Some(record);
-            timed(&mut || {
-                if let Some(r) = record.take() {
-                    sent = w.submit(r);
-                }
-            });
-            sent?;
+            timed(&waited, || w.submit(record))?;
             *delivered = Some(frame);
         }
         Ok(())
@@ -260,18 +257,12 @@ pub fn simulate_long(
                 break;
             };
             let path = cp.path.clone();
-            let mut task: Option<crate::output::writer::AfterTask> = Some(Box::new(move || {
+            let task: crate::output::writer::AfterTask = Box::new(move || {
                 crate::checkpoint::publish(&tmp, &path)
                     .map(|()| bytes)
                     .map_err(|e| checkpoint_write_error(e, f))
-            }));
-            let mut sent = Ok(());
-            timed(&mut || {
-                if let Some(t) = task.take() {
-                    sent = w.submit_after(t);
-                }
             });
-            sent?;
+            timed(&waited, || w.submit_after(task))?;
         }
         Ok(())
     };
@@ -325,9 +316,7 @@ pub fn simulate_long(
         // Keep what was good: frames already read back are written; the rest dropped.
         let _ = solver.take_snapshots(true);
     }
-    let finishing = Instant::now();
-    let stats = writer.map(|w| w.finish());
-    waited.set(waited.get() + finishing.elapsed());
+    let stats = timed(&waited, || writer.map(|w| w.finish()));
     // States whose frame never reached the disk are not published: those still
     // waiting, and those whose publication the writer dropped when it failed (a
     // published one is renamed away, so it is no longer there to remove).

@@ -94,17 +94,8 @@ pub fn open(
 ) -> anyhow::Result<RunFolder> {
     let dir = layout.sim_dir();
     let lock = OutputLock::acquire(dir)?;
-    // Every folder a run or an export writes into, whatever this run's formats.
-    let (pdc, usd, ply, vtk) = (
-        layout.pdc_dir(),
-        layout.usd_dir(),
-        layout.ply_dir(),
-        layout.vtk_dir(),
-    );
-    let surface = dir.join("surface");
-    let removed =
-        remove_stale_temporaries(&[dir, &pdc, &usd, &ply, &vtk, &surface, layout.geo_dir()])
-            .with_context(|| format!("removing stale temporary files in {}", dir.display()))?;
+    let removed = remove_stale_temporaries(&layout.every_folder())
+        .with_context(|| format!("removing stale temporary files in {}", dir.display()))?;
     if removed > 0 {
         log::info!(
             "removed {removed} temporary files an earlier run left in {}",

@@ -158,7 +158,7 @@ pub fn surface_command(
         } else {
             format!("{:+.1} % to {:+.1} %", lo * 100.0, hi * 100.0)
         },
-        layout.sim_dir().join("surface").display()
+        layout.surface_dir().display()
     );
     Ok(())
 }

@@ -22,10 +22,10 @@ pub fn is_temporary(name: &str) -> bool {
 
 /// Removes every writer temporary in `dirs` (missing folders are skipped). Returns how
 /// many were removed.
-pub fn remove_stale_temporaries(dirs: &[&Path]) -> std::io::Result<usize> {
+pub fn remove_stale_temporaries(dirs: &[impl AsRef<Path>]) -> std::io::Result<usize> {
     let mut removed = 0;
     for dir in dirs {
-        let entries = match std::fs::read_dir(dir) {
+        let entries = match std::fs::read_dir(dir.as_ref()) {
             Ok(e) => e,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
             Err(e) => return Err(e),

@@ -269,6 +269,11 @@ impl OutputLayout {
         self.sim_dir.join("vtk")
     }
 
+    /// The folder of the surface meshes: `<sim dir>/surface/` ([`super::surface`]).
+    pub fn surface_dir(&self) -> PathBuf {
+        self.sim_dir.join("surface")
+    }
+
     /// The folder for the objects' meshes, `<sim dir>/<SceneName>Geo/` (inside the
     /// output folder, so an unwritable parent does not fail a run whose `--out` is
     /// writable). Not created by [`Self::prepare`].
@@ -296,26 +301,34 @@ impl OutputLayout {
             .join(format!("{fluid_name}.{}.pdc", self.tick(frame)))
     }
 
+    /// Each format's folder with whether this layout's formats write into it.
+    fn format_folders(&self) -> [(bool, PathBuf); 5] {
+        let f = &self.formats;
+        [
+            (f.pdc, self.pdc_dir()),
+            (f.usd, self.usd_dir()),
+            (f.ply, self.ply_dir()),
+            (f.vtk, self.vtk_dir()),
+            (f.surface, self.surface_dir()),
+        ]
+    }
+
     /// The folders the chosen formats write into, the sim folder first: what
     /// [`Self::prepare`] makes.
     pub fn folders(&self) -> Vec<PathBuf> {
-        let mut dirs = vec![self.sim_dir.clone()];
-        if self.formats.pdc {
-            dirs.push(self.pdc_dir());
-        }
-        if self.formats.usd {
-            dirs.push(self.usd_dir());
-        }
-        if self.formats.ply {
-            dirs.push(self.ply_dir());
-        }
-        if self.formats.vtk {
-            dirs.push(self.vtk_dir());
-        }
-        if self.formats.surface {
-            dirs.push(self.sim_dir.join("surface"));
-        }
-        dirs
+        let chosen = self.format_folders().into_iter().filter(|(on, _)| *on);
+        std::iter::once(self.sim_dir.clone())
+            .chain(chosen.map(|(_, d)| d))
+            .collect()
+    }
+
+    /// Every folder a run or an export of this scene may write into, whatever the
+    /// formats: the sim folder, each format's folder and the objects' meshes.
+    pub fn every_folder(&self) -> Vec<PathBuf> {
+        std::iter::once(self.sim_dir.clone())
+            .chain(self.format_folders().into_iter().map(|(_, d)| d))
+            .chain(std::iter::once(self.geo_dir.clone()))
+            .collect()
     }
 
     /// Creates the output folders the chosen formats need and checks each is writable

@@ -68,10 +68,7 @@ fn write_atomic(
 
 /// `<sim dir>/surface/<fluid>.<frame:04>.obj`.
 pub fn surface_path(layout: &OutputLayout, fluid: &str, frame: u32) -> PathBuf {
-    layout
-        .sim_dir()
-        .join("surface")
-        .join(format!("{fluid}.{frame:04}.obj"))
+    layout.surface_dir().join(format!("{fluid}.{frame:04}.obj"))
 }
 
 /// What [`write_frame_surfaces`] did for one frame.
@@ -105,7 +102,7 @@ pub fn write_surfaces(
     frame: &FrameRecord,
     surfaces: &[FluidSurface],
 ) -> Result<FrameSurfaceStats, OutputError> {
-    let dir = layout.sim_dir().join("surface");
+    let dir = layout.surface_dir();
     std::fs::create_dir_all(&dir).map_err(|source| OutputError::CreateDir {
         path: dir.clone(),
         source,
