@@ -1,0 +1,1 @@
+//! Hostile inputs to the resume path.
