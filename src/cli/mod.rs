@@ -28,7 +28,7 @@ use std::path::PathBuf;
 #[derive(Debug, Parser)]
 #[command(name = "softsub", version, about)]
 pub struct Cli {
-    /// Errors only.
+    /// Warnings and errors only (and a command's closing line).
     #[arg(short, long, global = true)]
     pub quiet: bool,
     /// More detail (-v debug, -vv trace).
@@ -46,11 +46,12 @@ pub enum Command {
     Check(CheckArgs),
     /// Measure speed against accuracy over a grid of settings (see `softsub::analysis::tradeoff`).
     Tradeoff(TradeoffArgs),
-    /// List the GPU adapters with the limits that matter.
+    /// Print the CPU's SIMD levels, then the GPU adapters with the limits that matter.
     Info,
     /// Fill an OBJ mesh with particles by ray-parity voxelization.
     Voxelize(VoxelizeArgs),
-    /// Print every scene parameter: element, unit, default, valid range (Markdown).
+    /// Print the scene format's element tree, then every parameter: element, unit,
+    /// default, valid range (Markdown, as in scenes/README.md).
     Params,
     /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
@@ -274,7 +275,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
         Command::Wedge(args) => wedge(args),
         Command::Params => {
-            print!("{}", crate::scene::params::markdown_table());
+            print!(
+                "{}\n{}",
+                crate::scene::params::markdown_tree(),
+                crate::scene::params::markdown_table()
+            );
             Ok(())
         }
     }

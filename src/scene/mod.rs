@@ -4,9 +4,10 @@
 //! from a string, for tests and tools). The types here are plain data: the world model
 //! ([`crate::world::World`]) is built from a [`SceneDesc`].
 //!
-//! The syntax is the contract in `shared/spec/scene-format.md`. Every parameter is
-//! declared once, with its unit, default and valid range, in [`params`]; the parser
-//! validates every attribute from that one table.
+//! The syntax is the project's file-format contract, restated and extended for users in
+//! `scenes/README.md`. Every parameter is declared once, with its unit, default and
+//! valid range, in [`params`]; the parser validates every attribute from that one table,
+//! and the manual's tables are generated from it.
 //!
 //! Units are free (the thesis uses arbitrary units): "length" below is the scene's
 //! length unit, "time" is seconds, "force" is mass·length/time².

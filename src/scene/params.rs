@@ -7,7 +7,8 @@
 //! parsed and range-checked by [`parse_value`] from its declared [`Kind`], and a default
 //! is the declared text parsed the same way.
 //!
-//! Entry points: [`lookup`], [`params_of`], [`parse_value`], [`element`], [`markdown_table`]
+//! Entry points: [`lookup`], [`params_of`], [`parse_value`], [`element`], [`markdown_table`],
+//! [`markdown_tree`]
 //! (the table rendered for the README).
 //!
 //! Units are free: "length" is the scene's length unit, "time" is seconds, "force" is
@@ -553,6 +554,32 @@ fn md_escape(s: &str) -> String {
     s.replace('|', "\\|")
 }
 
+/// The element tree as a Markdown list (for `scenes/README.md`): each element under its
+/// parent, with how often it may appear and whether it holds text, from [`ELEMENTS`].
+pub fn markdown_tree() -> String {
+    fn walk(out: &mut String, e: &ElementDecl, depth: usize) {
+        let times = match e.multiplicity {
+            Multiplicity::AtMostOne if e.parent.is_none() => "the root, once",
+            Multiplicity::AtMostOne => "at most once",
+            Multiplicity::Many => "any number",
+        };
+        let text = if e.text { "; its text is the data" } else { "" };
+        out.push_str(&format!(
+            "{}- `<{}>` ({times}{text})\n",
+            "  ".repeat(depth),
+            e.name
+        ));
+        for child in children_of(e.name) {
+            walk(out, child, depth + 1);
+        }
+    }
+    let mut out = String::new();
+    for root in ELEMENTS.iter().filter(|e| e.parent.is_none()) {
+        walk(&mut out, root, 0);
+    }
+    out
+}
+
 /// The parameter table as Markdown (for the README): element, attribute, kind/range,
 /// unit, default, rule, meaning.
 pub fn markdown_table() -> String {
@@ -678,6 +705,18 @@ mod tests {
         assert!(parse_value(&fps, "6000").is_ok());
         assert!(parse_value(&fps, "6000.5").unwrap_err().contains("6000"));
         assert!(parse_value(&fps, "0").is_err());
+    }
+
+    #[test]
+    fn tree_lists_every_element_once_under_its_parent() {
+        let md = markdown_tree();
+        assert_eq!(md.lines().count(), ELEMENTS.len(), "{md}");
+        assert!(md.starts_with("- `<Scene>` (the root, once)\n"), "{md}");
+        assert!(md.contains("\n  - `<Fluid>` (any number)\n"), "{md}");
+        assert!(
+            md.contains("\n    - `<Particles>` (at most once; its text is the data)\n"),
+            "{md}"
+        );
     }
 
     #[test]
