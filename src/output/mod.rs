@@ -8,6 +8,9 @@
 //! once, into `<SceneName>Geo/`). For other applications (`--format usd,ply,vtk`):
 //! [`usd`], [`ply`], [`vtk`] (the encoders and paths), [`interchange`] (their per-frame
 //! dispatch in the writer), [`stage_info`] (what the USD stage needs beyond the frames).
+//! Reading back: [`sim::read_sim`], [`pdc::read_pdc`], and [`open::open_regular_bounded`]
+//! (how any file in a run folder is opened: a regular file of bounded size, never
+//! through a symlink).
 //!
 //! Typical use in a run loop:
 //!
@@ -34,6 +37,7 @@ pub mod geo;
 pub mod interchange;
 pub mod layout;
 pub mod lock;
+pub mod open;
 pub mod pdc;
 pub mod ply;
 pub mod save;
