@@ -1,7 +1,8 @@
 //! The `.sim` encoder: one XML file per recorded frame (contract:
 //! `shared/spec/scene-format.md`, section `.sim`).
 //!
-//! Entry points: [`write_sim`] and its inverse [`read_sim`]. The layout written is
+//! Entry points: [`write_sim`], its inverse [`read_sim`] (which refuses a truncated file
+//! as truncated), and [`read_sim_header`] (a frame's `Number` and `Time` alone). The layout written is
 //!
 //! ```xml
 //! <?xml version="1.0" encoding="UTF-8"?>
@@ -175,19 +176,47 @@ fn write_escaped(w: &mut impl Write, s: &str) -> io::Result<()> {
 ///
 /// Errors: `InvalidData` naming the byte offset and what is wrong (not well-formed XML, a
 /// missing or unparsable attribute, a particle count that does not match
-/// `ParticleNumber`, a non-finite number).
+/// `ParticleNumber`, a non-finite number); a file that ends before its `</Frame>` (a
+/// truncated one) says so, with the byte and line where it ends, the element it ends
+/// inside and the closing tags that should have followed.
 pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
+    if text.trim().is_empty() {
+        return Err(invalid(format!(
+            "the file is empty ({} bytes): expected a <Frame> element",
+            text.len()
+        )));
+    }
     let mut reader = Reader::from_str(text);
     let mut frame: Option<FrameRecord> = None;
     let mut fluid: Option<(FluidFrame, usize)> = None;
     let mut in_particles = false;
     let mut text_buf = String::new();
     let mut next_id: u32 = 0;
+    // The elements open at this point, outermost first (`<Fluid>` with its name), for
+    // a truncated file's message.
+    let mut open: Vec<String> = Vec::new();
     loop {
         let at = reader.buffer_position();
-        let event = reader
-            .read_event()
-            .map_err(|e| invalid(format!("byte {at}: {e}")))?;
+        let event = match reader.read_event() {
+            Ok(e) => e,
+            // Every syntax error of quick-xml is a construct the input ended inside.
+            Err(quick_xml::Error::Syntax(e)) => return Err(truncated(text, &open, &e.to_string())),
+            Err(e) => return Err(invalid(format!("byte {at}: {e}"))),
+        };
+        match &event {
+            Event::Start(e) => open.push(match e.name().as_ref() {
+                "Fluid" => match attr(e, "Name", at) {
+                    Ok(name) => format!("<Fluid Name={name:?}>"),
+                    Err(_) => "<Fluid>".to_string(),
+                },
+                other => format!("<{other}>"),
+            }),
+            Event::End(_) => {
+                open.pop();
+            }
+            Event::Eof if !open.is_empty() => return Err(truncated(text, &open, "")),
+            _ => {}
+        }
         match event {
             Event::Start(e) | Event::Empty(e) if e.name().as_ref() == "Frame" => {
                 let number = attr(&e, "Number", at)?
@@ -280,6 +309,75 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
         }
     }
     frame.ok_or_else(|| invalid("no <Frame> element".to_string()))
+}
+
+/// The error for a document that ends inside the elements `open` (outermost first):
+/// where it ends (byte and line) and the closing tags that should have followed.
+fn truncated(text: &str, open: &[String], detail: &str) -> io::Error {
+    let line = 1 + text.bytes().filter(|&b| b == b'\n').count();
+    let inside = if open.is_empty() {
+        String::new()
+    } else {
+        let chain: Vec<&str> = open.iter().rev().map(String::as_str).collect();
+        format!(" inside {}", chain.join(" of "))
+    };
+    let closers: Vec<String> = open
+        .iter()
+        .rev()
+        .map(|o| {
+            let name = o.trim_start_matches('<').trim_end_matches('>');
+            format!("</{}>", name.split(' ').next().unwrap_or(name))
+        })
+        .collect();
+    let expected = if closers.is_empty() {
+        String::new()
+    } else {
+        format!("; expected {} to follow", closers.join(""))
+    };
+    let detail = if detail.is_empty() {
+        String::new()
+    } else {
+        format!(" ({detail})")
+    };
+    invalid(format!(
+        "truncated: the file ends at byte {} (line {line}){inside}{detail}{expected}",
+        text.len()
+    ))
+}
+
+/// The `Number` and `Time` of a `.sim` document's `<Frame>` element, from a prefix of the
+/// file that holds it (the writer puts it in the first line after the XML declaration):
+/// what a check of a whole run's frames needs without parsing every particle.
+///
+/// Errors: `InvalidData` as [`read_sim`] gives them for the element, or when the prefix
+/// ends before it.
+pub fn read_sim_header(prefix: &str) -> io::Result<(u32, f64)> {
+    let mut reader = Reader::from_str(prefix);
+    loop {
+        let at = reader.buffer_position();
+        match reader.read_event() {
+            Ok(Event::Start(e) | Event::Empty(e)) if e.name().as_ref() == "Frame" => {
+                let number = attr(&e, "Number", at)?
+                    .parse::<u32>()
+                    .map_err(|e| invalid(format!("byte {at}: Frame Number: {e}")))?;
+                return Ok((number, number_attr(&e, "Time", at)?));
+            }
+            Ok(Event::Start(e) | Event::Empty(e)) => {
+                let element = e.name().as_ref().to_string();
+                return Err(invalid(format!(
+                    "byte {at}: <{element}> where the <Frame> element should begin"
+                )));
+            }
+            Ok(Event::Eof) | Err(quick_xml::Error::Syntax(_)) => {
+                return Err(invalid(format!(
+                    "no <Frame> element in the first {} bytes",
+                    prefix.len()
+                )));
+            }
+            Err(e) => return Err(invalid(format!("byte {at}: {e}"))),
+            Ok(_) => {}
+        }
+    }
 }
 
 fn attr(e: &BytesStart, name: &str, at: u64) -> io::Result<String> {
@@ -410,5 +508,33 @@ mod tests {
             err.to_string().contains("particle 0 of fluid \"f\""),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_truncated_file_is_reported_as_truncated() {
+        let text = "<?xml version=\"1.0\"?>\n<Frame Number=\"1\" Time=\"0.5\">\n  <Fluid Name=\"f\" ParticleNumber=\"2\">\n    <Particles>0 0 0  1 1 1</Particles>\n  </Fluid>\n</Frame>\n";
+        assert!(read_sim(text).is_ok());
+        let inside = text.find("1 1 1").unwrap();
+        let e = read_sim(&text[..inside]).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!(
+                "truncated: the file ends at byte {inside} (line 4)"
+            )) && e.contains("inside <Particles> of <Fluid Name=\"f\"> of <Frame>")
+                && e.contains("expected </Particles></Fluid></Frame>"),
+            "{e}"
+        );
+        let close = text.rfind("</Frame>").unwrap();
+        let e = read_sim(&text[..close]).unwrap_err().to_string();
+        assert!(
+            e.contains("truncated") && e.contains("expected </Frame>"),
+            "{e}"
+        );
+        let e = read_sim(&text[..text.find("ParticleNumber").unwrap()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("truncated") && e.contains("not closed"), "{e}");
+        let e = read_sim("").unwrap_err().to_string();
+        assert!(e.contains("empty"), "{e}");
+        assert_eq!(read_sim_header(&text[..60]).unwrap(), (1, 0.5));
     }
 }
