@@ -39,7 +39,7 @@
 
 use std::io::{self, BufWriter, Write};
 
-use byteorder::{BigEndian, ReadBytesExt, WriteBytesExt};
+use byteorder::{BigEndian, WriteBytesExt};
 
 use super::frame::FluidFrame;
 
@@ -149,75 +149,135 @@ pub struct PdcParticles {
 }
 
 /// Reads a Maya PDC file (any attribute order; attributes other than `position`,
-/// `velocity` and `particleId` are skipped). Errors: `InvalidData` for a bad magic,
-/// byte order, type code, a truncated file, a missing attribute, or an id that is not a
-/// whole number in `u32` range.
+/// `velocity` and `particleId` are skipped, but read: every double in the file must be
+/// finite).
+///
+/// Errors: `InvalidData` for a bad magic, byte order, type code or name length, a
+/// missing attribute, an id that is not a whole number in `u32` range, a non-finite
+/// number (naming the attribute, the particle, the value and the byte), a file that ends
+/// before the data its header announces (truncated: what was expected at which byte), or
+/// bytes left after the last attribute (the particle count does not match the data).
 pub fn read_pdc(bytes: &[u8]) -> io::Result<PdcParticles> {
-    let bad = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
-    let mut r = io::Cursor::new(bytes);
-    let mut magic = [0u8; 4];
-    io::Read::read_exact(&mut r, &mut magic)?;
-    if &magic != b"PDC " {
-        return Err(bad(format!("not a PDC file (magic {magic:?})")));
+    let mut r = PdcCursor { bytes, at: 0 };
+    let magic = r.take(4, "the magic `PDC `")?;
+    if magic != b"PDC " {
+        return Err(bad(format!("not a PDC file (magic {magic:?} at byte 0)")));
     }
-    let _version = r.read_i32::<BigEndian>()?;
-    if r.read_i32::<BigEndian>()? != 1 {
-        return Err(bad("only big-endian PDC files are read".into()));
+    let _version = r.int("the format version")?;
+    if r.int("the byte-order flag")? != 1 {
+        return Err(bad(
+            "only big-endian PDC files are read (byte-order flag at byte 8)".into(),
+        ));
     }
-    let _extra1 = r.read_i32::<BigEndian>()?;
-    let _extra2 = r.read_i32::<BigEndian>()?;
-    let n = usize::try_from(r.read_i32::<BigEndian>()?)
-        .map_err(|_| bad("negative particle count".into()))?;
+    let _extra1 = r.int("the first extra int")?;
+    let _extra2 = r.int("the second extra int")?;
+    let n = usize::try_from(r.int("the particle count")?)
+        .map_err(|_| bad("negative particle count at byte 20".into()))?;
     // A file this short cannot hold n particles: refuse before allocating.
     if n.saturating_mul(8) > bytes.len() {
         return Err(bad(format!(
-            "{n} particles claimed in {} bytes",
+            "the header (byte 20) claims {n} particles, which need at least {} bytes; the file has {}",
+            n.saturating_mul(8),
             bytes.len()
         )));
     }
-    let attributes = r.read_i32::<BigEndian>()?;
+    let attributes = r.int("the attribute count")?;
     let (mut pos, mut vel, mut ids) = (None, None, None);
-    for _ in 0..attributes {
-        let len = usize::try_from(r.read_i32::<BigEndian>()?)
+    for k in 0..attributes {
+        let name_at = r.at;
+        let len = r.int(&format!(
+            "the name length of attribute {} of {attributes}",
+            k + 1
+        ))?;
+        let len = usize::try_from(len)
             .ok()
-            .filter(|&l| l <= 1024)
-            .ok_or_else(|| bad("bad attribute name length".into()))?;
-        let mut name = vec![0u8; len];
-        io::Read::read_exact(&mut r, &mut name)?;
-        let ty = r.read_i32::<BigEndian>()?;
-        let count = match ty {
-            TYPE_INT | TYPE_DOUBLE => 1,
-            TYPE_VECTOR => 3,
-            TYPE_INT_ARRAY | TYPE_DOUBLE_ARRAY => n,
-            TYPE_VECTOR_ARRAY => 3 * n,
-            other => return Err(bad(format!("unknown PDC type code {other}"))),
+            .filter(|&l| (1..=1024).contains(&l))
+            .ok_or_else(|| {
+                bad(format!(
+                    "byte {name_at}: the name length of attribute {} of {attributes} is {len}, not in 1..=1024; \
+                     the header's particle count ({n}) or attribute count may not match the data{}",
+                    k + 1,
+                    count_hint(bytes.len(), n)
+                ))
+            })?;
+        let name_bytes = r.take(
+            len,
+            &format!("the name of attribute {} ({len} bytes)", k + 1),
+        )?;
+        let name = std::str::from_utf8(name_bytes)
+            .ok()
+            .filter(|s| s.chars().all(|c| c.is_ascii_graphic()))
+            .ok_or_else(|| {
+                bad(format!(
+                    "byte {}: the name of attribute {} of {attributes} is not ASCII ({:?}); \
+                     the header's particle count ({n}) may not match the data{}",
+                    name_at + 4,
+                    k + 1,
+                    String::from_utf8_lossy(name_bytes),
+                    count_hint(bytes.len(), n)
+                ))
+            })?
+            .to_string();
+        let ty = r.int(&format!("the type code of `{name}`"))?;
+        let (count, per_particle) = match ty {
+            TYPE_INT | TYPE_DOUBLE => (1, 1),
+            TYPE_VECTOR => (3, 3),
+            TYPE_INT_ARRAY | TYPE_DOUBLE_ARRAY => (n, 1),
+            TYPE_VECTOR_ARRAY => (3 * n, 3),
+            other => {
+                return Err(bad(format!(
+                    "byte {}: unknown PDC type code {other} for `{name}`",
+                    r.at - 4
+                )));
+            }
         };
         let width = if ty == TYPE_INT || ty == TYPE_INT_ARRAY {
             4
         } else {
             8
         };
+        let data_at = r.at;
+        let data = r.take(
+            count * width,
+            &format!("the data of `{name}` ({count} values of {width} bytes)"),
+        )?;
         let mut values = Vec::with_capacity(count);
-        for _ in 0..count {
-            values.push(if width == 4 {
-                f64::from(r.read_i32::<BigEndian>()?)
+        for (i, c) in data.chunks_exact(width).enumerate() {
+            let v = if width == 4 {
+                f64::from(i32::from_be_bytes([c[0], c[1], c[2], c[3]]))
             } else {
-                r.read_f64::<BigEndian>()?
-            });
+                f64::from_be_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+            };
+            if !v.is_finite() {
+                let particle = if count == n || count == 3 * n {
+                    format!("particle {}", i / per_particle)
+                } else {
+                    "its value".to_string()
+                };
+                return Err(bad(format!(
+                    "byte {}: `{name}` of {particle} is {v}; every number in a PDC file must be finite",
+                    data_at + i * width
+                )));
+            }
+            values.push(v);
         }
         let vectors = |v: &[f64]| -> Vec<[f32; 3]> {
             v.chunks_exact(3)
                 .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32])
                 .collect()
         };
-        match (name.as_slice(), ty) {
-            (b"position", TYPE_VECTOR_ARRAY) => pos = Some(vectors(&values)),
-            (b"velocity", TYPE_VECTOR_ARRAY) => vel = Some(vectors(&values)),
-            (b"particleId", TYPE_DOUBLE_ARRAY | TYPE_INT_ARRAY) => {
+        match (name.as_str(), ty) {
+            ("position", TYPE_VECTOR_ARRAY) => pos = Some(vectors(&values)),
+            ("velocity", TYPE_VECTOR_ARRAY) => vel = Some(vectors(&values)),
+            ("particleId", TYPE_DOUBLE_ARRAY | TYPE_INT_ARRAY) => {
                 let mut out = Vec::with_capacity(n);
-                for v in values {
+                for (i, v) in values.into_iter().enumerate() {
                     if !(0.0..=f64::from(u32::MAX)).contains(&v) || v.fract() != 0.0 {
-                        return Err(bad(format!("particleId {v} is not a u32")));
+                        return Err(bad(format!(
+                            "byte {}: particleId {v} of particle {i} is not a whole number in 0..={}",
+                            data_at + i * width,
+                            u32::MAX
+                        )));
                     }
                     out.push(v as u32);
                 }
@@ -226,12 +286,70 @@ pub fn read_pdc(bytes: &[u8]) -> io::Result<PdcParticles> {
             _ => {}
         }
     }
+    if r.at != bytes.len() {
+        return Err(bad(format!(
+            "{} bytes follow the last attribute (it ends at byte {}, the file at byte {}); \
+             the header's particle count ({n}) or attribute count ({attributes}) does not match the data{}",
+            bytes.len() - r.at,
+            r.at,
+            bytes.len(),
+            count_hint(bytes.len(), n)
+        )));
+    }
     let missing = |what: &str| bad(format!("no `{what}` attribute"));
     Ok(PdcParticles {
         positions: pos.ok_or_else(|| missing("position"))?,
         velocities: vel.ok_or_else(|| missing("velocity"))?,
         ids: ids.ok_or_else(|| missing("particleId"))?,
     })
+}
+
+/// ", but its size fits softsub's layout for M particles" when `len` is [`pdc_size`] of
+/// another count than `n`, else nothing.
+fn count_hint(len: usize, n: usize) -> String {
+    let fits = len
+        .checked_sub(78)
+        .filter(|rest| rest % 56 == 0)
+        .map(|rest| rest / 56);
+    match fits {
+        Some(m) if m != n => {
+            format!(" (its {len} bytes are softsub's layout for {m} particles: 78 + 56 × {m})")
+        }
+        _ => String::new(),
+    }
+}
+
+fn bad(m: String) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, m)
+}
+
+/// A position in a PDC file's bytes; every read says what it expected where the file
+/// ends short.
+struct PdcCursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> PdcCursor<'a> {
+    fn take(&mut self, len: usize, what: &str) -> io::Result<&'a [u8]> {
+        let end = self.at.checked_add(len).filter(|&e| e <= self.bytes.len());
+        let Some(end) = end else {
+            return Err(bad(format!(
+                "truncated: expected {what} at bytes {}..{}, but the file ends at byte {}",
+                self.at,
+                self.at.saturating_add(len),
+                self.bytes.len()
+            )));
+        };
+        let out = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(out)
+    }
+
+    fn int(&mut self, what: &str) -> io::Result<i32> {
+        let b = self.take(4, what)?;
+        Ok(i32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    }
 }
 
 #[cfg(test)]
@@ -265,5 +383,43 @@ mod tests {
         let err = write_pdc(&fluid, &mut v).unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
         assert!(v.is_empty());
+    }
+
+    #[test]
+    fn non_finite_truncated_and_miscounted_files_say_what_is_wrong() {
+        let fluid = FluidFrame {
+            name: "f".into(),
+            positions: vec![[1.0, 2.0, 3.0]; 4],
+            velocities: vec![[0.5; 3]; 4],
+            first_id: 0,
+        };
+        let mut good = Vec::new();
+        write_pdc(&fluid, &mut good).unwrap();
+        assert_eq!(read_pdc(&good).unwrap().velocities, fluid.velocities);
+        // velocity of particle 2, y: after the header, `position`, `velocity`'s header
+        let at = 28 + 16 + 24 * 4 + 16 + 24 * 2 + 8;
+        let mut nan = good.clone();
+        nan[at..at + 8].copy_from_slice(&f64::NAN.to_be_bytes());
+        let e = read_pdc(&nan).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("byte {at}: `velocity` of particle 2 is NaN")),
+            "{e}"
+        );
+        let e = read_pdc(&good[..200]).unwrap_err().to_string();
+        assert!(
+            e.contains("truncated") && e.contains("the file ends at byte 200"),
+            "{e}"
+        );
+        let mut short = good.clone();
+        short[20..24].copy_from_slice(&3i32.to_be_bytes());
+        let e = read_pdc(&short).unwrap_err().to_string();
+        assert!(
+            e.contains("particle count (3)") && e.contains("layout for 4 particles"),
+            "{e}"
+        );
+        let mut long = good.clone();
+        long.extend_from_slice(&[0; 8]);
+        let e = read_pdc(&long).unwrap_err().to_string();
+        assert!(e.contains("8 bytes follow the last attribute"), "{e}");
     }
 }
