@@ -342,7 +342,13 @@ fn formats_parse() {
     );
     assert_eq!(p("sim,obj"), Err(ParseFormatsError::Unknown("obj".into())));
     assert_eq!(p(""), Err(ParseFormatsError::Empty));
-    assert_eq!(p("sim,"), Err(ParseFormatsError::Empty));
+    assert_eq!(
+        p("sim,"),
+        Err(ParseFormatsError::EmptyItem {
+            list: "sim,".into(),
+            item: 2
+        })
+    );
     let msg = p("SIM").unwrap_err().to_string();
     assert!(
         msg.contains("\"SIM\"") && msg.contains("sim") && msg.contains("pdc"),

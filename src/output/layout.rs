@@ -93,11 +93,21 @@ pub enum ParseFormatsError {
         "unknown output format \"{0}\" (allowed: sim, pdc, usd, ply, vtk, surface, comma-separated)"
     )]
     Unknown(String),
-    /// The list, or one item of it, is empty.
+    /// The list is empty.
     #[error(
         "empty output format list (allowed: sim, pdc, usd, ply, vtk, surface, comma-separated)"
     )]
     Empty,
+    /// One item of the list is empty (two commas in a row, or one at an end).
+    #[error(
+        "`{list}`: item {item} of the comma list is empty (a stray comma?); each item must be one of sim, pdc, usd, ply, vtk, surface"
+    )]
+    EmptyItem {
+        /// The whole list as given.
+        list: String,
+        /// Which item (from 1).
+        item: usize,
+    },
 }
 
 impl FromStr for OutputFormats {
@@ -110,7 +120,7 @@ impl FromStr for OutputFormats {
         if s.trim().is_empty() {
             return Err(ParseFormatsError::Empty);
         }
-        for item in s.split(',').map(str::trim) {
+        for (k, item) in s.split(',').map(str::trim).enumerate() {
             match item {
                 "sim" => formats.sim = true,
                 "pdc" => formats.pdc = true,
@@ -118,7 +128,12 @@ impl FromStr for OutputFormats {
                 "ply" => formats.ply = true,
                 "vtk" => formats.vtk = true,
                 "surface" => formats.surface = true,
-                "" => return Err(ParseFormatsError::Empty),
+                "" => {
+                    return Err(ParseFormatsError::EmptyItem {
+                        list: s.to_string(),
+                        item: k + 1,
+                    });
+                }
                 other => return Err(ParseFormatsError::Unknown(other.to_string())),
             }
         }
