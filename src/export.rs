@@ -1,7 +1,9 @@
 //! `softsub export SIMDIR --format usd,ply,vtk,surface [--frames A..B] [--out DIR]`: the
 //! USD, PLY, VTK and surface files of a run already on disk, from its `.sim` frames
-//! (velocities from the `.pdc` caches where present, else none; with `surface` and `usd`
-//! the stage holds the meshes too, as a run's does).
+//! (velocities from the `.pdc` caches: every frame's, or none when the run wrote none; a
+//! selection with some caches missing is refused. With `surface` and `usd` the stage
+//! holds the meshes too, as a run's does). Times and the stage's rate are the run's, as
+//! its `.sim` files record them, even when the scene's `FramesPerSecond` changed since.
 //!
 //! Entry points: [`export`] (reads the frames with [`crate::recorded::RecordedRun`] and
 //! writes them through the same [`crate::output::writer::FrameWriter`] as `run --format`, so an
@@ -16,11 +18,26 @@ use crate::output::frame::FrameRecord;
 use crate::output::layout::{OutputFormats, OutputLayout};
 use crate::output::stage_info::{ObjectInfo, StageInfo};
 use crate::output::writer::{FrameWriter, WriteStats};
-use crate::recorded::{FrameRange, RecordedError, RecordedRun};
+use crate::recorded::{FrameRange, FramesCheck, RecordedError, RecordedRun};
 
 /// Everything that can stop an export.
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
+    /// Some of the frames' `.pdc` caches are missing (not all): the series would mix
+    /// frames with velocities and frames without.
+    #[error(
+        "{missing} of the {caches} .pdc caches of these frames are missing ({names}{more}): the files would mix frames with velocities and frames without; restore them, or pick with --frames the frames that have them"
+    )]
+    MissingVelocities {
+        /// How many are missing.
+        missing: usize,
+        /// How many the frames should have.
+        caches: usize,
+        /// The first missing ones, comma-separated.
+        names: String,
+        /// ", …" when more are missing than named.
+        more: &'static str,
+    },
     /// `--format` names a format export cannot write.
     #[error("export writes usd, ply, vtk and surface; `{0}` is the run's own input format")]
     InputFormat(&'static str),
@@ -74,10 +91,13 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
 /// writer thread while the next frame is read. `progress(done, total)` after each
 /// frame. Returns what was written and the frames exported.
 ///
-/// Errors: [`ExportError::InputFormat`] for `sim`/`pdc`; [`ExportError::Recorded`] for
-/// a range with frames not recorded, or naming a file that does not read (the frames
-/// before it are written in full); [`ExportError::Output`] naming a file that does not
-/// write.
+/// Errors, before anything is written: [`ExportError::InputFormat`] for `sim`/`pdc`;
+/// [`ExportError::Recorded`] for a range with frames not recorded, or a `.sim` that is
+/// not a regular file, is truncated or numbered unlike its name
+/// ([`RecordedRun::check_frames`]); [`ExportError::MissingVelocities`] when some but not
+/// all of the frames' `.pdc` caches are there. While writing: [`ExportError::Recorded`]
+/// naming a file that does not read (the frames before it are written in full);
+/// [`ExportError::Output`] naming a file that does not write.
 pub fn export(
     run: &RecordedRun,
     formats: OutputFormats,
@@ -95,13 +115,34 @@ pub fn export(
     let Some(&first_n) = frames.first() else {
         return Ok((WriteStats::default(), frames));
     };
-    let first = run.read_frame(first_n)?;
+    // Before anything is written: every frame's .sim complete and numbered as named, and
+    // velocities for every frame or for none.
+    let velocities = velocity_policy(run, &run.check_frames(&frames)?)?;
+    let read = |n: u32| -> Result<FrameRecord, ExportError> {
+        let mut frame = run.read_frame(n)?;
+        for f in &mut frame.fluids {
+            if !velocities {
+                f.velocities.clear();
+            } else if f.velocities.len() != f.positions.len() {
+                // Its cache went after the check.
+                let path = run.layout()?.pdc_path(&f.name, n);
+                return Err(ExportError::MissingVelocities {
+                    missing: 1,
+                    caches: frames.len() * run.scene.fluids.len(),
+                    names: path.display().to_string(),
+                    more: "",
+                });
+            }
+        }
+        Ok(frame)
+    };
+    let first = read(first_n)?;
     let out_dir = out.unwrap_or_else(|| run.sim_dir.clone());
     let mut info = stage_info(run, &first);
     let mut layout = OutputLayout::new(
         &run.scene_path,
         &run.scene.name,
-        run.scene.frames_per_second,
+        run.frames_per_second,
         Some(out_dir),
         formats,
     )?;
@@ -123,10 +164,10 @@ pub fn export(
     for (k, &n) in frames.iter().enumerate() {
         let frame = match pending.take() {
             Some(f) => f,
-            None => match run.read_frame(n) {
+            None => match read(n) {
                 Ok(f) => f,
                 Err(e) => {
-                    result = Err(e.into());
+                    result = Err(e);
                     break;
                 }
             },
@@ -141,4 +182,34 @@ pub fn export(
     let stats = writer.finish();
     result?;
     Ok((stats?, frames))
+}
+
+/// Whether the export carries velocities: yes when every cache of the frames is there,
+/// no (with a warning) when none is (a run with `--format sim`), refused when some are
+/// missing.
+fn velocity_policy(run: &RecordedRun, check: &FramesCheck) -> Result<bool, ExportError> {
+    let missing = check.missing_caches.len();
+    if missing == 0 {
+        return Ok(true);
+    }
+    if missing == check.caches {
+        log::warn!(
+            "{} holds no .pdc caches for these frames: the files carry positions only, no velocities",
+            run.layout()?.pdc_dir().display()
+        );
+        return Ok(false);
+    }
+    const NAMED: usize = 5;
+    Err(ExportError::MissingVelocities {
+        missing,
+        caches: check.caches,
+        names: check
+            .missing_caches
+            .iter()
+            .take(NAMED)
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        more: if missing > NAMED { ", …" } else { "" },
+    })
 }

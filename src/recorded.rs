@@ -4,17 +4,30 @@
 //! Entry points: [`RecordedRun::open`] (a run's `Sim` folder, an `--out` folder, or the
 //! scene file whose default `Sim` folder to read), [`RecordedRun::select`] (the frames of
 //! an inclusive [`FrameRange`], `A..B`, so that a job can be split across machines), and
+//! [`RecordedRun::check_frames`] (before a command writes anything: the chosen frames'
+//! `.sim` files complete and numbered as named, and which `.pdc` caches are missing), and
 //! [`RecordedRun::read_frame`] (one frame as a [`FrameRecord`], positions from the
 //! `.sim` file and velocities from the `.pdc` caches where they exist).
 //!
-//! A frame counts as recorded when its `.sim` file exists: the writer renames a frame's
-//! `.pdc` files into place before its `.sim` file (see [`crate::output::writer`]).
+//! A frame counts as recorded when its `.sim` file, named `<SceneName>.<frame:04>.sim`,
+//! exists: the writer renames a frame's `.pdc` files into place before its `.sim` file
+//! (see [`crate::output::writer`]). A folder may hold the frames of several scenes; the
+//! scene given picks its own. Every frame file is opened with
+//! [`crate::output::open::open_regular_bounded`] (no symlink, FIFO or device; at most
+//! [`sim_bound`] or [`pdc_bound`] bytes), and a `.sim` whose `<Frame Number>` is not the
+//! number in its name is refused. The frames are read at the rate they were recorded at,
+//! from their `Time` ([`RecordedRun::frames_per_second`]), even when the scene's
+//! `FramesPerSecond` changed after the run (with a warning).
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
+use std::collections::BTreeMap;
+use std::io::Read;
+
 use crate::output::frame::FrameRecord;
 use crate::output::layout::{OutputFormats, OutputLayout};
+use crate::output::open::{Bound, OpenError, open_regular_bounded, read_regular_bounded};
 use crate::output::{pdc, sim};
 use crate::scene::{SceneDesc, SceneError, load_scene};
 
@@ -76,6 +89,10 @@ pub enum RecordedError {
         /// What is wrong (which frames are missing, or the last one recorded).
         reason: String,
     },
+    /// A frame file is not a regular file of bounded size, or does not open
+    /// ([`crate::output::open::open_regular_bounded`]).
+    #[error(transparent)]
+    Open(#[from] OpenError),
     /// A recorded file is damaged or does not match the scene.
     #[error("{}: {reason}", path.display())]
     Damaged {
@@ -139,6 +156,20 @@ pub struct RecordedRun {
     pub sim_dir: PathBuf,
     /// The recorded frame numbers, ascending.
     pub frames: Vec<u32>,
+    /// The rate the frames were recorded at (frames per second): from the `Time` of the
+    /// last recorded frame's `.sim` (`Number / Time`), the scene's `FramesPerSecond`
+    /// when only frame 0 is recorded. It names the `.pdc` caches and times the exports.
+    pub frames_per_second: f64,
+}
+
+/// What [`RecordedRun::check_frames`] found: the `.pdc` caches of the frames checked
+/// that are not on disk.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FramesCheck {
+    /// How many caches the frames should have (frames × fluids).
+    pub caches: usize,
+    /// The caches that are missing, in frame order.
+    pub missing_caches: Vec<PathBuf>,
 }
 
 impl RecordedRun {
@@ -146,53 +177,226 @@ impl RecordedRun {
     /// folder or an `--out` folder) or a scene file (its default `<SceneName>Sim` folder
     /// is read). The scene of a folder is `scene` when given, else the `.scene` file in
     /// the folder's parent whose `Name` is the frames' scene name (`<SceneName>.scene`
-    /// first).
+    /// first). A folder holding the frames of several scenes is read with the scene
+    /// given (its `Name` picks the frames); without one it is refused.
+    ///
+    /// The recording rate ([`Self::frames_per_second`]) comes from the frames; when the
+    /// scene's `FramesPerSecond` differs (the scene was edited after the run) a warning
+    /// says so and the frames are read at their own rate.
     pub fn open(dir_or_scene: &Path, scene: Option<&Path>) -> Result<RecordedRun, RecordedError> {
-        if dir_or_scene.is_file() {
+        let (scene_path, desc, sim_dir) = if dir_or_scene.is_file() {
             let desc = load_scene(dir_or_scene)?;
-            let layout = layout_for(dir_or_scene, &desc, None)?;
+            let layout = layout_for(dir_or_scene, &desc, desc.frames_per_second, None)?;
             let sim_dir = layout.sim_dir().to_path_buf();
-            let (name, frames) = scan(&sim_dir)?;
-            if name != desc.name {
-                return Err(RecordedError::SceneMismatch {
-                    path: dir_or_scene.to_path_buf(),
-                    scene: desc.name,
-                    dir: sim_dir,
-                    frames: name,
-                });
+            (dir_or_scene.to_path_buf(), Some(desc), sim_dir)
+        } else {
+            match scene {
+                Some(p) => (
+                    p.to_path_buf(),
+                    Some(load_scene(p)?),
+                    dir_or_scene.to_path_buf(),
+                ),
+                None => (PathBuf::new(), None, dir_or_scene.to_path_buf()),
             }
-            return Ok(RecordedRun {
-                scene_path: dir_or_scene.to_path_buf(),
-                scene: desc,
-                sim_dir,
-                frames,
-            });
-        }
-        let sim_dir = dir_or_scene.to_path_buf();
-        let (name, frames) = scan(&sim_dir)?;
-        let (scene_path, desc) = match scene {
-            Some(p) => (p.to_path_buf(), load_scene(p)?),
-            None => find_scene(&sim_dir, &name)?,
         };
-        if desc.name != name {
-            return Err(RecordedError::SceneMismatch {
-                path: scene_path,
-                scene: desc.name,
-                dir: sim_dir,
-                frames: name,
-            });
-        }
-        Ok(RecordedRun {
+        let mut names = scan(&sim_dir)?;
+        let (scene_path, desc, frames) = match desc {
+            Some(desc) => match names.remove(&desc.name) {
+                Some(frames) => (scene_path, desc, frames),
+                None => {
+                    return Err(RecordedError::SceneMismatch {
+                        path: scene_path,
+                        scene: desc.name,
+                        dir: sim_dir,
+                        frames: names.keys().cloned().collect::<Vec<_>>().join(", "),
+                    });
+                }
+            },
+            None => {
+                if names.len() > 1 {
+                    return Err(RecordedError::SeveralScenes {
+                        dir: sim_dir,
+                        names: names.keys().cloned().collect::<Vec<_>>().join(", "),
+                    });
+                }
+                let Some((name, frames)) = names.into_iter().next() else {
+                    return Err(RecordedError::NoFrames { dir: sim_dir });
+                };
+                let (path, desc) = find_scene(&sim_dir, &name)?;
+                (path, desc, frames)
+            }
+        };
+        let mut run = RecordedRun {
             scene_path,
+            frames_per_second: desc.frames_per_second,
             scene: desc,
             sim_dir,
             frames,
-        })
+        };
+        run.frames_per_second = run.recorded_rate()?;
+        Ok(run)
+    }
+
+    /// The rate of the recorded frames: `Number / Time` of the last frame whose header
+    /// reads (the scene's rate with only frame 0), snapped to the scene's rate or to six
+    /// decimals where within rounding; a warning when it is not the scene's.
+    fn recorded_rate(&self) -> Result<f64, RecordedError> {
+        let scene_fps = self.scene.frames_per_second;
+        let layout = self.layout()?;
+        let mut first_error = None;
+        for &n in self.frames.iter().rev().filter(|&&n| n > 0).take(8) {
+            let (path, time) = match self.frame_header(&layout, n) {
+                Ok(h) => h,
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    continue;
+                }
+            };
+            let rate = 1.0 / (time / f64::from(n));
+            let near = |x: f64| (rate - x).abs() <= 1e-9 * x;
+            let nice = (rate * 1e6).round() / 1e6;
+            let rate = if near(scene_fps) {
+                scene_fps
+            } else if near(nice) {
+                nice
+            } else {
+                rate
+            };
+            if !(rate.is_finite() && rate > 0.0 && rate <= crate::output::layout::TICKS_PER_SECOND)
+            {
+                return Err(RecordedError::Damaged {
+                    path,
+                    reason: format!(
+                        "Time=\"{time}\" of frame {n} gives a frame rate of {rate} per second, not in (0, 6000]"
+                    ),
+                });
+            }
+            if rate != scene_fps {
+                log::warn!(
+                    "the scene {} says FramesPerSecond=\"{scene_fps}\", but its frames in {} were recorded at {rate} per second (Time=\"{time}\" of frame {n}): reading them at {rate} (the scene was edited after the run?)",
+                    self.scene_path.display(),
+                    self.sim_dir.display()
+                );
+            }
+            return Ok(rate);
+        }
+        match first_error {
+            Some(e) => Err(e),
+            None => Ok(scene_fps),
+        }
+    }
+
+    /// The path and `Time` of frame `n`'s `.sim`, from its first 4 KiB, checking that its
+    /// `Number` is `n`.
+    fn frame_header(&self, layout: &OutputLayout, n: u32) -> Result<(PathBuf, f64), RecordedError> {
+        const HEAD: u64 = 4096;
+        let path = layout.sim_path(n);
+        let (file, _) = open_regular_bounded(&path, &sim_bound(&self.scene))?;
+        let mut head = Vec::with_capacity(HEAD as usize);
+        file.take(HEAD)
+            .read_to_end(&mut head)
+            .map_err(|source| RecordedError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        let text = match std::str::from_utf8(&head) {
+            Ok(t) => t,
+            // A character cut by the 4 KiB; anything else is found by the full read.
+            Err(e) => std::str::from_utf8(&head[..e.valid_up_to()]).unwrap_or(""),
+        };
+        let (number, time) = sim::read_sim_header(text).map_err(|e| RecordedError::Damaged {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        check_number(&path, n, number)?;
+        Ok((path, time))
+    }
+
+    /// Checks, before anything is written, the `.sim` files of `frames`: each a regular
+    /// file of bounded size ([`sim_bound`]) whose `<Frame Number>` is the number in its
+    /// name, whose `Time` is that frame's at [`Self::frames_per_second`], and which ends
+    /// with `</Frame>` (one that does not is read in full, for the message that says
+    /// where it ends); and each `.pdc` cache there a regular file of bounded size
+    /// ([`pdc_bound`]) whose header and size are softsub's for the fluid's particles
+    /// (one that is not is read in full: refused unless it holds those particles).
+    /// Returns which caches are missing. Damage inside the numbers (a non-finite one)
+    /// is found by [`Self::read_frame`].
+    pub fn check_frames(&self, frames: &[u32]) -> Result<FramesCheck, RecordedError> {
+        let layout = self.layout()?;
+        let mut check = FramesCheck::default();
+        // Each fluid's particle count and first id, as the writer numbers them.
+        let mut first_id = 0u64;
+        let fluids: Vec<(&str, usize, u64)> = self
+            .scene
+            .fluids
+            .iter()
+            .map(|f| {
+                let at = first_id;
+                first_id += f.positions.len() as u64;
+                (f.name.as_str(), f.positions.len(), at)
+            })
+            .collect();
+        for &n in frames {
+            let (path, time) = self.frame_header(&layout, n)?;
+            self.check_time(&path, n, time)?;
+            if !ends_with_frame_close(&path, &sim_bound(&self.scene))? {
+                // The full read says where and inside what the file ends.
+                self.read_frame(n)?;
+                return Err(RecordedError::Damaged {
+                    path,
+                    reason: "it does not end with </Frame>".into(),
+                });
+            }
+            for &(name, count, first) in &fluids {
+                check.caches += 1;
+                let pdc_path = layout.pdc_path(name, n);
+                let (mut file, size) = match open_regular_bounded(&pdc_path, &pdc_bound(count)) {
+                    Ok(f) => f,
+                    Err(e) if e.is_not_found() => {
+                        check.missing_caches.push(pdc_path);
+                        continue;
+                    }
+                    Err(e) => return Err(e.into()),
+                };
+                // softsub's own layout, of this count: the header and size tell. Any
+                // other is read in full, for its message or its particles.
+                let mut head = [0u8; 28];
+                let head_read = file.read_exact(&mut head).is_ok();
+                let own = head_read
+                    && head[24..28] == 3i32.to_be_bytes()
+                    && i32::try_from(count).is_ok_and(|c| head[20..24] == c.to_be_bytes())
+                    && size == pdc::pdc_size(count);
+                if !own {
+                    let first = u32::try_from(first).unwrap_or(u32::MAX);
+                    read_velocities(&pdc_path, name, count, first, n)?;
+                }
+            }
+        }
+        Ok(check)
+    }
+
+    fn check_time(&self, path: &Path, n: u32, time: f64) -> Result<(), RecordedError> {
+        let expected = f64::from(n) * (1.0 / self.frames_per_second);
+        if (time - expected).abs() > 1e-9 * expected.max(1.0) {
+            return Err(RecordedError::Damaged {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "Time=\"{time}\", but frame {n} of frames recorded at {} per second is at {expected} s; a frame's Time must be its number over the run's frame rate",
+                    self.frames_per_second
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// The output layout the run was written with (its `.sim` and `.pdc` paths).
     pub fn layout(&self) -> Result<OutputLayout, RecordedError> {
-        layout_for(&self.scene_path, &self.scene, Some(self.sim_dir.clone()))
+        layout_for(
+            &self.scene_path,
+            &self.scene,
+            self.frames_per_second,
+            Some(self.sim_dir.clone()),
+        )
     }
 
     /// The frames of `range` (every recorded frame without one). Every frame of the
@@ -238,19 +442,30 @@ impl RecordedRun {
 
     /// Reads frame `n`: positions and objects from its `.sim` file, velocities from the
     /// fluids' `.pdc` caches where they exist (a fluid without one keeps empty
-    /// `velocities`). The frame must match the scene (fluids, names, counts, ids).
+    /// `velocities`). Every file is a regular one of bounded size ([`sim_bound`],
+    /// [`pdc_bound`]); the frame's `Number` must be `n` and its `Time` that of frame `n`
+    /// at [`Self::frames_per_second`], and it must match the scene (fluids, names,
+    /// counts, ids).
     pub fn read_frame(&self, n: u32) -> Result<FrameRecord, RecordedError> {
         let layout = self.layout()?;
         let path = layout.sim_path(n);
-        let text = std::fs::read_to_string(&path).map_err(|source| RecordedError::Io {
-            path: path.clone(),
-            source,
-        })?;
+        let bytes = read_regular_bounded(&path, &sim_bound(&self.scene))?;
         let damaged = |path: &Path, reason: String| RecordedError::Damaged {
             path: path.to_path_buf(),
             reason,
         };
+        let text = String::from_utf8(bytes).map_err(|e| {
+            damaged(
+                &path,
+                format!(
+                    "byte {}: not UTF-8 text (a .sim file is UTF-8 XML)",
+                    e.utf8_error().valid_up_to()
+                ),
+            )
+        })?;
         let mut frame = sim::read_sim(&text).map_err(|e| damaged(&path, e.to_string()))?;
+        check_number(&path, n, frame.number)?;
+        self.check_time(&path, n, frame.time)?;
         if frame.fluids.len() != self.scene.fluids.len() {
             return Err(damaged(
                 &path,
@@ -276,35 +491,10 @@ impl RecordedRun {
                 ));
             }
             let pdc_path = layout.pdc_path(&f.name, n);
-            let bytes = match std::fs::read(&pdc_path) {
-                Ok(b) => b,
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-                Err(source) => {
-                    return Err(RecordedError::Io {
-                        path: pdc_path,
-                        source,
-                    });
-                }
-            };
-            let cache = pdc::read_pdc(&bytes).map_err(|e| damaged(&pdc_path, e.to_string()))?;
-            let ids_match = cache.ids.len() == f.positions.len()
-                && cache
-                    .ids
-                    .iter()
-                    .enumerate()
-                    .all(|(k, &id)| id as usize == f.first_id as usize + k);
-            if !ids_match || cache.velocities.len() != f.positions.len() {
-                return Err(damaged(
-                    &pdc_path,
-                    format!(
-                        "its particles do not match fluid {:?} of frame {n} ({} particles from id {})",
-                        f.name,
-                        f.positions.len(),
-                        f.first_id
-                    ),
-                ));
+            if let Some(v) = read_velocities(&pdc_path, &f.name, f.positions.len(), f.first_id, n)?
+            {
+                f.velocities = v;
             }
-            f.velocities = cache.velocities;
         }
         Ok(frame)
     }
@@ -313,28 +503,25 @@ impl RecordedRun {
 fn layout_for(
     scene_path: &Path,
     desc: &SceneDesc,
+    fps: f64,
     out: Option<PathBuf>,
 ) -> Result<OutputLayout, RecordedError> {
-    OutputLayout::new(
-        scene_path,
-        &desc.name,
-        desc.frames_per_second,
-        out,
-        OutputFormats::default(),
-    )
-    .map_err(|e| RecordedError::Damaged {
-        path: scene_path.to_path_buf(),
-        reason: e.to_string(),
+    OutputLayout::new(scene_path, &desc.name, fps, out, OutputFormats::default()).map_err(|e| {
+        RecordedError::Damaged {
+            path: scene_path.to_path_buf(),
+            reason: e.to_string(),
+        }
     })
 }
 
-/// The scene name and the frame numbers of the `<Name>.<frame>.sim` files in `dir`.
-fn scan(dir: &Path) -> Result<(String, Vec<u32>), RecordedError> {
+/// The frame numbers of the `<Name>.<frame>.sim` files in `dir`, by scene name
+/// (ascending; at least one name).
+fn scan(dir: &Path) -> Result<BTreeMap<String, Vec<u32>>, RecordedError> {
     let entries = std::fs::read_dir(dir).map_err(|source| RecordedError::Io {
         path: dir.to_path_buf(),
         source,
     })?;
-    let mut names = std::collections::BTreeMap::<String, Vec<u32>>::new();
+    let mut names = BTreeMap::<String, Vec<u32>>::new();
     for entry in entries {
         let entry = entry.map_err(|source| RecordedError::Io {
             path: dir.to_path_buf(),
@@ -351,24 +538,113 @@ fn scan(dir: &Path) -> Result<(String, Vec<u32>), RecordedError> {
         let Some((name, number)) = stem.rsplit_once('.') else {
             continue;
         };
-        if let Ok(n) = number.parse::<u32>() {
-            names.entry(name.to_string()).or_default().push(n);
+        // Only the names the writer gives (`{n:04}`): the file read for frame n is the
+        // one listed.
+        match number.parse::<u32>() {
+            Ok(n) if format!("{n:04}") == number => {
+                names.entry(name.to_string()).or_default().push(n)
+            }
+            _ => log::debug!("{file}: not a frame file name (<SceneName>.<frame:04>.sim); skipped"),
         }
     }
-    if names.len() > 1 {
-        return Err(RecordedError::SeveralScenes {
-            dir: dir.to_path_buf(),
-            names: names.keys().cloned().collect::<Vec<_>>().join(", "),
-        });
-    }
-    let Some((name, mut frames)) = names.into_iter().next() else {
+    if names.is_empty() {
         return Err(RecordedError::NoFrames {
             dir: dir.to_path_buf(),
         });
+    }
+    for frames in names.values_mut() {
+        frames.sort_unstable();
+        frames.dedup();
+    }
+    Ok(names)
+}
+
+/// The velocities of fluid `name` (`count` particles from id `first_id`) at frame `n`
+/// from its cache `path` (`None` when there is none), which must be a regular file of
+/// bounded size ([`pdc_bound`]) holding exactly those particles.
+fn read_velocities(
+    path: &Path,
+    name: &str,
+    count: usize,
+    first_id: u32,
+    n: u32,
+) -> Result<Option<Vec<[f32; 3]>>, RecordedError> {
+    let bytes = match read_regular_bounded(path, &pdc_bound(count)) {
+        Ok(b) => b,
+        Err(e) if e.is_not_found() => return Ok(None),
+        Err(e) => return Err(e.into()),
     };
-    frames.sort_unstable();
-    frames.dedup();
-    Ok((name, frames))
+    let damaged = |reason: String| RecordedError::Damaged {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let cache = pdc::read_pdc(&bytes).map_err(|e| damaged(e.to_string()))?;
+    let ids_match = cache.ids.len() == count
+        && cache
+            .ids
+            .iter()
+            .enumerate()
+            .all(|(k, &id)| id as usize == first_id as usize + k);
+    if !ids_match || cache.velocities.len() != count {
+        return Err(damaged(format!(
+            "its particles do not match fluid {name:?} of frame {n} ({count} particles from id {first_id})"
+        )));
+    }
+    Ok(Some(cache.velocities))
+}
+
+/// Refuses a `.sim` whose `<Frame Number>` is not the number in its file name.
+fn check_number(path: &Path, named: u32, inside: u32) -> Result<(), RecordedError> {
+    if inside == named {
+        return Ok(());
+    }
+    Err(RecordedError::Damaged {
+        path: path.to_path_buf(),
+        reason: format!(
+            "its <Frame Number=\"{inside}\"> disagrees with its file name (frame {named}); a frame file's number must be the one in its name"
+        ),
+    })
+}
+
+/// Whether the file ends with `</Frame>` (then white space), from its last bytes.
+fn ends_with_frame_close(path: &Path, bound: &Bound) -> Result<bool, RecordedError> {
+    use std::io::{Seek, SeekFrom};
+    const TAIL: u64 = 256;
+    let io = |source| RecordedError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let (mut file, size) = open_regular_bounded(path, bound)?;
+    file.seek(SeekFrom::Start(size.saturating_sub(TAIL)))
+        .map_err(io)?;
+    let mut tail = Vec::with_capacity(TAIL as usize);
+    file.take(TAIL).read_to_end(&mut tail).map_err(io)?;
+    Ok(tail.trim_ascii_end().ends_with(b"</Frame>"))
+}
+
+/// The largest `.sim` file read for `scene`: 64 KiB, plus 256 bytes a particle (three
+/// coordinates of at most about 50 characters each as the writer prints an `f32`), plus
+/// 64 KiB for each fluid and object (their elements and names).
+pub fn sim_bound(scene: &SceneDesc) -> Bound {
+    let particles: u64 = scene.fluids.iter().map(|f| f.positions.len() as u64).sum();
+    let parts = (scene.fluids.len() + scene.objects.len()) as u64;
+    Bound {
+        bytes: (64 << 10) + 256 * particles + (64 << 10) * parts,
+        rule: format!(
+            "a .sim of this scene: 64 KiB + 256 bytes for each of its {particles} particles + 64 KiB for each of its {parts} fluids and objects"
+        ),
+    }
+}
+
+/// The largest `.pdc` file read for a fluid of `n` particles: 16 times the size softsub
+/// writes ([`pdc::pdc_size`], three attributes), plus 64 KiB: room for other
+/// applications' extra attributes.
+pub fn pdc_bound(n: usize) -> Bound {
+    let written = pdc::pdc_size(n);
+    Bound {
+        bytes: written.saturating_mul(16).saturating_add(64 << 10),
+        rule: format!("a .pdc of {n} particles: 16 × the {written} bytes softsub writes + 64 KiB"),
+    }
 }
 
 /// The scene file named `name` beside the frames' folder.

@@ -52,7 +52,7 @@ pub enum Command {
     Voxelize(VoxelizeArgs),
     /// Print every scene parameter: element, unit, default, valid range (Markdown).
     Params,
-    /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
+    /// Write USD, PLY, VTK and surface files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
     /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
     Render(render::RenderArgs),

@@ -201,6 +201,8 @@ pub fn render_recorded_dir(
 ) -> anyhow::Result<()> {
     let run = RecordedRun::open(&args.input, args.scene.as_deref())?;
     let wanted = every_kth(&run.select(args.frames)?, args.every)?;
+    // Before any image is written: each .sim complete and numbered as named.
+    run.check_frames(&wanted)?;
     let world = World::from_scene(run.scene.clone(), WorldOptions::default())?;
     let out_dir = args
         .out

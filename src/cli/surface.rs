@@ -62,6 +62,8 @@ pub fn surface_command(
 ) -> anyhow::Result<()> {
     let run = RecordedRun::open(&args.input, args.scene.as_deref())?;
     let frames = run.select(args.frames)?;
+    // Before any mesh is written: each .sim complete and numbered as named.
+    run.check_frames(&frames)?;
     let mut job = SurfaceJob::of_scene(&run.scene);
     if let Some(c) = args.cell_size {
         if !(c.is_finite() && c > 0.0) {
