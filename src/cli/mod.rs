@@ -53,7 +53,7 @@ pub enum Command {
     /// Print the scene format's element tree, then every parameter: element, unit,
     /// default, valid range (Markdown, as in scenes/README.md).
     Params,
-    /// Write USD, PLY and VTK files from a run already on disk (its .sim and .pdc).
+    /// Write USD, PLY, VTK and surface files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
     /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
     Render(render::RenderArgs),
