@@ -130,13 +130,13 @@ pub fn check_health(world: &World, s: &Snapshot, bounds: &HealthBounds) -> Resul
         None => Ok(()),
         Some((i, what)) => {
             let e = &world.entities[world.entity_of[i] as usize];
-            let suggestion = crate::analysis::stability::suggest_substeps(world);
+            let report = crate::analysis::stability::assess(world);
             Err(SimError::Diverged {
                 frame: s.frame,
                 substance: e.name.clone(),
                 what,
                 cause: crate::analysis::stability::likely_cause(world, e),
-                suggested_substeps: suggestion.max(world.substeps * 2),
+                advice: report.advice(world.substeps, world.substeps.saturating_mul(2)),
             })
         }
     }

@@ -68,6 +68,7 @@
 //! undamped estimates ignore that most modes are damped by several neighbours), and
 //! by about 2× typically.
 
+use crate::backend::error::{MAX_SUGGESTED_SUBSTEPS, SubstepAdvice};
 use crate::model::forces::{EntityKind, ForceFunction};
 use crate::scene::generate::SplitMix64;
 use crate::scene::{FluidDesc, ForceFunctionDesc, FunctionShape, InteractionsDesc, SceneDesc};
@@ -134,11 +135,36 @@ pub struct StabilityReport {
     pub integrator: Integrator,
     /// The world's substep time step (seconds).
     pub dt: f64,
-    /// Smallest substep count per frame that satisfies every limit.
+    /// Smallest substep count per frame that satisfies every limit, at most
+    /// [`MAX_SUGGESTED_SUBSTEPS`] (see [`Self::advice`] for when that is not enough).
     pub suggested_substeps: u32,
+    /// A frame's duration, `1 / FramesPerSecond` (seconds).
+    pub frame_seconds: f64,
+    /// The smallest of every substance's limits (seconds; infinite without one).
+    pub dt_max: f64,
 }
 
 impl StabilityReport {
+    /// What to tell a run at `current` substeps a frame that is unstable (or has
+    /// diverged: then `at_least` is twice `current`): the suggested count, at least
+    /// `at_least`; or, when the rule needs more than [`MAX_SUGGESTED_SUBSTEPS`] (and
+    /// more than `current`), that the frame is too long and the frame rate is what to
+    /// change, so the advice never repeats itself after it is followed.
+    pub fn advice(&self, current: u32, at_least: u32) -> SubstepAdvice {
+        let needed = self.frame_seconds / self.dt_max;
+        if needed.is_finite()
+            && needed > f64::from(MAX_SUGGESTED_SUBSTEPS)
+            && f64::from(current) < needed
+        {
+            return SubstepAdvice::FrameTooLong {
+                frame_seconds: self.frame_seconds,
+                fps: 1.0 / self.frame_seconds,
+                dt_max: self.dt_max,
+            };
+        }
+        SubstepAdvice::Substeps(self.suggested_substeps.max(at_least))
+    }
+
     /// Substances whose limit the world's time step exceeds.
     pub fn unstable(&self) -> impl Iterator<Item = &SubstanceLimits> {
         self.substances.iter().filter(move |s| self.dt > s.dt_max())
@@ -233,7 +259,9 @@ pub fn assess_with(world: &World, integrator: Integrator) -> StabilityReport {
         .fold(f64::INFINITY, f64::min);
     let frame = world.frame_time();
     let suggested = if dt_max.is_finite() && dt_max > 0.0 {
-        (frame / dt_max).ceil().clamp(1.0, 1.0e6) as u32
+        (frame / dt_max)
+            .ceil()
+            .clamp(1.0, f64::from(MAX_SUGGESTED_SUBSTEPS)) as u32
     } else {
         1
     };
@@ -242,6 +270,8 @@ pub fn assess_with(world: &World, integrator: Integrator) -> StabilityReport {
         integrator,
         dt: world.dt,
         suggested_substeps: suggested,
+        frame_seconds: frame,
+        dt_max,
     }
 }
 

@@ -1,19 +1,18 @@
 //! The errors of the simulation stage: [`SimError`] (what any backend returns) and
 //! [`GpuError`] (the GPU backend's own, carried by [`SimError::Gpu`] as its source), and
-//! [`error_chain`] for one-line messages that keep the sources.
+//! [`error_chain`] for one-line messages that keep the sources; [`SubstepAdvice`] (what
+//! a divergence or an unstable time step calls for).
 
 /// Errors while simulating.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    #[error(
-        "frame {frame}: {substance} diverged ({what}); likely cause: {cause}; try `--substeps {suggested_substeps}`"
-    )]
+    #[error("frame {frame}: {substance} diverged ({what}); likely cause: {cause}; {advice}")]
     Diverged {
         frame: u32,
         substance: String,
         what: String,
         cause: String,
-        suggested_substeps: u32,
+        advice: SubstepAdvice,
     },
     #[error("GPU backend")]
     Gpu(#[from] GpuError),
@@ -21,6 +20,44 @@ pub enum SimError {
     Unsupported(String),
     #[error(transparent)]
     World(#[from] crate::world::WorldError),
+}
+
+/// The most substeps a frame softsub suggests: beyond it the frame rate, not the
+/// substep count, is what to change.
+pub const MAX_SUGGESTED_SUBSTEPS: u32 = 1_000_000;
+
+/// What to do about a time step too long to stay stable
+/// ([`crate::analysis::stability`] decides which).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SubstepAdvice {
+    /// This many substeps a frame are stable by the rule.
+    Substeps(u32),
+    /// No substep count up to [`MAX_SUGGESTED_SUBSTEPS`] is: a frame lasts
+    /// `frame_seconds` (`1 / fps`) and a stable substep at most `dt_max` seconds.
+    FrameTooLong {
+        frame_seconds: f64,
+        fps: f64,
+        dt_max: f64,
+    },
+}
+
+impl std::fmt::Display for SubstepAdvice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            SubstepAdvice::Substeps(n) => write!(f, "try `--substeps {n}`"),
+            SubstepAdvice::FrameTooLong {
+                frame_seconds,
+                fps,
+                dt_max,
+            } => write!(
+                f,
+                "no substep count fixes it: at FramesPerSecond={fps} a frame lasts {frame_seconds:.3e} s \
+                 and a stable substep at most {dt_max:.3e} s, about {:.3e} substeps a frame, more than \
+                 the {MAX_SUGGESTED_SUBSTEPS} softsub suggests; raise the scene's FramesPerSecond",
+                frame_seconds / dt_max
+            ),
+        }
+    }
 }
 
 /// Errors of the GPU backend.

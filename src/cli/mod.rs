@@ -463,12 +463,12 @@ fn warn_stability(world: &World, integrator: Integrator) {
     let report = crate::analysis::stability::assess_with(world, integrator);
     for s in report.unstable() {
         log::warn!(
-            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); try --substeps {}",
+            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); {}",
             s.name,
             s.binding(),
             report.dt,
             s.dt_max(),
-            report.suggested_substeps
+            report.advice(world.substeps, 0)
         );
     }
 }
@@ -869,11 +869,16 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let mut unstable = false;
     for s in report.unstable() {
         unstable = true;
+        let advice = match report.advice(world.substeps, 0) {
+            crate::backend::error::SubstepAdvice::Substeps(n) => {
+                format!("use at least --substeps {n}")
+            }
+            other => other.to_string(),
+        };
         println!(
-            "  warning: `{}` is outside the stable region: {}; use at least --substeps {}",
+            "  warning: `{}` is outside the stable region: {}; {advice}",
             s.name,
-            s.binding(),
-            report.suggested_substeps
+            s.binding()
         );
     }
     if !unstable {

@@ -86,8 +86,10 @@ fn run_one(
         substance: "the scene".into(),
         what,
         cause: "its total energy grew without bound".into(),
-        suggested_substeps: crate::analysis::stability::suggest_substeps(&measure_world)
-            .max(measure_world.substeps * 2),
+        advice: crate::analysis::stability::assess(&measure_world).advice(
+            measure_world.substeps,
+            measure_world.substeps.saturating_mul(2),
+        ),
     };
     let record = |snap: &Snapshot, trace: &mut Trace| -> Result<(), SimError> {
         check_health(&measure_world, snap, &bounds)?;
