@@ -5,6 +5,8 @@
 //! time, command line) into the file, so a refused run can name it, and removes the
 //! file when it ends normally (a run that checks, after locking, that the name still
 //! points at the file it locked, so a file removed meanwhile is never trusted).
+//! The lock file is only used as a regular file of at most [`LOCK_MAX_BYTES`], never
+//! through a symbolic link ([`super::regular`]): anything else there is refused.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
@@ -12,6 +14,8 @@ use std::path::{Path, PathBuf};
 
 /// The lock file's name inside the output folder.
 pub const LOCK_FILE: &str = "softsub.lock";
+/// The largest lock file used: its holder's line is far shorter.
+pub const LOCK_MAX_BYTES: u64 = 64 * 1024;
 
 /// Why the lock could not be taken.
 #[derive(Debug, thiserror::Error)]
@@ -21,6 +25,8 @@ pub enum LockError {
         .folder.display()
     )]
     Held { folder: PathBuf, holder: String },
+    #[error("cannot use the output folder's lock file: {0}")]
+    Unsafe(#[source] super::regular::RegularError),
     #[error("{}: cannot lock the output folder: {source}", .path.display())]
     Io {
         path: PathBuf,
@@ -71,13 +77,19 @@ impl OutputLock {
             path: path.clone(),
             source,
         };
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io)?;
+        let mut options = OpenOptions::new();
+        options.read(true).write(true).create(true).truncate(false);
+        let mut file = match super::regular::open_regular(&path, &options, LOCK_MAX_BYTES) {
+            Ok(Some(f)) => f,
+            Ok(None) => {
+                return Err(io(std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "the folder disappeared",
+                )));
+            }
+            Err(super::regular::RegularError::Io { source, .. }) => return Err(io(source)),
+            Err(e) => return Err(LockError::Unsafe(e)),
+        };
         if !try_lock(&file).map_err(io)? {
             let mut holder = String::new();
             let _ = file.read_to_string(&mut holder);

@@ -8,6 +8,8 @@
 //! once, into `<SceneName>Geo/`). For other applications (`--format usd,ply,vtk`):
 //! [`usd`], [`ply`], [`vtk`] (the encoders and paths), [`interchange`] (their per-frame
 //! dispatch in the writer), [`stage_info`] (what the USD stage needs beyond the frames).
+//! The run folder's own files: [`lock`], [`clean`], [`regular`] (only regular files of
+//! bounded size, never through a link).
 //!
 //! Typical use in a run loop:
 //!
@@ -36,6 +38,7 @@ pub mod layout;
 pub mod lock;
 pub mod pdc;
 pub mod ply;
+pub mod regular;
 pub mod save;
 pub mod sim;
 pub mod stage_info;
