@@ -3,26 +3,29 @@
 //!
 //! Entry points: [`RunState`] (what is saved), [`RunState::write`] (atomic: a temporary
 //! name in the same folder, then a rename), [`RunState::read`] (refuses a damaged,
-//! foreign or other-version file with a [`CheckpointError`], never half-uses one),
-//! [`state_path`], [`Fingerprint`] (the scene text and the settings that change the
-//! frames).
+//! foreign or other-version file with a [`CheckpointError`], never half-uses one, and
+//! reads only a regular file of bounded size, never through a link:
+//! [`crate::output::regular`]), [`state_path`], [`Fingerprint`] (the scene text, the
+//! input files it names and the settings that change the frames), [`max_state_bytes`].
 //!
-//! # Format (version 1, little-endian)
+//! # Format (version 2, little-endian)
 //! | bytes | what |
 //! |---|---|
 //! | 16 | magic `SOFTSUB-STATE\0\0\0` |
-//! | 4 | format version (1) |
+//! | 4 | format version (2; version 1 is read too) |
 //! | 8 + n | fingerprint (a hash of the scene file and the settings), as text |
 //! | 8 + n | settings, human-readable, for messages |
-//! | 4 | last complete frame (every format of frames `0..=N` is written) |
+//! | 1 + 4 | a complete frame (0/1) and the last one (every format of frames `0..=N` is written); version 1: 4 bytes, always a frame |
 //! | 4 | CPU threads of the run (pair-once sums depend on the split) |
 //! | 1 + 8 + n | solver state present (0/1), its length and bytes ([`crate::backend::solver::Solver::save_state`]) |
 //! | 8 | checksum: FNV-1a (64-bit) of every byte before it |
 //!
-//! The file is rewritten after every recorded frame once that frame's files are all
-//! renamed into place (by the writer thread, in order), so after any stop — `kill -9`
-//! included — its frame is a complete one and frames after it may be partial (a resumed
-//! or new run removes them first: [`crate::output::clean`]).
+//! A run writes the file before it removes or writes any frame, with no complete frame
+//! (the run has begun: whatever frames the folder holds are partial or an older run's),
+//! and rewrites it after every recorded frame once that frame's files are all renamed
+//! into place (by the writer thread, in order). So after any stop — `kill -9` included
+//! — the file names this run and its frame is a complete one; frames after it may be
+//! partial (a resumed or new run removes them first: [`crate::output::clean`]).
 
 use crate::backend::state_bytes::{StateReader, StateWriter};
 use std::path::{Path, PathBuf};
@@ -32,11 +35,22 @@ pub const STATE_FILE: &str = "softsub.state";
 /// The first bytes of a state file.
 pub const MAGIC: &[u8; 16] = b"SOFTSUB-STATE\0\0\0";
 /// The format version this build writes and reads.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// `<sim dir>/softsub.state`.
 pub fn state_path(sim_dir: &Path) -> PathBuf {
     sim_dir.join(STATE_FILE)
+}
+
+/// The largest state file a run of `particles` particles and `bodies` rigid bodies
+/// writes, with room to spare: a solver state is at most 56 bytes a particle (`f64`
+/// positions and velocities and an index) and 160 a body
+/// ([`crate::backend::memory::run_state_bytes`]), and the fields a few kilobytes. A
+/// larger file is refused unread.
+pub fn max_state_bytes(particles: usize, bodies: usize) -> u64 {
+    (1u64 << 20)
+        .saturating_add((particles as u64).saturating_mul(128))
+        .saturating_add((bodies as u64).saturating_mul(4096))
 }
 
 /// Why a state file cannot be used.
@@ -56,20 +70,23 @@ pub enum CheckpointError {
     },
     #[error("{}: not a softsub run state file (it does not start with the state magic)", .path.display())]
     Foreign { path: PathBuf },
-    #[error("{}: run state format version {found}, this softsub reads version {VERSION}; rerun without --resume (with --overwrite)", .path.display())]
+    #[error("{}: run state format version {found}, this softsub reads versions 1 and {VERSION}; rerun without --resume (with --overwrite)", .path.display())]
     Version { path: PathBuf, found: u32 },
     #[error("{}: the run state is damaged ({why}); rerun without --resume (with --overwrite)", .path.display())]
     Damaged { path: PathBuf, why: String },
+    #[error("the run state cannot be read: {0}")]
+    Unsafe(#[source] crate::output::regular::RegularError),
 }
 
 /// What identifies the frames a run writes: a hash of the scene file's bytes and of the
 /// settings that change them (substeps, backend, integrator, table, precision, pair
-/// mode, formats; not `--frames`, so a resume may run longer).
+/// mode, formats, and a hash of each input file the scene names, such as its OBJ
+/// meshes; not `--frames`, so a resume may run longer).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Fingerprint {
     /// 16 hexadecimal digits.
     pub hash: String,
-    /// The settings, readable (`scene … ; substeps 8; cpu f32 …`).
+    /// The settings, readable (`scene … ; substeps 8; cpu f32 …; input post.obj …`).
     pub settings: String,
 }
 
@@ -91,8 +108,9 @@ impl Fingerprint {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunState {
     pub fingerprint: Fingerprint,
-    /// Frames `0..=last_frame` are complete in every format.
-    pub last_frame: u32,
+    /// Frames `0..=last_frame` are complete in every format; `None`: the run has begun
+    /// and no frame of it is complete yet.
+    pub last_frame: Option<u32>,
     /// Rayon threads of the run that wrote it.
     pub threads: u32,
     /// The solver's state at `last_frame`; `None` when the backend cannot save it (the
@@ -135,7 +153,7 @@ impl RunState {
         }
         let mut r = StateReader::new(&bytes[MAGIC.len()..]);
         let version = r.u32("the version").map_err(damaged)?;
-        if version != VERSION {
+        if version != VERSION && version != 1 {
             return Err(CheckpointError::Version {
                 path: path.to_path_buf(),
                 found: version,
@@ -153,7 +171,16 @@ impl RunState {
         let mut r = StateReader::new(&body[MAGIC.len() + 4..]);
         let hash = r.str("the fingerprint").map_err(damaged)?;
         let settings = r.str("the settings").map_err(damaged)?;
-        let last_frame = r.u32("the last frame").map_err(damaged)?;
+        let complete = if version == 1 {
+            1
+        } else {
+            r.byte("the complete-frame flag").map_err(damaged)?
+        };
+        let last_frame = match complete {
+            0 => None,
+            1 => Some(r.u32("the last frame").map_err(damaged)?),
+            other => return Err(damaged(format!("bad complete-frame flag {other}"))),
+        };
         let threads = r.u32("the thread count").map_err(damaged)?;
         let has = r.byte("the solver-state flag").map_err(damaged)?;
         let solver = match has {
@@ -197,15 +224,16 @@ impl RunState {
         Ok(n)
     }
 
-    /// Reads and checks the state at `path`; `Ok(None)` when there is none.
-    pub fn read(path: &Path) -> Result<Option<RunState>, CheckpointError> {
-        match std::fs::read(path) {
-            Ok(bytes) => RunState::decode(&bytes, path).map(Some),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(source) => Err(CheckpointError::Read {
-                path: path.to_path_buf(),
-                source,
-            }),
+    /// Reads and checks the state at `path`; `Ok(None)` when there is none. Only a
+    /// regular file of at most `max_bytes` is read, never through a symbolic link
+    /// ([`max_state_bytes`] bounds a run's).
+    pub fn read(path: &Path, max_bytes: u64) -> Result<Option<RunState>, CheckpointError> {
+        use crate::output::regular::{RegularError, read_regular};
+        match read_regular(path, max_bytes) {
+            Ok(Some(bytes)) => RunState::decode(&bytes, path).map(Some),
+            Ok(None) => Ok(None),
+            Err(RegularError::Io { path, source }) => Err(CheckpointError::Read { path, source }),
+            Err(e) => Err(CheckpointError::Unsafe(e)),
         }
     }
 }
@@ -214,7 +242,7 @@ impl RunState {
 /// solver-state flag and, with one, its length.
 fn header(
     fingerprint: &Fingerprint,
-    last_frame: u32,
+    last_frame: Option<u32>,
     threads: u32,
     solver: Option<u64>,
 ) -> Vec<u8> {
@@ -223,7 +251,13 @@ fn header(
     w.u32(VERSION);
     w.str(&fingerprint.hash);
     w.str(&fingerprint.settings);
-    w.u32(last_frame);
+    match last_frame {
+        Some(f) => {
+            w.bytes.push(1);
+            w.u32(f);
+        }
+        None => w.bytes.push(0),
+    }
     w.u32(threads);
     match solver {
         Some(len) => {
@@ -239,8 +273,8 @@ fn header(
 #[derive(Debug, Clone)]
 pub struct StateFields {
     pub fingerprint: Fingerprint,
-    /// Frames `0..=last_frame` are complete in every format.
-    pub last_frame: u32,
+    /// Frames `0..=last_frame` are complete in every format (`None`: none yet).
+    pub last_frame: Option<u32>,
     /// Rayon threads of the run.
     pub threads: u32,
 }
@@ -373,7 +407,7 @@ mod tests {
     fn state() -> RunState {
         RunState {
             fingerprint: Fingerprint::new(b"<Scene/>", "substeps 8"),
-            last_frame: 12,
+            last_frame: Some(12),
             threads: 2,
             solver: Some((0..=255u8).collect()),
         }
@@ -412,6 +446,33 @@ mod tests {
             matches!(e, CheckpointError::Version { found: 9, .. }),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_begun_state_round_trips_and_version_1_is_read() {
+        let p = Path::new("s");
+        let begun = RunState {
+            last_frame: None,
+            solver: None,
+            ..state()
+        };
+        assert_eq!(RunState::decode(&begun.encode(), p).unwrap(), begun);
+        // Version 1: the last frame without its flag.
+        let s = state();
+        let mut w = StateWriter::default();
+        w.bytes.extend_from_slice(MAGIC);
+        w.u32(1);
+        w.str(&s.fingerprint.hash);
+        w.str(&s.fingerprint.settings);
+        w.u32(12);
+        w.u32(s.threads);
+        w.bytes.push(0);
+        let mut bytes = w.bytes;
+        let sum = checksum(&bytes);
+        bytes.extend_from_slice(&sum.to_le_bytes());
+        let read = RunState::decode(&bytes, p).unwrap();
+        assert_eq!(read.last_frame, Some(12));
+        assert_eq!(read.solver, None);
     }
 
     #[test]

@@ -92,6 +92,9 @@ pub struct RunSummary {
     pub last_frame: u32,
     /// Whether the stop flag ended the run early.
     pub interrupted: bool,
+    /// Whether the run state it wrote holds the solver's state, so that `--resume` can
+    /// continue it (a checkpointing run on a backend that can save its state: the CPU).
+    pub resumable: bool,
 }
 
 /// Runs `config.frames` frames. Frame 0 (the initial state) is recorded first. On a
@@ -194,6 +197,8 @@ pub fn simulate_long(
     // Every pending state file written (those in `pending` too), for the clean-up
     // after a failed write.
     let mut written_states: Vec<PathBuf> = Vec::new();
+    // Whether the last state captured holds the solver's state.
+    let mut resumable = false;
     let deliver = |solver: &mut dyn Solver,
                    delivered: &mut Option<u32>,
                    s: Snapshot|
@@ -232,12 +237,14 @@ pub fn simulate_long(
         if let Some(cp) = checkpoint.as_ref() {
             let fields = StateFields {
                 fingerprint: cp.fingerprint.clone(),
-                last_frame: f,
+                last_frame: Some(f),
                 threads: cp.threads,
             };
             let tmp = crate::checkpoint::pending_path(&cp.path, Some(f));
             let bytes = crate::checkpoint::write_streamed(&fields, &tmp, &cp.path, |sink| {
-                solver.save_state_to(sink)
+                let saved = solver.save_state_to(sink);
+                resumable = matches!(saved, Ok(true));
+                saved
             })?
             .map_err(|e| checkpoint_write_error(e, f))?;
             written_states.push(tmp.clone());
@@ -280,6 +287,12 @@ pub fn simulate_long(
     let mut interrupted = false;
     if result.is_ok() {
         for f in first + 1..=config.frames {
+            // Checked before each frame, so a stop asked for before the first (while
+            // the folder was being cleared) ends the run after the frame in hand too.
+            if long.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+                interrupted = true;
+                break;
+            }
             let step = (|| -> Result<(), RunError> {
                 solver.step_frame(f)?;
                 let check = config.check_every > 0 && f % config.check_every == 0;
@@ -303,10 +316,6 @@ pub fn simulate_long(
             }
             last_frame = f;
             progress(f);
-            if f < config.frames && long.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
-                interrupted = true;
-                break;
-            }
         }
     }
     if result.is_ok() {
@@ -355,6 +364,7 @@ pub fn simulate_long(
         bytes,
         last_frame,
         interrupted,
+        resumable,
     })
 }
 

@@ -1,9 +1,11 @@
 //! SIGINT and SIGTERM during `softsub run`: the first asks the run to stop after the
 //! frame in hand (every queued file written, the state saved, the resume command
-//! printed); a second one ends the process at once.
+//! printed, or, for a backend that cannot save its solver state, the command that runs
+//! it again); a second one ends the process at once. The handlers are installed before
+//! the run touches its folder, so a signal never cuts the clearing of old frames short.
 //!
 //! Entry points: [`install`] (before the run starts), [`Interrupted`] (the error `run`
-//! returns after such a stop), [`exit_code_of`] (`main`'s exit code for it: 130 for
+//! returns after such a stop), [`resume_command`] and [`rerun_command`], [`exit_code_of`] (`main`'s exit code for it: 130 for
 //! SIGINT, 143 for SIGTERM, 128 + the signal as shells report).
 
 use std::sync::Arc;
@@ -70,10 +72,22 @@ pub fn exit_code_of(e: &anyhow::Error) -> Option<u8> {
 /// The command line that resumes this run: this one, without `--overwrite`, with
 /// `--resume`, quoted for a POSIX shell.
 pub fn resume_command() -> String {
-    let mut args: Vec<String> = std::env::args()
+    command_with(std::env::args(), Some("--resume"))
+}
+
+/// The command line that runs this one again from frame 0 over its frames (a run that
+/// cannot be resumed): this one without `--overwrite` and `--resume` (the same scene and
+/// settings replace their own frames), quoted for a POSIX shell.
+pub fn rerun_command() -> String {
+    command_with(std::env::args(), None)
+}
+
+/// `args` without `--overwrite` and `--resume`, with `extra` at the end, quoted.
+fn command_with(args: impl Iterator<Item = String>, extra: Option<&str>) -> String {
+    let mut args: Vec<String> = args
         .filter(|a| a != "--overwrite" && a != "--resume")
         .collect();
-    args.push("--resume".into());
+    args.extend(extra.map(String::from));
     args.iter()
         .map(|a| crate::farm::slurm::shell_quote(a))
         .collect::<Vec<_>>()

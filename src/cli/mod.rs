@@ -490,6 +490,9 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         None
     };
     let mut solver = create_solver(world, options(&args.sim))?;
+    // Before anything is removed or written: a signal from here on lets the work in
+    // hand finish (the folder's clearing, the frame) instead of cutting it short.
+    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
     // The folders that were there before this run (a refused run removes only its own).
     let mut existed: Vec<std::path::PathBuf> = Vec::new();
     let layout = if args.no_record {
@@ -539,7 +542,6 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         }
         None => None,
     };
-    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
     let long = match &folder {
         Some(f) => f.long_run(Some(signals.stop.clone())),
         None => crate::run::LongRun {
@@ -549,6 +551,12 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     };
     let first = long.resume_from.unwrap_or(0);
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
+    let backend_name = solver
+        .describe()
+        .split_whitespace()
+        .next()
+        .unwrap_or("this backend")
+        .to_string();
     log::info!(
         "{}: {} particles, {}",
         solver.world().scene.name,
@@ -590,7 +598,17 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             summary.last_frame
         );
         if out_dir.is_some() {
-            eprintln!("resume with: {}", interrupt::resume_command());
+            if summary.resumable {
+                eprintln!("resume with: {}", interrupt::resume_command());
+            } else {
+                eprintln!(
+                    "this run cannot be resumed: its backend ({}) cannot save its solver state; \
+                     rerun with: {} (it simulates every frame again, replacing these), \
+                     or add --backend cpu for a run that can be resumed",
+                    backend_name,
+                    interrupt::rerun_command()
+                );
+            }
         }
         return Err(interrupt::Interrupted {
             signal,

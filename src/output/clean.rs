@@ -1,7 +1,9 @@
 //! Keeping an output folder to complete frames: stale temporary files, frames after the
 //! last complete one, old frames before a new run.
 //!
-//! Entry points: [`remove_stale_temporaries`], [`frame_files`], [`remove_frames`].
+//! Entry points: [`remove_stale_temporaries`], [`frame_files`], [`remove_frames`],
+//! [`expected_files`] and [`incomplete_frames`] (what `--resume` checks before it
+//! trusts the run state's complete frames).
 //! Call them only while holding the folder's [`super::lock::OutputLock`], so no live
 //! run's files are touched.
 //!
@@ -120,9 +122,77 @@ pub fn remove_frames(
         if (ours && later) || everything {
             std::fs::remove_file(&f.path)?;
             removed += 1;
+            super::test_hook::reached("removed");
         }
     }
     Ok(removed)
+}
+
+/// Every file frame `frame` of a run has in `layout`'s formats, `fluids` being the
+/// scene's fluids in order: its `.sim`, each fluid's `.pdc`, `.ply`, `.vtp` and surface
+/// `.obj`, its USD clip. (The files every frame rewrites, the USD stage and the `.pvd`,
+/// are not a frame's: a run rewrites them from the frames on disk.)
+pub fn expected_files(layout: &OutputLayout, fluids: &[String], frame: u32) -> Vec<PathBuf> {
+    let f = layout.formats();
+    let mut out = Vec::new();
+    if f.sim {
+        out.push(layout.sim_path(frame));
+    }
+    for name in fluids {
+        if f.pdc {
+            out.push(layout.pdc_path(name, frame));
+        }
+        if f.ply {
+            out.push(super::ply::ply_path(layout, name, frame));
+        }
+        if f.vtk {
+            out.push(super::vtk::vtp_path(layout, name, frame));
+        }
+        if f.surface {
+            out.push(super::surface::surface_path(layout, name, frame));
+        }
+    }
+    if f.usd {
+        out.push(super::usd::clip_path(layout, frame));
+    }
+    out
+}
+
+/// A frame that is not complete on disk: its number, the first of its files that is
+/// missing or unusable, and why (`missing`, `empty`, `not a regular file`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IncompleteFrame {
+    pub frame: u32,
+    pub path: PathBuf,
+    pub why: &'static str,
+}
+
+/// The frames of `0..=last` some of whose [`expected_files`] are missing, empty or not
+/// regular files (a link, a folder, a device), in order. Every file is written under a
+/// temporary name and renamed into place whole, so one that is there, regular and not
+/// empty is one the run wrote complete.
+pub fn incomplete_frames(
+    layout: &OutputLayout,
+    fluids: &[String],
+    last: u32,
+) -> std::io::Result<Vec<IncompleteFrame>> {
+    let mut out = Vec::new();
+    for frame in 0..=last {
+        for path in expected_files(layout, fluids, frame) {
+            let why = match std::fs::symlink_metadata(&path) {
+                Ok(m) if !m.file_type().is_file() => Some("not a regular file"),
+                Ok(m) if m.len() == 0 => Some("empty"),
+                Ok(_) => None,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Some("missing"),
+                Err(e) => return Err(e),
+            };
+            if let Some(why) = why {
+                out.push(IncompleteFrame { frame, path, why });
+                break;
+            }
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //! [`usd`], [`ply`], [`vtk`] (the encoders and paths), [`interchange`] (their per-frame
 //! dispatch in the writer), [`stage_info`] (what the USD stage needs beyond the frames).
 //! The run folder's own files: [`lock`], [`clean`], [`regular`] (only regular files of
-//! bounded size, never through a link).
+//! bounded size, never through a link); [`test_hook`] (test-only hard stops).
 //!
 //! Typical use in a run loop:
 //!
@@ -43,6 +43,7 @@ pub mod save;
 pub mod sim;
 pub mod stage_info;
 pub mod surface;
+pub mod test_hook;
 pub mod usd;
 pub mod vtk;
 pub mod writer;

@@ -254,6 +254,7 @@ pub(super) fn write_atomic(
         let bytes = file.metadata()?.len();
         drop(file);
         fs::rename(&tmp, path)?;
+        super::test_hook::reached("renamed");
         Ok(bytes)
     })();
     result.map_err(|source| {

@@ -1,8 +1,26 @@
-//! Hostile inputs to the resume path (and the run's messages).
+//! Hostile inputs to the resume path: frames deleted after a run, a hard stop while a new
+//! run clears an old one or before its first state, an input mesh edited between run and
+//! resume, a GPU run interrupted, a linked or special lock or state file, a frame rate
+//! no substep count can make stable.
+//!
+//! Hard stops are made exactly where they matter with the test-only hook
+//! `SOFTSUB_TEST_KILL_AT=<point>:<n>[:TERM]` (`softsub::output::test_hook`), never by a
+//! kill after a delay.
 
+use softsub::checkpoint::RunState;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="tiny" FramesPerSecond="24" Frames="5" Substeps="4">
+  <Environment Width="10" Height="10" Depth="10"/>
+  <Fluid Name="goo" ParticleSize="1">
+    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
+  </Fluid>
+</Scene>
+"#;
 
 fn softsub() -> Command {
     Command::new(env!("CARGO_BIN_EXE_softsub"))
@@ -16,6 +34,27 @@ fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, body).unwrap();
     p
+}
+
+/// `softsub run SCENE --backend cpu --out OUT -q EXTRA…` with `env`, killed (and failed)
+/// if it takes more than a minute.
+fn run_env(scene: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = softsub();
+    c.arg("run")
+        .arg(scene)
+        .args(["--backend", "cpu", "-q", "--out"])
+        .arg(out)
+        .args(extra)
+        .env("RAYON_NUM_THREADS", "2")
+        .env_remove("SOFTSUB_TEST_KILL_AT");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    finish(c)
+}
+
+fn run(scene: &Path, out: &Path, extra: &[&str]) -> Output {
+    run_env(scene, out, extra, &[])
 }
 
 /// Runs `c` to its end, or kills it after a minute and fails (a run that blocks on a
@@ -36,6 +75,365 @@ fn finish(mut c: Command) -> Output {
         std::thread::sleep(Duration::from_millis(10));
     }
     child.wait_with_output().unwrap()
+}
+
+/// The signal that ended a process, if one did.
+fn signal_of(o: &Output) -> Option<i32> {
+    use std::os::unix::process::ExitStatusExt;
+    o.status.signal()
+}
+
+/// Every file under `dir` (relative path → bytes), the lock file left out.
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                if rel != "softsub.lock" {
+                    out.insert(rel, std::fs::read(&p).unwrap());
+                }
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+fn assert_same_tree(a: &Path, b: &Path) {
+    let (ta, tb) = (tree(a), tree(b));
+    let ka: Vec<_> = ta.keys().collect();
+    let kb: Vec<_> = tb.keys().collect();
+    assert_eq!(ka, kb, "different files");
+    for (k, v) in &ta {
+        assert!(v == &tb[k], "{k} differs");
+    }
+}
+
+fn state(out: &Path) -> Option<RunState> {
+    RunState::read(&out.join("softsub.state"), 1 << 30).unwrap()
+}
+
+/// resume-ignores-missing-frames: frames the state claims are checked; a hole (a
+/// missing, empty or linked file of any format) refuses the resume, naming the frames,
+/// and the advice given (a rerun without --resume) works.
+#[test]
+fn missing_frames_refuse_the_resume_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let out = dir.path().join("tinySim");
+    let o = run(&scene, &out, &["--frames", "10", "--format", "sim,pdc,ply"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    for f in [
+        "tiny.0004.sim",
+        "tiny.0009.sim",
+        "tiny.0010.sim",
+        "pdc/goo.1500.pdc",
+    ] {
+        std::fs::remove_file(out.join(f)).unwrap();
+    }
+    std::fs::write(out.join("ply/goo.0002.ply"), "").unwrap();
+    std::fs::remove_file(out.join("tiny.0001.sim")).unwrap();
+    std::os::unix::fs::symlink("tiny.0000.sim", out.join("tiny.0001.sim")).unwrap();
+    let before = tree(&out);
+    for frames in ["10", "14"] {
+        let o = run(
+            &scene,
+            &out,
+            &["--frames", frames, "--format", "sim,pdc,ply", "--resume"],
+        );
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "--frames {frames}: {err}");
+        assert!(!text(&o.stdout).contains("nothing to do"));
+        for want in [
+            "frames 0..=10 are complete, but 6 of them are not",
+            "frame 1 (",
+            "tiny.0001.sim not a regular file",
+            "frame 2 (",
+            "goo.0002.ply empty",
+            "frame 4 (",
+            "tiny.0004.sim missing",
+            "frame 6 (",
+            "goo.1500.pdc missing",
+            "frame 9 (",
+            "1 more",
+            "rerun without --resume",
+        ] {
+            assert!(err.contains(want), "`{want}` missing in: {err}");
+        }
+        assert!(tree(&out) == before, "a refused resume changed the folder");
+    }
+    // What the message says to do works.
+    let o = run(&scene, &out, &["--frames", "10", "--format", "sim,pdc,ply"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let full = dir.path().join("full");
+    let o = run(
+        &scene,
+        &full,
+        &["--frames", "10", "--format", "sim,pdc,ply"],
+    );
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &out);
+}
+
+/// kill-during-clear-state-lies: a new run over an old one replaces the old state
+/// before it removes a frame, so a hard stop while it clears leaves no state claiming
+/// frames that are gone; --resume then runs from frame 0 to the same files as a clean
+/// run. A SIGTERM while it clears is handled (the handlers come first): the run stops
+/// after frame 0, with a state that says so.
+#[test]
+fn a_stop_while_a_new_run_clears_the_old_one_leaves_no_lying_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let full = dir.path().join("full");
+    assert!(run(&scene, &full, &["--frames", "30"]).status.success());
+    let out = dir.path().join("out");
+    assert!(run(&scene, &out, &["--frames", "30"]).status.success());
+    let o = run_env(
+        &scene,
+        &out,
+        &["--frames", "30"],
+        &[("SOFTSUB_TEST_KILL_AT", "removed:5")],
+    );
+    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    assert!(
+        out.join("tiny.0030.sim").exists(),
+        "the stop came before the clearing ended"
+    );
+    let s = state(&out).expect("a state");
+    assert_eq!(s.last_frame, None, "the state claims old frames");
+    let o = run(&scene, &out, &["--frames", "30", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        !text(&o.stdout).contains("nothing to do"),
+        "{}",
+        text(&o.stdout)
+    );
+    assert_same_tree(&full, &out);
+
+    // SIGTERM in the middle of the clearing: handled, not fatal.
+    let o = run_env(
+        &scene,
+        &out,
+        &["--frames", "30"],
+        &[("SOFTSUB_TEST_KILL_AT", "removed:5:TERM")],
+    );
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(143), "{err}");
+    assert!(err.contains("SIGTERM: stopped after frame 0"), "{err}");
+    assert!(err.contains("resume with: "), "{err}");
+    assert_eq!(state(&out).and_then(|s| s.last_frame), Some(0));
+    assert!(out.join("tiny.0000.sim").exists());
+    assert!(!out.join("tiny.0001.sim").exists(), "old frames left");
+    let o = run(&scene, &out, &["--frames", "30", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &out);
+}
+
+/// early-kill-blocks-resume: a hard stop after frame 0's first file is renamed and
+/// before its state: the folder's state names this run with no complete frame, and
+/// --resume starts at frame 0.
+#[test]
+fn a_hard_stop_before_the_first_frame_is_complete_resumes_from_frame_0() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let full = dir.path().join("full");
+    assert!(run(&scene, &full, &["--frames", "6"]).status.success());
+    let out = dir.path().join("out");
+    let o = run_env(
+        &scene,
+        &out,
+        &["--frames", "6"],
+        &[("SOFTSUB_TEST_KILL_AT", "renamed:1")],
+    );
+    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    assert!(out.join("pdc/goo.0.pdc").exists());
+    assert!(!out.join("tiny.0000.sim").exists());
+    assert_eq!(state(&out).expect("a state").last_frame, None);
+    let o = run(&scene, &out, &["--frames", "6", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &out);
+}
+
+const MESH_SCENE: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="m" Frames="20" Substeps="8">
+  <Environment Width="12" Height="12" Depth="12"/>
+  <Fluid Name="goo"><Mesh Filename="blob.obj" Spacing="0.5"/></Fluid>
+  <Object Name="post" Filename="post.obj" ParticleSize="0.25" InitialPosition="0 1 0" UniformScale="2" IsDynamic="true" Mass="5"/>
+</Scene>
+"#;
+
+/// A unit cube from `(x, y, z)`.
+fn cube(x: f64, y: f64, z: f64) -> String {
+    let mut s = String::new();
+    for (dx, dy, dz) in [
+        (0., 0., 0.),
+        (1., 0., 0.),
+        (1., 1., 0.),
+        (0., 1., 0.),
+        (0., 0., 1.),
+        (1., 0., 1.),
+        (1., 1., 1.),
+        (0., 1., 1.),
+    ] {
+        s.push_str(&format!("v {} {} {}\n", x + dx, y + dy, z + dz));
+    }
+    s + "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n"
+}
+
+/// resume-ignores-mesh-edit: the fingerprint covers the input files the scene names
+/// (an object's OBJ, a fluid's `<Mesh>`); a resume after one was edited is refused,
+/// naming that file and only it.
+#[test]
+fn an_edited_input_mesh_refuses_the_resume_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "m.scene", MESH_SCENE);
+    write(dir.path(), "post.obj", &cube(0.0, 0.0, 0.0));
+    write(dir.path(), "blob.obj", &cube(-3.0, 5.0, -3.0));
+    let out = dir.path().join("w");
+    assert!(run(&scene, &out, &["--frames", "3"]).status.success());
+    // Unchanged inputs resume.
+    let o = run(&scene, &out, &["--frames", "5", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // The same particle count, moved by 0.1.
+    write(dir.path(), "post.obj", &cube(0.1, 0.0, 0.0));
+    let before = tree(&out);
+    let o = run(&scene, &out, &["--frames", "10", "--resume"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the input file `post.obj` the scene names has changed since its run"),
+        "{err}"
+    );
+    assert!(!err.contains("blob.obj"), "{err}");
+    assert!(!err.contains("the scene file has changed"), "{err}");
+    assert!(tree(&out) == before, "a refused resume changed the folder");
+    // A fluid's mesh too.
+    write(dir.path(), "post.obj", &cube(0.0, 0.0, 0.0));
+    write(dir.path(), "blob.obj", &cube(-3.0, 5.5, -3.0));
+    let err = text(&run(&scene, &out, &["--frames", "10", "--resume"]).stderr);
+    assert!(
+        err.contains("`blob.obj`") && !err.contains("post.obj"),
+        "{err}"
+    );
+}
+
+fn have_gpu() -> bool {
+    let o = softsub().arg("info").output().unwrap();
+    let ok = o.status.success() && !text(&o.stdout).trim().is_empty();
+    if !ok {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but no GPU adapter is usable"
+        );
+        eprintln!("skipping: no GPU adapter ({})", text(&o.stderr));
+    }
+    ok
+}
+
+/// gpu-interrupt-resume-command-fails: an interrupted GPU run does not print a resume
+/// command (the GPU backend cannot save its solver state); it prints a command that
+/// works, and --resume on such a folder says why it cannot continue.
+#[test]
+fn an_interrupted_gpu_run_prints_a_command_that_works() {
+    if !have_gpu() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let out = dir.path().join("o");
+    let gpu = |extra: &[&str], env: &[(&str, &str)]| {
+        let mut c = softsub();
+        c.arg("run")
+            .arg(&scene)
+            .args(["--backend", "gpu", "--frames", "8", "--out"])
+            .arg(&out)
+            .args(extra)
+            .env_remove("SOFTSUB_TEST_KILL_AT");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        finish(c)
+    };
+    // SIGTERM once frame 2's files are in (2 files a frame): the run stops after a frame.
+    let o = gpu(&[], &[("SOFTSUB_TEST_KILL_AT", "renamed:5:TERM")]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(143), "{err}");
+    assert!(!err.contains("resume with"), "{err}");
+    assert!(err.contains("this run cannot be resumed"), "{err}");
+    let rerun = err
+        .split("rerun with: ")
+        .nth(1)
+        .and_then(|s| s.split(" (it simulates").next())
+        .unwrap_or_else(|| panic!("no rerun command in: {err}"));
+    assert!(!rerun.contains("--resume"), "{rerun}");
+    // --resume says why it cannot, and what to do.
+    let o = gpu(&["--resume"], &[]);
+    let e = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("cannot save its solver state (the GPU backend)")
+            && e.contains("rerun without --resume"),
+        "{e}"
+    );
+    // The printed command works (the same arguments as the interrupted run).
+    let o = gpu(&[], &[]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(out.join("tiny.0008.sim").exists());
+}
+
+/// Makes a hostile file at a path.
+type Make<'a> = dyn Fn(&Path) + 'a;
+
+/// Issue 24, item 6: the lock and the state are used only as regular files of bounded
+/// size, never through a link: a link, a FIFO, a folder or an oversized file there is
+/// refused with a message naming it, and the link's target is left alone.
+#[test]
+fn a_linked_special_or_oversized_lock_or_state_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let target = write(dir.path(), "precious.txt", "keep me");
+    let fifo = |p: &Path| {
+        let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    };
+    for name in ["softsub.lock", "softsub.state"] {
+        let cases: [(&str, &Make<'_>); 4] = [
+            ("symbolic link", &|p| {
+                std::os::unix::fs::symlink(&target, p).unwrap();
+            }),
+            ("FIFO", &|p| fifo(p)),
+            ("folder", &|p| std::fs::create_dir(p).unwrap()),
+            ("more than", &|p| {
+                let f = std::fs::File::create(p).unwrap();
+                f.set_len(4 << 30).unwrap();
+            }),
+        ];
+        for (want, make) in cases {
+            let out = dir
+                .path()
+                .join(format!("out-{name}-{}", want.replace(' ', "-")));
+            std::fs::create_dir_all(&out).unwrap();
+            make(&out.join(name));
+            for extra in [&[][..], &["--resume"][..]] {
+                let mut args = vec!["--frames", "2"];
+                args.extend_from_slice(extra);
+                let o = run(&scene, &out, &args);
+                let err = text(&o.stderr);
+                assert_eq!(o.status.code(), Some(1), "{name} {want} {extra:?}: {err}");
+                assert!(
+                    err.contains(want) && err.contains(name),
+                    "{name} {want} {extra:?}: {err}"
+                );
+                assert!(!out.join("tiny.0000.sim").exists(), "{name} {want}: ran");
+            }
+            assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep me");
+        }
+    }
 }
 
 const FAR_TOO_SLOW: &str = r#"<?xml version="1.0" encoding="UTF-8"?>

@@ -2,7 +2,8 @@
 //!
 //! Entry points: [`load_scene`] (read a file) and [`parse_scene_str`] (parse text; the
 //! path is only used in messages, for the default scene `Name` (the file stem) and to
-//! resolve relative OBJ `Filename`s against the scene file's folder). Errors are
+//! resolve relative OBJ `Filename`s against the scene file's folder);
+//! [`referenced_files`] (the input files a scene names, for a run's fingerprint). Errors are
 //! [`SceneError`]s whose messages read
 //! ``scenes/honey.scene:7:3: <Fluid Name="honey"> attribute `Viscosity` = "-1": must be >= 0``.
 //!
@@ -213,9 +214,44 @@ pub fn object_context(path: &Path, name: &str) -> Option<String> {
     })
 }
 
+/// The input files scene text names, in document order: each `<Object Filename>` and
+/// each fluid's `<Mesh Filename>`, as written (`post.obj`) and resolved against the
+/// scene file's folder (what the loader opens). `None` when the text is not a
+/// well-formed scene (then nothing loads it either).
+pub fn referenced_files(text: &str, path: &Path) -> Option<Vec<(String, PathBuf)>> {
+    fn walk(src: &Source, node: &Node, out: &mut Vec<(String, PathBuf)>) {
+        if (node.name == "Object" || node.name == "Mesh")
+            && let Some(a) = node.attr("Filename")
+        {
+            out.push((a.value.clone(), elements::resolve(src, &a.value)));
+        }
+        for c in &node.children {
+            walk(src, c, out);
+        }
+    }
+    let src = Source::new(text, path);
+    let root = read_tree(&src).ok()?;
+    let mut out = Vec::new();
+    walk(&src, &root, &mut out);
+    Some(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn referenced_files_are_the_objects_and_the_fluids_meshes() {
+        let text = r#"<Scene Name="s"><Fluid Name="a"><Mesh Filename="m/a.obj" Spacing="1"/></Fluid><Object Name="o" Filename="post.obj" ParticleSize="1"/><Object Name="b" Shape="Sphere" Radius="1" ParticleSize="1"/></Scene>"#;
+        let files = referenced_files(text, Path::new("d/s.scene")).unwrap();
+        assert_eq!(
+            files,
+            vec![
+                ("m/a.obj".to_string(), PathBuf::from("d/m/a.obj")),
+                ("post.obj".to_string(), PathBuf::from("d/post.obj")),
+            ]
+        );
+    }
 
     #[test]
     fn line_and_column() {
