@@ -603,8 +603,8 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             } else {
                 eprintln!(
                     "this run cannot be resumed: its backend ({}) cannot save its solver state; \
-                     rerun with: {} (it simulates every frame again, replacing these), \
-                     or add --backend cpu for a run that can be resumed",
+                     rerun with: {} (it simulates every frame again, replacing these); \
+                     a run with --backend cpu can be resumed",
                     backend_name,
                     interrupt::rerun_command()
                 );

@@ -325,7 +325,7 @@ pub fn open(
     };
     let Some(blob) = state.solver.as_ref() else {
         bail!(
-            "{}: frames 0..={last} were written by a backend that cannot save its solver state (the GPU backend), so they cannot be continued; rerun without --resume to simulate them again (it replaces them), with --backend cpu for a run that can be resumed",
+            "{}: frames 0..={last} were written by a backend that cannot save its solver state (the GPU backend), so they cannot be continued; rerun without --resume to simulate them again (it replaces them); a run with --backend cpu can be resumed",
             path.display()
         );
     };

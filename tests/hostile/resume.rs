@@ -379,9 +379,11 @@ fn an_interrupted_gpu_run_prints_a_command_that_works() {
             && e.contains("rerun without --resume"),
         "{e}"
     );
-    // The printed command works (the same arguments as the interrupted run).
-    let o = gpu(&[], &[]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    // The printed command works.
+    let mut c = Command::new("sh");
+    c.arg("-c").arg(rerun).env_remove("SOFTSUB_TEST_KILL_AT");
+    let o = finish(c);
+    assert!(o.status.success(), "{rerun}: {}", text(&o.stderr));
     assert!(out.join("tiny.0008.sim").exists());
 }
 
