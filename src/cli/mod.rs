@@ -468,12 +468,12 @@ fn warn_stability(world: &World, integrator: Integrator) {
     let report = crate::analysis::stability::assess_with(world, integrator);
     for s in report.unstable() {
         log::warn!(
-            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); try --substeps {}",
+            "{}: outside the stable region: {} (dt {:.3e} s, limit {:.3e} s); {}",
             s.name,
             s.binding(),
             report.dt,
             s.dt_max(),
-            report.suggested_substeps
+            report.advice(world.substeps, 0)
         );
     }
 }
@@ -495,6 +495,9 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         None
     };
     let mut solver = create_solver(world, options(&args.sim))?;
+    // Before anything is removed or written: a signal from here on lets the work in
+    // hand finish (the folder's clearing, the frame) instead of cutting it short.
+    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
     // The folders that were there before this run (a refused run removes only its own).
     let mut existed: Vec<std::path::PathBuf> = Vec::new();
     let layout = if args.no_record {
@@ -544,7 +547,6 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         }
         None => None,
     };
-    let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
     let long = match &folder {
         Some(f) => f.long_run(Some(signals.stop.clone())),
         None => crate::run::LongRun {
@@ -554,6 +556,12 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     };
     let first = long.resume_from.unwrap_or(0);
     let out_dir = layout.as_ref().map(|l| l.sim_dir().display().to_string());
+    let backend_name = solver
+        .describe()
+        .split_whitespace()
+        .next()
+        .unwrap_or("this backend")
+        .to_string();
     log::info!(
         "{}: {} particles, {}",
         solver.world().scene.name,
@@ -595,7 +603,17 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             summary.last_frame
         );
         if out_dir.is_some() {
-            eprintln!("resume with: {}", interrupt::resume_command());
+            if summary.resumable {
+                eprintln!("resume with: {}", interrupt::resume_command());
+            } else {
+                eprintln!(
+                    "this run cannot be resumed: its backend ({}) cannot save its solver state; \
+                     rerun with: {} (it simulates every frame again, replacing these); \
+                     a run with --backend cpu can be resumed",
+                    backend_name,
+                    interrupt::rerun_command()
+                );
+            }
         }
         return Err(interrupt::Interrupted {
             signal,
@@ -874,11 +892,16 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let mut unstable = false;
     for s in report.unstable() {
         unstable = true;
+        let advice = match report.advice(world.substeps, 0) {
+            crate::backend::error::SubstepAdvice::Substeps(n) => {
+                format!("use at least --substeps {n}")
+            }
+            other => other.to_string(),
+        };
         println!(
-            "  warning: `{}` is outside the stable region: {}; use at least --substeps {}",
+            "  warning: `{}` is outside the stable region: {}; {advice}",
             s.name,
-            s.binding(),
-            report.suggested_substeps
+            s.binding()
         );
     }
     if !unstable {

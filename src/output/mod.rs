@@ -11,6 +11,8 @@
 //! Reading back: [`sim::read_sim`], [`pdc::read_pdc`], and [`open::open_regular_bounded`]
 //! (how any file in a run folder is opened: a regular file of bounded size, never
 //! through a symlink).
+//! The run folder's own files: [`lock`], [`clean`], [`regular`] (only regular files of
+//! bounded size, never through a link); [`test_hook`] (test-only hard stops).
 //!
 //! Typical use in a run loop:
 //!
@@ -40,10 +42,12 @@ pub mod lock;
 pub mod open;
 pub mod pdc;
 pub mod ply;
+pub mod regular;
 pub mod save;
 pub mod sim;
 pub mod stage_info;
 pub mod surface;
+pub mod test_hook;
 pub mod usd;
 pub mod vtk;
 pub mod writer;
