@@ -5,7 +5,7 @@
 //! name in the same folder, then a rename), [`RunState::read`] (refuses a damaged,
 //! foreign or other-version file with a [`CheckpointError`], never half-uses one, and
 //! reads only a regular file of bounded size, never through a link:
-//! [`crate::output::regular`]), [`state_path`], [`Fingerprint`] (the scene text, the
+//! [`crate::output::open`]), [`state_path`], [`Fingerprint`] (the scene text, the
 //! input files it names and the settings that change the frames), [`max_state_bytes`].
 //!
 //! # Format (version 2, little-endian)
@@ -75,7 +75,7 @@ pub enum CheckpointError {
     #[error("{}: the run state is damaged ({why}); rerun without --resume (with --overwrite)", .path.display())]
     Damaged { path: PathBuf, why: String },
     #[error("the run state cannot be read: {0}")]
-    Unsafe(#[source] crate::output::regular::RegularError),
+    Unsafe(#[source] crate::output::open::OpenError),
 }
 
 /// What identifies the frames a run writes: a hash of the scene file's bytes and of the
@@ -228,11 +228,15 @@ impl RunState {
     /// regular file of at most `max_bytes` is read, never through a symbolic link
     /// ([`max_state_bytes`] bounds a run's).
     pub fn read(path: &Path, max_bytes: u64) -> Result<Option<RunState>, CheckpointError> {
-        use crate::output::regular::{RegularError, read_regular};
-        match read_regular(path, max_bytes) {
+        use crate::output::open::{Bound, OpenError, read_regular_if_any};
+        let bound = Bound {
+            bytes: max_bytes,
+            rule: "the largest state this run's particles and bodies make".into(),
+        };
+        match read_regular_if_any(path, &bound) {
             Ok(Some(bytes)) => RunState::decode(&bytes, path).map(Some),
             Ok(None) => Ok(None),
-            Err(RegularError::Io { path, source }) => Err(CheckpointError::Read { path, source }),
+            Err(OpenError::Io { path, source }) => Err(CheckpointError::Read { path, source }),
             Err(e) => Err(CheckpointError::Unsafe(e)),
         }
     }

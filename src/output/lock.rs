@@ -6,7 +6,7 @@
 //! file when it ends normally (a run that checks, after locking, that the name still
 //! points at the file it locked, so a file removed meanwhile is never trusted).
 //! The lock file is only used as a regular file of at most [`LOCK_MAX_BYTES`], never
-//! through a symbolic link ([`super::regular`]): anything else there is refused.
+//! through a symbolic link ([`super::open`]): anything else there is refused.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
@@ -26,7 +26,7 @@ pub enum LockError {
     )]
     Held { folder: PathBuf, holder: String },
     #[error("cannot use the output folder's lock file: {0}")]
-    Unsafe(#[source] super::regular::RegularError),
+    Unsafe(#[source] super::open::OpenError),
     #[error("{}: cannot lock the output folder: {source}", .path.display())]
     Io {
         path: PathBuf,
@@ -79,15 +79,19 @@ impl OutputLock {
         };
         let mut options = OpenOptions::new();
         options.read(true).write(true).create(true).truncate(false);
-        let mut file = match super::regular::open_regular(&path, &options, LOCK_MAX_BYTES) {
-            Ok(Some(f)) => f,
+        let bound = super::open::Bound {
+            bytes: LOCK_MAX_BYTES,
+            rule: "a lock file holds one line naming the run that holds it".into(),
+        };
+        let mut file = match super::open::open_regular_with(&path, &options, &bound) {
+            Ok(Some((f, _))) => f,
             Ok(None) => {
                 return Err(io(std::io::Error::new(
                     std::io::ErrorKind::NotFound,
                     "the folder disappeared",
                 )));
             }
-            Err(super::regular::RegularError::Io { source, .. }) => return Err(io(source)),
+            Err(super::open::OpenError::Io { source, .. }) => return Err(io(source)),
             Err(e) => return Err(LockError::Unsafe(e)),
         };
         if !try_lock(&file).map_err(io)? {

@@ -11,8 +11,8 @@
 //! Reading back: [`sim::read_sim`], [`pdc::read_pdc`], and [`open::open_regular_bounded`]
 //! (how any file in a run folder is opened: a regular file of bounded size, never
 //! through a symlink).
-//! The run folder's own files: [`lock`], [`clean`], [`regular`] (only regular files of
-//! bounded size, never through a link); [`test_hook`] (test-only hard stops).
+//! The run folder's own files: [`lock`], [`clean`] (opened by [`open`] too);
+//! [`test_hook`] (test-only hard stops).
 //!
 //! Typical use in a run loop:
 //!
@@ -42,7 +42,6 @@ pub mod lock;
 pub mod open;
 pub mod pdc;
 pub mod ply;
-pub mod regular;
 pub mod save;
 pub mod sim;
 pub mod stage_info;

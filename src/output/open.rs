@@ -1,16 +1,19 @@
-//! Opening a file the program reads from a run folder (a frame's `.sim` or `.pdc`, and
-//! any other file that must be what it claims to be): never through a symlink, never
-//! anything but a regular file, never more than a bound.
+//! Opening a file of a run folder (a frame's `.sim` or `.pdc`, the lock, the run state):
+//! never through a symlink, never anything but a regular file, never more than a bound.
+//! A FIFO would block the run, a device could be read without end or changed by the
+//! opening, a link points outside the folder, and an oversized file would be read into
+//! memory whole.
 //!
-//! Entry points: [`open_regular_bounded`] (the checked [`File`] and its size) and
-//! [`read_regular_bounded`] (its bytes), both refusing with an [`OpenError`] that names
-//! the file and the rule. A FIFO or a device is refused without blocking on it (the open
+//! Entry points: [`open_regular_bounded`] (the checked [`File`] and its size),
+//! [`read_regular_bounded`] (its bytes), [`read_regular_if_any`] (its bytes, `None` when
+//! there is no file) and [`open_regular_with`] (the caller's [`OpenOptions`], which may
+//! create the file), all refusing with an [`OpenError`] that names the file and the rule. A FIFO or a device is refused without blocking on it (the open
 //! is non-blocking on Unix), a symlink without following it (`O_NOFOLLOW`: only the last
 //! component of the path is checked; the folders above it may be links). The bound is
 //! the caller's: a [`Bound`] carries its byte count and the sentence that explains it,
 //! which the refusal quotes.
 
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 
@@ -74,24 +77,46 @@ impl OpenError {
 /// Errors: [`OpenError::Symlink`], [`OpenError::NotRegular`], [`OpenError::TooLarge`],
 /// [`OpenError::Io`] (a missing file: [`OpenError::is_not_found`]).
 pub fn open_regular_bounded(path: &Path, bound: &Bound) -> Result<(File, u64), OpenError> {
+    match open_regular_with(path, OpenOptions::new().read(true), bound)? {
+        Some(opened) => Ok(opened),
+        None => Err(OpenError::Io {
+            path: path.to_path_buf(),
+            source: io::Error::from(io::ErrorKind::NotFound),
+        }),
+    }
+}
+
+/// Opens `path` with `options` (which may create it) only as a regular file of at most
+/// `bound.bytes` bytes, never through a symbolic link (not even a dangling one that
+/// `options` would create through); returns the file and its size, or `Ok(None)` when
+/// there is no file and `options` do not create one.
+pub fn open_regular_with(
+    path: &Path,
+    options: &OpenOptions,
+    bound: &Bound,
+) -> Result<Option<(File, u64)>, OpenError> {
     let io = |source| OpenError::Io {
         path: path.to_path_buf(),
         source,
     };
     // Before the open, so that a link is named as one (O_NOFOLLOW's ELOOP says less)
-    // and a FIFO is never opened; the checks on the open file below are what holds
-    // against a swap in between.
-    let before = std::fs::symlink_metadata(path).map_err(io)?;
-    check_type(path, &before.file_type())?;
-    let file = open_no_follow(path).map_err(|e| {
-        if is_link_refusal(&e) {
-            OpenError::Symlink {
+    // and a FIFO or device is never opened; the checks on the open file below are what
+    // holds against a swap in between.
+    match std::fs::symlink_metadata(path) {
+        Ok(before) => check_type(path, &before.file_type())?,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io(e)),
+    }
+    let file = match open_no_follow(path, options) {
+        Ok(f) => f,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+        Err(e) if is_link_refusal(&e) => {
+            return Err(OpenError::Symlink {
                 path: path.to_path_buf(),
-            }
-        } else {
-            io(e)
+            });
         }
-    })?;
+        Err(e) => return Err(io(e)),
+    };
     let meta = file.metadata().map_err(io)?;
     check_type(path, &meta.file_type())?;
     if meta.len() > bound.bytes {
@@ -101,7 +126,16 @@ pub fn open_regular_bounded(path: &Path, bound: &Bound) -> Result<(File, u64), O
             bound: bound.clone(),
         });
     }
-    Ok((file, meta.len()))
+    Ok(Some((file, meta.len())))
+}
+
+/// [`read_regular_bounded`], but `Ok(None)` when there is no file at `path`.
+pub fn read_regular_if_any(path: &Path, bound: &Bound) -> Result<Option<Vec<u8>>, OpenError> {
+    match read_regular_bounded(path, bound) {
+        Ok(bytes) => Ok(Some(bytes)),
+        Err(e) if e.is_not_found() => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// [`open_regular_bounded`], then the whole file: at most `bound.bytes` bytes even when
@@ -164,17 +198,16 @@ fn kind_of(t: &std::fs::FileType) -> &'static str {
 }
 
 #[cfg(unix)]
-fn open_no_follow(path: &Path) -> io::Result<File> {
+fn open_no_follow(path: &Path, options: &OpenOptions) -> io::Result<File> {
     use std::os::unix::fs::OpenOptionsExt;
-    std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
-        .open(path)
+    let mut options = options.clone();
+    options.custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK);
+    options.open(path)
 }
 
 #[cfg(not(unix))]
-fn open_no_follow(path: &Path) -> io::Result<File> {
-    File::open(path)
+fn open_no_follow(path: &Path, options: &OpenOptions) -> io::Result<File> {
+    options.open(path)
 }
 
 #[cfg(unix)]
@@ -231,5 +264,15 @@ mod tests {
         assert!(e.to_string().contains("a character device"), "{e}");
         let e = read_regular_bounded(dir.path(), &bound(100)).unwrap_err();
         assert!(e.to_string().contains("a folder"), "{e}");
+        // A dangling link is not created through either, and a missing file is `None`.
+        let dangling = dir.path().join("dangling");
+        std::os::unix::fs::symlink(dir.path().join("elsewhere"), &dangling).unwrap();
+        let mut create = OpenOptions::new();
+        create.read(true).write(true).create(true).truncate(false);
+        let e = open_regular_with(&dangling, &create, &bound(100)).unwrap_err();
+        assert!(matches!(e, OpenError::Symlink { .. }), "{e}");
+        assert!(!dir.path().join("elsewhere").exists());
+        let none = read_regular_if_any(&dir.path().join("none"), &bound(100)).unwrap();
+        assert!(none.is_none());
     }
 }
