@@ -11,6 +11,7 @@
 //! |---|---|---|
 //! | [`scene`] | the input: `.scene` parsing, validation, parameter table, generators | [`scene::load_scene`], [`scene::params::PARAMS`] |
 //! | [`geometry`] | OBJ meshes and the ray-parity voxelizer | [`geometry::mesh::load_obj`], [`geometry::voxelize::voxelize`] |
+//! | [`host`] | what the host takes: writing a file the user named (atomic, never replacing a symlink or a device) | [`host::files::write_user_file`] |
 //! | [`simd`] | the portable SIMD layer: instruction-set levels, runtime dispatch, the per-level primitives the CPU kernels use | [`simd::chosen`], [`simd::dispatch`], [`simd::Lanes`] |
 //! | [`model`] | what every backend shares: force functions and tables, the hashed grid, walls, the `Real` trait | [`model::forces::InteractionRules`], [`model::grid`] |
 //! | [`bodies`] | rigid bodies: state and integration, inertia tensors, impulse contacts | [`bodies::body::RigidBody`] |
@@ -35,6 +36,7 @@ pub mod cli;
 pub mod export;
 pub mod farm;
 pub mod geometry;
+pub mod host;
 pub mod model;
 pub mod output;
 pub mod recorded;

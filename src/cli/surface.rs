@@ -178,14 +178,11 @@ fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
     write_file_atomic(path, text.as_bytes())
 }
 
+/// `--csv` and `--plot`: by [`crate::host::files::write_user_file`]'s convention
+/// (atomic for a regular file, through a device or FIFO, a symlink kept).
 fn write_file_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    crate::host::files::write_user_file(path, |w| w.write_all(bytes))
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 

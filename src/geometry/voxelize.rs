@@ -7,7 +7,8 @@
 //! - [`voxelize_in`]: the same on a grid the caller chooses ([`VoxelGrid`]);
 //! - [`voxelize_file`]: the command line's entry point (`softsub voxelize MESH
 //!   --spacing S [--out FILE.ply]`): load an OBJ, fill it, optionally write the points as
-//!   an ASCII PLY (atomically: a temporary name, then a rename).
+//!   an ASCII PLY (atomically for a regular file: a temporary name, then a rename;
+//!   through a device or FIFO; [`crate::host::files::write_user_file`]).
 //!
 //! # Algorithm
 //! For every column of voxel centres along an axis, a ray is cast from `-∞` to `+∞`
@@ -378,7 +379,8 @@ pub struct VoxelReport {
 }
 
 /// Loads an OBJ mesh, fills it at `spacing` (length) and, with `out_ply`, writes the
-/// points as an ASCII PLY, atomically (a temporary file beside it, then a rename).
+/// points as an ASCII PLY by [`crate::host::files::write_user_file`]'s convention
+/// (atomically for a regular file, through a device or FIFO, a symlink kept).
 pub fn voxelize_file(
     mesh: &Path,
     spacing: f64,
@@ -393,12 +395,11 @@ pub fn voxelize_file(
         },
     })?;
     if let Some(out) = out_ply {
-        write_atomically(out, |f| mesh::write_ply_points(&vox.points, f)).map_err(|source| {
-            VoxelError::Write {
+        crate::host::files::write_user_file(out, |f| mesh::write_ply_points(&vox.points, f))
+            .map_err(|source| VoxelError::Write {
                 path: out.to_path_buf(),
                 source,
-            }
-        })?;
+            })?;
     }
     Ok(VoxelReport {
         mesh: mesh.to_path_buf(),
@@ -408,31 +409,6 @@ pub fn voxelize_file(
         voxelization: vox,
         out: out_ply.map(Path::to_path_buf),
     })
-}
-
-/// Writes `path` through a temporary file in the same folder, renamed into place only
-/// once complete; the temporary is removed on failure.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> std::io::Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "points.ply".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(file);
-        write(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 #[cfg(test)]

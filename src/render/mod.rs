@@ -105,22 +105,11 @@ impl Image {
             .map_err(std::io::Error::other)?;
         w.finish().map_err(std::io::Error::other)
     }
-    /// Writes the image as a PNG file atomically (a temporary name in the same folder,
-    /// then a rename; nothing appears under `path` on failure). Returns the bytes written.
+    /// Writes the image as a PNG file by [`crate::host::files::write_user_file`]'s
+    /// convention: atomically for a regular file (nothing appears under `path` on
+    /// failure), through a device or FIFO, a symlink kept. Returns the bytes written.
     pub fn write_png(&self, path: &Path) -> Result<u64, RenderError> {
-        let tmp = crate::output::writer::temp_path(path);
-        let result = (|| {
-            let file = std::fs::File::create(&tmp)?;
-            let mut buf = std::io::BufWriter::new(file);
-            self.encode_png(&mut buf)?;
-            let file = buf.into_inner().map_err(|e| e.into_error())?;
-            let bytes = file.metadata()?.len();
-            drop(file);
-            std::fs::rename(&tmp, path)?;
-            Ok(bytes)
-        })();
-        result.map_err(|source| {
-            let _ = std::fs::remove_file(&tmp);
+        crate::host::files::write_user_file(path, |w| self.encode_png(w)).map_err(|source| {
             RenderError::Write {
                 path: path.to_path_buf(),
                 source,

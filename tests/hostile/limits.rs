@@ -1,1 +1,204 @@
-//! Hostile inputs to the limits path.
+//! Hostile inputs to the limits path: user-named outputs that are symlinks or FIFOs,
+//! memory limits (`RLIMIT_AS`), contact sheets and windows too large, `check` against
+//! `run`, and the small messages of `misc-messages/`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="tiny" FramesPerSecond="24" Frames="5" Substeps="4">
+  <Environment Width="10" Height="10" Depth="10"/>
+  <Fluid Name="goo" ParticleSize="1">
+    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
+  </Fluid>
+</Scene>
+"#;
+
+fn softsub(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .current_dir(dir)
+        .args(args)
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("run softsub")
+}
+
+/// [`softsub`], killed after `secs` seconds (a refusal is immediate; without it the
+/// command would draw for hours).
+fn softsub_within(dir: &Path, args: &[&str], secs: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .current_dir(dir)
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run softsub");
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed().as_secs() > secs {
+            child.kill().unwrap();
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "rc {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "{}", text(&o));
+    o
+}
+
+/// Refused cleanly: exit status 1 (an error, not a panic's 101 or an abort's 134) with
+/// every one of `wanted` in the message.
+fn refused(o: &Output, wanted: &[&str]) {
+    assert_eq!(o.status.code(), Some(1), "{}", text(o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    for w in wanted {
+        assert!(err.contains(w), "`{w}` missing from: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// A scratch folder with `tiny.scene` in it, and `tinySim/` recorded when `record`.
+fn scratch(record: bool) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("tiny.scene"), TINY).unwrap();
+    if record {
+        ok(softsub(
+            dir.path(),
+            &["run", "tiny.scene", "--backend", "cpu", "-q"],
+        ));
+    }
+    dir
+}
+
+fn skip_unless_ci(what: &str, why: &str) {
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set, so {what} must not be skipped: {why}");
+    }
+    eprintln!("skipping {what}: {why}");
+}
+
+fn has(tool: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {tool}")])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+// ---- atomic-write-replaces-device-and-symlink ----
+
+#[test]
+fn a_symlinked_output_stays_a_link_and_its_target_is_written() {
+    let dir = scratch(true);
+    let d = dir.path();
+    std::fs::write(d.join("real.csv"), "old").unwrap();
+    std::os::unix::fs::symlink("real.csv", d.join("link.csv")).unwrap();
+    ok(softsub(
+        d,
+        &[
+            "surface", "tinySim", "--frames", "0..1", "--out", "s", "--csv", "link.csv", "-q",
+        ],
+    ));
+    let link = std::fs::symlink_metadata(d.join("link.csv")).unwrap();
+    assert!(link.file_type().is_symlink(), "the link was replaced");
+    let csv = std::fs::read_to_string(d.join("real.csv")).unwrap();
+    assert!(csv.starts_with("frame,fluid,volume"), "{csv}");
+    // voxelize --out through a link too.
+    std::fs::write(d.join("cube.obj"), CUBE).unwrap();
+    std::os::unix::fs::symlink("points.ply", d.join("out.ply")).unwrap();
+    ok(softsub(
+        d,
+        &[
+            "voxelize",
+            "cube.obj",
+            "--spacing",
+            "0.5",
+            "--out",
+            "out.ply",
+        ],
+    ));
+    assert!(
+        std::fs::symlink_metadata(d.join("out.ply"))
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    let ply = std::fs::read_to_string(d.join("points.ply")).unwrap();
+    assert!(ply.starts_with("ply"), "{ply}");
+    // No temporary is left beside either.
+    for e in std::fs::read_dir(d).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.contains(".tmp-"), "temporary left: {name}");
+    }
+}
+
+/// Reads everything written into the FIFO at `path` until `done` is set and the
+/// writer has closed it, without blocking: the FIFO is opened non-blocking, so a
+/// program that never opens it (it replaced the FIFO instead) leaves this thread free.
+fn drain_fifo(
+    path: PathBuf,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Vec<u8>> {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(&path)
+        .unwrap();
+    std::thread::spawn(move || {
+        let mut out = Vec::new();
+        let mut buf = [0u8; 65536];
+        loop {
+            match f.read(&mut buf) {
+                Ok(0) if done.load(std::sync::atomic::Ordering::SeqCst) => return out,
+                Ok(n) => out.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+                Err(e) => panic!("reading the FIFO: {e}"),
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    })
+}
+
+#[test]
+fn a_fifo_output_is_written_through_not_replaced() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = scratch(true);
+    let d = dir.path();
+    let fifo = d.join("pipe.csv");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success(), "mkfifo failed");
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = drain_fifo(fifo.clone(), done.clone());
+    let o = softsub(
+        d,
+        &[
+            "surface", "tinySim", "--frames", "0..1", "--out", "s", "--csv", "pipe.csv", "-q",
+        ],
+    );
+    done.store(true, std::sync::atomic::Ordering::SeqCst);
+    let got = reader.join().unwrap();
+    let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+    assert!(kind.is_fifo(), "the FIFO was replaced by a {kind:?}");
+    ok(o);
+    let got = String::from_utf8_lossy(&got);
+    assert!(
+        got.starts_with("frame,fluid,volume"),
+        "read from the FIFO: {got:?}"
+    );
+}
+
+const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";

@@ -142,15 +142,15 @@ impl TradeoffReport {
         Ok(())
     }
 
-    /// [`Self::write_csv`] into a file.
+    /// [`Self::write_csv`] into a file, by [`crate::host::files::write_user_file`]'s
+    /// convention (atomic for a regular file, through a device or FIFO, a symlink kept).
     pub fn write_csv_file(&self, path: &Path) -> Result<(), TradeoffError> {
-        let io = |source| TradeoffError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
-        self.write_csv(&mut f).map_err(io)?;
-        f.flush().map_err(io)
+        crate::host::files::write_user_file(path, |mut w| self.write_csv(&mut w))
+            .map(|_| ())
+            .map_err(|source| TradeoffError::Io {
+                path: path.display().to_string(),
+                source,
+            })
     }
 
     /// A plain-text table of every row.
@@ -214,10 +214,12 @@ impl TradeoffReport {
     /// an SVG comment `<!-- pareto: SETTING -->`.
     pub fn plot_svg(&self, path: &Path) -> Result<(), TradeoffError> {
         let svg = self.plot_svg_string()?;
-        std::fs::write(path, svg).map_err(|source| TradeoffError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+        crate::host::files::write_user_file(path, |w| w.write_all(svg.as_bytes()))
+            .map(|_| ())
+            .map_err(|source| TradeoffError::Io {
+                path: path.display().to_string(),
+                source,
+            })
     }
 
     /// [`Self::plot_svg`] into a string.
