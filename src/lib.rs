@@ -11,7 +11,7 @@
 //! |---|---|---|
 //! | [`scene`] | the input: `.scene` parsing, validation, parameter table, generators | [`scene::load_scene`], [`scene::params::PARAMS`] |
 //! | [`geometry`] | OBJ meshes and the ray-parity voxelizer | [`geometry::mesh::load_obj`], [`geometry::voxelize::voxelize`] |
-//! | [`host`] | what the host takes: writing a file the user named (atomic, never replacing a symlink or a device) | [`host::files::write_user_file`] |
+//! | [`host`] | what the host allows and how to write to it: the memory this process may still use (`MemAvailable`, `RLIMIT_AS`, cgroup limits), writing a file the user named (atomic, never replacing a symlink or a device) | [`host::memory::memory_limit`], [`host::files::write_user_file`] |
 //! | [`simd`] | the portable SIMD layer: instruction-set levels, runtime dispatch, the per-level primitives the CPU kernels use | [`simd::chosen`], [`simd::dispatch`], [`simd::Lanes`] |
 //! | [`model`] | what every backend shares: force functions and tables, the hashed grid, walls, the `Real` trait | [`model::forces::InteractionRules`], [`model::grid`] |
 //! | [`bodies`] | rigid bodies: state and integration, inertia tensors, impulse contacts | [`bodies::body::RigidBody`] |

@@ -1,6 +1,6 @@
 //! What a backend will allocate, estimated before it does: [`memory_estimate`] (the CPU
-//! backend), [`available_memory`], and [`check_memory`] (refuse a world that would not
-//! fit).
+//! backend), [`available_memory`] (the least of `MemAvailable`, `RLIMIT_AS` and the
+//! cgroup's limit), and [`check_memory`] (refuse a world that would not fit).
 
 use crate::backend::solver::{PairMode, SolverOptions};
 use crate::world::World;
@@ -240,38 +240,80 @@ pub fn gpu_memory_estimate(world: &World) -> MemoryEstimate {
     }
 }
 
-/// Memory this machine has available (bytes), from `/proc/meminfo`'s `MemAvailable`.
+/// Memory this process may still allocate (bytes): the least of `MemAvailable`,
+/// `RLIMIT_AS` and the cgroup's limit ([`crate::host::memory::memory_limit`]).
 pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    crate::host::memory::memory_limit().map(|l| l.bytes)
 }
 
-/// Refuses a world whose run (CPU, or GPU when `options.backend` asks for it) would not fit in the available memory, before any
-/// of it is allocated: the figure is [`memory_estimate`]'s peak (the one `check`
-/// prints), named in the error.
+/// Refuses a world whose run (CPU, or GPU when `options.backend` asks for it) would not
+/// fit in the memory this process may still allocate (the least of `MemAvailable`,
+/// `RLIMIT_AS` and the cgroup's limit, [`crate::host::memory::memory_limit`]), before
+/// any of it is allocated: the figure is [`memory_estimate`]'s peak (the one `check`
+/// prints), named in the error with the limit that binds.
 pub fn check_memory(
     world: &World,
     options: &SolverOptions,
 ) -> Result<(), crate::world::WorldError> {
-    let (est, backend) = match options.backend {
-        crate::backend::solver::Backend::Gpu => (gpu_memory_estimate(world), "gpu"),
-        _ => (memory_estimate(world, options), "cpu"),
-    };
-    if let Some(avail) = available_memory()
-        && est.total() > avail
-    {
-        return Err(crate::world::WorldError::TooLarge {
+    let limit = crate::host::memory::memory_limit();
+    let too_large =
+        |est: MemoryEstimate, backend: &str, rule: String| crate::world::WorldError::TooLarge {
             scene: world.scene.name.clone(),
             backend: backend.into(),
             particles: est.particles,
             per_particle: est.per_particle,
             fixed: est.fixed,
             needed: est.total(),
-            limit: avail,
-            rule: "the peak `softsub check` prints against the memory this machine has available (MemAvailable)".into(),
-        });
+            limit: limit.as_ref().map_or(0, |l| l.bytes),
+            rule,
+        };
+    // The exact CPU estimate sorts the particles to count their neighbours, which
+    // itself takes memory: a floor that allocates nothing comes first.
+    if options.backend != crate::backend::solver::Backend::Gpu
+        && let Some(limit) = &limit
+    {
+        let floor = memory_floor(world, options);
+        let n = floor.particles as u64;
+        if floor.total() + n * ESTIMATE_SCRATCH_PER_PARTICLE > limit.bytes {
+            return Err(too_large(
+                floor,
+                "cpu",
+                format!(
+                    "at least the start of a run (state, entity index, frame 0 and its health check), before the neighbour lists, against {limit}"
+                ),
+            ));
+        }
+    }
+    let (est, backend) = match options.backend {
+        crate::backend::solver::Backend::Gpu => (gpu_memory_estimate(world), "gpu"),
+        _ => (memory_estimate(world, options), "cpu"),
+    };
+    if let Some(limit) = &limit
+        && est.total() > limit.bytes
+    {
+        return Err(too_large(
+            est,
+            backend,
+            format!("the peak `softsub check` prints against {limit}"),
+        ));
     }
     Ok(())
+}
+
+/// Bytes a particle [`estimated_per_particle`](crate::backend::cpu::cluster::estimated_per_particle)
+/// and [`estimated_candidates`](crate::backend::verlet::estimated_candidates) hold
+/// while they count (a counting sort's keys and order, sorted `f32` positions, each
+/// place's cluster and the packed blocks): 48, rounded up.
+pub const ESTIMATE_SCRATCH_PER_PARTICLE: u64 = 48;
+
+/// A floor under [`memory_estimate`] that allocates nothing: its start phase
+/// ([`cpu_phases`]' `start`: the state, the entity index, the frame-0 snapshot and its
+/// health check), whose parts need no neighbour count.
+pub fn memory_floor(world: &World, options: &SolverOptions) -> MemoryEstimate {
+    let real = options.precision.bytes();
+    MemoryEstimate {
+        per_particle: 3 * real * 3 + 4 * 2 + 4 * 2 + 4 + 48 + 36,
+        fixed: world.fixed_bytes() + RUNTIME_FIXED_BYTES,
+        particles: world.particle_count(),
+    }
 }

@@ -14,7 +14,7 @@ pub mod view;
 
 use crate::backend::factory::create_solver;
 use crate::backend::solver::{Backend, PairMode, Precision, SolverOptions};
-use crate::model::forces::{ForceEval, NO_FUNCTION};
+use crate::model::forces::{EntityKind, ForceEval, NO_FUNCTION};
 use crate::output::{FrameRecord, OutputFormats, OutputLayout};
 use crate::run::{RunConfig, simulate_long};
 use crate::scene::load_scene;
@@ -643,24 +643,81 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     Ok(())
 }
 
-/// `check`'s output lines: each format's bytes a frame (encoded from frame 0) and the
-/// run state rewritten after each frame.
+/// Fluid particles up to which `check` encodes all of frame 0 to size the output;
+/// beyond, two samples of it are encoded and the sizes extrapolated
+/// ([`print_output_sizes`]), so that `check` allocates no copy of a large frame.
+const SIZE_SAMPLE_PARTICLES: usize = 100_000;
+
+/// Frame 0 of `world` with each fluid's first `share` (0 to 1) of its particles.
+fn frame0_share(world: &World, share: f64) -> FrameRecord {
+    let bodies = world
+        .bodies
+        .iter()
+        .map(|b| crate::backend::rigid_pass::BodyState::of(&b.body))
+        .collect();
+    let empty = crate::backend::solver::Snapshot {
+        frame: 0,
+        positions: Vec::new(),
+        velocities: Vec::new(),
+        bodies,
+    };
+    let mut frame = FrameRecord::from_snapshot_owned(empty, world);
+    let f32s = |v: &[[f64; 3]]| -> Vec<[f32; 3]> {
+        v.iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect()
+    };
+    let fluids = world
+        .entities
+        .iter()
+        .filter(|e| e.kind == EntityKind::Fluid);
+    for (f, e) in frame.fluids.iter_mut().zip(fluids) {
+        let m = ((e.count as f64 * share).ceil() as usize).min(e.count as usize);
+        let range = e.first as usize..e.first as usize + m;
+        f.positions = f32s(&world.positions[range.clone()]);
+        f.velocities = f32s(&world.velocities[range]);
+    }
+    frame
+}
+
+/// `check`'s output lines: each format's bytes a frame (encoded from frame 0; above
+/// [`SIZE_SAMPLE_PARTICLES`] fluid particles, from two samples of it, extrapolated)
+/// and the run state rewritten after each frame.
 fn print_output_sizes(
     world: &World,
     opts: &SolverOptions,
     formats: OutputFormats,
 ) -> anyhow::Result<()> {
-    let initial = crate::backend::solver::Snapshot::initial(world);
-    let frame = FrameRecord::from_snapshot_owned(initial, world);
     let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
         .bodies
         .iter()
         .map(|b| (b.body.name.as_str(), &*b.mesh))
         .collect();
     let stage = crate::output::stage_info::StageInfo::from_scene(&world.scene, &meshes);
-    let sizes =
+    let sizes_at = |share: f64| {
+        let frame = frame0_share(world, share);
         crate::output::frame_size::frame_sizes(formats, &frame, &world.scene.name, Some(&stage))
-            .context("encoding frame 0 to size the output")?;
+            .context("encoding frame 0 to size the output")
+    };
+    let fluid_particles: usize = world.entities[..world.fluid_count]
+        .iter()
+        .map(|e| e.count as usize)
+        .sum();
+    let sizes = if fluid_particles <= SIZE_SAMPLE_PARTICLES {
+        sizes_at(1.0)?
+    } else {
+        // Sizes are a fixed part plus a part a particle: a line through two samples.
+        let s1 = SIZE_SAMPLE_PARTICLES as f64 / 2.0 / fluid_particles as f64;
+        let (a, b) = (sizes_at(s1)?, sizes_at(2.0 * s1)?);
+        a.iter()
+            .zip(&b)
+            .map(|(a, b)| crate::output::frame_size::FormatSize {
+                format: a.format,
+                bytes: (a.bytes as f64 + (b.bytes as f64 - a.bytes as f64) * (1.0 - s1) / s1)
+                    .max(0.0) as u64,
+            })
+            .collect()
+    };
     let total: u64 = sizes.iter().map(|s| s.bytes).sum();
     let parts: Vec<String> = sizes
         .iter()

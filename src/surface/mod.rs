@@ -136,7 +136,7 @@ pub enum SurfaceError {
     },
     /// The surface would need more memory than the machine has.
     #[error(
-        "fluid `{fluid}`: a surface with CellSize {cell_size} would need about {} of memory, more than the {} available; use a larger cell size (CellSize, or --cell-size)",
+        "fluid `{fluid}`: a surface with CellSize {cell_size} would need about {} of memory, more than the {} available ({limit}); use a larger cell size (CellSize, or --cell-size)",
         human_bytes(*needed), human_bytes(*available)
     )]
     Memory {
@@ -144,6 +144,8 @@ pub enum SurfaceError {
         cell_size: f64,
         needed: f64,
         available: f64,
+        /// What sets `available` ([`crate::host::memory::MemoryLimit`]'s description).
+        limit: String,
     },
     /// A cell size from the command line that is not a finite number > 0.
     #[error("cell size {0}: must be a finite number > 0")]
@@ -169,17 +171,14 @@ pub fn human_bytes(b: f64) -> String {
     format!("{v:.1} {}", UNITS[u])
 }
 
-/// Bytes of memory available (Linux `MemAvailable`, else `MemTotal`); 8 GB when unknown.
-pub fn available_memory() -> f64 {
-    let text = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
-    let field = |name: &str| -> Option<f64> {
-        let line = text.lines().find(|l| l.starts_with(name))?;
-        let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-        Some(kb * 1024.0)
-    };
-    field("MemAvailable:")
-        .or_else(|| field("MemTotal:"))
-        .unwrap_or(8e9)
+/// Bytes of memory this process may still allocate (the least of `MemAvailable`,
+/// `RLIMIT_AS` and the cgroup's limit, [`crate::host::memory::memory_limit`]) and what
+/// sets it; 8 GB when none can be read.
+pub fn available_memory() -> (f64, String) {
+    match crate::host::memory::memory_limit() {
+        Some(l) => (l.bytes as f64, l.to_string()),
+        None => (8e9, "assumed: no memory figure could be read".into()),
+    }
 }
 
 /// One fluid's surface of one frame.
@@ -230,13 +229,14 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
     let grid = Grid::new(s.cell_size, s.radius);
     // The cell count per block edge alone can make one block's nodes unaffordable.
     let block_nodes = (grid.block_cells as f64 + 1.0).powi(3) * 8.0;
-    let available = available_memory();
+    let (available, limit) = available_memory();
     if block_nodes > available {
         return Err(SurfaceError::Memory {
             fluid: s.name.clone(),
             cell_size: s.cell_size,
             needed: block_nodes,
             available,
+            limit,
         });
     }
     let edge = grid.superblock_edge();
@@ -254,6 +254,7 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
             cell_size: s.cell_size,
             needed,
             available,
+            limit,
         });
     }
     Ok(Prepared {

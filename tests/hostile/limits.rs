@@ -200,5 +200,78 @@ fn a_fifo_output_is_written_through_not_replaced() {
     );
 }
 
+// ---- memory-check-ignores-limits ----
+
+/// 3 375 000 particles: a world that builds in well under 0.7 GB but whose run (about
+/// 0.66 GB at its peak, 0.55 GB at its start) does not fit in what a 0.7 GB address
+/// space leaves.
+const BIG: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="big" FramesPerSecond="24" Frames="2" Substeps="8">
+  <Environment Width="1000" Height="1000" Depth="1000"/>
+  <Fluid Name="goo"><Box Min="0 1 0" Max="149 150 149" Spacing="1"/></Fluid>
+</Scene>
+"#;
+
+#[test]
+fn check_and_run_refuse_what_the_address_space_limit_cannot_hold() {
+    if !has("prlimit") {
+        skip_unless_ci(
+            "the RLIMIT_AS test",
+            "prlimit (util-linux) is not installed",
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("big.scene"), BIG).unwrap();
+    for cmd in [
+        &["check", "big.scene", "--backend", "cpu"][..],
+        &["run", "big.scene", "--backend", "cpu"][..],
+    ] {
+        let mut args = vec!["--as=700000000", "--", env!("CARGO_BIN_EXE_softsub")];
+        args.extend_from_slice(cmd);
+        let o = Command::new("prlimit")
+            .current_dir(d)
+            .args(&args)
+            .output()
+            .unwrap();
+        refused(&o, &["RLIMIT_AS", "3375000 particles", "more than the"]);
+        assert!(!d.join("bigSim").exists(), "a refused run wrote its folder");
+    }
+}
+
+// ---- render-sheet-memory-abort ----
+
+#[test]
+fn a_contact_sheet_beyond_the_memory_is_refused_before_anything_is_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Four million frames: a sheet of 2000 × 2000 thumbnails, terabytes.
+    std::fs::write(
+        d.join("long.scene"),
+        TINY.replace(r#"Frames="5""#, r#"Frames="4000000""#),
+    )
+    .unwrap();
+    let o = softsub_within(
+        d,
+        &[
+            "render",
+            "long.scene",
+            "--backend",
+            "cpu",
+            "--out",
+            "r",
+            "--sheet",
+            "sheet.png",
+        ],
+        60,
+    );
+    refused(
+        &o,
+        &["--sheet", "4000001 frames", "GB of memory", "--every"],
+    );
+    assert!(!d.join("r").exists() && !d.join("sheet.png").exists());
+}
+
 const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
 f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
