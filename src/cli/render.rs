@@ -129,6 +129,9 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
         world.scene.frames,
         &format!("scene `{name}` (its Frames)"),
     )?;
+    if args.sheet.is_some() {
+        crate::render::sheet::check_sheet_memory(frames.len(), width, height)?;
+    }
     let out_dir = args
         .out
         .clone()
@@ -201,6 +204,9 @@ pub fn render_recorded_dir(
 ) -> anyhow::Result<()> {
     let run = RecordedRun::open(&args.input, args.scene.as_deref())?;
     let wanted = every_kth(&run.select(args.frames)?, args.every)?;
+    if args.sheet.is_some() {
+        crate::render::sheet::check_sheet_memory(wanted.len(), width, height)?;
+    }
     let world = World::from_scene(run.scene.clone(), WorldOptions::default())?;
     let out_dir = args
         .out

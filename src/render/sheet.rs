@@ -1,11 +1,13 @@
 //! Contact sheets: the rendered frames as a grid of thumbnails, each with its frame
 //! number drawn in a built-in 3×5 digit font.
 //!
-//! Entry points: [`contact_sheet`], [`thumbnail`], [`draw_number`].
+//! Entry points: [`contact_sheet`], [`thumbnail`], [`draw_number`], and
+//! [`check_sheet_memory`] (a sheet's memory, checked before any frame is drawn).
 
-use super::Image;
+use super::{Image, RenderError};
 
-/// Widest thumbnail (pixels).
+/// Widest and tallest thumbnail (pixels): a frame is scaled down to fit a square of
+/// this side.
 pub const THUMB_WIDTH: u32 = 320;
 /// Gap between thumbnails and around the sheet (pixels).
 pub const GAP: u32 = 6;
@@ -62,13 +64,28 @@ pub fn draw_number(img: &mut Image, n: u32, x: i64, y: i64, scale: u32) {
     }
 }
 
-/// `img` scaled down (box filter) to at most `max_width` pixels wide.
-pub fn thumbnail(img: &Image, max_width: u32) -> Image {
-    if img.width <= max_width {
+/// The size of [`thumbnail`]'s image of a `width × height` frame: scaled down (aspect
+/// kept) to fit a `max_side × max_side` square, at least 1 pixel each way.
+pub fn thumb_size(width: u32, height: u32, max_side: u32) -> (u32, u32) {
+    let max = max_side.max(1) as u64;
+    let (w, h) = (width.max(1) as u64, height.max(1) as u64);
+    if w <= max && h <= max {
+        return (w as u32, h as u32);
+    }
+    if w >= h {
+        (max as u32, (h * max / w).max(1) as u32)
+    } else {
+        ((w * max / h).max(1) as u32, max as u32)
+    }
+}
+
+/// `img` scaled down (box filter) to fit a `max_side × max_side` square
+/// ([`thumb_size`]).
+pub fn thumbnail(img: &Image, max_side: u32) -> Image {
+    let (w, h) = thumb_size(img.width, img.height, max_side);
+    if (w, h) == (img.width, img.height) {
         return img.clone();
     }
-    let w = max_width.max(1);
-    let h = ((img.height as u64 * w as u64) / img.width as u64).max(1) as u32;
     let mut out = Image::filled(w, h, [0, 0, 0, 255]);
     for y in 0..h {
         let y0 = y * img.height / h;
@@ -92,12 +109,65 @@ pub fn thumbnail(img: &Image, max_width: u32) -> Image {
     out
 }
 
+/// The grid of a sheet of `n` thumbnails: `ceil(sqrt(n))` columns, and rows.
+fn grid(n: usize) -> (u64, u64) {
+    let n = n.max(1) as u64;
+    let cols = (n as f64).sqrt().ceil() as u64;
+    (cols, n.div_ceil(cols))
+}
+
+/// The size (pixels) of the sheet of `frames` frames of `width × height`.
+pub fn sheet_size(frames: usize, width: u32, height: u32) -> (u64, u64) {
+    let (tw, th) = thumb_size(width, height, THUMB_WIDTH);
+    let (cols, rows) = grid(frames);
+    (
+        cols * (tw as u64 + GAP as u64) + GAP as u64,
+        rows * (th as u64 + GAP as u64) + GAP as u64,
+    )
+}
+
+/// Bytes a sheet of `frames` frames of `width × height` holds at once: the sheet, every
+/// thumbnail, and the frame being drawn with its read-back (4 bytes a pixel each).
+pub fn sheet_bytes(frames: usize, width: u32, height: u32) -> u64 {
+    let (sw, sh) = sheet_size(frames, width, height);
+    let (tw, th) = thumb_size(width, height, THUMB_WIDTH);
+    4 * (sw * sh + frames as u64 * tw as u64 * th as u64 + 2 * width as u64 * height as u64)
+}
+
+/// Refuses a contact sheet of `frames` frames of `width × height` (pixels) that would
+/// not fit in the memory this process may still allocate
+/// ([`crate::host::memory::memory_limit`]) or in a PNG (at most 2³¹ − 1 pixels a side),
+/// before anything is drawn.
+pub fn check_sheet_memory(frames: usize, width: u32, height: u32) -> Result<(), RenderError> {
+    let (sw, sh) = sheet_size(frames, width, height);
+    let needed = sheet_bytes(frames, width, height);
+    let too_large = |why: String| {
+        RenderError::Args(format!(
+            "--sheet: a contact sheet of {frames} frames at {width}x{height} would be {sw}x{sh} pixels; {why}; draw fewer frames (--frames, --every) or leave out --sheet"
+        ))
+    };
+    if sw > i32::MAX as u64 || sh > i32::MAX as u64 {
+        return Err(too_large(
+            "more than a PNG holds (2147483647 pixels a side)".into(),
+        ));
+    }
+    if let Some(limit) = crate::host::memory::memory_limit()
+        && needed > limit.bytes
+    {
+        return Err(too_large(format!(
+            "it needs about {:.1} GB of memory with its thumbnails, more than the {:.1} GB available ({limit})",
+            needed as f64 / 1e9,
+            limit.bytes as f64 / 1e9
+        )));
+    }
+    Ok(())
+}
+
 /// A grid of `thumbs` (frame number, thumbnail; all the same size), `ceil(sqrt(n))`
 /// columns, the frame number in each thumbnail's top-left corner.
 pub fn contact_sheet(thumbs: &[(u32, Image)]) -> Image {
-    let n = thumbs.len().max(1) as u32;
-    let cols = (n as f64).sqrt().ceil() as u32;
-    let rows = n.div_ceil(cols);
+    let (cols, rows) = grid(thumbs.len());
+    let (cols, rows) = (cols as u32, rows as u32);
     let (tw, th) = thumbs
         .first()
         .map(|(_, t)| (t.width, t.height))
@@ -169,6 +239,18 @@ mod tests {
         // The label: white font pixels on black in the top-left corner of each cell.
         let (x0, y0) = (GAP + 2, GAP + 2);
         assert_eq!(s.pixel(x0, y0), [0, 0, 0, 255]);
+    }
+
+    #[test]
+    fn thumbnails_fit_a_square_whatever_the_frame() {
+        assert_eq!(thumb_size(1280, 720, THUMB_WIDTH), (320, 180));
+        assert_eq!(thumb_size(320, 16384, THUMB_WIDTH), (6, 320));
+        assert_eq!(thumb_size(1, 16384, THUMB_WIDTH), (1, 320));
+        assert_eq!(thumb_size(64, 36, THUMB_WIDTH), (64, 36));
+        let t = thumbnail(&Image::filled(320, 1000, [9, 9, 9, 255]), THUMB_WIDTH);
+        assert_eq!((t.width, t.height), (102, 320));
+        // 100 frames of 320 × 16384 (the reproducer): thumbnails, not full frames.
+        assert!(sheet_bytes(100, 320, 16384) < 100 << 20);
     }
 
     #[test]
