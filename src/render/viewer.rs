@@ -4,7 +4,9 @@
 //! Entry points: [`view`] (the window), and the window-free parts it calls, tested
 //! without a display: [`Controls`] (keys and mouse → camera moves and [`Command`]s),
 //! [`Session`] (the solver, the frames recorded so far, [`Session::restart`],
-//! [`Session::save`]), [`apply`] (a command on a session) and [`title`].
+//! [`Session::save`]), [`apply`] (a command on a session) and [`title`]; before any
+//! window, [`check_window_size`] (the size against the adapter's largest texture and,
+//! on lavapipe, the memory left) and [`display_error`] (which display failed).
 //!
 //! Keys: Up/Down move the camera forward/back, Left/Right turn it, dragging with the left
 //! mouse button turns it too (and tilts it); `R` restarts at the initial frame, `S`
@@ -350,6 +352,86 @@ pub fn display_available() -> bool {
 /// The error when there is no display.
 pub const NO_DISPLAY: &str = "no display to open a window on (DISPLAY is not set; the viewer needs X11, e.g. `xvfb-run softsub view ...` on a headless machine); to draw frames without a window use `softsub render SCENE`";
 
+/// The error when the event loop cannot start: with `DISPLAY` set, that its X display
+/// could not be reached (`cause`: the window system's error), else [`NO_DISPLAY`].
+pub fn display_error(display: Option<&std::ffi::OsStr>, cause: &dyn std::fmt::Display) -> String {
+    match display.filter(|d| !d.is_empty()) {
+        Some(d) => format!(
+            "cannot connect to X display {} (DISPLAY is set, but no X server answers there: {cause}); start one (e.g. `Xvfb {} &`, or `xvfb-run softsub view ...`) or set DISPLAY to a running one; to draw frames without a window use `softsub render SCENE`",
+            d.to_string_lossy(),
+            d.to_string_lossy()
+        ),
+        None => format!("{NO_DISPLAY} ({cause})"),
+    }
+}
+
+/// Bytes of device memory a window of `width × height` pixels takes: the surface's
+/// colour (4 bytes a pixel, double-buffered), the 4× MSAA colour and depth targets
+/// (4 samples × 4 bytes each), and the screenshot's read-back (4).
+pub fn window_bytes(width: u32, height: u32) -> u64 {
+    width as u64 * height as u64 * (2 * 4 + 4 * 4 + 4 * 4 + 4)
+}
+
+/// Refuses a window of `size` (pixels) this machine's adapter cannot draw, before
+/// anything is created: larger than its largest texture (`max_texture_dimension_2d`),
+/// with a 4× MSAA target larger than its largest allocation (`max_buffer_size`), or,
+/// on a CPU adapter (lavapipe, whose device memory is host memory), more memory
+/// ([`window_bytes`]) than this process may still allocate
+/// ([`crate::host::memory::memory_limit`]). No adapter here is not refused here (the
+/// window's own adapter request says so).
+pub fn check_window_size(size: (u32, u32)) -> Result<(), RenderError> {
+    let (w, h) = size;
+    let instance = crate::backend::gpu::context::instance();
+    let Ok(adapter) = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter: false,
+        compatible_surface: None,
+        apply_limit_buckets: false,
+    })) else {
+        return Ok(());
+    };
+    let max = adapter.limits().max_texture_dimension_2d;
+    let info = adapter.get_info();
+    if w > max || h > max {
+        return Err(RenderError::BadSize(
+            format!("{w}x{h}"),
+            format!(
+                "too large for this device (max {max}x{max} pixels: the largest texture `{}` draws)",
+                info.name
+            ),
+        ));
+    }
+    // The 4× MSAA colour and depth targets are the largest single allocations.
+    let target = w as u64 * h as u64 * 4 * 4;
+    let max_alloc = adapter.limits().max_buffer_size;
+    if target > max_alloc {
+        return Err(RenderError::BadSize(
+            format!("{w}x{h}"),
+            format!(
+                "too large for this device: its 4× MSAA target would take {:.2} GB, more than the {max_alloc} bytes `{}` allocates at once (max_buffer_size); use a smaller --size",
+                target as f64 / 1e9,
+                info.name
+            ),
+        ));
+    }
+    let needed = window_bytes(w, h);
+    if info.device_type == wgpu::DeviceType::Cpu
+        && let Some(limit) = crate::host::memory::memory_limit()
+        && needed > limit.bytes
+    {
+        return Err(RenderError::BadSize(
+            format!("{w}x{h}"),
+            format!(
+                "too large for this device: a window this size needs about {:.1} GB on `{}` (its device memory is host memory), more than the {:.1} GB available ({limit}); use a smaller --size",
+                needed as f64 / 1e9,
+                info.name,
+                limit.bytes as f64 / 1e9
+            ),
+        ));
+    }
+    Ok(())
+}
+
 mod window {
     use super::*;
     use winit::application::ApplicationHandler;
@@ -447,8 +529,10 @@ mod window {
                 .map_err(|e| RenderError::Gpu(e.to_string()))?;
             let size = window.inner_size();
             let caps = surface.get_capabilities(&ctx.adapter);
+            let max = ctx.limits.max_texture_dimension_2d;
+            let (w, h) = (size.width.clamp(1, max), size.height.clamp(1, max));
             let mut config = surface
-                .get_default_config(&ctx.adapter, size.width.max(1), size.height.max(1))
+                .get_default_config(&ctx.adapter, w, h)
                 .ok_or_else(|| {
                     RenderError::Gpu("the window's surface is not supported by the adapter".into())
                 })?;
@@ -564,6 +648,10 @@ mod window {
                 _ => None,
             };
             gpu.ctx.queue.submit([enc.finish()]);
+            // A target the device could not allocate fails here, not frame after frame.
+            gpu.ctx
+                .check()
+                .map_err(|e| RenderError::Gpu(format!("drawing the window: {e}")))?;
             if let (Some(buf), Some(path)) = (shot, &self.screenshot) {
                 let data = map_read(&gpu.ctx, &buf)?;
                 let bgra = matches!(
@@ -614,8 +702,10 @@ mod window {
                         && s.width > 0
                         && s.height > 0
                     {
-                        g.config.width = s.width;
-                        g.config.height = s.height;
+                        // The window system may make it larger than the device draws.
+                        let max = g.ctx.limits.max_texture_dimension_2d;
+                        g.config.width = s.width.min(max);
+                        g.config.height = s.height.min(max);
                         g.surface.configure(&g.ctx.device, &g.config);
                     }
                 }
@@ -672,8 +762,9 @@ mod window {
                 use winit::platform::x11::EventLoopBuilderExtX11;
                 b.with_any_thread(true);
             }
-            b.build()
-                .map_err(|e| anyhow::anyhow!("{NO_DISPLAY} ({e})"))?
+            b.build().map_err(|e| {
+                anyhow::anyhow!(display_error(std::env::var_os("DISPLAY").as_deref(), &e))
+            })?
         };
         event_loop.set_control_flow(ControlFlow::Poll);
         event_loop.run_app(&mut app)?;
@@ -704,6 +795,7 @@ pub fn view(args: ViewOptions) -> anyhow::Result<()> {
     if !display_available() {
         anyhow::bail!(NO_DISPLAY);
     }
+    check_window_size(args.size)?;
     let scene = crate::scene::load_scene(&args.scene)?;
     let world = World::from_scene(
         scene,

@@ -273,5 +273,109 @@ fn a_contact_sheet_beyond_the_memory_is_refused_before_anything_is_drawn() {
     assert!(!d.join("r").exists() && !d.join("sheet.png").exists());
 }
 
+// ---- view-size-16384-panic, view-display-message ----
+
+#[test]
+fn a_window_larger_than_the_device_draws_is_refused_naming_its_maximum() {
+    let Ok(ctx) = softsub::render::renderer::open_device() else {
+        skip_unless_ci("the window size test", "no GPU adapter is usable");
+        return;
+    };
+    let max = ctx.limits.max_texture_dimension_2d;
+    let e = softsub::render::viewer::check_window_size((max + 1, 16)).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("too large for this device") && msg.contains(&format!("max {max}x{max}")),
+        "{msg}"
+    );
+    softsub::render::viewer::check_window_size((64, 36)).unwrap();
+}
+
+#[test]
+fn view_16384_squared_under_a_4_gb_cap_is_refused_not_a_panic() {
+    if !has("xvfb-run") || !has("prlimit") {
+        skip_unless_ci(
+            "the large window test",
+            "xvfb-run or prlimit is not installed",
+        );
+        return;
+    }
+    let Ok(ctx) = softsub::render::renderer::open_device() else {
+        skip_unless_ci("the large window test", "no GPU adapter is usable");
+        return;
+    };
+    // The memory rule is for adapters whose device memory is host memory (lavapipe);
+    // a hardware adapter is held to its texture limit (the test above).
+    if ctx.info.device_type != wgpu::DeviceType::Cpu {
+        eprintln!("the adapter is not a CPU one: its window memory is not checked");
+        return;
+    }
+    let dir = scratch(false);
+    let view = |size: &str, cap: Option<&str>| {
+        let mut c = Command::new("xvfb-run");
+        c.current_dir(dir.path())
+            .args(["-a", "-s", "-screen 0 1280x1024x24"]);
+        if let Some(cap) = cap {
+            c.args(["prlimit", cap, "--"]);
+        }
+        c.arg(env!("CARGO_BIN_EXE_softsub"))
+            .args([
+                "view",
+                "tiny.scene",
+                "--backend",
+                "cpu",
+                "--exit-after",
+                "2",
+            ])
+            .args(["--size", size])
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap()
+    };
+    // The reproducer: it panicked in wgpu after an out-of-memory.
+    let o = view("16384x16384", Some("--as=4000000000"));
+    refused(&o, &["--size 16384x16384", "too large for this device"]);
+    // A 4× MSAA target the device allocates, but windows' memory beyond what the cap
+    // leaves.
+    let o = view("11000x11000", Some("--as=4000000000"));
+    refused(
+        &o,
+        &[
+            "--size 11000x11000",
+            "too large for this device",
+            "RLIMIT_AS",
+        ],
+    );
+    // Without the cap: a 4× MSAA target beyond what the device allocates at once (it
+    // flooded GPU errors and exited 0).
+    let o = view("12000x12000", None);
+    refused(&o, &["--size 12000x12000", "too large for this device"]);
+}
+
+#[test]
+fn a_display_with_no_x_server_is_named_not_called_unset() {
+    // A display number no X server listens on.
+    let n = (42..100)
+        .find(|n| !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists())
+        .unwrap();
+    let dir = scratch(false);
+    let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .current_dir(dir.path())
+        .args([
+            "view",
+            "tiny.scene",
+            "--backend",
+            "cpu",
+            "--exit-after",
+            "2",
+        ])
+        .env("DISPLAY", format!(":{n}"))
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    refused(&o, &[&format!("cannot connect to X display :{n}")]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("DISPLAY is not set"));
+}
+
 const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
 f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
