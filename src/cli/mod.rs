@@ -473,22 +473,35 @@ fn warn_stability(world: &World, integrator: Integrator) {
     }
 }
 
+/// What `run` refuses of a built world before it writes anything, `check` too (one
+/// function, so that `check` accepts exactly what `run` does): the run's memory
+/// ([`crate::backend::memory::check_memory`]) and, with `surface` among the formats
+/// and recording on, the surfaces' ([`crate::surface::SurfaceJob::check_memory`]).
+/// Returns the surface job `run` then meshes with.
+fn refuse_before_run(
+    world: &World,
+    sim: &SimArgs,
+    format: OutputFormats,
+    no_record: bool,
+) -> anyhow::Result<Option<crate::surface::SurfaceJob>> {
+    crate::backend::memory::check_memory(world, &options(sim))?;
+    if !format.surface || no_record {
+        return Ok(None);
+    }
+    let points = |i| world.fluid_positions(i);
+    let job = crate::surface::SurfaceJob::of_scene_points(&world.scene, points);
+    job.check_memory(points)?;
+    Ok(Some(job))
+}
+
 fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
     warn_stability(&world, args.sim.integrator);
     let frames = args.frames.unwrap_or(world.scene.frames);
     // Everything that can refuse the run comes before anything is written.
-    crate::backend::memory::check_memory(&world, &options(&args.sim))?;
+    let surface_job = refuse_before_run(&world, &args.sim, args.format, args.no_record)?;
     let scene_name = world.scene.name.clone();
     let fps = world.scene.frames_per_second;
-    let surface_job = if args.format.surface && !args.no_record {
-        let points = |i| world.fluid_positions(i);
-        let job = crate::surface::SurfaceJob::of_scene_points(&world.scene, points);
-        job.check_memory(points)?;
-        Some(job)
-    } else {
-        None
-    };
     let mut solver = create_solver(world, options(&args.sim))?;
     // The folders that were there before this run (a refused run removes only its own).
     let mut existed: Vec<std::path::PathBuf> = Vec::new();
@@ -780,7 +793,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         None,
         OutputFormats::default(),
     )?;
-    crate::backend::memory::check_memory(&world, &options(&args.sim))?;
+    refuse_before_run(&world, &args.sim, args.format, false)?;
     if args.sim.backend == crate::backend::solver::Backend::Gpu {
         create_solver(world.clone(), options(&args.sim))
             .context("--backend gpu: the GPU backend cannot run this scene here")?;
@@ -942,8 +955,8 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A count that must be at least 1 (`--substeps`, `--cpus`, `--frames-per-task`): a
-/// whole number from 1 to 4,294,967,295.
+/// A count that must be at least 1 (`--substeps` of every command, `render --every`,
+/// `--cpus`, `--frames-per-task`): a whole number from 1 to 4,294,967,295.
 fn positive_count(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u64>() {
         Ok(0) => Err("must be at least 1 (0 would never advance)".into()),

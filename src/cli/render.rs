@@ -62,8 +62,8 @@ pub struct RenderArgs {
     /// Simulating backend: auto, cpu or gpu.
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
+    /// Updates per frame (overrides the scene's `Substeps`; at least 1).
+    #[arg(long, value_parser = super::positive_count)]
     pub substeps: Option<u32>,
 }
 

@@ -16,8 +16,8 @@ pub struct ViewArgs {
     /// Simulating backend: auto, cpu or gpu.
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
+    /// Updates per frame (overrides the scene's `Substeps`; at least 1).
+    #[arg(long, value_parser = super::positive_count)]
     pub substeps: Option<u32>,
     /// Close the window after this many simulated frames (scripted use and tests).
     #[arg(long)]

@@ -377,5 +377,55 @@ fn a_display_with_no_x_server_is_named_not_called_unset() {
     assert!(!String::from_utf8_lossy(&o.stderr).contains("DISPLAY is not set"));
 }
 
+// ---- check-accepts-surface-run-refuses ----
+
+#[test]
+fn check_refuses_the_surface_run_refuses() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("surf.scene"),
+        TINY.replace(r#"<Box Min"#, r#"<Surface CellSize="1e-5"/><Box Min"#),
+    )
+    .unwrap();
+    for cmd in ["check", "run"] {
+        let o = softsub(
+            d,
+            &[
+                cmd,
+                "surf.scene",
+                "--backend",
+                "cpu",
+                "--format",
+                "sim,surface",
+            ],
+        );
+        refused(
+            &o,
+            &[
+                "CellSize 0.00001 would need about",
+                "use a larger cell size",
+            ],
+        );
+    }
+    assert!(!d.join("tinySim").exists());
+}
+
+#[test]
+fn substeps_0_is_refused_by_every_command() {
+    let dir = scratch(true);
+    for args in [
+        &["run", "tiny.scene", "--substeps", "0"][..],
+        &["check", "tiny.scene", "--substeps", "0"][..],
+        &["render", "tiny.scene", "--substeps", "0"][..],
+        &["view", "tiny.scene", "--substeps", "0"][..],
+    ] {
+        let o = softsub(dir.path(), args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("must be at least 1"), "{args:?}: {err}");
+    }
+}
+
 const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
 f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
