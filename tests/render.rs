@@ -513,7 +513,8 @@ fn fails_writing_nothing(args: &[&str], with_scene: bool, expect: &str) {
 
 #[test]
 fn bad_arguments_are_refused_before_anything_is_written() {
-    fails_writing_nothing(&["--size", "0x0"], true, "between 1 and 16384");
+    fails_writing_nothing(&["--size", "0x0"], true, "must be at least 1 pixel");
+    fails_writing_nothing(&["--size", "16385x10"], true, "at most 16384 pixels");
     fails_writing_nothing(&["--size", "big"], true, "WIDTHxHEIGHT");
     fails_writing_nothing(&["--frames", "40..60"], true, "past the last frame");
     fails_writing_nothing(&["--fov", "180"], true, "(0, 180)");

@@ -34,8 +34,8 @@ pub struct RenderArgs {
     /// Frames to draw, inclusive: `A..B` or `A` (default: all, 0 = the initial state).
     #[arg(long)]
     pub frames: Option<crate::recorded::FrameRange>,
-    /// Draw every K-th frame of the range, from its first.
-    #[arg(long, default_value_t = 1)]
+    /// Draw every K-th frame of the range, from its first (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = super::positive_count)]
     pub every: u32,
     /// Image size in pixels, `WIDTHxHEIGHT`.
     #[arg(long, default_value = "1280x720")]

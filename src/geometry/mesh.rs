@@ -78,6 +78,19 @@ pub enum MeshError {
     )]
     NonFinite { index: usize, value: [f64; 3] },
     #[error(
+        "mesh `{path}`, line {line}: vertex coordinate `{value}` is {} (every coordinate must be a finite number of magnitude at most {max:e}, the largest f32)",
+        if *finite { "out of range" } else { "not finite" },
+        max = f32::MAX
+    )]
+    VertexRange {
+        path: PathBuf,
+        /// From 1.
+        line: u32,
+        value: Box<str>,
+        /// A finite number, but beyond `f32`.
+        finite: bool,
+    },
+    #[error(
         "mesh is not closed: {open_edges} of its {edges} edges are open (used by an odd number of triangles; a closed surface uses each edge twice), so inside and outside are undefined and a ray-parity fill would be wrong"
     )]
     Open { open_edges: usize, edges: usize },
@@ -504,7 +517,54 @@ pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
 /// memory.
 pub const MAX_MESH_FILE_BYTES: u64 = 256 << 20;
 
+/// Refuses a `v` line of the OBJ text from `reader` with a coordinate that is not a
+/// finite number within the range of `f32` (a mesh's vertices feed `f32` buffers and
+/// grids sized by them), naming `path`, the line (from 1) and the value. Other
+/// malformed lines are left to tobj.
+pub fn check_vertex_lines(path: &Path, reader: impl io::BufRead) -> Result<(), MeshError> {
+    let mut reader = reader;
+    let mut buf = Vec::new();
+    let mut line = 0u32;
+    loop {
+        buf.clear();
+        let n = reader
+            .read_until(b'\n', &mut buf)
+            .map_err(|source| MeshError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        if n == 0 {
+            return Ok(());
+        }
+        line = line.saturating_add(1);
+        let text = String::from_utf8_lossy(&buf);
+        let mut words = text.split_whitespace();
+        if words.next() != Some("v") {
+            continue;
+        }
+        for word in words.take(3) {
+            let Ok(x) = word.parse::<f64>() else {
+                continue;
+            };
+            if x.is_finite() && x.abs() <= f32::MAX as f64 {
+                continue;
+            }
+            return Err(MeshError::VertexRange {
+                path: path.to_path_buf(),
+                line,
+                value: word.into(),
+                finite: x.is_finite(),
+            });
+        }
+    }
+}
+
 fn load_obj_unchecked(path: &Path) -> Result<Mesh, MeshError> {
+    let file = std::fs::File::open(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    check_vertex_lines(path, io::BufReader::new(file))?;
     // `..Default::default()` covers the fields tobj's optional features add, should
     // another crate enable them.
     #[allow(clippy::needless_update)]

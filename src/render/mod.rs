@@ -147,20 +147,28 @@ impl Image {
     }
 }
 
-/// Parses `WxH` (e.g. `1280x720`): both at least 1 and at most 16384.
+/// The largest image width or height [`parse_size`] takes (pixels); a device may
+/// allow less (`view` checks its adapter's `max_texture_dimension_2d`).
+pub const MAX_SIZE: u32 = 16384;
+
+/// Parses `WxH` (e.g. `1280x720`): both at least 1 and at most [`MAX_SIZE`].
 pub fn parse_size(s: &str) -> Result<(u32, u32), RenderError> {
     let bad = |why: &str| RenderError::BadSize(s.to_string(), why.to_string());
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| bad("expected WIDTHxHEIGHT, e.g. 1280x720"))?;
-    let num = |t: &str| {
-        t.trim()
-            .parse::<u32>()
-            .map_err(|_| bad("width and height must be whole numbers"))
+    let num = |t: &str, what: &str| {
+        let n = t
+            .trim()
+            .parse::<u64>()
+            .map_err(|_| bad("width and height must be whole numbers"))?;
+        match u32::try_from(n) {
+            Ok(n) if (1..=MAX_SIZE).contains(&n) => Ok(n),
+            _ if n == 0 => Err(bad(&format!("the {what} must be at least 1 pixel"))),
+            _ => Err(bad(&format!(
+                "the {what} {n} is too large: at most {MAX_SIZE} pixels"
+            ))),
+        }
     };
-    let (w, h) = (num(w)?, num(h)?);
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(bad("width and height must be between 1 and 16384 pixels"));
-    }
-    Ok((w, h))
+    Ok((num(w, "width")?, num(h, "height")?))
 }

@@ -91,8 +91,9 @@ impl SurfaceSettings {
     }
 }
 
-/// The median distance (length) from each point to its nearest neighbour within `reach`;
-/// `None` when no point has one.
+/// The median distance (length) from each point to its nearest neighbour within `reach`,
+/// coincident points not counting as neighbours (50 particles at one place have no
+/// spacing to measure); `None` when no point has one.
 pub fn median_nearest_distance(points: &[[f64; 3]], reach: f64) -> Option<f64> {
     if points.len() < 2 || reach.is_nan() || reach <= 0.0 {
         return None;
@@ -110,7 +111,7 @@ pub fn median_nearest_distance(points: &[[f64; 3]], reach: f64) -> Option<f64> {
                     let q = &points[j as usize];
                     ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
                 })
-                .filter(|&r| r <= reach)
+                .filter(|&r| r > 0.0 && r <= reach)
                 .min_by(f64::total_cmp)
         })
         .collect();
@@ -150,6 +151,15 @@ pub enum SurfaceError {
     /// A cell size from the command line that is not a finite number > 0.
     #[error("cell size {0}: must be a finite number > 0")]
     CellSize(f64),
+    /// A cell larger than the blob radius: the grid steps over whole particles.
+    #[error(
+        "fluid `{fluid}`: CellSize {cell_size} is larger than the blob Radius {radius}: cells that coarse step over whole particles and leave no surface (CellSize, or --cell-size, must be at most the Radius; the default is 0.25 × ParticleSize)"
+    )]
+    CellTooLarge {
+        fluid: String,
+        cell_size: f64,
+        radius: f64,
+    },
     /// A frame's fluids do not match the scene's.
     #[error("frame {frame}: holds {found} fluids, the scene declares {expected}")]
     FluidCount {
@@ -226,6 +236,13 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
     if !(s.cell_size.is_finite() && s.cell_size > 0.0) {
         return Err(SurfaceError::CellSize(s.cell_size));
     }
+    if s.cell_size > s.radius {
+        return Err(SurfaceError::CellTooLarge {
+            fluid: s.name.clone(),
+            cell_size: s.cell_size,
+            radius: s.radius,
+        });
+    }
     let grid = Grid::new(s.cell_size, s.radius);
     // The cell count per block edge alone can make one block's nodes unaffordable.
     let block_nodes = (grid.block_cells as f64 + 1.0).powi(3) * 8.0;
@@ -265,7 +282,8 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
 }
 
 /// Refuses, before anything is allocated for it, a surface of `points` with `settings`
-/// that would need more memory than available.
+/// that would need more memory than available, or whose cell is larger than its blob
+/// radius ([`SurfaceError::CellTooLarge`]).
 pub fn check_memory(points: &[[f64; 3]], settings: &SurfaceSettings) -> Result<(), SurfaceError> {
     prepare(points, settings).map(|_| ())
 }
@@ -368,7 +386,7 @@ impl SurfaceJob {
     }
 
     /// Checks every fluid (fluid `i`'s initial particles at `points(i)`) against the
-    /// memory.
+    /// memory and its cell size against its radius ([`check_memory`]).
     pub fn check_memory<'a>(
         &self,
         points: impl Fn(usize) -> &'a [[f64; 3]],

@@ -427,5 +427,93 @@ fn substeps_0_is_refused_by_every_command() {
     }
 }
 
+// ---- misc-messages ----
+
+#[test]
+fn render_size_and_every_say_what_is_wrong() {
+    let dir = scratch(true);
+    let d = dir.path();
+    let o = softsub(d, &["render", "tinySim", "--size", "4294967296x10"]);
+    refused(
+        &o,
+        &["width 4294967296 is too large", "at most 16384 pixels"],
+    );
+    let o = softsub(d, &["render", "tinySim", "--size", "10x0"]);
+    refused(&o, &["height must be at least 1 pixel"]);
+    for every in ["--every=-1", "--every=0"] {
+        let o = softsub(d, &["render", "tinySim", every]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("a count from 1 up") || err.contains("must be at least 1"),
+            "{every}: {err}"
+        );
+        assert!(!err.contains("0..=4294967295"), "{err}");
+    }
+    assert!(!d.join("tinyRender").exists());
+}
+
+#[test]
+fn a_cell_larger_than_the_blob_radius_is_refused() {
+    let dir = scratch(true);
+    let d = dir.path();
+    let o = softsub(
+        d,
+        &["surface", "tinySim", "--cell-size", "1e30", "--out", "s"],
+    );
+    refused(
+        &o,
+        &[
+            "CellSize 1000000000000000000000000000000",
+            "blob Radius 1.5",
+            "at most the Radius",
+        ],
+    );
+    assert!(!d.join("s").exists(), "a refused surface wrote its folder");
+}
+
+#[test]
+fn coincident_particles_still_have_a_target_volume() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let points = "0 1 0  ".repeat(50);
+    std::fs::write(
+        d.join("coinc.scene"),
+        format!(
+            r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="coinc" FramesPerSecond="24" Frames="2" Substeps="4">
+  <Environment Width="10" Height="10" Depth="10"/>
+  <Fluid Name="goo" ParticleSize="1" NumberOfParticles="50"><Particles>{points}</Particles></Fluid>
+</Scene>
+"#
+        ),
+    )
+    .unwrap();
+    ok(softsub(
+        d,
+        &["run", "coinc.scene", "--backend", "cpu", "-q"],
+    ));
+    let o = ok(softsub(d, &["surface", "coincSim", "--csv", "c.csv"]));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!out.contains("volume n/a"), "{out}");
+    let csv = std::fs::read_to_string(d.join("c.csv")).unwrap();
+    let first = csv.lines().nth(1).unwrap();
+    let target: f64 = first.rsplit(',').next().unwrap().parse().unwrap();
+    // 50 particles of ParticleSize 1: the lattice spacing falls back to it.
+    assert_eq!(target, 50.0, "{csv}");
+}
+
 const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
 f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+#[test]
+fn an_obj_vertex_beyond_f32_is_refused_with_file_line_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("big.obj"), CUBE.replace("v 1 1 1\n", "v 1 1e39 1\n")).unwrap();
+    let o = softsub(d, &["voxelize", "big.obj", "--spacing", "0.5"]);
+    refused(&o, &["big.obj", "line 7", "`1e39`", "out of range"]);
+    std::fs::write(d.join("inf.obj"), CUBE.replace("v 0 1 1\n", "v 0 inf 1\n")).unwrap();
+    let o = softsub(d, &["voxelize", "inf.obj", "--spacing", "0.5"]);
+    refused(&o, &["inf.obj", "line 8", "`inf`", "not finite"]);
+}
