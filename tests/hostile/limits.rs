@@ -240,6 +240,58 @@ fn check_and_run_refuse_what_the_address_space_limit_cannot_hold() {
     }
 }
 
+/// `check`'s output sizes above 100 000 particles come from two samples of frame 0
+/// (no copy of the whole frame): they still match what a run writes (the `.pdc`
+/// exactly, the text `.sim` within 2 %).
+#[test]
+fn check_sizes_a_large_frame_from_samples_that_match_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // 51³ = 132 651 particles.
+    std::fs::write(
+        d.join("mid.scene"),
+        BIG.replace(r#"Name="big""#, r#"Name="mid""#)
+            .replace("149 150 149", "50 51 50"),
+    )
+    .unwrap();
+    let o = ok(softsub(d, &["check", "mid.scene", "--backend", "cpu"]));
+    let report = String::from_utf8_lossy(&o.stdout).into_owned();
+    let said = |key: &str| -> f64 {
+        let line = report.lines().find(|l| l.contains("output (")).unwrap();
+        let rest = &line[line.find(key).unwrap() + key.len()..];
+        rest.split_whitespace()
+            .next()
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+            * 1e6
+    };
+    ok(softsub(
+        d,
+        &[
+            "run",
+            "mid.scene",
+            "--backend",
+            "cpu",
+            "--frames",
+            "0",
+            "-q",
+        ],
+    ));
+    let size = |p: &str| std::fs::metadata(d.join(p)).unwrap().len() as f64;
+    let pdc = std::fs::read_dir(d.join("midSim/pdc"))
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len() as f64)
+        .sum::<f64>();
+    // check prints MB with 2 decimals: 5 kB of rounding.
+    assert!((said("pdc ") - pdc).abs() <= 5e3, "pdc {pdc}: {report}");
+    let sim = size("midSim/mid.0000.sim");
+    assert!(
+        (said("sim ") - sim).abs() <= 0.02 * sim + 5e3,
+        "sim {sim}: {report}"
+    );
+}
+
 // ---- render-sheet-memory-abort ----
 
 #[test]
