@@ -3,6 +3,7 @@
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
+pub mod counts;
 pub mod info;
 pub mod interrupt;
 pub mod logging;
@@ -21,6 +22,7 @@ use crate::scene::load_scene;
 use crate::world::{Integrator, World, WorldOptions};
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
+use counts::positive_count;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
@@ -953,16 +955,6 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// A count that must be at least 1 (`--substeps` of every command, `render --every`,
-/// `--cpus`, `--frames-per-task`): a whole number from 1 to 4,294,967,295.
-fn positive_count(s: &str) -> Result<u32, String> {
-    match s.trim().parse::<u64>() {
-        Ok(0) => Err("must be at least 1 (0 would never advance)".into()),
-        Ok(n) => u32::try_from(n).map_err(|_| format!("{n} is larger than 4294967295")),
-        Err(_) => Err(format!("`{s}` is not a whole number (a count from 1 up)")),
-    }
 }
 
 /// `run --frames`: a count of frames from frame 0 (0 simulates none and writes frame

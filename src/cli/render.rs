@@ -35,7 +35,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub frames: Option<crate::recorded::FrameRange>,
     /// Draw every K-th frame of the range, from its first (at least 1).
-    #[arg(long, default_value_t = 1, value_parser = super::positive_count)]
+    #[arg(long, default_value_t = 1, value_parser = super::counts::positive_count)]
     pub every: u32,
     /// Image size in pixels, `WIDTHxHEIGHT`.
     #[arg(long, default_value = "1280x720")]
@@ -63,7 +63,7 @@ pub struct RenderArgs {
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
     /// Updates per frame (overrides the scene's `Substeps`; at least 1).
-    #[arg(long, value_parser = super::positive_count)]
+    #[arg(long, value_parser = super::counts::positive_count)]
     pub substeps: Option<u32>,
 }
 

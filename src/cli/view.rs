@@ -17,7 +17,7 @@ pub struct ViewArgs {
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
     /// Updates per frame (overrides the scene's `Substeps`; at least 1).
-    #[arg(long, value_parser = super::positive_count)]
+    #[arg(long, value_parser = super::counts::positive_count)]
     pub substeps: Option<u32>,
     /// Close the window after this many simulated frames (scripted use and tests).
     #[arg(long)]
