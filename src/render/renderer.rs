@@ -3,8 +3,9 @@
 //!
 //! Entry points: [`open_device`] (any adapter, lavapipe included; none is an error naming
 //! `mesa-vulkan-drivers`), [`Renderer::new`], [`Renderer::set_scene`],
-//! [`Renderer::upload`], [`Renderer::encode`], and [`Offscreen`] (render to a texture
-//! and read the pixels back as an [`Image`]).
+//! [`Renderer::upload`], [`Renderer::encode`], [`Offscreen`] (render to a texture
+//! and read the pixels back as an [`Image`]), and [`check_target_size`] (a size the
+//! device cannot draw, refused before anything is created).
 //!
 //! A frame is: clear; when the floor is reflective, the reflection pass (particles,
 //! meshes and container edges mirrored in `y = 0`, kept only where seen through the
@@ -431,6 +432,56 @@ pub struct Offscreen {
     readback: wgpu::Buffer,
 }
 
+/// Device bytes a pixel of an [`Offscreen`] target takes: its colour (4), the 4× MSAA
+/// colour and depth (16 each) and the read-back (4).
+pub const OFFSCREEN_BYTES_PER_PIXEL: u64 = 40;
+
+/// Refuses a `size` (pixels) target the device cannot draw, before anything is
+/// created, saying "too large for this device" and why: larger than its largest
+/// texture (`max_texture_dimension_2d`), a 4× MSAA target larger than its largest
+/// allocation (`max_buffer_size`), or, on a CPU adapter (lavapipe, whose device memory
+/// is host memory), `bytes` more than this process may still allocate
+/// ([`crate::host::memory::memory_limit`]). `what` names the target in the message.
+pub fn check_target_size(
+    limits: &wgpu::Limits,
+    info: &wgpu::AdapterInfo,
+    size: (u32, u32),
+    bytes: u64,
+    what: &str,
+) -> Result<(), RenderError> {
+    let (w, h) = size;
+    let bad = |why: String| RenderError::BadSize(format!("{w}x{h}"), why);
+    let max = limits.max_texture_dimension_2d;
+    if w > max || h > max {
+        return Err(bad(format!(
+            "too large for this device (max {max}x{max} pixels: the largest texture `{}` draws)",
+            info.name
+        )));
+    }
+    // The 4× MSAA colour and depth targets are the largest single allocations.
+    let target = w as u64 * h as u64 * 4 * 4;
+    let max_alloc = limits.max_buffer_size;
+    if target > max_alloc {
+        return Err(bad(format!(
+            "too large for this device: its 4× MSAA target would take {:.2} GB, more than the {max_alloc} bytes `{}` allocates at once (max_buffer_size); use a smaller --size",
+            target as f64 / 1e9,
+            info.name
+        )));
+    }
+    if info.device_type == wgpu::DeviceType::Cpu
+        && let Some(limit) = crate::host::memory::memory_limit()
+        && bytes > limit.bytes
+    {
+        return Err(bad(format!(
+            "too large for this device: {what} this size needs about {:.1} GB on `{}` (its device memory is host memory), more than the {:.1} GB available ({limit}); use a smaller --size",
+            bytes as f64 / 1e9,
+            info.name,
+            limit.bytes as f64 / 1e9
+        )));
+    }
+    Ok(())
+}
+
 /// Colour format of offscreen images (sRGB, so the PNG bytes are display values).
 pub const OFFSCREEN_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 
@@ -438,13 +489,13 @@ impl Offscreen {
     /// A `width × height` offscreen target on `ctx` (checked against the device's
     /// largest texture).
     pub fn new(ctx: GpuContext, width: u32, height: u32) -> Result<Offscreen, RenderError> {
-        let max = ctx.limits.max_texture_dimension_2d;
-        if width > max || height > max {
-            return Err(RenderError::BadSize(
-                format!("{width}x{height}"),
-                format!("this device draws at most {max}x{max} pixels"),
-            ));
-        }
+        check_target_size(
+            &ctx.limits,
+            &ctx.info,
+            (width, height),
+            width as u64 * height as u64 * OFFSCREEN_BYTES_PER_PIXEL,
+            "an image",
+        )?;
         let renderer = Renderer::new(&ctx, OFFSCREEN_FORMAT);
         let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("render target"),

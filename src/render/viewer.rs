@@ -377,8 +377,9 @@ pub fn window_bytes(width: u32, height: u32) -> u64 {
 /// with a 4× MSAA target larger than its largest allocation (`max_buffer_size`), or,
 /// on a CPU adapter (lavapipe, whose device memory is host memory), more memory
 /// ([`window_bytes`]) than this process may still allocate
-/// ([`crate::host::memory::memory_limit`]). No adapter here is not refused here (the
-/// window's own adapter request says so).
+/// ([`crate::host::memory::memory_limit`]); the rules of
+/// [`super::renderer::check_target_size`]. Without an adapter nothing is refused here
+/// (the window's own adapter request then says so).
 pub fn check_window_size(size: (u32, u32)) -> Result<(), RenderError> {
     let (w, h) = size;
     let instance = crate::backend::gpu::context::instance();
@@ -390,46 +391,13 @@ pub fn check_window_size(size: (u32, u32)) -> Result<(), RenderError> {
     })) else {
         return Ok(());
     };
-    let max = adapter.limits().max_texture_dimension_2d;
-    let info = adapter.get_info();
-    if w > max || h > max {
-        return Err(RenderError::BadSize(
-            format!("{w}x{h}"),
-            format!(
-                "too large for this device (max {max}x{max} pixels: the largest texture `{}` draws)",
-                info.name
-            ),
-        ));
-    }
-    // The 4× MSAA colour and depth targets are the largest single allocations.
-    let target = w as u64 * h as u64 * 4 * 4;
-    let max_alloc = adapter.limits().max_buffer_size;
-    if target > max_alloc {
-        return Err(RenderError::BadSize(
-            format!("{w}x{h}"),
-            format!(
-                "too large for this device: its 4× MSAA target would take {:.2} GB, more than the {max_alloc} bytes `{}` allocates at once (max_buffer_size); use a smaller --size",
-                target as f64 / 1e9,
-                info.name
-            ),
-        ));
-    }
-    let needed = window_bytes(w, h);
-    if info.device_type == wgpu::DeviceType::Cpu
-        && let Some(limit) = crate::host::memory::memory_limit()
-        && needed > limit.bytes
-    {
-        return Err(RenderError::BadSize(
-            format!("{w}x{h}"),
-            format!(
-                "too large for this device: a window this size needs about {:.1} GB on `{}` (its device memory is host memory), more than the {:.1} GB available ({limit}); use a smaller --size",
-                needed as f64 / 1e9,
-                info.name,
-                limit.bytes as f64 / 1e9
-            ),
-        ));
-    }
-    Ok(())
+    super::renderer::check_target_size(
+        &adapter.limits(),
+        &adapter.get_info(),
+        (w, h),
+        window_bytes(w, h),
+        "a window",
+    )
 }
 
 mod window {

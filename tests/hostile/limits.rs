@@ -405,6 +405,51 @@ fn view_16384_squared_under_a_4_gb_cap_is_refused_not_a_panic() {
 }
 
 #[test]
+fn render_16384_squared_is_refused_before_anything_is_created() {
+    if !has("prlimit") {
+        skip_unless_ci(
+            "the large image test",
+            "prlimit (util-linux) is not installed",
+        );
+        return;
+    }
+    let Ok(ctx) = softsub::render::renderer::open_device() else {
+        skip_unless_ci("the large image test", "no GPU adapter is usable");
+        return;
+    };
+    // A hardware adapter draws this size in its own memory (its limits are the
+    // texture test above); lavapipe cannot allocate its 4× MSAA target.
+    if ctx.info.device_type != wgpu::DeviceType::Cpu {
+        eprintln!("the adapter is not a CPU one: a 16384x16384 image fits it");
+        return;
+    }
+    let dir = scratch(true);
+    let d = dir.path();
+    // Beyond what lavapipe allocates at once and what the 4 GB cap leaves. It logged
+    // GPU out-of-memory and validation errors before failing.
+    let o = Command::new("prlimit")
+        .current_dir(d)
+        .args(["--as=4000000000", "--"])
+        .arg(env!("CARGO_BIN_EXE_softsub"))
+        .args([
+            "render",
+            "tinySim",
+            "--size",
+            "16384x16384",
+            "--frames",
+            "0",
+            "--out",
+            "r",
+        ])
+        .output()
+        .unwrap();
+    refused(&o, &["--size 16384x16384", "too large for this device"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("Validation Error"), "{err}");
+    assert!(!d.join("r").exists());
+}
+
+#[test]
 fn a_display_with_no_x_server_is_named_not_called_unset() {
     // A display number no X server listens on.
     let n = (42..100)
