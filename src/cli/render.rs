@@ -34,8 +34,8 @@ pub struct RenderArgs {
     /// Frames to draw, inclusive: `A..B` or `A` (default: all, 0 = the initial state).
     #[arg(long)]
     pub frames: Option<crate::recorded::FrameRange>,
-    /// Draw every K-th frame of the range, from its first.
-    #[arg(long, default_value_t = 1)]
+    /// Draw every K-th frame of the range, from its first (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = super::counts::positive_count)]
     pub every: u32,
     /// Image size in pixels, `WIDTHxHEIGHT`.
     #[arg(long, default_value = "1280x720")]
@@ -62,8 +62,8 @@ pub struct RenderArgs {
     /// Simulating backend: auto, cpu or gpu.
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
-    /// Updates per frame (overrides the scene's `Substeps`).
-    #[arg(long)]
+    /// Updates per frame (overrides the scene's `Substeps`; at least 1).
+    #[arg(long, value_parser = super::counts::positive_count)]
     pub substeps: Option<u32>,
 }
 
@@ -129,6 +129,9 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
         world.scene.frames,
         &format!("scene `{name}` (its Frames)"),
     )?;
+    if args.sheet.is_some() {
+        crate::render::sheet::check_sheet_memory(frames.len(), width, height)?;
+    }
     let out_dir = args
         .out
         .clone()
@@ -203,6 +206,9 @@ pub fn render_recorded_dir(
     let wanted = every_kth(&run.select(args.frames)?, args.every)?;
     // Before any image is written: each .sim complete and numbered as named.
     run.check_frames(&wanted)?;
+    if args.sheet.is_some() {
+        crate::render::sheet::check_sheet_memory(wanted.len(), width, height)?;
+    }
     let world = World::from_scene(run.scene.clone(), WorldOptions::default())?;
     let out_dir = args
         .out
