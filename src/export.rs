@@ -30,6 +30,9 @@ pub enum ExportError {
     /// Writing failed (names the file).
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// The output folder is locked by a run or another export (names the holder).
+    #[error(transparent)]
+    Lock(#[from] crate::output::lock::LockError),
 }
 
 /// What the USD stage needs for `run`: the scene's widths and colours and each object's
@@ -74,7 +77,11 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
 /// writer thread while the next frame is read. `progress(done, total)` after each
 /// frame. Returns what was written and the frames exported.
 ///
-/// Errors: [`ExportError::InputFormat`] for `sim`/`pdc`; [`ExportError::Recorded`] for
+/// The output folder's lock ([`crate::output::lock::OutputLock`], as `run` takes it) is
+/// held while the files are written.
+///
+/// Errors: [`ExportError::Lock`] when a run or another export holds the output folder;
+/// [`ExportError::InputFormat`] for `sim`/`pdc`; [`ExportError::Recorded`] for
 /// a range with frames not recorded, or naming a file that does not read (the frames
 /// before it are written in full); [`ExportError::Output`] naming a file that does not
 /// write.
@@ -115,6 +122,14 @@ pub fn export(
         layout = layout.with_surface(job);
     }
     let layout = layout.with_stage_info(info);
+    // One writer a folder: the lock `run` takes, held until every file is written (a
+    // `run --resume` into the same folder is refused meanwhile, and this export is
+    // refused while one runs).
+    std::fs::create_dir_all(layout.sim_dir()).map_err(|source| OutputError::CreateDir {
+        path: layout.sim_dir().to_path_buf(),
+        source,
+    })?;
+    let _lock = crate::output::lock::OutputLock::acquire(layout.sim_dir())?;
     layout.prepare()?;
     let writer = FrameWriter::start(layout)?;
     let total = frames.len();

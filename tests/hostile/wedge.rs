@@ -1,1 +1,134 @@
-//! Hostile inputs to the wedge path.
+//! Hostile inputs to the wedge path (and the folder lock `export` takes, which the
+//! wedge's export step relies on).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const QUICK: &str = include_str!("../../scenes/quick.scene");
+
+const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="tiny" FramesPerSecond="24" Frames="3" Substeps="4">
+  <Environment Width="10" Height="10" Depth="10"/>
+  <Fluid Name="goo" ParticleSize="1">
+    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
+  </Fluid>
+</Scene>
+"#;
+
+fn softsub(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn scratch(scene: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("quick.scene"), scene).unwrap();
+    let p = dir.path().to_path_buf();
+    (dir, p)
+}
+
+/// The `--array=0-K` of a job script: its task count.
+fn array_tasks(script: &str) -> u32 {
+    let range = script
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --array=0-"))
+        .unwrap_or_else(|| panic!("no --array in\n{script}"));
+    range.trim().parse::<u32>().unwrap() + 1
+}
+
+/// A GPU adapter for `render` (lavapipe is enough); outside CI its absence skips the
+/// render step's checks, with `CI` set it fails.
+fn can_render() -> bool {
+    match softsub::render::renderer::open_device() {
+        Ok(_) => true,
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI is set, so the wedge's render step must not be skipped: {e}"
+            );
+            eprintln!("skipping the wedge's render step: no GPU adapter ({e})");
+            false
+        }
+    }
+}
+
+/// Runs every task of `slurm/<step>.sbatch` as Slurm would (`SLURM_ARRAY_TASK_ID`),
+/// without Slurm.
+fn run_every_task(wedge: &Path, step: &str) {
+    let script = wedge.join("slurm").join(format!("{step}.sbatch"));
+    let text_of = std::fs::read_to_string(&script).unwrap();
+    for i in 0..array_tasks(&text_of) {
+        let o = Command::new("bash")
+            .arg(&script)
+            .env("SLURM_ARRAY_TASK_ID", i.to_string())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{step} task {i}: {}", text(&o));
+    }
+}
+
+/// Issue 24 (reproducer export-takes-no-lock): `export` into a run folder takes its
+/// `softsub.lock`, so it is refused while a run holds the folder (and writes nothing),
+/// and runs once the folder is free.
+#[test]
+fn export_refuses_a_folder_a_run_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("tiny.scene"), TINY).unwrap();
+    let o = softsub(
+        dir.path(),
+        &["run", "tiny.scene", "--backend", "cpu", "-q", "--out", "o"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let run = dir.path().join("o");
+    let held = softsub::output::lock::OutputLock::acquire(&run).unwrap();
+    let o = softsub(
+        dir.path(),
+        &[
+            "export",
+            "o",
+            "--scene",
+            "tiny.scene",
+            "--format",
+            "usd,vtk",
+        ],
+    );
+    assert!(!o.status.success());
+    let msg = text(&o);
+    assert!(
+        msg.contains("another softsub run is writing into this folder"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains(&format!("pid {}", std::process::id())),
+        "{msg}"
+    );
+    assert!(
+        !run.join("usd").exists() && !run.join("vtk").exists() && !run.join("tiny.usd").exists()
+    );
+    drop(held);
+    let o = softsub(
+        dir.path(),
+        &[
+            "export",
+            "o",
+            "--scene",
+            "tiny.scene",
+            "--format",
+            "usd,vtk",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(run.join("tiny.usd").is_file());
+    assert!(!run.join("softsub.lock").exists());
+}
