@@ -41,8 +41,14 @@ pub enum WedgeError {
         #[source]
         source: crate::scene::SceneError,
     },
-    #[error("{count} variants: more than the {MAX_VARIANTS} a wedge may have")]
-    TooMany { count: u128 },
+    #[error(
+        "the --set lists ({lists} values) give {count} variants: more than the {MAX_VARIANTS} a wedge may have"
+    )]
+    TooMany { lists: String, count: String },
+    #[error(
+        "--set `{second}` sets the same attribute as --set `{first}`: give each attribute once, with all its values in one list"
+    )]
+    Duplicate { first: String, second: String },
 }
 
 /// The most variants one wedge writes.
@@ -65,6 +71,32 @@ pub struct SetSpec {
     pub values: Vec<String>,
 }
 
+/// The byte offset of the first `c` in `s` outside `[...]` selectors.
+fn outside_brackets(s: &str, c: char) -> Option<usize> {
+    let mut depth = 0usize;
+    for (i, ch) in s.char_indices() {
+        match ch {
+            '[' => depth += 1,
+            ']' => depth = depth.saturating_sub(1),
+            _ if ch == c && depth == 0 => return Some(i),
+            _ => {}
+        }
+    }
+    None
+}
+
+/// `s` split at every `c` outside `[...]` selectors.
+fn split_outside_brackets(s: &str, c: char) -> Vec<&str> {
+    let mut out = Vec::new();
+    let mut rest = s;
+    while let Some(i) = outside_brackets(rest, c) {
+        out.push(&rest[..i]);
+        rest = &rest[i + c.len_utf8()..];
+    }
+    out.push(rest);
+    out
+}
+
 impl FromStr for SetSpec {
     type Err = WedgeError;
     fn from_str(spec: &str) -> Result<SetSpec, WedgeError> {
@@ -72,23 +104,31 @@ impl FromStr for SetSpec {
             spec: spec.chars().take(200).collect(),
             why: why.to_string(),
         };
-        let (path, values) = spec
-            .split_once('=')
+        // The path ends at the first `=` outside a `[Name]` selector (a Name may hold
+        // `=`, `/` or `@`).
+        let (path, values) = outside_brackets(spec, '=')
+            .map(|i| (&spec[..i], &spec[i + 1..]))
             .ok_or_else(|| bad("expected PATH=V1,V2,... (e.g. Fluid[honey]/@Viscosity=0.2,0.5)"))?;
         let path = path.trim();
-        let (elements, attribute) = path
-            .rsplit_once("/@")
+        let mut parts = split_outside_brackets(path, '/');
+        let attribute = parts
+            .pop()
+            .and_then(|a| a.strip_prefix('@'))
+            .filter(|_| !parts.is_empty())
             .ok_or_else(|| bad("the path must end with /@Attribute"))?;
         if attribute.is_empty() || !attribute.chars().all(|c| c.is_ascii_alphanumeric()) {
             return Err(bad("the attribute name must be letters and digits"));
         }
         let mut steps = Vec::new();
-        for s in elements.split('/') {
+        for s in parts {
             let (element, select) = match s.split_once('[') {
                 Some((e, rest)) => {
                     let sel = rest
                         .strip_suffix(']')
-                        .ok_or_else(|| bad("a `[` without its `]`"))?;
+                        .filter(|sel| !sel.contains(['[', ']']))
+                        .ok_or_else(|| {
+                            bad("a `[` without its `]` (one `[Name]` or `[index]` a step)")
+                        })?;
                     (e, Some(sel.to_string()))
                 }
                 None => (s, None),
@@ -121,7 +161,8 @@ impl FromStr for SetSpec {
     }
 }
 
-/// An element of the scene text: its name, `Name` attribute, byte span of its start tag,
+/// An element of the scene text: its name, `Name` and `Filename` values, the byte span
+/// of its start tag and of each attribute's raw value (as quick-xml read them),
 /// children.
 #[derive(Debug)]
 struct El {
@@ -129,7 +170,16 @@ struct El {
     name_attr: Option<String>,
     filename: Option<String>,
     tag: (usize, usize),
+    /// `(attribute, span of its raw value between the quotes)`, in the tag's order.
+    attrs: Vec<(String, (usize, usize))>,
     children: Vec<El>,
+}
+
+/// The byte span of `part` inside `text` (`part` is a slice quick-xml borrowed from it).
+fn span_in(text: &str, part: &str) -> Option<(usize, usize)> {
+    let start = (part.as_ptr() as usize).checked_sub(text.as_ptr() as usize)?;
+    let end = start.checked_add(part.len())?;
+    (text.get(start..end) == Some(part)).then_some((start, end))
 }
 
 fn read_elements(text: &str) -> Result<El, WedgeError> {
@@ -143,21 +193,41 @@ fn read_elements(text: &str) -> Result<El, WedgeError> {
             message: e.to_string(),
         })?;
         let end = reader.buffer_position() as usize;
+        let empty = matches!(ev, Event::Empty(_));
         match ev {
             Event::Start(e) | Event::Empty(e) => {
-                let empty = text.get(start..end).is_some_and(|t| t.ends_with("/>"));
-                let attr = |key: &str| {
-                    e.try_get_attribute(key).ok().flatten().and_then(|a| {
-                        a.normalized_value(quick_xml::XmlVersion::Implicit1_0)
-                            .ok()
-                            .map(|v| v.into_owned())
-                    })
+                let xml = |at: usize, message: String| WedgeError::Xml {
+                    at: at as u64,
+                    message,
                 };
+                let mut attrs = Vec::new();
+                let (mut name_attr, mut filename) = (None, None);
+                for a in e.attributes() {
+                    let a = a.map_err(|err| xml(start, err.to_string()))?;
+                    let key = a.key.as_ref().to_string();
+                    let span = span_in(text, &a.value).ok_or_else(|| {
+                        xml(
+                            start,
+                            format!("attribute {key}: value not found in the text"),
+                        )
+                    })?;
+                    let value = a
+                        .normalized_value(quick_xml::XmlVersion::Implicit1_0)
+                        .map_err(|err| xml(start, format!("attribute {key}: {err}")))?
+                        .into_owned();
+                    match key.as_str() {
+                        "Name" => name_attr = Some(value),
+                        "Filename" => filename = Some(value),
+                        _ => {}
+                    }
+                    attrs.push((key, span));
+                }
                 let el = El {
                     name: e.name().as_ref().to_string(),
-                    name_attr: attr("Name"),
-                    filename: attr("Filename"),
+                    name_attr,
+                    filename,
                     tag: (start, end),
+                    attrs,
                     children: Vec::new(),
                 };
                 if empty {
@@ -246,41 +316,22 @@ fn escape(v: &str) -> String {
     v.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('"', "&quot;")
+        .replace('\'', "&apos;")
 }
 
-/// Sets `attribute` of the start tag spanning `tag` in `text` to `value` (replacing
-/// the value in place, or adding it before the tag's end).
-fn set_in_tag(text: &str, tag: (usize, usize), attribute: &str, value: &str) -> String {
-    let t = &text[tag.0..tag.1];
+/// Sets `attribute` of `el` (read from `text`) to `value`: its raw value, between the
+/// quotes quick-xml found, is replaced, or, when the tag has none, the attribute is added
+/// before the tag's end. Everything else is kept byte for byte; text inside another
+/// attribute's value is never touched.
+fn set_in_element(text: &str, el: &El, attribute: &str, value: &str) -> String {
     let value = escape(value);
-    // Find `attribute` as a whole word followed by optional spaces and `=`.
-    let bytes = t.as_bytes();
-    let mut i = 0;
-    while let Some(off) = t[i..].find(attribute) {
-        let s = i + off;
-        let e = s + attribute.len();
-        let before_ok = s > 0 && bytes[s - 1].is_ascii_whitespace();
-        let mut k = e;
-        while k < bytes.len() && bytes[k].is_ascii_whitespace() {
-            k += 1;
-        }
-        if before_ok && bytes.get(k) == Some(&b'=') {
-            k += 1;
-            while k < bytes.len() && bytes[k].is_ascii_whitespace() {
-                k += 1;
-            }
-            if let Some(&q) = bytes.get(k)
-                && (q == b'"' || q == b'\'')
-                && let Some(close) = t[k + 1..].find(q as char)
-            {
-                let (vs, ve) = (tag.0 + k + 1, tag.0 + k + 1 + close);
-                return format!("{}{}{}", &text[..vs], value, &text[ve..]);
-            }
-        }
-        i = e;
+    if let Some((_, (vs, ve))) = el.attrs.iter().find(|(k, _)| k == attribute) {
+        // The raw value is quoted with `"` or `'`; an escaped `"` reads back in either.
+        return format!("{}{}{}", &text[..*vs], value, &text[*ve..]);
     }
+    let t = &text[el.tag.0..el.tag.1];
     let close = if t.ends_with("/>") { 2 } else { 1 };
-    let at = tag.1 - close;
+    let at = el.tag.1 - close;
     format!(
         "{} {attribute}=\"{value}\"{}",
         text[..at].trim_end(),
@@ -292,7 +343,7 @@ fn set_in_tag(text: &str, tag: (usize, usize), attribute: &str, value: &str) -> 
 pub fn set_attribute(text: &str, spec: &SetSpec, value: &str) -> Result<String, WedgeError> {
     let root = read_elements(text)?;
     let el = find(&root, spec)?;
-    Ok(set_in_tag(text, el.tag, &spec.attribute, value))
+    Ok(set_in_element(text, el, &spec.attribute, value))
 }
 
 /// Makes every relative `Filename` absolute against `folder`.
@@ -314,7 +365,7 @@ fn absolute_filenames(text: &str, folder: &Path) -> Result<String, WedgeError> {
             && Path::new(f).is_relative()
         {
             let abs = folder.join(f);
-            out = set_in_tag(&out, el.tag, "Filename", &abs.to_string_lossy());
+            out = set_in_element(&out, el, "Filename", &abs.to_string_lossy());
         }
     }
     Ok(out)
@@ -347,10 +398,29 @@ impl Wedge {
             path: scene.to_path_buf(),
             source,
         })?;
-        let count: u128 = sets.iter().map(|s| s.values.len() as u128).product();
-        if count > MAX_VARIANTS as u128 {
-            return Err(WedgeError::TooMany { count });
+        // The product of the value counts, checked: past MAX_VARIANTS it stops growing
+        // (so a wedge of many long lists never overflows).
+        let mut count: u128 = 1;
+        for s in &sets {
+            count = count.saturating_mul(s.values.len() as u128);
         }
+        if count > MAX_VARIANTS as u128 {
+            let lists: String = sets
+                .iter()
+                .map(|s| s.values.len().to_string())
+                .collect::<Vec<_>>()
+                .join(" × ")
+                .chars()
+                .take(200)
+                .collect();
+            let count = if count == u128::MAX {
+                format!("more than {}", u128::MAX)
+            } else {
+                count.to_string()
+            };
+            return Err(WedgeError::TooMany { lists, count });
+        }
+        let count = count as usize;
         let folder = scene.parent().map(Path::to_path_buf).unwrap_or_default();
         let folder = std::fs::canonicalize(if folder.as_os_str().is_empty() {
             Path::new(".")
@@ -362,8 +432,22 @@ impl Wedge {
             source,
         })?;
         let base = absolute_filenames(&text, &folder)?;
-        let mut variants = Vec::with_capacity(count as usize);
-        for index in 0..count as usize {
+        // Two `--set`s of one attribute (by the same path or another that picks the same
+        // element) would overwrite each other in every variant.
+        let root = read_elements(&base)?;
+        let mut targets: Vec<((usize, &str), &str)> = Vec::new();
+        for s in &sets {
+            let target = (find(&root, s)?.tag.0, s.attribute.as_str());
+            if let Some((_, first)) = targets.iter().find(|(t, _)| *t == target) {
+                return Err(WedgeError::Duplicate {
+                    first: (*first).to_string(),
+                    second: s.path.clone(),
+                });
+            }
+            targets.push((target, &s.path));
+        }
+        let mut variants = Vec::with_capacity(count);
+        for index in 0..count {
             let mut rest = index;
             let mut picks = vec![0; sets.len()];
             for (k, s) in sets.iter().enumerate().rev() {
@@ -445,6 +529,11 @@ mod tests {
         assert_eq!(s.values, vec!["0.25", "0.5"]);
         let s: SetSpec = "Scene/@Frames=1,2".parse().unwrap();
         assert!(s.steps.is_empty());
+        // A Name may hold `=`, `/` and `@`: the path ends at the first `=` outside `[...]`.
+        let s: SetSpec = "Fluid[a=b/@c]/Box/@Spacing=1,2".parse().unwrap();
+        assert_eq!(s.steps[0].select.as_deref(), Some("a=b/@c"));
+        assert_eq!((s.steps.len(), s.attribute.as_str()), (2, "Spacing"));
+        assert_eq!(s.values, vec!["1", "2"]);
         for bad in [
             "Fluid/@",
             "Fluid[honey/@X=1",
@@ -452,6 +541,8 @@ mod tests {
             "Fluid/@X=",
             "Fluid/@X=1,,2",
             "Fluid",
+            "Fluid[a[b]]/@X=1",
+            "Fluid[a/@X=1",
         ] {
             assert!(bad.parse::<SetSpec>().is_err(), "{bad}");
         }
@@ -481,6 +572,37 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("honey, oil")
+        );
+    }
+
+    #[test]
+    fn the_attribute_is_edited_not_look_alike_text_in_another_value() {
+        let scene = r#"<Scene Name="w" Frames="4"><Fluid Name="a Viscosity='5' Spacing=x" Viscosity='0.5'><Box Min="0 0 0" Max="1 1 1" Spacing="0.5"/></Fluid></Scene>"#;
+        let set = |p: &str, v: &str| set_attribute(scene, &p.parse::<SetSpec>().unwrap(), v);
+        let t = set("Fluid[1]/@Viscosity=x", "0.9").unwrap();
+        assert_eq!(t, scene.replace("Viscosity='0.5'", "Viscosity='0.9'"));
+        let t = set("Fluid[1]/@Spacing=x", "it's").unwrap();
+        assert!(t.contains(r#"Viscosity='0.5' Spacing="it&apos;s">"#), "{t}");
+    }
+
+    #[test]
+    fn one_attribute_twice_and_too_many_variants_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("w.scene");
+        std::fs::write(&p, SCENE).unwrap();
+        let sets = vec![
+            "Fluid[honey]/@Viscosity=0.1,0.2".parse().unwrap(),
+            "Fluid[1]/@Viscosity=0.3".parse().unwrap(),
+        ];
+        let e = Wedge::build(&p, sets).unwrap_err();
+        assert!(matches!(e, WedgeError::Duplicate { .. }), "{e}");
+        let many: Vec<SetSpec> = (0..130)
+            .map(|_| "Scene/@Frames=1,2".parse().unwrap())
+            .collect();
+        let e = Wedge::build(&p, many).unwrap_err();
+        assert!(
+            e.to_string().contains(&format!("more than {}", u128::MAX)),
+            "{e}"
         );
     }
 

@@ -132,3 +132,105 @@ fn export_refuses_a_folder_a_run_holds() {
     assert!(run.join("tiny.usd").is_file());
     assert!(!run.join("softsub.lock").exists());
 }
+
+/// Reproducer wedge-duplicate-path: one attribute given twice (by the same path, or by
+/// another that picks the same element) is refused, and nothing is written.
+#[test]
+fn the_same_attribute_twice_is_refused() {
+    let (_keep, dir) = scratch(QUICK);
+    for second in ["Fluid[honey]/@Viscosity=0.8,0.9", "Fluid[1]/@Viscosity=0.8"] {
+        let o = softsub(
+            &dir,
+            &[
+                "wedge",
+                "quick.scene",
+                "--set",
+                "Fluid[honey]/@Viscosity=0.1,0.2",
+                "--set",
+                second,
+                "--out",
+                "w",
+            ],
+        );
+        assert!(!o.status.success());
+        let msg = text(&o);
+        assert!(
+            msg.contains("sets the same attribute as --set `Fluid[honey]/@Viscosity`"),
+            "{msg}"
+        );
+        assert!(!dir.join("w").exists());
+    }
+    // Two attributes of one element are two axes.
+    let o = softsub(
+        &dir,
+        &[
+            "wedge",
+            "quick.scene",
+            "--set",
+            "Fluid[honey]/@Viscosity=0.1,0.2",
+            "--set",
+            "Fluid[1]/@Amplitude=1,3",
+            "--out",
+            "w",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(std::fs::read_dir(dir.join("w/scenes")).unwrap().count(), 4);
+}
+
+/// Reproducer wedge-edits-inside-name: the attribute itself is edited, never text
+/// inside another attribute's value that looks like it.
+#[test]
+fn the_attribute_is_edited_not_text_inside_a_name() {
+    let trick = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="trick" Frames="2" Substeps="4">
+  <Environment Width="10" Height="10" Depth="10"/>
+  <Fluid Name="a Viscosity='5'" Viscosity="0.5">
+    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
+  </Fluid>
+</Scene>
+"#;
+    let (_keep, dir) = scratch(trick);
+    let o = softsub(
+        &dir,
+        &[
+            "wedge",
+            "quick.scene",
+            "--set",
+            "Fluid[1]/@Viscosity=0.1,0.9",
+            "--out",
+            "w",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    for (k, v) in [(0, "0.1"), (1, "0.9")] {
+        let t = std::fs::read_to_string(dir.join(format!("w/scenes/quick_00{k}.scene"))).unwrap();
+        assert!(
+            t.contains(&format!(
+                r#"<Fluid Name="a Viscosity='5'" Viscosity="{v}">"#
+            )),
+            "{t}"
+        );
+    }
+}
+
+/// misc-messages: a fluid whose Name holds `=` (or `@`) is reached by its name.
+#[test]
+fn a_name_with_equals_is_a_path_step() {
+    let scene = QUICK.replace(r#"Name="honey""#, r#"Name="a=b@c""#);
+    let (_keep, dir) = scratch(&scene);
+    let o = softsub(
+        &dir,
+        &[
+            "wedge",
+            "quick.scene",
+            "--set",
+            "Fluid[a=b@c]/@Viscosity=1,2",
+            "--out",
+            "w",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let t = std::fs::read_to_string(dir.join("w/scenes/quick_001.scene")).unwrap();
+    assert!(t.contains(r#"Viscosity="2""#), "{t}");
+}
