@@ -1,7 +1,12 @@
 //! `softsub wedge --slurm` against a real one-node Slurm (Debian's `slurm-wlm` and
 //! `munge`, started by `tests/slurm/cluster.sh`): four variants run to the end through a
 //! job array, one of them preempted (`scontrol requeue`) mid-run; it resumes from its
-//! checkpoint and ends byte-identical to a run that was never interrupted.
+//! checkpoint and ends byte-identical to a run that was never interrupted. Then every
+//! step `submit.sh` queued after the simulations (render, surface, export) runs to the
+//! end and each variant's pictures, meshes and USD stage are there.
+//!
+//! The render step needs a GPU adapter (lavapipe is enough): without one, outside CI,
+//! its job is cancelled and its files not checked (with a message).
 //!
 //! Skips with a message when Slurm is not installed; fails under `CI` (`.ci/run`
 //! installs it).
@@ -11,6 +16,10 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const CLUSTER_DIR: &str = "/tmp/softsub-slurm-test";
+
+/// Frames every variant runs (enough that variant 0 is still running when it is
+/// preempted at frame 10).
+const FRAMES: &str = "60";
 
 fn have_slurm() -> bool {
     let ok = ["sbatch", "slurmctld", "slurmd", "munged", "scontrol"]
@@ -53,6 +62,15 @@ fn sh(cmd: &str) -> (bool, String) {
     )
 }
 
+/// Every `JobState` of a job (one a task once an array's tasks have started).
+fn states(job: &str) -> Vec<String> {
+    let (_, out) = sh(&format!("scontrol show job {job}"));
+    out.split_whitespace()
+        .filter_map(|w| w.strip_prefix("JobState="))
+        .map(str::to_string)
+        .collect()
+}
+
 fn job_field(job: &str, field: &str) -> String {
     let (_, out) = sh(&format!("scontrol show job {job}"));
     out.split_whitespace()
@@ -61,14 +79,18 @@ fn job_field(job: &str, field: &str) -> String {
         .to_string()
 }
 
+/// The run's own files under `dir` (frames, caches, state; the steps after it add
+/// surface/, usd/ and the stage meanwhile), sorted, with their bytes.
 fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
         for e in std::fs::read_dir(dir).unwrap() {
             let p = e.unwrap().path();
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
             if p.is_dir() {
-                walk(root, &p, out);
-            } else {
-                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                if rel == "pdc" {
+                    walk(root, &p, out);
+                }
+            } else if rel.ends_with(".sim") || rel.ends_with(".pdc") || rel == "softsub.state" {
                 out.push((rel, std::fs::read(&p).unwrap()));
             }
         }
@@ -105,7 +127,9 @@ fn a_wedge_runs_through_slurm_with_a_preempted_job_that_resumes() {
             "--set",
             "Fluid[oil]/@Viscosity=0.1,0.3",
             "--frames",
-            "120",
+            FRAMES,
+            "--frames-per-task",
+            "25",
             "--slurm",
             "--out",
         ])
@@ -121,12 +145,30 @@ fn a_wedge_runs_through_slurm_with_a_preempted_job_that_resumes() {
     let submit = wedge.join("slurm/submit.sh");
     let (ok, out) = sh(&submit.to_string_lossy());
     assert!(ok, "submit: {out}");
-    let sim = out
-        .lines()
-        .find_map(|l| l.strip_prefix("simulate "))
-        .expect("simulate job id")
-        .trim()
-        .to_string();
+    let id = |step: &str| {
+        out.lines()
+            .find_map(|l| l.strip_prefix(&format!("{step} ")))
+            .unwrap_or_else(|| panic!("no {step} job id in {out}"))
+            .trim()
+            .to_string()
+    };
+    let sim = id("simulate");
+    let steps: Vec<(&str, String)> = ["render", "surface", "export"]
+        .into_iter()
+        .map(|s| (s, id(s)))
+        .collect();
+    let render = match softsub::render::renderer::open_device() {
+        Ok(_) => true,
+        Err(e) => {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "CI is set, so the render step must not be skipped: {e}"
+            );
+            eprintln!("skipping the render step: no GPU adapter ({e})");
+            let _ = sh(&format!("scancel {}", steps[0].1));
+            false
+        }
+    };
 
     // Preempt variant 0 once it has written frame 10: requeue it and let it start again
     // at once (a requeued job otherwise waits 120 s).
@@ -193,7 +235,7 @@ fn a_wedge_runs_through_slurm_with_a_preempted_job_that_resumes() {
         .arg(jobs[0]["scene"].as_str().unwrap())
         .args([
             "--frames",
-            "120",
+            FRAMES,
             "--backend",
             "cpu",
             "--substeps",
@@ -216,6 +258,48 @@ fn a_wedge_runs_through_slurm_with_a_preempted_job_that_resumes() {
     }
     for j in jobs {
         let out = Path::new(j["out"].as_str().unwrap());
-        assert!(out.join("quick.0120.sim").exists(), "{}", out.display());
+        assert!(out.join("quick.0060.sim").exists(), "{}", out.display());
+    }
+
+    // The steps after the simulations: 4 variants × 3 frame ranges (render, surface),
+    // one export a variant.
+    let start = Instant::now();
+    for (step, job) in &steps {
+        if *step == "render" && !render {
+            continue;
+        }
+        let tasks = if *step == "export" { 4 } else { 12 };
+        loop {
+            let s = states(job);
+            if s.len() == tasks && s.iter().all(|x| x == "COMPLETED") {
+                break;
+            }
+            assert!(
+                !s.iter()
+                    .any(|x| x == "FAILED" || x == "CANCELLED" || x == "TIMEOUT"),
+                "{step}: {s:?}: {}",
+                sh(&format!("cat {}/slurm/logs/*-{step}-*", wedge.display())).1
+            );
+            assert!(start.elapsed() < Duration::from_secs(600), "{step}: {s:?}");
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+    for j in jobs {
+        let name = j["name"].as_str().unwrap();
+        let out = Path::new(j["out"].as_str().unwrap());
+        for n in [0, 24, 25, 60] {
+            for fluid in ["honey", "oil"] {
+                let obj = out.join(format!("surface/{fluid}.{n:04}.obj"));
+                assert!(obj.is_file(), "{}", obj.display());
+            }
+            let clip = out.join(format!("usd/quick.{n:04}.usda"));
+            assert!(clip.is_file(), "{}", clip.display());
+            if render {
+                let png = wedge.join(format!("renders/{name}/quick.{n:04}.png"));
+                assert!(png.is_file(), "{}", png.display());
+            }
+        }
+        let stage = std::fs::read_to_string(out.join("quick.usd")).unwrap();
+        assert!(stage.contains("endTimeCode = 60"), "{stage}");
     }
 }

@@ -110,9 +110,13 @@ pub struct WedgeArgs {
     /// Slurm time limit per task (e.g. 2:00:00).
     #[arg(long)]
     pub time: Option<String>,
-    /// Frames per task of the frame-parallel steps (render, surface, export).
+    /// Frames per task of the frame-parallel steps (render, surface).
     #[arg(long, default_value_t = 50, value_parser = positive_count)]
     pub frames_per_task: u32,
+    /// What the export step writes (one task per variant): a comma list of `usd`,
+    /// `ply`, `vtk`, `surface`.
+    #[arg(long, default_value = "usd")]
+    pub export_format: OutputFormats,
     /// Extra `softsub run` arguments for every variant, after `--` (e.g. `-- --backend cpu`).
     #[arg(last = true)]
     pub run_args: Vec<String>,
@@ -317,7 +321,8 @@ fn export_run(
     Ok(())
 }
 
-/// The frame-parallel subcommands `wedge` can schedule, those this binary has.
+/// The subcommands `wedge` can schedule after the simulations, in the order they are
+/// submitted (those this binary has).
 pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
 
 fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
@@ -329,16 +334,30 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
         .iter()
         .map(|s| s.parse())
         .collect::<Result<Vec<_>, _>>()?;
+    let have: Vec<String> = Cli::command()
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .collect();
+    let steps: Vec<FrameStep> = FRAME_STEPS
+        .iter()
+        .filter(|n| have.iter().any(|h| h == *n))
+        .filter_map(|n| FrameStep::of_subcommand(n, args.export_format))
+        .collect();
+    for (given, f) in [
+        (args.export_format.sim, "sim"),
+        (args.export_format.pdc, "pdc"),
+    ] {
+        if given {
+            anyhow::bail!(
+                "--export-format {}: export writes usd, ply, vtk and surface; `{f}` is what the simulations write",
+                args.export_format
+            );
+        }
+    }
     let w = Wedge::build(&args.scene, sets)?;
     let frames = args
         .frames
         .unwrap_or_else(|| w.variants.iter().map(|v| v.frames).max().unwrap_or(0));
-    let steps = Cli::command()
-        .get_subcommands()
-        .map(|c| c.get_name().to_string())
-        .filter(|n| FRAME_STEPS.contains(&n.as_str()))
-        .map(|name| FrameStep { name })
-        .collect();
     let jobs = WedgeJobs {
         exe: std::env::current_exe().context("locating the softsub executable")?,
         run_args: args.run_args,
@@ -353,17 +372,22 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
     };
     let written = crate::farm::manifest::write_wedge(&w, &args.out, &jobs)?;
     println!(
-        "{} variants of {} ({} frames each); manifest {}",
+        "{} variants of {} ({} frames each); manifest {}{}",
         written.jobs.len(),
         args.scene.display(),
         frames,
-        written.manifest.display()
+        written.manifest.display(),
+        if written.again {
+            " (this wedge's folder already: written again, the runs resume)"
+        } else {
+            ""
+        }
     );
     if jobs.steps.is_empty() {
         println!("  frame steps: none (this softsub has no render, surface or export)");
     } else {
-        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name.as_str()).collect();
-        println!("  frame steps after the simulations: {}", names.join(", "));
+        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name()).collect();
+        println!("  steps after the simulations: {}", names.join(", "));
     }
     if let Some(s) = &written.submit {
         println!("  submit with: {}", s.display());

@@ -1,16 +1,110 @@
 //! The manifest of a wedge: [`write_wedge`] writes the variant scenes and
 //! `manifest.json` (and, with Slurm, calls [`super::slurm::write_scripts`]); [`WedgeJobs`]
-//! says what the jobs run.
+//! says what the jobs run, [`FrameStep`] what each step after the simulations runs.
+//!
+//! `--out` must be new, empty, or a folder this same wedge wrote (its `manifest.json`
+//! has the same scene, sets, frames and jobs: then the scenes, manifest and scripts are
+//! written again and the runs resume); any other folder is refused before anything is written, so two
+//! wedges never mix in one folder.
 use super::slurm::{self, Job, write_file};
 use super::wedge::{Wedge, WedgeError};
+use crate::output::OutputFormats;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// A frame-parallel step that runs after the simulations (`softsub <name> RUNDIR
-/// --frames A..B`), for the subcommands the binary has.
+/// The most tasks one step's job array may have (variants × frame ranges).
+pub const MAX_TASKS: u64 = 100_000;
+
+/// The manifest entries two wedges share when they are the same wedge.
+const SAME_WEDGE: [&str; 4] = ["scene", "sets", "frames", "jobs"];
+
+/// The largest `manifest.json` read back when `--out` already holds one.
+const MAX_MANIFEST_BYTES: u64 = 256 << 20;
+
+/// A step that runs after the simulations on each variant's recorded frames, reading
+/// the variant's own scene (`--scene`, since the scenes live in `scenes/`, not beside
+/// the run folder) and writing into the variant's own folders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameStep {
+    /// `softsub render RUN --scene SCENE --frames A..B --out DIR/renders/<name>`: one
+    /// task per frame range.
+    Render,
+    /// `softsub surface RUN --scene SCENE --frames A..B`: one task per frame range, the
+    /// meshes in `RUN/surface/`.
+    Surface,
+    /// `softsub export RUN --scene SCENE --format F`: one task per variant, all its
+    /// frames. Export takes the run folder's lock, and the USD stage and the `.pvd` list
+    /// the whole run, so one export a run folder (never several ranges at once).
+    Export(OutputFormats),
+}
+
+/// One word of a step's command: literal, or a part that differs by task.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct FrameStep {
-    pub name: String,
+pub enum StepArg {
+    Lit(String),
+    /// The variant's run folder.
+    Run,
+    /// The variant's scene.
+    Scene,
+    /// The variant's render folder.
+    RenderOut,
+    /// The task's frame range `A..B`.
+    Frames,
+}
+
+impl FrameStep {
+    /// The subcommand.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FrameStep::Render => "render",
+            FrameStep::Surface => "surface",
+            FrameStep::Export(_) => "export",
+        }
+    }
+
+    /// The step for subcommand `name`, if it is one (export writes `export_formats`).
+    pub fn of_subcommand(name: &str, export_formats: OutputFormats) -> Option<FrameStep> {
+        match name {
+            "render" => Some(FrameStep::Render),
+            "surface" => Some(FrameStep::Surface),
+            "export" => Some(FrameStep::Export(export_formats)),
+            _ => None,
+        }
+    }
+
+    /// Whether the step has one task per frame range (else one per variant).
+    pub fn by_range(&self) -> bool {
+        !matches!(self, FrameStep::Export(_))
+    }
+
+    /// The command after the executable.
+    pub fn args(&self) -> Vec<StepArg> {
+        use StepArg::*;
+        let lit = |s: &str| Lit(s.to_string());
+        let mut a = vec![lit(self.name()), Run, lit("--scene"), Scene];
+        match self {
+            FrameStep::Render => a.extend([lit("--frames"), Frames, lit("--out"), RenderOut]),
+            FrameStep::Surface => a.extend([lit("--frames"), Frames]),
+            FrameStep::Export(f) => a.extend([lit("--format"), Lit(f.to_string())]),
+        }
+        a
+    }
+
+    /// The command of `job`'s task for `frames` (`None` for a step by variant).
+    pub fn command(&self, exe: &str, job: &Job, frames: Option<(u32, u32)>) -> Vec<String> {
+        let path = |p: &Path| p.to_string_lossy().into_owned();
+        let mut cmd = vec![exe.to_string()];
+        for a in self.args() {
+            cmd.push(match a {
+                StepArg::Lit(s) => s,
+                StepArg::Run => path(&job.out),
+                StepArg::Scene => path(&job.scene),
+                StepArg::RenderOut => path(&job.render),
+                StepArg::Frames => frames.map_or_else(String::new, |(a, b)| format!("{a}..{b}")),
+            });
+        }
+        cmd
+    }
 }
 
 /// How to write the jobs.
@@ -37,9 +131,17 @@ pub struct Written {
     pub manifest: PathBuf,
     /// `submit.sh`, with Slurm.
     pub submit: Option<PathBuf>,
+    /// `--out` held this same wedge already (written again; the runs resume).
+    pub again: bool,
+}
+
+/// How many ranges of `per` frames cover frames `0..=frames` (checked: at most 2^32).
+pub fn frame_chunk_count(frames: u32, per: u32) -> u64 {
+    u64::from(frames) / u64::from(per.max(1)) + 1
 }
 
 /// Splits frames `0..=frames` into tasks of `per` frames: `(first, last)` inclusive.
+/// Allocates [`frame_chunk_count`] entries: check that first.
 pub fn frame_chunks(frames: u32, per: u32) -> Vec<(u32, u32)> {
     let per = per.max(1);
     let mut out = Vec::new();
@@ -55,23 +157,93 @@ pub fn frame_chunks(frames: u32, per: u32) -> Vec<(u32, u32)> {
     out
 }
 
+/// The tasks of each step, checked against [`MAX_TASKS`] before anything is allocated.
+fn check_task_counts(variants: usize, jobs: &WedgeJobs) -> Result<(), WedgeError> {
+    let ranges = frame_chunk_count(jobs.frames, jobs.frames_per_task);
+    for step in &jobs.steps {
+        let per = if step.by_range() { ranges } else { 1 };
+        let tasks = (variants as u64).checked_mul(per);
+        if tasks.is_none_or(|t| t > MAX_TASKS) {
+            return Err(WedgeError::TooManyTasks {
+                step: step.name(),
+                variants,
+                ranges: per,
+                frames: jobs.frames,
+                per_task: jobs.frames_per_task,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The folder's entries, or `None` when it does not exist.
+fn entries(dir: &Path) -> Result<Option<usize>, WedgeError> {
+    match std::fs::read_dir(dir) {
+        Ok(rd) => Ok(Some(rd.count())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(slurm::io(dir)(e)),
+    }
+}
+
+/// Refuses `out` (not empty) unless its `manifest.json` is `manifest`: the same wedge.
+fn check_reused(out: &Path, manifest: &serde_json::Value) -> Result<(), WedgeError> {
+    let path = out.join("manifest.json");
+    let refuse = |why: String| WedgeError::OutInUse {
+        out: out.to_path_buf(),
+        why,
+    };
+    let meta = match std::fs::symlink_metadata(&path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(refuse(
+                "it is not empty and holds no manifest.json (not a wedge's folder)".into(),
+            ));
+        }
+        Err(e) => return Err(slurm::io(&path)(e)),
+    };
+    if !meta.is_file() || meta.len() > MAX_MANIFEST_BYTES {
+        return Err(refuse(format!(
+            "its manifest.json is not a regular file of at most {MAX_MANIFEST_BYTES} bytes"
+        )));
+    }
+    let bytes = std::fs::read(&path).map_err(slurm::io(&path))?;
+    let old: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| refuse(format!("its manifest.json does not read as JSON ({e})")))?;
+    // The variants and their runs make a wedge; the steps and scripts are written again.
+    let differ: Vec<&str> = SAME_WEDGE
+        .iter()
+        .copied()
+        .filter(|k| old.get(k) != manifest.get(k))
+        .collect();
+    if differ.is_empty() {
+        return Ok(());
+    }
+    Err(refuse(format!(
+        "it holds another wedge (its manifest.json differs in {}); give a new or empty --out",
+        differ.join(", ")
+    )))
+}
+
 /// Writes every variant scene, `manifest.json` and (with Slurm) the scripts into
 /// `out` (module docs). `out` is made absolute first, so the commands work from any
-/// folder.
+/// folder. A non-empty `out` that another wedge wrote (or anything else) is refused
+/// before anything is written ([`WedgeError::OutInUse`]), as is a step of more than
+/// [`MAX_TASKS`] tasks ([`WedgeError::TooManyTasks`]).
 pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Written, WedgeError> {
-    std::fs::create_dir_all(out).map_err(slurm::io(out))?;
+    check_task_counts(wedge.variants.len(), jobs)?;
+    let existing = entries(out)?;
+    if existing.is_none() {
+        std::fs::create_dir_all(out).map_err(slurm::io(out))?;
+    }
     let out = std::fs::canonicalize(out).map_err(slurm::io(out))?;
     let scenes = out.join("scenes");
     let runs = out.join("runs");
-    for d in [&scenes, &runs] {
-        std::fs::create_dir_all(d).map_err(slurm::io(d))?;
-    }
+    let renders = out.join("renders");
     let exe = jobs.exe.to_string_lossy().into_owned();
     let mut list = Vec::new();
     for v in &wedge.variants {
         let name = wedge.variant_name(v.index);
         let scene = scenes.join(format!("{name}.scene"));
-        write_file(&scene, v.text.as_bytes())?;
         let run_dir = runs.join(&name);
         let mut command = vec![
             exe.clone(),
@@ -86,6 +258,7 @@ pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Writte
         command.extend(jobs.run_args.iter().cloned());
         list.push(Job {
             index: v.index,
+            render: renders.join(&name),
             name,
             values: v.values.clone(),
             scene,
@@ -98,11 +271,26 @@ pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Writte
         .steps
         .iter()
         .map(|s| {
-            json!({
-                "name": s.name,
-                "frame_ranges": chunks.iter().map(|(a, b)| format!("{a}..{b}")).collect::<Vec<_>>(),
-                "command": [exe.clone(), s.name.clone(), "<run folder>", "--frames", "<A..B>"],
-            })
+            let ranges: Vec<Option<(u32, u32)>> = if s.by_range() {
+                chunks.iter().copied().map(Some).collect()
+            } else {
+                vec![None]
+            };
+            let exe = exe.as_str();
+            let ranges = &ranges;
+            let tasks: Vec<serde_json::Value> = list
+                .iter()
+                .flat_map(|j| {
+                    ranges.iter().map(move |r| {
+                        json!({
+                            "job": j.index,
+                            "frames": r.map(|(a, b)| format!("{a}..{b}")),
+                            "command": s.command(exe, j, *r),
+                        })
+                    })
+                })
+                .collect();
+            json!({ "name": s.name(), "tasks": tasks })
         })
         .collect();
     let manifest = json!({
@@ -120,25 +308,40 @@ pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Writte
         })).collect::<Vec<_>>(),
         "frame_steps": steps,
     });
+    let again = existing.is_some_and(|n| n > 0);
+    if again {
+        check_reused(&out, &manifest)?;
+    }
     let manifest_path = out.join("manifest.json");
     let text = serde_json::to_string_pretty(&manifest).map_err(|e| WedgeError::Io {
         path: manifest_path.clone(),
         source: std::io::Error::other(e),
     })?;
+    // The manifest first: a wedge stopped while writing is this wedge's folder still,
+    // and the same command finishes it.
     write_file(&manifest_path, text.as_bytes())?;
+    for d in [&scenes, &runs] {
+        std::fs::create_dir_all(d).map_err(slurm::io(d))?;
+    }
+    for (v, j) in wedge.variants.iter().zip(&list) {
+        write_file(&j.scene, v.text.as_bytes())?;
+    }
     let submit = match &jobs.slurm {
-        Some(opts) => {
-            let steps: Vec<String> = jobs.steps.iter().map(|s| s.name.clone()).collect();
-            Some(slurm::write_scripts(
-                &out, &list, &jobs.exe, &steps, &chunks, opts,
-            )?)
-        }
+        Some(opts) => Some(slurm::write_scripts(
+            &out,
+            &list,
+            &jobs.exe,
+            &jobs.steps,
+            &chunks,
+            opts,
+        )?),
         None => None,
     };
     Ok(Written {
         jobs: list,
         manifest: manifest_path,
         submit,
+        again,
     })
 }
 
@@ -154,6 +357,18 @@ mod tests {
         assert_eq!(
             frame_chunks(4, 0),
             vec![(0, 0), (1, 1), (2, 2), (3, 3), (4, 4)]
+        );
+        for (frames, per) in [(10, 4), (3, 10), (0, 5), (4, 0), (9, 3)] {
+            assert_eq!(
+                frame_chunk_count(frames, per),
+                frame_chunks(frames, per).len() as u64
+            );
+        }
+        assert_eq!(frame_chunk_count(u32::MAX, 1), 1 << 32);
+        assert_eq!(frame_chunk_count(u32::MAX, u32::MAX), 2);
+        assert_eq!(
+            frame_chunks(u32::MAX, u32::MAX),
+            vec![(0, u32::MAX - 1), (u32::MAX, u32::MAX)]
         );
     }
 }

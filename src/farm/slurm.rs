@@ -1,18 +1,24 @@
 //! Slurm job scripts for a wedge: a job array of the simulations, then, for each
-//! frame-parallel step the binary has (`render`, `surface`, `export`), a dependent job
-//! array split by frame range.
+//! step after them that the binary has (`render`, `surface`, `export`,
+//! [`super::manifest::FrameStep`]), a dependent job array: split by frame range
+//! (render, surface), or one task per variant (export, which takes the run folder's
+//! lock and writes the whole run's USD stage and `.pvd`).
 //!
 //! Entry point: [`write_scripts`], which writes into `DIR/slurm/`:
 //! - `simulate.sbatch`: `--array=0-(N-1)`, one variant per task, `--requeue` and
 //!   `--open-mode=append` (a preempted or requeued task resumes from its checkpoint,
 //!   since each command has `--resume`; `exec` makes `softsub` the task's process, so
 //!   Slurm's SIGTERM reaches it and it stops after the frame in hand);
-//! - `<step>.sbatch`: `--array=0-(N×C-1)` for `C` frame ranges per variant, task `i`
-//!   running `softsub <step> <run folder of variant i/C> --frames A..B` (range `i%C`);
+//! - `<step>.sbatch` by frame range: `--array=0-(N×C-1)` for `C` frame ranges per
+//!   variant, task `i` running the step on variant `i/C` (its run folder and `--scene`,
+//!   render into `renders/<name>/`) for range `i%C`;
+//! - `export.sbatch`: `--array=0-(N-1)`, task `i` exporting variant `i`'s frames;
 //! - `submit.sh`: submits the simulations, then each step with
-//!   `--dependency=afterok:<simulations> --kill-on-invalid-dep=yes`, and prints the
-//!   job ids.
+//!   `--dependency=afterok:<simulations> --kill-on-invalid-dep=yes` (an export that
+//!   writes surfaces also after the surface step, so the two never write the same
+//!   meshes at once), and prints the job ids.
 
+use super::manifest::{FrameStep, StepArg};
 use super::wedge::WedgeError;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -24,7 +30,10 @@ pub struct Job {
     pub name: String,
     pub values: Vec<(String, String)>,
     pub scene: PathBuf,
+    /// Its run folder.
     pub out: PathBuf,
+    /// The folder its render step writes.
+    pub render: PathBuf,
     pub command: Vec<String>,
 }
 
@@ -90,7 +99,7 @@ pub fn write_scripts(
     dir: &Path,
     jobs: &[Job],
     exe: &Path,
-    steps: &[String],
+    steps: &[FrameStep],
     chunks: &[(u32, u32)],
     opts: &SlurmOptions,
 ) -> Result<PathBuf, WedgeError> {
@@ -125,36 +134,68 @@ pub fn write_scripts(
         "#!/bin/bash\n# Written by softsub wedge: submits the simulations, then the frame steps.\nset -euo pipefail\ncd \"$(dirname \"$0\")\"\nsim=$(sbatch --parsable simulate.sbatch)\necho \"simulate $sim\"\n",
     );
     let exe = shell_quote(&exe.to_string_lossy());
-    for step in steps {
+    let array = |f: &dyn Fn(&Job) -> &Path| {
+        jobs.iter()
+            .map(|j| shell_quote(&f(j).to_string_lossy()))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    // Export last: it may wait for the surface step.
+    let mut ordered = steps.to_vec();
+    ordered.sort_by_key(|s| matches!(s, FrameStep::Export(_)));
+    for step in &ordered {
+        let name = step.name();
+        let per = if step.by_range() { chunks.len() } else { 1 };
         let mut s = String::new();
-        let name = format!("{stem}-{step}");
-        header(&mut s, &name, jobs.len() * chunks.len(), &logs, opts);
-        let runs: Vec<String> = jobs
+        header(
+            &mut s,
+            &format!("{stem}-{name}"),
+            jobs.len() * per,
+            &logs,
+            opts,
+        );
+        let _ = writeln!(s, "runs=({})", array(&|j| &j.out));
+        let _ = writeln!(s, "scenes=({})", array(&|j| &j.scene));
+        let args = step.args();
+        if args.contains(&StepArg::RenderOut) {
+            let _ = writeln!(s, "renders=({})", array(&|j| &j.render));
+        }
+        if step.by_range() {
+            let firsts: Vec<String> = chunks.iter().map(|c| c.0.to_string()).collect();
+            let lasts: Vec<String> = chunks.iter().map(|c| c.1.to_string()).collect();
+            let _ = writeln!(s, "firsts=({})", firsts.join(" "));
+            let _ = writeln!(s, "lasts=({})", lasts.join(" "));
+        }
+        let _ = writeln!(
+            s,
+            "i=${{SLURM_ARRAY_TASK_ID:?not a job array task}}\nv=$((i / {per}))\nc=$((i % {per}))"
+        );
+        let _ = writeln!(
+            s,
+            "if [ \"$v\" -ge {} ]; then echo \"no task $i\" >&2; exit 2; fi",
+            jobs.len()
+        );
+        let words: Vec<String> = args
             .iter()
-            .map(|j| shell_quote(&j.out.to_string_lossy()))
+            .map(|a| match a {
+                StepArg::Lit(l) => shell_quote(l),
+                StepArg::Run => "\"${runs[$v]}\"".into(),
+                StepArg::Scene => "\"${scenes[$v]}\"".into(),
+                StepArg::RenderOut => "\"${renders[$v]}\"".into(),
+                StepArg::Frames => "\"${firsts[$c]}..${lasts[$c]}\"".into(),
+            })
             .collect();
-        let _ = writeln!(s, "runs=({})", runs.join(" "));
-        let firsts: Vec<String> = chunks.iter().map(|c| c.0.to_string()).collect();
-        let lasts: Vec<String> = chunks.iter().map(|c| c.1.to_string()).collect();
-        let _ = writeln!(s, "firsts=({})", firsts.join(" "));
-        let _ = writeln!(s, "lasts=({})", lasts.join(" "));
-        let _ = writeln!(
-            s,
-            "i=${{SLURM_ARRAY_TASK_ID:?not a job array task}}\nv=$((i / {n}))\nc=$((i % {n}))",
-            n = chunks.len()
-        );
-        let _ = writeln!(
-            s,
-            "exec {exe} {} \"${{runs[$v]}}\" --frames \"${{firsts[$c]}}..${{lasts[$c]}}\"",
-            shell_quote(step)
-        );
-        let file = format!("{step}.sbatch");
+        let _ = writeln!(s, "exec {exe} {}", words.join(" "));
+        let file = format!("{name}.sbatch");
         write_executable(&slurm.join(&file), &s)?;
+        let mut after = "\"$sim\"".to_string();
+        if matches!(step, FrameStep::Export(f) if f.surface) && steps.contains(&FrameStep::Surface)
+        {
+            after.push_str(":\"$job_surface\"");
+        }
         let _ = writeln!(
             submit,
-            "{v}=$(sbatch --parsable --dependency=afterok:\"$sim\" --kill-on-invalid-dep=yes {file})\necho \"{n} ${v}\"",
-            v = step.replace('-', "_"),
-            n = step,
+            "job_{name}=$(sbatch --parsable --dependency=afterok:{after} --kill-on-invalid-dep=yes {file})\necho \"{name} $job_{name}\"",
         );
     }
     let path = slurm.join("submit.sh");

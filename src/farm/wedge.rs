@@ -46,6 +46,19 @@ pub enum WedgeError {
     )]
     TooMany { lists: String, count: String },
     #[error(
+        "{step}: {variants} variants × {ranges} tasks each (frames 0..={frames}, --frames-per-task {per_task}) is more than the {max} tasks a step may have; raise --frames-per-task",
+        max = super::manifest::MAX_TASKS
+    )]
+    TooManyTasks {
+        step: &'static str,
+        variants: usize,
+        ranges: u64,
+        frames: u32,
+        per_task: u32,
+    },
+    #[error("--out {}: {why}", .out.display())]
+    OutInUse { out: PathBuf, why: String },
+    #[error(
         "--set `{second}` sets the same attribute as --set `{first}`: give each attribute once, with all its values in one list"
     )]
     Duplicate { first: String, second: String },
