@@ -325,6 +325,59 @@ fn export_run(
 /// submitted (those this binary has).
 pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
 
+/// The first line of a clap error, without its `error: `.
+fn clap_message(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let line = text.lines().next().unwrap_or("");
+    line.strip_prefix("error: ")
+        .unwrap_or(line)
+        .trim()
+        .to_string()
+}
+
+/// Parses `wedge`'s run arguments (after `--`) as `softsub run` does, with the same
+/// clap definition, so a bad one fails the wedge instead of every simulation task; and
+/// refuses those the wedge gives each run itself (the scene, `--out`, `--frames`,
+/// `--resume`) or that would leave the steps after the simulations nothing to read.
+fn check_run_args(run_args: &[String], has_steps: bool) -> anyhow::Result<()> {
+    let shown = run_args.join(" ");
+    let bad = |why: String| anyhow::anyhow!("the run arguments after `--` (`{shown}`): {why}");
+    let argv = ["softsub", "run", "variant.scene"]
+        .into_iter()
+        .map(String::from)
+        .chain(run_args.iter().cloned());
+    let cli = Cli::try_parse_from(argv).map_err(|e| bad(clap_message(&e)))?;
+    let Command::Run(r) = cli.command else {
+        return Err(bad("not `softsub run` arguments".into()));
+    };
+    let own = [
+        (
+            r.frames.is_some(),
+            "--frames (give it to wedge itself: `wedge --frames N`)",
+        ),
+        (
+            r.out.is_some(),
+            "--out (each variant's run folder is DIR/runs/<name>)",
+        ),
+        (r.resume, "--resume (every simulation already resumes)"),
+        (
+            r.overwrite,
+            "--overwrite (every simulation resumes: it cannot also overwrite)",
+        ),
+        (r.no_record, "--no-record (the wedge records every variant)"),
+    ];
+    if let Some((_, what)) = own.iter().find(|(given, _)| *given) {
+        return Err(bad(format!("the wedge sets {what}")));
+    }
+    if has_steps && !r.format.sim {
+        return Err(bad(format!(
+            "--format {} has no `sim`: the render, surface and export steps read the .sim frames",
+            r.format
+        )));
+    }
+    Ok(())
+}
+
 fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
     use crate::farm::manifest::{FrameStep, WedgeJobs};
     use crate::farm::{slurm::SlurmOptions, wedge::Wedge};
@@ -343,6 +396,7 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
         .filter(|n| have.iter().any(|h| h == *n))
         .filter_map(|n| FrameStep::of_subcommand(n, args.export_format))
         .collect();
+    check_run_args(&args.run_args, !steps.is_empty())?;
     for (given, f) in [
         (args.export_format.sim, "sim"),
         (args.export_format.pdc, "pdc"),

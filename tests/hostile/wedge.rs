@@ -375,6 +375,64 @@ fn a_reused_out_of_another_wedge_is_refused() {
     assert_eq!(std::fs::read_dir(dir.join("other")).unwrap().count(), 1);
 }
 
+/// Reproducer wedge-run-args-unchecked: the run arguments after `--` are parsed at
+/// wedge time as `softsub run` parses them; those that every simulation task would
+/// refuse, or that the wedge sets itself, fail the wedge before anything is written.
+#[test]
+fn run_arguments_are_checked_at_wedge_time() {
+    let (_keep, dir) = scratch(QUICK);
+    for (args, says) in [
+        (&["--frames", "3"][..], "--frames"),
+        (&["--overwrite"][..], "--overwrite"),
+        (&["--bogus"][..], "unexpected argument '--bogus'"),
+        (
+            &["--backend", "cpu", "--backend", "gpu"][..],
+            "cannot be used multiple times",
+        ),
+        (&["--substeps", "0"][..], "--substeps"),
+        (&["--format", "usd"][..], "no `sim`"),
+        (&["extra.scene"][..], "unexpected argument 'extra.scene'"),
+    ] {
+        let mut argv = vec![
+            "wedge",
+            "quick.scene",
+            "--set",
+            "Fluid[honey]/@Viscosity=0.2",
+            "--out",
+            "w",
+            "--slurm",
+            "--",
+        ];
+        argv.extend_from_slice(args);
+        let o = softsub(&dir, &argv);
+        assert!(!o.status.success(), "{args:?}");
+        let msg = text(&o);
+        assert!(
+            msg.contains("the run arguments after `--`") && msg.contains(says),
+            "{args:?}: {msg}"
+        );
+        assert!(!dir.join("w").exists(), "{args:?}");
+    }
+    let o = softsub(
+        &dir,
+        &[
+            "wedge",
+            "quick.scene",
+            "--set",
+            "Fluid[honey]/@Viscosity=0.2",
+            "--out",
+            "w",
+            "--",
+            "--backend",
+            "cpu",
+            "-q",
+            "--format",
+            "sim,usd",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+}
+
 /// misc-messages: a fluid whose Name holds `=` (or `@`) is reached by its name.
 #[test]
 fn a_name_with_equals_is_a_path_step() {
