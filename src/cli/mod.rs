@@ -91,7 +91,8 @@ pub struct WedgeArgs {
     /// combination is one variant).
     #[arg(long = "set", required = true)]
     pub sets: Vec<String>,
-    /// Output folder: scenes/, runs/, manifest.json, slurm/.
+    /// Output folder: scenes/, runs/, renders/, manifest.json, slurm/ (new, empty, or
+    /// one this same wedge wrote: another is refused).
     #[arg(long)]
     pub out: PathBuf,
     /// Frames every variant runs, a count from frame 0 (default: the largest `Frames`
