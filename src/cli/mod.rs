@@ -94,7 +94,8 @@ pub struct WedgeArgs {
     /// combination is one variant).
     #[arg(long = "set", required = true)]
     pub sets: Vec<String>,
-    /// Output folder: scenes/, runs/, manifest.json, slurm/.
+    /// Output folder: scenes/, runs/, renders/, manifest.json, slurm/ (new, empty, or
+    /// one this same wedge wrote: another is refused).
     #[arg(long)]
     pub out: PathBuf,
     /// Frames every variant runs, a count from frame 0 (default: the largest `Frames`
@@ -113,9 +114,13 @@ pub struct WedgeArgs {
     /// Slurm time limit per task (e.g. 2:00:00).
     #[arg(long)]
     pub time: Option<String>,
-    /// Frames per task of the frame-parallel steps (render, surface, export).
+    /// Frames per task of the frame-parallel steps (render, surface).
     #[arg(long, default_value_t = 50, value_parser = positive_count)]
     pub frames_per_task: u32,
+    /// What the export step writes (one task per variant): a comma list of `usd`,
+    /// `ply`, `vtk`, `surface`.
+    #[arg(long, default_value = "usd")]
+    pub export_format: OutputFormats,
     /// Extra `softsub run` arguments for every variant, after `--` (e.g. `-- --backend cpu`).
     #[arg(last = true)]
     pub run_args: Vec<String>,
@@ -324,8 +329,62 @@ fn export_run(
     Ok(())
 }
 
-/// The frame-parallel subcommands `wedge` can schedule, those this binary has.
+/// The subcommands `wedge` can schedule after the simulations, in the order they are
+/// submitted (those this binary has).
 pub const FRAME_STEPS: [&str; 3] = ["render", "surface", "export"];
+
+/// The first line of a clap error, without its `error: `.
+fn clap_message(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let line = text.lines().next().unwrap_or("");
+    line.strip_prefix("error: ")
+        .unwrap_or(line)
+        .trim()
+        .to_string()
+}
+
+/// Parses `wedge`'s run arguments (after `--`) as `softsub run` does, with the same
+/// clap definition, so a bad one fails the wedge instead of every simulation task; and
+/// refuses those the wedge gives each run itself (the scene, `--out`, `--frames`,
+/// `--resume`) or that would leave the steps after the simulations nothing to read.
+fn check_run_args(run_args: &[String], has_steps: bool) -> anyhow::Result<()> {
+    let shown = run_args.join(" ");
+    let bad = |why: String| anyhow::anyhow!("the run arguments after `--` (`{shown}`): {why}");
+    let argv = ["softsub", "run", "variant.scene"]
+        .into_iter()
+        .map(String::from)
+        .chain(run_args.iter().cloned());
+    let cli = Cli::try_parse_from(argv).map_err(|e| bad(clap_message(&e)))?;
+    let Command::Run(r) = cli.command else {
+        return Err(bad("not `softsub run` arguments".into()));
+    };
+    let own = [
+        (
+            r.frames.is_some(),
+            "--frames (give it to wedge itself: `wedge --frames N`)",
+        ),
+        (
+            r.out.is_some(),
+            "--out (each variant's run folder is DIR/runs/<name>)",
+        ),
+        (r.resume, "--resume (every simulation already resumes)"),
+        (
+            r.overwrite,
+            "--overwrite (every simulation resumes: it cannot also overwrite)",
+        ),
+        (r.no_record, "--no-record (the wedge records every variant)"),
+    ];
+    if let Some((_, what)) = own.iter().find(|(given, _)| *given) {
+        return Err(bad(format!("the wedge sets {what}")));
+    }
+    if has_steps && !r.format.sim {
+        return Err(bad(format!(
+            "--format {} has no `sim`: the render, surface and export steps read the .sim frames",
+            r.format
+        )));
+    }
+    Ok(())
+}
 
 fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
     use crate::farm::manifest::{FrameStep, WedgeJobs};
@@ -336,16 +395,31 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
         .iter()
         .map(|s| s.parse())
         .collect::<Result<Vec<_>, _>>()?;
+    let have: Vec<String> = Cli::command()
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .collect();
+    let steps: Vec<FrameStep> = FRAME_STEPS
+        .iter()
+        .filter(|n| have.iter().any(|h| h == *n))
+        .filter_map(|n| FrameStep::of_subcommand(n, args.export_format))
+        .collect();
+    check_run_args(&args.run_args, !steps.is_empty())?;
+    for (given, f) in [
+        (args.export_format.sim, "sim"),
+        (args.export_format.pdc, "pdc"),
+    ] {
+        if given {
+            anyhow::bail!(
+                "--export-format {}: export writes usd, ply, vtk and surface; `{f}` is what the simulations write",
+                args.export_format
+            );
+        }
+    }
     let w = Wedge::build(&args.scene, sets)?;
     let frames = args
         .frames
         .unwrap_or_else(|| w.variants.iter().map(|v| v.frames).max().unwrap_or(0));
-    let steps = Cli::command()
-        .get_subcommands()
-        .map(|c| c.get_name().to_string())
-        .filter(|n| FRAME_STEPS.contains(&n.as_str()))
-        .map(|name| FrameStep { name })
-        .collect();
     let jobs = WedgeJobs {
         exe: std::env::current_exe().context("locating the softsub executable")?,
         run_args: args.run_args,
@@ -360,17 +434,22 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
     };
     let written = crate::farm::manifest::write_wedge(&w, &args.out, &jobs)?;
     println!(
-        "{} variants of {} ({} frames each); manifest {}",
+        "{} variants of {} ({} frames each); manifest {}{}",
         written.jobs.len(),
         args.scene.display(),
         frames,
-        written.manifest.display()
+        written.manifest.display(),
+        if written.again {
+            " (this wedge's folder already: written again, the runs resume)"
+        } else {
+            ""
+        }
     );
     if jobs.steps.is_empty() {
         println!("  frame steps: none (this softsub has no render, surface or export)");
     } else {
-        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name.as_str()).collect();
-        println!("  frame steps after the simulations: {}", names.join(", "));
+        let names: Vec<&str> = jobs.steps.iter().map(|s| s.name()).collect();
+        println!("  steps after the simulations: {}", names.join(", "));
     }
     if let Some(s) = &written.submit {
         println!("  submit with: {}", s.display());
