@@ -7,5 +7,7 @@ mod export;
 mod limits;
 #[path = "hostile/resume.rs"]
 mod resume;
+#[path = "hostile/shared.rs"]
+mod shared;
 #[path = "hostile/wedge.rs"]
 mod wedge;

@@ -2,40 +2,9 @@
 //! and `surface` share (`softsub::recorded`): damaged, truncated, misnumbered or
 //! non-regular frame files, missing caches, an edited scene, a folder of several scenes.
 
+use super::shared::{TINY, softsub};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::time::{Duration, Instant};
-
-/// The reproducers' scene: 8 particles, 5 frames at 24 fps (ticks of 250).
-const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
-<Scene Name="tiny" FramesPerSecond="24" Frames="5" Substeps="4">
-  <Environment Width="10" Height="10" Depth="10"/>
-  <Fluid Name="goo" ParticleSize="1">
-    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
-  </Fluid>
-</Scene>
-"#;
-
-/// Runs `softsub ARGS` in `dir`, killed (and the test failed) after 120 s: a reader that
-/// blocks on a FIFO must not hang the suite.
-fn softsub(dir: &Path, args: &[&str]) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .args(args)
-        .current_dir(dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("start softsub");
-    let start = Instant::now();
-    while child.try_wait().expect("wait").is_none() {
-        if start.elapsed() > Duration::from_secs(120) {
-            let _ = child.kill();
-            panic!("softsub {args:?} did not finish in 120 s");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().expect("output")
-}
+use std::process::Output;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

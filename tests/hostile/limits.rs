@@ -2,56 +2,9 @@
 //! memory limits (`RLIMIT_AS`), contact sheets and windows too large, `check` against
 //! `run`, and the small messages of `misc-messages/`.
 
+use super::shared::{TINY, softsub, softsub_within, text};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
-<Scene Name="tiny" FramesPerSecond="24" Frames="5" Substeps="4">
-  <Environment Width="10" Height="10" Depth="10"/>
-  <Fluid Name="goo" ParticleSize="1">
-    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
-  </Fluid>
-</Scene>
-"#;
-
-fn softsub(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .current_dir(dir)
-        .args(args)
-        .env_remove("WAYLAND_DISPLAY")
-        .output()
-        .expect("run softsub")
-}
-
-/// [`softsub`], killed after `secs` seconds (a refusal is immediate; without it the
-/// command would draw for hours).
-fn softsub_within(dir: &Path, args: &[&str], secs: u64) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .current_dir(dir)
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("run softsub");
-    let start = std::time::Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed().as_secs() > secs {
-            child.kill().unwrap();
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    child.wait_with_output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "rc {:?}\nstdout: {}\nstderr: {}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 fn ok(o: Output) -> Output {
     assert!(o.status.success(), "{}", text(&o));

@@ -7,20 +7,12 @@
 //! `SOFTSUB_TEST_KILL_AT=<point>:<n>[:TERM]` (`softsub::output::test_hook`), never by a
 //! kill after a delay.
 
+use super::shared::TINY;
 use softsub::checkpoint::RunState;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
-<Scene Name="tiny" FramesPerSecond="24" Frames="5" Substeps="4">
-  <Environment Width="10" Height="10" Depth="10"/>
-  <Fluid Name="goo" ParticleSize="1">
-    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
-  </Fluid>
-</Scene>
-"#;
 
 fn softsub() -> Command {
     Command::new(env!("CARGO_BIN_EXE_softsub"))

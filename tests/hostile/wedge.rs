@@ -1,34 +1,15 @@
 //! Hostile inputs to the wedge path (and the folder lock `export` takes, which the
 //! wedge's export step relies on).
 
+use super::shared::{softsub, text};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 const QUICK: &str = include_str!("../../scenes/quick.scene");
 
-const TINY: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
-<Scene Name="tiny" FramesPerSecond="24" Frames="3" Substeps="4">
-  <Environment Width="10" Height="10" Depth="10"/>
-  <Fluid Name="goo" ParticleSize="1">
-    <Box Min="-1 1 -1" Max="0 2 0" Spacing="1"/>
-  </Fluid>
-</Scene>
-"#;
-
-fn softsub(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+/// The reproducers' scene at 3 frames.
+fn tiny() -> String {
+    super::shared::TINY.replace(r#"Frames="5""#, r#"Frames="3""#)
 }
 
 fn scratch(scene: &str) -> (tempfile::TempDir, PathBuf) {
@@ -181,7 +162,7 @@ fn every_generated_step_runs_and_writes_its_variants_own_files() {
 #[test]
 fn export_refuses_a_folder_a_run_holds() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("tiny.scene"), TINY).unwrap();
+    std::fs::write(dir.path().join("tiny.scene"), &tiny()).unwrap();
     let o = softsub(
         dir.path(),
         &["run", "tiny.scene", "--backend", "cpu", "-q", "--out", "o"],
