@@ -1,6 +1,8 @@
 //! Hostile inputs: one test (or more) per reproducer under `shared/rel/`, grouped by the
 //! path it attacks. Each runs the real `softsub` binary on a scratch folder.
 
+#[path = "common/mod.rs"]
+mod common;
 #[path = "hostile/export.rs"]
 mod export;
 #[path = "hostile/limits.rs"]

@@ -3,6 +3,8 @@
 //! say how to resume; `--resume` ends byte-identical to an uninterrupted run (dynamic
 //! bodies included); one run per folder; stale temporaries and frames removed.
 
+mod common;
+
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::cli::runfolder::{self, Existing};
@@ -302,18 +304,10 @@ fn check_with_backend_gpu_fails_without_an_adapter() {
     );
 }
 
-/// Whether a GPU adapter is usable (skips with a message, fails under CI).
+/// Whether a GPU adapter is usable (skips with a message, fails under CI). Not from
+/// `softsub info`'s output: it prints the CPU's SIMD levels on any machine.
 fn have_gpu() -> bool {
-    let o = softsub().arg("info").output().unwrap();
-    let ok = o.status.success() && !text(&o.stdout).trim().is_empty();
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but no GPU adapter is usable"
-        );
-        eprintln!("skipping: no GPU adapter ({})", text(&o.stderr));
-    }
-    ok
+    common::gpu_or_skip("a GPU test of long runs").is_some()
 }
 
 #[test]

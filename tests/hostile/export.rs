@@ -349,13 +349,10 @@ fn the_scene_flag_picks_the_frames_of_a_folder_of_several_scenes() {
     );
     let e = stderr(&o);
     assert!(!e.contains("several scenes"), "{e}");
-    if o.status.success() {
+    if super::common::gpu_or_skip("the render half of --scene").is_some() {
+        assert!(o.status.success(), "render with --scene failed: {e}");
         assert!(dir.path().join("r/other.0003.png").is_file());
         absent(&dir.path().join("r/tiny.0004.png"));
-    } else if std::env::var_os("CI").is_some() {
-        panic!("render with --scene failed: {e}");
-    } else {
-        eprintln!("skipping the render half (no GPU adapter?): {e}");
     }
 }
 

@@ -2,6 +2,7 @@
 //! memory limits (`RLIMIT_AS`), contact sheets and windows too large, `check` against
 //! `run`, and the small messages of `misc-messages/`.
 
+use super::common::skip_unless_ci;
 use super::shared::{TINY, softsub, softsub_within, text};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -33,13 +34,6 @@ fn scratch(record: bool) -> tempfile::TempDir {
         ));
     }
     dir
-}
-
-fn skip_unless_ci(what: &str, why: &str) {
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set, so {what} must not be skipped: {why}");
-    }
-    eprintln!("skipping {what}: {why}");
 }
 
 fn has(tool: &str) -> bool {

@@ -313,17 +313,9 @@ fn an_edited_input_mesh_refuses_the_resume_naming_it() {
     );
 }
 
+/// Whether a GPU adapter is usable (skips with a message, fails under CI).
 fn have_gpu() -> bool {
-    let o = softsub().arg("info").output().unwrap();
-    let ok = o.status.success() && !text(&o.stdout).trim().is_empty();
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI is set but no GPU adapter is usable"
-        );
-        eprintln!("skipping: no GPU adapter ({})", text(&o.stderr));
-    }
-    ok
+    super::common::gpu_or_skip("the GPU interrupt test").is_some()
 }
 
 /// gpu-interrupt-resume-command-fails: an interrupted GPU run does not print a resume

@@ -162,7 +162,7 @@ fn every_generated_step_runs_and_writes_its_variants_own_files() {
 #[test]
 fn export_refuses_a_folder_a_run_holds() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("tiny.scene"), &tiny()).unwrap();
+    std::fs::write(dir.path().join("tiny.scene"), tiny()).unwrap();
     let o = softsub(
         dir.path(),
         &["run", "tiny.scene", "--backend", "cpu", "-q", "--out", "o"],
