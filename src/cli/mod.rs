@@ -604,6 +604,7 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
             args.out.clone(),
             args.format,
         )?;
+        layout.check_ticks(frames)?;
         let layout = match surface_job {
             Some(job) => layout.with_surface(job),
             None => layout,
@@ -896,7 +897,8 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         world.scene.frames_per_second,
         None,
         OutputFormats::default(),
-    )?;
+    )?
+    .check_ticks(world.scene.frames)?;
     refuse_before_run(&world, &args.sim, args.format, false)?;
     if args.sim.backend == crate::backend::solver::Backend::Gpu {
         create_solver(world.clone(), options(&args.sim))

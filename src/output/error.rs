@@ -61,6 +61,19 @@ pub enum OutputError {
     /// The frame rate is not in `(0, 6000]` frames per second.
     #[error("FramesPerSecond must be in (0, 6000] for output, got {0}")]
     InvalidFrameRate(f64),
+    /// A frame's Maya tick is beyond what an `f64` counts exactly (2^53), so `.pdc` names
+    /// of different frames could be the same.
+    #[error(
+        "frame {frame} at FramesPerSecond {fps} is Maya tick {tick:.0}, beyond 2^53 where ticks stop being exact and two frames' .pdc files could share a name; raise FramesPerSecond or simulate fewer frames"
+    )]
+    TickBeyondExact {
+        /// The last frame.
+        frame: u32,
+        /// The frame rate (1/s).
+        fps: f64,
+        /// Its tick, as computed.
+        tick: f64,
+    },
     /// The writer thread could not be started.
     #[error("cannot start the output writer thread: {0}")]
     Spawn(#[source] io::Error),
@@ -122,6 +135,11 @@ impl OutputError {
                 source: dup(source),
             },
             OutputError::InvalidFrameRate(f) => OutputError::InvalidFrameRate(*f),
+            OutputError::TickBeyondExact { frame, fps, tick } => OutputError::TickBeyondExact {
+                frame: *frame,
+                fps: *fps,
+                tick: *tick,
+            },
             OutputError::Spawn(e) => OutputError::Spawn(dup(e)),
             OutputError::WriterPanicked => OutputError::WriterPanicked,
             OutputError::Surface(m) => OutputError::Surface(m.clone()),

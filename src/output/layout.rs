@@ -31,6 +31,9 @@ use super::stage_info::StageInfo;
 /// Maya's time unit: ticks per second.
 pub const TICKS_PER_SECOND: f64 = 6000.0;
 
+/// 2^53: below it an `f64` holds every integer, so every frame's tick is its own.
+pub const MAX_EXACT_TICK: f64 = 9_007_199_254_740_992.0;
+
 /// Which file kinds to write. Default: both.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OutputFormats {
@@ -307,6 +310,22 @@ impl OutputLayout {
         // frame ≤ u32::MAX and fps ≥ 1/…: the product is far inside f64's exact range
         // for any realistic run; `as` saturates rather than wrapping otherwise.
         (f64::from(frame) * TICKS_PER_SECOND / self.frames_per_second).round() as u64
+    }
+
+    /// Checks that every frame up to `last_frame` has its own exact tick (a `.pdc` name
+    /// of its own): the tick stays below 2^53, where `f64` counts every integer.
+    ///
+    /// Errors: [`OutputError::TickBeyondExact`] (only when `.pdc` files are written).
+    pub fn check_ticks(&self, last_frame: u32) -> Result<(), OutputError> {
+        let tick = f64::from(last_frame) * TICKS_PER_SECOND / self.frames_per_second;
+        if self.formats.pdc && tick >= MAX_EXACT_TICK {
+            return Err(OutputError::TickBeyondExact {
+                frame: last_frame,
+                fps: self.frames_per_second,
+                tick,
+            });
+        }
+        Ok(())
     }
 
     /// `<sim dir>/pdc/<fluid_name>.<tick>.pdc`. The name is not checked here; the

@@ -561,3 +561,40 @@ fn an_obj_vertex_beyond_f32_is_refused_with_file_line_and_value() {
     let o = softsub(d, &["voxelize", "inf.obj", "--spacing", "0.5"]);
     refused(&o, &["inf.obj", "line 8", "`inf`", "not finite"]);
 }
+
+/// Issue 24, item 6: every tick is checked. Frame 2000 at 1e-9 frames per second is
+/// tick 1.2e16, past 2^53, where neighbouring frames' ticks (their `.pdc` names) would
+/// round to one number: `check` and `run` refuse before anything is written, and a run
+/// without `.pdc` files is not refused for it.
+#[test]
+fn a_pdc_tick_beyond_exact_integers_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = TINY.replace(
+        r#"FramesPerSecond="24" Frames="5""#,
+        r#"FramesPerSecond="1e-9" Frames="2000""#,
+    );
+    std::fs::write(dir.path().join("tiny.scene"), scene).unwrap();
+    for args in [
+        &["check", "tiny.scene"][..],
+        &["run", "tiny.scene", "--backend", "cpu"][..],
+    ] {
+        let o = softsub(dir.path(), args);
+        refused(&o, &["frame 2000", "2^53", "FramesPerSecond"]);
+    }
+    assert!(!dir.path().join("tinySim").exists(), "a refused run wrote");
+    let o = softsub(
+        dir.path(),
+        &[
+            "run",
+            "tiny.scene",
+            "--backend",
+            "cpu",
+            "--format",
+            "sim",
+            "--frames",
+            "1",
+            "-q",
+        ],
+    );
+    assert!(!text(&o).contains("2^53"), "{}", text(&o));
+}
