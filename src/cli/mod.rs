@@ -387,7 +387,8 @@ fn check_run_args(run_args: &[String], has_steps: bool) -> anyhow::Result<()> {
 }
 
 fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
-    use crate::farm::manifest::{FrameStep, WedgeJobs};
+    use crate::farm::manifest::WedgeJobs;
+    use crate::farm::steps::FrameStep;
     use crate::farm::{slurm::SlurmOptions, wedge::Wedge};
     use clap::CommandFactory;
     let sets = args

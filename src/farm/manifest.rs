@@ -1,14 +1,14 @@
 //! The manifest of a wedge: [`write_wedge`] writes the variant scenes and
 //! `manifest.json` (and, with Slurm, calls [`super::slurm::write_scripts`]); [`WedgeJobs`]
-//! says what the jobs run, [`FrameStep`] what each step after the simulations runs.
+//! says what the jobs run (each step after the simulations a [`FrameStep`]).
 //!
 //! `--out` must be new, empty, or a folder this same wedge wrote (its `manifest.json`
 //! has the same scene, sets, frames and jobs: then the scenes, manifest and scripts are
 //! written again and the runs resume); any other folder is refused before anything is written, so two
 //! wedges never mix in one folder.
-use super::slurm::{self, Job, write_file};
+use super::slurm::{self, write_file};
+use super::steps::{FrameStep, Job};
 use super::wedge::{Wedge, WedgeError};
-use crate::output::OutputFormats;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -20,92 +20,6 @@ const SAME_WEDGE: [&str; 4] = ["scene", "sets", "frames", "jobs"];
 
 /// The largest `manifest.json` read back when `--out` already holds one.
 const MAX_MANIFEST_BYTES: u64 = 256 << 20;
-
-/// A step that runs after the simulations on each variant's recorded frames, reading
-/// the variant's own scene (`--scene`, since the scenes live in `scenes/`, not beside
-/// the run folder) and writing into the variant's own folders.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrameStep {
-    /// `softsub render RUN --scene SCENE --frames A..B --out DIR/renders/<name>`: one
-    /// task per frame range.
-    Render,
-    /// `softsub surface RUN --scene SCENE --frames A..B`: one task per frame range, the
-    /// meshes in `RUN/surface/`.
-    Surface,
-    /// `softsub export RUN --scene SCENE --format F`: one task per variant, all its
-    /// frames. Export takes the run folder's lock, and the USD stage and the `.pvd` list
-    /// the whole run, so one export a run folder (never several ranges at once).
-    Export(OutputFormats),
-}
-
-/// One word of a step's command: literal, or a part that differs by task.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum StepArg {
-    Lit(String),
-    /// The variant's run folder.
-    Run,
-    /// The variant's scene.
-    Scene,
-    /// The variant's render folder.
-    RenderOut,
-    /// The task's frame range `A..B`.
-    Frames,
-}
-
-impl FrameStep {
-    /// The subcommand.
-    pub fn name(&self) -> &'static str {
-        match self {
-            FrameStep::Render => "render",
-            FrameStep::Surface => "surface",
-            FrameStep::Export(_) => "export",
-        }
-    }
-
-    /// The step for subcommand `name`, if it is one (export writes `export_formats`).
-    pub fn of_subcommand(name: &str, export_formats: OutputFormats) -> Option<FrameStep> {
-        match name {
-            "render" => Some(FrameStep::Render),
-            "surface" => Some(FrameStep::Surface),
-            "export" => Some(FrameStep::Export(export_formats)),
-            _ => None,
-        }
-    }
-
-    /// Whether the step has one task per frame range (else one per variant).
-    pub fn by_range(&self) -> bool {
-        !matches!(self, FrameStep::Export(_))
-    }
-
-    /// The command after the executable.
-    pub fn args(&self) -> Vec<StepArg> {
-        use StepArg::*;
-        let lit = |s: &str| Lit(s.to_string());
-        let mut a = vec![lit(self.name()), Run, lit("--scene"), Scene];
-        match self {
-            FrameStep::Render => a.extend([lit("--frames"), Frames, lit("--out"), RenderOut]),
-            FrameStep::Surface => a.extend([lit("--frames"), Frames]),
-            FrameStep::Export(f) => a.extend([lit("--format"), Lit(f.to_string())]),
-        }
-        a
-    }
-
-    /// The command of `job`'s task for `frames` (`None` for a step by variant).
-    pub fn command(&self, exe: &str, job: &Job, frames: Option<(u32, u32)>) -> Vec<String> {
-        let path = |p: &Path| p.to_string_lossy().into_owned();
-        let mut cmd = vec![exe.to_string()];
-        for a in self.args() {
-            cmd.push(match a {
-                StepArg::Lit(s) => s,
-                StepArg::Run => path(&job.out),
-                StepArg::Scene => path(&job.scene),
-                StepArg::RenderOut => path(&job.render),
-                StepArg::Frames => frames.map_or_else(String::new, |(a, b)| format!("{a}..{b}")),
-            });
-        }
-        cmd
-    }
-}
 
 /// How to write the jobs.
 #[derive(Debug, Clone)]

@@ -2,7 +2,8 @@
 //!
 //! Entry points: [`wedge::Wedge::build`] (every combination of `--set` values),
 //! [`manifest::write_wedge`] (the variant scenes, `manifest.json` and, with Slurm, the job
-//! scripts of [`slurm`]).
+//! scripts of [`slurm`]); [`steps`] holds what both share (the jobs and their frame
+//! steps).
 //!
 //! Layout of `--out DIR`:
 //!
@@ -16,9 +17,10 @@
 //!
 //! Each simulation's command carries `--resume`, so a job that is preempted, cancelled
 //! and requeued, or rerun by hand continues from its last complete frame. The steps
-//! after the simulations ([`manifest::FrameStep`]) give each variant's scene with
+//! after the simulations ([`steps::FrameStep`]) give each variant's scene with
 //! `--scene`. `DIR` must be new, empty, or this same wedge's (see [`manifest`]).
 
 pub mod manifest;
 pub mod slurm;
+pub mod steps;
 pub mod wedge;

@@ -1,6 +1,6 @@
 //! Slurm job scripts for a wedge: a job array of the simulations, then, for each
 //! step after them that the binary has (`render`, `surface`, `export`,
-//! [`super::manifest::FrameStep`]), a dependent job array: split by frame range
+//! [`super::steps::FrameStep`]), a dependent job array: split by frame range
 //! (render, surface), or one task per variant (export, which takes the run folder's
 //! lock and writes the whole run's USD stage and `.pvd`).
 //!
@@ -18,24 +18,10 @@
 //!   writes surfaces also after the surface step, so the two never write the same
 //!   meshes at once), and prints the job ids.
 
-use super::manifest::{FrameStep, StepArg};
+use super::steps::{FrameStep, Job, StepArg};
 use super::wedge::WedgeError;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// One job of the manifest.
-#[derive(Debug, Clone)]
-pub struct Job {
-    pub index: usize,
-    pub name: String,
-    pub values: Vec<(String, String)>,
-    pub scene: PathBuf,
-    /// Its run folder.
-    pub out: PathBuf,
-    /// The folder its render step writes.
-    pub render: PathBuf,
-    pub command: Vec<String>,
-}
 
 /// Writes a file atomically (temporary name in the same folder, then rename).
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WedgeError> {

@@ -7,8 +7,10 @@
 //! Call them only while holding the folder's [`super::lock::OutputLock`], so no live
 //! run's files are touched.
 //!
-//! The files this knows are the `.sim` and `.pdc` frames ([`super::layout`]); other
-//! formats overwrite their own files when frames are rewritten.
+//! The files this knows are every format's per-frame files ([`FrameKind`]): `.sim`,
+//! `pdc/*.pdc`, `ply/*.ply`, `vtk/*.vtp`, `surface/*.obj` and the USD clips
+//! `usd/<Scene>.<frame>.usda`. The files a run rewrites from the frames on disk (the USD
+//! stage, its topology and manifest layers, the `.pvd`) are not frames.
 
 use super::layout::OutputLayout;
 use std::path::{Path, PathBuf};
@@ -44,24 +46,41 @@ pub fn remove_stale_temporaries(dirs: &[impl AsRef<Path>]) -> std::io::Result<us
     Ok(removed)
 }
 
+/// Which format a frame file is, and so what its name's owner and number are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameKind {
+    /// `<Scene>.<frame>.sim`.
+    Sim,
+    /// `pdc/<Fluid>.<tick>.pdc`: the number is Maya's tick.
+    Pdc,
+    /// `ply/<Fluid>.<frame>.ply`, `vtk/<Fluid>.<frame>.vtp`, `surface/<Fluid>.<frame>.obj`.
+    PerFluid,
+    /// `usd/<Scene>.<frame>.usda`, a frame's clip layer.
+    UsdClip,
+}
+
 /// One frame file found in an output folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FrameFile {
     pub path: PathBuf,
-    /// The scene (for `.sim`) or fluid (for `.pdc`) its name starts with.
+    /// The scene (`.sim`, USD clip) or fluid (the others) its name starts with.
     pub owner: String,
-    /// `.sim`: the frame number; `.pdc`: the tick.
+    /// The frame number; for a `.pdc`, the tick.
     pub number: u64,
-    pub is_sim: bool,
+    pub kind: FrameKind,
 }
 
-/// Every `<name>.<digits>.sim` in the sim folder and `<name>.<digits>.pdc` in its `pdc/`,
+/// Every `<name>.<digits>.<ext>` frame file of every format's folder ([`FrameKind`]),
 /// whatever scene wrote them.
 pub fn frame_files(layout: &OutputLayout) -> std::io::Result<Vec<FrameFile>> {
     let mut out = Vec::new();
-    for (dir, ext, is_sim) in [
-        (layout.sim_dir().to_path_buf(), ".sim", true),
-        (layout.pdc_dir(), ".pdc", false),
+    for (dir, ext, kind) in [
+        (layout.sim_dir().to_path_buf(), ".sim", FrameKind::Sim),
+        (layout.pdc_dir(), ".pdc", FrameKind::Pdc),
+        (layout.ply_dir(), ".ply", FrameKind::PerFluid),
+        (layout.vtk_dir(), ".vtp", FrameKind::PerFluid),
+        (layout.surface_dir(), ".obj", FrameKind::PerFluid),
+        (layout.usd_dir(), ".usda", FrameKind::UsdClip),
     ] {
         let entries = match std::fs::read_dir(&dir) {
             Ok(e) => e,
@@ -89,7 +108,7 @@ pub fn frame_files(layout: &OutputLayout) -> std::io::Result<Vec<FrameFile>> {
                     path: entry.path(),
                     owner: owner.to_string(),
                     number,
-                    is_sim,
+                    kind,
                 });
             }
         }
@@ -98,8 +117,8 @@ pub fn frame_files(layout: &OutputLayout) -> std::io::Result<Vec<FrameFile>> {
     Ok(out)
 }
 
-/// Removes the frame files of this run's scene (its `.sim` files, the `.pdc` files of
-/// `fluids`) after frame `keep_through` (`None`: all of them); with `everything`, every
+/// Removes the frame files of this run's scene (its `.sim` files and USD clips, the
+/// `.pdc`, `.ply`, `.vtp` and surface `.obj` files of `fluids`) after frame `keep_through` (`None`: all of them); with `everything`, every
 /// frame file in the folder whoever wrote it. Returns how many were removed.
 pub fn remove_frames(
     layout: &OutputLayout,
@@ -109,15 +128,14 @@ pub fn remove_frames(
 ) -> std::io::Result<usize> {
     let mut removed = 0;
     for f in frame_files(layout)? {
-        let ours = if f.is_sim {
-            f.owner == layout.scene_name()
-        } else {
-            fluids.contains(&f.owner)
+        let ours = match f.kind {
+            FrameKind::Sim | FrameKind::UsdClip => f.owner == layout.scene_name(),
+            FrameKind::Pdc | FrameKind::PerFluid => fluids.contains(&f.owner),
         };
         let later = match keep_through {
             None => true,
-            Some(last) if f.is_sim => f.number > u64::from(last),
-            Some(last) => f.number > layout.tick(last),
+            Some(last) if f.kind == FrameKind::Pdc => f.number > layout.tick(last),
+            Some(last) => f.number > u64::from(last),
         };
         if (ours && later) || everything {
             std::fs::remove_file(&f.path)?;

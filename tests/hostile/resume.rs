@@ -475,3 +475,49 @@ fn a_frame_too_long_for_any_substep_count_blames_the_frame_rate() {
         "{said}"
     );
 }
+
+/// A shorter rerun of the same scene and settings leaves none of the longer run's later
+/// frames behind, in any format: `.sim` and `.pdc` as before, and the PLY, VTP,
+/// surface OBJ and USD clip files too (which used to stay, so the folder mixed runs).
+#[test]
+fn a_shorter_rerun_removes_every_formats_later_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "tiny.scene", TINY);
+    let out = dir.path().join("o");
+    let formats = ["--format", "sim,pdc,ply,vtk,usd,surface"];
+    let long = run(&scene, &out, &[&["--frames", "5"][..], &formats].concat());
+    assert!(long.status.success(), "{}", text(&long.stderr));
+    for later in [
+        "ply/goo.0005.ply",
+        "vtk/goo.0005.vtp",
+        "surface/goo.0005.obj",
+        "usd/tiny.0005.usda",
+    ] {
+        assert!(
+            out.join(later).is_file(),
+            "the 5-frame run wrote no {later}"
+        );
+    }
+    let short = run(&scene, &out, &[&["--frames", "2"][..], &formats].concat());
+    assert!(short.status.success(), "{}", text(&short.stderr));
+    let left: Vec<String> = tree(&out)
+        .into_keys()
+        .filter(|name| {
+            ["0003", "0004", "0005", ".750.", ".1000.", ".1250."]
+                .iter()
+                .any(|n| name.contains(n))
+        })
+        .collect();
+    assert!(
+        left.is_empty(),
+        "the 2-frame rerun left the 5-frame run's later frames: {left:?}"
+    );
+    for kept in [
+        "ply/goo.0002.ply",
+        "vtk/goo.0002.vtp",
+        "surface/goo.0002.obj",
+        "usd/tiny.0002.usda",
+    ] {
+        assert!(out.join(kept).is_file(), "the 2-frame rerun has no {kept}");
+    }
+}
