@@ -7,13 +7,10 @@
 //! written again and the runs resume); any other folder is refused before anything is written, so two
 //! wedges never mix in one folder.
 use super::slurm::{self, write_file};
-use super::steps::{FrameStep, Job};
+use super::steps::{FrameStep, Job, MAX_TASKS};
 use super::wedge::{Wedge, WedgeError};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-
-/// The most tasks one step's job array may have (variants × frame ranges).
-pub const MAX_TASKS: u64 = 100_000;
 
 /// The manifest entries two wedges share when they are the same wedge.
 const SAME_WEDGE: [&str; 4] = ["scene", "sets", "frames", "jobs"];

@@ -7,6 +7,9 @@
 use crate::output::OutputFormats;
 use std::path::{Path, PathBuf};
 
+/// The most tasks one step's job array may have (variants × frame ranges).
+pub const MAX_TASKS: u64 = 100_000;
+
 /// One job of the manifest.
 #[derive(Debug, Clone)]
 pub struct Job {

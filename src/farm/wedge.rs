@@ -47,7 +47,7 @@ pub enum WedgeError {
     TooMany { lists: String, count: String },
     #[error(
         "{step}: {variants} variants × {ranges} tasks each (frames 0..={frames}, --frames-per-task {per_task}) is more than the {max} tasks a step may have; raise --frames-per-task",
-        max = super::manifest::MAX_TASKS
+        max = super::steps::MAX_TASKS
     )]
     TooManyTasks {
         step: &'static str,
