@@ -163,6 +163,16 @@ where
     }
 }
 
+/// A comma list of counts, each at least 1 ([`positive_count`]'s rule for every item).
+fn positive_counts(s: &str) -> Result<List<u32>, String> {
+    let list: List<String> = s.parse()?;
+    list.0
+        .iter()
+        .map(|item| positive_count(item).map_err(|e| format!("`{item}` in `{s}`: {e}")))
+        .collect::<Result<Vec<u32>, String>>()
+        .map(List)
+}
+
 #[derive(Debug, Args)]
 pub struct TradeoffArgs {
     /// The `.scene` file.
@@ -173,8 +183,8 @@ pub struct TradeoffArgs {
     /// Frames of the short horizon of the RMS position error.
     #[arg(long, default_value_t = softsub_default_horizon())]
     pub horizon: u32,
-    /// Substep counts to measure.
-    #[arg(long, default_value = "1,2,4,8,16,32,64")]
+    /// Substep counts to measure (each at least 1).
+    #[arg(long, default_value = "1,2,4,8,16,32,64", value_parser = positive_counts)]
     pub substeps: List<u32>,
     /// Force table sizes, or `analytic`.
     #[arg(long, default_value = "64,256,1024,4096,analytic")]
@@ -189,7 +199,7 @@ pub struct TradeoffArgs {
     #[arg(long, default_value = "cpu,gpu")]
     pub backends: List<Backend>,
     /// Substeps of the reference run (default: twice the largest of --substeps).
-    #[arg(long)]
+    #[arg(long, value_parser = positive_count)]
     pub reference_substeps: Option<u32>,
     /// Write every row as CSV here.
     #[arg(long)]

@@ -142,6 +142,9 @@ fn check_reused(out: &Path, manifest: &serde_json::Value) -> Result<(), WedgeErr
 /// [`MAX_TASKS`] tasks ([`WedgeError::TooManyTasks`]).
 pub fn write_wedge(wedge: &Wedge, out: &Path, jobs: &WedgeJobs) -> Result<Written, WedgeError> {
     check_task_counts(wedge.variants.len(), jobs)?;
+    if let Some(opts) = &jobs.slurm {
+        slurm::check_options(out, opts)?;
+    }
     let existing = entries(out)?;
     if existing.is_none() {
         std::fs::create_dir_all(out).map_err(slurm::io(out))?;

@@ -58,7 +58,63 @@ pub struct SlurmOptions {
     pub time: Option<String>,
 }
 
+/// Checks what goes into the scripts' `#SBATCH` lines before anything is written: Slurm
+/// reads them as words up to the end of the line, unquoted, so a space, a quote or a
+/// newline in `--partition`, `--time` or the `--out` path (the logs' folder) would cut
+/// an option short or add a line of the user's own.
+///
+/// Errors: [`WedgeError::SlurmValue`] naming the value and the rule.
+pub fn check_options(out: &Path, opts: &SlurmOptions) -> Result<(), WedgeError> {
+    let word = |what, value: &str, ok: fn(char) -> bool, rule| {
+        if value.is_empty() || !value.chars().all(ok) {
+            return Err(WedgeError::SlurmValue {
+                what,
+                value: value.chars().take(200).collect(),
+                rule,
+            });
+        }
+        Ok(())
+    };
+    if let Some(p) = &opts.partition {
+        word(
+            "--partition",
+            p,
+            |c| c.is_ascii_alphanumeric() || "_.,-".contains(c),
+            "a Slurm partition name (letters, digits, `_ . , -`)",
+        )?;
+    }
+    if let Some(t) = &opts.time {
+        word(
+            "--time",
+            t,
+            |c| c.is_ascii_alphanumeric() || ":-".contains(c),
+            "a Slurm time limit such as `2:00:00` or `1-12:00:00`",
+        )?;
+    }
+    let out = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
+    word(
+        "--out",
+        &out.to_string_lossy(),
+        |c| !(c.is_whitespace() || c.is_control() || "'\"%\\".contains(c)),
+        "the #SBATCH --output line names a folder in it, so with --slurm the path may hold no space, quote, `%`, backslash or control character",
+    )
+}
+
+/// `name` as a Slurm job name: letters, digits and `- _ .` (anything else `_`).
+fn job_name(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 fn header(out: &mut String, name: &str, array: usize, logs: &Path, opts: &SlurmOptions) {
+    let name = job_name(name);
     let _ = writeln!(out, "#!/bin/bash");
     let _ = writeln!(out, "#SBATCH --job-name={name}");
     let _ = writeln!(out, "#SBATCH --array=0-{}", array.saturating_sub(1));
@@ -226,5 +282,31 @@ mod tests {
         assert_eq!(shell_quote("a b"), "'a b'");
         assert_eq!(shell_quote("it's"), "'it'\\''s'");
         assert_eq!(shell_quote(""), "''");
+    }
+
+    #[test]
+    fn sbatch_lines_take_only_plain_words() {
+        let opts = |partition: Option<&str>, time: Option<&str>| SlurmOptions {
+            partition: partition.map(String::from),
+            cpus: 1,
+            time: time.map(String::from),
+        };
+        assert!(
+            check_options(
+                Path::new("/tmp/w"),
+                &opts(Some("gpu-a100"), Some("1-12:00:00"))
+            )
+            .is_ok()
+        );
+        for (out, o) in [
+            ("/tmp/w", opts(Some("a\n#SBATCH --x"), None)),
+            ("/tmp/w", opts(None, Some("2:00 x"))),
+            ("/tmp/with space", opts(None, None)),
+            ("/tmp/50%", opts(None, None)),
+        ] {
+            let e = check_options(Path::new(out), &o).unwrap_err();
+            assert!(matches!(e, WedgeError::SlurmValue { .. }), "{e}");
+        }
+        assert_eq!(job_name("my scene\n#SBATCH"), "my_scene__SBATCH");
     }
 }

@@ -22,6 +22,12 @@ use std::str::FromStr;
 /// Errors of `softsub wedge`.
 #[derive(Debug, thiserror::Error)]
 pub enum WedgeError {
+    #[error("{what} `{value}`: {rule}")]
+    SlurmValue {
+        what: &'static str,
+        value: String,
+        rule: &'static str,
+    },
     #[error("--set `{spec}`: {why}")]
     BadSet { spec: String, why: String },
     #[error("--set `{path}`: {why}")]
@@ -473,6 +479,9 @@ impl Wedge {
                 t = set_attribute(&t, s, &s.values[p])?;
                 values.push((s.path.clone(), s.values[p].clone()));
             }
+            // A `--set` of a `Filename` is relative to the scene's folder, as the scene's
+            // own are; the variant lives in another folder.
+            let t = absolute_filenames(&t, &folder)?;
             let desc = values
                 .iter()
                 .map(|(p, v)| format!("{p}={v}"))
@@ -637,5 +646,36 @@ mod tests {
         let bad = vec!["Fluid[honey]/@Viscosity=0.1,-2".parse().unwrap()];
         let e = Wedge::build(&p, bad).unwrap_err();
         assert!(matches!(e, WedgeError::Invalid { index: 1, .. }), "{e}");
+    }
+
+    #[test]
+    fn a_set_filename_is_made_absolute_like_the_scenes_own() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("w.scene");
+        let scene = SCENE.replace(
+            "</Scene>",
+            r#"<Object Name="post" Filename="a.obj" ParticleSize="0.5"/></Scene>"#,
+        );
+        std::fs::write(&p, scene).unwrap();
+        let sets = vec![
+            "Object[post]/@Filename=b.obj,/elsewhere/c.obj"
+                .parse()
+                .unwrap(),
+        ];
+        let w = Wedge::build(&p, sets).unwrap();
+        let folder = std::fs::canonicalize(dir.path()).unwrap();
+        let b = folder.join("b.obj");
+        assert!(
+            w.variants[0]
+                .text
+                .contains(&format!("Filename=\"{}\"", b.display())),
+            "{}",
+            w.variants[0].text
+        );
+        assert!(
+            w.variants[1]
+                .text
+                .contains(r#"Filename="/elsewhere/c.obj""#)
+        );
     }
 }

@@ -463,6 +463,8 @@ fn substeps_0_is_refused_by_every_command() {
         &["check", "tiny.scene", "--substeps", "0"][..],
         &["render", "tiny.scene", "--substeps", "0"][..],
         &["view", "tiny.scene", "--substeps", "0"][..],
+        &["tradeoff", "tiny.scene", "--substeps", "1,0,4"][..],
+        &["tradeoff", "tiny.scene", "--reference-substeps", "0"][..],
     ] {
         let o = softsub(dir.path(), args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
