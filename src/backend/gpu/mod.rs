@@ -10,7 +10,8 @@
 //! sum over the buckets ([`prefix_sum`]) → scatter into bucket order ([`scatter`]) →
 //! forces gathered over the 27 neighbour cells ([`forces`]) → Euler and the walls
 //! ([`integrate`]). With forces the sort and the cell walk give way to a Verlet list
-//! ([`neighbours`]): a device-side displacement check decides, through indirect
+//! ([`neighbours`]'s kernel, owned with the rebuild's sort by [`list::GpuList`]): a
+//! device-side displacement check decides, through indirect
 //! dispatch, whether this substep sorts and rebuilds the list; the forces read it
 //! (`forces.wgsl` `listed`; its cell walk `main` is the kernel twin of the CPU's
 //! per-substep search, run by the conformance tests). With dynamic rigid bodies,
@@ -34,6 +35,7 @@ pub mod hash;
 pub mod integrate;
 pub mod kernel;
 pub mod layout;
+pub mod list;
 pub mod neighbours;
 pub mod prefix_sum;
 pub mod scatter;
