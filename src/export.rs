@@ -89,6 +89,19 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
     info
 }
 
+/// Refuses the formats export cannot write: `sim` and `pdc`, the run's own input
+/// ([`ExportError::InputFormat`]). [`export`] checks it first; `wedge` checks its
+/// `--export-format` with it before it writes anything.
+pub fn check_formats(formats: OutputFormats) -> Result<(), ExportError> {
+    if formats.sim {
+        return Err(ExportError::InputFormat("sim"));
+    }
+    if formats.pdc {
+        return Err(ExportError::InputFormat("pdc"));
+    }
+    Ok(())
+}
+
 /// Writes `formats` (only `usd`, `ply`, `vtk`, `surface`) of the frames `range` (all without one)
 /// of `run` into `out` (default: the sim folder itself), atomically per file, on a
 /// writer thread while the next frame is read. `progress(done, total)` after each
@@ -112,12 +125,7 @@ pub fn export(
     out: Option<PathBuf>,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<(WriteStats, Vec<u32>), ExportError> {
-    if formats.sim {
-        return Err(ExportError::InputFormat("sim"));
-    }
-    if formats.pdc {
-        return Err(ExportError::InputFormat("pdc"));
-    }
+    check_formats(formats)?;
     let frames = run.select(range)?;
     let Some(&first_n) = frames.first() else {
         return Ok((WriteStats::default(), frames));

@@ -360,12 +360,9 @@ impl RecordedRun {
                 };
                 // softsub's own layout, of this count: the header and size tell. Any
                 // other is read in full, for its message or its particles.
-                let mut head = [0u8; 28];
-                let head_read = file.read_exact(&mut head).is_ok();
-                let own = head_read
-                    && head[24..28] == 3i32.to_be_bytes()
-                    && i32::try_from(count).is_ok_and(|c| head[20..24] == c.to_be_bytes())
-                    && size == pdc::pdc_size(count);
+                let mut head = [0u8; pdc::PDC_HEADER_BYTES];
+                let own = file.read_exact(&mut head).is_ok()
+                    && pdc::is_written_layout(&head, size, count);
                 if !own {
                     let first = u32::try_from(first).unwrap_or(u32::MAX);
                     read_velocities(&pdc_path, name, count, first, n)?;

@@ -112,13 +112,33 @@ pub fn cpu_parts(world: &World, options: &SolverOptions) -> CpuParts {
         4 + (candidates * 4.0).ceil() as usize
     };
     CpuParts {
-        state: 3 * real * 3 + 4 * 2 + 4 * 2,
+        state: state_per_particle(real),
         scratch,
         kept,
         list,
-        world: 4,
+        world: WORLD_PER_PARTICLE,
         frame: FRAME_BYTES_PER_PARTICLE as usize,
     }
+}
+
+/// A particle's solver state at `real` bytes a number ([`CpuParts::state`]): positions,
+/// velocities and forces (`3 × real` each), ids and entities (4 each), the counting
+/// sort's keys and order (4 each).
+fn state_per_particle(real: usize) -> usize {
+    3 * real * 3 + 4 * 2 + 4 * 2
+}
+
+/// A particle's share of the world ([`CpuParts::world`]): its entity index.
+const WORLD_PER_PARTICLE: usize = 4;
+
+/// What a run's start holds a particle beyond its state and the world: frame 0's
+/// snapshot (48) and its health check (36).
+const START_EXTRA_PER_PARTICLE: usize = 48 + 36;
+
+/// A particle's bytes at a CPU run's start ([`CpuPhases::start`]), needing no
+/// neighbour count: [`memory_floor`] and [`cpu_phases`] both use it.
+fn start_per_particle(real: usize) -> usize {
+    state_per_particle(real) + WORLD_PER_PARTICLE + START_EXTRA_PER_PARTICLE
 }
 
 /// The peak resident memory of a CPU `softsub run` of `world`, recording on (the
@@ -175,7 +195,7 @@ pub fn cpu_phases(world: &World, options: &SolverOptions) -> CpuPhases {
             + parts.kept
             + parts.world
             + SNAPSHOT_PEAK_PER_PARTICLE,
-        start: parts.state + parts.world + 48 + 36,
+        start: start_per_particle(real),
     }
 }
 
@@ -310,9 +330,8 @@ pub const ESTIMATE_SCRATCH_PER_PARTICLE: u64 = 48;
 /// ([`cpu_phases`]' `start`: the state, the entity index, the frame-0 snapshot and its
 /// health check), whose parts need no neighbour count.
 pub fn memory_floor(world: &World, options: &SolverOptions) -> MemoryEstimate {
-    let real = options.precision.bytes();
     MemoryEstimate {
-        per_particle: 3 * real * 3 + 4 * 2 + 4 * 2 + 4 + 48 + 36,
+        per_particle: start_per_particle(options.precision.bytes()),
         fixed: world.fixed_bytes() + RUNTIME_FIXED_BYTES,
         particles: world.particle_count(),
     }

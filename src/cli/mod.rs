@@ -416,17 +416,8 @@ fn wedge(args: WedgeArgs) -> anyhow::Result<()> {
         .filter_map(|n| FrameStep::of_subcommand(n, args.export_format))
         .collect();
     check_run_args(&args.run_args, !steps.is_empty())?;
-    for (given, f) in [
-        (args.export_format.sim, "sim"),
-        (args.export_format.pdc, "pdc"),
-    ] {
-        if given {
-            anyhow::bail!(
-                "--export-format {}: export writes usd, ply, vtk and surface; `{f}` is what the simulations write",
-                args.export_format
-            );
-        }
-    }
+    crate::export::check_formats(args.export_format)
+        .with_context(|| format!("--export-format {}", args.export_format))?;
     let w = Wedge::build(&args.scene, sets)?;
     let frames = args
         .frames

@@ -25,11 +25,7 @@ use std::path::{Path, PathBuf};
 
 /// Writes a file atomically (temporary name in the same folder, then rename).
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), WedgeError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = crate::host::files::temp_path(path);
     std::fs::write(&tmp, bytes)
         .and_then(|()| std::fs::rename(&tmp, path))
         .map_err(|e| {

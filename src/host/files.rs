@@ -82,16 +82,15 @@ fn through(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Result<()>) ->
     Ok(w.bytes)
 }
 
-/// The temporary name [`write_user_file`] writes `path` under first.
-pub fn temp_path(path: &Path) -> io::Result<PathBuf> {
+/// The temporary name every file softsub writes atomically goes under first:
+/// `.<name>.tmp-<pid>` in the same folder (the writer's frames and surfaces, the
+/// wedge's files and [`write_user_file`]'s; `output::clean` recognises and sweeps them).
+pub fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
-        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "does not name a file"))?;
-    Ok(path.with_file_name(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    )))
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// Writes a temporary beside `path`, then renames it over `path`; removes the
@@ -101,7 +100,13 @@ fn atomic(
     permissions: Option<fs::Permissions>,
     write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
 ) -> io::Result<u64> {
-    let tmp = temp_path(path)?;
+    if path.file_name().is_none() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "does not name a file",
+        ));
+    }
+    let tmp = temp_path(path);
     let result = (|| {
         let file = File::create(&tmp)?;
         let mut w = Counting {

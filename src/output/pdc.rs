@@ -56,9 +56,39 @@ pub const TYPE_VECTOR: i32 = 4;
 /// Maya's type code for a vector array.
 pub const TYPE_VECTOR_ARRAY: i32 = 5;
 
+/// Bytes of a [`write_pdc`] file before and between its particles' data: the 28-byte
+/// header and the three attributes' names and type codes.
+const PDC_FIXED_BYTES: u64 = 78;
+
+/// Bytes a particle adds to a [`write_pdc`] file: `position` and `velocity` (3 doubles
+/// each) and `particleId` (1 double).
+const PDC_BYTES_PER_PARTICLE: u64 = 56;
+
 /// Size in bytes of the `.pdc` file [`write_pdc`] writes for `n` particles.
 pub fn pdc_size(n: usize) -> u64 {
-    78 + 56 * n as u64
+    PDC_FIXED_BYTES + PDC_BYTES_PER_PARTICLE * n as u64
+}
+
+/// The particle count whose [`write_pdc`] file is `len` bytes, if any ([`pdc_size`]'s
+/// inverse).
+pub fn pdc_count_of_size(len: u64) -> Option<usize> {
+    len.checked_sub(PDC_FIXED_BYTES)
+        .filter(|rest| rest % PDC_BYTES_PER_PARTICLE == 0)
+        .and_then(|rest| usize::try_from(rest / PDC_BYTES_PER_PARTICLE).ok())
+}
+
+/// Bytes of a PDC header: magic, version, byte order, two extra ints, the particle
+/// count and the attribute count.
+pub const PDC_HEADER_BYTES: usize = 28;
+
+/// Whether a PDC file of `size` bytes whose first [`PDC_HEADER_BYTES`] are `head` is
+/// laid out as [`write_pdc`] writes one of `n` particles: its header's particle count
+/// `n`, three attributes, and [`pdc_size`]`(n)` bytes (a reader may then trust its
+/// layout; any other file is read in full).
+pub fn is_written_layout(head: &[u8; PDC_HEADER_BYTES], size: u64, n: usize) -> bool {
+    head[24..28] == 3i32.to_be_bytes()
+        && i32::try_from(n).is_ok_and(|c| head[20..24] == c.to_be_bytes())
+        && size == pdc_size(n)
 }
 
 /// Writes `fluid` as a Maya PDC file to `out` (layout: see the module docs).
@@ -307,14 +337,11 @@ pub fn read_pdc(bytes: &[u8]) -> io::Result<PdcParticles> {
 /// ", but its size fits softsub's layout for M particles" when `len` is [`pdc_size`] of
 /// another count than `n`, else nothing.
 fn count_hint(len: usize, n: usize) -> String {
-    let fits = len
-        .checked_sub(78)
-        .filter(|rest| rest % 56 == 0)
-        .map(|rest| rest / 56);
-    match fits {
-        Some(m) if m != n => {
-            format!(" (its {len} bytes are softsub's layout for {m} particles: 78 + 56 × {m})")
-        }
+    match pdc_count_of_size(len as u64) {
+        Some(m) if m != n => format!(
+            " (its {len} bytes are softsub's layout for {m} particles: \
+             {PDC_FIXED_BYTES} + {PDC_BYTES_PER_PARTICLE} × {m})"
+        ),
         _ => String::new(),
     }
 }

@@ -219,10 +219,7 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
         }
         match event {
             Event::Start(e) | Event::Empty(e) if e.name().as_ref() == "Frame" => {
-                let number = attr(&e, "Number", at)?
-                    .parse::<u32>()
-                    .map_err(|e| invalid(format!("byte {at}: Frame Number: {e}")))?;
-                let time = number_attr(&e, "Time", at)?;
+                let (number, time) = frame_attrs(&e, at)?;
                 frame = Some(FrameRecord {
                     number,
                     time,
@@ -357,10 +354,7 @@ pub fn read_sim_header(prefix: &str) -> io::Result<(u32, f64)> {
         let at = reader.buffer_position();
         match reader.read_event() {
             Ok(Event::Start(e) | Event::Empty(e)) if e.name().as_ref() == "Frame" => {
-                let number = attr(&e, "Number", at)?
-                    .parse::<u32>()
-                    .map_err(|e| invalid(format!("byte {at}: Frame Number: {e}")))?;
-                return Ok((number, number_attr(&e, "Time", at)?));
+                return frame_attrs(&e, at);
             }
             Ok(Event::Start(e) | Event::Empty(e)) => {
                 let element = e.name().as_ref().to_string();
@@ -378,6 +372,14 @@ pub fn read_sim_header(prefix: &str) -> io::Result<(u32, f64)> {
             Ok(_) => {}
         }
     }
+}
+
+/// A `<Frame>` element's `Number` and `Time` (the element at byte `at`).
+fn frame_attrs(e: &BytesStart, at: u64) -> io::Result<(u32, f64)> {
+    let number = attr(e, "Number", at)?
+        .parse::<u32>()
+        .map_err(|e| invalid(format!("byte {at}: Frame Number: {e}")))?;
+    Ok((number, number_attr(e, "Time", at)?))
 }
 
 fn attr(e: &BytesStart, name: &str, at: u64) -> io::Result<String> {

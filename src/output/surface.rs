@@ -40,11 +40,7 @@ fn write_atomic(
     sync: bool,
     encode: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
 ) -> Result<u64, OutputError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = crate::host::files::temp_path(path);
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
         encode(&mut file)?;

@@ -43,7 +43,7 @@
 use std::collections::HashSet;
 use std::fs::{self, File};
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc::{self, SyncSender};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -221,19 +221,7 @@ fn sync_dir(dir: &Path, frame: u32) -> Result<(), OutputError> {
     Ok(())
 }
 
-/// The temporary name every output file is first written under: `.<name>.tmp-<pid>` in the
-/// same folder.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = format!(".{name}.tmp-{}", std::process::id());
-    match path.parent() {
-        Some(dir) => dir.join(tmp),
-        None => PathBuf::from(tmp),
-    }
-}
+pub use crate::host::files::temp_path;
 
 /// Writes a file through `encode` under [`temp_path`], optionally `sync_data`s it, and
 /// renames it to `path`. On any failure the temporary file is removed (best effort)

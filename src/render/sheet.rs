@@ -116,14 +116,19 @@ fn grid(n: usize) -> (u64, u64) {
     (cols, n.div_ceil(cols))
 }
 
-/// The size (pixels) of the sheet of `frames` frames of `width × height`.
-pub fn sheet_size(frames: usize, width: u32, height: u32) -> (u64, u64) {
-    let (tw, th) = thumb_size(width, height, THUMB_WIDTH);
-    let (cols, rows) = grid(frames);
+/// The size (pixels) of a sheet of `n` thumbnails of `tw × th` ([`grid`], [`GAP`]s).
+fn sheet_dims(n: usize, tw: u32, th: u32) -> (u64, u64) {
+    let (cols, rows) = grid(n);
     (
         cols * (tw as u64 + GAP as u64) + GAP as u64,
         rows * (th as u64 + GAP as u64) + GAP as u64,
     )
+}
+
+/// The size (pixels) of the sheet of `frames` frames of `width × height`.
+pub fn sheet_size(frames: usize, width: u32, height: u32) -> (u64, u64) {
+    let (tw, th) = thumb_size(width, height, THUMB_WIDTH);
+    sheet_dims(frames, tw, th)
 }
 
 /// Bytes a sheet of `frames` frames of `width × height` holds at once: the sheet, every
@@ -166,17 +171,14 @@ pub fn check_sheet_memory(frames: usize, width: u32, height: u32) -> Result<(), 
 /// A grid of `thumbs` (frame number, thumbnail; all the same size), `ceil(sqrt(n))`
 /// columns, the frame number in each thumbnail's top-left corner.
 pub fn contact_sheet(thumbs: &[(u32, Image)]) -> Image {
-    let (cols, rows) = grid(thumbs.len());
-    let (cols, rows) = (cols as u32, rows as u32);
+    let cols = grid(thumbs.len()).0 as u32;
     let (tw, th) = thumbs
         .first()
         .map(|(_, t)| (t.width, t.height))
         .unwrap_or((1, 1));
-    let mut sheet = Image::filled(
-        cols * (tw + GAP) + GAP,
-        rows * (th + GAP) + GAP,
-        [24, 24, 28, 255],
-    );
+    // check_sheet_memory refused any sheet wider or taller than a u32 before drawing.
+    let (sw, sh) = sheet_dims(thumbs.len(), tw, th);
+    let mut sheet = Image::filled(sw as u32, sh as u32, [24, 24, 28, 255]);
     for (i, (number, t)) in thumbs.iter().enumerate() {
         let (c, r) = (i as u32 % cols, i as u32 / cols);
         let (x0, y0) = (GAP + c * (tw + GAP), GAP + r * (th + GAP));
