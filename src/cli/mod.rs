@@ -10,6 +10,7 @@ pub mod logging;
 pub mod process;
 pub mod render;
 pub mod runfolder;
+pub mod standing;
 pub mod surface;
 pub mod view;
 
@@ -1065,6 +1066,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
             world.substeps, report.suggested_substeps
         );
     }
+    standing::print_standing(&world, args.sim.integrator);
     Ok(())
 }
 

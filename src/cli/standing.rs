@@ -1,0 +1,53 @@
+//! `softsub check`'s "will it stand" lines: [`print_standing`], from
+//! [`crate::analysis::standing`].
+
+use crate::analysis::standing::{SHEAR_FACTOR, STAND_FACTOR, assess, remedies};
+use crate::world::{Integrator, World};
+
+/// Prints, for every fluid under gravity, how much of the weight above its base plane
+/// the base carries, and a warning naming what to change for each fluid that will
+/// slump. Returns how many will slump.
+pub fn print_standing(world: &World, integrator: Integrator) -> usize {
+    let mut slumping = 0;
+    for (i, s) in assess(world).iter().enumerate() {
+        println!(
+            "  standing `{}`: {:.3} tall at spacing {:.3}; its base carries {:.2}× and resists a shear of {:.2}× the weight above it ({:.3e} force units; it needs {STAND_FACTOR}× and {SHEAR_FACTOR}×; the tallest block of this cross-section it holds is about {:.3})",
+            s.fluid,
+            s.height,
+            s.spacing,
+            s.ratio().max(0.0),
+            s.shear_ratio().max(0.0),
+            s.weight,
+            s.tallest()
+        );
+        if s.stands() {
+            continue;
+        }
+        slumping += 1;
+        let fixes: Vec<String> = remedies(world, i, integrator)
+            .iter()
+            .map(|r| format!("{} (then --substeps {})", r.change, r.substeps))
+            .collect();
+        let advice = if fixes.is_empty() {
+            "no single change of its force function within 64× makes it stand".to_string()
+        } else {
+            format!("to stand, one of: {}", fixes.join("; or "))
+        };
+        println!(
+            "  warning: `{}` will slump under its own weight{} (a substance meant to flow may ignore this); {advice}",
+            s.fluid,
+            if s.shear_ratio() < SHEAR_FACTOR {
+                format!(
+                    ": its packing resists a shear of {:.2}× its weight, it needs {SHEAR_FACTOR}×",
+                    s.shear_ratio().max(0.0)
+                )
+            } else {
+                format!(
+                    ": its base carries {:.2}× the weight above it, it needs {STAND_FACTOR}×",
+                    s.ratio()
+                )
+            }
+        );
+    }
+    slumping
+}
