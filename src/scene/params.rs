@@ -199,6 +199,12 @@ use Kind::*;
 
 const FUNCTIONS: &[&str] = &["Linear", "LennardJones"];
 const SHAPES: &[&str] = &["Sphere", "Box", "Cylinder", "Cone"];
+const PACKINGS: &[&str] = super::generate::Packing::WORDS;
+/// The doc of every generator's `Packing` (declared once, used three times).
+const PACKING_DOC: &str = "Lattice: `cubic` (6 nearest neighbours) or `fcc` (face-centred cubic, \
+     close-packed, 12 nearest neighbours, √2 times as many particles); Spacing is the \
+     nearest-neighbour distance in both. Under central pair forces a cubic block has \
+     almost no shear stiffness and slumps; a stiff substance stands as fcc";
 const U32: u64 = u32::MAX as u64;
 const UNIT: Kind = Range(0.0, 1.0);
 
@@ -314,21 +320,26 @@ pub static PARAMS: &[Param] = &[
     // ---- Box generator
     p("Box", "Min", Vec3, "length", Required, "<= Max on every axis", "Lower corner; first lattice point"),
     p("Box", "Max", Vec3, "length", Required, ">= Min on every axis", "Upper corner (inclusive within 1e-6 × Spacing)"),
-    p("Box", "Spacing", Positive, "length", Required, "", "Lattice step: points Min + (i, j, k) * Spacing"),
+    p("Box", "Spacing", Positive, "length", Required, "",
+      "Nearest-neighbour distance; cubic: points Min + (i, j, k) * Spacing"),
     p("Box", "Jitter", Range(0.0, 0.5), "× Spacing", Def("0"), "",
       "Uniform random offset of at most Jitter * Spacing per axis"),
     p("Box", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "", "Seed of the jitter (SplitMix64)"),
+    p("Box", "Packing", Enum(PACKINGS), "—", Def("cubic"), "", PACKING_DOC),
     // ---- Sphere generator
     p("Sphere", "Center", Vec3, "length", Required, "", "Centre; a lattice point"),
     p("Sphere", "Radius", Positive, "length", Required, "",
       "Keeps lattice points within Radius (+ 1e-6 × Spacing) of Center"),
-    p("Sphere", "Spacing", Positive, "length", Required, "", "Lattice step: points Center + (i, j, k) * Spacing"),
+    p("Sphere", "Spacing", Positive, "length", Required, "",
+      "Nearest-neighbour distance; cubic: points Center + (i, j, k) * Spacing"),
     p("Sphere", "Jitter", Range(0.0, 0.5), "× Spacing", Def("0"), "",
       "Uniform random offset of at most Jitter * Spacing per axis"),
     p("Sphere", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "", "Seed of the jitter (SplitMix64)"),
+    p("Sphere", "Packing", Enum(PACKINGS), "—", Def("cubic"), "", PACKING_DOC),
     // ---- Mesh generator
     p("Mesh", "Filename", Path, "—", Required, "", "OBJ mesh to fill by ray-parity voxelization, relative to the scene file"),
-    p("Mesh", "Spacing", Positive, "length", Required, "", "Voxel size"),
+    p("Mesh", "Spacing", Positive, "length", Required, "", "Voxel size (cubic); the nearest-neighbour distance (fcc)"),
+    p("Mesh", "Packing", Enum(PACKINGS), "—", Def("cubic"), "", PACKING_DOC),
     // ---- Surface (the blobby isosurface of a fluid, `softsub::surface`)
     p("Surface", "Radius", Positive, "length", Depends("1.5 × the fluid's ParticleSize"), "",
       "Radius of each particle's soft-object field (Wyvill, McPheeters and Wyvill 1986)"),

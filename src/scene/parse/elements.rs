@@ -340,7 +340,8 @@ pub(super) fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<
             let spacing = g.f64("Spacing")?;
             let jitter = g.f64("Jitter")?;
             let seed = g.u64("Seed")?;
-            generate::box_lattice(min, max, spacing, jitter, seed, limit).map_err(wrap)
+            let packing = packing(&g)?;
+            generate::box_lattice(min, max, spacing, jitter, seed, packing, limit).map_err(wrap)
         }
         "Sphere" => {
             let center = g.vec3("Center")?;
@@ -348,15 +349,23 @@ pub(super) fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<
             let spacing = g.f64("Spacing")?;
             let jitter = g.f64("Jitter")?;
             let seed = g.u64("Seed")?;
-            generate::sphere_lattice(center, radius, spacing, jitter, seed, limit).map_err(wrap)
+            let packing = packing(&g)?;
+            generate::sphere_lattice(center, radius, spacing, jitter, seed, packing, limit)
+                .map_err(wrap)
         }
         "Mesh" => {
             let filename = resolve(src, &g.string("Filename")?);
             let spacing = g.f64("Spacing")?;
-            generate::mesh_fill(&filename, spacing, limit).map_err(wrap)
+            generate::mesh_fill(&filename, spacing, packing(&g)?, limit).map_err(wrap)
         }
         other => Err(src.element_err(node.offset, format!("<{other}>"), "unexpected element")),
     }
+}
+
+/// A generator's `Packing` (validated against its declared words by [`Attrs::string`]).
+fn packing(g: &Attrs) -> Result<generate::Packing> {
+    let word = g.string("Packing")?;
+    generate::Packing::from_word(&word).ok_or_else(|| g.kind_err("Packing"))
 }
 
 /// An OBJ path resolved against the scene file's folder (not opened).
