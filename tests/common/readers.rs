@@ -15,12 +15,12 @@ pub type ObjectRead = (String, f64, Vec<f64>, Vec<f64>, String);
 
 #[derive(Debug, Default)]
 pub struct SimRead {
-    decl_seen: bool,
-    number: u32,
-    time: f64,
-    objects: Vec<ObjectRead>,
+    pub decl_seen: bool,
+    pub number: u32,
+    pub time: f64,
+    pub objects: Vec<ObjectRead>,
     /// name, ParticleNumber, coordinates
-    fluids: Vec<(String, usize, Vec<f32>)>,
+    pub fluids: Vec<(String, usize, Vec<f32>)>,
 }
 
 pub fn attrs(e: &BytesStart) -> Vec<(String, String)> {
