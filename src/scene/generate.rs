@@ -576,7 +576,7 @@ mod tests {
         let max = [1.0 + edge, 2.0 + edge, 3.0 + edge];
         let pts = box_lattice([1.0, 2.0, 3.0], max, s, 0.0, 0, Packing::Fcc, BIG).unwrap();
         // 9³ grid points, (9³ + 1) / 2 of them with i + j + k even.
-        assert_eq!(pts.len(), (9 * 9 * 9 + 1) / 2);
+        assert_eq!(pts.len(), 365);
         assert_eq!(pts[0], [1.0, 2.0, 3.0]);
         let (d, count) = nearest(&pts);
         assert!(
