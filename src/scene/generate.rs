@@ -57,7 +57,7 @@ pub enum Packing {
 
 impl Packing {
     /// The words of `Packing`, as the scene file spells them.
-    pub const WORDS: &'static [&'static str] = &["cubic", "fcc"];
+    pub const WORDS: &'static [&'static str] = super::params::PACKINGS;
 
     /// The packing a scene's word names (one of [`Self::WORDS`]).
     pub fn from_word(word: &str) -> Option<Packing> {
@@ -599,6 +599,15 @@ mod tests {
         );
         let e = box_lattice([1.0, 2.0, 3.0], max, s, 0.0, 0, Packing::Fcc, 300).unwrap_err();
         assert!(e.to_string().contains("about 365 particles"), "{e}");
+    }
+
+    #[test]
+    fn every_packing_word_is_a_packing() {
+        for w in Packing::WORDS {
+            assert!(Packing::from_word(w).is_some(), "{w}");
+        }
+        assert_eq!(Packing::from_word("cubic"), Some(Packing::Cubic));
+        assert_eq!(Packing::from_word("FCC"), None);
     }
 
     #[test]

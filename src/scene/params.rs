@@ -199,7 +199,8 @@ use Kind::*;
 
 const FUNCTIONS: &[&str] = &["Linear", "LennardJones"];
 const SHAPES: &[&str] = &["Sphere", "Box", "Cylinder", "Cone"];
-const PACKINGS: &[&str] = super::generate::Packing::WORDS;
+/// The words of a generator's `Packing` (`crate::scene::generate::Packing`).
+pub const PACKINGS: &[&str] = &["cubic", "fcc"];
 /// The doc of every generator's `Packing` (declared once, used three times).
 const PACKING_DOC: &str = "Lattice: `cubic` (6 nearest neighbours) or `fcc` (face-centred cubic, \
      close-packed, 12 nearest neighbours, √2 times as many particles); Spacing is the \
