@@ -89,12 +89,47 @@ pub enum WorldError {
         #[source]
         source: RigidBodyError,
     },
+    /// A dynamic object whose particles (at its initial transform) start outside the
+    /// container: the walls would push it in at the first substep. Static objects are
+    /// not checked: the walls never act on them (a post may stand through a wall).
+    #[error(
+        "scene `{scene}`: object `{object}` (dynamic): {outside}, and would push it in at the first substep; move it inside (InitialPosition, InitialRotation, UniformScale), or widen the <Environment>"
+    )]
+    OutsideContainer {
+        scene: String,
+        object: String,
+        outside: crate::scene::Outside,
+    },
     #[error("scene `{scene}`: {count} particles is more than the {limit} a particle id can number")]
     TooManyParticles {
         scene: String,
         count: usize,
         limit: usize,
     },
+}
+
+impl WorldError {
+    /// The error with where the scene file at `path` declares what it is about, for an
+    /// object's error (its mesh, voxelization or inertia: `Filename` or `Shape`; its
+    /// start outside the container: `InitialPosition`): `file:line:column: <Object
+    /// Name="…"> attribute `…` = "…": …`. Other errors, or a file that no longer parses,
+    /// as they are.
+    pub fn located(self, path: &std::path::Path) -> anyhow::Error {
+        let at = match &self {
+            WorldError::Body { source, .. } => {
+                crate::scene::parse::object_context(path, source.object_name())
+            }
+            WorldError::OutsideContainer { object, .. } => {
+                crate::scene::parse::object_attr_context(path, object, &["InitialPosition"])
+            }
+            _ => None,
+        };
+        match (at, &self) {
+            (Some(at), WorldError::OutsideContainer { .. }) => anyhow::anyhow!("{at}: {self}"),
+            (Some(at), _) => anyhow::Error::new(self).context(at),
+            (None, _) => anyhow::Error::new(self),
+        }
+    }
 }
 
 /// One entity: a fluid or an object.
@@ -199,6 +234,16 @@ impl World {
                     source,
                 })
             })?;
+            if o.is_dynamic
+                && let Some(env) = &scene.environment
+                && let Some(outside) = env.outside(body.world_points().iter().map(|p| p.to_array()))
+            {
+                return Err(WorldError::OutsideContainer {
+                    scene: scene.name.clone(),
+                    object: o.name.clone(),
+                    outside,
+                });
+            }
             built.push((body, mesh));
         }
         let total =

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use proptest::prelude::*;
 use softsub::scene::{
     FunctionShape, InteractionsDesc, ObjectShape, SceneDesc, SceneError, load_scene,
@@ -1159,6 +1161,250 @@ fn function_rules() {
         }
     );
     assert_eq!(pair.distance, 3.0);
+}
+
+// ------------------------------------------------------------------ the container
+
+/// One fluid of `body` (from line 4 on) in a container x [-5, 5], y [0, 10], z [-5, 5]
+/// (line 2). Its particles are 4 wide: the walls hold centres, sizes do not count.
+fn in_container(body: &str) -> String {
+    format!(
+        "<Scene>\n<Environment Width=\"10\" Height=\"10\" Depth=\"10\"/>\n\
+         <Fluid Name=\"f\" ParticleSize=\"4\">\n{body}\n</Fluid>\n</Scene>\n"
+    )
+}
+
+#[test]
+fn particles_on_a_wall_are_inside() {
+    // Corners and faces, exactly on the walls: inside (the walls move only a centre
+    // past a wall, `x < min` or `x > max`).
+    let s = ok(&in_container(
+        "<Particles>5 0 -5  -5 10 5  0 0 0</Particles>\n\
+         <Box Min=\"-5 0 -5\" Max=\"5 10 5\" Spacing=\"5\"/>\n\
+         <Sphere Center=\"0 5 0\" Radius=\"5\" Spacing=\"5\"/>",
+    ));
+    assert_eq!(s.fluids[0].positions.len(), 3 + 27 + 7);
+    // A jittered Box kept Jitter × Spacing (0.1) from the floor stays inside.
+    ok(&in_container(
+        "<Box Min=\"-2 0.1 -2\" Max=\"2 2 2\" Spacing=\"1\" Jitter=\"0.1\" Seed=\"3\"/>",
+    ));
+    // Without an <Environment> there are no walls: anything goes.
+    ok(&with_fluid("", "<Particles>1e6 -1e6 0</Particles>"));
+}
+
+#[test]
+fn particles_past_a_wall_are_refused_with_the_generator_and_the_side() {
+    // Just past a wall: refused, at the element that made the particle.
+    err_at(
+        &in_container("<Particles>0 5 0  5.001 5 0</Particles>"),
+        4,
+        &[
+            "<Fluid Name=\"f\"> <Particles>",
+            "1 of 2 particles start outside the container",
+            "1 right of the wall x = 5, by up to 0.001",
+            "the first is particle 1 at (5.001, 5, 0)",
+            "x [-5, 5], y [0, 10], z [-5, 5] (<Environment> at line 2)",
+            "onto a wall at the first substep",
+        ],
+    );
+    err_at(
+        &in_container("<Particles>0 -1e-9 0</Particles>"),
+        4,
+        &["1 below the floor y = 0"],
+    );
+    // A Box reaching below the floor: its bottom layer, 5 × 5 of 5 × 4 × 5.
+    let msg = err_at(
+        &in_container("<Box Min=\"-1 -0.5 -1\" Max=\"1 1 1\" Spacing=\"0.5\"/>"),
+        4,
+        &[
+            "<Fluid Name=\"f\"> <Box>",
+            "25 of 100 particles start outside",
+            "25 below the floor y = 0, by up to 0.5",
+            "keep Min and Max inside the walls",
+        ],
+    );
+    assert!(!msg.contains("right of"), "{msg}");
+    // A jittered Box whose Min is on the floor: some particles start below it.
+    err_at(
+        &in_container(
+            "<Box Min=\"-2 0 -2\" Max=\"2 2 2\" Spacing=\"1\" Jitter=\"0.1\" Seed=\"3\"/>",
+        ),
+        4,
+        &["below the floor y = 0, by up to 0.", "Jitter × Spacing"],
+    );
+    // A Sphere through two walls at once: each side counted.
+    err_at(
+        &in_container("<Sphere Center=\"4 9 -4.5\" Radius=\"2\" Spacing=\"1\"/>"),
+        4,
+        &[
+            "right of the wall x = 5, by up to 1",
+            "above the ceiling y = 10, by up to 1",
+            "behind the wall z = -5, by up to 1.5",
+            "Center ± Radius",
+        ],
+    );
+    // The second generator is the culprit: its line, not the fluid's.
+    err_at(
+        &in_container(
+            "<Box Min=\"-1 1 -1\" Max=\"1 2 1\" Spacing=\"1\"/>\n\
+             <Box Min=\"-1 1 4\" Max=\"1 2 6\" Spacing=\"1\"/>",
+        ),
+        5,
+        &[
+            "<Box>",
+            "6 of 18 particles",
+            "6 in front of the wall z = 5, by up to 1",
+        ],
+    );
+    // The <Environment> after the fluid still bounds it.
+    err_at(
+        "<Scene>\n<Fluid Name=\"f\">\n<Particles>0 -1 0</Particles>\n</Fluid>\n\
+         <Environment Width=\"10\" Height=\"10\" Depth=\"10\"/>\n</Scene>",
+        3,
+        &["below the floor", "(<Environment> at line 5)"],
+    );
+}
+
+/// A container x [-5, 5], y [0, 10], z [-5, 5] with one object declared on line 3.
+fn object_scene(object_attrs: &str) -> String {
+    format!(
+        "<Scene Name=\"o\">\n<Environment Width=\"10\" Height=\"10\" Depth=\"10\"/>\n\
+         <Object Name=\"ball\" Shape=\"Sphere\" Radius=\"1\" ParticleSize=\"0.5\" {object_attrs}/>\n</Scene>\n"
+    )
+}
+
+#[test]
+fn dynamic_objects_past_a_wall_are_refused_static_ones_are_not() {
+    use softsub::world::{World, WorldError};
+    let world = |attrs: &str| World::from_scene(ok(&object_scene(attrs)), Default::default());
+    // Half through the floor: a dynamic body is refused, naming it and the wall.
+    let e = world("InitialPosition=\"0 0 0\"").unwrap_err();
+    assert!(matches!(e, WorldError::OutsideContainer { .. }), "{e}");
+    let msg = e.to_string();
+    for f in [
+        "object `ball` (dynamic)",
+        "below the floor y = 0, by up to 0.75",
+    ] {
+        assert!(msg.contains(f), "missing {f:?} in: {msg}");
+    }
+    // Inside: accepted. The walls never move a static body: it may stand through one.
+    world("InitialPosition=\"0 1 0\"").unwrap();
+    world("InitialPosition=\"0 0 5\" IsDynamic=\"false\"").unwrap();
+
+    // `check` and `run` refuse it before anything runs, at the object's InitialPosition.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("o.scene");
+    std::fs::write(&file, object_scene("InitialPosition=\"4.5 5 0\"")).unwrap();
+    for args in [
+        vec!["check"],
+        vec!["run", "--backend", "cpu", "--frames", "1", "-q", "--out"],
+    ] {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_softsub"));
+        cmd.args(&args);
+        if args[0] == "run" {
+            cmd.arg(dir.path().join("out"));
+        }
+        let out = cmd.arg(&file).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted it: {stderr}");
+        let at = format!(
+            "{}:3:66: <Object Name=\"ball\"> attribute `InitialPosition`",
+            file.display()
+        );
+        for f in [at.as_str(), "right of the wall x = 5, by up to 0.25"] {
+            assert!(stderr.contains(f), "{args:?}: missing {f:?} in: {stderr}");
+        }
+    }
+    assert!(!dir.path().join("out").exists(), "run wrote output");
+}
+
+// ------------------------------------------------------------------ well-formed XML
+
+#[test]
+fn double_hyphen_in_a_comment_is_malformed() {
+    let e = parse("<Scene>\n<!-- try --substeps 16 -->\n</Scene>").unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, SceneError::Xml { .. }), "{msg}");
+    assert_eq!((e.line(), e.column()), (Some(2), Some(10)), "{msg}");
+    assert!(msg.contains("`--` inside a comment"), "{msg}");
+    // The second `--` of a comment, at its own column.
+    let e = parse("<Scene>\n<!-- a - b -- c -->\n</Scene>").unwrap_err();
+    assert_eq!((e.line(), e.column()), (Some(2), Some(12)), "{e}");
+    // A `-` just before `-->` is `--` too.
+    let e = parse("<Scene><!-- a ---></Scene>").unwrap_err();
+    assert_eq!((e.line(), e.column()), (Some(1), Some(15)), "{e}");
+    // Single hyphens are fine, also before the end.
+    ok("<!-- a - b -x- --><Scene>\n<!-- - -->\n</Scene>");
+}
+
+/// Every scene the project ships (`scenes/`, `benches/`, and the README's annotated
+/// example), read by Python's `xml.etree` (a conforming XML parser: what other tools
+/// see) and by softsub.
+#[test]
+fn every_shipped_scene_is_well_formed_xml() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files: Vec<PathBuf> = Vec::new();
+    for dir in ["scenes", "benches"] {
+        for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = entry.unwrap().path();
+            if p.extension().is_some_and(|e| e == "scene") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    assert!(files.len() >= 10, "{files:?}");
+    let manual = std::fs::read_to_string(root.join("scenes/README.md")).unwrap();
+    let start = manual.find("```xml\n").expect("the annotated scene") + 7;
+    let example = &manual[start..start + manual[start..].find("```").unwrap()];
+    let dir = tempfile::tempdir().unwrap();
+    let manual_scene = dir.path().join("manual.scene");
+    std::fs::write(&manual_scene, example).unwrap();
+    files.push(manual_scene);
+    for f in &files {
+        // softsub's own reader refuses what XML forbids (`--` in a comment included).
+        softsub::scene::load_scene(f).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let script = "import sys, xml.etree.ElementTree as ET\n\
+                  bad = 0\n\
+                  for p in sys.argv[1:]:\n\
+                  \x20   try:\n\
+                  \x20       ET.parse(p)\n\
+                  \x20   except ET.ParseError as e:\n\
+                  \x20       print(p + ': ' + str(e)); bad += 1\n\
+                  print('parsed', len(sys.argv) - 1)\n\
+                  sys.exit(1 if bad else 0)\n";
+    let candidates: Vec<PathBuf> = std::env::var_os("SOFTSUB_PYTHON")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain(["/opt/softsub-venv/bin/python", "python3"].map(PathBuf::from))
+        .collect();
+    for py in &candidates {
+        let Ok(out) = std::process::Command::new(py)
+            .arg("-c")
+            .arg(script)
+            .args(&files)
+            .output()
+        else {
+            continue;
+        };
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{}: not well-formed XML:\n{stdout}{}",
+            py.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            stdout.contains(&format!("parsed {}", files.len())),
+            "{stdout}"
+        );
+        return;
+    }
+    common::skip_unless_ci(
+        "the conforming-XML check of the shipped scenes",
+        format!("no Python found (tried {candidates:?})"),
+    );
 }
 
 // ------------------------------------------------------------------ no panics

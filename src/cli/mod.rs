@@ -522,19 +522,8 @@ fn build_world(args: &SimArgs) -> anyhow::Result<World> {
             force_eval: args.table,
         },
     )
-    .map_err(|e| {
-        // An object's mesh, voxelization or inertia: say where the scene declares it.
-        let at = match &e {
-            crate::world::WorldError::Body { source, .. } => {
-                crate::scene::parse::object_context(&args.scene, source.object_name())
-            }
-            _ => None,
-        };
-        match at {
-            Some(at) => anyhow::Error::new(e).context(at),
-            None => anyhow::Error::new(e),
-        }
-    })?;
+    // An object's error: say where the scene declares it.
+    .map_err(|e| e.located(&args.scene))?;
     Ok(world)
 }
 

@@ -116,7 +116,8 @@ pub fn render_command(args: RenderArgs, multi: &MultiProgress, quiet: bool) -> a
             substeps: args.substeps,
             ..Default::default()
         },
-    )?;
+    )
+    .map_err(|e| e.located(scene_path))?;
     let options = SolverOptions {
         backend: args.backend,
         ..Default::default()

@@ -771,7 +771,8 @@ pub fn view(args: ViewOptions) -> anyhow::Result<()> {
             substeps: args.substeps,
             ..Default::default()
         },
-    )?;
+    )
+    .map_err(|e| e.located(&args.scene))?;
     let options = SolverOptions {
         backend: args.backend,
         ..Default::default()

@@ -78,6 +78,131 @@ impl EnvironmentDesc {
     pub fn max(&self) -> [f64; 3] {
         [self.width / 2.0, self.height, self.depth / 2.0]
     }
+
+    /// Which of `points` (length) start outside the container, by wall, or `None` when
+    /// all are inside. The walls' own rule (`crate::model::walls`): a particle's
+    /// *centre* must lie in `[min, max]` on every axis, ends included; its size does
+    /// not count (a particle centred on a wall is inside). A particle outside is moved
+    /// onto the wall at the first substep, on top of its neighbours there.
+    pub fn outside(&self, points: impl IntoIterator<Item = [f64; 3]>) -> Option<Outside> {
+        let (lo, hi) = (self.min(), self.max());
+        let mut out = Outside {
+            total: 0,
+            count: 0,
+            first: None,
+            walls: [WallExcess::default(); 6],
+            limits: (lo, hi),
+        };
+        for (i, p) in points.into_iter().enumerate() {
+            out.total += 1;
+            let mut past = false;
+            for k in 0..3 {
+                for (side, excess) in [(2 * k, lo[k] - p[k]), (2 * k + 1, p[k] - hi[k])] {
+                    if excess > 0.0 {
+                        past = true;
+                        let w = &mut out.walls[side];
+                        w.count += 1;
+                        w.excess = w.excess.max(excess);
+                    }
+                }
+            }
+            if past {
+                out.count += 1;
+                out.first.get_or_insert((i, p));
+            }
+        }
+        (out.count > 0).then_some(out)
+    }
+}
+
+/// The particles of one generator or object that start outside the container: see
+/// [`EnvironmentDesc::outside`]. Its `Display` reads `3 of 120 particles start outside
+/// the container: 3 below the floor y = 0, by up to 0.5; the first is particle 0 at
+/// (0, -0.5, 0); the walls hold particle centres in x [-10, 10], y [0, 16], z [-6, 6]`
+/// (lengths past a wall and positions to 3 decimals).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outside {
+    /// Particles looked at.
+    pub total: usize,
+    /// Particles outside (past one wall or more).
+    pub count: usize,
+    /// The first particle outside: its index among the points and its position (length).
+    pub first: Option<(usize, [f64; 3])>,
+    /// Per wall, in the order x min, x max, y min (the floor), y max, z min, z max.
+    pub walls: [WallExcess; 6],
+    /// The container's corners (length).
+    pub limits: ([f64; 3], [f64; 3]),
+}
+
+/// How many particles lie past one wall, and the farthest by how much (length).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WallExcess {
+    pub count: usize,
+    /// The largest distance (length) of a particle centre past the wall.
+    pub excess: f64,
+}
+
+/// A length for messages, to 3 decimals without trailing zeros (`1.09`, `-0.5`, `3`).
+fn short(x: f64) -> String {
+    let s = format!("{x:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
+impl std::fmt::Display for Outside {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = crate::scene::params::format_number;
+        const SIDES: [&str; 6] = [
+            "left of the wall x = ",
+            "right of the wall x = ",
+            "below the floor y = ",
+            "above the ceiling y = ",
+            "behind the wall z = ",
+            "in front of the wall z = ",
+        ];
+        let (lo, hi) = self.limits;
+        write!(
+            f,
+            "{} of {} particles start outside the container:",
+            self.count, self.total
+        )?;
+        let mut sep = " ";
+        for (side, w) in self.walls.iter().enumerate() {
+            if w.count == 0 {
+                continue;
+            }
+            let k = side / 2;
+            let plane = if side % 2 == 0 { lo[k] } else { hi[k] };
+            write!(
+                f,
+                "{sep}{} {}{}, by up to {}",
+                w.count,
+                SIDES[side],
+                n(plane),
+                short(w.excess)
+            )?;
+            sep = "; ";
+        }
+        if let Some((i, p)) = self.first {
+            write!(
+                f,
+                "; the first is particle {i} at ({}, {}, {})",
+                short(p[0]),
+                short(p[1]),
+                short(p[2])
+            )?;
+        }
+        write!(
+            f,
+            "; the walls hold particle centres in x [{}, {}], y [{}, {}], z [{}, {}]",
+            n(lo[0]),
+            n(hi[0]),
+            n(lo[1]),
+            n(hi[1]),
+            n(lo[2]),
+            n(hi[2])
+        )
+    }
 }
 
 /// The shape of a sampled force function. Positive force = repulsive.

@@ -19,6 +19,7 @@ pub mod parse;
 
 pub use desc::{
     CameraDesc, EnvironmentDesc, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc,
-    InteractionsDesc, ObjectDesc, ObjectShape, PairDesc, SceneDesc, SurfaceDesc,
+    InteractionsDesc, ObjectDesc, ObjectShape, Outside, PairDesc, SceneDesc, SurfaceDesc,
+    WallExcess,
 };
 pub use parse::{AttributeError, Location, SceneError, load_scene, parse_scene_str};

@@ -39,12 +39,15 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
 
     let mut camera = None;
     let mut environment = None;
+    let mut environment_line = 0;
     let mut gravity = [0.0, -9.81, 0.0];
     let mut interactions_node = None;
     let mut fluids = Vec::new();
     let mut objects = Vec::new();
     let mut entities: HashMap<String, Entity> = HashMap::new();
     let mut particle_total = 0usize;
+    // Each fluid's particle sources: (element, the fluid's label, its particles' range).
+    let mut sources: Vec<(&Node, String, usize, std::ops::Range<usize>)> = Vec::new();
 
     for child in &root.children {
         match child.name.as_str() {
@@ -68,13 +71,20 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                     tangent_attenuation: e.f64("TangentAttenuation")?,
                 });
                 gravity = e.vec3("Gravity")?;
+                environment_line = src.loc(child.offset).line;
             }
             "Interactions" => {
                 Attrs::new(src, child)?;
                 interactions_node = Some(child);
             }
             "Fluid" => {
-                let fluid = build_fluid(src, child, &mut particle_total)?;
+                let (fluid, parts) = build_fluid(src, child, &mut particle_total)?;
+                let label = child.label();
+                sources.extend(
+                    parts
+                        .into_iter()
+                        .map(|(node, range)| (node, label.clone(), fluids.len(), range)),
+                );
                 register(src, child, &fluid.name, true, fluids.len(), &mut entities)?;
                 fluids.push(fluid);
             }
@@ -96,6 +106,33 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                     child.offset,
                     format!("<{other}>"),
                     "unexpected element",
+                ));
+            }
+        }
+    }
+
+    if let Some(env) = &environment {
+        for (node, label, f, range) in sources {
+            let points = fluids[f].positions[range].iter().copied();
+            if let Some(outside) = env.outside(points) {
+                let advice = match node.name.as_str() {
+                    "Box" => {
+                        "keep Min and Max inside the walls (by Jitter × Spacing when jittered)"
+                    }
+                    "Sphere" => {
+                        "keep Center ± Radius inside the walls (by Jitter × Spacing when jittered)"
+                    }
+                    "Mesh" => "move the mesh inside the walls",
+                    _ => "move these points inside the walls",
+                };
+                return Err(src.element_err(
+                    node.offset,
+                    format!("{label} <{}>", node.name),
+                    format!(
+                        "{outside} (<Environment> at line {environment_line}), and would move \
+                         these onto a wall at the first substep; {advice}, or widen the \
+                         <Environment>"
+                    ),
                 ));
             }
         }
@@ -160,11 +197,13 @@ pub(super) fn register(
     Ok(())
 }
 
-pub(super) fn build_fluid(
+/// A fluid, and where its particles come from: each `<Particles>` or generator element
+/// with the range of [`FluidDesc::positions`] it made.
+pub(super) fn build_fluid<'n>(
     src: &Source,
-    node: &Node,
+    node: &'n Node,
     particle_total: &mut usize,
-) -> Result<FluidDesc> {
+) -> Result<(FluidDesc, Vec<(&'n Node, std::ops::Range<usize>)>)> {
     let a = Attrs::new(src, node)?;
     let name = a.string("Name")?;
     let interaction_distance = a.f64("InteractionDistance")?;
@@ -181,6 +220,7 @@ pub(super) fn build_fluid(
     let declared = a.opt_u64("NumberOfParticles")?;
 
     let mut positions = Vec::new();
+    let mut parts = Vec::new();
     // The <Particles> text first, wherever it stands among the children.
     let mut from_text = 0usize;
     if let Some(p) = node.children.iter().find(|c| c.name == "Particles") {
@@ -192,6 +232,7 @@ pub(super) fn build_fluid(
             MAX_SCENE_PARTICLES.saturating_sub(*particle_total),
         )?;
         from_text = positions.len();
+        parts.push((p, 0..from_text));
         if let Some(n) = declared {
             let has_generators = node
                 .children
@@ -217,6 +258,7 @@ pub(super) fn build_fluid(
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
         *particle_total += pts.len();
+        parts.push((g, positions.len()..positions.len() + pts.len()));
         positions.extend(pts);
     }
     if let Some(n) = declared
@@ -234,7 +276,7 @@ pub(super) fn build_fluid(
     }
 
     let surface = build_surface(src, node, from_text)?;
-    Ok(FluidDesc {
+    let fluid = FluidDesc {
         name,
         function: ForceFunctionDesc {
             shape: FunctionShape::LennardJones {
@@ -252,7 +294,8 @@ pub(super) fn build_fluid(
         particle_mass,
         positions,
         surface,
-    })
+    };
+    Ok((fluid, parts))
 }
 
 /// The numbers of a `<Particles>` element, as points; errors point at the bad token.

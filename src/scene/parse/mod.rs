@@ -39,6 +39,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use quick_xml::XmlVersion;
+use quick_xml::errors::IllFormedError;
 use quick_xml::events::Event;
 use quick_xml::events::attributes::AttrError;
 use quick_xml::reader::Reader;
@@ -194,6 +195,12 @@ pub fn parse_scene_str(text: &str, path: &Path) -> Result<SceneDesc> {
 /// Name="…"> attribute `Filename` = "…"` (or `Shape`), or `None` if the file no longer
 /// parses or holds no such object.
 pub fn object_context(path: &Path, name: &str) -> Option<String> {
+    object_attr_context(path, name, &["Filename", "Shape"])
+}
+
+/// Like [`object_context`], pointing at the first of `attributes` the object gives (at
+/// the element when it gives none of them).
+pub fn object_attr_context(path: &Path, name: &str, attributes: &[&str]) -> Option<String> {
     let text = std::fs::read_to_string(path).ok()?;
     let src = Source::new(&text, path);
     let root = read_tree(&src).ok()?;
@@ -201,7 +208,7 @@ pub fn object_context(path: &Path, name: &str) -> Option<String> {
         .children
         .iter()
         .find(|c| c.name == "Object" && c.attr("Name").is_some_and(|a| a.value == name))?;
-    let attr = node.attr("Filename").or_else(|| node.attr("Shape"));
+    let attr = attributes.iter().find_map(|k| node.attr(k));
     Some(match attr {
         Some(a) => format!(
             "{}: {} attribute `{}`{}",

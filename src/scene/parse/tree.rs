@@ -104,12 +104,30 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
         ));
     }
     let mut reader = Reader::from_str(body);
+    // XML 1.0 (production 15) forbids `--` inside a comment and a comment ending in
+    // `-`; quick-xml checks that only when asked.
+    reader.config_mut().check_comments = true;
     let mut stack: Vec<Node> = Vec::new();
     let mut root: Option<Node> = None;
     loop {
         let start = base + reader.buffer_position() as usize;
         let event = match reader.read_event() {
             Ok(e) => e,
+            Err(quick_xml::Error::IllFormed(IllFormedError::DoubleHyphenInComment)) => {
+                // quick-xml's position is the comment's start for a second `--`: find
+                // the first one after `<!--` ourselves.
+                let hyphens = src
+                    .text
+                    .get(start + 4..)
+                    .and_then(|t| t.find("--"))
+                    .map_or(start, |k| start + 4 + k);
+                return Err(src.xml_err(
+                    hyphens,
+                    "`--` inside a comment: XML forbids two hyphens in a row between `<!--` \
+                     and `-->` (and a `-` just before `-->`), so other XML tools refuse the \
+                     file; reword it (e.g. write an option `--substeps` as `substeps`)",
+                ));
+            }
             Err(e) => {
                 // quick-xml quotes the offending text (a mismatched end tag's name may
                 // run for lines): keep messages short.
