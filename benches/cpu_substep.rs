@@ -166,6 +166,7 @@ fn lattice_with_body() -> World {
         tangent_attenuation: 0.9,
         mass: 1.0,
         is_dynamic: true,
+        colour: ObjectDesc::default_colour(),
     });
     World::from_scene(scene, WorldOptions::default()).expect("lattice world")
 }

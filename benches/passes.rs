@@ -168,6 +168,7 @@ fn specialise(c: &mut Criterion) {
         tangent_attenuation: 0.9,
         mass: 1.0,
         is_dynamic: true,
+        colour: ObjectDesc::default_colour(),
     });
     for (name, scene) in [
         ("forces/one fluid, viscosity", base.clone()),

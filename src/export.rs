@@ -53,7 +53,7 @@ pub enum ExportError {
 }
 
 /// What the USD stage needs for `run`: the scene's widths and colours and each object's
-/// mesh, read from the `Filename` of `first`'s objects: relative to the sim folder
+/// mesh and colour, read from the `Filename` of `first`'s objects: relative to the sim folder
 /// itself, where `run` writes `<SceneName>Geo/` (`output::layout::object_mesh_filename`),
 /// else to the folder above it (the thesis's layout, `Geo` beside `Sim`). An object
 /// whose mesh does not load gets a transform only (a warning).
@@ -80,9 +80,17 @@ pub fn stage_info(run: &RecordedRun, first: &FrameRecord) -> StageInfo {
                     None
                 }
             };
+            // The scene's Colour (the default for an object it does not declare).
+            let colour = run
+                .scene
+                .objects
+                .iter()
+                .find(|s| s.name == o.name)
+                .map_or_else(crate::scene::ObjectDesc::default_colour, |s| s.colour);
             ObjectInfo {
                 name: o.name.clone(),
                 mesh,
+                colour,
             }
         })
         .collect();

@@ -98,7 +98,7 @@ pub enum WorldError {
     OutsideContainer {
         scene: String,
         object: String,
-        outside: crate::scene::Outside,
+        outside: Box<crate::scene::Outside>,
     },
     #[error("scene `{scene}`: {count} particles is more than the {limit} a particle id can number")]
     TooManyParticles {
@@ -241,7 +241,7 @@ impl World {
                 return Err(WorldError::OutsideContainer {
                     scene: scene.name.clone(),
                     object: o.name.clone(),
-                    outside,
+                    outside: Box::new(outside),
                 });
             }
             built.push((body, mesh));

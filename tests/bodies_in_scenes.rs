@@ -30,6 +30,7 @@ fn object(name: &str, shape: ObjectShape, at: [f64; 3]) -> ObjectDesc {
         tangent_attenuation: 1.0,
         mass: 1.0,
         is_dynamic: true,
+        colour: ObjectDesc::default_colour(),
     }
 }
 

@@ -207,6 +207,7 @@ fn jet_and_box() -> SceneDesc {
         tangent_attenuation: 1.0,
         mass: 20.0,
         is_dynamic: true,
+        colour: ObjectDesc::default_colour(),
     }];
     sc
 }
@@ -335,6 +336,7 @@ fn colliding_spheres_like_on_the_cpu() {
             tangent_attenuation: 1.0,
             mass: 1.0,
             is_dynamic: true,
+            colour: ObjectDesc::default_colour(),
         };
         let mut sc = scene([0.0; 3], vec![]);
         sc.objects = vec![

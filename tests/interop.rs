@@ -59,7 +59,7 @@ const SCENE: &str = r#"<Scene Name="two-fluids" FramesPerSecond="24" Frames="12"
     <Box Min="1 1 -1" Max="3 3 1" Spacing="1" Jitter="0.05" Seed="4"/>
   </Fluid>
   <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5" Mass="5" InitialPosition="0 8 0"
-          InitialAngularVelocity="1 2 0.5" InitialRotation="10 20 30" IsDynamic="true"/>
+          InitialAngularVelocity="1 2 0.5" InitialRotation="10 20 30" IsDynamic="true" Colour="0.9 0.1 0.05"/>
   <Object Name="ramp" Shape="Box" Width="4" Height="0.5" Depth="4" ParticleSize="0.5"
           InitialPosition="0 5 0" InitialRotation="10 0 -15" IsDynamic="false"/>
 </Scene>"#;
@@ -134,6 +134,13 @@ fn a_run_reads_back_equal_to_its_sim_frames_in_usd_plyfile_and_vtk() {
     .unwrap_or_else(|e| panic!("{e}"));
     assert!(
         report.contains(r#""usd_prims": ["ball", "honey", "oil", "ramp"]"#),
+        "{report}"
+    );
+    // Each object's Colour is its mesh's displayColor; the ramp gives none: the default.
+    assert!(
+        report.contains(
+            r#""usd_object_colours": {"ball": [0.9, 0.1, 0.05], "ramp": [0.62, 0.64, 0.7]}"#
+        ),
         "{report}"
     );
     assert!(report.contains(r#""pvd_timesteps": 13"#), "{report}");

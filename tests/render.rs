@@ -355,6 +355,129 @@ fn rigid_bodies_are_drawn_as_their_meshes_at_the_frame_transform() {
     );
 }
 
+#[test]
+fn an_object_is_drawn_in_its_colour() {
+    let Some(mut off) = offscreen(320, 240) else {
+        return;
+    };
+    let cam = Camera {
+        eye: DVec3::new(0.0, 3.0, 20.0),
+        yaw: 0.0,
+        pitch: 0.0,
+        fov: 45.0,
+        near: 0.01,
+    };
+    let mut ball = |colour: &str| {
+        let w = world(
+            &[],
+            None,
+            &format!(
+                "<Object Name=\"ball\" Shape=\"Box\" Width=\"3\" Height=\"3\" Depth=\"3\" \
+                 InitialPosition=\"0 3 0\" IsDynamic=\"false\" {colour}/>"
+            ),
+        );
+        let scene = RenderScene::new(&w);
+        let rec = FrameRecord {
+            number: 0,
+            time: 0.0,
+            fluids: Vec::new(),
+            objects: vec![softsub::output::ObjectFrame {
+                name: "ball".into(),
+                uniform_scale: 1.0,
+                position: [0.0, 3.0, 0.0],
+                rotation: [0.0, 0.0, 0.0, 1.0],
+                filename: String::new(),
+            }],
+        };
+        off.renderer.set_scene(&scene);
+        let img = off.render(&scene.frame(&rec).unwrap(), &cam).unwrap();
+        let c = cam.pixel(DVec3::new(0.0, 3.0, 1.5), 320, 240).unwrap();
+        img.pixel(c[0] as u32, c[1] as u32)
+    };
+    let red = ball("Colour=\"0.8 0.05 0.05\"");
+    let green = ball("Colour=\"0 1 0\"");
+    let grey = ball("");
+    assert!(
+        red[0] > 120 && red[0] > 3 * red[1] && red[0] > 3 * red[2],
+        "{red:?}"
+    );
+    assert!(
+        green[1] > 120 && green[1] > 3 * green[0] && green[1] > 3 * green[2],
+        "{green:?}"
+    );
+    // The default: the neutral grey objects always had.
+    let spread = grey.iter().take(3).max().unwrap() - grey.iter().take(3).min().unwrap();
+    assert!(grey[0] > 60 && spread < 40, "{grey:?}");
+}
+
+/// fig502's posts, the thesis's "red posts": `softsub render` of the shipped scene,
+/// and of the same scene without their `Colour`, at pixels on the two front posts.
+#[test]
+fn fig502s_posts_render_red() {
+    if let Err(e) = open_device() {
+        common::skip_unless_ci("render test", e);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/fig502-viscous.scene");
+    let text = std::fs::read_to_string(&shipped).unwrap();
+    assert!(
+        text.contains(" Colour=\"0.8 0.05 0.05\"/>"),
+        "fig502's posts' Colour changed"
+    );
+    let plain = dir.path().join("fig502-viscous.scene");
+    std::fs::write(&plain, text.replace(" Colour=\"0.8 0.05 0.05\"/>", "/>")).unwrap();
+    let (w, h) = (320u32, 180u32);
+    let render = |scene: &Path, out: &str| {
+        let out = dir.path().join(out);
+        run_ok(
+            softsub()
+                .arg("render")
+                .arg(scene)
+                .args(["--frames", "0", "--size", &format!("{w}x{h}"), "--out"])
+                .arg(&out),
+        );
+        Image::read_png(&out.join("fig502-viscous.0000.png")).unwrap()
+    };
+    let red = render(&shipped, "red");
+    let grey = render(&plain, "grey");
+    let world = World::from_scene(
+        softsub::scene::load_scene(&shipped).unwrap(),
+        Default::default(),
+    )
+    .unwrap();
+    let cam = Camera::from_scene(
+        &world.scene,
+        RenderScene::new(&world).bounds(),
+        w as f64 / h as f64,
+        &Default::default(),
+    );
+    // The front face (z = 8 + Radius) of the front posts post1 and post3, up their height.
+    let mut probes = Vec::new();
+    for x in [-2.0, 18.5] {
+        for k in 1..=12 {
+            let p = cam.pixel(DVec3::new(x, k as f64, 9.0), w, h).unwrap();
+            probes.push((p[0] as u32, p[1] as u32));
+        }
+    }
+    let is_red =
+        |p: [u8; 4]| p[0] > 100 && p[0] as u32 > 2 * p[1] as u32 && p[0] as u32 > 2 * p[2] as u32;
+    let reds = probes
+        .iter()
+        .filter(|&&(x, y)| is_red(red.pixel(x, y)))
+        .count();
+    assert!(
+        reds == probes.len(),
+        "{reds} of {} post pixels red",
+        probes.len()
+    );
+    let reds = probes
+        .iter()
+        .filter(|&&(x, y)| is_red(grey.pixel(x, y)))
+        .count();
+    assert_eq!(reds, 0, "without Colour the posts are grey");
+}
+
 // ---- the command line
 
 fn softsub() -> Command {

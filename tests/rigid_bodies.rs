@@ -181,6 +181,7 @@ fn object(name: &str, shape: ObjectShape, dynamic: bool) -> ObjectDesc {
         tangent_attenuation: 1.0,
         mass: 5.0,
         is_dynamic: dynamic,
+        colour: ObjectDesc::default_colour(),
     }
 }
 

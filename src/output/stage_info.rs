@@ -1,5 +1,5 @@
 //! What the USD stage needs beyond the frames: each fluid's width and colour, each
-//! object's mesh, the fluids that get a surface mesh.
+//! object's mesh and colour, the fluids that get a surface mesh.
 //!
 //! Entry points: [`StageInfo`] (set on a layout with
 //! [`super::layout::OutputLayout::with_stage_info`]), [`StageInfo::from_scene`].
@@ -25,6 +25,8 @@ pub struct ObjectInfo {
     pub name: String,
     /// Its mesh in object space, unscaled (length); `None` when unknown.
     pub mesh: Option<Mesh>,
+    /// `Colour` (RGB, 0..1): the mesh's `primvars:displayColor`.
+    pub colour: [f64; 3],
 }
 
 /// What the stage needs beyond the frames. Matched to a frame's fluids and objects by
@@ -61,6 +63,7 @@ impl StageInfo {
                         .iter()
                         .find(|(n, _)| *n == o.name)
                         .map(|(_, m)| (*m).clone()),
+                    colour: o.colour,
                 })
                 .collect(),
             surfaced: Vec::new(),

@@ -12,7 +12,7 @@
 //! | file | what |
 //! |------|------|
 //! | `<dir>/<SceneName>.usd` | the stage to open: stage metadata (`upAxis = "Y"`, `metersPerUnit = 1`, `timeCodesPerSecond` = `framesPerSecond` = `FramesPerSecond`, `startTimeCode`, `endTimeCode` = last frame written), the topology layer as a sublayer, and on `/<Scene>` the `clips` metadata (template `usd/<SceneName>.####.usda`, start/end = the frames on disk, stride 1) |
-//! | `<dir>/usd/<SceneName>.topology.usda` | every prim with what does not change: the fluids' `ids`, `widths`, `primvars:displayColor`; the objects' meshes and `xformOpOrder` |
+//! | `<dir>/usd/<SceneName>.topology.usda` | every prim with what does not change: the fluids' `ids`, `widths`, `primvars:displayColor`; the objects' meshes, their `primvars:displayColor` and `xformOpOrder` |
 //! | `<dir>/usd/<SceneName>.manifest.usda` | the attributes that the clips hold (`points`, `velocities`, `extent`, `xformOp:*`, surface meshes) |
 //! | `<dir>/usd/<SceneName>.<frame:04>.usda` | frame `n`'s clip: its time-varying values as time samples at time code `n` |
 //!
@@ -177,9 +177,9 @@ fn fluid_info<'a>(info: Option<&'a StageInfo>, name: &str) -> Option<&'a FluidIn
     info.and_then(|i| i.fluids.iter().find(|f| f.name == name))
 }
 
-fn object_mesh<'a>(info: Option<&'a StageInfo>, name: &str) -> Option<&'a Mesh> {
+fn object_mesh<'a>(info: Option<&'a StageInfo>, name: &str) -> Option<(&'a Mesh, [f64; 3])> {
     info.and_then(|i| i.objects.iter().find(|o| o.name == name))
-        .and_then(|o| o.mesh.as_ref())
+        .and_then(|o| o.mesh.as_ref().map(|m| (m, o.colour)))
 }
 
 fn surfaced(info: Option<&StageInfo>) -> &[String] {
@@ -241,7 +241,7 @@ pub fn write_topology(
     for object in &frame.objects {
         let name = usd_string(&prim_name(&object.name));
         match object_mesh(info, &object.name) {
-            Some(mesh) => {
+            Some((mesh, colour)) => {
                 writeln!(w, "    def Mesh {name}\n    {{")?;
                 w.write_all(b"        point3f[] points = ")?;
                 let points: Vec<[f32; 3]> =
@@ -270,6 +270,12 @@ pub fn write_topology(
                     )?;
                 }
                 writeln!(w, "        uniform token subdivisionScheme = \"none\"")?;
+                let c = colour.map(|c| c as f32);
+                writeln!(
+                    w,
+                    "        color3f[] primvars:displayColor = [({:?}, {:?}, {:?})] (\n            interpolation = \"constant\"\n        )",
+                    c[0], c[1], c[2]
+                )?;
             }
             None => writeln!(w, "    def Xform {name}\n    {{")?,
         }

@@ -1,6 +1,7 @@
 //! The mesh pipeline (`shaders/render_meshes.wgsl`): each rigid body's mesh (flat
-//! triangles, object space) drawn at its frame's transform, read from a storage buffer
-//! of `mat4x4<f32>` indexed by the instance (= body) index.
+//! triangles, object space) drawn at its frame's transform and in its `Colour`, read
+//! from storage buffers of `mat4x4<f32>` and `vec4<f32>` indexed by the instance (=
+//! body) index.
 //!
 //! Entry points: [`MeshPipeline::new`], [`MeshPipeline::bind`], [`MeshPipeline::draw`].
 
@@ -20,8 +21,8 @@ impl MeshPipeline {
         );
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render meshes"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
+            entries: &[0, 1].map(|binding| wgpu::BindGroupLayoutEntry {
+                binding,
                 visibility: wgpu::ShaderStages::VERTEX,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Storage { read_only: true },
@@ -29,7 +30,7 @@ impl MeshPipeline {
                     min_binding_size: None,
                 },
                 count: None,
-            }],
+            }),
         });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("render meshes"),
@@ -55,15 +56,27 @@ impl MeshPipeline {
         MeshPipeline { pipeline, layout }
     }
 
-    /// Group 1 over `transforms` (one `mat4x4<f32>` per body).
-    pub fn bind(&self, device: &wgpu::Device, transforms: &wgpu::Buffer) -> wgpu::BindGroup {
+    /// Group 1 over `transforms` (one `mat4x4<f32>` per body) and `colours` (one
+    /// `vec4<f32>` per body: linear RGB, `w` unused).
+    pub fn bind(
+        &self,
+        device: &wgpu::Device,
+        transforms: &wgpu::Buffer,
+        colours: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render meshes"),
             layout: &self.layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: transforms.as_entire_binding(),
-            }],
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: transforms.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: colours.as_entire_binding(),
+                },
+            ],
         })
     }
 

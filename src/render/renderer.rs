@@ -112,6 +112,7 @@ pub struct Renderer {
     mesh_vertices: Growable,
     mesh_ranges: Vec<std::ops::Range<u32>>,
     transforms: Growable,
+    body_colours: Growable,
     mesh_group: wgpu::BindGroup,
     edges: Growable,
     edge_count: u32,
@@ -153,7 +154,8 @@ impl Renderer {
             &materials.buffer,
         );
         let transforms = Growable::new(&device, "render transforms", st);
-        let mesh_group = meshes.bind(&device, &transforms.buffer);
+        let body_colours = Growable::new(&device, "render body colours", st);
+        let mesh_group = meshes.bind(&device, &transforms.buffer, &body_colours.buffer);
         let mesh_vertices =
             Growable::new(&device, "render mesh vertices", wgpu::BufferUsages::VERTEX);
         let edges = Growable::new(&device, "render edges", wgpu::BufferUsages::VERTEX);
@@ -175,6 +177,7 @@ impl Renderer {
             mesh_vertices,
             mesh_ranges: Vec::new(),
             transforms,
+            body_colours,
             mesh_group,
             edges,
             edge_count: 0,
@@ -199,6 +202,14 @@ impl Renderer {
         );
     }
 
+    fn rebind_meshes(&mut self) {
+        self.mesh_group = self.meshes.bind(
+            &self.device,
+            &self.transforms.buffer,
+            &self.body_colours.buffer,
+        );
+    }
+
     /// Uploads what does not change from frame to frame.
     pub fn set_scene(&mut self, scene: &RenderScene) {
         let mats: Vec<[f32; 4]> = scene
@@ -211,6 +222,18 @@ impl Renderer {
             .write(&self.device, &self.queue, bytemuck::cast_slice(&mats))
         {
             self.rebind_particles();
+        }
+        // The objects' materials follow the fluids', one per body.
+        let colours: Vec<[f32; 4]> = scene.materials
+            [scene.fluid_names.len().min(scene.materials.len())..]
+            .iter()
+            .map(|m| [m.colour[0], m.colour[1], m.colour[2], 1.0])
+            .collect();
+        if self
+            .body_colours
+            .write(&self.device, &self.queue, bytemuck::cast_slice(&colours))
+        {
+            self.rebind_meshes();
         }
         let mut verts: Vec<[f32; 6]> = Vec::new();
         self.mesh_ranges.clear();
@@ -257,7 +280,7 @@ impl Renderer {
             .transforms
             .write(&self.device, &self.queue, bytemuck::cast_slice(&mats))
         {
-            self.mesh_group = self.meshes.bind(&self.device, &self.transforms.buffer);
+            self.rebind_meshes();
         }
     }
 

@@ -11,13 +11,10 @@ use crate::output::FrameRecord;
 use crate::world::World;
 use glam::{DQuat, DVec3, Mat4};
 
-/// Colour of the rigid bodies' meshes (linear RGB).
-pub const BODY_COLOUR: [f32; 3] = [0.62, 0.64, 0.70];
-
 /// One entity's look.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Material {
-    /// Linear RGB in [0, 1] (the scene's `Colour`).
+    /// Linear RGB in [0, 1] (the fluid's or the object's `Colour`).
     pub colour: [f32; 3],
     /// Sphere radius (length): `ParticleSize / 2` for a fluid; 0 for an object (its
     /// particles are not drawn; its mesh is).
@@ -120,8 +117,9 @@ impl RenderScene {
                 radius: (f.particle_size / 2.0) as f32,
             })
             .collect();
-        materials.extend(world.bodies.iter().map(|_| Material {
-            colour: BODY_COLOUR,
+        // One body per object, in scene order.
+        materials.extend(scene.objects.iter().map(|o| Material {
+            colour: o.colour.map(|c| c as f32),
             radius: 0.0,
         }));
         RenderScene {

@@ -437,4 +437,25 @@ pub struct ObjectDesc {
     /// Mass, > 0.
     pub mass: f64,
     pub is_dynamic: bool,
+    /// RGB in [0, 1] of the body's mesh (`Colour`, an extension of the spec): renders,
+    /// the viewer and the USD stage's `displayColor`. Default
+    /// [`ObjectDesc::default_colour`], a neutral grey.
+    pub colour: [f64; 3],
+}
+
+impl ObjectDesc {
+    /// The `Colour` of an object that gives none: `Object/@Colour`'s declared default
+    /// in [`crate::scene::params::PARAMS`].
+    pub fn default_colour() -> [f64; 3] {
+        use crate::scene::params::{self, DefaultValue, Value};
+        let declared = params::lookup("Object", "Colour").and_then(|p| match p.default {
+            DefaultValue::Value(text) => params::parse_value(&p.kind, text).ok(),
+            _ => None,
+        });
+        match declared {
+            Some(Value::Vec3(c)) => c,
+            // The table's unit tests parse every declared default.
+            _ => unreachable!("Object/@Colour declares a colour default"),
+        }
+    }
 }

@@ -362,6 +362,8 @@ pub static PARAMS: &[Param] = &[
     p("Object", "TangentAttenuation", UNIT, "—", Def("0.9"), "", "Friction (tangential velocity scale)"),
     p("Object", "Mass", Positive, "mass", Def("1"), "", "Mass of the body"),
     p("Object", "IsDynamic", Bool, "—", Def("true"), "", "false: the body never moves"),
+    p("Object", "Colour", Colour, "—", Def("0.62 0.64 0.7"), "",
+      "RGB colour of the body's mesh (renders, viewer, USD displayColor); an extension: the spec's Object has none"),
 ];
 
 /// The declaration of `element/@name`, if any.

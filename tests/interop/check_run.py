@@ -285,6 +285,13 @@ def main():
                         fail(f"USD {name} world transform at {n}: {p} -> {got}, want {want}")
                 if prim.IsA(UsdGeom.Mesh) and not UsdGeom.Mesh(prim).GetPointsAttr().Get(t):
                     fail(f"USD {name}: mesh without points")
+                if prim.IsA(UsdGeom.Mesh):
+                    # The object's Colour, one constant value (4 decimals: float32).
+                    colour = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
+                    value = colour.Get(t) if colour else None
+                    if value is None or len(value) != 1 or colour.GetInterpolation() != "constant":
+                        fail(f"USD {name}: no constant displayColor at {n}")
+                    report.setdefault("usd_object_colours", {})[ob["name"]] = [round(c, 4) for c in value[0]]
         report["usd_prims"] = sorted(children)
 
     if "ply" in formats:

@@ -197,13 +197,16 @@ pub(super) fn register(
     Ok(())
 }
 
-/// A fluid, and where its particles come from: each `<Particles>` or generator element
-/// with the range of [`FluidDesc::positions`] it made.
+/// Where a fluid's particles come from: each `<Particles>` or generator element with
+/// the range of [`FluidDesc::positions`] it made.
+pub(super) type ParticleSources<'n> = Vec<(&'n Node, std::ops::Range<usize>)>;
+
+/// A fluid, and its [`ParticleSources`].
 pub(super) fn build_fluid<'n>(
     src: &Source,
     node: &'n Node,
     particle_total: &mut usize,
-) -> Result<(FluidDesc, Vec<(&'n Node, std::ops::Range<usize>)>)> {
+) -> Result<(FluidDesc, ParticleSources<'n>)> {
     let a = Attrs::new(src, node)?;
     let name = a.string("Name")?;
     let interaction_distance = a.f64("InteractionDistance")?;
@@ -486,6 +489,7 @@ pub(super) fn build_object(src: &Source, node: &Node) -> Result<ObjectDesc> {
         tangent_attenuation: a.f64("TangentAttenuation")?,
         mass: a.f64("Mass")?,
         is_dynamic: a.bool("IsDynamic")?,
+        colour: a.vec3("Colour")?,
     })
 }
 
