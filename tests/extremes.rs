@@ -262,10 +262,23 @@ fn a_fluid_with_no_particles_runs_and_is_written() {
 }
 
 #[test]
-fn particles_starting_outside_the_container_are_brought_inside() {
-    let xml = r#"<Scene Frames="1"><Environment Width="10" Height="10" Depth="10"/>
-        <Fluid Name="strays"><Particles>30 5 0  0 -20 0  0 5 -40  -9 50 9</Particles></Fluid></Scene>"#;
-    let w = world(xml, None);
+fn particles_starting_outside_the_container_are_refused_and_strays_brought_inside() {
+    let env = r#"<Environment Width="10" Height="10" Depth="10"/>"#;
+    let xml = format!(
+        r#"<Scene Frames="1">{env}
+        <Fluid Name="strays"><Particles>30 5 0  0 -20 0  0 5 -40  -9 50 9</Particles></Fluid></Scene>"#
+    );
+    // A scene file's particles must start inside: the parser refuses these.
+    let e = parse_scene_str(&xml, Path::new("extreme.scene")).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("4 of 4 particles start outside the container"),
+        "{e}"
+    );
+    // Built in code, the same strays are brought inside by the walls.
+    let mut scene = parse_scene_str(&xml.replace(env, ""), Path::new("extreme.scene")).unwrap();
+    scene.environment = Some(common::container(10.0, 10.0, 10.0));
+    let w = World::from_scene(scene, Default::default()).unwrap();
     for b in backends() {
         let s = run(&w, b, 1);
         for p in &s.positions {

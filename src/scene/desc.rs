@@ -83,7 +83,9 @@ impl EnvironmentDesc {
     /// all are inside. The walls' own rule (`crate::model::walls`): a particle's
     /// *centre* must lie in `[min, max]` on every axis, ends included; its size does
     /// not count (a particle centred on a wall is inside). A particle outside is moved
-    /// onto the wall at the first substep, on top of its neighbours there.
+    /// onto the wall at the first substep, on top of its neighbours there. The test is
+    /// in `f64`; it holds in the solvers' `f32` too, since rounding is monotonic (a
+    /// centre `<= max` stays `<=` the rounded `max`).
     pub fn outside(&self, points: impl IntoIterator<Item = [f64; 3]>) -> Option<Outside> {
         let (lo, hi) = (self.min(), self.max());
         let mut out = Outside {
