@@ -1,5 +1,6 @@
 //! Pass 2, elements: the tree to a [`SceneDesc`], with the cross-attribute rules
-//! (`MinimumForce <= MaximumForce`, `Filename` xor `Shape`, particle counts, names, pairs).
+//! (`MinimumForce <= MaximumForce`, `Filename` xor `Shape`, particle counts, names, pairs,
+//! fluid particles inside the `<Environment>`'s walls).
 
 use super::*;
 
@@ -122,7 +123,7 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                     "Sphere" => {
                         "keep Center ± Radius inside the walls (by Jitter × Spacing when jittered)"
                     }
-                    "Mesh" => "move the mesh inside the walls",
+                    "Mesh" => "move the OBJ file's vertices inside the walls",
                     _ => "move these points inside the walls",
                 };
                 return Err(src.element_err(

@@ -14,7 +14,9 @@
 //! 2. the tree to a [`SceneDesc`]: every attribute is checked against
 //!    [`params::PARAMS`] (unknown attribute, value kind, range, default), then the
 //!    cross-attribute rules (`MinimumForce <= MaximumForce`, `Filename` xor `Shape`,
-//!    particle counts, names, pairs).
+//!    particle counts, names, pairs, every fluid particle starting inside the
+//!    container: [`EnvironmentDesc::outside`], reported at the `<Particles>` or
+//!    generator element that made it).
 //!
 //! Choices where the contract is silent (also in the parameter table):
 //! - `FluidFluid` / `FluidObject`: every attribute left out takes the value of
@@ -33,6 +35,10 @@
 //! - Names (`Scene/@Name`, `Fluid/@Name`, `Object/@Name`) must be non-empty and contain
 //!   no `/`, `\` or control characters: they become file names.
 //! - Non-whitespace text is only allowed inside `<Particles>`.
+//! - Every fluid particle must start inside the container (the walls' rule: centres in
+//!   `[min, max]`, ends included, sizes not counted); a dynamic object's particles too,
+//!   checked where they are made (`crate::world::World::from_scene`). A static object
+//!   may stand through a wall: the walls never act on it.
 
 use std::collections::HashMap;
 use std::fmt;
