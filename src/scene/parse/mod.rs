@@ -14,7 +14,9 @@
 //! 2. the tree to a [`SceneDesc`]: every attribute is checked against
 //!    [`params::PARAMS`] (unknown attribute, value kind, range, default), then the
 //!    cross-attribute rules (`MinimumForce <= MaximumForce`, `Filename` xor `Shape`,
-//!    particle counts, names, pairs).
+//!    particle counts, names, pairs, every fluid particle starting inside the
+//!    container: [`EnvironmentDesc::outside`], reported at the `<Particles>` or
+//!    generator element that made it).
 //!
 //! Choices where the contract is silent (also in the parameter table):
 //! - `FluidFluid` / `FluidObject`: every attribute left out takes the value of
@@ -33,12 +35,17 @@
 //! - Names (`Scene/@Name`, `Fluid/@Name`, `Object/@Name`) must be non-empty and contain
 //!   no `/`, `\` or control characters: they become file names.
 //! - Non-whitespace text is only allowed inside `<Particles>`.
+//! - Every fluid particle must start inside the container (the walls' rule: centres in
+//!   `[min, max]`, ends included, sizes not counted); a dynamic object's particles too,
+//!   checked where they are made (`crate::world::World::from_scene`). A static object
+//!   may stand through a wall: the walls never act on it.
 
 use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use quick_xml::XmlVersion;
+use quick_xml::errors::IllFormedError;
 use quick_xml::events::Event;
 use quick_xml::events::attributes::AttrError;
 use quick_xml::reader::Reader;
@@ -194,6 +201,12 @@ pub fn parse_scene_str(text: &str, path: &Path) -> Result<SceneDesc> {
 /// Name="…"> attribute `Filename` = "…"` (or `Shape`), or `None` if the file no longer
 /// parses or holds no such object.
 pub fn object_context(path: &Path, name: &str) -> Option<String> {
+    object_attr_context(path, name, &["Filename", "Shape"])
+}
+
+/// Like [`object_context`], pointing at the first of `attributes` the object gives (at
+/// the element when it gives none of them).
+pub fn object_attr_context(path: &Path, name: &str, attributes: &[&str]) -> Option<String> {
     let text = std::fs::read_to_string(path).ok()?;
     let src = Source::new(&text, path);
     let root = read_tree(&src).ok()?;
@@ -201,7 +214,7 @@ pub fn object_context(path: &Path, name: &str) -> Option<String> {
         .children
         .iter()
         .find(|c| c.name == "Object" && c.attr("Name").is_some_and(|a| a.value == name))?;
-    let attr = node.attr("Filename").or_else(|| node.attr("Shape"));
+    let attr = attributes.iter().find_map(|k| node.attr(k));
     Some(match attr {
         Some(a) => format!(
             "{}: {} attribute `{}`{}",
