@@ -43,6 +43,7 @@
 //! the estimate is the substance's own.
 
 use crate::model::forces::ForceFunction;
+use crate::scene::generate::{Packing, box_lattice};
 use crate::scene::{ForceFunctionDesc, FunctionShape, SceneDesc};
 use crate::world::{Integrator, World};
 use std::collections::HashMap;
@@ -148,16 +149,52 @@ impl<'a> Substance<'a> {
     }
 
     fn standing(&self, up: [f64; 3], g: f64) -> Standing {
-        let heights: Vec<f64> = self.positions.iter().map(|p| dot(*p, up)).collect();
-        let lo = heights.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let cutoff = self.function.distance;
+        self.standing_with(&self.crossing(up, cutoff), up, g, self.function)
+    }
+
+    /// The base plane's height, the window's horizontal bounds and the spacing.
+    fn frame(&self, up: [f64; 3]) -> (f64, Window, f64) {
         let spacing = self
             .spacing
             .unwrap_or_else(|| nearest_spacing(self.positions));
-        let plane = lo + 0.5 * spacing;
-        let above = heights.iter().filter(|&&h| h > plane).count();
-        let force = ForceFunction::new(self.function);
-        let crossing = Crossing::of(self.positions, up, plane, force.desc.distance);
+        let lo = self
+            .positions
+            .iter()
+            .map(|p| dot(*p, up))
+            .fold(f64::INFINITY, f64::min);
+        (
+            lo + 0.5 * spacing,
+            Window::of(self.positions, up, spacing),
+            spacing,
+        )
+    }
+
+    /// The pairs across the base plane for functions of cut-off up to `cutoff`.
+    fn crossing(&self, up: [f64; 3], cutoff: f64) -> Crossing {
+        let (plane, window, _) = self.frame(up);
+        Crossing::of_window(self.positions, up, plane, cutoff, &window)
+    }
+
+    /// The estimate with `function` over the pairs `crossing` (built for a cut-off at
+    /// least `function`'s).
+    fn standing_with(
+        &self,
+        crossing: &Crossing,
+        up: [f64; 3],
+        g: f64,
+        function: ForceFunctionDesc,
+    ) -> Standing {
+        let (plane, window, spacing) = self.frame(up);
+        let heights = self.positions.iter().map(|p| dot(*p, up));
+        let lo = heights.clone().fold(f64::INFINITY, f64::min);
+        let hi = heights.fold(f64::NEG_INFINITY, f64::max);
+        let above = self
+            .positions
+            .iter()
+            .filter(|p| dot(**p, up) > plane && window.holds(**p))
+            .count();
+        let force = ForceFunction::new(function);
         Standing {
             fluid: self.name.to_string(),
             height: hi - lo,
@@ -166,6 +203,43 @@ impl<'a> Substance<'a> {
             strength: crossing.compression(&force),
             shear: crossing.shear(&force),
         }
+    }
+}
+
+/// Half the width of the horizontal window the estimate reads, in spacings: a larger
+/// fluid is read over a window of its base about its centre (the columns above it and
+/// the pairs under them), so that its cost does not grow with its footprint.
+const WINDOW_HALF_WIDTH: f64 = 8.0;
+
+/// A horizontal window: the points whose coordinates along `e1` and `e2` lie within
+/// `half` of `centre`.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    e1: [f64; 3],
+    e2: [f64; 3],
+    centre: [f64; 2],
+    half: f64,
+}
+
+impl Window {
+    fn of(points: &[[f64; 3]], up: [f64; 3], spacing: f64) -> Window {
+        let (e1, e2) = horizontal_axes(up);
+        let range = |e: [f64; 3]| {
+            let v = points.iter().map(|p| dot(*p, e));
+            let lo = v.clone().fold(f64::INFINITY, f64::min);
+            let hi = v.fold(f64::NEG_INFINITY, f64::max);
+            0.5 * (lo + hi)
+        };
+        Window {
+            e1,
+            e2,
+            centre: [range(e1), range(e2)],
+            half: WINDOW_HALF_WIDTH * spacing,
+        }
+    }
+    fn holds(&self, p: [f64; 3]) -> bool {
+        (dot(p, self.e1) - self.centre[0]).abs() <= self.half
+            && (dot(p, self.e2) - self.centre[1]).abs() <= self.half
     }
 }
 
@@ -232,22 +306,39 @@ impl Crossing {
     /// The pairs of `points` across the plane, for a function of cut-off `cutoff`
     /// (length).
     pub fn of(points: &[[f64; 3]], up: [f64; 3], plane: f64, cutoff: f64) -> Crossing {
+        let everywhere = Window {
+            e1: [0.0; 3],
+            e2: [0.0; 3],
+            centre: [0.0; 2],
+            half: f64::INFINITY,
+        };
+        Crossing::of_window(points, up, plane, cutoff, &everywhere)
+    }
+
+    /// [`Crossing::of`] for the pairs whose upper particle lies in `window`.
+    fn of_window(
+        points: &[[f64; 3]],
+        up: [f64; 3],
+        plane: f64,
+        cutoff: f64,
+        window: &Window,
+    ) -> Crossing {
         // Everything a squeeze to MIN_SQUEEZE or a shear to MAX_SHEAR brings within the
         // cut-off of the plane.
         let reach = cutoff / MIN_SQUEEZE.min(1.0 / (1.0 + MAX_SHEAR));
         let (e1, e2) = horizontal_axes(up);
-        let near: Vec<[f64; 3]> = points
+        let near: Vec<([f64; 3], bool)> = points
             .iter()
-            .map(|p| [dot(*p, e1), dot(*p, e2), dot(*p, up)])
-            .filter(|q| (q[2] - plane).abs() < reach)
+            .map(|p| ([dot(*p, e1), dot(*p, e2), dot(*p, up)], window.holds(*p)))
+            .filter(|(q, _)| (q[2] - plane).abs() < reach)
             .collect();
         let cell = |q: [f64; 3]| [(q[0] / reach).floor() as i64, (q[1] / reach).floor() as i64];
         let mut below: HashMap<[i64; 2], Vec<[f64; 3]>> = HashMap::new();
-        for q in near.iter().filter(|q| q[2] <= plane) {
+        for (q, _) in near.iter().filter(|(q, _)| q[2] <= plane) {
             below.entry(cell(*q)).or_default().push(*q);
         }
         let mut pairs = Vec::new();
-        for q in near.iter().filter(|q| q[2] > plane) {
+        for (q, _) in near.iter().filter(|(q, inside)| q[2] > plane && *inside) {
             let c = cell(*q);
             for da in -1..=1 {
                 for db in -1..=1 {
@@ -374,16 +465,8 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
     let Some(substance) = Substance::of(world, fluid) else {
         return Vec::new();
     };
-    let stands_with = |function: ForceFunctionDesc| {
-        Substance {
-            function,
-            ..substance
-        }
-        .standing(up, g)
-        .stands()
-    };
-    let base = substance.function;
-    if stands_with(base) {
+    let now = substance.standing(up, g);
+    if now.stands() {
         return Vec::new();
     }
     let substeps_with = |f: ForceFunctionDesc| {
@@ -391,6 +474,68 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
         w.scene.fluids[fluid].function = f;
         crate::analysis::stability::assess_with(&w, integrator).suggested_substeps
     };
+    // A packing that resists no shear at all (a simple cubic lattice) stands with no
+    // force function: only its packing can change that.
+    let mut out = if now.shear_ratio() < 0.01 * SHEAR_FACTOR {
+        Vec::new()
+    } else {
+        function_remedies(substance, up, g, "", &substeps_with)
+    };
+    // A packing that resists too little shear: the same block close-packed, with the
+    // same function or a changed one (over the estimate's window only, when gravity is
+    // along an axis).
+    if now.shear_ratio() < SHEAR_FACTOR {
+        let (mut lo, mut hi) = crate::world::bounding_box(substance.positions);
+        if let Some(k) = (0..3).find(|&k| up[k].abs() > 0.999) {
+            let margin = (WINDOW_HALF_WIDTH + 4.0) * now.spacing;
+            for a in (0..3).filter(|&a| a != k) {
+                let c = 0.5 * (lo[a] + hi[a]);
+                lo[a] = lo[a].max(c - margin);
+                hi[a] = hi[a].min(c + margin);
+            }
+        }
+        let limit = 4 * substance.positions.len() + 1000;
+        if let Ok(points) = box_lattice(lo, hi, now.spacing, 0.0, 0, Packing::Fcc, limit) {
+            let fcc = Substance {
+                positions: &points,
+                ..substance
+            };
+            if fcc.standing(up, g).stands() {
+                out.push(Remedy {
+                    change: "Packing=\"fcc\" on its generators".to_string(),
+                    substeps: substeps_with(substance.function),
+                });
+            } else {
+                out.extend(function_remedies(
+                    fcc,
+                    up,
+                    g,
+                    "Packing=\"fcc\" and ",
+                    &substeps_with,
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// The changes of the force function alone that make `substance` stand, each prefixed
+/// by `prefix` (another change made with it), with `substeps_with`'s count for the
+/// changed function.
+fn function_remedies(
+    substance: Substance<'_>,
+    up: [f64; 3],
+    g: f64,
+    prefix: &str,
+    substeps_with: &dyn Fn(ForceFunctionDesc) -> u32,
+) -> Vec<Remedy> {
+    let base = substance.function;
+    let spacing = substance.standing(up, g).spacing;
+    let longest = base.distance.max(3.0 * spacing);
+    // One set of pairs serves every variant: the longest reach tried.
+    let crossing = substance.crossing(up, longest);
+    let stands_with =
+        |function: ForceFunctionDesc| substance.standing_with(&crossing, up, g, function).stands();
     let mut out = Vec::new();
     // MaximumForce alone: the smallest that stands, by bisection on a doubling bracket.
     let with_max = |m: f64| ForceFunctionDesc {
@@ -401,7 +546,7 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
     if let Some(m) = smallest_factor(|k| stands_with(with_max(start * k))) {
         let f = with_max(round_up(start * m));
         out.push(Remedy {
-            change: format!("MaximumForce=\"{}\"", f.maximum_force),
+            change: format!("{prefix}MaximumForce=\"{}\"", f.maximum_force),
             substeps: substeps_with(f),
         });
     }
@@ -435,7 +580,7 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
         };
         out.push(Remedy {
             change: format!(
-                "{words} with MinimumForce=\"{}\" MaximumForce=\"{}\" (every force ×{k})",
+                "{prefix}{words}, MinimumForce=\"{}\", MaximumForce=\"{}\" (every force ×{k})",
                 round_up(f.minimum_force),
                 round_up(f.maximum_force)
             ),
@@ -447,15 +592,13 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
         distance: d,
         ..base
     };
-    let spacing = substance.standing(up, g).spacing;
-    let longest = base.distance.max(3.0 * spacing);
     let step = 0.05 * spacing;
     let mut d = base.distance + step;
     while d <= longest {
         if stands_with(with_reach(d)) {
             let f = with_reach(round_up(d));
             out.push(Remedy {
-                change: format!("InteractionDistance=\"{}\"", f.distance),
+                change: format!("{prefix}InteractionDistance=\"{}\"", f.distance),
                 substeps: substeps_with(f),
             });
             break;
