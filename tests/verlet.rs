@@ -157,8 +157,9 @@ fn listed_forces_one_fluid_f64() {
 }
 
 /// One pair at a time (distances from 0, coincident, to beyond the cut-off, random
-/// velocities): the vector passes' force, at every level this machine runs, is bit for
-/// bit the scalar pass's, in both pair modes (a row's sum of one force is that force).
+/// velocities), within one fluid and between two (their own rule, another cut-off):
+/// the vector passes' force, at every level this machine runs, is bit for bit the
+/// scalar pass's, in both pair modes (a row's sum of one force is that force).
 #[test]
 fn one_pair_bit_for_bit_f32() {
     let levels = softsub::simd::vector_levels_for_test("one_pair_bit_for_bit_f32");
@@ -173,7 +174,14 @@ fn one_pair_bit_for_bit_f32() {
             a[1] + r * dir[1] / len,
             a[2] + r * dir[2] / len,
         ];
-        let mut scene = common::scene([0.0, 0.0, 0.0], vec![common::fluid("a", vec![a, b])]);
+        let fluids = if k % 2 == 0 {
+            vec![common::fluid("a", vec![a, b])]
+        } else {
+            let mut f2 = common::fluid("b", vec![b]);
+            f2.function.distance = 1.3;
+            vec![common::fluid("a", vec![a]), f2]
+        };
+        let mut scene = common::scene([0.0, 0.0, 0.0], fluids);
         scene.environment = Some(common::container(10.0, 10.0, 10.0));
         let mut world = World::from_scene(scene, WorldOptions::default()).expect("world");
         for v in world.velocities.iter_mut() {
@@ -227,9 +235,8 @@ fn integration_measures_the_rebuild_test_exactly() {
     run::<f64>();
 }
 
-/// The cluster-pair pass is taken exactly where it applies: `f32`, pair-once, one
-/// fluid, a vector SIMD level; never with two fluids, `f64`, the gather mode or the
-/// scalar level.
+/// The cluster-pair pass is taken exactly where it applies: `f32`, pair-once, a vector
+/// SIMD level, one fluid or several; never `f64`, the gather mode or the scalar level.
 #[test]
 fn cluster_pass_where_it_applies() {
     let wide = softsub::simd::chosen() != softsub::simd::Level::Scalar;
@@ -246,7 +253,12 @@ fn cluster_pass_where_it_applies() {
     assert!(!off.clustered(), "vector kernels off");
     assert!(!CpuSolver::<f64>::new(one.clone(), opts(PairMode::PairOnce)).clustered());
     assert!(!CpuSolver::<f32>::new(one, opts(PairMode::Gather)).clustered());
-    assert!(!CpuSolver::<f32>::new(two, opts(PairMode::PairOnce)).clustered());
+    assert_eq!(
+        CpuSolver::<f32>::new(two.clone(), opts(PairMode::PairOnce)).clustered(),
+        wide,
+        "f32, two fluids, pair-once"
+    );
+    assert!(!CpuSolver::<f32>::new(two, opts(PairMode::Gather)).clustered());
 }
 
 /// A frame's end keeps the cluster pass's packed positions and velocities and frees
@@ -301,4 +313,80 @@ fn a_frame_end_keeps_the_packed_state_the_model_counts() {
             kept as f64 / n
         );
     }
+}
+
+/// A fluid at rest and a dynamic sphere thrown into it fast (a mover: left out of the
+/// list, its particles' pairs searched every substep), along whole substeps: each
+/// substep's forces through the list equal those of the search (`set_listed(false)`)
+/// from the same state, `f64` to 1e-12 and `f32` to 1e-4 of the force's size; the
+/// sphere was a mover, met the fluid (forces on its particles), and the list outlived
+/// substeps.
+#[test]
+fn movers_take_the_searched_pairs() {
+    use softsub::backend::solver::Solver;
+    use softsub::scene::{ObjectDesc, ObjectShape};
+    fn run<T: Real>(tol: f64) {
+        let f = common::fluid("pool", common::lattice([0.0; 3], [12, 5, 12], 1.0, 0.1, 3));
+        let mut scene = common::scene([0.0, 0.0, 0.0], vec![f]);
+        let mut env = common::container(14.0, 14.0, 14.0);
+        env.reflective = true;
+        scene.environment = Some(env);
+        scene.objects = vec![ObjectDesc {
+            name: "ball".into(),
+            shape: ObjectShape::Sphere { radius: 1.5 },
+            particle_size: 0.5,
+            uniform_scale: 1.0,
+            initial_position: [5.5, 9.0, 5.5],
+            initial_rotation: [0.0; 3],
+            initial_linear_velocity: [0.0, -15.0, 0.0],
+            initial_angular_velocity: [0.0, 3.0, 0.0],
+            normal_attenuation: 0.5,
+            tangent_attenuation: 0.8,
+            mass: 40.0,
+            is_dynamic: true,
+        }];
+        let world = World::from_scene(scene, WorldOptions::default()).expect("world");
+        let fluid = world.fluid_count;
+        let first_body = world.entity_of.iter().position(|&e| e as usize >= fluid);
+        let first_body = first_body.expect("the ball's particles");
+        let mut s = CpuSolver::<T>::new(world, SolverOptions::default());
+        let (steps, mut movers, mut touched) = (120, 0, 0);
+        for step in 0..steps {
+            let mut search = s.clone();
+            search.set_listed(false);
+            search.substep().expect("substep");
+            s.substep().expect("substep");
+            movers = movers.max(s.mover_particles());
+            let (a, b) = (s.forces_by_id(), search.forces_by_id());
+            let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+            let mean = b.iter().map(norm).sum::<f64>() / b.len() as f64;
+            touched += b[first_body..].iter().any(|f| norm(f) > 0.0) as usize;
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                let err = norm(&[x[0] - y[0], x[1] - y[1], x[2] - y[2]]);
+                assert!(
+                    err <= tol * (norm(y) + mean),
+                    "{}: substep {step}, particle {i}: listed {x:?} vs search {y:?}",
+                    T::NAME
+                );
+            }
+        }
+        let builds = s.list_rebuilds();
+        assert!(movers > 0, "{}: the ball was never a mover", T::NAME);
+        assert!(
+            touched > 5,
+            "{}: the ball met the fluid in {touched} substeps",
+            T::NAME
+        );
+        assert!(
+            builds < steps / 2,
+            "{}: {builds} builds in {steps} substeps",
+            T::NAME
+        );
+        eprintln!(
+            "{}: {builds} builds in {steps} substeps, {movers} mover particles, {touched} substeps in contact",
+            T::NAME
+        );
+    }
+    run::<f64>(1e-12);
+    run::<f32>(1e-4);
 }

@@ -62,6 +62,11 @@ pub use pair::pair_force;
 /// Particles per parallel task of the gather pass and of the vector integration.
 const VECTOR_CHUNK: usize = 4096;
 
+/// A dynamic body whose particles would cross half the Verlet list's skin in fewer
+/// substeps than this is a mover: left out of the list, its particles' pairs searched
+/// every substep (`CpuSolver::movers`; README, "Performance").
+const MOVER_LIFE: f64 = 4.0;
+
 type V3<T> = [T; 3];
 
 /// Whether a CPU run of `world` with `options` takes the cluster-pair force pass
@@ -70,19 +75,17 @@ type V3<T> = [T; 3];
 pub fn clusters_apply(world: &World, options: &SolverOptions) -> bool {
     options.pair_mode == PairMode::PairOnce
         && options.precision == crate::backend::solver::Precision::F32
-        && vectorised(world, crate::simd::chosen())
+        && vectorised(world, crate::simd::chosen(), options.pair_mode)
 }
 
-/// Whether the listed force pass of `world` can run at `level` (in `f32`): one entity
-/// with a sampled function, and a vector level.
-fn vectorised(world: &World, level: Level) -> bool {
+/// Whether the listed force pass of `world` can run at `level` (in `f32`) in `mode`:
+/// sampled functions, some rule in force, a vector level, and one entity unless
+/// pair-once (the cluster pass takes a rule per entity pair; the gather rows one rule).
+fn vectorised(world: &World, level: Level, mode: PairMode) -> bool {
     let rules = &world.rules;
-    rules.entity_count == 1
+    (rules.entity_count == 1 || mode == PairMode::PairOnce)
         && world.force_eval != ForceEval::Analytic
-        && rules
-            .rules
-            .first()
-            .is_some_and(|r| r.function != NO_FUNCTION)
+        && rules.rules.iter().any(|r| r.function != NO_FUNCTION)
         && level != Level::Scalar
 }
 
@@ -144,6 +147,12 @@ pub struct CpuSolver<T: Real> {
     /// Whether substeps run through the Verlet list (default) or sort and search every
     /// substep (see [`CpuSolver::set_listed`]).
     listed: bool,
+    /// Whether each entity is a mover at the list's last build: a dynamic body fast
+    /// enough to end the list's life within [`MOVER_LIFE`] substeps, whose particles
+    /// the list leaves out, their pairs searched every substep instead (`force_pass.rs`).
+    movers: Vec<bool>,
+    /// The movers' places (sorted order), ascending.
+    mover_places: Vec<u32>,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -192,6 +201,8 @@ impl<T: Real> CpuSolver<T> {
             rebuilds: 0,
             level: crate::simd::chosen(),
             listed: true,
+            movers: Vec::new(),
+            mover_places: Vec::new(),
             world,
             options,
         };
@@ -247,9 +258,16 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// The rebuild test's measure: the largest squared displacement (length²) of any
-    /// particle since the list's build (infinite for a NaN position).
+    /// particle the list holds since the list's build (infinite for a NaN position;
+    /// movers' particles, searched every substep, left out).
     pub fn max_displacement2(&self) -> f64 {
-        verlet::max_displacement2(&self.pos, &self.pos2)
+        self.listed_displacement2()
+    }
+
+    /// How many particles the last build left out of the list as movers' (their pairs
+    /// searched every substep; see [`MOVER_LIFE`]).
+    pub fn mover_particles(&self) -> usize {
+        self.mover_places.len()
     }
 
     /// What the last integration measured of [`Self::max_displacement2`] on its way
@@ -289,6 +307,7 @@ impl<T: Real> CpuSolver<T> {
                 self.clusters.scratch_bytes(),
             ),
             ("body slots", self.bodies.heap_bytes()),
+            ("mover places", b(&self.mover_places)),
         ]
     }
 
@@ -315,7 +334,7 @@ impl<T: Real> CpuSolver<T> {
     /// may pair `f64` with options left at their default precision).
     fn vectorised(&self) -> bool {
         std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
-            && vectorised(&self.world, self.level)
+            && vectorised(&self.world, self.level, self.options.pair_mode)
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed

@@ -27,7 +27,7 @@
 
 use super::vector::{VPair, add3, any, norm_dot, sub3};
 use crate::backend::verlet;
-use crate::model::forces::PairRule;
+use crate::model::forces::{NO_FUNCTION, PairRule};
 use crate::model::grid::{self, CountingSort, GridParams, NeighbourRanges};
 use crate::simd::{Kernel, Lanes, Level};
 use crate::world::World;
@@ -44,6 +44,8 @@ const BUILD_CHUNK: usize = 1024;
 #[derive(Debug, Clone, Default)]
 pub struct ClusterList {
     starts: Vec<u32>,
+    /// The entity of each cluster's particles (a cluster holds one entity's).
+    entity: Vec<u32>,
     offsets: Vec<u32>,
     partners: Vec<u32>,
     /// The state packed for the pass ([`ClusterList::pack`]), a block a cluster.
@@ -75,8 +77,9 @@ pub fn estimated_per_particle(world: &World) -> (f64, f64) {
     let f = |i: usize| world.positions[i].map(|x| x as f32);
     sort.sort(&g, n, f);
     let positions: Vec<[f32; 3]> = sort.order().iter().map(|&o| f(o as usize)).collect();
+    let entity: Vec<u32> = sort.permute(&world.entity_of);
     let mut list = ClusterList::default();
-    let cluster_at = list.form(sort.starts(), n);
+    let cluster_at = list.form(sort.starts(), &entity);
     let mut packed = Vec::new();
     pack(&list.starts, &positions, &mut packed);
     let rc = world.rules.max_cutoff;
@@ -98,6 +101,46 @@ pub fn estimated_per_particle(world: &World) -> (f64, f64) {
     }
     let per_cluster = partners.len() as f64 / samples.max(1) as f64;
     (c as f64 / n as f64, per_cluster * c as f64 / n as f64)
+}
+
+/// Which ordered entity pairs `(a, b)` the cluster list lists (`E × E`, row-major): a
+/// pair of entities with a rule in force, neither of them left to another pass.
+#[derive(Debug, Clone)]
+pub struct EntityPairs {
+    count: u32,
+    listed: Vec<bool>,
+    /// Whether row `a` lists any pair.
+    any: Vec<bool>,
+}
+
+impl EntityPairs {
+    /// The pairs `(a, b)` of `count` entities for which `listed(a, b)`.
+    pub fn new(count: u32, listed: impl Fn(u32, u32) -> bool) -> Self {
+        let listed: Vec<bool> = (0..count * count)
+            .map(|k| listed(k / count, k % count))
+            .collect();
+        let any = (0..count as usize)
+            .map(|a| listed[a * count as usize..(a + 1) * count as usize].contains(&true))
+            .collect();
+        EntityPairs { count, listed, any }
+    }
+
+    /// Every pair of `count` entities.
+    pub fn all(count: u32) -> Self {
+        Self::new(count, |_, _| true)
+    }
+
+    /// Whether the pair `(a, b)` is listed.
+    #[inline(always)]
+    pub fn listed(&self, a: u32, b: u32) -> bool {
+        self.listed[(a * self.count + b) as usize]
+    }
+
+    /// Whether entity `a` has any listed pair.
+    #[inline(always)]
+    pub fn any(&self, a: u32) -> bool {
+        self.any[a as usize]
+    }
 }
 
 /// The particles of cluster `k` of `starts` (the list's cluster starts).
@@ -147,7 +190,10 @@ impl ClusterList {
     /// Bytes the list itself holds (capacities): the clusters' starts, the partner
     /// rows' offsets and the partners.
     pub fn list_bytes(&self) -> usize {
-        4 * (self.starts.capacity() + self.offsets.capacity() + self.partners.capacity())
+        4 * (self.starts.capacity()
+            + self.entity.capacity()
+            + self.offsets.capacity()
+            + self.partners.capacity())
     }
 
     /// Bytes the pass's scratch holds (capacities): the packed positions and
@@ -178,19 +224,24 @@ impl ClusterList {
 
     /// Builds the clusters of the particles at `positions` (length), sorted by `grid`
     /// (`bucket_starts`: the sort's, [`grid::CountingSort::starts`]; cells at least
-    /// `radius`), and lists, for each, every cluster `J ≥ I` holding a particle strictly
-    /// within `radius` (length) of one of its own (within one cluster, `j > i`).
+    /// `radius`; `entity`: each place's entity), and lists, for each, every cluster
+    /// `J ≥ I` holding a particle strictly within `radius` (length) of one of its own
+    /// (within one cluster, `j > i`) whose entity pair `pairs` lists (`pairs.listed`).
     /// The distance tests run at `level` (the same `f32` operations at every level, so
     /// the same list).
+    #[allow(clippy::too_many_arguments)] // the grid, its sort, the particles, the rules: one value each
     pub fn build(
         &mut self,
         grid: &GridParams,
         bucket_starts: &[u32],
         positions: &[[f32; 3]],
+        entity: &[u32],
+        pairs: &EntityPairs,
         radius: f64,
         level: Level,
     ) {
-        let cluster_at = self.form(bucket_starts, positions.len());
+        assert_eq!(entity.len(), positions.len());
+        let cluster_at = self.form(bucket_starts, entity);
         let count = self.clusters();
         let r2 = (radius * radius) as f32;
         // The positions packed (the pass packs them again each substep).
@@ -211,6 +262,7 @@ impl ClusterList {
                     list: this,
                     near: &near,
                     packed,
+                    pairs,
                     lo,
                     hi,
                     r2,
@@ -238,18 +290,24 @@ impl ClusterList {
         }
     }
 
-    /// Forms the clusters of `n` sorted places from the sort's bucket starts (each
-    /// bucket's places in runs of [`CLUSTER`]) into `starts`, and returns the cluster
+    /// Forms the clusters of the sorted places (`entity`: each one's entity) from the
+    /// sort's bucket starts (each bucket's places in runs of up to [`CLUSTER`] of one
+    /// entity) into `starts` and their entities into `entity`, and returns the cluster
     /// holding each place (and, at `n`, the count): the grid's place ranges begin and
     /// end at bucket starts, so they map onto cluster ranges.
-    fn form(&mut self, bucket_starts: &[u32], n: usize) -> Vec<u32> {
+    fn form(&mut self, bucket_starts: &[u32], entity: &[u32]) -> Vec<u32> {
+        let n = entity.len();
         self.starts.clear();
+        self.entity.clear();
         let mut cluster_at = vec![0u32; n + 1];
         for b in bucket_starts.windows(2) {
             let (s, e) = (b[0] as usize, (b[1] as usize).min(n));
+            let mut first = s;
             for (k, at) in cluster_at.iter_mut().enumerate().take(e).skip(s) {
-                if (k - s) % CLUSTER == 0 {
+                if k == s || k - first == CLUSTER || entity[k] != entity[k - 1] {
+                    first = k;
                     self.starts.push(k as u32);
+                    self.entity.push(entity[k]);
                 }
                 *at = (self.starts.len() - 1) as u32;
             }
@@ -436,6 +494,7 @@ struct BuildRows<'a> {
     list: &'a ClusterList,
     near: &'a Near<'a>,
     packed: &'a [Block],
+    pairs: &'a EntityPairs,
     lo: usize,
     hi: usize,
     r2: f32,
@@ -452,9 +511,16 @@ impl BuildRows<'_> {
         let mut lens = Vec::with_capacity(hi - lo);
         let mut partners = Vec::with_capacity((hi - lo) * 16);
         for i in lo..hi {
+            let before = partners.len();
+            let ei = self.list.entity[i];
+            if !self.pairs.any(ei) {
+                lens.push(0);
+                continue;
+            }
             self.list
                 .candidates(self.near, i, &mut cache, &mut candidates);
-            let before = partners.len();
+            let entity = &self.list.entity;
+            candidates.retain(|&j| self.pairs.listed(ei, entity[j as usize]));
             test(i, &candidates, &mut partners);
             lens.push((partners.len() - before) as u32);
         }
@@ -500,13 +566,23 @@ impl Kernel for BuildRows<'_> {
     }
 }
 
-/// What the cluster pass evaluates: the one rule of a one-entity scene (a sampled
-/// table in `tables`), the largest cut-off squared (length²), the SIMD level.
+/// What the cluster pass evaluates: the rule of each ordered entity pair (`E × E`,
+/// row-major, [`crate::model::forces::InteractionRules::rules`]; sampled tables in
+/// `tables`), the largest cut-off squared (length²), the SIMD level.
 pub struct Pass<'a> {
-    pub rule: &'a PairRule,
+    pub rules: &'a [PairRule],
+    pub entity_count: u32,
     pub max_cutoff2: f32,
     pub tables: &'a [f32],
     pub level: Level,
+}
+
+impl Pass<'_> {
+    /// The rule between entities `a` and `b`.
+    #[inline(always)]
+    fn rule(&self, a: u32, b: u32) -> &PairRule {
+        &self.rules[(a * self.entity_count + b) as usize]
+    }
 }
 
 /// Pair-once over the i-clusters `lo..hi` of the packed state: `+f` of each pair into
@@ -536,7 +612,21 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RunPart<'_, VISC, DAMP> {
                 && list.offsets.len() == c + 1
                 && self.hi <= c
         );
-        let pair = VPair::new(s, self.pass.rule, self.pass.max_cutoff2, self.pass.tables);
+        let pass = self.pass;
+        assert!(
+            list.entity.len() == c
+                && list.entity.iter().all(|&e| e < pass.entity_count)
+                && pass.rules.len() == (pass.entity_count * pass.entity_count) as usize
+        );
+        // Each rule as vectors (none where it exerts no force: its pairs are not listed).
+        let rules: Vec<Option<VPair<'_, S>>> = pass
+            .rules
+            .iter()
+            .map(|r| {
+                (r.function != NO_FUNCTION).then(|| VPair::new(s, r, pass.max_cutoff2, pass.tables))
+            })
+            .collect();
+        let e = pass.entity_count as usize;
         let masks = lane_masks(s);
         let nv = vectors::<S>();
         let zero = s.splat_f32s(0.0);
@@ -550,9 +640,13 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RunPart<'_, VISC, DAMP> {
                 [[zero; 3]; 4]
             };
             let mut acc = [[zero; 3]; 4];
-            let (a, e) = (list.offsets[ci] as usize, list.offsets[ci + 1] as usize);
-            for &cj in &list.partners[a..e] {
+            let row = &rules[list.entity[ci] as usize * e..][..e];
+            let (a, b) = (list.offsets[ci] as usize, list.offsets[ci + 1] as usize);
+            for &cj in &list.partners[a..b] {
                 let cj = cj as usize;
+                let Some(pair) = &row[list.entity[cj] as usize] else {
+                    continue;
+                };
                 let m = &masks[ni - 1][list.cluster_len(cj) - 1][(cj == ci) as usize];
                 let q = j_rows(s, &list.packed_pos[cj]);
                 let w = if VISC || DAMP {
@@ -708,12 +802,16 @@ impl ClusterList {
         hi: usize,
         out: &mut [Block],
     ) {
-        let (rule, tables) = (pass.rule, pass.tables);
+        let tables = pass.tables;
         for ci in lo..hi {
             let (s, e) = (self.offsets[ci] as usize, self.offsets[ci + 1] as usize);
             let (si, ni) = (self.starts[ci] as usize, self.cluster_len(ci));
             for &cj in &self.partners[s..e] {
                 let cj = cj as usize;
+                let rule = pass.rule(self.entity[ci], self.entity[cj]);
+                if rule.function == NO_FUNCTION {
+                    continue;
+                }
                 let (sj, nj) = (self.starts[cj] as usize, self.cluster_len(cj));
                 for a in 0..ni {
                     for b in 0..nj {
@@ -781,13 +879,29 @@ mod tests {
             .collect()
     }
 
-    /// The points sorted by the list grid of `radius`, their bucket starts, the grid.
-    fn sorted(pts: &[[f32; 3]], radius: f64) -> (Vec<[f32; 3]>, Vec<u32>, GridParams) {
+    /// The points sorted by the list grid of `radius`, their bucket starts, the grid,
+    /// and each sorted place's entity (`entities` of them, mixed along the points).
+    fn sorted(
+        pts: &[[f32; 3]],
+        radius: f64,
+        entities: u32,
+    ) -> (Vec<[f32; 3]>, Vec<u32>, GridParams, Vec<u32>) {
         let g = GridParams::new(radius, pts.len(), [0.0; 3], [6.0, 5.0, 7.0]);
         let mut sort = CountingSort::default();
         sort.sort(&g, pts.len(), |i| pts[i]);
         let p = sort.order().iter().map(|&o| pts[o as usize]).collect();
-        (p, sort.starts().to_vec(), g)
+        let ent = sort
+            .order()
+            .iter()
+            .map(|&o| (o * 7 / 3) % entities)
+            .collect();
+        (p, sort.starts().to_vec(), g, ent)
+    }
+
+    /// The entity pairs of a test with `entities` entities: every pair, except that
+    /// with three, the last entity's with itself is not listed (as objects' pairs).
+    fn test_pairs(entities: u32) -> EntityPairs {
+        EntityPairs::new(entities, |a, b| !(entities == 3 && a == 2 && b == 2))
     }
 
     const SIZES: [usize; 7] = [1, 2, 3, 5, 17, 250, 1001];
@@ -805,15 +919,17 @@ mod tests {
         let levels =
             crate::simd::vector_levels_for_test("every_pair_within_the_radius_is_listed_once");
         let radius = 1.3;
-        for pattern in 0..3 {
+        for (pattern, entities) in (0..3).flat_map(|p| [(p, 1u32), (p, 3)]) {
             for n in SIZES {
-                let (p, starts, g) = sorted(&points(pattern, n, n as u64 + 7), radius);
+                let (p, starts, g, ent) =
+                    sorted(&points(pattern, n, n as u64 + 7), radius, entities);
+                let pairs = test_pairs(entities);
                 let mut list = ClusterList::default();
-                list.build(&g, &starts, &p, radius, Level::Scalar);
+                list.build(&g, &starts, &p, &ent, &pairs, radius, Level::Scalar);
                 // Every vector level lists exactly the scalar test's pairs.
                 for &level in &levels {
                     let mut other = ClusterList::default();
-                    other.build(&g, &starts, &p, radius, level);
+                    other.build(&g, &starts, &p, &ent, &pairs, radius, level);
                     assert_eq!(
                         (&other.starts, &other.offsets, &other.partners),
                         (&list.starts, &list.offsets, &list.partners),
@@ -840,6 +956,10 @@ mod tests {
                         bucket(e - 1),
                         "{pattern}/{n}: cluster {k} spans buckets"
                     );
+                    assert!(
+                        ent[s..e].iter().all(|&x| x == list.entity[k]),
+                        "{pattern}/{n}/{entities}: cluster {k} holds two entities"
+                    );
                     let row =
                         &list.partners[list.offsets[k] as usize..list.offsets[k + 1] as usize];
                     assert!(
@@ -847,6 +967,7 @@ mod tests {
                     );
                     for &j in row {
                         let j = j as usize;
+                        assert!(pairs.listed(list.entity[k], list.entity[j]));
                         let any = (s..e).any(|a| {
                             (list.starts[j] as usize..list.starts[j + 1] as usize).any(|b| {
                                 (j > k || b > a) && d2(p[a], p[b]) < (radius * radius) as f32
@@ -860,7 +981,8 @@ mod tests {
                 }
                 for a in 0..n {
                     for b in a + 1..n {
-                        if d2(p[a], p[b]) < (radius * radius) as f32 {
+                        if d2(p[a], p[b]) < (radius * radius) as f32 && pairs.listed(ent[a], ent[b])
+                        {
                             let (i, j) = (of[a], of[b]);
                             let row = &list.partners
                                 [list.offsets[i] as usize..list.offsets[i + 1] as usize];
@@ -877,24 +999,63 @@ mod tests {
         }
     }
 
-    /// The pass's forces against every pair summed by the scalar formula, in one part
-    /// and in three: viscosity and damping on, coincident pairs among them.
+    /// The rules of a test with `entities` entities (one: the vector tests' rule; three:
+    /// that rule with two viscosities within entities 0 and 1, another table, cut-off
+    /// and damping between entities, none between entity 2 and itself) and the tables.
+    fn test_rules(entities: u32) -> (Vec<PairRule>, Vec<f32>) {
+        let (rule, tables) = crate::backend::cpu::vector::tests::rule_and_table();
+        if entities == 1 {
+            return (vec![rule], tables);
+        }
+        let other = PairRule {
+            function: 1,
+            viscosity: 0.0,
+            damping: 0.4,
+            cutoff2: 0.9 * 0.9,
+            table: crate::model::forces::TableRef {
+                offset: 0,
+                ..rule.table
+            },
+        };
+        let thin = PairRule {
+            viscosity: 0.1,
+            ..rule
+        };
+        let none = PairRule {
+            function: NO_FUNCTION,
+            viscosity: 0.0,
+            damping: 0.0,
+            cutoff2: 0.0,
+            table: bytemuck::Zeroable::zeroed(),
+        };
+        let rules = vec![rule, other, other, other, thin, other, other, other, none];
+        (rules, tables)
+    }
+
+    /// The pass's forces against every pair summed by the scalar formula with its
+    /// entities' rule, in one part and in three: viscosity and damping on, coincident
+    /// pairs among them; one entity, and three with rules of their own.
     #[test]
     fn forces_are_the_pair_sums() {
         let levels = crate::simd::vector_levels_for_test("forces_are_the_pair_sums");
-        let (rule, tables) = crate::backend::cpu::vector::tests::rule_and_table();
         let radius = 1.3;
-        for pattern in 0..3 {
+        for (pattern, entities) in (0..3).flat_map(|p| [(p, 1u32), (p, 3)]) {
+            let (rules, tables) = test_rules(entities);
+            let pairs = EntityPairs::new(entities, |a, b| {
+                rules[(a * entities + b) as usize].function != NO_FUNCTION
+            });
             for n in SIZES {
-                let (p, starts, g) = sorted(&points(pattern, n, n as u64 + 3), radius);
+                let (p, starts, g, ent) =
+                    sorted(&points(pattern, n, n as u64 + 3), radius, entities);
                 let v = points(0, n, n as u64 + 11);
                 let id: Vec<u32> = (0..n as u32).rev().collect();
                 let mut want = vec![[0f32; 3]; n];
                 for a in 0..n {
                     for b in a + 1..n {
+                        let rule = &rules[(ent[a] * entities + ent[b]) as usize];
                         let d = [p[b][0] - p[a][0], p[b][1] - p[a][1], p[b][2] - p[a][2]];
                         let r2 = d2(p[a], p[b]);
-                        if r2 >= rule.cutoff2 {
+                        if rule.function == NO_FUNCTION || r2 >= rule.cutoff2 {
                             continue;
                         }
                         let dv = [v[b][0] - v[a][0], v[b][1] - v[a][1], v[b][2] - v[a][2]];
@@ -902,7 +1063,7 @@ mod tests {
                             d,
                             r2,
                             dv,
-                            &rule,
+                            rule,
                             || (id[a], id[b]),
                             &tables,
                             &[],
@@ -916,10 +1077,11 @@ mod tests {
                 }
                 for (&level, parts) in levels.iter().flat_map(|l| [(l, 1), (l, 3)].into_iter()) {
                     let mut list = ClusterList::default();
-                    list.build(&g, &starts, &p, radius, level);
+                    list.build(&g, &starts, &p, &ent, &pairs, radius, level);
                     let pass = Pass {
-                        rule: &rule,
-                        max_cutoff2: rule.cutoff2,
+                        rules: &rules,
+                        entity_count: entities,
+                        max_cutoff2: rules[0].cutoff2,
                         tables: &tables,
                         level,
                     };
@@ -930,7 +1092,7 @@ mod tests {
                             let (x, y) = (got[a][c], want[a][c]);
                             assert!(
                                 (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
-                                "{level} {pattern}/{n}/{parts} parts: place {a} at {:?}: {:?} against {:?}",
+                                "{level} {pattern}/{n}/{parts} parts/{entities} entities: place {a} at {:?}: {:?} against {:?}",
                                 p[a],
                                 got[a],
                                 want[a]
@@ -938,6 +1100,113 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// Pairs of particles far from every other (so each particle's force is its one
+    /// pair's), of every entity pair of three with their own rules (one with none), at
+    /// distances from 0 (coincident) to beyond the cut-offs: each force is the scalar
+    /// `pair_force` with its entities' rule bit for bit (±0 alike), at every level, on
+    /// an odd count.
+    #[test]
+    fn isolated_pairs_are_the_scalar_force_bit_for_bit() {
+        let levels =
+            crate::simd::vector_levels_for_test("isolated_pairs_are_the_scalar_force_bit_for_bit");
+        let entities = 3u32;
+        let (rules, tables) = test_rules(entities);
+        let pairs = EntityPairs::new(entities, |a, b| {
+            rules[(a * entities + b) as usize].function != NO_FUNCTION
+        });
+        let count = 37usize;
+        let dirs = points(0, count, 5);
+        let vels = points(0, 2 * count, 9);
+        let mut pts = Vec::with_capacity(2 * count);
+        let mut ents = Vec::with_capacity(2 * count);
+        for k in 0..count {
+            let c = [
+                4.0 * (k % 10) as f32 + 1.5,
+                4.0 * ((k / 10) % 10) as f32 + 1.5,
+                4.0 * (k / 100) as f32 + 1.5,
+            ];
+            let u = dirs[k].map(|x| x / 6.0 - 0.5);
+            let r = if k == 5 {
+                0.0
+            } else {
+                1.25 * (k as f32 / count as f32)
+            };
+            let q = match k % 4 {
+                // on an axis: components of 0 in the force
+                1 => [c[0] + r, c[1], c[2]],
+                _ => [c[0] + r * u[0], c[1] + r * u[1], c[2] + r * u[2]],
+            };
+            pts.push(c);
+            pts.push(q);
+            ents.push(k as u32 % entities);
+            ents.push((k as u32 / entities) % entities);
+        }
+        let radius = 1.3;
+        let n = pts.len();
+        let g = GridParams::new(radius, n, [0.0; 3], [40.0, 40.0, 40.0]);
+        let mut sort = CountingSort::default();
+        sort.sort(&g, n, |i| pts[i]);
+        let order = sort.order().to_vec();
+        let p: Vec<[f32; 3]> = order.iter().map(|&o| pts[o as usize]).collect();
+        let v: Vec<[f32; 3]> = order
+            .iter()
+            .map(|&o| vels[o as usize].map(|x| x - 3.0))
+            .collect();
+        let ent: Vec<u32> = order.iter().map(|&o| ents[o as usize]).collect();
+        let id: Vec<u32> = order.clone();
+        let mut place = vec![0usize; n];
+        for (k, &o) in order.iter().enumerate() {
+            place[o as usize] = k;
+        }
+        for &level in &levels {
+            let mut list = ClusterList::default();
+            list.build(&g, sort.starts(), &p, &ent, &pairs, radius, level);
+            let pass = Pass {
+                rules: &rules,
+                entity_count: entities,
+                max_cutoff2: rules[0].cutoff2,
+                tables: &tables,
+                level,
+            };
+            let mut got = vec![[f32::NAN; 3]; n];
+            list.forces::<true, true>(&p, &v, &id, &pass, 1, &mut got);
+            for k in 0..count {
+                let (a, b) = (place[2 * k], place[2 * k + 1]);
+                let rule = &rules[(ent[a] * entities + ent[b]) as usize];
+                let d = [p[b][0] - p[a][0], p[b][1] - p[a][1], p[b][2] - p[a][2]];
+                let r2 = d2(p[a], p[b]);
+                let dv = [v[b][0] - v[a][0], v[b][1] - v[a][1], v[b][2] - v[a][2]];
+                let f = if rule.function == NO_FUNCTION || !(r2 < rule.cutoff2) {
+                    [0.0; 3]
+                } else {
+                    crate::backend::cpu::pair_force::<f32, true, true>(
+                        d,
+                        r2,
+                        dv,
+                        rule,
+                        || (id[a], id[b]),
+                        &tables,
+                        &[],
+                        false,
+                    )
+                };
+                let same = |x: [f32; 3], y: [f32; 3]| {
+                    (0..3).all(|c| x[c].to_bits() == y[c].to_bits() || (x[c] == 0.0 && y[c] == 0.0))
+                };
+                // In either sorted order (pair_force is exactly antisymmetric).
+                let (fa, fb) = (f, f.map(|x| -x));
+                assert!(
+                    same(got[a], fa) && same(got[b], fb),
+                    "{level}: pair {k} (entities {} {}, r2 {r2}): {:?} {:?} against {fa:?} {fb:?}",
+                    ent[a],
+                    ent[b],
+                    got[a],
+                    got[b]
+                );
             }
         }
     }

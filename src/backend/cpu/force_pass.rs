@@ -6,11 +6,12 @@
 //! Entry points: [`CpuSolver::compute_forces`], [`CpuSolver::compute_forces_listed`],
 //! [`CpuSolver::rebuild_list`].
 
-use super::pair::{ForceCtx, f32x3};
-use super::{CpuSolver, VECTOR_CHUNK, cluster, vector};
+use super::pair::{ForceCtx, dot, f32x3, sub};
+use super::{CpuSolver, MOVER_LIFE, VECTOR_CHUNK, cluster, pair_force, vector};
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
 use crate::model::forces::{ForceEval, NO_FUNCTION};
+use crate::model::grid::{self, NeighbourRanges};
 use crate::model::real::Real;
 use rayon::prelude::*;
 
@@ -32,7 +33,7 @@ impl<T: Real> CpuSolver<T> {
         let moved2 = self
             .moved2
             .take()
-            .unwrap_or_else(|| verlet::max_displacement2(&self.pos, &self.pos2));
+            .unwrap_or_else(|| self.listed_displacement2());
         if !self.list_valid || moved2 >= limit * limit || self.built_clusters != self.clustered() {
             self.rebuild_list();
         }
@@ -54,19 +55,17 @@ impl<T: Real> CpuSolver<T> {
         self.vel2 = Vec::new();
         self.id2 = Vec::new();
         self.ent2 = Vec::new();
+        self.find_movers();
         let rules = &self.world.rules;
         let half = self.options.pair_mode == PairMode::PairOnce;
         let pos = &self.pos;
         let ent = &self.ent;
-        let multi = rules.entity_count > 1;
-        let keep = |i: usize, j: usize| {
-            let r = if multi {
-                &rules.rules[(ent[i] * rules.entity_count + ent[j]) as usize]
-            } else {
-                &rules.rules[0]
-            };
-            r.function != NO_FUNCTION
-        };
+        let movers = &self.movers;
+        // The pairs the list holds: a rule in force, neither side a mover.
+        let pairs = cluster::EntityPairs::new(rules.entity_count, |a, b| {
+            rules.rule(a, b).function != NO_FUNCTION && !movers[a as usize] && !movers[b as usize]
+        });
+        let keep = |i: usize, j: usize| pairs.listed(ent[i], ent[j]);
         let radius = rules.max_cutoff + self.skin;
         let converted: Vec<[f32; 3]>;
         let positions: &[[f32; 3]] =
@@ -80,8 +79,15 @@ impl<T: Real> CpuSolver<T> {
         self.built_clusters = self.clustered();
         if self.built_clusters {
             self.list = NeighbourList::default();
-            self.clusters
-                .build(&g, self.sort.starts(), positions, radius, self.level);
+            self.clusters.build(
+                &g,
+                self.sort.starts(),
+                positions,
+                ent,
+                &pairs,
+                radius,
+                self.level,
+            );
         } else {
             self.clusters.clear();
             self.list.build(
@@ -100,7 +106,22 @@ impl<T: Real> CpuSolver<T> {
         self.rebuilds += 1;
     }
 
+    /// The forces on every particle into `force`: the pass over the list (`listed`) or
+    /// the search, then, through the list, the movers' pairs ([`Self::mover_forces`]).
     fn forces(&mut self, listed: bool) {
+        self.pair_forces(listed);
+        if listed && !self.mover_places.is_empty() && !self.world.rules.functions.is_empty() {
+            let rules = &self.world.rules;
+            match (rules.any_viscosity(), rules.any_damping()) {
+                (false, false) => self.mover_forces::<false, false>(),
+                (true, false) => self.mover_forces::<true, false>(),
+                (false, true) => self.mover_forces::<false, true>(),
+                (true, true) => self.mover_forces::<true, true>(),
+            }
+        }
+    }
+
+    fn pair_forces(&mut self, listed: bool) {
         let n = self.pos.len();
         self.force.resize(n, [T::zero(); 3]);
         if self.world.rules.functions.is_empty() {
@@ -149,10 +170,10 @@ impl<T: Real> CpuSolver<T> {
         }
     }
 
-    /// The listed force pass with the vector kernels when it applies (`f32`, one
-    /// entity, sampled tables, a vector level): pair-once over the cluster pairs of
-    /// [`cluster`], gather over the particle rows ([`vector::Rows`]); `false` where it
-    /// does not (the scalar pass runs instead).
+    /// The listed force pass with the vector kernels when it applies (`f32`, sampled
+    /// tables, a vector level; pair-once over the cluster pairs of [`cluster`], any
+    /// number of entities, or gather over the particle rows ([`vector::Rows`]), one
+    /// entity); `false` where it does not (the scalar pass runs instead).
     fn simd_forces(&mut self, visc: bool, damp: bool) -> bool {
         use std::any::Any;
         let rules = &self.world.rules;
@@ -175,7 +196,8 @@ impl<T: Real> CpuSolver<T> {
         match self.options.pair_mode {
             PairMode::PairOnce => {
                 let pass = cluster::Pass {
-                    rule,
+                    rules: &rules.rules,
+                    entity_count: rules.entity_count,
                     max_cutoff2,
                     tables,
                     level,
@@ -242,5 +264,135 @@ impl<T: Real> CpuSolver<T> {
             }
         }
         true
+    }
+}
+
+impl<T: Real> CpuSolver<T> {
+    /// The rebuild test's measure through the list: the largest squared displacement
+    /// (length²) since the build of any particle the list holds (movers' are searched
+    /// every substep, [`Self::mover_forces`], and left out).
+    pub(super) fn listed_displacement2(&self) -> f64 {
+        if self.mover_places.is_empty() {
+            return verlet::max_displacement2(&self.pos, &self.pos2);
+        }
+        let (movers, ent) = (&self.movers, &self.ent);
+        self.pos
+            .par_iter()
+            .zip(self.pos2.par_iter())
+            .enumerate()
+            .with_min_len(8192)
+            .map(|(i, (a, b))| {
+                if movers[ent[i] as usize] {
+                    0.0
+                } else {
+                    verlet::displacement2(a, b)
+                }
+            })
+            .reduce(|| 0.0, f64::max)
+    }
+
+    /// At a build: which entities are movers (see [`CpuSolver::movers`]) and their
+    /// places. A dynamic body is a mover when its fastest particle (by the velocities
+    /// its transform gave them) would cross half the skin in fewer than
+    /// [`MOVER_LIFE`] substeps: it would end the list's life early, and searching its
+    /// particles' fluid neighbours every substep costs less than rebuilding the list for
+    /// every particle. Only objects are movers (objects exert no force on each other, so
+    /// a mover's pairs are all with particles the list holds).
+    fn find_movers(&mut self) {
+        let e = self.world.rules.entity_count as usize;
+        self.movers.clear();
+        self.movers.resize(e, false);
+        self.mover_places.clear();
+        if !self.bodies.active() {
+            return;
+        }
+        let fluids = self.fluid_count as usize;
+        let mut speed2 = vec![0.0f64; e];
+        for (v, &k) in self.vel.iter().zip(&self.ent) {
+            let k = k as usize;
+            if k >= fluids {
+                let s = v[0].f64() * v[0].f64() + v[1].f64() * v[1].f64() + v[2].f64() * v[2].f64();
+                speed2[k] = speed2[k].max(if s.is_nan() { f64::INFINITY } else { s });
+            }
+        }
+        let reach = 0.5 * self.skin * verlet::REBUILD_MARGIN / MOVER_LIFE;
+        let dt = self.world.dt;
+        for (k, body) in self.bodies.bodies().iter().enumerate() {
+            let ent = fluids + k;
+            if body.is_dynamic && ent < e && speed2[ent].sqrt() * dt > reach {
+                self.movers[ent] = true;
+            }
+        }
+        let movers = &self.movers;
+        self.mover_places.extend(
+            self.ent
+                .iter()
+                .enumerate()
+                .filter(|(_, k)| movers[**k as usize])
+                .map(|(i, _)| i as u32),
+        );
+    }
+
+    /// The forces between the movers' particles and the particles the list holds, by a
+    /// search of the list grid's buckets around each mover particle's place now (the
+    /// list's particles have moved less than half the skin since the build, so those
+    /// within the cut-off of it lie in the 27 cells of the list grid around it), each
+    /// pair once: `+f` into the mover's particle, `-f` into the other ([`pair_force`] is
+    /// exactly antisymmetric). Added to `force` after the listed pass.
+    fn mover_forces<const VISC: bool, const DAMP: bool>(&mut self) {
+        let rules = &self.world.rules;
+        let g = self.list_grid;
+        let starts = self.sort.starts();
+        let (pos, vel, id, ent, movers) = (&self.pos, &self.vel, &self.id, &self.ent, &self.movers);
+        let max_cutoff2 = T::of(rules.max_cutoff * rules.max_cutoff);
+        let analytic = self.world.force_eval == ForceEval::Analytic;
+        let (tables, functions) = (&rules.tables.values[..], &rules.functions[..]);
+        let force = &mut self.force;
+        let mut cache = NeighbourRanges::empty();
+        for &i in &self.mover_places {
+            let i = i as usize;
+            let (p, ei) = (pos[i], ent[i]);
+            let mut sum = [T::zero(); 3];
+            let cell = g.cell_of(f32x3(p));
+            grid::for_each_candidate_range::<false>(&g, starts, &mut cache, i, cell, |s, e| {
+                for j in s..e {
+                    let ej = ent[j];
+                    if movers[ej as usize] {
+                        continue;
+                    }
+                    let d = sub(pos[j], p);
+                    let r2 = dot(d, d);
+                    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN: beyond the cut-off
+                    if !(r2 < max_cutoff2) {
+                        continue;
+                    }
+                    let rule = rules.rule(ei, ej);
+                    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                    if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                        continue;
+                    }
+                    let dv = if VISC || DAMP {
+                        sub(vel[j], vel[i])
+                    } else {
+                        [T::zero(); 3]
+                    };
+                    let f = pair_force::<T, VISC, DAMP>(
+                        d,
+                        r2,
+                        dv,
+                        rule,
+                        || (id[i], id[j]),
+                        tables,
+                        functions,
+                        analytic,
+                    );
+                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                    let b = &mut force[j];
+                    *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
+                }
+            });
+            let b = &mut force[i];
+            *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
+        }
     }
 }
