@@ -153,6 +153,9 @@ pub struct CpuSolver<T: Real> {
     movers: Vec<bool>,
     /// The movers' places (sorted order), ascending.
     mover_places: Vec<u32>,
+    /// With movers, for each place `i` (and `n`), the first place at or after `i`
+    /// that the list holds (`n` if none): the movers' search skips their runs at once.
+    next_listed: Vec<u32>,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -203,6 +206,7 @@ impl<T: Real> CpuSolver<T> {
             listed: true,
             movers: Vec::new(),
             mover_places: Vec::new(),
+            next_listed: Vec::new(),
             world,
             options,
         };
@@ -307,7 +311,10 @@ impl<T: Real> CpuSolver<T> {
                 self.clusters.scratch_bytes(),
             ),
             ("body slots", self.bodies.heap_bytes()),
-            ("mover places", b(&self.mover_places)),
+            (
+                "mover places and skips",
+                b(&self.mover_places) + b(&self.next_listed),
+            ),
         ]
     }
 

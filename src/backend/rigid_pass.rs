@@ -61,6 +61,8 @@ const CHUNK: usize = 4096;
 struct BodyInfo {
     first: u32,
     radius: f64,
+    /// The largest distance (length) of a particle's centre from the centre of mass.
+    extent: f64,
 }
 
 /// What the contacts between two bodies add up to in one substep.
@@ -156,6 +158,7 @@ impl RigidPass {
                 .map(|b| BodyInfo {
                     first: b.first,
                     radius: b.radius,
+                    extent: b.body.points.iter().map(|p| p.length()).fold(0.0, f64::max),
                 })
                 .collect(),
             fluid_count: world.fluid_count as u32,
@@ -357,7 +360,7 @@ impl RigidPass {
     /// candidates as the solver's sort at the substep's start. Empty when no two bodies
     /// can touch.
     pub fn body_grid(&self) -> BodyGrid {
-        if !self.contacts {
+        if !self.contacts || !self.bounds_meet() {
             return BodyGrid::default();
         }
         let total: usize = self.bodies.iter().map(|b| b.points.len()).sum();
@@ -382,6 +385,21 @@ impl RigidPass {
             ent: sort.permute(&ent),
             starts: sort.starts().to_vec(),
         }
+    }
+
+    /// Whether the bounding spheres (each particle's centre within its extent of the
+    /// centre of mass, plus the particle's radius) of two bodies, one dynamic, meet:
+    /// else no particle pair of theirs can touch and the contact search is skipped.
+    fn bounds_meet(&self) -> bool {
+        let n = self.bodies.len();
+        (0..n).any(|a| {
+            (a + 1..n).any(|b| {
+                let (p, q) = (&self.bodies[a], &self.bodies[b]);
+                let (i, j) = (&self.info[a], &self.info[b]);
+                let reach = i.extent + j.extent + i.radius + j.radius;
+                (p.is_dynamic || q.is_dynamic) && !(p.position.distance(q.position) >= reach)
+            })
+        })
     }
 
     /// Step 5 through a [`RigidPass::body_grid`] instead of the solver's grid: the

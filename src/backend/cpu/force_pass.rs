@@ -331,6 +331,20 @@ impl<T: Real> CpuSolver<T> {
                 .filter(|(_, k)| movers[**k as usize])
                 .map(|(i, _)| i as u32),
         );
+        // The skips past runs of movers' places (a bucket holds a body's particles in
+        // one run, after the fluids'), so that the search steps over them at once.
+        let n = self.ent.len();
+        self.next_listed.clear();
+        if !self.mover_places.is_empty() {
+            self.next_listed.resize(n + 1, n as u32);
+            for i in (0..n).rev() {
+                self.next_listed[i] = if movers[self.ent[i] as usize] {
+                    self.next_listed[i + 1]
+                } else {
+                    i as u32
+                };
+            }
+        }
     }
 
     /// The forces between the movers' particles and the particles the list holds, by a
@@ -343,7 +357,8 @@ impl<T: Real> CpuSolver<T> {
         let rules = &self.world.rules;
         let g = self.list_grid;
         let starts = self.sort.starts();
-        let (pos, vel, id, ent, movers) = (&self.pos, &self.vel, &self.id, &self.ent, &self.movers);
+        let (pos, vel, id, ent) = (&self.pos, &self.vel, &self.id, &self.ent);
+        let next_listed = &self.next_listed;
         let max_cutoff2 = T::of(rules.max_cutoff * rules.max_cutoff);
         let analytic = self.world.force_eval == ForceEval::Analytic;
         let (tables, functions) = (&rules.tables.values[..], &rules.functions[..]);
@@ -355,11 +370,15 @@ impl<T: Real> CpuSolver<T> {
             let mut sum = [T::zero(); 3];
             let cell = g.cell_of(f32x3(p));
             grid::for_each_candidate_range::<false>(&g, starts, &mut cache, i, cell, |s, e| {
-                for j in s..e {
-                    let ej = ent[j];
-                    if movers[ej as usize] {
-                        continue;
+                let mut at = s;
+                while at < e {
+                    // The next place the list holds (movers' skipped).
+                    let j = next_listed[at] as usize;
+                    if j >= e {
+                        break;
                     }
+                    at = j + 1;
+                    let ej = ent[j];
                     let d = sub(pos[j], p);
                     let r2 = dot(d, d);
                     #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN: beyond the cut-off
