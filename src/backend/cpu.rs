@@ -156,6 +156,10 @@ pub struct CpuSolver<T: Real> {
     /// With movers, for each place `i` (and `n`), the first place at or after `i`
     /// that the list holds (`n` if none): the movers' search skips their runs at once.
     next_listed: Vec<u32>,
+    /// With movers, the box (length; lowest and highest corner) holding every particle
+    /// the list holds while it lives, grown by the largest cut-off: the movers'
+    /// particles outside it are not searched.
+    listed_box: [[f64; 3]; 2],
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -207,6 +211,7 @@ impl<T: Real> CpuSolver<T> {
             movers: Vec::new(),
             mover_places: Vec::new(),
             next_listed: Vec::new(),
+            listed_box: [[0.0; 3]; 2],
             world,
             options,
         };

@@ -335,6 +335,21 @@ impl<T: Real> CpuSolver<T> {
         // one run, after the fluids'), so that the search steps over them at once.
         let n = self.ent.len();
         self.next_listed.clear();
+        // The box the list's particles stay in while the list lives (their places now,
+        // half the skin around), grown by the largest cut-off: a mover's particle
+        // outside it has no pair in force.
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for (p, &k) in self.pos.iter().zip(&self.ent) {
+            if !movers[k as usize] {
+                for c in 0..3 {
+                    lo[c] = lo[c].min(p[c].f64());
+                    hi[c] = hi[c].max(p[c].f64());
+                }
+            }
+        }
+        let grow = self.world.rules.max_cutoff + 0.5 * self.skin;
+        self.listed_box = [lo.map(|x| x - grow), hi.map(|x| x + grow)];
         if !self.mover_places.is_empty() {
             self.next_listed.resize(n + 1, n as u32);
             for i in (0..n).rev() {
@@ -359,6 +374,8 @@ impl<T: Real> CpuSolver<T> {
         let starts = self.sort.starts();
         let (pos, vel, id, ent) = (&self.pos, &self.vel, &self.id, &self.ent);
         let next_listed = &self.next_listed;
+        let [lo, hi] = self.listed_box;
+        let outside = |p: &[T; 3]| (0..3).any(|c| p[c].f64() < lo[c] || p[c].f64() > hi[c]);
         let max_cutoff2 = T::of(rules.max_cutoff * rules.max_cutoff);
         let analytic = self.world.force_eval == ForceEval::Analytic;
         let (tables, functions) = (&rules.tables.values[..], &rules.functions[..]);
@@ -367,6 +384,9 @@ impl<T: Real> CpuSolver<T> {
         for &i in &self.mover_places {
             let i = i as usize;
             let (p, ei) = (pos[i], ent[i]);
+            if outside(&p) {
+                continue;
+            }
             let mut sum = [T::zero(); 3];
             let cell = g.cell_of(f32x3(p));
             grid::for_each_candidate_range::<false>(&g, starts, &mut cache, i, cell, |s, e| {
