@@ -4,22 +4,27 @@
 //! substep, top to bottom:
 //!
 //! 1. **neighbours** — through the Verlet list ([`crate::backend::verlet`], the default):
-//!    reused while no particle has moved half the skin since its build; a rebuild sorts
-//!    the state by the list's grid ([`crate::model::grid`]'s passes; the GPU runs the
-//!    same four; the state stays in that order while the list lives), then lists the
-//!    pairs. Without the list ([`CpuSolver::set_listed`]) every
+//!    reused while no particle it holds has moved half the skin since its build; a
+//!    rebuild sorts the state by the list's grid ([`crate::model::grid`]'s passes; the
+//!    GPU runs the same four; the state stays in that order while the list lives), then
+//!    lists the pairs. A dynamic body fast enough to end the list's life within
+//!    `MOVER_LIFE` substeps (a mover, judged at each build) is left out of the list:
+//!    its particles' pairs with the listed particles are searched every substep in the
+//!    list grid's buckets (`force_pass.rs`), so a thrown body no longer rebuilds the
+//!    list for every particle. Without the list ([`CpuSolver::set_listed`]) every
 //!    substep sorts and searches the 27 cells around each particle;
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
 //!    ([`PairMode::Gather`]); [`pair_force`] is the formula, `pair.rs` the scalar pass
-//!    (the reference). In `f32`, one entity and sampled tables, at a vector SIMD level
+//!    (the reference). In `f32` with sampled tables, at a vector SIMD level
 //!    ([`crate::simd`]: AVX-512, AVX2 or NEON, the best the machine has unless
 //!    `SOFTSUB_SIMD` forces a lower one; [`CpuSolver::set_level`]), the listed pass runs
 //!    the vector kernels written once for every level (each pair's force bit for bit the
-//!    scalar one): pair-once over cluster pairs ([`cluster`]: four sorted neighbours a
-//!    cluster, a cluster pair's 16 pairs in one to four vectors, the list built as
-//!    clusters and their partners; [`clusters_apply`]), gather over a particle's listed
-//!    candidates, a vector at a time (`vector.rs`);
+//!    scalar one): pair-once over cluster pairs ([`cluster`]: up to four sorted
+//!    neighbours of one entity a cluster, a cluster pair's 16 pairs in one to four
+//!    vectors with the rule of its two entities, the list built as clusters and their
+//!    partners; [`clusters_apply`]; any number of entities), gather over a particle's
+//!    listed candidates, a vector at a time (`vector.rs`; one entity);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
 //!    ([`integrate_particle`], `integrate.rs`), for fluid particles; object particles
 //!    move with their bodies. In `f32` at a vector level it runs a vector of particles
@@ -65,7 +70,7 @@ const VECTOR_CHUNK: usize = 4096;
 /// A dynamic body whose particles would cross half the Verlet list's skin in fewer
 /// substeps than this is a mover: left out of the list, its particles' pairs searched
 /// every substep (`CpuSolver::movers`; README, "Performance").
-const MOVER_LIFE: f64 = 4.0;
+pub const MOVER_LIFE: f64 = 4.0;
 
 type V3<T> = [T; 3];
 

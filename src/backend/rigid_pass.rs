@@ -390,6 +390,7 @@ impl RigidPass {
     /// Whether the bounding spheres (each particle's centre within its extent of the
     /// centre of mass, plus the particle's radius) of two bodies, one dynamic, meet:
     /// else no particle pair of theirs can touch and the contact search is skipped.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance meets
     fn bounds_meet(&self) -> bool {
         let n = self.bodies.len();
         (0..n).any(|a| {

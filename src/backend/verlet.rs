@@ -6,7 +6,9 @@
 //! Where the CPU's cluster pass applies ([`crate::backend::cpu::clusters_apply`]) the
 //! list is built as clusters of sorted neighbours and their partners instead
 //! ([`crate::backend::cpu::cluster::ClusterList`]), on the same grid, with the same
-//! skin and rebuild test.
+//! skin and rebuild test. Fast dynamic bodies' particles (the CPU solver's movers) are
+//! left out of either list and out of its rebuild test; the solver searches their
+//! pairs every substep.
 //!
 //! Entry points: [`NeighbourList::build`] (the list, compressed rows), [`NeighbourList::of`]
 //! (one particle's candidates), [`list_grid`] (the grid the list is built on: cells of

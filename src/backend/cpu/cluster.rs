@@ -1,6 +1,7 @@
 //! Cluster pairs: the CPU's pair-once force pass in `f32` with the vector kernels
 //! ([`crate::simd`]) over groups of up to four consecutive sorted particles of one
-//! list-grid bucket (GROMACS's "4×4" scheme). A cluster pair's 16 pairs (lane
+//! list-grid bucket and one entity (GROMACS's "4×4" scheme), so that a cluster pair
+//! takes one rule: that of its two entities (a `VPair` a rule in force). A cluster pair's 16 pairs (lane
 //! `4 a + b`: particles `a` and `b`) take one vector with AVX-512, two with AVX2, four
 //! with NEON. Each substep packs the state into a 64-byte [`Block`] a cluster,
 //! `[x0..x3, y0..y3, z0..z3]`, so a j-cluster's coordinates come in three broadcast
@@ -15,7 +16,8 @@
 //! times the pairs of the row pass, each far cheaper (README, "Performance").
 //!
 //! Entry points: [`ClusterList::build`] (the clusters and, for each, the clusters it
-//! shares a pair within the cut-off plus the skin with), `ClusterList::forces` (the
+//! shares a pair within the cut-off plus the skin with, of entity pairs
+//! [`EntityPairs`] lists), `ClusterList::forces` (the
 //! pass: packs the state, runs the i-clusters in parallel parts, sums the parts),
 //! [`estimated_per_particle`] (for the memory estimate).
 //!
@@ -1123,13 +1125,13 @@ mod tests {
         let vels = points(0, 2 * count, 9);
         let mut pts = Vec::with_capacity(2 * count);
         let mut ents = Vec::with_capacity(2 * count);
-        for k in 0..count {
+        for (k, dir) in dirs.iter().enumerate() {
             let c = [
                 4.0 * (k % 10) as f32 + 1.5,
                 4.0 * ((k / 10) % 10) as f32 + 1.5,
                 4.0 * (k / 100) as f32 + 1.5,
             ];
-            let u = dirs[k].map(|x| x / 6.0 - 0.5);
+            let u = dir.map(|x| x / 6.0 - 0.5);
             let r = if k == 5 {
                 0.0
             } else {
@@ -1180,7 +1182,7 @@ mod tests {
                 let d = [p[b][0] - p[a][0], p[b][1] - p[a][1], p[b][2] - p[a][2]];
                 let r2 = d2(p[a], p[b]);
                 let dv = [v[b][0] - v[a][0], v[b][1] - v[a][1], v[b][2] - v[a][2]];
-                let f = if rule.function == NO_FUNCTION || !(r2 < rule.cutoff2) {
+                let f = if rule.function == NO_FUNCTION || r2 >= rule.cutoff2 {
                     [0.0; 3]
                 } else {
                     crate::backend::cpu::pair_force::<f32, true, true>(

@@ -3,6 +3,10 @@
 //! solver's SIMD level: [`super::cluster`] for pair-once, [`super::vector::Rows`] for
 //! gather).
 //!
+//! Through the list, fast dynamic bodies (movers, chosen at each build) are left out
+//! of it and their particles' pairs searched every substep instead
+//! (`CpuSolver::mover_forces`).
+//!
 //! Entry points: [`CpuSolver::compute_forces`], [`CpuSolver::compute_forces_listed`],
 //! [`CpuSolver::rebuild_list`].
 
@@ -16,15 +20,15 @@ use crate::model::real::Real;
 use rayon::prelude::*;
 
 impl<T: Real> CpuSolver<T> {
-    /// Pass 5: forces on every particle into `acc` by the per-substep search of the
+    /// Pass 5: forces on every particle into `force` by the per-substep search of the
     /// grid. Requires [`Self::sort`] first (it walks the last sort's bucket starts).
     pub fn compute_forces(&mut self) {
         self.forces(false);
     }
 
     /// Pass 5 through the Verlet list: rebuilds it (sort by the list's grid, then the
-    /// list) when it is invalid or some particle has moved half the skin since its
-    /// build, then the forces on every particle into `acc` — the same pairs as
+    /// list) when it is invalid or some particle it holds has moved half the skin since
+    /// its build, then the forces on every particle into `force` — the same pairs as
     /// [`Self::sort`] + [`Self::compute_forces`], summed in another order.
     pub fn compute_forces_listed(&mut self) {
         let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
