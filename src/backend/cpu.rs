@@ -4,22 +4,27 @@
 //! substep, top to bottom:
 //!
 //! 1. **neighbours** — through the Verlet list ([`crate::backend::verlet`], the default):
-//!    reused while no particle has moved half the skin since its build; a rebuild sorts
-//!    the state by the list's grid ([`crate::model::grid`]'s passes; the GPU runs the
-//!    same four; the state stays in that order while the list lives), then lists the
-//!    pairs. Without the list ([`CpuSolver::set_listed`]) every
+//!    reused while no particle it holds has moved half the skin since its build; a
+//!    rebuild sorts the state by the list's grid ([`crate::model::grid`]'s passes; the
+//!    GPU runs the same four; the state stays in that order while the list lives), then
+//!    lists the pairs. A dynamic body fast enough to end the list's life within
+//!    `MOVER_LIFE` substeps (a mover, judged at each build) is left out of the list:
+//!    its particles' pairs with the listed particles are searched every substep in the
+//!    list grid's buckets (`force_pass.rs`), so a thrown body no longer rebuilds the
+//!    list for every particle. Without the list ([`CpuSolver::set_listed`]) every
 //!    substep sorts and searches the 27 cells around each particle;
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours
 //!    ([`PairMode::Gather`]); [`pair_force`] is the formula, `pair.rs` the scalar pass
-//!    (the reference). In `f32`, one entity and sampled tables, at a vector SIMD level
+//!    (the reference). In `f32` with sampled tables, at a vector SIMD level
 //!    ([`crate::simd`]: AVX-512, AVX2 or NEON, the best the machine has unless
 //!    `SOFTSUB_SIMD` forces a lower one; [`CpuSolver::set_level`]), the listed pass runs
 //!    the vector kernels written once for every level (each pair's force bit for bit the
-//!    scalar one): pair-once over cluster pairs ([`cluster`]: four sorted neighbours a
-//!    cluster, a cluster pair's 16 pairs in one to four vectors, the list built as
-//!    clusters and their partners; [`clusters_apply`]), gather over a particle's listed
-//!    candidates, a vector at a time (`vector.rs`);
+//!    scalar one): pair-once over cluster pairs ([`cluster`]: up to four sorted
+//!    neighbours of one entity a cluster, a cluster pair's 16 pairs in one to four
+//!    vectors with the rule of its two entities, the list built as clusters and their
+//!    partners; [`clusters_apply`]; any number of entities), gather over a particle's
+//!    listed candidates, a vector at a time (`vector.rs`; one entity);
 //! 3. **integrate** — `a = F / m + g`, explicit or semi-implicit Euler, then the walls
 //!    ([`integrate_particle`], `integrate.rs`), for fluid particles; object particles
 //!    move with their bodies. In `f32` at a vector level it runs a vector of particles
@@ -62,6 +67,11 @@ pub use pair::pair_force;
 /// Particles per parallel task of the gather pass and of the vector integration.
 const VECTOR_CHUNK: usize = 4096;
 
+/// A dynamic body whose particles would cross half the Verlet list's skin in fewer
+/// substeps than this is a mover: left out of the list, its particles' pairs searched
+/// every substep (`CpuSolver::movers`; README, "Performance").
+pub const MOVER_LIFE: f64 = 4.0;
+
 type V3<T> = [T; 3];
 
 /// Whether a CPU run of `world` with `options` takes the cluster-pair force pass
@@ -70,19 +80,17 @@ type V3<T> = [T; 3];
 pub fn clusters_apply(world: &World, options: &SolverOptions) -> bool {
     options.pair_mode == PairMode::PairOnce
         && options.precision == crate::backend::solver::Precision::F32
-        && vectorised(world, crate::simd::chosen())
+        && vectorised(world, crate::simd::chosen(), options.pair_mode)
 }
 
-/// Whether the listed force pass of `world` can run at `level` (in `f32`): one entity
-/// with a sampled function, and a vector level.
-fn vectorised(world: &World, level: Level) -> bool {
+/// Whether the listed force pass of `world` can run at `level` (in `f32`) in `mode`:
+/// sampled functions, some rule in force, a vector level, and one entity unless
+/// pair-once (the cluster pass takes a rule per entity pair; the gather rows one rule).
+fn vectorised(world: &World, level: Level, mode: PairMode) -> bool {
     let rules = &world.rules;
-    rules.entity_count == 1
+    (rules.entity_count == 1 || mode == PairMode::PairOnce)
         && world.force_eval != ForceEval::Analytic
-        && rules
-            .rules
-            .first()
-            .is_some_and(|r| r.function != NO_FUNCTION)
+        && rules.rules.iter().any(|r| r.function != NO_FUNCTION)
         && level != Level::Scalar
 }
 
@@ -144,6 +152,19 @@ pub struct CpuSolver<T: Real> {
     /// Whether substeps run through the Verlet list (default) or sort and search every
     /// substep (see [`CpuSolver::set_listed`]).
     listed: bool,
+    /// Whether each entity is a mover at the list's last build: a dynamic body fast
+    /// enough to end the list's life within [`MOVER_LIFE`] substeps, whose particles
+    /// the list leaves out, their pairs searched every substep instead (`force_pass.rs`).
+    movers: Vec<bool>,
+    /// The movers' places (sorted order), ascending.
+    mover_places: Vec<u32>,
+    /// With movers, for each place `i` (and `n`), the first place at or after `i`
+    /// that the list holds (`n` if none): the movers' search skips their runs at once.
+    next_listed: Vec<u32>,
+    /// With movers, the box (length; lowest and highest corner) holding every particle
+    /// the list holds while it lives, grown by the largest cut-off: the movers'
+    /// particles outside it are not searched.
+    listed_box: [[f64; 3]; 2],
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -192,6 +213,10 @@ impl<T: Real> CpuSolver<T> {
             rebuilds: 0,
             level: crate::simd::chosen(),
             listed: true,
+            movers: Vec::new(),
+            mover_places: Vec::new(),
+            next_listed: Vec::new(),
+            listed_box: [[0.0; 3]; 2],
             world,
             options,
         };
@@ -247,9 +272,16 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// The rebuild test's measure: the largest squared displacement (length²) of any
-    /// particle since the list's build (infinite for a NaN position).
+    /// particle the list holds since the list's build (infinite for a NaN position;
+    /// movers' particles, searched every substep, left out).
     pub fn max_displacement2(&self) -> f64 {
-        verlet::max_displacement2(&self.pos, &self.pos2)
+        self.listed_displacement2()
+    }
+
+    /// How many particles the last build left out of the list as movers' (their pairs
+    /// searched every substep; see [`MOVER_LIFE`]).
+    pub fn mover_particles(&self) -> usize {
+        self.mover_places.len()
     }
 
     /// What the last integration measured of [`Self::max_displacement2`] on its way
@@ -289,6 +321,10 @@ impl<T: Real> CpuSolver<T> {
                 self.clusters.scratch_bytes(),
             ),
             ("body slots", self.bodies.heap_bytes()),
+            (
+                "mover places and skips",
+                b(&self.mover_places) + b(&self.next_listed),
+            ),
         ]
     }
 
@@ -315,7 +351,7 @@ impl<T: Real> CpuSolver<T> {
     /// may pair `f64` with options left at their default precision).
     fn vectorised(&self) -> bool {
         std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
-            && vectorised(&self.world, self.level)
+            && vectorised(&self.world, self.level, self.options.pair_mode)
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
