@@ -463,3 +463,69 @@ fn recorded_surfaces_equal_the_run_s_and_a_split_range_equals_the_whole() {
     assert!(err.contains("would need about"), "{err}");
     assert!(!refused.join("surface").exists());
 }
+
+/// Triangles, vertices, enclosed volume (length³) and area (length²) of a mesh, summed
+/// over its triangles in an order of their positions (each triangle turned to start at
+/// its least corner, keeping its winding), so that the figures depend on the geometry
+/// only, not on how the vertices are numbered.
+fn figures(mesh: &TriMesh) -> (usize, usize, f64, f64) {
+    let mut tris: Vec<[[f64; 3]; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let c = t.map(|v| mesh.positions[v as usize]);
+            let first = (0..3)
+                .min_by(|&a, &b| c[a].partial_cmp(&c[b]).unwrap())
+                .unwrap();
+            [c[first], c[(first + 1) % 3], c[(first + 2) % 3]]
+        })
+        .collect();
+    tris.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let (mut volume, mut area) = (0.0, 0.0);
+    for p in &tris {
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        area += 0.5 * dot(n, n).sqrt();
+        volume += dot(p[0], cross(p[1], p[2])) / 6.0;
+    }
+    (mesh.triangles.len(), mesh.positions.len(), volume, area)
+}
+
+/// The clouds of [`the_mesh_is_the_one_of_the_mesher_before_issue_25`]: a jittered block
+/// across several tiles, clipped by a floor and a side wall, a lone particle and a pair.
+fn golden_cloud() -> Vec<[f64; 3]> {
+    let mut pts = common::lattice([-7.0, 0.3, -7.0], [14, 9, 14], 1.0, 0.15, 25);
+    pts.push([20.0, 5.0, 3.0]);
+    pts.push([30.0, 5.0, 3.0]);
+    pts.push([30.9, 5.3, 3.1]);
+    pts
+}
+
+/// The mesher of issue 25 (tiles, scattered node values, trimmed particle lists) makes
+/// the very mesh of the one before it (blocks, gathered node values): the same node sums
+/// in the same order, the same vertex placement. The figures are that older mesher's
+/// (commit 8459484, `figures` of its meshes): any change to the vertices' positions or to
+/// the triangulation beyond rounding moves the area or the volume.
+#[test]
+fn the_mesh_is_the_one_of_the_mesher_before_issue_25() {
+    let pts = golden_cloud();
+    let walls = Some(([-6.5, 0.0, -50.0], [50.0, 50.0, 50.0]));
+    let golden = [
+        (0.25, true, (30608, 15310, 1590.9458737076168, 825.3385586049469)),
+        (0.2, false, (49004, 24508, 1738.449627266973, 872.3401060454836)),
+    ];
+    for (cell, control, want) in golden {
+        let mut s = settings(1.0, 1.0, control);
+        s.cell_size = cell;
+        let out = surface_points(&pts, &s, walls).unwrap();
+        let rep = check(&out.mesh, cell);
+        assert_eq!(rep.components, 3, "block, lone particle, pair");
+        let got = figures(&out.mesh);
+        assert_eq!((got.0, got.1), (want.0, want.1), "cell {cell}: counts");
+        for (what, g, w) in [("volume", got.2, want.2), ("area", got.3, want.3)] {
+            assert!(
+                (g / w - 1.0).abs() < 1e-12,
+                "cell {cell}: {what} {g} vs the older mesher's {w}"
+            );
+        }
+    }
+}

@@ -49,18 +49,30 @@ pub struct TriMesh {
 pub struct Grid {
     /// Cell edge (length).
     pub cell: f64,
-    /// Cells per block edge.
+    /// Cells per block edge (the unit whose particles a vertex is placed with).
     pub block_cells: i64,
-    /// Blocks per superblock edge.
+    /// Blocks per superblock edge (the unit particles are binned by).
     pub superblock_blocks: i64,
+    /// Superblocks per tile edge (the unit of work: one dense array of node values).
+    pub tile_superblocks: i64,
 }
 
 /// Bytes the mesh and the work of one surface cell take, about: two to four triangles of
 /// 12 bytes, a vertex and a half of 48 bytes (position, normal, key), merging copies.
 const BYTES_PER_SURFACE_CELL: f64 = 200.0;
 
+/// Cells a tile's edge is made of, about (a whole number of superblocks, at least one):
+/// large enough that a particle's kernel is scattered in long rows, small enough that a
+/// tile's node values stay in the cache.
+const TILE_CELLS: f64 = 16.0;
+
+/// Bytes a tile's work arrays take per node: its value (8) and the vertex ids of its
+/// three edges (12).
+const BYTES_PER_TILE_NODE: f64 = 20.0;
+
 impl Grid {
-    /// Blocks of about half the field's radius, superblocks of at least the radius.
+    /// Blocks of about half the field's radius, superblocks of at least the radius, tiles
+    /// of about [`TILE_CELLS`] cells.
     pub fn new(cell: f64, radius: f64) -> Grid {
         let b = ((0.5 * radius / cell).round()).clamp(1.0, 1e12) as i64;
         let block = b as f64 * cell;
@@ -69,10 +81,12 @@ impl Grid {
         if (b * bs) as f64 * cell < radius {
             bs += 1;
         }
+        let k = (TILE_CELLS / (b * bs) as f64).round().max(1.0) as i64;
         Grid {
             cell,
             block_cells: b,
             superblock_blocks: bs,
+            tile_superblocks: k,
         }
     }
 
@@ -81,14 +95,23 @@ impl Grid {
         (self.block_cells * self.superblock_blocks) as f64 * self.cell
     }
 
-    /// Bytes a surface over `superblocks` candidate superblocks takes at most, about:
-    /// each superblock crossed by the surface holds about twice its face's worth of
-    /// surface cells, and each thread holds one block's node values.
-    pub fn estimate_bytes(&self, superblocks: usize) -> f64 {
-        let n = (self.block_cells * self.superblock_blocks) as f64;
-        let per_thread = (self.block_cells as f64 + 1.0).powi(3) * 8.0;
-        superblocks as f64 * 2.0 * n * n * BYTES_PER_SURFACE_CELL
-            + per_thread * rayon::current_num_threads() as f64
+    /// Cells per tile edge.
+    pub fn tile_cells(&self) -> i64 {
+        self.block_cells * self.superblock_blocks * self.tile_superblocks
+    }
+
+    /// Bytes one thread's tile arrays take (length-free).
+    pub fn tile_bytes(&self) -> f64 {
+        (self.tile_cells() as f64 + 1.0).powi(3) * BYTES_PER_TILE_NODE
+    }
+
+    /// Bytes a surface over `tiles` candidate tiles takes at most, about: each tile
+    /// crossed by the surface holds about twice its face's worth of surface cells, and
+    /// each thread holds one tile's arrays.
+    pub fn estimate_bytes(&self, tiles: usize) -> f64 {
+        let n = self.tile_cells() as f64;
+        tiles as f64 * 2.0 * n * n * BYTES_PER_SURFACE_CELL
+            + self.tile_bytes() * rayon::current_num_threads() as f64
     }
 }
 
@@ -107,10 +130,18 @@ pub struct FieldInput<'a> {
     pub walls: Option<([f64; 3], [f64; 3])>,
 }
 
-/// Candidate superblocks: the occupied ones and their 26 neighbours, sorted.
-pub fn candidate_superblocks(bins: &Bins) -> Vec<[i64; 3]> {
-    let mut out: Vec<[i64; 3]> = Vec::with_capacity(bins.occupied.len() * 4);
-    for c in &bins.occupied {
+/// Candidate tiles: the tiles of occupied superblocks and their 26 neighbours, sorted
+/// (z, y, x). A tile's edge is at least a superblock's, so at least the radius: every
+/// node a particle reaches lies in its own tile or a neighbour.
+pub fn candidate_tiles(grid: &Grid, bins: &Bins) -> Vec<[i64; 3]> {
+    let k = grid.tile_superblocks;
+    let mut occupied: Vec<[i64; 3]> = (bins.occupied.iter())
+        .map(|c| [c[0].div_euclid(k), c[1].div_euclid(k), c[2].div_euclid(k)])
+        .collect();
+    occupied.par_sort_unstable_by_key(|c| (c[2], c[1], c[0]));
+    occupied.dedup();
+    let mut out: Vec<[i64; 3]> = Vec::with_capacity(occupied.len() * 4);
+    for c in &occupied {
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
@@ -124,7 +155,7 @@ pub fn candidate_superblocks(bins: &Bins) -> Vec<[i64; 3]> {
     out
 }
 
-/// One superblock's share of the mesh, with keyed vertices.
+/// One tile's share of the mesh, with keyed vertices.
 #[derive(Default)]
 struct Piece {
     keys: Vec<u128>,
@@ -147,8 +178,10 @@ const EDGE_MARGIN: f64 = 1e-3;
 /// Regula falsi steps placing a vertex on its edge.
 const ROOT_STEPS: usize = 4;
 
-/// Slack on the block bounds (field units) against rounding.
-const BOUND_MARGIN: f64 = 1e-9;
+/// Relative slack (on the squared radius) of the particle lists a vertex is placed with:
+/// a list may hold particles slightly beyond the radius (they add nothing), never miss
+/// one within it.
+const REACH_SLACK: f64 = 1e-6;
 
 #[inline]
 fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -158,11 +191,22 @@ fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
-/// The context of one superblock: its particles (ascending index) and the field settings.
+/// Squared distance (length²) from `p` to the box `lo`–`hi`.
+#[inline]
+fn near_box(p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let d = (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0);
+        d2 += d * d;
+    }
+    d2
+}
+
+/// The context of one tile: its particles (ascending index) and the field settings.
 struct Local<'a> {
     input: &'a FieldInput<'a>,
-    pts: Vec<[f64; 3]>,
-    wts: Vec<f64>,
+    pts: &'a [[f64; 3]],
+    wts: &'a [f64],
     inv_r2: f64,
     wall_scale: f64,
 }
@@ -240,165 +284,172 @@ impl Local<'_> {
     }
 }
 
+/// One thread's work arrays, recycled from tile to tile.
+#[derive(Default)]
+struct Scratch {
+    idx: Vec<u32>,
+    pts: Vec<[f64; 3]>,
+    wts: Vec<f64>,
+    /// The tile's node values, `(T+1)³`, x fastest.
+    values: Vec<f64>,
+    /// Vertex id of each (node, axis) of the tile (`u32::MAX`: none yet).
+    edge_vertex: Vec<u32>,
+    /// The `edge_vertex` slots set in this tile, to clear them after.
+    touched: Vec<u32>,
+    /// Squared offsets of a particle to the nodes along each axis.
+    d2: [Vec<f64>; 3],
+    /// Particles (local) within the radius of the block being marched.
+    block_cand: Vec<u32>,
+    /// Particles (local) within the radius of the edge being placed.
+    edge_cand: Vec<u32>,
+}
+
 /// Extracts the mesh of the level set. `bins` must bin `input.points` with edge
-/// [`Grid::superblock_edge`].
-/// `candidates` from [`candidate_superblocks`].
-pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, candidates: &[[i64; 3]]) -> TriMesh {
-    let pieces: Vec<Piece> = candidates
+/// [`Grid::superblock_edge`]; `tiles` from [`candidate_tiles`].
+pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &[[i64; 3]]) -> TriMesh {
+    let pieces: Vec<Piece> = tiles
         .par_iter()
-        .map(|sc| superblock(grid, input, bins, *sc))
+        .map_init(Scratch::default, |s, tc| tile(grid, input, bins, *tc, s))
         .collect();
     merge(pieces)
 }
 
+/// The mesh of one tile: its node values from every particle that reaches it, scattered
+/// particle by particle in ascending index order (so a node shared with another tile gets
+/// the same value to the bit there), then its cells marched.
 #[allow(clippy::needless_range_loop)]
-fn superblock(grid: &Grid, input: &FieldInput, bins: &Bins, sc: [i64; 3]) -> Piece {
+fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scratch) -> Piece {
     let mut piece = Piece::default();
-    let mut idx = Vec::new();
-    bins.gather_27(sc, &mut idx);
-    idx.sort_unstable();
     let r = input.radius;
     let r2 = r * r;
     let c = grid.cell;
-    let nb = grid.block_cells * grid.superblock_blocks;
-    let n0 = [sc[0] * nb, sc[1] * nb, sc[2] * nb];
-    let sb_lo = [n0[0] as f64 * c, n0[1] as f64 * c, n0[2] as f64 * c];
-    let sb_hi = [
-        (n0[0] + nb) as f64 * c,
-        (n0[1] + nb) as f64 * c,
-        (n0[2] + nb) as f64 * c,
+    let k = grid.tile_superblocks;
+    let nt = grid.tile_cells();
+    let n0 = [tc[0] * nt, tc[1] * nt, tc[2] * nt];
+    let lo = [n0[0] as f64 * c, n0[1] as f64 * c, n0[2] as f64 * c];
+    let hi = [
+        (n0[0] + nt) as f64 * c,
+        (n0[1] + nt) as f64 * c,
+        (n0[2] + nt) as f64 * c,
     ];
-    // Only particles that reach the superblock.
-    let near_box = |p: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]| -> f64 {
-        let mut d2 = 0.0;
-        for k in 0..3 {
-            let d = (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0);
-            d2 += d * d;
-        }
-        d2
-    };
-    idx.retain(|&i| near_box(&input.points[i as usize], &sb_lo, &sb_hi) < r2);
-    if idx.is_empty() {
-        return piece;
+    let (_, wall_max) = wall_range(input.walls, &lo, &hi);
+    if wall_max <= 0.0 {
+        return piece; // beyond a wall: no node inside
     }
-    let local = Local {
-        input,
-        pts: idx.iter().map(|&i| input.points[i as usize]).collect(),
-        wts: idx.iter().map(|&i| input.weights[i as usize]).collect(),
-        inv_r2: 1.0 / r2,
-        wall_scale: 1.0 / r,
-    };
-    let b = grid.block_cells;
-    let bn = (b + 1) as usize;
-    let mut values = vec![0.0f64; bn * bn * bn];
-    let mut cand: Vec<u32> = Vec::new();
-    let side = (nb + 1) as usize;
-    let mut edge_vertex = vec![u32::MAX; side * side * side * 3];
-    let mut dx2 = vec![0.0f64; bn];
-    let mut dy2 = vec![0.0f64; bn];
-    let mut dz2 = vec![0.0f64; bn];
-    let t = input.threshold;
-    for bz in 0..grid.superblock_blocks {
-        for by in 0..grid.superblock_blocks {
-            for bx in 0..grid.superblock_blocks {
-                let m0 = [n0[0] + bx * b, n0[1] + by * b, n0[2] + bz * b];
-                let lo = [m0[0] as f64 * c, m0[1] as f64 * c, m0[2] as f64 * c];
-                let hi = [
-                    (m0[0] + b) as f64 * c,
-                    (m0[1] + b) as f64 * c,
-                    (m0[2] + b) as f64 * c,
-                ];
-                // Bounds of the field over the block.
-                cand.clear();
-                let (mut lower, mut upper) = (0.0, 0.0);
-                for (i, p) in local.pts.iter().enumerate() {
-                    let dmin = near_box(p, &lo, &hi);
-                    if dmin >= r2 {
-                        continue;
-                    }
-                    cand.push(i as u32);
-                    let a = local.wts[i];
-                    upper += a * kernel(dmin * local.inv_r2);
-                    let mut dmax = 0.0;
-                    for k in 0..3 {
-                        let d = (p[k] - lo[k]).abs().max((hi[k] - p[k]).abs());
-                        dmax += d * d;
-                    }
-                    lower += a * kernel(dmax * local.inv_r2);
-                }
-                // Margins keep the bounds safe from the rounding of the node sums.
-                if upper < t - BOUND_MARGIN {
-                    continue; // below the threshold everywhere: outside
-                }
-                let (wall_min, wall_max) = wall_range(input.walls, &lo, &hi);
-                if wall_max <= 0.0 {
-                    continue; // beyond a wall
-                }
-                if lower > t + BOUND_MARGIN && wall_min > 0.0 {
-                    continue; // inside everywhere
-                }
-                // Node values: every particle splatted in ascending index order.
-                values.iter_mut().for_each(|v| *v = 0.0);
-                for &i in &cand {
-                    let p = &local.pts[i as usize];
-                    let a = local.wts[i as usize];
-                    let range = |k: usize, d2: &mut [f64]| -> (usize, usize) {
-                        // One node of slack each side: `u < 1` below decides, as everywhere.
-                        let first = (((p[k] - r) / c).ceil() as i64 - 1 - m0[k]).clamp(0, b);
-                        let last = (((p[k] + r) / c).floor() as i64 + 1 - m0[k]).clamp(0, b);
-                        for j in first..=last {
-                            let d = (m0[k] + j) as f64 * c - p[k];
-                            d2[j as usize] = d * d;
-                        }
-                        (first as usize, last as usize)
-                    };
-                    let (x0, x1) = range(0, &mut dx2);
-                    let (y0, y1) = range(1, &mut dy2);
-                    let (z0, z1) = range(2, &mut dz2);
-                    for kz in z0..=z1 {
-                        for ky in y0..=y1 {
-                            let dyz = dy2[ky] + dz2[kz];
-                            if dyz * local.inv_r2 >= 1.0 {
-                                continue;
-                            }
-                            let row = (kz * bn + ky) * bn;
-                            for kx in x0..=x1 {
-                                let u = (dx2[kx] + dyz) * local.inv_r2;
-                                if u < 1.0 {
-                                    values[row + kx] += a * kernel(u);
-                                }
-                            }
-                        }
-                    }
-                }
-                for kz in 0..bn {
-                    for ky in 0..bn {
-                        for kx in 0..bn {
-                            let v = &mut values[(kz * bn + ky) * bn + kx];
-                            let x = [
-                                (m0[0] + kx as i64) as f64 * c,
-                                (m0[1] + ky as i64) as f64 * c,
-                                (m0[2] + kz as i64) as f64 * c,
-                            ];
-                            let w = local.wall(&x).0 * local.wall_scale;
-                            *v = (*v - t).min(w);
-                        }
-                    }
-                }
-                march_block(
-                    &local,
-                    &values,
-                    bn,
-                    m0,
-                    n0,
-                    c,
-                    &cand,
-                    &mut edge_vertex,
-                    &mut piece,
-                );
+    // The particles that reach the tile, all in its superblocks and their neighbours.
+    s.idx.clear();
+    for sz in tc[2] * k - 1..=tc[2] * k + k {
+        for sy in tc[1] * k - 1..=tc[1] * k + k {
+            for sx in tc[0] * k - 1..=tc[0] * k + k {
+                s.idx.extend_from_slice(bins.bin([sx, sy, sz]));
             }
         }
     }
+    s.idx.sort_unstable();
+    s.idx
+        .retain(|&i| near_box(&input.points[i as usize], &lo, &hi) < r2);
+    if s.idx.is_empty() {
+        return piece;
+    }
+    s.pts.clear();
+    s.pts.extend(s.idx.iter().map(|&i| input.points[i as usize]));
+    s.wts.clear();
+    s.wts.extend(s.idx.iter().map(|&i| input.weights[i as usize]));
+    let inv_r2 = 1.0 / r2;
+    let tn = (nt + 1) as usize;
+    s.values.clear();
+    s.values.resize(tn * tn * tn, 0.0);
+    for d in &mut s.d2 {
+        d.resize(tn, 0.0);
+    }
+    // Node values: every particle splatted in ascending index order.
+    let [dx2, dy2, dz2] = &mut s.d2;
+    for (p, &a) in s.pts.iter().zip(&s.wts) {
+        let range = |k: usize, d2: &mut [f64]| -> (usize, usize) {
+            // One node of slack each side: `u < 1` below decides, as everywhere.
+            let first = (((p[k] - r) / c).ceil() as i64 - 1 - n0[k]).clamp(0, nt);
+            let last = (((p[k] + r) / c).floor() as i64 + 1 - n0[k]).clamp(0, nt);
+            for j in first..=last {
+                let d = (n0[k] + j) as f64 * c - p[k];
+                d2[j as usize] = d * d;
+            }
+            (first as usize, last as usize)
+        };
+        let (x0, x1) = range(0, dx2);
+        let (y0, y1) = range(1, dy2);
+        let (z0, z1) = range(2, dz2);
+        for kz in z0..=z1 {
+            for ky in y0..=y1 {
+                let dyz = dy2[ky] + dz2[kz];
+                if dyz * inv_r2 >= 1.0 {
+                    continue;
+                }
+                let row = (kz * tn + ky) * tn;
+                let vals = &mut s.values[row + x0..=row + x1];
+                for (v, &dx) in vals.iter_mut().zip(&dx2[x0..=x1]) {
+                    let u = (dx + dyz) * inv_r2;
+                    // Adding +0 leaves a sum of non-negative terms as it is.
+                    *v += if u < 1.0 { a * kernel(u) } else { 0.0 };
+                }
+            }
+        }
+    }
+    let t = input.threshold;
+    let wall_scale = 1.0 / r;
+    let local = Local {
+        input,
+        pts: &s.pts,
+        wts: &s.wts,
+        inv_r2,
+        wall_scale,
+    };
+    if input.walls.is_some() {
+        for kz in 0..tn {
+            for ky in 0..tn {
+                for kx in 0..tn {
+                    let v = &mut s.values[(kz * tn + ky) * tn + kx];
+                    let x = [
+                        (n0[0] + kx as i64) as f64 * c,
+                        (n0[1] + ky as i64) as f64 * c,
+                        (n0[2] + kz as i64) as f64 * c,
+                    ];
+                    let w = local.wall(&x).0 * wall_scale;
+                    *v = (*v - t).min(w);
+                }
+            }
+        }
+    } else {
+        s.values.iter_mut().for_each(|v| *v -= t);
+    }
+    if s.edge_vertex.len() != tn * tn * tn * 3 {
+        s.edge_vertex.clear();
+        s.edge_vertex.resize(tn * tn * tn * 3, u32::MAX);
+    }
+    let mut march = March {
+        local: &local,
+        values: &s.values,
+        tn,
+        n0,
+        c,
+        edge_vertex: &mut s.edge_vertex,
+        touched: &mut s.touched,
+        block_cand: &mut s.block_cand,
+        edge_cand: &mut s.edge_cand,
+        piece: &mut piece,
+    };
+    let b = grid.block_cells as usize;
+    let blocks = nt as usize / b;
+    for bz in 0..blocks {
+        for by in 0..blocks {
+            for bx in 0..blocks {
+                march.block([bx * b, by * b, bz * b], b);
+            }
+        }
+    }
+    for &slot in s.touched.iter() {
+        s.edge_vertex[slot as usize] = u32::MAX;
+    }
+    s.touched.clear();
     piece
 }
 
@@ -514,83 +565,141 @@ fn loop_table() -> &'static Vec<Vec<Vec<u8>>> {
     })
 }
 
-/// Marches the cells of one block; `edge_vertex` maps the superblock's edges (local node,
-/// axis) to vertex ids in `piece` (`u32::MAX`: none yet).
-#[allow(clippy::too_many_arguments)]
-fn march_block(
-    local: &Local,
-    values: &[f64],
-    bn: usize,
-    m0: [i64; 3],
+/// What marching a tile's cells needs: its node values and the vertices made so far.
+struct March<'a> {
+    local: &'a Local<'a>,
+    /// The tile's `h` at its `tn³` nodes, x fastest.
+    values: &'a [f64],
+    tn: usize,
+    /// The tile's lowest node (global).
     n0: [i64; 3],
     c: f64,
-    cand: &[u32],
-    edge_vertex: &mut [u32],
-    piece: &mut Piece,
-) {
-    let table = loop_table();
-    let b = bn - 1;
-    let sn = edge_vertex.len() / 3;
-    let side = (sn as f64).cbrt().round() as i64;
-    for kz in 0..b {
-        for ky in 0..b {
-            for kx in 0..b {
-                let mut h = [0.0f64; 8];
-                let mut case = 0usize;
-                for (corner, slot) in h.iter_mut().enumerate() {
-                    let ix = kx + (corner & 1);
-                    let iy = ky + ((corner >> 1) & 1);
-                    let iz = kz + ((corner >> 2) & 1);
-                    *slot = values[(iz * bn + iy) * bn + ix];
-                    if *slot > 0.0 {
-                        case |= 1 << corner;
+    edge_vertex: &'a mut [u32],
+    touched: &'a mut Vec<u32>,
+    block_cand: &'a mut Vec<u32>,
+    edge_cand: &'a mut Vec<u32>,
+    piece: &'a mut Piece,
+}
+
+impl March<'_> {
+    /// Marches the `b³` cells of the block whose lowest node is `m` (tile-local); nothing
+    /// when its nodes all have one sign.
+    fn block(&mut self, m: [usize; 3], b: usize) {
+        let tn = self.tn;
+        let v = self.values;
+        let (mut inside, mut outside) = (false, false);
+        for kz in m[2]..=m[2] + b {
+            for ky in m[1]..=m[1] + b {
+                let row = (kz * tn + ky) * tn;
+                for &h in &v[row + m[0]..=row + m[0] + b] {
+                    if h > 0.0 {
+                        inside = true;
+                    } else {
+                        outside = true;
                     }
-                }
-                if case == 0 || case == 255 {
-                    continue;
-                }
-                let origin = [m0[0] + kx as i64, m0[1] + ky as i64, m0[2] + kz as i64];
-                let node_of = |corner: u8| -> [i64; 3] {
-                    [
-                        origin[0] + (corner & 1) as i64,
-                        origin[1] + ((corner >> 1) & 1) as i64,
-                        origin[2] + ((corner >> 2) & 1) as i64,
-                    ]
-                };
-                let pos = |n: [i64; 3]| [n[0] as f64 * c, n[1] as f64 * c, n[2] as f64 * c];
-                let mut vertex = |e: u8| -> u32 {
-                    let (lo, axis) = EDGES[e as usize];
-                    let hi = lo | (1 << axis);
-                    let n = node_of(lo);
-                    let l = [n[0] - n0[0], n[1] - n0[1], n[2] - n0[2]];
-                    let slot = (((l[2] * side + l[1]) * side + l[0]) * 3 + axis as i64) as usize;
-                    if edge_vertex[slot] != u32::MAX {
-                        return edge_vertex[slot];
-                    }
-                    let (ha, hb) = (h[lo as usize], h[hi as usize]);
-                    let (pa, pb) = (pos(n), pos(node_of(hi)));
-                    let (inner, outer) = if ha > 0.0 { (pa, pb) } else { (pb, pa) };
-                    let (v, nrm) = place_vertex(local, cand, &pa, &pb, ha, hb, &inner, &outer);
-                    let id = piece.positions.len() as u32;
-                    piece.keys.push(edge_key(n, 1 << axis));
-                    piece.positions.push(v);
-                    piece.normals.push(nrm);
-                    edge_vertex[slot] = id;
-                    id
-                };
-                let mut loops: [[u32; 12]; 4] = [[0; 12]; 4];
-                let mut lens = [0usize; 4];
-                for (l, lp) in table[case].iter().enumerate().take(4) {
-                    for (i, &e) in lp.iter().enumerate() {
-                        loops[l][i] = vertex(e);
-                    }
-                    lens[l] = lp.len();
-                }
-                for l in 0..table[case].len().min(4) {
-                    fan(&loops[l][..lens[l]], &piece.positions, &mut piece.triangles);
                 }
             }
         }
+        if !(inside && outside) {
+            return;
+        }
+        // The particles within the radius of the block, ascending.
+        let c = self.c;
+        let g = |k: usize, j: usize| (self.n0[k] + j as i64) as f64 * c;
+        let lo = [g(0, m[0]), g(1, m[1]), g(2, m[2])];
+        let hi = [g(0, m[0] + b), g(1, m[1] + b), g(2, m[2] + b)];
+        let r2 = self.local.input.radius * self.local.input.radius;
+        self.block_cand.clear();
+        for (i, p) in self.local.pts.iter().enumerate() {
+            if near_box(p, &lo, &hi) < r2 {
+                self.block_cand.push(i as u32);
+            }
+        }
+        let table = loop_table();
+        for kz in m[2]..m[2] + b {
+            for ky in m[1]..m[1] + b {
+                for kx in m[0]..m[0] + b {
+                    let mut h = [0.0f64; 8];
+                    let mut case = 0usize;
+                    for (corner, slot) in h.iter_mut().enumerate() {
+                        let ix = kx + (corner & 1);
+                        let iy = ky + ((corner >> 1) & 1);
+                        let iz = kz + ((corner >> 2) & 1);
+                        *slot = v[(iz * tn + iy) * tn + ix];
+                        if *slot > 0.0 {
+                            case |= 1 << corner;
+                        }
+                    }
+                    if case == 0 || case == 255 {
+                        continue;
+                    }
+                    let mut loops: [[u32; 12]; 4] = [[0; 12]; 4];
+                    let mut lens = [0usize; 4];
+                    for (l, lp) in table[case].iter().enumerate().take(4) {
+                        for (i, &e) in lp.iter().enumerate() {
+                            loops[l][i] = self.vertex([kx, ky, kz], e, &h);
+                        }
+                        lens[l] = lp.len();
+                    }
+                    for l in 0..table[case].len().min(4) {
+                        fan(
+                            &loops[l][..lens[l]],
+                            &self.piece.positions,
+                            &mut self.piece.triangles,
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The vertex on edge `e` of the cell with lowest node `cell` (tile-local) and node
+    /// values `h`, made the first time the edge is met.
+    fn vertex(&mut self, cell: [usize; 3], e: u8, h: &[f64; 8]) -> u32 {
+        let (lo, axis) = EDGES[e as usize];
+        let hi = lo | (1 << axis);
+        let node = |corner: u8| {
+            [
+                cell[0] + (corner & 1) as usize,
+                cell[1] + ((corner >> 1) & 1) as usize,
+                cell[2] + ((corner >> 2) & 1) as usize,
+            ]
+        };
+        let l = node(lo);
+        let tn = self.tn;
+        let slot = ((l[2] * tn + l[1]) * tn + l[0]) * 3 + axis as usize;
+        if self.edge_vertex[slot] != u32::MAX {
+            return self.edge_vertex[slot];
+        }
+        let c = self.c;
+        let global = |l: [usize; 3]| {
+            [
+                self.n0[0] + l[0] as i64,
+                self.n0[1] + l[1] as i64,
+                self.n0[2] + l[2] as i64,
+            ]
+        };
+        let pos = |n: [i64; 3]| [n[0] as f64 * c, n[1] as f64 * c, n[2] as f64 * c];
+        let n = global(l);
+        let (pa, pb) = (pos(n), pos(global(node(hi))));
+        // The block's particles that reach the edge (the others add nothing there).
+        let reach = self.local.input.radius * self.local.input.radius * (1.0 + REACH_SLACK);
+        self.edge_cand.clear();
+        for &i in self.block_cand.iter() {
+            if near_box(&self.local.pts[i as usize], &pa, &pb) < reach {
+                self.edge_cand.push(i);
+            }
+        }
+        let (ha, hb) = (h[lo as usize], h[hi as usize]);
+        let (inner, outer) = if ha > 0.0 { (pa, pb) } else { (pb, pa) };
+        let (v, nrm) = place_vertex(self.local, self.edge_cand, &pa, &pb, ha, hb, &inner, &outer);
+        let id = self.piece.positions.len() as u32;
+        self.piece.keys.push(edge_key(n, 1 << axis));
+        self.piece.positions.push(v);
+        self.piece.normals.push(nrm);
+        self.edge_vertex[slot] = id;
+        self.touched.push(slot as u32);
+        id
     }
 }
 

@@ -225,7 +225,7 @@ pub fn enclosed_volume(mesh: &TriMesh) -> f64 {
     parts.iter().sum()
 }
 
-/// Bins, grid and candidate superblocks of one fluid, after the memory check.
+/// Bins, grid and candidate tiles of one fluid, after the memory check.
 struct Prepared {
     grid: Grid,
     bins: Bins,
@@ -244,14 +244,14 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
         });
     }
     let grid = Grid::new(s.cell_size, s.radius);
-    // The cell count per block edge alone can make one block's nodes unaffordable.
-    let block_nodes = (grid.block_cells as f64 + 1.0).powi(3) * 8.0;
+    // The cell count per tile edge alone can make one tile's arrays unaffordable.
+    let tile_bytes = grid.tile_bytes();
     let (available, limit) = available_memory();
-    if block_nodes > available {
+    if tile_bytes > available {
         return Err(SurfaceError::Memory {
             fluid: s.name.clone(),
             cell_size: s.cell_size,
-            needed: block_nodes,
+            needed: tile_bytes,
             available,
             limit,
         });
@@ -263,7 +263,7 @@ fn prepare(points: &[[f64; 3]], s: &SurfaceSettings) -> Result<Prepared, Surface
         position: points[i],
         edge,
     })?;
-    let candidates = marching_cubes::candidate_superblocks(&bins);
+    let candidates = marching_cubes::candidate_tiles(&grid, &bins);
     let needed = grid.estimate_bytes(candidates.len());
     if needed > available {
         return Err(SurfaceError::Memory {
