@@ -12,8 +12,9 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
-/// `w` as a function of `u = s²` (dimensionless); 0 for `u >= 1`.
-#[inline]
+/// `w` as a function of `u = s²` (dimensionless); 0 for `u >= 1`. Always inlined, so
+/// that it compiles inside the mesher's vector kernels.
+#[inline(always)]
 pub fn kernel(u: f64) -> f64 {
     if u >= 1.0 {
         0.0

@@ -304,6 +304,142 @@ struct Scratch {
     edge_cand: Vec<u32>,
 }
 
+/// Lanes of a row of node values summed at once: rows of a particle's reach are cut in
+/// runs of this many nodes (the extra ones, beyond the reach, add +0).
+const ROW_LANES: usize = 8;
+
+/// One tile's scatter of every particle's field onto its nodes.
+struct Scatter<'a> {
+    pts: &'a [[f64; 3]],
+    wts: &'a [f64],
+    values: &'a mut [f64],
+    d2: &'a mut [Vec<f64>; 3],
+    n0: [i64; 3],
+    nt: i64,
+    r: f64,
+    c: f64,
+    inv_r2: f64,
+}
+
+impl crate::simd::Kernel for Scatter<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<S: crate::simd::Lanes>(self, _simd: S) {
+        // Plain code inside the level's target features: the compiler vectorises the
+        // fixed-width runs (IEEE operations in the same order; nothing is fused).
+        self.scatter();
+    }
+}
+
+impl<'a> Scatter<'a> {
+    /// The scatter of the particles `s` holds onto its values, for the tile whose lowest
+    /// node is `n0`, `nt` cells a side, field radius `r`, cell `c` (length).
+    fn of(s: &'a mut Scratch, n0: [i64; 3], nt: i64, r: f64, c: f64) -> Scatter<'a> {
+        Scatter {
+            pts: &s.pts,
+            wts: &s.wts,
+            values: &mut s.values,
+            d2: &mut s.d2,
+            n0,
+            nt,
+            r,
+            c,
+            inv_r2: 1.0 / (r * r),
+        }
+    }
+
+    /// Adds `a_i w(|x - x_i|² / Radius²)` of every particle, in order, to every node it
+    /// reaches (`u < 1`).
+    #[inline(always)]
+    fn scatter(self) {
+        let Scatter {
+            pts,
+            wts,
+            values,
+            d2,
+            n0,
+            nt,
+            r,
+            c,
+            inv_r2,
+        } = self;
+        let tn = nt as usize + 1;
+        let [dx2, dy2, dz2] = d2;
+        for (p, &a) in pts.iter().zip(wts) {
+            let range = |k: usize| -> (usize, usize) {
+                // One node of slack each side: `u < 1` below decides, as everywhere.
+                let first = (((p[k] - r) / c).ceil() as i64 - 1 - n0[k]).clamp(0, nt);
+                let last = (((p[k] + r) / c).floor() as i64 + 1 - n0[k]).clamp(0, nt);
+                (first as usize, last as usize)
+            };
+            let fill = |k: usize, d2: &mut [f64], from: usize, to: usize| {
+                for j in from..=to {
+                    let d = (n0[k] + j as i64) as f64 * c - p[k];
+                    d2[j] = d * d;
+                }
+            };
+            let (x0, x1) = range(0);
+            let (y0, y1) = range(1);
+            let (z0, z1) = range(2);
+            if x0 > x1 || y0 > y1 || z0 > z1 {
+                continue;
+            }
+            // The row's runs: whole runs of ROW_LANES from `xs`, inside the tile.
+            let runs = (x1 - x0 + 1).div_ceil(ROW_LANES);
+            let vector = runs * ROW_LANES <= tn;
+            let xs = if vector {
+                x0.min(tn - runs * ROW_LANES)
+            } else {
+                x0
+            };
+            if vector {
+                fill(0, dx2, xs, xs + runs * ROW_LANES - 1);
+            } else {
+                fill(0, dx2, x0, x1);
+            }
+            fill(1, dy2, y0, y1);
+            fill(2, dz2, z0, z1);
+            for kz in z0..=z1 {
+                for ky in y0..=y1 {
+                    let dyz = dy2[ky] + dz2[kz];
+                    if dyz * inv_r2 >= 1.0 {
+                        continue;
+                    }
+                    let row = (kz * tn + ky) * tn;
+                    if vector {
+                        for run in 0..runs {
+                            let at = xs + run * ROW_LANES;
+                            let (Some(vals), Some(dx)) = (
+                                values[row + at..].first_chunk_mut::<ROW_LANES>(),
+                                dx2[at..].first_chunk::<ROW_LANES>(),
+                            ) else {
+                                continue;
+                            };
+                            let mut term = [0.0f64; ROW_LANES];
+                            for l in 0..ROW_LANES {
+                                let u = (dx[l] + dyz) * inv_r2;
+                                let w = 1.0 + u * (-22.0 / 9.0 + u * (17.0 / 9.0 - 4.0 / 9.0 * u));
+                                // `kernel(u)`, written out so that the lanes need no
+                                // branch; +0 beyond the reach leaves a sum as it is.
+                                term[l] = if u < 1.0 { a * w } else { 0.0 };
+                            }
+                            for l in 0..ROW_LANES {
+                                vals[l] += term[l];
+                            }
+                        }
+                    } else {
+                        let vals = &mut values[row + x0..=row + x1];
+                        for (v, &dx) in vals.iter_mut().zip(&dx2[x0..=x1]) {
+                            let u = (dx + dyz) * inv_r2;
+                            *v += if u < 1.0 { a * kernel(u) } else { 0.0 };
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Extracts the mesh of the level set. `bins` must bin `input.points` with edge
 /// [`Grid::superblock_edge`]; `tiles` from [`candidate_tiles`].
 pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &[[i64; 3]]) -> TriMesh {
@@ -362,37 +498,14 @@ fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scra
     for d in &mut s.d2 {
         d.resize(tn, 0.0);
     }
-    // Node values: every particle splatted in ascending index order.
-    let [dx2, dy2, dz2] = &mut s.d2;
-    for (p, &a) in s.pts.iter().zip(&s.wts) {
-        let range = |k: usize, d2: &mut [f64]| -> (usize, usize) {
-            // One node of slack each side: `u < 1` below decides, as everywhere.
-            let first = (((p[k] - r) / c).ceil() as i64 - 1 - n0[k]).clamp(0, nt);
-            let last = (((p[k] + r) / c).floor() as i64 + 1 - n0[k]).clamp(0, nt);
-            for j in first..=last {
-                let d = (n0[k] + j) as f64 * c - p[k];
-                d2[j as usize] = d * d;
-            }
-            (first as usize, last as usize)
-        };
-        let (x0, x1) = range(0, dx2);
-        let (y0, y1) = range(1, dy2);
-        let (z0, z1) = range(2, dz2);
-        for kz in z0..=z1 {
-            for ky in y0..=y1 {
-                let dyz = dy2[ky] + dz2[kz];
-                if dyz * inv_r2 >= 1.0 {
-                    continue;
-                }
-                let row = (kz * tn + ky) * tn;
-                let vals = &mut s.values[row + x0..=row + x1];
-                for (v, &dx) in vals.iter_mut().zip(&dx2[x0..=x1]) {
-                    let u = (dx + dyz) * inv_r2;
-                    // Adding +0 leaves a sum of non-negative terms as it is.
-                    *v += if u < 1.0 { a * kernel(u) } else { 0.0 };
-                }
-            }
-        }
+    // Node values: every particle splatted in ascending index order, at the machine's
+    // widest vectors where it has them (the same operations, so the same sums).
+    let ran = match crate::simd::chosen() {
+        crate::simd::Level::Scalar => false,
+        level => crate::simd::dispatch(level, Scatter::of(s, n0, nt, r, c)).is_some(),
+    };
+    if !ran {
+        Scatter::of(s, n0, nt, r, c).scatter();
     }
     let t = input.threshold;
     let wall_scale = 1.0 / r;
