@@ -1,6 +1,10 @@
-//! What a surface costs per frame (issue 10).
+//! What a surface costs per frame (issues 10 and 25).
 //!
 //! `cargo bench --bench surface`. Groups:
+//! - `surface/frame/200000`: what `softsub surface` does for a frame of the 200k block
+//!   beyond reading it: the mesh and its OBJ text (written to a sink). The block is
+//!   the frame `benches/surface-vs-splashsurf.sh` meshes (fig504-200k frame 2, a 58³
+//!   jittered block that has barely moved) but for its size and a floor;
 //! - `surface/particles/N`: one fluid's surface, a jittered cubic block of N particles
 //!   (ParticleSize = Spacing = 1, Jitter 0.1), default Radius 1.5, Threshold 0.75,
 //!   CellSize 0.25, volume control on, N = 10k, 50k, 200k;
@@ -12,7 +16,7 @@
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::scene::SurfaceDesc;
-use softsub::surface::{SurfaceSettings, surface_points};
+use softsub::surface::{SurfaceSettings, obj, surface_points};
 use std::time::Duration;
 
 /// A jittered lattice of `nx × ny × nz` points at spacing 1 (SplitMix64 jitter ±0.1).
@@ -83,6 +87,17 @@ fn surfaces(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
     let s = settings(0.25);
+    {
+        let pts = block(200_000);
+        g.throughput(Throughput::Elements(pts.len() as u64));
+        g.bench_with_input(BenchmarkId::new("frame", 200_000), &pts, |b, pts| {
+            b.iter(|| {
+                let out = surface_points(pts, &s, None).expect("surface");
+                obj::write_obj(&out.mesh, "bench", &mut std::io::sink()).expect("obj");
+                out.mesh.triangles.len()
+            })
+        });
+    }
     for &n in &[10_000usize, 50_000, 200_000] {
         let pts = block(n);
         let out = surface_points(&pts, &s, None).expect("surface");

@@ -1,19 +1,25 @@
-//! Marching cubes over a sparse grid: only the cells near particles are visited, and of
-//! those only the blocks the surface may cross are evaluated.
+//! Marching cubes over a sparse grid: only the tiles near particles are evaluated, and of
+//! those only the blocks the surface crosses are marched.
 //!
-//! Entry points: [`Grid::new`] (cell, block and superblock sizes), [`Grid::estimate_bytes`]
-//! (memory a surface would take, checked before anything is allocated), [`extract`] (the
+//! Entry points: [`Grid::new`] (cell, block, superblock and tile sizes),
+//! [`Grid::estimate_bytes`] (memory a surface would take, checked before anything is
+//! allocated), [`candidate_tiles`] (the tiles to evaluate), [`extract`] (the
 //! mesh of `{h = 0}` for `h(x) = min(f(x) - Threshold, d(x) / Radius)`, `f` the weighted
 //! soft-object field and `d` the signed distance inside the container, if any).
 //!
 //! # Structure
-//! Space is cut into cubic cells of edge `CellSize`, grouped `B³` into blocks and blocks
-//! `Bs³` into superblocks whose edge is at least the field's radius. Particles are binned
-//! by superblock, so every particle that reaches a superblock lies in its 27 neighbours.
-//! Superblocks around occupied ones are processed in parallel (rayon). In each, a block
-//! whose field is provably above the threshold everywhere (the sum of every particle's
-//! field at its farthest corner) or below it everywhere (at its nearest point) is
-//! skipped; the others get their `(B+1)³` node values and are marched.
+//! Space is cut into cubic cells of edge `CellSize`, grouped `B³` into blocks (about half
+//! the radius), blocks `Bs³` into superblocks (edge at least the field's radius) and
+//! superblocks `K³` into tiles of about 16 cells a side. Particles are binned by
+//! superblock, so every particle that reaches a tile lies in its superblocks or their
+//! neighbours. Tiles around occupied superblocks are processed in parallel (rayon), each
+//! with one thread's recycled arrays: every particle that reaches the tile adds its field
+//! to the tile's `(T+1)³` node values, in ascending particle index (a scatter in rows,
+//! run inside the SIMD layer's target features, [`crate::simd::dispatch`]); then each
+//! block whose nodes do not all have one sign is marched, its vertices placed over the
+//! particles within the radius of their edge only. The node sums and the vertex
+//! placement are the ones of the earlier mesher that gathered every block's nodes
+//! separately, to the bit: its meshes are these.
 //!
 //! # Cases and vertices
 //! Each cell is marched as a cube (no tetrahedra): its 8 corner signs pick one of 256
@@ -24,12 +30,13 @@
 //! shared face and the mesh is closed and manifold by construction; each loop is fanned
 //! into triangles from the vertex that gives the best smallest angle (`fan`).
 //! Vertices sit on the cells' axis edges only and are shared by key (edge's lower node,
-//! axis), so a vertex on a block or superblock face is one vertex. Each vertex is placed
+//! axis), so a vertex on a block or tile face is one vertex. Each vertex is placed
 //! on the exact level set along its edge by a few regula falsi (Illinois) steps
 //! bracketed by the edge's two node values (`place_vertex`), then kept 1e-3 of the
 //! edge from its ends; its normal is the field's gradient there (the wall's normal where
 //! the wall clips). Node values are summed over particles in index order wherever
-//! computed, so two superblocks sharing a node agree on its sign to the bit.
+//! computed, so two tiles sharing a node agree on its sign to the bit, and a vertex on a
+//! tile's face is placed the same from both.
 
 use rayon::prelude::*;
 
@@ -72,7 +79,7 @@ const BYTES_PER_TILE_NODE: f64 = 20.0;
 
 impl Grid {
     /// Blocks of about half the field's radius, superblocks of at least the radius, tiles
-    /// of about [`TILE_CELLS`] cells.
+    /// of about 16 cells (`TILE_CELLS`).
     pub fn new(cell: f64, radius: f64) -> Grid {
         let b = ((0.5 * radius / cell).round()).clamp(1.0, 1e12) as i64;
         let block = b as f64 * cell;
@@ -100,7 +107,7 @@ impl Grid {
         self.block_cells * self.superblock_blocks * self.tile_superblocks
     }
 
-    /// Bytes one thread's tile arrays take (length-free).
+    /// Bytes one thread's tile arrays take.
     pub fn tile_bytes(&self) -> f64 {
         (self.tile_cells() as f64 + 1.0).powi(3) * BYTES_PER_TILE_NODE
     }
@@ -351,6 +358,7 @@ impl<'a> Scatter<'a> {
     /// Adds `a_i w(|x - x_i|² / Radius²)` of every particle, in order, to every node it
     /// reaches (`u < 1`).
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
     fn scatter(self) {
         let Scatter {
             pts,
@@ -488,9 +496,11 @@ fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scra
         return piece;
     }
     s.pts.clear();
-    s.pts.extend(s.idx.iter().map(|&i| input.points[i as usize]));
+    s.pts
+        .extend(s.idx.iter().map(|&i| input.points[i as usize]));
     s.wts.clear();
-    s.wts.extend(s.idx.iter().map(|&i| input.weights[i as usize]));
+    s.wts
+        .extend(s.idx.iter().map(|&i| input.weights[i as usize]));
     let inv_r2 = 1.0 / r2;
     let tn = (nt + 1) as usize;
     s.values.clear();

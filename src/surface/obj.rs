@@ -41,7 +41,7 @@ pub fn push_f32(out: &mut Vec<u8>, x: f32) {
 pub fn push_f32_4(out: &mut Vec<u8>, x: f32) {
     // Exact: 24 bits of mantissa times 14 bits of 10⁴ fit in an f64's 53.
     let scaled = (x as f64) * 10_000.0;
-    if !(scaled.abs() < 1e15) {
+    if scaled.is_nan() || scaled.abs() >= 1e15 {
         let _ = write!(out, "{x:.4}");
         return;
     }
@@ -204,7 +204,11 @@ mod tests {
             assert_eq!(got.len(), want.len(), "{x:e}: {got} vs {want}");
             assert_eq!(got.parse::<f32>().unwrap(), x, "{x:e}: {got} vs {want}");
             let (g, w) = (got.parse::<f64>().unwrap(), want.parse::<f64>().unwrap());
-            assert_eq!((g - x as f64).abs(), (w - x as f64).abs(), "{got} vs {want}");
+            assert_eq!(
+                (g - x as f64).abs(),
+                (w - x as f64).abs(),
+                "{got} vs {want}"
+            );
             ties += 1;
         }
         assert!(ties < xs.len() / 100, "{ties} ties");
@@ -223,7 +227,11 @@ mod tests {
     fn obj_text_is_the_formatted_one() {
         let mesh = TriMesh {
             positions: vec![[0.1, -2.0, 1e-9], [3.25, 4.0, -0.0], [1e9, 0.5, 7.0]],
-            normals: vec![[0.0, -1.0, 0.0], [0.6, 0.8, 0.0], [-0.00004, 0.7071, 0.7071]],
+            normals: vec![
+                [0.0, -1.0, 0.0],
+                [0.6, 0.8, 0.0],
+                [-0.00004, 0.6, -0.79995],
+            ],
             triangles: vec![[0, 1, 2], [2, 1, 0]],
         };
         let mut out = Vec::new();
