@@ -227,11 +227,7 @@ mod tests {
     fn obj_text_is_the_formatted_one() {
         let mesh = TriMesh {
             positions: vec![[0.1, -2.0, 1e-9], [3.25, 4.0, -0.0], [1e9, 0.5, 7.0]],
-            normals: vec![
-                [0.0, -1.0, 0.0],
-                [0.6, 0.8, 0.0],
-                [-0.00004, 0.6, -0.79995],
-            ],
+            normals: vec![[0.0, -1.0, 0.0], [0.6, 0.8, 0.0], [-0.00004, 0.6, -0.79995]],
             triangles: vec![[0, 1, 2], [2, 1, 0]],
         };
         let mut out = Vec::new();
