@@ -311,3 +311,43 @@ fn a_range_given_to_run_frames_is_explained() {
     assert!(!err.contains("invalid digit"), "{err}");
     assert!(!out.exists());
 }
+
+/// `check`'s "will it stand" line: silent on the figures' stiff close-packed wall,
+/// a warning naming what to change on the same wall of the old, soft, cubic substance.
+#[test]
+fn check_says_whether_a_substance_will_stand() {
+    let standing = softsub()
+        .arg("check")
+        .arg(scene_path("fig503-wall.scene"))
+        .output()
+        .unwrap();
+    assert!(standing.status.success(), "stderr: {}", text(&standing.stderr));
+    let s = text(&standing.stdout);
+    assert!(s.contains("standing `wall`"), "no standing line in:\n{s}");
+    assert!(!s.contains("will slump"), "the standing wall is warned about:\n{s}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let soft = dir.path().join("soft-wall.scene");
+    std::fs::write(
+        &soft,
+        r#"<Scene Name="soft" FramesPerSecond="24" Frames="72" Substeps="8">
+  <Environment Width="80" Height="40" Depth="60"/>
+  <Fluid Name="wall" InteractionDistance="1.8" Amplitude="3" FiniteDistance="1"
+         MinimumForce="-3" MaximumForce="25" Viscosity="1.2" ParticleSize="1">
+    <Box Min="-10 0.5 -2" Max="10 19.5 2" Spacing="1"/>
+  </Fluid>
+</Scene>"#,
+    )
+    .unwrap();
+    let slumping = softsub().arg("check").arg(&soft).output().unwrap();
+    assert!(slumping.status.success(), "stderr: {}", text(&slumping.stderr));
+    let s = text(&slumping.stdout);
+    for want in [
+        "warning: `wall` will slump under its own weight",
+        "its packing resists a shear of 0.00×",
+        "Packing=\"fcc\"",
+        "then --substeps",
+    ] {
+        assert!(s.contains(want), "missing `{want}` in:\n{s}");
+    }
+}

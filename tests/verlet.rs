@@ -342,6 +342,7 @@ fn movers_take_the_searched_pairs() {
             initial_angular_velocity: [0.0, 3.0, 0.0],
             normal_attenuation: 0.5,
             tangent_attenuation: 0.8,
+            colour: ObjectDesc::default_colour(),
             mass: 40.0,
             is_dynamic: true,
         }];
