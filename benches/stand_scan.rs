@@ -11,9 +11,13 @@
 //! (the figure scenes' rule, issue "the thesis's figures"). Each run takes the scene's
 //! substeps or the stability rule's, whichever is larger, so that a divergence is not
 //! read as a slump. Prints a Markdown table and the hit rate.
+//!
+//! One block, traced (for looking into a case): `STAND_ONE=<substance index>,<fcc 0|1>,<layers>`,
+//! with `STAND_TRACE=1` (height, width and mean v² every 6 frames), `STAND_FLUID='<Fluid
+//! attributes>'` (another substance), `STAND_SUBSTEPS=N`, `STAND_GRAVITY='x y z'`.
 
 use softsub::analysis::stability::assess;
-use softsub::analysis::standing;
+use softsub::analysis::standing::{self, Verdict};
 use softsub::backend::solver::{Backend, SolverOptions};
 use softsub::scene::parse_scene_str;
 use softsub::world::{World, WorldOptions};
@@ -150,7 +154,7 @@ fn top(points: &[[f64; 3]]) -> f64 {
 }
 
 /// Runs one block; returns (the estimate's ratio, substeps used, height kept, diverged).
-fn run(fluid: &str, fcc: bool, layers: usize) -> (f64, f64, u32, f64, bool) {
+fn run(fluid: &str, fcc: bool, layers: usize) -> (f64, f64, Verdict, u32, f64, bool) {
     let points = block(fcc, 10, layers, 6);
     let path = Path::new("stand_scan.scene");
     let load = |substeps| {
@@ -161,6 +165,7 @@ fn run(fluid: &str, fcc: bool, layers: usize) -> (f64, f64, u32, f64, bool) {
     let est = standing::assess(&probe);
     let ratio = est.first().map_or(f64::INFINITY, |s| s.ratio());
     let shear = est.first().map_or(f64::INFINITY, |s| s.shear_ratio());
+    let verdict = est.first().map_or(Verdict::Stands, |s| s.verdict());
     let substeps = std::env::var("STAND_SUBSTEPS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -175,7 +180,7 @@ fn run(fluid: &str, fcc: bool, layers: usize) -> (f64, f64, u32, f64, bool) {
     let trace = std::env::var_os("STAND_TRACE").is_some();
     for f in 1..=SECONDS * 24 {
         if solver.step_frame(f).is_err() {
-            return (ratio, shear, substeps, 0.0, true);
+            return (ratio, shear, verdict, substeps, 0.0, true);
         }
         if trace && f % 6 == 0 {
             let s = solver.snapshot_now(f).expect("snapshot");
@@ -196,7 +201,14 @@ fn run(fluid: &str, fcc: bool, layers: usize) -> (f64, f64, u32, f64, bool) {
         }
     }
     let snap = solver.snapshot_now(SECONDS * 24).expect("snapshot");
-    (ratio, shear, substeps, top(&snap.positions) / h0, false)
+    (
+        ratio,
+        shear,
+        verdict,
+        substeps,
+        top(&snap.positions) / h0,
+        false,
+    )
 }
 
 fn main() {
@@ -216,15 +228,17 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut right, mut total) = (0, 0);
-    let (mut false_stand, mut false_slump) = (0, 0);
+    let (mut false_stand, mut false_slump, mut marginal) = (0, 0, 0);
     for (label, fluid) in SUBSTANCES {
         for fcc in [false, true] {
             for &layers in heights {
-                let (ratio, shear, substeps, kept, diverged) = run(fluid, fcc, layers);
-                let says = ratio >= standing::STAND_FACTOR && shear >= standing::SHEAR_FACTOR;
+                let (ratio, shear, verdict, substeps, kept, diverged) = run(fluid, fcc, layers);
+                let says = verdict != Verdict::Slumps;
                 let stood = !diverged && kept >= KEPT;
                 total += 1;
-                if says == stood {
+                if verdict == Verdict::Marginal {
+                    marginal += 1;
+                } else if says == stood {
                     right += 1;
                 } else if says {
                     false_stand += 1;
@@ -234,20 +248,31 @@ fn main() {
                 println!(
                     "| {label} | {} | {layers} | {ratio:.2} | {shear:.3} | {} | {substeps} | {} | {} | {} |",
                     if fcc { "fcc" } else { "cubic" },
-                    if says { "stands" } else { "slumps" },
+                    match verdict {
+                        Verdict::Stands => "stands",
+                        Verdict::Marginal => "marginal",
+                        Verdict::Slumps => "slumps",
+                    },
                     if diverged {
                         "diverged".to_string()
                     } else {
                         format!("{kept:.2}")
                     },
                     if stood { "yes" } else { "no" },
-                    if says == stood { "yes" } else { "**no**" }
+                    if verdict == Verdict::Marginal {
+                        "—"
+                    } else if says == stood {
+                        "yes"
+                    } else {
+                        "**no**"
+                    }
                 );
             }
         }
     }
+    let decided = total - marginal;
     println!(
-        "\nright {right} of {total} ({:.0} %); said stands but slumped: {false_stand}; said slumps but stood: {false_slump}",
-        100.0 * right as f64 / total as f64
+        "\n{total} blocks, {marginal} marginal; of the {decided} decided, right {right} ({:.0} %); said stands but slumped: {false_stand}; said slumps but stood: {false_slump}",
+        100.0 * right as f64 / decided.max(1) as f64
     );
 }

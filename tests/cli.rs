@@ -321,10 +321,17 @@ fn check_says_whether_a_substance_will_stand() {
         .arg(scene_path("fig503-wall.scene"))
         .output()
         .unwrap();
-    assert!(standing.status.success(), "stderr: {}", text(&standing.stderr));
+    assert!(
+        standing.status.success(),
+        "stderr: {}",
+        text(&standing.stderr)
+    );
     let s = text(&standing.stdout);
     assert!(s.contains("standing `wall`"), "no standing line in:\n{s}");
-    assert!(!s.contains("will slump"), "the standing wall is warned about:\n{s}");
+    assert!(
+        !s.contains("will slump"),
+        "the standing wall is warned about:\n{s}"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let soft = dir.path().join("soft-wall.scene");
@@ -340,7 +347,11 @@ fn check_says_whether_a_substance_will_stand() {
     )
     .unwrap();
     let slumping = softsub().arg("check").arg(&soft).output().unwrap();
-    assert!(slumping.status.success(), "stderr: {}", text(&slumping.stderr));
+    assert!(
+        slumping.status.success(),
+        "stderr: {}",
+        text(&slumping.stderr)
+    );
     let s = text(&slumping.stdout);
     for want in [
         "warning: `wall` will slump under its own weight",

@@ -723,7 +723,7 @@ fn a_second_ctrl_c_stops_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "q.scene", &quick());
     let out = dir.path().join("out");
-    // Frames of 4000 substeps: about a second each here, so the signals land mid-frame.
+    // Frames of 8000 substeps: a second or more each, so the signals land mid-frame.
     let child = softsub()
         .arg("run")
         .arg(&scene)
@@ -731,7 +731,7 @@ fn a_second_ctrl_c_stops_at_once() {
             "--backend",
             "cpu",
             "--substeps",
-            "4000",
+            "8000",
             "--frames",
             "50",
             "--out",
@@ -746,6 +746,10 @@ fn a_second_ctrl_c_stops_at_once() {
         assert!(start.elapsed() < Duration::from_secs(60));
         std::thread::sleep(Duration::from_millis(5));
     }
+    // Frame 0's file is written by the writer thread while the run still captures
+    // frame 0's state: a signal then would stop the run before frame 1 (a clean stop,
+    // not the one under test). Frame 1 has begun well within this wait.
+    std::thread::sleep(Duration::from_millis(250));
     let pid = child.id() as i32;
     // SAFETY: signalling our own child.
     unsafe { libc::kill(pid, libc::SIGINT) };

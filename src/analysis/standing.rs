@@ -32,7 +32,8 @@
 //! (`Packing="fcc"`) puts neighbours at a slant in every direction.
 //!
 //! The block stands when its compressive strength is at least [`STAND_FACTOR`] times the
-//! weight it carries and its shear strength at least [`SHEAR_FACTOR`] times. The
+//! weight it carries and its shear strength at least [`SHEAR_FACTOR`] times; below
+//! [`SURE_FACTOR`] times it is marginal ([`Verdict`]). The
 //! factors are what a static estimate cannot see: the overshoot of the sudden load,
 //! the bulge, the shear stress that the weight of a free-standing block puts on its
 //! base. They are calibrated on `cargo bench --bench stand_scan`, which runs blocks of
@@ -58,6 +59,23 @@ pub const STAND_FACTOR: f64 = 1.0;
 /// stand (dimensionless). Calibrated by `benches/stand_scan.rs`: on its 66 blocks every
 /// close-packed block at 3.29 or more stood and every one at 3.18 or less slumped.
 pub const SHEAR_FACTOR: f64 = 3.25;
+/// At or above this many times the weight (shear strength over the weight above the
+/// base plane, dimensionless) the estimate is sure the fluid stands; between
+/// [`SHEAR_FACTOR`] and it the fluid is marginal: measured blocks there went both ways
+/// (`benches/stand_scan.rs` and the table of scenes/README.md, "Substances that stand").
+pub const SURE_FACTOR: f64 = 4.75;
+
+/// What the estimate says of a fluid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Strong enough with room to spare: it keeps its shape.
+    Stands,
+    /// Strong enough by the estimate's line but within its uncertainty: it may sag.
+    Marginal,
+    /// Too weak: it slumps.
+    Slumps,
+}
+
 /// Squeezes tried between [`MIN_SQUEEZE`] and 1.
 const SQUEEZE_STEPS: usize = 32;
 
@@ -100,6 +118,17 @@ impl Standing {
     /// True when the estimate says the fluid keeps its shape under its own weight.
     pub fn stands(&self) -> bool {
         self.ratio() >= STAND_FACTOR && self.shear_ratio() >= SHEAR_FACTOR
+    }
+    /// What the estimate says: [`Verdict::Slumps`] unless [`Standing::stands`],
+    /// [`Verdict::Marginal`] below [`SURE_FACTOR`], else [`Verdict::Stands`].
+    pub fn verdict(&self) -> Verdict {
+        if !self.stands() {
+            Verdict::Slumps
+        } else if self.shear_ratio() < SURE_FACTOR {
+            Verdict::Marginal
+        } else {
+            Verdict::Stands
+        }
     }
     /// The tallest block of this cross-section the substance carries (length): the
     /// weight grows with the height, the strengths do not.

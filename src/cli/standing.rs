@@ -1,12 +1,14 @@
 //! `softsub check`'s "will it stand" lines: [`print_standing`], from
 //! [`crate::analysis::standing`].
 
-use crate::analysis::standing::{SHEAR_FACTOR, STAND_FACTOR, assess, remedies};
+use crate::analysis::standing::{
+    SHEAR_FACTOR, STAND_FACTOR, SURE_FACTOR, Verdict, assess, remedies,
+};
 use crate::world::{Integrator, World};
 
 /// Prints, for every fluid under gravity, how much of the weight above its base plane
-/// the base carries, and a warning naming what to change for each fluid that will
-/// slump. Returns how many will slump.
+/// the base carries, a warning naming what to change for each fluid that will slump,
+/// and a milder one for a marginal fluid. Returns how many will slump.
 pub fn print_standing(world: &World, integrator: Integrator) -> usize {
     let mut slumping = 0;
     for (i, s) in assess(world).iter().enumerate() {
@@ -20,8 +22,17 @@ pub fn print_standing(world: &World, integrator: Integrator) -> usize {
             s.weight,
             s.tallest()
         );
-        if s.stands() {
-            continue;
+        match s.verdict() {
+            Verdict::Stands => continue,
+            Verdict::Marginal => {
+                println!(
+                    "  warning: `{}` may sag under its own weight: it resists a shear of {:.2}× the weight above its base, within the estimate's uncertainty ({SHEAR_FACTOR}× to {SURE_FACTOR}×, where measured blocks went both ways); a higher Amplitude (with MaximumForce) or a lower block makes it sure",
+                    s.fluid,
+                    s.shear_ratio()
+                );
+                continue;
+            }
+            Verdict::Slumps => {}
         }
         slumping += 1;
         let fixes: Vec<String> = remedies(world, i, integrator)
