@@ -16,7 +16,7 @@
 mod common;
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
-use softsub::scene::{InteractionDesc, load_scene};
+use softsub::scene::load_scene;
 use softsub::world::{World, WorldOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -28,23 +28,8 @@ const FRAMES: u32 = 25;
 /// within each and between them.
 fn two_fluid_lattice(path: &Path) -> World {
     let mut s = load_scene(path).expect("benches/lattice-100k.scene");
-    let mut a = s.fluids[0].clone();
-    let mut b = a.clone();
-    b.name = format!("{}-2", a.name);
-    b.positions.clear();
-    let all = std::mem::take(&mut a.positions);
-    for (k, p) in all.into_iter().enumerate() {
-        if k % 2 == 0 {
-            a.positions.push(p)
-        } else {
-            b.positions.push(p)
-        }
-    }
-    s.interactions.fluid_fluid = InteractionDesc {
-        function: a.function,
-        damping: 0.0,
-    };
-    s.fluids = vec![a, b];
+    let second = format!("{}-2", s.fluids[0].name);
+    common::split_in_two(&mut s, &second);
     World::from_scene(s, WorldOptions::default()).expect("two-fluid lattice")
 }
 
@@ -66,12 +51,6 @@ fn rate(world: &World) -> (f64, f64, usize) {
         builds,
         s.mover_particles(),
     )
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn main() {
@@ -125,7 +104,7 @@ fn main() {
             stats[k] = (builds, movers);
         }
     }
-    let lattice_rate = median(&rates[0]);
+    let lattice_rate = common::median(&rates[0]);
     println!(
         "| case | particles | M particle-substeps/s (median, range) | lattice ÷ case | list builds a substep | mover particles |"
     );
@@ -137,10 +116,10 @@ fn main() {
         println!(
             "| {name} | {} | {:.2} ({:.2}–{:.2}) | {:.1} | {:.2} | {} |",
             world.particle_count(),
-            median(r) / 1e6,
+            common::median(r) / 1e6,
             lo / 1e6,
             hi / 1e6,
-            lattice_rate / median(r),
+            lattice_rate / common::median(r),
             stats[k].0,
             stats[k].1
         );

@@ -122,9 +122,17 @@ pub fn block_scene(n: usize) -> SceneDesc {
 /// functions: what the pair dictionary costs.
 pub fn two_fluid_block(n: usize) -> SceneDesc {
     let mut s = block_scene(n);
+    split_in_two(&mut s, "dough2");
+    s
+}
+
+/// Splits a scene's first fluid into two (every other particle; the second named
+/// `second`), with the same function between them as within each: what the pair
+/// dictionary costs.
+pub fn split_in_two(s: &mut SceneDesc, second: &str) {
     let mut a = s.fluids[0].clone();
     let mut b = a.clone();
-    b.name = "dough2".into();
+    b.name = second.into();
     b.positions.clear();
     let all = std::mem::take(&mut a.positions);
     for (k, p) in all.into_iter().enumerate() {
@@ -139,7 +147,13 @@ pub fn two_fluid_block(n: usize) -> SceneDesc {
         damping: 0.0,
     };
     s.fluids = vec![a, b];
-    s
+}
+
+/// The median of `v` (the upper one of an even count); `v` must not be empty.
+pub fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// The LAMMPS comparison's workload (`benches/lattice-100k.scene`, a copy of

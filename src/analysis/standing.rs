@@ -479,7 +479,7 @@ pub struct Remedy {
 
 /// The largest factor a remedy scales a parameter by: beyond it the change is no longer
 /// a tuning but another substance.
-const MAX_REMEDY_FACTOR: f64 = 64.0;
+pub const MAX_REMEDY_FACTOR: f64 = 64.0;
 
 /// What makes fluid `fluid` (an index into `world.scene.fluids`) stand, one change at a
 /// time: a larger `MaximumForce` alone; the whole function scaled (`Amplitude` or

@@ -6,8 +6,12 @@
 //! - [`memory`]: what a backend will allocate, checked before it does;
 //! - [`cpu`]: the CPU reference backend ([`cpu::CpuSolver`]`::substep` is one substep);
 //! - [`gpu`]: the wgpu compute backend (`shaders/*.wgsl`, one Rust file per kernel);
-//! - [`rigid_pass`]: the per-substep rigid-body sequence both backends run.
-//! - [`verlet`]: the CPU solver's Verlet neighbour list (cut-off plus skin, rebuild test).
+//! - [`rigid_pass`]: the per-substep rigid-body sequence both backends run;
+//! - [`verlet`]: the Verlet neighbour list's rules (both backends) and the CPU's list;
+//! - [`error`]: [`error::SimError`], what a substep can fail with, and the substep advice
+//!   it carries;
+//! - [`state_bytes`]: the solver state's little-endian encoding for the run state that
+//!   `--resume` reads back.
 
 pub mod cpu;
 pub mod error;

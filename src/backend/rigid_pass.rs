@@ -1,9 +1,11 @@
-//! The CPU substep's rigid-body pass: bodies made of particles, moved by the fluid's
-//! forces, gravity and impulses (thesis §2.3.2, §2.3.3.c and the simulation flow of
-//! §3.3).
+//! The substep's rigid-body pass, on the CPU for both backends: bodies made of
+//! particles, moved by the fluid's forces, gravity and impulses (thesis §2.3.2, §2.3.3.c
+//! and the simulation flow of §3.3).
 //!
-//! Entry point: [`RigidPass`], owned by [`crate::backend::cpu::CpuSolver`], which calls it
-//! in this order within one substep:
+//! Entry point: [`RigidPass`], owned by [`crate::backend::cpu::CpuSolver`] and by the GPU
+//! backend's `GpuBodies` (`backend/gpu/bodies.rs`, which reads the bodies' particle
+//! forces back and uploads their placed particles). The CPU solver calls it in this
+//! order within one substep:
 //!
 //! 1. [`RigidPass::place_particles`] (before the sort): every particle of a dynamic body
 //!    is put where its body is, `x = R·offset + com`, `v = v_body + ω × (x − com)`;

@@ -142,7 +142,7 @@ pub trait Solver: Send {
     /// Advances one substep of `world().dt`.
     fn substep(&mut self) -> Result<(), SimError>;
     /// Advances one frame (`world().substeps` substeps). `frame` is the number of the
-    /// frame this produces (for error messages).
+    /// frame this produces; no backend reads it today.
     fn step_frame(&mut self, frame: u32) -> Result<(), SimError> {
         let _ = frame;
         for _ in 0..self.world().substeps {

@@ -1,4 +1,6 @@
-//! The CPU solver's Verlet neighbour list: candidate pairs within the cut-off plus a
+//! The Verlet neighbour list's rules, shared by both backends (the skin, the rebuild
+//! margin, the list grid and the candidate estimate the GPU's list is sized by), and the
+//! CPU solver's list itself: candidate pairs within the cut-off plus a
 //! skin, built from the counting sort ([`crate::model::grid::CountingSort`] and
 //! [`crate::model::grid::for_each_candidate_range`], the one neighbour iterator) and
 //! reused across substeps while no particle has moved more than half the skin.
