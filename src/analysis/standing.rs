@@ -504,45 +504,46 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
         crate::analysis::stability::assess_with(&w, integrator).suggested_substeps
     };
     // A packing that resists no shear at all (a simple cubic lattice) stands with no
-    // force function: only its packing can change that.
-    let mut out = if now.shear_ratio() < 0.01 * SHEAR_FACTOR {
-        Vec::new()
-    } else {
-        function_remedies(substance, up, g, "", &substeps_with)
-    };
-    // A packing that resists too little shear: the same block close-packed, with the
-    // same function or a changed one (over the estimate's window only, when gravity is
-    // along an axis).
-    if now.shear_ratio() < SHEAR_FACTOR {
-        let (mut lo, mut hi) = crate::world::bounding_box(substance.positions);
-        if let Some(k) = (0..3).find(|&k| up[k].abs() > 0.999) {
-            let margin = (WINDOW_HALF_WIDTH + 4.0) * now.spacing;
-            for a in (0..3).filter(|&a| a != k) {
-                let c = 0.5 * (lo[a] + hi[a]);
-                lo[a] = lo[a].max(c - margin);
-                hi[a] = hi[a].min(c + margin);
-            }
+    // force function: only its packing can change that, to a close-packed block (over
+    // the estimate's window only, when gravity is along an axis), with the same
+    // function or a changed one.
+    if now.shear_ratio() >= 0.01 * SHEAR_FACTOR {
+        return function_remedies(substance, up, g, "", &substeps_with);
+    }
+    let mut out = Vec::new();
+    let (mut lo, mut hi) = crate::world::bounding_box(substance.positions);
+    // A cubic lattice's nearest neighbours are its spacing apart.
+    let spacing = substance
+        .spacing
+        .unwrap_or_else(|| nearest_spacing(substance.positions));
+    if let Some(k) = (0..3).find(|&k| up[k].abs() > 0.999) {
+        let margin = (WINDOW_HALF_WIDTH + 4.0) * spacing;
+        for a in (0..3).filter(|&a| a != k) {
+            let c = 0.5 * (lo[a] + hi[a]);
+            lo[a] = lo[a].max(c - margin);
+            hi[a] = hi[a].min(c + margin);
         }
-        let limit = 4 * substance.positions.len() + 1000;
-        if let Ok(points) = box_lattice(lo, hi, now.spacing, 0.0, 0, Packing::Fcc, limit) {
-            let fcc = Substance {
-                positions: &points,
-                ..substance
-            };
-            if fcc.standing(up, g).stands() {
-                out.push(Remedy {
-                    change: "Packing=\"fcc\" on its generators".to_string(),
-                    substeps: substeps_with(substance.function),
-                });
-            } else {
-                out.extend(function_remedies(
-                    fcc,
-                    up,
-                    g,
-                    "Packing=\"fcc\" and ",
-                    &substeps_with,
-                ));
-            }
+    }
+    let limit = 4 * substance.positions.len() + 1000;
+    if let Ok(points) = box_lattice(lo, hi, spacing, 0.0, 0, Packing::Fcc, limit) {
+        let fcc = Substance {
+            positions: &points,
+            spacing: Some(spacing / 2f64.powf(1.0 / 6.0)),
+            ..substance
+        };
+        if fcc.standing(up, g).stands() {
+            out.push(Remedy {
+                change: "Packing=\"fcc\" on its generators".to_string(),
+                substeps: substeps_with(substance.function),
+            });
+        } else {
+            out.extend(function_remedies(
+                fcc,
+                up,
+                g,
+                "Packing=\"fcc\" and ",
+                &substeps_with,
+            ));
         }
     }
     out

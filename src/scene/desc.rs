@@ -385,8 +385,10 @@ pub struct SurfaceDesc {
     pub cell_size: Option<f64>,
     /// `VolumeControl`; default `true`.
     pub volume_control: Option<bool>,
-    /// Not an attribute: the generators' common `Spacing` (length) when every particle of
-    /// the fluid comes from generators with one spacing, the `s` of the volume `N × s³`.
+    /// Not an attribute: when every particle of the fluid comes from generators with one
+    /// spacing and packing, the edge (length) of one particle's share of the volume, the
+    /// `s` of the volume `N × s³`: the generators' `Spacing` in a cubic lattice,
+    /// `Spacing / 2^(1/6)` in a close-packed one (`Packing="fcc"`).
     pub lattice_spacing: Option<f64>,
 }
 
