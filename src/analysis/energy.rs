@@ -30,10 +30,9 @@ impl Potentials {
     }
 
     /// `U(r)` of function `k` (energy); 0 beyond the cut-off.
-    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
     pub fn eval(&self, k: usize, r: f64) -> f64 {
         let c = self.cutoffs[k];
-        if !(r < c) {
+        if crate::model::beyond_cutoff(r, c) {
             return 0.0;
         }
         let t = &self.tables[k];
@@ -108,7 +107,6 @@ pub fn energy_scale(world: &World, pot: &Potentials) -> f64 {
 
 /// Total energy of a snapshot (energy): kinetic + pair potential + gravity
 /// (`-m g·x`).
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
 pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
     let mass = |i: usize| world.entities[world.entity_of[i] as usize].particle_mass;
     let g = world.gravity;
@@ -143,7 +141,7 @@ pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
         for_each_candidate_range::<true>(&grid, sort.starts(), &mut cache, i, cell, |a, b| {
             for (j, q) in pos.iter().enumerate().take(b).skip(a) {
                 let r2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                if !(r2 < cut2) {
+                if crate::model::beyond_cutoff(r2, cut2) {
                     continue;
                 }
                 let rule = world.rules.rule(ent[i], ent[j]);

@@ -99,9 +99,8 @@ impl ForceFunction {
     }
 
     /// The force at distance `r`: clamped shape for `r < distance`, else 0.
-    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
     pub fn eval(&self, r: f64) -> f64 {
-        if !(r < self.desc.distance) {
+        if super::beyond_cutoff(r, self.desc.distance) {
             return 0.0;
         }
         self.shape(r)
@@ -198,10 +197,9 @@ impl ForceTables {
 }
 
 /// Linear interpolation in one table; see [`ForceTables::lookup`].
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
 #[inline(always)]
 pub fn table_lookup(values: &[f32], t: TableRef, r: f32) -> f32 {
-    if !(r < t.cutoff) {
+    if super::beyond_cutoff(r, t.cutoff) {
         return 0.0;
     }
     let x = r * t.inv_dr;

@@ -3,6 +3,15 @@
 //! container's walls ([`walls`]) and the floating-point abstraction the CPU path is
 //! generic over ([`real`]).
 
+/// Whether distance (or squared distance) `r` lies at or beyond the cut-off `cutoff`,
+/// NaN included: a NaN distance counts as beyond, so that a non-finite position adds no
+/// force instead of a NaN one. The one form of the cut-off test every pass uses.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: `!(r < c)` is true for NaN, `r >= c` is not
+#[inline(always)]
+pub fn beyond_cutoff<T: PartialOrd>(r: T, cutoff: T) -> bool {
+    !(r < cutoff)
+}
+
 pub mod forces;
 pub mod grid;
 pub mod real;

@@ -14,6 +14,7 @@ use super::pair::{ForceCtx, dot, f32x3, sub};
 use super::{CpuSolver, MOVER_LIFE, VECTOR_CHUNK, cluster, pair_force, vector};
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
+use crate::model::beyond_cutoff;
 use crate::model::forces::{ForceEval, NO_FUNCTION};
 use crate::model::grid::{self, NeighbourRanges};
 use crate::model::real::Real;
@@ -405,13 +406,11 @@ impl<T: Real> CpuSolver<T> {
                     let ej = ent[j];
                     let d = sub(pos[j], p);
                     let r2 = dot(d, d);
-                    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN: beyond the cut-off
-                    if !(r2 < max_cutoff2) {
+                    if beyond_cutoff(r2, max_cutoff2) {
                         continue;
                     }
                     let rule = rules.rule(ei, ej);
-                    #[allow(clippy::neg_cmp_op_on_partial_ord)]
-                    if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                    if rule.function == NO_FUNCTION || beyond_cutoff(r2.f32(), rule.cutoff2) {
                         continue;
                     }
                     let dv = if VISC || DAMP {

@@ -7,6 +7,7 @@
 
 use super::V3;
 use crate::backend::verlet::NeighbourList;
+use crate::model::beyond_cutoff;
 use crate::model::forces::{
     ForceFunction, NO_FUNCTION, PairRule, coincident_direction, table_lookup,
 };
@@ -108,7 +109,6 @@ impl<T: Real> ForceCtx<'_, T> {
     /// a rule in force and lies within its cut-off; with `HALF`, only `j > i`. `cache`
     /// holds the neighbourhood of the last cell visited: consecutive sorted particles
     /// mostly share a cell, so its 27 buckets are looked up once per cell.
-    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-safe: a NaN distance takes the "beyond the cut-off" branch
     #[inline(always)]
     fn for_each<const MULTI: bool, const HALF: bool>(
         &self,
@@ -136,7 +136,7 @@ impl<T: Real> ForceCtx<'_, T> {
                     let d = sub(pos[j], p);
                     let r2 = dot(d, d);
                     let rule = self.rule(MULTI, ei, if MULTI { self.ent[j] } else { 0 });
-                    if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                    if rule.function == NO_FUNCTION || beyond_cutoff(r2.f32(), rule.cutoff2) {
                         continue;
                     }
                     f(j, d, r2, rule);
@@ -153,11 +153,11 @@ impl<T: Real> ForceCtx<'_, T> {
                 }
                 let d = sub(*q, p);
                 let r2 = dot(d, d);
-                if !(r2 < self.max_cutoff2) {
+                if beyond_cutoff(r2, self.max_cutoff2) {
                     continue;
                 }
                 let rule = self.rule(MULTI, ei, if MULTI { self.ent[j] } else { 0 });
-                if rule.function == NO_FUNCTION || !(r2.f32() < rule.cutoff2) {
+                if rule.function == NO_FUNCTION || beyond_cutoff(r2.f32(), rule.cutoff2) {
                     continue;
                 }
                 f(j, d, r2, rule);
