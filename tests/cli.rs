@@ -313,7 +313,8 @@ fn a_range_given_to_run_frames_is_explained() {
 }
 
 /// `check`'s "will it stand" line: silent on the figures' stiff close-packed wall,
-/// a warning naming what to change on the same wall of the old, soft, cubic substance.
+/// a warning naming what to change on the same wall of the old, soft, cubic substance
+/// (after an empty fluid, which has no estimate: the remedies are the wall's).
 #[test]
 fn check_says_whether_a_substance_will_stand() {
     let standing = softsub()
@@ -339,6 +340,7 @@ fn check_says_whether_a_substance_will_stand() {
         &soft,
         r#"<Scene Name="soft" FramesPerSecond="24" Frames="72" Substeps="8">
   <Environment Width="80" Height="40" Depth="60"/>
+  <Fluid Name="unused"/>
   <Fluid Name="wall" InteractionDistance="1.8" Amplitude="3" FiniteDistance="1"
          MinimumForce="-3" MaximumForce="25" Viscosity="1.2" ParticleSize="1">
     <Box Min="-10 0.5 -2" Max="10 19.5 2" Spacing="1"/>

@@ -84,6 +84,8 @@ const SQUEEZE_STEPS: usize = 32;
 pub struct Standing {
     /// The fluid's name.
     pub fluid: String,
+    /// Its index among the scene's fluids (`SceneDesc::fluids`), as [`remedies`] takes it.
+    pub index: usize,
     /// Its extent along gravity (length).
     pub height: f64,
     /// Its particles' typical nearest-neighbour distance (length).
@@ -157,6 +159,8 @@ pub fn assess(world: &World) -> Vec<Standing> {
 #[derive(Clone, Copy)]
 struct Substance<'a> {
     name: &'a str,
+    /// The fluid's index among the scene's fluids.
+    index: usize,
     positions: &'a [[f64; 3]],
     function: ForceFunctionDesc,
     /// Mass of one particle (mass).
@@ -170,6 +174,7 @@ impl<'a> Substance<'a> {
         let desc = world.scene.fluids.get(i)?;
         Some(Substance {
             name: &desc.name,
+            index: i,
             positions: world.fluid_positions(i),
             function: desc.function,
             mass: desc.particle_mass,
@@ -178,61 +183,79 @@ impl<'a> Substance<'a> {
     }
 
     fn standing(&self, up: [f64; 3], g: f64) -> Standing {
-        let cutoff = self.function.distance;
-        self.standing_with(&self.crossing(up, cutoff), up, g, self.function)
+        let base = self.base(up);
+        let crossing = self.crossing(&base, up, self.function.distance);
+        self.standing_with(&base, &crossing, g, self.function)
     }
 
-    /// The base plane's height, the window's horizontal bounds and the spacing.
-    fn frame(&self, up: [f64; 3]) -> (f64, Window, f64) {
-        let spacing = self
-            .spacing
-            .unwrap_or_else(|| nearest_spacing(self.positions));
-        let lo = self
-            .positions
-            .iter()
-            .map(|p| dot(*p, up))
-            .fold(f64::INFINITY, f64::min);
-        (
-            lo + 0.5 * spacing,
-            Window::of(self.positions, up, spacing),
-            spacing,
-        )
-    }
-
-    /// The pairs across the base plane for functions of cut-off up to `cutoff`.
-    fn crossing(&self, up: [f64; 3], cutoff: f64) -> Crossing {
-        let (plane, window, _) = self.frame(up);
-        Crossing::of_window(self.positions, up, plane, cutoff, &window)
-    }
-
-    /// The estimate with `function` over the pairs `crossing` (built for a cut-off at
-    /// least `function`'s).
-    fn standing_with(
-        &self,
-        crossing: &Crossing,
-        up: [f64; 3],
-        g: f64,
-        function: ForceFunctionDesc,
-    ) -> Standing {
-        let (plane, window, spacing) = self.frame(up);
+    /// What the estimate reads of the particles, whatever the function: the base plane,
+    /// the window, the spacing, the height and the particles above the plane.
+    fn base(&self, up: [f64; 3]) -> Base {
+        // Without a generators' spacing, the particles' own (a cloud with no neighbour
+        // within its cut-off has no pair across any plane, whatever the spacing).
+        let spacing = self.spacing.unwrap_or_else(|| {
+            let cutoff = self.function.distance;
+            crate::surface::median_nearest_distance(self.positions, cutoff).unwrap_or(cutoff)
+        });
         let heights = self.positions.iter().map(|p| dot(*p, up));
         let lo = heights.clone().fold(f64::INFINITY, f64::min);
         let hi = heights.fold(f64::NEG_INFINITY, f64::max);
+        let plane = lo + 0.5 * spacing;
+        let window = Window::of(self.positions, up, spacing);
         let above = self
             .positions
             .iter()
             .filter(|p| dot(**p, up) > plane && window.holds(**p))
             .count();
+        Base {
+            plane,
+            window,
+            spacing,
+            height: hi - lo,
+            above,
+        }
+    }
+
+    /// The pairs across the base plane for functions of cut-off up to `cutoff`.
+    fn crossing(&self, base: &Base, up: [f64; 3], cutoff: f64) -> Crossing {
+        Crossing::of_window(self.positions, up, base.plane, cutoff, &base.window)
+    }
+
+    /// The estimate with `function` over the pairs `crossing` (built for a cut-off at
+    /// least `function`'s) of the particles read as `base`, under gravity `g`.
+    fn standing_with(
+        &self,
+        base: &Base,
+        crossing: &Crossing,
+        g: f64,
+        function: ForceFunctionDesc,
+    ) -> Standing {
         let force = ForceFunction::new(function);
         Standing {
             fluid: self.name.to_string(),
-            height: hi - lo,
-            spacing,
-            weight: above as f64 * self.mass * g,
+            index: self.index,
+            height: base.height,
+            spacing: base.spacing,
+            weight: base.above as f64 * self.mass * g,
             strength: crossing.compression(&force),
             shear: crossing.shear(&force),
         }
     }
+}
+
+/// The particles' part of the estimate ([`Substance::base`]), the same for every force
+/// function a remedy tries.
+struct Base {
+    /// The base plane's height along `up` (length): half a spacing above the lowest
+    /// particle.
+    plane: f64,
+    window: Window,
+    /// The particles' spacing (length).
+    spacing: f64,
+    /// The extent along `up` (length).
+    height: f64,
+    /// The particles above the plane within the window.
+    above: usize,
 }
 
 /// Half the width of the horizontal window the estimate reads, in spacings: a larger
@@ -285,36 +308,6 @@ fn up_of(scene: &SceneDesc) -> Option<([f64; 3], f64)> {
         return None;
     }
     Some(([-g[0] / g_len, -g[1] / g_len, -g[2] / g_len], g_len))
-}
-
-/// The median nearest-neighbour distance of up to 512 of the points (length; 1 when
-/// there are fewer than two).
-fn nearest_spacing(points: &[[f64; 3]]) -> f64 {
-    if points.len() < 2 {
-        return 1.0;
-    }
-    let stride = (points.len() / 512).max(1);
-    let mut d: Vec<f64> = points
-        .iter()
-        .step_by(stride)
-        .map(|p| {
-            points
-                .iter()
-                .filter(|q| *q != p)
-                .map(|q| {
-                    let e = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-                    dot(e, e)
-                })
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
-        })
-        .filter(|d| d.is_finite() && *d > 0.0)
-        .collect();
-    if d.is_empty() {
-        return 1.0;
-    }
-    d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
 }
 
 /// The pairs of a cloud across a plane `height = plane` (heights along a unit vector
@@ -513,9 +506,7 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
     let mut out = Vec::new();
     let (mut lo, mut hi) = crate::world::bounding_box(substance.positions);
     // A cubic lattice's nearest neighbours are its spacing apart.
-    let spacing = substance
-        .spacing
-        .unwrap_or_else(|| nearest_spacing(substance.positions));
+    let spacing = now.spacing;
     if let Some(k) = (0..3).find(|&k| up[k].abs() > 0.999) {
         let margin = (WINDOW_HALF_WIDTH + 4.0) * spacing;
         for a in (0..3).filter(|&a| a != k) {
@@ -528,7 +519,7 @@ pub fn remedies(world: &World, fluid: usize, integrator: Integrator) -> Vec<Reme
     if let Ok(points) = box_lattice(lo, hi, spacing, 0.0, 0, Packing::Fcc, limit) {
         let fcc = Substance {
             positions: &points,
-            spacing: Some(spacing / 2f64.powf(1.0 / 6.0)),
+            spacing: Some(Packing::Fcc.volume_edge(spacing)),
             ..substance
         };
         if fcc.standing(up, g).stands() {
@@ -560,12 +551,16 @@ fn function_remedies(
     substeps_with: &dyn Fn(ForceFunctionDesc) -> u32,
 ) -> Vec<Remedy> {
     let base = substance.function;
-    let spacing = substance.standing(up, g).spacing;
+    let particles = substance.base(up);
+    let spacing = particles.spacing;
     let longest = base.distance.max(3.0 * spacing);
     // One set of pairs serves every variant: the longest reach tried.
-    let crossing = substance.crossing(up, longest);
-    let stands_with =
-        |function: ForceFunctionDesc| substance.standing_with(&crossing, up, g, function).stands();
+    let crossing = substance.crossing(&particles, up, longest);
+    let stands_with = |function: ForceFunctionDesc| {
+        substance
+            .standing_with(&particles, &crossing, g, function)
+            .stands()
+    };
     let mut out = Vec::new();
     // MaximumForce alone: the smallest that stands, by bisection on a doubling bracket.
     let with_max = |m: f64| ForceFunctionDesc {

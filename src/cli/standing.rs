@@ -2,7 +2,7 @@
 //! [`crate::analysis::standing`].
 
 use crate::analysis::standing::{
-    SHEAR_FACTOR, STAND_FACTOR, SURE_FACTOR, Verdict, assess, remedies,
+    MAX_REMEDY_FACTOR, SHEAR_FACTOR, STAND_FACTOR, SURE_FACTOR, Verdict, assess, remedies,
 };
 use crate::world::{Integrator, World};
 
@@ -11,7 +11,7 @@ use crate::world::{Integrator, World};
 /// and a milder one for a marginal fluid. Returns how many will slump.
 pub fn print_standing(world: &World, integrator: Integrator) -> usize {
     let mut slumping = 0;
-    for (i, s) in assess(world).iter().enumerate() {
+    for s in &assess(world) {
         println!(
             "  standing `{}`: {:.3} tall at spacing {:.3}; its base carries {:.2}× and resists a shear of {:.2}× the weight above it ({:.3e} force units; it needs {STAND_FACTOR}× and {SHEAR_FACTOR}×; the tallest block of this cross-section it holds is about {:.3})",
             s.fluid,
@@ -35,12 +35,14 @@ pub fn print_standing(world: &World, integrator: Integrator) -> usize {
             Verdict::Slumps => {}
         }
         slumping += 1;
-        let fixes: Vec<String> = remedies(world, i, integrator)
+        let fixes: Vec<String> = remedies(world, s.index, integrator)
             .iter()
             .map(|r| format!("{} (then --substeps {})", r.change, r.substeps))
             .collect();
         let advice = if fixes.is_empty() {
-            "no single change of its force function within 64× makes it stand".to_string()
+            format!(
+                "no single change of its force function within {MAX_REMEDY_FACTOR}× makes it stand"
+            )
         } else {
             format!("to stand, one of: {}", fixes.join("; or "))
         };

@@ -77,6 +77,17 @@ impl Packing {
         }
     }
 
+    /// The edge (length) of the cube of one particle's share of the volume, for a
+    /// nearest-neighbour distance `spacing`: `spacing` in a cubic lattice,
+    /// `spacing / 2^(1/6)` in a close-packed one (√2 times as many points), the `s` of a
+    /// block's volume `N × s³`.
+    pub fn volume_edge(self, spacing: f64) -> f64 {
+        match self {
+            Packing::Cubic => spacing,
+            Packing::Fcc => spacing / 2f64.powf(1.0 / 6.0),
+        }
+    }
+
     /// Whether grid point `(i, j, k)` belongs to the lattice.
     #[inline]
     fn keeps(self, i: i64, j: i64, k: i64) -> bool {

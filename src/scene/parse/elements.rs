@@ -410,7 +410,7 @@ pub(super) fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<
 }
 
 /// A generator's `Packing` (validated against its declared words by [`Attrs::string`]).
-fn packing(g: &Attrs) -> Result<generate::Packing> {
+pub(super) fn packing(g: &Attrs) -> Result<generate::Packing> {
     let word = g.string("Packing")?;
     generate::Packing::from_word(&word).ok_or_else(|| g.kind_err("Packing"))
 }

@@ -19,9 +19,7 @@ pub(super) fn build_surface(src: &Source, fluid: &Node, from_text: usize) -> Res
         out.threshold = Some(threshold);
         out.volume_control = Some(a.bool("VolumeControl")?);
     }
-    // The edge of one particle's share of the volume: `Spacing` in a cubic lattice,
-    // `Spacing / 2^(1/6)` in a close-packed one (√2 times as many particles, `Spacing`
-    // being the nearest-neighbour distance in both).
+    // The edge of one particle's share of the volume (`Packing::volume_edge`).
     let mut spacings = Vec::new();
     for g in fluid
         .children
@@ -29,13 +27,7 @@ pub(super) fn build_surface(src: &Source, fluid: &Node, from_text: usize) -> Res
         .filter(|c| matches!(c.name.as_str(), "Box" | "Sphere" | "Mesh"))
     {
         let attrs = Attrs::new(src, g)?;
-        let spacing = attrs.f64("Spacing")?;
-        let close_packed = attrs.string("Packing")? == "fcc";
-        spacings.push(if close_packed {
-            spacing / 2f64.powf(1.0 / 6.0)
-        } else {
-            spacing
-        });
+        spacings.push(super::elements::packing(&attrs)?.volume_edge(attrs.f64("Spacing")?));
     }
     if from_text == 0 && !spacings.is_empty() && spacings.iter().all(|&s| s == spacings[0]) {
         out.lattice_spacing = Some(spacings[0]);
