@@ -19,6 +19,7 @@
 use softsub::analysis::stability::assess;
 use softsub::analysis::standing::{self, Verdict};
 use softsub::backend::solver::{Backend, SolverOptions};
+use softsub::scene::generate::SplitMix64;
 use softsub::scene::parse_scene_str;
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
@@ -80,14 +81,8 @@ const SUBSTANCES: &[(&str, &str)] = &[
 /// or face-centred cubic sites (cubic cell √2, nearest neighbours 1) filling the same
 /// box, jittered by up to 0.02 per axis (SplitMix64), bottom layer at y = 0.02 (on the floor, so that it does not fall onto it).
 fn block(fcc: bool, nx: usize, ny: usize, nz: usize) -> Vec<[f64; 3]> {
-    let mut state = 11u64;
-    let mut jitter = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 0.04 - 0.02
-    };
+    let mut rng = SplitMix64::new(11);
+    let mut jitter = move || rng.next_f64() * 0.04 - 0.02;
     let (w, h, d) = ((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64);
     let mut out = Vec::new();
     let (cell, basis): (f64, &[[f64; 3]]) = if fcc {

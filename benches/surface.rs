@@ -16,19 +16,14 @@
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::scene::SurfaceDesc;
+use softsub::scene::generate::SplitMix64;
 use softsub::surface::{SurfaceSettings, obj, surface_points};
 use std::time::Duration;
 
 /// A jittered lattice of `nx × ny × nz` points at spacing 1 (SplitMix64 jitter ±0.1).
 fn lattice(nx: usize, ny: usize, nz: usize) -> Vec<[f64; 3]> {
-    let mut state = 7u64;
-    let mut rnd = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 0.2 - 0.1
-    };
+    let mut rng = SplitMix64::new(7);
+    let mut rnd = move || rng.next_f64() * 0.2 - 0.1;
     let mut pts = Vec::with_capacity(nx * ny * nz);
     for k in 0..nz {
         for j in 0..ny {
