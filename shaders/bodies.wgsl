@@ -10,7 +10,7 @@
 //   memory; writes `sums[2b]` (force) and `sums[2b + 1]` (torque). CPU twin:
 //   `RigidPass::apply_particle_forces`.
 //
-// Owned by `src/backend/gpu/bodies.rs` (one module, three pipelines), which mirrors
+// Owned by `src/backend/gpu/kernels/bodies.rs` (one module, three pipelines), which mirrors
 // `BodyTransform` and `BodyRange` (`tests/gpu_layout.rs` checks the layouts). The
 // reduction's tree needs a power-of-two WORKGROUP_SIZE (asserted in `kernel.rs`).
 

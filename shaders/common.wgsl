@@ -1,9 +1,11 @@
 // The shared prelude, not a kernel: `src/backend/gpu/kernel.rs` prepends it to every
 // particle kernel (all but `prefix_sum.wgsl`), after the generated constants
-// (`WORKGROUP_SIZE` from `layout::WORKGROUP_SIZE`). It holds the simulation parameters
-// and the hashed grid: `SimParams` mirrors `src/backend/gpu/layout.rs` (checked by
-// `tests/gpu_layout.rs`), `cell_of` and `bucket_of_cell` mirror
-// `src/model/grid.rs` (`GridParams::cell_of`, `GridParams::bucket_of_cell`).
+// (`WORKGROUP_SIZE` from `layout::WORKGROUP_SIZE`). It declares, once, the structs more
+// than one kernel reads and the hashed grid: `SimParams` and `ListParams` mirror
+// `src/backend/gpu/layout.rs`, `TableRef` and `PairRule` mirror `src/model/forces.rs`
+// (all checked against naga's layout by `tests/gpu_layout.rs`); `cell_of` and
+// `bucket_of_cell` mirror `src/model/grid.rs` (`GridParams::cell_of`,
+// `GridParams::bucket_of_cell`).
 
 struct SimParams {
     n: u32,
@@ -26,6 +28,34 @@ struct SimParams {
     _pad0: u32,
     _pad1: u32,
 }
+
+// A force function's sampled table in `tables` (`forces.wgsl`).
+struct TableRef {
+    offset: u32,
+    len: u32,
+    inv_dr: f32,
+    cutoff: f32,
+}
+
+// The rule of an entity pair (`rules[a * entity_count + b]`: `forces.wgsl`,
+// `neighbours.wgsl`); `function` is NO_FUNCTION where the pair has none.
+struct PairRule {
+    function: u32,
+    viscosity: f32,
+    damping: f32,
+    cutoff2: f32,
+    table: TableRef,
+}
+
+// The Verlet list's settings (`neighbours.wgsl`, `forces.wgsl`).
+struct ListParams {
+    n: u32,
+    slots: u32,
+    rebuild2: f32,
+    radius2: f32,
+}
+
+const NO_FUNCTION: u32 = 0xFFFFFFFFu;
 
 const MAX_CELL_COORD: f32 = 1048576.0;
 

@@ -3,10 +3,11 @@
 // `pair_force`): per neighbour the distance test against the largest cut-off first
 // (which also rejects a far particle sharing a bucket through the periodic hash: no
 // cell test), then the pair's rule (no function, or beyond its own cut-off: skipped),
-// then the force. Owned by `src/backend/gpu/forces.rs`; preceded by the generated
+// then the force. Owned by `src/backend/gpu/kernels/forces.rs`; preceded by the generated
 // constants and `common.wgsl`. Specialised by override constants: MULTI (more than
 // one entity: look rules up), VISC (a viscosity term), DAMP (a damping term).
-// `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/gpu_layout.rs`).
+// `TableRef`, `PairRule`, `ListParams` and `NO_FUNCTION` are the prelude's
+// (`common.wgsl`).
 //
 // Two entry points share the pair evaluation (`pair_force`): `main` walks the 27 cells
 // of the world grid (`starts`: the kernel twin of the CPU's per-substep search, run by the
@@ -19,33 +20,10 @@
 // around its position at the build (`ref_pos`) instead: no pair is ever dropped.
 // `main` binds placeholders for the list.
 
-struct TableRef {
-    offset: u32,
-    len: u32,
-    inv_dr: f32,
-    cutoff: f32,
-}
-
-struct PairRule {
-    function: u32,
-    viscosity: f32,
-    damping: f32,
-    cutoff2: f32,
-    table: TableRef,
-}
-
-struct ListParams {
-    n: u32,
-    slots: u32,
-    rebuild2: f32,
-    radius2: f32,
-}
-
 override MULTI: bool = true;
 override VISC: bool = true;
 override DAMP: bool = true;
 
-const NO_FUNCTION: u32 = 0xFFFFFFFFu;
 const TAU: f32 = 6.28318530717958647692;
 
 @group(0) @binding(0) var<uniform> P: SimParams;

@@ -1,7 +1,7 @@
 // Pass 1+2: the bucket of each particle and the particle count per bucket. The
 // atomicAdd's return value is the particle's slot within its bucket (for the scatter).
 // CPU twins: `grid::compute_keys`, `grid::count_buckets`. Owned by
-// `src/backend/gpu/hash.rs`; preceded by the generated constants and `common.wgsl`.
+// `src/backend/gpu/kernels/hash.rs`; preceded by the generated constants and `common.wgsl`.
 
 @group(0) @binding(0) var<uniform> P: SimParams;
 @group(0) @binding(1) var<storage, read> pos: array<vec4<f32>>;

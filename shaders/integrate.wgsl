@@ -1,7 +1,7 @@
 // Pass 6: a = F / m + g, explicit (x += v dt, then v += a dt) or semi-implicit Euler
 // (SEMI_IMPLICIT: v first), then the container's walls (WALLS). CPU twin:
 // `backend::cpu::integrate_particle` + `apply_walls`. Owned by
-// `src/backend/gpu/integrate.rs`; preceded by the generated constants and `common.wgsl`.
+// `src/backend/gpu/kernels/integrate.rs`; preceded by the generated constants and `common.wgsl`.
 
 override SEMI_IMPLICIT: bool = false;
 override WALLS: bool = false;

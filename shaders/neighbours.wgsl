@@ -2,7 +2,7 @@
 // a counting sort and reused across substeps while no particle has moved more than
 // half the skin; the device decides each rebuild (no read-back). CPU twin:
 // `src/backend/verlet.rs` (`NeighbourList::build`, `max_displacement2`). Owned by
-// `src/backend/gpu/neighbours.rs`; preceded by the generated constants and
+// `src/backend/gpu/kernels/neighbours.rs`; preceded by the generated constants and
 // `common.wgsl`. Here `P` is the LIST grid's parameters (cells of cut-off + skin);
 // `pos`/`vel`/`ent`/`id` are the current state (set 0), `ref_*` the state at the last
 // build in the same order (set 1: the sort's output, which nothing else writes).
@@ -19,30 +19,9 @@
 //   are consecutive places.
 // `flags`: [0] rebuild wanted, [1] rebuilds so far, [2] particles whose candidates
 // overflowed the list's slots at the last build (the force pass walks their cells).
+// `PairRule` (the build's per-pair cut-off), `ListParams` and `NO_FUNCTION` are the
+// prelude's (`common.wgsl`).
 
-struct TableRef {
-    offset: u32,
-    len: u32,
-    inv_dr: f32,
-    cutoff: f32,
-}
-
-struct PairRule {
-    function: u32,
-    viscosity: f32,
-    damping: f32,
-    cutoff2: f32,
-    table: TableRef,
-}
-
-struct ListParams {
-    n: u32,
-    slots: u32,
-    rebuild2: f32,
-    radius2: f32,
-}
-
-const NO_FUNCTION: u32 = 0xFFFFFFFFu;
 
 // More than one entity: look each pair's rule up (one entity: the one rule is in
 // force, the forces exist).

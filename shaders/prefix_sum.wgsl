@@ -4,7 +4,7 @@
 // few barriers per element, which matters on software drivers) and writes the block's
 // total to `sums`; the block sums are scanned the same way (recursively, by the Rust
 // side), then `add_back` adds each block's scanned sum to its elements. Wrapping u32,
-// like `grid::exclusive_prefix_sum`. Owned by `src/backend/gpu/prefix_sum.rs`; it binds
+// like `grid::exclusive_prefix_sum`. Owned by `src/backend/gpu/kernels/prefix_sum.rs`; it binds
 // no `SimParams`, so it takes the generated constants without `common.wgsl`.
 
 struct ScanParams {

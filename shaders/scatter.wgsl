@@ -1,7 +1,7 @@
 // Pass 4: move each particle's state to its sorted place `starts[key] + slot`. The id
 // moves with it, so outputs keep the scene's order. CPU twin: `grid::scatter_order`
 // + `backend::cpu`'s permutation (same set per bucket, order within a bucket may
-// differ). Owned by `src/backend/gpu/scatter.rs`; preceded by the generated constants
+// differ). Owned by `src/backend/gpu/kernels/scatter.rs`; preceded by the generated constants
 // and `common.wgsl`.
 
 @group(0) @binding(0) var<uniform> P: SimParams;

@@ -5,7 +5,9 @@
 //! force functions, with a damping "viscosity" on neighbours' relative velocity.
 //!
 //! The tree follows the data, from input to output; no two modules import each other,
-//! directly or around a cycle (`tests/module_graph.rs` fails on one):
+//! directly or around a cycle, at any depth down to single files (`tests/module_graph.rs`
+//! fails on one; it lists the two folders still split from one file's code,
+//! `backend/cpu/` and `scene/parse/`, whose files import their parent's):
 //!
 //! | module | what it holds | entry points |
 //! |---|---|---|

@@ -14,8 +14,8 @@ mod common;
 use common::*;
 use glam::{DQuat, DVec3};
 use softsub::backend::factory::create_solver;
-use softsub::backend::gpu::bodies::{BodiesKernel, BodyRange, BodyTransform};
 use softsub::backend::gpu::context::GpuContext;
+use softsub::backend::gpu::kernels::bodies::{BodiesKernel, BodyRange, BodyTransform};
 use softsub::backend::rigid_pass::BodyState;
 use softsub::backend::solver::{Backend, Solver, SolverOptions};
 use softsub::scene::{ObjectDesc, ObjectShape, SceneDesc, parse_scene_str};
@@ -115,8 +115,7 @@ fn reduce_kernel_matches_a_cpu_sum() {
         id.swap(i, j);
     }
     let sorted_force: Vec<[f32; 3]> = id.iter().map(|&i| force[i as usize]).collect();
-    let got =
-        BodiesKernel::run_alone(&ctx, &sorted_force, &id, &offsets, &ranges, &transforms).unwrap();
+    let got = body_sums_alone(&ctx, &sorted_force, &id, &offsets, &ranges, &transforms).unwrap();
     assert_eq!(got.len(), counts.len());
     let d = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
     for (b, (range, t)) in ranges.iter().zip(&transforms).enumerate() {
@@ -513,4 +512,63 @@ fn overlapped_read_back_changes_nothing() {
         on.positions == off.positions && on.velocities == off.velocities,
         "the particles, overlapped against not"
     );
+}
+
+/// The bodies' kernel run alone (`invert` then `reduce`): the per-body
+/// `(force, torque)` sums of `force` (by sorted place, whose particle ids are `id`),
+/// for bodies with the given ranges and transforms; `offsets` by particle id.
+fn body_sums_alone(
+    ctx: &GpuContext,
+    force: &[[f32; 3]],
+    id: &[u32],
+    offsets: &[[f32; 3]],
+    ranges: &[BodyRange],
+    transforms: &[BodyTransform],
+) -> Result<Vec<[[f32; 3]; 2]>, softsub::backend::error::GpuError> {
+    use bytemuck::cast_slice;
+    use softsub::backend::gpu::buffers::ParticleSet;
+    use softsub::backend::gpu::kernels::bodies::{BODY_SUM_BYTES, NOT_A_BODY};
+    use softsub::backend::gpu::layout::{SimParams, to_vec4};
+    let k = BodiesKernel::new(ctx)?;
+    let n = id.len();
+    let nb = ranges.len();
+    let params = SimParams {
+        n: n as u32,
+        ..bytemuck::Zeroable::zeroed()
+    };
+    let pb = ctx.uniform("params", bytemuck::bytes_of(&params));
+    let set = ParticleSet::new(ctx, "set", n);
+    let zeros = vec![[0f32; 4]; n];
+    let ent = vec![0u32; n];
+    set.write(ctx, &zeros, &zeros, &ent, id);
+    let boe = ctx.storage_init("body of entity", cast_slice(&[NOT_A_BODY]));
+    let tb = ctx.storage_init("transforms", cast_slice(transforms));
+    let ob = ctx.storage_init("offsets", cast_slice(&to_vec4(offsets)));
+    let place_of = ctx.storage("place of", n as u64 * 4);
+    let fb = ctx.storage_init("force", cast_slice(&to_vec4(force)));
+    let rb = ctx.storage_init("ranges", cast_slice(ranges));
+    let sb = ctx.storage("sums", nb as u64 * BODY_SUM_BYTES);
+    let bg = k.bind(
+        ctx,
+        &set,
+        &[
+            ("P", &pb),
+            ("body_of_entity", &boe),
+            ("transforms", &tb),
+            ("offsets", &ob),
+            ("place_of", &place_of),
+            ("force", &fb),
+            ("ranges", &rb),
+            ("sums", &sb),
+        ],
+    )?;
+    ctx.submit_pass(|pass| k.record_reduce(ctx, pass, &bg, n as u32, nb as u32));
+    let bytes = ctx.read_back(&sb, nb as u64 * BODY_SUM_BYTES)?;
+    let v: &[[f32; 4]] = cast_slice(&bytes[..nb * 32]);
+    Ok((0..nb)
+        .map(|b| {
+            let (f, t) = (v[2 * b], v[2 * b + 1]);
+            [[f[0], f[1], f[2]], [t[0], t[1], t[2]]]
+        })
+        .collect())
 }

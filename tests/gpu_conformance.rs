@@ -13,12 +13,8 @@ use common::*;
 use softsub::analysis::measures::Measures;
 use softsub::backend::cpu::{CpuSolver, WallsT, integrate_particle};
 use softsub::backend::gpu::context::GpuContext;
-use softsub::backend::gpu::forces::{ForceSpec, ForcesKernel};
-use softsub::backend::gpu::hash::HashKernel;
-use softsub::backend::gpu::integrate::IntegrateKernel;
-use softsub::backend::gpu::prefix_sum::PrefixSum;
-use softsub::backend::gpu::scatter::ScatterKernel;
-use softsub::backend::gpu::sim_params;
+use softsub::backend::gpu::kernels::forces::ForceSpec;
+use softsub::backend::gpu::layout::sim_params;
 use softsub::backend::gpu::solver::GpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::model::forces::PairRule;
@@ -144,7 +140,7 @@ fn keys_counts_prefix_and_scatter_match_the_cpu() {
             let w = one_fluid_world(d, n);
             let params = sim_params(&w);
             let pos = f32s(&w.positions);
-            let (keys, counts, slots) = HashKernel::run_alone(&ctx, &params, &pos).unwrap();
+            let (keys, counts, slots) = alone::hash(&ctx, &params, &pos).unwrap();
             let mut ck = Vec::new();
             grid::compute_keys(&w.grid, &pos, &mut ck);
             assert_eq!(keys, ck, "keys, n={n}, {d:?}");
@@ -166,13 +162,13 @@ fn keys_counts_prefix_and_scatter_match_the_cpu() {
             // Prefix sum over bucket_count + 1 entries (the last is the total).
             let mut with_total = cc.clone();
             with_total.push(0);
-            let gs = PrefixSum::run_alone(&ctx, &with_total).unwrap();
+            let gs = alone::prefix_sum(&ctx, &with_total).unwrap();
             let mut cs = with_total.clone();
             grid::exclusive_prefix_sum(&mut cs);
             assert_eq!(gs, cs, "prefix sum, n={n}, {d:?}");
             assert_eq!(*gs.last().unwrap() as usize, n);
             // Scatter: the same set of particles per bucket.
-            let sorted = ScatterKernel::run_alone(&ctx, &params, &keys, &slots, &gs).unwrap();
+            let sorted = alone::scatter(&ctx, &params, &keys, &slots, &gs).unwrap();
             let mut order = Vec::new();
             let mut cursor = Vec::new();
             grid::scatter_order(&ck, &cs[..cs.len() - 1], &mut cursor, &mut order);
@@ -211,14 +207,14 @@ fn prefix_sum_any_size() {
         (1 << 24) + 4_097,
     ] {
         let v: Vec<u32> = (0..n).map(|_| (r.next() * 1000.0) as u32).collect();
-        let g = PrefixSum::run_alone(&ctx, &v).unwrap();
+        let g = alone::prefix_sum(&ctx, &v).unwrap();
         let mut c = v.clone();
         grid::exclusive_prefix_sum(&mut c);
         assert_eq!(g, c, "n={n}");
     }
     // Wrapping like the CPU.
     let v = vec![u32::MAX, 5, u32::MAX, 7];
-    let g = PrefixSum::run_alone(&ctx, &v).unwrap();
+    let g = alone::prefix_sum(&ctx, &v).unwrap();
     let mut c = v.clone();
     grid::exclusive_prefix_sum(&mut c);
     assert_eq!(g, c);
@@ -236,7 +232,7 @@ fn compare_forces(ctx: &GpuContext, w: &World, what: &str) -> f64 {
     let (pos, vel, id, starts) = cpu.sorted_state();
     let ent: Vec<u32> = id.iter().map(|&i| w.entity_of[i as usize]).collect();
     let rules: &[PairRule] = &w.rules.rules;
-    let gf = ForcesKernel::run_alone(
+    let gf = alone::forces(
         ctx,
         ForceSpec::of(&w.rules),
         &sim_params(w),
@@ -352,7 +348,7 @@ fn integrate_matches_the_cpu() {
     for integ in [Integrator::Explicit, Integrator::SemiImplicit] {
         let semi = integ == Integrator::SemiImplicit;
         let params = sim_params(&w);
-        let (gp, gv) = IntegrateKernel::run_alone(
+        let (gp, gv) = alone::integrate(
             &ctx, &params, semi, true, &pos, &vel, &ent, &force, &inv_mass,
         )
         .unwrap();
@@ -592,5 +588,165 @@ fn the_run_loop_drives_the_gpu_solver() {
     );
     for k in 0..3 {
         assert!((gm.centre_of_mass[k] - cm.centre_of_mass[k]).abs() <= 1e-2);
+    }
+}
+
+/// Each kernel run alone on uploaded inputs ([`softsub::backend::gpu::kernel::PerElement::run_alone`]),
+/// its outputs read back: what the tests above compare against the CPU.
+mod alone {
+    use bytemuck::cast_slice;
+    use softsub::backend::error::GpuError;
+    use softsub::backend::gpu::buffers::{BufferPlan, ParticleSet};
+    use softsub::backend::gpu::context::GpuContext;
+    use softsub::backend::gpu::kernels::forces::{ForceSpec, ForcesKernel, ListBindings};
+    use softsub::backend::gpu::kernels::hash::HashKernel;
+    use softsub::backend::gpu::kernels::integrate::IntegrateKernel;
+    use softsub::backend::gpu::kernels::prefix_sum::{self, PrefixSum};
+    use softsub::backend::gpu::kernels::scatter::ScatterKernel;
+    use softsub::backend::gpu::layout::{SimParams, to_vec4};
+    use softsub::model::forces::PairRule;
+
+    /// What [`hash`] returns: `(keys, counts, slots)`.
+    pub type KeysCountsSlots = (Vec<u32>, Vec<u32>, Vec<u32>);
+
+    /// `(keys, counts, slots)` of `positions`; `counts` has `bucket_count` entries.
+    pub fn hash(
+        ctx: &GpuContext,
+        params: &SimParams,
+        positions: &[[f32; 3]],
+    ) -> Result<KeysCountsSlots, GpuError> {
+        let k = HashKernel::new(ctx)?;
+        let n = positions.len();
+        let buckets = params.bucket_count as usize;
+        let pb = ctx.uniform("params", bytemuck::bytes_of(params));
+        let pos = ctx.storage_init("pos", cast_slice(&to_vec4(positions)));
+        let keys = ctx.storage("keys", n as u64 * 4);
+        let slots = ctx.storage("slots", n as u64 * 4);
+        let counts = ctx.storage("counts", (buckets as u64 + 1) * 4);
+        let bg = k.kernel.bind(
+            ctx,
+            &[
+                ("P", &pb),
+                ("pos", &pos),
+                ("keys", &keys),
+                ("slots", &slots),
+                ("counts", &counts),
+            ],
+        )?;
+        k.main.run_alone(ctx, &bg, n as u32)?;
+        let keys = ctx.read_u32(&keys, n)?;
+        let counts = ctx.read_u32(&counts, buckets)?;
+        let slots = ctx.read_u32(&slots, n)?;
+        Ok((keys, counts, slots))
+    }
+
+    /// The exclusive prefix sum of `values`.
+    pub fn prefix_sum(ctx: &GpuContext, values: &[u32]) -> Result<Vec<u32>, GpuError> {
+        let k = PrefixSum::new(ctx)?;
+        let data = ctx.storage_init("scan data", cast_slice(values));
+        let n = values.len() as u32;
+        let mut levels = BufferPlan::default();
+        prefix_sum::add_levels(&mut levels, "scan", n);
+        let buffers = levels.allocate(ctx);
+        let plan = k.plan(ctx, &data, n, &buffers, "scan")?;
+        ctx.submit_pass(|pass| k.record(ctx, pass, &plan));
+        ctx.read_u32(&data, values.len())
+    }
+
+    /// Scatters ids `0..n` (with keys, slots and the bucket starts given) and returns
+    /// the ids in sorted order.
+    pub fn scatter(
+        ctx: &GpuContext,
+        params: &SimParams,
+        keys: &[u32],
+        slots: &[u32],
+        starts: &[u32],
+    ) -> Result<Vec<u32>, GpuError> {
+        let k = ScatterKernel::new(ctx)?;
+        let n = keys.len();
+        let pb = ctx.uniform("params", bytemuck::bytes_of(params));
+        let kb = ctx.storage_init("keys", cast_slice(keys));
+        let sb = ctx.storage_init("slots", cast_slice(slots));
+        let stb = ctx.storage_init("starts", cast_slice(starts));
+        let src = ParticleSet::new(ctx, "src", n);
+        let dst = ParticleSet::new(ctx, "dst", n);
+        let ids: Vec<u32> = (0..n as u32).collect();
+        let zeros = vec![[0f32; 4]; n];
+        src.write(ctx, &zeros, &zeros, &ids, &ids);
+        let sorting = [("P", &pb), ("keys", &kb), ("slots", &sb), ("starts", &stb)];
+        let bg = k.bind(ctx, sorting, &src, &dst)?;
+        k.main.run_alone(ctx, &bg, n as u32)?;
+        ctx.read_u32(&dst.id, n)
+    }
+
+    /// The forces of the cell walk (`main`) on an already sorted state (`starts` has
+    /// `bucket_count + 1` entries), in sorted order.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forces(
+        ctx: &GpuContext,
+        spec: ForceSpec,
+        params: &SimParams,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        ent: &[u32],
+        id: &[u32],
+        starts: &[u32],
+        rules: &[PairRule],
+        tables: &[f32],
+    ) -> Result<Vec<[f32; 3]>, GpuError> {
+        let k = ForcesKernel::new(ctx, spec)?;
+        let n = pos.len();
+        let pb = ctx.uniform("params", bytemuck::bytes_of(params));
+        let set = ParticleSet::new(ctx, "sorted", n);
+        set.write(ctx, &to_vec4(pos), &to_vec4(vel), ent, id);
+        let sb = ctx.storage_init("starts", cast_slice(starts));
+        let rb = ctx.storage_init("rules", cast_slice(rules));
+        let tb = ctx.storage_init("tables", cast_slice(tables));
+        let fb = ctx.storage("force", n as u64 * 16);
+        let lp = ctx.uniform("list params", bytemuck::bytes_of(params));
+        let lq = ctx.uniform("list settings", &[0u8; 16]);
+        let ph = ctx.storage("list placeholder", 4);
+        let list = ListBindings::placeholders(&lp, &lq, &ph);
+        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb, list)?;
+        k.main.run_alone(ctx, &bg, n as u32)?;
+        let bytes = ctx.read_back(&fb, n as u64 * 16)?;
+        let v: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
+        Ok(v.iter().map(|a| [a[0], a[1], a[2]]).collect())
+    }
+
+    /// What [`integrate`] returns: `(positions, velocities)`.
+    pub type PosVel = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+
+    /// One integration step of `(pos, vel)`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn integrate(
+        ctx: &GpuContext,
+        params: &SimParams,
+        semi_implicit: bool,
+        walls: bool,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        ent: &[u32],
+        force: &[[f32; 3]],
+        inv_mass: &[f32],
+    ) -> Result<PosVel, GpuError> {
+        let k = IntegrateKernel::new(ctx, semi_implicit, walls)?;
+        let n = pos.len();
+        let pb = ctx.uniform("params", bytemuck::bytes_of(params));
+        let p = ctx.storage_init("pos", cast_slice(&to_vec4(pos)));
+        let v = ctx.storage_init("vel", cast_slice(&to_vec4(vel)));
+        let eb = ctx.storage_init("ent", cast_slice(ent));
+        let fb = ctx.storage_init("force", cast_slice(&to_vec4(force)));
+        let mb = ctx.storage_init("inv mass", cast_slice(inv_mass));
+        let bg = k.bind(ctx, &pb, &p, &v, &eb, &fb, &mb)?;
+        k.main.run_alone(ctx, &bg, n as u32)?;
+        let conv = |b: Vec<u8>| -> Vec<[f32; 3]> {
+            let v: &[[f32; 4]] = cast_slice(&b[..n * 16]);
+            v.iter().map(|a| [a[0], a[1], a[2]]).collect()
+        };
+        Ok((
+            conv(ctx.read_back(&p, n as u64 * 16)?),
+            conv(ctx.read_back(&v, n as u64 * 16)?),
+        ))
     }
 }

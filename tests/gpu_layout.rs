@@ -8,15 +8,16 @@
 //!   access;
 //! - every entry point runs `layout::WORKGROUP_SIZE` threads, and no shader spells a
 //!   workgroup size as a literal;
-//! - each kernel's WGSL file is named like the Rust file owning it, and every file in
+//! - each kernel's WGSL file is named like the Rust file owning it
+//!   (`src/backend/gpu/kernels/x.rs` owns `shaders/x.wgsl`), and every file in
 //!   `shaders/` is a kernel's, the shared prelude `common.wgsl`, or a render pipeline's
 //!   (`src/render/X.rs` owns `shaders/render_X.wgsl`; `render_common.wgsl` is the render
 //!   prelude, whose `Globals` is checked against `render::common::Globals`).
 
-use softsub::backend::gpu::bodies::{BodyRange, BodyTransform};
-use softsub::backend::gpu::kernel::{ALL_SHADERS, BindingKind, Shader};
-use softsub::backend::gpu::layout::{ScanParams, SimParams, WORKGROUP_SIZE};
-use softsub::backend::gpu::neighbours::ListParams;
+use softsub::backend::gpu::kernel::{BindingKind, Shader};
+use softsub::backend::gpu::kernels::ALL_SHADERS;
+use softsub::backend::gpu::kernels::bodies::{BodyRange, BodyTransform};
+use softsub::backend::gpu::layout::{ListParams, ScanParams, SimParams, WORKGROUP_SIZE};
 use softsub::model::forces::{PairRule, TableRef};
 use softsub::render::common::Globals;
 use std::collections::BTreeSet;
@@ -326,7 +327,7 @@ fn each_wgsl_file_is_named_like_the_rust_file_owning_it() {
     );
     for shader in ALL_SHADERS {
         let wgsl = root.join(format!("shaders/{}.wgsl", shader.name));
-        let rs = root.join(format!("src/backend/gpu/{}.rs", shader.name));
+        let rs = root.join(format!("src/backend/gpu/kernels/{}.rs", shader.name));
         assert_eq!(
             std::fs::read_to_string(&wgsl).unwrap(),
             shader.source,

@@ -1,4 +1,4 @@
-//! The GPU Verlet neighbour list (`src/backend/gpu/neighbours.rs`,
+//! The GPU Verlet neighbour list (`src/backend/gpu/kernels/neighbours.rs`,
 //! `shaders/neighbours.wgsl`, `forces.wgsl`'s `listed`) against CPU functions it must
 //! agree with.
 //!
@@ -19,7 +19,7 @@ mod common;
 use common::*;
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::gpu::context::GpuContext;
-use softsub::backend::gpu::neighbours::{self, list_params};
+use softsub::backend::gpu::kernels::neighbours::{self, list_params};
 use softsub::backend::gpu::solver::GpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::backend::verlet;

@@ -1,9 +1,12 @@
-//! The module graph of `src/` has no cycles: at the level of the top-level modules
-//! (`scene`, `model`, `backend`, ...) and at the level of their direct submodules
-//! (`backend::cpu`, `output::writer`, ...; deeper files count as their level-2 ancestor).
+//! The module graph of `src/` has no cycles, at every depth: at the level of the
+//! top-level modules (`scene`, `model`, `backend`, ...), at the level of their direct
+//! submodules (`backend::cpu`, `output::writer`, ...; deeper files count as their
+//! level-2 ancestor), and so on down to the deepest file (`backend::gpu::kernels::hash`,
+//! ...), where every file is its own node. A `mod.rs` is the node of its folder's own
+//! code: its children must not name what it defines while it names them.
 //!
-//! Edges are the paths a file names: `crate::a::b…`, `super::…` and, in a `mod.rs`
-//! or `lib.rs`, `use child::…` / `pub use child::…`. Comments, doc comments and string
+//! Edges are the paths a file names: `crate::a::b…`, `super::…` and, in a file that
+//! declares child modules (`mod.rs`, `lib.rs`, `x.rs` beside `x/`), `child::…`. Comments, doc comments and string
 //! literals are ignored, and so is everything from a file's `#[cfg(test)]` module on
 //! (unit tests may reach anywhere). A path is attributed to the deepest module (up to
 //! the level being checked) that exists as a file.
@@ -159,9 +162,11 @@ fn build(src: &Path, depth: usize) -> Graph {
         let me = module_of(src, f);
         let Some(from) = node(&me) else { continue };
         let code = code_only(&std::fs::read_to_string(f).expect("read source"));
-        let is_mod_root = f
-            .file_name()
-            .is_some_and(|n| n == "mod.rs" || n == "lib.rs");
+        // A file that declares child modules: `mod.rs`, `lib.rs`, or `x.rs` beside an
+        // `x/` folder.
+        let is_mod_root = modules
+            .iter()
+            .any(|m| m.len() == me.len() + 1 && m.starts_with(&me));
         let mut targets: Vec<Vec<String>> = paths_from(&code, "crate");
         // `super::` is the parent of the file's module (for `a/x.rs` and `a/x/mod.rs`
         // alike: module `a::x`, parent `a`).
@@ -279,6 +284,141 @@ fn submodules_have_no_cycle() {
     assert_acyclic(2);
 }
 
+/// The deepest module path of `src/` (`backend::gpu::solver::readback` is 4).
+fn max_depth() -> usize {
+    let src = src_dir();
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    files
+        .iter()
+        .map(|f| module_of(&src, f).len())
+        .max()
+        .unwrap_or(0)
+}
+
+/// The strongly connected components of more than one module (every module on a
+/// cycle is in exactly one), each sorted, in sorted order.
+fn cycles(g: &Graph) -> Vec<Vec<String>> {
+    // Kosaraju: finish order on the graph, then components on the reversed graph.
+    let nodes: BTreeSet<&str> = g
+        .edges
+        .iter()
+        .flat_map(|(a, bs)| std::iter::once(a.as_str()).chain(bs.iter().map(String::as_str)))
+        .collect();
+    fn finish<'a>(g: &'a Graph, n: &'a str, seen: &mut BTreeSet<&'a str>, out: &mut Vec<&'a str>) {
+        if !seen.insert(n) {
+            return;
+        }
+        for m in g.edges.get(n).into_iter().flatten() {
+            finish(g, m, seen, out);
+        }
+        out.push(n);
+    }
+    let (mut seen, mut order) = (BTreeSet::new(), Vec::new());
+    for &n in &nodes {
+        finish(g, n, &mut seen, &mut order);
+    }
+    let mut reverse: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
+    for (a, bs) in &g.edges {
+        for b in bs {
+            reverse.entry(b.as_str()).or_default().push(a.as_str());
+        }
+    }
+    let mut done = BTreeSet::new();
+    let mut out = Vec::new();
+    for &n in order.iter().rev() {
+        if done.contains(n) {
+            continue;
+        }
+        let (mut comp, mut stack) = (Vec::new(), vec![n]);
+        done.insert(n);
+        while let Some(x) = stack.pop() {
+            comp.push(x.to_string());
+            for &y in reverse.get(x).into_iter().flatten() {
+                if done.insert(y) {
+                    stack.push(y);
+                }
+            }
+        }
+        if comp.len() > 1 {
+            comp.sort();
+            out.push(comp);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The cycles below the submodules that are known and not yet broken, with why: each
+/// is one file's code split over a folder, the parent defining the type whose methods
+/// the children implement while it calls them (`impl CpuSolver` blocks in `cpu/`;
+/// `use super::*` / `use child::*` both ways in `scene/parse/`). Listed exactly: a new
+/// cycle, or one of these growing, fails; so does one of these disappearing (then
+/// remove it here).
+const KNOWN_CYCLES: [&[&str]; 2] = [
+    &[
+        "backend::cpu",
+        "backend::cpu::force_pass",
+        "backend::cpu::integrate",
+    ],
+    &[
+        "scene::parse",
+        "scene::parse::attrs",
+        "scene::parse::elements",
+        "scene::parse::source",
+        "scene::parse::surface",
+        "scene::parse::tree",
+    ],
+];
+
+/// Every level below the submodules, down to single files (where a `mod.rs` is the
+/// node of its folder's own code): no cycle but the [`KNOWN_CYCLES`].
+#[test]
+fn every_deeper_level_has_no_cycle_but_the_known() {
+    let deepest = max_depth();
+    assert!(deepest >= 3, "the crate is only {deepest} modules deep");
+    let known: Vec<Vec<String>> = KNOWN_CYCLES
+        .iter()
+        .map(|c| c.iter().map(|s| s.to_string()).collect())
+        .collect();
+    let mut still_there = vec![false; known.len()];
+    for depth in 3..=deepest {
+        let g = build(&src_dir(), depth);
+        for c in cycles(&g) {
+            let Some(k) = known.iter().position(|k| *k == c) else {
+                panic!(
+                    "import cycle among modules (depth {depth}): {}",
+                    c.join(", ")
+                );
+            };
+            still_there[k] = true;
+        }
+    }
+    for (k, there) in known.iter().zip(still_there) {
+        assert!(
+            there,
+            "{} no longer form a cycle: remove them from KNOWN_CYCLES",
+            k.join(", ")
+        );
+    }
+}
+
+/// The GPU backend's folder, the one this test was extended for, has no cycle at all
+/// at any depth (its layers: `src/backend/gpu/mod.rs`).
+#[test]
+fn the_gpu_backend_has_no_cycle_at_any_depth() {
+    for depth in 3..=max_depth() {
+        let g = build(&src_dir(), depth);
+        for c in cycles(&g) {
+            assert!(
+                !c.iter().any(|m| m.starts_with("backend::gpu")),
+                "import cycle in the GPU backend (depth {depth}): {}",
+                c.join(", ")
+            );
+        }
+    }
+}
+
 /// The checker itself finds a cycle where there is one (and none where there is none).
 #[test]
 fn checker_detects_a_cycle() {
@@ -312,4 +452,18 @@ fn checker_detects_a_cycle() {
         "{c:?}"
     );
     assert!(find_cycle(&build(&src, 1)).is_some(), "top level: a <-> b");
+    assert_eq!(
+        cycles(&build(&src, 2)),
+        vec![vec!["a::x".to_string(), "b".to_string()]]
+    );
+    // A file beside its folder (`b.rs` + `b/`) declares children: a parent and its
+    // child naming each other are a cycle at depth 2.
+    std::fs::create_dir_all(src.join("b")).expect("mkdir");
+    std::fs::write(src.join("b.rs"), "mod y;\npub fn f() { y::g() }\n").expect("write");
+    std::fs::write(src.join("b/y.rs"), "pub fn g() { super::f() }\n").expect("write");
+    let c = cycles(&build(&src, 2));
+    assert!(
+        c.contains(&vec!["b".to_string(), "b::y".to_string()]),
+        "{c:?}"
+    );
 }

@@ -1,11 +1,49 @@
 //! Instance, adapter and device: picking an adapter, requesting the limits a scene
 //! needs, and the small helpers every kernel uses: buffers (all created through
-//! [`GpuContext::buffer`], which records them), shader modules and pipelines compiled
-//! in error scopes, per-element dispatch, blocking map and read-back.
+//! [`GpuContext::buffer`], which records them; their [`Usage`]), shader modules and
+//! pipelines compiled in error scopes, dispatch sizes, blocking map and read-back.
+//!
+//! The context is the GPU backend's bottom layer (above only [`super::layout`] and
+//! [`super::dispatch`]): buffers, kernels, passes and the solver are built on it.
 
-use super::GpuError;
-use super::buffers::Usage;
+use crate::backend::error::GpuError;
 use std::sync::{Arc, Mutex};
+
+/// What a buffer is for, which fixes its wgpu usage and its padding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Usage {
+    /// Bound as storage; also copied to and from.
+    Storage,
+    /// Bound as a uniform; written from the CPU.
+    Uniform,
+    /// Mapped for reading on the CPU; copied into.
+    Staging,
+    /// Bound as storage (a kernel writes it) and read as indirect dispatch arguments.
+    Indirect,
+}
+
+impl Usage {
+    /// The wgpu usage flags.
+    pub fn flags(self) -> wgpu::BufferUsages {
+        use wgpu::BufferUsages as B;
+        match self {
+            Usage::Storage => B::STORAGE | B::COPY_DST | B::COPY_SRC,
+            Usage::Uniform => B::UNIFORM | B::COPY_DST,
+            Usage::Staging => B::MAP_READ | B::COPY_DST,
+            Usage::Indirect => B::STORAGE | B::INDIRECT | B::COPY_DST | B::COPY_SRC,
+        }
+    }
+
+    /// The bytes allocated for `raw` bytes of content: at least one 4-byte word
+    /// (16 bytes for a uniform), a multiple of that.
+    pub fn padded(self, raw: u64) -> u64 {
+        let unit = match self {
+            Usage::Uniform => 16,
+            Usage::Storage | Usage::Staging | Usage::Indirect => 4,
+        };
+        raw.max(unit).next_multiple_of(unit)
+    }
+}
 
 /// Backends tried, in order of preference (GL last: its compute support varies).
 fn backend_rank(b: wgpu::Backend) -> u32 {
@@ -289,34 +327,6 @@ impl GpuContext {
         super::layout::dispatch_size(groups, self.limits.max_compute_workgroups_per_dimension)
     }
 
-    /// Records `pipeline` with bind group 0 = `bg` over `n` elements, one thread each
-    /// (`WORKGROUP_SIZE`-thread groups, split in 2-D past the per-dimension limit): the
-    /// dispatch every per-particle kernel uses.
-    pub fn record_per_element(
-        &self,
-        pass: &mut wgpu::ComputePass<'_>,
-        pipeline: &wgpu::ComputePipeline,
-        bg: &wgpu::BindGroup,
-        n: u32,
-    ) {
-        self.record_per_element_with(pass, pipeline, bg, n, &mut Direct);
-    }
-
-    /// [`Self::record_per_element`] through `d` (direct, or indirect from a buffer).
-    pub fn record_per_element_with(
-        &self,
-        pass: &mut wgpu::ComputePass<'_>,
-        pipeline: &wgpu::ComputePipeline,
-        bg: &wgpu::BindGroup,
-        n: u32,
-        d: &mut impl Dispatch,
-    ) {
-        let (x, y) = self.dispatch(super::layout::groups_for(n));
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, bg, &[]);
-        d.dispatch(pass, x, y);
-    }
-
     /// Records one compute pass with `record` and submits it (tests, setup).
     pub fn submit_pass(&self, record: impl FnOnce(&mut wgpu::ComputePass<'_>)) {
         let mut enc = self.device.create_command_encoder(&Default::default());
@@ -338,6 +348,12 @@ impl GpuContext {
         enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);
         self.map_blocking(&staging, "reading a buffer back", |bytes| bytes.to_vec())
+    }
+
+    /// Reads `n` u32s of `buffer` back (blocking; tests, setup).
+    pub fn read_u32(&self, buffer: &wgpu::Buffer, n: usize) -> Result<Vec<u32>, GpuError> {
+        let bytes = self.read_back(buffer, n as u64 * 4)?;
+        Ok(bytemuck::cast_slice::<u8, u32>(&bytes[..n * 4]).to_vec())
     }
 
     /// Maps `staging` (after the submission that filled it), waits, hands its bytes to
@@ -381,22 +397,5 @@ impl GpuContext {
         };
         staging.unmap();
         Ok(out)
-    }
-}
-
-/// How a recorded dispatch of `(x, y, 1)` workgroups is issued: [`Direct`], or from
-/// an indirect-arguments buffer (`super::neighbours::Indirect`, whose arguments a
-/// kernel writes on the device), or only listed (`super::neighbours::Collect`).
-pub trait Dispatch {
-    /// Issues (or lists) the dispatch of `(x, y, 1)` workgroups on `pass`.
-    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32);
-}
-
-/// Dispatches as given.
-pub struct Direct;
-
-impl Dispatch for Direct {
-    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32) {
-        pass.dispatch_workgroups(x, y, 1);
     }
 }

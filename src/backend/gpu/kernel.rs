@@ -1,25 +1,30 @@
-//! The kernel helper every GPU pass is built from: a WGSL source described once, with
-//! its bindings by name, compiled once.
+//! The kernel helper every GPU kernel is built from (above the context, below the
+//! kernels): a WGSL source described once, with its bindings by name, compiled once,
+//! and the one per-element kernel type.
 //!
 //! Entry points: [`Shader`] (the static description a kernel file exports as `SHADER`:
 //! its WGSL file, prelude, generated constants and binding table), [`Binding`] and its
 //! constructors [`uniform`], [`read`], [`read_write`], [`Kernel`] (one compiled
 //! [`wgpu::ShaderModule`] and bind group layout; [`Kernel::pipeline`] per entry point,
-//! [`Kernel::bind`] from named buffers), [`ALL_SHADERS`] and [`constants_header`].
+//! [`Kernel::bind`] from named buffers), [`PerElement`] (an entry point run one thread
+//! per element: every kernel's record, record through a dispatcher, and run alone)
+//! and [`constants_header`].
 //!
-//! Each kernel is a pair `src/backend/gpu/x.rs` + `shaders/x.wgsl`: the Rust file owns
-//! the pipelines of the WGSL file of the same name. `shaders/common.wgsl` is the shared
-//! prelude of the particle kernels ([`Prelude::Common`]), not a kernel. Every source is
-//! preceded by a generated header ([`constants_header`]) that defines
-//! `WORKGROUP_SIZE` from [`super::layout::WORKGROUP_SIZE`], so no shader spells the
-//! workgroup size as a literal.
+//! Each kernel is a pair `src/backend/gpu/kernels/x.rs` + `shaders/x.wgsl`: the Rust
+//! file owns the pipelines of the WGSL file of the same name ([`super::kernels`] lists
+//! them all). `shaders/common.wgsl` is the shared prelude of the particle kernels
+//! ([`Prelude::Common`]), not a kernel: it declares the structs more than one kernel
+//! reads, once. Every source is preceded by a generated header ([`constants_header`])
+//! that defines `WORKGROUP_SIZE` from [`super::layout::WORKGROUP_SIZE`], so no shader
+//! spells the workgroup size as a literal.
 //!
 //! A binding's name is the name of its WGSL variable (`tests/gpu_layout.rs` checks that
 //! every table matches its shader: names, binding numbers, uniform or storage, access).
 
-use super::GpuError;
 use super::context::GpuContext;
-use super::layout::WORKGROUP_SIZE;
+use super::dispatch::{Direct, Dispatch};
+use super::layout::{WORKGROUP_SIZE, groups_for};
+use crate::backend::error::GpuError;
 
 /// How a buffer is bound.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,7 +72,8 @@ pub const fn read_write(name: &'static str) -> Binding {
 pub enum Prelude {
     /// Only the generated constants.
     Constants,
-    /// The generated constants and `shaders/common.wgsl` (`SimParams`, the grid hash,
+    /// The generated constants and `shaders/common.wgsl` (the shared structs
+    /// `SimParams`, `TableRef`, `PairRule`, `ListParams`, the grid hash,
     /// `linear_index`).
     Common,
 }
@@ -75,7 +81,7 @@ pub enum Prelude {
 /// A WGSL source and how to bind it: what a kernel file exports as `SHADER`.
 #[derive(Debug)]
 pub struct Shader {
-    /// The file stem: `shaders/{name}.wgsl`, owned by `src/backend/gpu/{name}.rs`.
+    /// The file stem: `shaders/{name}.wgsl`, owned by `src/backend/gpu/kernels/{name}.rs`.
     pub name: &'static str,
     /// The file's text (`include_str!`).
     pub source: &'static str,
@@ -90,17 +96,6 @@ pub struct Shader {
 
 /// The shared prelude of the particle kernels.
 pub const COMMON_SOURCE: &str = include_str!("../../../shaders/common.wgsl");
-
-/// Every kernel's shader, in pass order.
-pub const ALL_SHADERS: [&Shader; 7] = [
-    &super::bodies::SHADER,
-    &super::hash::SHADER,
-    &super::prefix_sum::SHADER,
-    &super::scatter::SHADER,
-    &super::neighbours::SHADER,
-    &super::forces::SHADER,
-    &super::integrate::SHADER,
-];
 
 /// The generated header: `WORKGROUP_SIZE` and the shader's own `constants`.
 pub fn constants_header(constants: &[(&str, u32)]) -> String {
@@ -205,6 +200,18 @@ impl Kernel {
         )
     }
 
+    /// The per-element kernel of `entry`, specialised by the override `constants`.
+    pub fn per_element(
+        &self,
+        ctx: &GpuContext,
+        entry: &str,
+        constants: &[(&str, f64)],
+    ) -> Result<PerElement, GpuError> {
+        Ok(PerElement {
+            pipeline: self.pipeline(ctx, entry, constants)?,
+        })
+    }
+
     /// A bind group binding each of the table's names to the buffer given for it
     /// (whole). Every binding must be given, and nothing else.
     pub fn bind(
@@ -248,6 +255,71 @@ impl Kernel {
             layout: &self.layout,
             entries: &entries,
         }))
+    }
+}
+
+/// One entry point of a kernel, run one thread per element: it owns its pipeline and
+/// is how every per-element dispatch of the backend is recorded (`WORKGROUP_SIZE`-thread
+/// groups, split in 2-D past the device's per-dimension limit).
+pub struct PerElement {
+    pipeline: wgpu::ComputePipeline,
+}
+
+impl PerElement {
+    /// Records the dispatch over `n` elements with bind group 0 = `bg`.
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        n: u32,
+    ) {
+        self.record_with(ctx, pass, bg, n, &mut Direct);
+    }
+
+    /// [`Self::record`] through the dispatcher `d` (direct, indirect from a buffer, or
+    /// only listed).
+    pub fn record_with(
+        &self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        n: u32,
+        d: &mut impl Dispatch,
+    ) {
+        let (x, y) = ctx.dispatch(groups_for(n));
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, bg, &[]);
+        d.dispatch(pass, x, y);
+    }
+
+    /// Records the dispatch of `groups` workgroups of one shape, `(groups, 1, 1)`, not
+    /// one thread per element (the list's `decide`: one; the bodies' `reduce`: one per
+    /// body). Nothing for none.
+    pub fn record_groups(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        bg: &wgpu::BindGroup,
+        groups: u32,
+    ) {
+        if groups > 0 {
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+    }
+
+    /// For conformance tests: runs the kernel alone over `n` elements, in its own
+    /// submission, and waits for it (read its outputs back with
+    /// [`GpuContext::read_back`]).
+    pub fn run_alone(
+        &self,
+        ctx: &GpuContext,
+        bg: &wgpu::BindGroup,
+        n: u32,
+    ) -> Result<(), GpuError> {
+        ctx.submit_pass(|pass| self.record(ctx, pass, bg, n));
+        ctx.wait()
     }
 }
 

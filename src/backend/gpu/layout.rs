@@ -1,14 +1,20 @@
-//! The `#[repr(C)]` Pod structs uploaded to the GPU, mirrored field for field in the
-//! WGSL shaders (`shaders/*.wgsl`). Every field is 4 bytes; vectors are `[f32; 4]` so
-//! that WGSL's 16-byte alignment of `vec4<f32>` needs no implicit padding, and the
-//! padding that exists is written out as `_pad` fields.
+//! The bottom of the GPU backend (it names no other file of it): the `#[repr(C)]` Pod
+//! structs uploaded to the GPU, mirrored field for field in the WGSL shaders
+//! (`shaders/*.wgsl`), the workgroup size and the dispatch arithmetic. Every field is
+//! 4 bytes; vectors are `[f32; 4]` so that WGSL's 16-byte alignment of `vec4<f32>`
+//! needs no implicit padding, and the padding that exists is written out as `_pad`
+//! fields.
 //!
-//! [`crate::model::forces::PairRule`] and [`crate::model::forces::TableRef`] are
-//! uploaded as they are (mirrored in `shaders/forces.wgsl`); the grid's
-//! [`crate::model::grid::GridParams`] is not uploaded: [`SimParams`] carries its fields.
-//! The body structs live with their kernel ([`super::bodies`]). `tests/gpu_layout.rs`
-//! checks every one of these against the size and offsets naga gives its WGSL twin.
+//! The structs more than one kernel reads ([`SimParams`], [`ListParams`]) are declared
+//! once in WGSL too, in the shared prelude `shaders/common.wgsl`, with
+//! [`crate::model::forces::PairRule`] and [`crate::model::forces::TableRef`] (uploaded
+//! as they are); the grid's [`crate::model::grid::GridParams`] is not uploaded:
+//! [`SimParams`] carries its fields. A struct one kernel reads lives with it
+//! ([`ScanParams`] here, the body structs in [`super::kernels::bodies`]).
+//! `tests/gpu_layout.rs` checks every one of these against the size and offsets naga
+//! gives its WGSL twin.
 
+use crate::world::World;
 use bytemuck::{Pod, Zeroable};
 
 /// Threads per workgroup of every kernel (the WebGPU default limit, 256). The shaders
@@ -54,6 +60,63 @@ pub struct SimParams {
     pub _pad1: u32,
 }
 
+/// The Verlet list's settings ([`super::kernels::neighbours`]). Mirrored in WGSL as
+/// `ListParams` (`shaders/common.wgsl`: `neighbours.wgsl` and `forces.wgsl` read it),
+/// 16 bytes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct ListParams {
+    /// Number of particles.
+    pub n: u32,
+    /// Slots per particle (`list[s * n + i]`, `s < slots`).
+    pub slots: u32,
+    /// The rebuild distance squared (length²): `(REBUILD_MARGIN · skin / 2)²`.
+    pub rebuild2: f32,
+    /// The list's radius squared (length²): `(cut-off + skin)²`.
+    pub radius2: f32,
+}
+
+/// The [`SimParams`] of a world.
+pub fn sim_params(world: &World) -> SimParams {
+    let g = world.grid;
+    let w4 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
+    let (wmin, wmax, na, ta) = match &world.walls {
+        Some(w) => (
+            w4(w.min),
+            w4(w.max),
+            w.normal_attenuation as f32,
+            w.tangent_attenuation as f32,
+        ),
+        None => ([0.0; 4], [0.0; 4], 1.0, 1.0),
+    };
+    SimParams {
+        n: world.particle_count() as u32,
+        entity_count: world.rules.entity_count,
+        bucket_count: g.bucket_count,
+        mask_x: g.mask_x,
+        mask_y: g.mask_y,
+        mask_z: g.mask_z,
+        shift_y: g.shift_y,
+        shift_z: g.shift_z,
+        cell_size: g.cell_size(),
+        inv_cell: g.inv_cell(),
+        dt: world.dt as f32,
+        max_cutoff2: (world.rules.max_cutoff * world.rules.max_cutoff) as f32,
+        gravity: w4(world.gravity),
+        wall_min: wmin,
+        wall_max: wmax,
+        normal_attenuation: na,
+        tangent_attenuation: ta,
+        _pad0: 0,
+        _pad1: 0,
+    }
+}
+
+/// Pads `[x, y, z]` to `[x, y, z, 0]` (the GPU's `vec4<f32>`).
+pub fn to_vec4(v: &[[f32; 3]]) -> Vec<[f32; 4]> {
+    v.iter().map(|a| [a[0], a[1], a[2], 0.0]).collect()
+}
+
 /// Parameters of one level of the prefix sum. Mirrored in WGSL as `ScanParams`
 /// (`shaders/prefix_sum.wgsl`).
 #[repr(C)]
@@ -92,6 +155,7 @@ mod tests {
     fn sizes_have_no_implicit_padding() {
         assert_eq!(std::mem::size_of::<SimParams>(), 112);
         assert_eq!(std::mem::size_of::<ScanParams>(), 16);
+        assert_eq!(std::mem::size_of::<ListParams>(), 16);
         assert_eq!(std::mem::size_of::<crate::model::forces::PairRule>(), 32);
         assert_eq!(std::mem::size_of::<crate::model::grid::GridParams>(), 32);
     }

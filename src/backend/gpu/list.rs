@@ -1,19 +1,20 @@
-//! The Verlet list on the device: [`GpuList`] owns the list's kernel
-//! ([`super::neighbours`]: check, decide, settle, build), the counting sort's kernels a
-//! rebuild runs on the list's grid ([`super::hash`], [`super::prefix_sum`],
-//! [`super::scatter`]), their bind groups and the list's buffers. The solver
-//! ([`super::solver`]) records its passes.
+//! The Verlet list on the device, a pass above the kernels: [`GpuList`] owns the
+//! list's kernel ([`neighbours`]: check, decide, settle, build), the counting sort's
+//! kernels a rebuild runs on the list's grid ([`super::kernels::hash`],
+//! [`super::kernels::prefix_sum`], [`super::kernels::scatter`]), their bind groups and
+//! the list's buffers. The solver ([`super::solver`]) records its passes.
 
-use super::GpuError;
+use super::buffers::{Buffers, ParticleSet};
 use super::context::GpuContext;
-use super::forces::{ForcesKernel, ListBindings};
-use super::hash::HashKernel;
-use super::neighbours::NeighboursKernel;
-use super::prefix_sum::{PrefixSum, ScanPlan};
-use super::scatter::{ParticleSet, ScatterKernel};
+use super::kernels::forces::{ForcesKernel, ListBindings};
+use super::kernels::hash::HashKernel;
+use super::kernels::neighbours::{self, NeighboursKernel};
+use super::kernels::prefix_sum::{PrefixSum, ScanPlan};
+use super::kernels::scatter::ScatterKernel;
+use crate::backend::error::GpuError;
 use crate::world::World;
 
-/// The Verlet list's kernels, bind groups and buffers ([`super::neighbours`]); the
+/// The Verlet list's kernels, bind groups and buffers ([`neighbours`]); the
 /// counting sort's kernels are the rebuild's alone.
 pub struct GpuList {
     pub(super) kernel: NeighboursKernel,
@@ -51,14 +52,14 @@ impl GpuList {
     pub(super) fn new(
         ctx: &GpuContext,
         world: &World,
-        buffers: &super::buffers::Buffers,
+        buffers: &Buffers,
         sets: &[ParticleSet; 2],
         forces: &ForcesKernel,
         slots: u32,
     ) -> Result<GpuList, GpuError> {
         let b = |name: &str| buffers.get(name);
-        let lp = super::neighbours::list_sim_params(world);
-        let lq = super::neighbours::list_params(world, slots);
+        let lp = neighbours::list_sim_params(world);
+        let lq = neighbours::list_params(world, slots);
         buffers.write(ctx, "list params", bytemuck::bytes_of(&lp))?;
         buffers.write(ctx, "list settings", bytemuck::bytes_of(&lq))?;
         let flags: [u32; 4] = [1, 0, 0, 0];
@@ -115,7 +116,7 @@ impl GpuList {
             ],
         )?;
         let list_buckets = lp.bucket_count;
-        let scan_plan = scan.plan_named(
+        let scan_plan = scan.plan(
             ctx,
             b("list starts")?,
             list_buckets + 1,
@@ -166,7 +167,7 @@ impl GpuList {
             count: b("list count")?.clone(),
             list_buckets,
             slots,
-            dispatches: super::neighbours::rebuild_dispatches(list_buckets),
+            dispatches: neighbours::rebuild_dispatches(list_buckets),
         })
     }
 }

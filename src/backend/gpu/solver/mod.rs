@@ -5,7 +5,8 @@
 //! back); forces and integration run in place on it. A scene without forces never
 //! sorts: nothing reads neighbours.
 //! Snapshots are copied into one of two staging buffers and mapped asynchronously,
-//! so recording never stalls the device (`solver/readback.rs`).
+//! so recording never stalls the device (`solver/readback.rs`, below this file: it
+//! names none of the solver).
 //!
 //! The substep is the list of [`Pass`]es built once from the scene
 //! ([`Pass::list`]); [`GpuSolver::run_substeps`] (batched) and
@@ -13,16 +14,15 @@
 //! comes from the scene's [`BufferPlan`].
 
 use super::bodies::GpuBodies;
-use super::buffers::BufferPlan;
+use super::buffers::{BufferPlan, Buffers, ParticleSet};
 use super::context::GpuContext;
-use super::forces::{ForceSpec, ForcesKernel};
-use super::integrate::IntegrateKernel;
-use super::layout::SimParams;
+use super::dispatch::{Collect, Direct, Dispatch, Indirect};
+use super::kernels::forces::{ForceSpec, ForcesKernel};
+use super::kernels::integrate::IntegrateKernel;
+use super::kernels::neighbours::{self, Step};
+use super::layout::{SimParams, sim_params, to_vec4};
 use super::list::GpuList;
-use super::neighbours::{Collect, Indirect, Step};
-use super::scatter::ParticleSet;
-use super::{GpuError, sim_params, to_vec4};
-use crate::backend::error::SimError;
+use crate::backend::error::{GpuError, SimError};
 use crate::backend::solver::{Snapshot, Solver, SolverOptions};
 use crate::world::{Integrator, World};
 use bytemuck::cast_slice;
@@ -57,7 +57,7 @@ pub enum Pass {
 impl Pass {
     /// The passes of a substep: the body passes only with dynamic bodies; with force
     /// functions the Verlet list's passes and the forces from the list
-    /// ([`super::neighbours::uses_list`]); without them no neighbour search at all
+    /// ([`neighbours::uses_list`]); without them no neighbour search at all
     /// (nothing reads neighbours). The bodies' reduction comes right after the forces,
     /// before the integration, so that its sums can be read back while the integration
     /// runs ([`Pass::ends_read_back`]).
@@ -111,7 +111,7 @@ pub struct GpuSolver {
     /// The passes of a substep, built once from the scene.
     passes: Vec<Pass>,
     /// Every buffer of the scene's plan (the fields below are handles into it).
-    _buffers: super::buffers::Buffers,
+    _buffers: Buffers,
     /// Set 0 holds the state; set 1 the Verlet list's reference (the state at its last
     /// build: a rebuild's sort writes it, then copies it back into set 0).
     sets: [ParticleSet; 2],
@@ -123,10 +123,8 @@ pub struct GpuSolver {
     bodies: Option<GpuBodies>,
     /// The Verlet list (`None` where it does not run: a scene without forces).
     list: Option<GpuList>,
-    staging: [wgpu::Buffer; 2],
-    busy: [bool; 2],
-    pending: VecDeque<readback::Pending>,
-    ready: Vec<Snapshot>,
+    /// The snapshots' read-back.
+    readback: readback::Readback,
     in_flight: VecDeque<wgpu::SubmissionIndex>,
     /// With dynamic bodies: submit a substep in two parts and read the bodies' sums
     /// back after the first while the device integrates ([`Self::set_overlap`]).
@@ -151,10 +149,10 @@ impl GpuSolver {
     /// Uploads `world` to the device of `ctx`: checks its [`BufferPlan`] against the
     /// device's limits, allocates it, uploads the state and builds the passes.
     pub fn new(ctx: GpuContext, world: World, options: SolverOptions) -> Result<Self, GpuError> {
-        let slots = if super::neighbours::uses_list(&world) {
+        let slots = if neighbours::uses_list(&world) {
             let l = &ctx.limits;
             let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
-            super::neighbours::list_slots(&world, binding)
+            neighbours::list_slots(&world, binding)
         } else {
             0
         };
@@ -255,10 +253,7 @@ impl GpuSolver {
             bg_integrate,
             bodies,
             list,
-            staging,
-            busy: [false; 2],
-            pending: VecDeque::new(),
-            ready: Vec::new(),
+            readback: readback::Readback::new(staging),
             in_flight: VecDeque::new(),
             // A software device runs on the CPU's own cores: nothing to overlap
             // (measured no faster on lavapipe, one more submission a substep).
@@ -292,7 +287,7 @@ impl GpuSolver {
         match pass {
             Pass::BodiesPlace => {
                 if let Some(b) = &self.bodies {
-                    b.kernel.record_place(ctx, cp, &b.bg, n);
+                    b.kernel.place.record(ctx, cp, &b.bg, n);
                 }
             }
             Pass::ListCheck | Pass::ListSort | Pass::ListBuild => {
@@ -302,10 +297,10 @@ impl GpuSolver {
             }
             Pass::Forces => {
                 if let (Some(k), Some(l)) = (&self.forces, &self.list) {
-                    k.record_listed(ctx, cp, &l.bg_forces, n);
+                    k.listed.record(ctx, cp, &l.bg_forces, n);
                 }
             }
-            Pass::Integrate => self.integrate.record(ctx, cp, &self.bg_integrate, n),
+            Pass::Integrate => self.integrate.main.record(ctx, cp, &self.bg_integrate, n),
             Pass::BodiesReduce => {
                 if let Some(b) = &self.bodies {
                     b.kernel.record_reduce(ctx, cp, &b.bg, n, b.count());
@@ -321,14 +316,8 @@ impl GpuSolver {
         let ctx = &self.ctx;
         match pass {
             Pass::ListCheck => {
-                l.kernel.record(
-                    ctx,
-                    cp,
-                    &l.bg,
-                    Step::Check,
-                    self.n,
-                    &mut super::context::Direct,
-                );
+                l.kernel
+                    .record(ctx, cp, &l.bg, Step::Check, self.n, &mut Direct);
                 l.kernel.record_decide(cp, &l.bg_decide);
             }
             Pass::ListSort => {
@@ -352,12 +341,7 @@ impl GpuSolver {
     /// The rebuild's sort through `d`: the list grid's counting sort of set 0 (clear,
     /// hash, scan, scatter into set 1), each bucket put in id order (so that runs
     /// repeat bit for bit), copied back into set 0.
-    fn record_list_sort(
-        &self,
-        l: &GpuList,
-        cp: &mut wgpu::ComputePass<'_>,
-        d: &mut impl super::context::Dispatch,
-    ) {
+    fn record_list_sort(&self, l: &GpuList, cp: &mut wgpu::ComputePass<'_>, d: &mut impl Dispatch) {
         let (ctx, n) = (&self.ctx, self.n);
         let k = &l.kernel;
         k.record(
@@ -368,9 +352,9 @@ impl GpuSolver {
             l.list_buckets + 1,
             d,
         );
-        l.hash.record_with(ctx, cp, &l.bg_hash, n, d);
+        l.hash.main.record_with(ctx, cp, &l.bg_hash, n, d);
         l.scan.record_with(ctx, cp, &l.scan_plan, d);
-        l.scatter.record_with(ctx, cp, &l.bg_scatter, n, d);
+        l.scatter.main.record_with(ctx, cp, &l.bg_scatter, n, d);
         k.record(ctx, cp, &l.bg, Step::Settle, l.list_buckets, d);
         k.record(ctx, cp, &l.bg, Step::CopyBack, n, d);
     }
@@ -415,7 +399,7 @@ impl GpuSolver {
         let Some(l) = &self.list else {
             return Ok(None);
         };
-        let f = super::read_u32(&self.ctx, &l.flags, 3)?;
+        let f = self.ctx.read_u32(&l.flags, 3)?;
         Ok(Some(ListStats {
             slots: l.slots,
             rebuilds: f[1],
@@ -431,8 +415,8 @@ impl GpuSolver {
             return Ok(None);
         };
         let n = self.n as usize;
-        let list = super::read_u32(&self.ctx, &l.list, n * l.slots as usize)?;
-        let count = super::read_u32(&self.ctx, &l.count, n)?;
+        let list = self.ctx.read_u32(&l.list, n * l.slots as usize)?;
+        let count = self.ctx.read_u32(&l.count, n)?;
         Ok(Some((l.slots, list, count)))
     }
 
@@ -615,7 +599,7 @@ impl GpuSolver {
     pub fn forces_by_id(&self) -> Result<Vec<[f64; 3]>, GpuError> {
         let n = self.n as usize;
         let f = self.ctx.read_back(&self.force, n as u64 * 16)?;
-        let ids = super::read_u32(&self.ctx, &self.sets[0].id, n)?;
+        let ids = self.ctx.read_u32(&self.sets[0].id, n)?;
         let f: &[[f32; 4]] = cast_slice(&f[..n * 16]);
         let mut out = vec![[0.0; 3]; n];
         for (k, &id) in ids.iter().enumerate() {
@@ -630,9 +614,9 @@ impl GpuSolver {
     /// forces never sorts).
     pub fn sorted_ids_and_starts(&self) -> Result<(Vec<u32>, Vec<u32>), GpuError> {
         let n = self.n as usize;
-        let ids = super::read_u32(&self.ctx, &self.sets[0].id, n)?;
+        let ids = self.ctx.read_u32(&self.sets[0].id, n)?;
         let starts = match &self.list {
-            Some(l) => super::read_u32(&self.ctx, &l.starts, l.list_buckets as usize + 1)?,
+            Some(l) => self.ctx.read_u32(&l.starts, l.list_buckets as usize + 1)?,
             None => Vec::new(),
         };
         Ok((ids, starts))
@@ -683,10 +667,14 @@ impl Solver for GpuSolver {
     }
 
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
-        Ok(self.request(frame)?)
+        let bodies = readback::body_snapshot(&self.world, self.bodies.as_ref());
+        let set = &self.sets[0];
+        Ok(self
+            .readback
+            .request(&self.ctx, set, self.n, frame, bodies)?)
     }
 
     fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError> {
-        Ok(self.take_one(wait)?)
+        Ok(self.readback.take_one(&self.ctx, self.n, wait)?)
     }
 }

@@ -1,18 +1,33 @@
-//! Snapshot read-back of the [`GpuSolver`]: a requested frame's positions, velocities
-//! and ids are copied into one of two staging buffers and mapped asynchronously
-//! ([`GpuSolver::request`]), so recording never stalls the device; taken
-//! ([`GpuSolver::take_one`]), the mapped bytes are put back into scene order, with each
-//! dynamic body's particles where the body was when the frame was requested.
+//! Snapshot read-back of the GPU solver ([`Readback`], below
+//! [`super::GpuSolver`], which owns one): a requested frame's positions, velocities and
+//! ids are copied into one of two staging buffers and mapped asynchronously
+//! ([`Readback::request`]), so recording never stalls the device; taken
+//! ([`Readback::take_one`]), the mapped bytes are put back into scene order, with each
+//! dynamic body's particles where the body was when the frame was requested
+//! ([`body_snapshot`]).
 
-use super::GpuSolver;
-use crate::backend::gpu::GpuError;
+use crate::backend::error::GpuError;
+use crate::backend::gpu::bodies::GpuBodies;
+use crate::backend::gpu::buffers::ParticleSet;
+use crate::backend::gpu::context::GpuContext;
 use crate::backend::solver::Snapshot;
+use crate::world::World;
 use bytemuck::cast_slice;
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
 type MapResult = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
 
-pub(super) struct Pending {
+/// The two staging buffers, the snapshots being read back and those read.
+pub(super) struct Readback {
+    staging: [wgpu::Buffer; 2],
+    busy: [bool; 2],
+    pending: VecDeque<Pending>,
+    ready: Vec<Snapshot>,
+}
+
+/// A requested snapshot being read back into staging buffer `slot`.
+struct Pending {
     slot: usize,
     frame: u32,
     bodies: BodySnapshot,
@@ -27,57 +42,67 @@ type BodyParticles = (usize, Vec<[f64; 3]>, Vec<[f64; 3]>);
 /// body, its particles where the body is then (the device holds them where they were
 /// placed at the start of the last substep).
 #[derive(Default)]
-struct BodySnapshot {
+pub(super) struct BodySnapshot {
     states: Vec<crate::backend::rigid_pass::BodyState>,
     particles: Vec<BodyParticles>,
 }
 
-impl GpuSolver {
-    fn body_snapshot(&self) -> BodySnapshot {
-        let Some(b) = &self.bodies else {
-            return BodySnapshot {
-                states: self
-                    .world
-                    .bodies
-                    .iter()
-                    .map(|b| crate::backend::rigid_pass::BodyState::of(&b.body))
-                    .collect(),
-                particles: Vec::new(),
-            };
+/// The bodies of `world` now: with dynamic bodies, from their pass `bodies`.
+pub(super) fn body_snapshot(world: &World, bodies: Option<&GpuBodies>) -> BodySnapshot {
+    let Some(b) = bodies else {
+        return BodySnapshot {
+            states: world
+                .bodies
+                .iter()
+                .map(|b| crate::backend::rigid_pass::BodyState::of(&b.body))
+                .collect(),
+            particles: Vec::new(),
         };
-        let particles = self
-            .world
-            .bodies
-            .iter()
-            .zip(b.rigid.bodies())
-            .filter(|(_, body)| body.is_dynamic)
-            .map(|(init, body)| {
-                let pts = body.world_points();
-                let vel = pts
-                    .iter()
-                    .map(|p| body.velocity_at(*p).to_array())
-                    .collect();
-                (
-                    init.first as usize,
-                    pts.iter().map(|p| p.to_array()).collect(),
-                    vel,
-                )
-            })
-            .collect();
-        BodySnapshot {
-            states: b.rigid.states(),
-            particles,
+    };
+    let particles = world
+        .bodies
+        .iter()
+        .zip(b.rigid.bodies())
+        .filter(|(_, body)| body.is_dynamic)
+        .map(|(init, body)| {
+            let pts = body.world_points();
+            let vel = pts
+                .iter()
+                .map(|p| body.velocity_at(*p).to_array())
+                .collect();
+            (
+                init.first as usize,
+                pts.iter().map(|p| p.to_array()).collect(),
+                vel,
+            )
+        })
+        .collect();
+    BodySnapshot {
+        states: b.rigid.states(),
+        particles,
+    }
+}
+
+impl Readback {
+    /// Read-back through the two `staging` buffers (each
+    /// [`crate::backend::gpu::plan::SNAPSHOT_BYTES_PER_PARTICLE`] × particles).
+    pub(super) fn new(staging: [wgpu::Buffer; 2]) -> Readback {
+        Readback {
+            staging,
+            busy: [false; 2],
+            pending: VecDeque::new(),
+            ready: Vec::new(),
         }
     }
 
     /// Waits for the oldest pending snapshot and moves it to `ready`.
-    fn finish_oldest(&mut self) -> Result<(), GpuError> {
+    fn finish_oldest(&mut self, ctx: &GpuContext, n: usize) -> Result<(), GpuError> {
         let Some(p) = self.pending.pop_front() else {
             return Ok(());
         };
         let mut state = p.done.lock().ok().and_then(|mut d| d.take());
         if state.is_none() {
-            self.ctx.wait_for(p.submission.clone())?;
+            ctx.wait_for(p.submission.clone())?;
             state = p.done.lock().ok().and_then(|mut d| d.take());
         }
         match state {
@@ -93,14 +118,19 @@ impl GpuSolver {
                 ));
             }
         }
-        let s = self.convert(p.slot, p.frame, p.bodies)?;
+        let s = self.convert(p.slot, p.frame, p.bodies, n)?;
         self.busy[p.slot] = false;
         self.ready.push(s);
         Ok(())
     }
 
-    fn convert(&self, slot: usize, frame: u32, bodies: BodySnapshot) -> Result<Snapshot, GpuError> {
-        let n = self.n as usize;
+    fn convert(
+        &self,
+        slot: usize,
+        frame: u32,
+        bodies: BodySnapshot,
+        n: usize,
+    ) -> Result<Snapshot, GpuError> {
         let buf = &self.staging[slot];
         let mut positions = vec![[0.0; 3]; n];
         let mut velocities = vec![[0.0; 3]; n];
@@ -144,22 +174,30 @@ impl GpuSolver {
         })
     }
 
-    pub(super) fn request(&mut self, frame: u32) -> Result<(), GpuError> {
+    /// Copies the `n` particles of `set` (the state) into a free staging buffer
+    /// (waiting for the oldest pending snapshot if none is free) and maps it, as frame
+    /// `frame` with the `bodies` of that moment.
+    pub(super) fn request(
+        &mut self,
+        ctx: &GpuContext,
+        set: &ParticleSet,
+        n: u32,
+        frame: u32,
+        bodies: BodySnapshot,
+    ) -> Result<(), GpuError> {
         let slot = match self.busy.iter().position(|b| !b) {
             Some(s) => s,
             None => {
-                self.finish_oldest()?;
+                self.finish_oldest(ctx, n as usize)?;
                 match self.busy.iter().position(|b| !b) {
                     Some(s) => s,
                     None => return Err(GpuError::Validation("no free staging buffer".into())),
                 }
             }
         };
-        let n = self.n as u64;
-        let set = &self.sets[0];
+        let n = n as u64;
         let dst = &self.staging[slot];
-        let mut enc = self
-            .ctx
+        let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("snapshot"),
@@ -169,7 +207,7 @@ impl GpuSolver {
             enc.copy_buffer_to_buffer(&set.vel, 0, dst, n * 16, n * 16);
             enc.copy_buffer_to_buffer(&set.id, 0, dst, n * 32, n * 4);
         }
-        let submission = self.ctx.queue.submit([enc.finish()]);
+        let submission = ctx.queue.submit([enc.finish()]);
         let done: MapResult = Arc::new(Mutex::new(None));
         let d = done.clone();
         dst.slice(..).map_async(wgpu::MapMode::Read, move |r| {
@@ -178,7 +216,6 @@ impl GpuSolver {
             }
         });
         self.busy[slot] = true;
-        let bodies = self.body_snapshot();
         self.pending.push_back(Pending {
             slot,
             frame,
@@ -186,24 +223,29 @@ impl GpuSolver {
             done,
             submission,
         });
-        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
-        self.ctx.check()
+        let _ = ctx.device.poll(wgpu::PollType::Poll);
+        ctx.check()
     }
 
     /// The oldest requested snapshot if it is read back (with `wait`, waited for): a
     /// snapshot is converted from its staging buffer only when it is taken (unless a
     /// request needed its buffer first).
-    pub(super) fn take_one(&mut self, wait: bool) -> Result<Option<Snapshot>, GpuError> {
+    pub(super) fn take_one(
+        &mut self,
+        ctx: &GpuContext,
+        n: u32,
+        wait: bool,
+    ) -> Result<Option<Snapshot>, GpuError> {
         if self.ready.is_empty() {
-            let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+            let _ = ctx.device.poll(wgpu::PollType::Poll);
             if let Some(p) = self.pending.front() {
                 let ready = p.done.lock().map(|d| d.is_some()).unwrap_or(true);
                 if ready || wait {
-                    self.finish_oldest()?;
+                    self.finish_oldest(ctx, n as usize)?;
                 }
             }
         }
-        self.ctx.check()?;
+        ctx.check()?;
         Ok((!self.ready.is_empty()).then(|| self.ready.remove(0)))
     }
 }

@@ -6,8 +6,9 @@
 //! Entry points: [`uses_list`] (which scenes run it: those with some force),
 //! [`list_slots`] (slots per particle), [`add_to_plan`] (its buffers in the
 //! [`BufferPlan`]), [`NeighboursKernel`] (the pipelines and [`NeighboursKernel::bind`]),
-//! [`ListParams`] (mirrored in WGSL), the dispatchers [`Indirect`] and [`Collect`],
-//! [`rebuild_dispatches`].
+//! [`list_params`] (the [`ListParams`], mirrored in WGSL), [`rebuild_dispatches`]. The
+//! rebuild records through the dispatchers [`crate::backend::gpu::dispatch::Indirect`]
+//! and [`crate::backend::gpu::dispatch::Collect`].
 //!
 //! A substep with the list: `check` (moved too far, or NaN → flag) → `decide` (one
 //! thread writes the indirect arguments of the rebuild: their sizes, or zero) → the
@@ -23,19 +24,19 @@
 //! × [`HEADROOM`]) and capped so the list fits a 128 MiB binding (WebGPU's default, lavapipe's
 //! limit): at a million particles and more, fewer slots, more particles walk.
 
-use super::GpuError;
-use super::buffers::{BufferPlan, Usage};
-use super::context::{Dispatch, GpuContext};
-use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
-use super::layout::SimParams;
 use super::prefix_sum;
+use crate::backend::error::GpuError;
+use crate::backend::gpu::buffers::{BufferPlan, Usage};
+use crate::backend::gpu::context::GpuContext;
+use crate::backend::gpu::dispatch::Dispatch;
+use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
+use crate::backend::gpu::layout::{ListParams, SimParams, sim_params};
 use crate::world::World;
-use bytemuck::{Pod, Zeroable};
 
 /// `shaders/neighbours.wgsl`; `P` is the list grid's [`SimParams`].
 pub const SHADER: Shader = Shader {
     name: "neighbours",
-    source: include_str!("../../../shaders/neighbours.wgsl"),
+    source: include_str!("../../../../shaders/neighbours.wgsl"),
     prelude: Prelude::Common,
     constants: &[],
     bindings: &[
@@ -60,21 +61,6 @@ pub const SHADER: Shader = Shader {
     ],
     entry_points: &["check", "decide", "clear", "settle", "copy_back", "build"],
 };
-
-/// The list's settings. Mirrored in WGSL as `ListParams` (`neighbours.wgsl`,
-/// `forces.wgsl`), 16 bytes.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct ListParams {
-    /// Number of particles.
-    pub n: u32,
-    /// Slots per particle (`list[s * n + i]`, `s < slots`).
-    pub slots: u32,
-    /// The rebuild distance squared (length²): `(REBUILD_MARGIN · skin / 2)²`.
-    pub rebuild2: f32,
-    /// The list's radius squared (length²): `(cut-off + skin)²`.
-    pub radius2: f32,
-}
 
 /// Slots per particle over the mean candidates of the initial state: a melting
 /// lattice or a compressed fluid grows its candidates, and a particle that overflows
@@ -130,7 +116,7 @@ pub fn list_params(world: &World, slots: u32) -> ListParams {
 /// The world's [`SimParams`] on the list grid ([`crate::backend::verlet::list_grid`]).
 pub fn list_sim_params(world: &World) -> SimParams {
     let g = crate::backend::verlet::list_grid(world);
-    let mut p = super::sim_params(world);
+    let mut p = sim_params(world);
     p.bucket_count = g.bucket_count;
     p.mask_x = g.mask_x;
     p.mask_y = g.mask_y;
@@ -174,7 +160,7 @@ pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
         0,
         (lb as u64 + 1) * 4,
     );
-    p.add_scan_named("list scan", lb + 1);
+    prefix_sum::add_levels(p, "list scan", lb + 1);
     p.add(
         "list flags",
         "16 bytes",
@@ -204,40 +190,16 @@ pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
     p.add("list scratch", "4 bytes", Usage::Storage, n, 0, 4);
 }
 
-/// Issues each dispatch from the next 12 bytes of an indirect-arguments buffer.
-pub struct Indirect<'a> {
-    pub args: &'a wgpu::Buffer,
-    /// Byte offset of the next dispatch's arguments.
-    pub next: u64,
-}
-
-impl Dispatch for Indirect<'_> {
-    fn dispatch(&mut self, pass: &mut wgpu::ComputePass<'_>, _x: u32, _y: u32) {
-        pass.dispatch_workgroups_indirect(self.args, self.next);
-        self.next += 12;
-    }
-}
-
-/// Lists each dispatch's `(x, y, 1)` instead of issuing it (the arguments
-/// [`Indirect`] will read, in the same order).
-#[derive(Default)]
-pub struct Collect(pub Vec<u32>);
-
-impl Dispatch for Collect {
-    fn dispatch(&mut self, _pass: &mut wgpu::ComputePass<'_>, x: u32, y: u32) {
-        self.0.extend([x, y, 1]);
-    }
-}
-
 /// The list's pipelines.
 pub struct NeighboursKernel {
     pub kernel: Kernel,
-    check: wgpu::ComputePipeline,
-    decide: wgpu::ComputePipeline,
-    clear: wgpu::ComputePipeline,
-    settle: wgpu::ComputePipeline,
-    copy_back: wgpu::ComputePipeline,
-    build: wgpu::ComputePipeline,
+    check: PerElement,
+    /// One thread: the rebuild's indirect arguments.
+    decide: PerElement,
+    clear: PerElement,
+    settle: PerElement,
+    copy_back: PerElement,
+    build: PerElement,
 }
 
 /// One of the list's per-element entry points.
@@ -256,7 +218,7 @@ impl NeighboursKernel {
     pub fn new(ctx: &GpuContext, multi: bool) -> Result<Self, GpuError> {
         let kernel = Kernel::new(ctx, &SHADER)?;
         let m = [("MULTI", if multi { 1.0 } else { 0.0 })];
-        let p = |e: &str| kernel.pipeline(ctx, e, &m);
+        let p = |e: &str| kernel.per_element(ctx, e, &m);
         Ok(NeighboursKernel {
             check: p("check")?,
             decide: p("decide")?,
@@ -294,13 +256,11 @@ impl NeighboursKernel {
             Step::CopyBack => &self.copy_back,
             Step::Build => &self.build,
         };
-        ctx.record_per_element_with(pass, p, bg, n, d);
+        p.record_with(ctx, pass, bg, n, d);
     }
 
     /// Records `decide` (one workgroup, direct).
     pub fn record_decide(&self, pass: &mut wgpu::ComputePass<'_>, bg: &wgpu::BindGroup) {
-        pass.set_pipeline(&self.decide);
-        pass.set_bind_group(0, bg, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
+        self.decide.record_groups(pass, bg, 1);
     }
 }

@@ -1,26 +1,23 @@
-//! Pass 5 on the GPU: forces gathered over the Verlet list of [`super::neighbours`]
-//! (the solver's path), or over the 27 neighbour cells (the conformance tests' kernel
-//! twin of the CPU's per-substep search) (`shaders/forces.wgsl`, entry points `listed`
-//! and `main`), with the same sampled tables as the CPU. The pipelines are specialised
+//! The force pass on the GPU: forces gathered over the Verlet list of
+//! [`super::neighbours`] (the solver's path), or over the 27 neighbour cells (the
+//! conformance tests' kernel twin of the CPU's per-substep search)
+//! (`shaders/forces.wgsl`, entry points `listed` and `main`), with the same sampled
+//! tables as the CPU. The pipelines are specialised
 //! to the scene: one entity → no rule lookup, no viscosity → no viscosity term, no
 //! damping → no damping term.
 //!
-//! Entry points: [`ForcesKernel`] ([`ForcesKernel::bind`] with [`ListBindings`],
-//! [`ForcesKernel::record`], [`ForcesKernel::record_listed`],
-//! [`ForcesKernel::run_alone`]), [`ForceSpec`].
+//! Entry points: [`ForcesKernel`] ([`ForcesKernel::bind`] with [`ListBindings`], its
+//! per-element kernels `listed` and `main`), [`ForceSpec`].
 
-use super::GpuError;
-use super::context::GpuContext;
-use super::kernel::{Kernel, Prelude, Shader, read, read_write, uniform};
-use super::layout::SimParams;
-use super::scatter::ParticleSet;
-use crate::model::forces::PairRule;
-use bytemuck::cast_slice;
+use crate::backend::error::GpuError;
+use crate::backend::gpu::buffers::ParticleSet;
+use crate::backend::gpu::context::GpuContext;
+use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
 
 /// `shaders/forces.wgsl`: over a sorted set; `force` in sorted order.
 pub const SHADER: Shader = Shader {
     name: "forces",
-    source: include_str!("../../../shaders/forces.wgsl"),
+    source: include_str!("../../../../shaders/forces.wgsl"),
     prelude: Prelude::Common,
     constants: &[],
     bindings: &[
@@ -44,7 +41,8 @@ pub const SHADER: Shader = Shader {
 };
 
 /// The list's buffers as the force kernel binds them (`L` the list grid's
-/// [`SimParams`], `Q` the [`super::neighbours::ListParams`]); for the cell walk alone,
+/// [`crate::backend::gpu::layout::SimParams`], `Q` the
+/// [`crate::backend::gpu::layout::ListParams`]); for the cell walk alone,
 /// [`ListBindings::placeholders`].
 #[derive(Clone, Copy)]
 pub struct ListBindings<'a> {
@@ -109,8 +107,11 @@ impl ForceSpec {
 /// The force kernel.
 pub struct ForcesKernel {
     pub kernel: Kernel,
-    pipeline: wgpu::ComputePipeline,
-    listed: wgpu::ComputePipeline,
+    /// The cell walk over `n` particles: the conformance tests' kernel twin of the
+    /// CPU's per-substep search (the solver runs [`Self::listed`]).
+    pub main: PerElement,
+    /// The forces from the Verlet list over `n` particles.
+    pub listed: PerElement,
     pub spec: ForceSpec,
 }
 
@@ -123,11 +124,11 @@ impl ForcesKernel {
             ("VISC", b(spec.viscosity)),
             ("DAMP", b(spec.damping)),
         ];
-        let pipeline = kernel.pipeline(ctx, "main", &constants)?;
-        let listed = kernel.pipeline(ctx, "listed", &constants)?;
+        let main = kernel.per_element(ctx, "main", &constants)?;
+        let listed = kernel.per_element(ctx, "listed", &constants)?;
         Ok(ForcesKernel {
             kernel,
-            pipeline,
+            main,
             listed,
             spec,
         })
@@ -156,63 +157,5 @@ impl ForcesKernel {
         b.extend(set.bindings(ParticleSet::NAMES));
         b.extend(list.named());
         self.kernel.bind(ctx, &b)
-    }
-
-    /// Records the forces from the Verlet list (`listed`) over `n` particles.
-    pub fn record_listed(
-        &self,
-        ctx: &GpuContext,
-        pass: &mut wgpu::ComputePass<'_>,
-        bg: &wgpu::BindGroup,
-        n: u32,
-    ) {
-        ctx.record_per_element(pass, &self.listed, bg, n);
-    }
-
-    /// Records the cell walk (`main`) over `n` particles: the conformance tests' kernel
-    /// twin of the CPU's per-substep search (the solver runs [`Self::record_listed`]).
-    pub fn record(
-        &self,
-        ctx: &GpuContext,
-        pass: &mut wgpu::ComputePass<'_>,
-        bg: &wgpu::BindGroup,
-        n: u32,
-    ) {
-        ctx.record_per_element(pass, &self.pipeline, bg, n);
-    }
-
-    /// For conformance tests: the forces on an already sorted state (`starts` has
-    /// `bucket_count + 1` entries), in sorted order.
-    #[allow(clippy::too_many_arguments)]
-    pub fn run_alone(
-        ctx: &GpuContext,
-        spec: ForceSpec,
-        params: &SimParams,
-        pos: &[[f32; 3]],
-        vel: &[[f32; 3]],
-        ent: &[u32],
-        id: &[u32],
-        starts: &[u32],
-        rules: &[PairRule],
-        tables: &[f32],
-    ) -> Result<Vec<[f32; 3]>, GpuError> {
-        let k = ForcesKernel::new(ctx, spec)?;
-        let n = pos.len();
-        let pb = ctx.uniform("params", bytemuck::bytes_of(params));
-        let set = ParticleSet::new(ctx, "sorted", n);
-        set.write(ctx, &super::to_vec4(pos), &super::to_vec4(vel), ent, id);
-        let sb = ctx.storage_init("starts", cast_slice(starts));
-        let rb = ctx.storage_init("rules", cast_slice(rules));
-        let tb = ctx.storage_init("tables", cast_slice(tables));
-        let fb = ctx.storage("force", n as u64 * 16);
-        let lp = ctx.uniform("list params", bytemuck::bytes_of(params));
-        let lq = ctx.uniform("list settings", &[0u8; 16]);
-        let ph = ctx.storage("list placeholder", 4);
-        let list = ListBindings::placeholders(&lp, &lq, &ph);
-        let bg = k.bind(ctx, &pb, &set, &sb, &rb, &tb, &fb, list)?;
-        ctx.submit_pass(|pass| k.record(ctx, pass, &bg, n as u32));
-        let bytes = ctx.read_back(&fb, n as u64 * 16)?;
-        let v: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
-        Ok(v.iter().map(|a| [a[0], a[1], a[2]]).collect())
     }
 }

@@ -1,21 +1,22 @@
-//! Pass 3 on the GPU: an exclusive prefix sum of any length (including 1 and
+//! The scan pass on the GPU: an exclusive prefix sum of any length (including 1 and
 //! non-multiples of the workgroup size), multi-level (`shaders/prefix_sum.wgsl`):
 //! scan each block of [`BLOCK`] elements ([`ITEMS_PER_THREAD`] per thread) and write
 //! its total, scan the totals the same way
 //! (recursively until one block remains), then add each block's scanned total back.
-//! The levels' buffers come from the [`BufferPlan`] ([`BufferPlan::add_scan`]).
+//! The levels' buffers come from a [`BufferPlan`] ([`add_levels`]).
 
-use super::GpuError;
-use super::buffers::{BufferPlan, Buffers};
-use super::context::GpuContext;
-use super::kernel::{Kernel, Prelude, Shader, read_write, uniform};
-use super::layout::{ScanParams, WORKGROUP_SIZE, groups_for};
+use crate::backend::error::GpuError;
+use crate::backend::gpu::buffers::{BufferPlan, Buffers, Usage};
+use crate::backend::gpu::context::GpuContext;
+use crate::backend::gpu::dispatch::{Direct, Dispatch};
+use crate::backend::gpu::kernel::{Kernel, Prelude, Shader, read_write, uniform};
+use crate::backend::gpu::layout::{ScanParams, WORKGROUP_SIZE, groups_for};
 
 /// `shaders/prefix_sum.wgsl`: `S` is the level's [`ScanParams`], `data` the level's
 /// elements (scanned in place), `sums` its block totals.
 pub const SHADER: Shader = Shader {
     name: "prefix_sum",
-    source: include_str!("../../../shaders/prefix_sum.wgsl"),
+    source: include_str!("../../../../shaders/prefix_sum.wgsl"),
     prelude: Prelude::Constants,
     constants: &[("ITEMS", ITEMS_PER_THREAD)],
     bindings: &[uniform("S"), read_write("data"), read_write("sums")],
@@ -47,6 +48,32 @@ pub fn level_lengths(n: u32) -> Vec<u32> {
     }
 }
 
+/// Adds to `plan` the per-level parameters and block sums of a prefix sum over `n`
+/// elements, named `{prefix} params {k}` and `{prefix} block sums {k}`, level 0 first
+/// (what [`PrefixSum::plan`] binds).
+pub fn add_levels(plan: &mut BufferPlan, prefix: &str, n: u32) {
+    for (k, len) in level_lengths(n).into_iter().enumerate() {
+        let blocks = blocks_for(len) as u64;
+        let params = std::mem::size_of::<ScanParams>() as u64;
+        plan.add(
+            format!("{prefix} params {k}"),
+            "16 bytes",
+            Usage::Uniform,
+            0,
+            0,
+            params,
+        );
+        plan.add(
+            format!("{prefix} block sums {k}"),
+            "4 bytes × blocks of the level",
+            Usage::Storage,
+            0,
+            0,
+            blocks * 4,
+        );
+    }
+}
+
 /// The two scan pipelines of one module.
 pub struct PrefixSum {
     kernel: Kernel,
@@ -75,22 +102,11 @@ impl PrefixSum {
         Ok(PrefixSum { kernel, scan, add })
     }
 
-    /// Plans a scan over the first `n` u32s of `data`, on the level buffers of
-    /// `buffers` (allocated from [`BufferPlan::add_scan`]`(n)`); writes each level's
+    /// Plans a scan over the first `n` u32s of `data`, on the level buffers
+    /// [`add_levels`]`(plan, prefix, n)` added to the plan of `buffers`
+    /// (`{prefix} params {k}`, `{prefix} block sums {k}`); writes each level's
     /// parameters.
     pub fn plan(
-        &self,
-        ctx: &GpuContext,
-        data: &wgpu::Buffer,
-        n: u32,
-        buffers: &Buffers,
-    ) -> Result<ScanPlan, GpuError> {
-        self.plan_named(ctx, data, n, buffers, "scan")
-    }
-
-    /// [`Self::plan`] on the level buffers [`BufferPlan::add_scan_named`]`(prefix, n)`
-    /// added (`{prefix} params {k}`, `{prefix} block sums {k}`).
-    pub fn plan_named(
         &self,
         ctx: &GpuContext,
         data: &wgpu::Buffer,
@@ -128,7 +144,7 @@ impl PrefixSum {
 
     /// Records the whole scan: scan every level bottom-up, add back top-down.
     pub fn record(&self, ctx: &GpuContext, pass: &mut wgpu::ComputePass<'_>, plan: &ScanPlan) {
-        self.record_with(ctx, pass, plan, &mut super::context::Direct);
+        self.record_with(ctx, pass, plan, &mut Direct);
     }
 
     /// [`Self::record`] through the dispatcher `d` (one dispatch per level and per
@@ -138,7 +154,7 @@ impl PrefixSum {
         ctx: &GpuContext,
         pass: &mut wgpu::ComputePass<'_>,
         plan: &ScanPlan,
-        d: &mut impl super::context::Dispatch,
+        d: &mut impl Dispatch,
     ) {
         pass.set_pipeline(&self.scan);
         for (n, bg) in &plan.levels {
@@ -154,18 +170,5 @@ impl PrefixSum {
                 d.dispatch(pass, x, y);
             }
         }
-    }
-
-    /// For conformance tests: the exclusive prefix sum of `values`.
-    pub fn run_alone(ctx: &GpuContext, values: &[u32]) -> Result<Vec<u32>, GpuError> {
-        let k = PrefixSum::new(ctx)?;
-        let data = ctx.storage_init("scan data", bytemuck::cast_slice(values));
-        let n = values.len() as u32;
-        let mut levels = BufferPlan::default();
-        levels.add_scan(n);
-        let buffers = levels.allocate(ctx);
-        let plan = k.plan(ctx, &data, n, &buffers)?;
-        ctx.submit_pass(|pass| k.record(ctx, pass, &plan));
-        super::read_u32(ctx, &data, values.len())
     }
 }

@@ -1,0 +1,33 @@
+//! The GPU kernels, one pair `kernels/x.rs` + `shaders/x.wgsl` each, in pass order:
+//! [`bodies`] (place the dynamic bodies' particles; sum the forces per body), [`hash`]
+//! (key and atomic count per particle), [`prefix_sum`] (exclusive scan of the bucket
+//! counts), [`scatter`] (into bucket order), [`neighbours`] (the Verlet list: check,
+//! decide, settle, copy back, build), [`forces`] (from the list, or over the 27 cells),
+//! [`integrate`] (Euler and the walls).
+//!
+//! Each file declares its shader ([`Shader`], `SHADER`) and owns its pipelines, built
+//! with [`super::kernel`] ([`super::kernel::PerElement`] per entry point); it names
+//! the layers below (context, buffers, layout), never the passes or the solver above.
+//! The conformance tests (`tests/gpu_conformance.rs`, `tests/gpu_bodies.rs`) run each
+//! alone against its CPU twin.
+
+use super::kernel::Shader;
+
+pub mod bodies;
+pub mod forces;
+pub mod hash;
+pub mod integrate;
+pub mod neighbours;
+pub mod prefix_sum;
+pub mod scatter;
+
+/// Every kernel's shader, in pass order.
+pub const ALL_SHADERS: [&Shader; 7] = [
+    &bodies::SHADER,
+    &hash::SHADER,
+    &prefix_sum::SHADER,
+    &scatter::SHADER,
+    &neighbours::SHADER,
+    &forces::SHADER,
+    &integrate::SHADER,
+];
