@@ -6,8 +6,9 @@
 //!
 //! The tree follows the data, from input to output; no two modules import each other,
 //! directly or around a cycle, at any depth down to single files (`tests/module_graph.rs`
-//! fails on one; it lists the two folders still split from one file's code,
-//! `backend/cpu/` and `scene/parse/`, whose files import their parent's):
+//! fails on one; below the submodules it lists the two folders still split from one
+//! file's code, `backend/cpu/` and `scene/parse/`, whose files import their parent's
+//! while it imports theirs):
 //!
 //! | module | what it holds | entry points |
 //! |---|---|---|

@@ -40,11 +40,36 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The code of a file without comments, string literals, and its test module.
+/// The code of a file without comments, string literals, its test module (`mod` after
+/// `#[cfg(test)]`, with any visibility) and visibility paths (`pub(in crate::a)` names a
+/// module without importing from it).
 fn code_only(text: &str) -> String {
-    let text = match text.find("#[cfg(test)]\nmod ") {
-        Some(i) => &text[..i],
+    let test_module = text.match_indices("#[cfg(test)]\n").find(|(i, m)| {
+        let next = text[i + m.len()..].trim_start();
+        let next = match next.strip_prefix("pub(") {
+            Some(rest) => rest.split_once(')').map_or(rest, |(_, r)| r).trim_start(),
+            None => next.strip_prefix("pub ").unwrap_or(next),
+        };
+        next.starts_with("mod ")
+    });
+    let text = match test_module {
+        Some((i, _)) => &text[..i],
         None => text,
+    };
+    let without_in: String;
+    let text = if text.contains("pub(in ") {
+        let mut out = String::with_capacity(text.len());
+        let mut rest = text;
+        while let Some(k) = rest.find("pub(in ") {
+            out.push_str(&rest[..k]);
+            out.push_str("pub(crate)");
+            rest = rest[k..].split_once(')').map_or("", |(_, r)| r);
+        }
+        out.push_str(rest);
+        without_in = out;
+        &without_in
+    } else {
+        text
     };
     let b = text.as_bytes();
     let mut out = String::with_capacity(text.len());
@@ -349,17 +374,24 @@ fn cycles(g: &Graph) -> Vec<Vec<String>> {
     out
 }
 
-/// The cycles below the submodules that are known and not yet broken, with why: each
-/// is one file's code split over a folder, the parent defining the type whose methods
-/// the children implement while it calls them (`impl CpuSolver` blocks in `cpu/`;
-/// `use super::*` / `use child::*` both ways in `scene/parse/`). Listed exactly: a new
-/// cycle, or one of these growing, fails; so does one of these disappearing (then
-/// remove it here).
+/// The cycles below the submodules that are known and not yet broken, each one file's
+/// code split over a folder, the parent and its children naming each other:
+/// - `backend/cpu/`: `cpu.rs` re-exports `pair`'s and `integrate`'s items and names
+///   `cluster::ClusterList`, while `pair.rs` uses `super::V3`, `integrate.rs` (methods
+///   of `CpuSolver`) uses `super::{CpuSolver, V3, VECTOR_CHUNK, vector}`, `cluster.rs`
+///   uses `super::pair_force` (the re-export) and `vector.rs` `super::integrate`;
+/// - `scene/parse/`: `mod.rs` has `use attrs::*` … `use tree::*` and every child
+///   `use super::*`.
+///
+/// Listed exactly: a new cycle, or one of these growing, fails; so does one of these
+/// disappearing (then remove it here).
 const KNOWN_CYCLES: [&[&str]; 2] = [
     &[
         "backend::cpu",
-        "backend::cpu::force_pass",
+        "backend::cpu::cluster",
         "backend::cpu::integrate",
+        "backend::cpu::pair",
+        "backend::cpu::vector",
     ],
     &[
         "scene::parse",
@@ -461,6 +493,27 @@ fn checker_detects_a_cycle() {
     std::fs::create_dir_all(src.join("b")).expect("mkdir");
     std::fs::write(src.join("b.rs"), "mod y;\npub fn f() { y::g() }\n").expect("write");
     std::fs::write(src.join("b/y.rs"), "pub fn g() { super::f() }\n").expect("write");
+    std::fs::write(
+        src.join("b.rs"),
+        "mod y;\npub fn f() { y::g() }\n#[cfg(test)]\npub(crate) mod tests { use crate::a::x::X; }\n",
+    )
+    .expect("write");
+    std::fs::write(
+        src.join("a/x.rs"),
+        "pub struct X;\npub(in crate::a) fn g() {}\n",
+    )
+    .expect("write");
+    let g = build(&src, 2);
+    assert!(
+        g.edges.get("a::x").is_none_or(|e| !e.contains("a")),
+        "a visibility path: {:?}",
+        g.edges
+    );
+    assert!(
+        !g.edges["b"].contains("a::x"),
+        "a test module: {:?}",
+        g.edges
+    );
     let c = cycles(&build(&src, 2));
     assert!(
         c.contains(&vec!["b".to_string(), "b::y".to_string()]),
