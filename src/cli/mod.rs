@@ -1,8 +1,9 @@
-//! The command line: `softsub run | check | tradeoff | info | voxelize | params | export | render | view | surface | wedge`.
+//! The command line: `softsub run | check | tradeoff | info | voxelize | params | export | render | view | surface | wedge | blender-addon`.
 //!
 //! Entry points: [`Cli`] (clap derive) and [`run`], which `main` turns into an exit code.
 //! Errors are `anyhow` here only, printed with their whole chain by `main`.
 
+pub mod blender;
 pub mod counts;
 pub mod info;
 pub mod interrupt;
@@ -54,8 +55,8 @@ pub enum Command {
     /// Fill an OBJ mesh with particles by ray-parity voxelization.
     Voxelize(VoxelizeArgs),
     /// Print the scene format's element tree, then every parameter: element, unit,
-    /// default, valid range (Markdown, as in scenes/README.md).
-    Params,
+    /// default, valid range (Markdown, as in scenes/README.md; `--json` for tools).
+    Params(blender::ParamsArgs),
     /// Write USD, PLY, VTK and surface files from a run already on disk (its .sim and .pdc).
     Export(ExportArgs),
     /// Draw frames of a scene (simulated on the fly) or of a recorded run as PNG images.
@@ -66,6 +67,8 @@ pub enum Command {
     Surface(surface::SurfaceArgs),
     /// Write one scene per combination of attribute values, a manifest and (--slurm) job scripts.
     Wedge(WedgeArgs),
+    /// Write the Blender add-on (an installable zip) that matches this binary.
+    BlenderAddon(blender::AddonArgs),
 }
 
 #[derive(Debug, Args)]
@@ -292,14 +295,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::View(args) => view::view_command(args),
         Command::Surface(args) => surface::surface_command(args, &multi, cli.quiet),
         Command::Wedge(args) => wedge(args),
-        Command::Params => {
-            print!(
-                "{}\n{}",
-                crate::scene::params::markdown_tree(),
-                crate::scene::params::markdown_table()
-            );
-            Ok(())
-        }
+        Command::Params(args) => blender::params_command(args),
+        Command::BlenderAddon(args) => blender::addon_command(args),
     }
 }
 

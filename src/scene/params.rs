@@ -9,7 +9,7 @@
 //!
 //! Entry points: [`lookup`], [`params_of`], [`parse_value`], [`element`], [`markdown_table`],
 //! [`markdown_tree`]
-//! (the table rendered for the README).
+//! (the table rendered for the README), [`json`] (the same for tools: `softsub params --json`).
 //!
 //! Units are free: "length" is the scene's length unit, "time" is seconds, "force" is
 //! mass·length/time², "—" is dimensionless.
@@ -621,6 +621,73 @@ pub fn markdown_table() -> String {
     out
 }
 
+/// A kind as JSON: `{"type": ..}` with its bounds (`min`, `max`) or `words`, and the
+/// rule in words (`values`, as [`kind_rule`] says it).
+fn kind_json(kind: &Kind) -> serde_json::Value {
+    use serde_json::json;
+    let mut v = match kind {
+        Float => json!({"type": "float"}),
+        NonNegative => json!({"type": "float", "min": 0.0}),
+        Positive => json!({"type": "float", "min": 0.0, "min_exclusive": true}),
+        PositiveAtMost(hi) => {
+            json!({"type": "float", "min": 0.0, "min_exclusive": true, "max": hi})
+        }
+        Range(lo, hi) => json!({"type": "float", "min": lo, "max": hi}),
+        Integer { min, max } => json!({"type": "integer", "min": min, "max": max}),
+        Vec3 => json!({"type": "vec3"}),
+        BoundedVec3(m) => json!({"type": "vec3", "min": -m, "max": m}),
+        Colour => json!({"type": "colour", "min": 0.0, "max": 1.0}),
+        Bool => json!({"type": "bool"}),
+        Name => json!({"type": "name", "max_bytes": MAX_NAME_BYTES}),
+        Path => json!({"type": "path"}),
+        Enum(words) => json!({"type": "enum", "words": words}),
+    };
+    v["values"] = kind_rule(kind).into();
+    v
+}
+
+/// [`ELEMENTS`] and [`PARAMS`] as JSON (`softsub params --json`), for tools that build
+/// their own forms from them (the Blender add-on does): `elements` (name, parent,
+/// `multiplicity` `at_most_one` or `many`, `text`) and `params` (element, name, `kind`
+/// as [`kind_json`], unit, `default` `{"required": true}`, `{"value": text}` or
+/// `{"depends": why}`, rule, doc), in table order.
+pub fn json() -> serde_json::Value {
+    use serde_json::json;
+    let elements: Vec<serde_json::Value> = ELEMENTS
+        .iter()
+        .map(|e| {
+            json!({
+                "name": e.name,
+                "parent": e.parent,
+                "multiplicity": match e.multiplicity {
+                    Multiplicity::AtMostOne => "at_most_one",
+                    Multiplicity::Many => "many",
+                },
+                "text": e.text,
+            })
+        })
+        .collect();
+    let params: Vec<serde_json::Value> = PARAMS
+        .iter()
+        .map(|p| {
+            json!({
+                "element": p.element,
+                "name": p.name,
+                "kind": kind_json(&p.kind),
+                "unit": p.unit,
+                "default": match p.default {
+                    Required => json!({"required": true}),
+                    Def(v) => json!({"value": v}),
+                    Depends(t) => json!({"depends": t}),
+                },
+                "rule": p.rule,
+                "doc": p.doc,
+            })
+        })
+        .collect();
+    json!({"elements": elements, "params": params})
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -738,5 +805,27 @@ mod tests {
         let md = markdown_table();
         assert_eq!(md.lines().count(), PARAMS.len() + 2);
         assert!(md.contains("| `Fluid` | `Viscosity` | a number >= 0 | 1/time | `0.5` |"));
+    }
+
+    #[test]
+    fn json_has_every_parameter_with_its_kind() {
+        let j = json();
+        let params = j["params"].as_array().unwrap();
+        assert_eq!(params.len(), PARAMS.len());
+        assert_eq!(j["elements"].as_array().unwrap().len(), ELEMENTS.len());
+        let visc = params
+            .iter()
+            .find(|p| p["element"] == "Fluid" && p["name"] == "Viscosity")
+            .unwrap();
+        assert_eq!(visc["kind"]["type"], "float");
+        assert_eq!(visc["kind"]["min"], 0.0);
+        assert_eq!(visc["unit"], "1/time");
+        assert_eq!(visc["default"]["value"], "0.5");
+        let shape = params
+            .iter()
+            .find(|p| p["element"] == "Object" && p["name"] == "Shape")
+            .unwrap();
+        assert_eq!(shape["kind"]["words"][1], "Box");
+        assert_eq!(shape["default"]["depends"], "none");
     }
 }
