@@ -285,33 +285,59 @@ def import_run(context, run_dir, scene_file=None, source="PLY"):
             "matrix": [round(x, 6) for row in cam.matrix_world for x in row],
         })
 
+    if source == "USD":
+        import_usd_stage(context, run_dir, name, data, scene_dir, coll)
+    else:
+        import_sequences(run_dir, name, data, scene_dir, frames, coll)
+    scene.frame_set(frames[0])
+    update_sequences(scene)
+    return coll
+
+
+def stored_generators(gens, scene_dir):
+    """The generator elements of a fluid, with each Mesh's file found (for re-export)."""
+    for g in gens:
+        if g["tag"] == "Mesh":
+            g["source"] = resolve(dict(g["attrs"])["Filename"], scene_dir)
+    return gens
+
+
+def tag_fluid(obj, attrs, gens, scene_dir):
+    obj.softsub.role = "FLUID"
+    params.set_from_attrs(obj.softsub.fluid, "Fluid", dict(attrs))
+    obj["softsub_stored"] = json.dumps({"generators": stored_generators(gens, scene_dir)})
+
+
+def tag_object(obj, attrs, scene_dir):
+    a = dict(attrs)
+    derived = params.DERIVED["Object"] - {"Name"}
+    obj.softsub.role = "RIGID"
+    params.set_from_attrs(obj.softsub.rigid, "Object", a)
+    geo = [(k, v) for k, v in attrs if k in derived]
+    src = resolve(a["Filename"], scene_dir) if "Filename" in a else None
+    obj["softsub_stored"] = json.dumps({"attrs": geo, "source": src})
+
+
+def import_sequences(run_dir, name, data, scene_dir, frames, coll):
+    """Fluids from the PLY frames, surfaces from the OBJ frames, objects keyframed from
+    the .sim frames."""
     for attrs, gens in data["fluids"]:
         a = dict(attrs)
         fname = a["Name"]
         size = float(a.get("ParticleSize", params.param("Fluid", "ParticleSize")["default"]["value"]))
         colour = tuple(float(x) for x in a.get("Colour", "1 1 1").split())
-        for g in gens:
-            if g["tag"] == "Mesh":
-                g["source"] = resolve(dict(g["attrs"])["Filename"], scene_dir)
-        if source == "USD":
-            obj = None
-        else:
-            pattern = os.path.join(run_dir, "ply", f"{fname}.{{frame}}.ply")
-            ply_frames = [f for f in frames if os.path.isfile(pattern.replace("{frame}", f"{f:04d}"))]
-            if not ply_frames:
-                raise ValueError(f"{run_dir}/ply has no frames of fluid `{fname}`: run with --format ply (the add-on's Simulate does)")
-            mesh = bpy.data.meshes.new(fname)
-            obj = new_object(fname, coll, mesh)
-            obj["softsub_seq"] = json.dumps({"kind": "ply", "pattern": pattern, "frames": ply_frames, "size": size})
-            mod = obj.modifiers.new("softsub particles", "NODES")
-            mod.node_group = points_node_group()
-            obj.data.materials.append(material(f"softsub {fname}", colour))
-            obj.color = colour + (1.0,)
-        if obj is None:
-            continue
-        obj.softsub.role = "FLUID"
-        params.set_from_attrs(obj.softsub.fluid, "Fluid", a)
-        obj["softsub_stored"] = json.dumps({"generators": gens})
+        pattern = os.path.join(run_dir, "ply", f"{fname}.{{frame}}.ply")
+        ply_frames = [f for f in frames if os.path.isfile(pattern.replace("{frame}", f"{f:04d}"))]
+        if not ply_frames:
+            raise ValueError(f"{run_dir}/ply has no frames of fluid `{fname}`: run with --format ply "
+                             "(the add-on's Simulate does), or import with source='USD'")
+        obj = new_object(fname, coll, bpy.data.meshes.new(fname))
+        obj["softsub_seq"] = json.dumps({"kind": "ply", "pattern": pattern, "frames": ply_frames, "size": size})
+        mod = obj.modifiers.new("softsub particles", "NODES")
+        mod.node_group = points_node_group()
+        obj.data.materials.append(material(f"softsub {fname}", colour))
+        obj.color = colour + (1.0,)
+        tag_fluid(obj, attrs, gens, scene_dir)
         surf_pattern = os.path.join(run_dir, "surface", f"{fname}.{{frame}}.obj")
         surf_frames = [f for f in frames if os.path.isfile(surf_pattern.replace("{frame}", f"{f:04d}"))]
         if surf_frames:
@@ -319,44 +345,124 @@ def import_run(context, run_dir, scene_file=None, source="PLY"):
             s["softsub_seq"] = json.dumps({"kind": "obj", "pattern": surf_pattern, "frames": surf_frames})
             s.data.materials.append(material(f"softsub {fname}", colour))
 
-    if data["objects"]:
-        per_frame = {f: read_sim_objects(os.path.join(run_dir, f"{name}.{f:04d}.sim")) for f in frames}
-        derived = params.DERIVED["Object"] - {"Name"}
-        for attrs in data["objects"]:
-            a = dict(attrs)
-            oname = a["Name"]
-            first = per_frame[frames[0]].get(oname)
-            if first is None:
-                raise ValueError(f"object `{oname}` is in the scene but not in the run's frames")
-            mesh_path = resolve(first[3], scene_dir, run_dir)
-            mesh = bpy.data.meshes.new(oname)
-            if mesh_path:
-                verts, faces = read_obj(mesh_path)
-                mesh.from_pydata([to_blender(v) for v in verts], [], faces)
-            obj = new_object(oname, coll, mesh)
-            colour = tuple(float(x) for x in a.get("Colour", params.param("Object", "Colour")["default"]["value"]).split())
-            obj.data.materials.append(material(f"softsub {oname}", colour))
-            obj.rotation_mode = "QUATERNION"
-            for f in frames:
-                s, pos, rot, _ = per_frame[f][oname]
-                obj.location = to_blender(pos)
-                obj.rotation_quaternion = quaternion_to_blender(rot)
-                obj.scale = (s, s, s)
-                for path in ("location", "rotation_quaternion", "scale"):
-                    obj.keyframe_insert(path, frame=f)
-            if obj.animation_data and obj.animation_data.action:
-                for fc in _fcurves(obj.animation_data.action):
-                    for k in fc.keyframe_points:
-                        k.interpolation = "LINEAR"
-            obj.softsub.role = "RIGID"
-            params.set_from_attrs(obj.softsub.rigid, "Object", a)
-            geo = [(k, v) for k, v in attrs if k in derived]
-            src = resolve(a["Filename"], scene_dir) if "Filename" in a else None
-            obj["softsub_stored"] = json.dumps({"attrs": geo, "source": src})
+    if not data["objects"]:
+        return
+    per_frame = {f: read_sim_objects(os.path.join(run_dir, f"{name}.{f:04d}.sim")) for f in frames}
+    for attrs in data["objects"]:
+        a = dict(attrs)
+        oname = a["Name"]
+        first = per_frame[frames[0]].get(oname)
+        if first is None:
+            raise ValueError(f"object `{oname}` is in the scene but not in the run's frames")
+        mesh_path = resolve(first[3], scene_dir, run_dir)
+        mesh = bpy.data.meshes.new(oname)
+        if mesh_path:
+            verts, faces = read_obj(mesh_path)
+            mesh.from_pydata([to_blender(v) for v in verts], [], faces)
+        obj = new_object(oname, coll, mesh)
+        colour = tuple(float(x) for x in a.get("Colour", params.param("Object", "Colour")["default"]["value"]).split())
+        obj.data.materials.append(material(f"softsub {oname}", colour))
+        obj.rotation_mode = "QUATERNION"
+        for f in frames:
+            s, pos, rot, _ = per_frame[f][oname]
+            obj.location = to_blender(pos)
+            obj.rotation_quaternion = quaternion_to_blender(rot)
+            obj.scale = (s, s, s)
+            for path in ("location", "rotation_quaternion", "scale"):
+                obj.keyframe_insert(path, frame=f)
+        if obj.animation_data and obj.animation_data.action:
+            for fc in _fcurves(obj.animation_data.action):
+                for k in fc.keyframe_points:
+                    k.interpolation = "LINEAR"
+        tag_object(obj, attrs, scene_dir)
 
-    scene.frame_set(frames[0])
-    update_sequences(scene)
-    return coll
+
+def usd_fluid_node_group():
+    """Geometry Nodes after the USD cache: `id` = the point's index + the fluid's first
+    particleId (the modifier's input), `particle_size` = 2 × radius (USD widths)."""
+    name = "softsub USD particles"
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None:
+        return tree
+    tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    tree.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket(name="First id", in_out="INPUT", socket_type="NodeSocketInt")
+    tree.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    n, link = tree.nodes, tree.links.new
+    gin, gout = n.new("NodeGroupInput"), n.new("NodeGroupOutput")
+    index = n.new("GeometryNodeInputIndex")
+    add = n.new("ShaderNodeMath")
+    add.operation = "ADD"
+    link(index.outputs[0], add.inputs[0])
+    link(gin.outputs[1], add.inputs[1])
+    store_id = n.new("GeometryNodeStoreNamedAttribute")
+    store_id.data_type = "INT"
+    store_id.domain = "POINT"
+    store_id.inputs["Name"].default_value = "id"
+    link(gin.outputs[0], store_id.inputs["Geometry"])
+    link(add.outputs[0], store_id.inputs["Value"])
+    radius = n.new("GeometryNodeInputRadius")
+    double = n.new("ShaderNodeMath")
+    double.operation = "MULTIPLY"
+    double.inputs[1].default_value = 2.0
+    link(radius.outputs[0], double.inputs[0])
+    store_size = n.new("GeometryNodeStoreNamedAttribute")
+    store_size.data_type = "FLOAT"
+    store_size.domain = "POINT"
+    store_size.inputs["Name"].default_value = "particle_size"
+    link(store_id.outputs[0], store_size.inputs["Geometry"])
+    link(double.outputs[0], store_size.inputs["Value"])
+    link(store_size.outputs[0], gout.inputs[0])
+    return tree
+
+
+def import_usd_stage(context, run_dir, name, data, scene_dir, coll):
+    """The run's stage through Blender's own USD importer: fluids come as point clouds
+    (positions, `velocity`, `radius`, `displayColor` from the stage, read by a Mesh
+    Sequence Cache), objects as meshes moved by a Transform Cache; then the fluids get
+    `id` and `particle_size` (Geometry Nodes), materials, and every object its scene's
+    settings."""
+    stage = os.path.join(run_dir, f"{name}.usd")
+    if not os.path.isfile(stage):
+        raise ValueError(f"{stage}: no USD stage: run with --format usd (the add-on's Simulate does)")
+    before = set(bpy.data.objects)
+    result = bpy.ops.wm.usd_import(filepath=stage, set_frame_range=False, import_usd_preview=True)
+    if result != {"FINISHED"}:
+        raise ValueError(f"Blender's USD importer refused {stage}")
+    new = [o for o in bpy.data.objects if o not in before]
+    for o in new:
+        for c in list(o.users_collection):
+            c.objects.unlink(o)
+        coll.objects.link(o)
+    by_prim = {}
+    for o in new:
+        by_prim.setdefault(o.name.split(".")[0], o)
+    scene = context.scene
+    scene.frame_set(scene.frame_start)
+    depsgraph = context.evaluated_depsgraph_get()
+    first_id = 0
+    for attrs, gens in data["fluids"]:
+        a = dict(attrs)
+        fname = a["Name"]
+        obj = by_prim.get(fname)
+        if obj is None:
+            raise ValueError(f"the stage {stage} has no prim for fluid `{fname}`")
+        count = len(obj.evaluated_get(depsgraph).data.attributes["position"].data)
+        mod = obj.modifiers.new("softsub ids", "NODES")
+        tree = usd_fluid_node_group()
+        mod.node_group = tree
+        mod[tree.interface.items_tree["First id"].identifier] = first_id
+        first_id += count
+        colour = tuple(float(x) for x in a.get("Colour", "1 1 1").split())
+        if not obj.data.materials:
+            obj.data.materials.append(material(f"softsub {fname}", colour))
+        tag_fluid(obj, attrs, gens, scene_dir)
+    for attrs in data["objects"]:
+        oname = dict(attrs)["Name"]
+        obj = by_prim.get(oname)
+        if obj is None:
+            raise ValueError(f"the stage {stage} has no prim for object `{oname}`")
+        tag_object(obj, attrs, scene_dir)
 
 
 def _fcurves(action):
@@ -369,14 +475,3 @@ def _fcurves(action):
             for bag in getattr(strip, "channelbags", []):
                 out.extend(bag.fcurves)
     return out
-
-
-def import_usd(context, run_dir):
-    """The run's USD stage through Blender's own importer (`bpy.ops.wm.usd_import`)."""
-    run_dir = os.path.abspath(bpy.path.abspath(run_dir))
-    name = find_scene_name(run_dir)
-    stage = os.path.join(run_dir, f"{name}.usd")
-    if not os.path.isfile(stage):
-        raise ValueError(f"{stage}: no USD stage: run with --format usd (the add-on's Simulate does)")
-    bpy.ops.wm.usd_import(filepath=stage, set_frame_range=True, import_usd_preview=True)
-    return stage

@@ -106,7 +106,7 @@ def world_bounds_scene(obj):
 
 def marked(scene, role):
     return sorted(
-        (o for o in scene.objects if o.type == "MESH" and o.softsub.role == role),
+        (o for o in scene.objects if o.softsub.role == role),
         key=lambda o: o.name,
     )
 

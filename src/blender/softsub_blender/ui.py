@@ -253,10 +253,7 @@ class SOFTSUB_OT_import_run(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            if self.source == "USD":
-                importer.import_usd(context, self.directory)
-            else:
-                importer.import_run(context, self.directory, self.scene_file or None)
+            importer.import_run(context, self.directory, self.scene_file or None, self.source)
         except (ValueError, OSError, KeyError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
@@ -280,7 +277,7 @@ class SOFTSUB_PT_panel(bpy.types.Panel):
         obj = context.active_object
         box = lay.box()
         box.label(text="Active object")
-        if obj is not None and obj.type == "MESH":
+        if obj is not None and obj.type in ("MESH", "POINTCLOUD"):
             st = obj.softsub
             box.prop(st, "role")
             if st.role == "FLUID":
