@@ -50,30 +50,34 @@ oil.softsub.fluid.Viscosity = 0.3
 oil.softsub.fluid.Amplitude = 1.0
 oil.softsub.fluid.Colour = (0.25, 0.45, 0.95)
 
-bpy.ops.mesh.primitive_cube_add(size=2.0, location=(-3.0, 0.0, 8.5), rotation=(0.5, 0.3, 0.2))
+bpy.ops.mesh.primitive_cube_add(size=2.0, location=(-3.0, 0.0, 7.6), rotation=(0.5, 0.3, 0.2))
 crate = bpy.context.active_object
 crate.name = "crate"
 crate.softsub.role = "RIGID"
 crate.softsub.rigid.Mass = 8.0
 crate.softsub.rigid.Colour = (0.55, 0.4, 0.3)
 
-bpy.ops.object.camera_add(location=(0, -30, 12), rotation=(math.radians(72), 0, 0))
+bpy.ops.mesh.primitive_plane_add(size=60.0, location=(0, 0, -0.5))
+bpy.context.active_object.name = "floor"
+
+bpy.ops.object.camera_add(location=(0, -26, 11), rotation=(math.radians(72), 0, 0))
 scene.camera = bpy.context.active_object
 S.use_fluid_fluid = True
 
 os.makedirs(work, exist_ok=True)
 path = os.path.join(work, "fromblender.scene")
-assert bpy.ops.softsub.export_scene(filepath=path) == {"FINISHED"}, S.check_messages
+assert bpy.ops.softsub.export_scene(filepath=path) == {"FINISHED"} and S.check_ok, S.check_messages
 print(S.check_messages)
 assert bpy.ops.softsub.simulate(wait=True) == {"FINISHED"}
 for o in list(bpy.data.objects):
-    bpy.data.objects.remove(o)
+    if o.name != "floor":
+        bpy.data.objects.remove(o)
 assert bpy.ops.softsub.import_run(directory=os.path.join(work, "fromblenderSim")) == {"FINISHED"}
 scene.frame_set(FRAME)
 
 r = scene.render
 r.engine = "BLENDER_WORKBENCH"
-r.resolution_x, r.resolution_y, r.resolution_percentage = 960, 540, 100
+r.resolution_x, r.resolution_y, r.resolution_percentage = 720, 405, 100
 shading = scene.display.shading
 shading.light = "STUDIO"
 shading.color_type = "MATERIAL"
@@ -85,5 +89,7 @@ world.color = (0.05, 0.05, 0.06)
 scene.world = world
 r.filepath = out_png
 r.image_settings.file_format = "PNG"
+r.image_settings.color_mode = "RGB"
+r.image_settings.compression = 100
 bpy.ops.render.render(write_still=True)
 print("wrote", out_png)

@@ -98,6 +98,48 @@ pair.Distance = 1.2
 pair.Intercept, pair.Slope = 6.0, -5.0
 pair.MinimumForce, pair.MaximumForce = 0.0, 5.0
 
+
+
+class Layout:
+    """Stands in for a panel's layout (headless Blender has no UI): records what the
+    panel draws and checks that every property it shows exists."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def box(self):
+        return Layout(self.log)
+
+    row = column = box
+
+    def prop(self, data, name, **kw):
+        assert hasattr(data, name), (data, name)
+        self.log.append(("prop", name))
+
+    def label(self, text="", **kw):
+        self.log.append(("label", text))
+
+    def operator(self, idname, **kw):
+        module, op = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), op), idname
+        self.log.append(("operator", idname))
+        return type("Props", (), {})()
+
+
+def draw_panel(active):
+    log = []
+    bpy.context.view_layer.objects.active = active
+    panel = softsub_blender.ui.SOFTSUB_PT_panel
+    panel.draw(type("P", (), {"layout": Layout(log)})(), bpy.context)
+    return log
+
+
+for obj in (honey, oil, cube, box):
+    drawn = draw_panel(obj)
+    assert ("prop", "role") in drawn and ("operator", "softsub.export_scene") in drawn, drawn
+assert ("prop", "Viscosity") in draw_panel(honey) and ("prop", "Mass") in draw_panel(cube)
+ok("the sidebar panel draws every role's properties")
+
 a_dir = os.path.join(work, "a")
 os.makedirs(a_dir, exist_ok=True)
 a_scene = os.path.join(a_dir, "blend.scene")
@@ -106,6 +148,10 @@ text_a = open(a_scene, encoding="utf-8").read()
 print(text_a)
 assert S.check_ok, S.check_messages
 print(S.check_messages)
+
+shown = [t for kind, t in draw_panel(honey) if kind == "label"]
+assert any("will slump" in t for t in shown), shown
+ok("softsub check's messages, its 'will it stand' warnings among them, show in the panel")
 
 # The honey box: a lattice from its scene-space min corner, 4 x 3 x 2 points.
 root = ET.fromstring(text_a)

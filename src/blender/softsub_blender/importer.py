@@ -5,9 +5,9 @@
   `particleId`) and `particle_size` (float, the fluid's ParticleSize: the diameter, for
   Geometry Nodes instancing), updated on frame change from the run's PLY frames
   (`ply/<Fluid>.<frame>.ply`), or the whole run through Blender's own USD importer
-  (`source="USD"`, the run's `<Scene>.usd` stage). A Geometry Nodes modifier turns the
-  vertices into points of radius `particle_size / 2` with the fluid's material, whose
-  colour is its `Colour` (USD: `displayColor`).
+  (`source="USD"`, the run's `<Scene>.usd` stage). A Geometry Nodes modifier instances
+  a sphere of diameter `particle_size` on every vertex, with the fluid's material,
+  whose colour is its `Colour` (USD: `displayColor`).
 - **Surfaces**: `surface/<Fluid>.<frame>.obj`, when the run wrote them, as a mesh
   updated on frame change.
 - **Objects**: each `<Object>` as a mesh (its OBJ, in scene axes about its origin)
@@ -130,29 +130,41 @@ def material(name, colour):
 
 
 def points_node_group():
-    """Geometry Nodes: vertices to points of radius particle_size / 2, with the material
-    of the object's first slot."""
+    """Geometry Nodes: a sphere of diameter `particle_size` with the modifier's material
+    instanced on every vertex (the vertices become points of that radius first)."""
     name = "softsub particles"
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
     tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     tree.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket(name="Material", in_out="INPUT", socket_type="NodeSocketMaterial")
     tree.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    n = tree.nodes
-    gin = n.new("NodeGroupInput")
-    gout = n.new("NodeGroupOutput")
+    n, link = tree.nodes, tree.links.new
+    gin, gout = n.new("NodeGroupInput"), n.new("NodeGroupOutput")
     size = n.new("GeometryNodeInputNamedAttribute")
     size.data_type = "FLOAT"
     size.inputs["Name"].default_value = "particle_size"
     half = n.new("ShaderNodeMath")
     half.operation = "MULTIPLY"
     half.inputs[1].default_value = 0.5
+    link(size.outputs["Attribute"], half.inputs[0])
     pts = n.new("GeometryNodeMeshToPoints")
-    tree.links.new(gin.outputs[0], pts.inputs["Mesh"])
-    tree.links.new(size.outputs["Attribute"], half.inputs[0])
-    tree.links.new(half.outputs[0], pts.inputs["Radius"])
-    tree.links.new(pts.outputs[0], gout.inputs[0])
+    link(gin.outputs[0], pts.inputs["Mesh"])
+    link(half.outputs[0], pts.inputs["Radius"])
+    ball = n.new("GeometryNodeMeshIcoSphere")
+    ball.inputs["Radius"].default_value = 1.0
+    ball.inputs["Subdivisions"].default_value = 2
+    smooth = n.new("GeometryNodeSetShadeSmooth")
+    link(ball.outputs["Mesh"], smooth.inputs["Geometry"])
+    mat = n.new("GeometryNodeSetMaterial")
+    link(smooth.outputs[0], mat.inputs["Geometry"])
+    link(gin.outputs[1], mat.inputs["Material"])
+    inst = n.new("GeometryNodeInstanceOnPoints")
+    link(pts.outputs[0], inst.inputs["Points"])
+    link(mat.outputs[0], inst.inputs["Instance"])
+    link(half.outputs[0], inst.inputs["Scale"])
+    link(inst.outputs[0], gout.inputs[0])
     return tree
 
 
@@ -334,8 +346,11 @@ def import_sequences(run_dir, name, data, scene_dir, frames, coll):
         obj = new_object(fname, coll, bpy.data.meshes.new(fname))
         obj["softsub_seq"] = json.dumps({"kind": "ply", "pattern": pattern, "frames": ply_frames, "size": size})
         mod = obj.modifiers.new("softsub particles", "NODES")
-        mod.node_group = points_node_group()
-        obj.data.materials.append(material(f"softsub {fname}", colour))
+        tree = points_node_group()
+        mod.node_group = tree
+        mat = material(f"softsub {fname}", colour)
+        mod[tree.interface.items_tree["Material"].identifier] = mat
+        obj.data.materials.append(mat)
         obj.color = colour + (1.0,)
         tag_fluid(obj, attrs, gens, scene_dir)
         surf_pattern = os.path.join(run_dir, "surface", f"{fname}.{{frame}}.obj")
