@@ -46,7 +46,7 @@ scene = bpy.context.scene
 S = scene.softsub
 # Enough substeps that the run is still going when it is cancelled after frame 0.
 S.scene.Frames = 8
-S.scene.Substeps = 96
+S.scene.Substeps = 400
 S.scene.FramesPerSecond = 24
 
 bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0, 0, 6))
@@ -84,14 +84,23 @@ cube.name = "crate"
 cube.softsub.role = "RIGID"
 cube.softsub.rigid.Mass = 3.0
 cube.softsub.rigid.ParticleSize = 0.5
-cube.softsub.rigid.InitialLinearVelocity = (1.0, 0.0, 0.0)
+# Its initial velocity comes from its animation: 1/24 along x in the first frame at
+# 24 fps, so InitialLinearVelocity is "1 0 0" and its angular velocity 0.
+cube.softsub.velocity_from_animation = True
+scene.frame_set(scene.frame_start)
+cube.keyframe_insert("location", frame=scene.frame_start)
+cube.location.x += 1.0 / 24.0
+cube.keyframe_insert("location", frame=scene.frame_start + 1)
+cube.location.x -= 1.0 / 24.0
+scene.frame_set(scene.frame_start)
 
 bpy.ops.object.camera_add(location=(0, -30, 8), rotation=(math.radians(80), 0, 0))
 scene.camera = bpy.context.active_object
 
 S.use_fluid_fluid = True
 S.fluid_fluid.Damping = 0.2
-pair = S.pairs.add()
+assert bpy.ops.softsub.pair_add() == {"FINISHED"}
+pair = S.pairs[-1]
 pair.A, pair.B = "honey", "oil"
 pair.Function = "Linear"
 pair.Distance = 1.2
@@ -169,6 +178,9 @@ vox = subprocess.run([softsub, "voxelize", os.path.join(a_dir, "blend_meshes", "
                      capture_output=True, text=True, check=True).stdout
 assert counts.get("oil") == int(re.search(r"particles: (\d+)", vox).group(1)) > 20, (counts, vox)
 assert re.search(r"object `crate` \(dynamic\): \d+ particles", S.check_messages), S.check_messages
+crate_el = root.find("Object[@Name='crate']")
+assert crate_el.get("InitialLinearVelocity") == "1 0 0", crate_el.attrib
+assert crate_el.get("InitialAngularVelocity") == "0 0 0", crate_el.attrib
 ok(f"exported {a_scene}; softsub check accepts it; its counts {counts}")
 
 # ---------------------------------------------------------------- simulate: cancel, resume

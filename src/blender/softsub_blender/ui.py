@@ -3,7 +3,8 @@
 Every button is an operator a pipeline can call headless:
 `bpy.ops.softsub.export_scene(filepath=...)`, `bpy.ops.softsub.check()`,
 `bpy.ops.softsub.simulate(resume=False, wait=False)`, `bpy.ops.softsub.cancel()`,
-`bpy.ops.softsub.wait()` and `bpy.ops.softsub.import_run(directory=...)`.
+`bpy.ops.softsub.wait()`, `bpy.ops.softsub.import_run(directory=..., source="PLY")`,
+`bpy.ops.softsub.pair_add()` and `bpy.ops.softsub.pair_remove(index=...)`.
 """
 
 import os
@@ -260,6 +261,29 @@ class SOFTSUB_OT_import_run(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class SOFTSUB_OT_pair_add(bpy.types.Operator):
+    """Add a <Pair>: an interaction that overrides the global one for two named entities"""
+    bl_idname = "softsub.pair_add"
+    bl_label = "Add pair"
+
+    def execute(self, context):
+        settings(context).pairs.add()
+        return {"FINISHED"}
+
+
+class SOFTSUB_OT_pair_remove(bpy.types.Operator):
+    """Remove a <Pair>"""
+    bl_idname = "softsub.pair_remove"
+    bl_label = "Remove pair"
+    index: IntProperty()
+
+    def execute(self, context):
+        pairs = settings(context).pairs
+        if 0 <= self.index < len(pairs):
+            pairs.remove(self.index)
+        return {"FINISHED"}
+
+
 def draw_group(layout, group, element):
     for p in params.own_params(element):
         layout.prop(group, p["name"])
@@ -309,6 +333,8 @@ class SOFTSUB_PT_panel(bpy.types.Panel):
             sub = box.box()
             sub.label(text=f"Pair {i + 1}")
             draw_group(sub, pair, "Pair")
+            sub.operator("softsub.pair_remove", text="Remove").index = i
+        box.operator("softsub.pair_add")
         box = lay.box()
         box.prop(s, "scene_path")
         box.operator("softsub.export_scene", text="Export")
@@ -329,5 +355,6 @@ class SOFTSUB_PT_panel(bpy.types.Panel):
 CLASSES = [
     SOFTSUB_PG_object_settings, SOFTSUB_PG_scene_settings, SOFTSUB_Preferences,
     SOFTSUB_OT_export_scene, SOFTSUB_OT_check, SOFTSUB_OT_simulate, SOFTSUB_OT_cancel,
-    SOFTSUB_OT_wait, SOFTSUB_OT_import_run, SOFTSUB_PT_panel,
+    SOFTSUB_OT_wait, SOFTSUB_OT_import_run, SOFTSUB_OT_pair_add, SOFTSUB_OT_pair_remove,
+    SOFTSUB_PT_panel,
 ]
