@@ -25,10 +25,7 @@ fn blender_python() -> Option<PathBuf> {
         .chain([PathBuf::from(VENV_PYTHON)])
         .collect();
     for py in candidates {
-        match Command::new(&py)
-            .args(["-c", "import bpy, numpy"])
-            .output()
-        {
+        match Command::new(&py).args(["-c", "import bpy, numpy"]).output() {
             Ok(o) if o.status.success() => return Some(py),
             Ok(o) => tried.push(format!(
                 "{}: {}",

@@ -53,10 +53,7 @@ pub const ADDON_FILES: &[(&str, &str)] = &[
         "scene_io.py",
         include_str!("../blender/softsub_blender/scene_io.py"),
     ),
-    (
-        "run.py",
-        include_str!("../blender/softsub_blender/run.py"),
-    ),
+    ("run.py", include_str!("../blender/softsub_blender/run.py")),
     (
         "importer.py",
         include_str!("../blender/softsub_blender/importer.py"),

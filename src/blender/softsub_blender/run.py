@@ -55,20 +55,16 @@ def check(scene_path):
     return proc.returncode, [l for l in lines if l.strip()]
 
 
-_FRAME = None
-
-
 def frames_done(out_dir, scene_name):
     """The highest complete frame in `out_dir` (-1: none)."""
-    global _FRAME
-    _FRAME = re.compile(re.escape(scene_name) + r"\.(\d{4,})\.sim$")
+    pattern = re.compile(re.escape(scene_name) + r"\.(\d{4,})\.sim$")
     best = -1
     try:
         names = os.listdir(out_dir)
     except OSError:
         return -1
     for n in names:
-        m = _FRAME.match(n)
+        m = pattern.match(n)
         if m:
             best = max(best, int(m.group(1)))
     return best
