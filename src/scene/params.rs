@@ -649,8 +649,9 @@ fn kind_json(kind: &Kind) -> serde_json::Value {
 /// [`ELEMENTS`] and [`PARAMS`] as JSON (`softsub params --json`), for tools that build
 /// their own forms from them (the Blender add-on does): `elements` (name, parent,
 /// `multiplicity` `at_most_one` or `many`, `text`) and `params` (element, name, `kind`
-/// as [`kind_json`], unit, `default` `{"required": true}`, `{"value": text}` or
-/// `{"depends": why}`, rule, doc), in table order.
+/// (`type`; `min`, `max`, `min_exclusive` or `words` where the kind has them; `values`,
+/// the rule in words), unit, `default` (`{"required": true}`, `{"value": text}` or
+/// `{"depends": why}`), rule, doc), in table order.
 pub fn json() -> serde_json::Value {
     use serde_json::json;
     let elements: Vec<serde_json::Value> = ELEMENTS
