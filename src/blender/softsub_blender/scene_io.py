@@ -241,7 +241,8 @@ def object_element(obj, scene, depsgraph, dest_dir, scene_name):
         write_obj(os.path.join(dest_dir, rel), verts, tris, f"rigid object {obj.name} (about its origin, Y up)")
         euler = rotation_to_scene(rot).to_euler("XYZ")
         geo = [("Filename", rel), ("InitialPosition", vec(to_scene(loc))),
-               ("InitialRotation", vec(math.degrees(a) for a in euler))]
+               # Angles within 1e-5 degrees of 0 are the matrix's rounding: written as 0.
+               ("InitialRotation", vec(0.0 if abs(math.degrees(a)) < 1e-5 else math.degrees(a) for a in euler))]
     rigid = obj.softsub.rigid
     attrs = [("Name", obj.name)]
     own = dict(group_attrs(rigid, "Object"))
