@@ -37,6 +37,8 @@ trap 'rm -rf "$work"' EXIT
 
 log() { echo "[gpu-report] $*" >&2; }
 gpu_tests="gpu_conformance gpu_scenes gpu_neighbours gpu_bodies"
+# The GPU tests are modules of the one integration-test binary: one filter each.
+gpu_filters=$(printf -- '%s:: ' $gpu_tests)
 profile_benches="passes gpu_loads"
 
 # The executable cargo builds for target $2 of kind $1 (test, bench), built first.
@@ -56,11 +58,9 @@ if [ -n "${PREPARE:-}" ]; then
   cargo build --release --locked -q
   mkdir -p "$PREPARE"
   cp target/release/softsub "$PREPARE/softsub"
-  for t in $gpu_tests; do
-    exe=$(artifact test "$t")
-    [ -n "$exe" ] || { echo "gpu-report: no test binary for $t" >&2; exit 2; }
-    cp "$exe" "$PREPARE/$t"
-  done
+  exe=$(artifact test integration)
+  [ -n "$exe" ] || { echo "gpu-report: no test binary for integration" >&2; exit 2; }
+  cp "$exe" "$PREPARE/integration"
   for b in $profile_benches; do
     exe=$(artifact bench "$b")
     [ -n "$exe" ] || { echo "gpu-report: no bench binary for $b" >&2; exit 2; }
@@ -105,11 +105,9 @@ fi
 log "GPU tests"
 tests_ok=yes
 if [ -n "${PREBUILT:-}" ]; then
-  for t in $gpu_tests; do
-    CI=true "$PREBUILT/$t" -q >>"$work/tests.log" 2>&1 || tests_ok=no
-  done
+  CI=true "$PREBUILT/integration" -q $gpu_filters >"$work/tests.log" 2>&1 || tests_ok=no
 else
-  CI=true cargo test --release --locked -q $(printf -- '--test %s ' $gpu_tests) >"$work/tests.log" 2>&1 || tests_ok=no
+  CI=true cargo test --release --locked -q --test integration -- $gpu_filters >"$work/tests.log" 2>&1 || tests_ok=no
 fi
 grep -E '^test result|FAILED|panicked' "$work/tests.log" >&2 || tail -n 5 "$work/tests.log" >&2
 

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use softsub::scene::{
@@ -45,39 +45,7 @@ fn err_at(text: &str, line: usize, fragments: &[&str]) -> String {
     msg
 }
 
-/// The spec's own example, with the elided `oil` fluid and `post` object filled in.
-const SPEC_EXAMPLE: &str = r#"<Scene Name="honey" FramesPerSecond="24" Frames="120" Substeps="8">
-  <Camera Eye="0 12 40" VerticalAngle="-10" HorizontalAngle="0"/>
-  <Environment Width="40" Height="40" Depth="40" Reflective="true"
-               NormalAttenuation="0.5" TangentAttenuation="0.9" Gravity="0 -9.81 0"/>
-  <Interactions>
-    <FluidFluid Function="Linear" Distance="1.0" Intercept="10" Slope="-10"
-                MinimumForce="0" MaximumForce="5"/>
-    <FluidObject Function="Linear" Distance="1.5" Intercept="7.5" Slope="-5"
-                 MinimumForce="0" MaximumForce="5"/>
-    <Pair A="honey" B="oil" Function="LennardJones" Distance="1.2" Amplitude="0.5"
-          FiniteDistance="0.9" MinimumForce="-1" MaximumForce="5" Damping="0.1"/>
-  </Interactions>
-  <Fluid Name="honey" InteractionDistance="1.6" Amplitude="2" FiniteDistance="1"
-         MinimumForce="-2" MaximumForce="20" Viscosity="0.5" InitialSpeed="0 0 0"
-         ParticleSize="1" Colour="1 0.7 0.1" NumberOfParticles="3">
-    <Particles>0 5 0  1 5 0  0 6 0</Particles>
-  </Fluid>
-  <Fluid Name="oil" InteractionDistance="1.4" Amplitude="1" FiniteDistance="0.9"
-         MinimumForce="-1" MaximumForce="10" Viscosity="0.1" InitialSpeed="0 0 0"
-         ParticleSize="0.9" Colour="0.9 0.8 0.2">
-    <Box Min="-5 10 -5" Max="5 20 5" Spacing="1" Jitter="0.05" Seed="7"/>
-  </Fluid>
-  <Object Name="ball" Shape="Sphere" Radius="2" ParticleSize="0.5" UniformScale="1"
-          InitialPosition="0 15 0" InitialRotation="0 0 0"
-          InitialLinearVelocity="0 0 0" InitialAngularVelocity="0 0 0"
-          NormalAttenuation="0.6" TangentAttenuation="0.8" Mass="10" IsDynamic="true"/>
-  <Object Name="post" Filename="postGeo/post.obj" ParticleSize="0.5" UniformScale="1"
-          InitialPosition="0 0 0" InitialRotation="0 45 0"
-          InitialLinearVelocity="0 0 0" InitialAngularVelocity="0 0 0"
-          NormalAttenuation="0.5" TangentAttenuation="0.9" Mass="100" IsDynamic="false"/>
-</Scene>
-"#;
+use common::SPEC_EXAMPLE;
 
 /// A minimal valid fluid scene to mutate in tests: `{}` is replaced.
 fn with_fluid(fluid_attrs: &str, body: &str) -> String {

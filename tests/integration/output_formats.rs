@@ -2,7 +2,7 @@
 //! (`shared/spec/scene-format.md`) and Maya's PDC layout, independently of the crate's
 //! writer code: `.sim` through `quick-xml`, `.pdc` byte by byte.
 
-mod common;
+use crate::common;
 use common::readers::{check_pdc, check_sim};
 
 use std::collections::BTreeSet;
@@ -685,7 +685,7 @@ fn duplicate_fluid_names_refused() {
 
 /// Time to write one frame of 100 000 particles (.sim + .pdc). Prints, asserts nothing
 /// about time. Run with:
-/// `cargo test --release --test output_formats -- --ignored --nocapture time_100k`
+/// `cargo test --release --test integration -- --ignored --nocapture output_formats::time_100k`
 #[test]
 #[ignore]
 fn time_100k_particle_frame() {

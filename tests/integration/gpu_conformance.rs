@@ -1,14 +1,14 @@
 //! GPU kernels against their CPU twins (`softsub::model::grid`, `softsub::backend::cpu`).
 //!
 //! Run on lavapipe: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json cargo
-//! test --test gpu_conformance`. With no adapter the tests print a skip message and
-//! pass, except when `CI` is set: then they fail (CI must never skip them).
+//! test --test integration gpu_conformance::`. With no adapter the tests print a skip
+//! message and pass, except when `CI` is set: then they fail (CI must never skip them).
 //!
 //! Tolerances: keys, counts, prefix sums and the per-bucket sets of the scatter are
 //! exact. Forces are compared on the CPU's own sorted state (same neighbour order),
 //! so they differ only by the device's rounding (fused multiply-adds, `sqrt`, `cos`,
 //! `sin`): `|F_gpu - F_cpu| <= FORCE_REL * (|F_cpu| + mean |F_cpu|) + 1e-6`.
-mod common;
+use crate::common;
 use common::*;
 use softsub::analysis::measures::Measures;
 use softsub::backend::cpu::{CpuSolver, WallsT, integrate_particle};

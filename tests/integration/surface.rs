@@ -8,7 +8,7 @@ use softsub::surface::{SurfaceError, SurfaceSettings, surface_points};
 use std::collections::HashMap;
 use std::path::Path;
 
-mod common;
+use crate::common;
 
 /// What the independent checker finds.
 #[derive(Debug)]

@@ -1,7 +1,7 @@
 //! Physics that could fail: equilibrium distance, momentum conservation, table accuracy,
 //! walls, both integrators, both pair modes, both precisions.
 
-mod common;
+use crate::common;
 use common::*;
 use softsub::analysis::measures::Measures;
 use softsub::backend::cpu::CpuSolver;

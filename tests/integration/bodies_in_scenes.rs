@@ -2,7 +2,7 @@
 //! collisions between bodies, static bodies, the fluid pushing a body, spin from an
 //! off-centre hit, objects in `.sim` frames, and the fluid `<Mesh>` generator.
 
-mod common;
+use crate::common;
 use common::*;
 use softsub::analysis::measures::Measures;
 use softsub::backend::cpu::CpuSolver;

@@ -3,7 +3,7 @@
 //! centre of mass, extent and kinetic energy. Needs a GPU adapter (lavapipe in CI);
 //! with none it skips with a message, except where `CI` is set: then it fails.
 
-mod common;
+use crate::common;
 use softsub::analysis::measures::Measures;
 use softsub::backend::factory::create_solver;
 use softsub::backend::solver::{Backend, SolverOptions};
@@ -103,7 +103,7 @@ fn the_cli_runs_a_shipped_scene_on_the_gpu() {
         "static objects are in the frames"
     );
     // Dynamic bodies run on the GPU too (their positions against the CPU's:
-    // `tests/gpu_bodies.rs`).
+    // `tests/integration/gpu_bodies.rs`).
     let out = dir.path().join("bodies");
     let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
         .args(["run", "--backend", "gpu", "--frames", "1", "--out"])

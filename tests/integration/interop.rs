@@ -8,7 +8,7 @@
 //! creates), with `pxr`, `plyfile`, `vtk` and `numpy` importable. Without them the tests
 //! print a skip message and pass, except when `CI` is set: then they fail.
 
-mod common;
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -188,7 +188,7 @@ fn a_stopped_run_leaves_a_stage_and_collection_ending_at_its_last_complete_frame
     let Some(py) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
     // Explicit Euler, no viscosity, very stiff at 1 substep: diverges after a few frames
-    // and the run stops (tests/extremes.rs), keeping the frames before.
+    // and the run stops (tests/integration/extremes.rs), keeping the frames before.
     let mut particles = String::new();
     for k in 0..4 {
         for j in 0..4 {

@@ -7,7 +7,7 @@
 //! fixed part `check` states within 200 bytes a particle. Linux only (`/proc`; skipped elsewhere, failing
 //! under `CI`).
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

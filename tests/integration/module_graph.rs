@@ -249,7 +249,8 @@ fn assert_acyclic(depth: usize) {
         !g.edges.is_empty(),
         "no module edges found: the parser is broken"
     );
-    // `SOFTSUB_PRINT_MODULES=1 cargo test --test module_graph -- --nocapture` prints the graph.
+    // `SOFTSUB_PRINT_MODULES=1 cargo test --test integration module_graph:: -- --nocapture`
+    // prints the graph.
     if std::env::var_os("SOFTSUB_PRINT_MODULES").is_some() {
         for (from, to) in &g.edges {
             let to: Vec<&str> = to.iter().map(String::as_str).collect();

@@ -7,15 +7,15 @@
 //!   with its count exact also when it overflows its slots (uniform, one-cell with
 //!   coincident duplicates, clustered, sparse; odd sizes);
 //! - the forces through the list (slots as chosen, too few: overflow, none at all)
-//!   equal `CpuSolver<f32>`'s within `tests/gpu_conformance.rs`'s tolerance;
+//!   equal `CpuSolver<f32>`'s within `tests/integration/gpu_conformance.rs`'s tolerance;
 //! - the device rebuilds exactly on the substeps where the CPU rule (some particle
 //!   moved more than `REBUILD_MARGIN × skin / 2` since the last build) says so;
 //! - two runs of a scene end bit for bit the same (each rebuild's buckets in id order).
 //!
 //! Run on lavapipe: `VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
-//! CI=true cargo test --release --test gpu_neighbours`. Without an adapter the tests
-//! skip with a message, except with `CI` set: then they fail.
-mod common;
+//! CI=true cargo test --release --test integration gpu_neighbours::`. Without an adapter
+//! the tests skip with a message, except with `CI` set: then they fail.
+use crate::common;
 use common::*;
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::gpu::context::GpuContext;
@@ -25,7 +25,7 @@ use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::backend::verlet;
 use softsub::world::{World, WorldOptions};
 
-/// `tests/gpu_conformance.rs`'s relative force tolerance.
+/// `tests/integration/gpu_conformance.rs`'s relative force tolerance.
 const FORCE_REL: f64 = 1e-4;
 
 fn gpu() -> Option<GpuContext> {

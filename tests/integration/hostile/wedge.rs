@@ -5,7 +5,7 @@ use super::shared::{softsub, text};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const QUICK: &str = include_str!("../../scenes/quick.scene");
+const QUICK: &str = include_str!("../../../scenes/quick.scene");
 
 /// The reproducers' scene at 3 frames.
 fn tiny() -> String {

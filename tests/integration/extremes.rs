@@ -2,7 +2,7 @@
 //! where it applies (the GPU where an adapter exists; with `CI` set a missing adapter
 //! fails instead of skipping).
 
-mod common;
+use crate::common;
 use softsub::analysis::measures::Measures;
 use softsub::backend::factory::create_solver;
 use softsub::backend::solver::{Backend, Snapshot, SolverOptions};

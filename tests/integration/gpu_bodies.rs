@@ -10,7 +10,7 @@
 //! bodies themselves integrate in f64 on the CPU on both backends, so the scenes differ
 //! only through the f32 forces (and the GPU's order of summation).
 
-mod common;
+use crate::common;
 use common::*;
 use glam::{DQuat, DVec3};
 use softsub::backend::factory::create_solver;
@@ -472,7 +472,7 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
 /// A substep with dynamic bodies gives the same result, bit for bit, whether its
 /// read-back of the bodies' sums overlaps the integration (two submissions) or not
 /// (one): the jet pushing the box, 48 frames of 32 substeps through the Verlet list.
-/// (GPU runs repeat bit for bit: `tests/gpu_neighbours.rs::gpu_runs_repeat_bit_for_bit`;
+/// (GPU runs repeat bit for bit: `tests/integration/gpu_neighbours.rs::gpu_runs_repeat_bit_for_bit`;
 /// a read of stale or missing sums would change the box.)
 #[test]
 fn overlapped_read_back_changes_nothing() {

@@ -3,7 +3,7 @@
 //! say how to resume; `--resume` ends byte-identical to an uninterrupted run (dynamic
 //! bodies included); one run per folder; stale temporaries and frames removed.
 
-mod common;
+use crate::common;
 
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};

@@ -12,7 +12,7 @@
 //! on either side, and, for `f32`, how much each pair's force moves when its distance
 //! moves by 8 ulps (the f32 distance's rounding times the function's slope).
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use softsub::backend::cpu::{CpuSolver, pair_force};

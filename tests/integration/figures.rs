@@ -1,5 +1,5 @@
 //! The thesis's figures 5.0.3 and 5.0.5, measured from the shipped scenes' own `.sim`
-//! frames (read with the independent reader of `tests/common/readers.rs`):
+//! frames (read with the independent reader of `tests/integration/common/readers.rs`):
 //!
 //! - `fig503-wall.scene` stands through its 3 s (the 95th-percentile height of the wall's
 //!   particles stays at >= 0.85 of its start in every frame), is dented where each
@@ -14,7 +14,7 @@
 //! Each run takes seconds to half a minute in release on two loaded cores (the wall's
 //! 3 s at 64 substeps is the longest); the messages print the measured values.
 
-mod common;
+use crate::common;
 
 use common::readers::{SimRead, parse_sim};
 use std::path::{Path, PathBuf};

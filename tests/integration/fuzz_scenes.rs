@@ -6,7 +6,7 @@
 //! Bounded for CI: stops after `SOFTSUB_FUZZ_SECONDS` (default 60) or
 //! `SOFTSUB_FUZZ_CASES` inputs (default 1 000 000), whichever comes first, and prints how
 //! many inputs it ran. The long local run of the README:
-//! `SOFTSUB_FUZZ_SECONDS=100000 SOFTSUB_FUZZ_CASES=1000000 nice -n 19 cargo test --release --test fuzz_scenes -- --nocapture`.
+//! `SOFTSUB_FUZZ_SECONDS=100000 SOFTSUB_FUZZ_CASES=1000000 nice -n 19 cargo test --release --test integration fuzz_scenes:: -- --nocapture`.
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestCaseError, TestRunner};

@@ -9,7 +9,7 @@
 //! Tolerances: a centroid and a disc radius within 1 pixel of the spec's camera formula;
 //! recorded and live renderings byte-identical (the `.sim` text round-trips `f32`).
 
-mod common;
+use crate::common;
 use glam::DVec3;
 use softsub::output::FrameRecord;
 use softsub::render::Image;

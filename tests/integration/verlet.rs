@@ -7,7 +7,7 @@
 //! gives an error of its own force, far above both). The list must have been reused
 //! (fewer builds than substeps) and rebuilt (more than one build).
 
-mod common;
+use crate::common;
 
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{PairMode, SolverOptions};

@@ -5,7 +5,7 @@
 //! The window test needs `xvfb-run` and a GPU adapter (lavapipe); without them it
 //! prints a skip message and passes, except when `CI` is set: then it fails.
 
-mod common;
+use crate::common;
 use glam::DVec3;
 use softsub::backend::solver::{Backend, SolverOptions};
 use softsub::render::camera::Camera;

@@ -168,36 +168,11 @@ fn check_prints_a_summary() {
 
 #[test]
 fn the_specs_example_scene_runs() {
-    // The spec's own example, with its elided parts filled in and its objects left out
-    // (rigid bodies are a later change), written to a fresh folder as a user would.
+    // The spec's own example (`common::SPEC_EXAMPLE`, its elided parts filled in), its
+    // objects left out, written to a fresh folder as a user would.
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("honey.scene");
-    std::fs::write(
-        &scene,
-        r#"<Scene Name="honey" FramesPerSecond="24" Frames="120" Substeps="8">
-  <Camera Eye="0 12 40" VerticalAngle="-10" HorizontalAngle="0"/>
-  <Environment Width="40" Height="40" Depth="40" Reflective="true"
-               NormalAttenuation="0.5" TangentAttenuation="0.9" Gravity="0 -9.81 0"/>
-  <Interactions>
-    <FluidFluid Function="Linear" Distance="1.0" Intercept="10" Slope="-10"
-                MinimumForce="0" MaximumForce="5"/>
-    <FluidObject Function="Linear" Distance="1.5" Intercept="7.5" Slope="-5"
-                 MinimumForce="0" MaximumForce="5"/>
-    <Pair A="honey" B="oil" Function="LennardJones" Distance="1.2" Amplitude="0.5"
-          FiniteDistance="0.9" MinimumForce="-1" MaximumForce="5" Damping="0.1"/>
-  </Interactions>
-  <Fluid Name="honey" InteractionDistance="1.6" Amplitude="2" FiniteDistance="1"
-         MinimumForce="-2" MaximumForce="20" Viscosity="0.5" InitialSpeed="0 0 0"
-         ParticleSize="1" Colour="1 0.7 0.1" NumberOfParticles="3">
-    <Particles>0 5 0  1 5 0  0 6 0</Particles>
-  </Fluid>
-  <Fluid Name="oil" InteractionDistance="1.6" Amplitude="1" FiniteDistance="1"
-         MinimumForce="-1" MaximumForce="20" Viscosity="0.2">
-    <Box Min="-5 10 -5" Max="5 20 5" Spacing="1" Jitter="0.05" Seed="7"/>
-  </Fluid>
-</Scene>"#,
-    )
-    .unwrap();
+    std::fs::write(&scene, crate::common::spec_example_without_objects()).unwrap();
     let o = softsub()
         .args(["run", "--backend", "cpu", "--frames", "4", "-q"])
         .arg(&scene)
