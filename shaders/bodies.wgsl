@@ -11,7 +11,7 @@
 //   `RigidPass::apply_particle_forces`.
 //
 // Owned by `src/backend/gpu/bodies.rs` (one module, three pipelines), which mirrors
-// `BodyTransform` and `BodyRange` (`tests/gpu_layout.rs` checks the layouts). The
+// `BodyTransform` and `BodyRange` (`tests/integration/gpu_layout.rs` checks the layouts). The
 // reduction's tree needs a power-of-two WORKGROUP_SIZE (asserted in `kernel.rs`).
 
 struct BodyTransform {

@@ -2,7 +2,7 @@
 // particle kernel (all but `prefix_sum.wgsl`), after the generated constants
 // (`WORKGROUP_SIZE` from `layout::WORKGROUP_SIZE`). It holds the simulation parameters
 // and the hashed grid: `SimParams` mirrors `src/backend/gpu/layout.rs` (checked by
-// `tests/gpu_layout.rs`), `cell_of` and `bucket_of_cell` mirror
+// `tests/integration/gpu_layout.rs`), `cell_of` and `bucket_of_cell` mirror
 // `src/model/grid.rs` (`GridParams::cell_of`, `GridParams::bucket_of_cell`).
 
 struct SimParams {

@@ -6,7 +6,7 @@
 // then the force. Owned by `src/backend/gpu/forces.rs`; preceded by the generated
 // constants and `common.wgsl`. Specialised by override constants: MULTI (more than
 // one entity: look rules up), VISC (a viscosity term), DAMP (a damping term).
-// `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/gpu_layout.rs`).
+// `TableRef` and `PairRule` mirror `src/model/forces.rs` (`tests/integration/gpu_layout.rs`).
 //
 // Two entry points share the pair evaluation (`pair_force`): `main` walks the 27 cells
 // of the world grid (`starts`: the kernel twin of the CPU's per-substep search, run by the

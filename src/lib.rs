@@ -5,7 +5,7 @@
 //! force functions, with a damping "viscosity" on neighbours' relative velocity.
 //!
 //! The tree follows the data, from input to output; no two modules import each other,
-//! directly or around a cycle (`tests/module_graph.rs` fails on one):
+//! directly or around a cycle (`tests/integration/module_graph.rs` fails on one):
 //!
 //! | module | what it holds | entry points |
 //! |---|---|---|

@@ -163,7 +163,7 @@ fn start_per_particle(real: usize) -> usize {
 ///
 /// Fixed: the world's tables, rules and grid buckets ([`World::fixed_bytes`]) and
 /// [`RUNTIME_FIXED_BYTES`]. Measured figures are in the README ("Memory of large
-/// runs", `benches/memory.sh`) and checked by `tests/memory.rs`.
+/// runs", `benches/memory.sh`) and checked by `tests/integration/memory.rs`.
 pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate {
     let p = cpu_phases(world, options);
     MemoryEstimate {
@@ -247,7 +247,7 @@ pub const LAVAPIPE_RUNTIME_BYTES: usize = 80 << 20;
 /// memory (as on lavapipe): the buffer plan ([`BufferPlan`](crate::backend::gpu::buffers::BufferPlan),
 /// what the solver allocates, staging for snapshots included) plus
 /// [`GPU_HOST_PER_PARTICLE`] plus [`LAVAPIPE_RUNTIME_BYTES`]. Measured figures: the
-/// README ("Memory of large runs"); `tests/memory.rs` compares them.
+/// README ("Memory of large runs"); `tests/integration/memory.rs` compares them.
 pub fn gpu_memory_estimate(world: &World) -> MemoryEstimate {
     let plan = crate::backend::gpu::buffers::BufferPlan::of(world);
     let n = world.particle_count();

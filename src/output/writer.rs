@@ -24,7 +24,7 @@
 //! frame of 100 000 particles, `.sim` + `.pdc`, release build): about 33–40 ms without
 //! sync, 37–46 ms with it; on a real disk without a write cache the flushes cost far
 //! more. Re-measure with the `#[ignore]`d `time_100k_particle_frame` test in
-//! `tests/output_formats.rs`.
+//! `tests/integration/output_formats.rs`.
 //!
 //! # Back-pressure
 //! Frames travel to the writer thread through a bounded channel

@@ -1,6 +1,6 @@
 """Reads a softsub run's USD, PLY and VTK outputs back with the libraries artists' and
 engineers' applications use (usd-core's pxr, plyfile, vtk) and compares them with the
-run's .sim frames and .pdc caches. Used by tests/interop.rs.
+run's .sim frames and .pdc caches. Used by tests/integration/interop.rs.
 
 usage: check_run.py DIR FPS [--frames A,B,...] [--expect-start N] [--expect-end N]
                             [--velocities pdc|none|unchecked] [--formats usd,ply,vtk]

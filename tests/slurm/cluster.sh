@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A one-node Slurm cluster for tests/slurm_wedge.rs (Debian's slurm-wlm 22.05 and munge,
+# A one-node Slurm cluster for tests/integration/slurm_wedge.rs (Debian's slurm-wlm 22.05 and munge,
 # run as root without systemd or cgroups). Usage: cluster.sh up DIR | down DIR.
 # `up` writes DIR/slurm.conf, starts munged, slurmctld and slurmd, and waits until the
 # node is idle; export SLURM_CONF=DIR/slurm.conf to use it. Ports 6817/6818 are fixed:

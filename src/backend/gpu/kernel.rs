@@ -14,7 +14,7 @@
 //! `WORKGROUP_SIZE` from [`super::layout::WORKGROUP_SIZE`], so no shader spells the
 //! workgroup size as a literal.
 //!
-//! A binding's name is the name of its WGSL variable (`tests/gpu_layout.rs` checks that
+//! A binding's name is the name of its WGSL variable (`tests/integration/gpu_layout.rs` checks that
 //! every table matches its shader: names, binding numbers, uniform or storage, access).
 
 use super::GpuError;

@@ -6,7 +6,7 @@
 //! [`crate::model::forces::PairRule`] and [`crate::model::forces::TableRef`] are
 //! uploaded as they are (mirrored in `shaders/forces.wgsl`); the grid's
 //! [`crate::model::grid::GridParams`] is not uploaded: [`SimParams`] carries its fields.
-//! The body structs live with their kernel ([`super::bodies`]). `tests/gpu_layout.rs`
+//! The body structs live with their kernel ([`super::bodies`]). `tests/integration/gpu_layout.rs`
 //! checks every one of these against the size and offsets naga gives its WGSL twin.
 
 use bytemuck::{Pod, Zeroable};

@@ -25,7 +25,7 @@
 //! Each kernel is a file `x.rs` owning the pipelines of `shaders/x.wgsl`, built with
 //! the helper of [`kernel`] (named bindings, one module per source, the workgroup size
 //! generated from [`layout::WORKGROUP_SIZE`]); each has a `run_alone` path the
-//! conformance tests (`tests/gpu_conformance.rs`) compare against its CPU twin.
+//! conformance tests (`tests/integration/gpu_conformance.rs`) compare against its CPU twin.
 
 pub mod bodies;
 pub mod buffers;
