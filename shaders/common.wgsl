@@ -3,7 +3,7 @@
 // (`WORKGROUP_SIZE` from `layout::WORKGROUP_SIZE`). It declares, once, the structs more
 // than one kernel reads and the hashed grid: `SimParams` and `ListParams` mirror
 // `src/backend/gpu/layout.rs`, `TableRef` and `PairRule` mirror `src/model/forces.rs`
-// (all checked against naga's layout by `tests/gpu_layout.rs`); `cell_of` and
+// (all checked against naga's layout by `tests/integration/gpu_layout.rs`); `cell_of` and
 // `bucket_of_cell` mirror `src/model/grid.rs` (`GridParams::cell_of`,
 // `GridParams::bucket_of_cell`).
 

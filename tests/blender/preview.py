@@ -4,7 +4,7 @@ honey and a ball of oil in a tank, a crate dropped on them), exported, simulated
 imported, and frame FRAME drawn from the scene's camera.
 
 Usage: python preview.py ZIP SOFTSUB_BINARY WORKDIR OUT.png
-(Blender's user folders should point inside WORKDIR: see tests/blender.rs's run_bpy.)
+(Blender's user folders should point inside WORKDIR: see tests/integration/blender.rs's run_bpy.)
 """
 
 import math

@@ -1,4 +1,4 @@
-"""Driven by tests/blender.rs in headless bpy: install the add-on from the zip that
+"""Driven by tests/integration/blender.rs in headless bpy: install the add-on from the zip that
 `softsub blender-addon` wrote, author a scene in code, export it, check it, simulate
 (cancel, resume), import the run, compare with the .sim frames, re-export.
 

@@ -11,7 +11,7 @@
 //! as they are); the grid's [`crate::model::grid::GridParams`] is not uploaded:
 //! [`SimParams`] carries its fields. A struct one kernel reads lives with it
 //! ([`ScanParams`] here, the body structs in [`super::kernels::bodies`]).
-//! `tests/gpu_layout.rs` checks every one of these against the size and offsets naga
+//! `tests/integration/gpu_layout.rs` checks every one of these against the size and offsets naga
 //! gives its WGSL twin.
 
 use crate::world::World;

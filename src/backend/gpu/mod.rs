@@ -6,7 +6,7 @@
 //! limit checks; written in [`plan`]), [`GpuError`].
 //!
 //! The files import in one direction, each only from the layers below it (checked by
-//! `tests/module_graph.rs`, down to single files):
+//! `tests/integration/module_graph.rs`, down to single files):
 //!
 //! | layer | files | what |
 //! |---|---|---|
@@ -38,7 +38,7 @@
 //! Each kernel file `kernels/x.rs` owns the pipelines of `shaders/x.wgsl`, built with
 //! the helper of [`kernel`] (named bindings, one module per source, the workgroup size
 //! generated from [`layout::WORKGROUP_SIZE`], a [`kernel::PerElement`] per entry
-//! point, whose `run_alone` the conformance tests (`tests/gpu_conformance.rs`) use to
+//! point, whose `run_alone` the conformance tests (`tests/integration/gpu_conformance.rs`) use to
 //! compare each kernel against its CPU twin).
 
 pub mod bodies;

@@ -8,7 +8,7 @@
 //! Each file declares its shader ([`Shader`], `SHADER`) and owns its pipelines, built
 //! with [`super::kernel`] ([`super::kernel::PerElement`] per entry point); it names
 //! the layers below (context, buffers, layout), never the passes or the solver above.
-//! The conformance tests (`tests/gpu_conformance.rs`, `tests/gpu_bodies.rs`) run each
+//! The conformance tests (`tests/integration/gpu_conformance.rs`, `tests/integration/gpu_bodies.rs`) run each
 //! alone against its CPU twin.
 
 use super::kernel::Shader;

@@ -10,7 +10,7 @@
 //! `.ci/run` creates, with `bpy` pinned), with `bpy` importable. Without it the tests
 //! print a skip message and pass, except when `CI` is set: then they fail.
 
-mod common;
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
