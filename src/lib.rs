@@ -22,16 +22,17 @@
 //! | [`output`] | frame records and one writer per format (`.sim`, `.pdc`, USD, PLY, VTK, surfaces), atomic, on a background thread | [`output::FrameWriter`] |
 //! | [`recorded`] | a recorded run read back: its scene, frames, `A..B` ranges | [`recorded::RecordedRun::open`] |
 //! | [`export`] | USD, PLY and VTK files from a recorded run | [`export::export`] |
-//! | [`render`] | previews: the impostor renderer, `softsub render`, the live viewer | [`cli::render::render_command`], [`render::viewer::view`] |
+//! | [`render`] | previews: the impostor renderer, `softsub render`, the live viewer | [`render::job::render_simulated`], [`render::viewer::Session`] |
 //! | [`checkpoint`] | the run state file: last complete frame, solver state for `--resume`, versioned and checksummed | [`checkpoint::RunState`] |
 //! | [`run`] | the frame loop: solver → health check → writer | [`run::simulate`] |
 //! | [`farm`] | `softsub wedge`: variant scenes, manifest, Slurm job arrays | [`farm::wedge::Wedge::build`], [`farm::manifest::write_wedge`] |
-//! | [`cli`] | the command line (clap) and logging | [`cli::run`] |
+//! | `cli` | the command line (clap), logging, the viewer's window; the `cli` feature (on by default: without it the library builds without clap, indicatif, winit, anyhow) | `cli::run` |
 
 pub mod analysis;
 pub mod backend;
 pub mod bodies;
 pub mod checkpoint;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod export;
 pub mod farm;

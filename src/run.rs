@@ -13,6 +13,7 @@ use crate::backend::solver::{Snapshot, Solver};
 use crate::checkpoint::{Fingerprint, StateFields};
 use crate::output::geo::write_object_meshes;
 use crate::output::stage_info::StageInfo;
+use crate::output::writer::WriteStats;
 use crate::output::{FrameRecord, FrameWriter, OutputError, OutputLayout};
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -110,10 +111,10 @@ pub fn simulate(
 
 /// Runs `f`, adding its wall time to `waited` (the run's time spent waiting for the
 /// writer thread), and returns what it returned.
-fn timed<R>(waited: &std::cell::Cell<std::time::Duration>, f: impl FnOnce() -> R) -> R {
+fn timed<R>(waited: &mut std::time::Duration, f: impl FnOnce() -> R) -> R {
     let t = Instant::now();
     let r = f();
-    waited.set(waited.get() + t.elapsed());
+    *waited += t.elapsed();
     r
 }
 
@@ -132,185 +133,39 @@ pub fn simulate_long(
     long: LongRun,
     mut progress: impl FnMut(u32),
 ) -> Result<RunSummary, RunError> {
-    // The health bounds come from the initial state: the frame-0 snapshot (recorded
-    // too), or, resuming, the world's copy (the solver holds a later state).
-    // The world's copy is released before the snapshot is taken, so the two are not
-    // held at once.
-    let mut initial = None;
-    let bounds = if long.resume_from.is_some() {
-        let bounds = HealthBounds::of(solver.world());
-        solver.release_initial_state();
-        bounds
-    } else {
-        solver.release_initial_state();
-        let s = solver.snapshot_now(0)?;
-        let bounds = HealthBounds::of_state(solver.world(), &s);
-        initial = Some(s);
-        bounds
-    };
+    let (bounds, initial) = initial_bounds(solver, long.resume_from.is_some())?;
     let world = solver.world();
     let (particles, substeps) = (world.particle_count(), world.substeps);
-    let mut geo = (0, 0);
-    let mut large_frames = false;
-    let writer = match config.layout {
+    let RunConfig {
+        frames,
+        layout,
+        check_every,
+    } = config;
+    let (writer, geo, large_frames) = match layout {
         Some(layout) => {
-            let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
-                .bodies
-                .iter()
-                .map(|b| (b.body.name.as_str(), &*b.mesh))
-                .collect();
-            geo = write_object_meshes(&layout, &meshes)?;
-            let layout = if layout.formats().usd && layout.stage_info().is_none() {
-                let mut info = StageInfo::from_scene(&world.scene, &meshes);
-                if layout.formats().surface {
-                    info.surfaced = world.scene.fluids.iter().map(|f| f.name.clone()).collect();
-                }
-                layout.with_stage_info(info)
-            } else {
-                layout
-            };
-            // Large frames queue fewer (the queue is bounded in bytes too).
-            let queue = queue_frames_for(FrameRecord::bytes_for(particles));
-            large_frames = queue == 0;
-            Some(FrameWriter::start_with_queue(layout, queue)?)
+            let (writer, geo, large) = start_writer(world, layout)?;
+            (Some(writer), geo, large)
         }
-        None => None,
+        None => (None, (0, 0), false),
     };
-    let recording = writer.is_some();
-    // Time spent waiting for the writer thread (not the solver's).
-    let waited = std::cell::Cell::new(std::time::Duration::ZERO);
-    // With large frames (no queue) the run holds one frame at a time: a snapshot is
-    // built or read back only once the frame before it is written.
-    let wait_written = || {
-        if large_frames && let Some(w) = writer.as_ref() {
-            timed(&waited, || w.wait_written());
-        }
-    };
-    let checkpoint = if recording { long.checkpoint } else { None };
+    let mut run = FrameLoop::new(bounds, writer, large_frames, long.checkpoint);
     let first = long.resume_from.unwrap_or(0);
     let start = Instant::now();
-    // Frames whose records reached the writer: 0..=delivered (recording: every frame).
-    let mut delivered: Option<u32> = None;
-    // State files written for recorded frames, waiting for their frame's files (a GPU
-    // delivers snapshots later than it computes them).
-    let mut pending: VecDeque<Pending> = VecDeque::new();
-    // Every pending state file written (those in `pending` too), for the clean-up
-    // after a failed write.
-    let mut written_states: Vec<PathBuf> = Vec::new();
-    // Whether the last state captured holds the solver's state.
-    let mut resumable = false;
-    let deliver = |solver: &mut dyn Solver,
-                   delivered: &mut Option<u32>,
-                   s: Snapshot|
-     -> Result<(), RunError> {
-        let world = solver.world();
-        check_health(world, &s, &bounds)?;
-        let frame = s.frame;
-        if let Some(w) = writer.as_ref() {
-            let record = FrameRecord::from_snapshot_owned(s, world);
-            timed(&waited, || w.submit(record))?;
-            *delivered = Some(frame);
-        }
-        Ok(())
+    let mut result = match initial {
+        Some(s) if run.recording() => run.record_initial(solver, s),
+        _ => Ok(()),
     };
-    let deliver_ready = |solver: &mut dyn Solver,
-                         delivered: &mut Option<u32>,
-                         wait: bool|
-     -> Result<(), RunError> {
-        // One at a time: each is handed over (and freed) before the next is taken;
-        // with large frames, only once the writer has written the one before (a GPU
-        // converts a snapshot from its staging buffer when it is taken).
-        loop {
-            wait_written();
-            let Some(s) = solver.take_snapshot(wait)? else {
-                return Ok(());
-            };
-            deliver(solver, delivered, s)?;
-        }
-    };
-    // Writes frame `f`'s solver state to its pending file now (the state is dropped at
-    // once), to be published after the frame's files.
-    let mut capture = |solver: &mut dyn Solver,
-                       pending: &mut VecDeque<Pending>,
-                       f: u32|
-     -> Result<(), RunError> {
-        if let Some(cp) = checkpoint.as_ref() {
-            let fields = StateFields {
-                fingerprint: cp.fingerprint.clone(),
-                last_frame: Some(f),
-                threads: cp.threads,
-            };
-            let tmp = crate::checkpoint::pending_path(&cp.path, Some(f));
-            let bytes = crate::checkpoint::write_streamed(&fields, &tmp, &cp.path, |sink| {
-                let saved = solver.save_state_to(sink);
-                resumable = matches!(saved, Ok(true));
-                saved
-            })?
-            .map_err(|e| checkpoint_write_error(e, f))?;
-            written_states.push(tmp.clone());
-            pending.push_back((f, tmp, bytes));
-        }
-        Ok(())
-    };
-    // Queues the publication of every pending state whose frame has reached the writer.
-    let publish = |pending: &mut VecDeque<Pending>,
-                   delivered: Option<u32>|
-     -> Result<(), RunError> {
-        let (Some(w), Some(cp), Some(d)) = (writer.as_ref(), checkpoint.as_ref(), delivered) else {
-            return Ok(());
-        };
-        while pending.front().is_some_and(|(f, _, _)| *f <= d) {
-            let Some((f, tmp, bytes)) = pending.pop_front() else {
-                break;
-            };
-            let path = cp.path.clone();
-            let task: crate::output::writer::AfterTask = Box::new(move || {
-                crate::checkpoint::publish(&tmp, &path)
-                    .map(|()| bytes)
-                    .map_err(|e| checkpoint_write_error(e, f))
-            });
-            timed(&waited, || w.submit_after(task))?;
-        }
-        Ok(())
-    };
-    let mut result: Result<(), RunError> = Ok(());
-    if let Some(s) = initial.take() {
-        result = if recording {
-            deliver(solver, &mut delivered, s)
-                .and_then(|()| capture(solver, &mut pending, 0))
-                .and_then(|()| publish(&mut pending, delivered))
-        } else {
-            Ok(())
-        };
-    }
     let mut last_frame = first;
     let mut interrupted = false;
     if result.is_ok() {
-        for f in first + 1..=config.frames {
+        for f in first + 1..=frames {
             // Checked before each frame, so a stop asked for before the first (while
             // the folder was being cleared) ends the run after the frame in hand too.
             if long.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
                 interrupted = true;
                 break;
             }
-            let step = (|| -> Result<(), RunError> {
-                solver.step_frame(f)?;
-                let check = config.check_every > 0 && f % config.check_every == 0;
-                if recording || check || f == config.frames {
-                    // Large frames: the previous frame is written and freed before
-                    // this one's snapshot is built (see `deliver_ready`).
-                    wait_written();
-                    solver.request_snapshot(f)?;
-                }
-                // The snapshot is handed over (a CPU's at once) before the state is
-                // captured, so the two are not in memory together.
-                deliver_ready(solver, &mut delivered, false)?;
-                if recording {
-                    capture(solver, &mut pending, f)?;
-                }
-                publish(&mut pending, delivered)
-            })();
-            if let Err(e) = step {
+            if let Err(e) = run.frame(solver, f, frames, check_every) {
                 result = Err(e);
                 break;
             }
@@ -318,20 +173,7 @@ pub fn simulate_long(
             progress(f);
         }
     }
-    if result.is_ok() {
-        result = deliver_ready(solver, &mut delivered, true)
-            .and_then(|()| publish(&mut pending, delivered));
-    } else {
-        // Keep what was good: frames already read back are written; the rest dropped.
-        let _ = solver.take_snapshots(true);
-    }
-    let stats = timed(&waited, || writer.map(|w| w.finish()));
-    // States whose frame never reached the disk are not published: those still
-    // waiting, and those whose publication the writer dropped when it failed (a
-    // published one is renamed away, so it is no longer there to remove).
-    for tmp in &written_states {
-        let _ = std::fs::remove_file(tmp);
-    }
+    let (result, stats) = run.finish(solver, result);
     let seconds = start.elapsed().as_secs_f64();
     result?;
     let (files, bytes, mesher_seconds, written_frames) = match stats {
@@ -346,13 +188,13 @@ pub fn simulate_long(
         }
         None => (0, 0, 0.0, 0),
     };
-    let frames = last_frame - first;
-    let work = particles as f64 * frames as f64 * substeps as f64;
-    let solver_seconds = (seconds - waited.get().as_secs_f64()).max(0.0);
+    let simulated = last_frame - first;
+    let work = particles as f64 * simulated as f64 * substeps as f64;
+    let solver_seconds = (seconds - run.waited.as_secs_f64()).max(0.0);
     let rate = |t: f64| if t > 0.0 { work / t } else { 0.0 };
     Ok(RunSummary {
         particles,
-        frames,
+        frames: simulated,
         substeps_per_frame: substeps,
         seconds,
         particle_substeps_per_second: rate(seconds),
@@ -364,8 +206,254 @@ pub fn simulate_long(
         bytes,
         last_frame,
         interrupted,
-        resumable,
+        resumable: run.resumable,
     })
+}
+
+/// The health bounds, from the initial state: the frame-0 snapshot (returned, to be
+/// recorded too), or, resuming, the world's copy (the solver holds a later state). The
+/// world's copy is released before the snapshot is taken, so the two are not held at
+/// once.
+fn initial_bounds(
+    solver: &mut dyn Solver,
+    resuming: bool,
+) -> Result<(HealthBounds, Option<Snapshot>), RunError> {
+    if resuming {
+        let bounds = HealthBounds::of(solver.world());
+        solver.release_initial_state();
+        Ok((bounds, None))
+    } else {
+        solver.release_initial_state();
+        let s = solver.snapshot_now(0)?;
+        let bounds = HealthBounds::of_state(solver.world(), &s);
+        Ok((bounds, Some(s)))
+    }
+}
+
+/// Writes the objects' meshes and starts the writer thread on `layout` (with the USD
+/// stage's description when it writes USD). Returns the writer, the meshes' files and
+/// bytes, and whether frames are large (no queue: one frame held at a time).
+fn start_writer(
+    world: &crate::world::World,
+    layout: OutputLayout,
+) -> Result<(FrameWriter, (u64, u64), bool), RunError> {
+    let meshes: Vec<(&str, &crate::geometry::mesh::Mesh)> = world
+        .bodies
+        .iter()
+        .map(|b| (b.body.name.as_str(), &*b.mesh))
+        .collect();
+    let geo = write_object_meshes(&layout, &meshes)?;
+    let layout = if layout.formats().usd && layout.stage_info().is_none() {
+        let mut info = StageInfo::from_scene(&world.scene, &meshes);
+        if layout.formats().surface {
+            info.surfaced = world.scene.fluids.iter().map(|f| f.name.clone()).collect();
+        }
+        layout.with_stage_info(info)
+    } else {
+        layout
+    };
+    // Large frames queue fewer (the queue is bounded in bytes too).
+    let queue = queue_frames_for(FrameRecord::bytes_for(world.particle_count()));
+    let writer = FrameWriter::start_with_queue(layout, queue)?;
+    Ok((writer, geo, queue == 0))
+}
+
+/// The frame loop's shared state: the writer, the frames delivered to it, the state
+/// files waiting for their frame's files, and the time spent waiting for the writer.
+struct FrameLoop {
+    bounds: HealthBounds,
+    writer: Option<FrameWriter>,
+    /// With large frames (no queue) the run holds one frame at a time: a snapshot is
+    /// built or read back only once the frame before it is written.
+    large_frames: bool,
+    /// The checkpoint, when recording.
+    checkpoint: Option<CheckpointSpec>,
+    /// Time spent waiting for the writer thread (not the solver's).
+    waited: std::time::Duration,
+    /// Frames whose records reached the writer: 0..=delivered (recording: every frame).
+    delivered: Option<u32>,
+    /// State files written for recorded frames, waiting for their frame's files (a GPU
+    /// delivers snapshots later than it computes them).
+    pending: VecDeque<Pending>,
+    /// Every pending state file written (those in `pending` too), for the clean-up
+    /// after a failed write.
+    written_states: Vec<PathBuf>,
+    /// Whether the last state captured holds the solver's state.
+    resumable: bool,
+}
+
+impl FrameLoop {
+    fn new(
+        bounds: HealthBounds,
+        writer: Option<FrameWriter>,
+        large_frames: bool,
+        checkpoint: Option<CheckpointSpec>,
+    ) -> FrameLoop {
+        let checkpoint = if writer.is_some() { checkpoint } else { None };
+        FrameLoop {
+            bounds,
+            writer,
+            large_frames,
+            checkpoint,
+            waited: std::time::Duration::ZERO,
+            delivered: None,
+            pending: VecDeque::new(),
+            written_states: Vec::new(),
+            resumable: false,
+        }
+    }
+
+    fn recording(&self) -> bool {
+        self.writer.is_some()
+    }
+
+    /// Frame 0's snapshot `s` delivered, its state captured and published.
+    fn record_initial(&mut self, solver: &mut dyn Solver, s: Snapshot) -> Result<(), RunError> {
+        self.deliver(solver, s)?;
+        self.capture(solver, 0)?;
+        self.publish()
+    }
+
+    /// Simulates frame `f` (of `frames`), then delivers the snapshots ready (a
+    /// snapshot is taken when recording, every `check_every` frames and at the last) and
+    /// captures and publishes its state.
+    fn frame(
+        &mut self,
+        solver: &mut dyn Solver,
+        f: u32,
+        frames: u32,
+        check_every: u32,
+    ) -> Result<(), RunError> {
+        solver.step_frame(f)?;
+        let check = check_every > 0 && f % check_every == 0;
+        if self.recording() || check || f == frames {
+            // Large frames: the previous frame is written and freed before this
+            // one's snapshot is built (see `deliver_ready`).
+            self.wait_written();
+            solver.request_snapshot(f)?;
+        }
+        // The snapshot is handed over (a CPU's at once) before the state is captured,
+        // so the two are not in memory together.
+        self.deliver_ready(solver, false)?;
+        if self.recording() {
+            self.capture(solver, f)?;
+        }
+        self.publish()
+    }
+
+    /// With large frames, waits until the writer has written every frame handed to it.
+    fn wait_written(&mut self) {
+        if self.large_frames
+            && let Some(w) = self.writer.as_ref()
+        {
+            timed(&mut self.waited, || w.wait_written());
+        }
+    }
+
+    /// Checks snapshot `s`'s health and hands its record to the writer.
+    fn deliver(&mut self, solver: &mut dyn Solver, s: Snapshot) -> Result<(), RunError> {
+        let world = solver.world();
+        check_health(world, &s, &self.bounds)?;
+        let frame = s.frame;
+        if let Some(w) = self.writer.as_ref() {
+            let record = FrameRecord::from_snapshot_owned(s, world);
+            timed(&mut self.waited, || w.submit(record))?;
+            self.delivered = Some(frame);
+        }
+        Ok(())
+    }
+
+    /// Delivers every snapshot the solver has ready (`wait`: every one requested).
+    fn deliver_ready(&mut self, solver: &mut dyn Solver, wait: bool) -> Result<(), RunError> {
+        // One at a time: each is handed over (and freed) before the next is taken;
+        // with large frames, only once the writer has written the one before (a GPU
+        // converts a snapshot from its staging buffer when it is taken).
+        loop {
+            self.wait_written();
+            let Some(s) = solver.take_snapshot(wait)? else {
+                return Ok(());
+            };
+            self.deliver(solver, s)?;
+        }
+    }
+
+    /// Writes frame `f`'s solver state to its pending file now (the state is dropped
+    /// at once), to be published after the frame's files.
+    fn capture(&mut self, solver: &mut dyn Solver, f: u32) -> Result<(), RunError> {
+        if let Some(cp) = self.checkpoint.as_ref() {
+            let fields = StateFields {
+                fingerprint: cp.fingerprint.clone(),
+                last_frame: Some(f),
+                threads: cp.threads,
+            };
+            let tmp = crate::checkpoint::pending_path(&cp.path, Some(f));
+            let resumable = &mut self.resumable;
+            let bytes = crate::checkpoint::write_streamed(&fields, &tmp, &cp.path, |sink| {
+                let saved = solver.save_state_to(sink);
+                *resumable = matches!(saved, Ok(true));
+                saved
+            })?
+            .map_err(|e| checkpoint_write_error(e, f))?;
+            self.written_states.push(tmp.clone());
+            self.pending.push_back((f, tmp, bytes));
+        }
+        Ok(())
+    }
+
+    /// Queues the publication of every pending state whose frame has reached the
+    /// writer.
+    fn publish(&mut self) -> Result<(), RunError> {
+        let (Some(w), Some(cp), Some(d)) = (
+            self.writer.as_ref(),
+            self.checkpoint.as_ref(),
+            self.delivered,
+        ) else {
+            return Ok(());
+        };
+        while self.pending.front().is_some_and(|(f, _, _)| *f <= d) {
+            let Some((f, tmp, bytes)) = self.pending.pop_front() else {
+                break;
+            };
+            let path = cp.path.clone();
+            let task: crate::output::writer::AfterTask = Box::new(move || {
+                crate::checkpoint::publish(&tmp, &path)
+                    .map(|()| bytes)
+                    .map_err(|e| checkpoint_write_error(e, f))
+            });
+            timed(&mut self.waited, || w.submit_after(task))?;
+        }
+        Ok(())
+    }
+
+    /// Ends the loop after `result`: on success the last snapshots delivered and their
+    /// states published, on a failure the frames already read back kept (written) and
+    /// the rest dropped; then the writer finished (its statistics returned) and every
+    /// state file whose frame never reached the disk removed.
+    fn finish(
+        &mut self,
+        solver: &mut dyn Solver,
+        result: Result<(), RunError>,
+    ) -> (
+        Result<(), RunError>,
+        Option<Result<WriteStats, OutputError>>,
+    ) {
+        let result = if result.is_ok() {
+            self.deliver_ready(solver, true)
+                .and_then(|()| self.publish())
+        } else {
+            let _ = solver.take_snapshots(true);
+            result
+        };
+        let writer = self.writer.take();
+        let stats = timed(&mut self.waited, || writer.map(|w| w.finish()));
+        // States whose frame never reached the disk are not published: those still
+        // waiting, and those whose publication the writer dropped when it failed (a
+        // published one is renamed away, so it is no longer there to remove).
+        for tmp in &self.written_states {
+            let _ = std::fs::remove_file(tmp);
+        }
+        (result, stats)
+    }
 }
 
 /// A recorded frame's state file, written and waiting for the frame's files: the frame,

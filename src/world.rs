@@ -114,7 +114,7 @@ impl WorldError {
     /// start outside the container: `InitialPosition`): `file:line:column: <Object
     /// Name="…"> attribute `…` = "…": …`. Other errors, or a file that no longer parses,
     /// as they are.
-    pub fn located(self, path: &std::path::Path) -> anyhow::Error {
+    pub fn located(self, path: &std::path::Path) -> LocatedWorldError {
         let at = match &self {
             WorldError::Body { source, .. } => {
                 crate::scene::parse::object_context(path, source.object_name())
@@ -125,11 +125,32 @@ impl WorldError {
             _ => None,
         };
         match (at, &self) {
-            (Some(at), WorldError::OutsideContainer { .. }) => anyhow::anyhow!("{at}: {self}"),
-            (Some(at), _) => anyhow::Error::new(self).context(at),
-            (None, _) => anyhow::Error::new(self),
+            (Some(at), WorldError::OutsideContainer { .. }) => {
+                LocatedWorldError::OneLine { at, error: self }
+            }
+            (Some(at), _) => LocatedWorldError::At { at, source: self },
+            (None, _) => LocatedWorldError::Unplaced(self),
         }
     }
+}
+
+/// A [`WorldError`] with where the scene file declares what it is about
+/// ([`WorldError::located`]).
+#[derive(Debug, thiserror::Error)]
+pub enum LocatedWorldError {
+    /// No place to give: the error as it is.
+    #[error(transparent)]
+    Unplaced(WorldError),
+    /// The place (`file:line:column: <Object …> attribute …`), caused by the error.
+    #[error("{at}")]
+    At {
+        at: String,
+        #[source]
+        source: WorldError,
+    },
+    /// The place and the error as one message (no cause of its own).
+    #[error("{at}: {error}")]
+    OneLine { at: String, error: WorldError },
 }
 
 /// One entity: a fluid or an object.

@@ -584,56 +584,22 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     // Before anything is removed or written: a signal from here on lets the work in
     // hand finish (the folder's clearing, the frame) instead of cutting it short.
     let signals = interrupt::install().context("installing the SIGINT/SIGTERM handlers")?;
-    // The folders that were there before this run (a refused run removes only its own).
-    let mut existed: Vec<std::path::PathBuf> = Vec::new();
     let layout = if args.no_record {
         None
     } else {
-        let layout = OutputLayout::new(
-            &args.sim.scene,
+        Some(prepare_layout(
+            &args,
             &scene_name,
             fps,
-            args.out.clone(),
-            args.format,
-        )?;
-        layout.check_ticks(frames)?;
-        let layout = match surface_job {
-            Some(job) => layout.with_surface(job),
-            None => layout,
-        };
-        existed = layout
-            .folders()
-            .into_iter()
-            .filter(|d| d.exists())
-            .collect();
-        layout.prepare()?;
-        Some(layout)
+            frames,
+            surface_job,
+        )?)
     };
     let folder = match &layout {
-        Some(l) => {
-            let existing = match (args.resume, args.overwrite) {
-                (true, _) => runfolder::Existing::Resume,
-                (_, true) => runfolder::Existing::Overwrite,
-                _ => runfolder::Existing::Refuse,
-            };
-            let settings = run_settings(&args, solver.as_ref());
-            let fp = runfolder::fingerprint(&args.sim.scene, &settings)?;
-            match runfolder::open(l, fp, existing, solver.as_mut()) {
-                Ok(f) => Some(f),
-                Err(e) => {
-                    // A refused run leaves nothing: the format folders `prepare` made
-                    // for it go again (only empty ones: remove_dir refuses the rest).
-                    for dir in l.folders().iter().rev() {
-                        if !existed.contains(dir) {
-                            let _ = std::fs::remove_dir(dir);
-                        }
-                    }
-                    return Err(e);
-                }
-            }
-        }
+        Some((l, existed)) => Some(open_run_folder(&args, l, existed, solver.as_mut())?),
         None => None,
     };
+    let layout = layout.map(|(l, _)| l);
     let long = match &folder {
         Some(f) => f.long_run(Some(signals.stop.clone())),
         None => crate::run::LongRun {
@@ -679,39 +645,120 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
     let summary = summary.with_context(|| format!("simulating {}", args.sim.scene.display()))?;
     drop(folder);
     if summary.interrupted {
-        let signal = signals.received().unwrap_or(signal_hook::consts::SIGINT);
-        let done = match &out_dir {
-            Some(d) => format!("frames 0..={} are complete in {d}", summary.last_frame),
-            None => "nothing was recorded (--no-record)".into(),
-        };
-        eprintln!(
-            "{}: stopped after frame {}; {done}",
-            interrupt::signal_name(signal),
-            summary.last_frame
-        );
-        if out_dir.is_some() {
-            if summary.resumable {
-                eprintln!("resume with: {}", interrupt::resume_command());
-            } else {
-                eprintln!(
-                    "this run cannot be resumed: its backend ({}) cannot save its solver state; \
-                     rerun with: {} (it simulates every frame again, replacing these); \
-                     a run with --backend cpu can be resumed",
-                    backend_name,
-                    interrupt::rerun_command()
-                );
-            }
-        }
-        return Err(interrupt::Interrupted {
-            signal,
-            last_frame: summary.last_frame,
-        }
-        .into());
+        return Err(interrupted(
+            &summary,
+            &signals,
+            out_dir.as_deref(),
+            &backend_name,
+        ));
     }
     if first > 0 && summary.frames == 0 {
         println!("frames 0..={first} were already complete: nothing to do");
         return Ok(());
     }
+    print_run_summary(&summary, out_dir.as_deref());
+    Ok(())
+}
+
+/// `run`'s output layout, checked and its folders made, with the folders that were
+/// there before this run (a refused run removes only its own).
+fn prepare_layout(
+    args: &RunArgs,
+    scene_name: &str,
+    fps: f64,
+    frames: u32,
+    surface_job: Option<crate::surface::SurfaceJob>,
+) -> anyhow::Result<(OutputLayout, Vec<PathBuf>)> {
+    let layout = OutputLayout::new(
+        &args.sim.scene,
+        scene_name,
+        fps,
+        args.out.clone(),
+        args.format,
+    )?;
+    layout.check_ticks(frames)?;
+    let layout = match surface_job {
+        Some(job) => layout.with_surface(job),
+        None => layout,
+    };
+    let existed = layout
+        .folders()
+        .into_iter()
+        .filter(|d| d.exists())
+        .collect();
+    layout.prepare()?;
+    Ok((layout, existed))
+}
+
+/// `run`'s folder `l` opened (`--resume`, `--overwrite` or neither) for this run's
+/// settings; refused, the format folders `prepare` made for it (not in `existed`) go
+/// again.
+fn open_run_folder(
+    args: &RunArgs,
+    l: &OutputLayout,
+    existed: &[PathBuf],
+    solver: &mut dyn crate::backend::solver::Solver,
+) -> anyhow::Result<runfolder::RunFolder> {
+    let existing = match (args.resume, args.overwrite) {
+        (true, _) => runfolder::Existing::Resume,
+        (_, true) => runfolder::Existing::Overwrite,
+        _ => runfolder::Existing::Refuse,
+    };
+    let settings = run_settings(args, solver);
+    let fp = runfolder::fingerprint(&args.sim.scene, &settings)?;
+    runfolder::open(l, fp, existing, solver).inspect_err(|_| {
+        // A refused run leaves nothing: the format folders `prepare` made for it go
+        // again (only empty ones: remove_dir refuses the rest).
+        for dir in l.folders().iter().rev() {
+            if !existed.contains(dir) {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+    })
+}
+
+/// A run stopped by a signal: says what is complete and how to go on (resume, or rerun
+/// on a backend that cannot save its state), and returns the error that exits with the
+/// signal's code.
+fn interrupted(
+    summary: &crate::run::RunSummary,
+    signals: &interrupt::Signals,
+    out_dir: Option<&str>,
+    backend_name: &str,
+) -> anyhow::Error {
+    let signal = signals.received().unwrap_or(signal_hook::consts::SIGINT);
+    let done = match out_dir {
+        Some(d) => format!("frames 0..={} are complete in {d}", summary.last_frame),
+        None => "nothing was recorded (--no-record)".into(),
+    };
+    eprintln!(
+        "{}: stopped after frame {}; {done}",
+        interrupt::signal_name(signal),
+        summary.last_frame
+    );
+    if out_dir.is_some() {
+        if summary.resumable {
+            eprintln!("resume with: {}", interrupt::resume_command());
+        } else {
+            eprintln!(
+                "this run cannot be resumed: its backend ({}) cannot save its solver state; \
+                 rerun with: {} (it simulates every frame again, replacing these); \
+                 a run with --backend cpu can be resumed",
+                backend_name,
+                interrupt::rerun_command()
+            );
+        }
+    }
+    interrupt::Interrupted {
+        signal,
+        last_frame: summary.last_frame,
+    }
+    .into()
+}
+
+/// `run`'s closing line: particles, frames, the solver's rate (and, when it waited for
+/// the writer, the overall one), the mesher's time, what was written.
+fn print_run_summary(summary: &crate::run::RunSummary, out_dir: Option<&str>) {
     let written = match out_dir {
         Some(d) => format!(
             ", {} files ({:.1} MB, {:.1} MB a frame) in {d}",
@@ -750,7 +797,6 @@ fn run_scene(args: RunArgs, multi: &indicatif::MultiProgress, quiet: bool) -> an
         summary.solver_particle_substeps_per_second,
         written
     );
-    Ok(())
 }
 
 /// Fluid particles up to which `check` encodes all of frame 0 to size the output;
@@ -882,7 +928,19 @@ fn run_settings(args: &RunArgs, solver: &dyn crate::backend::solver::Solver) -> 
 
 fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     let world = build_world(&args.sim)?;
-    // Everything `run` refuses before writing, refused here too.
+    refuse_what_run_refuses(&world, &args)?;
+    print_summary(&world, &args.sim.scene);
+    print_interactions(&world);
+    let opts = options(&args.sim);
+    print_memory(&world, &opts);
+    print_output_sizes(&world, &opts, args.format)?;
+    print_stability(&world, args.sim.integrator);
+    standing::print_standing(&world, args.sim.integrator);
+    Ok(())
+}
+
+/// `check`: everything `run` refuses before writing, refused here too.
+fn refuse_what_run_refuses(world: &World, args: &CheckArgs) -> anyhow::Result<()> {
     OutputLayout::new(
         &args.sim.scene,
         &world.scene.name,
@@ -891,17 +949,19 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         OutputFormats::default(),
     )?
     .check_ticks(world.scene.frames)?;
-    refuse_before_run(&world, &args.sim, args.format, false)?;
+    refuse_before_run(world, &args.sim, args.format, false)?;
     if args.sim.backend == crate::backend::solver::Backend::Gpu {
         create_solver(world.clone(), options(&args.sim))
             .context("--backend gpu: the GPU backend cannot run this scene here")?;
     }
+    Ok(())
+}
+
+/// `check`'s summary: the scene, its frames and time step, the container, gravity, each
+/// fluid and object, the particles in all.
+fn print_summary(world: &World, path: &std::path::Path) {
     let scene = &world.scene;
-    println!(
-        "scene `{}`: {} (valid)",
-        scene.name,
-        args.sim.scene.display()
-    );
+    println!("scene `{}`: {} (valid)", scene.name, path.display());
     println!(
         "  {} frames at {} fps, {} substeps per frame (dt {:.4e} s)",
         scene.frames, scene.frames_per_second, world.substeps, world.dt
@@ -943,6 +1003,11 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         );
     }
     println!("  {} particles in all", world.particle_count());
+}
+
+/// `check`'s interactions in force (each pair's function, clamp, viscosity, damping and
+/// table error) and the grid.
+fn print_interactions(world: &World) {
     println!(
         "  interactions in force ({} functions, {}):",
         world.rules.functions.len(),
@@ -979,10 +1044,13 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         world.grid.cell_size(),
         world.grid.bucket_count
     );
-    let opts = options(&args.sim);
-    let est = crate::backend::memory::memory_estimate(&world, &opts);
-    let parts = crate::backend::memory::cpu_parts(&world, &opts);
-    let phases = crate::backend::memory::cpu_phases(&world, &opts);
+}
+
+/// `check`'s memory lines: the CPU's peak and its parts, the GPU's peak and buffers.
+fn print_memory(world: &World, opts: &SolverOptions) {
+    let est = crate::backend::memory::memory_estimate(world, opts);
+    let parts = crate::backend::memory::cpu_parts(world, opts);
+    let phases = crate::backend::memory::cpu_phases(world, opts);
     println!(
         "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed); \
          a particle: substeps {} (state {}, scratch {}, Verlet list {}, world {}, frame in flight {}), \
@@ -1006,8 +1074,8 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
     // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
     // against the device's limits when the solver starts; the run's peak adds the host
     // side and (lavapipe) the driver.
-    let plan = crate::backend::gpu::buffers::BufferPlan::of(&world);
-    let gpu = crate::backend::memory::gpu_memory_estimate(&world);
+    let plan = crate::backend::gpu::buffers::BufferPlan::of(world);
+    let gpu = crate::backend::memory::gpu_memory_estimate(world);
     println!(
         "  memory: about {:.1} MB peak on the GPU, recording, device memory counted as host memory as on lavapipe ({} bytes per particle + {:.1} MB fixed; buffers {:.1} MB, largest {})",
         gpu.total() as f64 / 1e6,
@@ -1020,13 +1088,17 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
             b.size as f64 / 1e6
         ))
     );
-    print_output_sizes(&world, &opts, args.format)?;
-    let report = crate::analysis::stability::assess_with(&world, args.sim.integrator);
+}
+
+/// `check`'s stability lines: each substance's time-step limits, then a warning for each
+/// unstable one or the line that all are stable.
+fn print_stability(world: &World, integrator: Integrator) {
+    let report = crate::analysis::stability::assess_with(world, integrator);
     for s in &report.substances {
         println!(
             "  stability `{}` ({} Euler): ~{:.0} neighbours, dt limits: stiffness {:.2e} s, viscosity {:.2e} s, clamp {:.2e} s, growth {:.2e} s",
             s.name,
-            args.sim.integrator,
+            integrator,
             s.neighbours,
             s.dt_stiffness,
             s.dt_viscosity,
@@ -1055,8 +1127,6 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
             world.substeps, report.suggested_substeps
         );
     }
-    standing::print_standing(&world, args.sim.integrator);
-    Ok(())
 }
 
 /// `run --frames`: a count of frames from frame 0 (0 simulates none and writes frame

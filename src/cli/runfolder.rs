@@ -163,6 +163,75 @@ fn list_frames(frames: &[crate::output::clean::IncompleteFrame]) -> String {
     parts.join(", ")
 }
 
+/// A folder whose run state's fingerprint is not this run's: refused, saying what
+/// differs (the scene file, settings, the input files it names), unless only the output
+/// formats differ (then simulated again, or refused for `--resume`, pointing to
+/// `softsub export`).
+fn refuse_another_run(
+    dir: &Path,
+    state: &RunState,
+    fingerprint: &Fingerprint,
+    scene_bytes: &[u8],
+    existing: Existing,
+) -> anyhow::Result<()> {
+    let theirs = &state.fingerprint.settings;
+    let same_scene = Fingerprint::new(scene_bytes, theirs).hash == state.fingerprint.hash;
+    let diff = differing(theirs, &fingerprint.settings);
+    let export = format!(
+        "`softsub export {} --format ...` writes other formats of its frames without simulating again",
+        dir.display()
+    );
+    if same_scene && !diff.is_empty() && diff.iter().all(|(a, _)| is_formats(a)) {
+        let (was, now) = &diff[0];
+        match (existing, state.last_frame) {
+            (Existing::Resume, Some(last)) => bail!(
+                "{}: its frames 0..={last} were written as {was}; resuming as {now} would leave them without the new formats: resume with its --format, or {export}",
+                dir.display()
+            ),
+            (_, Some(_)) => log::info!(
+                "{} holds this run's frames written as {was}: simulating again as {now} ({export})",
+                dir.display()
+            ),
+            (_, None) => {}
+        }
+    } else {
+        let inputs: Vec<&str> = diff
+            .iter()
+            .filter_map(|(a, b)| input_name(a).or_else(|| input_name(b)))
+            .collect();
+        let settings: Vec<String> = diff
+            .iter()
+            .filter(|(a, b)| input_name(a).is_none() && input_name(b).is_none())
+            .map(|(a, b)| format!("`{a}` in its run, `{b}` in this one"))
+            .collect();
+        let mut what = Vec::new();
+        if !same_scene {
+            what.push("the scene file has changed since its run".to_string());
+        }
+        if !settings.is_empty() {
+            what.push(format!("settings differ: {}", settings.join(", ")));
+        }
+        if !inputs.is_empty() {
+            let list: Vec<String> = inputs.iter().map(|n| format!("`{n}`")).collect();
+            what.push(format!(
+                "the input file{} {} the scene names {} changed since its run",
+                if inputs.len() > 1 { "s" } else { "" },
+                list.join(", "),
+                if inputs.len() > 1 { "have" } else { "has" }
+            ));
+        }
+        if what.is_empty() {
+            what.push("the scene file has changed since its run".to_string());
+        }
+        bail!(
+            "{} holds frames of another scene or other settings ({}); use --overwrite to replace them, or another --out",
+            dir.display(),
+            what.join("; ")
+        );
+    }
+    Ok(())
+}
+
 /// Takes the folder, cleans it and, for `--resume`, restores `solver` (module docs).
 pub fn open(
     layout: &OutputLayout,
@@ -251,61 +320,7 @@ pub fn open(
         return Ok(fresh(lock));
     }
     if state.fingerprint.hash != fingerprint.hash {
-        let theirs = &state.fingerprint.settings;
-        let same_scene = Fingerprint::new(&scene_bytes, theirs).hash == state.fingerprint.hash;
-        let diff = differing(theirs, &fingerprint.settings);
-        let export = format!(
-            "`softsub export {} --format ...` writes other formats of its frames without simulating again",
-            dir.display()
-        );
-        if same_scene && !diff.is_empty() && diff.iter().all(|(a, _)| is_formats(a)) {
-            let (was, now) = &diff[0];
-            match (existing, state.last_frame) {
-                (Existing::Resume, Some(last)) => bail!(
-                    "{}: its frames 0..={last} were written as {was}; resuming as {now} would leave them without the new formats: resume with its --format, or {export}",
-                    dir.display()
-                ),
-                (_, Some(_)) => log::info!(
-                    "{} holds this run's frames written as {was}: simulating again as {now} ({export})",
-                    dir.display()
-                ),
-                (_, None) => {}
-            }
-        } else {
-            let inputs: Vec<&str> = diff
-                .iter()
-                .filter_map(|(a, b)| input_name(a).or_else(|| input_name(b)))
-                .collect();
-            let settings: Vec<String> = diff
-                .iter()
-                .filter(|(a, b)| input_name(a).is_none() && input_name(b).is_none())
-                .map(|(a, b)| format!("`{a}` in its run, `{b}` in this one"))
-                .collect();
-            let mut what = Vec::new();
-            if !same_scene {
-                what.push("the scene file has changed since its run".to_string());
-            }
-            if !settings.is_empty() {
-                what.push(format!("settings differ: {}", settings.join(", ")));
-            }
-            if !inputs.is_empty() {
-                let list: Vec<String> = inputs.iter().map(|n| format!("`{n}`")).collect();
-                what.push(format!(
-                    "the input file{} {} the scene names {} changed since its run",
-                    if inputs.len() > 1 { "s" } else { "" },
-                    list.join(", "),
-                    if inputs.len() > 1 { "have" } else { "has" }
-                ));
-            }
-            if what.is_empty() {
-                what.push("the scene file has changed since its run".to_string());
-            }
-            bail!(
-                "{} holds frames of another scene or other settings ({}); use --overwrite to replace them, or another --out",
-                dir.display(),
-                what.join("; ")
-            );
-        }
+        refuse_another_run(dir, &state, &fingerprint, &scene_bytes, existing)?;
     }
     if existing == Existing::Refuse {
         // The same scene and settings again: a new run replaces the old frames, so a

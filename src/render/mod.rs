@@ -15,8 +15,9 @@
 //!   (simulate, or read recorded frames with [`crate::recorded::RecordedRun`], draw each,
 //!   write `DIR/<SceneName>.<frame4>.png` atomically); the `render` subcommand's
 //!   arguments are in `crate::cli::render`;
-//! - [`viewer::view`]: what `softsub view` does (a winit window, live simulation, the
-//!   thesis's keys through [`viewer::Controls`], window-free and tested).
+//! - [`viewer`]: what `softsub view` does without its window (live simulation in a
+//!   [`viewer::Session`], the thesis's keys through [`viewer::Controls`], window-free
+//!   and tested); the winit window is the command line's `crate::cli::view`.
 //!
 //! Each pipeline lives in the Rust file named like its shader: `particles.rs` ↔
 //! `shaders/render_particles.wgsl`, `floor.rs` ↔ `render_floor.wgsl`, `lines.rs` ↔

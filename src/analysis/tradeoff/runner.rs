@@ -165,35 +165,16 @@ pub fn run_tradeoff(
     let frames = frames.max(1);
     let horizon = grid.horizon_frames.clamp(1, frames);
     let reference = grid.reference();
-    let options = |s: &Setting| WorldOptions {
-        substeps: Some(s.substeps),
-        force_eval: s.table,
-    };
-    let ref_world = build(options(&reference))?;
+    let ref_world = build(world_options(&reference))?;
     let pot = Potentials::of(&ref_world);
     let r0 = rest_spacing(&ref_world);
     let unit = energy_scale(&ref_world, &pot);
     let particles = ref_world.particle_count();
     let scene = ref_world.scene.name.clone();
-    let (rt, reference_seconds) = match run_one(ref_world, &reference, frames, horizon, &pot, None)
-    {
-        RunEnd::Done(t, s) => (t, s),
-        RunEnd::Stopped(_, e, _) => {
-            return Err(TradeoffError::Reference {
-                setting: reference.to_string(),
-                source: Box::new(e),
-            });
-        }
-        RunEnd::Unavailable(why) => {
-            return Err(TradeoffError::Reference {
-                setting: reference.to_string(),
-                source: Box::new(SimError::Unsupported(why)),
-            });
-        }
-    };
+    let (rt, reference_seconds) = run_reference(ref_world, &reference, frames, horizon, &pot)?;
     // Probe the GPU once: when there is none every GPU row says why, without retrying.
     let gpu_missing = if settings.iter().any(|s| s.backend == Backend::Gpu) {
-        let probe = build(options(&settings[0]))?;
+        let probe = build(world_options(&settings[0]))?;
         let opts = SolverOptions {
             backend: Backend::Gpu,
             ..Default::default()
@@ -205,93 +186,19 @@ pub fn run_tradeoff(
     let mut rows = Vec::with_capacity(settings.len());
     for s in settings {
         if let (Backend::Gpu, Some(reason)) = (s.backend, gpu_missing.as_ref()) {
-            rows.push(TradeoffRow {
-                setting: s,
-                outcome: Outcome::Unavailable {
+            rows.push(unmeasured_row(
+                s,
+                Outcome::Unavailable {
                     reason: reason.clone(),
                 },
-                seconds: None,
-                error: None,
-                energy_drift: None,
-                com_drift: None,
-            });
+                None,
+            ));
             continue;
         }
         log::debug!("tradeoff: {s}");
-        let world = build(options(&s))?;
-        let row = match run_one(world, &s, frames, horizon, &pot, Some((&rt.energy, unit))) {
-            RunEnd::Unavailable(reason) => TradeoffRow {
-                setting: s,
-                outcome: Outcome::Unavailable { reason },
-                seconds: None,
-                error: None,
-                energy_drift: None,
-                com_drift: None,
-            },
-            RunEnd::Stopped(frame, e, secs) => TradeoffRow {
-                setting: s,
-                outcome: Outcome::Unstable {
-                    frame,
-                    reason: match e {
-                        SimError::Diverged { .. } => e.to_string(),
-                        other => format!("the solver failed: {}", error_chain(&other)),
-                    },
-                },
-                seconds: Some(secs),
-                error: None,
-                energy_drift: None,
-                com_drift: None,
-            },
-            RunEnd::Done(t, secs) => {
-                let mut sum = 0.0;
-                let mut count = 0usize;
-                for (a, b) in t.early.iter().zip(&rt.early) {
-                    for (p, q) in a.iter().zip(b) {
-                        let d = dist(*p, *q);
-                        sum += d * d;
-                        count += 1;
-                    }
-                }
-                let error = (sum / count.max(1) as f64).sqrt() / r0;
-                let energy = t
-                    .energy
-                    .iter()
-                    .zip(&rt.energy)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max)
-                    / unit;
-                let com = t
-                    .com
-                    .iter()
-                    .zip(&rt.com)
-                    .map(|(a, b)| dist(*a, *b))
-                    .fold(0.0, f64::max)
-                    / r0;
-                if error.is_finite() && energy.is_finite() && com.is_finite() {
-                    TradeoffRow {
-                        setting: s,
-                        outcome: Outcome::Stable,
-                        seconds: Some(secs),
-                        error: Some(error),
-                        energy_drift: Some(energy),
-                        com_drift: Some(com),
-                    }
-                } else {
-                    TradeoffRow {
-                        setting: s,
-                        outcome: Outcome::Unstable {
-                            frame: frames,
-                            reason: "non-finite error".into(),
-                        },
-                        seconds: Some(secs),
-                        error: None,
-                        energy_drift: None,
-                        com_drift: None,
-                    }
-                }
-            }
-        };
-        rows.push(row);
+        let world = build(world_options(&s))?;
+        let end = run_one(world, &s, frames, horizon, &pot, Some((&rt.energy, unit)));
+        rows.push(row_of(s, end, &rt, r0, unit, frames));
     }
     Ok(TradeoffReport {
         scene,
@@ -304,6 +211,104 @@ pub fn run_tradeoff(
         reference_seconds,
         rows,
     })
+}
+
+/// The world a setting simulates: its substeps and force evaluation.
+fn world_options(s: &Setting) -> WorldOptions {
+    WorldOptions {
+        substeps: Some(s.substeps),
+        force_eval: s.table,
+    }
+}
+
+/// The reference run's trace and seconds; its failure fails the whole trade-off.
+fn run_reference(
+    world: World,
+    reference: &Setting,
+    frames: u32,
+    horizon: u32,
+    pot: &Potentials,
+) -> Result<(Trace, f64), TradeoffError> {
+    let source = match run_one(world, reference, frames, horizon, pot, None) {
+        RunEnd::Done(t, s) => return Ok((t, s)),
+        RunEnd::Stopped(_, e, _) => Box::new(e),
+        RunEnd::Unavailable(why) => Box::new(SimError::Unsupported(why)),
+    };
+    Err(TradeoffError::Reference {
+        setting: reference.to_string(),
+        source,
+    })
+}
+
+/// A row without measures: `outcome`, and the seconds run before it (if any).
+fn unmeasured_row(setting: Setting, outcome: Outcome, seconds: Option<f64>) -> TradeoffRow {
+    TradeoffRow {
+        setting,
+        outcome,
+        seconds,
+        error: None,
+        energy_drift: None,
+        com_drift: None,
+    }
+}
+
+/// Setting `s`'s row from how its run ended, measured against the reference's trace
+/// `rt`: the early positions' RMS error (in rest spacings `r0`), the largest energy
+/// drift (in `unit`s), the largest centre-of-mass drift (in `r0`).
+fn row_of(s: Setting, end: RunEnd, rt: &Trace, r0: f64, unit: f64, frames: u32) -> TradeoffRow {
+    let (t, secs) = match end {
+        RunEnd::Unavailable(reason) => {
+            return unmeasured_row(s, Outcome::Unavailable { reason }, None);
+        }
+        RunEnd::Stopped(frame, e, secs) => {
+            let reason = match e {
+                SimError::Diverged { .. } => e.to_string(),
+                other => format!("the solver failed: {}", error_chain(&other)),
+            };
+            return unmeasured_row(s, Outcome::Unstable { frame, reason }, Some(secs));
+        }
+        RunEnd::Done(t, secs) => (t, secs),
+    };
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    for (a, b) in t.early.iter().zip(&rt.early) {
+        for (p, q) in a.iter().zip(b) {
+            let d = dist(*p, *q);
+            sum += d * d;
+            count += 1;
+        }
+    }
+    let error = (sum / count.max(1) as f64).sqrt() / r0;
+    let energy = t
+        .energy
+        .iter()
+        .zip(&rt.energy)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+        / unit;
+    let com = t
+        .com
+        .iter()
+        .zip(&rt.com)
+        .map(|(a, b)| dist(*a, *b))
+        .fold(0.0, f64::max)
+        / r0;
+    if error.is_finite() && energy.is_finite() && com.is_finite() {
+        TradeoffRow {
+            setting: s,
+            outcome: Outcome::Stable,
+            seconds: Some(secs),
+            error: Some(error),
+            energy_drift: Some(energy),
+            com_drift: Some(com),
+        }
+    } else {
+        let outcome = Outcome::Unstable {
+            frame: frames,
+            reason: "non-finite error".into(),
+        };
+        unmeasured_row(s, outcome, Some(secs))
+    }
 }
 
 /// [`run_tradeoff`] on a parsed scene.

@@ -93,16 +93,7 @@ pub(super) fn attr_offsets(
 }
 
 pub(super) fn read_tree(src: &Source) -> Result<Node> {
-    // quick-xml drops a UTF-8 byte order mark without counting it in its positions:
-    // strip it here and shift every position by its length.
-    let body = src.text.strip_prefix('\u{feff}').unwrap_or(src.text);
-    let base = src.text.len() - body.len();
-    if base > 0 && body.starts_with('\u{feff}') {
-        return Err(src.xml_err(
-            base,
-            "a second byte order mark (U+FEFF): a file starts with at most one; remove the extra one",
-        ));
-    }
+    let (body, base) = strip_bom(src)?;
     let mut reader = Reader::from_str(body);
     // XML 1.0 (production 15) forbids `--` inside a comment and a comment ending in
     // `-`; quick-xml checks that only when asked.
@@ -113,95 +104,17 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
         let start = base + reader.buffer_position() as usize;
         let event = match reader.read_event() {
             Ok(e) => e,
-            Err(quick_xml::Error::IllFormed(IllFormedError::DoubleHyphenInComment)) => {
-                // quick-xml's position is the comment's start for a second `--`: find
-                // the first one after `<!--` ourselves.
-                let hyphens = src
-                    .text
-                    .get(start + 4..)
-                    .and_then(|t| t.find("--"))
-                    .map_or(start, |k| start + 4 + k);
-                return Err(src.xml_err(
-                    hyphens,
-                    "`--` inside a comment: XML forbids two hyphens in a row between `<!--` \
-                     and `-->` (and a `-` just before `-->`), so other XML tools refuse the \
-                     file; reword it (e.g. write an option `--substeps` as `substeps`)",
-                ));
-            }
             Err(e) => {
-                // quick-xml quotes the offending text (a mismatched end tag's name may
-                // run for lines): keep messages short.
-                let message = truncate(&e.to_string().replace('\n', "\\n"), 200);
-                return Err(src.xml_err(base + reader.error_position() as usize, message));
+                let at = base + reader.error_position() as usize;
+                return Err(read_error(src, start, at, e));
             }
         };
         let end = base + reader.buffer_position() as usize;
-        let is_empty = matches!(event, Event::Empty(_));
         match event {
-            Event::Start(e) | Event::Empty(e) => {
-                let name = e.name().as_ref().to_string();
-                let parent = stack.last();
-                match parent {
-                    None if root.is_some() => {
-                        return Err(src.xml_err(
-                            start,
-                            format!("a second root element <{name}>: only one <Scene> is allowed"),
-                        ));
-                    }
-                    None if name != "Scene" => {
-                        return Err(src.element_err(
-                            start,
-                            format!("<{name}>"),
-                            "the root element must be <Scene>",
-                        ));
-                    }
-                    None => {}
-                    Some(parent) => check_child(src, parent, &name, start)?,
-                }
-                let mut raw = Vec::new();
-                for attr in e.attributes() {
-                    let attr = attr.map_err(|err| attr_error(src, start, &name, &err))?;
-                    let key = attr.key.as_ref().to_string();
-                    // XML 1.0 (AttValue) forbids a literal `<` in an attribute value;
-                    // quick-xml lets it through.
-                    if attr.value.contains('<') {
-                        return Err(src.xml_err(
-                            start,
-                            format!(
-                                "in <{name}> attribute `{key}`: a value must not contain `<` (write `&lt;`); the file is not well-formed XML"
-                            ),
-                        ));
-                    }
-                    let value = attr
-                        .normalized_value(XmlVersion::Implicit1_0)
-                        .map_err(|err| {
-                            src.xml_err(start, format!("in <{name}> attribute `{key}`: {err}"))
-                        })?;
-                    raw.push((key, value.into_owned()));
-                }
-                let keys: Vec<&str> = raw.iter().map(|(k, _)| k.as_str()).collect();
-                let offsets = attr_offsets(src.text, start, name.len(), &keys);
-                let attrs = raw
-                    .into_iter()
-                    .zip(offsets)
-                    .map(|((key, value), off)| RawAttr {
-                        key,
-                        value,
-                        offset: off.unwrap_or(start),
-                    })
-                    .collect();
-                let node = Node {
-                    name,
-                    offset: start,
-                    attrs,
-                    children: Vec::new(),
-                    text: Vec::new(),
-                };
-                if is_empty {
-                    attach(&mut stack, &mut root, node);
-                } else {
-                    stack.push(node);
-                }
+            Event::Start(e) => stack.push(open_element(src, &stack, root.is_some(), &e, start)?),
+            Event::Empty(e) => {
+                let node = open_element(src, &stack, root.is_some(), &e, start)?;
+                attach(&mut stack, &mut root, node);
             }
             Event::End(_) => {
                 // quick-xml checks that the end tag matches the open one.
@@ -212,42 +125,7 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
                 }
             }
             Event::Text(_) | Event::CData(_) | Event::GeneralRef(_) => {
-                let raw = src.text.get(start..end).unwrap_or("");
-                let (content, offset) = match &event {
-                    Event::CData(_) => {
-                        let inner = raw
-                            .strip_prefix("<![CDATA[")
-                            .and_then(|r| r.strip_suffix("]]>"));
-                        (inner.unwrap_or(""), start + 9)
-                    }
-                    _ => (raw, start),
-                };
-                let in_text_element = stack
-                    .last()
-                    .and_then(|n| params::element(&n.name))
-                    .is_some_and(|d| d.text);
-                let blank = content
-                    .chars()
-                    .all(|c| c.is_whitespace() || c == '\u{feff}');
-                let is_ref = matches!(event, Event::GeneralRef(_));
-                if is_ref || (!blank && !in_text_element) {
-                    {
-                        let where_ = match stack.last() {
-                            Some(n) => format!("inside <{}>", n.name),
-                            None => "outside the root element".to_string(),
-                        };
-                        return Err(src.xml_err(
-                            start,
-                            format!(
-                                "unexpected text {:?} {where_}",
-                                truncate(content.trim(), 40)
-                            ),
-                        ));
-                    }
-                }
-                if let (true, Some(n)) = (in_text_element, stack.last_mut()) {
-                    n.text.push((offset, content.to_string()));
-                }
+                text_run(src, &mut stack, &event, start, end)?
             }
             Event::Comment(_) | Event::Decl(_) | Event::PI(_) | Event::DocType(_) => {}
             Event::Eof => {
@@ -266,6 +144,160 @@ pub(super) fn read_tree(src: &Source) -> Result<Node> {
         }
     }
     root.ok_or_else(|| src.xml_err(0, "no root element: a scene file holds one <Scene> element"))
+}
+
+/// The text after a UTF-8 byte order mark, and the mark's length. quick-xml drops a
+/// mark without counting it in its positions: every position is shifted by its length.
+fn strip_bom<'t>(src: &Source<'t>) -> Result<(&'t str, usize)> {
+    let body = src.text.strip_prefix('\u{feff}').unwrap_or(src.text);
+    let base = src.text.len() - body.len();
+    if base > 0 && body.starts_with('\u{feff}') {
+        return Err(src.xml_err(
+            base,
+            "a second byte order mark (U+FEFF): a file starts with at most one; remove the extra one",
+        ));
+    }
+    Ok((body, base))
+}
+
+/// quick-xml's error `e` for the event starting at `start` (its own position: `at`).
+fn read_error(src: &Source, start: usize, at: usize, e: quick_xml::Error) -> SceneError {
+    match e {
+        quick_xml::Error::IllFormed(IllFormedError::DoubleHyphenInComment) => {
+            // quick-xml's position is the comment's start for a second `--`: find the
+            // first one after `<!--` ourselves.
+            let hyphens = src
+                .text
+                .get(start + 4..)
+                .and_then(|t| t.find("--"))
+                .map_or(start, |k| start + 4 + k);
+            src.xml_err(
+                hyphens,
+                "`--` inside a comment: XML forbids two hyphens in a row between `<!--` \
+                 and `-->` (and a `-` just before `-->`), so other XML tools refuse the \
+                 file; reword it (e.g. write an option `--substeps` as `substeps`)",
+            )
+        }
+        e => {
+            // quick-xml quotes the offending text (a mismatched end tag's name may run
+            // for lines): keep messages short.
+            let message = truncate(&e.to_string().replace('\n', "\\n"), 200);
+            src.xml_err(at, message)
+        }
+    }
+}
+
+/// The element `e` opened at `start`, checked against its place (the root must be the
+/// one `<Scene>`; a child must be one its parent, the top of `stack`, takes), with its
+/// attributes (well-formed, no `<`, normalized) and their positions.
+fn open_element(
+    src: &Source,
+    stack: &[Node],
+    have_root: bool,
+    e: &quick_xml::events::BytesStart<'_>,
+    start: usize,
+) -> Result<Node> {
+    let name = e.name().as_ref().to_string();
+    match stack.last() {
+        None if have_root => {
+            return Err(src.xml_err(
+                start,
+                format!("a second root element <{name}>: only one <Scene> is allowed"),
+            ));
+        }
+        None if name != "Scene" => {
+            return Err(src.element_err(
+                start,
+                format!("<{name}>"),
+                "the root element must be <Scene>",
+            ));
+        }
+        None => {}
+        Some(parent) => check_child(src, parent, &name, start)?,
+    }
+    let mut raw = Vec::new();
+    for attr in e.attributes() {
+        let attr = attr.map_err(|err| attr_error(src, start, &name, &err))?;
+        let key = attr.key.as_ref().to_string();
+        // XML 1.0 (AttValue) forbids a literal `<` in an attribute value; quick-xml
+        // lets it through.
+        if attr.value.contains('<') {
+            return Err(src.xml_err(
+                start,
+                format!(
+                    "in <{name}> attribute `{key}`: a value must not contain `<` (write `&lt;`); the file is not well-formed XML"
+                ),
+            ));
+        }
+        let value = attr
+            .normalized_value(XmlVersion::Implicit1_0)
+            .map_err(|err| src.xml_err(start, format!("in <{name}> attribute `{key}`: {err}")))?;
+        raw.push((key, value.into_owned()));
+    }
+    let keys: Vec<&str> = raw.iter().map(|(k, _)| k.as_str()).collect();
+    let offsets = attr_offsets(src.text, start, name.len(), &keys);
+    let attrs = raw
+        .into_iter()
+        .zip(offsets)
+        .map(|((key, value), off)| RawAttr {
+            key,
+            value,
+            offset: off.unwrap_or(start),
+        })
+        .collect();
+    Ok(Node {
+        name,
+        offset: start,
+        attrs,
+        children: Vec::new(),
+        text: Vec::new(),
+    })
+}
+
+/// A run of text (`start..end` in the source, an event of text, CDATA or an entity
+/// reference): kept by a text element, refused elsewhere unless blank.
+fn text_run(
+    src: &Source,
+    stack: &mut [Node],
+    event: &Event<'_>,
+    start: usize,
+    end: usize,
+) -> Result<()> {
+    let raw = src.text.get(start..end).unwrap_or("");
+    let (content, offset) = match event {
+        Event::CData(_) => {
+            let inner = raw
+                .strip_prefix("<![CDATA[")
+                .and_then(|r| r.strip_suffix("]]>"));
+            (inner.unwrap_or(""), start + 9)
+        }
+        _ => (raw, start),
+    };
+    let in_text_element = stack
+        .last()
+        .and_then(|n| params::element(&n.name))
+        .is_some_and(|d| d.text);
+    let blank = content
+        .chars()
+        .all(|c| c.is_whitespace() || c == '\u{feff}');
+    let is_ref = matches!(event, Event::GeneralRef(_));
+    if is_ref || (!blank && !in_text_element) {
+        let where_ = match stack.last() {
+            Some(n) => format!("inside <{}>", n.name),
+            None => "outside the root element".to_string(),
+        };
+        return Err(src.xml_err(
+            start,
+            format!(
+                "unexpected text {:?} {where_}",
+                truncate(content.trim(), 40)
+            ),
+        ));
+    }
+    if let (true, Some(n)) = (in_text_element, stack.last_mut()) {
+        n.text.push((offset, content.to_string()));
+    }
+    Ok(())
 }
 
 /// A malformed attribute, positioned in the source (quick-xml's positions are relative
