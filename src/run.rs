@@ -325,7 +325,7 @@ impl FrameLoop {
         check_every: u32,
     ) -> Result<(), RunError> {
         solver.step_frame(f)?;
-        let check = check_every > 0 && f % check_every == 0;
+        let check = check_every > 0 && f.is_multiple_of(check_every);
         if self.recording() || check || f == frames {
             // Large frames: the previous frame is written and freed before this
             // one's snapshot is built (see `deliver_ready`).

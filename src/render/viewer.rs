@@ -1,5 +1,5 @@
 //! `softsub view`: the thesis's live viewer (its §4.5.2): a window that simulates and
-//! draws every frame with the preview [`Renderer`].
+//! draws every frame with the preview [`super::renderer::Renderer`].
 //!
 //! Entry points: the window-free parts that the window calls, tested without a display
 //! (the window itself, the winit event loop, is the command line's `crate::cli::view`,
