@@ -232,6 +232,54 @@ fn refuse_another_run(
     Ok(())
 }
 
+/// `--resume` after frame `last` of the run state `state` (read from `path`): refused
+/// when its backend saved no solver state or a frame up to `last` is incomplete; else
+/// `solver` restored and the later frames' files removed.
+fn resume_at(
+    layout: &OutputLayout,
+    path: &Path,
+    state: &RunState,
+    last: u32,
+    fluids: &[String],
+    threads: u32,
+    solver: &mut dyn Solver,
+) -> anyhow::Result<()> {
+    let dir = layout.sim_dir();
+    let Some(blob) = state.solver.as_ref() else {
+        bail!(
+            "{}: frames 0..={last} were written by a backend that cannot save its solver state (the GPU backend), so they cannot be continued; rerun without --resume to simulate them again (it replaces them); a run with --backend cpu can be resumed",
+            path.display()
+        );
+    };
+    let holes = incomplete_frames(layout, fluids, last)
+        .with_context(|| format!("checking the frames in {}", dir.display()))?;
+    if !holes.is_empty() {
+        bail!(
+            "{}: its run state says frames 0..={last} are complete, but {} of them {} not: {}; the state holds the solver at frame {last} only, so --resume cannot write them again: rerun without --resume to simulate every frame again (it replaces these frames)",
+            dir.display(),
+            holes.len(),
+            if holes.len() == 1 { "is" } else { "are" },
+            list_frames(&holes)
+        );
+    }
+    if state.threads != threads {
+        log::warn!(
+            "resuming with {threads} CPU threads; the run used {}: frames stay valid but are not byte-identical to an uninterrupted run (set RAYON_NUM_THREADS={})",
+            state.threads,
+            state.threads
+        );
+    }
+    solver
+        .restore_state(blob)
+        .with_context(|| format!("resuming from {}", path.display()))?;
+    let n = remove_frames(layout, fluids, Some(last), false)
+        .with_context(|| format!("removing partial frames in {}", dir.display()))?;
+    if n > 0 {
+        log::info!("removed {n} files of frames after {last}, the last complete one");
+    }
+    Ok(())
+}
+
 /// Takes the folder, cleans it and, for `--resume`, restores `solver` (module docs).
 pub fn open(
     layout: &OutputLayout,
@@ -338,38 +386,7 @@ pub fn open(
         start_new("--resume from frame 0")?;
         return Ok(fresh(lock));
     };
-    let Some(blob) = state.solver.as_ref() else {
-        bail!(
-            "{}: frames 0..={last} were written by a backend that cannot save its solver state (the GPU backend), so they cannot be continued; rerun without --resume to simulate them again (it replaces them); a run with --backend cpu can be resumed",
-            path.display()
-        );
-    };
-    let holes = incomplete_frames(layout, &fluids, last)
-        .with_context(|| format!("checking the frames in {}", dir.display()))?;
-    if !holes.is_empty() {
-        bail!(
-            "{}: its run state says frames 0..={last} are complete, but {} of them {} not: {}; the state holds the solver at frame {last} only, so --resume cannot write them again: rerun without --resume to simulate every frame again (it replaces these frames)",
-            dir.display(),
-            holes.len(),
-            if holes.len() == 1 { "is" } else { "are" },
-            list_frames(&holes)
-        );
-    }
-    if state.threads != threads {
-        log::warn!(
-            "resuming with {threads} CPU threads; the run used {}: frames stay valid but are not byte-identical to an uninterrupted run (set RAYON_NUM_THREADS={})",
-            state.threads,
-            state.threads
-        );
-    }
-    solver
-        .restore_state(blob)
-        .with_context(|| format!("resuming from {}", path.display()))?;
-    let n = remove_frames(layout, &fluids, Some(last), false)
-        .with_context(|| format!("removing partial frames in {}", dir.display()))?;
-    if n > 0 {
-        log::info!("removed {n} files of frames after {last}, the last complete one");
-    }
+    resume_at(layout, &path, &state, last, &fluids, threads, solver)?;
     log::info!("resuming after frame {last} from {}", path.display());
     Ok(RunFolder {
         lock,
