@@ -27,6 +27,7 @@ fn frame(n: usize) -> FrameRecord {
             positions,
             velocities,
             first_id: 0,
+            ids: Vec::new(),
         }],
         objects: vec![],
     }

@@ -73,6 +73,7 @@ fn bench_fluid() -> softsub::scene::FluidDesc {
         particle_mass: 1.0,
         positions: Vec::new(),
         surface: SurfaceDesc::default(),
+        pour: Default::default(),
     }
 }
 

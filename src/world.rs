@@ -11,7 +11,9 @@
 //! in file order, then the objects in file order, each object's particles in its
 //! voxelization's order (x fastest, then y, then z, in object space). That number is a
 //! particle's id; it survives every reordering and is the `particleId` of the `.pdc`
-//! files. Fluid ids do not depend on the objects.
+//! files. Fluid ids do not depend on the objects. Particles an `<Emitter>` pours
+//! (issue 26, [`crate::model::emit`]) take the next ids after all of these, in birth
+//! order; an id is never reused.
 //!
 //! Objects (rigid bodies, thesis §2.2 and §2.3.2): each `<Object>` is filled with
 //! particles by [`crate::bodies::body::body_from_object`]; the world keeps, per object, a
@@ -209,6 +211,8 @@ pub struct World {
     pub fluid_count: usize,
     /// One per object, in scene order (object `k` is entity `fluid_count + k`).
     pub bodies: Vec<BodyInit>,
+    /// The scene's `<Field>`s, resolved against the entities.
+    pub fields: crate::model::fields::Fields,
 }
 
 impl World {
@@ -301,7 +305,15 @@ impl World {
                 mesh: Arc::new(mesh),
             });
         }
-        let counts: Vec<usize> = entities.iter().map(|e| e.count as usize).collect();
+        // A fluid that starts empty but has an emitter interacts once it pours.
+        let counts: Vec<usize> = entities
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let pours = scene.fluids.get(k).is_some_and(|f| !f.pour.emitters.is_empty());
+                (e.count as usize).max(pours as usize)
+            })
+            .collect();
         let samples = match options.force_eval {
             ForceEval::Table(n) => n,
             ForceEval::Analytic => DEFAULT_TABLE_SAMPLES,
@@ -319,6 +331,8 @@ impl World {
             normal_attenuation: env.normal_attenuation,
             tangent_attenuation: env.tangent_attenuation,
         });
+        let names: Vec<&str> = entities.iter().map(|e| e.name.as_str()).collect();
+        let fields = crate::model::fields::Fields::of(&scene.fields, &names);
         let substeps = options.substeps.unwrap_or(scene.substeps).max(1);
         let dt = 1.0 / (scene.frames_per_second * substeps as f64);
         Ok(World {
@@ -336,6 +350,7 @@ impl World {
             entity_of,
             fluid_count,
             bodies,
+            fields,
         })
     }
 

@@ -273,6 +273,7 @@ fn slow_writer_holds_the_producer_back() {
                 positions: vec![[n as f32, 0.0, 0.0]; 1000],
                 velocities: vec![[0.0; 3]; 1000],
                 first_id: 0,
+                ids: Vec::new(),
             }],
             objects: Vec::new(),
         };

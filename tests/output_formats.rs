@@ -57,6 +57,7 @@ fn fluid(name: &str, n: usize, first_id: u32, rng: &mut Rng, wild: bool) -> Flui
         positions,
         velocities,
         first_id,
+        ids: Vec::new(),
     }
 }
 

@@ -18,6 +18,7 @@ fn frame(number: u32) -> FrameRecord {
             .collect(),
         velocities: Vec::new(),
         first_id,
+        ids: Vec::new(),
     };
     FrameRecord {
         number,
@@ -79,6 +80,7 @@ fn pdc_reader_inverts_the_writer() {
             positions: (0..n).map(|k| [k as f32, 0.25, -1e-3 * k as f32]).collect(),
             velocities: (0..n).map(|k| [-(k as f32), 7.5, 1e3]).collect(),
             first_id: 11,
+            ids: Vec::new(),
         };
         let mut bytes = Vec::new();
         pdc::write_pdc(&f, &mut bytes).expect("write");

@@ -113,8 +113,11 @@ pub fn block_scene(n: usize) -> SceneDesc {
             particle_mass: 1.0,
             positions,
             surface: Default::default(),
+            pour: Default::default(),
         }],
         objects: Vec::new(),
+        sinks: Vec::new(),
+        fields: Vec::new(),
     }
 }
 

@@ -108,7 +108,7 @@ pub fn energy_scale(world: &World, pot: &Potentials) -> f64 {
 /// Total energy of a snapshot (energy): kinetic + pair potential + gravity
 /// (`-m g·x`).
 pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
-    let mass = |i: usize| world.entities[world.entity_of[i] as usize].particle_mass;
+    let mass = |i: usize| world.entities[s.entity(world, i) as usize].particle_mass;
     let g = world.gravity;
     let mut e = 0.0;
     for (i, (p, v)) in s.positions.iter().zip(&s.velocities).enumerate() {
@@ -132,7 +132,7 @@ pub fn total_energy(world: &World, pot: &Potentials, s: &Snapshot) -> f64 {
     let ent: Vec<u32> = sort
         .order()
         .iter()
-        .map(|&o| world.entity_of[o as usize])
+        .map(|&o| s.entity(world, o as usize))
         .collect();
     let mut cache = NeighbourRanges::empty();
     let cut2 = cut * cut;

@@ -42,7 +42,9 @@ impl HealthBounds {
     /// may have been released, [`World::release_initial_state`]).
     pub fn of_state(world: &World, initial: &Snapshot) -> HealthBounds {
         let n = world.particle_count();
-        if n == 0 {
+        // Emitters and fields bring energy the initial state does not hold (issue 26):
+        // such a run is checked for non-finite values only.
+        if n == 0 || world.scene.pours() || !world.fields.is_empty() {
             return HealthBounds {
                 speed: f64::INFINITY,
                 kinetic_energy: f64::INFINITY,
@@ -102,7 +104,7 @@ pub fn check_health(world: &World, s: &Snapshot, bounds: &HealthBounds) -> Resul
             ));
             break;
         }
-        kinetic += 0.5 * world.entities[world.entity_of[i] as usize].particle_mass * v2;
+        kinetic += 0.5 * world.entities[s.entity(world, i) as usize].particle_mass * v2;
         if v2 > fastest.1 {
             fastest = (i, v2);
         }
@@ -129,7 +131,7 @@ pub fn check_health(world: &World, s: &Snapshot, bounds: &HealthBounds) -> Resul
     match worst {
         None => Ok(()),
         Some((i, what)) => {
-            let e = &world.entities[world.entity_of[i] as usize];
+            let e = &world.entities[s.entity(world, i) as usize];
             let report = crate::analysis::stability::assess(world);
             Err(SimError::Diverged {
                 frame: s.frame,

@@ -34,7 +34,7 @@ impl Measures {
             max_speed: 0.0,
         };
         for (i, (p, v)) in s.positions.iter().zip(&s.velocities).enumerate() {
-            let mass = world.entities[world.entity_of[i] as usize].particle_mass;
+            let mass = world.entities[s.entity(world, i) as usize].particle_mass;
             m.mass += mass;
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
             m.kinetic_energy += 0.5 * mass * v2;

@@ -356,7 +356,10 @@ pub fn calibration_scene(viscosity: f64, amplitude: f64, reach: f64, pair: bool)
             particle_mass: 1.0,
             positions,
             surface: Default::default(),
+            pour: Default::default(),
         }],
         objects: Vec::new(),
+        sinks: Vec::new(),
+        fields: Vec::new(),
     }
 }

@@ -58,6 +58,7 @@ pub mod cluster;
 mod force_pass;
 mod integrate;
 mod pair;
+mod pour;
 mod vector;
 
 pub use integrate::{WallsT, apply_walls, integrate_particle};
@@ -165,6 +166,8 @@ pub struct CpuSolver<T: Real> {
     /// the list holds while it lives, grown by the largest cut-off: the movers'
     /// particles outside it are not searched.
     listed_box: [[f64; 3]; 2],
+    /// Emitters, sinks, lifespans and fields (`pour.rs`); `None` when the scene has none.
+    pour: Option<Box<pour::PourState>>,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -182,6 +185,7 @@ impl<T: Real> CpuSolver<T> {
         let gravity = c(&world.gravity);
         let threads = rayon::current_num_threads().max(1);
         let mut s = CpuSolver {
+            pour: pour::PourState::of(&world),
             fluid_count: world.fluid_count as u32,
             bodies: RigidPass::new(&world),
             pos,
@@ -415,6 +419,9 @@ impl<T: Real> CpuSolver<T> {
     }
 
     fn snapshot(&self, frame: u32) -> Snapshot {
+        if let Some((order, live)) = self.live_order() {
+            return self.live_snapshot(frame, &order, live);
+        }
         let n = self.pos.len();
         let mut positions = vec![[0.0; 3]; n];
         let mut velocities = vec![[0.0; 3]; n];
@@ -440,6 +447,41 @@ impl<T: Real> CpuSolver<T> {
             positions,
             velocities,
             bodies: self.bodies.states(),
+            live: None,
+        }
+    }
+
+    /// A pouring run's snapshot: the live particles by ascending id (`order`: their
+    /// places), object particles where their bodies are now.
+    fn live_snapshot(
+        &self,
+        frame: u32,
+        order: &[u32],
+        live: crate::backend::solver::LiveParticles,
+    ) -> Snapshot {
+        let f = |a: &V3<T>| [a[0].f64(), a[1].f64(), a[2].f64()];
+        let mut positions: Vec<[f64; 3]> =
+            order.iter().map(|&k| f(&self.pos[k as usize])).collect();
+        let mut velocities: Vec<[f64; 3]> =
+            order.iter().map(|&k| f(&self.vel[k as usize])).collect();
+        for (init, body) in self.world.bodies.iter().zip(self.bodies.bodies()) {
+            if !body.is_dynamic {
+                continue;
+            }
+            // Object particles are never removed: a run of ids from `first`.
+            let base = live.ids.partition_point(|&i| i < init.first);
+            for (k, local) in body.points.iter().enumerate() {
+                let p = body.world_point(*local);
+                positions[base + k] = p.to_array();
+                velocities[base + k] = body.velocity_at(p).to_array();
+            }
+        }
+        Snapshot {
+            frame,
+            positions,
+            velocities,
+            bodies: self.bodies.states(),
+            live: Some(live),
         }
     }
 }
@@ -489,6 +531,7 @@ impl<T: Real> Solver for CpuSolver<T> {
     /// due) or sort + search, integrate the fluids, (the rigid-body pass). The bracketed
     /// steps run only with dynamic bodies.
     fn substep(&mut self) -> Result<(), SimError> {
+        self.pour_begin()?;
         let bodies = self.bodies.active();
         if bodies {
             self.bodies
@@ -501,10 +544,12 @@ impl<T: Real> Solver for CpuSolver<T> {
             self.sort();
             self.compute_forces();
         }
+        self.apply_fields();
         self.integrate();
         if bodies {
             self.rigid_body_pass(self.listed);
         }
+        self.pour_end();
         Ok(())
     }
 
@@ -544,6 +589,9 @@ impl<T: Real> Solver for CpuSolver<T> {
             flush(&mut w, sink, false);
         }
         self.bodies.save_state(&mut w);
+        if let Some(p) = &self.pour {
+            p.save(&mut w);
+        }
         flush(&mut w, sink, true);
         Ok(true)
     }
@@ -559,13 +607,17 @@ impl<T: Real> Solver for CpuSolver<T> {
             )));
         }
         let n = r.u64("the particle count").map_err(bad)?;
-        if n != self.pos.len() as u64 {
+        let pours = self.pour.as_ref().is_some_and(|p| p.changes_count);
+        if pours && n >= u32::MAX as u64 {
+            return Err(bad(format!("it holds {n} particles, more than ids can number")));
+        }
+        if !pours && n != self.pos.len() as u64 {
             return Err(bad(format!(
                 "it holds {n} particles, the scene {}",
                 self.pos.len()
             )));
         }
-        let n = self.pos.len();
+        let n = if pours { n as usize } else { self.pos.len() };
         let f32_state = T::NAME == "f32";
         let read_v3 = |r: &mut StateReader| -> Result<Vec<V3<T>>, String> {
             let mut out = Vec::with_capacity(n);
@@ -595,9 +647,10 @@ impl<T: Real> Solver for CpuSolver<T> {
             }
             Ok(out)
         };
-        let id = read_u32(&mut r, n).map_err(bad)?;
+        let id_limit = if pours { u32::MAX as usize } else { n };
+        let id = read_u32(&mut r, id_limit).map_err(bad)?;
         let ent = read_u32(&mut r, self.world.entities.len()).map_err(bad)?;
-        let mut seen = vec![false; n];
+        let mut seen = vec![false; id.iter().map(|&i| i as usize + 1).max().unwrap_or(0)];
         for &i in &id {
             if std::mem::replace(&mut seen[i as usize], true) {
                 return Err(bad(format!("particle id {i} appears twice")));
@@ -605,7 +658,15 @@ impl<T: Real> Solver for CpuSolver<T> {
         }
         let mut bodies = self.bodies.clone();
         bodies.restore_state(&mut r).map_err(bad)?;
+        let mut pour = self.pour.clone();
+        if let Some(p) = pour.as_mut() {
+            p.restore(&mut r, &ent).map_err(bad)?;
+            if id.iter().any(|&i| i as u64 >= p.ids_given()) {
+                return Err(bad("a particle id beyond the ids given".into()));
+            }
+        }
         r.finish().map_err(bad)?;
+        self.pour = pour;
         self.pos = pos;
         self.vel = vel;
         self.id = id;

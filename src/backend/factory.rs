@@ -8,6 +8,19 @@ use crate::world::World;
 /// Builds the solver a run asked for. `Auto` picks a hardware GPU adapter if one exists
 /// (see [`crate::backend::gpu::create_gpu_solver`]), else the CPU, and logs which.
 pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Solver>, SimError> {
+    if let Some(what) = cpu_only(&world) {
+        return match options.backend {
+            Backend::Gpu => Err(SimError::Unsupported(format!(
+                "the GPU backend does not run {what} yet (issue 26: the CPU backend does); use --backend cpu"
+            ))),
+            _ => {
+                if options.backend == Backend::Auto {
+                    log::info!("backend auto: using the CPU (the scene has {what})");
+                }
+                Ok(cpu_solver(world, options))
+            }
+        };
+    }
     match options.backend {
         Backend::Cpu => Ok(cpu_solver(world, options)),
         Backend::Gpu => crate::backend::gpu::create_gpu_solver(world, options, false),
@@ -16,6 +29,18 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
                 log::info!("backend auto: using the CPU ({})", error_chain(&e));
                 Ok(cpu_solver(world, options))
             }),
+    }
+}
+
+/// What of `world` only the CPU backend runs (emitters, sinks, lifespans, fields), in
+/// words, or `None`.
+pub fn cpu_only(world: &World) -> Option<&'static str> {
+    if world.scene.pours() {
+        Some("emitters, sinks or lifespans")
+    } else if !world.fields.is_empty() {
+        Some("fields")
+    } else {
+        None
     }
 }
 

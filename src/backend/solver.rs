@@ -114,9 +114,38 @@ pub struct Snapshot {
     pub velocities: Vec<[f64; 3]>,
     /// One per object, in scene order (`World::bodies` order): where the body is.
     pub bodies: Vec<BodyState>,
+    /// `None`: `positions[i]` is particle `i`, every particle of the scene (a run whose
+    /// count never changes). `Some`: a pouring run (emitters, sinks, lifespans):
+    /// `positions[k]` is the live particle `ids[k]`, ids ascending.
+    pub live: Option<LiveParticles>,
+}
+
+/// Which particles a pouring run's [`Snapshot`] holds.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LiveParticles {
+    /// Ids, ascending (the scene's particles first, then births in birth order).
+    pub ids: Vec<u32>,
+    /// Entity of each (`World::entities` index).
+    pub entities: Vec<u32>,
 }
 
 impl Snapshot {
+    /// The entity (`World::entities` index) of the snapshot's particle `k`.
+    pub fn entity(&self, world: &World, k: usize) -> u32 {
+        match &self.live {
+            Some(l) => l.entities[k],
+            None => world.entity_of[k],
+        }
+    }
+
+    /// The id of the snapshot's particle `k`.
+    pub fn id(&self, k: usize) -> u32 {
+        match &self.live {
+            Some(l) => l.ids[k],
+            None => k as u32,
+        }
+    }
+
     /// The world's initial state as frame 0 (a copy of its positions and velocities,
     /// 48 bytes a particle; each body where the scene places it).
     pub fn initial(world: &World) -> Snapshot {
@@ -129,6 +158,7 @@ impl Snapshot {
                 .iter()
                 .map(|b| BodyState::of(&b.body))
                 .collect(),
+            live: None,
         }
     }
 }

@@ -770,6 +770,7 @@ fn frame0_share(world: &World, share: f64) -> FrameRecord {
         positions: Vec::new(),
         velocities: Vec::new(),
         bodies,
+        live: None,
     };
     let mut frame = FrameRecord::from_snapshot_owned(empty, world);
     let f32s = |v: &[[f64; 3]]| -> Vec<[f32; 3]> {

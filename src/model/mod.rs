@@ -1,7 +1,9 @@
 //! The model every backend shares: the sampled force functions and per-entity-pair
 //! rules ([`forces`]), the periodic hashed grid and its counting sort ([`grid`]), the
-//! container's walls ([`walls`]) and the floating-point abstraction the CPU path is
-//! generic over ([`real`]).
+//! container's walls ([`walls`]), the floating-point abstraction the CPU path is
+//! generic over ([`real`]), and pouring (issue 26): emitters ([`emit`]), sinks and
+//! lifespans ([`removal`]) and outside force fields ([`fields`]), each a rule every
+//! backend follows, in its own file.
 
 /// Whether distance (or squared distance) `r` lies at or beyond the cut-off `cutoff`,
 /// NaN included: a NaN distance counts as beyond, so that a non-finite position adds no
@@ -12,7 +14,10 @@ pub fn beyond_cutoff<T: PartialOrd>(r: T, cutoff: T) -> bool {
     !(r < cutoff)
 }
 
+pub mod emit;
+pub mod fields;
 pub mod forces;
 pub mod grid;
 pub mod real;
+pub mod removal;
 pub mod walls;

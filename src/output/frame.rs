@@ -33,6 +33,24 @@ pub struct FluidFrame {
     /// `particleId = first_id + k` (global scene order: fluids in file order, each
     /// fluid's particles in file order).
     pub first_id: u32,
+    /// Empty: particle `k` has id `first_id + k`. Otherwise (a pouring run, issue 26)
+    /// the id of each particle, ascending: `ids[k]` is particle `k`'s `particleId`.
+    pub ids: Vec<u32>,
+}
+
+impl FluidFrame {
+    /// The `particleId` of the fluid's particle `k`.
+    pub fn id(&self, k: usize) -> u64 {
+        match self.ids.get(k) {
+            Some(&i) => u64::from(i),
+            None => u64::from(self.first_id) + k as u64,
+        }
+    }
+
+    /// The largest `particleId` of the frame, if any particle.
+    pub fn last_id(&self) -> Option<u64> {
+        self.positions.len().checked_sub(1).map(|k| self.id(k))
+    }
 }
 
 /// The state of one object at one frame.
@@ -57,11 +75,15 @@ impl FrameRecord {
     /// more than the snapshot's 48 bytes a particle (plus one block) at once (part of
     /// the run's peak, see [`crate::backend::memory`]).
     pub fn from_snapshot_owned(snapshot: Snapshot, world: &World) -> FrameRecord {
+        if snapshot.live.is_some() {
+            return Self::from_snapshot(&snapshot, world);
+        }
         let Snapshot {
             frame,
             mut positions,
             mut velocities,
             bodies,
+            live: _,
         } = snapshot;
         let fluids: Vec<_> = world
             .entities
@@ -90,6 +112,7 @@ impl FrameRecord {
                 positions,
                 velocities,
                 first_id: e.first,
+                ids: Vec::new(),
             })
             .collect();
         FrameRecord {
@@ -112,6 +135,33 @@ impl FrameRecord {
     pub fn from_snapshot(snapshot: &Snapshot, world: &World) -> FrameRecord {
         let s = snapshot;
         let f32x3 = |v: &[f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
+        if let Some(live) = &s.live {
+            let mut fluids: Vec<FluidFrame> = world
+                .entities
+                .iter()
+                .filter(|e| e.kind == EntityKind::Fluid)
+                .map(|e| FluidFrame {
+                    name: e.name.clone(),
+                    positions: Vec::new(),
+                    velocities: Vec::new(),
+                    first_id: e.first,
+                    ids: Vec::new(),
+                })
+                .collect();
+            for (k, (&id, &e)) in live.ids.iter().zip(&live.entities).enumerate() {
+                if let Some(f) = fluids.get_mut(e as usize) {
+                    f.positions.push(f32x3(&s.positions[k]));
+                    f.velocities.push(f32x3(&s.velocities[k]));
+                    f.ids.push(id);
+                }
+            }
+            return FrameRecord {
+                number: s.frame,
+                time: s.frame as f64 * world.frame_time(),
+                fluids,
+                objects: object_frames(world, &s.bodies),
+            };
+        }
         let fluids = world
             .entities
             .iter()
@@ -123,6 +173,7 @@ impl FrameRecord {
                     positions: s.positions[r.clone()].iter().map(f32x3).collect(),
                     velocities: s.velocities[r].iter().map(f32x3).collect(),
                     first_id: e.first,
+                    ids: Vec::new(),
                 }
             })
             .collect();

@@ -101,6 +101,7 @@ mod tests {
                 positions: (0..n).map(|i| [i as f32, 0.5, -1.25]).collect(),
                 velocities: vec![[0.0, -1.0, 0.0]; n],
                 first_id: 0,
+                ids: Vec::new(),
             }],
             objects: Vec::new(),
         }

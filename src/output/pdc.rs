@@ -135,8 +135,8 @@ pub fn write_pdc(fluid: &FluidFrame, out: &mut impl Write) -> io::Result<()> {
     write_attribute_header(&mut w, "velocity", TYPE_VECTOR_ARRAY)?;
     write_vectors(&mut w, &fluid.velocities)?;
     write_attribute_header(&mut w, "particleId", TYPE_DOUBLE_ARRAY)?;
-    for k in 0..n as u64 {
-        w.write_f64::<BigEndian>((fluid.first_id as u64 + k) as f64)?;
+    for k in 0..n {
+        w.write_f64::<BigEndian>(fluid.id(k as usize) as f64)?;
     }
     w.flush()
 }
@@ -391,6 +391,7 @@ mod tests {
                 positions: vec![[1.0, 2.0, 3.0]; n],
                 velocities: vec![[0.0; 3]; n],
                 first_id: 10,
+                ids: Vec::new(),
             };
             let mut v = Vec::new();
             write_pdc(&fluid, &mut v).unwrap();
@@ -405,6 +406,7 @@ mod tests {
             positions: vec![[0.0; 3]; 2],
             velocities: vec![[0.0; 3]; 1],
             first_id: 0,
+            ids: Vec::new(),
         };
         let mut v = Vec::new();
         let err = write_pdc(&fluid, &mut v).unwrap_err();
@@ -419,6 +421,7 @@ mod tests {
             positions: vec![[1.0, 2.0, 3.0]; 4],
             velocities: vec![[0.5; 3]; 4],
             first_id: 0,
+            ids: Vec::new(),
         };
         let mut good = Vec::new();
         write_pdc(&fluid, &mut good).unwrap();

@@ -44,7 +44,7 @@ pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> 
             ),
         ));
     }
-    let last_id = u64::from(fluid.first_id) + n as u64;
+    let last_id = fluid.last_id().map_or(0, |i| i + 1);
     if n > 0 && last_id - 1 > i32::MAX as u64 {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
@@ -83,8 +83,8 @@ pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> 
                 at += 4;
             }
         }
-        // Checked above: first_id + k ≤ i32::MAX.
-        let id = (fluid.first_id as i64 + k as i64) as i32;
+        // Checked above: every id ≤ i32::MAX (ids ascend).
+        let id = fluid.id(k) as i32;
         record[at..at + 4].copy_from_slice(&id.to_le_bytes());
         at += 4;
         w.write_all(&record[..at])?;
@@ -106,6 +106,7 @@ mod tests {
                 vec![]
             },
             first_id: 7,
+            ids: Vec::new(),
         }
     }
 

@@ -14,6 +14,10 @@
 //! </Frame>
 //! ```
 //!
+//! A pouring run (issue 26: emitters, sinks, lifespans) adds, after each fluid's
+//! `<Particles>`, an `<Ids>` element with each particle's id (`particleId`) in the same
+//! order, ascending: the particles then no longer keep one order from frame to frame.
+//!
 //! Units: `Time` in seconds, `Position` and particle coordinates in the scene's length
 //! unit, `Rotation` a unit quaternion `x y z w` (dimensionless).
 //!
@@ -114,7 +118,15 @@ fn write_fluid(w: &mut impl Write, f: &FluidFrame) -> io::Result<()> {
         }
     }
     w.write_all(text.as_bytes())?;
-    w.write_all(b"</Particles>\n  </Fluid>\n")
+    w.write_all(b"</Particles>\n")?;
+    // A pouring run (issue 26): the particles' ids, as the spec's order by scene
+    // index no longer tells them.
+    if !f.ids.is_empty() {
+        w.write_all(b"    <Ids>")?;
+        write_list(w, &f.ids)?;
+        w.write_all(b"</Ids>\n")?;
+    }
+    w.write_all(b"  </Fluid>\n")
 }
 
 /// Writes `values` separated by single spaces.
@@ -190,6 +202,7 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
     let mut frame: Option<FrameRecord> = None;
     let mut fluid: Option<(FluidFrame, usize)> = None;
     let mut in_particles = false;
+    let mut in_ids = false;
     let mut text_buf = String::new();
     let mut next_id: u32 = 0;
     // The elements open at this point, outermost first (`<Fluid>` with its name), for
@@ -251,6 +264,7 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
                         positions: Vec::with_capacity(count.min(1 << 24)),
                         velocities: Vec::new(),
                         first_id: next_id,
+                        ids: Vec::new(),
                     },
                     count,
                 ));
@@ -258,6 +272,23 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
             Event::Start(e) if e.name().as_ref() == "Particles" => {
                 in_particles = true;
                 text_buf.clear();
+            }
+            Event::Start(e) if e.name().as_ref() == "Ids" => {
+                in_ids = true;
+                text_buf.clear();
+            }
+            Event::Text(t) if in_ids => text_buf.push_str(&t.xml10_content()),
+            Event::End(e) if e.name().as_ref() == "Ids" => {
+                in_ids = false;
+                let (f, _) = fluid
+                    .as_mut()
+                    .ok_or_else(|| invalid(format!("byte {at}: <Ids> outside <Fluid>")))?;
+                for x in text_buf.split_ascii_whitespace() {
+                    f.ids.push(
+                        x.parse::<u32>()
+                            .map_err(|e| invalid(format!("byte {at}: <Ids> `{x}`: {e}")))?,
+                    );
+                }
             }
             Event::Text(t) if in_particles => text_buf.push_str(&t.xml10_content()),
             Event::End(e) if e.name().as_ref() == "Particles" => {
@@ -284,6 +315,13 @@ pub fn read_sim(text: &str) -> io::Result<FrameRecord> {
                 let (f, count) = fluid
                     .take()
                     .ok_or_else(|| invalid(format!("byte {at}: </Fluid> without <Fluid>")))?;
+                if !f.ids.is_empty() && f.ids.len() != count {
+                    return Err(invalid(format!(
+                        "byte {at}: fluid \"{}\" has ParticleNumber=\"{count}\" but {} ids",
+                        f.name,
+                        f.ids.len()
+                    )));
+                }
                 if f.positions.len() != count {
                     return Err(invalid(format!(
                         "byte {at}: fluid \"{}\" has ParticleNumber=\"{count}\" but {} particles",
@@ -469,6 +507,7 @@ mod tests {
                 positions: vec![[0.0, 0.5, 0.0], [1.0, 0.5, 0.0], [0.0, 1.5, 0.0]],
                 velocities: vec![[0.0; 3]; 3],
                 first_id: 0,
+                ids: Vec::new(),
             }],
             objects: vec![ObjectFrame {
                 name: "ball".into(),
@@ -501,6 +540,7 @@ mod tests {
                 positions: vec![[0.0, f32::NAN, 0.0]],
                 velocities: vec![[0.0; 3]],
                 first_id: 0,
+                ids: Vec::new(),
             }],
             objects: vec![],
         };

@@ -216,7 +216,7 @@ pub fn write_topology(
             if k > 0 {
                 w.write_all(b", ")?;
             }
-            write!(w, "{}", u64::from(fluid.first_id) + k as u64)?;
+            write!(w, "{}", fluid.id(k))?;
         }
         w.write_all(b"]\n")?;
         if let Some(fi) = fluid_info(info, &fluid.name) {
@@ -626,6 +626,7 @@ mod tests {
             positions: vec![],
             velocities: vec![],
             first_id: 0,
+            ids: Vec::new(),
         };
         let frame = FrameRecord {
             number: 0,
@@ -649,6 +650,7 @@ mod tests {
                 positions: vec![[1.0, 2.0, 3.0]],
                 velocities: vec![[0.0, -1.0, 0.0]],
                 first_id: 0,
+                ids: Vec::new(),
             }],
             objects: vec![ObjectFrame {
                 name: "ball".into(),

@@ -71,7 +71,7 @@ pub fn write_vtp(fluid: &FluidFrame, out: impl Write) -> io::Result<()> {
             ),
         ));
     }
-    if n > 0 && u64::from(fluid.first_id) + n as u64 - 1 > i32::MAX as u64 {
+    if fluid.last_id().is_some_and(|i| i > i32::MAX as u64) {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
             format!("fluid {:?}: particle ids do not fit Int32", fluid.name),
@@ -160,8 +160,8 @@ pub fn write_vtp(fluid: &FluidFrame, out: impl Write) -> io::Result<()> {
     }
     w.write_all(&((4 * n) as u64).to_le_bytes())?;
     for k in 0..n {
-        // Checked above: first_id + k ≤ i32::MAX.
-        w.write_all(&((fluid.first_id as i64 + k as i64) as i32).to_le_bytes())?;
+        // Checked above: every id ≤ i32::MAX (ids ascend).
+        w.write_all(&(fluid.id(k) as i32).to_le_bytes())?;
     }
     vec3(&mut w, &fluid.positions)?;
     for start in [0usize, 1] {
@@ -224,6 +224,7 @@ mod tests {
             positions: vec![[1.0, 2.0, 3.0]; 5],
             velocities: vec![[0.5, 0.0, 0.0]; 5],
             first_id: 3,
+            ids: Vec::new(),
         };
         let mut out = Vec::new();
         write_vtp(&fluid, &mut out).unwrap();

@@ -25,9 +25,18 @@ pub struct SceneDesc {
     pub fluids: Vec<FluidDesc>,
     /// Objects (rigid bodies) in file order.
     pub objects: Vec<ObjectDesc>,
+    /// `<Sink>`s in file order.
+    pub sinks: Vec<SinkDesc>,
+    /// `<Field>`s in file order.
+    pub fields: Vec<FieldDesc>,
 }
 
 impl SceneDesc {
+    /// Whether some fluid's particle count can change during a run (an emitter, a
+    /// lifespan or a sink).
+    pub fn pours(&self) -> bool {
+        !self.sinks.is_empty() || self.fluids.iter().any(|f| f.pour.changes_count())
+    }
     /// Total number of fluid particles in the scene.
     pub fn fluid_particle_count(&self) -> usize {
         self.fluids.iter().map(|f| f.positions.len()).sum()
@@ -371,6 +380,8 @@ pub struct FluidDesc {
     pub positions: Vec<[f64; 3]>,
     /// The `<Surface>` element (all defaults when absent).
     pub surface: SurfaceDesc,
+    /// Emitters, lifespans and the particle limit (issue 26).
+    pub pour: PourDesc,
 }
 
 /// `<Surface>` inside a `<Fluid>` (spec, "`Surface`"). `None` takes the spec's default,
@@ -462,4 +473,136 @@ impl ObjectDesc {
             _ => unreachable!("Object/@Colour declares a colour default"),
         }
     }
+}
+
+/// Where an `<Emitter>` gives birth (`Emitter/@Shape`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EmitterShape {
+    /// At `Position`.
+    Point,
+    /// Uniformly on the disc of `Radius` (length) about `Position`, facing `Direction`.
+    Disc { radius: f64 },
+    /// Uniformly in the box of edges `size` (length) centred on `Position`.
+    Box { size: [f64; 3] },
+    /// Uniformly in the ball of `radius` (length) about `Position`.
+    Sphere { radius: f64 },
+}
+
+/// `<Emitter>` inside a `<Fluid>`: pours that fluid (see `crate::model::emit`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmitterDesc {
+    pub shape: EmitterShape,
+    /// Centre of the shape (length).
+    pub position: [f64; 3],
+    /// Unit direction of the initial velocity and the disc's normal.
+    pub direction: [f64; 3],
+    /// Initial speed (length/time).
+    pub speed: f64,
+    /// Half-angle (degrees) of the cone of initial velocities about `direction`.
+    pub spread: f64,
+    /// Births per second (particles/time) while active.
+    pub rate: f64,
+    /// Start time (seconds).
+    pub start: f64,
+    /// End time (seconds); `f64::INFINITY`: never.
+    pub end: f64,
+    /// Seed of the birth places and velocities.
+    pub seed: u64,
+    /// No birth closer than this (length) to any particle.
+    pub minimum_distance: f64,
+}
+
+/// A fluid's pouring parameters: `MaxParticles`, `Lifespan`, `LifespanSpread`,
+/// `LifespanSeed`, and its `<Emitter>`s.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PourDesc {
+    /// Most live particles at once; `None`: no limit.
+    pub max_particles: Option<u32>,
+    /// Age (seconds) at which a particle is removed; `None`: never.
+    pub lifespan: Option<f64>,
+    /// Half-width (seconds) of the uniform spread of each particle's lifespan.
+    pub lifespan_spread: f64,
+    /// Seed of the lifespans' spread.
+    pub lifespan_seed: u64,
+    /// The fluid's emitters, in file order.
+    pub emitters: Vec<EmitterDesc>,
+}
+
+impl PourDesc {
+    /// Whether the fluid's particle count can change during a run.
+    pub fn changes_count(&self) -> bool {
+        self.lifespan.is_some() || !self.emitters.is_empty()
+    }
+}
+
+/// `Sink/@Shape`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SinkShape {
+    /// Removes particles with `(x - position) . normal < 0` (`normal` a unit vector).
+    Plane { normal: [f64; 3] },
+    /// Removes particles inside the box of edges `size` (length) centred on `position`.
+    Box { size: [f64; 3] },
+    /// Removes particles inside the ball of `radius` (length) about `position`.
+    Sphere { radius: f64 },
+}
+
+/// `<Sink>`: removes the particles of some fluids that are in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SinkDesc {
+    pub shape: SinkShape,
+    /// A point of the plane or the centre (length).
+    pub position: [f64; 3],
+    /// The fluids (indices in file order) it removes.
+    pub fluids: Vec<usize>,
+}
+
+/// `Field/@Type`, with the parameters only one type has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FieldType {
+    /// `F = Magnitude · Direction` (force).
+    Uniform,
+    /// `F = m · Magnitude · (speed · Direction − v)` (Magnitude in 1/time).
+    Air { speed: f64 },
+    /// `F = −m · Magnitude · v` (Magnitude in 1/time).
+    Drag,
+    /// `F = Magnitude · (x − Position)/r` (force; positive pushes away).
+    Radial,
+    /// `F = Magnitude · m · (Position − x)/max(r, min_distance)³` (positive attracts).
+    Newton { min_distance: f64 },
+    /// `F = Magnitude · unit(Direction × (x − Position))` (force, about the axis).
+    Vortex,
+    /// `F = Magnitude · curl N(frequency · x + phase · t · (1, 1, 1))`, `N` a vector of
+    /// three gradient noises (`crate::model::fields::curl_noise`).
+    Turbulence { frequency: f64, phase: f64 },
+}
+
+/// `Field/@Volume`: where a field acts, about its `Position`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FieldVolume {
+    Infinite,
+    /// Within `radius` (length).
+    Sphere { radius: f64 },
+    /// Within the box of edges `size` (length).
+    Box { size: [f64; 3] },
+    /// Within the vertical cylinder of `radius` and `height` (length), centred.
+    Cylinder { radius: f64, height: f64 },
+}
+
+/// `<Field>`: an outside force on some fluids and objects (see `crate::model::fields`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldDesc {
+    pub kind: FieldType,
+    /// Strength; its unit depends on the type (see [`FieldType`]).
+    pub magnitude: f64,
+    /// Centre (length).
+    pub position: [f64; 3],
+    /// Unit direction (Uniform, Air) or axis (Vortex).
+    pub direction: [f64; 3],
+    /// No force beyond this distance (length) from `position`; `None`: unlimited.
+    pub max_distance: Option<f64>,
+    /// Exponent of the falloff `(1 − d/max_distance)^falloff`.
+    pub falloff: f64,
+    pub volume: FieldVolume,
+    /// Entities it acts on, by name; `None`: every fluid and object.
+    pub affects: Option<Vec<String>>,
 }

@@ -18,7 +18,8 @@ pub mod params;
 pub mod parse;
 
 pub use desc::{
-    CameraDesc, EnvironmentDesc, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc,
+    CameraDesc, EmitterDesc, EmitterShape, EnvironmentDesc, FieldDesc, FieldType, FieldVolume,
+    FluidDesc, PourDesc, SinkDesc, SinkShape, ForceFunctionDesc, FunctionShape, InteractionDesc,
     InteractionsDesc, ObjectDesc, ObjectShape, Outside, PairDesc, SceneDesc, SurfaceDesc,
     WallExcess,
 };

@@ -46,6 +46,9 @@ pub enum Kind {
     Path,
     /// Exactly one of the listed words (case-sensitive).
     Enum(&'static [&'static str]),
+    /// One or more [`Kind::Name`]s separated by whitespace (each a declared Fluid or
+    /// Object `Name`, checked by the parser).
+    Names,
 }
 
 /// The longest name (`Scene/@Name`, `Fluid/@Name`, `Object/@Name`), in bytes. A name
@@ -127,8 +130,9 @@ pub struct ElementDecl {
 use Multiplicity::{AtMostOne, Many};
 
 /// The element tree: `Scene` > (`Camera`?, `Environment`?, `Interactions`?, `Fluid`*,
-/// `Object`*), `Interactions` > (`FluidFluid`?, `FluidObject`?, `Pair`*), `Fluid` >
-/// (`Particles`?, `Box`*, `Sphere`*, `Mesh`*); children in any order.
+/// `Object`*, `Sink`*, `Field`*), `Interactions` > (`FluidFluid`?, `FluidObject`?, `Pair`*),
+/// `Fluid` > (`Particles`?, `Box`*, `Sphere`*, `Mesh`*, `Surface`?, `Emitter`*); children
+/// in any order.
 pub static ELEMENTS: &[ElementDecl] = &[
     el("Scene", None, AtMostOne),
     el("Camera", Some("Scene"), AtMostOne),
@@ -149,6 +153,9 @@ pub static ELEMENTS: &[ElementDecl] = &[
     el("Sphere", Some("Fluid"), Many),
     el("Mesh", Some("Fluid"), Many),
     el("Surface", Some("Fluid"), AtMostOne),
+    el("Emitter", Some("Fluid"), Many),
+    el("Sink", Some("Scene"), Many),
+    el("Field", Some("Scene"), Many),
 ];
 
 const fn el(
@@ -199,6 +206,15 @@ use Kind::*;
 
 const FUNCTIONS: &[&str] = &["Linear", "LennardJones"];
 const SHAPES: &[&str] = &["Sphere", "Box", "Cylinder", "Cone"];
+/// The words of `Emitter/@Shape` (`crate::scene::desc::EmitterShape`).
+pub const EMITTER_SHAPES: &[&str] = &["Point", "Disc", "Box", "Sphere"];
+/// The words of `Sink/@Shape` (`crate::scene::desc::SinkShape`).
+pub const SINK_SHAPES: &[&str] = &["Plane", "Box", "Sphere"];
+/// The words of `Field/@Type` (`crate::scene::desc::FieldType`).
+pub const FIELD_TYPES: &[&str] =
+    &["Uniform", "Air", "Drag", "Radial", "Newton", "Vortex", "Turbulence"];
+/// The words of `Field/@Volume` (`crate::scene::desc::FieldVolume`).
+pub const FIELD_VOLUMES: &[&str] = &["Infinite", "Sphere", "Box", "Cylinder"];
 /// The words of a generator's `Packing` (`crate::scene::generate::Packing`).
 pub const PACKINGS: &[&str] = &["cubic", "fcc"];
 /// The doc of every generator's `Packing` (declared once, used three times).
@@ -376,6 +392,73 @@ pub static PARAMS: &[Param] = &[
     p("Object", "IsDynamic", Bool, "—", Def("true"), "", "false: the body never moves"),
     p("Object", "Colour", Colour, "—", Def("0.62 0.64 0.7"), "",
       "RGB colour of the body's mesh (renders, viewer, USD displayColor); an extension: the spec's Object has none"),
+    // ---- Fluid: pouring (issue 26; extensions of the spec)
+    p("Fluid", "MaxParticles", Integer { min: 0, max: U32 }, "—", Depends("no limit"), "",
+      "Most live particles of the fluid at once: an Emitter waits while the fluid has this many"),
+    p("Fluid", "Lifespan", Positive, "time", Depends("forever"), "",
+      "Age at which a particle is removed (its birth: time 0 for the scene's own particles)"),
+    p("Fluid", "LifespanSpread", NonNegative, "time", Def("0"), "only with Lifespan; <= Lifespan",
+      "Each particle's lifespan is uniform in [Lifespan - LifespanSpread, Lifespan + LifespanSpread], by its id"),
+    p("Fluid", "LifespanSeed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "",
+      "Seed of the lifespans' spread (SplitMix64 of seed and particle id)"),
+    // ---- Emitter (inside a Fluid: pours that fluid)
+    p("Emitter", "Shape", Enum(EMITTER_SHAPES), "—", Def("Point"), "",
+      "Where particles are born: a Point, a Disc (nozzle) facing Direction, a Box volume or a Sphere volume"),
+    p("Emitter", "Position", Vec3, "length", Def("0 0 0"), "", "Centre of the shape"),
+    p("Emitter", "Radius", Positive, "length", Def("0.5"), "only with Shape Disc or Sphere",
+      "Radius of the disc or sphere"),
+    p("Emitter", "Size", Vec3, "length", Def("1 1 1"), "only with Shape Box; each > 0",
+      "Edges of the box along x, y, z"),
+    p("Emitter", "Direction", Vec3, "—", Def("0 -1 0"), "not 0 0 0 (normalised)",
+      "Direction of the initial velocity, and the disc's normal"),
+    p("Emitter", "Speed", NonNegative, "length/time", Def("1"), "", "Initial speed along Direction"),
+    p("Emitter", "Spread", Range(0.0, 180.0), "degrees", Def("0"), "",
+      "Half-angle of the cone about Direction the initial velocities are drawn from (uniform on the cap)"),
+    p("Emitter", "Rate", NonNegative, "particles/time", Required, "",
+      "Births per second while active: floor(Rate × (t - Start)) by time t"),
+    p("Emitter", "Start", NonNegative, "time", Def("0"), "< End", "Time the emitter starts"),
+    p("Emitter", "End", Positive, "time", Depends("never"), "> Start", "Time the emitter stops"),
+    p("Emitter", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "",
+      "Seed of the birth places and velocities (SplitMix64): the same seed gives the same particles"),
+    p("Emitter", "MinimumDistance", Positive, "length", Depends("the fluid's FiniteDistance"), "",
+      "No birth closer than this to any particle (the repulsive core): a birth that finds no room waits for a later substep"),
+    // ---- Sink (removes the particles of fluids that enter it)
+    p("Sink", "Shape", Enum(SINK_SHAPES), "—", Def("Plane"), "",
+      "Plane: removes particles behind it, (x - Position) . Normal < 0; Box or Sphere: removes particles inside"),
+    p("Sink", "Position", Vec3, "length", Def("0 0 0"), "", "A point of the plane, or the centre of the box or sphere"),
+    p("Sink", "Normal", Vec3, "—", Def("0 1 0"), "only with Shape Plane; not 0 0 0", "The plane's normal (kept side)"),
+    p("Sink", "Size", Vec3, "length", Def("1 1 1"), "only with Shape Box; each > 0", "Edges of the box"),
+    p("Sink", "Radius", Positive, "length", Def("1"), "only with Shape Sphere", "Radius of the sphere"),
+    p("Sink", "Fluids", Names, "—", Depends("every fluid"), "declared Fluid Names", "Fluids it removes"),
+    // ---- Field (an outside force, as Maya's fields)
+    p("Field", "Type", Enum(FIELD_TYPES), "—", Required, "",
+      "Uniform: F = Magnitude Direction; Air: F = m Magnitude (Speed Direction - v); Drag: F = -m Magnitude v; \
+       Radial: F = Magnitude (x - Position)/r; Newton: F = Magnitude m (Position - x)/max(r, MinDistance)³; \
+       Vortex: F = Magnitude (Direction × (x - Position))/|…|; Turbulence: F = Magnitude curl N(Frequency x + Phase t)"),
+    p("Field", "Magnitude", Float, "force (Air, Drag: 1/time; Newton: force/mass·length²)", Def("1"), "",
+      "Strength of the field"),
+    p("Field", "Position", Vec3, "length", Def("0 0 0"), "",
+      "Centre of the field (Radial, Newton, Vortex, the volume and the falloff)"),
+    p("Field", "Direction", Vec3, "—", Def("0 1 0"), "not 0 0 0 (normalised)",
+      "Uniform: the force's direction; Air: the wind's; Vortex: the axis"),
+    p("Field", "Speed", NonNegative, "length/time", Def("1"), "only with Type Air", "Air: the wind's speed"),
+    p("Field", "MinDistance", Positive, "length", Def("0.1"), "only with Type Newton",
+      "Newton: distances below it count as MinDistance"),
+    p("Field", "Frequency", Positive, "1/length", Def("1"), "only with Type Turbulence",
+      "Turbulence: spatial frequency of the noise"),
+    p("Field", "Phase", Float, "1/time", Def("0"), "only with Type Turbulence",
+      "Turbulence: how fast the noise drifts (the noise is sampled at Frequency x + Phase t (1, 1, 1))"),
+    p("Field", "MaxDistance", Positive, "length", Depends("unlimited"), "",
+      "No force farther than this from Position"),
+    p("Field", "Falloff", NonNegative, "—", Def("0"), "only with MaxDistance",
+      "The force is scaled by (1 - d / MaxDistance)^Falloff at distance d from Position"),
+    p("Field", "Volume", Enum(FIELD_VOLUMES), "—", Def("Infinite"), "",
+      "Where it acts: everywhere, or inside a Sphere (Radius), Box (Size) or vertical Cylinder (Radius, height Size's y) about Position"),
+    p("Field", "Radius", Positive, "length", Def("1"), "only with Volume Sphere or Cylinder", "Radius of the volume"),
+    p("Field", "Size", Vec3, "length", Def("1 1 1"), "only with Volume Box or Cylinder; each > 0",
+      "Edges of the box volume (Cylinder: its height is the y)"),
+    p("Field", "Affects", Names, "—", Depends("every fluid and object"), "declared Fluid or Object Names",
+      "The fluids and objects the field acts on"),
 ];
 
 /// The declaration of `element/@name`, if any.
@@ -424,6 +507,7 @@ pub fn kind_rule(kind: &Kind) -> String {
         Name => format!("a name of 1 to {MAX_NAME_BYTES} bytes, not . or .., without / or \\"),
         Path => "a non-empty file path".into(),
         Enum(words) => format!("one of {}", words.join(", ")),
+        Names => "names separated by spaces".into(),
     }
 }
 
@@ -553,6 +637,16 @@ pub fn parse_value(kind: &Kind, text: &str) -> Result<Value, String> {
             } else {
                 Ok(Value::Text(text.to_string()))
             }
+        }
+        Names => {
+            let names: Vec<&str> = text.split_whitespace().collect();
+            if names.is_empty() {
+                return Err("must name at least one Fluid or Object".into());
+            }
+            for n in names {
+                parse_value(&Name, n).map_err(|e| format!("`{n}`: {e}"))?;
+            }
+            Ok(Value::Text(text.to_string()))
         }
         Enum(words) => {
             if words.contains(&text) {

@@ -26,6 +26,7 @@ pub fn fluid(name: &str, positions: Vec<[f64; 3]>) -> FluidDesc {
         particle_mass: 1.0,
         positions,
         surface: Default::default(),
+        pour: Default::default(),
     }
 }
 
@@ -42,6 +43,8 @@ pub fn scene(gravity: [f64; 3], fluids: Vec<FluidDesc>) -> SceneDesc {
         interactions: InteractionsDesc::default(),
         fluids,
         objects: Vec::new(),
+        sinks: Vec::new(),
+        fields: Vec::new(),
     }
 }
 

@@ -45,6 +45,8 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
     let mut interactions_node = None;
     let mut fluids = Vec::new();
     let mut objects = Vec::new();
+    let mut sink_nodes = Vec::new();
+    let mut field_nodes = Vec::new();
     let mut entities: HashMap<String, Entity> = HashMap::new();
     let mut particle_total = 0usize;
     // Each fluid's particle sources: (element, the fluid's label, its particles' range).
@@ -101,6 +103,8 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                 )?;
                 objects.push(object);
             }
+            "Sink" => sink_nodes.push(child),
+            "Field" => field_nodes.push(child),
             other => {
                 // Pass 1 only lets declared children through.
                 return Err(src.element_err(
@@ -144,6 +148,15 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
         None => InteractionsDesc::default(),
     };
 
+    let sinks = sink_nodes
+        .into_iter()
+        .map(|n| super::pour::build_sink(src, n, &entities))
+        .collect::<Result<Vec<_>>>()?;
+    let fields = field_nodes
+        .into_iter()
+        .map(|n| super::pour::build_field(src, n, &entities))
+        .collect::<Result<Vec<_>>>()?;
+
     Ok(SceneDesc {
         name,
         frames_per_second,
@@ -155,6 +168,8 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
         interactions,
         fluids,
         objects,
+        sinks,
+        fields,
     })
 }
 
@@ -241,7 +256,7 @@ pub(super) fn build_fluid<'n>(
             let has_generators = node
                 .children
                 .iter()
-                .any(|c| c.name != "Particles" && c.name != "Surface");
+                .any(|c| is_generator(&c.name));
             if !has_generators && n != from_text as u64 {
                 return Err(SceneError::Element {
                     at: src.loc(p.offset),
@@ -257,7 +272,7 @@ pub(super) fn build_fluid<'n>(
     for g in node
         .children
         .iter()
-        .filter(|c| c.name != "Particles" && c.name != "Surface")
+        .filter(|c| is_generator(&c.name))
     {
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
@@ -280,6 +295,7 @@ pub(super) fn build_fluid<'n>(
     }
 
     let surface = build_surface(src, node, from_text)?;
+    let pour = super::pour::build_pour(src, node, &a, finite_distance)?;
     let fluid = FluidDesc {
         name,
         function: ForceFunctionDesc {
@@ -298,8 +314,14 @@ pub(super) fn build_fluid<'n>(
         particle_mass,
         positions,
         surface,
+        pour,
     };
     Ok((fluid, parts))
+}
+
+/// Whether a child of a `<Fluid>` makes particles (a generator: `Box`, `Sphere`, `Mesh`).
+fn is_generator(name: &str) -> bool {
+    matches!(name, "Box" | "Sphere" | "Mesh")
 }
 
 /// The numbers of a `<Particles>` element, as points; errors point at the bad token.

@@ -59,6 +59,7 @@ use super::params::{self, DefaultValue as ParamDefault, Multiplicity, Param, Val
 
 mod attrs;
 mod elements;
+mod pour;
 mod source;
 mod surface;
 mod tree;

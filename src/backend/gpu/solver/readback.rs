@@ -141,6 +141,7 @@ impl GpuSolver {
             positions,
             velocities,
             bodies: bodies.states,
+            live: None,
         })
     }
 
