@@ -310,7 +310,10 @@ impl World {
             .iter()
             .enumerate()
             .map(|(k, e)| {
-                let pours = scene.fluids.get(k).is_some_and(|f| !f.pour.emitters.is_empty());
+                let pours = scene
+                    .fluids
+                    .get(k)
+                    .is_some_and(|f| !f.pour.emitters.is_empty());
                 (e.count as usize).max(pours as usize)
             })
             .collect();
@@ -370,6 +373,34 @@ impl World {
     /// Number of particles (still known after [`World::release_initial_state`]).
     pub fn particle_count(&self) -> usize {
         self.entity_of.len()
+    }
+
+    /// The most particles alive at once over a run of `frames` frames (issue 26): each
+    /// fluid's own particles plus every birth its emitters owe by the run's end
+    /// ([`crate::model::emit::due`]), at most its `MaxParticles` (or its own count, if
+    /// more), and the objects' particles. An upper bound: sinks and lifespans are not
+    /// counted. Without emitters, [`Self::particle_count`].
+    pub fn peak_particle_count(&self, frames: u32) -> usize {
+        let end = frames as f64 / self.scene.frames_per_second;
+        let mut n = self.particle_count();
+        for (f, fluid) in self.scene.fluids.iter().enumerate() {
+            let births: u64 = fluid
+                .pour
+                .emitters
+                .iter()
+                .map(|e| crate::model::emit::due(e, end))
+                .sum();
+            if births == 0 {
+                continue;
+            }
+            let own = self.entities[f].count as u64;
+            let peak = match fluid.pour.max_particles {
+                Some(m) => (own + births).min((m as u64).max(own)),
+                None => own + births,
+            };
+            n = n.saturating_add((peak - own) as usize);
+        }
+        n
     }
 
     /// Initial positions (length) of fluid `i` (scene order), a slice of

@@ -527,3 +527,37 @@ fn surfaces_are_meshes_in_the_usd_stage_equal_to_the_obj_files() {
         );
     }
 }
+
+/// Issue 26: the shipped pouring scene (a count that grows every frame, ids after the
+/// box's particles) reads back in USD, PLY and VTK equal to its `.sim` frames, ids
+/// (the `.sim`'s `<Ids>`, the `.pdc`'s `particleId`, USD's `ids`, PLY's and VTK's
+/// `id`) included, at every frame.
+#[test]
+fn the_shipped_pour_scene_reads_back_with_its_ids_in_every_format() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/pour.scene");
+    let out = dir.path().join("pour");
+    let o = run_cpu(&scene, &out, Some(36), "sim,pdc,usd,ply,vtk");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = check(
+        &py,
+        &out,
+        24.0,
+        &["--expect-start", "0", "--expect-end", "36"],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(report.contains(r#""pvd_timesteps": 37"#), "{report}");
+    // The count changed: frame 0 has no honey, frame 36 some, with ids after the box's.
+    let first = std::fs::read_to_string(out.join("pour.0000.sim")).unwrap();
+    assert!(
+        first.contains(r#"<Fluid Name="honey" ParticleNumber="0">"#),
+        "{first}"
+    );
+    let last = std::fs::read_to_string(out.join("pour.0036.sim")).unwrap();
+    assert!(
+        !last.contains(r#"ParticleNumber="0""#) && last.contains("<Ids>1152 "),
+        "{}",
+        &last[..400]
+    );
+}

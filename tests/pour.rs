@@ -112,15 +112,27 @@ fn births_never_start_inside_another_particles_core() {
     for (k, b) in out.iter().enumerate() {
         for c in &crowd {
             let c = c.map(|x| x as f64);
-            assert!(d(b.position, c) >= 1.0, "birth {k} at {:?} is {} from {c:?}", b.position, d(b.position, c));
+            assert!(
+                d(b.position, c) >= 1.0,
+                "birth {k} at {:?} is {} from {c:?}",
+                b.position,
+                d(b.position, c)
+            );
         }
         for o in &out[..k] {
-            assert!(d(b.position, o.position) >= 1.0, "births {k} and another {}", d(b.position, o.position));
+            assert!(
+                d(b.position, o.position) >= 1.0,
+                "births {k} and another {}",
+                d(b.position, o.position)
+            );
         }
     }
     // Some birth went into the crowd's half of the box: a rule that refused every
     // place near the crowd's bounding box would not test the distance.
-    assert!(out.iter().any(|b| b.position[0] < 0.0 && b.position[0] > -2.5));
+    assert!(
+        out.iter()
+            .any(|b| b.position[0] < 0.0 && b.position[0] > -2.5)
+    );
 }
 
 fn one_particle(field: &str, speed: &str, mass: f64) -> CpuSolver<f32> {
@@ -145,7 +157,10 @@ fn a_uniform_field_gives_f_t_over_m() {
     }
     let v = snap(&mut s, 24).velocities[0];
     // Δv = F t / m = 3 × 1 / 0.5 = 6 along z.
-    assert!((v[2] - 6.0).abs() < 1e-4 && v[0].abs() < 1e-9 && v[1].abs() < 1e-9, "{v:?}");
+    assert!(
+        (v[2] - 6.0).abs() < 1e-4 && v[0].abs() < 1e-9 && v[1].abs() < 1e-9,
+        "{v:?}"
+    );
 }
 
 #[test]
@@ -230,7 +245,10 @@ fn turbulence_is_divergence_free() {
     }
     // Central differences of step h: an O(h²) error on derivatives of order 1–10.
     assert!(scale > 0.5, "the field varies (largest ∂F/∂x {scale})");
-    assert!(worst < 1e-5 * scale.max(1.0), "divergence up to {worst}, derivatives up to {scale}");
+    assert!(
+        worst < 1e-5 * scale.max(1.0),
+        "divergence up to {worst}, derivatives up to {scale}"
+    );
 }
 
 #[test]
@@ -261,7 +279,10 @@ fn a_lifespan_removes_each_particle_at_its_age() {
         assert_eq!(got, expected, "frame {frame}");
         removed_some |= got.len() < 10 && !got.is_empty();
     }
-    assert!(removed_some, "the spread spaces the removals over several frames");
+    assert!(
+        removed_some,
+        "the spread spaces the removals over several frames"
+    );
 }
 
 #[test]
@@ -278,9 +299,8 @@ fn a_sink_removes_exactly_the_particles_inside_it() {
     let before = snap(&mut s, 0);
     s.step_frame(1).unwrap();
     let after = snap(&mut s, 1);
-    let inside = |p: [f64; 3]| {
-        (p[0] - 5.0).powi(2) + (p[1] - 505.0).powi(2) + p[2].powi(2) <= 4.5 * 4.5
-    };
+    let inside =
+        |p: [f64; 3]| (p[0] - 5.0).powi(2) + (p[1] - 505.0).powi(2) + p[2].powi(2) <= 4.5 * 4.5;
     let expected: Vec<u32> = (0..before.positions.len() as u32)
         .filter(|&i| !inside(before.positions[i as usize]))
         .collect();
@@ -294,13 +314,23 @@ fn a_sink_removes_exactly_the_particles_inside_it() {
 #[test]
 fn scene_errors_name_the_place_the_value_and_the_rule() {
     let err = |body: &str| {
-        let text = format!("<Scene>\n<Fluid Name=\"f\">\n{body}\n</Fluid>\n<Object Name=\"o\" Shape=\"Sphere\" Radius=\"1\"/>\n</Scene>");
-        parse_scene_str(&text, Path::new("s.scene")).unwrap_err().to_string()
+        let text = format!(
+            "<Scene>\n<Fluid Name=\"f\">\n{body}\n</Fluid>\n<Object Name=\"o\" Shape=\"Sphere\" Radius=\"1\"/>\n</Scene>"
+        );
+        parse_scene_str(&text, Path::new("s.scene"))
+            .unwrap_err()
+            .to_string()
     };
     let e = err(r#"<Emitter Rate="-3"/>"#);
-    assert!(e.starts_with("s.scene:3:") && e.contains("\"-3\"") && e.contains(">= 0"), "{e}");
+    assert!(
+        e.starts_with("s.scene:3:") && e.contains("\"-3\"") && e.contains(">= 0"),
+        "{e}"
+    );
     let e = err(r#"<Emitter Rate="3" Direction="0 0 0"/>"#);
-    assert!(e.contains("s.scene:3:") && e.contains("Direction") && e.contains("not be 0 0 0"), "{e}");
+    assert!(
+        e.contains("s.scene:3:") && e.contains("Direction") && e.contains("not be 0 0 0"),
+        "{e}"
+    );
     let e = err(r#"<Emitter Rate="3" Start="2" End="1"/>"#);
     assert!(e.contains("End") && e.contains("> Start (2)"), "{e}");
     let e = err(r#"<Emitter Rate="3" Shape="Point" Radius="1"/>"#);
@@ -308,19 +338,35 @@ fn scene_errors_name_the_place_the_value_and_the_rule() {
     let e = err(r#"<Emitter/>"#);
     assert!(e.contains("Rate") && e.contains("missing required"), "{e}");
     let scene = |extra: &str| {
-        let text = format!("<Scene>\n<Fluid Name=\"f\"/>\n<Object Name=\"o\" Shape=\"Sphere\" Radius=\"1\"/>\n{extra}\n</Scene>");
-        parse_scene_str(&text, Path::new("s.scene")).unwrap_err().to_string()
+        let text = format!(
+            "<Scene>\n<Fluid Name=\"f\"/>\n<Object Name=\"o\" Shape=\"Sphere\" Radius=\"1\"/>\n{extra}\n</Scene>"
+        );
+        parse_scene_str(&text, Path::new("s.scene"))
+            .unwrap_err()
+            .to_string()
     };
     let e = scene(r#"<Sink Fluids="f g"/>"#);
-    assert!(e.contains("s.scene:4:") && e.contains("`g` is not a declared Fluid"), "{e}");
+    assert!(
+        e.contains("s.scene:4:") && e.contains("`g` is not a declared Fluid"),
+        "{e}"
+    );
     let e = scene(r#"<Sink Fluids="o"/>"#);
     assert!(e.contains("`o` is an Object"), "{e}");
     let e = scene(r#"<Field Type="Wind"/>"#);
-    assert!(e.contains("Type") && e.contains("one of Uniform, Air"), "{e}");
+    assert!(
+        e.contains("Type") && e.contains("one of Uniform, Air"),
+        "{e}"
+    );
     let e = scene(r#"<Field Type="Drag" Speed="3"/>"#);
-    assert!(e.contains("Speed") && e.contains("only with Type Air"), "{e}");
+    assert!(
+        e.contains("Speed") && e.contains("only with Type Air"),
+        "{e}"
+    );
     let e = scene(r#"<Field Type="Uniform" Falloff="2"/>"#);
-    assert!(e.contains("Falloff") && e.contains("only with MaxDistance"), "{e}");
+    assert!(
+        e.contains("Falloff") && e.contains("only with MaxDistance"),
+        "{e}"
+    );
     let e = scene(r#"<Field Type="Uniform" Affects="f x"/>"#);
     assert!(e.contains("`x` is not a declared Fluid or Object"), "{e}");
 }
@@ -337,9 +383,12 @@ fn the_shipped_pouring_scenes_load_and_pour() {
         let sn = snap(&mut s, 2);
         assert!(sn.positions.iter().flatten().all(|x| x.is_finite()));
         if name == "pour" {
-            // 25 a second: 2 by t = 2/24 s.
-            let n = sn.live.as_ref().map_or(0, |l| l.entities.iter().filter(|&&e| e == 0).count());
-            assert!(n.abs_diff(2) <= 1, "{n} honey particles at frame 2");
+            // 50 a second: 4 by t = 2/24 s.
+            let n = sn
+                .live
+                .as_ref()
+                .map_or(0, |l| l.entities.iter().filter(|&&e| e == 0).count());
+            assert!(n.abs_diff(4) <= 1, "{n} honey particles at frame 2");
         }
     }
 }

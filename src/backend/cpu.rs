@@ -609,7 +609,9 @@ impl<T: Real> Solver for CpuSolver<T> {
         let n = r.u64("the particle count").map_err(bad)?;
         let pours = self.pour.as_ref().is_some_and(|p| p.changes_count);
         if pours && n >= u32::MAX as u64 {
-            return Err(bad(format!("it holds {n} particles, more than ids can number")));
+            return Err(bad(format!(
+                "it holds {n} particles, more than ids can number"
+            )));
         }
         if !pours && n != self.pos.len() as u64 {
             return Err(bad(format!(

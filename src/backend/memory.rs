@@ -169,7 +169,8 @@ pub fn memory_estimate(world: &World, options: &SolverOptions) -> MemoryEstimate
     MemoryEstimate {
         per_particle: p.substeps.max(p.frame_end).max(p.start),
         fixed: world.fixed_bytes() + RUNTIME_FIXED_BYTES,
-        particles: world.particle_count(),
+        // A pouring scene's peak (issue 26): its emitters' births by the scene's end.
+        particles: world.peak_particle_count(world.scene.frames),
     }
 }
 

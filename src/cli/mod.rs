@@ -944,6 +944,13 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         );
     }
     println!("  {} particles in all", world.particle_count());
+    let peak = world.peak_particle_count(scene.frames);
+    if peak != world.particle_count() {
+        println!(
+            "  at most {peak} particles at once over the {} frames (the emitters' births, capped by MaxParticles; memory figures use it)",
+            scene.frames
+        );
+    }
     println!(
         "  interactions in force ({} functions, {}):",
         world.rules.functions.len(),
@@ -1002,7 +1009,7 @@ fn check_scene(args: CheckArgs) -> anyhow::Result<()> {
         crate::backend::memory::SNAPSHOT_PEAK_PER_PARTICLE,
         parts.kept,
         phases.start,
-        crate::backend::memory::slow_disk_bytes(world.particle_count()) as f64 / 1e6
+        crate::backend::memory::slow_disk_bytes(peak) as f64 / 1e6
     );
     // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
     // against the device's limits when the solver starts; the run's peak adds the host

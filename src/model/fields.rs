@@ -286,9 +286,13 @@ mod tests {
                 let mut lo = p;
                 hi[a] += h;
                 lo[a] -= h;
-                let fd = (gradient_noise(hi, k as u32).0 - gradient_noise(lo, k as u32).0)
-                    / (2.0 * h);
-                assert!((fd - g[a]).abs() < 1e-6, "p {p:?} axis {a}: {fd} vs {}", g[a]);
+                let fd =
+                    (gradient_noise(hi, k as u32).0 - gradient_noise(lo, k as u32).0) / (2.0 * h);
+                assert!(
+                    (fd - g[a]).abs() < 1e-6,
+                    "p {p:?} axis {a}: {fd} vs {}",
+                    g[a]
+                );
             }
         }
     }

@@ -581,11 +581,18 @@ pub enum FieldType {
 pub enum FieldVolume {
     Infinite,
     /// Within `radius` (length).
-    Sphere { radius: f64 },
+    Sphere {
+        radius: f64,
+    },
     /// Within the box of edges `size` (length).
-    Box { size: [f64; 3] },
+    Box {
+        size: [f64; 3],
+    },
     /// Within the vertical cylinder of `radius` and `height` (length), centred.
-    Cylinder { radius: f64, height: f64 },
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
 }
 
 /// `<Field>`: an outside force on some fluids and objects (see `crate::model::fields`).

@@ -19,8 +19,8 @@ pub mod parse;
 
 pub use desc::{
     CameraDesc, EmitterDesc, EmitterShape, EnvironmentDesc, FieldDesc, FieldType, FieldVolume,
-    FluidDesc, PourDesc, SinkDesc, SinkShape, ForceFunctionDesc, FunctionShape, InteractionDesc,
-    InteractionsDesc, ObjectDesc, ObjectShape, Outside, PairDesc, SceneDesc, SurfaceDesc,
+    FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc, InteractionsDesc, ObjectDesc,
+    ObjectShape, Outside, PairDesc, PourDesc, SceneDesc, SinkDesc, SinkShape, SurfaceDesc,
     WallExcess,
 };
 pub use parse::{AttributeError, Location, SceneError, load_scene, parse_scene_str};

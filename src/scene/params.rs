@@ -211,8 +211,15 @@ pub const EMITTER_SHAPES: &[&str] = &["Point", "Disc", "Box", "Sphere"];
 /// The words of `Sink/@Shape` (`crate::scene::desc::SinkShape`).
 pub const SINK_SHAPES: &[&str] = &["Plane", "Box", "Sphere"];
 /// The words of `Field/@Type` (`crate::scene::desc::FieldType`).
-pub const FIELD_TYPES: &[&str] =
-    &["Uniform", "Air", "Drag", "Radial", "Newton", "Vortex", "Turbulence"];
+pub const FIELD_TYPES: &[&str] = &[
+    "Uniform",
+    "Air",
+    "Drag",
+    "Radial",
+    "Newton",
+    "Vortex",
+    "Turbulence",
+];
 /// The words of `Field/@Volume` (`crate::scene::desc::FieldVolume`).
 pub const FIELD_VOLUMES: &[&str] = &["Infinite", "Sphere", "Box", "Cylinder"];
 /// The words of a generator's `Packing` (`crate::scene::generate::Packing`).

@@ -58,7 +58,14 @@ def read_sim(path):
             pos = np.array(p, dtype=np.float64).reshape(-1, 3)
             if len(pos) != int(child.get("ParticleNumber")):
                 fail(f"{path}: ParticleNumber does not match")
-            frame["fluids"].append({"name": child.get("Name"), "positions": pos})
+            # A pouring run (emitters, sinks, lifespans) lists each particle's id.
+            ids_el = child.find("Ids")
+            ids = None
+            if ids_el is not None:
+                ids = np.array([int(x) for x in (ids_el.text or "").split()], dtype=np.int64)
+                if len(ids) != len(pos):
+                    fail(f"{path}: <Ids> count does not match")
+            frame["fluids"].append({"name": child.get("Name"), "positions": pos, "ids": ids})
     return frame
 
 
@@ -176,6 +183,11 @@ def main():
         first_ids[fl["name"]] = k
         k += len(fl["positions"])
 
+    def want_ids(fl):
+        if fl.get("ids") is not None:
+            return fl["ids"]
+        return np.arange(first_ids[fl["name"]], first_ids[fl["name"]] + len(fl["positions"]))
+
     def velocities(n, fluid):
         if args.velocities != "pdc":
             return None
@@ -183,7 +195,8 @@ def main():
         path = os.path.join(sim_dir, "pdc", f"{fluid}.{tick}.pdc")
         attrs = read_pdc(path)
         ids = attrs["particleId"]
-        if not np.array_equal(ids, np.arange(first_ids[fluid], first_ids[fluid] + len(ids))):
+        fl = next(f for f in frames[n]["fluids"] if f["name"] == fluid)
+        if not np.array_equal(ids, want_ids(fl)):
             fail(f"{path}: particleId")
         return attrs["velocity"].astype(np.float32)
 
@@ -225,7 +238,7 @@ def main():
                 pts = UsdGeom.Points(prim)
                 close(np.array(pts.GetPointsAttr().Get(t)), fl["positions"], f"USD {name} points at {n}")
                 ids = np.array(pts.GetIdsAttr().Get(t))
-                want = np.arange(first_ids[fl["name"]], first_ids[fl["name"]] + len(fl["positions"]))
+                want = want_ids(fl)
                 if not np.array_equal(ids, want):
                     fail(f"USD {name} ids at {n}")
                 v = velocities(n, fl["name"])
@@ -313,7 +326,7 @@ def main():
                     fail(f"{path}: property types {types}")
                 d = vert.data
                 close(np.stack([d["x"], d["y"], d["z"]], axis=1), fl["positions"], f"{path} positions")
-                want = np.arange(first_ids[fl["name"]], first_ids[fl["name"]] + len(fl["positions"]))
+                want = want_ids(fl)
                 if not np.array_equal(d["id"], want):
                     fail(f"{path}: ids")
                 v = velocities(n, fl["name"])
@@ -356,7 +369,7 @@ def main():
                     fail(f"{path}: {poly.GetNumberOfVerts()} vertex cells")
                 close(vtk_to_numpy(poly.GetPoints().GetData()), fl["positions"], f"{path} points")
                 ids = poly.GetPointData().GetArray("id")
-                want = np.arange(first_ids[fl["name"]], first_ids[fl["name"]] + len(fl["positions"]))
+                want = want_ids(fl)
                 if ids is None or not np.array_equal(vtk_to_numpy(ids), want):
                     fail(f"{path}: ids")
                 v = velocities(n, fl["name"])

@@ -253,10 +253,7 @@ pub(super) fn build_fluid<'n>(
         from_text = positions.len();
         parts.push((p, 0..from_text));
         if let Some(n) = declared {
-            let has_generators = node
-                .children
-                .iter()
-                .any(|c| is_generator(&c.name));
+            let has_generators = node.children.iter().any(|c| is_generator(&c.name));
             if !has_generators && n != from_text as u64 {
                 return Err(SceneError::Element {
                     at: src.loc(p.offset),
@@ -269,11 +266,7 @@ pub(super) fn build_fluid<'n>(
         }
         *particle_total += from_text;
     }
-    for g in node
-        .children
-        .iter()
-        .filter(|c| is_generator(&c.name))
-    {
+    for g in node.children.iter().filter(|c| is_generator(&c.name)) {
         let limit = MAX_SCENE_PARTICLES.saturating_sub(*particle_total);
         let pts = generate_child(src, g, limit)?;
         *particle_total += pts.len();

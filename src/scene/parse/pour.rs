@@ -41,7 +41,9 @@ pub(super) fn build_pour(
     finite_distance: f64,
 ) -> Result<PourDesc> {
     let max_particles = match a.opt_u64("MaxParticles")? {
-        Some(n) => Some(u32::try_from(n).map_err(|_| a.err("MaxParticles", "must fit in 32 bits"))?),
+        Some(n) => {
+            Some(u32::try_from(n).map_err(|_| a.err("MaxParticles", "must fit in 32 bits"))?)
+        }
         None => None,
     };
     let lifespan = a.opt_f64("Lifespan")?;
@@ -104,10 +106,7 @@ fn build_emitter(src: &Source, node: &Node, finite_distance: f64) -> Result<Emit
     if end <= start {
         return Err(a.err(
             "End",
-            format!(
-                "must be > Start ({})",
-                params::format_number(start)
-            ),
+            format!("must be > Start ({})", params::format_number(start)),
         ));
     }
     Ok(EmitterDesc {
@@ -140,10 +139,17 @@ fn names(
         match entities.get(n) {
             Some(e) if e.is_fluid || !fluids_only => out.push(n.to_string()),
             Some(_) => {
-                return Err(a.err(name, format!("`{n}` is an Object; a sink removes fluid particles only")));
+                return Err(a.err(
+                    name,
+                    format!("`{n}` is an Object; a sink removes fluid particles only"),
+                ));
             }
             None => {
-                let what = if fluids_only { "Fluid" } else { "Fluid or Object" };
+                let what = if fluids_only {
+                    "Fluid"
+                } else {
+                    "Fluid or Object"
+                };
                 return Err(a.err(name, format!("`{n}` is not a declared {what} Name")));
             }
         }
@@ -204,9 +210,8 @@ pub(super) fn build_field(
 ) -> Result<FieldDesc> {
     let a = Attrs::new(src, node)?;
     let ty = a.string("Type")?;
-    let only = |names: &[&str], types: &str| {
-        forbid_all(&a, names, &format!("only with Type {types}"))
-    };
+    let only =
+        |names: &[&str], types: &str| forbid_all(&a, names, &format!("only with Type {types}"));
     if ty != "Air" {
         only(&["Speed"], "Air")?;
     }
@@ -237,7 +242,11 @@ pub(super) fn build_field(
     };
     let volume = match a.string("Volume")?.as_str() {
         "Infinite" => {
-            forbid_all(&a, &["Radius", "Size"], "only with a Volume other than Infinite")?;
+            forbid_all(
+                &a,
+                &["Radius", "Size"],
+                "only with a Volume other than Infinite",
+            )?;
             FieldVolume::Infinite
         }
         "Sphere" => {
