@@ -33,7 +33,9 @@ pub fn ply_path(layout: &OutputLayout, fluid_name: &str, frame: u32) -> PathBuf 
 /// empty nor one per position, or a `particleId` does not fit PLY's 32-bit `int`.
 pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> io::Result<()> {
     let n = fluid.positions.len();
-    let with_velocity = !fluid.velocities.is_empty();
+    // An empty fluid (a pour before its first birth) declares velocities like the
+    // frames after it.
+    let with_velocity = !fluid.velocities.is_empty() || n == 0;
     if with_velocity && fluid.velocities.len() != n {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,

@@ -16,6 +16,10 @@ pub struct FluidInfo {
     pub particle_size: f64,
     /// `Colour` (RGB, 0..1): `primvars:displayColor`.
     pub colour: [f64; 3],
+    /// Whether its particle count changes over the run (emitters, sinks, lifespans:
+    /// issue 26): its `ids` and `widths` are then time samples of each frame's clip
+    /// instead of the topology layer's constants.
+    pub changes_count: bool,
 }
 
 /// One object's geometry.
@@ -48,10 +52,13 @@ impl StageInfo {
             fluids: scene
                 .fluids
                 .iter()
-                .map(|f| FluidInfo {
+                .enumerate()
+                .map(|(k, f)| FluidInfo {
                     name: f.name.clone(),
                     particle_size: f.particle_size,
                     colour: f.colour,
+                    changes_count: f.pour.changes_count()
+                        || scene.sinks.iter().any(|s| s.fluids.contains(&k)),
                 })
                 .collect(),
             objects: scene

@@ -41,7 +41,7 @@ use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use super::error::OutputError;
-use super::frame::FrameRecord;
+use super::frame::{FluidFrame, FrameRecord};
 use super::layout::OutputLayout;
 use super::save::Save;
 use super::stage_info::{FluidInfo, StageInfo};
@@ -211,24 +211,17 @@ pub fn write_topology(
             usd_string(&prim_name(&fluid.name))
         )?;
         let n = fluid.positions.len();
-        w.write_all(b"        int64[] ids = [")?;
-        for k in 0..n {
-            if k > 0 {
-                w.write_all(b", ")?;
-            }
-            write!(w, "{}", fluid.id(k))?;
+        let varying = fluid_info(info, &fluid.name).is_some_and(|f| f.changes_count);
+        if varying {
+            // A pouring fluid: each clip holds its frame's ids and widths.
+            w.write_all(b"        int64[] ids\n        float[] widths\n")?;
+        } else {
+            ids_array(&mut w, fluid)?;
         }
-        w.write_all(b"]\n")?;
         if let Some(fi) = fluid_info(info, &fluid.name) {
-            let width = fi.particle_size as f32;
-            w.write_all(b"        float[] widths = [")?;
-            for k in 0..n {
-                if k > 0 {
-                    w.write_all(b", ")?;
-                }
-                write!(w, "{width:?}")?;
+            if !varying {
+                widths_array(&mut w, n, fi.particle_size as f32)?;
             }
-            w.write_all(b"]\n")?;
             let c = fi.colour.map(|c| c as f32);
             writeln!(
                 w,
@@ -297,6 +290,30 @@ pub fn write_topology(
     w.flush()
 }
 
+/// `int64[] ids = [...]` of the fluid's particles, a line.
+fn ids_array(w: &mut impl Write, fluid: &FluidFrame) -> io::Result<()> {
+    w.write_all(b"        int64[] ids = [")?;
+    for k in 0..fluid.positions.len() {
+        if k > 0 {
+            w.write_all(b", ")?;
+        }
+        write!(w, "{}", fluid.id(k))?;
+    }
+    w.write_all(b"]\n")
+}
+
+/// `float[] widths = [...]`, `n` times `width`, a line.
+fn widths_array(w: &mut impl Write, n: usize, width: f32) -> io::Result<()> {
+    w.write_all(b"        float[] widths = [")?;
+    for k in 0..n {
+        if k > 0 {
+            w.write_all(b", ")?;
+        }
+        write!(w, "{width:?}")?;
+    }
+    w.write_all(b"]\n")
+}
+
 /// Encodes the clips' manifest: every attribute the clip layers hold, declared without
 /// values.
 pub fn write_manifest(
@@ -309,10 +326,16 @@ pub fn write_manifest(
     writeln!(w, "#usda 1.0\n")?;
     writeln!(w, "over {}\n{{", usd_string(&prim_name(scene_name)))?;
     for fluid in &frame.fluids {
+        let varying = fluid_info(info, &fluid.name).is_some_and(|f| f.changes_count);
         writeln!(
             w,
-            "    over {}\n    {{\n        point3f[] points\n        vector3f[] velocities\n        float3[] extent\n    }}",
-            usd_string(&prim_name(&fluid.name))
+            "    over {}\n    {{\n        point3f[] points\n        vector3f[] velocities\n        float3[] extent{}\n    }}",
+            usd_string(&prim_name(&fluid.name)),
+            if varying {
+                "\n        int64[] ids\n        float[] widths"
+            } else {
+                ""
+            }
         )?;
     }
     for object in &frame.objects {
@@ -362,6 +385,19 @@ pub fn write_clip(
         )?;
         vec3_array(&mut w, &fluid.positions)?;
         writeln!(w, ",\n        }}")?;
+        if let Some(fi) = fluid_info(info, &fluid.name).filter(|f| f.changes_count) {
+            // A pouring fluid: this frame's ids and widths (readers follow the ids).
+            let mut line = Vec::new();
+            ids_array(&mut line, fluid)?;
+            let text = String::from_utf8_lossy(&line);
+            let values = text.trim().trim_start_matches("int64[] ids = ");
+            writeln!(w, "        int64[] ids.timeSamples = {{\n            {t}: {values},\n        }}")?;
+            line.clear();
+            widths_array(&mut line, fluid.positions.len(), fi.particle_size as f32)?;
+            let text = String::from_utf8_lossy(&line);
+            let values = text.trim().trim_start_matches("float[] widths = ");
+            writeln!(w, "        float[] widths.timeSamples = {{\n            {t}: {values},\n        }}")?;
+        }
         if !fluid.velocities.is_empty() {
             write!(
                 w,

@@ -60,7 +60,9 @@ pub(super) fn xml_attr(s: &str) -> String {
 /// empty nor one per position, or an id does not fit Int32.
 pub fn write_vtp(fluid: &FluidFrame, out: impl Write) -> io::Result<()> {
     let n = fluid.positions.len();
-    let with_velocity = !fluid.velocities.is_empty();
+    // An empty fluid (a pour before its first birth) declares velocities like the
+    // frames after it.
+    let with_velocity = !fluid.velocities.is_empty() || n == 0;
     if with_velocity && fluid.velocities.len() != n {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,

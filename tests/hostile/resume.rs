@@ -521,3 +521,41 @@ fn a_shorter_rerun_removes_every_formats_later_frames() {
         assert!(out.join(kept).is_file(), "the 2-frame rerun has no {kept}");
     }
 }
+
+/// Issue 26: a pour (an emitter, a sink, a lifespan) killed by `kill -9` mid-pour and
+/// resumed writes the files of one uninterrupted run, byte for byte: the emitters'
+/// births, the ids given, the ages and the substep clock are in the run state.
+#[test]
+fn a_pour_killed_mid_pour_resumes_to_the_same_files() {
+    const POUR: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="pour" Frames="30" Substeps="8">
+  <Environment Width="12" Height="12" Depth="12"/>
+  <Fluid Name="goo" Lifespan="0.8" LifespanSpread="0.3">
+    <Box Min="-1 1 -1" Max="1 2 1" Spacing="1"/>
+    <Emitter Shape="Disc" Position="0 9 0" Radius="1.5" Speed="2" Spread="15" Rate="40" Seed="3"/>
+  </Fluid>
+  <Sink Shape="Box" Position="5 0.5 0" Size="2 1 12"/>
+</Scene>
+"#;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write(dir.path(), "pour.scene", POUR);
+    let full = dir.path().join("full");
+    assert!(run(&scene, &full, &["--frames", "30"]).status.success());
+    let out = dir.path().join("out");
+    // Two files a frame (.sim, .pdc): the 33rd rename is inside frame 16.
+    let o = run_env(
+        &scene,
+        &out,
+        &["--frames", "30"],
+        &[("SOFTSUB_TEST_KILL_AT", "renamed:33")],
+    );
+    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    let last = state(&out).expect("a state").last_frame;
+    assert!(last.is_some_and(|f| f > 5 && f < 30), "{last:?}");
+    let o = run(&scene, &out, &["--frames", "30", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &out);
+    // It poured: the last frame holds births (ids past the box's 18).
+    let sim = std::fs::read_to_string(out.join("pour.0030.sim")).unwrap();
+    assert!(sim.contains("<Ids>"), "{}", &sim[..300.min(sim.len())]);
+}

@@ -244,8 +244,12 @@ def main():
                 v = velocities(n, fl["name"])
                 got_v = pts.GetVelocitiesAttr().Get(t)
                 if v is not None:
-                    if got_v is None:
+                    # A fluid with no particles yet (a pour's first frames) may leave
+                    # its empty velocities unauthored.
+                    if got_v is None and len(v) > 0:
                         fail(f"USD {name} has no velocities at {n}")
+                    if got_v is None:
+                        got_v = np.zeros((0, 3))
                     close(np.array(got_v), v, f"USD {name} velocities at {n}")
                 if args.velocities == "none" and got_v is not None:
                     fail(f"USD {name} has velocities at {n}, expected none")
