@@ -150,7 +150,7 @@ pub fn field_force(f: &FieldDesc, x: [f64; 3], v: [f64; 3], m: f64, t: f64) -> [
     let r = norm(d);
     let mut s = f.magnitude;
     if let Some(max) = f.max_distance {
-        if !(r <= max) {
+        if crate::model::beyond_cutoff(r, max) && r != max {
             return [0.0; 3];
         }
         if f.falloff > 0.0 {

@@ -136,7 +136,7 @@ pub fn write_pdc(fluid: &FluidFrame, out: &mut impl Write) -> io::Result<()> {
     write_vectors(&mut w, &fluid.velocities)?;
     write_attribute_header(&mut w, "particleId", TYPE_DOUBLE_ARRAY)?;
     for k in 0..n {
-        w.write_f64::<BigEndian>(fluid.id(k as usize) as f64)?;
+        w.write_f64::<BigEndian>(fluid.id(k) as f64)?;
     }
     w.flush()
 }

@@ -391,12 +391,18 @@ pub fn write_clip(
             ids_array(&mut line, fluid)?;
             let text = String::from_utf8_lossy(&line);
             let values = text.trim().trim_start_matches("int64[] ids = ");
-            writeln!(w, "        int64[] ids.timeSamples = {{\n            {t}: {values},\n        }}")?;
+            writeln!(
+                w,
+                "        int64[] ids.timeSamples = {{\n            {t}: {values},\n        }}"
+            )?;
             line.clear();
             widths_array(&mut line, fluid.positions.len(), fi.particle_size as f32)?;
             let text = String::from_utf8_lossy(&line);
             let values = text.trim().trim_start_matches("float[] widths = ");
-            writeln!(w, "        float[] widths.timeSamples = {{\n            {t}: {values},\n        }}")?;
+            writeln!(
+                w,
+                "        float[] widths.timeSamples = {{\n            {t}: {values},\n        }}"
+            )?;
         }
         if !fluid.velocities.is_empty() {
             write!(

@@ -12,7 +12,7 @@ use crate::scene::desc::{
 fn unit(a: &Attrs, name: &str) -> Result<[f64; 3]> {
     let v = a.vec3(name)?;
     let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if !(n > 0.0) || !n.is_finite() {
+    if n.is_nan() || n <= 0.0 || !n.is_finite() {
         return Err(a.err(name, "must not be 0 0 0 (a direction)"));
     }
     Ok([v[0] / n, v[1] / n, v[2] / n])
