@@ -104,7 +104,7 @@ fn births_never_start_inside_another_particles_core() {
     let mut e = Emitters::of(&scene);
     let mut out: Vec<Birth> = Vec::new();
     let mut live = vec![crowd.len() as u32];
-    e.emit(1.0, &crowd, &mut live, &[None], &mut out);
+    e.emit(1.0, &crowd, &mut live, &[None], u64::MAX, &mut out);
     assert!(out.len() > 20, "only {} births found room", out.len());
     let d = |a: [f64; 3], b: [f64; 3]| {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()

@@ -204,13 +204,15 @@ impl Emitters {
 
     /// The births due by time `t` (seconds), appended to `out`, given the current
     /// particles `pos` (length, any order) and each fluid's live count `live` (updated)
-    /// and limit `max` (`None`: none). See the module documentation for the rules.
+    /// and limit `max` (`None`: none), at most `budget` births in all (the ids left to
+    /// give). See the module documentation for the rules.
     pub fn emit<T: Real>(
         &mut self,
         t: f64,
         pos: &[[T; 3]],
         live: &mut [u32],
         max: &[Option<u32>],
+        budget: u64,
         out: &mut Vec<Birth>,
     ) {
         for e in &mut self.list {
@@ -236,7 +238,7 @@ impl Emitters {
                 near.insert(b.position);
             }
             'births: for _ in 0..owed {
-                if max[f].is_some_and(|m| live[f] >= m) {
+                if max[f].is_some_and(|m| live[f] >= m) || out.len() as u64 >= budget {
                     break;
                 }
                 for a in 0..ATTEMPTS {

@@ -178,8 +178,10 @@ impl<T: Real> CpuSolver<T> {
             let mut out = std::mem::take(&mut p.scratch);
             out.clear();
             let t_end = t + self.world.dt;
+            // One more than the ids left: a run that would need it stops with an error.
+            let budget = (u32::MAX as u64).saturating_sub(p.ids_given());
             p.emitters
-                .emit(t_end, &self.pos, &mut p.live, &p.max, &mut out);
+                .emit(t_end, &self.pos, &mut p.live, &p.max, budget, &mut out);
             if (p.ids_given() + out.len() as u64) >= u32::MAX as u64 {
                 return Err(crate::backend::error::SimError::Unsupported(format!(
                     "the emitters have given {} particle ids, the most a u32 id can number",
