@@ -813,6 +813,7 @@ fn frame0_share(world: &World, share: f64) -> FrameRecord {
         positions: Vec::new(),
         velocities: Vec::new(),
         bodies,
+        live: None,
     };
     let mut frame = FrameRecord::from_snapshot_owned(empty, world);
     let f32s = |v: &[[f64; 3]]| -> Vec<[f32; 3]> {
@@ -1000,6 +1001,13 @@ fn print_summary(world: &World, path: &std::path::Path) {
         );
     }
     println!("  {} particles in all", world.particle_count());
+    let peak = world.peak_particle_count(world.scene.frames);
+    if peak != world.particle_count() {
+        println!(
+            "  at most {peak} particles at once over the {} frames (the emitters' births, capped by MaxParticles; memory figures use it)",
+            world.scene.frames
+        );
+    }
 }
 
 /// `check`'s interactions in force (each pair's function, clamp, viscosity, damping and
@@ -1048,6 +1056,7 @@ fn print_memory(world: &World, opts: &SolverOptions) {
     let est = crate::backend::memory::memory_estimate(world, opts);
     let parts = crate::backend::memory::cpu_parts(world, opts);
     let phases = crate::backend::memory::cpu_phases(world, opts);
+    let peak = world.peak_particle_count(world.scene.frames);
     println!(
         "  memory: about {:.1} MB peak on the CPU, recording ({} bytes per particle + {:.1} MB fixed); \
          a particle: substeps {} (state {}, scratch {}, Verlet list {}, world {}, frame in flight {}), \
@@ -1066,7 +1075,7 @@ fn print_memory(world: &World, opts: &SolverOptions) {
         crate::backend::memory::SNAPSHOT_PEAK_PER_PARTICLE,
         parts.kept,
         phases.start,
-        crate::backend::memory::slow_disk_bytes(world.particle_count()) as f64 / 1e6
+        crate::backend::memory::slow_disk_bytes(peak) as f64 / 1e6
     );
     // The GPU's buffer plan: what the GPU solver allocates, each buffer checked
     // against the device's limits when the solver starts; the run's peak adds the host

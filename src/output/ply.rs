@@ -33,7 +33,9 @@ pub fn ply_path(layout: &OutputLayout, fluid_name: &str, frame: u32) -> PathBuf 
 /// empty nor one per position, or a `particleId` does not fit PLY's 32-bit `int`.
 pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> io::Result<()> {
     let n = fluid.positions.len();
-    let with_velocity = !fluid.velocities.is_empty();
+    // An empty fluid (a pour before its first birth) declares velocities like the
+    // frames after it.
+    let with_velocity = !fluid.velocities.is_empty() || n == 0;
     if with_velocity && fluid.velocities.len() != n {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
@@ -44,7 +46,7 @@ pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> 
             ),
         ));
     }
-    let last_id = u64::from(fluid.first_id) + n as u64;
+    let last_id = fluid.last_id().map_or(0, |i| i + 1);
     if n > 0 && last_id - 1 > i32::MAX as u64 {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
@@ -83,8 +85,8 @@ pub fn write_ply(fluid: &FluidFrame, frame: u32, time: f64, out: impl Write) -> 
                 at += 4;
             }
         }
-        // Checked above: first_id + k ≤ i32::MAX.
-        let id = (fluid.first_id as i64 + k as i64) as i32;
+        // Checked above: every id ≤ i32::MAX (ids ascend).
+        let id = fluid.id(k) as i32;
         record[at..at + 4].copy_from_slice(&id.to_le_bytes());
         at += 4;
         w.write_all(&record[..at])?;
@@ -106,6 +108,7 @@ mod tests {
                 vec![]
             },
             first_id: 7,
+            ids: Vec::new(),
         }
     }
 

@@ -30,6 +30,7 @@ mod memory;
 mod module_graph;
 mod output_formats;
 mod physics;
+mod pour;
 mod readme;
 mod recorded;
 mod render;

@@ -50,9 +50,16 @@ def param(element, name):
     raise KeyError(f"{element}/@{name}")
 
 
+#: Attributes the add-on does not author yet (pouring: emitters, lifespans), per
+#: element; left out of the panel and the export, so the scene's defaults hold.
+NOT_AUTHORED = {
+    "Fluid": {"MaxParticles", "Lifespan", "LifespanSpread", "LifespanSeed"},
+}
+
+
 def own_params(element):
     """The parameters of `element` that its property group holds, in table order."""
-    skip = DERIVED.get(element, set())
+    skip = DERIVED.get(element, set()) | NOT_AUTHORED.get(element, set())
     return [p for p in BY_ELEMENT.get(element, []) if p["name"] not in skip]
 
 

@@ -70,6 +70,7 @@ pub fn fluid(name: &str, positions: Vec<[f64; 3]>) -> FluidDesc {
         particle_mass: 1.0,
         positions,
         surface: Default::default(),
+        pour: Default::default(),
     }
 }
 
@@ -86,6 +87,8 @@ pub fn scene(gravity: [f64; 3], fluids: Vec<FluidDesc>) -> SceneDesc {
         interactions: InteractionsDesc::default(),
         fluids,
         objects: Vec::new(),
+        sinks: Vec::new(),
+        fields: Vec::new(),
     }
 }
 

@@ -171,6 +171,7 @@ impl Readback {
             positions,
             velocities,
             bodies: bodies.states,
+            live: None,
         })
     }
 
