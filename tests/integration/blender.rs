@@ -18,32 +18,13 @@ const VENV_PYTHON: &str = "/opt/softsub-bpy-venv/bin/python";
 
 /// The Python that has `bpy`, or `None` (skip) outside CI.
 fn blender_python() -> Option<PathBuf> {
-    let mut tried = Vec::new();
-    let candidates: Vec<PathBuf> = std::env::var_os("SOFTSUB_BLENDER_PYTHON")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([PathBuf::from(VENV_PYTHON)])
-        .collect();
-    for py in candidates {
-        match Command::new(&py).args(["-c", "import bpy, numpy"]).output() {
-            Ok(o) if o.status.success() => return Some(py),
-            Ok(o) => tried.push(format!(
-                "{}: {}",
-                py.display(),
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            )),
-            Err(e) => tried.push(format!("{}: {e}", py.display())),
-        }
-    }
-    let why = format!(
-        "no Python with bpy (set SOFTSUB_BLENDER_PYTHON or run .ci/run): {}",
-        tried.join("; ")
-    );
-    common::skip_unless_ci("Blender add-on test", why);
-    None
+    common::find_python(
+        "SOFTSUB_BLENDER_PYTHON",
+        VENV_PYTHON,
+        "bpy, numpy",
+        "bpy",
+        "Blender add-on test",
+    )
 }
 
 /// Runs `script` with Blender's user folders inside `dir` (so installing the add-on

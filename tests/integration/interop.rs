@@ -16,35 +16,13 @@ const VENV_PYTHON: &str = "/opt/softsub-venv/bin/python";
 
 /// The Python that has the readers, or `None` (skip) outside CI.
 fn python() -> Option<PathBuf> {
-    let mut tried = Vec::new();
-    let candidates: Vec<PathBuf> = std::env::var_os("SOFTSUB_PYTHON")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([PathBuf::from(VENV_PYTHON)])
-        .collect();
-    for py in candidates {
-        match Command::new(&py)
-            .args(["-c", "import pxr.Usd, plyfile, vtkmodules.vtkIOXML, numpy"])
-            .output()
-        {
-            Ok(o) if o.status.success() => return Some(py),
-            Ok(o) => tried.push(format!(
-                "{}: {}",
-                py.display(),
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            )),
-            Err(e) => tried.push(format!("{}: {e}", py.display())),
-        }
-    }
-    let why = format!(
-        "no Python with usd-core, plyfile, vtk and numpy (set SOFTSUB_PYTHON or run .ci/run): {}",
-        tried.join("; ")
-    );
-    common::skip_unless_ci("interop test", why);
-    None
+    common::find_python(
+        "SOFTSUB_PYTHON",
+        VENV_PYTHON,
+        "pxr.Usd, plyfile, vtkmodules.vtkIOXML, numpy",
+        "usd-core, plyfile, vtk and numpy",
+        "interop test",
+    )
 }
 
 /// Two fluids, a dynamic spinning ball, a static tilted ramp.

@@ -169,3 +169,45 @@ pub fn skip_unless_ci(what: &str, why: impl std::fmt::Display) {
     }
     eprintln!("skipping {what}: {why}");
 }
+
+/// The first Python of `$env_var`, then `venv_python`, that imports `imports` (a Python
+/// `import` list), or `None` after a skip message naming every candidate tried and why
+/// (`skip_unless_ci`: in CI that is a failure). `wants` says what the Python must have.
+pub fn find_python(
+    env_var: &str,
+    venv_python: &str,
+    imports: &str,
+    wants: &str,
+    test: &str,
+) -> Option<std::path::PathBuf> {
+    use std::path::PathBuf;
+    let mut tried = Vec::new();
+    let candidates: Vec<PathBuf> = std::env::var_os(env_var)
+        .map(PathBuf::from)
+        .into_iter()
+        .chain([PathBuf::from(venv_python)])
+        .collect();
+    for py in candidates {
+        match std::process::Command::new(&py)
+            .args(["-c", &format!("import {imports}")])
+            .output()
+        {
+            Ok(o) if o.status.success() => return Some(py),
+            Ok(o) => tried.push(format!(
+                "{}: {}",
+                py.display(),
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            )),
+            Err(e) => tried.push(format!("{}: {e}", py.display())),
+        }
+    }
+    let why = format!(
+        "no Python with {wants} (set {env_var} or run .ci/run): {}",
+        tried.join("; ")
+    );
+    skip_unless_ci(test, why);
+    None
+}
