@@ -101,6 +101,9 @@ S.use_fluid_fluid = True
 S.fluid_fluid.Damping = 0.2
 assert bpy.ops.softsub.pair_add() == {"FINISHED"}
 pair = S.pairs[-1]
+# A new pair starts as the interaction it overrides, not at zero forces.
+assert pair.Damping == S.fluid_fluid.Damping and abs(pair.Damping - 0.2) < 1e-6, (pair.Damping, S.fluid_fluid.Damping)
+assert pair.Function == S.fluid_fluid.Function and pair.Amplitude == S.fluid_fluid.Amplitude
 pair.A, pair.B = "honey", "oil"
 pair.Function = "Linear"
 pair.Distance = 1.2

@@ -267,7 +267,13 @@ class SOFTSUB_OT_pair_add(bpy.types.Operator):
     bl_label = "Add pair"
 
     def execute(self, context):
-        settings(context).pairs.add()
+        s = settings(context)
+        pair = s.pairs.add()
+        # A new pair starts as the fluid-fluid interaction it overrides (its function,
+        # amplitude, clamp, viscosity...), not at zero forces.
+        for p in params.own_params("Pair"):
+            if p["name"] in s.fluid_fluid.bl_rna.properties:
+                setattr(pair, p["name"], getattr(s.fluid_fluid, p["name"]))
         return {"FINISHED"}
 
 
