@@ -386,14 +386,7 @@ fn cycles(g: &Graph) -> Vec<Vec<String>> {
 ///
 /// Listed exactly: a new cycle, or one of these growing, fails; so does one of these
 /// disappearing (then remove it here).
-const KNOWN_CYCLES: [&[&str]; 2] = [
-    &[
-        "backend::cpu",
-        "backend::cpu::cluster",
-        "backend::cpu::integrate",
-        "backend::cpu::pair",
-        "backend::cpu::vector",
-    ],
+const KNOWN_CYCLES: [&[&str]; 1] = [
     &[
         "scene::parse",
         "scene::parse::attrs",

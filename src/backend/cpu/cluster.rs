@@ -793,7 +793,7 @@ impl ClusterList {
 
     /// The pairs of a [`RunPart`]'s range lying on top of each other (within the
     /// cut-off at distance 0), which it leaves out: their force along the direction
-    /// their ids give ([`super::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
+    /// their ids give ([`super::pair::pair_force`]), `+f` into `out[I]`, `-f` into `out[J]`.
     #[cold]
     #[inline(never)]
     fn coincident_pairs<const VISC: bool, const DAMP: bool>(
@@ -829,7 +829,7 @@ impl ClusterList {
                         }
                         let (v, w) = (self.packed_vel[ci].record(a), self.packed_vel[cj].record(b));
                         let dv = [w[0] - v[0], w[1] - v[1], w[2] - v[2]];
-                        let f = super::pair_force::<f32, VISC, DAMP>(
+                        let f = super::pair::pair_force::<f32, VISC, DAMP>(
                             d,
                             r2,
                             dv,

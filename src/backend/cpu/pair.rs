@@ -5,7 +5,7 @@
 //! sorted state, through the Verlet list or the per-substep grid search, gather or
 //! pair-once).
 
-use super::V3;
+use super::types::V3;
 use crate::backend::verlet::NeighbourList;
 use crate::model::beyond_cutoff;
 use crate::model::forces::{

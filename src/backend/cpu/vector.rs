@@ -7,7 +7,7 @@
 //!   shared by the row pass and the cluster pass ([`super::cluster`]);
 //! - [`Rows`]: the gather pass over the Verlet list's particle rows, `LANES` listed
 //!   candidates a step;
-//! - [`Integration`]: [`super::integrate::integrate_particle`] and the rebuild test's
+//! - [`Integration`]: [`super::motion::integrate_particle`] and the rebuild test's
 //!   displacement, `LANES` records a step.
 //!
 //! Each lane makes exactly the scalar pass's operations in its order, so every pair's
@@ -16,7 +16,7 @@
 //! Coincident particles (`r = 0`) take their direction from their ids, as in the
 //! scalar pass.
 
-use super::integrate::{WallsT, apply_walls, integrate_particle};
+use super::motion::{WallsT, apply_walls, integrate_particle};
 use crate::backend::verlet;
 use crate::model::forces::{PairRule, coincident_direction};
 use crate::simd::{Kernel, Lanes};

@@ -1,6 +1,6 @@
 //! The force phase of [`CpuSolver`]'s substep: the Verlet list's rebuild test and
 //! build, then the force pass (the scalar `ForceCtx`, or the vector kernels at the
-//! solver's SIMD level: [`super::cluster`] for pair-once, [`super::vector::Rows`] for
+//! solver's SIMD level: [`crate::backend::cpu::cluster`] for pair-once, [`crate::backend::cpu::vector::Rows`] for
 //! gather).
 //!
 //! Through the list, fast dynamic bodies (movers, chosen at each build) are left out
@@ -10,8 +10,11 @@
 //! Entry points: [`CpuSolver::compute_forces`], [`CpuSolver::compute_forces_listed`],
 //! [`CpuSolver::rebuild_list`].
 
-use super::pair::{ForceCtx, dot, f32x3, sub};
-use super::{CpuSolver, MOVER_LIFE, VECTOR_CHUNK, cluster, pair_force, vector};
+use super::CpuSolver;
+use crate::backend::cpu::cluster;
+use crate::backend::cpu::pair::{ForceCtx, dot, f32x3, pair_force, sub};
+use crate::backend::cpu::types::{MOVER_LIFE, VECTOR_CHUNK};
+use crate::backend::cpu::vector;
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
 use crate::model::beyond_cutoff;

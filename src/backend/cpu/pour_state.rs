@@ -1,0 +1,129 @@
+//! What the CPU backend's pouring passes (issue 26; `solver/pour.rs`) carry from
+//! substep to substep: the emitters, the removal rules (sinks and lifespans), the live
+//! counts and every emitted id's birth, with their save and restore. A scene without
+//! emitters, sinks, lifespans or fields has no [`PourState`].
+
+use crate::backend::state_bytes::{StateReader, StateWriter};
+use crate::model::emit::{Birth, Emitters};
+use crate::model::removal::Removal;
+use crate::world::World;
+
+/// What the passes carry from substep to substep.
+#[derive(Debug, Clone)]
+pub(super) struct PourState {
+    pub(super) emitters: Emitters,
+    pub(super) removal: Removal,
+    /// Whether the particle count can change (an emitter, a sink or a lifespan).
+    pub(super) changes_count: bool,
+    /// By entity: `MaxParticles` (fluids with a limit).
+    pub(super) max: Vec<Option<u32>>,
+    /// By entity: live particles.
+    pub(super) live: Vec<u32>,
+    /// Particles of the scene itself (ids below are born at time 0).
+    pub(super) initial: u32,
+    /// Birth time (seconds) of each emitted id, `initial + k` at `k`.
+    pub(super) births: Vec<f64>,
+    /// Entity of each emitted id, `initial + k` at `k`.
+    pub(super) birth_entity: Vec<u32>,
+    /// Substeps run so far (the time is `steps · dt`).
+    pub(super) steps: u64,
+    /// Each entity's particle mass (mass), for the fields.
+    pub(super) mass: Vec<f64>,
+    pub(super) scratch: Vec<Birth>,
+}
+
+impl PourState {
+    /// The state of a world at time 0; `None` when it neither pours nor has fields.
+    pub(super) fn of(world: &World) -> Option<Box<PourState>> {
+        let emitters = Emitters::of(&world.scene);
+        let removal = Removal::of(&world.scene, world.entities.len());
+        if emitters.is_empty() && removal.is_empty() && world.fields.is_empty() {
+            return None;
+        }
+        Some(Box::new(PourState {
+            changes_count: !emitters.is_empty() || !removal.is_empty(),
+            emitters,
+            removal,
+            max: world
+                .entities
+                .iter()
+                .enumerate()
+                .map(|(e, _)| world.scene.fluids.get(e).and_then(|f| f.pour.max_particles))
+                .collect(),
+            live: world.entities.iter().map(|e| e.count).collect(),
+            initial: world.particle_count() as u32,
+            births: Vec::new(),
+            birth_entity: Vec::new(),
+            steps: 0,
+            mass: world.entities.iter().map(|e| e.particle_mass).collect(),
+            scratch: Vec::new(),
+        }))
+    }
+
+    /// Birth time (seconds) of particle `id` (0 for the scene's own).
+    pub(super) fn birth_of(&self, id: u32) -> f64 {
+        id.checked_sub(self.initial)
+            .and_then(|k| self.births.get(k as usize).copied())
+            .unwrap_or(0.0)
+    }
+
+    /// The entity of particle `id` (any id ever given).
+    pub(super) fn entity_of(&self, world: &World, id: u32) -> u32 {
+        match id.checked_sub(self.initial) {
+            Some(k) => self.birth_entity[k as usize],
+            None => world.entity_of[id as usize],
+        }
+    }
+
+    /// Appends the state a resumed run needs (after the solver's own).
+    pub(super) fn save(&self, w: &mut StateWriter) {
+        w.u64(self.steps);
+        for e in &self.emitters.list {
+            w.u64(e.births);
+        }
+        w.u64(self.births.len() as u64);
+        for (&t, &e) in self.births.iter().zip(&self.birth_entity) {
+            w.f64(t);
+            w.u32(e);
+        }
+    }
+
+    /// Reads what [`Self::save`] wrote; `live` from the restored entities.
+    pub(super) fn restore(&mut self, r: &mut StateReader, ent: &[u32]) -> Result<(), String> {
+        let steps = r.u64("the substep count")?;
+        let mut emitted = Vec::with_capacity(self.emitters.list.len());
+        for _ in &self.emitters.list {
+            emitted.push(r.u64("an emitter's births")?);
+        }
+        let n = r.u64("the births")? as usize;
+        if n > u32::MAX as usize - self.initial as usize {
+            return Err(format!("{n} births is more than ids can number"));
+        }
+        let mut births = Vec::with_capacity(n);
+        let mut birth_entity = Vec::with_capacity(n);
+        for _ in 0..n {
+            births.push(r.f64("a birth time")?);
+            let e = r.u32("a birth's entity")?;
+            if e as usize >= self.live.len() {
+                return Err(format!("entity {e} out of range"));
+            }
+            birth_entity.push(e);
+        }
+        self.steps = steps;
+        for (e, b) in self.emitters.list.iter_mut().zip(emitted) {
+            e.births = b;
+        }
+        self.births = births;
+        self.birth_entity = birth_entity;
+        self.live.iter_mut().for_each(|c| *c = 0);
+        for &e in ent {
+            self.live[e as usize] += 1;
+        }
+        Ok(())
+    }
+
+    /// Ids given so far (the scene's own and every birth).
+    pub(super) fn ids_given(&self) -> u64 {
+        self.initial as u64 + self.births.len() as u64
+    }
+}

@@ -1,0 +1,119 @@
+//! The CPU backend's pouring phases (issue 26): at the start of each substep, removal
+//! (sinks and lifespans, [`crate::model::removal`]) then emission
+//! ([`crate::model::emit`]), and between the forces and the integration the fields
+//! ([`crate::model::fields`]). The rules are the model's; this file only applies them
+//! to the solver's sorted arrays; what they carry is `pour_state.rs`'s `PourState`.
+//!
+//! Removal compacts the arrays (positions, velocities, ids, entities) keeping the
+//! survivors' order; births are appended at the end with fresh ids. Either change of
+//! count invalidates the Verlet list (the next force pass rebuilds it) and refreshes
+//! the bodies' slots. A scene without emitters, sinks, lifespans or fields has no
+//! `PourState` and runs none of this.
+
+use super::CpuSolver;
+use crate::backend::cpu::types::V3;
+use crate::backend::solver::LiveParticles;
+use crate::model::real::Real;
+
+impl<T: Real> CpuSolver<T> {
+    /// Removal, then emission, at the start of a substep (time `steps · dt`).
+    pub(super) fn pour_begin(&mut self) -> Result<(), crate::backend::error::SimError> {
+        let Some(p) = self.pour.as_mut() else {
+            return Ok(());
+        };
+        if !p.changes_count {
+            return Ok(());
+        }
+        let t = p.steps as f64 * self.world.dt;
+        let mut changed = false;
+        if !p.removal.is_empty() {
+            let n = self.pos.len();
+            let mut w = 0;
+            for k in 0..n {
+                let x = self.pos[k].map(|c| c.f64());
+                let (id, e) = (self.id[k], self.ent[k]);
+                if p.removal.removes(e, id, x, p.birth_of(id), t) {
+                    p.live[e as usize] -= 1;
+                    continue;
+                }
+                if w != k {
+                    self.pos[w] = self.pos[k];
+                    self.vel[w] = self.vel[k];
+                    self.id[w] = id;
+                    self.ent[w] = e;
+                }
+                w += 1;
+            }
+            if w != n {
+                self.pos.truncate(w);
+                self.vel.truncate(w);
+                self.id.truncate(w);
+                self.ent.truncate(w);
+                changed = true;
+            }
+        }
+        if !p.emitters.is_empty() {
+            let mut out = std::mem::take(&mut p.scratch);
+            out.clear();
+            let t_end = t + self.world.dt;
+            // One more than the ids left: a run that would need it stops with an error.
+            let budget = (u32::MAX as u64).saturating_sub(p.ids_given());
+            p.emitters
+                .emit(t_end, &self.pos, &mut p.live, &p.max, budget, &mut out);
+            if (p.ids_given() + out.len() as u64) >= u32::MAX as u64 {
+                return Err(crate::backend::error::SimError::Unsupported(format!(
+                    "the emitters have given {} particle ids, the most a u32 id can number",
+                    p.ids_given()
+                )));
+            }
+            let c = |a: &[f64; 3]| -> V3<T> { [T::of(a[0]), T::of(a[1]), T::of(a[2])] };
+            for b in &out {
+                let id = p.ids_given() as u32;
+                p.births.push(t_end);
+                p.birth_entity.push(b.entity);
+                self.pos.push(c(&b.position));
+                self.vel.push(c(&b.velocity));
+                self.id.push(id);
+                self.ent.push(b.entity);
+            }
+            changed |= !out.is_empty();
+            p.scratch = out;
+        }
+        if changed {
+            self.list_valid = false;
+            self.moved2 = None;
+            self.pos2.clear();
+            self.bodies.refresh_slots(&self.ent);
+        }
+        Ok(())
+    }
+
+    /// Adds the fields' forces (at the substep's start time) to `force`.
+    pub(super) fn apply_fields(&mut self) {
+        let Some(p) = self.pour.as_ref() else {
+            return;
+        };
+        let t = p.steps as f64 * self.world.dt;
+        self.world
+            .fields
+            .apply(t, &self.pos, &self.vel, &self.ent, &p.mass, &mut self.force);
+    }
+
+    /// The end of a substep: the clock.
+    pub(super) fn pour_end(&mut self) {
+        if let Some(p) = self.pour.as_mut() {
+            p.steps += 1;
+        }
+    }
+
+    /// The live particles, by ascending id, for a snapshot of a pouring run: the
+    /// places in that order, and each one's id and entity.
+    pub(super) fn live_order(&self) -> Option<(Vec<u32>, LiveParticles)> {
+        let p = self.pour.as_ref().filter(|p| p.changes_count)?;
+        let mut order: Vec<u32> = (0..self.id.len() as u32).collect();
+        order.sort_unstable_by_key(|&k| self.id[k as usize]);
+        let ids: Vec<u32> = order.iter().map(|&k| self.id[k as usize]).collect();
+        let entities = ids.iter().map(|&i| p.entity_of(&self.world, i)).collect();
+        Some((order, LiveParticles { ids, entities }))
+    }
+}
