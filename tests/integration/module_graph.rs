@@ -377,25 +377,19 @@ fn cycles(g: &Graph) -> Vec<Vec<String>> {
 
 /// The cycles below the submodules that are known and not yet broken, each one file's
 /// code split over a folder, the parent and its children naming each other:
-/// - `backend/cpu/`: `cpu.rs` re-exports `pair`'s and `integrate`'s items and names
-///   `cluster::ClusterList`, while `pair.rs` uses `super::V3`, `integrate.rs` (methods
-///   of `CpuSolver`) uses `super::{CpuSolver, V3, VECTOR_CHUNK, vector}`, `cluster.rs`
-///   uses `super::pair_force` (the re-export) and `vector.rs` `super::integrate`;
 /// - `scene/parse/`: `mod.rs` has `use attrs::*` … `use tree::*` and every child
 ///   `use super::*`.
 ///
 /// Listed exactly: a new cycle, or one of these growing, fails; so does one of these
 /// disappearing (then remove it here).
-const KNOWN_CYCLES: [&[&str]; 1] = [
-    &[
-        "scene::parse",
-        "scene::parse::attrs",
-        "scene::parse::elements",
-        "scene::parse::source",
-        "scene::parse::surface",
-        "scene::parse::tree",
-    ],
-];
+const KNOWN_CYCLES: [&[&str]; 1] = [&[
+    "scene::parse",
+    "scene::parse::attrs",
+    "scene::parse::elements",
+    "scene::parse::source",
+    "scene::parse::surface",
+    "scene::parse::tree",
+]];
 
 /// Every level below the submodules, down to single files (where a `mod.rs` is the
 /// node of its folder's own code): no cycle but the [`KNOWN_CYCLES`].
