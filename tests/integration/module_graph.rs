@@ -380,29 +380,17 @@ fn cycles(g: &Graph) -> Vec<Vec<String>> {
 /// - `backend/cpu/`: `cpu.rs` re-exports `pair`'s and `integrate`'s items and names
 ///   `cluster::ClusterList`, while `pair.rs` uses `super::V3`, `integrate.rs` (methods
 ///   of `CpuSolver`) uses `super::{CpuSolver, V3, VECTOR_CHUNK, vector}`, `cluster.rs`
-///   uses `super::pair_force` (the re-export) and `vector.rs` `super::integrate`;
-/// - `scene/parse/`: `mod.rs` has `use attrs::*` … `use tree::*` and every child
-///   `use super::*`.
+///   uses `super::pair_force` (the re-export) and `vector.rs` `super::integrate`.
 ///
 /// Listed exactly: a new cycle, or one of these growing, fails; so does one of these
 /// disappearing (then remove it here).
-const KNOWN_CYCLES: [&[&str]; 2] = [
-    &[
-        "backend::cpu",
-        "backend::cpu::cluster",
-        "backend::cpu::integrate",
-        "backend::cpu::pair",
-        "backend::cpu::vector",
-    ],
-    &[
-        "scene::parse",
-        "scene::parse::attrs",
-        "scene::parse::elements",
-        "scene::parse::source",
-        "scene::parse::surface",
-        "scene::parse::tree",
-    ],
-];
+const KNOWN_CYCLES: [&[&str]; 1] = [&[
+    "backend::cpu",
+    "backend::cpu::cluster",
+    "backend::cpu::integrate",
+    "backend::cpu::pair",
+    "backend::cpu::vector",
+]];
 
 /// Every level below the submodules, down to single files (where a `mod.rs` is the
 /// node of its folder's own code): no cycle but the [`KNOWN_CYCLES`].

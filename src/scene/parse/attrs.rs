@@ -1,7 +1,11 @@
 //! Pass 2, attributes: every attribute checked against [`params::PARAMS`] (unknown
 //! attribute, value kind, range, default).
 
-use super::*;
+use super::error::{AttributeError, Result, SceneError};
+use super::source::Source;
+use super::tree::{Node, RawAttr};
+use crate::scene::generate;
+use crate::scene::params::{self, DefaultValue as ParamDefault, Param, Value};
 
 /// The attributes of one element, checked against [`params::PARAMS`].
 pub(super) struct Attrs<'a> {
@@ -189,4 +193,10 @@ impl<'a> Attrs<'a> {
             ),
         ))
     }
+}
+
+/// A generator's `Packing` (validated against its declared words by [`Attrs::string`]).
+pub(super) fn packing(g: &Attrs) -> Result<generate::Packing> {
+    let word = g.string("Packing")?;
+    generate::Packing::from_word(&word).ok_or_else(|| g.kind_err("Packing"))
 }

@@ -2,14 +2,21 @@
 //! (`MinimumForce <= MaximumForce`, `Filename` xor `Shape`, particle counts, names, pairs,
 //! fluid particles inside the `<Environment>`'s walls).
 
-use super::*;
+use std::collections::HashMap;
 
-/// Where a fluid or object name was declared.
-pub(super) struct Entity {
-    pub(super) is_fluid: bool,
-    pub(super) index: usize,
-    pub(super) line: u32,
-}
+use super::attrs::{Attrs, packing};
+use super::entity::Entity;
+use super::error::{Result, SceneError, truncate};
+use super::pour;
+use super::source::{Source, resolve};
+use super::surface::build_surface;
+use super::tree::Node;
+use crate::scene::desc::{
+    CameraDesc, EnvironmentDesc, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc,
+    InteractionsDesc, ObjectDesc, ObjectShape, PairDesc, SceneDesc,
+};
+use crate::scene::generate::{self, MAX_SCENE_PARTICLES};
+use crate::scene::params;
 
 pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
     let a = Attrs::new(src, root)?;
@@ -150,11 +157,11 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
 
     let sinks = sink_nodes
         .into_iter()
-        .map(|n| super::pour::build_sink(src, n, &entities))
+        .map(|n| pour::build_sink(src, n, &entities))
         .collect::<Result<Vec<_>>>()?;
     let fields = field_nodes
         .into_iter()
-        .map(|n| super::pour::build_field(src, n, &entities))
+        .map(|n| pour::build_field(src, n, &entities))
         .collect::<Result<Vec<_>>>()?;
 
     Ok(SceneDesc {
@@ -288,7 +295,7 @@ pub(super) fn build_fluid<'n>(
     }
 
     let surface = build_surface(src, node, from_text)?;
-    let pour = super::pour::build_pour(src, node, &a, finite_distance)?;
+    let pour = pour::build_pour(src, node, &a, finite_distance)?;
     let fluid = FluidDesc {
         name,
         function: ForceFunctionDesc {
@@ -421,20 +428,6 @@ pub(super) fn generate_child(src: &Source, node: &Node, limit: usize) -> Result<
             generate::mesh_fill(&filename, spacing, packing(&g)?, limit).map_err(wrap)
         }
         other => Err(src.element_err(node.offset, format!("<{other}>"), "unexpected element")),
-    }
-}
-
-/// A generator's `Packing` (validated against its declared words by [`Attrs::string`]).
-pub(super) fn packing(g: &Attrs) -> Result<generate::Packing> {
-    let word = g.string("Packing")?;
-    generate::Packing::from_word(&word).ok_or_else(|| g.kind_err("Packing"))
-}
-
-/// An OBJ path resolved against the scene file's folder (not opened).
-pub(super) fn resolve(src: &Source, filename: &str) -> PathBuf {
-    match src.path.parent() {
-        Some(dir) => dir.join(filename),
-        None => PathBuf::from(filename),
     }
 }
 

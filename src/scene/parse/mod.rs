@@ -39,256 +39,34 @@
 //!   `[min, max]`, ends included, sizes not counted); a dynamic object's particles too,
 //!   checked where they are made (`crate::world::World::from_scene`). A static object
 //!   may stand through a wall: the walls never act on it.
-
-use std::collections::HashMap;
-use std::fmt;
-use std::path::{Path, PathBuf};
-
-use quick_xml::XmlVersion;
-use quick_xml::errors::IllFormedError;
-use quick_xml::events::Event;
-use quick_xml::events::attributes::AttrError;
-use quick_xml::reader::Reader;
-
-use super::desc::{
-    CameraDesc, EnvironmentDesc, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc,
-    InteractionsDesc, ObjectDesc, ObjectShape, PairDesc, SceneDesc,
-};
-use super::generate::{self, MAX_SCENE_PARTICLES};
-use super::params::{self, DefaultValue as ParamDefault, Multiplicity, Param, Value};
+//!
+//! Layout: each file imports only from the layers below it; this file only declares
+//! and re-exports.
+//! 0. `error` ([`SceneError`], [`Location`]) and `entity` (declared names): leaves;
+//! 1. `source` (byte offsets to file:line:column, located errors, OBJ paths);
+//! 2. `tree` (pass 1, the element tree);
+//! 3. `attrs` (attribute readers, a generator's `Packing`);
+//! 4. `surface` and `pour` (a fluid's `<Surface>`, pouring elements);
+//! 5. `elements` (pass 2, the tree to a [`SceneDesc`]);
+//! 6. `load` (the entry points above).
+//!
+//! [`SceneDesc`]: crate::scene::desc::SceneDesc
+//! [`params::ELEMENTS`]: crate::scene::params::ELEMENTS
+//! [`params::PARAMS`]: crate::scene::params::PARAMS
+//! [`EnvironmentDesc::outside`]: crate::scene::desc::EnvironmentDesc::outside
+//! [`InteractionsDesc::default()`]: crate::scene::desc::InteractionsDesc::default
 
 mod attrs;
 mod elements;
+mod entity;
+mod error;
+mod load;
 mod pour;
 mod source;
 mod surface;
 mod tree;
 
-use attrs::*;
-use elements::*;
-use source::*;
-use surface::*;
-use tree::*;
-
-/// A place in a scene file: path, 1-based line and 1-based column (in characters).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Location {
-    pub path: PathBuf,
-    pub line: u32,
-    pub column: u32,
-}
-
-impl fmt::Display for Location {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}:{}", self.path.display(), self.line, self.column)
-    }
-}
-
-/// Why a scene could not be loaded. Every variant but [`SceneError::Io`] carries the
-/// [`Location`] of the problem.
-#[derive(Debug, thiserror::Error)]
-pub enum SceneError {
-    /// The file could not be read.
-    #[error("{}: cannot read scene file: {source}", .path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    /// The file is not UTF-8 (`at`: the first bad byte).
-    #[error("{at}: the scene file is not valid UTF-8")]
-    Encoding { at: Location },
-    /// The text is not well-formed XML.
-    #[error("{at}: XML error: {message}")]
-    Xml { at: Location, message: String },
-    /// A structural or cross-attribute problem of an element. `element` is rendered as a
-    /// tag, e.g. `<Fluid Name="honey">`.
-    #[error("{at}: {element}: {message}")]
-    Element {
-        at: Location,
-        element: String,
-        message: String,
-    },
-    /// A bad, unknown or missing attribute (boxed to keep `Result`s small).
-    #[error("{0}")]
-    Attribute(Box<AttributeError>),
-}
-
-/// A bad, unknown or missing attribute: see [`SceneError::Attribute`].
-#[derive(Debug, thiserror::Error)]
-#[error("{at}: {element} attribute `{attribute}`{}: {message}", value_part(.value))]
-pub struct AttributeError {
-    pub at: Location,
-    /// The element as a tag, e.g. `<Fluid Name="honey">`.
-    pub element: String,
-    pub attribute: String,
-    /// The offending text, if there is one (`None`: missing or unknown attribute).
-    pub value: Option<String>,
-    /// The rule broken.
-    pub message: String,
-}
-
-fn value_part(value: &Option<String>) -> String {
-    match value {
-        Some(v) => format!(" = {:?}", truncate(v, 80)),
-        None => String::new(),
-    }
-}
-
-fn truncate(s: &str, max_chars: usize) -> String {
-    if s.chars().count() <= max_chars {
-        s.to_string()
-    } else {
-        let mut t: String = s.chars().take(max_chars).collect();
-        t.push('…');
-        t
-    }
-}
-
-impl SceneError {
-    /// Where the problem is (`None` for I/O errors).
-    pub fn location(&self) -> Option<&Location> {
-        match self {
-            SceneError::Io { .. } => None,
-            SceneError::Encoding { at }
-            | SceneError::Xml { at, .. }
-            | SceneError::Element { at, .. } => Some(at),
-            SceneError::Attribute(a) => Some(&a.at),
-        }
-    }
-    /// 1-based line of the problem (`None` for I/O errors).
-    pub fn line(&self) -> Option<usize> {
-        self.location().map(|l| l.line as usize)
-    }
-    /// 1-based column of the problem (`None` for I/O errors).
-    pub fn column(&self) -> Option<usize> {
-        self.location().map(|l| l.column as usize)
-    }
-}
-
-type Result<T> = std::result::Result<T, SceneError>;
-
-/// Reads and validates a `.scene` file.
-pub fn load_scene(path: &Path) -> Result<SceneDesc> {
-    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    match std::str::from_utf8(&bytes) {
-        Ok(text) => parse_scene_str(text, path),
-        Err(e) => {
-            let valid = &bytes[..e.valid_up_to()];
-            // The valid prefix is UTF-8, so the position can be computed on it.
-            let text = String::from_utf8_lossy(valid);
-            let src = Source::new(&text, path);
-            Err(SceneError::Encoding {
-                at: src.loc(text.len()),
-            })
-        }
-    }
-}
-
-/// Parses and validates scene text. `path` names the file in messages, gives the default
-/// scene `Name` (its stem) and the folder that relative OBJ `Filename`s are resolved
-/// against; it is not opened.
-pub fn parse_scene_str(text: &str, path: &Path) -> Result<SceneDesc> {
-    let src = Source::new(text, path);
-    let root = read_tree(&src)?;
-    build_scene(&src, &root)
-}
-
-/// Where object `name` is declared in the scene file at `path`, for errors found after
-/// parsing (its mesh, its voxelization, its inertia): `file:line:column: <Object
-/// Name="…"> attribute `Filename` = "…"` (or `Shape`), or `None` if the file no longer
-/// parses or holds no such object.
-pub fn object_context(path: &Path, name: &str) -> Option<String> {
-    object_attr_context(path, name, &["Filename", "Shape"])
-}
-
-/// Like [`object_context`], pointing at the first of `attributes` the object gives (at
-/// the element when it gives none of them).
-pub fn object_attr_context(path: &Path, name: &str, attributes: &[&str]) -> Option<String> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let src = Source::new(&text, path);
-    let root = read_tree(&src).ok()?;
-    let node = root
-        .children
-        .iter()
-        .find(|c| c.name == "Object" && c.attr("Name").is_some_and(|a| a.value == name))?;
-    let attr = attributes.iter().find_map(|k| node.attr(k));
-    Some(match attr {
-        Some(a) => format!(
-            "{}: {} attribute `{}`{}",
-            src.loc(a.offset),
-            node.label(),
-            a.key,
-            value_part(&Some(a.value.clone()))
-        ),
-        None => format!("{}: {}", src.loc(node.offset), node.label()),
-    })
-}
-
-/// The input files scene text names, in document order: each `<Object Filename>` and
-/// each fluid's `<Mesh Filename>`, as written (`post.obj`) and resolved against the
-/// scene file's folder (what the loader opens). `None` when the text is not a
-/// well-formed scene (then nothing loads it either).
-pub fn referenced_files(text: &str, path: &Path) -> Option<Vec<(String, PathBuf)>> {
-    fn walk(src: &Source, node: &Node, out: &mut Vec<(String, PathBuf)>) {
-        if (node.name == "Object" || node.name == "Mesh")
-            && let Some(a) = node.attr("Filename")
-        {
-            out.push((a.value.clone(), elements::resolve(src, &a.value)));
-        }
-        for c in &node.children {
-            walk(src, c, out);
-        }
-    }
-    let src = Source::new(text, path);
-    let root = read_tree(&src).ok()?;
-    let mut out = Vec::new();
-    walk(&src, &root, &mut out);
-    Some(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn referenced_files_are_the_objects_and_the_fluids_meshes() {
-        let text = r#"<Scene Name="s"><Fluid Name="a"><Mesh Filename="m/a.obj" Spacing="1"/></Fluid><Object Name="o" Filename="post.obj" ParticleSize="1"/><Object Name="b" Shape="Sphere" Radius="1" ParticleSize="1"/></Scene>"#;
-        let files = referenced_files(text, Path::new("d/s.scene")).unwrap();
-        assert_eq!(
-            files,
-            vec![
-                ("m/a.obj".to_string(), PathBuf::from("d/m/a.obj")),
-                ("post.obj".to_string(), PathBuf::from("d/post.obj")),
-            ]
-        );
-    }
-
-    #[test]
-    fn line_and_column() {
-        let text = "ab\ncdé\nf";
-        let src = Source::new(text, Path::new("x"));
-        let l = src.loc(0);
-        assert_eq!((l.line, l.column), (1, 1));
-        let l = src.loc(3);
-        assert_eq!((l.line, l.column), (2, 1));
-        let l = src.loc(7); // after "é" (2 bytes)
-        assert_eq!((l.line, l.column), (2, 4));
-        let l = src.loc(6); // inside "é": back to its start
-        assert_eq!((l.line, l.column), (2, 3));
-        let l = src.loc(8);
-        assert_eq!((l.line, l.column), (3, 1));
-        let l = src.loc(1000);
-        assert_eq!((l.line, l.column), (3, 2));
-    }
-
-    #[test]
-    fn attribute_offsets() {
-        let t = r#"<Fluid Name="Name" B = 'x"y' C="3">"#;
-        let offs = attr_offsets(t, 0, 5, &["Name", "B", "C"]);
-        assert_eq!(offs, vec![Some(7), Some(19), Some(29)]);
-    }
-}
+pub use error::{AttributeError, Location, SceneError};
+pub use load::{
+    load_scene, object_attr_context, object_context, parse_scene_str, referenced_files,
+};

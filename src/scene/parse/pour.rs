@@ -3,10 +3,17 @@
 //! that does not apply to the chosen shape or type is refused; directions are not zero;
 //! `Start < End`; names in `Fluids` and `Affects` are declared).
 
-use super::*;
+use std::collections::HashMap;
+
+use super::attrs::Attrs;
+use super::entity::Entity;
+use super::error::Result;
+use super::source::Source;
+use super::tree::Node;
 use crate::scene::desc::{
     EmitterDesc, EmitterShape, FieldDesc, FieldType, FieldVolume, PourDesc, SinkDesc, SinkShape,
 };
+use crate::scene::params;
 
 /// `Direction` or `Normal`, normalised; refused when zero.
 fn unit(a: &Attrs, name: &str) -> Result<[f64; 3]> {

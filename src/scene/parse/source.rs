@@ -1,6 +1,9 @@
-//! Byte offsets to file:line:column, and the located errors built from them.
+//! Byte offsets to file:line:column, the located errors built from them, and file names
+//! resolved against the scene file's folder (layer 1: imports only `error`).
 
-use super::*;
+use std::path::{Path, PathBuf};
+
+use super::error::{Location, SceneError};
 
 pub(super) struct Source<'a> {
     pub(super) text: &'a str,
@@ -56,5 +59,13 @@ impl<'a> Source<'a> {
             element,
             message: message.into(),
         }
+    }
+}
+
+/// An OBJ path resolved against the scene file's folder (not opened).
+pub(super) fn resolve(src: &Source, filename: &str) -> PathBuf {
+    match src.path.parent() {
+        Some(dir) => dir.join(filename),
+        None => PathBuf::from(filename),
     }
 }

@@ -1,7 +1,10 @@
 //! Pass 2, the `<Surface>` element of a `<Fluid>` (issue 10): its attributes (defaults
 //! left as `None`, resolved by `softsub::surface`), and the generators' common `Spacing`.
 
-use super::*;
+use super::attrs::{Attrs, packing};
+use super::error::Result;
+use super::source::Source;
+use super::tree::Node;
 use crate::scene::desc::SurfaceDesc;
 
 /// The fluid's `<Surface>`, and the generators' common `Spacing` when every particle comes
@@ -27,7 +30,7 @@ pub(super) fn build_surface(src: &Source, fluid: &Node, from_text: usize) -> Res
         .filter(|c| matches!(c.name.as_str(), "Box" | "Sphere" | "Mesh"))
     {
         let attrs = Attrs::new(src, g)?;
-        spacings.push(super::elements::packing(&attrs)?.volume_edge(attrs.f64("Spacing")?));
+        spacings.push(packing(&attrs)?.volume_edge(attrs.f64("Spacing")?));
     }
     if from_text == 0 && !spacings.is_empty() && spacings.iter().all(|&s| s == spacings[0]) {
         out.lattice_spacing = Some(spacings[0]);

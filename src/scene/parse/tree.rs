@@ -1,7 +1,15 @@
 //! Pass 1: `quick-xml` events to a small tree of elements, checking well-formedness and
 //! the element structure (unknown, misplaced and duplicate elements).
 
-use super::*;
+use quick_xml::XmlVersion;
+use quick_xml::errors::IllFormedError;
+use quick_xml::events::Event;
+use quick_xml::events::attributes::AttrError;
+use quick_xml::reader::Reader;
+
+use super::error::{Result, SceneError, truncate};
+use super::source::Source;
+use crate::scene::params::{self, Multiplicity};
 
 #[derive(Debug)]
 pub(super) struct RawAttr {
