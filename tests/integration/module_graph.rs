@@ -375,50 +375,24 @@ fn cycles(g: &Graph) -> Vec<Vec<String>> {
     out
 }
 
-/// The cycles below the submodules that are known and not yet broken, each one file's
-/// code split over a folder, the parent and its children naming each other:
-/// - `scene/parse/`: `mod.rs` has `use attrs::*` … `use tree::*` and every child
-///   `use super::*`.
-///
-/// Listed exactly: a new cycle, or one of these growing, fails; so does one of these
-/// disappearing (then remove it here).
-const KNOWN_CYCLES: [&[&str]; 1] = [&[
-    "scene::parse",
-    "scene::parse::attrs",
-    "scene::parse::elements",
-    "scene::parse::source",
-    "scene::parse::surface",
-    "scene::parse::tree",
-]];
-
 /// Every level below the submodules, down to single files (where a `mod.rs` is the
-/// node of its folder's own code): no cycle but the [`KNOWN_CYCLES`].
+/// node of its folder's own code, and an `x.rs` beside an `x/` folder is that
+/// folder's): no cycle at any depth.
 #[test]
-fn every_deeper_level_has_no_cycle_but_the_known() {
+fn every_deeper_level_has_no_cycle() {
     let deepest = max_depth();
     assert!(deepest >= 3, "the crate is only {deepest} modules deep");
-    let known: Vec<Vec<String>> = KNOWN_CYCLES
-        .iter()
-        .map(|c| c.iter().map(|s| s.to_string()).collect())
-        .collect();
-    let mut still_there = vec![false; known.len()];
     for depth in 3..=deepest {
         let g = build(&src_dir(), depth);
-        for c in cycles(&g) {
-            let Some(k) = known.iter().position(|k| *k == c) else {
-                panic!(
-                    "import cycle among modules (depth {depth}): {}",
-                    c.join(", ")
-                );
-            };
-            still_there[k] = true;
-        }
-    }
-    for (k, there) in known.iter().zip(still_there) {
+        let found = cycles(&g);
         assert!(
-            there,
-            "{} no longer form a cycle: remove them from KNOWN_CYCLES",
-            k.join(", ")
+            found.is_empty(),
+            "import cycles among modules (depth {depth}): {}",
+            found
+                .iter()
+                .map(|c| c.join(", "))
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
 }
