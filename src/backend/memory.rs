@@ -219,19 +219,32 @@ pub fn writer_queue_bytes(particles: usize) -> u64 {
     queue_frames_for(frame) as u64 * frame
 }
 
-/// Bytes of the run state file ([`crate::checkpoint`]) a CPU run rewrites after every
-/// recorded frame: its header (with the run's settings, about 512 bytes), the solver's
-/// precision and particle count, positions and velocities at the run's precision, ids
-/// and entities (4 each), and 160 bytes a rigid body. `None` on the GPU backend, which
-/// saves no solver state.
+/// Bytes of the run state file ([`crate::checkpoint`]) a run rewrites after every
+/// recorded frame: its header (with the run's settings, about 512 bytes) and the
+/// solver's state. CPU: its precision and particle count, positions and velocities at
+/// the run's precision, ids and entities (4 each), and 160 bytes a rigid body. GPU
+/// (`--backend gpu`): [`crate::backend::gpu::solver::saved_state_bytes`], 40 bytes a
+/// particle, with a device name of [`GPU_DEVICE_NAME_BYTES`]. Always `Some` today (a
+/// backend that saved no state would give `None`).
 pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
+    let n = world.particle_count() as u64;
     if options.backend == crate::backend::solver::Backend::Gpu {
-        return None;
+        let state = crate::backend::gpu::solver::saved_state_bytes(
+            n,
+            crate::backend::gpu::kernels::neighbours::uses_list(world),
+            world.bodies.len() as u64,
+            world.has_dynamic_bodies(),
+            GPU_DEVICE_NAME_BYTES,
+        );
+        return Some(512 + state + 8);
     }
     let real = options.precision.bytes();
-    let n = world.particle_count() as u64;
     Some(512 + 16 + n * (6 * real as u64 + 8) + 8 + 160 * world.bodies.len() as u64)
 }
+
+/// Bytes [`run_state_bytes`] allows for the GPU's description in its state (lavapipe's
+/// is about 80).
+pub const GPU_DEVICE_NAME_BYTES: u64 = 128;
 
 /// Host memory of a GPU run beyond the device buffers, a particle: the world's entity
 /// index (4) and, at a frame's end, the `f64` snapshot read back from the staging

@@ -215,7 +215,7 @@ pub trait Solver: Send {
     fn restore_state(&mut self, state: &[u8]) -> Result<(), SimError> {
         let _ = state;
         Err(SimError::Unsupported(format!(
-            "{} cannot resume from a saved state (resume runs on the CPU backend)",
+            "{} cannot resume from a saved state",
             self.describe()
         )))
     }

@@ -3,6 +3,27 @@
 //!
 //! Entry points: [`StateWriter`] and [`StateReader`]. Every read is bounds-checked: a short
 //! or inconsistent blob is an error naming what was being read, never a panic.
+//! [`writer_of`] names the backend (and device) that wrote a state, from its first field:
+//! the CPU backend's precision (`f32`, `f64`) or [`GPU_TAG`] followed by the device.
+
+/// The first field of a state the GPU backend writes (the CPU backend writes its
+/// precision there).
+pub const GPU_TAG: &str = "gpu";
+
+/// Who wrote the solver state `state`, for messages: `the GPU backend on <device>`,
+/// `the CPU backend at f32 precision`.
+pub fn writer_of(state: &[u8]) -> String {
+    let mut r = StateReader::new(state);
+    match r.str("the backend").as_deref() {
+        Ok(GPU_TAG) => match r.str("the device") {
+            Ok(device) => format!("the GPU backend on {device}"),
+            Err(_) => "the GPU backend".into(),
+        },
+        Ok(p @ ("f32" | "f64")) => format!("the CPU backend at {p} precision"),
+        Ok(other) => format!("an unknown backend (`{other}`)"),
+        Err(_) => "an unreadable solver state".into(),
+    }
+}
 
 /// Appends values to a byte vector.
 #[derive(Debug, Default)]

@@ -260,7 +260,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub no_record: bool,
     /// Continue from the last complete frame in the output folder (its run state), or
-    /// start at frame 0 if the folder holds no frames.
+    /// start at frame 0 if the folder holds no frames. Either backend: the state
+    /// continues on the backend, and for the GPU the device, that wrote it.
     #[arg(long, conflicts_with_all = ["overwrite", "no_record"])]
     pub resume: bool,
     /// Remove every frame already in the output folder before running.
@@ -739,8 +740,7 @@ fn interrupted(
         } else {
             eprintln!(
                 "this run cannot be resumed: its backend ({}) cannot save its solver state; \
-                 rerun with: {} (it simulates every frame again, replacing these); \
-                 a run with --backend cpu can be resumed",
+                 rerun with: {} (it simulates every frame again, replacing these)",
                 backend_name,
                 interrupt::rerun_command()
             );
@@ -890,11 +890,18 @@ fn print_output_sizes(
             ""
         }
     );
-    if let Some(state) = crate::backend::memory::run_state_bytes(world, opts) {
+    // Both backends' figures: each saves its own state (`--resume` continues it).
+    let on = |backend| {
+        let o = SolverOptions { backend, ..*opts };
+        crate::backend::memory::run_state_bytes(world, &o)
+    };
+    if let (Some(cpu), Some(gpu)) = (on(Backend::Cpu), on(Backend::Gpu)) {
         println!(
-            "  run state `{}`: {:.2} MB, rewritten after every frame (--backend cpu)",
+            "  run state `{}`: {:.2} MB (--backend cpu, {} precision), {:.2} MB (--backend gpu), rewritten after every frame",
             crate::checkpoint::STATE_FILE,
-            state as f64 / 1e6
+            cpu as f64 / 1e6,
+            opts.precision,
+            gpu as f64 / 1e6
         );
     }
     Ok(())

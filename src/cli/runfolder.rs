@@ -22,8 +22,11 @@
 //! complete must be there, regular and not empty ([`incomplete_frames`]); the state
 //! holds the solver at its last frame only, so a hole before it cannot be filled: the
 //! resume is refused, naming the frames, and a rerun without `--resume` simulates them
-//! again. A state written by a backend that cannot save its solver (the GPU) cannot be
-//! continued either.
+//! again. A state that holds no solver state (a GPU run's, before the GPU backend saved
+//! one) cannot be continued either. A solver state continues only on the backend, and
+//! for the GPU the device, that wrote it: another backend is another setting (refused,
+//! naming both and who wrote the state), another device is refused by the GPU solver's
+//! restore, naming both devices.
 //!
 //! A new run replaces the old state by its own, with no complete frame, *before* it
 //! removes a frame (`begin`), so no stop, `kill -9` included, leaves a state that
@@ -40,6 +43,7 @@
 //! refusal names the settings that differ, or says that the scene file changed.
 
 use crate::backend::solver::Solver;
+use crate::backend::state_bytes::writer_of;
 use crate::checkpoint::{Fingerprint, RunState, max_state_bytes, state_path};
 use crate::output::OutputLayout;
 use crate::output::clean::{
@@ -223,6 +227,19 @@ fn refuse_another_run(
         if what.is_empty() {
             what.push("the scene file has changed since its run".to_string());
         }
+        let backend = diff
+            .iter()
+            .find(|(a, b)| a.ends_with(" backend") && b.ends_with(" backend"));
+        if let (Existing::Resume, Some((theirs, _))) = (existing, backend) {
+            let writer = state
+                .solver
+                .as_deref()
+                .map_or_else(|| "no solver state".into(), writer_of);
+            let name = theirs.trim_end_matches(" backend");
+            what.push(format!(
+                "its run state was written by {writer}, and a saved solver state continues only on the backend that wrote it: resume with --backend {name}"
+            ));
+        }
         bail!(
             "{} holds frames of another scene or other settings ({}); use --overwrite to replace them, or another --out",
             dir.display(),
@@ -247,7 +264,7 @@ fn resume_at(
     let dir = layout.sim_dir();
     let Some(blob) = state.solver.as_ref() else {
         bail!(
-            "{}: frames 0..={last} were written by a backend that cannot save its solver state (the GPU backend), so they cannot be continued; rerun without --resume to simulate them again (it replaces them); a run with --backend cpu can be resumed",
+            "{}: frames 0..={last} were written by a run that saved no solver state (the GPU backend before it saved one), so they cannot be continued; rerun without --resume to simulate them again (it replaces them)",
             path.display()
         );
     };

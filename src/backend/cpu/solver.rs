@@ -552,6 +552,13 @@ impl<T: Real> Solver for CpuSolver<T> {
         let bad = |m: String| SimError::Unsupported(format!("cannot restore the CPU state: {m}"));
         let mut r = StateReader::new(state);
         let name = r.str("the precision").map_err(bad)?;
+        if name == crate::backend::state_bytes::GPU_TAG {
+            return Err(SimError::Unsupported(format!(
+                "the run state was written by {}; this run is on the CPU backend at {} precision: a saved solver state continues only on the backend that wrote it (resume with --backend gpu on that device, or rerun without --resume)",
+                crate::backend::state_bytes::writer_of(state),
+                T::NAME
+            )));
+        }
         if name != T::NAME {
             return Err(bad(format!(
                 "it was saved at {name} precision, this run is {}",

@@ -6,7 +6,8 @@
 //! What a scene needs — [`BufferPlan::of`], [`BufferPlan::check_limits`] — is written
 //! in [`super::plan`], above the kernels whose buffers it lists; `softsub check`'s
 //! estimate reads the plan's [`BufferPlan::total_bytes`],
-//! [`BufferPlan::bytes_per_particle`] and [`BufferPlan::largest`].
+//! [`BufferPlan::bytes_per_particle`] and [`BufferPlan::largest`]. [`write_in_pieces`]
+//! uploads a large array without a second copy of it.
 
 use super::context::GpuContext;
 pub use super::context::Usage;
@@ -159,20 +160,23 @@ impl ParticleSet {
         ent: &[u32],
         id: &[u32],
     ) {
-        // In pieces, each submitted and waited for: wgpu stages a write in memory of
-        // its own until the submission that uses it is done, so one write of the
-        // whole state would hold a second copy of it (40 bytes a particle).
-        let w = |b: &wgpu::Buffer, d: &[u8]| {
-            for (k, piece) in d.chunks(UPLOAD_PIECE).enumerate() {
-                ctx.queue.write_buffer(b, (k * UPLOAD_PIECE) as u64, piece);
-                ctx.queue.submit([]);
-                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-            }
-        };
-        w(&self.pos, cast_slice(pos));
-        w(&self.vel, cast_slice(vel));
-        w(&self.ent, cast_slice(ent));
-        w(&self.id, cast_slice(id));
+        write_in_pieces(ctx, &self.pos, cast_slice(pos));
+        write_in_pieces(ctx, &self.vel, cast_slice(vel));
+        write_in_pieces(ctx, &self.ent, cast_slice(ent));
+        write_in_pieces(ctx, &self.id, cast_slice(id));
+    }
+}
+
+/// Writes `data` (a multiple of 4 bytes) at the start of `buffer` in pieces of
+/// [`UPLOAD_PIECE`], each submitted and waited for: wgpu stages a write in memory of its
+/// own until the submission that uses it is done, so one write of a whole state would
+/// hold a second copy of it (40 bytes a particle).
+pub fn write_in_pieces(ctx: &GpuContext, buffer: &wgpu::Buffer, data: &[u8]) {
+    for (k, piece) in data.chunks(UPLOAD_PIECE).enumerate() {
+        ctx.queue
+            .write_buffer(buffer, (k * UPLOAD_PIECE) as u64, piece);
+        ctx.queue.submit([]);
+        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     }
 }
 

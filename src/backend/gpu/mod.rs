@@ -15,7 +15,7 @@
 //! | 2 | [`buffers`], [`kernel`] | named buffer plans, their allocation, the particle sets; the shader description and the one per-element kernel type |
 //! | 3 | [`kernels`] | one pair `kernels/x.rs` + `shaders/x.wgsl` per kernel |
 //! | 4 | [`plan`], [`list`], [`bodies`] | the scene's buffer plan; the Verlet list's pass; the dynamic bodies' pass |
-//! | 5 | [`solver`] (with `solver/readback.rs`) | the [`Solver`]: the substep's pass list, a frame's submission, snapshots |
+//! | 5 | [`solver`] (with `solver/readback.rs`, `solver/state.rs`) | the [`Solver`]: the substep's pass list, a frame's submission, snapshots, the state `--resume` continues from |
 //! | 6 | this file | [`create_gpu_solver`] |
 //!
 //! A substep runs entirely on the device, in storage buffers, as the pass list of

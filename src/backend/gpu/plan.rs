@@ -18,6 +18,10 @@ use std::mem::size_of;
 /// Bytes of one particle in a snapshot's staging buffer (pos 16, vel 16, id 4).
 pub const SNAPSHOT_BYTES_PER_PARTICLE: u64 = 36;
 
+/// The most bytes of the solver state read back at once (`state staging`, the largest
+/// of the state's arrays, 16 bytes a particle, up to this): 4 MiB.
+pub const STATE_PIECE_BYTES: u64 = 4 << 20;
+
 impl BufferPlan {
     /// The buffers of `world` on the GPU backend (with the Verlet list's
     /// [`neighbours::list_slots`] for a 128 MiB storage binding where it runs;
@@ -83,6 +87,14 @@ impl BufferPlan {
                 0,
             );
         }
+        p.add(
+            "state staging",
+            "16 bytes × particles, at most 4 MiB",
+            Usage::Staging,
+            n,
+            0,
+            (16 * n).min(STATE_PIECE_BYTES),
+        );
         if neighbours::uses_list(world) {
             neighbours::add_to_plan(&mut p, world, slots);
         }

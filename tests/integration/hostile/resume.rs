@@ -318,9 +318,9 @@ fn have_gpu() -> bool {
     super::common::gpu_or_skip("the GPU interrupt test").is_some()
 }
 
-/// gpu-interrupt-resume-command-fails: an interrupted GPU run does not print a resume
-/// command (the GPU backend cannot save its solver state); it prints a command that
-/// works, and --resume on such a folder says why it cannot continue.
+/// gpu-interrupt-resume-command-fails: an interrupted GPU run prints a command that
+/// works. The GPU backend saves its solver state (issue 26), so that command resumes
+/// (`gpu_resume.rs` checks the bytes).
 #[test]
 fn an_interrupted_gpu_run_prints_a_command_that_works() {
     if !have_gpu() {
@@ -329,45 +329,28 @@ fn an_interrupted_gpu_run_prints_a_command_that_works() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write(dir.path(), "tiny.scene", TINY);
     let out = dir.path().join("o");
-    let gpu = |extra: &[&str], env: &[(&str, &str)]| {
-        let mut c = softsub();
-        c.arg("run")
-            .arg(&scene)
-            .args(["--backend", "gpu", "--frames", "8", "--out"])
-            .arg(&out)
-            .args(extra)
-            .env_remove("SOFTSUB_TEST_KILL_AT");
-        for (k, v) in env {
-            c.env(k, v);
-        }
-        finish(c)
-    };
+    let mut c = softsub();
+    c.arg("run")
+        .arg(&scene)
+        .args(["--backend", "gpu", "--frames", "8", "--out"])
+        .arg(&out)
+        .env("SOFTSUB_TEST_KILL_AT", "renamed:5:TERM");
     // SIGTERM once frame 2's files are in (2 files a frame): the run stops after a frame.
-    let o = gpu(&[], &[("SOFTSUB_TEST_KILL_AT", "renamed:5:TERM")]);
+    let o = finish(c);
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(143), "{err}");
-    assert!(!err.contains("resume with"), "{err}");
-    assert!(err.contains("this run cannot be resumed"), "{err}");
-    let rerun = err
-        .split("rerun with: ")
-        .nth(1)
-        .and_then(|s| s.split(" (it simulates").next())
-        .unwrap_or_else(|| panic!("no rerun command in: {err}"));
-    assert!(!rerun.contains("--resume"), "{rerun}");
-    // --resume says why it cannot, and what to do.
-    let o = gpu(&["--resume"], &[]);
-    let e = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(
-        e.contains("cannot save its solver state (the GPU backend)")
-            && e.contains("rerun without --resume"),
-        "{e}"
-    );
+    assert!(!err.contains("this run cannot be resumed"), "{err}");
+    let resume = err
+        .lines()
+        .find_map(|l| l.strip_prefix("resume with: "))
+        .unwrap_or_else(|| panic!("no resume command in: {err}"));
+    assert!(resume.contains("--resume"), "{resume}");
+    assert!(!out.join("tiny.0008.sim").exists());
     // The printed command works.
     let mut c = Command::new("sh");
-    c.arg("-c").arg(rerun).env_remove("SOFTSUB_TEST_KILL_AT");
+    c.arg("-c").arg(resume).env_remove("SOFTSUB_TEST_KILL_AT");
     let o = finish(c);
-    assert!(o.status.success(), "{rerun}: {}", text(&o.stderr));
+    assert!(o.status.success(), "{resume}: {}", text(&o.stderr));
     assert!(out.join("tiny.0008.sim").exists());
 }
 

@@ -6,7 +6,9 @@
 //! sorts: nothing reads neighbours.
 //! Snapshots are copied into one of two staging buffers and mapped asynchronously,
 //! so recording never stalls the device (`solver/readback.rs`, below this file: it
-//! names none of the solver).
+//! names none of the solver). The state `--resume` continues from is saved and
+//! restored by `solver/state.rs` (below this file too): [`Solver::save_state_to`],
+//! [`Solver::restore_state`].
 //!
 //! The substep is the list of [`Pass`]es built once from the scene
 //! ([`Pass::list`]); [`GpuSolver::run_substeps`] (batched) and
@@ -29,6 +31,9 @@ use bytemuck::cast_slice;
 use std::collections::VecDeque;
 
 mod readback;
+mod state;
+
+pub use state::saved_state_bytes;
 
 /// Frames the CPU may queue ahead of the device.
 const MAX_FRAMES_IN_FLIGHT: usize = 2;
@@ -125,6 +130,8 @@ pub struct GpuSolver {
     list: Option<GpuList>,
     /// The snapshots' read-back.
     readback: readback::Readback,
+    /// The saved state's read-back and upload, and the substeps done.
+    state: state::StateIo,
     in_flight: VecDeque<wgpu::SubmissionIndex>,
     /// With dynamic bodies: submit a substep in two parts and read the bodies' sums
     /// back after the first while the device integrates ([`Self::set_overlap`]).
@@ -206,6 +213,7 @@ impl GpuSolver {
             b("snapshot staging 0")?.clone(),
             b("snapshot staging 1")?.clone(),
         ];
+        let state_staging = b("state staging")?.clone();
         let (params_buf, force) = (b("sim params")?, b("force")?);
 
         let forces = if world.rules.functions.is_empty() {
@@ -254,6 +262,7 @@ impl GpuSolver {
             bodies,
             list,
             readback: readback::Readback::new(staging),
+            state: state::StateIo::new(state_staging),
             in_flight: VecDeque::new(),
             // A software device runs on the CPU's own cores: nothing to overlap
             // (measured no faster on lavapipe, one more submission a substep).
@@ -279,6 +288,11 @@ impl GpuSolver {
     /// The passes of a substep, in order.
     pub fn passes(&self) -> &[Pass] {
         &self.passes
+    }
+
+    /// Substeps run since the scene's start (a restored state's count included).
+    pub fn substeps_done(&self) -> u64 {
+        self.state.substeps
     }
 
     /// Records `pass` of a substep (on the state, set 0) into the compute pass `cp`.
@@ -540,6 +554,7 @@ impl GpuSolver {
             return Ok(out);
         }
         self.ctx.wait()?;
+        self.state.substeps += 1;
         self.begin_substep();
         let mut sums = Vec::new();
         for &p in &self.passes {
@@ -566,6 +581,7 @@ impl GpuSolver {
 
     /// Records and submits `count` substeps in one submission.
     pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
+        self.state.substeps += u64::from(count);
         if self.bodies.is_some() {
             while let Some(old) = self.in_flight.pop_front() {
                 self.ctx.wait_for(old)?;
@@ -676,5 +692,31 @@ impl Solver for GpuSolver {
 
     fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError> {
         Ok(self.readback.take_one(&self.ctx, self.n, wait)?)
+    }
+
+    /// `solver/state.rs`: set 0, the list's counters, the bodies, the substeps done; the
+    /// next substep rebuilds the list.
+    fn save_state_to(&mut self, sink: &mut dyn FnMut(&[u8])) -> Result<bool, SimError> {
+        let carried = state::Carried {
+            set: &self.sets[0],
+            n: self.n,
+            flags: self.list.as_ref().map(|l| &l.flags),
+            rigid: self.bodies.as_ref().map(|b| &b.rigid),
+        };
+        self.state.save(&self.ctx, &carried, sink)?;
+        Ok(true)
+    }
+
+    /// Refused, naming both, for a state of another backend or device.
+    fn restore_state(&mut self, blob: &[u8]) -> Result<(), SimError> {
+        let rigid = self.bodies.as_ref().map(|b| &b.rigid);
+        let list = self.list.is_some();
+        let parsed = state::parse(&self.ctx, &self.world, blob, self.n, list, rigid)?;
+        let into = state::CarriedMut {
+            set: &self.sets[0],
+            flags: self.list.as_ref().map(|l| &l.flags),
+            rigid: self.bodies.as_mut().map(|b| &mut b.rigid),
+        };
+        Ok(self.state.restore(&self.ctx, into, parsed)?)
     }
 }
