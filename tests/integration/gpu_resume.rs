@@ -64,7 +64,12 @@ fn run_env(
     for (k, v) in env {
         c.env(k, v);
     }
-    finish(c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap())
+    finish(
+        c.stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    )
 }
 
 fn run(scene: &Path, out: &Path, backend: &str, extra: &[&str]) -> Output {
@@ -134,7 +139,11 @@ fn straight(dir: &Path, scene: &Path, frames: u32) -> PathBuf {
     let s = state_of(&full);
     assert_eq!(s.last_frame, Some(frames));
     let blob = s.solver.expect("the GPU run saved its solver state");
-    assert!(writer_of(&blob).starts_with("the GPU backend on "), "{}", writer_of(&blob));
+    assert!(
+        writer_of(&blob).starts_with("the GPU backend on "),
+        "{}",
+        writer_of(&blob)
+    );
     let ball = |f: u32| {
         let t = std::fs::read_to_string(full.join(format!("quick.{f:04}.sim"))).unwrap();
         t.lines()
@@ -168,14 +177,24 @@ fn kill_9_mid_run_then_resume_is_byte_identical() {
     );
     {
         use std::os::unix::process::ExitStatusExt;
-        assert_eq!(o.status.signal(), Some(libc::SIGKILL), "{}", text(&o.stderr));
+        assert_eq!(
+            o.status.signal(),
+            Some(libc::SIGKILL),
+            "{}",
+            text(&o.stderr)
+        );
     }
     let s = state_of(&part);
     let last = s.last_frame.expect("a complete frame before the kill");
     assert!((1..frames).contains(&last), "stopped at {last}");
     assert!(s.solver.is_some());
     let early = inode(&part.join("quick.0001.sim"));
-    let o = run(&scene, &part, "gpu", &["--frames", &frames.to_string(), "--resume"]);
+    let o = run(
+        &scene,
+        &part,
+        "gpu",
+        &["--frames", &frames.to_string(), "--resume"],
+    );
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_eq!(
         inode(&part.join("quick.0001.sim")),
@@ -238,7 +257,12 @@ fn ctrl_c_then_the_printed_resume_command_is_byte_identical() {
         .arg(resume)
         .env("RAYON_NUM_THREADS", "2")
         .env_remove("SOFTSUB_TEST_KILL_AT");
-    let o = finish(c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap());
+    let o = finish(
+        c.stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
     assert!(o.status.success(), "{resume}: {}", text(&o.stderr));
     assert_same_tree(&full, &part);
 }
@@ -268,7 +292,10 @@ fn resuming_on_the_other_backend_is_refused_naming_both() {
             format!("its run state was written by {writer}"),
             format!("resume with --backend {wrote}"),
         ] {
-            assert!(err.contains(&want), "{wrote} → {other}: `{want}` missing in: {err}");
+            assert!(
+                err.contains(&want),
+                "{wrote} → {other}: `{want}` missing in: {err}"
+            );
         }
         assert!(tree(&out) == before, "a refused resume changed the folder");
     }
@@ -363,9 +390,8 @@ fn a_restored_solver_goes_on_bit_for_bit() {
         let s = softsub::scene::parse_scene_str(text, Path::new("t.scene")).unwrap();
         World::from_scene(s, WorldOptions::default()).unwrap()
     };
-    let quick =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/quick.scene"))
-            .unwrap();
+    let quick = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/quick.scene"))
+        .unwrap();
     // A dropped ball and nothing else: no forces, so no list.
     let drop = r#"<Scene Name="drop" FramesPerSecond="24">
   <Environment Width="20" Height="30" Depth="20"/>
@@ -385,7 +411,11 @@ fn a_restored_solver_goes_on_bit_for_bit() {
             a.step_frame(f).unwrap();
         }
         let saved = a.save_state().unwrap().expect("the GPU saves its state");
-        assert_eq!(a.save_state().unwrap().as_ref(), Some(&saved), "{name}: two saves differ");
+        assert_eq!(
+            a.save_state().unwrap().as_ref(),
+            Some(&saved),
+            "{name}: two saves differ"
+        );
         let fresh = b.snapshot_now(0).unwrap();
         // Refusals first: each leaves `b` where it was.
         let mut cut = saved.clone();
@@ -402,21 +432,38 @@ fn a_restored_solver_goes_on_bit_for_bit() {
         for (what, blob, want) in [
             ("a cut state", &cut, "ends inside"),
             ("a repeated id", &bad_id, "appears twice"),
-            ("another device's", &with_device(&saved, "Other GPU"), "on Other GPU; this run's GPU is"),
-            ("the CPU's", &cpu_state, "written by the CPU backend at f32 precision; this run is on the GPU backend"),
+            (
+                "another device's",
+                &with_device(&saved, "Other GPU"),
+                "on Other GPU; this run's GPU is",
+            ),
+            (
+                "the CPU's",
+                &cpu_state,
+                "written by the CPU backend at f32 precision; this run is on the GPU backend",
+            ),
         ] {
             let e = b.restore_state(blob).unwrap_err().to_string();
             assert!(e.contains(want), "{name}, {what}: {e}");
-            assert_eq!(bits(&b.snapshot_now(0).unwrap()), bits(&fresh), "{name}, {what}: changed");
+            assert_eq!(
+                bits(&b.snapshot_now(0).unwrap()),
+                bits(&fresh),
+                "{name}, {what}: changed"
+            );
         }
         let e = cpu.restore_state(&saved).unwrap_err().to_string();
         assert!(
-            e.contains("written by the GPU backend on ") && e.contains("this run is on the CPU backend"),
+            e.contains("written by the GPU backend on ")
+                && e.contains("this run is on the CPU backend"),
             "{name}: {e}"
         );
         b.restore_state(&saved).unwrap();
         assert_eq!(b.substeps_done(), a.substeps_done(), "{name}");
-        assert_eq!(b.save_state().unwrap().as_ref(), Some(&saved), "{name}: restored ≠ saved");
+        assert_eq!(
+            b.save_state().unwrap().as_ref(),
+            Some(&saved),
+            "{name}: restored ≠ saved"
+        );
         for f in 4..=6 {
             a.step_frame(f).unwrap();
             b.step_frame(f).unwrap();
@@ -426,7 +473,11 @@ fn a_restored_solver_goes_on_bit_for_bit() {
         }
         assert_eq!(a.list_stats().unwrap(), b.list_stats().unwrap(), "{name}");
         assert_eq!(a.substeps_done(), 6 * w.substeps as u64, "{name}");
-        assert_eq!(a.save_state().unwrap(), b.save_state().unwrap(), "{name}: states differ");
+        assert_eq!(
+            a.save_state().unwrap(),
+            b.save_state().unwrap(),
+            "{name}: states differ"
+        );
         // The state moved on (the test would compare nothing otherwise).
         assert_ne!(bits(&a.snapshot_now(6).unwrap()), bits(&fresh), "{name}");
     }

@@ -97,7 +97,13 @@ pub(super) struct Parsed<'a> {
 pub fn saved_state_bytes(n: u64, list: bool, bodies: u64, dynamic: bool, device_len: u64) -> u64 {
     let words = if list { LIST_WORDS as u64 } else { 0 };
     let rigid = if dynamic { 8 + 152 * bodies } else { 0 };
-    8 + GPU_TAG.len() as u64 + 8 + device_len + 4 + 8 + 8 + BYTES_PER_PARTICLE * n
+    8 + GPU_TAG.len() as u64
+        + 8
+        + device_len
+        + 4
+        + 8
+        + 8
+        + BYTES_PER_PARTICLE * n
         + 4
         + 4 * words
         + 1
@@ -129,16 +135,24 @@ impl StateIo {
         w.u64(self.substeps);
         w.u64(n);
         sink(&w.bytes);
-        for (buf, each) in [(&c.set.pos, 16), (&c.set.vel, 16), (&c.set.ent, 4), (&c.set.id, 4)] {
+        for (buf, each) in [
+            (&c.set.pos, 16),
+            (&c.set.vel, 16),
+            (&c.set.ent, 4),
+            (&c.set.id, 4),
+        ] {
             self.stream(ctx, buf, each * n, sink)?;
         }
         let mut w = StateWriter::default();
         match c.flags {
             Some(flags) => {
                 let mut bytes = Vec::new();
-                self.stream(ctx, flags, 4 * (1 + LIST_WORDS as u64), &mut |b| {
-                    bytes.extend_from_slice(b)
-                })?;
+                self.stream(
+                    ctx,
+                    flags,
+                    4 * (1 + LIST_WORDS as u64),
+                    &mut |b: &[u8]| bytes.extend_from_slice(b),
+                )?;
                 w.u32(LIST_WORDS as u32);
                 w.bytes.extend_from_slice(&bytes[4..]);
             }
@@ -195,7 +209,10 @@ impl StateIo {
         p: Parsed<'_>,
     ) -> Result<(), GpuError> {
         let set = c.set;
-        for (buf, bytes) in [&set.pos, &set.vel, &set.ent, &set.id].into_iter().zip(p.arrays) {
+        for (buf, bytes) in [&set.pos, &set.vel, &set.ent, &set.id]
+            .into_iter()
+            .zip(p.arrays)
+        {
             write_in_pieces(ctx, buf, bytes);
         }
         if let Some(flags) = c.flags {
