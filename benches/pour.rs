@@ -64,6 +64,7 @@ fn substeps(c: &mut Criterion) {
         end: f64::INFINITY,
         seed: 1,
         minimum_distance: 1.0,
+        ..EmitterDesc::default()
     }];
     for (name, scene) in [
         ("plain", base),

@@ -398,7 +398,7 @@ impl World {
 
     /// The most particles alive at once over a run of `frames` frames (issue 26): each
     /// fluid's own particles plus every birth its emitters owe by the run's end
-    /// ([`crate::model::emit::due`]), at most its `MaxParticles` (or its own count, if
+    /// ([`crate::model::emit::most_due`]), at most its `MaxParticles` (or its own count, if
     /// more), and the objects' particles. An upper bound: sinks and lifespans are not
     /// counted. Without emitters, [`Self::particle_count`].
     pub fn peak_particle_count(&self, frames: u32) -> usize {
@@ -409,15 +409,15 @@ impl World {
                 .pour
                 .emitters
                 .iter()
-                .map(|e| crate::model::emit::due(e, end))
-                .sum();
+                .map(|e| crate::model::emit::most_due(e, end))
+                .fold(0, u64::saturating_add);
             if births == 0 {
                 continue;
             }
             let own = self.entities[f].count as u64;
             let peak = match fluid.pour.max_particles {
-                Some(m) => (own + births).min((m as u64).max(own)),
-                None => own + births,
+                Some(m) => own.saturating_add(births).min((m as u64).max(own)),
+                None => own.saturating_add(births),
             };
             n = n.saturating_add((peak - own) as usize);
         }

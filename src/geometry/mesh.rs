@@ -261,6 +261,15 @@ impl Mesh {
         dot(n, n).sqrt()
     }
 
+    /// Surface area (length²): the sum of the triangles' areas. Assumes
+    /// [`Mesh::validate`] passed.
+    pub fn area(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| 0.5 * self.triangle_area2(t))
+            .sum()
+    }
+
     /// Signed volume (length³) by the divergence theorem: `Σ a·(b×c) / 6` over the
     /// triangles. Positive for a closed mesh wound counter-clockwise seen from outside;
     /// negative if it is wound inside out; meaningless if not closed or inconsistently

@@ -476,9 +476,10 @@ impl ObjectDesc {
 }
 
 /// Where an `<Emitter>` gives birth (`Emitter/@Shape`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub enum EmitterShape {
     /// At `Position`.
+    #[default]
     Point,
     /// Uniformly on the disc of `Radius` (length) about `Position`, facing `Direction`.
     Disc { radius: f64 },
@@ -486,26 +487,68 @@ pub enum EmitterShape {
     Box { size: [f64; 3] },
     /// Uniformly in the ball of `radius` (length) about `Position`.
     Sphere { radius: f64 },
+    /// Uniformly (by area) on the surface of an OBJ mesh: `filename` resolved against
+    /// the scene file's folder, `mesh` its triangles placed in the world (length:
+    /// `Position + R(Rotation) · Scale · v` for each vertex `v`), checked non-empty,
+    /// of positive area and without non-manifold edges.
+    Mesh {
+        filename: std::path::PathBuf,
+        mesh: std::sync::Arc<crate::geometry::mesh::Mesh>,
+    },
+    /// Uniformly (by area) on the surface of `<Object>` `name`, number `object` in
+    /// [`SceneDesc::objects`], moving with its body.
+    Object { name: String, object: usize },
+}
+
+impl EmitterShape {
+    /// Whether births lie on a surface (`Mesh`, `Object`).
+    pub fn is_surface(&self) -> bool {
+        matches!(self, EmitterShape::Mesh { .. } | EmitterShape::Object { .. })
+    }
+}
+
+/// One `<Key>` of an `<Emitter>`: at `time` (seconds) the rate (particles/time) takes
+/// `rate` (linear between keys that give one) and/or the emitter turns on or off
+/// (`active`, held until the next key that gives one).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EmitterKey {
+    pub time: f64,
+    pub rate: Option<f64>,
+    pub active: Option<bool>,
 }
 
 /// `<Emitter>` inside a `<Fluid>`: pours that fluid (see `crate::model::emit`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct EmitterDesc {
     pub shape: EmitterShape,
     /// Centre of the shape (length).
     pub position: [f64; 3],
     /// Unit direction of the initial velocity and the disc's normal.
     pub direction: [f64; 3],
+    /// `Mesh` and `Object` shapes: the initial velocity is along the surface's outward
+    /// normal at the birth place (`Direction` not given), not along `direction`.
+    pub along_normal: bool,
     /// Initial speed (length/time).
     pub speed: f64,
     /// Half-angle (degrees) of the cone of initial velocities about `direction`.
     pub spread: f64,
-    /// Births per second (particles/time) while active.
+    /// Births per second (particles/time) while active, when no key gives a rate.
     pub rate: f64,
+    /// Births per unit of distance (particles/length) the emitter's body moves
+    /// (`Object` shape; its centre of mass), on top of the rate.
+    pub rate_per_distance: f64,
+    /// Fraction (dimensionless) of the emitter's velocity at the birth place a birth
+    /// inherits (`Object` shape: the body's `v + ω × r`).
+    pub inherit_velocity: f64,
+    /// `Mesh` and `Object` shapes: births lie this far (length) outside the surface,
+    /// along its normal.
+    pub offset: f64,
     /// Start time (seconds).
     pub start: f64,
     /// End time (seconds); `f64::INFINITY`: never.
     pub end: f64,
+    /// `<Key>`s by ascending time: the rate and the on/off state over time.
+    pub keys: Vec<EmitterKey>,
     /// Seed of the birth places and velocities.
     pub seed: u64,
     /// No birth closer than this (length) to any particle.

@@ -18,7 +18,7 @@ pub mod params;
 pub mod parse;
 
 pub use desc::{
-    CameraDesc, EmitterDesc, EmitterShape, EnvironmentDesc, FieldDesc, FieldType, FieldVolume,
+    CameraDesc, EmitterDesc, EmitterKey, EmitterShape, EnvironmentDesc, FieldDesc, FieldType, FieldVolume,
     FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc, InteractionsDesc, ObjectDesc,
     ObjectShape, Outside, PairDesc, PourDesc, SceneDesc, SinkDesc, SinkShape, SurfaceDesc,
     WallExcess,

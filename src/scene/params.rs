@@ -131,8 +131,8 @@ use Multiplicity::{AtMostOne, Many};
 
 /// The element tree: `Scene` > (`Camera`?, `Environment`?, `Interactions`?, `Fluid`*,
 /// `Object`*, `Sink`*, `Field`*), `Interactions` > (`FluidFluid`?, `FluidObject`?, `Pair`*),
-/// `Fluid` > (`Particles`?, `Box`*, `Sphere`*, `Mesh`*, `Surface`?, `Emitter`*); children
-/// in any order.
+/// `Fluid` > (`Particles`?, `Box`*, `Sphere`*, `Mesh`*, `Surface`?, `Emitter`*),
+/// `Emitter` > `Key`*; children in any order.
 pub static ELEMENTS: &[ElementDecl] = &[
     el("Scene", None, AtMostOne),
     el("Camera", Some("Scene"), AtMostOne),
@@ -154,6 +154,7 @@ pub static ELEMENTS: &[ElementDecl] = &[
     el("Mesh", Some("Fluid"), Many),
     el("Surface", Some("Fluid"), AtMostOne),
     el("Emitter", Some("Fluid"), Many),
+    el("Key", Some("Emitter"), Many),
     el("Sink", Some("Scene"), Many),
     el("Field", Some("Scene"), Many),
 ];
@@ -207,7 +208,7 @@ use Kind::*;
 const FUNCTIONS: &[&str] = &["Linear", "LennardJones"];
 const SHAPES: &[&str] = &["Sphere", "Box", "Cylinder", "Cone"];
 /// The words of `Emitter/@Shape` (`crate::scene::desc::EmitterShape`).
-pub const EMITTER_SHAPES: &[&str] = &["Point", "Disc", "Box", "Sphere"];
+pub const EMITTER_SHAPES: &[&str] = &["Point", "Disc", "Box", "Sphere", "Mesh", "Object"];
 /// The words of `Sink/@Shape` (`crate::scene::desc::SinkShape`).
 pub const SINK_SHAPES: &[&str] = &["Plane", "Box", "Sphere"];
 /// The words of `Field/@Type` (`crate::scene::desc::FieldType`).
@@ -410,25 +411,56 @@ pub static PARAMS: &[Param] = &[
       "Seed of the lifespans' spread (SplitMix64 of seed and particle id)"),
     // ---- Emitter (inside a Fluid: pours that fluid)
     p("Emitter", "Shape", Enum(EMITTER_SHAPES), "—", Def("Point"), "",
-      "Where particles are born: a Point, a Disc (nozzle) facing Direction, a Box volume or a Sphere volume"),
-    p("Emitter", "Position", Vec3, "length", Def("0 0 0"), "", "Centre of the shape"),
+      "Where particles are born: a Point, a Disc (nozzle) facing Direction, a Box volume, a Sphere volume, \
+       the surface of an OBJ Mesh (Filename) or the surface of an Object (moving with it)"),
+    p("Emitter", "Position", Vec3, "length", Def("0 0 0"), "not with Shape Object",
+      "Centre of the shape; Shape Mesh: where the mesh's origin goes"),
     p("Emitter", "Radius", Positive, "length", Def("0.5"), "only with Shape Disc or Sphere",
       "Radius of the disc or sphere"),
     p("Emitter", "Size", Vec3, "length", Def("1 1 1"), "only with Shape Box; each > 0",
       "Edges of the box along x, y, z"),
-    p("Emitter", "Direction", Vec3, "—", Def("0 -1 0"), "not 0 0 0 (normalised)",
-      "Direction of the initial velocity, and the disc's normal"),
+    p("Emitter", "Filename", Path, "—", Depends("none"),
+      "required with Shape Mesh, refused otherwise; a non-empty mesh of positive area without non-manifold edges",
+      "OBJ mesh whose surface emits, relative to the scene file (it need not be closed)"),
+    p("Emitter", "Rotation", Vec3, "degrees", Def("0 0 0"), "only with Shape Mesh",
+      "Euler angles of the mesh, applied X then Y then Z (as an Object's InitialRotation)"),
+    p("Emitter", "Scale", Positive, "—", Def("1"), "only with Shape Mesh",
+      "Uniform scale of the mesh: a vertex v is placed at Position + R(Rotation) · Scale · v"),
+    p("Emitter", "Object", Name, "—", Depends("none"),
+      "required with Shape Object, refused otherwise; a declared Object Name",
+      "The Object (rigid body, moving or not) whose surface emits, where the body is at each substep"),
+    p("Emitter", "Offset", NonNegative, "length", Depends("the MinimumDistance"),
+      "only with Shape Mesh or Object",
+      "Births lie this far outside the surface, along its outward normal (0: on it)"),
+    p("Emitter", "Direction", Vec3, "—", Def("0 -1 0"),
+      "not 0 0 0 (normalised)",
+      "Direction of the initial velocity, and the disc's normal; Shape Mesh or Object: \
+       the outward normal at the birth place unless given"),
     p("Emitter", "Speed", NonNegative, "length/time", Def("1"), "", "Initial speed along Direction"),
     p("Emitter", "Spread", Range(0.0, 180.0), "degrees", Def("0"), "",
       "Half-angle of the cone about Direction the initial velocities are drawn from (uniform on the cap)"),
-    p("Emitter", "Rate", NonNegative, "particles/time", Required, "",
+    p("Emitter", "InheritVelocity", NonNegative, "—", Def("0"), "only with Shape Object",
+      "A birth's velocity gains this times the body's velocity at the birth place (v + ω × r)"),
+    p("Emitter", "Rate", NonNegative, "particles/time", Depends("required unless RatePerDistance or a Key gives a rate"),
+      "not with a Key that gives a Rate",
       "Births per second while active: floor(Rate × (t - Start)) by time t"),
+    p("Emitter", "RatePerDistance", NonNegative, "particles/length", Def("0"),
+      "only with Shape Object; > 0 needs the fluid's MaxParticles",
+      "Speed-driven flow: births per unit of distance the body's centre of mass moves while active, on top of the rate"),
     p("Emitter", "Start", NonNegative, "time", Def("0"), "< End", "Time the emitter starts"),
     p("Emitter", "End", Positive, "time", Depends("never"), "> Start", "Time the emitter stops"),
     p("Emitter", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "",
       "Seed of the birth places and velocities (SplitMix64): the same seed gives the same particles"),
     p("Emitter", "MinimumDistance", Positive, "length", Depends("the fluid's FiniteDistance"), "",
       "No birth closer than this to any particle (the repulsive core): a birth that finds no room waits for a later substep"),
+    // ---- Key (inside an Emitter: its rate and on/off state over time)
+    p("Key", "Time", NonNegative, "time", Required, "> the previous Key's Time",
+      "When the key applies"),
+    p("Key", "Rate", NonNegative, "particles/time", Depends("no rate key"),
+      "a Key gives Rate or Active or both",
+      "The rate at Time: linear between keys giving a rate, held before the first and after the last"),
+    p("Key", "Active", Bool, "—", Depends("no on/off key"), "a Key gives Rate or Active or both",
+      "Turns the emitter on (true) or off (false) from Time to the next key giving Active (before the first: on)"),
     // ---- Sink (removes the particles of fluids that enter it)
     p("Sink", "Shape", Enum(SINK_SHAPES), "—", Def("Plane"), "",
       "Plane: removes particles behind it, (x - Position) . Normal < 0; Box or Sphere: removes particles inside"),

@@ -4,7 +4,8 @@
 //! emitters, sinks, lifespans or fields has no [`PourState`].
 
 use crate::backend::state_bytes::{StateReader, StateWriter};
-use crate::model::emit::{Birth, Emitters};
+use crate::bodies::body::RigidBody;
+use crate::model::emit::{Birth, Emitters, Pose};
 use crate::model::removal::Removal;
 use crate::world::World;
 
@@ -35,7 +36,16 @@ pub(super) struct PourState {
 impl PourState {
     /// The state of a world at time 0; `None` when it neither pours nor has fields.
     pub(super) fn of(world: &World) -> Option<Box<PourState>> {
-        let emitters = Emitters::of(&world.scene);
+        let mut emitters = Emitters::of(&world.scene);
+        for (k, b) in world.bodies.iter().enumerate() {
+            emitters.attach_body(
+                k,
+                &b.mesh,
+                b.uniform_scale,
+                b.body.origin_offset.to_array(),
+                pose(&b.body),
+            );
+        }
         let removal = Removal::of(&world.scene, world.entities.len());
         if emitters.is_empty() && removal.is_empty() && world.fields.is_empty() {
             return None;
@@ -80,6 +90,10 @@ impl PourState {
         w.u64(self.steps);
         for e in &self.emitters.list {
             w.u64(e.births);
+            if e.tracks() {
+                w.f64(e.distance);
+                e.last.iter().for_each(|&x| w.f64(x));
+            }
         }
         w.u64(self.births.len() as u64);
         for (&t, &e) in self.births.iter().zip(&self.birth_entity) {
@@ -92,8 +106,19 @@ impl PourState {
     pub(super) fn restore(&mut self, r: &mut StateReader, ent: &[u32]) -> Result<(), String> {
         let steps = r.u64("the substep count")?;
         let mut emitted = Vec::with_capacity(self.emitters.list.len());
-        for _ in &self.emitters.list {
-            emitted.push(r.u64("an emitter's births")?);
+        for e in &self.emitters.list {
+            let b = r.u64("an emitter's births")?;
+            let moved = if e.tracks() {
+                let d = r.f64("an emitter's distance moved")?;
+                let mut last = [0.0; 3];
+                for x in &mut last {
+                    *x = r.f64("an emitter's body place")?;
+                }
+                Some((d, last))
+            } else {
+                None
+            };
+            emitted.push((b, moved));
         }
         let n = r.u64("the births")? as usize;
         if n > u32::MAX as usize - self.initial as usize {
@@ -110,8 +135,12 @@ impl PourState {
             birth_entity.push(e);
         }
         self.steps = steps;
-        for (e, b) in self.emitters.list.iter_mut().zip(emitted) {
+        for (e, (b, moved)) in self.emitters.list.iter_mut().zip(emitted) {
             e.births = b;
+            if let Some((d, last)) = moved {
+                e.distance = d;
+                e.last = last;
+            }
         }
         self.births = births;
         self.birth_entity = birth_entity;
@@ -122,8 +151,27 @@ impl PourState {
         Ok(())
     }
 
+    /// The emitters on bodies take the bodies' poses at the start of the substep that
+    /// ends at `t` (seconds).
+    pub(super) fn track(&mut self, t: f64, bodies: &[RigidBody]) {
+        if self.emitters.tracks() {
+            let poses: Vec<Pose> = bodies.iter().map(pose).collect();
+            self.emitters.track(t, &poses);
+        }
+    }
+
     /// Ids given so far (the scene's own and every birth).
     pub(super) fn ids_given(&self) -> u64 {
         self.initial as u64 + self.births.len() as u64
+    }
+}
+
+/// A body's pose and velocity, for the emitters on it.
+fn pose(b: &RigidBody) -> Pose {
+    Pose {
+        position: b.position,
+        orientation: b.orientation,
+        linear_velocity: b.linear_velocity,
+        angular_velocity: b.angular_velocity,
     }
 }

@@ -53,6 +53,7 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
     let mut fluids = Vec::new();
     let mut objects = Vec::new();
     let mut sink_nodes = Vec::new();
+    let mut fluid_nodes = Vec::new();
     let mut field_nodes = Vec::new();
     let mut entities: HashMap<String, Entity> = HashMap::new();
     let mut particle_total = 0usize;
@@ -97,6 +98,7 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
                 );
                 register(src, child, &fluid.name, true, fluids.len(), &mut entities)?;
                 fluids.push(fluid);
+                fluid_nodes.push(child);
             }
             "Object" => {
                 let object = build_object(src, child)?;
@@ -155,6 +157,9 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
         None => InteractionsDesc::default(),
     };
 
+    for (fluid, node) in fluids.iter_mut().zip(fluid_nodes) {
+        pour::resolve_objects(src, node, &mut fluid.pour, &entities)?;
+    }
     let sinks = sink_nodes
         .into_iter()
         .map(|n| pour::build_sink(src, n, &entities))

@@ -1,17 +1,26 @@
 //! Pass 2, pouring (issue 26): a fluid's `MaxParticles`, `Lifespan` and `<Emitter>`s,
 //! the scene's `<Sink>`s and `<Field>`s, with their cross-attribute rules (an attribute
 //! that does not apply to the chosen shape or type is refused; directions are not zero;
-//! `Start < End`; names in `Fluids` and `Affects` are declared).
+//! `Start < End`; keys by ascending time; a `Shape="Mesh"` emitter's OBJ file loads and
+//! is a usable surface; names in `Fluids`, `Affects` and an emitter's `Object` are
+//! declared).
+//!
+//! Entry points: `build_pour`, `resolve_objects` (after every `<Object>`),
+//! `build_sink`, `build_field`.
 
 use std::collections::HashMap;
+use std::sync::Arc;
+
+use glam::{DQuat, DVec3};
 
 use super::attrs::Attrs;
 use super::entity::Entity;
 use super::error::Result;
-use super::source::Source;
+use super::source::{Source, resolve};
 use super::tree::Node;
+use crate::geometry::mesh::load_obj;
 use crate::scene::desc::{
-    EmitterDesc, EmitterShape, FieldDesc, FieldType, FieldVolume, PourDesc, SinkDesc, SinkShape,
+    EmitterDesc, EmitterKey, EmitterShape, FieldDesc, FieldType, FieldVolume, PourDesc, SinkDesc, SinkShape,
 };
 use crate::scene::params;
 
@@ -73,7 +82,12 @@ pub(super) fn build_pour(
     let lifespan_seed = a.u64("LifespanSeed")?;
     let mut emitters = Vec::new();
     for node in fluid.children.iter().filter(|c| c.name == "Emitter") {
-        emitters.push(build_emitter(src, node, finite_distance)?);
+        emitters.push(build_emitter(
+            src,
+            node,
+            finite_distance,
+            max_particles.is_some(),
+        )?);
     }
     Ok(PourDesc {
         max_particles,
@@ -84,9 +98,100 @@ pub(super) fn build_pour(
     })
 }
 
-fn build_emitter(src: &Source, node: &Node, finite_distance: f64) -> Result<EmitterDesc> {
+/// The world-space mesh of a `Shape="Mesh"` emitter: the OBJ file at `Filename`
+/// (resolved against the scene's folder), placed by `Scale`, `Rotation` (degrees, X then
+/// Y then Z) and `Position`; refused when it cannot be read, has no triangles, no area,
+/// or non-manifold edges (an edge of more than two triangles: no single outward side).
+fn emitter_mesh(src: &Source, a: &Attrs) -> Result<EmitterShape> {
+    let filename = resolve(src, &a.string("Filename")?);
+    let mesh = load_obj(&filename).map_err(|e| a.err("Filename", e.to_string()))?;
+    mesh.validate()
+        .map_err(|e| a.err("Filename", e.to_string()))?;
+    if mesh.triangles.is_empty() {
+        return Err(a.err("Filename", "the mesh has no triangles: nothing to emit from"));
+    }
+    let stats = mesh.edge_stats();
+    if stats.non_manifold > 0 {
+        return Err(a.err(
+            "Filename",
+            format!(
+                "{} of the mesh's {} edges are non-manifold (shared by more than two \
+                 triangles): a surface emitter needs one outward side everywhere",
+                stats.non_manifold, stats.edges
+            ),
+        ));
+    }
+    let scale = a.f64("Scale")?;
+    let [x, y, z] = a.vec3("Rotation")?.map(f64::to_radians);
+    let q = DQuat::from_rotation_z(z) * DQuat::from_rotation_y(y) * DQuat::from_rotation_x(x);
+    let at = DVec3::from_array(a.vec3("Position")?);
+    let placed = mesh.map_vertices(|v| (at + q * (DVec3::from_array(v) * scale)).to_array());
+    if !(placed.area() > 0.0) || !placed.area().is_finite() {
+        return Err(a.err(
+            "Filename",
+            "the mesh's surface has no area (every triangle degenerate): nothing to emit from",
+        ));
+    }
+    Ok(EmitterShape::Mesh {
+        filename,
+        mesh: Arc::new(placed),
+    })
+}
+
+/// An emitter's `<Key>`s, by strictly ascending `Time`, each giving `Rate` or
+/// `Active` or both.
+fn build_keys(src: &Source, node: &Node) -> Result<Vec<EmitterKey>> {
+    let mut keys: Vec<EmitterKey> = Vec::new();
+    for k in node.children.iter().filter(|c| c.name == "Key") {
+        let a = Attrs::new(src, k)?;
+        let time = a.f64("Time")?;
+        if let Some(prev) = keys.last() {
+            if time <= prev.time {
+                return Err(a.err(
+                    "Time",
+                    format!(
+                        "keys out of order: must be > the previous Key's Time ({})",
+                        params::format_number(prev.time)
+                    ),
+                ));
+            }
+        }
+        let rate = a.opt_f64("Rate")?;
+        let active = match a.raw("Active") {
+            Some(_) => Some(a.bool("Active")?),
+            None => None,
+        };
+        if rate.is_none() && active.is_none() {
+            return Err(a.element_err("a Key gives Rate or Active (or both)"));
+        }
+        keys.push(EmitterKey { time, rate, active });
+    }
+    Ok(keys)
+}
+
+fn build_emitter(
+    src: &Source,
+    node: &Node,
+    finite_distance: f64,
+    has_max_particles: bool,
+) -> Result<EmitterDesc> {
     let a = Attrs::new(src, node)?;
-    let shape = match a.string("Shape")?.as_str() {
+    let shape_word = a.string("Shape")?;
+    let surface_only = "only with Shape Mesh or Object";
+    if shape_word != "Mesh" {
+        forbid_all(&a, &["Filename", "Rotation", "Scale"], "only with Shape Mesh")?;
+    }
+    if shape_word != "Object" {
+        forbid_all(
+            &a,
+            &["Object", "InheritVelocity", "RatePerDistance"],
+            "only with Shape Object (the other shapes do not move)",
+        )?;
+    }
+    if !matches!(shape_word.as_str(), "Mesh" | "Object") {
+        a.forbid("Offset", surface_only)?;
+    }
+    let shape = match shape_word.as_str() {
         "Point" => {
             forbid_all(&a, &["Radius", "Size"], "Shape Point has no size")?;
             EmitterShape::Point
@@ -101,10 +206,32 @@ fn build_emitter(src: &Source, node: &Node, finite_distance: f64) -> Result<Emit
             a.forbid("Radius", "only with Shape Disc or Sphere")?;
             EmitterShape::Box { size: size(&a)? }
         }
-        _ => {
+        "Sphere" => {
             a.forbid("Size", "only with Shape Box")?;
             EmitterShape::Sphere {
                 radius: a.f64("Radius")?,
+            }
+        }
+        "Mesh" => {
+            forbid_all(&a, &["Radius", "Size"], "the mesh gives the shape")?;
+            if a.raw("Filename").is_none() {
+                return Err(a.missing("Filename", " with Shape Mesh"));
+            }
+            emitter_mesh(src, &a)?
+        }
+        _ => {
+            forbid_all(
+                &a,
+                &["Radius", "Size", "Position"],
+                "the Object gives the shape and place",
+            )?;
+            let Some(name) = a.opt_string("Object")? else {
+                return Err(a.missing("Object", " with Shape Object"));
+            };
+            // The index is resolved once every Object is declared ([`resolve_objects`]).
+            EmitterShape::Object {
+                name,
+                object: usize::MAX,
             }
         }
     };
@@ -116,18 +243,80 @@ fn build_emitter(src: &Source, node: &Node, finite_distance: f64) -> Result<Emit
             format!("must be > Start ({})", params::format_number(start)),
         ));
     }
+    let keys = build_keys(src, node)?;
+    let keyed_rate = keys.iter().any(|k| k.rate.is_some());
+    let rate_per_distance = a.f64("RatePerDistance")?;
+    if rate_per_distance > 0.0 && !has_max_particles {
+        return Err(a.err(
+            "RatePerDistance",
+            "needs the fluid's MaxParticles: how far a body moves is not known before the \
+             run, so without a limit the peak particle count (check, memory) is unbounded",
+        ));
+    }
+    let rate = match a.opt_f64("Rate")? {
+        Some(_) if keyed_rate => {
+            return Err(a.err(
+                "Rate",
+                "does not apply: a Key gives the rate (give it in a Key at the first Time)",
+            ));
+        }
+        Some(r) => r,
+        None if keyed_rate || rate_per_distance > 0.0 => 0.0,
+        None => {
+            return Err(a.missing(
+                "Rate",
+                " (or RatePerDistance, or a Key with a Rate)",
+            ));
+        }
+    };
+    let minimum_distance = a.opt_f64("MinimumDistance")?.unwrap_or(finite_distance);
     Ok(EmitterDesc {
+        along_normal: shape.is_surface() && a.raw("Direction").is_none(),
         shape,
         position: a.vec3("Position")?,
         direction: unit(&a, "Direction")?,
         speed: a.f64("Speed")?,
         spread: a.f64("Spread")?,
-        rate: a.f64("Rate")?,
+        rate,
+        rate_per_distance,
+        inherit_velocity: a.f64("InheritVelocity")?,
+        offset: a.opt_f64("Offset")?.unwrap_or(minimum_distance),
         start,
         end,
+        keys,
         seed: a.u64("Seed")?,
-        minimum_distance: a.opt_f64("MinimumDistance")?.unwrap_or(finite_distance),
+        minimum_distance,
     })
+}
+
+/// Resolves the `Object` of each `Shape="Object"` emitter of `fluid` (`node`, its
+/// element) against the declared entities, once every `<Object>` is known.
+pub(super) fn resolve_objects(
+    src: &Source,
+    node: &Node,
+    pour: &mut PourDesc,
+    entities: &HashMap<String, Entity>,
+) -> Result<()> {
+    let nodes = node.children.iter().filter(|c| c.name == "Emitter");
+    for (e, n) in pour.emitters.iter_mut().zip(nodes) {
+        if let EmitterShape::Object { name, object } = &mut e.shape {
+            match entities.get(name.as_str()) {
+                Some(ent) if !ent.is_fluid => *object = ent.index,
+                Some(_) => {
+                    let a = Attrs::new(src, n)?;
+                    return Err(a.err(
+                        "Object",
+                        format!("`{name}` is a Fluid; a surface emitter needs an Object"),
+                    ));
+                }
+                None => {
+                    let a = Attrs::new(src, n)?;
+                    return Err(a.err("Object", format!("`{name}` is not a declared Object Name")));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The names of a `Names` attribute, each checked against the declared entities

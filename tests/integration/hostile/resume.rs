@@ -537,17 +537,47 @@ fn a_pour_killed_mid_pour_resumes_to_the_same_files() {
   <Sink Shape="Box" Position="5 0.5 0" Size="2 1 12"/>
 </Scene>
 "#;
+    // Two files a frame (.sim, .pdc): the 33rd rename is inside frame 16.
+    killed_pour_resumes(POUR, 33);
+}
+
+/// Issue 26 (emitters in motion): a pour from a thrown body's surface, speed-driven and
+/// keyed, inheriting the body's velocity, killed mid-pour: the distance the body has
+/// moved is in the run state, and the resumed run writes the same files.
+#[test]
+fn a_moving_object_pour_killed_mid_pour_resumes_to_the_same_files() {
+    const POUR: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Scene Name="pour" Frames="30" Substeps="8">
+  <Environment Width="16" Height="12" Depth="12"/>
+  <Fluid Name="goo" MaxParticles="300">
+    <Emitter Shape="Object" Object="ball" RatePerDistance="8" InheritVelocity="0.5"
+             Speed="1" Spread="20" Seed="4">
+      <Key Time="0" Rate="0"/>
+      <Key Time="0.5" Rate="30"/>
+      <Key Time="0.9" Active="false"/>
+    </Emitter>
+  </Fluid>
+  <Object Name="ball" Shape="Sphere" Radius="1" ParticleSize="0.5"
+          InitialPosition="-5 6 0" InitialLinearVelocity="6 3 0"/>
+</Scene>
+"#;
+    // One .sim and one .pdc a frame, plus the ball's geometry: inside frame 15 or so.
+    killed_pour_resumes(POUR, 31);
+}
+
+/// Runs `scene` uninterrupted, then killed (`kill -9`) at the `kill_at`-th rename and
+/// resumed: the same files, byte for byte, and the last frame holds births.
+fn killed_pour_resumes(body: &str, kill_at: u32) {
     let dir = tempfile::tempdir().unwrap();
-    let scene = write(dir.path(), "pour.scene", POUR);
+    let scene = write(dir.path(), "pour.scene", body);
     let full = dir.path().join("full");
     assert!(run(&scene, &full, &["--frames", "30"]).status.success());
     let out = dir.path().join("out");
-    // Two files a frame (.sim, .pdc): the 33rd rename is inside frame 16.
     let o = run_env(
         &scene,
         &out,
         &["--frames", "30"],
-        &[("SOFTSUB_TEST_KILL_AT", "renamed:33")],
+        &[("SOFTSUB_TEST_KILL_AT", &format!("renamed:{kill_at}"))],
     );
     assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
     let last = state(&out).expect("a state").last_frame;
@@ -555,7 +585,7 @@ fn a_pour_killed_mid_pour_resumes_to_the_same_files() {
     let o = run(&scene, &out, &["--frames", "30", "--resume"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_same_tree(&full, &out);
-    // It poured: the last frame holds births (ids past the box's 18).
+    // It poured: the last frame holds births.
     let sim = std::fs::read_to_string(out.join("pour.0030.sim")).unwrap();
     assert!(sim.contains("<Ids>"), "{}", &sim[..300.min(sim.len())]);
 }

@@ -58,6 +58,7 @@ impl<T: Real> CpuSolver<T> {
             let t_end = t + self.world.dt;
             // One more than the ids left: a run that would need it stops with an error.
             let budget = (u32::MAX as u64).saturating_sub(p.ids_given());
+            p.track(t_end, self.bodies.bodies());
             p.emitters
                 .emit(t_end, &self.pos, &mut p.live, &p.max, budget, &mut out);
             if (p.ids_given() + out.len() as u64) >= u32::MAX as u64 {
