@@ -406,7 +406,10 @@ fn sample(
         (EmitterShape::Mesh { .. } | EmitterShape::Object { .. }, Some(s)) => {
             let (p, n) = s.sample(&mut r);
             let (p, n) = match pose {
-                Some(q) => (q.place(p), (q.orientation * DVec3::from_array(n)).to_array()),
+                Some(q) => (
+                    q.place(p),
+                    (q.orientation * DVec3::from_array(n)).to_array(),
+                ),
                 None => (p, n),
             };
             let p = [0, 1, 2].map(|k| p[k] + e.offset * n[k]);
@@ -561,9 +564,7 @@ impl Emitters {
         origin_offset: [f64; 3],
         pose: Pose,
     ) {
-        let on_it = |e: &EmitterState| {
-            matches!(e.desc.shape, EmitterShape::Object { object: o, .. } if o == object)
-        };
+        let on_it = |e: &EmitterState| matches!(e.desc.shape, EmitterShape::Object { object: o, .. } if o == object);
         if !self.list.iter().any(on_it) {
             return;
         }

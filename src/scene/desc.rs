@@ -503,7 +503,10 @@ pub enum EmitterShape {
 impl EmitterShape {
     /// Whether births lie on a surface (`Mesh`, `Object`).
     pub fn is_surface(&self) -> bool {
-        matches!(self, EmitterShape::Mesh { .. } | EmitterShape::Object { .. })
+        matches!(
+            self,
+            EmitterShape::Mesh { .. } | EmitterShape::Object { .. }
+        )
     }
 }
 

@@ -18,9 +18,9 @@ pub mod params;
 pub mod parse;
 
 pub use desc::{
-    CameraDesc, EmitterDesc, EmitterKey, EmitterShape, EnvironmentDesc, FieldDesc, FieldType, FieldVolume,
-    FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc, InteractionsDesc, ObjectDesc,
-    ObjectShape, Outside, PairDesc, PourDesc, SceneDesc, SinkDesc, SinkShape, SurfaceDesc,
-    WallExcess,
+    CameraDesc, EmitterDesc, EmitterKey, EmitterShape, EnvironmentDesc, FieldDesc, FieldType,
+    FieldVolume, FluidDesc, ForceFunctionDesc, FunctionShape, InteractionDesc, InteractionsDesc,
+    ObjectDesc, ObjectShape, Outside, PairDesc, PourDesc, SceneDesc, SinkDesc, SinkShape,
+    SurfaceDesc, WallExcess,
 };
 pub use parse::{AttributeError, Location, SceneError, load_scene, parse_scene_str};

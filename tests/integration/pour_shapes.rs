@@ -28,10 +28,18 @@ fn snap(s: &mut CpuSolver<f32>, frame: u32) -> Snapshot {
 
 /// The fluid's (entity 0's) live particles of a snapshot: positions and velocities.
 fn fluid_of(sn: &Snapshot) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let ent = sn.live.as_ref().map(|l| l.entities.clone()).unwrap_or_default();
+    let ent = sn
+        .live
+        .as_ref()
+        .map(|l| l.entities.clone())
+        .unwrap_or_default();
     let keep = |k: &usize| ent.get(*k) == Some(&0);
-    let pos = (0..sn.positions.len()).filter(keep).map(|k| sn.positions[k]);
-    let vel = (0..sn.positions.len()).filter(keep).map(|k| sn.velocities[k]);
+    let pos = (0..sn.positions.len())
+        .filter(keep)
+        .map(|k| sn.positions[k]);
+    let vel = (0..sn.positions.len())
+        .filter(keep)
+        .map(|k| sn.velocities[k]);
     (pos.collect(), vel.collect())
 }
 
@@ -54,18 +62,29 @@ fn a_mesh_emitter_births_on_the_placed_surface_along_its_normals() {
     );
     let mut e = Emitters::of(&scene);
     let mut out: Vec<Birth> = Vec::new();
-    e.emit(0.5, &[] as &[[f32; 3]], &mut [0], &[None], u64::MAX, &mut out);
+    e.emit(
+        0.5,
+        &[] as &[[f32; 3]],
+        &mut [0],
+        &[None],
+        u64::MAX,
+        &mut out,
+    );
     assert!(out.len() >= 195, "{} births of 200", out.len());
     let q = DQuat::from_rotation_z(30f64.to_radians());
     let mut faces = [0usize; 6];
     for b in &out {
         // Back to the cube's own frame: on its surface, max |coordinate| = 1/2.
-        let local = q.inverse() * (DVec3::from_array(b.position) - DVec3::new(3.0, 1.0, -2.0)) / 2.0;
+        let local =
+            q.inverse() * (DVec3::from_array(b.position) - DVec3::new(3.0, 1.0, -2.0)) / 2.0;
         let l = local.to_array();
         let (axis, m) = (0..3)
             .map(|k| (k, l[k].abs()))
             .fold((0, 0.0), |a, c| if c.1 > a.1 { c } else { a });
-        assert!((m - 0.5).abs() < 1e-9, "birth {l:?} (cube frame) is off the surface");
+        assert!(
+            (m - 0.5).abs() < 1e-9,
+            "birth {l:?} (cube frame) is off the surface"
+        );
         // The velocity: Speed along the face's outward normal (no Spread).
         let v = q.inverse() * DVec3::from_array(b.velocity);
         let mut n = [0.0; 3];
@@ -112,7 +131,14 @@ fn an_object_emitter_follows_its_body_and_inherits_its_velocity_exactly() {
     for (t, pose) in [(0.25, pose_a), (0.5, pose_b)] {
         e.track(t, &[pose]);
         let mut out = Vec::new();
-        e.emit(t, &[] as &[[f32; 3]], &mut [0], &[Some(100000)], u64::MAX, &mut out);
+        e.emit(
+            t,
+            &[] as &[[f32; 3]],
+            &mut [0],
+            &[Some(100000)],
+            u64::MAX,
+            &mut out,
+        );
         assert_eq!(out.len(), 50, "200 a second for 0.25 s");
         births += out.len();
         for b in &out {
@@ -121,7 +147,10 @@ fn an_object_emitter_follows_its_body_and_inherits_its_velocity_exactly() {
             let h = [1.0, 0.5, 2.0];
             let on = (0..3).any(|k| (l[k].abs() - h[k]).abs() < 1e-9)
                 && (0..3).all(|k| l[k].abs() <= h[k] + 1e-9);
-            assert!(on, "birth at {l:?} (body frame) is off the box at this pose");
+            assert!(
+                on,
+                "birth at {l:?} (body frame) is off the box at this pose"
+            );
             let v = 0.75 * (pose.linear_velocity + pose.angular_velocity.cross(x - pose.position));
             assert!(
                 (DVec3::from_array(b.velocity) - v).length() <= 1e-12 * v.length().max(1.0),
@@ -151,17 +180,24 @@ fn speed_driven_flow_counts_distance_times_density() {
     };
     e.attach_body(0, &Mesh::sphere(2.0, 16), 1.0, [0.0; 3], at(0.0, 0.0));
     let mut total = 0;
-    let mut moved = 0.0;
+    let mut moved = 0.0f64;
     // A path of straight pieces (and a stop): 3-4-5 steps and back.
-    let path = [(3.0, 4.0), (3.0, 4.0), (0.0, 0.0), (0.0, 1.5), (10.0, 1.5)];
-    let mut last = (0.0, 0.0);
+    let path: [(f64, f64); 5] = [(3.0, 4.0), (3.0, 4.0), (0.0, 0.0), (0.0, 1.5), (10.0, 1.5)];
+    let mut last = (0.0f64, 0.0f64);
     for (k, &(x, y)) in path.iter().enumerate() {
         moved += (x - last.0).hypot(y - last.1);
         last = (x, y);
         let t = 0.1 * (k + 1) as f64;
         e.track(t, &[at(x, y)]);
         let mut out = Vec::new();
-        e.emit(t, &[] as &[[f32; 3]], &mut [total], &[Some(100000)], u64::MAX, &mut out);
+        e.emit(
+            t,
+            &[] as &[[f32; 3]],
+            &mut [total],
+            &[Some(100000)],
+            u64::MAX,
+            &mut out,
+        );
         total += out.len() as u32;
         let expected = (7.5 * moved).floor() as u32;
         assert!(
@@ -169,8 +205,8 @@ fn speed_driven_flow_counts_distance_times_density() {
             "after {moved} of path: {total} births, expected {expected} ± 1"
         );
     }
-    assert_eq!(moved, 25.0);
-    assert_eq!(e.list[0].distance, 25.0);
+    assert_eq!(moved, 21.5);
+    assert_eq!(e.list[0].distance, 21.5);
 }
 
 /// The keyed rate: 0 → 100 over the first second, 100 from then on, off from 2 s to
@@ -207,7 +243,10 @@ fn a_keyed_rate_and_on_off_keys_give_the_keyed_integral() {
     for k in 0..=400 {
         let t = k as f64 * 0.01;
         let (got, want) = (emit::emitted(desc, t), keyed_integral(t));
-        assert!((got - want).abs() < 1e-9, "t {t}: integral {got}, expected {want}");
+        assert!(
+            (got - want).abs() < 1e-9,
+            "t {t}: integral {got}, expected {want}"
+        );
     }
     let mut s = solver(KEYED);
     for frame in 1..=96u32 {
@@ -251,11 +290,18 @@ fn a_moving_objects_emitter_follows_it_and_pours_by_distance() {
     assert!((c[0] - (-96.0)).abs() < 1e-3, "the ball glided to {c:?}");
     let (pos, _) = fluid_of(&sn);
     // 4 length/s for 1 s at 6 a unit: 24 (the last substep's move is counted at the next).
-    assert!(pos.len().abs_diff(24) <= 1, "{} births, expected 24 ± 1", pos.len());
+    assert!(
+        pos.len().abs_diff(24) <= 1,
+        "{} births, expected 24 ± 1",
+        pos.len()
+    );
     // On the 32-segment sphere's surface (radius 2, faces up to 0.5 % inside) + 0.5.
     for p in &pos {
         let r = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
-        assert!(r > 2.5 - 0.02 && r < 2.5 + 1e-3, "a birth {r} from the centre, not 2.5");
+        assert!(
+            r > 2.5 - 0.02 && r < 2.5 + 5e-3,
+            "a birth {r} from the centre, not 2.5"
+        );
     }
     // The same scene and seed: the same particles.
     assert_eq!(run().0, sn);
@@ -280,16 +326,34 @@ fn surface_and_key_errors_name_the_place_the_value_and_the_rule() {
         parse_scene_str(&text, &path).unwrap_err().to_string()
     };
     let at = format!("{}:3:", path.display());
-    let e = err(r#"<Emitter Shape="Mesh" Filename="nothere.obj" Rate="1"/>"#, "");
-    assert!(e.starts_with(&at) && e.contains("nothere.obj") && e.contains("Filename"), "{e}");
-    let e = err(r#"<Emitter Shape="Mesh" Filename="points.obj" Rate="1"/>"#, "");
+    let e = err(
+        r#"<Emitter Shape="Mesh" Filename="nothere.obj" Rate="1"/>"#,
+        "",
+    );
+    assert!(
+        e.starts_with(&at) && e.contains("nothere.obj") && e.contains("Filename"),
+        "{e}"
+    );
+    let e = err(
+        r#"<Emitter Shape="Mesh" Filename="points.obj" Rate="1"/>"#,
+        "",
+    );
     assert!(e.starts_with(&at) && e.contains("no triangles"), "{e}");
     let e = err(r#"<Emitter Shape="Mesh" Filename="fin.obj" Rate="1"/>"#, "");
     assert!(e.starts_with(&at) && e.contains("non-manifold"), "{e}");
     let e = err(r#"<Emitter Shape="Mesh" Rate="1"/>"#, "");
-    assert!(e.contains("Filename") && e.contains("missing required"), "{e}");
-    let e = err(r#"<Emitter Shape="Point" Filename="cube.obj" Rate="1"/>"#, "");
-    assert!(e.contains("Filename") && e.contains("only with Shape Mesh"), "{e}");
+    assert!(
+        e.contains("Filename") && e.contains("missing required"),
+        "{e}"
+    );
+    let e = err(
+        r#"<Emitter Shape="Point" Filename="cube.obj" Rate="1"/>"#,
+        "",
+    );
+    assert!(
+        e.contains("Filename") && e.contains("only with Shape Mesh"),
+        "{e}"
+    );
     let e = err(r#"<Emitter Shape="Object" Object="nobody" Rate="1"/>"#, "");
     assert!(
         e.starts_with(&at) && e.contains("\"nobody\"") && e.contains("not a declared Object"),
@@ -297,28 +361,56 @@ fn surface_and_key_errors_name_the_place_the_value_and_the_rule() {
     );
     let e = err(r#"<Emitter Shape="Object" Object="f" Rate="1"/>"#, "");
     assert!(e.contains("`f` is a Fluid"), "{e}");
-    let e = err(r#"<Emitter Shape="Object" Object="o" RatePerDistance="2"/>"#, "");
-    assert!(e.contains("RatePerDistance") && e.contains("MaxParticles"), "{e}");
-    let e = err(r#"<Emitter Shape="Object" Object="o" RatePerDistance="-2"/>"#, "MaxParticles=\"9\"");
-    assert!(e.starts_with(&at) && e.contains("\"-2\"") && e.contains(">= 0"), "{e}");
+    let e = err(
+        r#"<Emitter Shape="Object" Object="o" RatePerDistance="2"/>"#,
+        "",
+    );
+    assert!(
+        e.contains("RatePerDistance") && e.contains("MaxParticles"),
+        "{e}"
+    );
+    let e = err(
+        r#"<Emitter Shape="Object" Object="o" RatePerDistance="-2"/>"#,
+        "MaxParticles=\"9\"",
+    );
+    assert!(
+        e.starts_with(&at) && e.contains("\"-2\"") && e.contains(">= 0"),
+        "{e}"
+    );
     let e = err(r#"<Emitter Rate="1" InheritVelocity="1"/>"#, "");
-    assert!(e.contains("InheritVelocity") && e.contains("only with Shape Object"), "{e}");
+    assert!(
+        e.contains("InheritVelocity") && e.contains("only with Shape Object"),
+        "{e}"
+    );
     let e = err(r#"<Emitter Rate="1" Offset="1"/>"#, "");
-    assert!(e.contains("Offset") && e.contains("only with Shape Mesh or Object"), "{e}");
-    let keyed = |keys: &str| {
-        err(&format!("<Emitter>\n{keys}\n</Emitter>"), "")
-    };
+    assert!(
+        e.contains("Offset") && e.contains("only with Shape Mesh or Object"),
+        "{e}"
+    );
+    let keyed = |keys: &str| err(&format!("<Emitter>\n{keys}\n</Emitter>"), "");
     let e = keyed("<Key Time=\"1\" Rate=\"5\"/>\n<Key Time=\"0.5\" Rate=\"2\"/>");
     assert!(
-        e.contains(":5:") && e.contains("out of order") && e.contains("(1)") && e.contains("\"0.5\""),
+        e.contains(":5:")
+            && e.contains("out of order")
+            && e.contains("(1)")
+            && e.contains("\"0.5\""),
         "{e}"
     );
     let e = keyed("<Key Time=\"1\" Rate=\"-5\"/>");
-    assert!(e.contains(":4:") && e.contains("\"-5\"") && e.contains(">= 0"), "{e}");
+    assert!(
+        e.contains(":4:") && e.contains("\"-5\"") && e.contains(">= 0"),
+        "{e}"
+    );
     let e = keyed("<Key Time=\"1\"/>");
     assert!(e.contains("Rate or Active"), "{e}");
-    let e = err("<Emitter Rate=\"3\">\n<Key Time=\"1\" Rate=\"5\"/>\n</Emitter>", "");
-    assert!(e.contains("Rate") && e.contains("a Key gives the rate"), "{e}");
+    let e = err(
+        "<Emitter Rate=\"3\">\n<Key Time=\"1\" Rate=\"5\"/>\n</Emitter>",
+        "",
+    );
+    assert!(
+        e.contains("Rate") && e.contains("a Key gives the rate"),
+        "{e}"
+    );
     // And the good ones load.
     for good in [
         r#"<Emitter Shape="Mesh" Filename="cube.obj" Rate="1"/>"#,

@@ -20,7 +20,8 @@ use super::source::{Source, resolve};
 use super::tree::Node;
 use crate::geometry::mesh::load_obj;
 use crate::scene::desc::{
-    EmitterDesc, EmitterKey, EmitterShape, FieldDesc, FieldType, FieldVolume, PourDesc, SinkDesc, SinkShape,
+    EmitterDesc, EmitterKey, EmitterShape, FieldDesc, FieldType, FieldVolume, PourDesc, SinkDesc,
+    SinkShape,
 };
 use crate::scene::params;
 
@@ -108,7 +109,10 @@ fn emitter_mesh(src: &Source, a: &Attrs) -> Result<EmitterShape> {
     mesh.validate()
         .map_err(|e| a.err("Filename", e.to_string()))?;
     if mesh.triangles.is_empty() {
-        return Err(a.err("Filename", "the mesh has no triangles: nothing to emit from"));
+        return Err(a.err(
+            "Filename",
+            "the mesh has no triangles: nothing to emit from",
+        ));
     }
     let stats = mesh.edge_stats();
     if stats.non_manifold > 0 {
@@ -126,7 +130,8 @@ fn emitter_mesh(src: &Source, a: &Attrs) -> Result<EmitterShape> {
     let q = DQuat::from_rotation_z(z) * DQuat::from_rotation_y(y) * DQuat::from_rotation_x(x);
     let at = DVec3::from_array(a.vec3("Position")?);
     let placed = mesh.map_vertices(|v| (at + q * (DVec3::from_array(v) * scale)).to_array());
-    if !(placed.area() > 0.0) || !placed.area().is_finite() {
+    let area = placed.area();
+    if !(area.is_finite() && area > 0.0) {
         return Err(a.err(
             "Filename",
             "the mesh's surface has no area (every triangle degenerate): nothing to emit from",
@@ -145,16 +150,15 @@ fn build_keys(src: &Source, node: &Node) -> Result<Vec<EmitterKey>> {
     for k in node.children.iter().filter(|c| c.name == "Key") {
         let a = Attrs::new(src, k)?;
         let time = a.f64("Time")?;
-        if let Some(prev) = keys.last() {
-            if time <= prev.time {
-                return Err(a.err(
-                    "Time",
-                    format!(
-                        "keys out of order: must be > the previous Key's Time ({})",
-                        params::format_number(prev.time)
-                    ),
-                ));
-            }
+        let previous = keys.last().map_or(f64::NEG_INFINITY, |k| k.time);
+        if time <= previous {
+            return Err(a.err(
+                "Time",
+                format!(
+                    "keys out of order: must be > the previous Key's Time ({})",
+                    params::format_number(previous)
+                ),
+            ));
         }
         let rate = a.opt_f64("Rate")?;
         let active = match a.raw("Active") {
@@ -179,7 +183,11 @@ fn build_emitter(
     let shape_word = a.string("Shape")?;
     let surface_only = "only with Shape Mesh or Object";
     if shape_word != "Mesh" {
-        forbid_all(&a, &["Filename", "Rotation", "Scale"], "only with Shape Mesh")?;
+        forbid_all(
+            &a,
+            &["Filename", "Rotation", "Scale"],
+            "only with Shape Mesh",
+        )?;
     }
     if shape_word != "Object" {
         forbid_all(
@@ -263,10 +271,7 @@ fn build_emitter(
         Some(r) => r,
         None if keyed_rate || rate_per_distance > 0.0 => 0.0,
         None => {
-            return Err(a.missing(
-                "Rate",
-                " (or RatePerDistance, or a Key with a Rate)",
-            ));
+            return Err(a.missing("Rate", " (or RatePerDistance, or a Key with a Rate)"));
         }
     };
     let minimum_distance = a.opt_f64("MinimumDistance")?.unwrap_or(finite_distance);
