@@ -14,10 +14,19 @@
 //! (see [`crate::output::writer`]). A folder may hold the frames of several scenes; the
 //! scene given picks its own. Every frame file is opened with
 //! [`crate::output::open::open_regular_bounded`] (no symlink, FIFO or device; at most
-//! [`sim_bound`] or [`pdc_bound`] bytes), and a `.sim` whose `<Frame Number>` is not the
+//! `sim_bound` or [`pdc_bound`] bytes), and a `.sim` whose `<Frame Number>` is not the
 //! number in its name is refused. The frames are read at the rate they were recorded at,
 //! from their `Time` ([`RecordedRun::frames_per_second`]), even when the scene's
 //! `FramesPerSecond` changed after the run (with a warning).
+//!
+//! A pouring run (issue 26: a fluid with an emitter or a lifespan, or one a sink
+//! removes, [`SceneDesc::fluid_changes_count`]) records each such fluid's own count
+//! and ids in every frame: its frames are read with the count their `.sim` gives
+//! (0 included), at most the fluid's peak ([`crate::world::fluid_peak`] by the last
+//! recorded frame, one frame's births of slack), with its `<Ids>` (strictly
+//! ascending), and its `.pdc` cache must hold exactly those ids. A fluid whose count
+//! cannot change must have the scene's count in every frame, its ids (when written)
+//! its scene-order ones.
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -25,7 +34,7 @@ use std::str::FromStr;
 use std::collections::BTreeMap;
 use std::io::Read;
 
-use crate::output::frame::FrameRecord;
+use crate::output::frame::{FluidFrame, FrameRecord};
 use crate::output::layout::{OutputFormats, OutputLayout};
 use crate::output::open::{Bound, OpenError, open_regular_bounded, read_regular_bounded};
 use crate::output::{pdc, sim};
@@ -243,9 +252,12 @@ impl RecordedRun {
     fn recorded_rate(&self) -> Result<f64, RecordedError> {
         let scene_fps = self.scene.frames_per_second;
         let layout = self.layout()?;
+        // Before the rate is known, a pouring fluid's peak is bounded at one frame a
+        // second (a bound only: the header's 4 KiB are read).
+        let bound = sim_bound(&self.scene, &self.fluids_by(self.end_seconds(1.0)));
         let mut first_error = None;
         for &n in self.frames.iter().rev().filter(|&&n| n > 0).take(8) {
-            let (path, time) = match self.frame_header(&layout, n) {
+            let (path, time) = match self.frame_header(&layout, n, &bound) {
                 Ok(h) => h,
                 Err(e) => {
                     first_error.get_or_insert(e);
@@ -288,10 +300,15 @@ impl RecordedRun {
 
     /// The path and `Time` of frame `n`'s `.sim`, from its first 4 KiB, checking that its
     /// `Number` is `n`.
-    fn frame_header(&self, layout: &OutputLayout, n: u32) -> Result<(PathBuf, f64), RecordedError> {
+    fn frame_header(
+        &self,
+        layout: &OutputLayout,
+        n: u32,
+        bound: &Bound,
+    ) -> Result<(PathBuf, f64), RecordedError> {
         const HEAD: u64 = 4096;
         let path = layout.sim_path(n);
-        let (file, _) = open_regular_bounded(&path, &sim_bound(&self.scene))?;
+        let (file, _) = open_regular_bounded(&path, bound)?;
         let mut head = Vec::with_capacity(HEAD as usize);
         file.take(HEAD)
             .read_to_end(&mut head)
@@ -313,7 +330,7 @@ impl RecordedRun {
     }
 
     /// Checks, before anything is written, the `.sim` files of `frames`: each a regular
-    /// file of bounded size ([`sim_bound`]) whose `<Frame Number>` is the number in its
+    /// file of bounded size (`sim_bound`) whose `<Frame Number>` is the number in its
     /// name, whose `Time` is that frame's at [`Self::frames_per_second`], and which ends
     /// with `</Frame>` (one that does not is read in full, for the message that says
     /// where it ends); and each `.pdc` cache there a regular file of bounded size
@@ -324,22 +341,12 @@ impl RecordedRun {
     pub fn check_frames(&self, frames: &[u32]) -> Result<FramesCheck, RecordedError> {
         let layout = self.layout()?;
         let mut check = FramesCheck::default();
-        // Each fluid's particle count and first id, as the writer numbers them.
-        let mut first_id = 0u64;
-        let fluids: Vec<(&str, usize, u64)> = self
-            .scene
-            .fluids
-            .iter()
-            .map(|f| {
-                let at = first_id;
-                first_id += f.positions.len() as u64;
-                (f.name.as_str(), f.positions.len(), at)
-            })
-            .collect();
+        let fluids = self.fluids();
+        let bound = self.sim_bound();
         for &n in frames {
-            let (path, time) = self.frame_header(&layout, n)?;
+            let (path, time) = self.frame_header(&layout, n, &bound)?;
             self.check_time(&path, n, time)?;
-            if !ends_with_frame_close(&path, &sim_bound(&self.scene))? {
+            if !ends_with_frame_close(&path, &bound)? {
                 // The full read says where and inside what the file ends.
                 self.read_frame(n)?;
                 return Err(RecordedError::Damaged {
@@ -347,25 +354,38 @@ impl RecordedRun {
                     reason: "it does not end with </Frame>".into(),
                 });
             }
-            for &(name, count, first) in &fluids {
+            for fluid in &fluids {
                 check.caches += 1;
-                let pdc_path = layout.pdc_path(name, n);
-                let (mut file, size) = match open_regular_bounded(&pdc_path, &pdc_bound(count)) {
-                    Ok(f) => f,
-                    Err(e) if e.is_not_found() => {
-                        check.missing_caches.push(pdc_path);
-                        continue;
-                    }
-                    Err(e) => return Err(e.into()),
+                let pdc_path = layout.pdc_path(fluid.name, n);
+                let (mut file, size) =
+                    match open_regular_bounded(&pdc_path, &pdc_bound(fluid.most)) {
+                        Ok(f) => f,
+                        Err(e) if e.is_not_found() => {
+                            check.missing_caches.push(pdc_path);
+                            continue;
+                        }
+                        Err(e) => return Err(e.into()),
+                    };
+                // softsub's own layout, of this count (a pouring fluid's: the one its
+                // size gives, at most its peak; its ids are matched to the `.sim`'s by
+                // `read_frame`): the header and size tell. Any other is read in full,
+                // for its message or its particles.
+                let count = if fluid.changes {
+                    pdc::pdc_count_of_size(size).filter(|&c| c <= fluid.most)
+                } else {
+                    Some(fluid.own)
                 };
-                // softsub's own layout, of this count: the header and size tell. Any
-                // other is read in full, for its message or its particles.
                 let mut head = [0u8; pdc::PDC_HEADER_BYTES];
                 let own = file.read_exact(&mut head).is_ok()
-                    && pdc::is_written_layout(&head, size, count);
+                    && count.is_some_and(|c| pdc::is_written_layout(&head, size, c));
                 if !own {
-                    let first = u32::try_from(first).unwrap_or(u32::MAX);
-                    read_velocities(&pdc_path, name, count, first, n)?;
+                    if fluid.changes {
+                        // Its particles are the frame's: read it with them.
+                        self.read_frame(n)?;
+                    } else {
+                        let ids = |k: usize| u64::from(fluid.first) + k as u64;
+                        read_velocities(&pdc_path, fluid.name, fluid.own, &ids, n)?;
+                    }
                 }
             }
         }
@@ -439,14 +459,14 @@ impl RecordedRun {
 
     /// Reads frame `n`: positions and objects from its `.sim` file, velocities from the
     /// fluids' `.pdc` caches where they exist (a fluid without one keeps empty
-    /// `velocities`). Every file is a regular one of bounded size ([`sim_bound`],
+    /// `velocities`). Every file is a regular one of bounded size (`sim_bound`,
     /// [`pdc_bound`]); the frame's `Number` must be `n` and its `Time` that of frame `n`
     /// at [`Self::frames_per_second`], and it must match the scene (fluids, names,
     /// counts, ids).
     pub fn read_frame(&self, n: u32) -> Result<FrameRecord, RecordedError> {
         let layout = self.layout()?;
         let path = layout.sim_path(n);
-        let bytes = read_regular_bounded(&path, &sim_bound(&self.scene))?;
+        let bytes = read_regular_bounded(&path, &self.sim_bound())?;
         let damaged = |path: &Path, reason: String| RecordedError::Damaged {
             path: path.to_path_buf(),
             reason,
@@ -474,26 +494,139 @@ impl RecordedRun {
                 ),
             ));
         }
-        for (f, d) in frame.fluids.iter_mut().zip(&self.scene.fluids) {
-            if f.name != d.name || f.positions.len() != d.positions.len() {
-                return Err(damaged(
-                    &path,
-                    format!(
-                        "fluid {:?} with {} particles where the scene has {:?} with {}",
-                        f.name,
-                        f.positions.len(),
-                        d.name,
-                        d.positions.len()
-                    ),
-                ));
+        for (f, d) in frame.fluids.iter_mut().zip(&self.fluids()) {
+            if let Some(reason) = d.refuses(f) {
+                return Err(damaged(&path, reason));
             }
+            // The scene-order first id, whatever the counts before it in this frame.
+            f.first_id = d.first;
             let pdc_path = layout.pdc_path(&f.name, n);
-            if let Some(v) = read_velocities(&pdc_path, &f.name, f.positions.len(), f.first_id, n)?
-            {
+            let ids = |k: usize| f.id(k);
+            let read = read_velocities(&pdc_path, &f.name, f.positions.len(), &ids, n)?;
+            if let Some(v) = read {
                 f.velocities = v;
             }
         }
         Ok(frame)
+    }
+
+    /// The time (seconds) of the last recorded frame at `fps` frames a second, plus
+    /// one frame (slack for the births of a frame's last substep).
+    fn end_seconds(&self, fps: f64) -> f64 {
+        (f64::from(self.frames.last().copied().unwrap_or(0)) + 1.0) / fps
+    }
+
+    /// The scene's fluids as the frames record them, bounded at the last recorded
+    /// frame ([`Self::frames_per_second`]).
+    fn fluids(&self) -> Vec<RecordedFluid<'_>> {
+        self.fluids_by(self.end_seconds(self.frames_per_second))
+    }
+
+    /// The scene's fluids as the frames record them, a pouring one's count bounded by
+    /// its peak up to `end` (seconds).
+    fn fluids_by(&self, end: f64) -> Vec<RecordedFluid<'_>> {
+        let mut first = 0u64;
+        self.scene
+            .fluids
+            .iter()
+            .enumerate()
+            .map(|(k, f)| {
+                let own = f.positions.len();
+                let changes = self.scene.fluid_changes_count(k);
+                let most = if changes {
+                    usize::try_from(crate::world::fluid_peak(f, own as u64, end))
+                        .unwrap_or(usize::MAX)
+                } else {
+                    own
+                };
+                let at = u32::try_from(first).unwrap_or(u32::MAX);
+                first += own as u64;
+                RecordedFluid {
+                    name: &f.name,
+                    first: at,
+                    own,
+                    changes,
+                    most,
+                }
+            })
+            .collect()
+    }
+
+    /// The largest `.sim` file of this run ([`sim_bound`] at its fluids' peaks).
+    fn sim_bound(&self) -> Bound {
+        sim_bound(&self.scene, &self.fluids())
+    }
+}
+
+/// One fluid of the scene as a recorded frame holds it.
+#[derive(Debug, Clone)]
+struct RecordedFluid<'a> {
+    /// Its `Name`.
+    name: &'a str,
+    /// The id of its first initial particle (scene order: the fluids before it).
+    first: u32,
+    /// Its initial particles, the scene's.
+    own: usize,
+    /// Whether its count can change ([`SceneDesc::fluid_changes_count`]).
+    changes: bool,
+    /// The most particles a frame of it may hold: `own`, or its peak.
+    most: usize,
+}
+
+impl RecordedFluid<'_> {
+    /// Why frame fluid `f` cannot be this fluid's, if it cannot: another name; a count
+    /// other than the scene's (a fluid whose count cannot change) or above the peak
+    /// (one whose count can); ids other than the scene-order ones (the first kind) or
+    /// missing or not strictly ascending (the second: ids are never reused, and the
+    /// arrays keep the survivors' order).
+    fn refuses(&self, f: &FluidFrame) -> Option<String> {
+        let n = f.positions.len();
+        if f.name != self.name {
+            return Some(format!(
+                "fluid {:?} where the scene has {:?}",
+                f.name, self.name
+            ));
+        }
+        if !self.changes {
+            if n != self.own {
+                return Some(format!(
+                    "fluid {:?} with {n} particles where the scene has {} (its count cannot change: no emitter, lifespan or sink)",
+                    f.name, self.own
+                ));
+            }
+            let scene_order = |(k, &id): (usize, &u32)| id as usize == self.first as usize + k;
+            if !f.ids.is_empty() && !f.ids.iter().enumerate().all(scene_order) {
+                return Some(format!(
+                    "fluid {:?}: its <Ids> are not its scene-order ids {}..{} (its count cannot change)",
+                    f.name,
+                    self.first,
+                    self.first as usize + n
+                ));
+            }
+            return None;
+        }
+        if n > self.most {
+            return Some(format!(
+                "fluid {:?} with {n} particles, more than the {} its emitters and MaxParticles allow by the last recorded frame",
+                f.name, self.most
+            ));
+        }
+        if f.ids.len() != n {
+            return Some(format!(
+                "fluid {:?} with {n} particles but no <Ids>: a fluid whose count changes records each particle's id",
+                f.name
+            ));
+        }
+        if let Some(k) = f.ids.windows(2).position(|w| w[0] >= w[1]) {
+            return Some(format!(
+                "fluid {:?}: its <Ids> are not strictly ascending ({} then {} at particle {})",
+                f.name,
+                f.ids[k],
+                f.ids[k + 1],
+                k + 1
+            ));
+        }
+        None
     }
 }
 
@@ -556,14 +689,14 @@ fn scan(dir: &Path) -> Result<BTreeMap<String, Vec<u32>>, RecordedError> {
     Ok(names)
 }
 
-/// The velocities of fluid `name` (`count` particles from id `first_id`) at frame `n`
-/// from its cache `path` (`None` when there is none), which must be a regular file of
-/// bounded size ([`pdc_bound`]) holding exactly those particles.
+/// The velocities of fluid `name` (`count` particles, particle `k` of id `id(k)`) at
+/// frame `n` from its cache `path` (`None` when there is none), which must be a regular
+/// file of bounded size ([`pdc_bound`]) holding exactly those particles.
 fn read_velocities(
     path: &Path,
     name: &str,
     count: usize,
-    first_id: u32,
+    id: &dyn Fn(usize) -> u64,
     n: u32,
 ) -> Result<Option<Vec<[f32; 3]>>, RecordedError> {
     let bytes = match read_regular_bounded(path, &pdc_bound(count)) {
@@ -581,10 +714,14 @@ fn read_velocities(
             .ids
             .iter()
             .enumerate()
-            .all(|(k, &id)| id as usize == first_id as usize + k);
+            .all(|(k, &i)| u64::from(i) == id(k));
     if !ids_match || cache.velocities.len() != count {
+        let ids = match count {
+            0 => String::new(),
+            _ => format!(" of ids {}..={}", id(0), id(count - 1)),
+        };
         return Err(damaged(format!(
-            "its particles do not match fluid {name:?} of frame {n} ({count} particles from id {first_id})"
+            "its particles do not match fluid {name:?} of frame {n} ({count} particles{ids}, in order)"
         )));
     }
     Ok(Some(cache.velocities))
@@ -619,14 +756,20 @@ fn ends_with_frame_close(path: &Path, bound: &Bound) -> Result<bool, RecordedErr
     Ok(tail.trim_ascii_end().ends_with(b"</Frame>"))
 }
 
-/// The largest `.sim` file read for `scene`: 64 KiB, plus 256 bytes a particle (three
-/// coordinates of at most about 50 characters each as the writer prints an `f32`), plus
-/// 64 KiB for each fluid and object (their elements and names).
-pub fn sim_bound(scene: &SceneDesc) -> Bound {
-    let particles: u64 = scene.fluids.iter().map(|f| f.positions.len() as u64).sum();
+/// The largest `.sim` file read for `scene` with `fluids`: 64 KiB, plus 256 bytes a
+/// particle at the fluids' most (three coordinates of at most about 50 characters
+/// each as the writer prints an `f32`, and an id), plus 64 KiB for each fluid and
+/// object (their elements and names).
+fn sim_bound(scene: &SceneDesc, fluids: &[RecordedFluid<'_>]) -> Bound {
+    let particles: u64 = fluids
+        .iter()
+        .map(|f| f.most as u64)
+        .fold(0, u64::saturating_add);
     let parts = (scene.fluids.len() + scene.objects.len()) as u64;
     Bound {
-        bytes: (64 << 10) + 256 * particles + (64 << 10) * parts,
+        bytes: (64u64 << 10)
+            .saturating_add(particles.saturating_mul(256))
+            .saturating_add((64 << 10) * parts),
         rule: format!(
             "a .sim of this scene: 64 KiB + 256 bytes for each of its {particles} particles + 64 KiB for each of its {parts} fluids and objects"
         ),

@@ -67,7 +67,13 @@ pub struct RunConfig {
 /// What a run did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSummary {
+    /// Particles at the start (frame 0's, objects' included).
     pub particles: usize,
+    /// The most particles of a frame this run delivered (a pouring run's count
+    /// changes, issue 26); `particles` when none was delivered.
+    pub peak_particles: usize,
+    /// The particles of the last frame delivered; `particles` when none was.
+    pub final_particles: usize,
     pub frames: u32,
     pub substeps_per_frame: u32,
     /// Wall time of the whole loop (seconds), writing included.
@@ -194,6 +200,8 @@ pub fn simulate_long(
     let rate = |t: f64| if t > 0.0 { work / t } else { 0.0 };
     Ok(RunSummary {
         particles,
+        peak_particles: run.counts.map_or(particles, |c| c.0),
+        final_particles: run.counts.map_or(particles, |c| c.1),
         frames: simulated,
         substeps_per_frame: substeps,
         seconds,
@@ -280,6 +288,8 @@ struct FrameLoop {
     written_states: Vec<PathBuf>,
     /// Whether the last state captured holds the solver's state.
     resumable: bool,
+    /// The most particles of a snapshot delivered, and the last one's.
+    counts: Option<(usize, usize)>,
 }
 
 impl FrameLoop {
@@ -300,6 +310,7 @@ impl FrameLoop {
             pending: VecDeque::new(),
             written_states: Vec::new(),
             resumable: false,
+            counts: None,
         }
     }
 
@@ -355,6 +366,8 @@ impl FrameLoop {
         let world = solver.world();
         check_health(world, &s, &self.bounds)?;
         let frame = s.frame;
+        let n = s.positions.len();
+        self.counts = Some(self.counts.map_or((n, n), |(peak, _)| (peak.max(n), n)));
         if let Some(w) = self.writer.as_ref() {
             let record = FrameRecord::from_snapshot_owned(s, world);
             timed(&mut self.waited, || w.submit(record))?;

@@ -405,20 +405,8 @@ impl World {
         let end = frames as f64 / self.scene.frames_per_second;
         let mut n = self.particle_count();
         for (f, fluid) in self.scene.fluids.iter().enumerate() {
-            let births: u64 = fluid
-                .pour
-                .emitters
-                .iter()
-                .map(|e| crate::model::emit::due(e, end))
-                .sum();
-            if births == 0 {
-                continue;
-            }
             let own = self.entities[f].count as u64;
-            let peak = match fluid.pour.max_particles {
-                Some(m) => (own + births).min((m as u64).max(own)),
-                None => own + births,
-            };
+            let peak = fluid_peak(fluid, own, end);
             n = n.saturating_add((peak - own) as usize);
         }
         n
@@ -478,4 +466,25 @@ pub fn bounding_box(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
         }
     }
     (lo, hi)
+}
+
+/// The most particles `fluid` has at once up to time `end` (seconds) of a run: its
+/// `own` initial particles plus every birth its emitters owe by then
+/// ([`crate::model::emit::due`]), at most its `MaxParticles` (or `own`, if more). An
+/// upper bound: sinks and lifespans are not counted. [`World::peak_particle_count`]
+/// sums it; [`crate::recorded`] bounds a recorded pouring frame's count with it.
+pub fn fluid_peak(fluid: &crate::scene::FluidDesc, own: u64, end: f64) -> u64 {
+    let births: u64 = fluid
+        .pour
+        .emitters
+        .iter()
+        .map(|e| crate::model::emit::due(e, end))
+        .fold(0u64, u64::saturating_add);
+    if births == 0 {
+        return own;
+    }
+    match fluid.pour.max_particles {
+        Some(m) => own.saturating_add(births).min((m as u64).max(own)),
+        None => own.saturating_add(births),
+    }
 }

@@ -753,7 +753,8 @@ fn interrupted(
     .into()
 }
 
-/// `run`'s closing line: particles, frames, the solver's rate (and, when it waited for
+/// `run`'s closing line: particles (a pouring run's at the start, at most and at the
+/// end), frames, the solver's rate (and, when it waited for
 /// the writer, the overall one), the mesher's time, what was written.
 fn print_run_summary(summary: &crate::run::RunSummary, out_dir: Option<&str>) {
     let written = match out_dir {
@@ -785,9 +786,19 @@ fn print_run_summary(summary: &crate::run::RunSummary, out_dir: Option<&str>) {
     } else {
         String::new()
     };
+    // A pouring run's count changes: the start's, the most and the last frame's.
+    let particles = if summary.peak_particles != summary.particles
+        || summary.final_particles != summary.particles
+    {
+        format!(
+            "{} particles at the start, at most {}, {} at the end",
+            summary.particles, summary.peak_particles, summary.final_particles
+        )
+    } else {
+        format!("{} particles", summary.particles)
+    };
     println!(
-        "{} particles, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{solver}{mesher}{}",
-        summary.particles,
+        "{particles}, {} frames × {} substeps in {:.2} s: {:.3e} particle-substeps/s{solver}{mesher}{}",
         summary.frames,
         summary.substeps_per_frame,
         summary.solver_seconds,
@@ -796,13 +807,31 @@ fn print_run_summary(summary: &crate::run::RunSummary, out_dir: Option<&str>) {
     );
 }
 
-/// Fluid particles up to which `check` encodes all of frame 0 to size the output;
-/// beyond, two samples of it are encoded and the sizes extrapolated
+/// Fluid particles up to which `check` encodes all of its sizing frame to size the
+/// output; beyond, two samples of it are encoded and the sizes extrapolated
 /// ([`print_output_sizes`]), so that `check` allocates no copy of a large frame.
 const SIZE_SAMPLE_PARTICLES: usize = 100_000;
 
-/// Frame 0 of `world` with each fluid's first `share` (0 to 1) of its particles.
-fn frame0_share(world: &World, share: f64) -> FrameRecord {
+/// Each fluid's particles in the frame `check` sizes the output with: its peak over
+/// the run ([`crate::world::fluid_peak`] by the last frame; its own count when it
+/// cannot grow).
+fn sizing_counts(world: &World) -> Vec<usize> {
+    let end = world.scene.frames as f64 / world.scene.frames_per_second;
+    world.entities[..world.fluid_count]
+        .iter()
+        .zip(&world.scene.fluids)
+        .map(|(e, f)| {
+            let peak = crate::world::fluid_peak(f, u64::from(e.count), end);
+            usize::try_from(peak).unwrap_or(usize::MAX)
+        })
+        .collect()
+}
+
+/// The frame `check` sizes the output with, each fluid holding the first `share` (0
+/// to 1) of its [`sizing_counts`]: frame 0's particles, then (a pouring fluid at its
+/// peak) births at its first emitter's position and velocity, with ids after every
+/// initial particle's, as a pouring run numbers them (every fluid then carries ids).
+fn sizing_frame(world: &World, share: f64) -> FrameRecord {
     let bodies = world
         .bodies
         .iter()
@@ -816,25 +845,39 @@ fn frame0_share(world: &World, share: f64) -> FrameRecord {
         live: None,
     };
     let mut frame = FrameRecord::from_snapshot_owned(empty, world);
-    let f32s = |v: &[[f64; 3]]| -> Vec<[f32; 3]> {
-        v.iter()
-            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
-            .collect()
-    };
+    let f32x3 = |p: &[f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32];
+    let pours = world.scene.pours();
+    let mut next_id = world.particle_count() as u64;
     let fluids = world
         .entities
         .iter()
-        .filter(|e| e.kind == EntityKind::Fluid);
-    for (f, e) in frame.fluids.iter_mut().zip(fluids) {
-        let m = ((e.count as f64 * share).ceil() as usize).min(e.count as usize);
-        let range = e.first as usize..e.first as usize + m;
-        f.positions = f32s(&world.positions[range.clone()]);
-        f.velocities = f32s(&world.velocities[range]);
+        .filter(|e| e.kind == EntityKind::Fluid)
+        .zip(&world.scene.fluids)
+        .zip(sizing_counts(world));
+    for (f, ((e, desc), peak)) in frame.fluids.iter_mut().zip(fluids) {
+        let m = ((peak as f64 * share).ceil() as usize).min(peak);
+        let own = m.min(e.count as usize);
+        let range = e.first as usize..e.first as usize + own;
+        f.positions = world.positions[range.clone()].iter().map(f32x3).collect();
+        f.velocities = world.velocities[range].iter().map(f32x3).collect();
+        if pours {
+            f.ids = (e.first..e.first + own as u32).collect();
+        }
+        if let Some(em) = desc.pour.emitters.first() {
+            let v = em.direction.map(|d| d * em.speed);
+            for _ in own..m {
+                f.positions.push(f32x3(&em.position));
+                f.velocities.push(f32x3(&v));
+                f.ids.push(u32::try_from(next_id).unwrap_or(u32::MAX));
+                next_id += 1;
+            }
+        }
     }
     frame
 }
 
-/// `check`'s output lines: each format's bytes a frame (encoded from frame 0; above
+/// `check`'s output lines: each format's bytes a frame (encoded from frame 0, a
+/// pouring fluid at its peak count ([`sizing_frame`]); above
 /// [`SIZE_SAMPLE_PARTICLES`] fluid particles, from two samples of it, extrapolated)
 /// and the run state rewritten after each frame.
 fn print_output_sizes(
@@ -849,14 +892,16 @@ fn print_output_sizes(
         .collect();
     let stage = crate::output::stage_info::StageInfo::from_scene(&world.scene, &meshes);
     let sizes_at = |share: f64| {
-        let frame = frame0_share(world, share);
+        let frame = sizing_frame(world, share);
         crate::output::frame_size::frame_sizes(formats, &frame, &world.scene.name, Some(&stage))
             .context("encoding frame 0 to size the output")
     };
-    let fluid_particles: usize = world.entities[..world.fluid_count]
+    let counts = sizing_counts(world);
+    let fluid_particles: usize = counts.iter().fold(0, |a, &c| a.saturating_add(c));
+    let grows = counts
         .iter()
-        .map(|e| e.count as usize)
-        .sum();
+        .zip(&world.entities[..world.fluid_count])
+        .any(|(&c, e)| c != e.count as usize);
     let sizes = if fluid_particles <= SIZE_SAMPLE_PARTICLES {
         sizes_at(1.0)?
     } else {
@@ -879,11 +924,17 @@ fn print_output_sizes(
         .collect();
     let frames = world.scene.frames as u64 + 1;
     println!(
-        "  output ({formats}): about {:.2} MB a frame ({}), {:.1} MB for frames 0..={}{}",
+        "  output ({formats}): about {:.2} MB a frame{} ({}), {:.1} MB for frames 0..={}{}{}",
         total as f64 / 1e6,
+        if grows {
+            format!(" at the peak of {fluid_particles} fluid particles")
+        } else {
+            String::new()
+        },
         parts.join(", "),
         (total * frames) as f64 / 1e6,
         world.scene.frames,
+        if grows { " at most" } else { "" },
         if formats.surface {
             "; surface meshes not counted (their size follows the shape)"
         } else {

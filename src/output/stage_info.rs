@@ -57,8 +57,7 @@ impl StageInfo {
                     name: f.name.clone(),
                     particle_size: f.particle_size,
                     colour: f.colour,
-                    changes_count: f.pour.changes_count()
-                        || scene.sinks.iter().any(|s| s.fluids.contains(&k)),
+                    changes_count: scene.fluid_changes_count(k),
                 })
                 .collect(),
             objects: scene

@@ -37,6 +37,14 @@ impl SceneDesc {
     pub fn pours(&self) -> bool {
         !self.sinks.is_empty() || self.fluids.iter().any(|f| f.pour.changes_count())
     }
+
+    /// Whether fluid `k`'s (file order) particle count can change during a run: it has
+    /// an emitter or a lifespan, or a sink removes it. Its frames then carry each
+    /// particle's id, and its count is the frame's own.
+    pub fn fluid_changes_count(&self, k: usize) -> bool {
+        self.fluids.get(k).is_some_and(|f| f.pour.changes_count())
+            || self.sinks.iter().any(|s| s.fluids.contains(&k))
+    }
     /// Total number of fluid particles in the scene.
     pub fn fluid_particle_count(&self) -> usize {
         self.fluids.iter().map(|f| f.positions.len()).sum()

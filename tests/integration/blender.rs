@@ -114,3 +114,32 @@ fn author_export_check_simulate_import_reexport() {
         assert!(text.contains(step), "no `{step}` in:\n{text}");
     }
 }
+
+/// Issue 26: a pouring run (`pour_outputs::DRIP`: a count that rises from none and falls
+/// to none again, particles dying out of id order) imported in headless Blender through
+/// the PLY sequences and through Blender's USD importer: the `id` attribute follows each
+/// particle from frame to frame (it moves by its velocity), where pairing by place does
+/// not. The steps are `tests/blender/pour.py`'s.
+#[test]
+fn a_pouring_run_imports_with_ids_that_follow_the_particles() {
+    let Some(py) = blender_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let zip = dir.path().join("softsub_blender.zip");
+    let out = Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .args(["blender-addon", "--out"])
+        .arg(&zip)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let (_, run, _) = crate::pour_outputs::drip_run(dir.path(), "sim,pdc,usd,ply");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/blender/pour.py");
+    let (fluid, fps) = (Path::new("honey"), Path::new("24"));
+    let text = run_bpy(&py, &script, &[&zip, &run, fluid, fps], dir.path());
+    eprintln!("{text}");
+    for step in [
+        "ok: imported (PLY sequences): honey's ids follow its particles",
+        "ok: imported (USD stage): honey's ids follow its particles",
+    ] {
+        assert!(text.contains(step), "no `{step}` in:\n{text}");
+    }
+}

@@ -538,4 +538,76 @@ fn the_shipped_pour_scene_reads_back_with_its_ids_in_every_format() {
         "{}",
         &last[..400]
     );
+    // Each reader follows the honey by id: from frame to frame it moves by its velocity.
+    let report = follow(&py, &out, "pour", 24.0, "honey").unwrap_or_else(|e| panic!("{e}"));
+    assert!(report.contains(r#""honey_births": "#), "{report}");
+}
+
+/// Runs `tests/interop/follow_ids.py` on the run in `dir` (scene `name`, `fluids`
+/// comma-separated); returns its JSON report or its complaint.
+fn follow(py: &Path, dir: &Path, name: &str, fps: f64, fluids: &str) -> Result<String, String> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop/follow_ids.py");
+    let o = Command::new(py)
+        .arg(script)
+        .arg(dir)
+        .arg(name)
+        .arg(fps.to_string())
+        .arg(fluids)
+        .output()
+        .unwrap();
+    if o.status.success() {
+        Ok(String::from_utf8_lossy(&o.stdout).into_owned())
+    } else {
+        Err(String::from_utf8_lossy(&o.stderr).into_owned())
+    }
+}
+
+/// Issue 26: a run whose count rises from none and falls to none again, particles dying
+/// out of id order (`pour_outputs::DRIP`), read by USD, PLY, VTK and a PDC reader:
+/// every frame equal to its `.sim` (ids included), and every reader sees each id follow
+/// its particle (it moves by its velocity from frame to frame, where pairing by place
+/// does not); then its export, read the same way.
+#[test]
+fn readers_follow_the_ids_of_a_count_that_rises_and_falls() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, out, _) = crate::pour_outputs::drip_run(dir.path(), "sim,pdc,usd,ply,vtk");
+    let frames = crate::pour_outputs::DRIP_FRAMES;
+    let end = frames.to_string();
+    check(&py, &out, 24.0, &["--expect-start", "0", "--expect-end", &end])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let report = follow(&py, &out, "drip", 24.0, "honey,oil").unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        report.contains(r#""honey_usd_index_pairing_fails": true"#)
+            && report.contains(r#""oil_counts": [27, 27, 27]"#),
+        "{report}"
+    );
+    // Its export (with the run's .sim and .pdc beside it) reads the same.
+    let exported = dir.path().join("exported");
+    let o = softsub(
+        &[
+            "export",
+            "--format",
+            "usd,ply,vtk",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+        ],
+        &[&exported, &out],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    copy_dir(&out.join("pdc"), &exported.join("pdc"));
+    for f in 0..=frames {
+        let name = format!("drip.{f:04}.sim");
+        std::fs::copy(out.join(&name), exported.join(&name)).unwrap();
+    }
+    let again = follow(&py, &exported, "drip", 24.0, "honey,oil").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(again, report, "the export reads as the run");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
 }

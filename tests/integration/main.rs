@@ -31,6 +31,7 @@ mod module_graph;
 mod output_formats;
 mod physics;
 mod pour;
+mod pour_outputs;
 mod readme;
 mod recorded;
 mod render;
