@@ -357,15 +357,15 @@ impl RecordedRun {
             for fluid in &fluids {
                 check.caches += 1;
                 let pdc_path = layout.pdc_path(fluid.name, n);
-                let (mut file, size) =
-                    match open_regular_bounded(&pdc_path, &pdc_bound(fluid.most)) {
-                        Ok(f) => f,
-                        Err(e) if e.is_not_found() => {
-                            check.missing_caches.push(pdc_path);
-                            continue;
-                        }
-                        Err(e) => return Err(e.into()),
-                    };
+                let (mut file, size) = match open_regular_bounded(&pdc_path, &pdc_bound(fluid.most))
+                {
+                    Ok(f) => f,
+                    Err(e) if e.is_not_found() => {
+                        check.missing_caches.push(pdc_path);
+                        continue;
+                    }
+                    Err(e) => return Err(e.into()),
+                };
                 // softsub's own layout, of this count (a pouring fluid's: the one its
                 // size gives, at most its peak; its ids are matched to the `.sim`'s by
                 // `read_frame`): the header and size tell. Any other is read in full,

@@ -574,8 +574,13 @@ fn readers_follow_the_ids_of_a_count_that_rises_and_falls() {
     let (scene, out, _) = crate::pour_outputs::drip_run(dir.path(), "sim,pdc,usd,ply,vtk");
     let frames = crate::pour_outputs::DRIP_FRAMES;
     let end = frames.to_string();
-    check(&py, &out, 24.0, &["--expect-start", "0", "--expect-end", &end])
-        .unwrap_or_else(|e| panic!("{e}"));
+    check(
+        &py,
+        &out,
+        24.0,
+        &["--expect-start", "0", "--expect-end", &end],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let report = follow(&py, &out, "drip", 24.0, "honey,oil").unwrap_or_else(|e| panic!("{e}"));
     assert!(
         report.contains(r#""honey_usd_index_pairing_fails": true"#)

@@ -247,7 +247,14 @@ fn damaged_pouring_frames_are_refused_naming_the_file() {
     let (a, b) = (full[0], full[full.len() - 1]);
     // The reads pass before the damage.
     ok(&softsub(
-        &["export", "--format", "ply", "--frames", &format!("{a}..{b}"), "--out"],
+        &[
+            "export",
+            "--format",
+            "ply",
+            "--frames",
+            &format!("{a}..{b}"),
+            "--out",
+        ],
         &[&dir.path().join("fine"), &out],
     ));
     // Ids swapped: not ascending.
@@ -286,8 +293,11 @@ fn damaged_pouring_frames_are_refused_naming_the_file() {
     );
     // The fixed fluid's count changed: refused, it has no emitter, lifespan or sink.
     edit_sim(&out, b, |t| {
-        t.replacen(r#"<Fluid Name="oil" ParticleNumber="27">"#, r#"<Fluid Name="oil" ParticleNumber="26">"#, 1)
-            .replacen("<Particles>", "<Particles>", 1)
+        t.replacen(
+            r#"<Fluid Name="oil" ParticleNumber="27">"#,
+            r#"<Fluid Name="oil" ParticleNumber="26">"#,
+            1,
+        )
     });
     let e = export_err(&out, &b.to_string());
     assert!(e.contains(&format!("drip.{b:04}.sim")), "{e}");
@@ -301,17 +311,21 @@ fn check_sizes_a_pouring_scene_at_its_peak_and_run_prints_its_counts() {
         &[&scene],
     ));
     // 1152 box particles, none of honey at frame 0, at most 400 (MaxParticles).
-    assert!(
-        text.contains("at most 1552 particles at once"),
-        "{text}"
-    );
+    assert!(text.contains("at most 1552 particles at once"), "{text}");
     let mem = text
         .lines()
         .find(|l| l.contains("peak on the CPU"))
         .unwrap_or_else(|| panic!("{text}"));
     let number_after = |l: &str, key: &str| -> f64 {
-        l.split(key).nth(1).unwrap().split_whitespace().next().unwrap()
-            .trim_start_matches('(').parse().unwrap()
+        l.split(key)
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .trim_start_matches('(')
+            .parse()
+            .unwrap()
     };
     let total_mb = number_after(mem, "about");
     let per = number_after(mem, "recording (");
@@ -327,8 +341,15 @@ fn check_sizes_a_pouring_scene_at_its_peak_and_run_prints_its_counts() {
         .find(|l| l.contains("output ("))
         .unwrap_or_else(|| panic!("{text}"));
     assert!(out.contains("at the peak of 400 fluid particles"), "{out}");
-    let ply_mb: f64 = out.split("ply ").nth(1).unwrap().split_whitespace().next().unwrap()
-        .parse().unwrap();
+    let ply_mb: f64 = out
+        .split("ply ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(ply_mb >= 400.0 * 28.0 / 1e6 - 0.005, "{out}");
 
     // run's closing line: the start's count, the most and the last, as the frames say.
