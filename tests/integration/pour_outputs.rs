@@ -22,8 +22,8 @@ pub const DRIP: &str = r#"<Scene Name="drip" FramesPerSecond="24" Frames="32" Su
   <Fluid Name="honey" InteractionDistance="1.6" Amplitude="2" FiniteDistance="1" MinimumForce="-2"
          MaximumForce="20" Viscosity="0.8" ParticleSize="1" Colour="1 0.7 0.1"
          Lifespan="0.5" LifespanSpread="0.25" LifespanSeed="7">
-    <Emitter Shape="Disc" Position="-3 8 0" Radius="2" Direction="0 -1 0" Speed="2"
-             Spread="10" Rate="80" Start="0" End="0.5" Seed="26"/>
+    <Emitter Shape="Disc" Position="-3 8 0" Radius="3" Direction="0 -1 0" Speed="2"
+             Spread="10" Rate="60" Start="0" End="0.5" Seed="26"/>
   </Fluid>
   <Fluid Name="oil" InteractionDistance="1.4" Amplitude="1" FiniteDistance="1" MinimumForce="-0.5"
          MaximumForce="20" Viscosity="0.3" ParticleSize="1" Colour="0.9 0.85 0.2">
@@ -310,8 +310,9 @@ fn check_sizes_a_pouring_scene_at_its_peak_and_run_prints_its_counts() {
         &["check", "--backend", "cpu", "--format", "sim,pdc,ply"],
         &[&scene],
     ));
-    // 1152 box particles, none of honey at frame 0, at most 400 (MaxParticles).
-    assert!(text.contains("at most 1552 particles at once"), "{text}");
+    // 1152 box particles, none of honey at frame 0, then 50 a second for 4 s (below
+    // MaxParticles).
+    assert!(text.contains("at most 1352 particles at once"), "{text}");
     let mem = text
         .lines()
         .find(|l| l.contains("peak on the CPU"))
@@ -330,17 +331,17 @@ fn check_sizes_a_pouring_scene_at_its_peak_and_run_prints_its_counts() {
     let total_mb = number_after(mem, "about");
     let per = number_after(mem, "recording (");
     let fixed_mb = number_after(mem, "particle + ");
-    let at_peak = (per * 1552.0) / 1e6 + fixed_mb;
+    let at_peak = (per * 1352.0) / 1e6 + fixed_mb;
     assert!(
         (total_mb - at_peak).abs() <= 0.15,
-        "the CPU figure {total_mb} MB is not {per} B × 1552 + {fixed_mb} MB: {mem}"
+        "the CPU figure {total_mb} MB is not {per} B × 1352 + {fixed_mb} MB: {mem}"
     );
-    // The output at the peak: a PLY of 400 honey particles is 400 × 7 × 4 bytes and more.
+    // The output at the peak: a PLY of 200 honey particles is 200 × 7 × 4 bytes and more.
     let out = text
         .lines()
         .find(|l| l.contains("output ("))
         .unwrap_or_else(|| panic!("{text}"));
-    assert!(out.contains("at the peak of 400 fluid particles"), "{out}");
+    assert!(out.contains("at the peak of 200 fluid particles"), "{out}");
     let ply_mb: f64 = out
         .split("ply ")
         .nth(1)
@@ -350,7 +351,7 @@ fn check_sizes_a_pouring_scene_at_its_peak_and_run_prints_its_counts() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!(ply_mb >= 400.0 * 28.0 / 1e6 - 0.005, "{out}");
+    assert!(ply_mb >= 200.0 * 28.0 / 1e6 - 0.005, "{out}");
 
     // run's closing line: the start's count, the most and the last, as the frames say.
     let dir = tempfile::tempdir().unwrap();

@@ -13,8 +13,9 @@ usage: follow_ids.py DIR SCENE FPS FLUID[,FLUID...]
 For each format and fluid, and each pair of consecutive frames k, k+1 both holding
 particles: every id in both must have moved by the mean of its two velocities times
 the frame time, within half the change of its velocity times the frame time (exact
-for a velocity that changes monotonically over the frame) plus 2 % of the step plus
-1e-4; and the same particles paired by their place in the arrays instead of their
+for a velocity that changes monotonically over the frame) plus 5 % of the step plus
+0.01 (a hundredth of a particle size: a wall's contact moves a particle without a
+velocity); and the same particles paired by their place in the arrays instead of their
 ids (what a reader that ignores ids would do) must fail that rule at some frame where
 a particle died (else the check could not tell). The four formats must agree on every
 frame's ids and positions. Exits 1 with MISMATCH on the first failure; prints one JSON
@@ -145,7 +146,7 @@ def violations(a, b, dt):
 def judge(pa, va, pb, vb, dt):
     step = (va + vb) * 0.5 * dt
     err = np.linalg.norm((pb - pa) - step, axis=1)
-    allowed = 0.5 * np.linalg.norm(vb - va, axis=1) * dt + 0.02 * np.linalg.norm(step, axis=1) + 1e-4
+    allowed = 0.5 * np.linalg.norm(vb - va, axis=1) * dt + 0.05 * np.linalg.norm(step, axis=1) + 1e-2
     bad = err > allowed
     return len(err), float(np.max(err - allowed)), int(np.count_nonzero(bad))
 

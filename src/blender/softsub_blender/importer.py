@@ -394,14 +394,18 @@ def import_sequences(run_dir, name, data, scene_dir, frames, coll):
 
 def usd_fluid_node_group():
     """Geometry Nodes after the USD cache: `id` = the point's index + the fluid's first
-    particleId (the modifier's input), `particle_size` = 2 × radius (USD widths)."""
-    name = "softsub USD particles"
+    particleId (the modifier's input) when the importer gave no `id` and "Index ids" is
+    on (a fluid whose count never changes: a pouring one's ids are not its indices, and
+    Blender 4.5's importer does not read UsdGeomPoints `ids`, so it gets none),
+    `particle_size` = 2 × radius (USD widths)."""
+    name = "softsub USD particles v2"
     tree = bpy.data.node_groups.get(name)
     if tree is not None:
         return tree
     tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     tree.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
     tree.interface.new_socket(name="First id", in_out="INPUT", socket_type="NodeSocketInt")
+    tree.interface.new_socket(name="Index ids", in_out="INPUT", socket_type="NodeSocketBool")
     tree.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
     n, link = tree.nodes, tree.links.new
     gin, gout = n.new("NodeGroupInput"), n.new("NodeGroupOutput")
@@ -416,6 +420,19 @@ def usd_fluid_node_group():
     store_id.inputs["Name"].default_value = "id"
     link(gin.outputs[0], store_id.inputs["Geometry"])
     link(add.outputs[0], store_id.inputs["Value"])
+    # Index ids only where asked and the importer gave none.
+    had = n.new("GeometryNodeInputNamedAttribute")
+    had.data_type = "INT"
+    had.inputs["Name"].default_value = "id"
+    use = n.new("FunctionNodeBooleanMath")
+    use.operation = "NIMPLY"
+    link(gin.outputs[2], use.inputs[0])
+    link(had.outputs["Exists"], use.inputs[1])
+    pick = n.new("GeometryNodeSwitch")
+    pick.input_type = "GEOMETRY"
+    link(use.outputs[0], pick.inputs["Switch"])
+    link(gin.outputs[0], pick.inputs["False"])
+    link(store_id.outputs[0], pick.inputs["True"])
     radius = n.new("GeometryNodeInputRadius")
     double = n.new("ShaderNodeMath")
     double.operation = "MULTIPLY"
@@ -425,10 +442,23 @@ def usd_fluid_node_group():
     store_size.data_type = "FLOAT"
     store_size.domain = "POINT"
     store_size.inputs["Name"].default_value = "particle_size"
-    link(store_id.outputs[0], store_size.inputs["Geometry"])
+    link(pick.outputs[0], store_size.inputs["Geometry"])
     link(double.outputs[0], store_size.inputs["Value"])
     link(store_size.outputs[0], gout.inputs[0])
     return tree
+
+
+def changes_count(data, attrs, gens):
+    """Whether the fluid's count can change (an Emitter, a Lifespan, or a Sink that
+    removes it): its ids are then not its indices."""
+    a = dict(attrs)
+    if "Lifespan" in a or any(g["tag"] == "Emitter" for g in gens):
+        return True
+    for sink in data.get("sinks", []):
+        names = dict(sink).get("Fluids", "").replace(",", " ").split()
+        if not names or a.get("Name") in names:
+            return True
+    return False
 
 
 def import_usd_stage(context, run_dir, name, data, scene_dir, coll):
@@ -462,11 +492,14 @@ def import_usd_stage(context, run_dir, name, data, scene_dir, coll):
         obj = by_prim.get(fname)
         if obj is None:
             raise ValueError(f"the stage {stage} has no prim for fluid `{fname}`")
-        count = len(obj.evaluated_get(depsgraph).data.attributes["position"].data)
+        # A fluid with no particles at the first frame (a pour) has no `position` yet.
+        evaluated = obj.evaluated_get(depsgraph).data.attributes
+        count = len(evaluated["position"].data) if "position" in evaluated else 0
         mod = obj.modifiers.new("softsub ids", "NODES")
         tree = usd_fluid_node_group()
         mod.node_group = tree
         mod[tree.interface.items_tree["First id"].identifier] = first_id
+        mod[tree.interface.items_tree["Index ids"].identifier] = not changes_count(data, attrs, gens)
         first_id += count
         colour = tuple(float(x) for x in a.get("Colour", "1 1 1").split())
         if not obj.data.materials:

@@ -334,6 +334,8 @@ def read_scene(path):
             out["fluids"].append((items(child), gens))
         elif child.tag == "Object":
             out["objects"].append(items(child))
+        elif child.tag == "Sink":
+            out.setdefault("sinks", []).append(items(child))
     return out
 
 
