@@ -419,18 +419,20 @@ def usd_fluid_node_group():
     store_id.domain = "POINT"
     store_id.inputs["Name"].default_value = "id"
     link(gin.outputs[0], store_id.inputs["Geometry"])
-    link(add.outputs[0], store_id.inputs["Value"])
-    # Index ids only where asked and the importer gave none.
+    # An `id` the importer gave is kept (a field switch: where it exists).
     had = n.new("GeometryNodeInputNamedAttribute")
     had.data_type = "INT"
     had.inputs["Name"].default_value = "id"
-    use = n.new("FunctionNodeBooleanMath")
-    use.operation = "NIMPLY"
-    link(gin.outputs[2], use.inputs[0])
-    link(had.outputs["Exists"], use.inputs[1])
+    keep = n.new("GeometryNodeSwitch")
+    keep.input_type = "INT"
+    link(had.outputs["Exists"], keep.inputs["Switch"])
+    link(add.outputs[0], keep.inputs["False"])
+    link(had.outputs["Attribute"], keep.inputs["True"])
+    link(keep.outputs[0], store_id.inputs["Value"])
+    # Index ids only where asked (a single value, as a geometry switch needs).
     pick = n.new("GeometryNodeSwitch")
     pick.input_type = "GEOMETRY"
-    link(use.outputs[0], pick.inputs["Switch"])
+    link(gin.outputs[2], pick.inputs["Switch"])
     link(gin.outputs[0], pick.inputs["False"])
     link(store_id.outputs[0], pick.inputs["True"])
     radius = n.new("GeometryNodeInputRadius")
