@@ -84,17 +84,23 @@ fn addon_zip_holds_the_package_and_the_parameters() {
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim_end(), params);
 }
 
-#[test]
-fn author_export_check_simulate_import_reexport() {
-    let Some(py) = blender_python() else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let zip = dir.path().join("softsub_blender.zip");
+/// `softsub blender-addon --out DIR/softsub_blender.zip`; its path.
+fn addon_zip(dir: &Path) -> PathBuf {
+    let zip = dir.join("softsub_blender.zip");
     let out = Command::new(env!("CARGO_BIN_EXE_softsub"))
         .args(["blender-addon", "--out"])
         .arg(&zip)
         .output()
         .unwrap();
     assert!(out.status.success(), "{out:?}");
+    zip
+}
+
+#[test]
+fn author_export_check_simulate_import_reexport() {
+    let Some(py) = blender_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let zip = addon_zip(dir.path());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/blender/roundtrip.py");
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_softsub"));
     let work = dir.path().join("work");
@@ -126,13 +132,7 @@ fn author_export_check_simulate_import_reexport() {
 fn a_pouring_run_imports_with_ids_that_follow_the_particles() {
     let Some(py) = blender_python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let zip = dir.path().join("softsub_blender.zip");
-    let out = Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .args(["blender-addon", "--out"])
-        .arg(&zip)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{out:?}");
+    let zip = addon_zip(dir.path());
     let (_, run, _) = crate::pour_outputs::drip_run(dir.path(), "sim,pdc,usd,ply");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/blender/pour.py");
     let (fluid, fps) = (Path::new("honey"), Path::new("24"));

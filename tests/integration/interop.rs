@@ -70,12 +70,24 @@ fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 /// Runs the checker; returns its JSON report (stdout) or its complaint (stderr).
 fn check(py: &Path, dir: &Path, fps: f64, extra: &[&str]) -> Result<String, String> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop/check_run.py");
+    let fps = fps.to_string();
+    let args: Vec<&str> = [fps.as_str()]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect();
+    script(py, "check_run.py", dir, &args)
+}
+
+/// Runs `tests/interop/SCRIPT DIR ARGS...`; returns its JSON report (stdout) or its
+/// complaint (stdout and stderr).
+fn script(py: &Path, name: &str, dir: &Path, args: &[&str]) -> Result<String, String> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/interop")
+        .join(name);
     let o = Command::new(py)
         .arg(script)
         .arg(dir)
-        .arg(fps.to_string())
-        .args(extra)
+        .args(args)
         .output()
         .unwrap();
     if o.status.success() {
@@ -546,20 +558,7 @@ fn the_shipped_pour_scene_reads_back_with_its_ids_in_every_format() {
 /// Runs `tests/interop/follow_ids.py` on the run in `dir` (scene `name`, `fluids`
 /// comma-separated); returns its JSON report or its complaint.
 fn follow(py: &Path, dir: &Path, name: &str, fps: f64, fluids: &str) -> Result<String, String> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop/follow_ids.py");
-    let o = Command::new(py)
-        .arg(script)
-        .arg(dir)
-        .arg(name)
-        .arg(fps.to_string())
-        .arg(fluids)
-        .output()
-        .unwrap();
-    if o.status.success() {
-        Ok(String::from_utf8_lossy(&o.stdout).into_owned())
-    } else {
-        Err(String::from_utf8_lossy(&o.stderr).into_owned())
-    }
+    script(py, "follow_ids.py", dir, &[name, &fps.to_string(), fluids])
 }
 
 /// Issue 26: a run whose count rises from none and falls to none again, particles dying
