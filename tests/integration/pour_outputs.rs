@@ -382,13 +382,14 @@ fn a_recorded_pouring_run_renders_as_the_live_one() {
     let (scene, out, _) = drip_run(dir.path(), "sim");
     let recorded = dir.path().join("recorded");
     let live = dir.path().join("live");
-    let size = ["--size", "96x64", "--frames", "0..14"];
+    let args = |first: &[&'static str]| {
+        let mut a = first.to_vec();
+        a.extend(["--size", "96x64", "--frames", "0..14", "--out"]);
+        a
+    };
+    ok(&softsub(&args(&["render"]), &[&recorded, &out]));
     ok(&softsub(
-        &[&["render"][..], &size, &["--out"]].concat(),
-        &[&recorded, &out],
-    ));
-    ok(&softsub(
-        &[&["render", "--backend", "cpu"][..], &size, &["--out"]].concat(),
+        &args(&["render", "--backend", "cpu"]),
         &[&live, &scene],
     ));
     let names = tree(&recorded);
