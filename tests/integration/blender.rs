@@ -84,17 +84,23 @@ fn addon_zip_holds_the_package_and_the_parameters() {
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim_end(), params);
 }
 
-#[test]
-fn author_export_check_simulate_import_reexport() {
-    let Some(py) = blender_python() else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let zip = dir.path().join("softsub_blender.zip");
+/// `softsub blender-addon --out DIR/softsub_blender.zip`; its path.
+fn addon_zip(dir: &Path) -> PathBuf {
+    let zip = dir.join("softsub_blender.zip");
     let out = Command::new(env!("CARGO_BIN_EXE_softsub"))
         .args(["blender-addon", "--out"])
         .arg(&zip)
         .output()
         .unwrap();
     assert!(out.status.success(), "{out:?}");
+    zip
+}
+
+#[test]
+fn author_export_check_simulate_import_reexport() {
+    let Some(py) = blender_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let zip = addon_zip(dir.path());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/blender/roundtrip.py");
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_softsub"));
     let work = dir.path().join("work");
@@ -110,6 +116,31 @@ fn author_export_check_simulate_import_reexport() {
         "ok: re-exported the PLY import: the same .scene and meshes",
         "ok: imported (USD stage): positions, ids, velocities and the crate's transform equal the .sim",
         "ok: re-exported the USD import: the same .scene and meshes",
+    ] {
+        assert!(text.contains(step), "no `{step}` in:\n{text}");
+    }
+}
+
+/// Issue 26: a pouring run (`pour_outputs::DRIP`: a count that rises from none and falls
+/// to none again, particles dying out of id order) imported in headless Blender through
+/// the PLY sequences and through Blender's USD importer: the `id` attribute follows each
+/// particle from frame to frame (it moves by its velocity), where pairing by place does
+/// not; through USD, where Blender 4.5's importer reads no `ids`, the fluid's points are
+/// there and it gets no `id` rather than its indices. The steps are
+/// `tests/blender/pour.py`'s.
+#[test]
+fn a_pouring_run_imports_with_ids_that_follow_the_particles() {
+    let Some(py) = blender_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let zip = addon_zip(dir.path());
+    let (_, run, _) = crate::pour_outputs::drip_run(dir.path(), "sim,pdc,usd,ply");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/blender/pour.py");
+    let (fluid, fps) = (Path::new("honey"), Path::new("24"));
+    let text = run_bpy(&py, &script, &[&zip, &run, fluid, fps], dir.path());
+    eprintln!("{text}");
+    for step in [
+        "ok: imported (PLY sequences): honey's ids follow its particles",
+        "ok: imported (USD stage): honey",
     ] {
         assert!(text.contains(step), "no `{step}` in:\n{text}");
     }

@@ -32,6 +32,7 @@ mod module_graph;
 mod output_formats;
 mod physics;
 mod pour;
+mod pour_outputs;
 mod pour_shapes;
 mod readme;
 mod recorded;
