@@ -470,7 +470,7 @@ pub fn bounding_box(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
 
 /// The most particles `fluid` has at once up to time `end` (seconds) of a run: its
 /// `own` initial particles plus every birth its emitters owe by then
-/// ([`crate::model::emit::due`]), at most its `MaxParticles` (or `own`, if more). An
+/// ([`crate::model::emit::most_due`]: unbounded for a speed-driven one), at most its `MaxParticles` (or `own`, if more). An
 /// upper bound: sinks and lifespans are not counted. [`World::peak_particle_count`]
 /// sums it; [`crate::recorded`] bounds a recorded pouring frame's count with it.
 pub fn fluid_peak(fluid: &crate::scene::FluidDesc, own: u64, end: f64) -> u64 {
