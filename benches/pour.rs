@@ -5,14 +5,25 @@
 //! pouring one particle every substep far from the block (a birth invalidates the
 //! Verlet list: the next force pass rebuilds it).
 //!
+//! All three together ("all") are what item 8 bounds. The fields pass alone is also
+//! timed on the block's 100 k places: the fast `f32` pass at the chosen SIMD level and
+//! at its scalar build, and the `f64` reference it replaced.
+//!
 //! `cargo bench --bench pour`. Criterion's "elem/s" is particle-substeps per second.
+//!
+//! For instruction counts (the machine is shared: callgrind counts what times cannot),
+//! `POUR_SUBSTEPS=k POUR_SCENE=name` runs `k` substeps of one scene (after one untimed)
+//! and exits without criterion, e.g.
+//! `POUR_SUBSTEPS=4 POUR_SCENE=fields valgrind --tool=callgrind target/release/deps/pour-*`
+//! against `POUR_SUBSTEPS=1`: the difference over 3 is a substep's count.
 
 mod common;
 use common::block_scene;
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group};
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
 use softsub::scene::desc::*;
+use softsub::simd;
 use softsub::world::{World, WorldOptions};
 use std::time::Duration;
 
@@ -29,11 +40,8 @@ fn field(kind: FieldType) -> FieldDesc {
     }
 }
 
-fn substeps(c: &mut Criterion) {
-    let mut g = c.benchmark_group("pour");
-    g.sample_size(10)
-        .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(4));
+/// The bench's scenes by name: plain, fields, removal, emitting and all.
+fn scenes() -> Vec<(&'static str, SceneDesc)> {
     let base = block_scene(100_000);
     let top = base.environment.as_ref().map_or(100.0, |e| e.height);
     let mut fields = base.clone();
@@ -65,12 +73,25 @@ fn substeps(c: &mut Criterion) {
         seed: 1,
         minimum_distance: 1.0,
     }];
-    for (name, scene) in [
+    let mut all = emitting.clone();
+    all.fields = fields.fields.clone();
+    all.sinks = removal.sinks.clone();
+    all.fluids[0].pour.lifespan = removal.fluids[0].pour.lifespan;
+    vec![
         ("plain", base),
         ("fields", fields),
         ("removal", removal),
         ("emitting", emitting),
-    ] {
+        ("all", all),
+    ]
+}
+
+fn substeps(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pour");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4));
+    for (name, scene) in scenes() {
         let w = World::from_scene(scene, WorldOptions::default()).expect("bench scene");
         g.throughput(Throughput::Elements(w.particle_count() as u64));
         let mut s = CpuSolver::<f32>::new(w, SolverOptions::default());
@@ -82,5 +103,65 @@ fn substeps(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, substeps);
-criterion_main!(benches);
+/// The fields pass alone over the block's places: fast (`f32`, chosen level and
+/// scalar) and the `f64` reference.
+fn fields_pass(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pour");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    let (_, scene) = scenes().swap_remove(1);
+    let w = World::from_scene(scene, WorldOptions::default()).expect("bench scene");
+    let n = w.particle_count();
+    g.throughput(Throughput::Elements(n as u64));
+    let pos: Vec<[f32; 3]> = w.positions.iter().map(|p| p.map(|c| c as f32)).collect();
+    let vel: Vec<[f32; 3]> = w.velocities.iter().map(|p| p.map(|c| c as f32)).collect();
+    let mass: Vec<f64> = w.entities.iter().map(|e| e.particle_mass).collect();
+    let ent = w.entity_of.clone();
+    let mut force = vec![[0.0f32; 3]; n];
+    for level in [simd::chosen(), simd::Level::Scalar] {
+        g.bench_function(format!("fields-pass/fast-{}/100k", level.name()), |b| {
+            b.iter(|| {
+                w.fields
+                    .apply_fast(0.5, &pos, &vel, &ent, &mass, &mut force, level)
+            })
+        });
+    }
+    g.bench_function("fields-pass/reference-f64/100k", |b| {
+        b.iter(|| {
+            w.fields
+                .apply_reference(0.5, &pos, &vel, &ent, &mass, &mut force)
+        })
+    });
+    g.finish();
+}
+
+/// `POUR_SUBSTEPS` substeps of `POUR_SCENE` (after one), for instruction counts.
+fn count(k: &str) {
+    let k: u32 = k.parse().expect("POUR_SUBSTEPS: a count of substeps");
+    let want = std::env::var("POUR_SCENE").unwrap_or_else(|_| "plain".into());
+    let (_, scene) = scenes()
+        .into_iter()
+        .find(|(n, _)| *n == want)
+        .expect("POUR_SCENE: plain, fields, removal, emitting or all");
+    let w = World::from_scene(scene, WorldOptions::default()).expect("bench scene");
+    let mut s = CpuSolver::<f32>::new(w, SolverOptions::default());
+    s.substep().expect("substep");
+    for _ in 0..k {
+        s.substep().expect("substep");
+    }
+    println!(
+        "{want}: {k} substeps after one, {} list builds",
+        s.list_rebuilds()
+    );
+}
+
+criterion_group!(benches, substeps, fields_pass);
+
+fn main() {
+    if let Ok(k) = std::env::var("POUR_SUBSTEPS") {
+        return count(&k);
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

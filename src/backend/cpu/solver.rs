@@ -120,6 +120,10 @@ pub struct CpuSolver<T: Real> {
     listed_box: [[f64; 3]; 2],
     /// Emitters, sinks, lifespans and fields (`solver/pour.rs`; [`PourState`]); `None` when the scene has none.
     pour: Option<Box<PourState>>,
+    /// Places the Verlet list holds, `0..listed_len` (its build's count): births since
+    /// are appended after them and searched every substep, as movers' particles are,
+    /// until the next build (`solver/pour.rs`, `CpuSolver::mover_forces`).
+    listed_len: usize,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -173,6 +177,7 @@ impl<T: Real> CpuSolver<T> {
             mover_places: Vec::new(),
             next_listed: Vec::new(),
             listed_box: [[0.0; 3]; 2],
+            listed_len: 0,
             world,
             options,
         };

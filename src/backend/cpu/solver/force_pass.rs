@@ -109,16 +109,19 @@ impl<T: Real> CpuSolver<T> {
             );
         }
         self.pos2.clone_from(&self.pos);
+        self.listed_len = self.pos.len();
         self.moved2 = None;
         self.list_valid = true;
         self.rebuilds += 1;
     }
 
     /// The forces on every particle into `force`: the pass over the list (`listed`) or
-    /// the search, then, through the list, the movers' pairs ([`Self::mover_forces`]).
+    /// the search, then, through the list, the pairs of the movers' particles and of
+    /// the births since the list's build ([`Self::mover_forces`]).
     fn forces(&mut self, listed: bool) {
         self.pair_forces(listed);
-        if listed && !self.mover_places.is_empty() && !self.world.rules.functions.is_empty() {
+        let searched = !self.mover_places.is_empty() || self.listed_len < self.pos.len();
+        if listed && searched && !self.world.rules.functions.is_empty() {
             let rules = &self.world.rules;
             match (rules.any_viscosity(), rules.any_damping()) {
                 (false, false) => self.mover_forces::<false, false>(),
@@ -136,18 +139,22 @@ impl<T: Real> CpuSolver<T> {
             self.force.iter_mut().for_each(|a| *a = [T::zero(); 3]);
             return;
         }
+        // Through the list, the places it holds; the births since its build (after
+        // them) start from 0 and take their pairs in `mover_forces`.
+        let listed_n = if listed { self.listed_len.min(n) } else { n };
+        self.force[listed_n..].fill([T::zero(); 3]);
         let visc = self.world.rules.any_viscosity();
         let damp = self.world.rules.any_damping();
-        if listed && self.simd_forces(visc, damp) {
+        if listed && self.simd_forces(visc, damp, listed_n) {
             return;
         }
         let rules = &self.world.rules;
         let multi = rules.entity_count > 1;
         let ctx = ForceCtx {
-            pos: &self.pos,
-            vel: &self.vel,
-            id: &self.id,
-            ent: &self.ent,
+            pos: &self.pos[..listed_n],
+            vel: &self.vel[..listed_n],
+            id: &self.id[..listed_n],
+            ent: &self.ent[..listed_n],
             starts: self.sort.starts(),
             grid: self.world.grid,
             rules: &rules.rules,
@@ -158,7 +165,7 @@ impl<T: Real> CpuSolver<T> {
             max_cutoff2: T::of(rules.max_cutoff * rules.max_cutoff),
             list: if listed { Some(&self.list) } else { None },
         };
-        let acc = &mut self.force;
+        let acc = &mut self.force[..listed_n];
         macro_rules! dispatch {
             ($m:literal, $v:literal, $d:literal) => {
                 match self.options.pair_mode {
@@ -181,8 +188,9 @@ impl<T: Real> CpuSolver<T> {
     /// The listed force pass with the vector kernels when it applies (`f32`, sampled
     /// tables, a vector level; pair-once over the cluster pairs of [`cluster`], any
     /// number of entities, or gather over the particle rows ([`vector::Rows`]), one
-    /// entity); `false` where it does not (the scalar pass runs instead).
-    fn simd_forces(&mut self, visc: bool, damp: bool) -> bool {
+    /// entity); `false` where it does not (the scalar pass runs instead). Over the
+    /// places `0..listed_n` the list holds.
+    fn simd_forces(&mut self, visc: bool, damp: bool, listed_n: usize) -> bool {
         use std::any::Any;
         let rules = &self.world.rules;
         if !self.vectorised()
@@ -197,10 +205,11 @@ impl<T: Real> CpuSolver<T> {
         ) else {
             return false;
         };
+        let (pos, vel, acc) = (&pos[..listed_n], &vel[..listed_n], &mut acc[..listed_n]);
         let max_cutoff2 = (rules.max_cutoff * rules.max_cutoff) as f32;
         let rule = &rules.rules[0];
         let tables = &rules.tables.values;
-        let (id, level) = (&self.id, self.level);
+        let (id, level) = (&self.id[..listed_n], self.level);
         match self.options.pair_mode {
             PairMode::PairOnce => {
                 let pass = cluster::Pass {
@@ -375,67 +384,85 @@ impl<T: Real> CpuSolver<T> {
     /// list's particles have moved less than half the skin since the build, so those
     /// within the cut-off of it lie in the 27 cells of the list grid around it), each
     /// pair once: `+f` into the mover's particle, `-f` into the other ([`pair_force`] is
-    /// exactly antisymmetric). Added to `force` after the listed pass.
+    /// exactly antisymmetric). Added to `force` after the listed pass. The births since
+    /// the list's build (places `listed_len..`, in no bucket; only where there is no
+    /// mover, `solver/pour.rs`) take the same search, and their pairs among themselves.
     fn mover_forces<const VISC: bool, const DAMP: bool>(&mut self) {
         let rules = &self.world.rules;
         let g = self.list_grid;
         let starts = self.sort.starts();
         let (pos, vel, id, ent) = (&self.pos, &self.vel, &self.id, &self.ent);
         let next_listed = &self.next_listed;
+        let (n, movers) = (pos.len(), !self.mover_places.is_empty());
+        let born = self.listed_len.min(n);
         let [lo, hi] = self.listed_box;
         let outside = |p: &[T; 3]| (0..3).any(|c| p[c].f64() < lo[c] || p[c].f64() > hi[c]);
         let max_cutoff2 = T::of(rules.max_cutoff * rules.max_cutoff);
         let analytic = self.world.force_eval == ForceEval::Analytic;
         let (tables, functions) = (&rules.tables.values[..], &rules.functions[..]);
+        // The force on `i` from `j`, where their pair is in force.
+        let pair = |i: usize, j: usize| -> Option<[T; 3]> {
+            let d = sub(pos[j], pos[i]);
+            let r2 = dot(d, d);
+            if beyond_cutoff(r2, max_cutoff2) {
+                return None;
+            }
+            let rule = rules.rule(ent[i], ent[j]);
+            if rule.function == NO_FUNCTION || beyond_cutoff(r2.f32(), rule.cutoff2) {
+                return None;
+            }
+            let dv = if VISC || DAMP {
+                sub(vel[j], vel[i])
+            } else {
+                [T::zero(); 3]
+            };
+            Some(pair_force::<T, VISC, DAMP>(
+                d,
+                r2,
+                dv,
+                rule,
+                || (id[i], id[j]),
+                tables,
+                functions,
+                analytic,
+            ))
+        };
         let force = &mut self.force;
         let mut cache = NeighbourRanges::empty();
-        for &i in &self.mover_places {
-            let i = i as usize;
-            let (p, ei) = (pos[i], ent[i]);
-            if outside(&p) {
+        let places = self.mover_places.iter().map(|&i| i as usize);
+        for i in places.chain(born..n) {
+            let p = pos[i];
+            if i < born && outside(&p) {
                 continue;
             }
             let mut sum = [T::zero(); 3];
+            let mut add = |j: usize, f: [T; 3], force: &mut [[T; 3]]| {
+                sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
+                let b = &mut force[j];
+                *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
+            };
             let cell = g.cell_of(f32x3(p));
             grid::for_each_candidate_range::<false>(&g, starts, &mut cache, i, cell, |s, e| {
                 let mut at = s;
                 while at < e {
                     // The next place the list holds (movers' skipped).
-                    let j = next_listed[at] as usize;
+                    let j = if movers { next_listed[at] as usize } else { at };
                     if j >= e {
                         break;
                     }
                     at = j + 1;
-                    let ej = ent[j];
-                    let d = sub(pos[j], p);
-                    let r2 = dot(d, d);
-                    if beyond_cutoff(r2, max_cutoff2) {
-                        continue;
+                    if let Some(f) = pair(i, j) {
+                        add(j, f, force);
                     }
-                    let rule = rules.rule(ei, ej);
-                    if rule.function == NO_FUNCTION || beyond_cutoff(r2.f32(), rule.cutoff2) {
-                        continue;
-                    }
-                    let dv = if VISC || DAMP {
-                        sub(vel[j], vel[i])
-                    } else {
-                        [T::zero(); 3]
-                    };
-                    let f = pair_force::<T, VISC, DAMP>(
-                        d,
-                        r2,
-                        dv,
-                        rule,
-                        || (id[i], id[j]),
-                        tables,
-                        functions,
-                        analytic,
-                    );
-                    sum = [sum[0] + f[0], sum[1] + f[1], sum[2] + f[2]];
-                    let b = &mut force[j];
-                    *b = [b[0] - f[0], b[1] - f[1], b[2] - f[2]];
                 }
             });
+            if i >= born {
+                for j in i + 1..n {
+                    if let Some(f) = pair(i, j) {
+                        add(j, f, force);
+                    }
+                }
+            }
             let b = &mut force[i];
             *b = [b[0] + sum[0], b[1] + sum[1], b[2] + sum[2]];
         }

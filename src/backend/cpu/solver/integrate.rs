@@ -16,12 +16,14 @@ impl<T: Real> CpuSolver<T> {
     /// Pass 6: integrate every fluid particle and apply the walls (object particles
     /// move with their bodies). Through a valid Verlet list it also measures, on the
     /// way, the largest displacement since the list's build for the next substep's
-    /// rebuild test (one pass over the state instead of two).
+    /// rebuild test (one pass over the state instead of two), over the places the
+    /// list holds (births since its build, after them, are not in the test).
     pub fn integrate(&mut self) {
         let measure = self.listed
             && self.list_valid
             && !self.bodies.active()
-            && self.pos2.len() == self.ent.len();
+            && self.pos2.len() == self.listed_len
+            && self.listed_len <= self.ent.len();
         if let Some(moved2) = self.simd_integrate(measure) {
             self.moved2 = moved2;
             return;
@@ -60,7 +62,7 @@ impl<T: Real> CpuSolver<T> {
                 states
                     .map(|(i, (x, v))| {
                         step(i, x, v);
-                        verlet::displacement2(x, &at_build[i])
+                        at_build.get(i).map_or(0.0, |b| verlet::displacement2(x, b))
                     })
                     .reduce(|| 0.0, f64::max),
             )
@@ -98,21 +100,35 @@ impl<T: Real> CpuSolver<T> {
         let pos = (&mut self.pos as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
         let vel = (&mut self.vel as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>()?;
         let level = self.level;
-        let moved2 = pos
-            .par_chunks_mut(VECTOR_CHUNK)
-            .zip(vel.par_chunks_mut(VECTOR_CHUNK))
-            .enumerate()
-            .map(|(c, (pos, vel))| {
-                let chunk = vector::IntegrateChunk {
-                    it: &it,
-                    lo: c * VECTOR_CHUNK,
-                    pos,
-                    vel,
-                };
-                crate::simd::dispatch(level, chunk)
-                    .expect("set_level keeps a level this machine runs")
-            })
-            .reduce(|| 0.0, f64::max);
+        // The places the list holds (measured), then the births since its build.
+        let held = if measure { at_build.len() } else { pos.len() };
+        let (pos, born_pos) = pos.split_at_mut(held);
+        let (vel, born_vel) = vel.split_at_mut(held);
+        let run =
+            |it: &vector::Integration, lo: usize, pos: &mut [[f32; 3]], vel: &mut [[f32; 3]]| {
+                pos.par_chunks_mut(VECTOR_CHUNK)
+                    .zip(vel.par_chunks_mut(VECTOR_CHUNK))
+                    .enumerate()
+                    .map(|(c, (pos, vel))| {
+                        let chunk = vector::IntegrateChunk {
+                            it,
+                            lo: lo + c * VECTOR_CHUNK,
+                            pos,
+                            vel,
+                        };
+                        crate::simd::dispatch(level, chunk)
+                            .expect("set_level keeps a level this machine runs")
+                    })
+                    .reduce(|| 0.0, f64::max)
+            };
+        let moved2 = run(&it, 0, pos, vel);
+        if !born_pos.is_empty() {
+            let born = vector::Integration {
+                at_build: None,
+                ..it
+            };
+            run(&born, held, born_pos, born_vel);
+        }
         Some(measure.then_some(moved2))
     }
 }

@@ -5,15 +5,21 @@
 //! to the solver's sorted arrays; what they carry is `pour_state.rs`'s `PourState`.
 //!
 //! Removal compacts the arrays (positions, velocities, ids, entities) keeping the
-//! survivors' order; births are appended at the end with fresh ids. Either change of
-//! count invalidates the Verlet list (the next force pass rebuilds it) and refreshes
-//! the bodies' slots. A scene without emitters, sinks, lifespans or fields has no
+//! survivors' order, in place; births are appended at the end with fresh ids. A
+//! removal invalidates the Verlet list (the next force pass rebuilds it) and refreshes
+//! the bodies' slots; births keep it, joining it as movers' particles do (searched
+//! every substep until the next build) while they are at most [`MAX_BORN_UNLISTED`]
+//! and no body is dynamic, else they too invalidate it. A scene without emitters, sinks, lifespans or fields has no
 //! `PourState` and runs none of this.
 
 use super::CpuSolver;
 use crate::backend::cpu::types::V3;
 use crate::backend::solver::LiveParticles;
 use crate::model::real::Real;
+
+/// Births the Verlet list leaves out at most (searched every substep, their pairs among
+/// themselves all tested): one more ends the list's life.
+const MAX_BORN_UNLISTED: usize = 256;
 
 impl<T: Real> CpuSolver<T> {
     /// Removal, then emission, at the start of a substep (time `steps · dt`).
@@ -25,7 +31,7 @@ impl<T: Real> CpuSolver<T> {
             return Ok(());
         }
         let t = p.steps as f64 * self.world.dt;
-        let mut changed = false;
+        let (mut removed, mut born) = (false, false);
         if !p.removal.is_empty() {
             let n = self.pos.len();
             let mut w = 0;
@@ -49,7 +55,7 @@ impl<T: Real> CpuSolver<T> {
                 self.vel.truncate(w);
                 self.id.truncate(w);
                 self.ent.truncate(w);
-                changed = true;
+                removed = true;
             }
         }
         if !p.emitters.is_empty() {
@@ -76,10 +82,19 @@ impl<T: Real> CpuSolver<T> {
                 self.id.push(id);
                 self.ent.push(b.entity);
             }
-            changed |= !out.is_empty();
+            born = !out.is_empty();
             p.scratch = out;
         }
-        if changed {
+        // Births alone keep a valid list: they join it as movers' particles do
+        // (searched every substep, `mover_forces`) until the next build, while they
+        // are few and no body is dynamic (no mover, no body slot moves).
+        let joined = !removed
+            && self.listed
+            && self.list_valid
+            && !self.bodies.active()
+            && self.mover_places.is_empty()
+            && self.pos.len() - self.listed_len.min(self.pos.len()) <= MAX_BORN_UNLISTED;
+        if (removed || born) && !joined {
             self.list_valid = false;
             self.moved2 = None;
             self.pos2.clear();
@@ -94,9 +109,15 @@ impl<T: Real> CpuSolver<T> {
             return;
         };
         let t = p.steps as f64 * self.world.dt;
-        self.world
-            .fields
-            .apply(t, &self.pos, &self.vel, &self.ent, &p.mass, &mut self.force);
+        self.world.fields.apply(
+            t,
+            &self.pos,
+            &self.vel,
+            &self.ent,
+            &p.mass,
+            &mut self.force,
+            self.level,
+        );
     }
 
     /// The end of a substep: the clock.
