@@ -67,15 +67,17 @@ impl Fields {
     /// Adds every field's force at time `t` (seconds) to `force`, for each place `k`
     /// whose entity `ent[k]` a field acts on; `mass` is each entity's particle mass.
     /// In `f32` (`T = f32`) the fast pass ([`Self::apply_fast`]) runs at SIMD `level`;
-    /// in `f64` the reference ([`Self::apply_reference`]).
+    /// in `f64` the reference ([`Self::apply_reference`]). (`Vec`s: the precision is
+    /// told by downcasting them.)
+    #[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the solver's arrays, as above
     pub fn apply<T: Real>(
         &self,
         t: f64,
-        pos: &[[T; 3]],
-        vel: &[[T; 3]],
+        pos: &Vec<[T; 3]>,
+        vel: &Vec<[T; 3]>,
         ent: &[u32],
         mass: &[f64],
-        force: &mut [[T; 3]],
+        force: &mut Vec<[T; 3]>,
         level: Level,
     ) {
         use std::any::Any;
