@@ -5,6 +5,9 @@
 //!   beyond reading it: the mesh and its OBJ text (written to a sink). The block is
 //!   the frame `benches/surface-vs-splashsurf.sh` meshes (fig504-200k frame 2, a 58³
 //!   jittered block that has barely moved) but for its size and a floor;
+//! - `surface/frame-reference/200000`: the same by the reference mesher
+//!   (`surface_points_reference`: every node's exact value, no narrow band, `f64`), the
+//!   mesher before the band, for an A/B in one process (`-- frame` runs both);
 //! - `surface/particles/N`: one fluid's surface, a jittered cubic block of N particles
 //!   (ParticleSize = Spacing = 1, Jitter 0.1), default Radius 1.5, Threshold 0.75,
 //!   CellSize 0.25, volume control on, N = 10k, 50k, 200k;
@@ -17,7 +20,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use softsub::scene::SurfaceDesc;
 use softsub::scene::generate::SplitMix64;
-use softsub::surface::{SurfaceSettings, obj, surface_points};
+use softsub::surface::{SurfaceSettings, obj, surface_points, surface_points_reference};
 use std::time::Duration;
 
 /// A jittered lattice of `nx × ny × nz` points at spacing 1 (SplitMix64 jitter ±0.1).
@@ -93,6 +96,17 @@ fn surfaces(c: &mut Criterion) {
                 out.mesh.triangles.len()
             })
         });
+        g.bench_with_input(
+            BenchmarkId::new("frame-reference", 200_000),
+            &pts,
+            |b, pts| {
+                b.iter(|| {
+                    let out = surface_points_reference(pts, &s, None).expect("surface");
+                    obj::write_obj(&out.mesh, "bench", &mut std::io::sink()).expect("obj");
+                    out.mesh.triangles.len()
+                })
+            },
+        );
     }
     for &n in &[10_000usize, 50_000, 200_000] {
         let pts = block(n);

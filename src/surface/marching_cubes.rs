@@ -5,7 +5,8 @@
 //! [`Grid::estimate_bytes`] (memory a surface would take, checked before anything is
 //! allocated), [`candidate_tiles`] (the tiles to evaluate), [`extract`] (the
 //! mesh of `{h = 0}` for `h(x) = min(f(x) - Threshold, d(x) / Radius)`, `f` the weighted
-//! soft-object field and `d` the signed distance inside the container, if any).
+//! soft-object field and `d` the signed distance inside the container, if any),
+//! [`extract_in`] (the same in a [`Mode`]: the narrow band or the reference).
 //!
 //! # Structure
 //! Space is cut into cubic cells of edge `CellSize`, grouped `B³` into blocks (about half
@@ -13,13 +14,24 @@
 //! superblocks `K³` into tiles of about 16 cells a side. Particles are binned by
 //! superblock, so every particle that reaches a tile lies in its superblocks or their
 //! neighbours. Tiles around occupied superblocks are processed in parallel (rayon), each
-//! with one thread's recycled arrays: every particle that reaches the tile adds its field
-//! to the tile's `(T+1)³` node values, in ascending particle index (a scatter in rows,
-//! run inside the SIMD layer's target features, [`crate::simd::dispatch`]); then each
-//! block whose nodes do not all have one sign is marched, its vertices placed over the
-//! particles within the radius of their edge only. The node sums and the vertex
-//! placement are the ones of the earlier mesher that gathered every block's nodes
-//! separately, to the bit: its meshes are these.
+//! with one thread's recycled arrays.
+//!
+//! # The narrow band ([`Mode::Band`], what [`extract`] does)
+//! The field is first summed at the blocks' corners only (a coarse lattice, a 27th of
+//! the nodes); a block all of whose 8 corners lie well inside (`DEEP_MARGIN`) is *deep*.
+//! A node whose 3 × 3 × 3 neighbourhood lies in deep blocks gets a fixed inside value;
+//! every other node gets its exact value, every particle that reaches it adding its
+//! field in ascending particle index (a scatter in rows of 8 `f32` lanes, run inside the
+//! SIMD layer's target features, [`crate::simd::dispatch`]). Both depend on the node's
+//! global position only, so two tiles sharing a node agree on its value to the bit and
+//! the mesh stays closed; where the deep blocks are inside at every node it is the
+//! exact field's mesh (but for the `f32` sums and two root steps, see `place_vertex`).
+//! Then each block whose nodes do not all have one sign is marched, its vertices placed
+//! on the `f64` field over the particles within the radius of their edge only.
+//! [`Mode::Reference`] (tests and benches: `surface::surface_points_reference`) computes
+//! every node exactly in `f64` with four root steps: the node sums and the vertex
+//! placement of the earlier mesher that gathered every block's nodes separately, to the
+//! bit; its meshes are those.
 //!
 //! # Cases and vertices
 //! Each cell is marched as a cube (no tetrahedra): its 8 corner signs pick one of 256
@@ -182,8 +194,13 @@ fn edge_key(n: [i64; 3], dir: u8) -> u128 {
 /// triangle collapses onto a node.
 const EDGE_MARGIN: f64 = 1e-3;
 
-/// Regula falsi steps placing a vertex on its edge.
+/// Regula falsi steps placing a vertex on its edge ([`Mode::Reference`]).
 const ROOT_STEPS: usize = 4;
+
+/// The same in [`Mode::Band`]: two Illinois steps from the nodes' bracket (the surface's
+/// distance to the reference's, well within the quality bar, is checked in
+/// `tests/integration/surface.rs`).
+const BAND_ROOT_STEPS: usize = 2;
 
 /// Relative slack (on the squared radius) of the particle lists a vertex is placed with:
 /// a list may hold particles slightly beyond the radius (they add nothing), never miss
@@ -216,6 +233,8 @@ struct Local<'a> {
     wts: &'a [f64],
     inv_r2: f64,
     wall_scale: f64,
+    /// Regula falsi steps of [`place_vertex`].
+    root_steps: usize,
 }
 
 impl Local<'_> {
@@ -299,36 +318,81 @@ struct Scratch {
     wts: Vec<f64>,
     /// The tile's node values, `(T+1)³`, x fastest.
     values: Vec<f64>,
+    /// The same summed in `f32` (the band's scatter).
+    values32: Vec<f32>,
     /// Vertex id of each (node, axis) of the tile (`u32::MAX`: none yet).
     edge_vertex: Vec<u32>,
     /// The `edge_vertex` slots set in this tile, to clear them after.
     touched: Vec<u32>,
     /// Squared offsets of a particle to the nodes along each axis.
     d2: [Vec<f64>; 3],
+    /// The same in `f32`.
+    d2_32: [Vec<f32>; 3],
     /// Particles (local) within the radius of the block being marched.
     block_cand: Vec<u32>,
     /// Particles (local) within the radius of the edge being placed.
     edge_cand: Vec<u32>,
+    /// The particles that reach the tile's coarse corners (ascending).
+    wide: Vec<u32>,
+    /// The field at the coarse corners (block corners) around the tile.
+    coarse: Vec<f64>,
+    /// Bit x of entry `z * nob + y`: owner block (x, y, z) around the tile is in the
+    /// band, not deep inside ([`band`]).
+    open: Vec<u64>,
+    /// Whether each node of the tile is needed (its value computed).
+    needed: Vec<bool>,
+    /// Each node row's `(first, last)` needed node along x (`first > last`: none).
+    rows: Vec<(usize, usize)>,
 }
 
 /// Lanes of a row of node values summed at once: rows of a particle's reach are cut in
 /// runs of this many nodes (the extra ones, beyond the reach, add +0).
 const ROW_LANES: usize = 8;
 
-/// One tile's scatter of every particle's field onto its nodes.
-struct Scatter<'a> {
+/// The float type node values are summed in: `f64` ([`Mode::Reference`]) or `f32` (the
+/// band, twice the lanes).
+trait Real:
+    Copy
+    + Default
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+{
+    fn of(x: f64) -> Self;
+}
+
+impl Real for f64 {
+    #[inline(always)]
+    fn of(x: f64) -> f64 {
+        x
+    }
+}
+
+impl Real for f32 {
+    #[inline(always)]
+    fn of(x: f64) -> f32 {
+        x as f32
+    }
+}
+
+/// One tile's scatter of every particle's field onto its nodes, summed in `F`.
+struct Scatter<'a, F: Real> {
     pts: &'a [[f64; 3]],
     wts: &'a [f64],
-    values: &'a mut [f64],
-    d2: &'a mut [Vec<f64>; 3],
+    values: &'a mut [F],
+    d2: &'a mut [Vec<F>; 3],
+    /// Each node row's needed range along x ([`Scratch::rows`]).
+    rows: &'a [(usize, usize)],
+    /// The box (tile-local node indices, inclusive) holding every needed node.
+    span: [(usize, usize); 3],
     n0: [i64; 3],
     nt: i64,
     r: f64,
     c: f64,
-    inv_r2: f64,
 }
 
-impl crate::simd::Kernel for Scatter<'_> {
+impl<F: Real> crate::simd::Kernel for Scatter<'_, F> {
     type Output = ();
     #[inline(always)]
     fn run<S: crate::simd::Lanes>(self, _simd: S) {
@@ -338,25 +402,55 @@ impl crate::simd::Kernel for Scatter<'_> {
     }
 }
 
-impl<'a> Scatter<'a> {
-    /// The scatter of the particles `s` holds onto its values, for the tile whose lowest
-    /// node is `n0`, `nt` cells a side, field radius `r`, cell `c` (length).
-    fn of(s: &'a mut Scratch, n0: [i64; 3], nt: i64, r: f64, c: f64) -> Scatter<'a> {
+/// Where [`Scatter`] reads its rows from and sums into.
+struct ScatterAt {
+    span: [(usize, usize); 3],
+    n0: [i64; 3],
+    nt: i64,
+    r: f64,
+    c: f64,
+}
+
+impl<'a> Scatter<'a, f64> {
+    /// The `f64` scatter of the particles `s` holds onto `s.values`, for the tile whose
+    /// lowest node is `n0`, `nt` cells a side, field radius `r`, cell `c` (length).
+    fn of(s: &'a mut Scratch, at: &ScatterAt) -> Scatter<'a, f64> {
         Scatter {
             pts: &s.pts,
             wts: &s.wts,
             values: &mut s.values,
             d2: &mut s.d2,
-            n0,
-            nt,
-            r,
-            c,
-            inv_r2: 1.0 / (r * r),
+            rows: &s.rows,
+            span: at.span,
+            n0: at.n0,
+            nt: at.nt,
+            r: at.r,
+            c: at.c,
         }
     }
+}
 
-    /// Adds `a_i w(|x - x_i|² / Radius²)` of every particle, in order, to every node it
-    /// reaches (`u < 1`).
+impl<'a> Scatter<'a, f32> {
+    /// [`Scatter::of`] in `f32`, onto `s.values32`.
+    fn of32(s: &'a mut Scratch, at: &ScatterAt) -> Scatter<'a, f32> {
+        Scatter {
+            pts: &s.pts,
+            wts: &s.wts,
+            values: &mut s.values32,
+            d2: &mut s.d2_32,
+            rows: &s.rows,
+            span: at.span,
+            n0: at.n0,
+            nt: at.nt,
+            r: at.r,
+            c: at.c,
+        }
+    }
+}
+
+impl<F: Real> Scatter<'_, F> {
+    /// Adds `a_i w(|x - x_i|² / Radius²)` of every particle, in order, to every needed
+    /// node it reaches (`u < 1`); other nodes of a row's needed range may get theirs too.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)]
     fn scatter(self) {
@@ -365,25 +459,33 @@ impl<'a> Scatter<'a> {
             wts,
             values,
             d2,
+            rows,
+            span,
             n0,
             nt,
             r,
             c,
-            inv_r2,
         } = self;
+        let inv_r2 = F::of(1.0 / (r * r));
+        let (one, zero) = (F::of(1.0), F::of(0.0));
+        let (k1, k2, k3) = (F::of(-22.0 / 9.0), F::of(17.0 / 9.0), F::of(4.0 / 9.0));
         let tn = nt as usize + 1;
         let [dx2, dy2, dz2] = d2;
         for (p, &a) in pts.iter().zip(wts) {
+            let a = F::of(a);
             let range = |k: usize| -> (usize, usize) {
                 // One node of slack each side: `u < 1` below decides, as everywhere.
                 let first = (((p[k] - r) / c).ceil() as i64 - 1 - n0[k]).clamp(0, nt);
                 let last = (((p[k] + r) / c).floor() as i64 + 1 - n0[k]).clamp(0, nt);
-                (first as usize, last as usize)
+                (
+                    (first as usize).max(span[k].0),
+                    (last as usize).min(span[k].1),
+                )
             };
-            let fill = |k: usize, d2: &mut [f64], from: usize, to: usize| {
+            let fill = |k: usize, d2: &mut [F], from: usize, to: usize| {
                 for j in from..=to {
                     let d = (n0[k] + j as i64) as f64 * c - p[k];
-                    d2[j] = d * d;
+                    d2[j] = F::of(d * d);
                 }
             };
             let (x0, x1) = range(0);
@@ -392,29 +494,26 @@ impl<'a> Scatter<'a> {
             if x0 > x1 || y0 > y1 || z0 > z1 {
                 continue;
             }
-            // The row's runs: whole runs of ROW_LANES from `xs`, inside the tile.
-            let runs = (x1 - x0 + 1).div_ceil(ROW_LANES);
-            let vector = runs * ROW_LANES <= tn;
-            let xs = if vector {
-                x0.min(tn - runs * ROW_LANES)
-            } else {
-                x0
-            };
-            if vector {
-                fill(0, dx2, xs, xs + runs * ROW_LANES - 1);
-            } else {
-                fill(0, dx2, x0, x1);
-            }
+            // The whole row's offsets: a run may start before `x0` (it adds +0 there).
+            fill(0, dx2, 0, tn - 1);
             fill(1, dy2, y0, y1);
             fill(2, dz2, z0, z1);
             for kz in z0..=z1 {
                 for ky in y0..=y1 {
+                    let (ra, rb) = rows[kz * tn + ky];
+                    let (xa, xb) = (x0.max(ra), x1.min(rb));
+                    if xa > xb {
+                        continue;
+                    }
                     let dyz = dy2[ky] + dz2[kz];
-                    if dyz * inv_r2 >= 1.0 {
+                    if dyz * inv_r2 >= one {
                         continue;
                     }
                     let row = (kz * tn + ky) * tn;
-                    if vector {
+                    // The row's runs: whole runs of ROW_LANES from `xs`, inside the tile.
+                    let runs = (xb - xa + 1).div_ceil(ROW_LANES);
+                    if runs * ROW_LANES <= tn {
+                        let xs = xa.min(tn - runs * ROW_LANES);
                         for run in 0..runs {
                             let at = xs + run * ROW_LANES;
                             let (Some(vals), Some(dx)) = (
@@ -423,23 +522,24 @@ impl<'a> Scatter<'a> {
                             ) else {
                                 continue;
                             };
-                            let mut term = [0.0f64; ROW_LANES];
+                            let mut term = [zero; ROW_LANES];
                             for l in 0..ROW_LANES {
                                 let u = (dx[l] + dyz) * inv_r2;
-                                let w = 1.0 + u * (-22.0 / 9.0 + u * (17.0 / 9.0 - 4.0 / 9.0 * u));
                                 // `kernel(u)`, written out so that the lanes need no
                                 // branch; +0 beyond the reach leaves a sum as it is.
-                                term[l] = if u < 1.0 { a * w } else { 0.0 };
+                                let w = one + u * (k1 + u * (k2 - k3 * u));
+                                term[l] = if u < one { a * w } else { zero };
                             }
                             for l in 0..ROW_LANES {
-                                vals[l] += term[l];
+                                vals[l] = vals[l] + term[l];
                             }
                         }
                     } else {
-                        let vals = &mut values[row + x0..=row + x1];
-                        for (v, &dx) in vals.iter_mut().zip(&dx2[x0..=x1]) {
+                        let vals = &mut values[row + xa..=row + xb];
+                        for (v, &dx) in vals.iter_mut().zip(&dx2[xa..=xb]) {
                             let u = (dx + dyz) * inv_r2;
-                            *v += if u < 1.0 { a * kernel(u) } else { 0.0 };
+                            let w = one + u * (k1 + u * (k2 - k3 * u));
+                            *v = *v + if u < one { a * w } else { zero };
                         }
                     }
                 }
@@ -451,9 +551,32 @@ impl<'a> Scatter<'a> {
 /// Extracts the mesh of the level set. `bins` must bin `input.points` with edge
 /// [`Grid::superblock_edge`]; `tiles` from [`candidate_tiles`].
 pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &[[i64; 3]]) -> TriMesh {
+    extract_in(grid, input, bins, tiles, Mode::Band)
+}
+
+/// How [`extract_in`] computes the node values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// The narrow band ([`band`]): only the nodes near the surface get exact values.
+    Band,
+    /// Every node reached by a particle gets its exact value: the mesher before the
+    /// narrow band, kept as the reference the tests and benches compare with.
+    Reference,
+}
+
+/// [`extract`] in `mode`.
+pub fn extract_in(
+    grid: &Grid,
+    input: &FieldInput,
+    bins: &Bins,
+    tiles: &[[i64; 3]],
+    mode: Mode,
+) -> TriMesh {
     let pieces: Vec<Piece> = tiles
         .par_iter()
-        .map_init(Scratch::default, |s, tc| tile(grid, input, bins, *tc, s))
+        .map_init(Scratch::default, |s, tc| {
+            tile(grid, input, bins, *tc, s, mode)
+        })
         .collect();
     merge(pieces)
 }
@@ -462,12 +585,18 @@ pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &[[i64; 3]])
 /// particle by particle in ascending index order (so a node shared with another tile gets
 /// the same value to the bit there), then its cells marched.
 #[allow(clippy::needless_range_loop)]
-fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scratch) -> Piece {
-    let mut piece = Piece::default();
+fn tile(
+    grid: &Grid,
+    input: &FieldInput,
+    bins: &Bins,
+    tc: [i64; 3],
+    s: &mut Scratch,
+    mode: Mode,
+) -> Piece {
+    let piece = Piece::default();
     let r = input.radius;
     let r2 = r * r;
     let c = grid.cell;
-    let k = grid.tile_superblocks;
     let nt = grid.tile_cells();
     let n0 = [tc[0] * nt, tc[1] * nt, tc[2] * nt];
     let lo = [n0[0] as f64 * c, n0[1] as f64 * c, n0[2] as f64 * c];
@@ -480,18 +609,40 @@ fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scra
     if wall_max <= 0.0 {
         return piece; // beyond a wall: no node inside
     }
-    // The particles that reach the tile, all in its superblocks and their neighbours.
-    s.idx.clear();
-    for sz in tc[2] * k - 1..=tc[2] * k + k {
-        for sy in tc[1] * k - 1..=tc[1] * k + k {
-            for sx in tc[0] * k - 1..=tc[0] * k + k {
-                s.idx.extend_from_slice(bins.bin([sx, sy, sz]));
+    let b = grid.block_cells;
+    // The owner blocks the needed nodes are read from, and their corners' box.
+    let ob = [(-1i64).div_euclid(b), (nt + 1).div_euclid(b)];
+    let box_lo = n0.map(|n| (n + ob[0] * b) as f64 * c);
+    let box_hi = n0.map(|n| (n + (ob[1] + 1) * b) as f64 * c);
+    // The particles that reach those corners: in the superblocks within the radius.
+    let e = bins.edge;
+    let reach = r * (1.0 + REACH_SLACK);
+    let sb = |k: usize| {
+        (
+            ((box_lo[k] - reach) / e).floor() as i64,
+            ((box_hi[k] + reach) / e).floor() as i64,
+        )
+    };
+    let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
+    s.wide.clear();
+    for sz in sbz.0..=sbz.1 {
+        for sy in sby.0..=sby.1 {
+            for sx in sbx.0..=sbx.1 {
+                s.wide.extend_from_slice(bins.bin([sx, sy, sz]));
             }
         }
     }
-    s.idx.sort_unstable();
-    s.idx
-        .retain(|&i| near_box(&input.points[i as usize], &lo, &hi) < r2);
+    s.wide.sort_unstable();
+    let reach2 = r2 * (1.0 + REACH_SLACK);
+    s.wide
+        .retain(|&i| near_box(&input.points[i as usize], &box_lo, &box_hi) < reach2);
+    // The particles that reach the tile's own nodes (ascending).
+    s.idx.clear();
+    s.idx.extend(
+        (s.wide.iter())
+            .filter(|&&i| near_box(&input.points[i as usize], &lo, &hi) < r2)
+            .copied(),
+    );
     if s.idx.is_empty() {
         return piece;
     }
@@ -501,21 +652,243 @@ fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scra
     s.wts.clear();
     s.wts
         .extend(s.idx.iter().map(|&i| input.weights[i as usize]));
-    let inv_r2 = 1.0 / r2;
     let tn = (nt + 1) as usize;
-    s.values.clear();
-    s.values.resize(tn * tn * tn, 0.0);
-    for d in &mut s.d2 {
-        d.resize(tn, 0.0);
-    }
+    let span = band(grid, input, n0, ob, s, mode);
+    let (wall_min, _) = wall_range(input.walls, &lo, &hi);
+    let Some(span) = span else {
+        if wall_min > 0.0 {
+            return piece; // every node deep inside, no wall: nothing to march
+        }
+        // Deep inside, but a wall clips: the fake values below, then the wall.
+        s.values.clear();
+        s.values.resize(tn * tn * tn, 0.0);
+        return finish(grid, input, n0, tn, s, piece, mode);
+    };
+    let at = ScatterAt { span, n0, nt, r, c };
     // Node values: every particle splatted in ascending index order, at the machine's
     // widest vectors where it has them (the same operations, so the same sums).
-    let ran = match crate::simd::chosen() {
-        crate::simd::Level::Scalar => false,
-        level => crate::simd::dispatch(level, Scatter::of(s, n0, nt, r, c)).is_some(),
+    let level = crate::simd::chosen();
+    s.values.clear();
+    s.values.resize(tn * tn * tn, 0.0);
+    if mode == Mode::Reference {
+        for d in &mut s.d2 {
+            d.resize(tn, 0.0);
+        }
+        if level == crate::simd::Level::Scalar
+            || crate::simd::dispatch(level, Scatter::of(s, &at)).is_none()
+        {
+            Scatter::of(s, &at).scatter();
+        }
+    } else {
+        for d in &mut s.d2_32 {
+            d.resize(tn, 0.0);
+        }
+        s.values32.clear();
+        s.values32.resize(tn * tn * tn, 0.0);
+        if level == crate::simd::Level::Scalar
+            || crate::simd::dispatch(level, Scatter::of32(s, &at)).is_none()
+        {
+            Scatter::of32(s, &at).scatter();
+        }
+        for (v, &w) in s.values.iter_mut().zip(&s.values32) {
+            *v = w as f64;
+        }
+    }
+    finish(grid, input, n0, tn, s, piece, mode)
+}
+
+/// `h` above which (at all 8 corners) an owner block counts as deep inside, × Threshold.
+/// Inside a jittered lattice under volume control the field lies at 1.4–2 × Threshold,
+/// and within a block it falls at most about 0.24 × Threshold below its corners' least
+/// (measured on jittered blocks with one, two and eight particles taken out: the block of
+/// a cavity is never deep at 0.1 or more).
+const DEEP_MARGIN: f64 = 0.3;
+
+/// The narrow band of one tile. The field is summed at the corners of the blocks (the
+/// coarse corners, over `s.wide`); an *owner block* is deep when `f > (1 + DEEP_MARGIN)
+/// × Threshold` at all 8 of its corners, else open. Each node is owned by the block
+/// holding it (lower faces included); a node is *needed* when an owner of a node of the
+/// 3 × 3 × 3 around it is open. Needed nodes get their exact values, the others are set
+/// inside ([`FAKE_INSIDE`]). Both depend on the node's global position only, so every
+/// tile sharing a node gives it one value and the mesh stays closed; where every deep
+/// block is inside at all its nodes, the mesh is the exact field's (an edge with a fake
+/// end has both ends in deep blocks, so no vertex). Fills `s.needed` and `s.rows` (and
+/// in [`Mode::Reference`] needs every node); `None` when no node is needed, else the
+/// box of the needed nodes.
+fn band(
+    grid: &Grid,
+    input: &FieldInput,
+    n0: [i64; 3],
+    ob: [i64; 2],
+    s: &mut Scratch,
+    mode: Mode,
+) -> Option<[(usize, usize); 3]> {
+    let b = grid.block_cells;
+    let c = grid.cell;
+    let nt = grid.tile_cells();
+    let tn = (nt + 1) as usize;
+    let r = input.radius;
+    let inv_r2 = 1.0 / (r * r);
+    if mode == Mode::Reference {
+        s.needed.clear();
+        s.needed.resize(tn * tn * tn, true);
+        s.rows.clear();
+        s.rows.resize(tn * tn, (0, tn - 1));
+        return Some([(0, tn - 1); 3]);
+    }
+    let nob = (ob[1] - ob[0] + 1) as usize;
+    let ncn = nob + 1;
+    s.coarse.clear();
+    s.coarse.resize(ncn * ncn * ncn, 0.0);
+    // Corner j along axis k: global node n0[k] + (ob[0] + j) b.
+    let corner = |k: usize, j: usize| (n0[k] + (ob[0] + j as i64) * b) as f64 * c;
+    let bc = b as f64 * c;
+    let base = |k: usize| n0[k] / b + ob[0];
+    for d in &mut s.d2 {
+        d.resize(ncn.max(tn), 0.0);
+    }
+    let (wide, coarse, d2) = (&s.wide, &mut s.coarse, &mut s.d2);
+    for &i in wide.iter() {
+        let p = &input.points[i as usize];
+        let a = input.weights[i as usize];
+        let mut rg = [(0usize, 0usize); 3];
+        let mut empty = false;
+        for k in 0..3 {
+            // The corners within the radius along the axis, `u < 1` deciding (a corner
+            // rounded out has `u` about 1, where the field is 0 with zero slope): the
+            // range depends on the particle and the corner only, as the sums must.
+            let first = (((p[k] - r) / bc).ceil() as i64 - base(k)).clamp(0, ncn as i64 - 1);
+            let last = (((p[k] + r) / bc).floor() as i64 - base(k)).clamp(0, ncn as i64 - 1);
+            empty |= first > last;
+            rg[k] = (first as usize, last as usize);
+            for j in rg[k].0..=rg[k].1 {
+                let d = corner(k, j) - p[k];
+                d2[k][j] = d * d;
+            }
+        }
+        if empty {
+            continue;
+        }
+        for z in rg[2].0..=rg[2].1 {
+            for y in rg[1].0..=rg[1].1 {
+                let dyz = d2[1][y] + d2[2][z];
+                if dyz * inv_r2 >= 1.0 {
+                    continue;
+                }
+                let row = (z * ncn + y) * ncn;
+                for x in rg[0].0..=rg[0].1 {
+                    let u = (d2[0][x] + dyz) * inv_r2;
+                    if u < 1.0 {
+                        coarse[row + x] += a * kernel(u);
+                    }
+                }
+            }
+        }
+    }
+    let level = input.threshold * (1.0 + DEEP_MARGIN);
+    // Bit `x` of `open[z * nob + y]`: owner block (x, y, z) is not deep (in the band).
+    s.open.clear();
+    s.open.resize(nob * nob, 0);
+    let (mut any_deep, mut any_open) = (false, false);
+    for z in 0..nob {
+        for y in 0..nob {
+            let mut bits = 0u64;
+            for x in 0..nob {
+                let mut deep = true;
+                for dz in 0..2 {
+                    for dy in 0..2 {
+                        let row = ((z + dz) * ncn + y + dy) * ncn + x;
+                        deep &= coarse[row] > level && coarse[row + 1] > level;
+                    }
+                }
+                any_deep |= deep;
+                any_open |= !deep;
+                bits |= u64::from(!deep) << x;
+            }
+            s.open[z * nob + y] = bits;
+        }
+    }
+    s.needed.clear();
+    s.rows.clear();
+    if !any_deep || nob > 62 {
+        s.needed.resize(tn * tn * tn, true);
+        s.rows.resize(tn * tn, (0, tn - 1));
+        return Some([(0, tn - 1); 3]);
+    }
+    s.needed.resize(tn * tn * tn, false);
+    s.rows.resize(tn * tn, (1, 0));
+    if !any_open {
+        return None;
+    }
+    // The owner blocks (indices into `open`) of tile-local nodes j - 1 and j + 1: a node
+    // is needed where any owner of the 3 × 3 × 3 nodes around it is open (the 6 axis
+    // neighbours' owners among them; a superset is as consistent, being global too).
+    let owners = |j: usize| {
+        let o = |j: i64| (j.div_euclid(b) - ob[0]) as usize;
+        (o(j as i64 - 1), o(j as i64 + 1))
     };
-    if !ran {
-        Scatter::of(s, n0, nt, r, c).scatter();
+    let mut span = [(usize::MAX, 0usize); 3];
+    for z in 0..tn {
+        let (z0, z1) = owners(z);
+        for y in 0..tn {
+            let (y0, y1) = owners(y);
+            let mut bits = 0u64;
+            for oz in z0..=z1 {
+                for oy in y0..=y1 {
+                    bits |= s.open[oz * nob + oy];
+                }
+            }
+            if bits == 0 {
+                continue;
+            }
+            let (mut first, mut last) = (usize::MAX, 0);
+            let row = (z * tn + y) * tn;
+            for x in 0..tn {
+                let (x0, x1) = owners(x);
+                let mask = ((2u64 << x1) - 1) & !((1u64 << x0) - 1);
+                if bits & mask != 0 {
+                    s.needed[row + x] = true;
+                    first = first.min(x);
+                    last = x;
+                }
+            }
+            if first != usize::MAX {
+                s.rows[z * tn + y] = (first, last);
+                span[0] = (span[0].0.min(first), span[0].1.max(last));
+                span[1] = (span[1].0.min(y), span[1].1.max(y));
+                span[2] = (span[2].0.min(z), span[2].1.max(z));
+            }
+        }
+    }
+    if span[0].0 == usize::MAX {
+        return None;
+    }
+    Some(span)
+}
+
+/// The value (`f`, before the threshold) of a node outside the band: inside.
+const FAKE_INSIDE: f64 = 1.0;
+
+/// The rest of [`tile`] once `s.values` holds the needed nodes' field: the band's fake
+/// values, the threshold and the walls, then the marching of every block.
+#[allow(clippy::needless_range_loop)]
+fn finish(
+    grid: &Grid,
+    input: &FieldInput,
+    n0: [i64; 3],
+    tn: usize,
+    s: &mut Scratch,
+    mut piece: Piece,
+    mode: Mode,
+) -> Piece {
+    let c = grid.cell;
+    let r = input.radius;
+    let nt = grid.tile_cells();
+    let inv_r2 = 1.0 / (r * r);
+    for (v, &needed) in s.values.iter_mut().zip(&s.needed) {
+        if !needed {
+            *v = input.threshold + FAKE_INSIDE;
+        }
     }
     let t = input.threshold;
     let wall_scale = 1.0 / r;
@@ -525,6 +898,10 @@ fn tile(grid: &Grid, input: &FieldInput, bins: &Bins, tc: [i64; 3], s: &mut Scra
         wts: &s.wts,
         inv_r2,
         wall_scale,
+        root_steps: match mode {
+            Mode::Band => BAND_ROOT_STEPS,
+            Mode::Reference => ROOT_STEPS,
+        },
     };
     if input.walls.is_some() {
         for kz in 0..tn {
@@ -901,7 +1278,7 @@ fn place_vertex(
     let (mut t0, mut h0, mut t1, mut h1) = (0.0, ha, 1.0, hb);
     let mut t = (ha / (ha - hb)).clamp(0.0, 1.0);
     let mut side = 0i8;
-    for _ in 0..ROOT_STEPS {
+    for _ in 0..local.root_steps {
         let (h, _) = local.value(&at(t), cand);
         if h == 0.0 {
             break;

@@ -295,6 +295,25 @@ pub fn surface_points(
     settings: &SurfaceSettings,
     walls: Option<([f64; 3], [f64; 3])>,
 ) -> Result<FluidSurface, SurfaceError> {
+    surface_points_in(points, settings, walls, marching_cubes::Mode::Band)
+}
+
+/// [`surface_points`] by the reference mesher ([`marching_cubes::Mode::Reference`]:
+/// every node's exact value, no narrow band), for tests and benches.
+pub fn surface_points_reference(
+    points: &[[f64; 3]],
+    settings: &SurfaceSettings,
+    walls: Option<([f64; 3], [f64; 3])>,
+) -> Result<FluidSurface, SurfaceError> {
+    surface_points_in(points, settings, walls, marching_cubes::Mode::Reference)
+}
+
+fn surface_points_in(
+    points: &[[f64; 3]],
+    settings: &SurfaceSettings,
+    walls: Option<([f64; 3], [f64; 3])>,
+    mode: marching_cubes::Mode,
+) -> Result<FluidSurface, SurfaceError> {
     let target_volume = settings.target_volume(points.len());
     if points.is_empty() {
         return Ok(FluidSurface {
@@ -318,7 +337,7 @@ pub fn surface_points(
         threshold: settings.threshold,
         walls,
     };
-    let mesh = marching_cubes::extract(&p.grid, &input, &p.bins, &p.candidates);
+    let mesh = marching_cubes::extract_in(&p.grid, &input, &p.bins, &p.candidates, mode);
     let volume = enclosed_volume(&mesh);
     Ok(FluidSurface {
         mesh,

@@ -29,25 +29,38 @@ use rayon::prelude::*;
 use super::field::{Bins, kernel};
 
 /// `ρ_i = Σ_j w(|x_i - x_j|² / Radius²)` for every particle (dimensionless, >= 1). `bins`
-/// must have an edge >= `radius` (length).
+/// must bin `points` with an edge >= `radius` (length). The 27 bins around each occupied
+/// bin are gathered once for all of its particles.
 pub fn densities(points: &[[f64; 3]], bins: &Bins, radius: f64) -> Vec<f64> {
     let inv_r2 = 1.0 / (radius * radius);
-    points
+    let per_bin: Vec<Vec<f64>> = bins
+        .occupied
         .par_iter()
-        .map_init(Vec::new, |scratch, p| {
+        .map_init(Vec::new, |scratch, &c| {
             scratch.clear();
-            if let Some(c) = super::field::bin_of(p, bins.edge) {
-                bins.gather_27(c, scratch);
-            }
-            let mut rho = 0.0;
-            for &j in scratch.iter() {
-                let q = &points[j as usize];
-                let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
-                rho += kernel(d2 * inv_r2);
-            }
-            rho.max(1.0)
+            bins.gather_27(c, scratch);
+            (bins.bin(c).iter())
+                .map(|&i| {
+                    let p = &points[i as usize];
+                    let mut rho = 0.0;
+                    for &j in scratch.iter() {
+                        let q = &points[j as usize];
+                        let d2 =
+                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                        rho += kernel(d2 * inv_r2);
+                    }
+                    rho.max(1.0)
+                })
+                .collect()
         })
-        .collect()
+        .collect();
+    let mut out = vec![1.0; points.len()];
+    for (c, rho) in bins.occupied.iter().zip(&per_bin) {
+        for (&i, &r) in bins.bin(*c).iter().zip(rho) {
+            out[i as usize] = r;
+        }
+    }
+    out
 }
 
 /// `a_i = ρ_i^(-γ)`.

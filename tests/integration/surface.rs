@@ -500,11 +500,14 @@ fn golden_cloud() -> Vec<[f64; 3]> {
     pts
 }
 
-/// The mesher of issue 25 (tiles, scattered node values, trimmed particle lists) makes
-/// the very mesh of the one before it (blocks, gathered node values): the same node sums
-/// in the same order, the same vertex placement. The figures are that older mesher's
-/// (commit 8459484, `figures` of its meshes): any change to the vertices' positions or to
-/// the triangulation beyond rounding moves the area or the volume.
+/// The reference mesher of issue 25 (tiles, scattered node values, trimmed particle
+/// lists; [`softsub::surface::surface_points_reference`], every node's exact value)
+/// makes the very mesh of the one before it (blocks, gathered node values): the same
+/// node sums in the same order, the same vertex placement. The figures are that older
+/// mesher's (commit 8459484, `figures` of its meshes): any change to the vertices'
+/// positions or to the triangulation beyond rounding moves the area or the volume. The
+/// narrow band's mesh is checked against this reference's in
+/// [`the_narrow_band_keeps_the_reference_surface`].
 #[test]
 fn the_mesh_is_the_one_of_the_mesher_before_issue_25() {
     let pts = golden_cloud();
@@ -524,7 +527,7 @@ fn the_mesh_is_the_one_of_the_mesher_before_issue_25() {
     for (cell, control, want) in golden {
         let mut s = settings(1.0, 1.0, control);
         s.cell_size = cell;
-        let out = surface_points(&pts, &s, walls).unwrap();
+        let out = softsub::surface::surface_points_reference(&pts, &s, walls).unwrap();
         let rep = check(&out.mesh, cell);
         assert_eq!(rep.components, 3, "block, lone particle, pair");
         let got = figures(&out.mesh);
@@ -535,5 +538,153 @@ fn the_mesh_is_the_one_of_the_mesher_before_issue_25() {
                 "cell {cell}: {what} {g} vs the older mesher's {w}"
             );
         }
+    }
+}
+
+/// The closest distance (length) from `p` to the triangle `a b c` (Ericson's
+/// closest-point regions).
+fn point_triangle_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
+    let (d1, d2) = (dot(ab, ap), dot(ac, ap));
+    let at = |q: [f64; 3]| {
+        let d = sub(p, q);
+        dot(d, d).sqrt()
+    };
+    let lerp = |u: [f64; 3], v: [f64; 3], t: f64| {
+        [
+            u[0] + t * (v[0] - u[0]),
+            u[1] + t * (v[1] - u[1]),
+            u[2] + t * (v[2] - u[2]),
+        ]
+    };
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return at(a);
+    }
+    let bp = sub(p, b);
+    let (d3, d4) = (dot(ab, bp), dot(ac, bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return at(b);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return at(lerp(a, b, d1 / (d1 - d3)));
+    }
+    let cp = sub(p, c);
+    let (d5, d6) = (dot(ab, cp), dot(ac, cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return at(c);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return at(lerp(a, c, d2 / (d2 - d6)));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return at(lerp(b, c, (d4 - d3) / ((d4 - d3) + (d5 - d6))));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    at([
+        a[0] + ab[0] * v + ac[0] * w,
+        a[1] + ab[1] * v + ac[1] * w,
+        a[2] + ab[2] * v + ac[2] * w,
+    ])
+}
+
+/// Mean and max distance (length) from the vertices of `from` above `y > floor` to the
+/// surface `to`, searched within `reach` (a vertex with no triangle of `to` that near
+/// counts as `reach` away).
+fn surface_distance(from: &TriMesh, to: &TriMesh, floor: f64, reach: f64) -> (f64, f64) {
+    let key = |p: [f64; 3]| p.map(|v| (v / reach).floor() as i64);
+    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    for (i, t) in to.triangles.iter().enumerate() {
+        let p = t.map(|v| to.positions[v as usize]);
+        let lo = key([0, 1, 2].map(|k| p[0][k].min(p[1][k]).min(p[2][k])));
+        let hi = key([0, 1, 2].map(|k| p[0][k].max(p[1][k]).max(p[2][k])));
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    grid.entry([x, y, z]).or_default().push(i as u32);
+                }
+            }
+        }
+    }
+    let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
+    for &p in from.positions.iter().filter(|p| p[1] > floor) {
+        let c = key(p);
+        let mut best = reach;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    for &t in grid
+                        .get(&[c[0] + dx, c[1] + dy, c[2] + dz])
+                        .into_iter()
+                        .flatten()
+                    {
+                        let q = to.triangles[t as usize].map(|v| to.positions[v as usize]);
+                        best = best.min(point_triangle_distance(p, q[0], q[1], q[2]));
+                    }
+                }
+            }
+        }
+        sum += best;
+        max = max.max(best);
+        n += 1;
+    }
+    (sum / n.max(1) as f64, max)
+}
+
+/// The narrow band (issue 25) against the reference mesher
+/// ([`softsub::surface::surface_points_reference`]: every node's exact value, the
+/// mesher before the band, whose meshes the golden figures above pin) on a cloud big
+/// enough to matter: a 40 × 14 × 40 jittered block on the floor and against a side
+/// wall, with a cavity inside (8 particles removed), a ball of particles, a lone one
+/// and a pair (22,4xx particles). Both meshes are closed and manifold with the same
+/// components (the cavity's bubble included), the same volume within 0.5 %, and each
+/// lies within 0.05 of the other, mean and max, above the floor.
+#[test]
+fn the_narrow_band_keeps_the_reference_surface() {
+    let mut pts: Vec<[f64; 3]> = common::lattice([-19.7, 0.3, -10.0], [40, 14, 40], 1.0, 0.15, 31)
+        .into_iter()
+        .filter(|p| {
+            !(p[0] > 0.5 && p[0] < 2.5 && p[1] > 5.5 && p[1] < 7.5 && p[2] > 0.5 && p[2] < 2.5)
+        })
+        .collect();
+    for k in 0..8 {
+        for j in 0..8 {
+            for i in 0..8 {
+                let q = [i as f64 - 3.5, j as f64 - 3.5, k as f64 - 3.5];
+                if dot(q, q) < 12.0 {
+                    pts.push([40.0 + q[0], 10.0 + q[1], q[2]]);
+                }
+            }
+        }
+    }
+    pts.extend([[60.0, 5.0, 3.0], [70.0, 5.0, 3.0], [70.9, 5.3, 3.1]]);
+    let walls = Some(([-20.0, 0.0, -50.0], [100.0, 50.0, 50.0]));
+    let s = settings(1.0, 1.0, true);
+    let fast = surface_points(&pts, &s, walls).unwrap();
+    let reference = softsub::surface::surface_points_reference(&pts, &s, walls).unwrap();
+    let (rf, rr) = (
+        check(&fast.mesh, s.cell_size),
+        check(&reference.mesh, s.cell_size),
+    );
+    assert_eq!(rr.components, 5, "block, cavity, ball, lone particle, pair");
+    assert_eq!(rf.components, rr.components, "components");
+    let dv = fast.volume / reference.volume - 1.0;
+    assert!(
+        dv.abs() < 0.005,
+        "volume {} vs the reference's {} ({dv:+.2e})",
+        fast.volume,
+        reference.volume
+    );
+    let floor = 1e-2 * s.cell_size;
+    for (what, a, b) in [
+        ("fast to reference", &fast, &reference),
+        ("reference to fast", &reference, &fast),
+    ] {
+        let (mean, max) = surface_distance(&a.mesh, &b.mesh, floor, 4.0 * s.cell_size);
+        eprintln!("{what}: mean {mean:.2e}, max {max:.2e}, volume {dv:+.2e}");
+        assert!(mean < 0.05 && max < 0.05, "{what}: mean {mean}, max {max}");
     }
 }
