@@ -32,16 +32,16 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
     }
 }
 
-/// What of `world` only the CPU backend runs (emitters, sinks, lifespans, fields), in
-/// words, or `None`.
+/// What the GPU backend runs, in words (`softsub info`, `softsub check`).
+pub const GPU_RUNS: &str = "pair forces (sampled, f32), both integrators, walls, static and dynamic bodies, fields (all 7 types); emitters, sinks and lifespans run on the CPU only";
+
+/// What of `world` only the CPU backend runs (emitters, sinks, lifespans), in words,
+/// or `None`. Fields run on both (the GPU's `shaders/fields.wgsl`).
 pub fn cpu_only(world: &World) -> Option<&'static str> {
-    if world.scene.pours() {
-        Some("emitters, sinks or lifespans")
-    } else if !world.fields.is_empty() {
-        Some("fields")
-    } else {
-        None
-    }
+    world
+        .scene
+        .pours()
+        .then_some("emitters, sinks or lifespans")
 }
 
 fn cpu_solver(world: World, options: SolverOptions) -> Box<dyn Solver> {

@@ -48,6 +48,7 @@ fn print_adapters() -> anyhow::Result<()> {
     use crate::backend::gpu::context;
     let inst = context::instance();
     let list = context::adapters(&inst);
+    println!("gpu backend runs: {}", crate::backend::factory::GPU_RUNS);
     if list.is_empty() {
         println!("no GPU adapter found; {}", context::NO_ADAPTER_FIX);
         return Ok(());

@@ -1094,6 +1094,15 @@ fn print_memory(world: &World, opts: &SolverOptions) {
             b.size as f64 / 1e6
         ))
     );
+    match crate::backend::factory::cpu_only(world) {
+        Some(what) => println!(
+            "  gpu backend: does not run this scene's {what} (--backend gpu refuses it, auto takes the CPU)"
+        ),
+        None if !world.fields.is_empty() => {
+            println!("  gpu backend: runs this scene, its fields included")
+        }
+        None => println!("  gpu backend: runs this scene"),
+    }
 }
 
 /// `check`'s stability lines: each substance's time-step limits, then a warning for each

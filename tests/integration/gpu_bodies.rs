@@ -445,7 +445,11 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
         // The list's own kernels, its counting sort's among them.
         want.extend(["neighbours", "hash", "prefix_sum", "scatter"]);
         assert_eq!(modules, want, "{name}: one module per source");
-        assert_eq!(s.passes(), Pass::list(dynamic, true).as_slice(), "{name}");
+        assert_eq!(
+            s.passes(),
+            Pass::list(dynamic, true, false).as_slice(),
+            "{name}"
+        );
         assert_eq!(s.passes().contains(&Pass::BodiesReduce), dynamic);
     }
     // Without forces nothing sorts: no list, so none of its kernels is compiled.
@@ -465,7 +469,7 @@ fn the_buffer_plan_is_what_the_solver_allocates() {
         ["integrate", "bodies"],
         "a scene without forces: one module per source"
     );
-    assert_eq!(s.passes(), Pass::list(true, false).as_slice());
+    assert_eq!(s.passes(), Pass::list(true, false, false).as_slice());
 }
 
 /// A substep with dynamic bodies gives the same result, bit for bit, whether its

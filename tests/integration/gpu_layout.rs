@@ -17,6 +17,7 @@
 use softsub::backend::gpu::kernel::{BindingKind, Shader};
 use softsub::backend::gpu::kernels::ALL_SHADERS;
 use softsub::backend::gpu::kernels::bodies::{BodyRange, BodyTransform};
+use softsub::backend::gpu::kernels::fields::GpuField;
 use softsub::backend::gpu::layout::{ListParams, ScanParams, SimParams, WORKGROUP_SIZE};
 use softsub::model::forces::{PairRule, TableRef};
 use softsub::render::common::Globals;
@@ -74,6 +75,26 @@ fn rust_layouts() -> Vec<RustLayout> {
         rust_layout!(BodyTransform, [r0, r1, r2, com, v, w]),
         rust_layout!(BodyRange, [first, count, _pad0, _pad1]),
         rust_layout!(ListParams, [n, slots, rebuild2, radius2]),
+        rust_layout!(
+            GpuField,
+            [
+                position,
+                direction,
+                volume_size,
+                kind,
+                volume,
+                has_max,
+                _pad0,
+                magnitude,
+                falloff,
+                max_distance,
+                a,
+                b,
+                _pad1,
+                _pad2,
+                _pad3,
+            ]
+        ),
     ]
 }
 

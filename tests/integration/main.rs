@@ -21,6 +21,7 @@ mod gpu_bodies;
 mod gpu_conformance;
 mod gpu_layout;
 mod gpu_neighbours;
+mod gpu_pour;
 mod gpu_scenes;
 mod grid;
 mod hostile;

@@ -86,6 +86,10 @@ impl BufferPlan {
         if neighbours::uses_list(world) {
             neighbours::add_to_plan(&mut p, world, slots);
         }
+        if !world.fields.is_empty() {
+            let fields = world.fields.fields.len() as u64;
+            kernels::fields::add_to_plan(&mut p, n, fields, entities);
+        }
         if world.has_dynamic_bodies() {
             let nb = world.bodies.len() as u64;
             p.add(

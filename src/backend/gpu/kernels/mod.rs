@@ -3,7 +3,7 @@
 //! (key and atomic count per particle), [`prefix_sum`] (exclusive scan of the bucket
 //! counts), [`scatter`] (into bucket order), [`neighbours`] (the Verlet list: check,
 //! decide, settle, copy back, build), [`forces`] (from the list, or over the 27 cells),
-//! [`integrate`] (Euler and the walls).
+//! [`fields`] (the scene's `<Field>`s, issue 26), [`integrate`] (Euler and the walls).
 //!
 //! Each file declares its shader ([`Shader`], `SHADER`) and owns its pipelines, built
 //! with [`super::kernel`] ([`super::kernel::PerElement`] per entry point); it names
@@ -14,6 +14,7 @@
 use super::kernel::Shader;
 
 pub mod bodies;
+pub mod fields;
 pub mod forces;
 pub mod hash;
 pub mod integrate;
@@ -22,12 +23,13 @@ pub mod prefix_sum;
 pub mod scatter;
 
 /// Every kernel's shader, in pass order.
-pub const ALL_SHADERS: [&Shader; 7] = [
+pub const ALL_SHADERS: [&Shader; 8] = [
     &bodies::SHADER,
     &hash::SHADER,
     &prefix_sum::SHADER,
     &scatter::SHADER,
     &neighbours::SHADER,
     &forces::SHADER,
+    &fields::SHADER,
     &integrate::SHADER,
 ];

@@ -28,6 +28,7 @@ use crate::world::{Integrator, World};
 use bytemuck::cast_slice;
 use std::collections::VecDeque;
 
+mod pour;
 mod readback;
 
 /// Frames the CPU may queue ahead of the device.
@@ -48,6 +49,8 @@ pub enum Pass {
     ListBuild,
     /// Forces on the sorted set (from the list where it runs).
     Forces,
+    /// The scene's fields added to the forces (`solver/pour.rs`), and the clock's tick.
+    Fields,
     /// Euler and the walls, in place on the sorted set.
     Integrate,
     /// The inverse permutation and the per-body sums, copied to their staging buffer.
@@ -58,10 +61,11 @@ impl Pass {
     /// The passes of a substep: the body passes only with dynamic bodies; with force
     /// functions the Verlet list's passes and the forces from the list
     /// ([`neighbours::uses_list`]); without them no neighbour search at all
-    /// (nothing reads neighbours). The bodies' reduction comes right after the forces,
-    /// before the integration, so that its sums can be read back while the integration
-    /// runs ([`Pass::ends_read_back`]).
-    pub fn list(bodies: bool, forces: bool) -> Vec<Pass> {
+    /// (nothing reads neighbours); the fields' pass after the forces (where the CPU
+    /// adds them). The bodies' reduction comes right after, before the integration, so
+    /// that its sums can be read back while the integration runs
+    /// ([`Pass::ends_read_back`]).
+    pub fn list(bodies: bool, forces: bool, fields: bool) -> Vec<Pass> {
         let mut out = Vec::new();
         if bodies {
             out.push(Pass::BodiesPlace);
@@ -73,6 +77,9 @@ impl Pass {
                 Pass::ListBuild,
                 Pass::Forces,
             ]);
+        }
+        if fields {
+            out.push(Pass::Fields);
         }
         if bodies {
             out.push(Pass::BodiesReduce);
@@ -95,6 +102,7 @@ impl Pass {
             Pass::ListSort => "list sorts",
             Pass::ListBuild => "list build",
             Pass::Forces => "forces",
+            Pass::Fields => "fields",
             Pass::Integrate => "integrate",
             Pass::BodiesReduce => "bodies reduce+read",
         }
@@ -123,6 +131,8 @@ pub struct GpuSolver {
     bodies: Option<GpuBodies>,
     /// The Verlet list (`None` where it does not run: a scene without forces).
     list: Option<GpuList>,
+    /// The fields' pass (`None` without fields).
+    fields: Option<pour::GpuFields>,
     /// The snapshots' read-back.
     readback: readback::Readback,
     in_flight: VecDeque<wgpu::SubmissionIndex>,
@@ -233,7 +243,8 @@ impl GpuSolver {
         } else {
             None
         };
-        let passes = Pass::list(bodies.is_some(), forces.is_some());
+        let fields = pour::GpuFields::new(&ctx, &world, &buffers, &sets[0], forces.is_some())?;
+        let passes = Pass::list(bodies.is_some(), forces.is_some(), fields.is_some());
         let list = match &forces {
             Some(k) => Some(GpuList::new(&ctx, &world, &buffers, &sets, k, list_slots)?),
             _ => None,
@@ -253,6 +264,7 @@ impl GpuSolver {
             bg_integrate,
             bodies,
             list,
+            fields,
             readback: readback::Readback::new(staging),
             in_flight: VecDeque::new(),
             // A software device runs on the CPU's own cores: nothing to overlap
@@ -298,6 +310,11 @@ impl GpuSolver {
             Pass::Forces => {
                 if let (Some(k), Some(l)) = (&self.forces, &self.list) {
                     k.listed.record(ctx, cp, &l.bg_forces, n);
+                }
+            }
+            Pass::Fields => {
+                if let Some(f) = &self.fields {
+                    f.record(ctx, cp, n);
                 }
             }
             Pass::Integrate => self.integrate.main.record(ctx, cp, &self.bg_integrate, n),
@@ -383,6 +400,19 @@ impl GpuSolver {
         }
         self._buffers
             .write(&self.ctx, "list args full", bytemuck::cast_slice(&c.0))
+    }
+
+    /// Sets the fields' clock to `steps` substeps run (their time is `steps · dt`;
+    /// nothing without fields): a resumed run's.
+    pub fn set_field_clock(&self, steps: u32) {
+        if let Some(f) = &self.fields {
+            f.set_clock(&self.ctx, steps);
+        }
+    }
+
+    /// The substeps the fields' clock counts (blocking; `None` without fields).
+    pub fn field_clock(&self) -> Result<Option<u32>, GpuError> {
+        self.fields.as_ref().map(|f| f.clock(&self.ctx)).transpose()
     }
 
     /// Makes the next substep rebuild the Verlet list (nothing without one).
