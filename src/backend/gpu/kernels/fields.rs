@@ -445,7 +445,13 @@ mod tests {
                                 scale += g.iter().map(|c| c.abs()).sum::<f64>();
                             }
                         }
-                        let tol = 1e-4 * (scale + 1.0) + 1e-5;
+                        // The turbulence's argument `p = Frequency x + Phase t` is
+                        // rounded to f32 (|p| · ε) before the noise, whose second
+                        // derivatives stay below ~20: far from the origin that, not the
+                        // formula, bounds the agreement.
+                        let p = 0.7 * x.iter().fold(0.0f64, |m, c| m.max(c.abs())) + 0.5 * t;
+                        let arg = 20.0 * 1.7 * p * f32::EPSILON as f64;
+                        let tol = 1e-4 * (scale + 1.0) + 1e-5 + arg;
                         for c in 0..3 {
                             let d = (got[k][c] as f64 - want[c]).abs();
                             assert!(
