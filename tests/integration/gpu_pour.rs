@@ -226,7 +226,8 @@ fn turbulence_is_the_same_on_both_backends_and_divergence_free_on_the_gpu() {
     let mut pts = Vec::new();
     let mut centres = Vec::new();
     for _ in 0..40 {
-        let c = [0, 1, 2].map(|_| 500.0 + 30.0 * r.next_f64() - 15.0);
+        // Inside the container (x and z in [-500, 500], y in [0, 1000]).
+        let c = [0.0, 500.0, 0.0].map(|o| o + 30.0 * r.next_f64() - 15.0);
         centres.push(c);
         for a in 0..3 {
             for s in [-1.0, 1.0] {
@@ -249,10 +250,9 @@ fn turbulence_is_the_same_on_both_backends_and_divergence_free_on_the_gpu() {
     cpu.substep().unwrap();
     gpu.substep().unwrap();
     let gf = gpu.forces_by_id().unwrap();
-    let cf = cpu.forces_by_id();
     let mut worst: f64 = 0.0;
     let mut scale: f64 = 0.0;
-    for (c, _) in centres.iter().enumerate() {
+    for c in 0..centres.len() {
         let mut div = 0.0;
         for a in 0..3 {
             let lo = gf[6 * c + 2 * a][a];
@@ -276,7 +276,6 @@ fn turbulence_is_the_same_on_both_backends_and_divergence_free_on_the_gpu() {
         gpu.step_frame(f).unwrap();
         compare(&mut cpu, &mut gpu, f, "turbulence");
     }
-    let _ = cf;
 }
 
 #[test]
