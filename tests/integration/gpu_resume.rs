@@ -491,3 +491,46 @@ fn ids_offset(state: &[u8], n: usize) -> usize {
     let device = r.str("device").unwrap();
     8 + tag.len() + 8 + device.len() + 4 + 8 + 8 + 36 * n
 }
+
+/// A GPU run with fields (`windy.scene`: air and turbulence, whose time is the device's
+/// field clock) killed mid-run and resumed: the clock is restored with the substeps,
+/// so every file equals the straight run's.
+#[test]
+fn kill_9_mid_run_with_fields_then_resume_is_byte_identical() {
+    if !have_gpu("the GPU fields resume test") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("windy.scene");
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/windy.scene"),
+        &scene,
+    )
+    .unwrap();
+    let frames = "10";
+    let full = dir.path().join("full");
+    let o = run(&scene, &full, "gpu", &["--frames", frames]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let part = dir.path().join("part");
+    let o = run_env(
+        &scene,
+        &part,
+        "gpu",
+        &["--frames", frames],
+        &[("SOFTSUB_TEST_KILL_AT", "renamed:9")],
+    );
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(
+            o.status.signal(),
+            Some(libc::SIGKILL),
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let last = state_of(&part).last_frame.expect("a complete frame before the kill");
+    assert!((1..10).contains(&last), "stopped at {last}");
+    let o = run(&scene, &part, "gpu", &["--frames", frames, "--resume"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &part);
+}

@@ -747,6 +747,9 @@ impl Solver for GpuSolver {
             flags: self.list.as_ref().map(|l| &l.flags),
             rigid: self.bodies.as_mut().map(|b| &mut b.rigid),
         };
-        Ok(self.state.restore(&self.ctx, into, parsed)?)
+        self.state.restore(&self.ctx, into, parsed)?;
+        // The fields' device clock counts the substeps run: the time they act at.
+        self.set_field_clock(u32::try_from(self.state.substeps).unwrap_or(u32::MAX));
+        Ok(())
     }
 }
