@@ -528,7 +528,9 @@ fn kill_9_mid_run_with_fields_then_resume_is_byte_identical() {
             text(&o.stderr)
         );
     }
-    let last = state_of(&part).last_frame.expect("a complete frame before the kill");
+    let last = state_of(&part)
+        .last_frame
+        .expect("a complete frame before the kill");
     assert!((1..10).contains(&last), "stopped at {last}");
     let o = run(&scene, &part, "gpu", &["--frames", frames, "--resume"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
