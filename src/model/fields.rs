@@ -327,8 +327,8 @@ impl FastPass<'_> {
             }
             for l in 0..m {
                 if any[l] {
-                    for c in 0..3 {
-                        self.out[lo + l][c] += sum[c][l];
+                    for (c, s) in sum.iter().enumerate() {
+                        self.out[lo + l][c] += s[l];
                     }
                 }
             }

@@ -761,9 +761,9 @@ fn band(
             let last = (((p[k] + r) / bc).floor() as i64 - base(k)).clamp(0, ncn as i64 - 1);
             empty |= first > last;
             rg[k] = (first as usize, last as usize);
-            for j in rg[k].0..=rg[k].1 {
+            for (j, d2j) in d2[k].iter_mut().enumerate().take(rg[k].1 + 1).skip(rg[k].0) {
                 let d = corner(k, j) - p[k];
-                d2[k][j] = d * d;
+                *d2j = d * d;
             }
         }
         if empty {
