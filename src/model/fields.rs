@@ -429,7 +429,7 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
 
 /// [`curl_noise`] at [`LANES`] points (SoA, `f32`), the three channels sharing one
 /// lattice walk: each corner's fade weights and the hash's position part once, each
-/// channel's gradient from [`hash3`]'s index `h % 12` into [`GRADIENTS`] by its bits
+/// channel's gradient from [`hash3`]'s index `h % 12` into `GRADIENTS` by its bits
 /// (`h % 12 = 4 ((h >> 2) % 3) + (h & 3)`: the group of three, then two signs) instead
 /// of a table, and only the two derivatives of each channel the curl takes.
 #[inline(always)]

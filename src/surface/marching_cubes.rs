@@ -557,7 +557,7 @@ pub fn extract(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &[[i64; 3]])
 /// How [`extract_in`] computes the node values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
-    /// The narrow band ([`band`]): only the nodes near the surface get exact values.
+    /// The narrow band (`band`): only the nodes near the surface get exact values.
     Band,
     /// Every node reached by a particle gets its exact value: the mesher before the
     /// narrow band, kept as the reference the tests and benches compare with.

@@ -168,7 +168,7 @@ impl ParticleSet {
 }
 
 /// Writes `data` (a multiple of 4 bytes) at the start of `buffer` in pieces of
-/// [`UPLOAD_PIECE`], each submitted and waited for: wgpu stages a write in memory of its
+/// `UPLOAD_PIECE`, each submitted and waited for: wgpu stages a write in memory of its
 /// own until the submission that uses it is done, so one write of a whole state would
 /// hold a second copy of it (40 bytes a particle).
 pub fn write_in_pieces(ctx: &GpuContext, buffer: &wgpu::Buffer, data: &[u8]) {
