@@ -219,7 +219,8 @@ fn fields_push_a_dynamic_body_alike_on_both_backends() {
 fn turbulence_is_the_same_on_both_backends_and_divergence_free_on_the_gpu() {
     let Some(ctx) = gpu() else { return };
     // A stencil of six particles about each of 40 centres, 2h apart along each axis;
-    // no pair forces, no gravity: each particle's force after one substep is the
+    // no pair forces (Amplitude 0, Viscosity 0: the stencil's particles are well
+    // inside each other's repulsive core), no gravity: each particle's force after one substep is the
     // turbulence at its place (at t = 0: no drift yet).
     let h = 1e-2;
     let mut r = softsub::scene::generate::SplitMix64::new(21);
@@ -240,7 +241,7 @@ fn turbulence_is_the_same_on_both_backends_and_divergence_free_on_the_gpu() {
     let text = format!(
         r#"<Scene FramesPerSecond="24" Substeps="8">
   <Environment Width="1000" Height="1000" Depth="1000" Gravity="0 0 0"/>
-  <Fluid Name="f"><Particles>{}</Particles></Fluid>
+  <Fluid Name="f" Amplitude="0" Viscosity="0"><Particles>{}</Particles></Fluid>
   <Field Type="Turbulence" Magnitude="1" Frequency="0.3" Phase="0.5"/>
 </Scene>"#,
         pts.join("  ")
