@@ -1,21 +1,30 @@
 //! What pouring costs (issue 26, item 8): one CPU substep of the shared 100 k block
-//! (`common::block_scene`) plain, with three fields on every particle (uniform, drag,
-//! turbulence: the turbulence is the dearest, three noise gradients a particle), with a
-//! sink and a lifespan that remove nothing (the removal scan), and with an emitter
-//! pouring one particle every substep far from the block (a birth invalidates the
-//! Verlet list: the next force pass rebuilds it).
+//! (`common::block_scene`) plain and with each pouring pass:
+//! - `fields`: three fields on every particle (uniform, drag, turbulence); `simple-fields`
+//!   the uniform and the drag alone; `turbulence` alone (the dearest: three noise
+//!   gradients a particle);
+//! - `removal`: a sink and a lifespan that remove nothing (the removal scan);
+//! - `emitting`: a nozzle (a disc of radius 4) pouring one particle every substep at
+//!   2 length/s straight down onto the block from 3 above it, as `scenes/pour.scene`
+//!   pours;
+//! - `jet`: a point emitter pouring one particle every substep sideways at 200 length/s
+//!   far above the block: every newborn crosses half the Verlet skin in its first
+//!   substep after it joins the list, so the list is rebuilt every substep (the cost a
+//!   fast stream puts on the whole run);
+//! - `all`: the nozzle, the three fields, the sink and the lifespan: what item 8 bounds.
 //!
-//! All three together ("all") are what item 8 bounds. The fields pass alone is also
-//! timed on the block's 100 k places: the fast `f32` pass at the chosen SIMD level and
-//! at its scalar build, and the `f64` reference it replaced.
+//! The fields pass alone is also timed on the block's 100 k places: the fast `f32`
+//! pass at the chosen SIMD level and at its scalar build, and the `f64` reference it
+//! replaced.
 //!
 //! `cargo bench --bench pour`. Criterion's "elem/s" is particle-substeps per second.
 //!
 //! For instruction counts (the machine is shared: callgrind counts what times cannot),
 //! `POUR_SUBSTEPS=k POUR_SCENE=name` runs `k` substeps of one scene (after one untimed)
 //! and exits without criterion, e.g.
-//! `POUR_SUBSTEPS=4 POUR_SCENE=fields valgrind --tool=callgrind target/release/deps/pour-*`
-//! against `POUR_SUBSTEPS=1`: the difference over 3 is a substep's count.
+//! `POUR_SUBSTEPS=17 POUR_SCENE=fields valgrind --tool=callgrind target/release/deps/pour-*`
+//! against `POUR_SUBSTEPS=1`: the difference over 16 is a substep's count, averaged over
+//! the list's rebuilds (`benches/pour-callgrind.sh` runs every scene so).
 
 mod common;
 use common::block_scene;
@@ -40,19 +49,29 @@ fn field(kind: FieldType) -> FieldDesc {
     }
 }
 
-/// The bench's scenes by name: plain, fields, removal, emitting and all.
+/// The bench's scenes by name: plain, fields, simple-fields, turbulence, removal,
+/// emitting, jet and all.
 fn scenes() -> Vec<(&'static str, SceneDesc)> {
     let base = block_scene(100_000);
     let top = base.environment.as_ref().map_or(100.0, |e| e.height);
-    let mut fields = base.clone();
-    fields.fields = vec![
-        field(FieldType::Uniform),
-        field(FieldType::Drag),
-        field(FieldType::Turbulence {
-            frequency: 0.2,
-            phase: 0.5,
-        }),
-    ];
+    // The block's top face (its particles' highest rows).
+    let block_top = base
+        .fluids
+        .first()
+        .and_then(|f| f.positions.iter().map(|p| p[1]).reduce(f64::max))
+        .unwrap_or(0.0);
+    let with_fields = |kinds: Vec<FieldType>| {
+        let mut s = base.clone();
+        s.fields = kinds.into_iter().map(field).collect();
+        s
+    };
+    let turbulence = FieldType::Turbulence {
+        frequency: 0.2,
+        phase: 0.5,
+    };
+    let fields = with_fields(vec![FieldType::Uniform, FieldType::Drag, turbulence]);
+    let simple = with_fields(vec![FieldType::Uniform, FieldType::Drag]);
+    let turbulent = with_fields(vec![turbulence]);
     let mut removal = base.clone();
     removal.sinks = vec![SinkDesc {
         shape: SinkShape::Sphere { radius: 1.0 },
@@ -60,12 +79,11 @@ fn scenes() -> Vec<(&'static str, SceneDesc)> {
         fluids: vec![0],
     }];
     removal.fluids[0].pour.lifespan = Some(1e6);
-    let mut emitting = base.clone();
-    emitting.fluids[0].pour.emitters = vec![EmitterDesc {
-        shape: EmitterShape::Point,
-        position: [0.0, top - 2.0, 0.0],
-        direction: [1.0, 0.0, 0.0],
-        speed: 200.0,
+    let emitter = |shape, position, direction, speed| EmitterDesc {
+        shape,
+        position,
+        direction,
+        speed,
         spread: 0.0,
         rate: 192.0,
         start: 0.0,
@@ -73,7 +91,21 @@ fn scenes() -> Vec<(&'static str, SceneDesc)> {
         seed: 1,
         minimum_distance: 1.0,
         ..EmitterDesc::default()
-    }];
+    };
+    let mut emitting = base.clone();
+    emitting.fluids[0].pour.emitters = vec![emitter(
+        EmitterShape::Disc { radius: 4.0 },
+        [0.0, block_top + 3.0, 0.0],
+        [0.0, -1.0, 0.0],
+        2.0,
+    )];
+    let mut jet = base.clone();
+    jet.fluids[0].pour.emitters = vec![emitter(
+        EmitterShape::Point,
+        [0.0, top - 2.0, 0.0],
+        [1.0, 0.0, 0.0],
+        200.0,
+    )];
     let mut all = emitting.clone();
     all.fields = fields.fields.clone();
     all.sinks = removal.sinks.clone();
@@ -81,8 +113,11 @@ fn scenes() -> Vec<(&'static str, SceneDesc)> {
     vec![
         ("plain", base),
         ("fields", fields),
+        ("simple-fields", simple),
+        ("turbulence", turbulent),
         ("removal", removal),
         ("emitting", emitting),
+        ("jet", jet),
         ("all", all),
     ]
 }
@@ -141,10 +176,9 @@ fn fields_pass(c: &mut Criterion) {
 fn count(k: &str) {
     let k: u32 = k.parse().expect("POUR_SUBSTEPS: a count of substeps");
     let want = std::env::var("POUR_SCENE").unwrap_or_else(|_| "plain".into());
-    let (_, scene) = scenes()
-        .into_iter()
-        .find(|(n, _)| *n == want)
-        .expect("POUR_SCENE: plain, fields, removal, emitting or all");
+    let (_, scene) = scenes().into_iter().find(|(n, _)| *n == want).expect(
+        "POUR_SCENE: plain, fields, simple-fields, turbulence, removal, emitting, jet or all",
+    );
     let w = World::from_scene(scene, WorldOptions::default()).expect("bench scene");
     let mut s = CpuSolver::<f32>::new(w, SolverOptions::default());
     s.substep().expect("substep");

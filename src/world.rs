@@ -412,6 +412,39 @@ impl World {
         n
     }
 
+    /// The most ids the emitters give over a run of `frames` frames (issue 26): what a
+    /// pouring run's state records a birth for. A fluid nothing removes (no lifespan, no
+    /// sink acting on it) is born into at most up to its peak ([`fluid_peak`]); one
+    /// with removal, every birth its emitters owe by the run's end
+    /// ([`crate::model::emit::most_due`]). `None` when that has no bound known before
+    /// the run: a speed-driven emitter on a fluid something removes.
+    pub fn births_bound(&self, frames: u32) -> Option<u64> {
+        let end = frames as f64 / self.scene.frames_per_second;
+        let removal = crate::model::removal::Removal::of(&self.scene, self.entities.len());
+        let mut total = 0u64;
+        for (f, fluid) in self.scene.fluids.iter().enumerate() {
+            if fluid.pour.emitters.is_empty() {
+                continue;
+            }
+            let removed = removal.lifespans[f].is_some() || !removal.sinks[f].is_empty();
+            let births = if removed {
+                let mut b = 0u64;
+                for e in &fluid.pour.emitters {
+                    b = b.checked_add(crate::model::emit::most_due(e, end))?;
+                }
+                if b == u64::MAX {
+                    return None;
+                }
+                b
+            } else {
+                let own = self.entities[f].count as u64;
+                fluid_peak(fluid, own, end) - own
+            };
+            total = total.saturating_add(births);
+        }
+        Some(total)
+    }
+
     /// Initial positions (length) of fluid `i` (scene order), a slice of
     /// [`World::positions`] (the scene's own arrays moved there); empty for no such fluid
     /// or once released.

@@ -219,15 +219,17 @@ pub fn writer_queue_bytes(particles: usize) -> u64 {
     queue_frames_for(frame) as u64 * frame
 }
 
-/// Bytes of the run state file ([`crate::checkpoint`]) a run rewrites after every
-/// recorded frame: its header (with the run's settings, about 512 bytes) and the
-/// solver's state. CPU: its precision and particle count, positions and velocities at
-/// the run's precision, ids and entities (4 each), and 160 bytes a rigid body. GPU
-/// (`--backend gpu`): [`crate::backend::gpu::solver::saved_state_bytes`], 40 bytes a
-/// particle, with a device name of [`GPU_DEVICE_NAME_BYTES`]. Always `Some` today (a
-/// backend that saved no state would give `None`).
+/// The most bytes of the run state file ([`crate::checkpoint`]) a run rewrites after
+/// every recorded frame: its header (with the run's settings, about 512 bytes) and the
+/// solver's state, at the run's peak count ([`World::peak_particle_count`]). CPU: its
+/// precision and particle count, positions and velocities at the run's precision, ids
+/// and entities (4 each), 160 bytes a rigid body, and a pouring run's own state
+/// ([`pour_state_bytes`]). GPU (`--backend gpu`):
+/// [`crate::backend::gpu::solver::saved_state_bytes`], 40 bytes a particle, with a
+/// device name of [`GPU_DEVICE_NAME_BYTES`]. `None` when the size has no bound known
+/// before the run ([`World::births_bound`]).
 pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
-    let n = world.particle_count() as u64;
+    let n = world.peak_particle_count(world.scene.frames) as u64;
     if options.backend == crate::backend::solver::Backend::Gpu {
         let state = crate::backend::gpu::solver::saved_state_bytes(
             n,
@@ -239,7 +241,32 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
         return Some(512 + state + 8);
     }
     let real = options.precision.bytes();
-    Some(512 + 16 + n * (6 * real as u64 + 8) + 8 + 160 * world.bodies.len() as u64)
+    let pour = pour_state_bytes(world)?;
+    Some(512 + 16 + n * (6 * real as u64 + 8) + 8 + 160 * world.bodies.len() as u64 + pour)
+}
+
+/// Bytes a pouring CPU run's state adds ([`crate::backend::cpu`]'s `PourState`), at
+/// most, over the scene's frames: the substep count (8), each emitter's births (8, and
+/// 32 for one on an `<Object>`: the distance and place it tracks), the number of ids
+/// given (8) and every birth's time and entity (12 each, [`World::births_bound`]). 0 for
+/// a scene without emitters, sinks, lifespans or fields; `None` when the births have no
+/// bound known before the run.
+pub fn pour_state_bytes(world: &World) -> Option<u64> {
+    let scene = &world.scene;
+    let emitters = scene.fluids.iter().flat_map(|f| &f.pour.emitters);
+    let removal = crate::model::removal::Removal::of(scene, world.entities.len());
+    let emits = scene.fluids.iter().any(|f| !f.pour.emitters.is_empty());
+    if !emits && removal.is_empty() && world.fields.is_empty() {
+        return Some(0);
+    }
+    let per_emitter: u64 = emitters
+        .map(|e| match e.shape {
+            crate::scene::desc::EmitterShape::Object { .. } => 40,
+            _ => 8,
+        })
+        .sum();
+    let births = world.births_bound(scene.frames)?;
+    Some(8 + per_emitter + 8 + births.saturating_mul(12))
 }
 
 /// Bytes [`run_state_bytes`] allows for the GPU's description in its state (lavapipe's

@@ -946,15 +946,25 @@ fn print_output_sizes(
         let o = SolverOptions { backend, ..*opts };
         crate::backend::memory::run_state_bytes(world, &o)
     };
-    if let (Some(cpu), Some(gpu)) = (on(Backend::Cpu), on(Backend::Gpu)) {
-        println!(
-            "  run state `{}`: {:.2} MB (--backend cpu, {} precision), {:.2} MB (--backend gpu), rewritten after every frame",
-            crate::checkpoint::STATE_FILE,
-            cpu as f64 / 1e6,
-            opts.precision,
-            gpu as f64 / 1e6
-        );
+    let grows = world.peak_particle_count(world.scene.frames) != world.particle_count();
+    let mb = |b: Option<u64>| {
+        match b {
+        Some(b) => format!("{:.2} MB", b as f64 / 1e6),
+        None => "no bound known before the run (12 bytes a birth: a speed-driven emitter on a fluid that sinks or lifespans remove from)".to_string(),
     }
+    };
+    println!(
+        "  run state `{}`: {} (--backend cpu, {} precision), {} (--backend gpu), rewritten after every frame{}",
+        crate::checkpoint::STATE_FILE,
+        mb(on(Backend::Cpu)),
+        opts.precision,
+        mb(on(Backend::Gpu)),
+        if grows {
+            ", at most (at the peak count)"
+        } else {
+            ""
+        }
+    );
     Ok(())
 }
 

@@ -8,7 +8,9 @@
 //!   given birth to `floor(R · (min(t, End) − Start))` particles (0 before `Start`),
 //!   as long as there is room: a birth waits (the count stays owed, and is paid at a
 //!   later substep) while the fluid has `MaxParticles` live particles, or when none of
-//!   [`ATTEMPTS`] candidate places is free. With `<Key>`s the `R · (…)` is the integral
+//!   [`ATTEMPTS`] candidate places is free; births still owed at the first substep
+//!   that starts at or after `End` are dropped (an emitter pours nothing after its
+//!   `End`). With `<Key>`s the `R · (…)` is the integral
 //!   of the keyed rate (linear between rate keys, held outside them) over the times the
 //!   emitter is active (from `Start` to `End`, switched by `Active` keys): exact, from
 //!   the time alone ([`emitted`]). A speed-driven emitter (`RatePerDistance` `D`, on an
@@ -347,6 +349,10 @@ pub struct Birth {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Emitters {
     pub list: Vec<EmitterState>,
+    /// The substep (seconds): an emitter gives no birth at a substep that starts at or
+    /// after its `End`. [`Self::of`] takes the scene's; a run whose substeps the
+    /// command line changes sets its own (`World::dt`).
+    pub dt: f64,
 }
 
 fn mix(seed: u64, e: u64, b: u64, a: u64) -> u64 {
@@ -538,7 +544,10 @@ impl Emitters {
                 });
             }
         }
-        Emitters { list }
+        Emitters {
+            list,
+            dt: 1.0 / (scene.frames_per_second * scene.substeps.max(1) as f64),
+        }
     }
 
     /// Whether there is no emitter.
@@ -616,6 +625,11 @@ impl Emitters {
         for e in &mut self.list {
             if e.tracks() && (e.surface.is_none() || e.pose.is_none()) {
                 // An Object emitter no backend gave a body to.
+                continue;
+            }
+            // After `End`, births still owed (they found no room) are dropped.
+            let end = e.desc.end;
+            if end.is_finite() && t - self.dt >= end - 1e-9 * (1.0 + end.abs()) {
                 continue;
             }
             let owed = e.due(t).saturating_sub(e.births);

@@ -142,7 +142,10 @@ impl Fields {
     /// is in it, turbulence's three noise channels sharing one lattice walk
     /// ([`curl_noise_lanes`]). The same formulas as [`field_force`], in `f32`, summed
     /// in field order in `f32`: within `f32` rounding of [`Self::apply_reference`]
-    /// (the noise's lattice cell taken from the `f32` point).
+    /// (the noise's lattice cell taken from the `f32` point). The fields whose force
+    /// is the same affine function of the velocity everywhere (uniform, air and drag
+    /// with an infinite volume and no max distance, [`Affine`]) are first summed per
+    /// entity, in `f64`, into one `a + b · v` a particle.
     #[allow(clippy::too_many_arguments)] // the solver's arrays, named in the doc
     pub fn apply_fast(
         &self,
@@ -157,13 +160,25 @@ impl Fields {
         if self.fields.is_empty() {
             return;
         }
-        let plans: Vec<Plan> = self.fields.iter().map(|f| Plan::of(f, t)).collect();
+        let affine = Affine::of(&self.fields, mass);
+        let plans: Vec<Plan> = self
+            .fields
+            .iter()
+            .filter(|f| !Affine::takes(&f.desc))
+            .map(|f| Plan::of(f, t))
+            .collect();
         let mass: Vec<f32> = mass.iter().map(|&m| m as f32).collect();
         force
             .par_chunks_mut(FAST_CHUNK)
             .enumerate()
             .for_each(|(c, out)| {
                 let lo = c * FAST_CHUNK;
+                if let Some(a) = &affine {
+                    a.add(&vel[lo..lo + out.len()], &ent[lo..lo + out.len()], out);
+                }
+                if plans.is_empty() {
+                    return;
+                }
                 let mut pass = FastPass {
                     plans: &plans,
                     mass: &mass,
@@ -176,6 +191,73 @@ impl Fields {
                     pass.go();
                 }
             });
+    }
+}
+
+/// The fields of a scene whose force on a particle of entity `e` is `a[e] + b[e] · v`
+/// (`v` its velocity) everywhere: uniform (`a = Direction · Magnitude`), air
+/// (`a = Direction · Speed · Magnitude · m`, `b = −Magnitude · m`) and drag
+/// (`b = −Magnitude · m`), with an infinite volume and no max distance. Summed per
+/// entity in `f64` ([`Fields::apply_fast`]'s first part).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Affine {
+    /// By entity: `(a, b)` (force, and force per velocity), `None` where no such
+    /// field acts.
+    pub terms: Vec<Option<([f32; 3], f32)>>,
+}
+
+impl Affine {
+    /// Whether field `f` is one [`Affine`] takes.
+    pub fn takes(f: &FieldDesc) -> bool {
+        matches!(
+            f.kind,
+            FieldType::Uniform | FieldType::Air { .. } | FieldType::Drag
+        ) && matches!(f.volume, FieldVolume::Infinite)
+            && f.max_distance.is_none()
+    }
+
+    /// The sum of the affine ones of `fields` over entities of particle masses `mass`
+    /// (mass); `None` when none is.
+    pub fn of(fields: &[ResolvedField], mass: &[f64]) -> Option<Affine> {
+        let flat: Vec<&ResolvedField> = fields.iter().filter(|f| Self::takes(&f.desc)).collect();
+        if flat.is_empty() {
+            return None;
+        }
+        let terms = mass
+            .iter()
+            .enumerate()
+            .map(|(e, &m)| {
+                let (mut a, mut b, mut on) = ([0.0f64; 3], 0.0f64, false);
+                for f in flat
+                    .iter()
+                    .filter(|f| f.affects.get(e).copied().unwrap_or(false))
+                {
+                    let (d, s) = (f.desc.direction, f.desc.magnitude);
+                    on = true;
+                    match f.desc.kind {
+                        FieldType::Uniform => (0..3).for_each(|c| a[c] += d[c] * s),
+                        FieldType::Air { speed } => {
+                            (0..3).for_each(|c| a[c] += d[c] * speed * s * m);
+                            b -= s * m;
+                        }
+                        _ => b -= s * m,
+                    }
+                }
+                on.then(|| (a.map(|c| c as f32), b as f32))
+            })
+            .collect();
+        Some(Affine { terms })
+    }
+
+    /// Adds `a + b · v` to `out` for each place (velocities `vel`, entities `ent`).
+    pub fn add(&self, vel: &[[f32; 3]], ent: &[u32], out: &mut [[f32; 3]]) {
+        for ((o, v), &e) in out.iter_mut().zip(vel).zip(ent) {
+            if let Some(Some((a, b))) = self.terms.get(e as usize) {
+                for c in 0..3 {
+                    o[c] += a[c] + b * v[c];
+                }
+            }
+        }
     }
 }
 

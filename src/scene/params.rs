@@ -448,7 +448,7 @@ pub static PARAMS: &[Param] = &[
       "only with Shape Object; > 0 needs the fluid's MaxParticles",
       "Speed-driven flow: births per unit of distance the body's centre of mass moves while active, on top of the rate"),
     p("Emitter", "Start", NonNegative, "time", Def("0"), "< End", "Time the emitter starts"),
-    p("Emitter", "End", Positive, "time", Depends("never"), "> Start", "Time the emitter stops"),
+    p("Emitter", "End", Positive, "time", Depends("never"), "> Start", "Time the emitter stops: births still owed then are dropped"),
     p("Emitter", "Seed", Integer { min: 0, max: u64::MAX }, "—", Def("0"), "",
       "Seed of the birth places and velocities (SplitMix64): the same seed gives the same particles"),
     p("Emitter", "MinimumDistance", Positive, "length", Depends("the fluid's FiniteDistance"), "",

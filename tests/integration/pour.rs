@@ -392,3 +392,35 @@ fn the_shipped_pouring_scenes_load_and_pour() {
         }
     }
 }
+
+/// A nozzle with no room for its rate: each birth waits until the one before it has
+/// moved its `MinimumDistance` away (at 1 length/s, one a second, against a rate of 100
+/// a second), so births are owed when the emitter's `End` (1 s) comes. None is born at a
+/// substep that starts after `End`: the count stops there, far below `Rate × (End −
+/// Start)`, and the last birth is no later than `End`.
+#[test]
+fn an_emitter_pours_nothing_after_its_end() {
+    let text = r#"<Scene Name="p" FramesPerSecond="24" Substeps="8">
+  <Environment Width="400" Height="400" Depth="400" Gravity="0 0 0"/>
+  <Fluid Name="f" InteractionDistance="0.1" FiniteDistance="0.05">
+    <Emitter Shape="Point" Position="0 100 0" Direction="1 0 0" Speed="10"
+             MinimumDistance="1" Rate="100" Seed="3" Start="0" End="1"/>
+  </Fluid>
+</Scene>"#;
+    let mut s = solver(text);
+    let mut counts = Vec::new();
+    for frame in 1..=72u32 {
+        s.step_frame(frame).unwrap();
+        counts.push(snap(&mut s, frame).positions.len());
+    }
+    // By End (frame 24): about 10 a second get room (1 length at 10 length/s).
+    let at_end = counts[23];
+    assert!(
+        (8..=30).contains(&at_end),
+        "births by End: {at_end} (about 10 have room; the rate owes 100): {counts:?}"
+    );
+    assert!(
+        counts[24..].iter().all(|&n| n == counts[24]) && counts[24] <= at_end + 1,
+        "births after End (frame 24): {counts:?}"
+    );
+}

@@ -6,7 +6,7 @@
 use crate::backend::state_bytes::{StateReader, StateWriter};
 use crate::bodies::body::RigidBody;
 use crate::model::emit::{Birth, Emitters, Pose};
-use crate::model::removal::Removal;
+use crate::model::removal::{Deaths, Removal};
 use crate::world::World;
 
 /// What the passes carry from substep to substep.
@@ -31,12 +31,17 @@ pub(super) struct PourState {
     /// Each entity's particle mass (mass), for the fields.
     pub(super) mass: Vec<f64>,
     pub(super) scratch: Vec<Birth>,
+    /// The lifespans' deaths to come (derived from the live particles: not saved).
+    pub(super) deaths: Deaths,
+    /// The ids the lifespans remove at this substep (scratch, ascending).
+    pub(super) dying: Vec<u32>,
 }
 
 impl PourState {
     /// The state of a world at time 0; `None` when it neither pours nor has fields.
     pub(super) fn of(world: &World) -> Option<Box<PourState>> {
         let mut emitters = Emitters::of(&world.scene);
+        emitters.dt = world.dt;
         for (k, b) in world.bodies.iter().enumerate() {
             emitters.attach_body(
                 k,
@@ -50,7 +55,17 @@ impl PourState {
         if emitters.is_empty() && removal.is_empty() && world.fields.is_empty() {
             return None;
         }
+        let deaths = Deaths::of_live(
+            &removal,
+            world
+                .entity_of
+                .iter()
+                .enumerate()
+                .map(|(id, &e)| (id as u32, e, 0.0)),
+        );
         Some(Box::new(PourState {
+            deaths,
+            dying: Vec::new(),
             changes_count: !emitters.is_empty() || !removal.is_empty(),
             emitters,
             removal,
@@ -149,6 +164,19 @@ impl PourState {
             self.live[e as usize] += 1;
         }
         Ok(())
+    }
+
+    /// The deaths to come of the live particles `id` (entities `ent`): after
+    /// [`Self::restore`].
+    pub(super) fn requeue(&mut self, id: &[u32], ent: &[u32]) {
+        let births: Vec<f64> = id.iter().map(|&i| self.birth_of(i)).collect();
+        self.deaths = Deaths::of_live(
+            &self.removal,
+            id.iter()
+                .zip(ent)
+                .zip(births)
+                .map(|((&i, &e), b)| (i, e, b)),
+        );
     }
 
     /// The emitters on bodies take the bodies' poses at the start of the substep that

@@ -627,6 +627,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         let mut pour = self.pour.clone();
         if let Some(p) = pour.as_mut() {
             p.restore(&mut r, &ent).map_err(bad)?;
+            p.requeue(&id, &ent);
             if id.iter().any(|&i| i as u64 >= p.ids_given()) {
                 return Err(bad("a particle id beyond the ids given".into()));
             }

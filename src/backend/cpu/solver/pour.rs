@@ -4,8 +4,9 @@
 //! ([`crate::model::fields`]). The rules are the model's; this file only applies them
 //! to the solver's sorted arrays; what they carry is `pour_state.rs`'s `PourState`.
 //!
-//! Removal compacts the arrays (positions, velocities, ids, entities) keeping the
-//! survivors' order, in place; births are appended at the end with fresh ids. A
+//! Removal asks every particle only at a substep where a sink acts or a lifespan ends
+//! (the queue of deaths to come, [`crate::model::removal::Deaths`]), and compacts the
+//! arrays (positions, velocities, ids, entities) keeping the survivors' order, in place; births are appended at the end with fresh ids. A
 //! removal invalidates the Verlet list (the next force pass rebuilds it) and refreshes
 //! the bodies' slots; births keep it, joining it as movers' particles do (searched
 //! every substep until the next build) while they are at most [`MAX_BORN_UNLISTED`]
@@ -21,6 +22,26 @@ use crate::model::real::Real;
 /// themselves all tested): one more ends the list's life.
 const MAX_BORN_UNLISTED: usize = 256;
 
+/// Places the sinks' scan tests at once against the sinks' boxes before it asks them
+/// one by one ([`any_in_boxes`]).
+const SCAN_BLOCK: usize = 256;
+
+/// Whether a place of `block` lies in one of `boxes` (lower and upper corners,
+/// length): every place compared, without branches, so that it vectorises.
+fn any_in_boxes<T: Real>(boxes: &[[[f64; 3]; 2]], block: &[[T; 3]]) -> bool {
+    boxes.iter().any(|[lo, hi]| {
+        block.iter().fold(false, |a, x| {
+            let (x0, x1, x2) = (x[0].f64(), x[1].f64(), x[2].f64());
+            a | ((x0 >= lo[0])
+                & (x0 <= hi[0])
+                & (x1 >= lo[1])
+                & (x1 <= hi[1])
+                & (x2 >= lo[2])
+                & (x2 <= hi[2]))
+        })
+    })
+}
+
 impl<T: Real> CpuSolver<T> {
     /// Removal, then emission, at the start of a substep (time `steps · dt`).
     pub(super) fn pour_begin(&mut self) -> Result<(), crate::backend::error::SimError> {
@@ -33,29 +54,56 @@ impl<T: Real> CpuSolver<T> {
         let t = p.steps as f64 * self.world.dt;
         let (mut removed, mut born) = (false, false);
         if !p.removal.is_empty() {
+            // The lifespans' deaths due now, from the queue; every particle is asked
+            // only when one is due or a sink acts (`model::removal::Deaths`).
+            p.dying.clear();
+            p.deaths.due(&p.removal, t, &mut p.dying);
+            let sinks = p.removal.any_sinks();
             let n = self.pos.len();
-            let mut w = 0;
-            for k in 0..n {
-                let x = self.pos[k].map(|c| c.f64());
-                let (id, e) = (self.id[k], self.ent[k]);
-                if p.removal.removes(e, id, x, p.birth_of(id), t) {
-                    p.live[e as usize] -= 1;
-                    continue;
+            // The first place that may be removed: from a lifespan, the start; from the
+            // sinks alone, the first block of places with one in a sink's box.
+            let first = if !p.dying.is_empty() {
+                Some(0)
+            } else if sinks {
+                match &p.removal.reach {
+                    None => Some(0),
+                    Some(boxes) => self
+                        .pos
+                        .chunks(SCAN_BLOCK)
+                        .position(|b| any_in_boxes(boxes, b))
+                        .map(|c| c * SCAN_BLOCK),
                 }
-                if w != k {
-                    self.pos[w] = self.pos[k];
-                    self.vel[w] = self.vel[k];
-                    self.id[w] = id;
-                    self.ent[w] = e;
+            } else {
+                None
+            };
+            if let Some(first) = first {
+                let mut w = first;
+                for k in first..n {
+                    let (id, e) = (self.id[k], self.ent[k]);
+                    let dies = (!p.dying.is_empty() && p.dying.binary_search(&id).is_ok())
+                        || (sinks && {
+                            let x = self.pos[k].map(|c| c.f64());
+                            p.removal.near_sinks(x) && p.removal.in_sinks(e, x)
+                        });
+                    if dies {
+                        p.live[e as usize] -= 1;
+                        continue;
+                    }
+                    if w != k {
+                        self.pos[w] = self.pos[k];
+                        self.vel[w] = self.vel[k];
+                        self.id[w] = id;
+                        self.ent[w] = e;
+                    }
+                    w += 1;
                 }
-                w += 1;
-            }
-            if w != n {
-                self.pos.truncate(w);
-                self.vel.truncate(w);
-                self.id.truncate(w);
-                self.ent.truncate(w);
-                removed = true;
+                if w != n {
+                    self.pos.truncate(w);
+                    self.vel.truncate(w);
+                    self.id.truncate(w);
+                    self.ent.truncate(w);
+                    removed = true;
+                }
             }
         }
         if !p.emitters.is_empty() {
@@ -78,6 +126,7 @@ impl<T: Real> CpuSolver<T> {
                 let id = p.ids_given() as u32;
                 p.births.push(t_end);
                 p.birth_entity.push(b.entity);
+                p.deaths.push(&p.removal, id, b.entity, t_end);
                 self.pos.push(c(&b.position));
                 self.vel.push(c(&b.velocity));
                 self.id.push(id);
