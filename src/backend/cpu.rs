@@ -65,7 +65,7 @@ use crate::world::World;
 pub mod cluster;
 mod motion;
 mod pair;
-mod pour_state;
+pub(crate) mod pour_state;
 mod solver;
 mod types;
 mod vector;

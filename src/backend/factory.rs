@@ -33,15 +33,15 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
 }
 
 /// What the GPU backend runs, in words (`softsub info`, `softsub check`).
-pub const GPU_RUNS: &str = "pair forces (sampled, f32), both integrators, walls, static and dynamic bodies, fields (all 7 types); emitters, sinks and lifespans run on the CPU only";
+pub const GPU_RUNS: &str = "pair forces (sampled, f32), both integrators, walls, static and dynamic bodies, fields (all 7 types), emitters, sinks and lifespans (with static bodies only)";
 
-/// What of `world` only the CPU backend runs (emitters, sinks, lifespans), in words,
-/// or `None`. Fields run on both (the GPU's `shaders/fields.wgsl`).
+/// What of `world` only the CPU backend runs, in words, or `None`: emitters, sinks or
+/// lifespans beside a dynamic body. Fields run on both (the GPU's
+/// `shaders/fields.wgsl`), and so do emitters, sinks and lifespans with static bodies
+/// (the GPU's `solver/pour.rs`).
 pub fn cpu_only(world: &World) -> Option<&'static str> {
-    world
-        .scene
-        .pours()
-        .then_some("emitters, sinks or lifespans")
+    (world.scene.pours() && world.has_dynamic_bodies())
+        .then_some("emitters, sinks or lifespans beside a dynamic body")
 }
 
 fn cpu_solver(world: World, options: SolverOptions) -> Box<dyn Solver> {

@@ -1156,6 +1156,9 @@ fn print_memory(world: &World, opts: &SolverOptions) {
         Some(what) => println!(
             "  gpu backend: does not run this scene's {what} (--backend gpu refuses it, auto takes the CPU)"
         ),
+        None if world.scene.pours() => println!(
+            "  gpu backend: runs this scene, its emitters, sinks and lifespans included (buffers for the peak; a substep that can change the count reads the live particles back, 40 bytes each)"
+        ),
         None if !world.fields.is_empty() => {
             println!("  gpu backend: runs this scene, its fields included")
         }

@@ -11,31 +11,31 @@ use crate::world::World;
 
 /// What the passes carry from substep to substep.
 #[derive(Debug, Clone)]
-pub(super) struct PourState {
-    pub(super) emitters: Emitters,
-    pub(super) removal: Removal,
+pub(crate) struct PourState {
+    pub(crate) emitters: Emitters,
+    pub(crate) removal: Removal,
     /// Whether the particle count can change (an emitter, a sink or a lifespan).
-    pub(super) changes_count: bool,
+    pub(crate) changes_count: bool,
     /// By entity: `MaxParticles` (fluids with a limit).
-    pub(super) max: Vec<Option<u32>>,
+    pub(crate) max: Vec<Option<u32>>,
     /// By entity: live particles.
-    pub(super) live: Vec<u32>,
+    pub(crate) live: Vec<u32>,
     /// Particles of the scene itself (ids below are born at time 0).
-    pub(super) initial: u32,
+    pub(crate) initial: u32,
     /// Birth time (seconds) of each emitted id, `initial + k` at `k`.
-    pub(super) births: Vec<f64>,
+    pub(crate) births: Vec<f64>,
     /// Entity of each emitted id, `initial + k` at `k`.
-    pub(super) birth_entity: Vec<u32>,
+    pub(crate) birth_entity: Vec<u32>,
     /// Substeps run so far (the time is `steps · dt`).
-    pub(super) steps: u64,
+    pub(crate) steps: u64,
     /// Each entity's particle mass (mass), for the fields.
-    pub(super) mass: Vec<f64>,
-    pub(super) scratch: Vec<Birth>,
+    pub(crate) mass: Vec<f64>,
+    pub(crate) scratch: Vec<Birth>,
 }
 
 impl PourState {
     /// The state of a world at time 0; `None` when it neither pours nor has fields.
-    pub(super) fn of(world: &World) -> Option<Box<PourState>> {
+    pub(crate) fn of(world: &World) -> Option<Box<PourState>> {
         let mut emitters = Emitters::of(&world.scene);
         for (k, b) in world.bodies.iter().enumerate() {
             emitters.attach_body(
@@ -71,14 +71,14 @@ impl PourState {
     }
 
     /// Birth time (seconds) of particle `id` (0 for the scene's own).
-    pub(super) fn birth_of(&self, id: u32) -> f64 {
+    pub(crate) fn birth_of(&self, id: u32) -> f64 {
         id.checked_sub(self.initial)
             .and_then(|k| self.births.get(k as usize).copied())
             .unwrap_or(0.0)
     }
 
     /// The entity of particle `id` (any id ever given).
-    pub(super) fn entity_of(&self, world: &World, id: u32) -> u32 {
+    pub(crate) fn entity_of(&self, world: &World, id: u32) -> u32 {
         match id.checked_sub(self.initial) {
             Some(k) => self.birth_entity[k as usize],
             None => world.entity_of[id as usize],
@@ -86,7 +86,7 @@ impl PourState {
     }
 
     /// Appends the state a resumed run needs (after the solver's own).
-    pub(super) fn save(&self, w: &mut StateWriter) {
+    pub(crate) fn save(&self, w: &mut StateWriter) {
         w.u64(self.steps);
         for e in &self.emitters.list {
             w.u64(e.births);
@@ -103,7 +103,7 @@ impl PourState {
     }
 
     /// Reads what [`Self::save`] wrote; `live` from the restored entities.
-    pub(super) fn restore(&mut self, r: &mut StateReader, ent: &[u32]) -> Result<(), String> {
+    pub(crate) fn restore(&mut self, r: &mut StateReader, ent: &[u32]) -> Result<(), String> {
         let steps = r.u64("the substep count")?;
         let mut emitted = Vec::with_capacity(self.emitters.list.len());
         for e in &self.emitters.list {
@@ -153,7 +153,7 @@ impl PourState {
 
     /// The emitters on bodies take the bodies' poses at the start of the substep that
     /// ends at `t` (seconds).
-    pub(super) fn track(&mut self, t: f64, bodies: &[RigidBody]) {
+    pub(crate) fn track(&mut self, t: f64, bodies: &[RigidBody]) {
         if self.emitters.tracks() {
             let poses: Vec<Pose> = bodies.iter().map(pose).collect();
             self.emitters.track(t, &poses);
@@ -161,7 +161,7 @@ impl PourState {
     }
 
     /// Ids given so far (the scene's own and every birth).
-    pub(super) fn ids_given(&self) -> u64 {
+    pub(crate) fn ids_given(&self) -> u64 {
         self.initial as u64 + self.births.len() as u64
     }
 }

@@ -112,6 +112,19 @@ pub fn sim_params(world: &World) -> SimParams {
     }
 }
 
+/// Particles the GPU's buffers of `world` hold: its own, or for a scene whose count
+/// changes (emitters, sinks, lifespans; issue 26) the peak over the scene's frames that
+/// `softsub check` prints ([`World::peak_particle_count`]: the emitters' births, capped by
+/// `MaxParticles`). The live count is `SimParams::n`, at most this.
+pub fn capacity(world: &World) -> usize {
+    let n = world.particle_count();
+    if world.scene.pours() {
+        n.max(world.peak_particle_count(world.scene.frames))
+    } else {
+        n
+    }
+}
+
 /// Pads `[x, y, z]` to `[x, y, z, 0]` (the GPU's `vec4<f32>`).
 pub fn to_vec4(v: &[[f32; 3]]) -> Vec<[f32; 4]> {
     v.iter().map(|a| [a[0], a[1], a[2], 0.0]).collect()

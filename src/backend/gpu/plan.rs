@@ -9,7 +9,7 @@
 use super::buffers::{BufferPlan, Usage};
 use super::kernels::bodies::{self, BodyRange, BodyTransform};
 use super::kernels::{self, neighbours};
-use super::layout::SimParams;
+use super::layout::{SimParams, capacity};
 use crate::backend::error::GpuError;
 use crate::model::forces::PairRule;
 use crate::world::World;
@@ -17,6 +17,10 @@ use std::mem::size_of;
 
 /// Bytes of one particle in a snapshot's staging buffer (pos 16, vel 16, id 4).
 pub const SNAPSHOT_BYTES_PER_PARTICLE: u64 = 36;
+
+/// Bytes of one particle a pouring run's substep reads back (`pour staging`: pos 16,
+/// vel 16, entity 4, id 4), for its removal and emission on the CPU.
+pub const POUR_BYTES_PER_PARTICLE: u64 = 40;
 
 /// The most bytes of the solver state read back at once (`state staging`, the largest
 /// of the state's arrays, 16 bytes a particle, up to this): 4 MiB.
@@ -36,8 +40,9 @@ impl BufferPlan {
     }
 
     /// [`Self::of`] with `slots` slots per particle in the list (where it runs).
+    /// Every per-particle buffer holds the run's peak count ([`capacity`]).
     pub fn of_with_slots(world: &World, slots: u32) -> BufferPlan {
-        let n = world.particle_count() as u64;
+        let n = capacity(world) as u64;
         let entities = world.entities.len() as u64;
         let mut p = BufferPlan::default();
         let sim = size_of::<SimParams>() as u64;
@@ -95,6 +100,16 @@ impl BufferPlan {
             0,
             (16 * n).min(STATE_PIECE_BYTES),
         );
+        if world.scene.pours() {
+            p.add(
+                "pour staging",
+                "40 bytes × particles",
+                Usage::Staging,
+                n,
+                POUR_BYTES_PER_PARTICLE,
+                0,
+            );
+        }
         if neighbours::uses_list(world) {
             neighbours::add_to_plan(&mut p, world, slots);
         }

@@ -30,7 +30,7 @@ use crate::backend::gpu::buffers::{BufferPlan, Usage};
 use crate::backend::gpu::context::GpuContext;
 use crate::backend::gpu::dispatch::Dispatch;
 use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
-use crate::backend::gpu::layout::{ListParams, SimParams, sim_params};
+use crate::backend::gpu::layout::{ListParams, SimParams, capacity, sim_params};
 use crate::world::World;
 
 /// `shaders/neighbours.wgsl`; `P` is the list grid's [`SimParams`].
@@ -95,7 +95,7 @@ pub fn list_slots(world: &World, max_binding: u64) -> u32 {
     let want = ((est * HEADROOM).ceil().clamp(0.0, MAX_SLOTS as f64) as u32)
         .next_multiple_of(4)
         .clamp(MIN_SLOTS, MAX_SLOTS);
-    let n = world.particle_count().max(1) as u64;
+    let n = capacity(world).max(1) as u64;
     let fit = (max_binding / (4 * n)).min(MAX_SLOTS as u64) as u32;
     want.min(fit)
 }
@@ -137,7 +137,7 @@ pub fn rebuild_dispatches(list_buckets: u32) -> u64 {
 
 /// Adds the list's buffers for `world` with `slots` slots to `p`.
 pub fn add_to_plan(p: &mut BufferPlan, world: &World, slots: u32) {
-    let n = world.particle_count() as u64;
+    let n = capacity(world) as u64;
     let lb = crate::backend::verlet::list_grid(world).bucket_count;
     let sim = std::mem::size_of::<SimParams>() as u64;
     let lp = std::mem::size_of::<ListParams>() as u64;

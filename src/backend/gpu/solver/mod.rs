@@ -138,6 +138,8 @@ pub struct GpuSolver {
     list: Option<GpuList>,
     /// The fields' pass (`None` without fields).
     fields: Option<pour::GpuFields>,
+    /// A pouring run's count changes (`None` when the count never changes).
+    pour: Option<pour::GpuPour>,
     /// The snapshots' read-back.
     readback: readback::Readback,
     /// The saved state's read-back and upload, and the substeps done.
@@ -184,9 +186,15 @@ impl GpuSolver {
         options: SolverOptions,
         list_slots: u32,
     ) -> Result<Self, GpuError> {
+        if world.scene.pours() && world.has_dynamic_bodies() {
+            return Err(GpuError::Unsupported(
+                "the GPU backend runs emitters, sinks and lifespans only with static bodies (a dynamic body's particles are placed by id, and a pouring run's ids outgrow its count); use --backend cpu".into(),
+            ));
+        }
         let plan = BufferPlan::of_with_slots(&world, list_slots);
         plan.check_limits(&ctx.limits)?;
         let n = world.particle_count();
+        let capacity = super::layout::capacity(&world);
         let params = sim_params(&world);
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let buffers = plan.allocate(&ctx);
@@ -252,6 +260,7 @@ impl GpuSolver {
             None
         };
         let fields = pour::GpuFields::new(&ctx, &world, &buffers, &sets[0], forces.is_some())?;
+        let pour = pour::GpuPour::new(&world, &buffers, capacity)?;
         let passes = Pass::list(bodies.is_some(), forces.is_some(), fields.is_some());
         let list = match &forces {
             Some(k) => Some(GpuList::new(&ctx, &world, &buffers, &sets, k, list_slots)?),
@@ -273,6 +282,7 @@ impl GpuSolver {
             bodies,
             list,
             fields,
+            pour,
             readback: readback::Readback::new(staging),
             state: state::StateIo::new(state_staging),
             in_flight: VecDeque::new(),
@@ -305,6 +315,75 @@ impl GpuSolver {
     /// Substeps run since the scene's start (a restored state's count included).
     pub fn substeps_done(&self) -> u64 {
         self.state.substeps
+    }
+
+    /// What a pouring run has read back and uploaded so far (`None` when the count
+    /// never changes).
+    pub fn pour_stats(&self) -> Option<pour::PourStats> {
+        self.pour.as_ref().map(|p| p.stats)
+    }
+
+    /// Live particles on the device.
+    pub fn live_count(&self) -> u32 {
+        self.n
+    }
+
+    /// Sets the live count to `n` (the parameters every kernel bounds its threads by,
+    /// the list's stride and its rebuild's dispatch sizes) and makes the next substep
+    /// rebuild the Verlet list.
+    fn set_live_count(&mut self, n: u32) -> Result<(), GpuError> {
+        self.n = n;
+        self.params.n = n;
+        self._buffers
+            .write(&self.ctx, "sim params", bytemuck::bytes_of(&self.params))?;
+        if self.list.is_some() {
+            // `list params` (a `SimParams`) and `list settings` (a `ListParams`) both
+            // begin with the count.
+            self._buffers
+                .write(&self.ctx, "list params", bytemuck::bytes_of(&n))?;
+            self._buffers
+                .write(&self.ctx, "list settings", bytemuck::bytes_of(&n))?;
+            self.force_rebuild();
+            self.plan_list_dispatches()?;
+        }
+        Ok(())
+    }
+
+    /// One substep of a pouring run: removal and emission ([`pour::GpuPour::begin`]:
+    /// a read-back only where something can happen), then the substep's passes in
+    /// their own submission.
+    fn pour_substep(&mut self) -> Result<(), SimError> {
+        let Some(p) = self.pour.as_mut() else {
+            return Ok(());
+        };
+        if let Some(n) = p.begin(
+            &self.ctx,
+            &self.world,
+            &self.sets[0],
+            self.n,
+            self.world.dt,
+        )? {
+            self.set_live_count(n)?;
+        }
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pouring substep"),
+            });
+        self.encode_substep(&mut enc);
+        let idx = self.ctx.queue.submit([enc.finish()]);
+        self.in_flight.push_back(idx);
+        while self.in_flight.len() > MAX_FRAMES_IN_FLIGHT {
+            if let Some(old) = self.in_flight.pop_front() {
+                self.ctx.wait_for(old)?;
+            }
+        }
+        self.state.substeps += 1;
+        if let Some(p) = self.pour.as_mut() {
+            p.end();
+        }
+        Ok(())
     }
 
     /// Records `pass` of a substep (on the state, set 0) into the compute pass `cp`.
@@ -609,8 +688,16 @@ impl GpuSolver {
         Ok(out)
     }
 
-    /// Records and submits `count` substeps in one submission.
-    pub fn run_substeps(&mut self, count: u32) -> Result<(), GpuError> {
+    /// Records and submits `count` substeps in one submission (a pouring run: one
+    /// submission a substep, [`Self::pour_substep`]).
+    pub fn run_substeps(&mut self, count: u32) -> Result<(), SimError> {
+        if self.pour.is_some() {
+            for _ in 0..count {
+                self.pour_substep()?;
+            }
+            let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+            return Ok(self.ctx.check()?);
+        }
         self.state.substeps += u64::from(count);
         if self.bodies.is_some() {
             while let Some(old) = self.in_flight.pop_front() {
@@ -619,7 +706,7 @@ impl GpuSolver {
             for _ in 0..count {
                 self.body_substep()?;
             }
-            return self.ctx.check();
+            return Ok(self.ctx.check()?);
         }
         let mut enc = self
             .ctx
@@ -638,7 +725,7 @@ impl GpuSolver {
             }
         }
         let _ = self.ctx.device.poll(wgpu::PollType::Poll);
-        self.ctx.check()
+        Ok(self.ctx.check()?)
     }
 
     /// Reads the forces of the last substep, by particle id (blocking; for tests).
@@ -647,7 +734,8 @@ impl GpuSolver {
         let f = self.ctx.read_back(&self.force, n as u64 * 16)?;
         let ids = self.ctx.read_u32(&self.sets[0].id, n)?;
         let f: &[[f32; 4]] = cast_slice(&f[..n * 16]);
-        let mut out = vec![[0.0; 3]; n];
+        let len = ids.iter().max().map_or(0, |&m| m as usize + 1).max(n);
+        let mut out = vec![[0.0; 3]; len];
         for (k, &id) in ids.iter().enumerate() {
             out[id as usize] = [f[k][0] as f64, f[k][1] as f64, f[k][2] as f64];
         }
@@ -700,12 +788,12 @@ impl Solver for GpuSolver {
     }
 
     fn substep(&mut self) -> Result<(), SimError> {
-        Ok(self.run_substeps(1)?)
+        self.run_substeps(1)
     }
 
     fn step_frame(&mut self, _frame: u32) -> Result<(), SimError> {
         let s = self.world.substeps;
-        Ok(self.run_substeps(s)?)
+        self.run_substeps(s)
     }
 
     fn release_initial_state(&mut self) {
@@ -715,13 +803,26 @@ impl Solver for GpuSolver {
     fn request_snapshot(&mut self, frame: u32) -> Result<(), SimError> {
         let bodies = readback::body_snapshot(&self.world, self.bodies.as_ref());
         let set = &self.sets[0];
+        let live = self.pour.is_some();
         Ok(self
             .readback
-            .request(&self.ctx, set, self.n, frame, bodies)?)
+            .request(&self.ctx, set, self.n, live, frame, bodies)?)
     }
 
+    /// A pouring run's snapshot holds the live particles by ascending id, each with
+    /// its entity (from the ids given: the scene's or a birth's).
     fn take_snapshot(&mut self, wait: bool) -> Result<Option<Snapshot>, SimError> {
-        Ok(self.readback.take_one(&self.ctx, self.n, wait)?)
+        let mut s = self.readback.take_one(&self.ctx, wait)?;
+        if let (Some(s), Some(p)) = (s.as_mut(), &self.pour)
+            && let Some(l) = s.live.as_mut()
+        {
+            l.entities = l
+                .ids
+                .iter()
+                .map(|&i| p.state.entity_of(&self.world, i))
+                .collect();
+        }
+        Ok(s)
     }
 
     /// `solver/state.rs`: set 0, the list's counters, the bodies, the substeps done; the
@@ -732,6 +833,7 @@ impl Solver for GpuSolver {
             n: self.n,
             flags: self.list.as_ref().map(|l| &l.flags),
             rigid: self.bodies.as_ref().map(|b| &b.rigid),
+            pour: self.pour.as_ref().map(|p| &*p.state),
         };
         self.state.save(&self.ctx, &carried, sink)?;
         Ok(true)
@@ -741,13 +843,21 @@ impl Solver for GpuSolver {
     fn restore_state(&mut self, blob: &[u8]) -> Result<(), SimError> {
         let rigid = self.bodies.as_ref().map(|b| &b.rigid);
         let list = self.list.is_some();
-        let parsed = state::parse(&self.ctx, &self.world, blob, self.n, list, rigid)?;
+        let pour = self.pour.as_ref().map(|p| &*p.state);
+        let n = self.pour.as_ref().map_or(self.n, |p| p.capacity());
+        let mut parsed = state::parse(&self.ctx, &self.world, blob, n, list, rigid, pour)?;
+        let (n, poured, ids) = (parsed.n, parsed.pour.take(), parsed.ids());
         let into = state::CarriedMut {
             set: &self.sets[0],
             flags: self.list.as_ref().map(|l| &l.flags),
             rigid: self.bodies.as_mut().map(|b| &mut b.rigid),
         };
         self.state.restore(&self.ctx, into, parsed)?;
+        if let (Some(p), Some(state)) = (self.pour.as_mut(), poured) {
+            p.state = state;
+            p.restored(&self.world, &ids);
+            self.set_live_count(n)?;
+        }
         // The fields' device clock counts the substeps run: the time they act at.
         self.set_field_clock(u32::try_from(self.state.substeps).unwrap_or(u32::MAX));
         Ok(())

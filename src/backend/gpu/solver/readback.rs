@@ -30,6 +30,10 @@ pub(super) struct Readback {
 struct Pending {
     slot: usize,
     frame: u32,
+    /// Particles copied (the live count when it was requested).
+    n: usize,
+    /// A pouring run's: the live particles by ascending id, not by id in place.
+    live: bool,
     bodies: BodySnapshot,
     done: MapResult,
     submission: wgpu::SubmissionIndex,
@@ -96,7 +100,7 @@ impl Readback {
     }
 
     /// Waits for the oldest pending snapshot and moves it to `ready`.
-    fn finish_oldest(&mut self, ctx: &GpuContext, n: usize) -> Result<(), GpuError> {
+    fn finish_oldest(&mut self, ctx: &GpuContext) -> Result<(), GpuError> {
         let Some(p) = self.pending.pop_front() else {
             return Ok(());
         };
@@ -118,10 +122,60 @@ impl Readback {
                 ));
             }
         }
-        let s = self.convert(p.slot, p.frame, p.bodies, n)?;
+        let s = if p.live {
+            self.convert_live(p.slot, p.frame, p.bodies, p.n)?
+        } else {
+            self.convert(p.slot, p.frame, p.bodies, p.n)?
+        };
         self.busy[p.slot] = false;
         self.ready.push(s);
         Ok(())
+    }
+
+    /// A pouring run's snapshot: the `n` live particles by ascending id
+    /// ([`Snapshot::live`]'s ids; the solver fills in their entities).
+    fn convert_live(
+        &self,
+        slot: usize,
+        frame: u32,
+        bodies: BodySnapshot,
+        n: usize,
+    ) -> Result<Snapshot, GpuError> {
+        let buf = &self.staging[slot];
+        let (positions, velocities, ids) = {
+            let view = buf
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| GpuError::Validation(e.to_string()))?;
+            let bytes: &[u8] = &view;
+            let pos: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
+            let vel: &[[f32; 4]] = cast_slice(&bytes[n * 16..n * 32]);
+            let id: &[u32] = cast_slice(&bytes[n * 32..n * 36]);
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_unstable_by_key(|&k| id[k]);
+            let f = |a: &[f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
+            (
+                order.iter().map(|&k| f(&pos[k])).collect::<Vec<_>>(),
+                order.iter().map(|&k| f(&vel[k])).collect::<Vec<_>>(),
+                order.iter().map(|&k| id[k]).collect::<Vec<_>>(),
+            )
+        };
+        buf.unmap();
+        if ids.windows(2).any(|w| w[0] == w[1]) {
+            return Err(GpuError::Validation(
+                "snapshot: a particle id appears twice (corrupt device state)".into(),
+            ));
+        }
+        Ok(Snapshot {
+            frame,
+            positions,
+            velocities,
+            bodies: bodies.states,
+            live: Some(crate::backend::solver::LiveParticles {
+                ids,
+                entities: Vec::new(),
+            }),
+        })
     }
 
     fn convert(
@@ -177,19 +231,21 @@ impl Readback {
 
     /// Copies the `n` particles of `set` (the state) into a free staging buffer
     /// (waiting for the oldest pending snapshot if none is free) and maps it, as frame
-    /// `frame` with the `bodies` of that moment.
+    /// `frame` with the `bodies` of that moment; `live`: a pouring run's (see
+    /// [`Snapshot::live`]).
     pub(super) fn request(
         &mut self,
         ctx: &GpuContext,
         set: &ParticleSet,
         n: u32,
+        live: bool,
         frame: u32,
         bodies: BodySnapshot,
     ) -> Result<(), GpuError> {
         let slot = match self.busy.iter().position(|b| !b) {
             Some(s) => s,
             None => {
-                self.finish_oldest(ctx, n as usize)?;
+                self.finish_oldest(ctx)?;
                 match self.busy.iter().position(|b| !b) {
                     Some(s) => s,
                     None => return Err(GpuError::Validation("no free staging buffer".into())),
@@ -220,6 +276,8 @@ impl Readback {
         self.pending.push_back(Pending {
             slot,
             frame,
+            n: n as usize,
+            live,
             bodies,
             done,
             submission,
@@ -234,7 +292,6 @@ impl Readback {
     pub(super) fn take_one(
         &mut self,
         ctx: &GpuContext,
-        n: u32,
         wait: bool,
     ) -> Result<Option<Snapshot>, GpuError> {
         if self.ready.is_empty() {
@@ -242,7 +299,7 @@ impl Readback {
             if let Some(p) = self.pending.front() {
                 let ready = p.done.lock().map(|d| d.is_some()).unwrap_or(true);
                 if ready || wait {
-                    self.finish_oldest(ctx, n as usize)?;
+                    self.finish_oldest(ctx)?;
                 }
             }
         }

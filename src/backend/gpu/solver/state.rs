@@ -31,13 +31,15 @@
 //! | 16 n, 16 n, 4 n, 4 n | set 0's positions and velocities (`vec4<f32>`), entities, ids (`u32`), as the device holds them |
 //! | 4 + 4 w | the list's counters: `w` words (3 with a list: rebuilds, overflowed, unused; 0 without) |
 //! | 1 (+ rigid state) | dynamic bodies (0/1), then [`RigidPass::save_state`]'s bytes |
+//! | 1 (+ pouring state) | a pouring run (0/1), then [`PourState::save`]'s bytes |
 //!
-//! A pouring run (emitters, sinks, lifespans) adds its state after the bodies: the ids
-//! given so far, each live particle's age and each emitter's counters, as the CPU's
-//! `PourState::save` writes them (`src/backend/cpu/pour_state.rs`), behind a flag byte;
-//! `n` is then the live count and the ids ascending-unique below the ids given, not a
-//! permutation ([`check_particles`] takes the rule).
+//! A pouring run (emitters, sinks, lifespans) adds its state after the bodies: the
+//! substeps its clock counts, each emitter's counters, and every birth's time and
+//! entity (so the ids given so far), as the CPU's [`PourState::save`] writes them;
+//! `n` is then the live count (at most the buffers' capacity) and the ids unique and
+//! below the ids given, each with its entity, not a permutation ([`check_particles`]).
 
+use crate::backend::cpu::pour_state::PourState;
 use crate::backend::error::{GpuError, SimError};
 use crate::backend::gpu::buffers::{ParticleSet, write_in_pieces};
 use crate::backend::gpu::context::GpuContext;
@@ -46,7 +48,7 @@ use crate::backend::state_bytes::{GPU_TAG, StateReader, StateWriter, writer_of};
 use crate::world::World;
 
 /// The version of the GPU state's format.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Bytes of a particle in the state: position and velocity (16 each), entity and id.
 pub const BYTES_PER_PARTICLE: u64 = 40;
@@ -65,6 +67,8 @@ pub(super) struct Carried<'a> {
     pub flags: Option<&'a wgpu::Buffer>,
     /// The dynamic bodies' CPU pass, with dynamic bodies.
     pub rigid: Option<&'a RigidPass>,
+    /// A pouring run's state.
+    pub pour: Option<&'a PourState>,
 }
 
 /// What [`StateIo::restore`] replaces.
@@ -85,6 +89,10 @@ pub(super) struct StateIo {
 /// A saved state read and checked by [`parse`], ready for [`StateIo::restore`].
 pub(super) struct Parsed<'a> {
     substeps: u64,
+    /// Live particles saved.
+    pub n: u32,
+    /// A pouring run's state, as saved.
+    pub pour: Option<Box<PourState>>,
     /// Set 0's four arrays, as saved.
     arrays: [&'a [u8]; 4],
     list_words: Vec<u32>,
@@ -108,6 +116,7 @@ pub fn saved_state_bytes(n: u64, list: bool, bodies: u64, dynamic: bool, device_
         + 4 * words
         + 1
         + rigid
+        + 1
 }
 
 impl StateIo {
@@ -162,6 +171,13 @@ impl StateIo {
             Some(r) => {
                 w.bytes.push(1);
                 r.save_state(&mut w);
+            }
+            None => w.bytes.push(0),
+        }
+        match c.pour {
+            Some(p) => {
+                w.bytes.push(1);
+                p.save(&mut w);
             }
             None => w.bytes.push(0),
         }
@@ -230,8 +246,19 @@ impl StateIo {
     }
 }
 
+impl Parsed<'_> {
+    /// The saved ids, in the saved order.
+    pub(super) fn ids(&self) -> Vec<u32> {
+        self.arrays[3]
+            .chunks_exact(4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect()
+    }
+}
+
 /// Reads `state` (a [`StateIo::save`] of a run of `world`) for a solver on `ctx` with
-/// `n` particles, a list or not (`list`) and the dynamic bodies' pass `rigid`: refused,
+/// `n` particles (a pouring run, `pour`: at most `n`, its capacity), a list or not
+/// (`list`) and the dynamic bodies' pass `rigid`: refused,
 /// naming both, when another backend or device wrote it; every array's length, every
 /// id and entity checked. Nothing is changed.
 pub(super) fn parse<'a>(
@@ -241,6 +268,7 @@ pub(super) fn parse<'a>(
     n: u32,
     list: bool,
     rigid: Option<&RigidPass>,
+    pour: Option<&PourState>,
 ) -> Result<Parsed<'a>, SimError> {
     let here = ctx.describe();
     let bad = |m: String| SimError::Unsupported(format!("cannot restore the GPU state: {m}"));
@@ -266,10 +294,18 @@ pub(super) fn parse<'a>(
     }
     let substeps = r.u64("the substeps done").map_err(bad)?;
     let saved = r.u64("the particle count").map_err(bad)?;
-    if saved != n as u64 {
-        return Err(bad(format!("it holds {saved} particles, the scene {n}")));
+    match pour {
+        None if saved != n as u64 => {
+            return Err(bad(format!("it holds {saved} particles, the scene {n}")));
+        }
+        Some(_) if saved > n as u64 => {
+            return Err(bad(format!(
+                "it holds {saved} particles, more than this run's buffers ({n})"
+            )));
+        }
+        _ => {}
     }
-    let n = n as usize;
+    let n = saved as usize;
     let mut arrays: [&[u8]; 4] = [&[]; 4];
     for (a, (each, what)) in arrays.iter_mut().zip([
         (16, "the positions"),
@@ -279,7 +315,6 @@ pub(super) fn parse<'a>(
     ]) {
         *a = r.bytes(each * n, what).map_err(bad)?;
     }
-    check_particles(world, arrays[2], arrays[3]).map_err(bad)?;
     let words = r.u32("the list's counter count").map_err(bad)? as usize;
     let want = if list { LIST_WORDS } else { 0 };
     if words != want {
@@ -308,21 +343,63 @@ pub(super) fn parse<'a>(
         }
         (other, _) => return Err(bad(format!("bad dynamic bodies' flag {other}"))),
     };
+    let has = r.byte("the pouring flag").map_err(bad)?;
+    let pour = match (has, pour) {
+        (0, None) => None,
+        (1, Some(now)) => {
+            let ent: Vec<u32> = arrays[2]
+                .chunks_exact(4)
+                .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            if let Some(&e) = ent.iter().find(|&&e| e as usize >= now.live.len()) {
+                return Err(bad(format!("entity {e} out of range")));
+            }
+            let mut p = Box::new(now.clone());
+            p.restore(&mut r, &ent).map_err(bad)?;
+            if p.steps != substeps {
+                return Err(bad(format!(
+                    "its pouring clock counts {} substeps, the run {substeps}",
+                    p.steps
+                )));
+            }
+            Some(p)
+        }
+        (0 | 1, _) => {
+            return Err(bad(format!(
+                "it was saved {} emitters, sinks or lifespans, this scene has {}",
+                if has == 1 { "with" } else { "without" },
+                if pour.is_some() { "some" } else { "none" }
+            )));
+        }
+        (other, _) => return Err(bad(format!("bad pouring flag {other}"))),
+    };
+    check_particles(world, pour.as_deref(), arrays[2], arrays[3]).map_err(bad)?;
     r.finish().map_err(bad)?;
     Ok(Parsed {
         substeps,
+        n: n as u32,
+        pour,
         arrays,
         list_words,
         rigid,
     })
 }
 
-/// The saved entities and ids (`u32` each, little-endian) of a run of `world` whose
-/// count never changes: the ids a permutation of the scene's, each with its own entity.
-/// (A pouring run's rule: ids unique and below the ids given, entities in range.)
-fn check_particles(world: &World, ent: &[u8], id: &[u8]) -> Result<(), String> {
+/// The saved entities and ids (`u32` each, little-endian) of a run of `world`: whose
+/// count never changes, the ids a permutation of the scene's, each with its own
+/// entity; a pouring run's (`pour`), ids unique and below the ids given, each with the
+/// entity it was given.
+fn check_particles(
+    world: &World,
+    pour: Option<&PourState>,
+    ent: &[u8],
+    id: &[u8],
+) -> Result<(), String> {
     let word = |b: &[u8]| u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-    let n = id.len() / 4;
+    let n = match pour {
+        Some(p) => usize::try_from(p.ids_given()).unwrap_or(usize::MAX),
+        None => id.len() / 4,
+    };
     let mut seen = vec![false; n];
     for (k, (e, i)) in ent.chunks_exact(4).zip(id.chunks_exact(4)).enumerate() {
         let (e, i) = (word(e), word(i));
@@ -332,8 +409,12 @@ fn check_particles(world: &World, ent: &[u8], id: &[u8]) -> Result<(), String> {
         if std::mem::replace(slot, true) {
             return Err(format!("particle id {i} appears twice"));
         }
-        match world.entity_of.get(i as usize) {
-            Some(&want) if want == e => {}
+        let want = match pour {
+            Some(p) => Some(p.entity_of(world, i)),
+            None => world.entity_of.get(i as usize).copied(),
+        };
+        match want {
+            Some(want) if want == e => {}
             want => {
                 return Err(format!(
                     "particle {i} has entity {e}, the scene's {}",
