@@ -6,7 +6,8 @@
 //! the divergence of the GPU's turbulence; `scenes/windy.scene` (fields only) on both
 //! backends: one substep's forces particle by particle, then frames in aggregate (the
 //! tolerances of `gpu_conformance.rs` and `gpu_scenes.rs`). Emitters, sinks and
-//! lifespans are refused on the GPU backend still (tested here too).
+//! lifespans are refused on the GPU backend beside a dynamic body (tested here too;
+//! with static bodies they run: `gpu_count.rs`).
 //!
 //! Needs a GPU adapter (lavapipe in CI); with none it skips with a message, except
 //! where `CI` is set: then it fails.
@@ -370,10 +371,13 @@ fn windy_scene_agrees_between_gpu_and_cpu() {
 }
 
 #[test]
-fn the_gpu_backend_still_refuses_emitters_sinks_and_lifespans() {
+fn the_gpu_backend_refuses_emitters_sinks_and_lifespans_beside_a_dynamic_body() {
     // No adapter needed: the refusal comes before any device is asked for.
-    let w = shipped("pour.scene");
-    assert!(w.scene.pours());
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene"))
+        .unwrap()
+        .replace(r#"IsDynamic="false""#, r#"IsDynamic="true""#);
+    let w = world_of(&text);
+    assert!(w.scene.pours() && w.has_dynamic_bodies());
     let e = create_solver(
         w,
         SolverOptions {
@@ -382,10 +386,11 @@ fn the_gpu_backend_still_refuses_emitters_sinks_and_lifespans() {
         },
     )
     .err()
-    .expect("pour.scene is refused on the GPU backend");
+    .expect("pour.scene with a dynamic block is refused on the GPU backend");
     let m = e.to_string();
     assert!(
-        m.contains("emitters, sinks or lifespans") && m.contains("--backend cpu"),
+        m.contains("emitters, sinks or lifespans beside a dynamic body")
+            && m.contains("--backend cpu"),
         "{m}"
     );
 }
@@ -399,7 +404,7 @@ fn check_says_what_the_gpu_backend_runs() {
         ),
         (
             "pour.scene",
-            "gpu backend: does not run this scene's emitters, sinks or lifespans",
+            "gpu backend: runs this scene, its emitters, sinks and lifespans included",
         ),
     ] {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_softsub"))

@@ -19,6 +19,7 @@ mod forces_brute_force;
 mod fuzz_scenes;
 mod gpu_bodies;
 mod gpu_conformance;
+mod gpu_count;
 mod gpu_layout;
 mod gpu_neighbours;
 mod gpu_pour;

@@ -140,6 +140,8 @@ pub struct GpuSolver {
     fields: Option<pour::GpuFields>,
     /// A pouring run's count changes (`None` when the count never changes).
     pour: Option<pour::GpuPour>,
+    /// The next substep's removal and emission have run ([`Self::pour_begin`]).
+    pour_begun: bool,
     /// The snapshots' read-back.
     readback: readback::Readback,
     /// The saved state's read-back and upload, and the substeps done.
@@ -283,6 +285,7 @@ impl GpuSolver {
             list,
             fields,
             pour,
+            pour_begun: false,
             readback: readback::Readback::new(staging),
             state: state::StateIo::new(state_staging),
             in_flight: VecDeque::new(),
@@ -353,18 +356,8 @@ impl GpuSolver {
     /// a read-back only where something can happen), then the substep's passes in
     /// their own submission.
     fn pour_substep(&mut self) -> Result<(), SimError> {
-        let Some(p) = self.pour.as_mut() else {
-            return Ok(());
-        };
-        if let Some(n) = p.begin(
-            &self.ctx,
-            &self.world,
-            &self.sets[0],
-            self.n,
-            self.world.dt,
-        )? {
-            self.set_live_count(n)?;
-        }
+        self.pour_begin()?;
+        self.pour_begun = false;
         let mut enc = self
             .ctx
             .device
@@ -382,6 +375,20 @@ impl GpuSolver {
         self.state.substeps += 1;
         if let Some(p) = self.pour.as_mut() {
             p.end();
+        }
+        Ok(())
+    }
+
+    /// The next substep's removal and emission alone (nothing without emitters, sinks
+    /// or lifespans; once: the substep then runs its passes only): for tests, which
+    /// read the state between them.
+    pub fn pour_begin(&mut self) -> Result<(), SimError> {
+        let Some(p) = self.pour.as_mut().filter(|_| !self.pour_begun) else {
+            return Ok(());
+        };
+        self.pour_begun = true;
+        if let Some(n) = p.begin(&self.ctx, &self.world, &self.sets[0], self.n, self.world.dt)? {
+            self.set_live_count(n)?;
         }
         Ok(())
     }

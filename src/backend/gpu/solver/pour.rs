@@ -247,13 +247,11 @@ impl GpuPour {
         }
         ctx.queue.submit([enc.finish()]);
         let n = n as usize;
-        let live = ctx.map_blocking(&self.staging, "reading a pouring substep back", |b| {
-            Live {
-                pos: cast_slice(&b[..16 * n]).to_vec(),
-                vel: cast_slice(&b[16 * n..32 * n]).to_vec(),
-                ent: cast_slice(&b[32 * n..36 * n]).to_vec(),
-                id: cast_slice(&b[36 * n..40 * n]).to_vec(),
-            }
+        let live = ctx.map_blocking(&self.staging, "reading a pouring substep back", |b| Live {
+            pos: cast_slice(&b[..16 * n]).to_vec(),
+            vel: cast_slice(&b[16 * n..32 * n]).to_vec(),
+            ent: cast_slice(&b[32 * n..36 * n]).to_vec(),
+            id: cast_slice(&b[36 * n..40 * n]).to_vec(),
         })?;
         self.stats.read_backs += 1;
         self.stats.bytes_read += POUR_BYTES_PER_PARTICLE * n as u64;
