@@ -8,7 +8,10 @@
 //! so recording never stalls the device (`solver/readback.rs`, below this file: it
 //! names none of the solver). The state `--resume` continues from is saved and
 //! restored by `solver/state.rs` (below this file too): [`Solver::save_state_to`],
-//! [`Solver::restore_state`].
+//! [`Solver::restore_state`]. A pouring run (emitters, sinks, lifespans) holds its
+//! live count in [`SimParams::n`] under buffers sized for the peak; each substep
+//! starts with `solver/pour.rs`'s removal and emission ([`GpuSolver::pour_begin`]),
+//! then submits its passes alone.
 //!
 //! The substep is the list of [`Pass`]es built once from the scene
 //! ([`Pass::list`]); [`GpuSolver::run_substeps`] (batched) and
