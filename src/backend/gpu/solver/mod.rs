@@ -368,13 +368,7 @@ impl GpuSolver {
                 label: Some("pouring substep"),
             });
         self.encode_substep(&mut enc);
-        let idx = self.ctx.queue.submit([enc.finish()]);
-        self.in_flight.push_back(idx);
-        while self.in_flight.len() > MAX_FRAMES_IN_FLIGHT {
-            if let Some(old) = self.in_flight.pop_front() {
-                self.ctx.wait_for(old)?;
-            }
-        }
+        self.submit_queued(enc)?;
         self.state.substeps += 1;
         if let Some(p) = self.pour.as_mut() {
             p.end();
@@ -699,7 +693,7 @@ impl GpuSolver {
     }
 
     /// Records and submits `count` substeps in one submission (a pouring run: one
-    /// submission a substep, [`Self::pour_substep`]).
+    /// submission a substep, with [`Self::pour_begin`] first).
     pub fn run_substeps(&mut self, count: u32) -> Result<(), SimError> {
         if self.pour.is_some() {
             for _ in 0..count {
@@ -727,6 +721,14 @@ impl GpuSolver {
         for _ in 0..count {
             self.encode_substep(&mut enc);
         }
+        self.submit_queued(enc)?;
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        Ok(self.ctx.check()?)
+    }
+
+    /// Submits `enc`, keeping at most [`MAX_FRAMES_IN_FLIGHT`] submissions queued
+    /// (waiting for the oldest beyond).
+    fn submit_queued(&mut self, enc: wgpu::CommandEncoder) -> Result<(), GpuError> {
         let idx = self.ctx.queue.submit([enc.finish()]);
         self.in_flight.push_back(idx);
         while self.in_flight.len() > MAX_FRAMES_IN_FLIGHT {
@@ -734,8 +736,7 @@ impl GpuSolver {
                 self.ctx.wait_for(old)?;
             }
         }
-        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
-        Ok(self.ctx.check()?)
+        Ok(())
     }
 
     /// Reads the forces of the last substep, by particle id (blocking; for tests).

@@ -132,6 +132,31 @@ impl Readback {
         Ok(())
     }
 
+    /// Hands `read` the `n` positions, velocities and ids of mapped staging buffer
+    /// `slot`, then unmaps it.
+    fn with_mapped<T>(
+        &self,
+        slot: usize,
+        n: usize,
+        read: impl FnOnce(&[[f32; 4]], &[[f32; 4]], &[u32]) -> T,
+    ) -> Result<T, GpuError> {
+        let buf = &self.staging[slot];
+        let out = {
+            let view = buf
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| GpuError::Validation(e.to_string()))?;
+            let bytes: &[u8] = &view;
+            read(
+                cast_slice(&bytes[..n * 16]),
+                cast_slice(&bytes[n * 16..n * 32]),
+                cast_slice(&bytes[n * 32..n * 36]),
+            )
+        };
+        buf.unmap();
+        Ok(out)
+    }
+
     /// A pouring run's snapshot: the `n` live particles by ascending id
     /// ([`Snapshot::live`]'s ids; the solver fills in their entities).
     fn convert_live(
@@ -141,16 +166,7 @@ impl Readback {
         bodies: BodySnapshot,
         n: usize,
     ) -> Result<Snapshot, GpuError> {
-        let buf = &self.staging[slot];
-        let (positions, velocities, ids) = {
-            let view = buf
-                .slice(..)
-                .get_mapped_range()
-                .map_err(|e| GpuError::Validation(e.to_string()))?;
-            let bytes: &[u8] = &view;
-            let pos: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
-            let vel: &[[f32; 4]] = cast_slice(&bytes[n * 16..n * 32]);
-            let id: &[u32] = cast_slice(&bytes[n * 32..n * 36]);
+        let (positions, velocities, ids) = self.with_mapped(slot, n, |pos, vel, id| {
             let mut order: Vec<usize> = (0..n).collect();
             order.sort_unstable_by_key(|&k| id[k]);
             let f = |a: &[f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
@@ -159,8 +175,7 @@ impl Readback {
                 order.iter().map(|&k| f(&vel[k])).collect::<Vec<_>>(),
                 order.iter().map(|&k| id[k]).collect::<Vec<_>>(),
             )
-        };
-        buf.unmap();
+        })?;
         if ids.windows(2).any(|w| w[0] == w[1]) {
             return Err(GpuError::Validation(
                 "snapshot: a particle id appears twice (corrupt device state)".into(),
@@ -185,18 +200,9 @@ impl Readback {
         bodies: BodySnapshot,
         n: usize,
     ) -> Result<Snapshot, GpuError> {
-        let buf = &self.staging[slot];
         let mut positions = vec![[0.0; 3]; n];
         let mut velocities = vec![[0.0; 3]; n];
-        {
-            let view = buf
-                .slice(..)
-                .get_mapped_range()
-                .map_err(|e| GpuError::Validation(e.to_string()))?;
-            let bytes: &[u8] = &view;
-            let pos: &[[f32; 4]] = cast_slice(&bytes[..n * 16]);
-            let vel: &[[f32; 4]] = cast_slice(&bytes[n * 16..n * 32]);
-            let id: &[u32] = cast_slice(&bytes[n * 32..n * 36]);
+        self.with_mapped(slot, n, |pos, vel, id| {
             for k in 0..n {
                 let i = id[k] as usize;
                 if i >= n {
@@ -207,8 +213,8 @@ impl Readback {
                 positions[i] = [pos[k][0] as f64, pos[k][1] as f64, pos[k][2] as f64];
                 velocities[i] = [vel[k][0] as f64, vel[k][1] as f64, vel[k][2] as f64];
             }
-        }
-        buf.unmap();
+            Ok(())
+        })??;
         // Dynamic bodies' particles where their bodies are now.
         for (first, p, v) in bodies.particles {
             for (k, (p, v)) in p.into_iter().zip(v).enumerate() {
