@@ -12,6 +12,7 @@
 //! where `CI` is set: then it fails.
 
 use crate::common;
+use crate::gpu_resume::{assert_same_tree, run_env as run, text};
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::gpu::context::GpuContext;
 use softsub::backend::gpu::solver::GpuSolver;
@@ -20,7 +21,7 @@ use softsub::model::removal::{Lifespan, Removal, in_sink};
 use softsub::scene::parse_scene_str;
 use softsub::world::{World, WorldOptions};
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 /// Absolute position tolerance (length) after a few frames: f32 on both backends, the
 /// forces summed in another order (the conformance tests' `1e-4` relative on one
@@ -244,25 +245,6 @@ fn a_restored_pouring_state_goes_on_bit_for_bit() {
     assert!(e.contains("cannot restore the GPU state"), "{e}");
 }
 
-fn run(scene: &Path, out: &Path, backend: &str, extra: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_softsub"));
-    c.arg("run")
-        .arg(scene)
-        .args(["--backend", backend, "--out"])
-        .arg(out)
-        .args(extra)
-        .env("RAYON_NUM_THREADS", "2")
-        .env_remove("SOFTSUB_TEST_KILL_AT");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
 /// Every file under `dir` (name → bytes), the lock left out.
 fn files(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
     let mut out = std::collections::BTreeMap::new();
@@ -293,7 +275,7 @@ fn kill_9_mid_pour_then_resume_is_byte_identical() {
     }
     let dir = tempfile::tempdir().unwrap();
     let scene = pour_scene(dir.path());
-    let frames = ["--frames", "10", "-q"];
+    let frames = ["--frames", "10"];
     let full = dir.path().join("full");
     let o = run(&scene, &full, "gpu", &frames, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
@@ -314,23 +296,9 @@ fn kill_9_mid_pour_then_resume_is_byte_identical() {
             text(&o.stderr)
         );
     }
-    let o = run(
-        &scene,
-        &part,
-        "gpu",
-        &["--frames", "10", "-q", "--resume"],
-        &[],
-    );
+    let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let (a, b) = (files(&full), files(&part));
-    assert_eq!(
-        a.keys().collect::<Vec<_>>(),
-        b.keys().collect::<Vec<_>>(),
-        "different files"
-    );
-    for (k, v) in &a {
-        assert!(v == &b[k], "{k} differs");
-    }
+    assert_same_tree(&full, &part);
 }
 
 /// Each frame's `<Ids>` lines of the `.sim` files in `dir`.

@@ -34,7 +34,7 @@ fn have_gpu(what: &str) -> bool {
     common::gpu_or_skip(what).is_some()
 }
 
-fn text(b: &[u8]) -> String {
+pub(crate) fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
@@ -46,7 +46,7 @@ fn write_scene(dir: &Path) -> PathBuf {
 
 /// `softsub run SCENE --backend BACKEND --out OUT -q EXTRA…` with `env`, killed (and
 /// the test failed) after five minutes.
-fn run_env(
+pub(crate) fn run_env(
     scene: &Path,
     out: &Path,
     backend: &str,
@@ -107,7 +107,7 @@ fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     out
 }
 
-fn assert_same_tree(a: &Path, b: &Path) {
+pub(crate) fn assert_same_tree(a: &Path, b: &Path) {
     let (ta, tb) = (tree(a), tree(b));
     let ka: Vec<_> = ta.keys().collect();
     let kb: Vec<_> = tb.keys().collect();

@@ -658,7 +658,8 @@ impl GpuSolver {
     /// Runs one substep pass by pass (the same [`Pass`] list), each pass in its own
     /// submission waited on, and returns each pass's wall time (for profiling; slower
     /// than [`Self::run_substeps`]). With dynamic bodies the reduction's time includes
-    /// the read-back of the sums, and the CPU rigid step is timed last.
+    /// the read-back of the sums, and the CPU rigid step is timed last. A pouring
+    /// run's removal and emission ([`Self::pour_begin`]) are not part of it.
     pub fn profile_substep(
         &mut self,
     ) -> Result<Vec<(&'static str, std::time::Duration)>, GpuError> {
