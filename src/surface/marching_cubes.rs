@@ -332,8 +332,8 @@ struct Scratch {
     block_cand: Vec<u32>,
     /// Particles (local) within the radius of the edge being placed.
     edge_cand: Vec<u32>,
-    /// The particles that reach the tile's coarse corners (ascending).
-    wide: Vec<u32>,
+    /// The tile's particles (local indices) binned by block ([`BlockBins`]).
+    block_bins: BlockBins,
     /// The field at the coarse corners (block corners) around the tile.
     coarse: Vec<f64>,
     /// Bit x of entry `z * nob + y`: owner block (x, y, z) around the tile is in the
@@ -343,6 +343,67 @@ struct Scratch {
     needed: Vec<bool>,
     /// Each node row's `(first, last)` needed node along x (`first > last`: none).
     rows: Vec<(usize, usize)>,
+}
+
+/// One tile's particles binned by block (a counting sort, ascending within a block), so
+/// that a block's particles are gathered from the blocks around it rather than found
+/// among all the tile's.
+#[derive(Default)]
+struct BlockBins {
+    /// Cells per block edge.
+    block: usize,
+    /// Blocks a particle that reaches a block may lie away from it, along an axis:
+    /// `ceil(Radius / block edge)`.
+    reach: usize,
+    /// Bins per edge: the tile's blocks and `reach` more on each side.
+    n: usize,
+    /// Per bin (x fastest), where its particles start in `items`; one more at the end.
+    start: Vec<u32>,
+    /// Local particle indices, bin by bin.
+    items: Vec<u32>,
+    /// Each particle's bin.
+    bin: Vec<u32>,
+}
+
+impl BlockBins {
+    /// Bins `pts` (the tile's particles, within the radius `r` (length) of the tile
+    /// whose lowest node is `n0`). Bin `j` along an axis holds the particles of global
+    /// block `n0 / B - reach + j`, the outermost ones also those beyond (rounding).
+    fn fill(&mut self, grid: &Grid, n0: [i64; 3], r: f64, pts: &[[f64; 3]]) {
+        let b = grid.block_cells;
+        let bc = b as f64 * grid.cell;
+        let nbt = (grid.tile_cells() / b) as usize;
+        self.block = b as usize;
+        self.reach = (r / bc).ceil() as usize;
+        self.n = nbt + 2 * self.reach;
+        let n = self.n;
+        let first = n0.map(|v| v / b - self.reach as i64);
+        self.start.clear();
+        self.start.resize(n * n * n + 1, 0);
+        self.bin.clear();
+        for p in pts {
+            let j =
+                |k: usize| ((p[k] / bc).floor() as i64 - first[k]).clamp(0, n as i64 - 1) as usize;
+            let at = (j(2) * n + j(1)) * n + j(0);
+            self.bin.push(at as u32);
+            self.start[at + 1] += 1;
+        }
+        for i in 0..n * n * n {
+            self.start[i + 1] += self.start[i];
+        }
+        self.items.clear();
+        self.items.resize(pts.len(), 0);
+        // Placed in ascending index from each bin's start (then `start` is restored).
+        for (i, &at) in self.bin.iter().enumerate() {
+            let slot = &mut self.start[at as usize];
+            self.items[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        for i in (1..=n * n * n).rev() {
+            self.start[i] = self.start[i - 1];
+        }
+        self.start[0] = 0;
+    }
 }
 
 /// Lanes of a row of node values summed at once: rows of a particle's reach are cut in
@@ -572,23 +633,194 @@ pub fn extract_in(
     tiles: &[[i64; 3]],
     mode: Mode,
 ) -> TriMesh {
+    let corners = (mode == Mode::Band).then(|| Corners::of(grid, input, bins, tiles));
     let pieces: Vec<Piece> = tiles
         .par_iter()
         .map_init(Scratch::default, |s, tc| {
-            tile(grid, input, bins, *tc, s, mode)
+            tile(grid, input, bins, corners.as_ref(), *tc, s, mode)
         })
         .collect();
     merge(pieces)
 }
 
+/// The field (`f`, before the threshold) at the blocks' corners (the band's coarse
+/// lattice), each corner computed once: the tile holding it computes it. Tile `t`
+/// holds the corners of global block-corner index `t × nbt + j`, `0 <= j < nbt` along
+/// each axis (`nbt` blocks per tile edge), the corner of index `J` sitting at node
+/// `J × B`.
+struct Corners<'a> {
+    /// The candidate tiles, sorted (z, y, x).
+    tiles: &'a [[i64; 3]],
+    /// Per tile (same order), its `nbt³` corners, x fastest; empty: no particle
+    /// reaches them (all 0).
+    values: Vec<Vec<f64>>,
+    /// Blocks per tile edge.
+    nbt: i64,
+}
+
+impl<'a> Corners<'a> {
+    /// Every candidate tile's corners, in parallel: each corner the sum of `a_i w(u)`
+    /// over the particles with `u < 1` there, in ascending particle index.
+    fn of(grid: &Grid, input: &FieldInput, bins: &Bins, tiles: &'a [[i64; 3]]) -> Corners<'a> {
+        let b = grid.block_cells;
+        let nbt = grid.tile_cells() / b;
+        let values = tiles
+            .par_iter()
+            .map_init(
+                || (Vec::new(), [Vec::new(), Vec::new(), Vec::new()]),
+                |(wide, d2), tc| {
+                    let base = tc.map(|t| t * nbt);
+                    tile_corners(grid, input, bins, base, nbt as usize, wide, d2)
+                },
+            )
+            .collect();
+        Corners { tiles, values, nbt }
+    }
+
+    /// Fills `out` (`n³`, x fastest) with the corners of global index `base + j`,
+    /// `0 <= j < n` along each axis.
+    fn gather(&self, base: [i64; 3], n: usize, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(n * n * n, 0.0);
+        let nbt = self.nbt;
+        let last = base.map(|b| b + n as i64 - 1);
+        let (t0, t1) = (
+            base.map(|b| b.div_euclid(nbt)),
+            last.map(|l| l.div_euclid(nbt)),
+        );
+        for tz in t0[2]..=t1[2] {
+            for ty in t0[1]..=t1[1] {
+                for tx in t0[0]..=t1[0] {
+                    let key = (tz, ty, tx);
+                    let Ok(at) = self
+                        .tiles
+                        .binary_search_by_key(&key, |t| (t[2], t[1], t[0]))
+                    else {
+                        continue;
+                    };
+                    let own = &self.values[at];
+                    if own.is_empty() {
+                        continue;
+                    }
+                    let t = [tx, ty, tz];
+                    // The overlap, in global corner indices.
+                    let lo = [0, 1, 2].map(|k| base[k].max(t[k] * nbt));
+                    let hi = [0, 1, 2].map(|k| last[k].min(t[k] * nbt + nbt - 1));
+                    let nb = nbt as usize;
+                    for z in lo[2]..=hi[2] {
+                        for y in lo[1]..=hi[1] {
+                            let src =
+                                (((z - t[2] * nbt) as usize * nb + (y - t[1] * nbt) as usize) * nb)
+                                    + (lo[0] - t[0] * nbt) as usize;
+                            let dst = (((z - base[2]) as usize * n + (y - base[1]) as usize) * n)
+                                + (lo[0] - base[0]) as usize;
+                            let len = (hi[0] - lo[0] + 1) as usize;
+                            out[dst..dst + len].copy_from_slice(&own[src..src + len]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The field at the `n³` block corners of global index `base + j` (`0 <= j < n` along
+/// each axis), x fastest; empty when no particle reaches them. `wide` and `d2` are
+/// recycled work arrays.
+fn tile_corners(
+    grid: &Grid,
+    input: &FieldInput,
+    bins: &Bins,
+    base: [i64; 3],
+    n: usize,
+    wide: &mut Vec<u32>,
+    d2: &mut [Vec<f64>; 3],
+) -> Vec<f64> {
+    let b = grid.block_cells;
+    let c = grid.cell;
+    let r = input.radius;
+    let inv_r2 = 1.0 / (r * r);
+    let bc = b as f64 * c;
+    // Corner j along axis k: global node (base[k] + j) b.
+    let corner = |k: usize, j: usize| ((base[k] + j as i64) * b) as f64 * c;
+    let box_lo = [0, 1, 2].map(|k| corner(k, 0));
+    let box_hi = [0, 1, 2].map(|k| corner(k, n - 1));
+    // The particles that reach those corners: in the superblocks within the radius.
+    let e = bins.edge;
+    let reach = r * (1.0 + REACH_SLACK);
+    let sb = |k: usize| {
+        (
+            ((box_lo[k] - reach) / e).floor() as i64,
+            ((box_hi[k] + reach) / e).floor() as i64,
+        )
+    };
+    let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
+    wide.clear();
+    for sz in sbz.0..=sbz.1 {
+        for sy in sby.0..=sby.1 {
+            for sx in sbx.0..=sbx.1 {
+                wide.extend_from_slice(bins.bin([sx, sy, sz]));
+            }
+        }
+    }
+    let reach2 = r * r * (1.0 + REACH_SLACK);
+    wide.retain(|&i| near_box(&input.points[i as usize], &box_lo, &box_hi) < reach2);
+    if wide.is_empty() {
+        return Vec::new();
+    }
+    wide.sort_unstable();
+    let mut out = vec![0.0; n * n * n];
+    for d in d2.iter_mut() {
+        d.resize(n, 0.0);
+    }
+    for &i in wide.iter() {
+        let p = &input.points[i as usize];
+        let a = input.weights[i as usize];
+        let mut rg = [(0usize, 0usize); 3];
+        let mut empty = false;
+        for k in 0..3 {
+            // The corners within the radius along the axis, `u < 1` deciding (a corner
+            // rounded out has `u` about 1, where the field is 0 with zero slope): the
+            // range depends on the particle and the corner only, as the sums must.
+            let first = (((p[k] - r) / bc).ceil() as i64 - base[k]).clamp(0, n as i64 - 1);
+            let last = (((p[k] + r) / bc).floor() as i64 - base[k]).clamp(0, n as i64 - 1);
+            empty |= first > last;
+            rg[k] = (first as usize, last as usize);
+            for (j, d2j) in d2[k].iter_mut().enumerate().take(rg[k].1 + 1).skip(rg[k].0) {
+                let d = corner(k, j) - p[k];
+                *d2j = d * d;
+            }
+        }
+        if empty {
+            continue;
+        }
+        for z in rg[2].0..=rg[2].1 {
+            for y in rg[1].0..=rg[1].1 {
+                let dyz = d2[1][y] + d2[2][z];
+                if dyz * inv_r2 >= 1.0 {
+                    continue;
+                }
+                let row = (z * n + y) * n;
+                for x in rg[0].0..=rg[0].1 {
+                    let u = (d2[0][x] + dyz) * inv_r2;
+                    if u < 1.0 {
+                        out[row + x] += a * kernel(u);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 /// The mesh of one tile: its node values from every particle that reaches it, scattered
 /// particle by particle in ascending index order (so a node shared with another tile gets
 /// the same value to the bit there), then its cells marched.
-#[allow(clippy::needless_range_loop)]
 fn tile(
     grid: &Grid,
     input: &FieldInput,
     bins: &Bins,
+    corners: Option<&Corners>,
     tc: [i64; 3],
     s: &mut Scratch,
     mode: Mode,
@@ -605,60 +837,59 @@ fn tile(
         (n0[1] + nt) as f64 * c,
         (n0[2] + nt) as f64 * c,
     ];
-    let (_, wall_max) = wall_range(input.walls, &lo, &hi);
+    let (wall_min, wall_max) = wall_range(input.walls, &lo, &hi);
     if wall_max <= 0.0 {
         return piece; // beyond a wall: no node inside
     }
     let b = grid.block_cells;
-    // The owner blocks the needed nodes are read from, and their corners' box.
+    // The owner blocks the needed nodes are read from.
     let ob = [(-1i64).div_euclid(b), (nt + 1).div_euclid(b)];
-    let box_lo = n0.map(|n| (n + ob[0] * b) as f64 * c);
-    let box_hi = n0.map(|n| (n + (ob[1] + 1) * b) as f64 * c);
-    // The particles that reach those corners: in the superblocks within the radius.
+    let tn = (nt + 1) as usize;
+    let span = match (mode, corners) {
+        (Mode::Band, Some(corners)) => band(grid, input, corners, n0, ob, s),
+        _ => {
+            s.needed.clear();
+            s.needed.resize(tn * tn * tn, true);
+            s.rows.clear();
+            s.rows.resize(tn * tn, (0, tn - 1));
+            Some([(0, tn - 1); 3])
+        }
+    };
+    if span.is_none() && wall_min > 0.0 {
+        return piece; // every node deep inside, no wall: nothing to march
+    }
+    // The particles that reach the tile's nodes (ascending): in the superblocks within
+    // the radius.
     let e = bins.edge;
     let reach = r * (1.0 + REACH_SLACK);
     let sb = |k: usize| {
         (
-            ((box_lo[k] - reach) / e).floor() as i64,
-            ((box_hi[k] + reach) / e).floor() as i64,
+            ((lo[k] - reach) / e).floor() as i64,
+            ((hi[k] + reach) / e).floor() as i64,
         )
     };
     let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
-    s.wide.clear();
+    s.idx.clear();
     for sz in sbz.0..=sbz.1 {
         for sy in sby.0..=sby.1 {
             for sx in sbx.0..=sbx.1 {
-                s.wide.extend_from_slice(bins.bin([sx, sy, sz]));
+                s.idx.extend_from_slice(bins.bin([sx, sy, sz]));
             }
         }
     }
-    s.wide.sort_unstable();
-    let reach2 = r2 * (1.0 + REACH_SLACK);
-    s.wide
-        .retain(|&i| near_box(&input.points[i as usize], &box_lo, &box_hi) < reach2);
-    // The particles that reach the tile's own nodes (ascending).
-    s.idx.clear();
-    s.idx.extend(
-        (s.wide.iter())
-            .filter(|&&i| near_box(&input.points[i as usize], &lo, &hi) < r2)
-            .copied(),
-    );
+    s.idx
+        .retain(|&i| near_box(&input.points[i as usize], &lo, &hi) < r2);
     if s.idx.is_empty() {
         return piece;
     }
+    s.idx.sort_unstable();
     s.pts.clear();
     s.pts
         .extend(s.idx.iter().map(|&i| input.points[i as usize]));
     s.wts.clear();
     s.wts
         .extend(s.idx.iter().map(|&i| input.weights[i as usize]));
-    let tn = (nt + 1) as usize;
-    let span = band(grid, input, n0, ob, s, mode);
-    let (wall_min, _) = wall_range(input.walls, &lo, &hi);
     let Some(span) = span else {
-        if wall_min > 0.0 {
-            return piece; // every node deep inside, no wall: nothing to march
-        }
         // Deep inside, but a wall clips: the fake values below, then the wall.
         s.values.clear();
         s.values.resize(tn * tn * tn, 0.0);
@@ -704,87 +935,31 @@ fn tile(
 /// a cavity is never deep at 0.1 or more).
 const DEEP_MARGIN: f64 = 0.3;
 
-/// The narrow band of one tile. The field is summed at the corners of the blocks (the
-/// coarse corners, over `s.wide`); an *owner block* is deep when `f > (1 + DEEP_MARGIN)
+/// The narrow band of one tile. The field at the corners of the blocks (the coarse
+/// corners, [`Corners`], each summed once for every tile); an *owner block* is deep when `f > (1 + DEEP_MARGIN)
 /// × Threshold` at all 8 of its corners, else open. Each node is owned by the block
 /// holding it (lower faces included); a node is *needed* when an owner of a node of the
 /// 3 × 3 × 3 around it is open. Needed nodes get their exact values, the others are set
 /// inside ([`FAKE_INSIDE`]). Both depend on the node's global position only, so every
 /// tile sharing a node gives it one value and the mesh stays closed; where every deep
 /// block is inside at all its nodes, the mesh is the exact field's (an edge with a fake
-/// end has both ends in deep blocks, so no vertex). Fills `s.needed` and `s.rows` (and
-/// in [`Mode::Reference`] needs every node); `None` when no node is needed, else the
-/// box of the needed nodes.
+/// end has both ends in deep blocks, so no vertex). Fills `s.needed` and `s.rows`;
+/// `None` when no node is needed, else the box of the needed nodes.
 fn band(
     grid: &Grid,
     input: &FieldInput,
+    corners: &Corners,
     n0: [i64; 3],
     ob: [i64; 2],
     s: &mut Scratch,
-    mode: Mode,
 ) -> Option<[(usize, usize); 3]> {
     let b = grid.block_cells;
-    let c = grid.cell;
     let nt = grid.tile_cells();
     let tn = (nt + 1) as usize;
-    let r = input.radius;
-    let inv_r2 = 1.0 / (r * r);
-    if mode == Mode::Reference {
-        s.needed.clear();
-        s.needed.resize(tn * tn * tn, true);
-        s.rows.clear();
-        s.rows.resize(tn * tn, (0, tn - 1));
-        return Some([(0, tn - 1); 3]);
-    }
     let nob = (ob[1] - ob[0] + 1) as usize;
     let ncn = nob + 1;
-    s.coarse.clear();
-    s.coarse.resize(ncn * ncn * ncn, 0.0);
-    // Corner j along axis k: global node n0[k] + (ob[0] + j) b.
-    let corner = |k: usize, j: usize| (n0[k] + (ob[0] + j as i64) * b) as f64 * c;
-    let bc = b as f64 * c;
-    let base = |k: usize| n0[k] / b + ob[0];
-    for d in &mut s.d2 {
-        d.resize(ncn.max(tn), 0.0);
-    }
-    let (wide, coarse, d2) = (&s.wide, &mut s.coarse, &mut s.d2);
-    for &i in wide.iter() {
-        let p = &input.points[i as usize];
-        let a = input.weights[i as usize];
-        let mut rg = [(0usize, 0usize); 3];
-        let mut empty = false;
-        for k in 0..3 {
-            // The corners within the radius along the axis, `u < 1` deciding (a corner
-            // rounded out has `u` about 1, where the field is 0 with zero slope): the
-            // range depends on the particle and the corner only, as the sums must.
-            let first = (((p[k] - r) / bc).ceil() as i64 - base(k)).clamp(0, ncn as i64 - 1);
-            let last = (((p[k] + r) / bc).floor() as i64 - base(k)).clamp(0, ncn as i64 - 1);
-            empty |= first > last;
-            rg[k] = (first as usize, last as usize);
-            for (j, d2j) in d2[k].iter_mut().enumerate().take(rg[k].1 + 1).skip(rg[k].0) {
-                let d = corner(k, j) - p[k];
-                *d2j = d * d;
-            }
-        }
-        if empty {
-            continue;
-        }
-        for z in rg[2].0..=rg[2].1 {
-            for y in rg[1].0..=rg[1].1 {
-                let dyz = d2[1][y] + d2[2][z];
-                if dyz * inv_r2 >= 1.0 {
-                    continue;
-                }
-                let row = (z * ncn + y) * ncn;
-                for x in rg[0].0..=rg[0].1 {
-                    let u = (d2[0][x] + dyz) * inv_r2;
-                    if u < 1.0 {
-                        coarse[row + x] += a * kernel(u);
-                    }
-                }
-            }
-        }
-    }
+    corners.gather(n0.map(|n| n / b + ob[0]), ncn, &mut s.coarse);
+    let coarse = &s.coarse;
     let level = input.threshold * (1.0 + DEEP_MARGIN);
     // Bit `x` of `open[z * nob + y]`: owner block (x, y, z) is not deep (in the band).
     s.open.clear();
@@ -903,17 +1078,21 @@ fn finish(
             Mode::Reference => ROOT_STEPS,
         },
     };
-    if input.walls.is_some() {
+    if let Some((wlo, whi)) = input.walls {
+        // The distance inside the container is the least of the three axes' (as
+        // `Local::wall` takes it): each axis' clearance once per node row.
+        let clear = |k: usize, j: usize| {
+            let x = (n0[k] + j as i64) as f64 * c;
+            (x - wlo[k]).min(whi[k] - x)
+        };
+        let wx: Vec<f64> = (0..tn).map(|j| clear(0, j)).collect();
         for kz in 0..tn {
+            let wz = clear(2, kz);
             for ky in 0..tn {
-                for kx in 0..tn {
-                    let v = &mut s.values[(kz * tn + ky) * tn + kx];
-                    let x = [
-                        (n0[0] + kx as i64) as f64 * c,
-                        (n0[1] + ky as i64) as f64 * c,
-                        (n0[2] + kz as i64) as f64 * c,
-                    ];
-                    let w = local.wall(&x).0 * wall_scale;
+                let wyz = clear(1, ky).min(wz);
+                let row = (kz * tn + ky) * tn;
+                for (v, &wxj) in s.values[row..row + tn].iter_mut().zip(&wx) {
+                    let w = wxj.min(wyz) * wall_scale;
                     *v = (*v - t).min(w);
                 }
             }
@@ -925,12 +1104,14 @@ fn finish(
         s.edge_vertex.clear();
         s.edge_vertex.resize(tn * tn * tn * 3, u32::MAX);
     }
+    s.block_bins.fill(grid, n0, r, &s.pts);
     let mut march = March {
         local: &local,
         values: &s.values,
         tn,
         n0,
         c,
+        bins: &s.block_bins,
         edge_vertex: &mut s.edge_vertex,
         touched: &mut s.touched,
         block_cand: &mut s.block_cand,
@@ -1074,6 +1255,8 @@ struct March<'a> {
     /// The tile's lowest node (global).
     n0: [i64; 3],
     c: f64,
+    /// The tile's particles by block.
+    bins: &'a BlockBins,
     edge_vertex: &'a mut [u32],
     touched: &'a mut Vec<u32>,
     block_cand: &'a mut Vec<u32>,
@@ -1110,11 +1293,21 @@ impl March<'_> {
         let hi = [g(0, m[0] + b), g(1, m[1] + b), g(2, m[2] + b)];
         let r2 = self.local.input.radius * self.local.input.radius;
         self.block_cand.clear();
-        for (i, p) in self.local.pts.iter().enumerate() {
-            if near_box(p, &lo, &hi) < r2 {
-                self.block_cand.push(i as u32);
+        let bb = self.bins;
+        let mb = m.map(|j| j / bb.block);
+        for z in mb[2]..=mb[2] + 2 * bb.reach {
+            for y in mb[1]..=mb[1] + 2 * bb.reach {
+                let row = (z * bb.n + y) * bb.n + mb[0];
+                let (from, to) = (bb.start[row], bb.start[row + 2 * bb.reach + 1]);
+                for &i in &bb.items[from as usize..to as usize] {
+                    if near_box(&self.local.pts[i as usize], &lo, &hi) < r2 {
+                        self.block_cand.push(i);
+                    }
+                }
             }
         }
+        // Ascending, as every particle list is summed in.
+        self.block_cand.sort_unstable();
         let table = loop_table();
         for kz in m[2]..m[2] + b {
             for ky in m[1]..m[1] + b {
