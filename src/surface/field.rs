@@ -101,7 +101,8 @@ impl Bins {
             let c = bin_of(p, edge).ok_or(i)?;
             keyed.push((pack(c), i as u32));
         }
-        keyed.sort_unstable();
+        // Keys unique (bin, index): the order is the sorted one whoever sorts.
+        rayon::slice::ParallelSliceMut::par_sort_unstable(&mut keyed[..]);
         let mut ranges = KeyMap::default();
         let mut occupied = Vec::new();
         let mut start = 0usize;

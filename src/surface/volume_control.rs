@@ -30,29 +30,41 @@ use super::field::{Bins, kernel};
 
 /// `ρ_i = Σ_j w(|x_i - x_j|² / Radius²)` for every particle (dimensionless, >= 1). `bins`
 /// must bin `points` with an edge >= `radius` (length). The 27 bins around each occupied
-/// bin are gathered once for all of its particles.
+/// bin are gathered once for all of its particles, and [`DENSITY_LANES`] of its
+/// particles are summed at once ([`Crowding`], inside the SIMD layer's target features),
+/// each over the gathered particles in order, so every `ρ_i` is the scalar sum's.
 pub fn densities(points: &[[f64; 3]], bins: &Bins, radius: f64) -> Vec<f64> {
     let inv_r2 = 1.0 / (radius * radius);
+    let level = crate::simd::chosen();
     let per_bin: Vec<Vec<f64>> = bins
         .occupied
         .par_iter()
-        .map_init(Vec::new, |scratch, &c| {
-            scratch.clear();
-            bins.gather_27(c, scratch);
-            (bins.bin(c).iter())
-                .map(|&i| {
-                    let p = &points[i as usize];
-                    let mut rho = 0.0;
-                    for &j in scratch.iter() {
-                        let q = &points[j as usize];
-                        let d2 =
-                            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
-                        rho += kernel(d2 * inv_r2);
-                    }
-                    rho.max(1.0)
-                })
-                .collect()
-        })
+        .map_init(
+            || (Vec::new(), [Vec::new(), Vec::new(), Vec::new()]),
+            |(scratch, q), &c| {
+                scratch.clear();
+                bins.gather_27(c, scratch);
+                for (k, qk) in q.iter_mut().enumerate() {
+                    qk.clear();
+                    qk.extend(scratch.iter().map(|&j| points[j as usize][k]));
+                }
+                let own = bins.bin(c);
+                let mut rho = Vec::with_capacity(own.len());
+                for group in own.chunks(DENSITY_LANES) {
+                    // Unused lanes sit at the first particle (their sums are dropped).
+                    let p = std::array::from_fn(|l| points[group[l.min(group.len() - 1)] as usize]);
+                    let scalar = Crowding { p, q, inv_r2 };
+                    let sums = if level == crate::simd::Level::Scalar {
+                        scalar.sums()
+                    } else {
+                        crate::simd::dispatch(level, Crowding { p, q, inv_r2 })
+                            .unwrap_or_else(|| scalar.sums())
+                    };
+                    rho.extend(sums[..group.len()].iter().map(|r| r.max(1.0)));
+                }
+                rho
+            },
+        )
         .collect();
     let mut out = vec![1.0; points.len()];
     for (c, rho) in bins.occupied.iter().zip(&per_bin) {
@@ -61,6 +73,52 @@ pub fn densities(points: &[[f64; 3]], bins: &Bins, radius: f64) -> Vec<f64> {
         }
     }
     out
+}
+
+/// Particles of one bin whose crowding [`densities`] sums at once.
+pub const DENSITY_LANES: usize = 4;
+
+/// The crowding sums of up to [`DENSITY_LANES`] particles `p` over the particles at
+/// `q` (coordinates by axis), in `q`'s order.
+struct Crowding<'a> {
+    p: [[f64; 3]; DENSITY_LANES],
+    q: &'a [Vec<f64>; 3],
+    inv_r2: f64,
+}
+
+impl crate::simd::Kernel for Crowding<'_> {
+    type Output = [f64; DENSITY_LANES];
+    #[inline(always)]
+    fn run<S: crate::simd::Lanes>(self, _simd: S) -> [f64; DENSITY_LANES] {
+        // Plain code inside the level's target features: the lanes vectorise, each
+        // lane's operations those of the scalar sum, in its order (nothing fused).
+        self.sums()
+    }
+}
+
+impl Crowding<'_> {
+    #[inline(always)]
+    fn sums(&self) -> [f64; DENSITY_LANES] {
+        let [qx, qy, qz] = self.q;
+        let mut rho = [0.0f64; DENSITY_LANES];
+        let px: [f64; DENSITY_LANES] = std::array::from_fn(|l| self.p[l][0]);
+        let py: [f64; DENSITY_LANES] = std::array::from_fn(|l| self.p[l][1]);
+        let pz: [f64; DENSITY_LANES] = std::array::from_fn(|l| self.p[l][2]);
+        for ((&x, &y), &z) in qx.iter().zip(qy).zip(qz) {
+            let mut term = [0.0f64; DENSITY_LANES];
+            for l in 0..DENSITY_LANES {
+                let (dx, dy, dz) = (px[l] - x, py[l] - y, pz[l] - z);
+                let u = (dx * dx + dy * dy + dz * dz) * self.inv_r2;
+                // `kernel(u)` without the branch.
+                let w = 1.0 + u * (-22.0 / 9.0 + u * (17.0 / 9.0 - 4.0 / 9.0 * u));
+                term[l] = if u >= 1.0 { 0.0 } else { w };
+            }
+            for l in 0..DENSITY_LANES {
+                rho[l] += term[l];
+            }
+        }
+        rho
+    }
 }
 
 /// `a_i = ρ_i^(-γ)`.
@@ -189,6 +247,40 @@ mod tests {
         assert!(g > 0.0 && g < MAX_EXPONENT, "{g}");
         let t = face_thickness(1.5, 0.75, 1.0, g);
         assert!((t - 1.0).abs() < 0.01, "{t}");
+    }
+
+    /// The lanes' sums are the plain scalar loop's, to the bit, at every SIMD level.
+    #[test]
+    fn densities_are_the_scalar_sums() {
+        let mut pts = Vec::new();
+        let mut state = 99u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..3000 {
+            pts.push([rnd() * 9.0 - 4.0, rnd() * 7.0, rnd() * 5.0 - 1.0]);
+        }
+        let r = 1.5;
+        let bins = Bins::new(&pts, r).unwrap();
+        let got = densities(&pts, &bins, r);
+        for (i, p) in pts.iter().enumerate() {
+            let mut near = Vec::new();
+            bins.gather_27(super::super::field::bin_of(p, r).unwrap(), &mut near);
+            let mut rho = 0.0;
+            for &j in &near {
+                let q = &pts[j as usize];
+                let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                rho += kernel(d2 * (1.0 / (r * r)));
+            }
+            assert_eq!(
+                got[i].to_bits(),
+                rho.max(1.0).to_bits(),
+                "particle {i} at {p:?}"
+            );
+        }
     }
 
     #[test]
