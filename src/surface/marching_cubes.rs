@@ -1541,6 +1541,13 @@ fn merge(pieces: Vec<Piece>) -> TriMesh {
     }
     let mut final_id = vec![u32::MAX; total];
     let mut mesh = TriMesh::default();
+    let unique = (rep.iter().enumerate())
+        .filter(|&(i, &r)| r == i as u32)
+        .count();
+    mesh.positions.reserve_exact(unique);
+    mesh.normals.reserve_exact(unique);
+    mesh.triangles
+        .reserve_exact(pieces.iter().map(|p| p.triangles.len()).sum());
     let mut tmp = 0usize;
     for p in &pieces {
         for i in 0..p.keys.len() {
