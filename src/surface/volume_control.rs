@@ -31,7 +31,7 @@ use super::field::{Bins, kernel};
 /// `ρ_i = Σ_j w(|x_i - x_j|² / Radius²)` for every particle (dimensionless, >= 1). `bins`
 /// must bin `points` with an edge >= `radius` (length). The 27 bins around each occupied
 /// bin are gathered once for all of its particles, and [`DENSITY_LANES`] of its
-/// particles are summed at once ([`Crowding`], inside the SIMD layer's target features),
+/// particles are summed at once (`Crowding`, inside the SIMD layer's target features),
 /// each over the gathered particles in order, so every `ρ_i` is the scalar sum's.
 pub fn densities(points: &[[f64; 3]], bins: &Bins, radius: f64) -> Vec<f64> {
     let inv_r2 = 1.0 / (radius * radius);
