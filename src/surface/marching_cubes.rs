@@ -18,7 +18,10 @@
 //!
 //! # The narrow band ([`Mode::Band`], what [`extract`] does)
 //! The field is first summed at the blocks' corners only (a coarse lattice, a 27th of
-//! the nodes); a block all of whose 8 corners lie well inside (`DEEP_MARGIN`) is *deep*.
+//! the nodes; each corner once, by the tile that holds it, before the tiles are
+//! marched: `Corners`); a block all of whose 8 corners lie well inside (`DEEP_MARGIN`)
+//! is *deep*, and a tile all of whose blocks and their neighbours are deep is skipped
+//! before its particles are gathered.
 //! A node whose 3 × 3 × 3 neighbourhood lies in deep blocks gets a fixed inside value;
 //! every other node gets its exact value, every particle that reaches it adding its
 //! field in ascending particle index (a scatter in rows of 8 `f32` lanes, run inside the
@@ -27,7 +30,9 @@
 //! the mesh stays closed; where the deep blocks are inside at every node it is the
 //! exact field's mesh (but for the `f32` sums and two root steps, see `place_vertex`).
 //! Then each block whose nodes do not all have one sign is marched, its vertices placed
-//! on the `f64` field over the particles within the radius of their edge only.
+//! on the `f64` field over the particles within the radius of their edge only (found
+//! among the block's, which come from the tile's particles binned by block,
+//! `BlockBins`, a counting sort per tile).
 //! [`Mode::Reference`] (tests and benches: `surface::surface_points_reference`) computes
 //! every node exactly in `f64` with four root steps: the node sums and the vertex
 //! placement of the earlier mesher that gathered every block's nodes separately, to the
@@ -724,6 +729,28 @@ impl<'a> Corners<'a> {
     }
 }
 
+/// Fills `out` with the particles of every superblock within the radius `r` (length,
+/// with [`REACH_SLACK`]) of the box `lo`–`hi` (length), superblock by superblock.
+fn near_superblocks(bins: &Bins, lo: &[f64; 3], hi: &[f64; 3], r: f64, out: &mut Vec<u32>) {
+    let e = bins.edge;
+    let reach = r * (1.0 + REACH_SLACK);
+    let sb = |k: usize| {
+        (
+            ((lo[k] - reach) / e).floor() as i64,
+            ((hi[k] + reach) / e).floor() as i64,
+        )
+    };
+    let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
+    out.clear();
+    for sz in sbz.0..=sbz.1 {
+        for sy in sby.0..=sby.1 {
+            for sx in sbx.0..=sbx.1 {
+                out.extend_from_slice(bins.bin([sx, sy, sz]));
+            }
+        }
+    }
+}
+
 /// The field at the `n³` block corners of global index `base + j` (`0 <= j < n` along
 /// each axis), x fastest; empty when no particle reaches them. `wide` and `d2` are
 /// recycled work arrays.
@@ -746,23 +773,7 @@ fn tile_corners(
     let box_lo = [0, 1, 2].map(|k| corner(k, 0));
     let box_hi = [0, 1, 2].map(|k| corner(k, n - 1));
     // The particles that reach those corners: in the superblocks within the radius.
-    let e = bins.edge;
-    let reach = r * (1.0 + REACH_SLACK);
-    let sb = |k: usize| {
-        (
-            ((box_lo[k] - reach) / e).floor() as i64,
-            ((box_hi[k] + reach) / e).floor() as i64,
-        )
-    };
-    let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
-    wide.clear();
-    for sz in sbz.0..=sbz.1 {
-        for sy in sby.0..=sby.1 {
-            for sx in sbx.0..=sbx.1 {
-                wide.extend_from_slice(bins.bin([sx, sy, sz]));
-            }
-        }
-    }
+    near_superblocks(bins, &box_lo, &box_hi, r, wide);
     let reach2 = r * r * (1.0 + REACH_SLACK);
     wide.retain(|&i| near_box(&input.points[i as usize], &box_lo, &box_hi) < reach2);
     if wide.is_empty() {
@@ -860,23 +871,7 @@ fn tile(
     }
     // The particles that reach the tile's nodes (ascending): in the superblocks within
     // the radius.
-    let e = bins.edge;
-    let reach = r * (1.0 + REACH_SLACK);
-    let sb = |k: usize| {
-        (
-            ((lo[k] - reach) / e).floor() as i64,
-            ((hi[k] + reach) / e).floor() as i64,
-        )
-    };
-    let (sbx, sby, sbz) = (sb(0), sb(1), sb(2));
-    s.idx.clear();
-    for sz in sbz.0..=sbz.1 {
-        for sy in sby.0..=sby.1 {
-            for sx in sbx.0..=sbx.1 {
-                s.idx.extend_from_slice(bins.bin([sx, sy, sz]));
-            }
-        }
-    }
+    near_superblocks(bins, &lo, &hi, r, &mut s.idx);
     s.idx
         .retain(|&i| near_box(&input.points[i as usize], &lo, &hi) < r2);
     if s.idx.is_empty() {
