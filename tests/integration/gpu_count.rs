@@ -287,15 +287,7 @@ fn kill_9_mid_pour_then_resume_is_byte_identical() {
         &frames,
         &[("SOFTSUB_TEST_KILL_AT", "renamed:9")],
     );
-    {
-        use std::os::unix::process::ExitStatusExt;
-        assert_eq!(
-            o.status.signal(),
-            Some(libc::SIGKILL),
-            "{}",
-            text(&o.stderr)
-        );
-    }
+    common::assert_killed(&o);
     let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_same_tree(&full, &part);

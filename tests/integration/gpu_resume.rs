@@ -175,15 +175,7 @@ fn kill_9_mid_run_then_resume_is_byte_identical() {
         &["--frames", &frames.to_string()],
         &[("SOFTSUB_TEST_KILL_AT", "renamed:17")],
     );
-    {
-        use std::os::unix::process::ExitStatusExt;
-        assert_eq!(
-            o.status.signal(),
-            Some(libc::SIGKILL),
-            "{}",
-            text(&o.stderr)
-        );
-    }
+    common::assert_killed(&o);
     let s = state_of(&part);
     let last = s.last_frame.expect("a complete frame before the kill");
     assert!((1..frames).contains(&last), "stopped at {last}");
@@ -519,15 +511,7 @@ fn kill_9_mid_run_with_fields_then_resume_is_byte_identical() {
         &["--frames", frames],
         &[("SOFTSUB_TEST_KILL_AT", "renamed:9")],
     );
-    {
-        use std::os::unix::process::ExitStatusExt;
-        assert_eq!(
-            o.status.signal(),
-            Some(libc::SIGKILL),
-            "{}",
-            text(&o.stderr)
-        );
-    }
+    common::assert_killed(&o);
     let last = state_of(&part)
         .last_frame
         .expect("a complete frame before the kill");

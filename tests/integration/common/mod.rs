@@ -211,3 +211,14 @@ pub fn find_python(
     skip_unless_ci(test, why);
     None
 }
+
+/// Asserts that the run `o` ended by `kill -9` (`SIGKILL`), printing its stderr if not.
+pub fn assert_killed(o: &std::process::Output) {
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(
+        o.status.signal(),
+        Some(libc::SIGKILL),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

@@ -8,6 +8,7 @@
 //! kill after a delay.
 
 use super::shared::TINY;
+use crate::common;
 use softsub::checkpoint::RunState;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -67,12 +68,6 @@ fn finish(mut c: Command) -> Output {
         std::thread::sleep(Duration::from_millis(10));
     }
     child.wait_with_output().unwrap()
-}
-
-/// The signal that ended a process, if one did.
-fn signal_of(o: &Output) -> Option<i32> {
-    use std::os::unix::process::ExitStatusExt;
-    o.status.signal()
 }
 
 /// Every file under `dir` (relative path → bytes), the lock file left out.
@@ -190,7 +185,7 @@ fn a_stop_while_a_new_run_clears_the_old_one_leaves_no_lying_state() {
         &["--frames", "30"],
         &[("SOFTSUB_TEST_KILL_AT", "removed:5")],
     );
-    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    common::assert_killed(&o);
     assert!(
         out.join("tiny.0030.sim").exists(),
         "the stop came before the clearing ended"
@@ -241,7 +236,7 @@ fn a_hard_stop_before_the_first_frame_is_complete_resumes_from_frame_0() {
         &["--frames", "6"],
         &[("SOFTSUB_TEST_KILL_AT", "renamed:1")],
     );
-    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    common::assert_killed(&o);
     assert!(out.join("pdc/goo.0.pdc").exists());
     assert!(!out.join("tiny.0000.sim").exists());
     assert_eq!(state(&out).expect("a state").last_frame, None);
@@ -562,7 +557,7 @@ fn killed_pour_resumes(body: &str, kill_at: u32) {
         &["--frames", "30"],
         &[("SOFTSUB_TEST_KILL_AT", &format!("renamed:{kill_at}"))],
     );
-    assert_eq!(signal_of(&o), Some(libc::SIGKILL), "{}", text(&o.stderr));
+    common::assert_killed(&o);
     let last = state(&out).expect("a state").last_frame;
     assert!(last.is_some_and(|f| f > 5 && f < 30), "{last:?}");
     let o = run(&scene, &out, &["--frames", "30", "--resume"]);
