@@ -188,6 +188,37 @@ impl PourState {
         }
     }
 
+    /// The start of removal at the substep starting at `t` (seconds): the lifespans'
+    /// deaths due then, from the queue, into [`Self::dying`]. Whether any particle must
+    /// be asked ([`Self::removes_now`]): a sink acts or a lifespan ends.
+    pub(crate) fn removal_begins(&mut self, t: f64) -> bool {
+        self.dying.clear();
+        if self.removal.is_empty() {
+            return false;
+        }
+        self.deaths.due(&self.removal, t, &mut self.dying);
+        !self.dying.is_empty() || self.removal.any_sinks()
+    }
+
+    /// Whether particle `id` of entity `entity` at `x` (length) is removed at the
+    /// substep [`Self::removal_begins`] began: [`Removal::removes`], its lifespan
+    /// part from the queue.
+    #[inline]
+    pub(crate) fn removes_now(&self, id: u32, entity: u32, x: [f64; 3]) -> bool {
+        (!self.dying.is_empty() && self.dying.binary_search(&id).is_ok())
+            || (self.removal.near_sinks(x) && self.removal.in_sinks(entity, x))
+    }
+
+    /// Records a birth of `entity` at `t` (seconds): its birth time, its entity and
+    /// its death to come. Its id (the next one given).
+    pub(crate) fn record_birth(&mut self, entity: u32, t: f64) -> u32 {
+        let id = self.ids_given() as u32;
+        self.births.push(t);
+        self.birth_entity.push(entity);
+        self.deaths.push(&self.removal, id, entity, t);
+        id
+    }
+
     /// Ids given so far (the scene's own and every birth).
     pub(crate) fn ids_given(&self) -> u64 {
         self.initial as u64 + self.births.len() as u64

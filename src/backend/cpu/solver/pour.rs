@@ -53,18 +53,14 @@ impl<T: Real> CpuSolver<T> {
         }
         let t = p.steps as f64 * self.world.dt;
         let (mut removed, mut born) = (false, false);
-        if !p.removal.is_empty() {
-            // The lifespans' deaths due now, from the queue; every particle is asked
-            // only when one is due or a sink acts (`model::removal::Deaths`).
-            p.dying.clear();
-            p.deaths.due(&p.removal, t, &mut p.dying);
-            let sinks = p.removal.any_sinks();
+        let asks = p.removal_begins(t);
+        if asks {
             let n = self.pos.len();
             // The first place that may be removed: from a lifespan, the start; from the
             // sinks alone, the first block of places with one in a sink's box.
             let first = if !p.dying.is_empty() {
                 Some(0)
-            } else if sinks {
+            } else {
                 match &p.removal.reach {
                     None => Some(0),
                     Some(boxes) => self
@@ -73,18 +69,12 @@ impl<T: Real> CpuSolver<T> {
                         .position(|b| any_in_boxes(boxes, b))
                         .map(|c| c * SCAN_BLOCK),
                 }
-            } else {
-                None
             };
             if let Some(first) = first {
                 let mut w = first;
                 for k in first..n {
                     let (id, e) = (self.id[k], self.ent[k]);
-                    let dies = (!p.dying.is_empty() && p.dying.binary_search(&id).is_ok())
-                        || (sinks && {
-                            let x = self.pos[k].map(|c| c.f64());
-                            p.removal.near_sinks(x) && p.removal.in_sinks(e, x)
-                        });
+                    let dies = p.removes_now(id, e, self.pos[k].map(|c| c.f64()));
                     if dies {
                         p.live[e as usize] -= 1;
                         continue;
@@ -123,10 +113,7 @@ impl<T: Real> CpuSolver<T> {
             }
             let c = |a: &[f64; 3]| -> V3<T> { [T::of(a[0]), T::of(a[1]), T::of(a[2])] };
             for b in &out {
-                let id = p.ids_given() as u32;
-                p.births.push(t_end);
-                p.birth_entity.push(b.entity);
-                p.deaths.push(&p.removal, id, b.entity, t_end);
+                let id = p.record_birth(b.entity, t_end);
                 self.pos.push(c(&b.position));
                 self.vel.push(c(&b.velocity));
                 self.id.push(id);

@@ -7,11 +7,12 @@
 //!
 //! [`GpuPour::begin`] runs at the start of each substep, where the CPU backend runs
 //! its removal then emission, with the same model code deciding (the CPU's
-//! [`PourState`]: [`crate::model::removal::Removal::removes`],
+//! [`PourState`]: its removal rule (`PourState::removes_now`, the lifespans from its
+//! queue of deaths, [`crate::model::removal::Deaths`]),
 //! [`crate::model::emit::Emitters::emit`] with its room test against the current
 //! positions, ids from the same counter, birth times kept on the CPU). A substep
 //! where nothing can happen reads nothing back: no sink, no lifespan that can end by
-//! then ([`GpuPour`] keeps the live ids and the earliest end on the CPU), no birth
+//! then (the queue says), no birth
 //! due. Otherwise the live particles (40 bytes each) come back through the plan's
 //! `pour staging`, the CPU decides; a removal uploads the compacted arrays (the
 //! survivors in the device's order), births alone only the appended tail. The
@@ -24,7 +25,6 @@ use crate::backend::gpu::context::GpuContext;
 use crate::backend::gpu::kernels::fields::{self, FieldsBuffers, FieldsKernel};
 use crate::backend::gpu::plan::POUR_BYTES_PER_PARTICLE;
 use crate::bodies::body::RigidBody;
-use crate::model::removal::Removal;
 use crate::world::World;
 use bytemuck::cast_slice;
 
@@ -32,12 +32,6 @@ use bytemuck::cast_slice;
 pub struct GpuPour {
     /// The CPU backend's pouring state: emitters, removal rules, live counts, births.
     pub state: Box<PourState>,
-    /// Live ids, ascending (births are appended: their ids are the largest).
-    live_ids: Vec<u32>,
-    /// No live particle's lifespan ends before this time (seconds; infinite without).
-    next_end: f64,
-    /// Whether some sink acts on some entity (then every substep reads back).
-    sinks: bool,
     /// Particles the buffers hold ([`crate::backend::gpu::layout::capacity`]).
     capacity: u32,
     /// The static bodies, for the emitters on them.
@@ -79,47 +73,23 @@ impl GpuPour {
         let Some(state) = PourState::of(world).filter(|p| p.changes_count) else {
             return Ok(None);
         };
-        let live_ids = (0..world.particle_count() as u32).collect();
-        let mut out = GpuPour {
-            sinks: state.removal.sinks.iter().any(|s| !s.is_empty()),
+        Ok(Some(GpuPour {
             state,
-            live_ids,
-            next_end: f64::INFINITY,
             capacity: u32::try_from(capacity).unwrap_or(u32::MAX),
             bodies: world.bodies.iter().map(|b| b.body.clone()).collect(),
             staging: buffers.get("pour staging")?.clone(),
             stats: PourStats::default(),
-        };
-        out.refresh(world);
-        Ok(Some(out))
+        }))
     }
 
-    /// Recomputes the earliest lifespan's end over the live ids.
-    fn refresh(&mut self, world: &World) {
+    /// Whether an emitter owes a birth by `t_end` (seconds) below its fluid's limit.
+    fn births_due(&self, t_end: f64) -> bool {
         let p = &self.state;
-        self.next_end = self
-            .live_ids
-            .iter()
-            .filter_map(|&id| {
-                let e = p.entity_of(world, id) as usize;
-                let l = p.removal.lifespans.get(e).copied().flatten()?;
-                Some(p.birth_of(id) + Removal::lifespan(&l, id))
-            })
-            .fold(f64::INFINITY, f64::min);
-    }
-
-    /// Whether the substep from `t` to `t_end` (seconds) may remove or add a particle:
-    /// a sink, a lifespan that may end (a margin early), a birth due below its limit.
-    fn may_change(&self, t: f64, t_end: f64) -> bool {
-        let p = &self.state;
-        let margin = 1e-9 * (1.0 + self.next_end.abs());
-        self.sinks
-            || t >= self.next_end - margin
-            || p.emitters.list.iter().any(|e| {
-                let f = e.entity as usize;
-                let full = p.max[f].is_some_and(|m| p.live[f] >= m);
-                !full && e.due(t_end) > e.births
-            })
+        p.emitters.list.iter().any(|e| {
+            let f = e.entity as usize;
+            let full = p.max[f].is_some_and(|m| p.live[f] >= m);
+            !full && e.due(t_end) > e.births
+        })
     }
 
     /// The start of the substep at time `steps · dt` (`dt` seconds), on the `n` live
@@ -139,7 +109,10 @@ impl GpuPour {
         if self.state.emitters.tracks() {
             self.state.track(t_end, &self.bodies);
         }
-        if !self.may_change(t, t_end) {
+        // A substep where no sink acts, no lifespan ends and no birth is due reads
+        // nothing back.
+        let asks = self.state.removal_begins(t);
+        if !asks && !self.births_due(t_end) {
             return Ok(None);
         }
         let mut live = self.read(ctx, set, n)?;
@@ -149,7 +122,7 @@ impl GpuPour {
         for k in 0..live.id.len() {
             let x = [0, 1, 2].map(|c| live.pos[k][c] as f64);
             let (id, e) = (live.id[k], live.ent[k]);
-            if p.removal.removes(e, id, x, p.birth_of(id), t) {
+            if asks && p.removes_now(id, e, x) {
                 p.live[e as usize] = p.live[e as usize].saturating_sub(1);
                 continue;
             }
@@ -161,8 +134,6 @@ impl GpuPour {
         }
         let removed = w != live.id.len();
         if removed {
-            let kept: std::collections::HashSet<u32> = live.id[..w].iter().copied().collect();
-            self.live_ids.retain(|i| kept.contains(i));
             for a in [&mut live.ent, &mut live.id] {
                 a.truncate(w);
             }
@@ -193,14 +164,11 @@ impl GpuPour {
         let tail = live.id.len();
         let f4 = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
         for b in &born {
-            let id = p.ids_given() as u32;
-            p.births.push(t_end);
-            p.birth_entity.push(b.entity);
+            let id = p.record_birth(b.entity, t_end);
             live.pos.push(f4(&b.position));
             live.vel.push(f4(&b.velocity));
             live.ent.push(b.entity);
             live.id.push(id);
-            self.live_ids.push(id);
         }
         if !removed && born.is_empty() {
             return Ok(None);
@@ -217,7 +185,6 @@ impl GpuPour {
         write(&set.id, 4, cast_slice(&live.id));
         self.stats.changes += 1;
         self.stats.bytes_written += POUR_BYTES_PER_PARTICLE * (live.id.len() - from) as u64;
-        self.refresh(world);
         Ok(Some(total as u32))
     }
 
@@ -258,12 +225,14 @@ impl GpuPour {
         Ok(live)
     }
 
-    /// After a restore: the live ids (any order) of the restored state.
+    /// After a restore: the live ids (any order) of the restored state, whose deaths
+    /// to come the queue takes again.
     pub fn restored(&mut self, world: &World, ids: &[u32]) {
-        let mut ids = ids.to_vec();
-        ids.sort_unstable();
-        self.live_ids = ids;
-        self.refresh(world);
+        let ent: Vec<u32> = ids
+            .iter()
+            .map(|&i| self.state.entity_of(world, i))
+            .collect();
+        self.state.requeue(ids, &ent);
     }
 }
 
