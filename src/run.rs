@@ -78,7 +78,9 @@ pub struct RunSummary {
     pub substeps_per_frame: u32,
     /// Wall time of the whole loop (seconds), writing included.
     pub seconds: f64,
-    /// Particle-substeps per second over the loop (wall time, writing included).
+    /// Particle-substeps per second over the loop (wall time, writing included). A
+    /// pouring run's particles are counted by frame: the frames up to a delivered
+    /// frame at its count.
     pub particle_substeps_per_second: f64,
     /// Of `seconds`, the time the loop did not spend waiting for the writer thread
     /// (a full queue, a large frame's turn, the last frames at the end): the solver's
@@ -154,8 +156,14 @@ pub fn simulate_long(
         }
         None => (None, (0, 0), false),
     };
-    let mut run = FrameLoop::new(bounds, writer, large_frames, long.checkpoint);
     let first = long.resume_from.unwrap_or(0);
+    let mut run = FrameLoop::new(
+        bounds,
+        writer,
+        large_frames,
+        long.checkpoint,
+        (first, particles),
+    );
     let start = Instant::now();
     let mut result = match initial {
         Some(s) if run.recording() => run.record_initial(solver, s),
@@ -195,7 +203,11 @@ pub fn simulate_long(
         None => (0, 0, 0.0, 0),
     };
     let simulated = last_frame - first;
-    let work = particles as f64 * simulated as f64 * substeps as f64;
+    // Frames after the last delivered one at its count.
+    let (counted, n) = run.counted;
+    let frame_particles =
+        run.frame_particles + last_frame.saturating_sub(counted) as f64 * n as f64;
+    let work = frame_particles * substeps as f64;
     let solver_seconds = (seconds - run.waited.as_secs_f64()).max(0.0);
     let rate = |t: f64| if t > 0.0 { work / t } else { 0.0 };
     Ok(RunSummary {
@@ -290,6 +302,11 @@ struct FrameLoop {
     resumable: bool,
     /// The most particles of a snapshot delivered, and the last one's.
     counts: Option<(usize, usize)>,
+    /// Frames × particles up to `counted`'s frame, each frame since the one before
+    /// counted at the later one's count (the rate's work; a pouring run's changes).
+    frame_particles: f64,
+    /// The last frame counted into `frame_particles`, and its particles.
+    counted: (u32, usize),
 }
 
 impl FrameLoop {
@@ -298,6 +315,7 @@ impl FrameLoop {
         writer: Option<FrameWriter>,
         large_frames: bool,
         checkpoint: Option<CheckpointSpec>,
+        start: (u32, usize),
     ) -> FrameLoop {
         let checkpoint = if writer.is_some() { checkpoint } else { None };
         FrameLoop {
@@ -311,6 +329,8 @@ impl FrameLoop {
             written_states: Vec::new(),
             resumable: false,
             counts: None,
+            frame_particles: 0.0,
+            counted: start,
         }
     }
 
@@ -368,6 +388,10 @@ impl FrameLoop {
         let frame = s.frame;
         let n = s.positions.len();
         self.counts = Some(self.counts.map_or((n, n), |(peak, _)| (peak.max(n), n)));
+        if frame > self.counted.0 {
+            self.frame_particles += (frame - self.counted.0) as f64 * n as f64;
+            self.counted = (frame, n);
+        }
         if let Some(w) = self.writer.as_ref() {
             let record = FrameRecord::from_snapshot_owned(s, world);
             timed(&mut self.waited, || w.submit(record))?;

@@ -226,8 +226,10 @@ pub fn writer_queue_bytes(particles: usize) -> u64 {
 /// and entities (4 each), 160 bytes a rigid body, and a pouring run's own state
 /// ([`pour_state_bytes`]). GPU (`--backend gpu`):
 /// [`crate::backend::gpu::solver::saved_state_bytes`], 40 bytes a particle, with a
-/// device name of [`GPU_DEVICE_NAME_BYTES`]. `None` when the size has no bound known
-/// before the run ([`World::births_bound`]).
+/// device name of [`GPU_DEVICE_NAME_BYTES`], and, when its count changes (emitters,
+/// sinks, lifespans: the GPU saves no pouring state for fields alone), the same
+/// pouring state as the CPU's. `None` when the size has no bound known before the run
+/// ([`World::births_bound`]).
 pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
     let n = world.peak_particle_count(world.scene.frames) as u64;
     if options.backend == crate::backend::solver::Backend::Gpu {
@@ -238,7 +240,12 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
             world.has_dynamic_bodies(),
             GPU_DEVICE_NAME_BYTES,
         );
-        return Some(512 + state + 8);
+        let pour = if count_changes(world) {
+            pour_state_bytes(world)?
+        } else {
+            0
+        };
+        return Some(512 + state + 8 + pour);
     }
     let real = options.precision.bytes();
     let pour = pour_state_bytes(world)?;
@@ -254,9 +261,7 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
 pub fn pour_state_bytes(world: &World) -> Option<u64> {
     let scene = &world.scene;
     let emitters = scene.fluids.iter().flat_map(|f| &f.pour.emitters);
-    let removal = crate::model::removal::Removal::of(scene, world.entities.len());
-    let emits = scene.fluids.iter().any(|f| !f.pour.emitters.is_empty());
-    if !emits && removal.is_empty() && world.fields.is_empty() {
+    if !count_changes(world) && world.fields.is_empty() {
         return Some(0);
     }
     let per_emitter: u64 = emitters
@@ -267,6 +272,14 @@ pub fn pour_state_bytes(world: &World) -> Option<u64> {
         .sum();
     let births = world.births_bound(scene.frames)?;
     Some(8 + per_emitter + 8 + births.saturating_mul(12))
+}
+
+/// Whether `world`'s particle count can change over the run: an emitter, a sink or a
+/// lifespan.
+fn count_changes(world: &World) -> bool {
+    let scene = &world.scene;
+    let emits = scene.fluids.iter().any(|f| !f.pour.emitters.is_empty());
+    emits || !crate::model::removal::Removal::of(scene, world.entities.len()).is_empty()
 }
 
 /// Bytes [`run_state_bytes`] allows for the GPU's description in its state (lavapipe's

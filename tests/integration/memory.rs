@@ -244,9 +244,10 @@ fn check_gives_the_output_size_a_frame_and_the_run_state() {
 }
 
 /// `check`'s run state figure for a pouring run is the state at the run's peak: the
-/// live particles at the peak and every birth's record. A nozzle pours 20,000
-/// particles in its first second (room for all: a wide disc, fast births, no gravity)
-/// up to `MaxParticles` 20,000; the state file the run writes after its last frame
+/// live particles at the peak and every birth's record, on each backend (the GPU saves
+/// the same pouring state as the CPU beside its own arrays). A nozzle pours 20,000
+/// particles a second (room for all: a wide disc, fast births, no gravity) up to
+/// `MaxParticles` 4,000, reached in frame 5 of 6; the state file the run writes after its last frame
 /// must match what `check` says (within 1 % and the 2-decimal rounding), where frame
 /// 0's count (none) would give 0.
 #[test]
@@ -255,9 +256,9 @@ fn check_gives_a_pouring_run_s_state_at_its_peak() {
     let scene = dir.path().join("nozzle.scene");
     std::fs::write(
         &scene,
-        r#"<Scene Name="nozzle" FramesPerSecond="24" Frames="30" Substeps="8">
+        r#"<Scene Name="nozzle" FramesPerSecond="24" Frames="6" Substeps="8">
   <Environment Width="4000" Height="4000" Depth="4000" Gravity="0 0 0"/>
-  <Fluid Name="f" MaxParticles="20000">
+  <Fluid Name="f" MaxParticles="4000">
     <Emitter Shape="Disc" Position="0 0 0" Radius="60" Direction="0 1 0" Speed="200"
              Rate="20000" Seed="5" Start="0" End="1"/>
   </Fluid>
@@ -265,20 +266,40 @@ fn check_gives_a_pouring_run_s_state_at_its_peak() {
     )
     .unwrap();
     let report = check_report(&scene);
-    let state = mb_after(&report, "run state", ": ");
-    let out = dir.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
-        .args(["run", "--backend", "cpu", "-q", "--out"])
-        .arg(&out)
-        .arg(&scene)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let found = std::fs::metadata(out.join("softsub.state")).unwrap().len() as f64;
-    assert!(
-        found > 5e5 && (state - found).abs() <= 0.01 * found + 5e3,
-        "check says {state} bytes of run state, the run wrote {found}\n{report}"
-    );
+    let line = report
+        .lines()
+        .find(|l| l.contains("run state"))
+        .unwrap_or_else(|| panic!("no run state line in: {report}"));
+    let gpu = common::gpu_or_skip("the GPU run state's size against check").is_some();
+    for backend in ["cpu", "gpu"] {
+        if backend == "gpu" && !gpu {
+            continue;
+        }
+        // `<figure> MB (--backend <backend>`.
+        let tag = format!(" MB (--backend {backend}");
+        let at = line
+            .find(&tag)
+            .unwrap_or_else(|| panic!("no `{tag}` in `{line}`"));
+        let state: f64 = line[..at]
+            .rsplit(' ')
+            .next()
+            .and_then(|w| w.parse().ok())
+            .unwrap_or_else(|| panic!("no figure before `{tag}` in `{line}`"));
+        let state = state * 1e6;
+        let out = dir.path().join(format!("out-{backend}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_softsub"))
+            .args(["run", "--backend", backend, "-q", "--out"])
+            .arg(&out)
+            .arg(&scene)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let found = std::fs::metadata(out.join("softsub.state")).unwrap().len() as f64;
+        assert!(
+            found > 1.5e5 && (state - found).abs() <= 0.01 * found + 5e3,
+            "--backend {backend}: check says {state} bytes of run state, the run wrote {found}\n{report}"
+        );
+    }
 }
 
 /// A slow disk: the writer thread waits 150 ms per frame, the queue holds 1 frame. The

@@ -424,3 +424,48 @@ fn an_emitter_pours_nothing_after_its_end() {
         "births after End (frame 24): {counts:?}"
     );
 }
+
+/// `run`'s closing line counts a pouring run's work by frame: particle-substeps/s ×
+/// seconds is the substeps × the sum of the frames' counts (each frame at the count it
+/// ends with), not the start's count (none here) times the frames.
+#[test]
+fn the_run_s_rate_counts_the_particles_each_frame_has() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("p.scene");
+    let text = FAST_POUR.replace(r#"Substeps="8">"#, r#"Substeps="8" Frames="40">"#);
+    std::fs::write(&scene, &text).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_softsub"))
+        .args(["run", "--backend", "cpu", "--format", "sim", "--out"])
+        .arg(dir.path().join("out"))
+        .arg(&scene)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let mut s = solver(&text);
+    let mut frames = 0.0;
+    for frame in 1..=40u32 {
+        s.step_frame(frame).unwrap();
+        frames += snap(&mut s, frame).positions.len() as f64;
+    }
+    let line = out
+        .lines()
+        .find(|l| l.contains("particle-substeps/s"))
+        .unwrap_or_else(|| panic!("no closing line in {out}"));
+    // `… in T s: R particle-substeps/s…`
+    let (head, tail) = line.split_once(" s: ").unwrap();
+    let t: f64 = head.rsplit(' ').next().unwrap().parse().unwrap();
+    let r: f64 = tail.split(' ').next().unwrap().parse().unwrap();
+    let want = 8.0 * frames;
+    // T is printed to 0.01 s, R to 4 digits.
+    let tol = want * (0.006 / t.max(0.01) + 1e-3);
+    assert!(
+        frames > 1000.0 && (r * t - want).abs() <= tol,
+        "rate {r} × {t} s = {} particle-substeps, the frames' counts give {want}: {line}",
+        r * t
+    );
+}
