@@ -12,7 +12,8 @@
 //! where `CI` is set: then it fails.
 
 use crate::common;
-use crate::gpu_resume::{assert_same_tree, run_env as run, text};
+use crate::common::assert_same_tree;
+use crate::gpu_resume::{run_env as run, text};
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::gpu::context::GpuContext;
 use softsub::backend::gpu::solver::GpuSolver;

@@ -5,7 +5,7 @@
 //! On lavapipe in CI (`VK_DRIVER_FILES`); skipped with a message where no adapter is
 //! usable and `CI` is unset.
 
-use crate::common;
+use crate::common::{self, assert_same_tree, tree};
 
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::gpu::solver::GpuSolver;
@@ -13,7 +13,6 @@ use softsub::backend::solver::{Snapshot, Solver, SolverOptions};
 use softsub::backend::state_bytes::{StateReader, StateWriter, writer_of};
 use softsub::checkpoint::{RunState, state_path};
 use softsub::world::{World, WorldOptions};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -87,34 +86,6 @@ fn finish(mut child: std::process::Child) -> Output {
         std::thread::sleep(Duration::from_millis(10));
     }
     child.wait_with_output().unwrap()
-}
-
-/// Every file under `dir` (relative path → bytes), the lock left out.
-fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(root, &p, out);
-            } else if p.file_name().is_some_and(|n| n != "softsub.lock") {
-                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    walk(dir, dir, &mut out);
-    out
-}
-
-pub(crate) fn assert_same_tree(a: &Path, b: &Path) {
-    let (ta, tb) = (tree(a), tree(b));
-    let ka: Vec<_> = ta.keys().collect();
-    let kb: Vec<_> = tb.keys().collect();
-    assert_eq!(ka, kb, "different files");
-    for (k, v) in &ta {
-        assert!(v == &tb[k], "{k} differs");
-    }
 }
 
 /// The run state in `out`, which must be there.

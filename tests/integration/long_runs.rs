@@ -3,7 +3,7 @@
 //! say how to resume; `--resume` ends byte-identical to an uninterrupted run (dynamic
 //! bodies included); one run per folder; stale temporaries and frames removed.
 
-use crate::common;
+use crate::common::{self, assert_same_tree, tree};
 
 use softsub::backend::cpu::CpuSolver;
 use softsub::backend::solver::{Solver, SolverOptions};
@@ -12,7 +12,6 @@ use softsub::output::{OutputFormats, OutputLayout};
 use softsub::run::{RunConfig, simulate_long};
 use softsub::scene::load_scene;
 use softsub::world::{World, WorldOptions};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -39,34 +38,6 @@ fn bodies_scene() -> String {
   <Object Name="crate" Shape="Box" Width="2" Height="2" Depth="2" ParticleSize="0.5" InitialPosition="4 14 0"/>
 </Scene>"#,
     )
-}
-
-/// Every file under `dir` (relative path → bytes), the lock file left out.
-fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(root, &p, out);
-            } else {
-                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    walk(dir, dir, &mut out);
-    out
-}
-
-fn assert_same_tree(a: &Path, b: &Path) {
-    let (ta, tb) = (tree(a), tree(b));
-    let ka: Vec<_> = ta.keys().collect();
-    let kb: Vec<_> = tb.keys().collect();
-    assert_eq!(ka, kb, "different files");
-    for (k, v) in &ta {
-        assert!(v == &tb[k], "{k} differs");
-    }
 }
 
 // ------------------------------------------------------------- check refuses

@@ -222,3 +222,46 @@ pub fn assert_killed(o: &std::process::Output) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// Every file under `dir` (relative path → bytes), the run's lock file left out.
+pub fn tree(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    use std::collections::BTreeMap;
+    use std::path::Path;
+    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else if p.file_name().is_some_and(|n| n != "softsub.lock") {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+/// The same files under `a` and `b` (the lock left out), byte for byte: the first file
+/// that differs, or the lists of names, in the failure.
+pub fn assert_same_tree(a: &std::path::Path, b: &std::path::Path) {
+    let (ta, tb) = (tree(a), tree(b));
+    let ka: Vec<_> = ta.keys().collect();
+    let kb: Vec<_> = tb.keys().collect();
+    assert_eq!(
+        ka,
+        kb,
+        "different files under {} and {}",
+        a.display(),
+        b.display()
+    );
+    for (k, v) in &ta {
+        assert!(
+            v == &tb[k],
+            "{k} differs under {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
