@@ -279,6 +279,8 @@ struct Plan {
     falloff: f32,
     volume: PlanVolume,
     affects: Vec<bool>,
+    /// Whether it acts on every entity (no look-up a place).
+    all: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -341,13 +343,51 @@ impl Plan {
                 },
             },
             affects: field.affects.clone(),
+            all: field.affects.iter().all(|&a| a),
         }
     }
 }
 
+impl PlanKind {
+    /// Whether the force reads the particle's velocity.
+    fn uses_velocity(&self) -> bool {
+        matches!(self, PlanKind::Air { .. } | PlanKind::Drag)
+    }
+
+    /// Whether the force reads the particle's mass.
+    fn uses_mass(&self) -> bool {
+        matches!(
+            self,
+            PlanKind::Air { .. } | PlanKind::Drag | PlanKind::Newton { .. }
+        )
+    }
+}
+
+/// `[f(0), …, f(LANES - 1)]`, in a plain loop (inlined into the SIMD level's code:
+/// `std::array::from_fn` is not, and its closures then run one lane at a time).
 #[inline(always)]
 fn lanes(f: impl Fn(usize) -> f32) -> L {
-    std::array::from_fn(f)
+    let mut o = [0.0f32; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    o
+}
+
+/// `[lanes(|l| f(0, l)), lanes(|l| f(1, l)), lanes(|l| f(2, l))]`.
+#[inline(always)]
+fn lanes3(f: impl Fn(usize, usize) -> f32) -> [L; 3] {
+    [lanes(|l| f(0, l)), lanes(|l| f(1, l)), lanes(|l| f(2, l))]
+}
+
+/// `[f(0), …, f(LANES - 1)]` for masks.
+#[inline(always)]
+fn mask(f: impl Fn(usize) -> bool) -> B {
+    let mut o = [false; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    o
 }
 
 /// One parallel task of [`Fields::apply_fast`]: its places' state and forces.
@@ -370,51 +410,72 @@ impl Kernel for &mut FastPass<'_> {
 }
 
 impl FastPass<'_> {
-    /// The pass over the task's places, [`LANES`] at a time.
+    /// The pass over the task's places, [`LANES`] at a time (full groups apart, so that
+    /// their loops have a constant length).
     #[inline(always)]
     fn go(&mut self) {
         let n = self.out.len();
         let mut lo = 0;
-        while lo < n {
-            let m = (n - lo).min(LANES);
-            let mut x = [[0.0f32; LANES]; 3];
-            let mut v = [[0.0f32; LANES]; 3];
-            let mut e = [usize::MAX; LANES];
+        while lo + LANES <= n {
+            self.group(lo, LANES);
+            lo += LANES;
+        }
+        if lo < n {
+            self.group(lo, n - lo);
+        }
+    }
+
+    /// The places `lo..lo + m` (`m <= LANES`; lanes from `m` on are left out).
+    #[inline(always)]
+    fn group(&mut self, lo: usize, m: usize) {
+        let mut x = [[0.0f32; LANES]; 3];
+        let mut v = [[0.0f32; LANES]; 3];
+        let mut e = [usize::MAX; LANES];
+        for l in 0..m {
+            e[l] = self.ent[lo + l] as usize;
+            for c in 0..3 {
+                x[c][l] = self.pos[lo + l][c];
+            }
+        }
+        if self.plans.iter().any(|p| p.kind.uses_velocity()) {
             for l in 0..m {
-                e[l] = self.ent[lo + l] as usize;
                 for c in 0..3 {
-                    x[c][l] = self.pos[lo + l][c];
                     v[c][l] = self.vel[lo + l][c];
                 }
             }
-            let mut sum = [[0.0f32; LANES]; 3];
-            let mut any = [false; LANES];
-            for plan in self.plans {
-                let mut on = [false; LANES];
-                for l in 0..m {
-                    on[l] = plan.affects.get(e[l]).copied().unwrap_or(false);
-                    any[l] |= on[l];
-                }
-                if on.iter().all(|&o| !o) {
-                    continue;
-                }
-                let mass = lanes(|l| {
+        }
+        let mut sum = [[0.0f32; LANES]; 3];
+        let mut any = [false; LANES];
+        for plan in self.plans {
+            let mut on = if plan.all {
+                mask(|l| l < m)
+            } else {
+                mask(|l| l < m && plan.affects.get(e[l]).copied().unwrap_or(false))
+            };
+            for l in 0..LANES {
+                any[l] |= on[l];
+            }
+            if on.iter().all(|&o| !o) {
+                continue;
+            }
+            let mass = if plan.kind.uses_mass() {
+                lanes(|l| {
                     if on[l] {
                         self.mass.get(e[l]).copied().unwrap_or(0.0)
                     } else {
                         0.0
                     }
-                });
-                plan_force(plan, &x, &v, &mass, &mut on, &mut sum);
+                })
+            } else {
+                [0.0; LANES]
+            };
+            plan_force(plan, &x, &v, &mass, &mut on, &mut sum);
+        }
+        for l in 0..m {
+            let o = &mut self.out[lo + l];
+            for c in 0..3 {
+                o[c] = if any[l] { o[c] + sum[c][l] } else { o[c] };
             }
-            for l in 0..m {
-                if any[l] {
-                    for (c, s) in sum.iter().enumerate() {
-                        self.out[lo + l][c] += s[l];
-                    }
-                }
-            }
-            lo += m;
         }
     }
 }
@@ -423,19 +484,19 @@ impl FastPass<'_> {
 /// `mass`; SoA) to `sum`; `on` loses the lanes outside its volume or max distance.
 #[inline(always)]
 fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &mut [L; 3]) {
-    let d: [L; 3] = std::array::from_fn(|c| lanes(|l| x[c][l] - plan.position[c]));
+    let d: [L; 3] = lanes3(|c, l| x[c][l] - plan.position[c]);
     let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
     let r = lanes(|l| r2[l].sqrt());
     let inside: B = match plan.volume {
         PlanVolume::Infinite => [true; LANES],
-        PlanVolume::Sphere { radius2 } => std::array::from_fn(|l| r2[l] <= radius2),
-        PlanVolume::Box { half } => std::array::from_fn(|l| {
+        PlanVolume::Sphere { radius2 } => mask(|l| r2[l] <= radius2),
+        PlanVolume::Box { half } => mask(|l| {
             d[0][l].abs() <= half[0] && d[1][l].abs() <= half[1] && d[2][l].abs() <= half[2]
         }),
         PlanVolume::Cylinder {
             radius2,
             half_height,
-        } => std::array::from_fn(|l| {
+        } => mask(|l| {
             d[0][l] * d[0][l] + d[2][l] * d[2][l] <= radius2 && d[1][l].abs() <= half_height
         }),
     };
@@ -463,26 +524,24 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     }
     let dir = plan.direction;
     let f: [L; 3] = match plan.kind {
-        PlanKind::Uniform => std::array::from_fn(|c| lanes(|l| dir[c] * s[l])),
+        PlanKind::Uniform => lanes3(|c, l| dir[c] * s[l]),
         PlanKind::Air { speed } => {
-            std::array::from_fn(|c| lanes(|l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l])))
+            lanes3(|c, l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l]))
         }
-        PlanKind::Drag => std::array::from_fn(|c| lanes(|l| v[c][l] * (-s[l] * mass[l]))),
-        PlanKind::Radial => std::array::from_fn(|c| {
-            lanes(|l| {
-                if r[l] > 0.0 {
-                    d[c][l] * (s[l] / r[l])
-                } else {
-                    0.0
-                }
-            })
+        PlanKind::Drag => lanes3(|c, l| v[c][l] * (-s[l] * mass[l])),
+        PlanKind::Radial => lanes3(|c, l| {
+            if r[l] > 0.0 {
+                d[c][l] * (s[l] / r[l])
+            } else {
+                0.0
+            }
         }),
         PlanKind::Newton { min_distance } => {
             let k = lanes(|l| {
                 let rr = r[l].max(min_distance);
                 -s[l] * mass[l] / (rr * rr * rr)
             });
-            std::array::from_fn(|c| lanes(|l| d[c][l] * k[l]))
+            lanes3(|c, l| d[c][l] * k[l])
         }
         PlanKind::Vortex => {
             let cr = [
@@ -494,12 +553,12 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
                 let n = (cr[0][l] * cr[0][l] + cr[1][l] * cr[1][l] + cr[2][l] * cr[2][l]).sqrt();
                 if n > 0.0 { s[l] / n } else { 0.0 }
             });
-            std::array::from_fn(|c| lanes(|l| cr[c][l] * k[l]))
+            lanes3(|c, l| cr[c][l] * k[l])
         }
         PlanKind::Turbulence { frequency, drift } => {
-            let p: [L; 3] = std::array::from_fn(|c| lanes(|l| frequency * x[c][l] + drift));
+            let p: [L; 3] = lanes3(|c, l| frequency * x[c][l] + drift);
             let curl = curl_noise_lanes(&p);
-            std::array::from_fn(|c| lanes(|l| curl[c][l] * s[l]))
+            lanes3(|c, l| curl[c][l] * s[l])
         }
     };
     for c in 0..3 {
@@ -509,101 +568,111 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     }
 }
 
-/// [`curl_noise`] at [`LANES`] points (SoA, `f32`), the three channels sharing one
-/// lattice walk: each corner's fade weights and the hash's position part once, each
-/// channel's gradient from [`hash3`]'s index `h % 12` into `GRADIENTS` by its bits
-/// (`h % 12 = 4 ((h >> 2) % 3) + (h & 3)`: the group of three, then two signs) instead
-/// of a table, and only the two derivatives of each channel the curl takes.
+/// [`curl_noise`] at [`LANES`] points (SoA, `f32`), branch-free over `u32` and `f32`
+/// lanes (it vectorises at the level it runs at). The simplex is found from `p`'s
+/// floor and fraction (exact in `f32`), `Σ⌊p⌋ = 3k + j` and the small remainder
+/// `(j + Σ(p - ⌊p⌋)) / 3` of the skew, so that the offsets from the corners keep `f32`
+/// precision however far `p` is from the origin; each corner's gradients are sign
+/// flips of `d` and `t⁴` by its hash's top bits. Valid for `|p| < 2²²`.
 #[inline(always)]
 pub fn curl_noise_lanes(p: &[L; 3]) -> [L; 3] {
-    let i: [L; 3] = std::array::from_fn(|c| lanes(|l| p[c][l].floor()));
-    let u: [L; 3] = std::array::from_fn(|c| lanes(|l| p[c][l] - i[c][l]));
-    let w: [L; 3] = std::array::from_fn(|c| {
-        lanes(|l| {
-            let t = u[c][l];
-            t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
-        })
-    });
-    let dw: [L; 3] = std::array::from_fn(|c| {
-        lanes(|l| {
-            let t = u[c][l];
-            30.0 * t * t * (t * (t - 2.0) + 1.0)
-        })
-    });
-    let ii: [[u32; LANES]; 3] =
-        std::array::from_fn(|c| std::array::from_fn(|l| i[c][l] as i32 as u32));
-    // The curl's six derivatives: ∂N₀/∂y, ∂N₀/∂z, ∂N₁/∂x, ∂N₁/∂z, ∂N₂/∂x, ∂N₂/∂y.
-    let mut g = [[0.0f32; LANES]; 6];
-    for corner in 0..8u32 {
-        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let mut base = [0u32; LANES];
-        let mut dd = [[0.0f32; LANES]; 3];
-        let mut wk = [[0.0f32; LANES]; 3];
-        let mut dwk = [[0.0f32; LANES]; 3];
-        for l in 0..LANES {
-            base[l] = ii[0][l].wrapping_add(c[0]).wrapping_mul(0x8da6_b343)
-                ^ ii[1][l].wrapping_add(c[1]).wrapping_mul(0xd816_3841)
-                ^ ii[2][l].wrapping_add(c[2]).wrapping_mul(0xcb1a_b31f);
-            for k in 0..3 {
-                let one = c[k] == 1;
-                dd[k][l] = u[k][l] - c[k] as f32;
-                wk[k][l] = if one { w[k][l] } else { 1.0 - w[k][l] };
-                dwk[k][l] = if one { dw[k][l] } else { -dw[k][l] };
-            }
-        }
-        let weight = lanes(|l| wk[0][l] * wk[1][l] * wk[2][l]);
-        let dweight = [
-            lanes(|l| dwk[0][l] * wk[1][l] * wk[2][l]),
-            lanes(|l| wk[0][l] * dwk[1][l] * wk[2][l]),
-            lanes(|l| wk[0][l] * wk[1][l] * dwk[2][l]),
+    const SIGN: u32 = 0x8000_0000;
+    let (f3, g3, r2) = (F3 as f32, G3 as f32, KERNEL_R2 as f32);
+    let mut x0 = [[0.0f32; LANES]; 3];
+    let mut cell = [[0u32; LANES]; 3];
+    // The corners of one and two axes (0 or 1 an axis).
+    let mut o1 = [[0u32; LANES]; 3];
+    let mut o2 = [[0u32; LANES]; 3];
+    for l in 0..LANES {
+        let fl = [p[0][l].floor(), p[1][l].floor(), p[2][l].floor()];
+        let r = [p[0][l] - fl[0], p[1][l] - fl[1], p[2][l] - fl[2]];
+        let sum = fl[0] + fl[1] + fl[2];
+        let k = (sum * f3).floor();
+        let j = sum - 3.0 * k;
+        let sigma = (r[0] + r[1] + r[2] + j) * f3;
+        let c = [
+            (r[0] + sigma).floor(),
+            (r[1] + sigma).floor(),
+            (r[2] + sigma).floor(),
         ];
-        for channel in 0..3u32 {
-            // The two axes of this channel's derivatives the curl takes.
-            let (a0, a1) = [(1, 2), (0, 2), (0, 1)][channel as usize];
-            for l in 0..LANES {
-                let mut h = base[l] ^ channel.wrapping_mul(0x1656_67b1);
-                h ^= h >> 16;
-                h = h.wrapping_mul(0x7feb_352d);
-                h ^= h >> 15;
-                h = h.wrapping_mul(0x846c_a68b);
-                h ^= h >> 16;
-                let group = mod3(h >> 2);
-                let sa = 1.0 - (h & 1) as f32 * 2.0;
-                let sb = 1.0 - (h & 2) as f32;
-                // GRADIENTS[4 group + (h & 3)]: (sa, sb, 0), (sa, 0, sb) or (0, sa, sb).
-                let gv = [
-                    if group == 2 { 0.0 } else { sa },
-                    if group == 0 {
-                        sb
-                    } else if group == 2 {
-                        sa
-                    } else {
-                        0.0
-                    },
-                    if group == 0 { 0.0 } else { sb },
-                ];
-                let gd = gv[0] * dd[0][l] + gv[1] * dd[1][l] + gv[2] * dd[2][l];
-                let o = 2 * channel as usize;
-                g[o][l] += weight[l] * gv[a0] + gd * dweight[a0][l];
-                g[o + 1][l] += weight[l] * gv[a1] + gd * dweight[a1][l];
+        let t = (j + c[0] + c[1] + c[2]) * g3;
+        for a in 0..3 {
+            x0[a][l] = r[a] - c[a] + t;
+            cell[a][l] = lattice_u32(fl[a] + k + c[a]);
+        }
+        let (xy, yz, xz) = (
+            (x0[0][l] >= x0[1][l]) as u32,
+            (x0[1][l] >= x0[2][l]) as u32,
+            (x0[0][l] >= x0[2][l]) as u32,
+        );
+        o1[0][l] = xy & xz;
+        o2[0][l] = xy | xz;
+        o1[1][l] = (xy ^ 1) & yz;
+        o2[1][l] = (xy ^ 1) | yz;
+        o1[2][l] = (xz ^ 1) & (yz ^ 1);
+        o2[2][l] = (xz ^ 1) | (yz ^ 1);
+    }
+    let mut curl = [[0.0f32; LANES]; 3];
+    for corner in 0..4 {
+        for l in 0..LANES {
+            let o = match corner {
+                0 => [0; 3],
+                1 => [o1[0][l], o1[1][l], o1[2][l]],
+                2 => [o2[0][l], o2[1][l], o2[2][l]],
+                _ => [1; 3],
+            };
+            let shift = corner as f32 * g3;
+            let d = [
+                x0[0][l] - o[0] as f32 + shift,
+                x0[1][l] - o[1] as f32 + shift,
+                x0[2][l] - o[2] as f32 + shift,
+            ];
+            let t = (r2 - (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).max(0.0);
+            let t2 = t * t;
+            let (m, t4) = (-8.0 * t2 * t, t2 * t2);
+            let mut h = cell[0][l].wrapping_add(o[0]).wrapping_mul(0x8da6_b343)
+                ^ cell[1][l].wrapping_add(o[1]).wrapping_mul(0xd816_3841)
+                ^ cell[2][l].wrapping_add(o[2]).wrapping_mul(0xcb1a_b31f);
+            h ^= h >> 16;
+            h = h.wrapping_mul(0x7feb_352d);
+            h ^= h >> 15;
+            h = h.wrapping_mul(0x846c_a68b);
+            // Channel c's component a: `v` with bit 31 - (3 c + a) of `h` as its sign.
+            let flip = |v: f32, c: u32, a: u32| f32::from_bits(v.to_bits() ^ ((h << (3 * c + a)) & SIGN));
+            let q = [
+                flip(d[0], 0, 0) + flip(d[1], 0, 1) + flip(d[2], 0, 2),
+                flip(d[0], 1, 0) + flip(d[1], 1, 1) + flip(d[2], 1, 2),
+                flip(d[0], 2, 0) + flip(d[1], 2, 1) + flip(d[2], 2, 2),
+            ];
+            let ta = [
+                flip(t4, 2, 1) - flip(t4, 1, 2),
+                flip(t4, 0, 2) - flip(t4, 2, 0),
+                flip(t4, 1, 0) - flip(t4, 0, 1),
+            ];
+            let b = [
+                d[1] * q[2] - d[2] * q[1],
+                d[2] * q[0] - d[0] * q[2],
+                d[0] * q[1] - d[1] * q[0],
+            ];
+            for a in 0..3 {
+                curl[a][l] += ta[a] + m * b[a];
             }
         }
     }
-    [
-        lanes(|l| g[5][l] - g[3][l]),
-        lanes(|l| g[1][l] - g[4][l]),
-        lanes(|l| g[2][l] - g[0][l]),
-    ]
+    let s = CURL_SCALE as f32;
+    for c in curl.iter_mut() {
+        for v in c.iter_mut() {
+            *v *= s;
+        }
+    }
+    curl
 }
 
-/// `q % 3` for `q < 2³⁰` in shifts, masks, adds and one multiply (no division: it
-/// vectorises): `2¹⁶ ≡ 2⁸ ≡ 1 (mod 3)` folds `q` below 768, then `⌊683 q / 2¹¹⌋`
-/// is `⌊q / 3⌋` there.
+/// The lattice coordinate `x` (an integer in `f32`, `|x| < 2²²`) as [`hash3`] takes it
+/// (`x as i32 as u32`), branch-free: `x + 1.5 · 2²³` holds `x` in its low mantissa bits.
 #[inline(always)]
-fn mod3(q: u32) -> u32 {
-    let a = (q >> 16) + (q & 0xffff);
-    let b = (a >> 8) + (a & 0xff);
-    b - 3 * ((b * 683) >> 11)
+fn lattice_u32(x: f32) -> u32 {
+    (x + 12_582_912.0).to_bits().wrapping_sub(0x4b40_0000)
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -688,14 +757,27 @@ pub fn field_force(f: &FieldDesc, x: [f64; 3], v: [f64; 3], m: f64, t: f64) -> [
     }
 }
 
-/// A 32-bit integer hash (Jarzynski and Olano 2020's PCG3D-style mix, one lane): the
-/// same in WGSL (`u32` arithmetic wraps in both).
+/// The simplex lattice's skew (`F₃ = 1/3`: lattice coordinates `p + F₃ Σp`) and
+/// unskew (`G₃ = 1/6`) factors.
+const F3: f64 = 1.0 / 3.0;
+const G3: f64 = 1.0 / 6.0;
+/// The squared radius (noise units²) of a lattice corner's kernel
+/// `max(0, R² - |d|²)⁴`: 1/2, so that a corner's kernel is 0 outside the simplices it
+/// is a corner of (Gustavson's 0.6 reaches past them: the noise would jump there).
+const KERNEL_R2: f64 = 0.5;
+/// The curl's scale: each component's root mean square over space is then about 1
+/// (0.99 measured on 150 000 random points), as the Perlin curl it replaced.
+const CURL_SCALE: f64 = 25.0;
+
+/// A 32-bit integer hash of a lattice corner (Jarzynski and Olano 2020's PCG3D-style
+/// mix, one lane): the same in WGSL (`u32` arithmetic wraps in both). Only its top 9
+/// bits are used ([`corner_gradients`]), which the last `h ^= h >> 16` leaves as they
+/// are, so the fast versions skip it.
 #[inline]
-pub fn hash3(ix: i32, iy: i32, iz: i32, channel: u32) -> u32 {
+pub fn hash3(ix: i32, iy: i32, iz: i32) -> u32 {
     let mut h = (ix as u32).wrapping_mul(0x8da6_b343)
         ^ (iy as u32).wrapping_mul(0xd816_3841)
-        ^ (iz as u32).wrapping_mul(0xcb1a_b31f)
-        ^ channel.wrapping_mul(0x1656_67b1);
+        ^ (iz as u32).wrapping_mul(0xcb1a_b31f);
     h ^= h >> 16;
     h = h.wrapping_mul(0x7feb_352d);
     h ^= h >> 15;
@@ -704,93 +786,195 @@ pub fn hash3(ix: i32, iy: i32, iz: i32, channel: u32) -> u32 {
     h
 }
 
-/// The 12 gradient directions of improved Perlin noise (the cube's edge midpoints).
-const GRADIENTS: [[f64; 3]; 12] = [
-    [1.0, 1.0, 0.0],
-    [-1.0, 1.0, 0.0],
-    [1.0, -1.0, 0.0],
-    [-1.0, -1.0, 0.0],
-    [1.0, 0.0, 1.0],
-    [-1.0, 0.0, 1.0],
-    [1.0, 0.0, -1.0],
-    [-1.0, 0.0, -1.0],
-    [0.0, 1.0, 1.0],
-    [0.0, -1.0, 1.0],
-    [0.0, 1.0, -1.0],
-    [0.0, -1.0, -1.0],
-];
+/// The three channels' gradients at a corner of hash `h`: component `a` of channel
+/// `c`'s is `-1` where bit `31 - (3 c + a)` of `h` is set, else `+1` (the cube's 8
+/// diagonals; one hash a corner for all three channels).
+#[inline]
+pub fn corner_gradients(h: u32) -> [[f64; 3]; 3] {
+    std::array::from_fn(|c| {
+        std::array::from_fn(|a| {
+            if (h >> (31 - (3 * c + a))) & 1 == 1 {
+                -1.0
+            } else {
+                1.0
+            }
+        })
+    })
+}
 
-/// Gradient noise (Perlin 2002, quintic fade, hashed gradients of [`hash3`] on
-/// `channel`) at `p`, and its analytic gradient: `(value, [∂/∂x, ∂/∂y, ∂/∂z])`.
-pub fn gradient_noise(p: [f64; 3], channel: u32) -> (f64, [f64; 3]) {
-    let i = p.map(|c| c.floor());
-    let u = [p[0] - i[0], p[1] - i[1], p[2] - i[2]];
-    let fade = |t: f64| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-    let dfade = |t: f64| 30.0 * t * t * (t * (t - 2.0) + 1.0);
-    let w = u.map(fade);
-    let dw = u.map(dfade);
-    let (ix, iy, iz) = (i[0] as i32, i[1] as i32, i[2] as i32);
-    let mut value = 0.0;
-    let mut grad = [0.0; 3];
-    for corner in 0..8u32 {
-        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let g = GRADIENTS[(hash3(
-            ix.wrapping_add(c[0] as i32),
-            iy.wrapping_add(c[1] as i32),
-            iz.wrapping_add(c[2] as i32),
-            channel,
-        ) % 12) as usize];
-        let d = [u[0] - c[0] as f64, u[1] - c[1] as f64, u[2] - c[2] as f64];
-        let gd = dot(g, d);
-        // Trilinear weight of the corner and its derivative along each axis.
-        let wk = |k: usize| if c[k] == 1 { w[k] } else { 1.0 - w[k] };
-        let dwk = |k: usize| if c[k] == 1 { dw[k] } else { -dw[k] };
-        let weight = wk(0) * wk(1) * wk(2);
-        value += weight * gd;
-        let dweight = [
-            dwk(0) * wk(1) * wk(2),
-            wk(0) * dwk(1) * wk(2),
-            wk(0) * wk(1) * dwk(2),
-        ];
-        for k in 0..3 {
-            grad[k] += weight * g[k] + gd * dweight[k];
+/// The simplex of the lattice that holds `p` (noise units): its base corner (lattice
+/// coordinates), `p`'s offset from that corner's unskewed place, and the offsets of its
+/// four corners from the base corner (`0`, then one, two and three axes: the axes in
+/// the order of the offset's components, ties to the lower axis).
+fn simplex_of(p: [f64; 3]) -> ([i32; 3], [f64; 3], [[i32; 3]; 4]) {
+    let s = (p[0] + p[1] + p[2]) * F3;
+    let i = p.map(|c| (c + s).floor());
+    let t = (i[0] + i[1] + i[2]) * G3;
+    let x0 = [p[0] - i[0] + t, p[1] - i[1] + t, p[2] - i[2] + t];
+    let (xy, yz, xz) = (x0[0] >= x0[1], x0[1] >= x0[2], x0[0] >= x0[2]);
+    // rank_a: how many axes x0[a] is ahead of; the corner of k axes adds those of rank > 2 - k.
+    let rank = [
+        xy as i32 + xz as i32,
+        !xy as i32 + yz as i32,
+        !xz as i32 + !yz as i32,
+    ];
+    let corners = [
+        [0; 3],
+        rank.map(|r| (r >= 2) as i32),
+        rank.map(|r| (r >= 1) as i32),
+        [1; 3],
+    ];
+    (i.map(|c| c as i32), x0, corners)
+}
+
+/// Three channels of 3D simplex noise (Perlin 2001, Gustavson 2005; kernel
+/// `max(0, 1/2 - |d|²)⁴`, the gradients of [`corner_gradients`]) at `p` (noise units):
+/// each channel's value and analytic gradient, `([N₀, N₁, N₂], [∇N₀, ∇N₁, ∇N₂])`
+/// (not scaled by the curl's scale).
+pub fn simplex_noise(p: [f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let (base, x0, corners) = simplex_of(p);
+    let mut value = [0.0; 3];
+    let mut grad = [[0.0; 3]; 3];
+    for (k, o) in corners.iter().enumerate() {
+        let d: [f64; 3] = std::array::from_fn(|a| x0[a] - o[a] as f64 + k as f64 * G3);
+        let t = (KERNEL_R2 - dot(d, d)).max(0.0);
+        let (t3, t4) = (t * t * t, t * t * t * t);
+        let g = corner_gradients(hash3(
+            base[0].wrapping_add(o[0]),
+            base[1].wrapping_add(o[1]),
+            base[2].wrapping_add(o[2]),
+        ));
+        for c in 0..3 {
+            let gd = dot(g[c], d);
+            value[c] += t4 * gd;
+            for a in 0..3 {
+                grad[c][a] += t4 * g[c][a] - 8.0 * t3 * gd * d[a];
+            }
         }
     }
     (value, grad)
 }
 
-/// The curl of `ψ = (N₀, N₁, N₂)` at `p`, `N_c` the [`gradient_noise`] of channel `c`:
-/// a divergence-free vector field of magnitude of order 1.
+/// The turbulence's noise at `p` (noise units): the curl of `ψ = (N₀, N₁, N₂)`, the
+/// three channels of [`simplex_noise`], times the curl's scale (each component's root
+/// mean square about 1): a divergence-free vector field (analytic derivatives of a
+/// `C²` potential), continuous with its first derivatives. Per corner it adds
+/// `t⁴ (g₂ᵧ - g₁₂, g₀₂ - g₂ₓ, g₁ₓ - g₀ᵧ) - 8 t³ d × (g₀·d, g₁·d, g₂·d)`
+/// (`t = max(0, 1/2 - |d|²)`, `d` the offset from the corner, `g_c` channel `c`'s
+/// gradient there), which [`curl_noise_lanes`] and the WGSL twin compute alike.
 pub fn curl_noise(p: [f64; 3]) -> [f64; 3] {
-    let (_, g0) = gradient_noise(p, 0);
-    let (_, g1) = gradient_noise(p, 1);
-    let (_, g2) = gradient_noise(p, 2);
-    [g2[1] - g1[2], g0[2] - g2[0], g1[0] - g0[1]]
+    let (base, x0, corners) = simplex_of(p);
+    let mut curl = [0.0; 3];
+    for (k, o) in corners.iter().enumerate() {
+        let d: [f64; 3] = std::array::from_fn(|a| x0[a] - o[a] as f64 + k as f64 * G3);
+        let t = (KERNEL_R2 - dot(d, d)).max(0.0);
+        let (m, t4) = (-8.0 * t * t * t, t * t * t * t);
+        let g = corner_gradients(hash3(
+            base[0].wrapping_add(o[0]),
+            base[1].wrapping_add(o[1]),
+            base[2].wrapping_add(o[2]),
+        ));
+        let a = [
+            g[2][1] - g[1][2],
+            g[0][2] - g[2][0],
+            g[1][0] - g[0][1],
+        ];
+        let b = cross(d, [dot(g[0], d), dot(g[1], d), dot(g[2], d)]);
+        for c in 0..3 {
+            curl[c] += t4 * a[c] + m * b[c];
+        }
+    }
+    scale(curl, CURL_SCALE)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// [`simplex_noise`]'s analytic gradients against central differences of its
+    /// values, for each channel, at points inside simplices and on and beside the
+    /// lattice's planes and the simplices' diagonal faces.
     #[test]
     fn noise_gradient_matches_finite_differences() {
         let h = 1e-6;
-        for (k, p) in [[0.3, 1.7, -2.2], [5.01, -0.49, 0.0], [-3.3, 2.9, 7.77]]
-            .into_iter()
-            .enumerate()
-        {
-            let (_, g) = gradient_noise(p, k as u32);
+        let mut rng = Rng(3);
+        let mut points = vec![[0.3, 1.7, -2.2], [5.01, -0.49, 0.0], [-3.3, 2.9, 7.77]];
+        for _ in 0..300 {
+            points.push([0, 1, 2].map(|_| rng.next(-30.0, 30.0)));
+        }
+        // On a skewed lattice plane (x + s integral) and on a diagonal face (x0 = y0).
+        points.push([1.0 - 0.8 / 3.0, 0.3, 0.5]);
+        points.push([0.25, 0.25, 0.9]);
+        let mut largest = 0.0f64;
+        for p in points {
+            let (_, g) = simplex_noise(p);
             for a in 0..3 {
-                let mut hi = p;
-                let mut lo = p;
+                let (mut hi, mut lo) = (p, p);
                 hi[a] += h;
                 lo[a] -= h;
-                let fd =
-                    (gradient_noise(hi, k as u32).0 - gradient_noise(lo, k as u32).0) / (2.0 * h);
+                let (vh, vl) = (simplex_noise(hi).0, simplex_noise(lo).0);
+                for c in 0..3 {
+                    let fd = (vh[c] - vl[c]) / (2.0 * h);
+                    largest = largest.max(g[c][a].abs());
+                    assert!(
+                        (fd - g[c][a]).abs() < 1e-7,
+                        "p {p:?} channel {c} axis {a}: differences {fd} vs analytic {}",
+                        g[c][a]
+                    );
+                }
+            }
+        }
+        assert!(largest > 0.01, "the noise varies (largest derivative {largest})");
+    }
+
+    /// [`curl_noise`] is the curl of [`simplex_noise`]'s three channels (times its
+    /// scale), and its components have a root mean square about 1 and a mean about 0.
+    #[test]
+    fn curl_noise_is_the_curl_of_the_noise() {
+        let mut rng = Rng(5);
+        let n = 20_000;
+        let (mut sq, mut mean) = ([0.0f64; 3], [0.0f64; 3]);
+        for _ in 0..n {
+            let p = [0, 1, 2].map(|_| rng.next(-200.0, 200.0));
+            let (_, g) = simplex_noise(p);
+            let want = [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]]
+                .map(|c| c * CURL_SCALE);
+            let got = curl_noise(p);
+            for c in 0..3 {
                 assert!(
-                    (fd - g[a]).abs() < 1e-6,
-                    "p {p:?} axis {a}: {fd} vs {}",
-                    g[a]
+                    (got[c] - want[c]).abs() <= 1e-12 * (1.0 + want[c].abs()),
+                    "p {p:?} component {c}: {} vs the curl {}",
+                    got[c],
+                    want[c]
+                );
+                sq[c] += got[c] * got[c] / n as f64;
+                mean[c] += got[c] / n as f64;
+            }
+        }
+        for c in 0..3 {
+            let rms = sq[c].sqrt();
+            assert!((0.9..1.1).contains(&rms), "component {c}: rms {rms}");
+            assert!(mean[c].abs() < 0.05, "component {c}: mean {}", mean[c]);
+        }
+    }
+
+    /// [`curl_noise`] is continuous: across the simplices' faces and the kernels'
+    /// edges, points 1e-9 apart differ by no more than its derivatives allow.
+    #[test]
+    fn curl_noise_is_continuous() {
+        let mut rng = Rng(9);
+        let eps = 1e-9;
+        for _ in 0..50_000 {
+            let p = [0, 1, 2].map(|_| rng.next(-20.0, 20.0));
+            let dir = [0, 1, 2].map(|_| rng.next(-1.0, 1.0));
+            let q = [0, 1, 2].map(|a| p[a] + eps * dir[a]);
+            let (a, b) = (curl_noise(p), curl_noise(q));
+            for c in 0..3 {
+                assert!(
+                    (a[c] - b[c]).abs() < 1e-6,
+                    "p {p:?} q {q:?} component {c}: {} vs {}",
+                    a[c],
+                    b[c]
                 );
             }
         }
@@ -822,31 +1006,16 @@ mod tests {
         }
     }
 
-    #[test]
-    fn mod3_is_the_remainder() {
-        let mut q = 0u32;
-        while q < (1 << 30) {
-            for k in q..q + 70_000 {
-                assert_eq!(mod3(k), k % 3, "{k}");
-            }
-            q = q.wrapping_mul(3).wrapping_add(1_000_003) & ((1 << 30) - 1);
-            if q < 70_000 {
-                break;
-            }
-        }
-        for k in ((1u32 << 30) - 70_000)..(1 << 30) {
-            assert_eq!(mod3(k), k % 3, "{k}");
-        }
-    }
-
-    /// The lanes' curl (one shared lattice walk, gradients by bits) against
-    /// [`curl_noise`] in `f64` at the same (`f32`) points, cells' edges included.
+    /// The lanes' curl (branch-free `f32`, the skew split into exact parts) against
+    /// [`curl_noise`] in `f64` at the same (`f32`) points: far from the origin, on and
+    /// beside the integer planes, and on the simplices' diagonal faces (`x = y`,
+    /// `x = y = z`, where the corners' order is a tie).
     #[test]
     fn curl_noise_lanes_is_curl_noise() {
         let mut rng = Rng(7);
         let mut worst = 0.0f64;
         for round in 0..4000 {
-            let p: [L; 3] = std::array::from_fn(|_| {
+            let mut p: [L; 3] = std::array::from_fn(|_| {
                 std::array::from_fn(|l| {
                     if round % 10 == 0 && l < 3 {
                         // On and beside the lattice's planes.
@@ -856,6 +1025,9 @@ mod tests {
                     }
                 })
             });
+            p[1][5] = p[0][5];
+            (p[1][6], p[2][6]) = (p[0][6], p[0][6]);
+            p[2][7] = p[1][7] + 1e-6;
             let fast = curl_noise_lanes(&p);
             for l in 0..LANES {
                 let q = [p[0][l] as f64, p[1][l] as f64, p[2][l] as f64];
