@@ -1,8 +1,8 @@
 // The fields' pass (issue 26): every `<Field>`'s force added to each particle's force,
 // between the forces and the integration. CPU twin: `model::fields::field_force`,
-// `Fields::apply`, `curl_noise`, `gradient_noise`, `hash3` (ported line for line, in
-// f32). Owned by `src/backend/gpu/kernels/fields.rs`; preceded by the generated
-// constants and `common.wgsl`.
+// `Fields::apply`, `curl_noise_lanes` (the f32 twin of `curl_noise`) and `hash3`
+// (ported line for line). Owned by `src/backend/gpu/kernels/fields.rs`; preceded by
+// the generated constants and `common.wgsl`.
 //
 // `fields[k]` is field `k` (file order); `affects[k * E + e]` (E = arrayLength(&mass),
 // the entities) is 1 where field `k` acts on entity `e`; `mass[e]` the entity's particle
@@ -50,71 +50,72 @@ override ACCUMULATE: bool = true;
 @group(0) @binding(7) var<storage, read> mass: array<f32>;
 @group(0) @binding(8) var<storage, read_write> clock: array<u32>;
 
-fn hash3(ix: i32, iy: i32, iz: i32, channel: u32) -> u32 {
-    var h = (bitcast<u32>(ix) * 0x8da6b343u) ^ (bitcast<u32>(iy) * 0xd8163841u)
-        ^ (bitcast<u32>(iz) * 0xcb1ab31fu) ^ (channel * 0x165667b1u);
+// `hash3` of `model/fields.rs` without its last `h ^= h >> 16` (only the top 9 bits are
+// used, which it leaves as they are).
+fn hash3(c: vec3<u32>) -> u32 {
+    var h = (c.x * 0x8da6b343u) ^ (c.y * 0xd8163841u) ^ (c.z * 0xcb1ab31fu);
     h = h ^ (h >> 16u);
     h = h * 0x7feb352du;
     h = h ^ (h >> 15u);
     h = h * 0x846ca68bu;
-    h = h ^ (h >> 16u);
     return h;
 }
 
-// `GRADIENTS[k]` of `model/fields.rs`: the cube's edge midpoints.
-fn gradient(k: u32) -> vec3<f32> {
-    switch k {
-        case 0u: { return vec3<f32>(1.0, 1.0, 0.0); }
-        case 1u: { return vec3<f32>(-1.0, 1.0, 0.0); }
-        case 2u: { return vec3<f32>(1.0, -1.0, 0.0); }
-        case 3u: { return vec3<f32>(-1.0, -1.0, 0.0); }
-        case 4u: { return vec3<f32>(1.0, 0.0, 1.0); }
-        case 5u: { return vec3<f32>(-1.0, 0.0, 1.0); }
-        case 6u: { return vec3<f32>(1.0, 0.0, -1.0); }
-        case 7u: { return vec3<f32>(-1.0, 0.0, -1.0); }
-        case 8u: { return vec3<f32>(0.0, 1.0, 1.0); }
-        case 9u: { return vec3<f32>(0.0, -1.0, 1.0); }
-        case 10u: { return vec3<f32>(0.0, 1.0, -1.0); }
-        default: { return vec3<f32>(0.0, -1.0, -1.0); }
-    }
+// `v` with bit `31 - k` of `h` as its sign (a corner's gradient component, `k = 3 c + a`
+// for channel c, axis a: `corner_gradients`).
+fn flip(v: f32, h: u32, k: u32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(v) ^ ((h << k) & 0x80000000u));
 }
 
-fn fade(t: vec3<f32>) -> vec3<f32> {
-    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-}
-
-fn dfade(t: vec3<f32>) -> vec3<f32> {
-    return 30.0 * t * t * (t * (t - 2.0) + 1.0);
-}
-
-// The analytic gradient of `gradient_noise(p, channel)` (its value is not needed).
-fn noise_gradient(p: vec3<f32>, channel: u32) -> vec3<f32> {
-    let i = floor(p);
-    let u = p - i;
-    let w = fade(u);
-    let dw = dfade(u);
-    let ii = vec3<i32>(i);
-    var grad = vec3<f32>(0.0);
-    for (var corner = 0u; corner < 8u; corner++) {
-        let c = vec3<u32>(corner & 1u, (corner >> 1u) & 1u, (corner >> 2u) & 1u);
-        let g = gradient(hash3(ii.x + i32(c.x), ii.y + i32(c.y), ii.z + i32(c.z), channel) % 12u);
-        let d = u - vec3<f32>(c);
-        let gd = dot(g, d);
-        let one = c == vec3<u32>(1u);
-        let wk = select(1.0 - w, w, one);
-        let dwk = select(-dw, dw, one);
-        let weight = wk.x * wk.y * wk.z;
-        let dweight = vec3<f32>(dwk.x * wk.y * wk.z, wk.x * dwk.y * wk.z, wk.x * wk.y * dwk.z);
-        grad = grad + weight * g + gd * dweight;
-    }
-    return grad;
-}
-
+// `curl_noise_lanes` of `model/fields.rs` (the curl of three channels of simplex
+// noise), step for step: the skew split into exact parts, the corners' order, each
+// corner's kernel, hash and sign-flipped gradients.
 fn curl_noise(p: vec3<f32>) -> vec3<f32> {
-    let g0 = noise_gradient(p, 0u);
-    let g1 = noise_gradient(p, 1u);
-    let g2 = noise_gradient(p, 2u);
-    return vec3<f32>(g2.y - g1.z, g0.z - g2.x, g1.x - g0.y);
+    let F3 = 1.0 / 3.0;
+    let G3 = 1.0 / 6.0;
+    let fl = floor(p);
+    let r = p - fl;
+    let sum = fl.x + fl.y + fl.z;
+    let k = floor(sum * F3);
+    let j = sum - 3.0 * k;
+    let sigma = (r.x + r.y + r.z + j) * F3;
+    let c = floor(r + vec3<f32>(sigma));
+    let t0 = (j + c.x + c.y + c.z) * G3;
+    let x0 = r - c + vec3<f32>(t0);
+    let cell = bitcast<vec3<u32>>(vec3<i32>(fl + vec3<f32>(k) + c));
+    let xy = x0.x >= x0.y;
+    let yz = x0.y >= x0.z;
+    let xz = x0.x >= x0.z;
+    let o1 = vec3<u32>(vec3<bool>(xy && xz, !xy && yz, !xz && !yz));
+    let o2 = vec3<u32>(vec3<bool>(xy || xz, !xy || yz, !xz || !yz));
+    var curl = vec3<f32>(0.0);
+    for (var corner = 0u; corner < 4u; corner++) {
+        var o = vec3<u32>(0u);
+        if (corner == 1u) {
+            o = o1;
+        } else if (corner == 2u) {
+            o = o2;
+        } else if (corner == 3u) {
+            o = vec3<u32>(1u);
+        }
+        let d = x0 - vec3<f32>(o) + vec3<f32>(f32(corner) * G3);
+        let t = max(0.5 - dot(d, d), 0.0);
+        let t2 = t * t;
+        let m = -8.0 * t2 * t;
+        let t4 = t2 * t2;
+        let h = hash3(cell + o);
+        let q = vec3<f32>(
+            flip(d.x, h, 0u) + flip(d.y, h, 1u) + flip(d.z, h, 2u),
+            flip(d.x, h, 3u) + flip(d.y, h, 4u) + flip(d.z, h, 5u),
+            flip(d.x, h, 6u) + flip(d.y, h, 7u) + flip(d.z, h, 8u));
+        let ta = vec3<f32>(
+            flip(t4, h, 7u) - flip(t4, h, 5u),
+            flip(t4, h, 2u) - flip(t4, h, 6u),
+            flip(t4, h, 3u) - flip(t4, h, 1u));
+        let b = vec3<f32>(d.y * q.z - d.z * q.y, d.z * q.x - d.x * q.z, d.x * q.y - d.y * q.x);
+        curl = curl + (ta + m * b);
+    }
+    return curl * 25.0;
 }
 
 fn inside(f: GpuField, d: vec3<f32>) -> bool {

@@ -266,7 +266,8 @@ pub const LANES: usize = 8;
 /// Places a parallel task of the fast pass takes.
 const FAST_CHUNK: usize = 4096;
 type L = [f32; LANES];
-type B = [bool; LANES];
+/// A lane mask: all ones (on) or 0 a lane (`u32`s vectorise; `bool`s do not).
+type B = [u32; LANES];
 
 /// A field's constants in `f32`, for [`Fields::apply_fast`].
 #[derive(Debug, Clone)]
@@ -383,9 +384,9 @@ fn lanes3(f: impl Fn(usize, usize) -> f32) -> [L; 3] {
 /// `[f(0), …, f(LANES - 1)]` for masks.
 #[inline(always)]
 fn mask(f: impl Fn(usize) -> bool) -> B {
-    let mut o = [false; LANES];
+    let mut o = [0u32; LANES];
     for (l, v) in o.iter_mut().enumerate() {
-        *v = f(l);
+        *v = 0u32.wrapping_sub(f(l) as u32);
     }
     o
 }
@@ -445,7 +446,7 @@ impl FastPass<'_> {
             }
         }
         let mut sum = [[0.0f32; LANES]; 3];
-        let mut any = [false; LANES];
+        let mut any = [0u32; LANES];
         for plan in self.plans {
             let mut on = if plan.all {
                 mask(|l| l < m)
@@ -455,12 +456,12 @@ impl FastPass<'_> {
             for l in 0..LANES {
                 any[l] |= on[l];
             }
-            if on.iter().all(|&o| !o) {
+            if on.iter().all(|&o| o == 0) {
                 continue;
             }
             let mass = if plan.kind.uses_mass() {
                 lanes(|l| {
-                    if on[l] {
+                    if on[l] != 0 {
                         self.mass.get(e[l]).copied().unwrap_or(0.0)
                     } else {
                         0.0
@@ -474,7 +475,7 @@ impl FastPass<'_> {
         for l in 0..m {
             let o = &mut self.out[lo + l];
             for c in 0..3 {
-                o[c] = if any[l] { o[c] + sum[c][l] } else { o[c] };
+                o[c] = if any[l] != 0 { o[c] + sum[c][l] } else { o[c] };
             }
         }
     }
@@ -488,7 +489,7 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
     let r = lanes(|l| r2[l].sqrt());
     let inside: B = match plan.volume {
-        PlanVolume::Infinite => [true; LANES],
+        PlanVolume::Infinite => [!0; LANES],
         PlanVolume::Sphere { radius2 } => mask(|l| r2[l] <= radius2),
         PlanVolume::Box { half } => mask(|l| {
             d[0][l].abs() <= half[0] && d[1][l].abs() <= half[1] && d[2][l].abs() <= half[2]
@@ -506,7 +507,7 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     }
     if let Some(max) = plan.max_distance {
         for l in 0..LANES {
-            on[l] &= r[l] <= max;
+            on[l] &= 0u32.wrapping_sub((r[l] <= max) as u32);
         }
         if plan.falloff > 0.0 {
             let base = lanes(|l| (1.0 - r[l] / max).max(0.0));
@@ -519,15 +520,13 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
             }
         }
     }
-    if on.iter().all(|&o| !o) {
+    if on.iter().all(|&o| o == 0) {
         return;
     }
     let dir = plan.direction;
     let f: [L; 3] = match plan.kind {
         PlanKind::Uniform => lanes3(|c, l| dir[c] * s[l]),
-        PlanKind::Air { speed } => {
-            lanes3(|c, l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l]))
-        }
+        PlanKind::Air { speed } => lanes3(|c, l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l])),
         PlanKind::Drag => lanes3(|c, l| v[c][l] * (-s[l] * mass[l])),
         PlanKind::Radial => lanes3(|c, l| {
             if r[l] > 0.0 {
@@ -563,109 +562,118 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     };
     for c in 0..3 {
         for l in 0..LANES {
-            sum[c][l] += if on[l] { f[c][l] } else { 0.0 };
+            sum[c][l] += if on[l] != 0 { f[c][l] } else { 0.0 };
         }
     }
 }
 
 /// [`curl_noise`] at [`LANES`] points (SoA, `f32`), branch-free over `u32` and `f32`
-/// lanes (it vectorises at the level it runs at). The simplex is found from `p`'s
-/// floor and fraction (exact in `f32`), `Σ⌊p⌋ = 3k + j` and the small remainder
-/// `(j + Σ(p - ⌊p⌋)) / 3` of the skew, so that the offsets from the corners keep `f32`
-/// precision however far `p` is from the origin; each corner's gradients are sign
-/// flips of `d` and `t⁴` by its hash's top bits. Valid for `|p| < 2²²`.
+/// lanes, each step one loop over the lanes (so that each is one vector instruction at
+/// the level it runs at). The simplex is found from `p`'s floor and fraction (exact in
+/// `f32`), `Σ⌊p⌋ = 3k + j` and the small remainder `(j + Σ(p - ⌊p⌋)) / 3` of the
+/// skew, so that the offsets from the corners keep `f32` precision however far `p` is
+/// from the origin; each corner's gradients are sign flips of `d` and `t⁴` by its
+/// hash's top bits. Valid for `|p| < 2²²`.
 #[inline(always)]
 pub fn curl_noise_lanes(p: &[L; 3]) -> [L; 3] {
-    const SIGN: u32 = 0x8000_0000;
     let (f3, g3, r2) = (F3 as f32, G3 as f32, KERNEL_R2 as f32);
-    let mut x0 = [[0.0f32; LANES]; 3];
-    let mut cell = [[0u32; LANES]; 3];
-    // The corners of one and two axes (0 or 1 an axis).
-    let mut o1 = [[0u32; LANES]; 3];
-    let mut o2 = [[0u32; LANES]; 3];
-    for l in 0..LANES {
-        let fl = [p[0][l].floor(), p[1][l].floor(), p[2][l].floor()];
-        let r = [p[0][l] - fl[0], p[1][l] - fl[1], p[2][l] - fl[2]];
-        let sum = fl[0] + fl[1] + fl[2];
-        let k = (sum * f3).floor();
-        let j = sum - 3.0 * k;
-        let sigma = (r[0] + r[1] + r[2] + j) * f3;
-        let c = [
-            (r[0] + sigma).floor(),
-            (r[1] + sigma).floor(),
-            (r[2] + sigma).floor(),
-        ];
-        let t = (j + c[0] + c[1] + c[2]) * g3;
-        for a in 0..3 {
-            x0[a][l] = r[a] - c[a] + t;
-            cell[a][l] = lattice_u32(fl[a] + k + c[a]);
-        }
-        let (xy, yz, xz) = (
-            (x0[0][l] >= x0[1][l]) as u32,
-            (x0[1][l] >= x0[2][l]) as u32,
-            (x0[0][l] >= x0[2][l]) as u32,
-        );
-        o1[0][l] = xy & xz;
-        o2[0][l] = xy | xz;
-        o1[1][l] = (xy ^ 1) & yz;
-        o2[1][l] = (xy ^ 1) | yz;
-        o1[2][l] = (xz ^ 1) & (yz ^ 1);
-        o2[2][l] = (xz ^ 1) | (yz ^ 1);
-    }
+    let fl = lanes3(|c, l| p[c][l].floor());
+    let r = lanes3(|c, l| p[c][l] - fl[c][l]);
+    let sum = lanes(|l| fl[0][l] + fl[1][l] + fl[2][l]);
+    let k = lanes(|l| (sum[l] * f3).floor());
+    let j = lanes(|l| sum[l] - 3.0 * k[l]);
+    let sigma = lanes(|l| (r[0][l] + r[1][l] + r[2][l] + j[l]) * f3);
+    let c = lanes3(|a, l| (r[a][l] + sigma[l]).floor());
+    let t = lanes(|l| (j[l] + c[0][l] + c[1][l] + c[2][l]) * g3);
+    let x0 = lanes3(|a, l| r[a][l] - c[a][l] + t[l]);
+    let cell_of = |a: usize| ulanes(|l| lattice_u32(fl[a][l] + k[l] + c[a][l]));
+    let cell = [cell_of(0), cell_of(1), cell_of(2)];
+    // The axes' order (all ones or zeros a lane), then the corners of one and two axes.
+    let ge = |a: usize, b: usize| ulanes(|l| 0u32.wrapping_sub((x0[a][l] >= x0[b][l]) as u32));
+    let (xy, yz, xz) = (ge(0, 1), ge(1, 2), ge(0, 2));
+    let o1 = [
+        ulanes(|l| xy[l] & xz[l]),
+        ulanes(|l| !xy[l] & yz[l]),
+        ulanes(|l| !xz[l] & !yz[l]),
+    ];
+    let o2 = [
+        ulanes(|l| xy[l] | xz[l]),
+        ulanes(|l| !xy[l] | yz[l]),
+        ulanes(|l| !xz[l] | !yz[l]),
+    ];
     let mut curl = [[0.0f32; LANES]; 3];
     for corner in 0..4 {
-        for l in 0..LANES {
-            let o = match corner {
-                0 => [0; 3],
-                1 => [o1[0][l], o1[1][l], o1[2][l]],
-                2 => [o2[0][l], o2[1][l], o2[2][l]],
-                _ => [1; 3],
-            };
-            let shift = corner as f32 * g3;
-            let d = [
-                x0[0][l] - o[0] as f32 + shift,
-                x0[1][l] - o[1] as f32 + shift,
-                x0[2][l] - o[2] as f32 + shift,
-            ];
-            let t = (r2 - (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).max(0.0);
-            let t2 = t * t;
-            let (m, t4) = (-8.0 * t2 * t, t2 * t2);
-            let mut h = cell[0][l].wrapping_add(o[0]).wrapping_mul(0x8da6_b343)
-                ^ cell[1][l].wrapping_add(o[1]).wrapping_mul(0xd816_3841)
-                ^ cell[2][l].wrapping_add(o[2]).wrapping_mul(0xcb1a_b31f);
-            h ^= h >> 16;
-            h = h.wrapping_mul(0x7feb_352d);
-            h ^= h >> 15;
-            h = h.wrapping_mul(0x846c_a68b);
-            // Channel c's component a: `v` with bit 31 - (3 c + a) of `h` as its sign.
-            let flip = |v: f32, c: u32, a: u32| f32::from_bits(v.to_bits() ^ ((h << (3 * c + a)) & SIGN));
-            let q = [
-                flip(d[0], 0, 0) + flip(d[1], 0, 1) + flip(d[2], 0, 2),
-                flip(d[0], 1, 0) + flip(d[1], 1, 1) + flip(d[2], 1, 2),
-                flip(d[0], 2, 0) + flip(d[1], 2, 1) + flip(d[2], 2, 2),
-            ];
-            let ta = [
-                flip(t4, 2, 1) - flip(t4, 1, 2),
-                flip(t4, 0, 2) - flip(t4, 2, 0),
-                flip(t4, 1, 0) - flip(t4, 0, 1),
-            ];
-            let b = [
-                d[1] * q[2] - d[2] * q[1],
-                d[2] * q[0] - d[0] * q[2],
-                d[0] * q[1] - d[1] * q[0],
-            ];
-            for a in 0..3 {
-                curl[a][l] += ta[a] + m * b[a];
-            }
+        let o = match corner {
+            0 => [[0u32; LANES]; 3],
+            1 => o1,
+            2 => o2,
+            _ => [[!0u32; LANES]; 3],
+        };
+        let shift = corner as f32 * g3;
+        let d = lanes3(|a, l| x0[a][l] - f32::from_bits(o[a][l] & 1f32.to_bits()) + shift);
+        let t =
+            lanes(|l| (r2 - (d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l])).max(0.0));
+        let t2 = lanes(|l| t[l] * t[l]);
+        let m = lanes(|l| -8.0 * t2[l] * t[l]);
+        let t4 = lanes(|l| t2[l] * t2[l]);
+        let at =
+            |a: usize, mul: u32| ulanes(|l| cell[a][l].wrapping_sub(o[a][l]).wrapping_mul(mul));
+        let (hx, hy, hz) = (at(0, 0x8da6_b343), at(1, 0xd816_3841), at(2, 0xcb1a_b31f));
+        let h = ulanes(|l| hx[l] ^ hy[l] ^ hz[l]);
+        let h = ulanes(|l| h[l] ^ (h[l] >> 16));
+        let h = ulanes(|l| h[l].wrapping_mul(0x7feb_352d));
+        let h = ulanes(|l| h[l] ^ (h[l] >> 15));
+        let h = ulanes(|l| h[l].wrapping_mul(0x846c_a68b));
+        // Bit 31 - s of `h` at bit 31, and `v` with it as its sign: channel c's
+        // gradient component a is the sign of bit 31 - (3 c + a).
+        let bit = |s: u32| ulanes(|l| (h[l] << s) & 0x8000_0000);
+        let flip = |v: &L, s: &[u32; LANES]| lanes(|l| f32::from_bits(v[l].to_bits() ^ s[l]));
+        let sb: [[u32; LANES]; 9] = [
+            bit(0),
+            bit(1),
+            bit(2),
+            bit(3),
+            bit(4),
+            bit(5),
+            bit(6),
+            bit(7),
+            bit(8),
+        ];
+        let gd = |ch: usize| {
+            let (u, v, w) = (
+                flip(&d[0], &sb[3 * ch]),
+                flip(&d[1], &sb[3 * ch + 1]),
+                flip(&d[2], &sb[3 * ch + 2]),
+            );
+            lanes(|l| u[l] + v[l] + w[l])
+        };
+        let q = [gd(0), gd(1), gd(2)];
+        let ta = |s: usize, u: usize| {
+            let (a, b) = (flip(&t4, &sb[s]), flip(&t4, &sb[u]));
+            lanes(|l| a[l] - b[l])
+        };
+        let ta = [ta(7, 5), ta(2, 6), ta(3, 1)];
+        let b = [
+            lanes(|l| d[1][l] * q[2][l] - d[2][l] * q[1][l]),
+            lanes(|l| d[2][l] * q[0][l] - d[0][l] * q[2][l]),
+            lanes(|l| d[0][l] * q[1][l] - d[1][l] * q[0][l]),
+        ];
+        for a in 0..3 {
+            curl[a] = lanes(|l| curl[a][l] + (ta[a][l] + m[l] * b[a][l]));
         }
     }
     let s = CURL_SCALE as f32;
-    for c in curl.iter_mut() {
-        for v in c.iter_mut() {
-            *v *= s;
-        }
+    lanes3(|a, l| curl[a][l] * s)
+}
+
+/// `[f(0), …, f(LANES - 1)]` for `u32` lanes.
+#[inline(always)]
+fn ulanes(f: impl Fn(usize) -> u32) -> [u32; LANES] {
+    let mut o = [0u32; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
     }
-    curl
+    o
 }
 
 /// The lattice coordinate `x` (an integer in `f32`, `|x| < 2²²`) as [`hash3`] takes it
@@ -874,11 +882,7 @@ pub fn curl_noise(p: [f64; 3]) -> [f64; 3] {
             base[1].wrapping_add(o[1]),
             base[2].wrapping_add(o[2]),
         ));
-        let a = [
-            g[2][1] - g[1][2],
-            g[0][2] - g[2][0],
-            g[1][0] - g[0][1],
-        ];
+        let a = [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]];
         let b = cross(d, [dot(g[0], d), dot(g[1], d), dot(g[2], d)]);
         for c in 0..3 {
             curl[c] += t4 * a[c] + m * b[c];
@@ -924,7 +928,10 @@ mod tests {
                 }
             }
         }
-        assert!(largest > 0.01, "the noise varies (largest derivative {largest})");
+        assert!(
+            largest > 0.01,
+            "the noise varies (largest derivative {largest})"
+        );
     }
 
     /// [`curl_noise`] is the curl of [`simplex_noise`]'s three channels (times its
@@ -937,8 +944,8 @@ mod tests {
         for _ in 0..n {
             let p = [0, 1, 2].map(|_| rng.next(-200.0, 200.0));
             let (_, g) = simplex_noise(p);
-            let want = [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]]
-                .map(|c| c * CURL_SCALE);
+            let want =
+                [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]].map(|c| c * CURL_SCALE);
             let got = curl_noise(p);
             for c in 0..3 {
                 assert!(

@@ -1,8 +1,8 @@
 //! The fields' pass on the GPU (issue 26; `shaders/fields.wgsl`): every scene
 //! `<Field>`'s force added to each particle's force between the forces and the
 //! integration, as the CPU's [`crate::model::fields::Fields::apply`] does, in `f32`
-//! (the turbulence's curl noise is [`crate::model::fields::curl_noise`] ported line for
-//! line). A device clock (`clock[0]`, the substeps run) gives the time: the pass's
+//! (the turbulence's curl noise is [`crate::model::fields::curl_noise_lanes`], the
+//! `f32` twin of [`crate::model::fields::curl_noise`], ported line for line). A device clock (`clock[0]`, the substeps run) gives the time: the pass's
 //! `tick` advances it after `main`, so that a frame's substeps, recorded at once,
 //! each see their own time.
 //!
