@@ -186,6 +186,7 @@ impl Fields {
                     vel: &vel[lo..lo + out.len()],
                     ent: &ent[lo..lo + out.len()],
                     out,
+                    avx: None,
                 };
                 if crate::simd::dispatch(level, &mut pass).is_none() {
                     pass.go();
@@ -400,12 +401,35 @@ struct FastPass<'a> {
     vel: &'a [[f32; 3]],
     ent: &'a [u32],
     out: &'a mut [[f32; 3]],
+    /// The AVX2 noise's token, where the pass runs at that level or above.
+    avx: Option<Avx>,
+}
+
+/// What [`noise`] needs to run [`avx2::curl_noise`] (nothing elsewhere than x86-64).
+#[cfg(target_arch = "x86_64")]
+type Avx = pulp::x86::V3;
+#[cfg(not(target_arch = "x86_64"))]
+type Avx = ();
+
+/// [`curl_noise_lanes`], in AVX2 where `avx` is given.
+#[inline(always)]
+fn noise(avx: Option<Avx>, p: &[L; 3]) -> [L; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(s) = avx {
+        return avx2::curl_noise(s, p);
+    }
+    let _ = avx;
+    curl_noise_lanes(p)
 }
 
 impl Kernel for &mut FastPass<'_> {
     type Output = ();
     #[inline(always)]
     fn run<S: Lanes>(self, _simd: S) {
+        #[cfg(target_arch = "x86_64")]
+        if matches!(S::LEVEL, Level::Avx2 | Level::Avx512) {
+            self.avx = pulp::x86::V3::try_new();
+        }
         self.go();
     }
 }
@@ -428,6 +452,7 @@ impl FastPass<'_> {
 
     /// The places `lo..lo + m` (`m <= LANES`; lanes from `m` on are left out).
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // lanes and axes, as in the SoA arrays
     fn group(&mut self, lo: usize, m: usize) {
         let mut x = [[0.0f32; LANES]; 3];
         let mut v = [[0.0f32; LANES]; 3];
@@ -470,7 +495,7 @@ impl FastPass<'_> {
             } else {
                 [0.0; LANES]
             };
-            plan_force(plan, &x, &v, &mass, &mut on, &mut sum);
+            plan_force(plan, &x, &v, &mass, &mut on, &mut sum, self.avx);
         }
         for l in 0..m {
             let o = &mut self.out[lo + l];
@@ -484,7 +509,15 @@ impl FastPass<'_> {
 /// Adds `plan`'s force on the lanes `on` (at positions `x`, velocities `v`, masses
 /// `mass`; SoA) to `sum`; `on` loses the lanes outside its volume or max distance.
 #[inline(always)]
-fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &mut [L; 3]) {
+fn plan_force(
+    plan: &Plan,
+    x: &[L; 3],
+    v: &[L; 3],
+    mass: &L,
+    on: &mut B,
+    sum: &mut [L; 3],
+    avx: Option<Avx>,
+) {
     let d: [L; 3] = lanes3(|c, l| x[c][l] - plan.position[c]);
     let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
     let r = lanes(|l| r2[l].sqrt());
@@ -556,7 +589,7 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
         }
         PlanKind::Turbulence { frequency, drift } => {
             let p: [L; 3] = lanes3(|c, l| frequency * x[c][l] + drift);
-            let curl = curl_noise_lanes(&p);
+            let curl = noise(avx, &p);
             lanes3(|c, l| curl[c][l] * s[l])
         }
     };
@@ -674,6 +707,135 @@ fn ulanes(f: impl Fn(usize) -> u32) -> [u32; LANES] {
         *v = f(l);
     }
     o
+}
+
+/// [`curl_noise_lanes`] in AVX2 and FMA (x86-64 at [`Level::Avx2`] and above): the
+/// same steps on eight `f32` lanes held in registers (the plain-array version is left
+/// to the compiler, which keeps its arrays in memory), products summed by fused
+/// multiply-adds: within `f32` rounding of it.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{CURL_SCALE, F3, G3, KERNEL_R2, L, LANES};
+    use bytemuck::cast;
+    use pulp::x86::V3;
+    use std::arch::x86_64::{__m256, __m256i};
+
+    #[inline(always)]
+    pub fn curl_noise(s: V3, p: &[L; 3]) -> [L; 3] {
+        let (avx, avx2, fma) = (s.avx, s.avx2, s.fma);
+        let splat = |v: f32| avx._mm256_set1_ps(v);
+        let usplat = |v: u32| avx._mm256_set1_epi32(v as i32);
+        let add = |a: __m256, b: __m256| avx._mm256_add_ps(a, b);
+        let sub = |a: __m256, b: __m256| avx._mm256_sub_ps(a, b);
+        let mul = |a: __m256, b: __m256| avx._mm256_mul_ps(a, b);
+        let floor = |a: __m256| avx._mm256_floor_ps(a);
+        let fi = |a: __m256| avx._mm256_castps_si256(a);
+        let if_ = |a: __m256i| avx._mm256_castsi256_ps(a);
+        let p: [__m256; 3] = [cast(p[0]), cast(p[1]), cast(p[2])];
+        let (f3, g3) = (splat(F3 as f32), splat(G3 as f32));
+        let fl = [floor(p[0]), floor(p[1]), floor(p[2])];
+        let r = [sub(p[0], fl[0]), sub(p[1], fl[1]), sub(p[2], fl[2])];
+        let sum = add(add(fl[0], fl[1]), fl[2]);
+        let k = floor(mul(sum, f3));
+        let j = fma._mm256_fnmadd_ps(splat(3.0), k, sum);
+        let sigma = mul(add(add(add(r[0], r[1]), r[2]), j), f3);
+        let c = [
+            floor(add(r[0], sigma)),
+            floor(add(r[1], sigma)),
+            floor(add(r[2], sigma)),
+        ];
+        let t = mul(add(add(add(j, c[0]), c[1]), c[2]), g3);
+        let x0 = [
+            add(sub(r[0], c[0]), t),
+            add(sub(r[1], c[1]), t),
+            add(sub(r[2], c[2]), t),
+        ];
+        let magic = splat(12_582_912.0);
+        let cell = |a: usize| {
+            avx2._mm256_sub_epi32(
+                fi(add(add(add(fl[a], k), c[a]), magic)),
+                usplat(0x4b40_0000),
+            )
+        };
+        let cell = [cell(0), cell(1), cell(2)];
+        let ge = |a: __m256, b: __m256| fi(avx._mm256_cmp_ps::<29>(a, b)); // _CMP_GE_OQ
+        let (xy, yz, xz) = (ge(x0[0], x0[1]), ge(x0[1], x0[2]), ge(x0[0], x0[2]));
+        let and = |a: __m256i, b: __m256i| avx2._mm256_and_si256(a, b);
+        let andnot = |a: __m256i, b: __m256i| avx2._mm256_andnot_si256(a, b); // !a & b
+        let or = |a: __m256i, b: __m256i| avx2._mm256_or_si256(a, b);
+        let ones = usplat(!0);
+        let not = |a: __m256i| avx2._mm256_xor_si256(a, ones);
+        let o1 = [and(xy, xz), andnot(xy, yz), andnot(xz, not(yz))];
+        let o2 = [or(xy, xz), or(not(xy), yz), not(and(xz, yz))];
+        let zero = usplat(0);
+        let one_f = usplat(1f32.to_bits());
+        let (r2, m8, sign) = (splat(KERNEL_R2 as f32), splat(-8.0), usplat(0x8000_0000));
+        let mul32 = |a: __m256i, b: u32| avx2._mm256_mullo_epi32(a, usplat(b));
+        let xor = |a: __m256i, b: __m256i| avx2._mm256_xor_si256(a, b);
+        let mut curl = [avx._mm256_setzero_ps(); 3];
+        for corner in 0..4 {
+            let o = match corner {
+                0 => [zero; 3],
+                1 => o1,
+                2 => o2,
+                _ => [ones; 3],
+            };
+            let shift = splat(corner as f32 * G3 as f32);
+            let d_of = |a: usize| add(sub(x0[a], if_(and(o[a], one_f))), shift);
+            let d = [d_of(0), d_of(1), d_of(2)];
+            let dd =
+                fma._mm256_fmadd_ps(d[2], d[2], fma._mm256_fmadd_ps(d[1], d[1], mul(d[0], d[0])));
+            let t = avx._mm256_max_ps(sub(r2, dd), avx._mm256_setzero_ps());
+            let t2 = mul(t, t);
+            let m = mul(mul(m8, t2), t);
+            let t4 = mul(t2, t2);
+            let at = |a: usize, k: u32| mul32(avx2._mm256_sub_epi32(cell[a], o[a]), k);
+            let mut h = xor(
+                xor(at(0, 0x8da6_b343), at(1, 0xd816_3841)),
+                at(2, 0xcb1a_b31f),
+            );
+            h = xor(h, avx2._mm256_srli_epi32::<16>(h));
+            h = mul32(h, 0x7feb_352d);
+            h = xor(h, avx2._mm256_srli_epi32::<15>(h));
+            h = mul32(h, 0x846c_a68b);
+            let sb = [
+                and(h, sign),
+                and(avx2._mm256_slli_epi32::<1>(h), sign),
+                and(avx2._mm256_slli_epi32::<2>(h), sign),
+                and(avx2._mm256_slli_epi32::<3>(h), sign),
+                and(avx2._mm256_slli_epi32::<4>(h), sign),
+                and(avx2._mm256_slli_epi32::<5>(h), sign),
+                and(avx2._mm256_slli_epi32::<6>(h), sign),
+                and(avx2._mm256_slli_epi32::<7>(h), sign),
+                and(avx2._mm256_slli_epi32::<8>(h), sign),
+            ];
+            let flip = |v: __m256, s: __m256i| if_(xor(fi(v), s));
+            let gd = |ch: usize| {
+                add(
+                    add(flip(d[0], sb[3 * ch]), flip(d[1], sb[3 * ch + 1])),
+                    flip(d[2], sb[3 * ch + 2]),
+                )
+            };
+            let q = [gd(0), gd(1), gd(2)];
+            let ta = |a: usize, b: usize| sub(flip(t4, sb[a]), flip(t4, sb[b]));
+            let ta = [ta(7, 5), ta(2, 6), ta(3, 1)];
+            let b = [
+                fma._mm256_fmsub_ps(d[1], q[2], mul(d[2], q[1])),
+                fma._mm256_fmsub_ps(d[2], q[0], mul(d[0], q[2])),
+                fma._mm256_fmsub_ps(d[0], q[1], mul(d[1], q[0])),
+            ];
+            for a in 0..3 {
+                curl[a] = add(curl[a], fma._mm256_fmadd_ps(m, b[a], ta[a]));
+            }
+        }
+        let sc = splat(CURL_SCALE as f32);
+        let out: [[f32; LANES]; 3] = [
+            cast(mul(curl[0], sc)),
+            cast(mul(curl[1], sc)),
+            cast(mul(curl[2], sc)),
+        ];
+        out
+    }
 }
 
 /// The lattice coordinate `x` (an integer in `f32`, `|x| < 2²²`) as [`hash3`] takes it
@@ -1035,19 +1197,25 @@ mod tests {
             p[1][5] = p[0][5];
             (p[1][6], p[2][6]) = (p[0][6], p[0][6]);
             p[2][7] = p[1][7] + 1e-6;
-            let fast = curl_noise_lanes(&p);
-            for l in 0..LANES {
-                let q = [p[0][l] as f64, p[1][l] as f64, p[2][l] as f64];
-                let want = curl_noise(q);
-                for c in 0..3 {
-                    let err = (fast[c][l] as f64 - want[c]).abs();
-                    worst = worst.max(err);
-                    assert!(
-                        err <= 2e-5 * (1.0 + want[c].abs()),
-                        "p {q:?} component {c}: lanes {} vs {}",
-                        fast[c][l],
-                        want[c]
-                    );
+            let mut versions = vec![("lanes", curl_noise_lanes(&p))];
+            #[cfg(target_arch = "x86_64")]
+            if let Some(s) = pulp::x86::V3::try_new() {
+                versions.push(("avx2", s.vectorize(|| avx2::curl_noise(s, &p))));
+            }
+            for (name, fast) in versions {
+                for l in 0..LANES {
+                    let q = [p[0][l] as f64, p[1][l] as f64, p[2][l] as f64];
+                    let want = curl_noise(q);
+                    for c in 0..3 {
+                        let err = (fast[c][l] as f64 - want[c]).abs();
+                        worst = worst.max(err);
+                        assert!(
+                            err <= 2e-5 * (1.0 + want[c].abs()),
+                            "p {q:?} component {c}: {name} {} vs {}",
+                            fast[c][l],
+                            want[c]
+                        );
+                    }
                 }
             }
         }
