@@ -350,6 +350,19 @@ impl Plan {
     }
 }
 
+impl Plan {
+    /// Whether the force, the volume or the max distance reads the offset from
+    /// `Position`.
+    fn reads_offset(&self) -> bool {
+        !matches!(self.volume, PlanVolume::Infinite)
+            || self.max_distance.is_some()
+            || matches!(
+                self.kind,
+                PlanKind::Radial | PlanKind::Newton { .. } | PlanKind::Vortex
+            )
+    }
+}
+
 impl PlanKind {
     /// Whether the force reads the particle's velocity.
     fn uses_velocity(&self) -> bool {
@@ -458,9 +471,13 @@ impl FastPass<'_> {
         let mut v = [[0.0f32; LANES]; 3];
         let mut e = [usize::MAX; LANES];
         for l in 0..m {
-            e[l] = self.ent[lo + l] as usize;
             for c in 0..3 {
                 x[c][l] = self.pos[lo + l][c];
+            }
+        }
+        if self.plans.iter().any(|p| !p.all || p.kind.uses_mass()) {
+            for l in 0..m {
+                e[l] = self.ent[lo + l] as usize;
             }
         }
         if self.plans.iter().any(|p| p.kind.uses_velocity()) {
@@ -518,9 +535,16 @@ fn plan_force(
     sum: &mut [L; 3],
     avx: Option<Avx>,
 ) {
-    let d: [L; 3] = lanes3(|c, l| x[c][l] - plan.position[c]);
-    let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
-    let r = lanes(|l| r2[l].sqrt());
+    // The offset from the field's place and its length, where a volume, a max
+    // distance or the force reads them.
+    let (d, r2, r) = if plan.reads_offset() {
+        let d: [L; 3] = lanes3(|c, l| x[c][l] - plan.position[c]);
+        let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
+        let r = lanes(|l| r2[l].sqrt());
+        (d, r2, r)
+    } else {
+        ([[0.0; LANES]; 3], [0.0; LANES], [0.0; LANES])
+    };
     let inside: B = match plan.volume {
         PlanVolume::Infinite => [!0; LANES],
         PlanVolume::Sphere { radius2 } => mask(|l| r2[l] <= radius2),
@@ -595,7 +619,8 @@ fn plan_force(
     };
     for c in 0..3 {
         for l in 0..LANES {
-            sum[c][l] += if on[l] != 0 { f[c][l] } else { 0.0 };
+            // f where on, +0.0 elsewhere.
+            sum[c][l] += f32::from_bits(f[c][l].to_bits() & on[l]);
         }
     }
 }
