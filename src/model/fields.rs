@@ -737,7 +737,8 @@ fn ulanes(f: impl Fn(usize) -> u32) -> [u32; LANES] {
 /// [`curl_noise_lanes`] in AVX2 and FMA (x86-64 at [`Level::Avx2`] and above): the
 /// same steps on eight `f32` lanes held in registers (the plain-array version is left
 /// to the compiler, which keeps its arrays in memory), products summed by fused
-/// multiply-adds: within `f32` rounding of it.
+/// multiply-adds: within `f32` rounding of it. Helpers are functions, not closures:
+/// an outlined closure would run the intrinsics without the target's features.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{CURL_SCALE, F3, G3, KERNEL_R2, L, LANES};
@@ -746,58 +747,121 @@ mod avx2 {
     use std::arch::x86_64::{__m256, __m256i};
 
     #[inline(always)]
+    fn splat(s: V3, v: f32) -> __m256 {
+        s.avx._mm256_set1_ps(v)
+    }
+    #[inline(always)]
+    fn usplat(s: V3, v: u32) -> __m256i {
+        s.avx._mm256_set1_epi32(v as i32)
+    }
+    #[inline(always)]
+    fn add(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_add_ps(a, b)
+    }
+    #[inline(always)]
+    fn sub(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_sub_ps(a, b)
+    }
+    #[inline(always)]
+    fn mul(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_mul_ps(a, b)
+    }
+    #[inline(always)]
+    fn floor(s: V3, a: __m256) -> __m256 {
+        s.avx._mm256_floor_ps(a)
+    }
+    #[inline(always)]
+    fn bits(s: V3, a: __m256) -> __m256i {
+        s.avx._mm256_castps_si256(a)
+    }
+    #[inline(always)]
+    fn float(s: V3, a: __m256i) -> __m256 {
+        s.avx._mm256_castsi256_ps(a)
+    }
+    #[inline(always)]
+    fn and(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_and_si256(a, b)
+    }
+    #[inline(always)]
+    fn or(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_or_si256(a, b)
+    }
+    #[inline(always)]
+    fn xor(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_xor_si256(a, b)
+    }
+    /// `!a & b`.
+    #[inline(always)]
+    fn andnot(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_andnot_si256(a, b)
+    }
+    #[inline(always)]
+    fn not(s: V3, a: __m256i) -> __m256i {
+        xor(s, a, usplat(s, !0))
+    }
+    /// All ones where `a >= b`.
+    #[inline(always)]
+    fn ge(s: V3, a: __m256, b: __m256) -> __m256i {
+        bits(s, s.avx._mm256_cmp_ps::<29>(a, b)) // _CMP_GE_OQ
+    }
+    #[inline(always)]
+    fn mul32(s: V3, a: __m256i, b: u32) -> __m256i {
+        s.avx2._mm256_mullo_epi32(a, usplat(s, b))
+    }
+    /// `v` with bit 31 of `sign` as its sign flipped.
+    #[inline(always)]
+    fn flip(s: V3, v: __m256, sign: __m256i) -> __m256 {
+        float(s, xor(s, bits(s, v), sign))
+    }
+    /// Bit `31 - K` of `h` alone, at bit 31.
+    #[inline(always)]
+    fn bit<const K: i32>(s: V3, h: __m256i) -> __m256i {
+        and(s, s.avx2._mm256_slli_epi32::<K>(h), usplat(s, 0x8000_0000))
+    }
+
+    #[inline(always)]
     pub fn curl_noise(s: V3, p: &[L; 3]) -> [L; 3] {
-        let (avx, avx2, fma) = (s.avx, s.avx2, s.fma);
-        let splat = |v: f32| avx._mm256_set1_ps(v);
-        let usplat = |v: u32| avx._mm256_set1_epi32(v as i32);
-        let add = |a: __m256, b: __m256| avx._mm256_add_ps(a, b);
-        let sub = |a: __m256, b: __m256| avx._mm256_sub_ps(a, b);
-        let mul = |a: __m256, b: __m256| avx._mm256_mul_ps(a, b);
-        let floor = |a: __m256| avx._mm256_floor_ps(a);
-        let fi = |a: __m256| avx._mm256_castps_si256(a);
-        let if_ = |a: __m256i| avx._mm256_castsi256_ps(a);
+        let fma = s.fma;
         let p: [__m256; 3] = [cast(p[0]), cast(p[1]), cast(p[2])];
-        let (f3, g3) = (splat(F3 as f32), splat(G3 as f32));
-        let fl = [floor(p[0]), floor(p[1]), floor(p[2])];
-        let r = [sub(p[0], fl[0]), sub(p[1], fl[1]), sub(p[2], fl[2])];
-        let sum = add(add(fl[0], fl[1]), fl[2]);
-        let k = floor(mul(sum, f3));
-        let j = fma._mm256_fnmadd_ps(splat(3.0), k, sum);
-        let sigma = mul(add(add(add(r[0], r[1]), r[2]), j), f3);
+        let (f3, g3) = (splat(s, F3 as f32), splat(s, G3 as f32));
+        let fl = [floor(s, p[0]), floor(s, p[1]), floor(s, p[2])];
+        let r = [
+            sub(s, p[0], fl[0]),
+            sub(s, p[1], fl[1]),
+            sub(s, p[2], fl[2]),
+        ];
+        let sum = add(s, add(s, fl[0], fl[1]), fl[2]);
+        let k = floor(s, mul(s, sum, f3));
+        let j = fma._mm256_fnmadd_ps(splat(s, 3.0), k, sum);
+        let sigma = mul(s, add(s, add(s, add(s, r[0], r[1]), r[2]), j), f3);
         let c = [
-            floor(add(r[0], sigma)),
-            floor(add(r[1], sigma)),
-            floor(add(r[2], sigma)),
+            floor(s, add(s, r[0], sigma)),
+            floor(s, add(s, r[1], sigma)),
+            floor(s, add(s, r[2], sigma)),
         ];
-        let t = mul(add(add(add(j, c[0]), c[1]), c[2]), g3);
+        let t = mul(s, add(s, add(s, add(s, j, c[0]), c[1]), c[2]), g3);
         let x0 = [
-            add(sub(r[0], c[0]), t),
-            add(sub(r[1], c[1]), t),
-            add(sub(r[2], c[2]), t),
+            add(s, sub(s, r[0], c[0]), t),
+            add(s, sub(s, r[1], c[1]), t),
+            add(s, sub(s, r[2], c[2]), t),
         ];
-        let magic = splat(12_582_912.0);
-        let cell = |a: usize| {
-            avx2._mm256_sub_epi32(
-                fi(add(add(add(fl[a], k), c[a]), magic)),
-                usplat(0x4b40_0000),
-            )
-        };
-        let cell = [cell(0), cell(1), cell(2)];
-        let ge = |a: __m256, b: __m256| fi(avx._mm256_cmp_ps::<29>(a, b)); // _CMP_GE_OQ
-        let (xy, yz, xz) = (ge(x0[0], x0[1]), ge(x0[1], x0[2]), ge(x0[0], x0[2]));
-        let and = |a: __m256i, b: __m256i| avx2._mm256_and_si256(a, b);
-        let andnot = |a: __m256i, b: __m256i| avx2._mm256_andnot_si256(a, b); // !a & b
-        let or = |a: __m256i, b: __m256i| avx2._mm256_or_si256(a, b);
-        let ones = usplat(!0);
-        let not = |a: __m256i| avx2._mm256_xor_si256(a, ones);
-        let o1 = [and(xy, xz), andnot(xy, yz), andnot(xz, not(yz))];
-        let o2 = [or(xy, xz), or(not(xy), yz), not(and(xz, yz))];
-        let zero = usplat(0);
-        let one_f = usplat(1f32.to_bits());
-        let (r2, m8, sign) = (splat(KERNEL_R2 as f32), splat(-8.0), usplat(0x8000_0000));
-        let mul32 = |a: __m256i, b: u32| avx2._mm256_mullo_epi32(a, usplat(b));
-        let xor = |a: __m256i, b: __m256i| avx2._mm256_xor_si256(a, b);
-        let mut curl = [avx._mm256_setzero_ps(); 3];
+        let (magic, magic_bits) = (splat(s, 12_582_912.0), usplat(s, 0x4b40_0000));
+        let mut cell = [usplat(s, 0); 3];
+        for a in 0..3 {
+            let x = add(s, add(s, add(s, fl[a], k), c[a]), magic);
+            cell[a] = s.avx2._mm256_sub_epi32(bits(s, x), magic_bits);
+        }
+        let (xy, yz, xz) = (
+            ge(s, x0[0], x0[1]),
+            ge(s, x0[1], x0[2]),
+            ge(s, x0[0], x0[2]),
+        );
+        let o1 = [and(s, xy, xz), andnot(s, xy, yz), andnot(s, xz, not(s, yz))];
+        let o2 = [or(s, xy, xz), or(s, not(s, xy), yz), not(s, and(s, xz, yz))];
+        let (zero, ones, one_f) = (usplat(s, 0), usplat(s, !0), usplat(s, 1f32.to_bits()));
+        let (r2, m8) = (splat(s, KERNEL_R2 as f32), splat(s, -8.0));
+        let mul_by = [0x8da6_b343u32, 0xd816_3841, 0xcb1a_b31f];
+        let mut curl = [s.avx._mm256_setzero_ps(); 3];
         for corner in 0..4 {
             let o = match corner {
                 0 => [zero; 3],
@@ -805,59 +869,68 @@ mod avx2 {
                 2 => o2,
                 _ => [ones; 3],
             };
-            let shift = splat(corner as f32 * G3 as f32);
-            let d_of = |a: usize| add(sub(x0[a], if_(and(o[a], one_f))), shift);
-            let d = [d_of(0), d_of(1), d_of(2)];
-            let dd =
-                fma._mm256_fmadd_ps(d[2], d[2], fma._mm256_fmadd_ps(d[1], d[1], mul(d[0], d[0])));
-            let t = avx._mm256_max_ps(sub(r2, dd), avx._mm256_setzero_ps());
-            let t2 = mul(t, t);
-            let m = mul(mul(m8, t2), t);
-            let t4 = mul(t2, t2);
-            let at = |a: usize, k: u32| mul32(avx2._mm256_sub_epi32(cell[a], o[a]), k);
-            let mut h = xor(
-                xor(at(0, 0x8da6_b343), at(1, 0xd816_3841)),
-                at(2, 0xcb1a_b31f),
+            let shift = splat(s, corner as f32 * G3 as f32);
+            let mut d = [shift; 3];
+            let mut h = usplat(s, 0);
+            for a in 0..3 {
+                d[a] = add(s, sub(s, x0[a], float(s, and(s, o[a], one_f))), shift);
+                let at = s.avx2._mm256_sub_epi32(cell[a], o[a]);
+                h = xor(s, h, mul32(s, at, mul_by[a]));
+            }
+            let dd = fma._mm256_fmadd_ps(
+                d[2],
+                d[2],
+                fma._mm256_fmadd_ps(d[1], d[1], mul(s, d[0], d[0])),
             );
-            h = xor(h, avx2._mm256_srli_epi32::<16>(h));
-            h = mul32(h, 0x7feb_352d);
-            h = xor(h, avx2._mm256_srli_epi32::<15>(h));
-            h = mul32(h, 0x846c_a68b);
+            let t = s
+                .avx
+                ._mm256_max_ps(sub(s, r2, dd), s.avx._mm256_setzero_ps());
+            let t2 = mul(s, t, t);
+            let m = mul(s, mul(s, m8, t2), t);
+            let t4 = mul(s, t2, t2);
+            h = xor(s, h, s.avx2._mm256_srli_epi32::<16>(h));
+            h = mul32(s, h, 0x7feb_352d);
+            h = xor(s, h, s.avx2._mm256_srli_epi32::<15>(h));
+            h = mul32(s, h, 0x846c_a68b);
             let sb = [
-                and(h, sign),
-                and(avx2._mm256_slli_epi32::<1>(h), sign),
-                and(avx2._mm256_slli_epi32::<2>(h), sign),
-                and(avx2._mm256_slli_epi32::<3>(h), sign),
-                and(avx2._mm256_slli_epi32::<4>(h), sign),
-                and(avx2._mm256_slli_epi32::<5>(h), sign),
-                and(avx2._mm256_slli_epi32::<6>(h), sign),
-                and(avx2._mm256_slli_epi32::<7>(h), sign),
-                and(avx2._mm256_slli_epi32::<8>(h), sign),
+                bit::<0>(s, h),
+                bit::<1>(s, h),
+                bit::<2>(s, h),
+                bit::<3>(s, h),
+                bit::<4>(s, h),
+                bit::<5>(s, h),
+                bit::<6>(s, h),
+                bit::<7>(s, h),
+                bit::<8>(s, h),
             ];
-            let flip = |v: __m256, s: __m256i| if_(xor(fi(v), s));
-            let gd = |ch: usize| {
-                add(
-                    add(flip(d[0], sb[3 * ch]), flip(d[1], sb[3 * ch + 1])),
-                    flip(d[2], sb[3 * ch + 2]),
-                )
-            };
-            let q = [gd(0), gd(1), gd(2)];
-            let ta = |a: usize, b: usize| sub(flip(t4, sb[a]), flip(t4, sb[b]));
-            let ta = [ta(7, 5), ta(2, 6), ta(3, 1)];
+            let mut q = [shift; 3];
+            for (ch, q) in q.iter_mut().enumerate() {
+                let (u, v, w) = (
+                    flip(s, d[0], sb[3 * ch]),
+                    flip(s, d[1], sb[3 * ch + 1]),
+                    flip(s, d[2], sb[3 * ch + 2]),
+                );
+                *q = add(s, add(s, u, v), w);
+            }
+            let ta = [
+                sub(s, flip(s, t4, sb[7]), flip(s, t4, sb[5])),
+                sub(s, flip(s, t4, sb[2]), flip(s, t4, sb[6])),
+                sub(s, flip(s, t4, sb[3]), flip(s, t4, sb[1])),
+            ];
             let b = [
-                fma._mm256_fmsub_ps(d[1], q[2], mul(d[2], q[1])),
-                fma._mm256_fmsub_ps(d[2], q[0], mul(d[0], q[2])),
-                fma._mm256_fmsub_ps(d[0], q[1], mul(d[1], q[0])),
+                fma._mm256_fmsub_ps(d[1], q[2], mul(s, d[2], q[1])),
+                fma._mm256_fmsub_ps(d[2], q[0], mul(s, d[0], q[2])),
+                fma._mm256_fmsub_ps(d[0], q[1], mul(s, d[1], q[0])),
             ];
             for a in 0..3 {
-                curl[a] = add(curl[a], fma._mm256_fmadd_ps(m, b[a], ta[a]));
+                curl[a] = add(s, curl[a], fma._mm256_fmadd_ps(m, b[a], ta[a]));
             }
         }
-        let sc = splat(CURL_SCALE as f32);
+        let sc = splat(s, CURL_SCALE as f32);
         let out: [[f32; LANES]; 3] = [
-            cast(mul(curl[0], sc)),
-            cast(mul(curl[1], sc)),
-            cast(mul(curl[2], sc)),
+            cast(mul(s, curl[0], sc)),
+            cast(mul(s, curl[1], sc)),
+            cast(mul(s, curl[2], sc)),
         ];
         out
     }
