@@ -7,9 +7,9 @@
 //! Entry points: [`Fields::of`] (the scene's fields, resolved against its entities),
 //! [`field_force`] (the force of one field on one particle, in `f64`: the formula),
 //! [`Fields::apply`] (the CPU pass: adds every field's force to a backend's force
-//! array, before the integration), [`curl_noise`] and [`gradient_noise`] (the
-//! turbulence's noise: one function, written so that a WGSL twin gives the same values
-//! to `f32` rounding).
+//! array, before the integration), [`curl_noise`] and [`simplex_noise`] (the
+//! turbulence's noise, in `f64`), [`curl_noise_lanes`] (its `f32` twin, which the
+//! WGSL pass ports line for line).
 //!
 //! Units: positions length, velocities length/time, mass mass, time seconds; the
 //! force is mass·length/time². Uniform, Radial, Vortex and Turbulence give a force of
@@ -20,8 +20,10 @@
 //! volume.
 //!
 //! Turbulence is curl noise (Bridson, Hourihan and Nordenstam 2007): the curl of a
-//! vector potential `ψ = (N₀, N₁, N₂)` of three independent gradient noises, so it is
-//! divergence-free by construction (to rounding: the derivatives are analytic).
+//! vector potential `ψ = (N₀, N₁, N₂)` of three channels of 3D simplex noise (4
+//! corners a point, one hash a corner whose top bits give the three channels'
+//! gradients), so it is divergence-free by construction (to rounding: the derivatives
+//! are analytic), scaled so that each component's root mean square is about 1.
 
 use crate::model::real::Real;
 use crate::scene::desc::{FieldDesc, FieldType, FieldVolume};
