@@ -7,9 +7,9 @@
 //! Entry points: [`Fields::of`] (the scene's fields, resolved against its entities),
 //! [`field_force`] (the force of one field on one particle, in `f64`: the formula),
 //! [`Fields::apply`] (the CPU pass: adds every field's force to a backend's force
-//! array, before the integration), [`curl_noise`] and [`gradient_noise`] (the
-//! turbulence's noise: one function, written so that a WGSL twin gives the same values
-//! to `f32` rounding).
+//! array, before the integration), [`curl_noise`] and [`simplex_noise`] (the
+//! turbulence's noise, in `f64`), [`curl_noise_lanes`] (its `f32` twin, which the
+//! WGSL pass ports line for line).
 //!
 //! Units: positions length, velocities length/time, mass mass, time seconds; the
 //! force is mass·length/time². Uniform, Radial, Vortex and Turbulence give a force of
@@ -20,8 +20,10 @@
 //! volume.
 //!
 //! Turbulence is curl noise (Bridson, Hourihan and Nordenstam 2007): the curl of a
-//! vector potential `ψ = (N₀, N₁, N₂)` of three independent gradient noises, so it is
-//! divergence-free by construction (to rounding: the derivatives are analytic).
+//! vector potential `ψ = (N₀, N₁, N₂)` of three channels of 3D simplex noise (4
+//! corners a point, one hash a corner whose top bits give the three channels'
+//! gradients), so it is divergence-free by construction (to rounding: the derivatives
+//! are analytic), scaled so that each component's root mean square is about 1.
 
 use crate::model::real::Real;
 use crate::scene::desc::{FieldDesc, FieldType, FieldVolume};
@@ -186,6 +188,7 @@ impl Fields {
                     vel: &vel[lo..lo + out.len()],
                     ent: &ent[lo..lo + out.len()],
                     out,
+                    avx: None,
                 };
                 if crate::simd::dispatch(level, &mut pass).is_none() {
                     pass.go();
@@ -266,7 +269,8 @@ pub const LANES: usize = 8;
 /// Places a parallel task of the fast pass takes.
 const FAST_CHUNK: usize = 4096;
 type L = [f32; LANES];
-type B = [bool; LANES];
+/// A lane mask: all ones (on) or 0 a lane (`u32`s vectorise; `bool`s do not).
+type B = [u32; LANES];
 
 /// A field's constants in `f32`, for [`Fields::apply_fast`].
 #[derive(Debug, Clone)]
@@ -279,6 +283,8 @@ struct Plan {
     falloff: f32,
     volume: PlanVolume,
     affects: Vec<bool>,
+    /// Whether it acts on every entity (no look-up a place).
+    all: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -341,13 +347,64 @@ impl Plan {
                 },
             },
             affects: field.affects.clone(),
+            all: field.affects.iter().all(|&a| a),
         }
     }
 }
 
+impl Plan {
+    /// Whether the force, the volume or the max distance reads the offset from
+    /// `Position`.
+    fn reads_offset(&self) -> bool {
+        !matches!(self.volume, PlanVolume::Infinite)
+            || self.max_distance.is_some()
+            || matches!(
+                self.kind,
+                PlanKind::Radial | PlanKind::Newton { .. } | PlanKind::Vortex
+            )
+    }
+}
+
+impl PlanKind {
+    /// Whether the force reads the particle's velocity.
+    fn uses_velocity(&self) -> bool {
+        matches!(self, PlanKind::Air { .. } | PlanKind::Drag)
+    }
+
+    /// Whether the force reads the particle's mass.
+    fn uses_mass(&self) -> bool {
+        matches!(
+            self,
+            PlanKind::Air { .. } | PlanKind::Drag | PlanKind::Newton { .. }
+        )
+    }
+}
+
+/// `[f(0), …, f(LANES - 1)]`, in a plain loop (inlined into the SIMD level's code:
+/// `std::array::from_fn` is not, and its closures then run one lane at a time).
 #[inline(always)]
 fn lanes(f: impl Fn(usize) -> f32) -> L {
-    std::array::from_fn(f)
+    let mut o = [0.0f32; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    o
+}
+
+/// `[lanes(|l| f(0, l)), lanes(|l| f(1, l)), lanes(|l| f(2, l))]`.
+#[inline(always)]
+fn lanes3(f: impl Fn(usize, usize) -> f32) -> [L; 3] {
+    [lanes(|l| f(0, l)), lanes(|l| f(1, l)), lanes(|l| f(2, l))]
+}
+
+/// `[f(0), …, f(LANES - 1)]` for masks.
+#[inline(always)]
+fn mask(f: impl Fn(usize) -> bool) -> B {
+    let mut o = [0u32; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = 0u32.wrapping_sub(f(l) as u32);
+    }
+    o
 }
 
 /// One parallel task of [`Fields::apply_fast`]: its places' state and forces.
@@ -359,62 +416,111 @@ struct FastPass<'a> {
     vel: &'a [[f32; 3]],
     ent: &'a [u32],
     out: &'a mut [[f32; 3]],
+    /// The AVX2 noise's token, where the pass runs at that level or above.
+    avx: Option<Avx>,
+}
+
+/// What [`noise`] needs to run [`avx2::curl_noise`] (nothing elsewhere than x86-64).
+#[cfg(target_arch = "x86_64")]
+type Avx = pulp::x86::V3;
+#[cfg(not(target_arch = "x86_64"))]
+type Avx = ();
+
+/// [`curl_noise_lanes`], in AVX2 where `avx` is given.
+#[inline(always)]
+fn noise(avx: Option<Avx>, p: &[L; 3]) -> [L; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(s) = avx {
+        return avx2::curl_noise(s, p);
+    }
+    let _ = avx;
+    curl_noise_lanes(p)
 }
 
 impl Kernel for &mut FastPass<'_> {
     type Output = ();
     #[inline(always)]
     fn run<S: Lanes>(self, _simd: S) {
+        #[cfg(target_arch = "x86_64")]
+        if matches!(S::LEVEL, Level::Avx2 | Level::Avx512) {
+            self.avx = pulp::x86::V3::try_new();
+        }
         self.go();
     }
 }
 
 impl FastPass<'_> {
-    /// The pass over the task's places, [`LANES`] at a time.
+    /// The pass over the task's places, [`LANES`] at a time (full groups apart, so that
+    /// their loops have a constant length).
     #[inline(always)]
     fn go(&mut self) {
         let n = self.out.len();
         let mut lo = 0;
-        while lo < n {
-            let m = (n - lo).min(LANES);
-            let mut x = [[0.0f32; LANES]; 3];
-            let mut v = [[0.0f32; LANES]; 3];
-            let mut e = [usize::MAX; LANES];
+        while lo + LANES <= n {
+            self.group(lo, LANES);
+            lo += LANES;
+        }
+        if lo < n {
+            self.group(lo, n - lo);
+        }
+    }
+
+    /// The places `lo..lo + m` (`m <= LANES`; lanes from `m` on are left out).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // lanes and axes, as in the SoA arrays
+    fn group(&mut self, lo: usize, m: usize) {
+        let mut x = [[0.0f32; LANES]; 3];
+        let mut v = [[0.0f32; LANES]; 3];
+        let mut e = [usize::MAX; LANES];
+        for l in 0..m {
+            for c in 0..3 {
+                x[c][l] = self.pos[lo + l][c];
+            }
+        }
+        if self.plans.iter().any(|p| !p.all || p.kind.uses_mass()) {
             for l in 0..m {
                 e[l] = self.ent[lo + l] as usize;
+            }
+        }
+        if self.plans.iter().any(|p| p.kind.uses_velocity()) {
+            for l in 0..m {
                 for c in 0..3 {
-                    x[c][l] = self.pos[lo + l][c];
                     v[c][l] = self.vel[lo + l][c];
                 }
             }
-            let mut sum = [[0.0f32; LANES]; 3];
-            let mut any = [false; LANES];
-            for plan in self.plans {
-                let mut on = [false; LANES];
-                for l in 0..m {
-                    on[l] = plan.affects.get(e[l]).copied().unwrap_or(false);
-                    any[l] |= on[l];
-                }
-                if on.iter().all(|&o| !o) {
-                    continue;
-                }
-                let mass = lanes(|l| {
-                    if on[l] {
+        }
+        let mut sum = [[0.0f32; LANES]; 3];
+        let mut any = [0u32; LANES];
+        for plan in self.plans {
+            let mut on = if plan.all {
+                mask(|l| l < m)
+            } else {
+                mask(|l| l < m && plan.affects.get(e[l]).copied().unwrap_or(false))
+            };
+            for l in 0..LANES {
+                any[l] |= on[l];
+            }
+            if on.iter().all(|&o| o == 0) {
+                continue;
+            }
+            let mass = if plan.kind.uses_mass() {
+                lanes(|l| {
+                    if on[l] != 0 {
                         self.mass.get(e[l]).copied().unwrap_or(0.0)
                     } else {
                         0.0
                     }
-                });
-                plan_force(plan, &x, &v, &mass, &mut on, &mut sum);
+                })
+            } else {
+                [0.0; LANES]
+            };
+            plan_force(plan, &x, &v, &mass, &mut on, &mut sum, self.avx);
+        }
+        for l in 0..m {
+            let o = &mut self.out[lo + l];
+            for c in 0..3 {
+                o[c] = if any[l] != 0 { o[c] + sum[c][l] } else { o[c] };
             }
-            for l in 0..m {
-                if any[l] {
-                    for (c, s) in sum.iter().enumerate() {
-                        self.out[lo + l][c] += s[l];
-                    }
-                }
-            }
-            lo += m;
         }
     }
 }
@@ -422,20 +528,35 @@ impl FastPass<'_> {
 /// Adds `plan`'s force on the lanes `on` (at positions `x`, velocities `v`, masses
 /// `mass`; SoA) to `sum`; `on` loses the lanes outside its volume or max distance.
 #[inline(always)]
-fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &mut [L; 3]) {
-    let d: [L; 3] = std::array::from_fn(|c| lanes(|l| x[c][l] - plan.position[c]));
-    let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
-    let r = lanes(|l| r2[l].sqrt());
+fn plan_force(
+    plan: &Plan,
+    x: &[L; 3],
+    v: &[L; 3],
+    mass: &L,
+    on: &mut B,
+    sum: &mut [L; 3],
+    avx: Option<Avx>,
+) {
+    // The offset from the field's place and its length, where a volume, a max
+    // distance or the force reads them.
+    let (d, r2, r) = if plan.reads_offset() {
+        let d: [L; 3] = lanes3(|c, l| x[c][l] - plan.position[c]);
+        let r2 = lanes(|l| d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]);
+        let r = lanes(|l| r2[l].sqrt());
+        (d, r2, r)
+    } else {
+        ([[0.0; LANES]; 3], [0.0; LANES], [0.0; LANES])
+    };
     let inside: B = match plan.volume {
-        PlanVolume::Infinite => [true; LANES],
-        PlanVolume::Sphere { radius2 } => std::array::from_fn(|l| r2[l] <= radius2),
-        PlanVolume::Box { half } => std::array::from_fn(|l| {
+        PlanVolume::Infinite => [!0; LANES],
+        PlanVolume::Sphere { radius2 } => mask(|l| r2[l] <= radius2),
+        PlanVolume::Box { half } => mask(|l| {
             d[0][l].abs() <= half[0] && d[1][l].abs() <= half[1] && d[2][l].abs() <= half[2]
         }),
         PlanVolume::Cylinder {
             radius2,
             half_height,
-        } => std::array::from_fn(|l| {
+        } => mask(|l| {
             d[0][l] * d[0][l] + d[2][l] * d[2][l] <= radius2 && d[1][l].abs() <= half_height
         }),
     };
@@ -445,7 +566,7 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
     }
     if let Some(max) = plan.max_distance {
         for l in 0..LANES {
-            on[l] &= r[l] <= max;
+            on[l] &= 0u32.wrapping_sub((r[l] <= max) as u32);
         }
         if plan.falloff > 0.0 {
             let base = lanes(|l| (1.0 - r[l] / max).max(0.0));
@@ -458,31 +579,27 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
             }
         }
     }
-    if on.iter().all(|&o| !o) {
+    if on.iter().all(|&o| o == 0) {
         return;
     }
     let dir = plan.direction;
     let f: [L; 3] = match plan.kind {
-        PlanKind::Uniform => std::array::from_fn(|c| lanes(|l| dir[c] * s[l])),
-        PlanKind::Air { speed } => {
-            std::array::from_fn(|c| lanes(|l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l])))
-        }
-        PlanKind::Drag => std::array::from_fn(|c| lanes(|l| v[c][l] * (-s[l] * mass[l]))),
-        PlanKind::Radial => std::array::from_fn(|c| {
-            lanes(|l| {
-                if r[l] > 0.0 {
-                    d[c][l] * (s[l] / r[l])
-                } else {
-                    0.0
-                }
-            })
+        PlanKind::Uniform => lanes3(|c, l| dir[c] * s[l]),
+        PlanKind::Air { speed } => lanes3(|c, l| (dir[c] * speed - v[c][l]) * (s[l] * mass[l])),
+        PlanKind::Drag => lanes3(|c, l| v[c][l] * (-s[l] * mass[l])),
+        PlanKind::Radial => lanes3(|c, l| {
+            if r[l] > 0.0 {
+                d[c][l] * (s[l] / r[l])
+            } else {
+                0.0
+            }
         }),
         PlanKind::Newton { min_distance } => {
             let k = lanes(|l| {
                 let rr = r[l].max(min_distance);
                 -s[l] * mass[l] / (rr * rr * rr)
             });
-            std::array::from_fn(|c| lanes(|l| d[c][l] * k[l]))
+            lanes3(|c, l| d[c][l] * k[l])
         }
         PlanKind::Vortex => {
             let cr = [
@@ -494,116 +611,338 @@ fn plan_force(plan: &Plan, x: &[L; 3], v: &[L; 3], mass: &L, on: &mut B, sum: &m
                 let n = (cr[0][l] * cr[0][l] + cr[1][l] * cr[1][l] + cr[2][l] * cr[2][l]).sqrt();
                 if n > 0.0 { s[l] / n } else { 0.0 }
             });
-            std::array::from_fn(|c| lanes(|l| cr[c][l] * k[l]))
+            lanes3(|c, l| cr[c][l] * k[l])
         }
         PlanKind::Turbulence { frequency, drift } => {
-            let p: [L; 3] = std::array::from_fn(|c| lanes(|l| frequency * x[c][l] + drift));
-            let curl = curl_noise_lanes(&p);
-            std::array::from_fn(|c| lanes(|l| curl[c][l] * s[l]))
+            let p: [L; 3] = lanes3(|c, l| frequency * x[c][l] + drift);
+            let curl = noise(avx, &p);
+            lanes3(|c, l| curl[c][l] * s[l])
         }
     };
     for c in 0..3 {
         for l in 0..LANES {
-            sum[c][l] += if on[l] { f[c][l] } else { 0.0 };
+            // f where on, +0.0 elsewhere.
+            sum[c][l] += f32::from_bits(f[c][l].to_bits() & on[l]);
         }
     }
 }
 
-/// [`curl_noise`] at [`LANES`] points (SoA, `f32`), the three channels sharing one
-/// lattice walk: each corner's fade weights and the hash's position part once, each
-/// channel's gradient from [`hash3`]'s index `h % 12` into `GRADIENTS` by its bits
-/// (`h % 12 = 4 ((h >> 2) % 3) + (h & 3)`: the group of three, then two signs) instead
-/// of a table, and only the two derivatives of each channel the curl takes.
+/// [`curl_noise`] at [`LANES`] points (SoA, `f32`), branch-free over `u32` and `f32`
+/// lanes, each step one loop over the lanes (so that each is one vector instruction at
+/// the level it runs at). The simplex is found from `p`'s floor and fraction (exact in
+/// `f32`), `Σ⌊p⌋ = 3k + j` and the small remainder `(j + Σ(p - ⌊p⌋)) / 3` of the
+/// skew, so that the offsets from the corners keep `f32` precision however far `p` is
+/// from the origin; each corner's gradients are sign flips of `d` and `t⁴` by its
+/// hash's top bits. Valid for `|p| < 2²²`.
 #[inline(always)]
 pub fn curl_noise_lanes(p: &[L; 3]) -> [L; 3] {
-    let i: [L; 3] = std::array::from_fn(|c| lanes(|l| p[c][l].floor()));
-    let u: [L; 3] = std::array::from_fn(|c| lanes(|l| p[c][l] - i[c][l]));
-    let w: [L; 3] = std::array::from_fn(|c| {
-        lanes(|l| {
-            let t = u[c][l];
-            t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
-        })
-    });
-    let dw: [L; 3] = std::array::from_fn(|c| {
-        lanes(|l| {
-            let t = u[c][l];
-            30.0 * t * t * (t * (t - 2.0) + 1.0)
-        })
-    });
-    let ii: [[u32; LANES]; 3] =
-        std::array::from_fn(|c| std::array::from_fn(|l| i[c][l] as i32 as u32));
-    // The curl's six derivatives: ∂N₀/∂y, ∂N₀/∂z, ∂N₁/∂x, ∂N₁/∂z, ∂N₂/∂x, ∂N₂/∂y.
-    let mut g = [[0.0f32; LANES]; 6];
-    for corner in 0..8u32 {
-        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let mut base = [0u32; LANES];
-        let mut dd = [[0.0f32; LANES]; 3];
-        let mut wk = [[0.0f32; LANES]; 3];
-        let mut dwk = [[0.0f32; LANES]; 3];
-        for l in 0..LANES {
-            base[l] = ii[0][l].wrapping_add(c[0]).wrapping_mul(0x8da6_b343)
-                ^ ii[1][l].wrapping_add(c[1]).wrapping_mul(0xd816_3841)
-                ^ ii[2][l].wrapping_add(c[2]).wrapping_mul(0xcb1a_b31f);
-            for k in 0..3 {
-                let one = c[k] == 1;
-                dd[k][l] = u[k][l] - c[k] as f32;
-                wk[k][l] = if one { w[k][l] } else { 1.0 - w[k][l] };
-                dwk[k][l] = if one { dw[k][l] } else { -dw[k][l] };
-            }
-        }
-        let weight = lanes(|l| wk[0][l] * wk[1][l] * wk[2][l]);
-        let dweight = [
-            lanes(|l| dwk[0][l] * wk[1][l] * wk[2][l]),
-            lanes(|l| wk[0][l] * dwk[1][l] * wk[2][l]),
-            lanes(|l| wk[0][l] * wk[1][l] * dwk[2][l]),
+    let (f3, g3, r2) = (F3 as f32, G3 as f32, KERNEL_R2 as f32);
+    let fl = lanes3(|c, l| p[c][l].floor());
+    let r = lanes3(|c, l| p[c][l] - fl[c][l]);
+    let sum = lanes(|l| fl[0][l] + fl[1][l] + fl[2][l]);
+    let k = lanes(|l| (sum[l] * f3).floor());
+    let j = lanes(|l| sum[l] - 3.0 * k[l]);
+    let sigma = lanes(|l| (r[0][l] + r[1][l] + r[2][l] + j[l]) * f3);
+    let c = lanes3(|a, l| (r[a][l] + sigma[l]).floor());
+    let t = lanes(|l| (j[l] + c[0][l] + c[1][l] + c[2][l]) * g3);
+    let x0 = lanes3(|a, l| r[a][l] - c[a][l] + t[l]);
+    let cell_of = |a: usize| ulanes(|l| lattice_u32(fl[a][l] + k[l] + c[a][l]));
+    let cell = [cell_of(0), cell_of(1), cell_of(2)];
+    // The axes' order (all ones or zeros a lane), then the corners of one and two axes.
+    let ge = |a: usize, b: usize| ulanes(|l| 0u32.wrapping_sub((x0[a][l] >= x0[b][l]) as u32));
+    let (xy, yz, xz) = (ge(0, 1), ge(1, 2), ge(0, 2));
+    let o1 = [
+        ulanes(|l| xy[l] & xz[l]),
+        ulanes(|l| !xy[l] & yz[l]),
+        ulanes(|l| !xz[l] & !yz[l]),
+    ];
+    let o2 = [
+        ulanes(|l| xy[l] | xz[l]),
+        ulanes(|l| !xy[l] | yz[l]),
+        ulanes(|l| !xz[l] | !yz[l]),
+    ];
+    let mut curl = [[0.0f32; LANES]; 3];
+    for corner in 0..4 {
+        let o = match corner {
+            0 => [[0u32; LANES]; 3],
+            1 => o1,
+            2 => o2,
+            _ => [[!0u32; LANES]; 3],
+        };
+        let shift = corner as f32 * g3;
+        let d = lanes3(|a, l| x0[a][l] - f32::from_bits(o[a][l] & 1f32.to_bits()) + shift);
+        let t =
+            lanes(|l| (r2 - (d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l])).max(0.0));
+        let t2 = lanes(|l| t[l] * t[l]);
+        let m = lanes(|l| -8.0 * t2[l] * t[l]);
+        let t4 = lanes(|l| t2[l] * t2[l]);
+        let at =
+            |a: usize, mul: u32| ulanes(|l| cell[a][l].wrapping_sub(o[a][l]).wrapping_mul(mul));
+        let (hx, hy, hz) = (at(0, 0x8da6_b343), at(1, 0xd816_3841), at(2, 0xcb1a_b31f));
+        let h = ulanes(|l| hx[l] ^ hy[l] ^ hz[l]);
+        let h = ulanes(|l| h[l] ^ (h[l] >> 16));
+        let h = ulanes(|l| h[l].wrapping_mul(0x7feb_352d));
+        let h = ulanes(|l| h[l] ^ (h[l] >> 15));
+        let h = ulanes(|l| h[l].wrapping_mul(0x846c_a68b));
+        // Bit 31 - s of `h` at bit 31, and `v` with it as its sign: channel c's
+        // gradient component a is the sign of bit 31 - (3 c + a).
+        let bit = |s: u32| ulanes(|l| (h[l] << s) & 0x8000_0000);
+        let flip = |v: &L, s: &[u32; LANES]| lanes(|l| f32::from_bits(v[l].to_bits() ^ s[l]));
+        let sb: [[u32; LANES]; 9] = [
+            bit(0),
+            bit(1),
+            bit(2),
+            bit(3),
+            bit(4),
+            bit(5),
+            bit(6),
+            bit(7),
+            bit(8),
         ];
-        for channel in 0..3u32 {
-            // The two axes of this channel's derivatives the curl takes.
-            let (a0, a1) = [(1, 2), (0, 2), (0, 1)][channel as usize];
-            for l in 0..LANES {
-                let mut h = base[l] ^ channel.wrapping_mul(0x1656_67b1);
-                h ^= h >> 16;
-                h = h.wrapping_mul(0x7feb_352d);
-                h ^= h >> 15;
-                h = h.wrapping_mul(0x846c_a68b);
-                h ^= h >> 16;
-                let group = mod3(h >> 2);
-                let sa = 1.0 - (h & 1) as f32 * 2.0;
-                let sb = 1.0 - (h & 2) as f32;
-                // GRADIENTS[4 group + (h & 3)]: (sa, sb, 0), (sa, 0, sb) or (0, sa, sb).
-                let gv = [
-                    if group == 2 { 0.0 } else { sa },
-                    if group == 0 {
-                        sb
-                    } else if group == 2 {
-                        sa
-                    } else {
-                        0.0
-                    },
-                    if group == 0 { 0.0 } else { sb },
-                ];
-                let gd = gv[0] * dd[0][l] + gv[1] * dd[1][l] + gv[2] * dd[2][l];
-                let o = 2 * channel as usize;
-                g[o][l] += weight[l] * gv[a0] + gd * dweight[a0][l];
-                g[o + 1][l] += weight[l] * gv[a1] + gd * dweight[a1][l];
-            }
+        let gd = |ch: usize| {
+            let (u, v, w) = (
+                flip(&d[0], &sb[3 * ch]),
+                flip(&d[1], &sb[3 * ch + 1]),
+                flip(&d[2], &sb[3 * ch + 2]),
+            );
+            lanes(|l| u[l] + v[l] + w[l])
+        };
+        let q = [gd(0), gd(1), gd(2)];
+        let ta = |s: usize, u: usize| {
+            let (a, b) = (flip(&t4, &sb[s]), flip(&t4, &sb[u]));
+            lanes(|l| a[l] - b[l])
+        };
+        let ta = [ta(7, 5), ta(2, 6), ta(3, 1)];
+        let b = [
+            lanes(|l| d[1][l] * q[2][l] - d[2][l] * q[1][l]),
+            lanes(|l| d[2][l] * q[0][l] - d[0][l] * q[2][l]),
+            lanes(|l| d[0][l] * q[1][l] - d[1][l] * q[0][l]),
+        ];
+        for a in 0..3 {
+            curl[a] = lanes(|l| curl[a][l] + (ta[a][l] + m[l] * b[a][l]));
         }
     }
-    [
-        lanes(|l| g[5][l] - g[3][l]),
-        lanes(|l| g[1][l] - g[4][l]),
-        lanes(|l| g[2][l] - g[0][l]),
-    ]
+    let s = CURL_SCALE as f32;
+    lanes3(|a, l| curl[a][l] * s)
 }
 
-/// `q % 3` for `q < 2³⁰` in shifts, masks, adds and one multiply (no division: it
-/// vectorises): `2¹⁶ ≡ 2⁸ ≡ 1 (mod 3)` folds `q` below 768, then `⌊683 q / 2¹¹⌋`
-/// is `⌊q / 3⌋` there.
+/// `[f(0), …, f(LANES - 1)]` for `u32` lanes.
 #[inline(always)]
-fn mod3(q: u32) -> u32 {
-    let a = (q >> 16) + (q & 0xffff);
-    let b = (a >> 8) + (a & 0xff);
-    b - 3 * ((b * 683) >> 11)
+fn ulanes(f: impl Fn(usize) -> u32) -> [u32; LANES] {
+    let mut o = [0u32; LANES];
+    for (l, v) in o.iter_mut().enumerate() {
+        *v = f(l);
+    }
+    o
+}
+
+/// [`curl_noise_lanes`] in AVX2 and FMA (x86-64 at [`Level::Avx2`] and above): the
+/// same steps on eight `f32` lanes held in registers (the plain-array version is left
+/// to the compiler, which keeps its arrays in memory), products summed by fused
+/// multiply-adds: within `f32` rounding of it. Helpers are functions, not closures:
+/// an outlined closure would run the intrinsics without the target's features.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{CURL_SCALE, F3, G3, KERNEL_R2, L, LANES};
+    use bytemuck::cast;
+    use pulp::x86::V3;
+    use std::arch::x86_64::{__m256, __m256i};
+
+    #[inline(always)]
+    fn splat(s: V3, v: f32) -> __m256 {
+        s.avx._mm256_set1_ps(v)
+    }
+    #[inline(always)]
+    fn usplat(s: V3, v: u32) -> __m256i {
+        s.avx._mm256_set1_epi32(v as i32)
+    }
+    #[inline(always)]
+    fn add(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_add_ps(a, b)
+    }
+    #[inline(always)]
+    fn sub(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_sub_ps(a, b)
+    }
+    #[inline(always)]
+    fn mul(s: V3, a: __m256, b: __m256) -> __m256 {
+        s.avx._mm256_mul_ps(a, b)
+    }
+    #[inline(always)]
+    fn floor(s: V3, a: __m256) -> __m256 {
+        s.avx._mm256_floor_ps(a)
+    }
+    #[inline(always)]
+    fn bits(s: V3, a: __m256) -> __m256i {
+        s.avx._mm256_castps_si256(a)
+    }
+    #[inline(always)]
+    fn float(s: V3, a: __m256i) -> __m256 {
+        s.avx._mm256_castsi256_ps(a)
+    }
+    #[inline(always)]
+    fn and(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_and_si256(a, b)
+    }
+    #[inline(always)]
+    fn or(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_or_si256(a, b)
+    }
+    #[inline(always)]
+    fn xor(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_xor_si256(a, b)
+    }
+    /// `!a & b`.
+    #[inline(always)]
+    fn andnot(s: V3, a: __m256i, b: __m256i) -> __m256i {
+        s.avx2._mm256_andnot_si256(a, b)
+    }
+    #[inline(always)]
+    fn not(s: V3, a: __m256i) -> __m256i {
+        xor(s, a, usplat(s, !0))
+    }
+    /// All ones where `a >= b`.
+    #[inline(always)]
+    fn ge(s: V3, a: __m256, b: __m256) -> __m256i {
+        bits(s, s.avx._mm256_cmp_ps::<29>(a, b)) // _CMP_GE_OQ
+    }
+    #[inline(always)]
+    fn mul32(s: V3, a: __m256i, b: u32) -> __m256i {
+        s.avx2._mm256_mullo_epi32(a, usplat(s, b))
+    }
+    /// `v` with bit 31 of `sign` as its sign flipped.
+    #[inline(always)]
+    fn flip(s: V3, v: __m256, sign: __m256i) -> __m256 {
+        float(s, xor(s, bits(s, v), sign))
+    }
+    /// Bit `31 - K` of `h` alone, at bit 31.
+    #[inline(always)]
+    fn bit<const K: i32>(s: V3, h: __m256i) -> __m256i {
+        and(s, s.avx2._mm256_slli_epi32::<K>(h), usplat(s, 0x8000_0000))
+    }
+
+    #[inline(always)]
+    pub fn curl_noise(s: V3, p: &[L; 3]) -> [L; 3] {
+        let fma = s.fma;
+        let p: [__m256; 3] = [cast(p[0]), cast(p[1]), cast(p[2])];
+        let (f3, g3) = (splat(s, F3 as f32), splat(s, G3 as f32));
+        let fl = [floor(s, p[0]), floor(s, p[1]), floor(s, p[2])];
+        let r = [
+            sub(s, p[0], fl[0]),
+            sub(s, p[1], fl[1]),
+            sub(s, p[2], fl[2]),
+        ];
+        let sum = add(s, add(s, fl[0], fl[1]), fl[2]);
+        let k = floor(s, mul(s, sum, f3));
+        let j = fma._mm256_fnmadd_ps(splat(s, 3.0), k, sum);
+        let sigma = mul(s, add(s, add(s, add(s, r[0], r[1]), r[2]), j), f3);
+        let c = [
+            floor(s, add(s, r[0], sigma)),
+            floor(s, add(s, r[1], sigma)),
+            floor(s, add(s, r[2], sigma)),
+        ];
+        let t = mul(s, add(s, add(s, add(s, j, c[0]), c[1]), c[2]), g3);
+        let x0 = [
+            add(s, sub(s, r[0], c[0]), t),
+            add(s, sub(s, r[1], c[1]), t),
+            add(s, sub(s, r[2], c[2]), t),
+        ];
+        let (magic, magic_bits) = (splat(s, 12_582_912.0), usplat(s, 0x4b40_0000));
+        let mut cell = [usplat(s, 0); 3];
+        for a in 0..3 {
+            let x = add(s, add(s, add(s, fl[a], k), c[a]), magic);
+            cell[a] = s.avx2._mm256_sub_epi32(bits(s, x), magic_bits);
+        }
+        let (xy, yz, xz) = (
+            ge(s, x0[0], x0[1]),
+            ge(s, x0[1], x0[2]),
+            ge(s, x0[0], x0[2]),
+        );
+        let o1 = [and(s, xy, xz), andnot(s, xy, yz), andnot(s, xz, not(s, yz))];
+        let o2 = [or(s, xy, xz), or(s, not(s, xy), yz), not(s, and(s, xz, yz))];
+        let (zero, ones, one_f) = (usplat(s, 0), usplat(s, !0), usplat(s, 1f32.to_bits()));
+        let (r2, m8) = (splat(s, KERNEL_R2 as f32), splat(s, -8.0));
+        let mul_by = [0x8da6_b343u32, 0xd816_3841, 0xcb1a_b31f];
+        let mut curl = [s.avx._mm256_setzero_ps(); 3];
+        for corner in 0..4 {
+            let o = match corner {
+                0 => [zero; 3],
+                1 => o1,
+                2 => o2,
+                _ => [ones; 3],
+            };
+            let shift = splat(s, corner as f32 * G3 as f32);
+            let mut d = [shift; 3];
+            let mut h = usplat(s, 0);
+            for a in 0..3 {
+                d[a] = add(s, sub(s, x0[a], float(s, and(s, o[a], one_f))), shift);
+                let at = s.avx2._mm256_sub_epi32(cell[a], o[a]);
+                h = xor(s, h, mul32(s, at, mul_by[a]));
+            }
+            let dd = fma._mm256_fmadd_ps(
+                d[2],
+                d[2],
+                fma._mm256_fmadd_ps(d[1], d[1], mul(s, d[0], d[0])),
+            );
+            let t = s
+                .avx
+                ._mm256_max_ps(sub(s, r2, dd), s.avx._mm256_setzero_ps());
+            let t2 = mul(s, t, t);
+            let m = mul(s, mul(s, m8, t2), t);
+            let t4 = mul(s, t2, t2);
+            h = xor(s, h, s.avx2._mm256_srli_epi32::<16>(h));
+            h = mul32(s, h, 0x7feb_352d);
+            h = xor(s, h, s.avx2._mm256_srli_epi32::<15>(h));
+            h = mul32(s, h, 0x846c_a68b);
+            let sb = [
+                bit::<0>(s, h),
+                bit::<1>(s, h),
+                bit::<2>(s, h),
+                bit::<3>(s, h),
+                bit::<4>(s, h),
+                bit::<5>(s, h),
+                bit::<6>(s, h),
+                bit::<7>(s, h),
+                bit::<8>(s, h),
+            ];
+            let mut q = [shift; 3];
+            for (ch, q) in q.iter_mut().enumerate() {
+                let (u, v, w) = (
+                    flip(s, d[0], sb[3 * ch]),
+                    flip(s, d[1], sb[3 * ch + 1]),
+                    flip(s, d[2], sb[3 * ch + 2]),
+                );
+                *q = add(s, add(s, u, v), w);
+            }
+            let ta = [
+                sub(s, flip(s, t4, sb[7]), flip(s, t4, sb[5])),
+                sub(s, flip(s, t4, sb[2]), flip(s, t4, sb[6])),
+                sub(s, flip(s, t4, sb[3]), flip(s, t4, sb[1])),
+            ];
+            let b = [
+                fma._mm256_fmsub_ps(d[1], q[2], mul(s, d[2], q[1])),
+                fma._mm256_fmsub_ps(d[2], q[0], mul(s, d[0], q[2])),
+                fma._mm256_fmsub_ps(d[0], q[1], mul(s, d[1], q[0])),
+            ];
+            for a in 0..3 {
+                curl[a] = add(s, curl[a], fma._mm256_fmadd_ps(m, b[a], ta[a]));
+            }
+        }
+        let sc = splat(s, CURL_SCALE as f32);
+        let out: [[f32; LANES]; 3] = [
+            cast(mul(s, curl[0], sc)),
+            cast(mul(s, curl[1], sc)),
+            cast(mul(s, curl[2], sc)),
+        ];
+        out
+    }
+}
+
+/// The lattice coordinate `x` (an integer in `f32`, `|x| < 2²²`) as [`hash3`] takes it
+/// (`x as i32 as u32`), branch-free: `x + 1.5 · 2²³` holds `x` in its low mantissa bits.
+#[inline(always)]
+fn lattice_u32(x: f32) -> u32 {
+    (x + 12_582_912.0).to_bits().wrapping_sub(0x4b40_0000)
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -688,14 +1027,27 @@ pub fn field_force(f: &FieldDesc, x: [f64; 3], v: [f64; 3], m: f64, t: f64) -> [
     }
 }
 
-/// A 32-bit integer hash (Jarzynski and Olano 2020's PCG3D-style mix, one lane): the
-/// same in WGSL (`u32` arithmetic wraps in both).
+/// The simplex lattice's skew (`F₃ = 1/3`: lattice coordinates `p + F₃ Σp`) and
+/// unskew (`G₃ = 1/6`) factors.
+const F3: f64 = 1.0 / 3.0;
+const G3: f64 = 1.0 / 6.0;
+/// The squared radius (noise units²) of a lattice corner's kernel
+/// `max(0, R² - |d|²)⁴`: 1/2, so that a corner's kernel is 0 outside the simplices it
+/// is a corner of (Gustavson's 0.6 reaches past them: the noise would jump there).
+const KERNEL_R2: f64 = 0.5;
+/// The curl's scale: each component's root mean square over space is then about 1
+/// (0.99 measured on 150 000 random points), as the Perlin curl it replaced.
+const CURL_SCALE: f64 = 25.0;
+
+/// A 32-bit integer hash of a lattice corner (Jarzynski and Olano 2020's PCG3D-style
+/// mix, one lane): the same in WGSL (`u32` arithmetic wraps in both). Only its top 9
+/// bits are used ([`corner_gradients`]), which the last `h ^= h >> 16` leaves as they
+/// are, so the fast versions skip it.
 #[inline]
-pub fn hash3(ix: i32, iy: i32, iz: i32, channel: u32) -> u32 {
+pub fn hash3(ix: i32, iy: i32, iz: i32) -> u32 {
     let mut h = (ix as u32).wrapping_mul(0x8da6_b343)
         ^ (iy as u32).wrapping_mul(0xd816_3841)
-        ^ (iz as u32).wrapping_mul(0xcb1a_b31f)
-        ^ channel.wrapping_mul(0x1656_67b1);
+        ^ (iz as u32).wrapping_mul(0xcb1a_b31f);
     h ^= h >> 16;
     h = h.wrapping_mul(0x7feb_352d);
     h ^= h >> 15;
@@ -704,93 +1056,194 @@ pub fn hash3(ix: i32, iy: i32, iz: i32, channel: u32) -> u32 {
     h
 }
 
-/// The 12 gradient directions of improved Perlin noise (the cube's edge midpoints).
-const GRADIENTS: [[f64; 3]; 12] = [
-    [1.0, 1.0, 0.0],
-    [-1.0, 1.0, 0.0],
-    [1.0, -1.0, 0.0],
-    [-1.0, -1.0, 0.0],
-    [1.0, 0.0, 1.0],
-    [-1.0, 0.0, 1.0],
-    [1.0, 0.0, -1.0],
-    [-1.0, 0.0, -1.0],
-    [0.0, 1.0, 1.0],
-    [0.0, -1.0, 1.0],
-    [0.0, 1.0, -1.0],
-    [0.0, -1.0, -1.0],
-];
+/// The three channels' gradients at a corner of hash `h`: component `a` of channel
+/// `c`'s is `-1` where bit `31 - (3 c + a)` of `h` is set, else `+1` (the cube's 8
+/// diagonals; one hash a corner for all three channels).
+#[inline]
+pub fn corner_gradients(h: u32) -> [[f64; 3]; 3] {
+    std::array::from_fn(|c| {
+        std::array::from_fn(|a| {
+            if (h >> (31 - (3 * c + a))) & 1 == 1 {
+                -1.0
+            } else {
+                1.0
+            }
+        })
+    })
+}
 
-/// Gradient noise (Perlin 2002, quintic fade, hashed gradients of [`hash3`] on
-/// `channel`) at `p`, and its analytic gradient: `(value, [∂/∂x, ∂/∂y, ∂/∂z])`.
-pub fn gradient_noise(p: [f64; 3], channel: u32) -> (f64, [f64; 3]) {
-    let i = p.map(|c| c.floor());
-    let u = [p[0] - i[0], p[1] - i[1], p[2] - i[2]];
-    let fade = |t: f64| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-    let dfade = |t: f64| 30.0 * t * t * (t * (t - 2.0) + 1.0);
-    let w = u.map(fade);
-    let dw = u.map(dfade);
-    let (ix, iy, iz) = (i[0] as i32, i[1] as i32, i[2] as i32);
-    let mut value = 0.0;
-    let mut grad = [0.0; 3];
-    for corner in 0..8u32 {
-        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let g = GRADIENTS[(hash3(
-            ix.wrapping_add(c[0] as i32),
-            iy.wrapping_add(c[1] as i32),
-            iz.wrapping_add(c[2] as i32),
-            channel,
-        ) % 12) as usize];
-        let d = [u[0] - c[0] as f64, u[1] - c[1] as f64, u[2] - c[2] as f64];
-        let gd = dot(g, d);
-        // Trilinear weight of the corner and its derivative along each axis.
-        let wk = |k: usize| if c[k] == 1 { w[k] } else { 1.0 - w[k] };
-        let dwk = |k: usize| if c[k] == 1 { dw[k] } else { -dw[k] };
-        let weight = wk(0) * wk(1) * wk(2);
-        value += weight * gd;
-        let dweight = [
-            dwk(0) * wk(1) * wk(2),
-            wk(0) * dwk(1) * wk(2),
-            wk(0) * wk(1) * dwk(2),
-        ];
-        for k in 0..3 {
-            grad[k] += weight * g[k] + gd * dweight[k];
+/// The simplex of the lattice that holds `p` (noise units): its base corner (lattice
+/// coordinates), `p`'s offset from that corner's unskewed place, and the offsets of its
+/// four corners from the base corner (`0`, then one, two and three axes: the axes in
+/// the order of the offset's components, ties to the lower axis).
+fn simplex_of(p: [f64; 3]) -> ([i32; 3], [f64; 3], [[i32; 3]; 4]) {
+    let s = (p[0] + p[1] + p[2]) * F3;
+    let i = p.map(|c| (c + s).floor());
+    let t = (i[0] + i[1] + i[2]) * G3;
+    let x0 = [p[0] - i[0] + t, p[1] - i[1] + t, p[2] - i[2] + t];
+    let (xy, yz, xz) = (x0[0] >= x0[1], x0[1] >= x0[2], x0[0] >= x0[2]);
+    // rank_a: how many axes x0[a] is ahead of; the corner of k axes adds those of rank > 2 - k.
+    let rank = [
+        xy as i32 + xz as i32,
+        !xy as i32 + yz as i32,
+        !xz as i32 + !yz as i32,
+    ];
+    let corners = [
+        [0; 3],
+        rank.map(|r| (r >= 2) as i32),
+        rank.map(|r| (r >= 1) as i32),
+        [1; 3],
+    ];
+    (i.map(|c| c as i32), x0, corners)
+}
+
+/// Three channels of 3D simplex noise (Perlin 2001, Gustavson 2005; kernel
+/// `max(0, 1/2 - |d|²)⁴`, the gradients of [`corner_gradients`]) at `p` (noise units):
+/// each channel's value and analytic gradient, `([N₀, N₁, N₂], [∇N₀, ∇N₁, ∇N₂])`
+/// (not scaled by the curl's scale).
+pub fn simplex_noise(p: [f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let (base, x0, corners) = simplex_of(p);
+    let mut value = [0.0; 3];
+    let mut grad = [[0.0; 3]; 3];
+    for (k, o) in corners.iter().enumerate() {
+        let d: [f64; 3] = std::array::from_fn(|a| x0[a] - o[a] as f64 + k as f64 * G3);
+        let t = (KERNEL_R2 - dot(d, d)).max(0.0);
+        let (t3, t4) = (t * t * t, t * t * t * t);
+        let g = corner_gradients(hash3(
+            base[0].wrapping_add(o[0]),
+            base[1].wrapping_add(o[1]),
+            base[2].wrapping_add(o[2]),
+        ));
+        for c in 0..3 {
+            let gd = dot(g[c], d);
+            value[c] += t4 * gd;
+            for a in 0..3 {
+                grad[c][a] += t4 * g[c][a] - 8.0 * t3 * gd * d[a];
+            }
         }
     }
     (value, grad)
 }
 
-/// The curl of `ψ = (N₀, N₁, N₂)` at `p`, `N_c` the [`gradient_noise`] of channel `c`:
-/// a divergence-free vector field of magnitude of order 1.
+/// The turbulence's noise at `p` (noise units): the curl of `ψ = (N₀, N₁, N₂)`, the
+/// three channels of [`simplex_noise`], times the curl's scale (each component's root
+/// mean square about 1): a divergence-free vector field (analytic derivatives of a
+/// `C²` potential), continuous with its first derivatives. Per corner it adds
+/// `t⁴ (g₂ᵧ - g₁₂, g₀₂ - g₂ₓ, g₁ₓ - g₀ᵧ) - 8 t³ d × (g₀·d, g₁·d, g₂·d)`
+/// (`t = max(0, 1/2 - |d|²)`, `d` the offset from the corner, `g_c` channel `c`'s
+/// gradient there), which [`curl_noise_lanes`] and the WGSL twin compute alike.
 pub fn curl_noise(p: [f64; 3]) -> [f64; 3] {
-    let (_, g0) = gradient_noise(p, 0);
-    let (_, g1) = gradient_noise(p, 1);
-    let (_, g2) = gradient_noise(p, 2);
-    [g2[1] - g1[2], g0[2] - g2[0], g1[0] - g0[1]]
+    let (base, x0, corners) = simplex_of(p);
+    let mut curl = [0.0; 3];
+    for (k, o) in corners.iter().enumerate() {
+        let d: [f64; 3] = std::array::from_fn(|a| x0[a] - o[a] as f64 + k as f64 * G3);
+        let t = (KERNEL_R2 - dot(d, d)).max(0.0);
+        let (m, t4) = (-8.0 * t * t * t, t * t * t * t);
+        let g = corner_gradients(hash3(
+            base[0].wrapping_add(o[0]),
+            base[1].wrapping_add(o[1]),
+            base[2].wrapping_add(o[2]),
+        ));
+        let a = [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]];
+        let b = cross(d, [dot(g[0], d), dot(g[1], d), dot(g[2], d)]);
+        for c in 0..3 {
+            curl[c] += t4 * a[c] + m * b[c];
+        }
+    }
+    scale(curl, CURL_SCALE)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// [`simplex_noise`]'s analytic gradients against central differences of its
+    /// values, for each channel, at points inside simplices and on and beside the
+    /// lattice's planes and the simplices' diagonal faces.
     #[test]
     fn noise_gradient_matches_finite_differences() {
         let h = 1e-6;
-        for (k, p) in [[0.3, 1.7, -2.2], [5.01, -0.49, 0.0], [-3.3, 2.9, 7.77]]
-            .into_iter()
-            .enumerate()
-        {
-            let (_, g) = gradient_noise(p, k as u32);
+        let mut rng = Rng(3);
+        let mut points = vec![[0.3, 1.7, -2.2], [5.01, -0.49, 0.0], [-3.3, 2.9, 7.77]];
+        for _ in 0..300 {
+            points.push([0, 1, 2].map(|_| rng.next(-30.0, 30.0)));
+        }
+        // On a skewed lattice plane (x + s integral) and on a diagonal face (x0 = y0).
+        points.push([1.0 - 0.8 / 3.0, 0.3, 0.5]);
+        points.push([0.25, 0.25, 0.9]);
+        let mut largest = 0.0f64;
+        for p in points {
+            let (_, g) = simplex_noise(p);
             for a in 0..3 {
-                let mut hi = p;
-                let mut lo = p;
+                let (mut hi, mut lo) = (p, p);
                 hi[a] += h;
                 lo[a] -= h;
-                let fd =
-                    (gradient_noise(hi, k as u32).0 - gradient_noise(lo, k as u32).0) / (2.0 * h);
+                let (vh, vl) = (simplex_noise(hi).0, simplex_noise(lo).0);
+                for c in 0..3 {
+                    let fd = (vh[c] - vl[c]) / (2.0 * h);
+                    largest = largest.max(g[c][a].abs());
+                    assert!(
+                        (fd - g[c][a]).abs() < 1e-7,
+                        "p {p:?} channel {c} axis {a}: differences {fd} vs analytic {}",
+                        g[c][a]
+                    );
+                }
+            }
+        }
+        assert!(
+            largest > 0.01,
+            "the noise varies (largest derivative {largest})"
+        );
+    }
+
+    /// [`curl_noise`] is the curl of [`simplex_noise`]'s three channels (times its
+    /// scale), and its components have a root mean square about 1 and a mean about 0.
+    #[test]
+    fn curl_noise_is_the_curl_of_the_noise() {
+        let mut rng = Rng(5);
+        let n = 20_000;
+        let (mut sq, mut mean) = ([0.0f64; 3], [0.0f64; 3]);
+        for _ in 0..n {
+            let p = [0, 1, 2].map(|_| rng.next(-200.0, 200.0));
+            let (_, g) = simplex_noise(p);
+            let want =
+                [g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]].map(|c| c * CURL_SCALE);
+            let got = curl_noise(p);
+            for c in 0..3 {
                 assert!(
-                    (fd - g[a]).abs() < 1e-6,
-                    "p {p:?} axis {a}: {fd} vs {}",
-                    g[a]
+                    (got[c] - want[c]).abs() <= 1e-12 * (1.0 + want[c].abs()),
+                    "p {p:?} component {c}: {} vs the curl {}",
+                    got[c],
+                    want[c]
+                );
+                sq[c] += got[c] * got[c] / n as f64;
+                mean[c] += got[c] / n as f64;
+            }
+        }
+        for c in 0..3 {
+            let rms = sq[c].sqrt();
+            assert!((0.9..1.1).contains(&rms), "component {c}: rms {rms}");
+            assert!(mean[c].abs() < 0.05, "component {c}: mean {}", mean[c]);
+        }
+    }
+
+    /// [`curl_noise`] is continuous: across the simplices' faces and the kernels'
+    /// edges, points 1e-9 apart differ by no more than its derivatives allow.
+    #[test]
+    fn curl_noise_is_continuous() {
+        let mut rng = Rng(9);
+        let eps = 1e-9;
+        for _ in 0..50_000 {
+            let p = [0, 1, 2].map(|_| rng.next(-20.0, 20.0));
+            let dir = [0, 1, 2].map(|_| rng.next(-1.0, 1.0));
+            let q = [0, 1, 2].map(|a| p[a] + eps * dir[a]);
+            let (a, b) = (curl_noise(p), curl_noise(q));
+            for c in 0..3 {
+                assert!(
+                    (a[c] - b[c]).abs() < 1e-6,
+                    "p {p:?} q {q:?} component {c}: {} vs {}",
+                    a[c],
+                    b[c]
                 );
             }
         }
@@ -822,31 +1275,16 @@ mod tests {
         }
     }
 
-    #[test]
-    fn mod3_is_the_remainder() {
-        let mut q = 0u32;
-        while q < (1 << 30) {
-            for k in q..q + 70_000 {
-                assert_eq!(mod3(k), k % 3, "{k}");
-            }
-            q = q.wrapping_mul(3).wrapping_add(1_000_003) & ((1 << 30) - 1);
-            if q < 70_000 {
-                break;
-            }
-        }
-        for k in ((1u32 << 30) - 70_000)..(1 << 30) {
-            assert_eq!(mod3(k), k % 3, "{k}");
-        }
-    }
-
-    /// The lanes' curl (one shared lattice walk, gradients by bits) against
-    /// [`curl_noise`] in `f64` at the same (`f32`) points, cells' edges included.
+    /// The lanes' curl (branch-free `f32`, the skew split into exact parts) against
+    /// [`curl_noise`] in `f64` at the same (`f32`) points: far from the origin, on and
+    /// beside the integer planes, and on the simplices' diagonal faces (`x = y`,
+    /// `x = y = z`, where the corners' order is a tie).
     #[test]
     fn curl_noise_lanes_is_curl_noise() {
         let mut rng = Rng(7);
         let mut worst = 0.0f64;
         for round in 0..4000 {
-            let p: [L; 3] = std::array::from_fn(|_| {
+            let mut p: [L; 3] = std::array::from_fn(|_| {
                 std::array::from_fn(|l| {
                     if round % 10 == 0 && l < 3 {
                         // On and beside the lattice's planes.
@@ -856,19 +1294,28 @@ mod tests {
                     }
                 })
             });
-            let fast = curl_noise_lanes(&p);
-            for l in 0..LANES {
-                let q = [p[0][l] as f64, p[1][l] as f64, p[2][l] as f64];
-                let want = curl_noise(q);
-                for c in 0..3 {
-                    let err = (fast[c][l] as f64 - want[c]).abs();
-                    worst = worst.max(err);
-                    assert!(
-                        err <= 2e-5 * (1.0 + want[c].abs()),
-                        "p {q:?} component {c}: lanes {} vs {}",
-                        fast[c][l],
-                        want[c]
-                    );
+            p[1][5] = p[0][5];
+            (p[1][6], p[2][6]) = (p[0][6], p[0][6]);
+            p[2][7] = p[1][7] + 1e-6;
+            let mut versions = vec![("lanes", curl_noise_lanes(&p))];
+            #[cfg(target_arch = "x86_64")]
+            if let Some(s) = pulp::x86::V3::try_new() {
+                versions.push(("avx2", s.vectorize(|| avx2::curl_noise(s, &p))));
+            }
+            for (name, fast) in versions {
+                for l in 0..LANES {
+                    let q = [p[0][l] as f64, p[1][l] as f64, p[2][l] as f64];
+                    let want = curl_noise(q);
+                    for c in 0..3 {
+                        let err = (fast[c][l] as f64 - want[c]).abs();
+                        worst = worst.max(err);
+                        assert!(
+                            err <= 2e-5 * (1.0 + want[c].abs()),
+                            "p {q:?} component {c}: {name} {} vs {}",
+                            fast[c][l],
+                            want[c]
+                        );
+                    }
                 }
             }
         }
