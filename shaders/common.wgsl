@@ -78,6 +78,16 @@ fn bucket_of_cell(c: vec3<i32>) -> u32 {
         | ((bitcast<u32>(c.z) & P.mask_z) << P.shift_z);
 }
 
+// A pouring substep's device passes (`shaders/compact.wgsl`, `shaders/candidates.wgsl`):
+// `len` elements of flags and scan, `list` entries of the sorted list searched,
+// `regions` candidate regions. Rust: `layout::PourParams`.
+struct PourParams {
+    len: u32,
+    list: u32,
+    regions: u32,
+    _pad0: u32,
+}
+
 // The linear index of a thread of a (possibly 2-D) dispatch of WORKGROUP_SIZE-thread
 // groups.
 fn linear_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {

@@ -36,7 +36,8 @@
 //!
 //! Entry points: [`Emitters::of`], [`Emitters::attach_body`], [`Emitters::track`],
 //! [`Emitters::emit`], [`due`], [`most_due`], [`emitted`], [`sample_birth`],
-//! [`EmitterState::sample`], [`Surface::of`].
+//! [`EmitterState::sample`], [`EmitterState::room`], [`EmitterState::may_emit`],
+//! [`Surface::of`].
 
 use crate::geometry::mesh::Mesh;
 use crate::model::real::Real;
@@ -459,6 +460,32 @@ fn sample(
     (position, v)
 }
 
+impl EmitterState {
+    /// The box (lower and upper corner, length) outside which no particle bears on
+    /// this emitter's room test ([`Emitters::emit`] looks only at the positions in it,
+    /// boundary included): where it places particles, grown by `MinimumDistance`; for
+    /// an `Object` emitter, at its body's current pose.
+    pub fn room(&self) -> ([f64; 3], [f64; 3]) {
+        reach(self)
+    }
+
+    /// Whether [`Emitters::emit`] at time `t` (seconds) may give this emitter a birth,
+    /// its fluid's limit aside: it owes one and `t` is within its `End` (`dt`: the
+    /// substep, seconds). Where this is false, `emit` reads no position for it.
+    pub fn may_emit(&self, t: f64, dt: f64) -> bool {
+        if self.tracks() && (self.surface.is_none() || self.pose.is_none()) {
+            // An Object emitter no backend gave a body to.
+            return false;
+        }
+        // After `End`, births still owed (they found no room) are dropped.
+        let end = self.desc.end;
+        if end.is_finite() && t - dt >= end - 1e-9 * (1.0 + end.abs()) {
+            return false;
+        }
+        self.due(t) > self.births
+    }
+}
+
 /// The bounding box (length) of where emitter `e` places particles.
 fn reach(e: &EmitterState) -> ([f64; 3], [f64; 3]) {
     let d = &e.desc;
@@ -623,19 +650,10 @@ impl Emitters {
         out: &mut Vec<Birth>,
     ) {
         for e in &mut self.list {
-            if e.tracks() && (e.surface.is_none() || e.pose.is_none()) {
-                // An Object emitter no backend gave a body to.
-                continue;
-            }
-            // After `End`, births still owed (they found no room) are dropped.
-            let end = e.desc.end;
-            if end.is_finite() && t - self.dt >= end - 1e-9 * (1.0 + end.abs()) {
+            if !e.may_emit(t, self.dt) {
                 continue;
             }
             let owed = e.due(t).saturating_sub(e.births);
-            if owed == 0 {
-                continue;
-            }
             let f = e.entity as usize;
             let md = e.desc.minimum_distance;
             let mut near = Near {

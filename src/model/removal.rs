@@ -19,7 +19,7 @@
 //!
 //! Entry points: [`Removal::of`], [`Removal::removes`], [`Removal::in_sinks`],
 //! [`Removal::near_sinks`],
-//! [`Removal::lifespan`], [`in_sink`], [`Deaths`].
+//! [`Removal::lifespan`], [`in_sink`], [`sink_box`], [`Deaths`].
 
 use crate::scene::SceneDesc;
 use crate::scene::desc::{SinkDesc, SinkShape};
@@ -160,20 +160,24 @@ fn reach_of(sinks: &[SinkDesc]) -> Option<Vec<[[f64; 3]; 2]>> {
     sinks
         .iter()
         .filter(|s| !s.fluids.is_empty())
-        .map(|s| {
-            let half = match s.shape {
-                SinkShape::Plane { .. } => return None,
-                SinkShape::Box { size } => size.map(|h| h / 2.0),
-                SinkShape::Sphere { radius } => [radius; 3],
-            };
-            // Grown past the rounding of `in_sink`'s differences and sums.
-            let grow = |c: usize| half[c] * (1.0 + 1e-9) + 1e-9 * (1.0 + s.position[c].abs());
-            Some([
-                std::array::from_fn(|c| s.position[c] - grow(c)),
-                std::array::from_fn(|c| s.position[c] + grow(c)),
-            ])
-        })
+        .map(sink_box)
         .collect()
+}
+
+/// The box (lower and upper corner, length) holding every point [`in_sink`] takes for
+/// sink `s`, a little grown (one of [`Removal::reach`]'s); `None` for a plane.
+pub fn sink_box(s: &SinkDesc) -> Option<[[f64; 3]; 2]> {
+    let half = match s.shape {
+        SinkShape::Plane { .. } => return None,
+        SinkShape::Box { size } => size.map(|h| h / 2.0),
+        SinkShape::Sphere { radius } => [radius; 3],
+    };
+    // Grown past the rounding of `in_sink`'s differences and sums.
+    let grow = |c: usize| half[c] * (1.0 + 1e-9) + 1e-9 * (1.0 + s.position[c].abs());
+    Some([
+        std::array::from_fn(|c| s.position[c] - grow(c)),
+        std::array::from_fn(|c| s.position[c] + grow(c)),
+    ])
 }
 
 /// One particle's death to come in [`Deaths`].

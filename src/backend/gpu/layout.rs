@@ -9,7 +9,7 @@
 //! once in WGSL too, in the shared prelude `shaders/common.wgsl`, with
 //! [`crate::model::forces::PairRule`] and [`crate::model::forces::TableRef`] (uploaded
 //! as they are); the grid's [`crate::model::grid::GridParams`] is not uploaded:
-//! [`SimParams`] carries its fields. A struct one kernel reads lives with it
+//! [`SimParams`] carries its fields; [`PourParams`] is shared too. A struct one kernel reads lives with it
 //! ([`ScanParams`] here, the body structs in [`super::kernels::bodies`]).
 //! `tests/integration/gpu_layout.rs` checks every one of these against the size and offsets naga
 //! gives its WGSL twin.
@@ -140,6 +140,56 @@ pub struct ScanParams {
     pub _pad0: u32,
     pub _pad1: u32,
     pub _pad2: u32,
+}
+
+/// Parameters of a pouring substep's device passes (`shaders/compact.wgsl`,
+/// `shaders/candidates.wgsl`; issue 26). Mirrored in WGSL as `PourParams`
+/// (`shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct PourParams {
+    /// Elements the flags and their scan cover (the buffers' capacity, at least the
+    /// live count, [`SimParams::n`]).
+    pub len: u32,
+    /// Entries of the sorted list the pass searches (compaction: the dropped indices;
+    /// candidates: this substep's lifespan deaths, by id).
+    pub list: u32,
+    /// Regions of the candidates' pass ([`PourRegion`]).
+    pub regions: u32,
+    pub _pad0: u32,
+}
+
+/// One region of the candidates' pass (`shaders/candidates.wgsl`): a particle in it is
+/// read back for the CPU to decide. Mirrored in WGSL as `PourRegion`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct PourRegion {
+    /// Box (`kind` 0): the lower corner (length); half-space (`kind` 1): the normal in
+    /// `xyz`, `w` = `normal · position` (length).
+    pub a: [f32; 4],
+    /// Box: the upper corner (length); half-space: `x` = `Σ |normal_k · position_k|`
+    /// (length), the scale of its rounding margin.
+    pub b: [f32; 4],
+    /// 0: box (boundary included), 1: half-space `normal · x − w < margin`.
+    pub kind: u32,
+    /// 1: only particles of entities a sink acts on; 0: every particle.
+    pub sinks: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+/// One particle the candidates' pass read back (`shaders/candidates.wgsl`):
+/// mirrored in WGSL as `PourCandidate`, 32 bytes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct PourCandidate {
+    /// Position (length), `w` as the state holds it.
+    pub pos: [f32; 4],
+    /// Its place in the state (the live order).
+    pub index: u32,
+    pub ent: u32,
+    pub id: u32,
+    pub _pad0: u32,
 }
 
 /// A dispatch of `groups` workgroups, split into `(x, y)` so neither exceeds

@@ -18,8 +18,8 @@ use std::mem::size_of;
 /// Bytes of one particle in a snapshot's staging buffer (pos 16, vel 16, id 4).
 pub const SNAPSHOT_BYTES_PER_PARTICLE: u64 = 36;
 
-/// Bytes of one particle a pouring run's substep reads back (`pour staging`: pos 16,
-/// vel 16, entity 4, id 4), for its removal and emission on the CPU.
+/// Bytes of one particle a pouring run's birth uploads (pos 16, vel 16, entity 4,
+/// id 4).
 pub const POUR_BYTES_PER_PARTICLE: u64 = 40;
 
 /// The most bytes of the solver state read back at once (`state staging`, the largest
@@ -101,14 +101,16 @@ impl BufferPlan {
             (16 * n).min(STATE_PIECE_BYTES),
         );
         if world.scene.pours() {
-            p.add(
-                "pour staging",
-                "40 bytes × particles",
-                Usage::Staging,
-                n,
-                POUR_BYTES_PER_PARTICLE,
-                0,
-            );
+            let emitters: usize = world
+                .scene
+                .fluids
+                .iter()
+                .map(|f| f.pour.emitters.len())
+                .sum();
+            // One more: every particle (a list of deaths longer than the buffers).
+            let regions = (world.scene.sinks.len() + emitters + 1) as u64;
+            kernels::compact::add_to_plan(&mut p, n);
+            kernels::candidates::add_to_plan(&mut p, n, regions, entities);
         }
         if neighbours::uses_list(world) {
             neighbours::add_to_plan(&mut p, world, slots);

@@ -3,7 +3,9 @@
 //! (key and atomic count per particle), [`prefix_sum`] (exclusive scan of the bucket
 //! counts), [`scatter`] (into bucket order), [`neighbours`] (the Verlet list: check,
 //! decide, settle, copy back, build), [`forces`] (from the list, or over the 27 cells),
-//! [`fields`] (the scene's `<Field>`s, issue 26), [`integrate`] (Euler and the walls).
+//! [`fields`] (the scene's `<Field>`s, issue 26), [`integrate`] (Euler and the walls);
+//! a pouring substep's start (issue 26): [`candidates`] (the particles the CPU decides
+//! on, gathered) and [`compact`] (removal, survivors in their order).
 //!
 //! Each file declares its shader ([`Shader`], `SHADER`) and owns its pipelines, built
 //! with [`super::kernel`] ([`super::kernel::PerElement`] per entry point); it names
@@ -14,6 +16,8 @@
 use super::kernel::Shader;
 
 pub mod bodies;
+pub mod candidates;
+pub mod compact;
 pub mod fields;
 pub mod forces;
 pub mod hash;
@@ -23,7 +27,7 @@ pub mod prefix_sum;
 pub mod scatter;
 
 /// Every kernel's shader, in pass order.
-pub const ALL_SHADERS: [&Shader; 8] = [
+pub const ALL_SHADERS: [&Shader; 10] = [
     &bodies::SHADER,
     &hash::SHADER,
     &prefix_sum::SHADER,
@@ -32,4 +36,6 @@ pub const ALL_SHADERS: [&Shader; 8] = [
     &forces::SHADER,
     &fields::SHADER,
     &integrate::SHADER,
+    &candidates::SHADER,
+    &compact::SHADER,
 ];

@@ -3,7 +3,8 @@
 //! scan each block of [`BLOCK`] elements ([`ITEMS_PER_THREAD`] per thread) and write
 //! its total, scan the totals the same way
 //! (recursively until one block remains), then add each block's scanned total back.
-//! The levels' buffers come from a [`BufferPlan`] ([`add_levels`]).
+//! The levels' buffers come from a [`BufferPlan`] ([`add_levels`]); [`Scan`] is one
+//! kernel with one plan, for passes that scan one buffer of fixed length.
 
 use crate::backend::error::GpuError;
 use crate::backend::gpu::buffers::{BufferPlan, Buffers, Usage};
@@ -170,5 +171,32 @@ impl PrefixSum {
                 d.dispatch(pass, x, y);
             }
         }
+    }
+}
+
+/// One scan over a fixed buffer: the pipelines and their plan ([`PrefixSum::plan`]).
+pub struct Scan {
+    pub kernel: PrefixSum,
+    pub plan: ScanPlan,
+}
+
+impl Scan {
+    /// The scan of the first `n` u32s of `data` on the levels [`add_levels`]`(plan,
+    /// prefix, n)` of `buffers`' plan.
+    pub fn new(
+        ctx: &GpuContext,
+        data: &wgpu::Buffer,
+        n: u32,
+        buffers: &Buffers,
+        prefix: &str,
+    ) -> Result<Scan, GpuError> {
+        let kernel = PrefixSum::new(ctx)?;
+        let plan = kernel.plan(ctx, data, n, buffers, prefix)?;
+        Ok(Scan { kernel, plan })
+    }
+
+    /// Records the scan.
+    pub fn record(&self, ctx: &GpuContext, pass: &mut wgpu::ComputePass<'_>) {
+        self.kernel.record(ctx, pass, &self.plan);
     }
 }

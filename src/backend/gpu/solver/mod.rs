@@ -265,7 +265,7 @@ impl GpuSolver {
             None
         };
         let fields = pour::GpuFields::new(&ctx, &world, &buffers, &sets[0], forces.is_some())?;
-        let pour = pour::GpuPour::new(&world, &buffers, capacity)?;
+        let pour = pour::GpuPour::new(&ctx, &world, &buffers, &sets, capacity)?;
         let passes = Pass::list(bodies.is_some(), forces.is_some(), fields.is_some());
         let list = match &forces {
             Some(k) => Some(GpuList::new(&ctx, &world, &buffers, &sets, k, list_slots)?),
@@ -384,7 +384,7 @@ impl GpuSolver {
             return Ok(());
         };
         self.pour_begun = true;
-        if let Some(n) = p.begin(&self.ctx, &self.world, &self.sets[0], self.n, self.world.dt)? {
+        if let Some(n) = p.begin(&self.ctx, &self.world, self.n, self.world.dt)? {
             self.set_live_count(n)?;
         }
         Ok(())

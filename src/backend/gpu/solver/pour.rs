@@ -9,24 +9,40 @@
 //! its removal then emission, with the same model code deciding (the CPU's
 //! [`PourState`]: its removal rule (`PourState::removes_now`, the lifespans from its
 //! queue of deaths, [`crate::model::removal::Deaths`]),
-//! [`crate::model::emit::Emitters::emit`] with its room test against the current
-//! positions, ids from the same counter, birth times kept on the CPU). A substep
-//! where nothing can happen reads nothing back: no sink, no lifespan that can end by
-//! then (the queue says), no birth
-//! due. Otherwise the live particles (40 bytes each) come back through the plan's
-//! `pour staging`, the CPU decides; a removal uploads the compacted arrays (the
-//! survivors in the device's order), births alone only the appended tail. The
-//! solver then sets the live count in the parameters and rebuilds the Verlet list.
+//! [`crate::model::emit::Emitters::emit`] with its room test, ids from the same
+//! counter, birth times kept on the CPU). A substep where nothing can happen reads
+//! nothing back: no sink, no lifespan that can end by then (the queue says), no birth
+//! due. Otherwise the device marks the candidates
+//! ([`crate::backend::gpu::kernels::candidates`]: near a sink, dying now, or in the
+//! room box of an emitter that may give birth) and gathers them; only their count and
+//! records come back (32 bytes each; the count's read-back takes as many records as
+//! the last substep had, a second one the rest). The CPU decides on them exactly as on
+//! every particle (the others can neither be removed nor bear on a room test), uploads
+//! the dropped indices, and the device compacts the state
+//! ([`crate::backend::gpu::kernels::compact`], into set 1, copied back: survivors in
+//! their order); births are written after the survivors. The solver then sets the
+//! live count in the parameters and rebuilds the Verlet list.
 
 use crate::backend::cpu::pour_state::PourState;
 use crate::backend::error::{GpuError, SimError};
 use crate::backend::gpu::buffers::{Buffers, ParticleSet};
 use crate::backend::gpu::context::GpuContext;
+use crate::backend::gpu::kernels::candidates::{
+    self, BoundCandidates, CandidatesBuffers, CandidatesKernel,
+};
+use crate::backend::gpu::kernels::compact::{self, BoundCompaction, CompactBuffers, CompactKernel};
 use crate::backend::gpu::kernels::fields::{self, FieldsBuffers, FieldsKernel};
+use crate::backend::gpu::kernels::prefix_sum::Scan;
+use crate::backend::gpu::layout::{PourCandidate, PourParams, PourRegion};
 use crate::backend::gpu::plan::POUR_BYTES_PER_PARTICLE;
 use crate::bodies::body::RigidBody;
 use crate::world::World;
 use bytemuck::cast_slice;
+
+/// Bytes of one candidate's record ([`PourCandidate`]).
+const RECORD_BYTES: u64 = std::mem::size_of::<PourCandidate>() as u64;
+/// Where the records start in `pour staging` (after the count).
+const RECORDS_AT: u64 = 16;
 
 /// The count's changes of a pouring run on the device.
 pub struct GpuPour {
@@ -36,7 +52,24 @@ pub struct GpuPour {
     capacity: u32,
     /// The static bodies, for the emitters on them.
     bodies: Vec<RigidBody>,
+    /// The state (set 0) and the set the compaction writes (set 1).
+    sets: [ParticleSet; 2],
+    /// The sinks' regions (for the candidates' pass at a substep where removal asks).
+    sink_regions: Vec<PourRegion>,
+    candidates: CandidatesKernel,
+    bound_candidates: BoundCandidates,
+    compact: CompactKernel,
+    bound_compact: BoundCompaction,
+    /// The scan of `pour scan` both passes share.
+    scan: Scan,
+    params: wgpu::Buffer,
+    list: wgpu::Buffer,
+    regions: wgpu::Buffer,
+    records: wgpu::Buffer,
+    count: wgpu::Buffer,
     staging: wgpu::Buffer,
+    /// Records the next count's read-back takes along (the last substep's count).
+    guess: u32,
     /// What the run has read back and uploaded.
     pub stats: PourStats,
 }
@@ -44,63 +77,111 @@ pub struct GpuPour {
 /// What [`GpuPour::begin`] has moved between the device and the CPU so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PourStats {
-    /// Substeps that read the live particles back.
+    /// Substeps that read candidates back.
     pub read_backs: u64,
-    /// Bytes read back.
+    /// Round trips (maps of `pour staging`): one or two per read-back.
+    pub maps: u64,
+    /// Candidates read back.
+    pub candidates: u64,
+    /// Bytes read back (the counts and the records copied to `pour staging`).
     pub bytes_read: u64,
-    /// Substeps whose count changed (an upload each).
+    /// Substeps whose count changed.
     pub changes: u64,
-    /// Bytes uploaded.
+    /// Bytes uploaded (the lists, parameters and regions of both passes, the births).
     pub bytes_written: u64,
 }
 
-/// The live particles as read back (the device's order).
-struct Live {
-    pos: Vec<[f32; 4]>,
-    vel: Vec<[f32; 4]>,
-    ent: Vec<u32>,
-    id: Vec<u32>,
-}
-
 impl GpuPour {
-    /// The pouring state of `world` (`None` when its count never changes), reading back
-    /// through `buffers`' `pour staging`; `capacity` particles fit the buffers.
+    /// The pouring state of `world` (`None` when its count never changes), on the
+    /// state `sets[0]` (`sets[1]` takes the compaction) and the pouring buffers of
+    /// `buffers`; `capacity` particles fit the buffers.
     pub fn new(
+        ctx: &GpuContext,
         world: &World,
         buffers: &Buffers,
+        sets: &[ParticleSet; 2],
         capacity: usize,
     ) -> Result<Option<GpuPour>, GpuError> {
         let Some(state) = PourState::of(world).filter(|p| p.changes_count) else {
             return Ok(None);
         };
+        let capacity = u32::try_from(capacity).unwrap_or(u32::MAX);
+        let b = |name: &str| buffers.get(name);
+        let has_sink: Vec<u32> = (0..world.entities.len() as u32)
+            .map(|e| u32::from(state.removal.has_sinks(e)))
+            .collect();
+        buffers.write(ctx, "pour has sink", cast_slice(&has_sink))?;
+        let sink_regions = world
+            .scene
+            .sinks
+            .iter()
+            .filter(|s| !s.fluids.is_empty())
+            .map(candidates::sink_region)
+            .collect();
+        let (params, flags, scan_buf) = (b("sim params")?, b("pour flags")?, b("pour scan")?);
+        let scan = Scan::new(ctx, scan_buf, capacity, buffers, compact::SCAN_PREFIX)?;
+        let cand = CandidatesKernel::new(ctx)?;
+        let bound_candidates = cand.bind(
+            ctx,
+            &CandidatesBuffers {
+                params,
+                pour: b("pour params")?,
+                set: &sets[0],
+                dying: b("pour list")?,
+                regions: b("pour regions")?,
+                has_sink: b("pour has sink")?,
+                flags,
+                scan: scan_buf,
+                records: b("pour records")?,
+                count: b("pour count")?,
+            },
+            capacity,
+        )?;
+        let comp = CompactKernel::new(ctx)?;
+        let bound_compact = comp.bind(
+            ctx,
+            &CompactBuffers {
+                params,
+                pour: b("pour params")?,
+                drops: b("pour list")?,
+                flags,
+                scan: scan_buf,
+                src: &sets[0],
+                dst: &sets[1],
+            },
+            capacity,
+        )?;
         Ok(Some(GpuPour {
             state,
-            capacity: u32::try_from(capacity).unwrap_or(u32::MAX),
+            capacity,
             bodies: world.bodies.iter().map(|b| b.body.clone()).collect(),
-            staging: buffers.get("pour staging")?.clone(),
+            sets: sets.clone(),
+            sink_regions,
+            candidates: cand,
+            bound_candidates,
+            compact: comp,
+            bound_compact,
+            scan,
+            params: b("pour params")?.clone(),
+            list: b("pour list")?.clone(),
+            regions: b("pour regions")?.clone(),
+            records: b("pour records")?.clone(),
+            count: b("pour count")?.clone(),
+            staging: b("pour staging")?.clone(),
+            guess: 0,
             stats: PourStats::default(),
         }))
     }
 
-    /// Whether an emitter owes a birth by `t_end` (seconds) below its fluid's limit.
-    fn births_due(&self, t_end: f64) -> bool {
-        let p = &self.state;
-        p.emitters.list.iter().any(|e| {
-            let f = e.entity as usize;
-            let full = p.max[f].is_some_and(|m| p.live[f] >= m);
-            !full && e.due(t_end) > e.births
-        })
-    }
-
     /// The start of the substep at time `steps · dt` (`dt` seconds), on the `n` live
-    /// particles of `set`: removal, then emission, as the CPU backend does them. The
-    /// new live count when it changed (uploaded; the caller sets the parameters and
+    /// particles of the state: removal, then emission, as the CPU backend does them.
+    /// The new live count when it changed (the state compacted and the births
+    /// written, queued before the next submission; the caller sets the parameters and
     /// rebuilds the list), else `None`.
     pub fn begin(
         &mut self,
         ctx: &GpuContext,
         world: &World,
-        set: &ParticleSet,
         n: u32,
         dt: f64,
     ) -> Result<Option<u32>, SimError> {
@@ -109,42 +190,69 @@ impl GpuPour {
         if self.state.emitters.tracks() {
             self.state.track(t_end, &self.bodies);
         }
+        let asks = self.state.removal_begins(t);
+        // The emitters whose room test may read positions: those that may give birth
+        // (below their fluid's limit, or at a substep whose removal may make room).
+        let p = &self.state;
+        let room: Vec<PourRegion> = p
+            .emitters
+            .list
+            .iter()
+            .filter(|e| {
+                let f = e.entity as usize;
+                let full = p.max[f].is_some_and(|m| p.live[f] >= m);
+                (asks || !full) && e.may_emit(t_end, p.emitters.dt)
+            })
+            .map(|e| {
+                let (lo, hi) = e.room();
+                candidates::box_region(lo, hi, false)
+            })
+            .collect();
         // A substep where no sink acts, no lifespan ends and no birth is due reads
         // nothing back.
-        let asks = self.state.removal_begins(t);
-        if !asks && !self.births_due(t_end) {
+        if !asks && room.is_empty() {
             return Ok(None);
         }
-        let mut live = self.read(ctx, set, n)?;
+        let mut regions = if asks {
+            self.sink_regions.clone()
+        } else {
+            Vec::new()
+        };
+        regions.extend(room);
+        let dying = std::mem::take(&mut self.state.dying);
+        // A list longer than the buffer holds (deaths named in vain: a sink took them
+        // first) makes every particle a candidate; the CPU's own list then decides.
+        let list = if dying.len() > self.capacity as usize {
+            regions.push(candidates::box_region(
+                [f64::NEG_INFINITY; 3],
+                [f64::INFINITY; 3],
+                false,
+            ));
+            &[][..]
+        } else {
+            &dying[..]
+        };
+        let found = self.read_candidates(ctx, n, list, &regions);
+        self.state.dying = dying;
+        let found = found?;
         let p = &mut self.state;
-        // Removal, keeping the survivors' order.
-        let mut w = 0;
-        for k in 0..live.id.len() {
-            let x = [0, 1, 2].map(|c| live.pos[k][c] as f64);
-            let (id, e) = (live.id[k], live.ent[k]);
-            if asks && p.removes_now(id, e, x) {
-                p.live[e as usize] = p.live[e as usize].saturating_sub(1);
-                continue;
+        // Removal, on the candidates (no other particle can be removed).
+        let mut drops = Vec::new();
+        let mut xyz = Vec::with_capacity(found.len());
+        for c in &found {
+            let x = [0, 1, 2].map(|k| c.pos[k] as f64);
+            if asks && p.removes_now(c.id, c.ent, x) {
+                p.live[c.ent as usize] = p.live[c.ent as usize].saturating_sub(1);
+                drops.push(c.index);
+            } else {
+                xyz.push([c.pos[0], c.pos[1], c.pos[2]]);
             }
-            live.pos[w] = live.pos[k];
-            live.vel[w] = live.vel[k];
-            live.ent[w] = e;
-            live.id[w] = id;
-            w += 1;
         }
-        let removed = w != live.id.len();
-        if removed {
-            for a in [&mut live.ent, &mut live.id] {
-                a.truncate(w);
-            }
-            live.pos.truncate(w);
-            live.vel.truncate(w);
-        }
-        // Emission, against the survivors.
+        // Emission, against the surviving candidates (no other particle is in an
+        // emitter's room box).
         let mut born = Vec::new();
         if !p.emitters.is_empty() {
             let budget = (u32::MAX as u64).saturating_sub(p.ids_given());
-            let xyz: Vec<[f32; 3]> = live.pos.iter().map(|q| [q[0], q[1], q[2]]).collect();
             p.emitters
                 .emit(t_end, &xyz, &mut p.live, &p.max, budget, &mut born);
             if p.ids_given() + born.len() as u64 >= u32::MAX as u64 {
@@ -154,38 +262,174 @@ impl GpuPour {
                 )));
             }
         }
-        let total = live.id.len() + born.len();
+        let kept = n as usize - drops.len();
+        let total = kept + born.len();
         if total > self.capacity as usize {
             return Err(SimError::Unsupported(format!(
                 "the GPU's buffers hold {} particles (the peak `softsub check` gives over the scene's {} frames, from its emitters and MaxParticles); this substep would have {total}: run fewer frames, set MaxParticles, or use --backend cpu",
                 self.capacity, world.scene.frames
             )));
         }
-        let tail = live.id.len();
-        let f4 = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
-        for b in &born {
-            let id = p.record_birth(b.entity, t_end);
-            live.pos.push(f4(&b.position));
-            live.vel.push(f4(&b.velocity));
-            live.ent.push(b.entity);
-            live.id.push(id);
-        }
-        if !removed && born.is_empty() {
+        if drops.is_empty() && born.is_empty() {
             return Ok(None);
         }
-        // A removal rewrites the arrays, births alone only their tail.
-        let from = if removed { 0 } else { tail };
-        let write = |buf: &wgpu::Buffer, each: usize, bytes: &[u8]| {
-            ctx.queue
-                .write_buffer(buf, (from * each) as u64, &bytes[from * each..]);
-        };
-        write(&set.pos, 16, cast_slice(&live.pos));
-        write(&set.vel, 16, cast_slice(&live.vel));
-        write(&set.ent, 4, cast_slice(&live.ent));
-        write(&set.id, 4, cast_slice(&live.id));
+        if !drops.is_empty() {
+            self.compact(ctx, n, &drops);
+        }
+        // The births, after the survivors (written before the next submission, after
+        // the compaction's).
+        if !born.is_empty() {
+            let p = &mut self.state;
+            let f4 = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
+            let pos: Vec<[f32; 4]> = born.iter().map(|b| f4(&b.position)).collect();
+            let vel: Vec<[f32; 4]> = born.iter().map(|b| f4(&b.velocity)).collect();
+            let ent: Vec<u32> = born.iter().map(|b| b.entity).collect();
+            let id: Vec<u32> = born
+                .iter()
+                .map(|b| p.record_birth(b.entity, t_end))
+                .collect();
+            let at = kept as u64;
+            let q = &ctx.queue;
+            q.write_buffer(&self.sets[0].pos, 16 * at, cast_slice(&pos));
+            q.write_buffer(&self.sets[0].vel, 16 * at, cast_slice(&vel));
+            q.write_buffer(&self.sets[0].ent, 4 * at, cast_slice(&ent));
+            q.write_buffer(&self.sets[0].id, 4 * at, cast_slice(&id));
+            self.stats.bytes_written += POUR_BYTES_PER_PARTICLE * born.len() as u64;
+        }
         self.stats.changes += 1;
-        self.stats.bytes_written += POUR_BYTES_PER_PARTICLE * (live.id.len() - from) as u64;
         Ok(Some(total as u32))
+    }
+
+    /// Writes the passes' parameters: `list` entries in the list, `regions` regions.
+    fn write_params(&mut self, ctx: &GpuContext, list: &[u32], regions: &[PourRegion]) {
+        let params = PourParams {
+            len: self.capacity,
+            list: list.len() as u32,
+            regions: regions.len() as u32,
+            _pad0: 0,
+        };
+        let q = &ctx.queue;
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        if !list.is_empty() {
+            q.write_buffer(&self.list, 0, cast_slice(list));
+        }
+        if !regions.is_empty() {
+            q.write_buffer(&self.regions, 0, cast_slice(regions));
+        }
+        self.stats.bytes_written += (std::mem::size_of::<PourParams>()
+            + 4 * list.len()
+            + std::mem::size_of_val(regions)) as u64;
+    }
+
+    /// The candidates among the `n` live particles (their indices ascending): ids in
+    /// `dying` (ascending), positions in `regions`; read back through `pour staging`
+    /// (blocking).
+    fn read_candidates(
+        &mut self,
+        ctx: &GpuContext,
+        n: u32,
+        dying: &[u32],
+        regions: &[PourRegion],
+    ) -> Result<Vec<PourCandidate>, GpuError> {
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        self.write_params(ctx, dying, regions);
+        let guess = self.guess.min(n) as u64;
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pour candidates"),
+            });
+        {
+            let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("pour candidates"),
+                timestamp_writes: None,
+            });
+            self.candidates
+                .record(ctx, &mut cp, &self.bound_candidates, &self.scan, n);
+        }
+        enc.copy_buffer_to_buffer(&self.count, 0, &self.staging, 0, 4);
+        if guess > 0 {
+            let bytes = RECORD_BYTES * guess;
+            enc.copy_buffer_to_buffer(&self.records, 0, &self.staging, RECORDS_AT, bytes);
+        }
+        ctx.queue.submit([enc.finish()]);
+        let (count, mut out) = ctx.map_blocking(
+            &self.staging,
+            "reading a pouring substep's candidates back",
+            |b| {
+                let count = bytemuck::pod_read_unaligned::<u32>(&b[..4]);
+                let take = (count as u64).min(guess) as usize;
+                let at = RECORDS_AT as usize;
+                let recs: Vec<PourCandidate> =
+                    bytemuck::pod_collect_to_vec(&b[at..at + take * RECORD_BYTES as usize]);
+                (count, recs)
+            },
+        )?;
+        self.stats.read_backs += 1;
+        self.stats.maps += 1;
+        self.stats.bytes_read += 4 + RECORD_BYTES * guess;
+        if count > n {
+            return Err(GpuError::Validation(format!(
+                "the candidates' pass counted {count} of {n} particles"
+            )));
+        }
+        if count as u64 > guess {
+            let rest = count as u64 - guess;
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            enc.copy_buffer_to_buffer(
+                &self.records,
+                RECORD_BYTES * guess,
+                &self.staging,
+                RECORDS_AT,
+                RECORD_BYTES * rest,
+            );
+            ctx.queue.submit([enc.finish()]);
+            let more: Vec<PourCandidate> = ctx.map_blocking(
+                &self.staging,
+                "reading a pouring substep's candidates back",
+                |b| {
+                    let at = RECORDS_AT as usize;
+                    bytemuck::pod_collect_to_vec(&b[at..at + (rest * RECORD_BYTES) as usize])
+                },
+            )?;
+            out.extend(more);
+            self.stats.maps += 1;
+            self.stats.bytes_read += RECORD_BYTES * rest;
+        }
+        self.stats.candidates += count as u64;
+        self.guess = count + count / 4;
+        Ok(out)
+    }
+
+    /// Compacts the `n` live particles of the state without those at `drops`
+    /// (indices, ascending): the keep flags, the scan and the scatter into set 1, then
+    /// set 1's survivors copied back into set 0 (submitted).
+    fn compact(&mut self, ctx: &GpuContext, n: u32, drops: &[u32]) {
+        self.write_params(ctx, drops, &[]);
+        let m = (n as usize - drops.len()) as u64;
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pour compaction"),
+            });
+        {
+            let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("pour compaction"),
+                timestamp_writes: None,
+            });
+            self.compact
+                .record(ctx, &mut cp, &self.bound_compact, &self.scan, n);
+        }
+        if m > 0 {
+            let (s, d) = (&self.sets[1], &self.sets[0]);
+            enc.copy_buffer_to_buffer(&s.pos, 0, &d.pos, 0, 16 * m);
+            enc.copy_buffer_to_buffer(&s.vel, 0, &d.vel, 0, 16 * m);
+            enc.copy_buffer_to_buffer(&s.ent, 0, &d.ent, 0, 4 * m);
+            enc.copy_buffer_to_buffer(&s.id, 0, &d.id, 0, 4 * m);
+        }
+        ctx.queue.submit([enc.finish()]);
     }
 
     /// The end of a substep: the clock.
@@ -196,33 +440,6 @@ impl GpuPour {
     /// Particles the buffers hold.
     pub fn capacity(&self) -> u32 {
         self.capacity
-    }
-
-    /// The `n` live particles of `set`, read back through `pour staging` (blocking).
-    fn read(&mut self, ctx: &GpuContext, set: &ParticleSet, n: u32) -> Result<Live, GpuError> {
-        let n = n as u64;
-        let mut enc = ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("pour read-back"),
-            });
-        if n > 0 {
-            enc.copy_buffer_to_buffer(&set.pos, 0, &self.staging, 0, 16 * n);
-            enc.copy_buffer_to_buffer(&set.vel, 0, &self.staging, 16 * n, 16 * n);
-            enc.copy_buffer_to_buffer(&set.ent, 0, &self.staging, 32 * n, 4 * n);
-            enc.copy_buffer_to_buffer(&set.id, 0, &self.staging, 36 * n, 4 * n);
-        }
-        ctx.queue.submit([enc.finish()]);
-        let n = n as usize;
-        let live = ctx.map_blocking(&self.staging, "reading a pouring substep back", |b| Live {
-            pos: cast_slice(&b[..16 * n]).to_vec(),
-            vel: cast_slice(&b[16 * n..32 * n]).to_vec(),
-            ent: cast_slice(&b[32 * n..36 * n]).to_vec(),
-            id: cast_slice(&b[36 * n..40 * n]).to_vec(),
-        })?;
-        self.stats.read_backs += 1;
-        self.stats.bytes_read += POUR_BYTES_PER_PARTICLE * n as u64;
-        Ok(live)
     }
 
     /// After a restore: the live ids (any order) of the restored state, whose deaths
