@@ -348,3 +348,47 @@ fn softsub_run_pours_pour_scene_on_the_gpu_with_the_cpus_ids() {
     assert_eq!(ig.len(), 25);
     assert_eq!(ig, ic, "the frames' ids differ between the backends");
 }
+
+/// What the pouring passes move: a substep with nothing near the sink and no death
+/// reads back the count alone (4 bytes), and over the runs of the sink scene and of
+/// `scenes/pour.scene` a read-back averages far below the 40 bytes a live particle
+/// the old path read.
+#[test]
+fn a_substep_reads_back_only_the_candidates() {
+    let Some(ctx) = gpu() else { return };
+    let w = world_of(SINK);
+    let n = w.particle_count() as u64;
+    let mut gpu = gpu_solver(&ctx, &w);
+    gpu.step_frame(1).unwrap();
+    let s = gpu.pour_stats().expect("a pouring run");
+    // The block is still above the sink: every substep asks (a sink acts), none finds.
+    assert_eq!(s.read_backs, w.substeps as u64, "{s:?}");
+    assert_eq!(s.bytes_read, 4 * s.read_backs, "{s:?}");
+    assert_eq!((s.candidates, s.changes), (0, 0), "{s:?}");
+    for f in 2..=12 {
+        gpu.step_frame(f).unwrap();
+    }
+    let s = gpu.pour_stats().unwrap();
+    assert!(s.candidates > 0 && s.changes > 0, "{s:?}");
+    assert!(
+        s.bytes_read * 10 < 40 * n * s.read_backs,
+        "{s:?}: more than a tenth of the old read-back"
+    );
+    eprintln!("sink scene, 12 frames of {n} particles: {s:?}");
+
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene")).unwrap();
+    let w = world_of(&text);
+    let mut gpu = gpu_solver(&ctx, &w);
+    for f in 1..=24 {
+        gpu.step_frame(f).unwrap();
+    }
+    let s = gpu.pour_stats().unwrap();
+    let live = gpu.live_count() as u64;
+    let per = s.bytes_read as f64 / s.read_backs.max(1) as f64;
+    eprintln!(
+        "pour.scene, 24 frames: {s:?}; {per:.1} bytes a read-back ({live} live at the end: the old path read {} bytes a substep)",
+        40 * live
+    );
+    assert!(s.read_backs > 0 && per * 10.0 < (40 * live) as f64, "{s:?}");
+}

@@ -18,7 +18,9 @@ use softsub::backend::gpu::kernel::{BindingKind, Shader};
 use softsub::backend::gpu::kernels::ALL_SHADERS;
 use softsub::backend::gpu::kernels::bodies::{BodyRange, BodyTransform};
 use softsub::backend::gpu::kernels::fields::GpuField;
-use softsub::backend::gpu::layout::{ListParams, ScanParams, SimParams, WORKGROUP_SIZE};
+use softsub::backend::gpu::layout::{
+    ListParams, PourCandidate, PourParams, PourRegion, ScanParams, SimParams, WORKGROUP_SIZE,
+};
 use softsub::model::forces::{PairRule, TableRef};
 use softsub::render::common::Globals;
 use std::collections::BTreeSet;
@@ -75,6 +77,9 @@ fn rust_layouts() -> Vec<RustLayout> {
         rust_layout!(BodyTransform, [r0, r1, r2, com, v, w]),
         rust_layout!(BodyRange, [first, count, _pad0, _pad1]),
         rust_layout!(ListParams, [n, slots, rebuild2, radius2]),
+        rust_layout!(PourParams, [len, list, regions, _pad0]),
+        rust_layout!(PourRegion, [a, b, kind, sinks, _pad0, _pad1]),
+        rust_layout!(PourCandidate, [pos, index, ent, id, _pad0]),
         rust_layout!(
             GpuField,
             [

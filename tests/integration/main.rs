@@ -18,6 +18,7 @@ mod figures;
 mod forces_brute_force;
 mod fuzz_scenes;
 mod gpu_bodies;
+mod gpu_compact;
 mod gpu_conformance;
 mod gpu_count;
 mod gpu_layout;
