@@ -4,7 +4,8 @@
 // - `place`: before the sort, every particle of a dynamic body is put where its body
 //   is, `x = R·offset[id] + com`, `v = v_body + ω × (x − com)`. CPU twin:
 //   `RigidPass::place_particles`.
-// - `invert`: after the scatter, `place_of[id[s]] = s` (the inverse permutation).
+// - `invert`: after the scatter, `place_of[id[s]] = s` for the bodies' particles (the
+//   inverse permutation).
 // - `reduce`: one workgroup per body: the sum of the forces on its particles and their
 //   torque about the centre of mass, `Σ (R·offset) × f`, tree-reduced in workgroup
 //   memory; writes `sums[2b]` (force) and `sums[2b + 1]` (torque). CPU twin:
@@ -74,7 +75,10 @@ fn place(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: ve
 fn invert(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
           @builtin(local_invocation_index) lid: u32) {
     let s = linear_index(wid, nwg, lid);
-    if (s >= P.n) {
+    // Only a body's particles: their ids are the scene's, below the buffers'
+    // capacity (a pouring run's births take ids past it, and its removals never take
+    // a body's particle: sinks and lifespans act on fluids only).
+    if (s >= P.n || body_of_entity[ent[s]] == NOT_A_BODY) {
         return;
     }
     place_of[id[s]] = s;

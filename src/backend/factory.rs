@@ -8,19 +8,6 @@ use crate::world::World;
 /// Builds the solver a run asked for. `Auto` picks a hardware GPU adapter if one exists
 /// (see [`crate::backend::gpu::create_gpu_solver`]), else the CPU, and logs which.
 pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Solver>, SimError> {
-    if let Some(what) = cpu_only(&world) {
-        return match options.backend {
-            Backend::Gpu => Err(SimError::Unsupported(format!(
-                "the GPU backend does not run {what} yet (issue 26: the CPU backend does); use --backend cpu"
-            ))),
-            _ => {
-                if options.backend == Backend::Auto {
-                    log::info!("backend auto: using the CPU (the scene has {what})");
-                }
-                Ok(cpu_solver(world, options))
-            }
-        };
-    }
     match options.backend {
         Backend::Cpu => Ok(cpu_solver(world, options)),
         Backend::Gpu => crate::backend::gpu::create_gpu_solver(world, options, false),
@@ -33,16 +20,7 @@ pub fn create_solver(world: World, options: SolverOptions) -> Result<Box<dyn Sol
 }
 
 /// What the GPU backend runs, in words (`softsub info`, `softsub check`).
-pub const GPU_RUNS: &str = "pair forces (sampled, f32), both integrators, walls, static and dynamic bodies, fields (all 7 types), emitters, sinks and lifespans (with static bodies only)";
-
-/// What of `world` only the CPU backend runs, in words, or `None`: emitters, sinks or
-/// lifespans beside a dynamic body. Fields run on both (the GPU's
-/// `shaders/fields.wgsl`), and so do emitters, sinks and lifespans with static bodies
-/// (the GPU's `solver/pour.rs`).
-pub fn cpu_only(world: &World) -> Option<&'static str> {
-    (world.scene.pours() && world.has_dynamic_bodies())
-        .then_some("emitters, sinks or lifespans beside a dynamic body")
-}
+pub const GPU_RUNS: &str = "pair forces (sampled, f32), both integrators, walls, static and dynamic bodies, fields (all 7 types), emitters, sinks and lifespans (beside static and dynamic bodies)";
 
 fn cpu_solver(world: World, options: SolverOptions) -> Box<dyn Solver> {
     match options.precision {

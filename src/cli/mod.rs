@@ -1162,17 +1162,14 @@ fn print_memory(world: &World, opts: &SolverOptions) {
             b.size as f64 / 1e6
         ))
     );
-    match crate::backend::factory::cpu_only(world) {
-        Some(what) => println!(
-            "  gpu backend: does not run this scene's {what} (--backend gpu refuses it, auto takes the CPU)"
-        ),
-        None if world.scene.pours() => println!(
-            "  gpu backend: runs this scene, its emitters, sinks and lifespans included (buffers for the peak; a substep that can change the count reads the live particles back, 40 bytes each)"
-        ),
-        None if !world.fields.is_empty() => {
-            println!("  gpu backend: runs this scene, its fields included")
-        }
-        None => println!("  gpu backend: runs this scene"),
+    if world.scene.pours() {
+        println!(
+            "  gpu backend: runs this scene, its emitters, sinks and lifespans included (buffers for the peak; a substep that can change the count reads back only the particles near a sink, dying or in an emitter's room, 32 bytes each)"
+        )
+    } else if !world.fields.is_empty() {
+        println!("  gpu backend: runs this scene, its fields included")
+    } else {
+        println!("  gpu backend: runs this scene")
     }
 }
 

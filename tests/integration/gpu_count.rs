@@ -392,3 +392,92 @@ fn a_substep_reads_back_only_the_candidates() {
     );
     assert!(s.read_backs > 0 && per * 10.0 < (40 * live) as f64, "{s:?}");
 }
+
+/// `scenes/pour.scene` with its block dynamic and the nozzle lower (the honey lands
+/// on the block from the sixth frame on), 16 frames.
+fn dynamic_pour() -> String {
+    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene"))
+        .unwrap()
+        .replace(r#"IsDynamic="false""#, r#"IsDynamic="true""#)
+        .replace(r#"Position="-1 8 0""#, r#"Position="-1 5.5 0""#)
+        .replace(r#"Frames="120""#, r#"Frames="16""#)
+}
+
+/// Pouring onto a dynamic body: the same ids (and entities) per frame on both
+/// backends, positions within [`POS_ABS`] + [`POS_REL`], and the body where the CPU
+/// has it (centre of mass and orientation within 1e-3, its velocity within 5 % of
+/// the CPU's speed plus 1e-3, as `gpu_bodies`' box); the honey did push it.
+#[test]
+fn pouring_onto_a_dynamic_body_agrees_with_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let text = dynamic_pour();
+    let w = world_of(&text);
+    assert!(w.scene.pours() && w.has_dynamic_bodies());
+    let frames = compare(&ctx, &text, 16);
+    let mut cpu = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
+    let mut gpu = gpu_solver(&ctx, &w);
+    let (mut worst_x, mut worst_q) = (0.0f64, 0.0f64);
+    for f in 1..=16 {
+        cpu.step_frame(f).unwrap();
+        gpu.step_frame(f).unwrap();
+        let (c, g) = (snapshot(&mut cpu, f), snapshot(&mut gpu, f));
+        let (bc, bg) = (&c.bodies[0], &g.bodies[0]);
+        for k in 0..3 {
+            worst_x = worst_x.max((bc.centre_of_mass[k] - bg.centre_of_mass[k]).abs());
+        }
+        for k in 0..4 {
+            worst_q = worst_q.max((bc.rotation[k] - bg.rotation[k]).abs());
+        }
+        assert!(
+            worst_x <= 1e-3 && worst_q <= 1e-3,
+            "frame {f}: the body: cpu {bc:?}, gpu {bg:?}"
+        );
+        let speed = bc.linear_velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let dv = (0..3)
+            .map(|k| (bc.linear_velocity[k] - bg.linear_velocity[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            dv <= 0.05 * speed + 1e-3,
+            "frame {f}: the body's velocity: cpu {bc:?}, gpu {bg:?}"
+        );
+    }
+    eprintln!("the body: centre of mass within {worst_x:.2e}, rotation within {worst_q:.2e}");
+    let last = frames.last().unwrap();
+    let initial = w.particle_count() as u32;
+    assert!(
+        ids(last).iter().filter(|&&i| i >= initial).count() > 20,
+        "too few births"
+    );
+    // The honey landed on the block and pushed it (it was at rest on the floor).
+    let c = snapshot(&mut cpu, 16);
+    let moved = c.bodies[0].linear_velocity.iter().any(|v| v.abs() > 1e-4)
+        || c.bodies[0].angular_velocity.iter().any(|v| v.abs() > 1e-4);
+    assert!(moved, "the body never moved: {:?}", c.bodies[0]);
+}
+
+#[test]
+fn kill_9_mid_pour_onto_a_dynamic_body_then_resume_is_byte_identical() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("dynamic-pour.scene");
+    std::fs::write(&scene, dynamic_pour()).unwrap();
+    let frames = ["--frames", "10"];
+    let full = dir.path().join("full");
+    let o = run(&scene, &full, "gpu", &frames, &[]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let part = dir.path().join("part");
+    let o = run(
+        &scene,
+        &part,
+        "gpu",
+        &frames,
+        &[("SOFTSUB_TEST_KILL_AT", "renamed:7")],
+    );
+    common::assert_killed(&o);
+    let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_same_tree(&full, &part);
+}

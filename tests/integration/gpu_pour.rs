@@ -6,8 +6,8 @@
 //! the divergence of the GPU's turbulence; `scenes/windy.scene` (fields only) on both
 //! backends: one substep's forces particle by particle, then frames in aggregate (the
 //! tolerances of `gpu_conformance.rs` and `gpu_scenes.rs`). Emitters, sinks and
-//! lifespans are refused on the GPU backend beside a dynamic body (tested here too;
-//! with static bodies they run: `gpu_count.rs`).
+//! lifespans run on the GPU backend beside a dynamic body too (no refusal, tested
+//! here; what they do there: `gpu_count.rs`).
 //!
 //! Needs a GPU adapter (lavapipe in CI); with none it skips with a message, except
 //! where `CI` is set: then it fails.
@@ -371,28 +371,29 @@ fn windy_scene_agrees_between_gpu_and_cpu() {
 }
 
 #[test]
-fn the_gpu_backend_refuses_emitters_sinks_and_lifespans_beside_a_dynamic_body() {
-    // No adapter needed: the refusal comes before any device is asked for.
+fn the_gpu_backend_runs_emitters_sinks_and_lifespans_beside_a_dynamic_body() {
+    // No adapter needed to ask: the old refusal came before any device was.
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene"))
         .unwrap()
         .replace(r#"IsDynamic="false""#, r#"IsDynamic="true""#);
     let w = world_of(&text);
     assert!(w.scene.pours() && w.has_dynamic_bodies());
-    let e = create_solver(
+    let made = create_solver(
         w,
         SolverOptions {
             backend: Backend::Gpu,
             ..Default::default()
         },
-    )
-    .err()
-    .expect("pour.scene with a dynamic block is refused on the GPU backend");
-    let m = e.to_string();
-    assert!(
-        m.contains("emitters, sinks or lifespans beside a dynamic body")
-            && m.contains("--backend cpu"),
-        "{m}"
     );
+    if let Err(e) = made {
+        let m = e.to_string();
+        assert!(
+            !m.contains("beside a dynamic body") && !m.contains("static bodies"),
+            "refused: {m}"
+        );
+        // Refused for want of a device only (then `gpu_count` skips too).
+        common::skip_unless_ci("the GPU pour beside a dynamic body", m);
+    }
 }
 
 #[test]

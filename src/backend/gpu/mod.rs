@@ -31,9 +31,10 @@
 //! rigid bodies, [`bodies`] places their particles before the list's check and sums
 //! the forces on them per body before the integration; the sums come back every
 //! substep for the CPU's [`crate::backend::rigid_pass::RigidPass`] (one submission per
-//! substep, not per frame). Emitters, sinks and lifespans (with static bodies) change
-//! the live count at a substep's start (`solver/pour.rs`: decided on the CPU with the
-//! CPU backend's code, the compacted state uploaded, the list rebuilt).
+//! substep, not per frame). Emitters, sinks and lifespans (beside static and dynamic
+//! bodies) change the live count at a substep's start (`solver/pour.rs`: the
+//! candidates gathered on the device, decided on the CPU with the CPU backend's code,
+//! the state compacted on the device, the list rebuilt).
 //! [`solver::GpuSolver`] owns the buffers and batches a
 //! frame's substeps into one submission; snapshots are copied into one of two staging
 //! buffers and read back while later frames run.

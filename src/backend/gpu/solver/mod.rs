@@ -11,7 +11,9 @@
 //! [`Solver::restore_state`]. A pouring run (emitters, sinks, lifespans) holds its
 //! live count in [`SimParams::n`] under buffers sized for the peak; each substep
 //! starts with `solver/pour.rs`'s removal and emission ([`GpuSolver::pour_begin`]),
-//! then submits its passes alone.
+//! then submits its passes alone (beside dynamic bodies: the bodies' substep, its
+//! sums read back; the bodies' particles are the scene's, never removed, and the
+//! body passes find them by their ids, which stay below the capacity).
 //!
 //! The substep is the list of [`Pass`]es built once from the scene
 //! ([`Pass::list`]); [`GpuSolver::run_substeps`] (batched) and
@@ -191,11 +193,6 @@ impl GpuSolver {
         options: SolverOptions,
         list_slots: u32,
     ) -> Result<Self, GpuError> {
-        if world.scene.pours() && world.has_dynamic_bodies() {
-            return Err(GpuError::Unsupported(
-                "the GPU backend runs emitters, sinks and lifespans only with static bodies (a dynamic body's particles are placed by id, and a pouring run's ids outgrow its count); use --backend cpu".into(),
-            ));
-        }
         let plan = BufferPlan::of_with_slots(&world, list_slots);
         plan.check_limits(&ctx.limits)?;
         let n = world.particle_count();
@@ -361,6 +358,18 @@ impl GpuSolver {
     fn pour_substep(&mut self) -> Result<(), SimError> {
         self.pour_begin()?;
         self.pour_begun = false;
+        if self.bodies.is_some() {
+            // The bodies' substep waits for its sums: nothing else stays in flight.
+            while let Some(old) = self.in_flight.pop_front() {
+                self.ctx.wait_for(old)?;
+            }
+            self.body_substep()?;
+            self.state.substeps += 1;
+            if let Some(p) = self.pour.as_mut() {
+                p.end();
+            }
+            return Ok(());
+        }
         let mut enc = self
             .ctx
             .device
@@ -384,7 +393,8 @@ impl GpuSolver {
             return Ok(());
         };
         self.pour_begun = true;
-        if let Some(n) = p.begin(&self.ctx, &self.world, self.n, self.world.dt)? {
+        let moving = self.bodies.as_ref().map(|b| b.rigid.bodies());
+        if let Some(n) = p.begin(&self.ctx, &self.world, moving, self.n, self.world.dt)? {
             self.set_live_count(n)?;
         }
         Ok(())

@@ -50,7 +50,8 @@ pub struct GpuPour {
     pub state: Box<PourState>,
     /// Particles the buffers hold ([`crate::backend::gpu::layout::capacity`]).
     capacity: u32,
-    /// The static bodies, for the emitters on them.
+    /// The bodies as the scene places them, for the emitters on them where no body
+    /// moves ([`Self::begin`] takes the moving ones).
     bodies: Vec<RigidBody>,
     /// The state (set 0) and the set the compaction writes (set 1).
     sets: [ParticleSet; 2],
@@ -174,7 +175,8 @@ impl GpuPour {
     }
 
     /// The start of the substep at time `steps · dt` (`dt` seconds), on the `n` live
-    /// particles of the state: removal, then emission, as the CPU backend does them.
+    /// particles of the state, the dynamic bodies where `moving` has them (`None`:
+    /// the scene's, static): removal, then emission, as the CPU backend does them.
     /// The new live count when it changed (the state compacted and the births
     /// written, queued before the next submission; the caller sets the parameters and
     /// rebuilds the list), else `None`.
@@ -182,13 +184,14 @@ impl GpuPour {
         &mut self,
         ctx: &GpuContext,
         world: &World,
+        moving: Option<&[RigidBody]>,
         n: u32,
         dt: f64,
     ) -> Result<Option<u32>, SimError> {
         let t = self.state.steps as f64 * dt;
         let t_end = t + dt;
         if self.state.emitters.tracks() {
-            self.state.track(t_end, &self.bodies);
+            self.state.track(t_end, moving.unwrap_or(&self.bodies));
         }
         let asks = self.state.removal_begins(t);
         // The emitters whose room test may read positions: those that may give birth

@@ -166,7 +166,7 @@ impl Readback {
         bodies: BodySnapshot,
         n: usize,
     ) -> Result<Snapshot, GpuError> {
-        let (positions, velocities, ids) = self.with_mapped(slot, n, |pos, vel, id| {
+        let (mut positions, mut velocities, ids) = self.with_mapped(slot, n, |pos, vel, id| {
             let mut order: Vec<usize> = (0..n).collect();
             order.sort_unstable_by_key(|&k| id[k]);
             let f = |a: &[f32; 4]| [a[0] as f64, a[1] as f64, a[2] as f64];
@@ -180,6 +180,16 @@ impl Readback {
             return Err(GpuError::Validation(
                 "snapshot: a particle id appears twice (corrupt device state)".into(),
             ));
+        }
+        // Dynamic bodies' particles (the scene's ids, never removed) where their
+        // bodies are now.
+        for (first, p, v) in bodies.particles {
+            for (k, (p, v)) in p.into_iter().zip(v).enumerate() {
+                if let Ok(at) = ids.binary_search(&((first + k) as u32)) {
+                    positions[at] = p;
+                    velocities[at] = v;
+                }
+            }
         }
         Ok(Snapshot {
             frame,
