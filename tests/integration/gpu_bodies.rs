@@ -543,9 +543,12 @@ fn body_sums_alone(
     let pb = ctx.uniform("params", bytemuck::bytes_of(&params));
     let set = ParticleSet::new(ctx, "set", n);
     let zeros = vec![[0f32; 4]; n];
-    let ent = vec![0u32; n];
+    // Entity 1 (a body) for the bodies' particles, 0 (a fluid) between them: only a
+    // body's particles get their places (`invert`).
+    let in_body = |i: u32| ranges.iter().any(|r| i >= r.first && i < r.first + r.count);
+    let ent: Vec<u32> = id.iter().map(|&i| u32::from(in_body(i))).collect();
     set.write(ctx, &zeros, &zeros, &ent, id);
-    let boe = ctx.storage_init("body of entity", cast_slice(&[NOT_A_BODY]));
+    let boe = ctx.storage_init("body of entity", cast_slice(&[NOT_A_BODY, 0]));
     let tb = ctx.storage_init("transforms", cast_slice(transforms));
     let ob = ctx.storage_init("offsets", cast_slice(&to_vec4(offsets)));
     let place_of = ctx.storage("place of", n as u64 * 4);
