@@ -57,20 +57,18 @@ fn uniforms(
     ]
 }
 
-/// A random state of `n` particles in buffers of `len`: distinct bit patterns per
-/// particle, so that a misplaced element shows.
-fn state(
-    ctx: &GpuContext,
-    n: usize,
-    len: usize,
-    r: &mut Rng,
-) -> (
+/// A state on the device and its arrays: `(set, pos, vel, ent, id)`.
+type State = (
     ParticleSet,
     Vec<[f32; 4]>,
     Vec<[f32; 4]>,
     Vec<u32>,
     Vec<u32>,
-) {
+);
+
+/// A random state of `n` particles in buffers of `len`: distinct bit patterns per
+/// particle, so that a misplaced element shows.
+fn state(ctx: &GpuContext, n: usize, len: usize, r: &mut Rng) -> State {
     let pos: Vec<[f32; 4]> = (0..n)
         .map(|i| {
             [
