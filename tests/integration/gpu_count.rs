@@ -275,20 +275,26 @@ fn kill_9_mid_pour_then_resume_is_byte_identical() {
     }
     let dir = tempfile::tempdir().unwrap();
     let scene = pour_scene(dir.path());
+    kill_9_then_resume(&scene, dir.path(), "renamed:9");
+}
+
+/// `scene` run for 10 frames on the GPU into `dir/full`, and into `dir/part` killed
+/// (`kill -9`) at `kill_at` then resumed: the same bytes.
+fn kill_9_then_resume(scene: &Path, dir: &Path, kill_at: &str) {
     let frames = ["--frames", "10"];
-    let full = dir.path().join("full");
-    let o = run(&scene, &full, "gpu", &frames, &[]);
+    let full = dir.join("full");
+    let o = run(scene, &full, "gpu", &frames, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let part = dir.path().join("part");
+    let part = dir.join("part");
     let o = run(
-        &scene,
+        scene,
         &part,
         "gpu",
         &frames,
-        &[("SOFTSUB_TEST_KILL_AT", "renamed:9")],
+        &[("SOFTSUB_TEST_KILL_AT", kill_at)],
     );
     common::assert_killed(&o);
-    let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
+    let o = run(scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_same_tree(&full, &part);
 }
@@ -464,20 +470,5 @@ fn kill_9_mid_pour_onto_a_dynamic_body_then_resume_is_byte_identical() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("dynamic-pour.scene");
     std::fs::write(&scene, dynamic_pour()).unwrap();
-    let frames = ["--frames", "10"];
-    let full = dir.path().join("full");
-    let o = run(&scene, &full, "gpu", &frames, &[]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    let part = dir.path().join("part");
-    let o = run(
-        &scene,
-        &part,
-        "gpu",
-        &frames,
-        &[("SOFTSUB_TEST_KILL_AT", "renamed:7")],
-    );
-    common::assert_killed(&o);
-    let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    assert_same_tree(&full, &part);
+    kill_9_then_resume(&scene, dir.path(), "renamed:7");
 }
