@@ -276,20 +276,26 @@ fn kill_9_mid_pour_then_resume_is_byte_identical() {
     }
     let dir = tempfile::tempdir().unwrap();
     let scene = pour_scene(dir.path());
+    kill_9_then_resume(&scene, dir.path(), "renamed:9");
+}
+
+/// `scene` run for 10 frames on the GPU into `dir/full`, and into `dir/part` killed
+/// (`kill -9`) at `kill_at` then resumed: the same bytes.
+fn kill_9_then_resume(scene: &Path, dir: &Path, kill_at: &str) {
     let frames = ["--frames", "10"];
-    let full = dir.path().join("full");
-    let o = run(&scene, &full, "gpu", &frames, &[]);
+    let full = dir.join("full");
+    let o = run(scene, &full, "gpu", &frames, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let part = dir.path().join("part");
+    let part = dir.join("part");
     let o = run(
-        &scene,
+        scene,
         &part,
         "gpu",
         &frames,
-        &[("SOFTSUB_TEST_KILL_AT", "renamed:9")],
+        &[("SOFTSUB_TEST_KILL_AT", kill_at)],
     );
     common::assert_killed(&o);
-    let o = run(&scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
+    let o = run(scene, &part, "gpu", &["--frames", "10", "--resume"], &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_same_tree(&full, &part);
 }
@@ -348,4 +354,122 @@ fn softsub_run_pours_pour_scene_on_the_gpu_with_the_cpus_ids() {
     let (ig, ic) = (sim_ids(&g), sim_ids(&c));
     assert_eq!(ig.len(), 25);
     assert_eq!(ig, ic, "the frames' ids differ between the backends");
+}
+
+/// What the pouring passes move: a substep with nothing near the sink and no death
+/// reads back the count alone (4 bytes), and over the runs of the sink scene and of
+/// `scenes/pour.scene` a read-back averages far below the 40 bytes a live particle
+/// the old path read.
+#[test]
+fn a_substep_reads_back_only_the_candidates() {
+    let Some(ctx) = gpu() else { return };
+    let w = world_of(SINK);
+    let n = w.particle_count() as u64;
+    let mut gpu = gpu_solver(&ctx, &w);
+    gpu.step_frame(1).unwrap();
+    let s = gpu.pour_stats().expect("a pouring run");
+    // The block is still above the sink: every substep asks (a sink acts), none finds.
+    assert_eq!(s.read_backs, w.substeps as u64, "{s:?}");
+    assert_eq!(s.bytes_read, 4 * s.read_backs, "{s:?}");
+    assert_eq!((s.candidates, s.changes), (0, 0), "{s:?}");
+    for f in 2..=12 {
+        gpu.step_frame(f).unwrap();
+    }
+    let s = gpu.pour_stats().unwrap();
+    assert!(s.candidates > 0 && s.changes > 0, "{s:?}");
+    assert!(
+        s.bytes_read * 10 < 40 * n * s.read_backs,
+        "{s:?}: more than a tenth of the old read-back"
+    );
+    eprintln!("sink scene, 12 frames of {n} particles: {s:?}");
+
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene")).unwrap();
+    let w = world_of(&text);
+    let mut gpu = gpu_solver(&ctx, &w);
+    for f in 1..=24 {
+        gpu.step_frame(f).unwrap();
+    }
+    let s = gpu.pour_stats().unwrap();
+    let live = gpu.live_count() as u64;
+    let per = s.bytes_read as f64 / s.read_backs.max(1) as f64;
+    eprintln!(
+        "pour.scene, 24 frames: {s:?}; {per:.1} bytes a read-back ({live} live at the end: the old path read {} bytes a substep)",
+        40 * live
+    );
+    assert!(s.read_backs > 0 && per * 10.0 < (40 * live) as f64, "{s:?}");
+}
+
+/// `scenes/pour.scene` with its block dynamic and the nozzle lower (the honey lands
+/// on the block from the sixth frame on), 16 frames.
+fn dynamic_pour() -> String {
+    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pour.scene"))
+        .unwrap()
+        .replace(r#"IsDynamic="false""#, r#"IsDynamic="true""#)
+        .replace(r#"Position="-1 8 0""#, r#"Position="-1 5.5 0""#)
+        .replace(r#"Frames="120""#, r#"Frames="16""#)
+}
+
+/// Pouring onto a dynamic body: the same ids (and entities) per frame on both
+/// backends, positions within [`POS_ABS`] + [`POS_REL`], and the body where the CPU
+/// has it (centre of mass and orientation within 1e-3, its velocity within 5 % of
+/// the CPU's speed plus 1e-3, as `gpu_bodies`' box); the honey did push it.
+#[test]
+fn pouring_onto_a_dynamic_body_agrees_with_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let text = dynamic_pour();
+    let w = world_of(&text);
+    assert!(w.scene.pours() && w.has_dynamic_bodies());
+    let frames = compare(&ctx, &text, 16);
+    let mut cpu = CpuSolver::<f32>::new(w.clone(), SolverOptions::default());
+    let mut gpu = gpu_solver(&ctx, &w);
+    let (mut worst_x, mut worst_q) = (0.0f64, 0.0f64);
+    for f in 1..=16 {
+        cpu.step_frame(f).unwrap();
+        gpu.step_frame(f).unwrap();
+        let (c, g) = (snapshot(&mut cpu, f), snapshot(&mut gpu, f));
+        let (bc, bg) = (&c.bodies[0], &g.bodies[0]);
+        for k in 0..3 {
+            worst_x = worst_x.max((bc.centre_of_mass[k] - bg.centre_of_mass[k]).abs());
+        }
+        for k in 0..4 {
+            worst_q = worst_q.max((bc.rotation[k] - bg.rotation[k]).abs());
+        }
+        assert!(
+            worst_x <= 1e-3 && worst_q <= 1e-3,
+            "frame {f}: the body: cpu {bc:?}, gpu {bg:?}"
+        );
+        let speed = bc.linear_velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let dv = (0..3)
+            .map(|k| (bc.linear_velocity[k] - bg.linear_velocity[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            dv <= 0.05 * speed + 1e-3,
+            "frame {f}: the body's velocity: cpu {bc:?}, gpu {bg:?}"
+        );
+    }
+    eprintln!("the body: centre of mass within {worst_x:.2e}, rotation within {worst_q:.2e}");
+    let last = frames.last().unwrap();
+    let initial = w.particle_count() as u32;
+    assert!(
+        ids(last).iter().filter(|&&i| i >= initial).count() > 20,
+        "too few births"
+    );
+    // The honey landed on the block and pushed it (it was at rest on the floor).
+    let c = snapshot(&mut cpu, 16);
+    let moved = c.bodies[0].linear_velocity.iter().any(|v| v.abs() > 1e-4)
+        || c.bodies[0].angular_velocity.iter().any(|v| v.abs() > 1e-4);
+    assert!(moved, "the body never moved: {:?}", c.bodies[0]);
+}
+
+#[test]
+fn kill_9_mid_pour_onto_a_dynamic_body_then_resume_is_byte_identical() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("dynamic-pour.scene");
+    std::fs::write(&scene, dynamic_pour()).unwrap();
+    kill_9_then_resume(&scene, dir.path(), "renamed:7");
 }
