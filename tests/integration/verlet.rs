@@ -391,3 +391,188 @@ fn movers_take_the_searched_pairs() {
     run::<f64>(1e-12);
     run::<f32>(1e-4);
 }
+
+/// A pool at rest (odd sizes) and a streak of 13 fast particles fired through it
+/// along `x` (the same fluid, or a second one with its own cut-off: the per-pair rules),
+/// no dynamic body: the fast ones are left out of the list at each build and searched
+/// every substep.
+fn streak_world(two_fluids: bool) -> World {
+    let pool = common::lattice([-5.0, 0.5, -4.0], [11, 5, 9], 1.0, 0.1, 3);
+    let streak: Vec<[f64; 3]> = (0..13)
+        .map(|k| {
+            [
+                -7.5 + 0.1 * k as f64,
+                2.4 + 0.05 * k as f64,
+                -7.2 + 1.2 * k as f64,
+            ]
+        })
+        .collect();
+    let fluids = if two_fluids {
+        let mut b = common::fluid("b", streak);
+        b.function.distance = 1.3;
+        vec![common::fluid("a", pool), b]
+    } else {
+        let mut all = pool;
+        all.extend(streak);
+        vec![common::fluid("a", all)]
+    };
+    let mut scene = common::scene([0.0, -9.81, 0.0], fluids);
+    scene.environment = Some(common::container(16.0, 14.0, 16.0));
+    let mut world = World::from_scene(scene, WorldOptions::default()).expect("world");
+    let n = world.particle_count();
+    for (k, v) in world.velocities[n - 13..].iter_mut().enumerate() {
+        *v = [35.0 + k as f64, 0.5 - 0.1 * k as f64, 0.3];
+    }
+    world
+}
+
+/// Along `steps` whole substeps of `s`: each substep's forces through the list equal
+/// those of the search (`set_listed(false`) from the same state), to `tol` of the
+/// force's size plus the mean. Returns (builds, the most fast particles a build left
+/// out, substeps in which a particle of `watched` felt a force).
+fn against_search<T: Real>(
+    mut s: CpuSolver<T>,
+    steps: usize,
+    tol: f64,
+    watched: std::ops::Range<usize>,
+    what: &str,
+) -> (u64, usize, usize) {
+    use softsub::backend::solver::Solver;
+    let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    let (mut fast, mut touched) = (0, 0);
+    for step in 0..steps {
+        let mut search = s.clone();
+        search.set_listed(false);
+        search.substep().expect("substep");
+        s.substep().expect("substep");
+        fast = fast.max(s.fast_particles());
+        let (a, b) = (s.forces_by_id(), search.forces_by_id());
+        assert_eq!(a.len(), b.len(), "{what}: substep {step}");
+        let mean = b.iter().map(norm).sum::<f64>() / b.len() as f64;
+        let seen = watched.start.min(b.len())..watched.end.min(b.len());
+        touched += b[seen].iter().any(|f| norm(f) > 0.0) as usize;
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            let err = norm(&[x[0] - y[0], x[1] - y[1], x[2] - y[2]]);
+            assert!(
+                err <= tol * (norm(y) + mean) && x.iter().all(|c| c.is_finite()),
+                "{what}/{}: substep {step}, particle {i}: listed {x:?} vs search {y:?}",
+                T::NAME
+            );
+        }
+    }
+    (s.list_rebuilds(), fast, touched)
+}
+
+/// The streak through the pool, whole substeps: the forces through the list with the
+/// fast particles left out equal the search's (`f64` to 1e-12, `f32` to 1e-4; both
+/// pair modes; the scalar pass, and in `f32` the vector passes at every level this
+/// machine runs; one fluid and two), the streak was left out and met the pool, and
+/// the list outlived substeps where, with the fast particles listed
+/// (`set_fast_unlisted(false)`), the same run rebuilds it nearly every substep.
+#[test]
+fn fast_fluid_particles_take_the_searched_pairs() {
+    const STEPS: usize = 60;
+    fn case<T: Real>(two: bool, mode: PairMode, level: Option<softsub::simd::Level>, tol: f64) {
+        let world = streak_world(two);
+        let n = world.particle_count();
+        let opts = SolverOptions {
+            pair_mode: mode,
+            ..Default::default()
+        };
+        let what = format!("two fluids {two}, {mode:?}, level {level:?}");
+        let mut s = CpuSolver::<T>::new(world, opts);
+        match level {
+            Some(l) => s.set_level(l),
+            None => s.set_simd(false),
+        }
+        let mut listed = s.clone();
+        listed.set_fast_unlisted(false);
+        let (builds, fast, touched) = against_search(s, STEPS, tol, n - 13..n, &what);
+        let (all_listed, none, _) = against_search(listed, STEPS, tol, n - 13..n, &what);
+        eprintln!(
+            "{what}/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, streak felt forces in {touched}",
+            T::NAME
+        );
+        assert_eq!(none, 0, "{what}: set_fast_unlisted(false) left some out");
+        assert!(fast >= 13, "{what}: at most {fast} fast particles left out");
+        assert!(
+            touched > STEPS / 2,
+            "{what}: the streak met the pool in {touched} substeps"
+        );
+        assert!(
+            all_listed as usize >= STEPS * 3 / 4 && builds * 4 <= all_listed,
+            "{what}/{}: {builds} builds with the fast left out, {all_listed} listed, in {STEPS} substeps",
+            T::NAME
+        );
+    }
+    for two in [false, true] {
+        for mode in [PairMode::PairOnce, PairMode::Gather] {
+            case::<f64>(two, mode, None, 1e-12);
+            case::<f32>(two, mode, None, 1e-4);
+        }
+    }
+    let levels =
+        softsub::simd::vector_levels_for_test("fast_fluid_particles_take_the_searched_pairs");
+    for level in levels {
+        for mode in [PairMode::PairOnce, PairMode::Gather] {
+            case::<f32>(false, mode, Some(level), 1e-4);
+            case::<f32>(true, mode, Some(level), 1e-4);
+        }
+    }
+}
+
+/// A jet (issue 26, item 8): a point emitter firing one particle a substep at
+/// 60 length/s across the pool and on into the walls, whole substeps in `f32`
+/// (pair-once, the cluster pass where the level has it) and `f64`: each newborn joins
+/// the list's places after its own (searched), is left out at the next build while
+/// fast, and the forces stay the search's; the list lives where, with the fast
+/// particles listed, every newborn's first substep after its build ends the list's
+/// life (about a build a substep).
+#[test]
+fn a_jet_keeps_the_list() {
+    use softsub::scene::{EmitterDesc, EmitterShape};
+    const STEPS: usize = 70;
+    fn run<T: Real>(tol: f64) {
+        let pool = common::lattice([-5.0, 0.5, -4.0], [11, 5, 9], 1.0, 0.1, 5);
+        let mut f = common::fluid("a", pool);
+        f.pour.emitters = vec![EmitterDesc {
+            shape: EmitterShape::Point,
+            position: [-7.5, 2.5, 0.5],
+            direction: [1.0, 0.0, 0.0],
+            speed: 60.0,
+            spread: 5.0,
+            rate: 192.0,
+            start: 0.0,
+            end: f64::INFINITY,
+            seed: 3,
+            minimum_distance: 0.2,
+            ..EmitterDesc::default()
+        }];
+        let mut scene = common::scene([0.0, -9.81, 0.0], vec![f]);
+        scene.environment = Some(common::container(16.0, 14.0, 16.0));
+        let world = World::from_scene(scene, WorldOptions::default()).expect("world");
+        let n = world.particle_count();
+        let s = CpuSolver::<T>::new(world, SolverOptions::default());
+        let mut listed = s.clone();
+        listed.set_fast_unlisted(false);
+        let (builds, fast, touched) = against_search(s, STEPS, tol, n..usize::MAX, "jet");
+        let (all_listed, _, _) = against_search(listed, STEPS, tol, n..usize::MAX, "jet");
+        eprintln!(
+            "jet/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, the jet felt forces in {touched}",
+            T::NAME
+        );
+        assert!(fast > 0, "jet/{}: no fast particle left out", T::NAME);
+        assert!(
+            touched > STEPS / 2,
+            "jet/{}: the jet met the pool in {touched} substeps",
+            T::NAME
+        );
+        assert!(
+            all_listed as usize >= STEPS * 3 / 4 && builds * 4 <= all_listed,
+            "jet/{}: {builds} builds with the fast left out, {all_listed} listed, in {STEPS} substeps",
+            T::NAME
+        );
+    }
+    run::<f32>(1e-4);
+    run::<f64>(1e-12);
+}

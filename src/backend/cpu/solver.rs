@@ -124,6 +124,12 @@ pub struct CpuSolver<T: Real> {
     /// are appended after them and searched every substep, as movers' particles are,
     /// until the next build (`solver/pour.rs`, `CpuSolver::mover_forces`).
     listed_len: usize,
+    /// Whether a build leaves the fast fluid particles out of the list (default `true`;
+    /// [`CpuSolver::set_fast_unlisted`]).
+    fast_unlisted: bool,
+    /// How many fast fluid particles the last build left out (places `listed_len..`,
+    /// before the births since).
+    fast_count: usize,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -178,6 +184,8 @@ impl<T: Real> CpuSolver<T> {
             next_listed: Vec::new(),
             listed_box: [[0.0; 3]; 2],
             listed_len: 0,
+            fast_unlisted: true,
+            fast_count: 0,
             world,
             options,
         };
@@ -243,6 +251,21 @@ impl<T: Real> CpuSolver<T> {
     /// searched every substep; see [`MOVER_LIFE`](crate::backend::cpu::MOVER_LIFE)).
     pub fn mover_particles(&self) -> usize {
         self.mover_places.len()
+    }
+
+    /// Whether a Verlet list build leaves the fast fluid particles out of the list
+    /// (default `true`: those that would cross half the skin within
+    /// [`MOVER_LIFE`](crate::backend::cpu::MOVER_LIFE) substeps at their speed, where
+    /// searching them every substep costs less than the builds they would force;
+    /// `solver/force_pass.rs`), for comparisons. Takes effect at the next build.
+    pub fn set_fast_unlisted(&mut self, on: bool) {
+        self.fast_unlisted = on;
+    }
+
+    /// How many fast fluid particles the last build left out of the list (their pairs
+    /// searched every substep; see [`Self::set_fast_unlisted`]).
+    pub fn fast_particles(&self) -> usize {
+        self.fast_count
     }
 
     /// What the last integration measured of [`Self::max_displacement2`] on its way
@@ -335,11 +358,25 @@ impl<T: Real> CpuSolver<T> {
     /// Sorts the state into bucket order on `g` (the sort's starts are `g`'s).
     /// Invalidates the Verlet list.
     fn sort_by(&mut self, g: GridParams) {
+        self.sort_held(g, self.pos.len());
+    }
+
+    /// Sorts the places `0..held` into bucket order on `g` (the sort's starts are
+    /// `g`'s, over those places alone) and leaves the places after them where they are.
+    /// Invalidates the Verlet list.
+    fn sort_held(&mut self, g: GridParams, held: usize) {
         self.list_valid = false;
-        let n = self.pos.len();
         let pos = &self.pos;
-        self.sort.sort(&g, n, |i| f32x3(pos[i]));
-        let order = self.sort.order();
+        self.sort.sort(&g, held, |i| f32x3(pos[i]));
+        let sort = std::mem::take(&mut self.sort);
+        self.reorder(sort.order());
+        self.sort = sort;
+    }
+
+    /// Puts the state in `order` (`order[s]`: the place now of the particle that goes
+    /// to place `s`; the places after `order`'s length stay where they are) through
+    /// the sort's second buffers, then refreshes the bodies' slots.
+    fn reorder(&mut self, order: &[u32]) {
         permute(&self.pos, order, &mut self.pos2);
         permute(&self.vel, order, &mut self.vel2);
         permute(&self.id, order, &mut self.id2);
@@ -443,6 +480,7 @@ impl<T: Real> CpuSolver<T> {
     }
 }
 
+/// `dst[s] = src[order[s]]`, then the places of `src` after `order`'s length as they are.
 fn permute<X: Copy + Send + Sync>(src: &[X], order: &[u32], dst: &mut Vec<X>) {
     dst.clear();
     dst.par_extend(
@@ -451,6 +489,7 @@ fn permute<X: Copy + Send + Sync>(src: &[X], order: &[u32], dst: &mut Vec<X>) {
             .with_min_len(4096)
             .map(|&o| src[o as usize]),
     );
+    dst.extend_from_slice(&src[order.len().min(src.len())..]);
 }
 
 impl<T: Real> Solver for CpuSolver<T> {

@@ -11,3 +11,12 @@ pub(super) const VECTOR_CHUNK: usize = 4096;
 /// substeps than this is a mover: left out of the list, its particles' pairs searched
 /// every substep (`CpuSolver::movers`; README, "Performance").
 pub const MOVER_LIFE: f64 = 4.0;
+
+/// Places after the Verlet list's (its build's fast fluid particles, then the births
+/// since) at most: searched every substep, their pairs among themselves all tested;
+/// a birth past it ends the list's life (`solver/pour.rs`).
+pub(super) const MAX_UNLISTED: usize = 256;
+
+/// Fast fluid particles a Verlet list build leaves out at most (`solver/force_pass.rs`):
+/// half of [`MAX_UNLISTED`], so that births still join the list after them.
+pub(super) const MAX_FAST_UNLISTED: usize = MAX_UNLISTED / 2;

@@ -5,7 +5,10 @@
 //!
 //! Through the list, fast dynamic bodies (movers, chosen at each build) are left out
 //! of it and their particles' pairs searched every substep instead
-//! (`CpuSolver::mover_forces`).
+//! (`CpuSolver::mover_forces`); so are, without dynamic bodies, the fast fluid
+//! particles (a stream's, `CpuSolver::fast_places`: placed after the listed ones at
+//! the build, out of the sort's buckets, as the births since a build are), so that a
+//! fast stream no longer rebuilds the list for every particle.
 //!
 //! Entry points: [`CpuSolver::compute_forces`], [`CpuSolver::compute_forces_listed`],
 //! [`CpuSolver::rebuild_list`].
@@ -13,7 +16,7 @@
 use super::CpuSolver;
 use crate::backend::cpu::cluster;
 use crate::backend::cpu::pair::{ForceCtx, dot, f32x3, pair_force, sub};
-use crate::backend::cpu::types::{MOVER_LIFE, VECTOR_CHUNK};
+use crate::backend::cpu::types::{MAX_FAST_UNLISTED, MOVER_LIFE, VECTOR_CHUNK};
 use crate::backend::cpu::vector;
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
@@ -51,13 +54,32 @@ impl<T: Real> CpuSolver<T> {
     /// Builds the list: sorts the state by the list's grid (cells of the cut-off plus
     /// the skin; the state stays in this order while the list lives, so that rows are
     /// read in order and candidates lie near; the sort's bucket starts are the GPU's at
-    /// the same build), then lists the pairs.
+    /// the same build where no fluid particle is fast), then lists the pairs. The fast
+    /// fluid particles (`Self::fast_places`) go after the sorted places, unlisted.
     pub fn rebuild_list(&mut self) {
         let g = self.list_grid;
         // The cluster pass's packed state and forces are made again after the build:
         // freed first, so that they never meet the sort's second buffers.
         self.clusters.free_scratch();
-        self.sort_by(g);
+        // The fast fluid particles go after the others, out of the sort's buckets and
+        // the list, searched every substep as births are (`Self::fast_places`).
+        let fast = self.fast_places();
+        let held = self.pos.len() - fast.len();
+        self.fast_count = fast.len();
+        if !fast.is_empty() {
+            let mut order = Vec::with_capacity(self.pos.len());
+            let mut next = fast.iter().copied().peekable();
+            for i in 0..self.pos.len() as u32 {
+                if next.peek() == Some(&i) {
+                    next.next();
+                } else {
+                    order.push(i);
+                }
+            }
+            order.extend_from_slice(&fast);
+            self.reorder(&order);
+        }
+        self.sort_held(g, held);
         // The sorts' second buffers are needed again only at the next rebuild: freed
         // meanwhile (`pos2` becomes the list's reference positions below).
         self.vel2 = Vec::new();
@@ -66,8 +88,8 @@ impl<T: Real> CpuSolver<T> {
         self.find_movers();
         let rules = &self.world.rules;
         let half = self.options.pair_mode == PairMode::PairOnce;
-        let pos = &self.pos;
-        let ent = &self.ent;
+        let pos = &self.pos[..held];
+        let ent = &self.ent[..held];
         let movers = &self.movers;
         // The pairs the list holds: a rule in force, neither side a mover.
         let pairs = cluster::EntityPairs::new(rules.entity_count, |a, b| {
@@ -77,8 +99,8 @@ impl<T: Real> CpuSolver<T> {
         let radius = rules.max_cutoff + self.skin;
         let converted: Vec<[f32; 3]>;
         let positions: &[[f32; 3]] =
-            match (pos as &dyn std::any::Any).downcast_ref::<Vec<[f32; 3]>>() {
-                Some(p) => p,
+            match (&self.pos as &dyn std::any::Any).downcast_ref::<Vec<[f32; 3]>>() {
+                Some(p) => &p[..held],
                 None => {
                     converted = pos.iter().map(|p| f32x3(*p)).collect();
                     &converted
@@ -108,8 +130,9 @@ impl<T: Real> CpuSolver<T> {
                 self.level,
             );
         }
-        self.pos2.clone_from(&self.pos);
-        self.listed_len = self.pos.len();
+        self.pos2.clear();
+        self.pos2.extend_from_slice(&self.pos[..held]);
+        self.listed_len = held;
         self.moved2 = None;
         self.list_valid = true;
         self.rebuilds += 1;
@@ -117,7 +140,8 @@ impl<T: Real> CpuSolver<T> {
 
     /// The forces on every particle into `force`: the pass over the list (`listed`) or
     /// the search, then, through the list, the pairs of the movers' particles and of
-    /// the births since the list's build ([`Self::mover_forces`]).
+    /// the places after the list's (its build's fast fluid particles, the births since;
+    /// [`Self::mover_forces`]).
     fn forces(&mut self, listed: bool) {
         self.pair_forces(listed);
         let searched = !self.mover_places.is_empty() || self.listed_len < self.pos.len();
@@ -308,6 +332,71 @@ impl<T: Real> CpuSolver<T> {
             .reduce(|| 0.0, f64::max)
     }
 
+    /// At a build: the places (ascending) of the fluid particles the list leaves out,
+    /// searched every substep instead as the births since a build are
+    /// (`Self::mover_forces`); none where a body is dynamic (a mover's pairs with them
+    /// would be searched from neither side), where no rule is in force, or where
+    /// [`CpuSolver::set_fast_unlisted`] turned it off.
+    ///
+    /// A fluid particle is fast when, at its speed now, it would cross half the skin in
+    /// fewer than [`MOVER_LIFE`] substeps (a mover's test): listed, it would end the
+    /// list's life early. Of the fast ones, at most [`MAX_FAST_UNLISTED`], the fastest
+    /// `k` are left out for the `k` that costs least a substep, counted in grid
+    /// searches: `k` (each one's search every substep) plus `n` (a build: about a
+    /// search a particle, the sort's and the scan's) times the builds a substep that
+    /// the fastest particle still listed forces at its speed (its `v · dt` over half the
+    /// skin, at most 1). `k = 0` unless a larger `k` costs strictly less: a scene
+    /// without fast particles is built as before, bit for bit.
+    fn fast_places(&self) -> Vec<u32> {
+        if !self.fast_unlisted || self.bodies.active() || self.world.rules.functions.is_empty() {
+            return Vec::new();
+        }
+        let fluids = self.fluid_count;
+        let dt = self.world.dt;
+        let half = 0.5 * self.skin * verlet::REBUILD_MARGIN;
+        let fast2 = (half / MOVER_LIFE / dt).powi(2);
+        // The fast ones (squared speed, place), and the largest squared speed of the
+        // others (NaN never fast: it rebuilds the list as it always did).
+        let mut fast: Vec<(f64, u32)> = Vec::new();
+        let mut slow2 = 0.0f64;
+        for (i, (v, &e)) in self.vel.iter().zip(&self.ent).enumerate() {
+            if e < fluids {
+                let s = v[0].f64() * v[0].f64() + v[1].f64() * v[1].f64() + v[2].f64() * v[2].f64();
+                if s > fast2 {
+                    fast.push((s, i as u32));
+                } else {
+                    slow2 = slow2.max(s);
+                }
+            }
+        }
+        if fast.is_empty() {
+            return Vec::new();
+        }
+        // Fastest first (ties by place): the candidates for `k`, and the speed of the
+        // fastest particle left in the list with `k` out.
+        let by_speed = |a: &(f64, u32), b: &(f64, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+        if fast.len() > MAX_FAST_UNLISTED + 1 {
+            fast.select_nth_unstable_by(MAX_FAST_UNLISTED, by_speed);
+            fast.truncate(MAX_FAST_UNLISTED + 1);
+        }
+        fast.sort_unstable_by(by_speed);
+        let n = self.pos.len() as f64;
+        let cost = |k: usize| {
+            let listed2 = fast.get(k).map_or(slow2, |f| f.0);
+            k as f64 + n * (listed2.sqrt() * dt / half).min(1.0)
+        };
+        let (mut best, mut best_cost) = (0, cost(0));
+        for k in 1..=fast.len().min(MAX_FAST_UNLISTED) {
+            let c = cost(k);
+            if c < best_cost {
+                (best, best_cost) = (k, c);
+            }
+        }
+        let mut places: Vec<u32> = fast[..best].iter().map(|f| f.1).collect();
+        places.sort_unstable();
+        places
+    }
+
     /// At a build: which entities are movers (see [`CpuSolver::movers`]) and their
     /// places. A dynamic body is a mover when its fastest particle (by the velocities
     /// its transform gave them) would cross half the skin in fewer than
@@ -384,9 +473,10 @@ impl<T: Real> CpuSolver<T> {
     /// list's particles have moved less than half the skin since the build, so those
     /// within the cut-off of it lie in the 27 cells of the list grid around it), each
     /// pair once: `+f` into the mover's particle, `-f` into the other ([`pair_force`] is
-    /// exactly antisymmetric). Added to `force` after the listed pass. The births since
-    /// the list's build (places `listed_len..`, in no bucket; only where there is no
-    /// mover, `solver/pour.rs`) take the same search, and their pairs among themselves.
+    /// exactly antisymmetric). Added to `force` after the listed pass. The places after
+    /// the list's (`listed_len..`, in no bucket; only where there is no mover: the
+    /// build's fast fluid particles, [`Self::fast_places`], then the births since,
+    /// `solver/pour.rs`) take the same search, and their pairs among themselves.
     fn mover_forces<const VISC: bool, const DAMP: bool>(&mut self) {
         let rules = &self.world.rules;
         let g = self.list_grid;

@@ -9,18 +9,15 @@
 //! arrays (positions, velocities, ids, entities) keeping the survivors' order, in place; births are appended at the end with fresh ids. A
 //! removal invalidates the Verlet list (the next force pass rebuilds it) and refreshes
 //! the bodies' slots; births keep it, joining it as movers' particles do (searched
-//! every substep until the next build) while they are at most [`MAX_BORN_UNLISTED`]
-//! and no body is dynamic, else they too invalidate it. A scene without emitters, sinks, lifespans or fields has no
+//! every substep until the next build) while the places after the list's (the
+//! build's fast fluid particles, `solver/force_pass.rs`, then the births) are at most
+//! `types.rs`'s `MAX_UNLISTED` and no body is dynamic, else they too invalidate it. A scene without emitters, sinks, lifespans or fields has no
 //! `PourState` and runs none of this.
 
 use super::CpuSolver;
-use crate::backend::cpu::types::V3;
+use crate::backend::cpu::types::{MAX_UNLISTED, V3};
 use crate::backend::solver::LiveParticles;
 use crate::model::real::Real;
-
-/// Births the Verlet list leaves out at most (searched every substep, their pairs among
-/// themselves all tested): one more ends the list's life.
-const MAX_BORN_UNLISTED: usize = 256;
 
 /// Places the sinks' scan tests at once against the sinks' boxes before it asks them
 /// one by one ([`any_in_boxes`]).
@@ -130,7 +127,7 @@ impl<T: Real> CpuSolver<T> {
             && self.list_valid
             && !self.bodies.active()
             && self.mover_places.is_empty()
-            && self.pos.len() - self.listed_len.min(self.pos.len()) <= MAX_BORN_UNLISTED;
+            && self.pos.len() - self.listed_len.min(self.pos.len()) <= MAX_UNLISTED;
         if (removed || born) && !joined {
             self.list_valid = false;
             self.moved2 = None;
