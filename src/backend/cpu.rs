@@ -11,7 +11,10 @@
 //!    `MOVER_LIFE` substeps (a mover, judged at each build) is left out of the list:
 //!    its particles' pairs with the listed particles are searched every substep in the
 //!    list grid's buckets (`solver/force_pass.rs`), so a thrown body no longer rebuilds the
-//!    list for every particle. Without the list ([`CpuSolver::set_listed`]) every
+//!    list for every particle; so are, without dynamic bodies, the fast fluid particles
+//!    (a stream's; at most 128, the fastest, where that costs less than the builds they
+//!    would force; [`CpuSolver::set_fast_unlisted`]), placed after the sorted ones at
+//!    the build and searched every substep as the births since it are. Without the list ([`CpuSolver::set_listed`]) every
 //!    substep sorts and searches the 27 cells around each particle;
 //! 2. **forces** — each pair is evaluated once and applied to both
 //!    ([`PairMode::PairOnce`]), or every particle sums the forces of its neighbours

@@ -16,7 +16,7 @@
 use super::CpuSolver;
 use crate::backend::cpu::cluster;
 use crate::backend::cpu::pair::{ForceCtx, dot, f32x3, pair_force, sub};
-use crate::backend::cpu::types::{MAX_FAST_UNLISTED, MOVER_LIFE, VECTOR_CHUNK};
+use crate::backend::cpu::types::{MAX_FAST_UNLISTED, MOVER_LIFE, V3, VECTOR_CHUNK};
 use crate::backend::cpu::vector;
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
@@ -355,13 +355,21 @@ impl<T: Real> CpuSolver<T> {
         let dt = self.world.dt;
         let half = 0.5 * self.skin * verlet::REBUILD_MARGIN;
         let fast2 = (half / MOVER_LIFE / dt).powi(2);
+        // Squared speed (length²/time²; NaN never fast: it rebuilds the list as it
+        // always did).
+        let speed2 = |v: &V3<T>| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).f64();
+        // Mostly none is fast: first a pass without branches (it vectorises) over every
+        // place, object particles' too (the next pass asks only the fluids').
+        if !self.vel.iter().fold(false, |a, v| a | (speed2(v) > fast2)) {
+            return Vec::new();
+        }
         // The fast ones (squared speed, place), and the largest squared speed of the
-        // others (NaN never fast: it rebuilds the list as it always did).
+        // others.
         let mut fast: Vec<(f64, u32)> = Vec::new();
         let mut slow2 = 0.0f64;
         for (i, (v, &e)) in self.vel.iter().zip(&self.ent).enumerate() {
             if e < fluids {
-                let s = v[0].f64() * v[0].f64() + v[1].f64() * v[1].f64() + v[2].f64() * v[2].f64();
+                let s = speed2(v);
                 if s > fast2 {
                     fast.push((s, i as u32));
                 } else {
