@@ -323,7 +323,6 @@ fn a_frame_end_keeps_the_packed_state_the_model_counts() {
 /// substeps.
 #[test]
 fn movers_take_the_searched_pairs() {
-    use softsub::backend::solver::Solver;
     use softsub::scene::{ObjectDesc, ObjectShape};
     fn run<T: Real>(tol: f64) {
         let f = common::fluid("pool", common::lattice([0.0; 3], [12, 5, 12], 1.0, 0.1, 3));
@@ -350,28 +349,12 @@ fn movers_take_the_searched_pairs() {
         let fluid = world.fluid_count;
         let first_body = world.entity_of.iter().position(|&e| e as usize >= fluid);
         let first_body = first_body.expect("the ball's particles");
-        let mut s = CpuSolver::<T>::new(world, SolverOptions::default());
-        let (steps, mut movers, mut touched) = (120, 0, 0);
-        for step in 0..steps {
-            let mut search = s.clone();
-            search.set_listed(false);
-            search.substep().expect("substep");
-            s.substep().expect("substep");
-            movers = movers.max(s.mover_particles());
-            let (a, b) = (s.forces_by_id(), search.forces_by_id());
-            let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
-            let mean = b.iter().map(norm).sum::<f64>() / b.len() as f64;
-            touched += b[first_body..].iter().any(|f| norm(f) > 0.0) as usize;
-            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-                let err = norm(&[x[0] - y[0], x[1] - y[1], x[2] - y[2]]);
-                assert!(
-                    err <= tol * (norm(y) + mean),
-                    "{}: substep {step}, particle {i}: listed {x:?} vs search {y:?}",
-                    T::NAME
-                );
-            }
-        }
-        let builds = s.list_rebuilds();
+        let n = world.particle_count();
+        let s = CpuSolver::<T>::new(world, SolverOptions::default());
+        let steps = 120;
+        let mover_count = |s: &CpuSolver<T>| s.mover_particles();
+        let (builds, movers, touched) =
+            against_search(s, steps, tol, first_body..n, "ball", mover_count);
         assert!(movers > 0, "{}: the ball was never a mover", T::NAME);
         assert!(
             touched > 5,
@@ -379,7 +362,7 @@ fn movers_take_the_searched_pairs() {
             T::NAME
         );
         assert!(
-            builds < steps / 2,
+            (builds as usize) < steps / 2,
             "{}: {builds} builds in {steps} substeps",
             T::NAME
         );
@@ -426,16 +409,22 @@ fn streak_world(two_fluids: bool) -> World {
     world
 }
 
+/// How many fast fluid particles `s`'s last build left out.
+fn fast_count<T: Real>(s: &CpuSolver<T>) -> usize {
+    s.fast_particles()
+}
+
 /// Along `steps` whole substeps of `s`: each substep's forces through the list equal
-/// those of the search (`set_listed(false`) from the same state), to `tol` of the
-/// force's size plus the mean. Returns (builds, the most fast particles a build left
-/// out, substeps in which a particle of `watched` felt a force).
+/// those of the search (`set_listed(false)`) from the same state, to `tol` of the
+/// force's size plus the mean. Returns (builds, the most `count` gave after a
+/// substep, substeps in which a particle of ids `watched` felt a force).
 fn against_search<T: Real>(
     mut s: CpuSolver<T>,
     steps: usize,
     tol: f64,
     watched: std::ops::Range<usize>,
     what: &str,
+    count: impl Fn(&CpuSolver<T>) -> usize,
 ) -> (u64, usize, usize) {
     use softsub::backend::solver::Solver;
     let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
@@ -445,7 +434,7 @@ fn against_search<T: Real>(
         search.set_listed(false);
         search.substep().expect("substep");
         s.substep().expect("substep");
-        fast = fast.max(s.fast_particles());
+        fast = fast.max(count(&s));
         let (a, b) = (s.forces_by_id(), search.forces_by_id());
         assert_eq!(a.len(), b.len(), "{what}: substep {step}");
         let mean = b.iter().map(norm).sum::<f64>() / b.len() as f64;
@@ -487,8 +476,9 @@ fn fast_fluid_particles_take_the_searched_pairs() {
         }
         let mut listed = s.clone();
         listed.set_fast_unlisted(false);
-        let (builds, fast, touched) = against_search(s, STEPS, tol, n - 13..n, &what);
-        let (all_listed, none, _) = against_search(listed, STEPS, tol, n - 13..n, &what);
+        let (builds, fast, touched) = against_search(s, STEPS, tol, n - 13..n, &what, fast_count);
+        let (all_listed, none, _) =
+            against_search(listed, STEPS, tol, n - 13..n, &what, fast_count);
         eprintln!(
             "{what}/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, streak felt forces in {touched}",
             T::NAME
@@ -555,8 +545,10 @@ fn a_jet_keeps_the_list() {
         let s = CpuSolver::<T>::new(world, SolverOptions::default());
         let mut listed = s.clone();
         listed.set_fast_unlisted(false);
-        let (builds, fast, touched) = against_search(s, STEPS, tol, n..usize::MAX, "jet");
-        let (all_listed, _, _) = against_search(listed, STEPS, tol, n..usize::MAX, "jet");
+        let (builds, fast, touched) =
+            against_search(s, STEPS, tol, n..usize::MAX, "jet", fast_count);
+        let (all_listed, _, _) =
+            against_search(listed, STEPS, tol, n..usize::MAX, "jet", fast_count);
         eprintln!(
             "jet/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, the jet felt forces in {touched}",
             T::NAME
