@@ -384,6 +384,18 @@ impl World {
         self.bodies.iter().any(|b| b.body.is_dynamic)
     }
 
+    /// Whether the particle count can change over the run: some fluid has an emitter,
+    /// or a sink or a lifespan removes particles ([`crate::model::removal::Removal`]).
+    /// The backends then keep a pouring state (each particle's id and birth), and
+    /// `check` counts it in the run's state: both ask here.
+    pub fn count_changes(&self) -> bool {
+        self.scene
+            .fluids
+            .iter()
+            .any(|f| !f.pour.emitters.is_empty())
+            || !crate::model::removal::Removal::of(&self.scene, self.entities.len()).is_empty()
+    }
+
     /// The largest distance (length) at which two particles of different objects touch
     /// (the sum of their radii), or 0 when no two bodies can collide (fewer than two
     /// objects, or none dynamic). The grid's cell covers it.

@@ -240,7 +240,7 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
             world.has_dynamic_bodies(),
             GPU_DEVICE_NAME_BYTES,
         );
-        let pour = if count_changes(world) {
+        let pour = if world.count_changes() {
             pour_state_bytes(world)?
         } else {
             0
@@ -261,7 +261,7 @@ pub fn run_state_bytes(world: &World, options: &SolverOptions) -> Option<u64> {
 pub fn pour_state_bytes(world: &World) -> Option<u64> {
     let scene = &world.scene;
     let emitters = scene.fluids.iter().flat_map(|f| &f.pour.emitters);
-    if !count_changes(world) && world.fields.is_empty() {
+    if !world.count_changes() && world.fields.is_empty() {
         return Some(0);
     }
     let per_emitter: u64 = emitters
@@ -272,14 +272,6 @@ pub fn pour_state_bytes(world: &World) -> Option<u64> {
         .sum();
     let births = world.births_bound(scene.frames)?;
     Some(8 + per_emitter + 8 + births.saturating_mul(12))
-}
-
-/// Whether `world`'s particle count can change over the run: an emitter, a sink or a
-/// lifespan.
-fn count_changes(world: &World) -> bool {
-    let scene = &world.scene;
-    let emits = scene.fluids.iter().any(|f| !f.pour.emitters.is_empty());
-    emits || !crate::model::removal::Removal::of(scene, world.entities.len()).is_empty()
 }
 
 /// Bytes [`run_state_bytes`] allows for the GPU's description in its state (lavapipe's

@@ -66,7 +66,7 @@ impl PourState {
         Some(Box::new(PourState {
             deaths,
             dying: Vec::new(),
-            changes_count: !emitters.is_empty() || !removal.is_empty(),
+            changes_count: world.count_changes(),
             emitters,
             removal,
             max: world
