@@ -165,7 +165,8 @@ pub fn chosen() -> Level {
 
 /// For a test of the vector kernels: every vector level this machine runs (they are
 /// all tested), after a line naming them and the levels it cannot test here (a
-/// missing instruction set is reported, never a failure: it cannot be installed).
+/// missing instruction set is reported, never a failure: it cannot be installed). The
+/// line goes to the process's stderr uncaptured, so a passing test still says it.
 #[doc(hidden)]
 pub fn vector_levels_for_test(test: &str) -> Vec<Level> {
     let (run, missing): (Vec<Level>, Vec<Level>) = LEVELS
@@ -173,7 +174,12 @@ pub fn vector_levels_for_test(test: &str) -> Vec<Level> {
         .filter(|&l| l != Level::Scalar && level_exists_on_this_arch(l))
         .partition(|l| l.supported());
     let names = |v: &[Level]| v.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ");
-    eprintln!(
+    // Written to the stderr handle itself, not through `eprintln!`, which the test
+    // harness captures: the line shows in every run's log (CI's included), passing or
+    // not.
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr(),
         "SIMD {test}: tested at scalar{}{}; {}",
         if run.is_empty() { "" } else { ", " },
         names(&run),
