@@ -68,6 +68,7 @@ fn scenes() -> Vec<(&'static str, SceneDesc)> {
     let turbulence = FieldType::Turbulence {
         frequency: 0.2,
         phase: 0.5,
+        refresh: None,
     };
     let fields = with_fields(vec![FieldType::Uniform, FieldType::Drag, turbulence]);
     let simple = with_fields(vec![FieldType::Uniform, FieldType::Drag]);

@@ -42,6 +42,9 @@ pub struct ResolvedField {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Fields {
     pub fields: Vec<ResolvedField>,
+    /// The frame's substeps (the run's), which a turbulence's `Refresh` counts in
+    /// ([`Fields::refresh`]); [`Fields::of`] leaves 1 (nothing held).
+    pub substeps: u32,
 }
 
 impl Fields {
@@ -58,12 +61,47 @@ impl Fields {
                 desc: d.clone(),
             })
             .collect();
-        Fields { fields }
+        Fields {
+            fields,
+            substeps: 1,
+        }
+    }
+
+    /// These fields in a run of `substeps` substeps a frame (a turbulence's `Refresh`
+    /// counts in them: [`Fields::refresh`]).
+    pub fn with_substeps(self, substeps: u32) -> Fields {
+        Fields {
+            substeps: substeps.max(1),
+            ..self
+        }
     }
 
     /// Whether there is no field.
     pub fn is_empty(&self) -> bool {
         self.fields.is_empty()
+    }
+
+    /// Substeps between two evaluations of field `f` (1 ..= the frame's substeps,
+    /// counted from each frame's first substep): a turbulence's `Refresh` (default
+    /// the frame's substeps, more counting as that), 1 for every other type.
+    pub fn refresh(&self, f: &FieldDesc) -> u32 {
+        match f.kind {
+            FieldType::Turbulence { refresh, .. } => {
+                refresh.unwrap_or(self.substeps).clamp(1, self.substeps)
+            }
+            _ => 1,
+        }
+    }
+
+    /// Whether field `f`'s force is held over substeps ([`Held`]): its refresh is
+    /// more than 1. [`Fields::apply`] leaves such fields out.
+    pub fn holds(&self, f: &FieldDesc) -> bool {
+        self.refresh(f) > 1
+    }
+
+    /// Whether some field's force is held ([`Held::apply`] then runs).
+    pub fn any_held(&self) -> bool {
+        self.fields.iter().any(|f| self.holds(&f.desc))
     }
 
     /// Adds every field's force at time `t` (seconds) to `force`, for each place `k`
@@ -83,7 +121,7 @@ impl Fields {
         level: Level,
     ) {
         use std::any::Any;
-        if self.fields.is_empty() {
+        if self.fields.iter().all(|f| self.holds(&f.desc)) {
             return;
         }
         if let (Some(p), Some(v), Some(f)) = (
@@ -121,7 +159,7 @@ impl Fields {
                 let mut sum = [0.0f64; 3];
                 let mut any = false;
                 for field in &self.fields {
-                    if !field.affects.get(e).copied().unwrap_or(false) {
+                    if self.holds(&field.desc) || !field.affects.get(e).copied().unwrap_or(false) {
                         continue;
                     }
                     let g = field_force(&field.desc, x, v, mass[e], t);
@@ -166,7 +204,7 @@ impl Fields {
         let plans: Vec<Plan> = self
             .fields
             .iter()
-            .filter(|f| !Affine::takes(&f.desc))
+            .filter(|f| !Affine::takes(&f.desc) && !self.holds(&f.desc))
             .map(|f| Plan::of(f, t))
             .collect();
         let mass: Vec<f32> = mass.iter().map(|&m| m as f32).collect();
@@ -264,6 +302,142 @@ impl Affine {
     }
 }
 
+/// The held turbulence (issue 26): a field whose [`Fields::refresh`] is `r > 1` is
+/// evaluated at the substeps `j` of a frame with `j % r == 0` (always the frame's first,
+/// so a run resumed at a frame boundary needs nothing saved) at that substep's
+/// positions and time, and each particle keeps that force, by its id, until the next
+/// refresh (so the force follows it through every reordering of the arrays: sorts,
+/// removal, births). A particle without one (born since, its id at or past the ids
+/// given at the refresh) gets the force evaluated afresh each substep until then.
+/// Entry point: [`Held::apply`].
+#[derive(Debug, Clone, Default)]
+pub struct Held {
+    /// By scene field (empty for those not held).
+    fields: Vec<HeldField>,
+}
+
+/// One held field's forces.
+#[derive(Debug, Clone, Default)]
+struct HeldField {
+    /// The force (force) of the particle of id `base + k` at the last refresh.
+    force: Vec<[f64; 3]>,
+    /// The lowest live id at the last refresh.
+    base: u32,
+    /// The substep (the run's count) of the last refresh; `None` before the first.
+    at: Option<u64>,
+}
+
+impl Held {
+    /// Adds the held fields' forces at substep `step` (the run's count from 0, whose
+    /// time is `t` seconds) to `force`, refreshing those due (see [`Held`]): `pos`,
+    /// `vel`, `id`, `ent` the places' state, `mass` each entity's particle mass, `level`
+    /// the SIMD level of the `f32` pass. Nothing where no field is held.
+    #[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the solver's arrays, as above
+    pub fn apply<T: Real>(
+        &mut self,
+        fields: &Fields,
+        step: u64,
+        t: f64,
+        pos: &Vec<[T; 3]>,
+        vel: &Vec<[T; 3]>,
+        id: &[u32],
+        ent: &[u32],
+        mass: &[f64],
+        force: &mut Vec<[T; 3]>,
+        level: Level,
+    ) {
+        if !fields.any_held() {
+            return;
+        }
+        self.fields.resize_with(fields.fields.len(), HeldField::default);
+        let in_frame = step % fields.substeps as u64;
+        for (field, held) in fields.fields.iter().zip(&mut self.fields) {
+            if !fields.holds(&field.desc) {
+                continue;
+            }
+            let one = Fields {
+                fields: vec![field.clone()],
+                substeps: 1,
+            };
+            let due = held.at.is_none() || in_frame % fields.refresh(&field.desc) as u64 == 0;
+            if due {
+                let now = eval(&one, t, pos, vel, ent, mass, level);
+                let base = id.iter().copied().min().unwrap_or(0);
+                let end = id.iter().copied().max().map_or(base, |m| m + 1);
+                held.force.clear();
+                held.force.resize((end - base) as usize, [0.0; 3]);
+                for (&i, f) in id.iter().zip(&now) {
+                    held.force[(i - base) as usize] = *f;
+                }
+                held.base = base;
+                held.at = Some(step);
+                add(force, &now);
+                continue;
+            }
+            let (base, table) = (held.base, &held.force);
+            let missed = force
+                .par_iter_mut()
+                .with_min_len(4096)
+                .zip(id.par_iter())
+                .map(|(f, &i)| match table.get(i.wrapping_sub(base) as usize) {
+                    Some(h) => {
+                        for c in 0..3 {
+                            f[c] = f[c] + T::of(h[c]);
+                        }
+                        false
+                    }
+                    None => true,
+                })
+                .reduce(|| false, |a, b| a | b);
+            if missed {
+                // The places born since the refresh: evaluated now.
+                let fresh: Vec<usize> = (0..id.len())
+                    .filter(|&k| table.get(id[k].wrapping_sub(base) as usize).is_none())
+                    .collect();
+                let p: Vec<[T; 3]> = fresh.iter().map(|&k| pos[k]).collect();
+                let v: Vec<[T; 3]> = fresh.iter().map(|&k| vel[k]).collect();
+                let e: Vec<u32> = fresh.iter().map(|&k| ent[k]).collect();
+                let now = eval(&one, t, &p, &v, &e, mass, level);
+                for (&k, h) in fresh.iter().zip(&now) {
+                    for c in 0..3 {
+                        force[k][c] = force[k][c] + T::of(h[c]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `fields`' forces at time `t` on each place (`0` where none acts), as
+/// [`Fields::apply`] adds them, in `f64`.
+#[allow(clippy::ptr_arg)] // `Fields::apply`'s arrays
+fn eval<T: Real>(
+    fields: &Fields,
+    t: f64,
+    pos: &Vec<[T; 3]>,
+    vel: &Vec<[T; 3]>,
+    ent: &[u32],
+    mass: &[f64],
+    level: Level,
+) -> Vec<[f64; 3]> {
+    let mut out = vec![[T::of(0.0); 3]; pos.len()];
+    fields.apply(t, pos, vel, ent, mass, &mut out, level);
+    out.iter().map(|f| f.map(|c| c.f64())).collect()
+}
+
+/// Adds `add` (force) to `force`, place by place.
+fn add<T: Real>(force: &mut [[T; 3]], add: &[[f64; 3]]) {
+    force
+        .par_iter_mut()
+        .with_min_len(4096)
+        .zip(add.par_iter())
+        .for_each(|(f, h)| {
+            for c in 0..3 {
+                f[c] = f[c] + T::of(h[c]);
+            }
+        });
+}
+
 /// Places a fast-pass group holds (the lanes of [`curl_noise_lanes`]).
 pub const LANES: usize = 8;
 /// Places a parallel task of the fast pass takes.
@@ -323,7 +497,9 @@ impl Plan {
                     min_distance: min_distance as f32,
                 },
                 FieldType::Vortex => PlanKind::Vortex,
-                FieldType::Turbulence { frequency, phase } => PlanKind::Turbulence {
+                FieldType::Turbulence {
+                    frequency, phase, ..
+                } => PlanKind::Turbulence {
                     frequency: frequency as f32,
                     drift: (phase * t) as f32,
                 },
@@ -1015,7 +1191,9 @@ pub fn field_force(f: &FieldDesc, x: [f64; 3], v: [f64; 3], m: f64, t: f64) -> [
             let n = norm(c);
             if n > 0.0 { scale(c, s / n) } else { [0.0; 3] }
         }
-        FieldType::Turbulence { frequency, phase } => {
+        FieldType::Turbulence {
+            frequency, phase, ..
+        } => {
             let drift = phase * t;
             let p = [
                 frequency * x[0] + drift,
@@ -1338,6 +1516,7 @@ mod tests {
             FieldType::Turbulence {
                 frequency: 0.7,
                 phase: 0.3,
+                refresh: None,
             },
         ];
         let volumes = [

@@ -626,8 +626,14 @@ pub enum FieldType {
     /// `F = Magnitude · unit(Direction × (x − Position))` (force, about the axis).
     Vortex,
     /// `F = Magnitude · curl N(frequency · x + phase · t · (1, 1, 1))`, `N` a vector of
-    /// three gradient noises (`crate::model::fields::curl_noise`).
-    Turbulence { frequency: f64, phase: f64 },
+    /// three gradient noises (`crate::model::fields::curl_noise`), evaluated every
+    /// `refresh` substeps (counted from each frame's first; `None`: once a frame) and
+    /// held between (`crate::model::fields::Held`).
+    Turbulence {
+        frequency: f64,
+        phase: f64,
+        refresh: Option<u32>,
+    },
 }
 
 /// `Field/@Volume`: where a field acts, about its `Position`.

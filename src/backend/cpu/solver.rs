@@ -130,6 +130,9 @@ pub struct CpuSolver<T: Real> {
     /// How many fast fluid particles the last build left out (places `listed_len..`,
     /// before the births since).
     fast_count: usize,
+    /// The held turbulence's forces by particle id (`solver/pour.rs`,
+    /// [`crate::model::fields::Held`]).
+    held: crate::model::fields::Held,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -186,6 +189,7 @@ impl<T: Real> CpuSolver<T> {
             listed_len: 0,
             fast_unlisted: true,
             fast_count: 0,
+            held: Default::default(),
             world,
             options,
         };

@@ -166,7 +166,7 @@ pub(super) fn build_scene(src: &Source, root: &Node) -> Result<SceneDesc> {
         .collect::<Result<Vec<_>>>()?;
     let fields = field_nodes
         .into_iter()
-        .map(|n| pour::build_field(src, n, &entities))
+        .map(|n| pour::build_field(src, n, &entities, substeps))
         .collect::<Result<Vec<_>>>()?;
 
     Ok(SceneDesc {

@@ -408,6 +408,7 @@ pub(super) fn build_field(
     src: &Source,
     node: &Node,
     entities: &HashMap<String, Entity>,
+    substeps: u32,
 ) -> Result<FieldDesc> {
     let a = Attrs::new(src, node)?;
     let ty = a.string("Type")?;
@@ -420,7 +421,7 @@ pub(super) fn build_field(
         only(&["MinDistance"], "Newton")?;
     }
     if ty != "Turbulence" {
-        only(&["Frequency", "Phase"], "Turbulence")?;
+        only(&["Frequency", "Phase", "Refresh"], "Turbulence")?;
     }
     if matches!(ty.as_str(), "Drag" | "Radial" | "Newton" | "Turbulence") {
         a.forbid("Direction", "Uniform, Air and Vortex have a direction")?;
@@ -439,6 +440,15 @@ pub(super) fn build_field(
         _ => FieldType::Turbulence {
             frequency: a.f64("Frequency")?,
             phase: a.f64("Phase")?,
+            refresh: match a.opt_u64("Refresh")? {
+                Some(r) if r > substeps as u64 => {
+                    return Err(a.err(
+                        "Refresh",
+                        format!("{r} substeps is more than the Scene's Substeps ({substeps})"),
+                    ));
+                }
+                r => r.map(|r| r as u32),
+            },
         },
     };
     let volume = match a.string("Volume")?.as_str() {

@@ -137,16 +137,30 @@ impl<T: Real> CpuSolver<T> {
         Ok(())
     }
 
-    /// Adds the fields' forces (at the substep's start time) to `force`.
+    /// Adds the fields' forces (at the substep's start time) to `force`: those
+    /// evaluated every substep, then the held ones ([`crate::model::fields::Held`]).
     pub(super) fn apply_fields(&mut self) {
         let Some(p) = self.pour.as_ref() else {
             return;
         };
         let t = p.steps as f64 * self.world.dt;
-        self.world.fields.apply(
+        let fields = &self.world.fields;
+        fields.apply(
             t,
             &self.pos,
             &self.vel,
+            &self.ent,
+            &p.mass,
+            &mut self.force,
+            self.level,
+        );
+        self.held.apply(
+            fields,
+            p.steps,
+            t,
+            &self.pos,
+            &self.vel,
+            &self.id,
             &self.ent,
             &p.mass,
             &mut self.force,

@@ -92,7 +92,9 @@ pub fn pack(fields: &Fields, masses: &[f64]) -> (Vec<GpuField>, Vec<u32>, Vec<f3
             FieldType::Radial => (3, 0.0, 0.0),
             FieldType::Newton { min_distance } => (4, min_distance, 0.0),
             FieldType::Vortex => (5, 0.0, 0.0),
-            FieldType::Turbulence { frequency, phase } => (6, frequency, phase),
+            FieldType::Turbulence {
+                frequency, phase, ..
+            } => (6, frequency, phase),
         };
         let (volume, size) = match d.volume {
             FieldVolume::Infinite => (0, [0.0; 3]),
@@ -301,6 +303,7 @@ mod tests {
                 FieldType::Turbulence {
                     frequency: 0.7,
                     phase: 0.5,
+                    refresh: None,
                 },
                 FieldVolume::Infinite,
                 None,
@@ -481,6 +484,7 @@ mod tests {
             kind: FieldType::Turbulence {
                 frequency: 1.0,
                 phase: 0.0,
+                refresh: None,
             },
             magnitude: 1.0,
             position: [0.0; 3],
