@@ -7,7 +7,10 @@
 // `fields[k]` is field `k` (file order); `affects[k * E + e]` (E = arrayLength(&mass),
 // the entities) is 1 where field `k` acts on entity `e`; `mass[e]` the entity's particle
 // mass; `clock[0]` the substeps run so far (the time is `clock[0] · dt`), advanced by
-// `tick` at the end of the pass.
+// `tick` at the end of the pass. A field of `refresh` > 1 is held (`model::fields::Held`):
+// evaluated at the frame's substeps `j` with `j % refresh == 0` and kept, by particle id,
+// in `held[slot · L + id]` (`L = arrayLength(&held) / held_fields`; `w` 1 where held);
+// a particle without one (born since, `w` 0, or its id past `L`) gets it afresh.
 
 // One field, mirrored by `GpuField` (`kernels/fields.rs`), 96 bytes.
 struct GpuField {
@@ -23,7 +26,8 @@ struct GpuField {
     volume: u32,
     // 1 when `max_distance` applies.
     has_max: u32,
-    _pad0: u32,
+    // Substeps between evaluations (more than 1: held in `held`).
+    refresh: u32,
     magnitude: f32,
     falloff: f32,
     max_distance: f32,
@@ -31,9 +35,10 @@ struct GpuField {
     a: f32,
     // Turbulence: its phase (per second).
     b: f32,
-    _pad1: u32,
-    _pad2: u32,
-    _pad3: u32,
+    // A held field's part of `held`, the frame's substeps, the held fields.
+    slot: u32,
+    substeps: u32,
+    held_fields: u32,
 }
 
 // True: the pass adds to the forces the force pass wrote; false (no force pass): it
@@ -44,11 +49,13 @@ override ACCUMULATE: bool = true;
 @group(0) @binding(1) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> vel: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> ent: array<u32>;
-@group(0) @binding(4) var<storage, read_write> force: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> fields: array<GpuField>;
-@group(0) @binding(6) var<storage, read> affects: array<u32>;
-@group(0) @binding(7) var<storage, read> mass: array<f32>;
-@group(0) @binding(8) var<storage, read_write> clock: array<u32>;
+@group(0) @binding(4) var<storage, read> id: array<u32>;
+@group(0) @binding(5) var<storage, read_write> force: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> fields: array<GpuField>;
+@group(0) @binding(7) var<storage, read> affects: array<u32>;
+@group(0) @binding(8) var<storage, read> mass: array<f32>;
+@group(0) @binding(9) var<storage, read_write> clock: array<u32>;
+@group(0) @binding(10) var<storage, read_write> held: array<vec4<f32>>;
 
 // `hash3` of `model/fields.rs` without its last `h ^= h >> 16` (only the top 9 bits are
 // used, which it leaves as they are).
@@ -193,7 +200,31 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         if (affects[k * entities + e] == 0u) {
             continue;
         }
-        sum = sum + field_force(fields[k], x, v, m, t);
+        let f = fields[k];
+        if (f.refresh <= 1u) {
+            sum = sum + field_force(f, x, v, m, t);
+            continue;
+        }
+        let len = arrayLength(&held) / max(f.held_fields, 1u);
+        let me = id[i];
+        let due = (clock[0] % f.substeps) % f.refresh == 0u;
+        if (me < len) {
+            let slot = f.slot * len + me;
+            if (due) {
+                let g = field_force(f, x, v, m, t);
+                held[slot] = vec4<f32>(g, 1.0);
+                sum = sum + g;
+            } else {
+                let h = held[slot];
+                if (h.w == 1.0) {
+                    sum = sum + h.xyz;
+                } else {
+                    sum = sum + field_force(f, x, v, m, t);
+                }
+            }
+        } else {
+            sum = sum + field_force(f, x, v, m, t);
+        }
     }
     if (ACCUMULATE) {
         let f = force[i];

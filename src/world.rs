@@ -357,7 +357,8 @@ impl World {
         });
         let names: Vec<&str> = entities.iter().map(|e| e.name.as_str()).collect();
         let substeps = options.substeps.unwrap_or(scene.substeps).max(1);
-        let fields = crate::model::fields::Fields::of(&scene.fields, &names).with_substeps(substeps);
+        let fields =
+            crate::model::fields::Fields::of(&scene.fields, &names).with_substeps(substeps);
         let dt = 1.0 / (scene.frames_per_second * substeps as f64);
         Ok(World {
             gravity: scene.gravity,

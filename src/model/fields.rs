@@ -349,7 +349,8 @@ impl Held {
         if !fields.any_held() {
             return;
         }
-        self.fields.resize_with(fields.fields.len(), HeldField::default);
+        self.fields
+            .resize_with(fields.fields.len(), HeldField::default);
         let in_frame = step % fields.substeps as u64;
         for (field, held) in fields.fields.iter().zip(&mut self.fields) {
             if !fields.holds(&field.desc) {

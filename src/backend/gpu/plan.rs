@@ -117,7 +117,8 @@ impl BufferPlan {
         }
         if !world.fields.is_empty() {
             let fields = world.fields.fields.len() as u64;
-            kernels::fields::add_to_plan(&mut p, n, fields, entities);
+            let held = kernels::fields::held_count(&world.fields) as u64;
+            kernels::fields::add_to_plan(&mut p, n, fields, held, entities);
         }
         if world.has_dynamic_bodies() {
             let nb = world.bodies.len() as u64;

@@ -20,7 +20,9 @@ use crate::scene::desc::{FieldType, FieldVolume};
 use bytemuck::{Pod, Zeroable};
 
 /// `shaders/fields.wgsl`: `force` added to in place (or written, without a force
-/// pass); `fields`, `affects` and `mass` from [`pack`]; `clock` one `u32`.
+/// pass); `fields`, `affects` and `mass` from [`pack`]; `clock` one `u32`; `held` the
+/// held turbulence's forces by particle id (`vec4`s, `w` 1 where held: see
+/// [`crate::model::fields::Held`]), `GpuFields`'s.
 pub const SHADER: Shader = Shader {
     name: "fields",
     source: include_str!("../../../../shaders/fields.wgsl"),
@@ -31,11 +33,13 @@ pub const SHADER: Shader = Shader {
         read("pos"),
         read("vel"),
         read("ent"),
+        read("id"),
         read_write("force"),
         read("fields"),
         read("affects"),
         read("mass"),
         read_write("clock"),
+        read_write("held"),
     ],
     entry_points: &["main", "tick"],
 };
@@ -58,7 +62,9 @@ pub struct GpuField {
     pub volume: u32,
     /// 1 when `max_distance` applies.
     pub has_max: u32,
-    pub _pad0: u32,
+    /// Substeps between evaluations (1: every substep; more: held, see
+    /// [`crate::model::fields::Held`]).
+    pub refresh: u32,
     /// The type's unit (see [`crate::model::fields`]).
     pub magnitude: f32,
     /// Falloff exponent.
@@ -70,9 +76,12 @@ pub struct GpuField {
     pub a: f32,
     /// Turbulence: phase (1/time).
     pub b: f32,
-    pub _pad1: u32,
-    pub _pad2: u32,
-    pub _pad3: u32,
+    /// A held field's place among the held ones (its part of `held`).
+    pub slot: u32,
+    /// The frame's substeps (the refresh counts from each frame's first).
+    pub substeps: u32,
+    /// The held fields (`held`'s parts).
+    pub held_fields: u32,
 }
 
 /// What the pass uploads: `(fields, affects, masses)`, `affects[k · E + e]` 1 where
@@ -83,6 +92,8 @@ pub fn pack(fields: &Fields, masses: &[f64]) -> (Vec<GpuField>, Vec<u32>, Vec<f3
     let v4 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
     let mut out = Vec::with_capacity(fields.fields.len());
     let mut affects = Vec::with_capacity(fields.fields.len() * e);
+    let held_fields = held_count(fields);
+    let mut slot = 0;
     for f in &fields.fields {
         let d = &f.desc;
         let (kind, a, b) = match d.kind {
@@ -109,24 +120,45 @@ pub fn pack(fields: &Fields, masses: &[f64]) -> (Vec<GpuField>, Vec<u32>, Vec<f3
             kind,
             volume,
             has_max: d.max_distance.is_some() as u32,
-            _pad0: 0,
+            refresh: fields.refresh(d),
             magnitude: d.magnitude as f32,
             falloff: d.falloff as f32,
             max_distance: d.max_distance.unwrap_or(0.0) as f32,
             a: a as f32,
             b: b as f32,
-            _pad1: 0,
-            _pad2: 0,
-            _pad3: 0,
+            slot,
+            substeps: fields.substeps,
+            held_fields,
         });
+        slot += fields.holds(d) as u32;
         affects.extend((0..e).map(|k| f.affects.get(k).copied().unwrap_or(false) as u32));
     }
     (out, affects, masses.iter().map(|&m| m as f32).collect())
 }
 
-/// Adds the pass's buffers to `plan` (`n` particles, `fields` fields, `entities`
-/// entities): `fields`, `field affects`, `field masses`, `field clock`.
-pub fn add_to_plan(plan: &mut BufferPlan, n: u64, fields: u64, entities: u64) {
+/// The fields of `fields` whose force is held ([`Fields::holds`]).
+pub fn held_count(fields: &Fields) -> u32 {
+    fields
+        .fields
+        .iter()
+        .filter(|f| fields.holds(&f.desc))
+        .count() as u32
+}
+
+/// Adds the pass's buffers to `plan` (`n` particles, `fields` fields of which `held`
+/// are held, `entities` entities): `fields`, `field affects`, `field masses`, `field
+/// clock`, `field held` (16 bytes a held field a particle id, the ids of the `n`
+/// particles; one `vec4` without a held field; a pouring run's grows with its ids,
+/// `GpuFields::cover` in `solver/pour.rs`).
+pub fn add_to_plan(plan: &mut BufferPlan, n: u64, fields: u64, held: u64, entities: u64) {
+    plan.add(
+        "field held",
+        "16 bytes × held fields × particle ids",
+        Usage::Storage,
+        n,
+        16 * held,
+        if held == 0 { 16 } else { 0 },
+    );
     let field = std::mem::size_of::<GpuField>() as u64;
     plan.add(
         "fields",
@@ -168,11 +200,13 @@ pub struct FieldsBuffers<'a> {
     pub pos: &'a wgpu::Buffer,
     pub vel: &'a wgpu::Buffer,
     pub ent: &'a wgpu::Buffer,
+    pub id: &'a wgpu::Buffer,
     pub force: &'a wgpu::Buffer,
     pub fields: &'a wgpu::Buffer,
     pub affects: &'a wgpu::Buffer,
     pub mass: &'a wgpu::Buffer,
     pub clock: &'a wgpu::Buffer,
+    pub held: &'a wgpu::Buffer,
 }
 
 impl FieldsKernel {
@@ -199,11 +233,13 @@ impl FieldsKernel {
                 ("pos", b.pos),
                 ("vel", b.vel),
                 ("ent", b.ent),
+                ("id", b.id),
                 ("force", b.force),
                 ("fields", b.fields),
                 ("affects", b.affects),
                 ("mass", b.mass),
                 ("clock", b.clock),
+                ("held", b.held),
             ],
         )
     }
@@ -344,6 +380,7 @@ mod tests {
         let abuf = ctx.storage_init("fields test affects", cast_slice(&affects));
         let mbuf = ctx.storage_init("fields test masses", cast_slice(&mass));
         let clock = ctx.storage_init("fields test clock", bytes_of(&steps));
+        let held = ctx.storage("fields test held", 16 * n.max(1) as u64);
         let k = FieldsKernel::new(ctx, accumulate).unwrap();
         let bg = k
             .bind(
@@ -353,11 +390,13 @@ mod tests {
                     pos: &set.pos,
                     vel: &set.vel,
                     ent: &set.ent,
+                    id: &set.id,
                     force: &force,
                     fields: &fbuf,
                     affects: &abuf,
                     mass: &mbuf,
                     clock: &clock,
+                    held: &held,
                 },
             )
             .unwrap();

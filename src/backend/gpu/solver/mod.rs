@@ -358,6 +358,9 @@ impl GpuSolver {
     fn pour_substep(&mut self) -> Result<(), SimError> {
         self.pour_begin()?;
         self.pour_begun = false;
+        if let (Some(f), Some(p)) = (self.fields.as_mut(), self.pour.as_ref()) {
+            f.cover(&self.ctx, p.state.ids_given())?;
+        }
         if self.bodies.is_some() {
             // The bodies' substep waits for its sums: nothing else stays in flight.
             while let Some(old) = self.in_flight.pop_front() {

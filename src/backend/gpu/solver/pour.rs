@@ -461,6 +461,14 @@ pub struct GpuFields {
     kernel: FieldsKernel,
     bg: wgpu::BindGroup,
     clock: wgpu::Buffer,
+    /// The held turbulence's forces by particle id (`field held`, or its grown
+    /// successor: [`Self::cover`]), the ids each held field's part covers, and the
+    /// held fields.
+    held: wgpu::Buffer,
+    held_ids: u64,
+    held_fields: u64,
+    /// What the bind group binds besides `held` (for [`Self::cover`]'s rebinding).
+    binds: [wgpu::Buffer; 10],
 }
 
 impl GpuFields {
@@ -483,21 +491,82 @@ impl GpuFields {
         buffers.write(ctx, "field masses", cast_slice(&mass))?;
         let kernel = FieldsKernel::new(ctx, accumulate)?;
         let clock = buffers.get("field clock")?.clone();
-        let bg = kernel.bind(
+        let held = buffers.get("field held")?.clone();
+        let held_fields = fields::held_count(&world.fields) as u64;
+        let held_ids = held.size() / 16 / held_fields.max(1);
+        let binds = [
+            buffers.get("sim params")?.clone(),
+            set.pos.clone(),
+            set.vel.clone(),
+            set.ent.clone(),
+            set.id.clone(),
+            buffers.get("force")?.clone(),
+            buffers.get("fields")?.clone(),
+            buffers.get("field affects")?.clone(),
+            buffers.get("field masses")?.clone(),
+            clock.clone(),
+        ];
+        let bg = Self::bind(ctx, &kernel, &binds, &held)?;
+        Ok(Some(GpuFields {
+            kernel,
+            bg,
+            clock,
+            held,
+            held_ids,
+            held_fields,
+            binds,
+        }))
+    }
+
+    fn bind(
+        ctx: &GpuContext,
+        kernel: &FieldsKernel,
+        b: &[wgpu::Buffer; 10],
+        held: &wgpu::Buffer,
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        kernel.bind(
             ctx,
             &FieldsBuffers {
-                params: buffers.get("sim params")?,
-                pos: &set.pos,
-                vel: &set.vel,
-                ent: &set.ent,
-                force: buffers.get("force")?,
-                fields: buffers.get("fields")?,
-                affects: buffers.get("field affects")?,
-                mass: buffers.get("field masses")?,
-                clock: &clock,
+                params: &b[0],
+                pos: &b[1],
+                vel: &b[2],
+                ent: &b[3],
+                id: &b[4],
+                force: &b[5],
+                fields: &b[6],
+                affects: &b[7],
+                mass: &b[8],
+                clock: &b[9],
+                held,
             },
-        )?;
-        Ok(Some(GpuFields { kernel, bg, clock }))
+        )
+    }
+
+    /// Makes the held forces' buffer cover particle ids `0..ids` (a pouring run's,
+    /// whose ids pass its capacity): a larger one (twice, at least), each held
+    /// field's part copied into it, and the pass rebound. Nothing without a held
+    /// field, or where it covers them; at most `max_storage_buffer_binding_size`
+    /// (ids past it get their force afresh every substep).
+    pub fn cover(&mut self, ctx: &GpuContext, ids: u64) -> Result<(), GpuError> {
+        if self.held_fields == 0 || ids <= self.held_ids {
+            return Ok(());
+        }
+        let most = ctx.limits.max_storage_buffer_binding_size / 16 / self.held_fields;
+        let len = ids.max(2 * self.held_ids).min(most);
+        if len <= self.held_ids {
+            return Ok(());
+        }
+        let grown = ctx.storage("field held", 16 * len * self.held_fields);
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        for k in 0..self.held_fields {
+            let part = 16 * self.held_ids;
+            enc.copy_buffer_to_buffer(&self.held, k * part, &grown, 16 * k * len, part);
+        }
+        ctx.queue.submit([enc.finish()]);
+        self.bg = Self::bind(ctx, &self.kernel, &self.binds, &grown)?;
+        self.held = grown;
+        self.held_ids = len;
+        Ok(())
     }
 
     /// Records the pass over `n` particles (and the clock's tick).
