@@ -1592,4 +1592,121 @@ mod tests {
             }
         }
     }
+
+    /// [`Held`] over 3 frames of 4 substeps (refresh 2 and the default, once a frame),
+    /// both precisions: each substep's force on each particle is the field's force at
+    /// the last refresh's positions and time, by id, however the arrays are shuffled
+    /// between substeps; a particle born since gets it afresh at its own position
+    /// and time; refresh 1 holds nothing.
+    #[test]
+    fn held_turbulence_follows_ids_through_shuffles_and_births() {
+        fn run<T: Real>(refresh: Option<u32>) {
+            let turbulence = FieldType::Turbulence {
+                frequency: 0.7,
+                phase: 0.9,
+                refresh,
+            };
+            let descs = vec![
+                desc(FieldType::Uniform, FieldVolume::Infinite, None, 0.0),
+                desc(turbulence, FieldVolume::Infinite, None, 0.0),
+            ];
+            let (substeps, dt) = (4u32, 0.01);
+            let fields = Fields::of(&descs, &["a"]).with_substeps(substeps);
+            let every = refresh.unwrap_or(substeps);
+            assert_eq!(fields.refresh(&descs[1]), every);
+            let turb_only = Fields::of(&descs[1..], &["a"]);
+            let uniform = Fields::of(&descs[..1], &["a"]);
+            let mut rng = Rng(5);
+            let mut point = |r: &mut Rng| [r.next(-3.0, 3.0), r.next(-2.0, 4.0), r.next(-1.0, 5.0)];
+            let mut pos: Vec<[T; 3]> = (0..101).map(|_| point(&mut rng).map(T::of)).collect();
+            let mut id: Vec<u32> = (0..pos.len() as u32).collect();
+            let mut held = Held::default();
+            // The force each id got at its last refresh (f64), and its refresh time.
+            let mut expect: std::collections::HashMap<u32, [f64; 3]> = Default::default();
+            let mass = [1.0];
+            for step in 0..3 * substeps as u64 {
+                let t = step as f64 * dt;
+                // Move, shuffle (a rotation and a swap) and, at odd substeps, a birth.
+                for x in pos.iter_mut() {
+                    x[0] = x[0] + T::of(0.05);
+                }
+                let k = (step as usize * 7) % pos.len();
+                pos.rotate_left(k);
+                id.rotate_left(k);
+                pos.swap(1, 5);
+                id.swap(1, 5);
+                if step % 2 == 1 {
+                    pos.push(point(&mut rng).map(T::of));
+                    id.push(id.len() as u32);
+                }
+                let n = pos.len();
+                let (vel, ent) = (vec![[T::of(0.0); 3]; n], vec![0u32; n]);
+                let mut force = vec![[T::of(0.0); 3]; n];
+                fields.apply(t, &pos, &vel, &ent, &mass, &mut force, Level::Scalar);
+                held.apply(
+                    &fields,
+                    step,
+                    t,
+                    &pos,
+                    &vel,
+                    &id,
+                    &ent,
+                    &mass,
+                    &mut force,
+                    Level::Scalar,
+                );
+                let mut now = vec![[T::of(0.0); 3]; n];
+                turb_only.apply(t, &pos, &vel, &ent, &mass, &mut now, Level::Scalar);
+                let mut base = vec![[T::of(0.0); 3]; n];
+                uniform.apply(t, &pos, &vel, &ent, &mass, &mut base, Level::Scalar);
+                let due = (step % substeps as u64) % every as u64 == 0;
+                if due {
+                    expect.clear();
+                }
+                for k in 0..n {
+                    let fresh = now[k].map(|c| c.f64());
+                    let want = match expect.get(&id[k]) {
+                        Some(h) if !due => *h,
+                        _ => {
+                            if due {
+                                expect.insert(id[k], fresh);
+                            }
+                            fresh
+                        }
+                    };
+                    for c in 0..3 {
+                        let got = force[k][c].f64() - base[k][c].f64();
+                        assert!(
+                            (got - want[c]).abs() <= 1e-5 * (1.0 + want[c].abs()),
+                            "refresh {refresh:?}, step {step}, id {}, axis {c}: {got} != {}",
+                            id[k],
+                            want[c]
+                        );
+                    }
+                }
+                // The held force is not the fresh one away from a refresh (the test
+                // would compare nothing otherwise).
+                if every > 1 && !due {
+                    let moved = (0..n).any(|k| {
+                        expect.contains_key(&id[k])
+                            && (force[k][0].f64() - base[k][0].f64() - now[k][0].f64()).abs() > 1e-4
+                    });
+                    assert!(moved, "refresh {refresh:?}, step {step}: nothing held");
+                }
+            }
+        }
+        for refresh in [None, Some(2)] {
+            run::<f32>(refresh);
+            run::<f64>(refresh);
+        }
+        // Refresh 1: nothing held, the every-substep pass.
+        let one = FieldType::Turbulence {
+            frequency: 0.7,
+            phase: 0.9,
+            refresh: Some(1),
+        };
+        let d = desc(one, FieldVolume::Infinite, None, 0.0);
+        let fields = Fields::of(std::slice::from_ref(&d), &["a"]).with_substeps(4);
+        assert!(!fields.holds(&d) && !fields.any_held());
+    }
 }

@@ -538,6 +538,7 @@ mod tests {
                 desc: d,
                 affects: vec![true],
             }],
+            substeps: 1,
         };
         let mut r = SplitMix64::new(5);
         let n = 1001;
