@@ -30,7 +30,7 @@ fn gpu() -> Option<GpuContext> {
     common::gpu_or_skip("GPU pouring test")
 }
 
-fn world_of(text: &str) -> World {
+pub(crate) fn world_of(text: &str) -> World {
     let scene = parse_scene_str(text, Path::new("t.scene")).unwrap();
     World::from_scene(scene, WorldOptions::default()).unwrap()
 }
@@ -42,7 +42,7 @@ fn shipped(name: &str) -> World {
     World::from_scene(load_scene(&path).unwrap(), WorldOptions::default()).unwrap()
 }
 
-fn both(ctx: &GpuContext, w: &World) -> (CpuSolver<f32>, GpuSolver) {
+pub(crate) fn both(ctx: &GpuContext, w: &World) -> (CpuSolver<f32>, GpuSolver) {
     let opts = SolverOptions::default();
     let cpu = CpuSolver::<f32>::new(w.clone(), opts);
     let gpu = GpuSolver::new(
@@ -96,7 +96,7 @@ fn every_field_scene() -> String {
 
 /// Compares the last substep's forces particle by particle (`FORCE_REL`), and the
 /// snapshots' ids, positions and velocities.
-fn compare(cpu: &mut CpuSolver<f32>, gpu: &mut GpuSolver, frame: u32, what: &str) {
+pub(crate) fn compare(cpu: &mut CpuSolver<f32>, gpu: &mut GpuSolver, frame: u32, what: &str) {
     let cf = cpu.forces_by_id();
     let gf = gpu.forces_by_id().unwrap();
     assert_eq!(cf.len(), gf.len(), "{what}: particle counts");

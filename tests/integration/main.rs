@@ -27,6 +27,7 @@ mod gpu_pour;
 mod gpu_resume;
 mod gpu_scenes;
 mod grid;
+mod held;
 mod hostile;
 mod interop;
 mod long_runs;
