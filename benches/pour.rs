@@ -25,6 +25,8 @@
 //! `POUR_SUBSTEPS=17 POUR_SCENE=fields valgrind --tool=callgrind target/release/deps/pour-*`
 //! against `POUR_SUBSTEPS=1`: the difference over 16 is a substep's count, averaged over
 //! the list's rebuilds (`benches/pour-callgrind.sh` runs every scene so).
+//! `POUR_REFRESH=r` evaluates the turbulence every `r` substeps instead of once a frame
+//! (its `Refresh`; `POUR_REFRESH=1`: every substep, the cost before the hold).
 
 mod common;
 use common::block_scene;
@@ -65,10 +67,15 @@ fn scenes() -> Vec<(&'static str, SceneDesc)> {
         s.fields = kinds.into_iter().map(field).collect();
         s
     };
+    // Held once a frame (the default), or every `POUR_REFRESH` substeps.
+    let refresh = std::env::var("POUR_REFRESH").ok().map(|r| {
+        r.parse()
+            .expect("POUR_REFRESH: substeps between the turbulence's evaluations")
+    });
     let turbulence = FieldType::Turbulence {
         frequency: 0.2,
         phase: 0.5,
-        refresh: None,
+        refresh,
     };
     let fields = with_fields(vec![FieldType::Uniform, FieldType::Drag, turbulence]);
     let simple = with_fields(vec![FieldType::Uniform, FieldType::Drag]);
