@@ -290,8 +290,23 @@ impl Affine {
         Some(Affine { terms })
     }
 
-    /// Adds `a + b · v` to `out` for each place (velocities `vel`, entities `ent`).
+    /// Adds `a + b · v` to `out` for each place (velocities `vel`, entities `ent`):
+    /// where every place's entity has the same term (one fluid, say), in one loop
+    /// without look-ups (that vectorises), else entity by entity.
     pub fn add(&self, vel: &[[f32; 3]], ent: &[u32], out: &mut [[f32; 3]]) {
+        let first = ent.first().and_then(|&e| self.terms.get(e as usize));
+        if let Some(Some((a, b))) = first
+            && (self.terms.iter().all(|t| t == &self.terms[0])
+                || ent.iter().all(|&e| e == ent[0]))
+        {
+            let (a, b) = (*a, *b);
+            for (o, v) in out.iter_mut().zip(vel) {
+                for c in 0..3 {
+                    o[c] += a[c] + b * v[c];
+                }
+            }
+            return;
+        }
         for ((o, v), &e) in out.iter_mut().zip(vel).zip(ent) {
             if let Some(Some((a, b))) = self.terms.get(e as usize) {
                 for c in 0..3 {
@@ -319,12 +334,27 @@ pub struct Held {
 /// One held field's forces.
 #[derive(Debug, Clone, Default)]
 struct HeldField {
-    /// The force (force) of the particle of id `base + k` at the last refresh.
-    force: Vec<[f64; 3]>,
+    /// The force (force) of the particle of id `base + k` at the last refresh, in the
+    /// run's precision ([`HeldField::table`]).
+    f32s: Vec<[f32; 3]>,
+    f64s: Vec<[f64; 3]>,
     /// The lowest live id at the last refresh.
     base: u32,
     /// The substep (the run's count) of the last refresh; `None` before the first.
     at: Option<u64>,
+}
+
+impl HeldField {
+    /// The forces in precision `T` (`None` for a precision other than `f32`, `f64`).
+    fn table<T: Real>(&mut self) -> Option<&mut Vec<[T; 3]>> {
+        use std::any::{Any, TypeId};
+        let any: &mut dyn Any = if TypeId::of::<T>() == TypeId::of::<f32>() {
+            &mut self.f32s
+        } else {
+            &mut self.f64s
+        };
+        any.downcast_mut::<Vec<[T; 3]>>()
+    }
 }
 
 impl Held {
@@ -365,35 +395,45 @@ impl Held {
                 let now = eval(&one, t, pos, vel, ent, mass, level);
                 let base = id.iter().copied().min().unwrap_or(0);
                 let end = id.iter().copied().max().map_or(base, |m| m + 1);
-                held.force.clear();
-                held.force.resize((end - base) as usize, [0.0; 3]);
-                for (&i, f) in id.iter().zip(&now) {
-                    held.force[(i - base) as usize] = *f;
+                if let Some(table) = held.table::<T>() {
+                    table.clear();
+                    table.resize((end - base) as usize, [T::of(0.0); 3]);
+                    for (&i, f) in id.iter().zip(&now) {
+                        table[(i - base) as usize] = f.map(T::of);
+                    }
                 }
                 held.base = base;
                 held.at = Some(step);
                 add(force, &now);
                 continue;
             }
-            let (base, table) = (held.base, &held.force);
+            let base = held.base;
+            let empty = Vec::new();
+            let table: &[[T; 3]] = held.table::<T>().map_or(&empty, |t| &t[..]);
+            let len = table.len();
             let missed = force
-                .par_iter_mut()
-                .with_min_len(4096)
-                .zip(id.par_iter())
-                .map(|(f, &i)| match table.get(i.wrapping_sub(base) as usize) {
-                    Some(h) => {
-                        for c in 0..3 {
-                            f[c] = f[c] + T::of(h[c]);
+                .par_chunks_mut(4096)
+                .zip(id.par_chunks(4096))
+                .map(|(f, ids)| {
+                    let mut missed = false;
+                    for (f, &i) in f.iter_mut().zip(ids) {
+                        let k = i.wrapping_sub(base) as usize;
+                        if k < len {
+                            let h = table[k];
+                            for c in 0..3 {
+                                f[c] = f[c] + h[c];
+                            }
+                        } else {
+                            missed = true;
                         }
-                        false
                     }
-                    None => true,
+                    missed
                 })
                 .reduce(|| false, |a, b| a | b);
             if missed {
                 // The places born since the refresh: evaluated now.
                 let fresh: Vec<usize> = (0..id.len())
-                    .filter(|&k| table.get(id[k].wrapping_sub(base) as usize).is_none())
+                    .filter(|&k| (id[k].wrapping_sub(base) as usize) >= len)
                     .collect();
                 let p: Vec<[T; 3]> = fresh.iter().map(|&k| pos[k]).collect();
                 let v: Vec<[T; 3]> = fresh.iter().map(|&k| vel[k]).collect();
