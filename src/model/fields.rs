@@ -296,8 +296,7 @@ impl Affine {
     pub fn add(&self, vel: &[[f32; 3]], ent: &[u32], out: &mut [[f32; 3]]) {
         let first = ent.first().and_then(|&e| self.terms.get(e as usize));
         if let Some(Some((a, b))) = first
-            && (self.terms.iter().all(|t| t == &self.terms[0])
-                || ent.iter().all(|&e| e == ent[0]))
+            && (self.terms.iter().all(|t| t == &self.terms[0]) || ent.iter().all(|&e| e == ent[0]))
         {
             let (a, b) = (*a, *b);
             for (o, v) in out.iter_mut().zip(vel) {
@@ -390,7 +389,8 @@ impl Held {
                 fields: vec![field.clone()],
                 substeps: 1,
             };
-            let due = held.at.is_none() || in_frame % fields.refresh(&field.desc) as u64 == 0;
+            let due =
+                held.at.is_none() || in_frame.is_multiple_of(fields.refresh(&field.desc) as u64);
             if due {
                 let now = eval(&one, t, pos, vel, ent, mass, level);
                 let base = id.iter().copied().min().unwrap_or(0);
@@ -1657,7 +1657,7 @@ mod tests {
             let turb_only = Fields::of(&descs[1..], &["a"]);
             let uniform = Fields::of(&descs[..1], &["a"]);
             let mut rng = Rng(5);
-            let mut point = |r: &mut Rng| [r.next(-3.0, 3.0), r.next(-2.0, 4.0), r.next(-1.0, 5.0)];
+            let point = |r: &mut Rng| [r.next(-3.0, 3.0), r.next(-2.0, 4.0), r.next(-1.0, 5.0)];
             let mut pos: Vec<[T; 3]> = (0..101).map(|_| point(&mut rng).map(T::of)).collect();
             let mut id: Vec<u32> = (0..pos.len() as u32).collect();
             let mut held = Held::default();
@@ -1699,7 +1699,7 @@ mod tests {
                 turb_only.apply(t, &pos, &vel, &ent, &mass, &mut now, Level::Scalar);
                 let mut base = vec![[T::of(0.0); 3]; n];
                 uniform.apply(t, &pos, &vel, &ent, &mass, &mut base, Level::Scalar);
-                let due = (step % substeps as u64) % every as u64 == 0;
+                let due = (step % substeps as u64).is_multiple_of(every as u64);
                 if due {
                     expect.clear();
                 }
