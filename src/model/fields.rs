@@ -42,6 +42,9 @@ pub struct ResolvedField {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Fields {
     pub fields: Vec<ResolvedField>,
+    /// The frame's substeps (the run's), which a turbulence's `Refresh` counts in
+    /// ([`Fields::refresh`]); [`Fields::of`] leaves 1 (nothing held).
+    pub substeps: u32,
 }
 
 impl Fields {
@@ -58,12 +61,47 @@ impl Fields {
                 desc: d.clone(),
             })
             .collect();
-        Fields { fields }
+        Fields {
+            fields,
+            substeps: 1,
+        }
+    }
+
+    /// These fields in a run of `substeps` substeps a frame (a turbulence's `Refresh`
+    /// counts in them: [`Fields::refresh`]).
+    pub fn with_substeps(self, substeps: u32) -> Fields {
+        Fields {
+            substeps: substeps.max(1),
+            ..self
+        }
     }
 
     /// Whether there is no field.
     pub fn is_empty(&self) -> bool {
         self.fields.is_empty()
+    }
+
+    /// Substeps between two evaluations of field `f` (1 ..= the frame's substeps,
+    /// counted from each frame's first substep): a turbulence's `Refresh` (default
+    /// the frame's substeps, more counting as that), 1 for every other type.
+    pub fn refresh(&self, f: &FieldDesc) -> u32 {
+        match f.kind {
+            FieldType::Turbulence { refresh, .. } => {
+                refresh.unwrap_or(self.substeps).clamp(1, self.substeps)
+            }
+            _ => 1,
+        }
+    }
+
+    /// Whether field `f`'s force is held over substeps ([`Held`]): its refresh is
+    /// more than 1. [`Fields::apply`] leaves such fields out.
+    pub fn holds(&self, f: &FieldDesc) -> bool {
+        self.refresh(f) > 1
+    }
+
+    /// Whether some field's force is held ([`Held::apply`] then runs).
+    pub fn any_held(&self) -> bool {
+        self.fields.iter().any(|f| self.holds(&f.desc))
     }
 
     /// Adds every field's force at time `t` (seconds) to `force`, for each place `k`
@@ -83,7 +121,7 @@ impl Fields {
         level: Level,
     ) {
         use std::any::Any;
-        if self.fields.is_empty() {
+        if self.fields.iter().all(|f| self.holds(&f.desc)) {
             return;
         }
         if let (Some(p), Some(v), Some(f)) = (
@@ -121,7 +159,7 @@ impl Fields {
                 let mut sum = [0.0f64; 3];
                 let mut any = false;
                 for field in &self.fields {
-                    if !field.affects.get(e).copied().unwrap_or(false) {
+                    if self.holds(&field.desc) || !field.affects.get(e).copied().unwrap_or(false) {
                         continue;
                     }
                     let g = field_force(&field.desc, x, v, mass[e], t);
@@ -166,7 +204,7 @@ impl Fields {
         let plans: Vec<Plan> = self
             .fields
             .iter()
-            .filter(|f| !Affine::takes(&f.desc))
+            .filter(|f| !Affine::takes(&f.desc) && !self.holds(&f.desc))
             .map(|f| Plan::of(f, t))
             .collect();
         let mass: Vec<f32> = mass.iter().map(|&m| m as f32).collect();
@@ -252,8 +290,22 @@ impl Affine {
         Some(Affine { terms })
     }
 
-    /// Adds `a + b · v` to `out` for each place (velocities `vel`, entities `ent`).
+    /// Adds `a + b · v` to `out` for each place (velocities `vel`, entities `ent`):
+    /// where every place's entity has the same term (one fluid, say), in one loop
+    /// without look-ups (that vectorises), else entity by entity.
     pub fn add(&self, vel: &[[f32; 3]], ent: &[u32], out: &mut [[f32; 3]]) {
+        let first = ent.first().and_then(|&e| self.terms.get(e as usize));
+        if let Some(Some((a, b))) = first
+            && (self.terms.iter().all(|t| t == &self.terms[0]) || ent.iter().all(|&e| e == ent[0]))
+        {
+            let (a, b) = (*a, *b);
+            for (o, v) in out.iter_mut().zip(vel) {
+                for c in 0..3 {
+                    o[c] += a[c] + b * v[c];
+                }
+            }
+            return;
+        }
         for ((o, v), &e) in out.iter_mut().zip(vel).zip(ent) {
             if let Some(Some((a, b))) = self.terms.get(e as usize) {
                 for c in 0..3 {
@@ -262,6 +314,169 @@ impl Affine {
             }
         }
     }
+}
+
+/// The held turbulence (issue 26): a field whose [`Fields::refresh`] is `r > 1` is
+/// evaluated at the substeps `j` of a frame with `j % r == 0` (always the frame's first,
+/// so a run resumed at a frame boundary needs nothing saved) at that substep's
+/// positions and time, and each particle keeps that force, by its id, until the next
+/// refresh (so the force follows it through every reordering of the arrays: sorts,
+/// removal, births). A particle without one (born since, its id at or past the ids
+/// given at the refresh) gets the force evaluated afresh each substep until then.
+/// Entry point: [`Held::apply`].
+#[derive(Debug, Clone, Default)]
+pub struct Held {
+    /// By scene field (empty for those not held).
+    fields: Vec<HeldField>,
+}
+
+/// One held field's forces.
+#[derive(Debug, Clone, Default)]
+struct HeldField {
+    /// The force (force) of the particle of id `base + k` at the last refresh, in the
+    /// run's precision ([`HeldField::table`]).
+    f32s: Vec<[f32; 3]>,
+    f64s: Vec<[f64; 3]>,
+    /// The lowest live id at the last refresh.
+    base: u32,
+    /// The substep (the run's count) of the last refresh; `None` before the first.
+    at: Option<u64>,
+}
+
+impl HeldField {
+    /// The forces in precision `T` (`None` for a precision other than `f32`, `f64`).
+    fn table<T: Real>(&mut self) -> Option<&mut Vec<[T; 3]>> {
+        use std::any::{Any, TypeId};
+        let any: &mut dyn Any = if TypeId::of::<T>() == TypeId::of::<f32>() {
+            &mut self.f32s
+        } else {
+            &mut self.f64s
+        };
+        any.downcast_mut::<Vec<[T; 3]>>()
+    }
+}
+
+impl Held {
+    /// Adds the held fields' forces at substep `step` (the run's count from 0, whose
+    /// time is `t` seconds) to `force`, refreshing those due (see [`Held`]): `pos`,
+    /// `vel`, `id`, `ent` the places' state, `mass` each entity's particle mass, `level`
+    /// the SIMD level of the `f32` pass. Nothing where no field is held.
+    #[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the solver's arrays, as above
+    pub fn apply<T: Real>(
+        &mut self,
+        fields: &Fields,
+        step: u64,
+        t: f64,
+        pos: &Vec<[T; 3]>,
+        vel: &Vec<[T; 3]>,
+        id: &[u32],
+        ent: &[u32],
+        mass: &[f64],
+        force: &mut Vec<[T; 3]>,
+        level: Level,
+    ) {
+        if !fields.any_held() {
+            return;
+        }
+        self.fields
+            .resize_with(fields.fields.len(), HeldField::default);
+        let in_frame = step % fields.substeps as u64;
+        for (field, held) in fields.fields.iter().zip(&mut self.fields) {
+            if !fields.holds(&field.desc) {
+                continue;
+            }
+            let one = Fields {
+                fields: vec![field.clone()],
+                substeps: 1,
+            };
+            let due =
+                held.at.is_none() || in_frame.is_multiple_of(fields.refresh(&field.desc) as u64);
+            if due {
+                let now = eval(&one, t, pos, vel, ent, mass, level);
+                let base = id.iter().copied().min().unwrap_or(0);
+                let end = id.iter().copied().max().map_or(base, |m| m + 1);
+                if let Some(table) = held.table::<T>() {
+                    table.clear();
+                    table.resize((end - base) as usize, [T::of(0.0); 3]);
+                    for (&i, f) in id.iter().zip(&now) {
+                        table[(i - base) as usize] = f.map(T::of);
+                    }
+                }
+                held.base = base;
+                held.at = Some(step);
+                add(force, &now);
+                continue;
+            }
+            let base = held.base;
+            let empty = Vec::new();
+            let table: &[[T; 3]] = held.table::<T>().map_or(&empty, |t| &t[..]);
+            let len = table.len();
+            let missed = force
+                .par_chunks_mut(4096)
+                .zip(id.par_chunks(4096))
+                .map(|(f, ids)| {
+                    let mut missed = false;
+                    for (f, &i) in f.iter_mut().zip(ids) {
+                        let k = i.wrapping_sub(base) as usize;
+                        if k < len {
+                            let h = table[k];
+                            for c in 0..3 {
+                                f[c] = f[c] + h[c];
+                            }
+                        } else {
+                            missed = true;
+                        }
+                    }
+                    missed
+                })
+                .reduce(|| false, |a, b| a | b);
+            if missed {
+                // The places born since the refresh: evaluated now.
+                let fresh: Vec<usize> = (0..id.len())
+                    .filter(|&k| (id[k].wrapping_sub(base) as usize) >= len)
+                    .collect();
+                let p: Vec<[T; 3]> = fresh.iter().map(|&k| pos[k]).collect();
+                let v: Vec<[T; 3]> = fresh.iter().map(|&k| vel[k]).collect();
+                let e: Vec<u32> = fresh.iter().map(|&k| ent[k]).collect();
+                let now = eval(&one, t, &p, &v, &e, mass, level);
+                for (&k, h) in fresh.iter().zip(&now) {
+                    for c in 0..3 {
+                        force[k][c] = force[k][c] + T::of(h[c]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `fields`' forces at time `t` on each place (`0` where none acts), as
+/// [`Fields::apply`] adds them, in `f64`.
+#[allow(clippy::ptr_arg)] // `Fields::apply`'s arrays
+fn eval<T: Real>(
+    fields: &Fields,
+    t: f64,
+    pos: &Vec<[T; 3]>,
+    vel: &Vec<[T; 3]>,
+    ent: &[u32],
+    mass: &[f64],
+    level: Level,
+) -> Vec<[f64; 3]> {
+    let mut out = vec![[T::of(0.0); 3]; pos.len()];
+    fields.apply(t, pos, vel, ent, mass, &mut out, level);
+    out.iter().map(|f| f.map(|c| c.f64())).collect()
+}
+
+/// Adds `add` (force) to `force`, place by place.
+fn add<T: Real>(force: &mut [[T; 3]], add: &[[f64; 3]]) {
+    force
+        .par_iter_mut()
+        .with_min_len(4096)
+        .zip(add.par_iter())
+        .for_each(|(f, h)| {
+            for c in 0..3 {
+                f[c] = f[c] + T::of(h[c]);
+            }
+        });
 }
 
 /// Places a fast-pass group holds (the lanes of [`curl_noise_lanes`]).
@@ -323,7 +538,9 @@ impl Plan {
                     min_distance: min_distance as f32,
                 },
                 FieldType::Vortex => PlanKind::Vortex,
-                FieldType::Turbulence { frequency, phase } => PlanKind::Turbulence {
+                FieldType::Turbulence {
+                    frequency, phase, ..
+                } => PlanKind::Turbulence {
                     frequency: frequency as f32,
                     drift: (phase * t) as f32,
                 },
@@ -1015,7 +1232,9 @@ pub fn field_force(f: &FieldDesc, x: [f64; 3], v: [f64; 3], m: f64, t: f64) -> [
             let n = norm(c);
             if n > 0.0 { scale(c, s / n) } else { [0.0; 3] }
         }
-        FieldType::Turbulence { frequency, phase } => {
+        FieldType::Turbulence {
+            frequency, phase, ..
+        } => {
             let drift = phase * t;
             let p = [
                 frequency * x[0] + drift,
@@ -1338,6 +1557,7 @@ mod tests {
             FieldType::Turbulence {
                 frequency: 0.7,
                 phase: 0.3,
+                refresh: None,
             },
         ];
         let volumes = [
@@ -1411,5 +1631,122 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// [`Held`] over 3 frames of 4 substeps (refresh 2 and the default, once a frame),
+    /// both precisions: each substep's force on each particle is the field's force at
+    /// the last refresh's positions and time, by id, however the arrays are shuffled
+    /// between substeps; a particle born since gets it afresh at its own position
+    /// and time; refresh 1 holds nothing.
+    #[test]
+    fn held_turbulence_follows_ids_through_shuffles_and_births() {
+        fn run<T: Real>(refresh: Option<u32>) {
+            let turbulence = FieldType::Turbulence {
+                frequency: 0.7,
+                phase: 0.9,
+                refresh,
+            };
+            let descs = vec![
+                desc(FieldType::Uniform, FieldVolume::Infinite, None, 0.0),
+                desc(turbulence, FieldVolume::Infinite, None, 0.0),
+            ];
+            let (substeps, dt) = (4u32, 0.01);
+            let fields = Fields::of(&descs, &["a"]).with_substeps(substeps);
+            let every = refresh.unwrap_or(substeps);
+            assert_eq!(fields.refresh(&descs[1]), every);
+            let turb_only = Fields::of(&descs[1..], &["a"]);
+            let uniform = Fields::of(&descs[..1], &["a"]);
+            let mut rng = Rng(5);
+            let point = |r: &mut Rng| [r.next(-3.0, 3.0), r.next(-2.0, 4.0), r.next(-1.0, 5.0)];
+            let mut pos: Vec<[T; 3]> = (0..101).map(|_| point(&mut rng).map(T::of)).collect();
+            let mut id: Vec<u32> = (0..pos.len() as u32).collect();
+            let mut held = Held::default();
+            // The force each id got at its last refresh (f64), and its refresh time.
+            let mut expect: std::collections::HashMap<u32, [f64; 3]> = Default::default();
+            let mass = [1.0];
+            for step in 0..3 * substeps as u64 {
+                let t = step as f64 * dt;
+                // Move, shuffle (a rotation and a swap) and, at odd substeps, a birth.
+                for x in pos.iter_mut() {
+                    x[0] = x[0] + T::of(0.05);
+                }
+                let k = (step as usize * 7) % pos.len();
+                pos.rotate_left(k);
+                id.rotate_left(k);
+                pos.swap(1, 5);
+                id.swap(1, 5);
+                if step % 2 == 1 {
+                    pos.push(point(&mut rng).map(T::of));
+                    id.push(id.len() as u32);
+                }
+                let n = pos.len();
+                let (vel, ent) = (vec![[T::of(0.0); 3]; n], vec![0u32; n]);
+                let mut force = vec![[T::of(0.0); 3]; n];
+                fields.apply(t, &pos, &vel, &ent, &mass, &mut force, Level::Scalar);
+                held.apply(
+                    &fields,
+                    step,
+                    t,
+                    &pos,
+                    &vel,
+                    &id,
+                    &ent,
+                    &mass,
+                    &mut force,
+                    Level::Scalar,
+                );
+                let mut now = vec![[T::of(0.0); 3]; n];
+                turb_only.apply(t, &pos, &vel, &ent, &mass, &mut now, Level::Scalar);
+                let mut base = vec![[T::of(0.0); 3]; n];
+                uniform.apply(t, &pos, &vel, &ent, &mass, &mut base, Level::Scalar);
+                let due = (step % substeps as u64).is_multiple_of(every as u64);
+                if due {
+                    expect.clear();
+                }
+                for k in 0..n {
+                    let fresh = now[k].map(|c| c.f64());
+                    let want = match expect.get(&id[k]) {
+                        Some(h) if !due => *h,
+                        _ => {
+                            if due {
+                                expect.insert(id[k], fresh);
+                            }
+                            fresh
+                        }
+                    };
+                    for c in 0..3 {
+                        let got = force[k][c].f64() - base[k][c].f64();
+                        assert!(
+                            (got - want[c]).abs() <= 1e-5 * (1.0 + want[c].abs()),
+                            "refresh {refresh:?}, step {step}, id {}, axis {c}: {got} != {}",
+                            id[k],
+                            want[c]
+                        );
+                    }
+                }
+                // The held force is not the fresh one away from a refresh (the test
+                // would compare nothing otherwise).
+                if every > 1 && !due {
+                    let moved = (0..n).any(|k| {
+                        expect.contains_key(&id[k])
+                            && (force[k][0].f64() - base[k][0].f64() - now[k][0].f64()).abs() > 1e-4
+                    });
+                    assert!(moved, "refresh {refresh:?}, step {step}: nothing held");
+                }
+            }
+        }
+        for refresh in [None, Some(2)] {
+            run::<f32>(refresh);
+            run::<f64>(refresh);
+        }
+        // Refresh 1: nothing held, the every-substep pass.
+        let one = FieldType::Turbulence {
+            frequency: 0.7,
+            phase: 0.9,
+            refresh: Some(1),
+        };
+        let d = desc(one, FieldVolume::Infinite, None, 0.0);
+        let fields = Fields::of(std::slice::from_ref(&d), &["a"]).with_substeps(4);
+        assert!(!fields.holds(&d) && !fields.any_held());
     }
 }
