@@ -350,11 +350,11 @@ fn movers_take_the_searched_pairs() {
         let first_body = world.entity_of.iter().position(|&e| e as usize >= fluid);
         let first_body = first_body.expect("the ball's particles");
         let n = world.particle_count();
-        let s = CpuSolver::<T>::new(world, SolverOptions::default());
+        let mut s = CpuSolver::<T>::new(world, SolverOptions::default());
         let steps = 120;
         let mover_count = |s: &CpuSolver<T>| s.mover_particles();
         let (builds, movers, touched) =
-            against_search(s, steps, tol, first_body..n, "ball", mover_count);
+            against_search(&mut s, steps, tol, first_body..n, "ball", mover_count);
         assert!(movers > 0, "{}: the ball was never a mover", T::NAME);
         assert!(
             touched > 5,
@@ -419,7 +419,7 @@ fn fast_count<T: Real>(s: &CpuSolver<T>) -> usize {
 /// force's size plus the mean. Returns (builds, the most `count` gave after a
 /// substep, substeps in which a particle of ids `watched` felt a force).
 fn against_search<T: Real>(
-    mut s: CpuSolver<T>,
+    s: &mut CpuSolver<T>,
     steps: usize,
     tol: f64,
     watched: std::ops::Range<usize>,
@@ -476,9 +476,10 @@ fn fast_fluid_particles_take_the_searched_pairs() {
         }
         let mut listed = s.clone();
         listed.set_fast_unlisted(false);
-        let (builds, fast, touched) = against_search(s, STEPS, tol, n - 13..n, &what, fast_count);
+        let (builds, fast, touched) =
+            against_search(&mut s, STEPS, tol, n - 13..n, &what, fast_count);
         let (all_listed, none, _) =
-            against_search(listed, STEPS, tol, n - 13..n, &what, fast_count);
+            against_search(&mut listed, STEPS, tol, n - 13..n, &what, fast_count);
         eprintln!(
             "{what}/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, streak felt forces in {touched}",
             T::NAME
@@ -542,13 +543,13 @@ fn a_jet_keeps_the_list() {
         scene.environment = Some(common::container(16.0, 14.0, 16.0));
         let world = World::from_scene(scene, WorldOptions::default()).expect("world");
         let n = world.particle_count();
-        let s = CpuSolver::<T>::new(world, SolverOptions::default());
+        let mut s = CpuSolver::<T>::new(world, SolverOptions::default());
         let mut listed = s.clone();
         listed.set_fast_unlisted(false);
         let (builds, fast, touched) =
-            against_search(s, STEPS, tol, n..usize::MAX, "jet", fast_count);
+            against_search(&mut s, STEPS, tol, n..usize::MAX, "jet", fast_count);
         let (all_listed, _, _) =
-            against_search(listed, STEPS, tol, n..usize::MAX, "jet", fast_count);
+            against_search(&mut listed, STEPS, tol, n..usize::MAX, "jet", fast_count);
         eprintln!(
             "jet/{}: {builds} builds in {STEPS} substeps ({all_listed} with the fast listed), at most {fast} fast left out, the jet felt forces in {touched}",
             T::NAME
@@ -567,4 +568,166 @@ fn a_jet_keeps_the_list() {
     }
     run::<f32>(1e-4);
     run::<f64>(1e-12);
+}
+
+/// The pool of [`streak_world`] alone, with (`stream`) a nozzle over it (issue 26,
+/// item 8; as `benches/pour.rs`'s `emitting`): a disc of radius 2 pouring one particle a
+/// substep at 2 length/s straight down from 2 above the pool.
+fn nozzle_world(stream: bool) -> World {
+    use softsub::scene::{EmitterDesc, EmitterShape};
+    let pool = common::lattice([-5.0, 0.5, -4.0], [11, 5, 9], 1.0, 0.1, 3);
+    let top = pool.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+    let mut f = common::fluid("a", pool);
+    if stream {
+        f.pour.emitters = vec![EmitterDesc {
+            shape: EmitterShape::Disc { radius: 2.0 },
+            position: [0.0, top + 2.0, 0.5],
+            direction: [0.0, -1.0, 0.0],
+            speed: 2.0,
+            spread: 0.0,
+            rate: 192.0,
+            start: 0.0,
+            end: f64::INFINITY,
+            seed: 5,
+            minimum_distance: 0.5,
+            ..EmitterDesc::default()
+        }];
+    }
+    let mut scene = common::scene([0.0, -9.81, 0.0], vec![f]);
+    scene.environment = Some(common::container(16.0, 14.0, 16.0));
+    World::from_scene(scene, WorldOptions::default()).expect("world")
+}
+
+/// A nozzle's stream falling onto a pool, whole substeps in `f32` and `f64`: each
+/// newborn is poured slowly (2 length/s) and would then fall under gravity through
+/// half the skin within the list's life, ending it; the build's look-ahead (the
+/// particle's acceleration counted, not only its speed) leaves the falling ones out
+/// instead. Until the stream lands, the run builds the list at most twice more than
+/// the pool alone does (a newborn listed at a build that expects a short life, the
+/// pool settling, is judged by its speed from then on), and at least 3 times fewer
+/// than with the fast particles listed (`set_fast_unlisted(false)`), where the stream
+/// ends lists of its own. The forces stay the search's throughout, landing included.
+#[test]
+fn a_falling_stream_stays_out_of_the_list() {
+    // The stream lands after about 90 substeps.
+    const FALL: usize = 80;
+    const STEPS: usize = 130;
+    fn run<T: Real>(tol: f64) {
+        let n = nozzle_world(false).particle_count();
+        let opts = SolverOptions::default();
+        let mut pool = CpuSolver::<T>::new(nozzle_world(false), opts.clone());
+        let mut s = CpuSolver::<T>::new(nozzle_world(true), opts);
+        let mut listed = s.clone();
+        listed.set_fast_unlisted(false);
+        let (pool_builds, _, _) = against_search(&mut pool, FALL, tol, 0..0, "pool", fast_count);
+        let (falling, fast, _) =
+            against_search(&mut s, FALL, tol, n..usize::MAX, "stream", fast_count);
+        let (all_listed, _, _) =
+            against_search(&mut listed, FALL, tol, n..usize::MAX, "stream", fast_count);
+        let (builds, _, touched) = against_search(
+            &mut s,
+            STEPS - FALL,
+            tol,
+            n..usize::MAX,
+            "landing stream",
+            fast_count,
+        );
+        eprintln!(
+            "stream/{}: {falling} builds in {FALL} substeps falling (the pool alone {pool_builds}, the stream listed {all_listed}), {builds} in all in {STEPS}, at most {fast} left out, the stream felt forces in {touched}",
+            T::NAME
+        );
+        assert!(fast > 0, "stream/{}: no falling particle left out", T::NAME);
+        assert!(
+            falling <= pool_builds + 2 && falling + 3 <= all_listed,
+            "stream/{}: {falling} builds in {FALL} substeps, the pool alone {pool_builds}, the stream listed {all_listed}",
+            T::NAME
+        );
+        assert!(
+            touched > 10,
+            "stream/{}: the stream met the pool in {touched} substeps",
+            T::NAME
+        );
+    }
+    run::<f32>(1e-4);
+    run::<f64>(1e-12);
+}
+
+/// A pool left to settle, then built again: no particle at rest is left out of the
+/// list (the particles a list held are judged by their speed, never by a substep's
+/// forces).
+#[test]
+fn a_pool_at_rest_keeps_every_particle_listed() {
+    use softsub::backend::solver::Solver;
+    let mut s = CpuSolver::<f32>::new(nozzle_world(false), SolverOptions::default());
+    let speed = |v: &[f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    // About 12 s: the pool has stopped sloshing (the fastest particle under
+    // 0.5 length/s).
+    for _ in 0..2400 {
+        s.substep().expect("substep");
+    }
+    let fastest = s.sorted_state().1.iter().map(speed).fold(0.0f32, f32::max);
+    s.rebuild_list();
+    let (_, vel, _, _) = s.sorted_state();
+    let out: Vec<f32> = vel[vel.len() - s.fast_particles()..]
+        .iter()
+        .map(speed)
+        .collect();
+    eprintln!("pool at rest: fastest {fastest} length/s, left out at {out:?}");
+    assert!(fastest < 0.5, "the pool still moves at {fastest} length/s");
+    assert_eq!(s.fast_particles(), 0, "a particle at rest left out");
+}
+
+/// A block falling into a box sink under it, whole substeps: each substep removes
+/// exactly the particles that are in the sink at its start (the model's
+/// [`softsub::model::removal::in_sink`] of their places), though between builds the
+/// removal scan asks only the places the list held near the sink at its build.
+#[test]
+fn a_sink_removes_what_it_holds_between_builds() {
+    use softsub::backend::solver::Solver;
+    use softsub::scene::desc::{SinkDesc, SinkShape};
+    const STEPS: usize = 150;
+    let pool = common::lattice([-3.0, 4.0, -3.0], [7, 4, 7], 1.0, 0.1, 9);
+    let mut scene = common::scene([0.0, -9.81, 0.0], vec![common::fluid("a", pool)]);
+    scene.environment = Some(common::container(16.0, 14.0, 16.0));
+    let sink = SinkDesc {
+        shape: SinkShape::Box {
+            size: [5.0, 2.0, 5.0],
+        },
+        position: [0.5, 1.5, 0.0],
+        fluids: vec![0],
+    };
+    scene.sinks = vec![sink.clone()];
+    let world = World::from_scene(scene, WorldOptions::default()).expect("world");
+    let mut s = CpuSolver::<f32>::new(world, SolverOptions::default());
+    let live = |s: &CpuSolver<f32>| {
+        let (pos, _, id, _) = s.sorted_state();
+        let mut v: Vec<(u32, [f64; 3])> = id
+            .iter()
+            .zip(pos)
+            .map(|(&i, p)| (i, p.map(|c| c as f64)))
+            .collect();
+        v.sort_by_key(|x| x.0);
+        v
+    };
+    let (mut removals, mut kept) = (0, 0);
+    for step in 0..STEPS {
+        let before = live(&s);
+        let builds = s.list_rebuilds();
+        s.substep().expect("substep");
+        let want: Vec<u32> = before
+            .iter()
+            .filter(|(_, p)| !softsub::model::removal::in_sink(&sink, *p))
+            .map(|x| x.0)
+            .collect();
+        let got: Vec<u32> = live(&s).iter().map(|x| x.0).collect();
+        assert_eq!(got, want, "substep {step}");
+        removals += (got.len() < before.len()) as usize;
+        kept += (s.list_rebuilds() == builds) as usize;
+    }
+    eprintln!(
+        "sink: removals in {removals} of {STEPS} substeps, the list kept in {kept}, {} left",
+        live(&s).len()
+    );
+    assert!(removals >= 5, "removals in only {removals} substeps");
+    assert!(kept >= 20, "the list kept in only {kept} substeps");
 }

@@ -122,7 +122,10 @@ pub struct CpuSolver<T: Real> {
     pour: Option<Box<PourState>>,
     /// Places the Verlet list holds, `0..listed_len` (its build's count): births since
     /// are appended after them and searched every substep, as movers' particles are,
-    /// until the next build (`solver/pour.rs`, `CpuSolver::mover_forces`).
+    /// until the next build (`solver/pour.rs`, `CpuSolver::mover_forces`). Before the
+    /// first build (and after a saved or restored state) every place; a removal keeps
+    /// the count of its survivors, so that the next build knows which places the last
+    /// list left out (`solver/force_pass.rs`'s look-ahead).
     listed_len: usize,
     /// Whether a build leaves the fast fluid particles out of the list (default `true`;
     /// [`CpuSolver::set_fast_unlisted`]).
@@ -130,6 +133,24 @@ pub struct CpuSolver<T: Real> {
     /// How many fast fluid particles the last build left out (places `listed_len..`,
     /// before the births since).
     fast_count: usize,
+    /// Whether `force` holds the last substep's forces (mass·length/time², fields
+    /// included) at the places `0..born_from` as they are now: the next build's
+    /// look-ahead (`solver/force_pass.rs`) counts each particle's acceleration.
+    /// `false` until the first force pass and after a saved or restored state.
+    force_known: bool,
+    /// The first place born since the last force pass (births are appended): the
+    /// look-ahead gives those gravity as their acceleration.
+    born_from: usize,
+    /// Substeps the current list has served (`None`: unknown, from construction or a
+    /// saved or restored state until the next build).
+    list_age: Option<u32>,
+    /// Substeps the last list served, for the next build's expected life (`None`:
+    /// unknown).
+    list_life: Option<u32>,
+    /// The places the list holds that lay near a sink's box at its build
+    /// (`solver/pour.rs`: the removal scan asks only them and the places after the
+    /// list's while the list lives); `None` without sinks' boxes.
+    sink_near: Option<Vec<u32>>,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -183,9 +204,14 @@ impl<T: Real> CpuSolver<T> {
             mover_places: Vec::new(),
             next_listed: Vec::new(),
             listed_box: [[0.0; 3]; 2],
-            listed_len: 0,
+            listed_len: n,
             fast_unlisted: true,
             fast_count: 0,
+            force_known: false,
+            born_from: n,
+            list_age: None,
+            list_life: None,
+            sink_near: None,
             world,
             options,
         };
@@ -388,6 +414,17 @@ impl<T: Real> CpuSolver<T> {
         self.bodies.refresh_slots(&self.ent);
     }
 
+    /// Forgets what the next build's look-ahead would learn from the past (the last
+    /// forces, the list's life, which places the last list left out), as a freshly
+    /// restored solver knows none of it. Only while the list is invalid.
+    fn forget_history(&mut self) {
+        self.listed_len = self.pos.len();
+        self.force_known = false;
+        self.born_from = self.pos.len();
+        self.list_age = None;
+        self.list_life = None;
+    }
+
     /// The rigid bodies (their current state), in scene order.
     pub fn bodies(&self) -> &[crate::bodies::body::RigidBody] {
         self.bodies.bodies()
@@ -556,8 +593,11 @@ impl<T: Real> Solver for CpuSolver<T> {
     fn save_state_to(&mut self, sink: &mut dyn FnMut(&[u8])) -> Result<bool, SimError> {
         // The Verlet list's order and build time shape the sums' rounding: a run that
         // saves its state rebuilds the list at the next substep, as a resumed run
-        // does, so that resuming stays bit for bit.
+        // does, so that resuming stays bit for bit; so does what the next build's
+        // look-ahead knows (the forces, the list's life, the places left out), as a
+        // resumed run knows none.
         self.list_valid = false;
+        self.forget_history();
         // Handed over a piece at a time.
         const PIECE: usize = 1 << 20;
         let mut w = StateWriter::default();
@@ -680,6 +720,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         self.bodies = bodies;
         self.pending.clear();
         self.list_valid = false;
+        self.forget_history();
         self.bodies.refresh_slots(&self.ent);
         Ok(())
     }

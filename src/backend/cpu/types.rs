@@ -20,3 +20,10 @@ pub(super) const MAX_UNLISTED: usize = 256;
 /// Fast fluid particles a Verlet list build leaves out at most (`solver/force_pass.rs`):
 /// half of [`MAX_UNLISTED`], so that births still join the list after them.
 pub(super) const MAX_FAST_UNLISTED: usize = MAX_UNLISTED / 2;
+
+/// The longest life (substeps) a Verlet list build expects of the list it builds, and
+/// the one it expects where it knows none (the first build, the first after a saved
+/// or restored state): a particle the last list left out stays out while its predicted
+/// displacement over the list's expected life (the last list's, between
+/// [`MOVER_LIFE`] and this) crosses half the skin (`solver/force_pass.rs`).
+pub(super) const MAX_LIFE: f64 = 64.0;

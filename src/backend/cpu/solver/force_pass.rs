@@ -16,7 +16,7 @@
 use super::CpuSolver;
 use crate::backend::cpu::cluster;
 use crate::backend::cpu::pair::{ForceCtx, dot, f32x3, pair_force, sub};
-use crate::backend::cpu::types::{MAX_FAST_UNLISTED, MOVER_LIFE, V3, VECTOR_CHUNK};
+use crate::backend::cpu::types::{MAX_FAST_UNLISTED, MAX_LIFE, MOVER_LIFE, V3, VECTOR_CHUNK};
 use crate::backend::cpu::vector;
 use crate::backend::solver::PairMode;
 use crate::backend::verlet::{self, NeighbourList};
@@ -48,6 +48,7 @@ impl<T: Real> CpuSolver<T> {
         if !self.list_valid || moved2 >= limit * limit || self.built_clusters != self.clustered() {
             self.rebuild_list();
         }
+        self.list_age = self.list_age.map(|a| a + 1);
         self.forces(true);
     }
 
@@ -133,6 +134,8 @@ impl<T: Real> CpuSolver<T> {
         self.pos2.clear();
         self.pos2.extend_from_slice(&self.pos[..held]);
         self.listed_len = held;
+        self.list_life = self.list_age.replace(0);
+        self.find_sink_near();
         self.moved2 = None;
         self.list_valid = true;
         self.rebuilds += 1;
@@ -144,6 +147,10 @@ impl<T: Real> CpuSolver<T> {
     /// [`Self::mover_forces`]).
     fn forces(&mut self, listed: bool) {
         self.pair_forces(listed);
+        // What the next build's look-ahead reads (`Self::predicted_reach2`), after
+        // the fields and movers' pairs are added below and in `apply_fields`.
+        self.force_known = true;
+        self.born_from = self.pos.len();
         let searched = !self.mover_places.is_empty() || self.listed_len < self.pos.len();
         if listed && searched && !self.world.rules.functions.is_empty() {
             let rules = &self.world.rules;
@@ -338,60 +345,77 @@ impl<T: Real> CpuSolver<T> {
     /// would be searched from neither side), where no rule is in force, or where
     /// [`CpuSolver::set_fast_unlisted`] turned it off.
     ///
-    /// A fluid particle is fast when, at its speed now, it would cross half the skin in
-    /// fewer than [`MOVER_LIFE`] substeps (a mover's test): listed, it would end the
-    /// list's life early. Of the fast ones, at most [`MAX_FAST_UNLISTED`], the fastest
-    /// `k` are left out for the `k` that costs least a substep, counted in grid
-    /// searches: `k` (each one's search every substep) plus `n` (a build: about a
-    /// search a particle, the sort's and the scan's) times the builds a substep that
-    /// the fastest particle still listed forces at its speed (its `v · dt` over half the
-    /// skin, at most 1). `k = 0` unless a larger `k` costs strictly less: a scene
-    /// without fast particles is built as before, bit for bit.
+    /// A fluid particle is fast when it would end the list's life early, judged by
+    /// its rate: the builds a substep it would force, listed (at most 1). A particle the
+    /// last list held: at its speed now, `v · dt / half` (half the skin); fast when it
+    /// would cross half the skin in fewer than [`MOVER_LIFE`] substeps (a mover's test).
+    /// One the last list left out (a fast one, or a birth since; `listed_len..`, all of
+    /// them before the first build): by the look-ahead, its predicted displacement `D`
+    /// over the list's expected life ([`Self::expected_life`], `L` substeps) with its
+    /// acceleration counted ([`Self::predicted_reach2`]), `D / (L · half)`; fast when
+    /// `D` crosses half the skin. So a newborn poured slowly that would then fall under
+    /// gravity through half the skin stays out at the build instead of ending the
+    /// list's life, while the listed bulk is judged by its speed alone (its forces, a
+    /// substep's, do not last a list's life). Of the fast ones, at most
+    /// [`MAX_FAST_UNLISTED`], the `k` of highest rate are left out for the `k` that
+    /// costs least a substep, counted in grid searches: `k` (each one's search every
+    /// substep) plus `n` (a build: about a search a particle, the sort's and the
+    /// scan's) times the rate of the highest-rate particle still listed. `k = 0`
+    /// unless a larger `k` costs strictly less: a scene without fast particles is
+    /// built as before, bit for bit.
     fn fast_places(&self) -> Vec<u32> {
         if !self.fast_unlisted || self.bodies.active() || self.world.rules.functions.is_empty() {
             return Vec::new();
         }
-        let fluids = self.fluid_count;
+        let (fluids, n) = (self.fluid_count, self.pos.len());
         let dt = self.world.dt;
         let half = 0.5 * self.skin * verlet::REBUILD_MARGIN;
         let fast2 = (half / MOVER_LIFE / dt).powi(2);
+        // The last list's places (the rest are judged by the look-ahead).
+        let held = self.listed_len.min(n);
         // Squared speed (length²/time²; NaN never fast: it rebuilds the list as it
         // always did).
         let speed2 = |v: &V3<T>| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).f64();
-        // Mostly none is fast: first a pass without branches (it vectorises) over every
-        // place, object particles' too (the next pass asks only the fluids').
-        if !self.vel.iter().fold(false, |a, v| a | (speed2(v) > fast2)) {
+        // Mostly none is fast: first a pass without branches (it vectorises) over the
+        // last list's places, object particles' too (the next pass asks only the
+        // fluids').
+        if held == n && !self.vel.iter().fold(false, |a, v| a | (speed2(v) > fast2)) {
             return Vec::new();
         }
-        // The fast ones (squared speed, place), and the largest squared speed of the
-        // others.
+        let life = self.expected_life();
+        // The fast ones (rate, place), and the highest rate of the others.
         let mut fast: Vec<(f64, u32)> = Vec::new();
-        let mut slow2 = 0.0f64;
+        let mut slow = 0.0f64;
         for (i, (v, &e)) in self.vel.iter().zip(&self.ent).enumerate() {
             if e < fluids {
-                let s = speed2(v);
-                if s > fast2 {
-                    fast.push((s, i as u32));
+                let (is_fast, rate) = if i < held {
+                    let s = speed2(v);
+                    (s > fast2, s.sqrt() * dt / half)
                 } else {
-                    slow2 = slow2.max(s);
+                    let r2 = self.predicted_reach2(i, life);
+                    (r2 > half * half, r2.sqrt() / (life * half))
+                };
+                if is_fast {
+                    fast.push((rate, i as u32));
+                } else {
+                    slow = slow.max(rate);
                 }
             }
         }
         if fast.is_empty() {
             return Vec::new();
         }
-        // Fastest first (ties by place): the candidates for `k`, and the speed of the
-        // fastest particle left in the list with `k` out.
-        let by_speed = |a: &(f64, u32), b: &(f64, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+        // Highest rate first (ties by place): the candidates for `k`, and the rate of
+        // the highest-rate particle left in the list with `k` out.
+        let by_rate = |a: &(f64, u32), b: &(f64, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
         if fast.len() > MAX_FAST_UNLISTED + 1 {
-            fast.select_nth_unstable_by(MAX_FAST_UNLISTED, by_speed);
+            fast.select_nth_unstable_by(MAX_FAST_UNLISTED, by_rate);
             fast.truncate(MAX_FAST_UNLISTED + 1);
         }
-        fast.sort_unstable_by(by_speed);
-        let n = self.pos.len() as f64;
+        fast.sort_unstable_by(by_rate);
         let cost = |k: usize| {
-            let listed2 = fast.get(k).map_or(slow2, |f| f.0);
-            k as f64 + n * (listed2.sqrt() * dt / half).min(1.0)
+            let listed = fast.get(k).map_or(slow, |f| f.0);
+            k as f64 + n as f64 * listed.min(1.0)
         };
         let (mut best, mut best_cost) = (0, cost(0));
         for k in 1..=fast.len().min(MAX_FAST_UNLISTED) {
@@ -403,6 +427,45 @@ impl<T: Real> CpuSolver<T> {
         let mut places: Vec<u32> = fast[..best].iter().map(|f| f.1).collect();
         places.sort_unstable();
         places
+    }
+
+    /// The life (substeps) a build expects of the list it builds: the last list's,
+    /// between [`MOVER_LIFE`] and [`MAX_LIFE`]; [`MAX_LIFE`] where none is known (the
+    /// first build, the first after a saved or restored state).
+    fn expected_life(&self) -> f64 {
+        self.list_life
+            .map_or(MAX_LIFE, |l| (l as f64).clamp(MOVER_LIFE, MAX_LIFE))
+    }
+
+    /// The squared displacement (length²) that place `i` is predicted to make over
+    /// `life` substeps, `v t + a t² / 2` (`t = life · dt`), each axis held inside the
+    /// container's walls (a particle resting on a wall does not cross it): `a` the
+    /// acceleration of its last substep (its force over its mass plus gravity; the
+    /// force holds the fields' too), gravity alone for a birth since that substep, none
+    /// where the forces are not known (before the first force pass, after a restored
+    /// state: its speed alone, as a mover's test). NaN for a NaN state (never fast).
+    fn predicted_reach2(&self, i: usize, life: f64) -> f64 {
+        let t = life * self.world.dt;
+        let (x, v) = (&self.pos[i], &self.vel[i]);
+        let g = |c: usize| self.gravity[c].f64();
+        let a: [f64; 3] = if i >= self.born_from {
+            std::array::from_fn(g)
+        } else if self.force_known && i < self.force.len() {
+            let (f, m) = (&self.force[i], self.inv_mass[self.ent[i] as usize].f64());
+            std::array::from_fn(|c| f[c].f64() * m + g(c))
+        } else {
+            [0.0; 3]
+        };
+        let mut r2 = 0.0;
+        for c in 0..3 {
+            let mut d = v[c].f64() * t + 0.5 * a[c] * t * t;
+            if let Some(w) = self.walls.as_ref().filter(|_| !d.is_nan()) {
+                let x = x[c].f64();
+                d = d.max(w.min[c].f64() - x).min(w.max[c].f64() - x);
+            }
+            r2 += d * d;
+        }
+        r2
     }
 
     /// At a build: which entities are movers (see [`CpuSolver::movers`]) and their

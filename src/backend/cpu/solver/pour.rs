@@ -17,6 +17,7 @@
 use super::CpuSolver;
 use crate::backend::cpu::types::{MAX_UNLISTED, V3};
 use crate::backend::solver::LiveParticles;
+use crate::backend::verlet;
 use crate::model::real::Real;
 
 /// Places the sinks' scan tests at once against the sinks' boxes before it asks them
@@ -42,6 +43,7 @@ fn any_in_boxes<T: Real>(boxes: &[[[f64; 3]; 2]], block: &[[T; 3]]) -> bool {
 impl<T: Real> CpuSolver<T> {
     /// Removal, then emission, at the start of a substep (time `steps · dt`).
     pub(super) fn pour_begin(&mut self) -> Result<(), crate::backend::error::SimError> {
+        let bounded = self.sink_bounded();
         let Some(p) = self.pour.as_mut() else {
             return Ok(());
         };
@@ -60,15 +62,32 @@ impl<T: Real> CpuSolver<T> {
             } else {
                 match &p.removal.reach {
                     None => Some(0),
-                    Some(boxes) => self
-                        .pos
-                        .chunks(SCAN_BLOCK)
-                        .position(|b| any_in_boxes(boxes, b))
-                        .map(|c| c * SCAN_BLOCK),
+                    Some(boxes) => {
+                        let scan = |from: usize| {
+                            self.pos[from..]
+                                .chunks(SCAN_BLOCK)
+                                .position(|b| any_in_boxes(boxes, b))
+                                .map(|c| from + c * SCAN_BLOCK)
+                        };
+                        match self.sink_near.as_deref().filter(|_| bounded) {
+                            // The list's places near a sink at its build, then the
+                            // places after the list's.
+                            Some(near) => near
+                                .iter()
+                                .map(|&k| k as usize)
+                                .find(|&k| any_in_boxes(boxes, &self.pos[k..=k]))
+                                .or_else(|| scan(self.listed_len)),
+                            None => scan(0),
+                        }
+                    }
                 }
             };
             if let Some(first) = first {
                 let mut w = first;
+                // The survivors born before the last force pass (their forces kept).
+                let mut known = self.born_from.min(first);
+                // And those the list held.
+                let mut held = self.listed_len.min(first);
                 for k in first..n {
                     let (id, e) = (self.id[k], self.ent[k]);
                     let dies = p.removes_now(id, e, self.pos[k].map(|c| c.f64()));
@@ -81,10 +100,23 @@ impl<T: Real> CpuSolver<T> {
                         self.vel[w] = self.vel[k];
                         self.id[w] = id;
                         self.ent[w] = e;
+                        // The last forces follow their places, for the next build's
+                        // look-ahead (`solver/force_pass.rs`).
+                        if k < self.force.len() {
+                            self.force[w] = self.force[k];
+                        }
                     }
                     w += 1;
+                    if k < self.born_from {
+                        known = w;
+                    }
+                    if k < self.listed_len {
+                        held = w;
+                    }
                 }
                 if w != n {
+                    self.born_from = known;
+                    self.listed_len = held;
                     self.pos.truncate(w);
                     self.vel.truncate(w);
                     self.id.truncate(w);
@@ -135,6 +167,52 @@ impl<T: Real> CpuSolver<T> {
             self.bodies.refresh_slots(&self.ent);
         }
         Ok(())
+    }
+
+    /// At a list's build (its places `0..listed_len` as they are now): those near a
+    /// sink's box ([`crate::model::removal::Removal::reach`], each grown by half the
+    /// skin), for [`Self::sink_bounded`]; `None` without sinks' boxes.
+    pub(super) fn find_sink_near(&mut self) {
+        self.sink_near = None;
+        let Some(boxes) = self
+            .pour
+            .as_ref()
+            .filter(|p| p.changes_count)
+            .and_then(|p| p.removal.reach.as_ref())
+        else {
+            return;
+        };
+        // Past the rebuild test's limit (half the skin, less its margin) and the
+        // rounding of its measure.
+        let grow = 0.5 * self.skin;
+        let grown: Vec<[[f64; 3]; 2]> = boxes
+            .iter()
+            .map(|[lo, hi]| [lo.map(|x| x - grow), hi.map(|x| x + grow)])
+            .collect();
+        let mut near = Vec::new();
+        for (b, block) in self.pos[..self.listed_len].chunks(SCAN_BLOCK).enumerate() {
+            if any_in_boxes(&grown, block) {
+                let lo = b * SCAN_BLOCK;
+                near.extend(
+                    (lo..lo + block.len())
+                        .filter(|&k| any_in_boxes(&grown, &self.pos[k..=k]))
+                        .map(|k| k as u32),
+                );
+            }
+        }
+        self.sink_near = Some(near);
+    }
+
+    /// Whether the places the list holds that may lie in a sink's box now are those
+    /// [`Self::find_sink_near`] found at its build (`sink_near`): the last integration
+    /// measured every listed place closer than the rebuild test's limit to its place
+    /// at the build (each coordinate then within half the skin of it). Where not,
+    /// every place is scanned.
+    fn sink_bounded(&self) -> bool {
+        let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
+        let measured = self.moved2.is_some_and(|m| m < limit * limit);
+        let held = self.list_valid && self.pos2.len() == self.listed_len;
+        self.listed && held && measured && self.listed_len <= self.pos.len()
     }
 
     /// Adds the fields' forces (at the substep's start time) to `force`.
