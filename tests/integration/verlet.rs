@@ -434,7 +434,7 @@ fn against_search<T: Real>(
         search.set_listed(false);
         search.substep().expect("substep");
         s.substep().expect("substep");
-        fast = fast.max(count(&s));
+        fast = fast.max(count(s));
         let (a, b) = (s.forces_by_id(), search.forces_by_id());
         assert_eq!(a.len(), b.len(), "{what}: substep {step}");
         let mean = b.iter().map(norm).sum::<f64>() / b.len() as f64;
@@ -615,7 +615,7 @@ fn a_falling_stream_stays_out_of_the_list() {
     fn run<T: Real>(tol: f64) {
         let n = nozzle_world(false).particle_count();
         let opts = SolverOptions::default();
-        let mut pool = CpuSolver::<T>::new(nozzle_world(false), opts.clone());
+        let mut pool = CpuSolver::<T>::new(nozzle_world(false), opts);
         let mut s = CpuSolver::<T>::new(nozzle_world(true), opts);
         let mut listed = s.clone();
         listed.set_fast_unlisted(false);
