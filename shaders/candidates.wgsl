@@ -1,13 +1,13 @@
 // The particles a pouring substep's CPU must look at (issue 26): `flag` marks each of
 // the `C.len` elements (live: `i < P.n`) whose id is in the sorted list `dying` (this
-// substep's lifespan deaths, binary search) or whose position is in one of the
+// substep's lifespan deaths, binary search: `sorted_search.wgsl`) or whose position is in one of the
 // `C.regions` regions (a sink's box or half-space with a rounding margin, only for
 // entities a sink acts on; an emitter's room box, for every particle) into `flags`
 // and `scan`; the Rust side scans `scan` (`shaders/prefix_sum.wgsl`, exclusive) and
 // `gather` writes each marked particle's record to `records[scan[i]]`, their number
 // to `count[0]`. CPU twin: `candidates::is_candidate`
 // (`src/backend/gpu/kernels/candidates.rs`, which owns this file); preceded by the
-// generated constants and `common.wgsl`.
+// generated constants, `common.wgsl` and `sorted_search.wgsl`.
 
 // Rust: `layout::PourRegion`. Box (`kind` 0): `a.xyz` lower, `b.xyz` upper corner,
 // boundary included. Half-space (`kind` 1): `a.xyz` the normal, `a.w` its dot with the
@@ -44,27 +44,13 @@ struct PourCandidate {
 @group(0) @binding(10) var<storage, read_write> records: array<PourCandidate>;
 @group(0) @binding(11) var<storage, read_write> count: array<u32>;
 
-// Whether `x` is among the first `C.list` entries of `dying` (ascending).
-fn listed(x: u32) -> bool {
-    var lo = 0u;
-    var hi = C.list;
-    while (lo < hi) {
-        let mid = lo + (hi - lo) / 2u;
-        let v = dying[mid];
-        if (v == x) {
-            return true;
-        }
-        if (v < x) {
-            lo = mid + 1u;
-        } else {
-            hi = mid;
-        }
-    }
-    return false;
+// Entry `k` of `dying` (for `in_sorted`, the shared piece `sorted_search.wgsl`).
+fn sorted_at(k: u32) -> u32 {
+    return dying[k];
 }
 
 fn is_candidate(i: u32) -> bool {
-    if (listed(id[i])) {
+    if (in_sorted(id[i], C.list)) {
         return true;
     }
     let p = pos[i].xyz;

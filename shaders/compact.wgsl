@@ -5,7 +5,7 @@
 // `shaders/prefix_sum.wgsl` (exclusive) and `scatter` moves each kept particle `i` to
 // `scan[i]` of the `_out` set. CPU twin: `compact::keep_flags` and `compact::compact`
 // (`src/backend/gpu/kernels/compact.rs`, which owns this file); preceded by the
-// generated constants and `common.wgsl`.
+// generated constants, `common.wgsl` and `sorted_search.wgsl`.
 
 @group(0) @binding(0) var<uniform> P: SimParams;
 @group(0) @binding(1) var<uniform> C: PourParams;
@@ -20,24 +20,16 @@
 @group(0) @binding(10) var<storage, read_write> vel_out: array<vec4<f32>>;
 @group(0) @binding(11) var<storage, read_write> ent_out: array<u32>;
 @group(0) @binding(12) var<storage, read_write> id_out: array<u32>;
+// With a held field: the held forces, `HELD_GROUPS` `vec4`s a particle
+// (`kernels/fields.rs`), moved with the rest.
+@group(0) @binding(13) var<storage, read> held_in: array<vec4<f32>>; // held
+@group(0) @binding(14) var<storage, read_write> held_out: array<vec4<f32>>; // held
 
-// Whether `x` is among the first `C.list` entries of `drops` (ascending).
-fn dropped(x: u32) -> bool {
-    var lo = 0u;
-    var hi = C.list;
-    while (lo < hi) {
-        let mid = lo + (hi - lo) / 2u;
-        let v = drops[mid];
-        if (v == x) {
-            return true;
-        }
-        if (v < x) {
-            lo = mid + 1u;
-        } else {
-            hi = mid;
-        }
-    }
-    return false;
+override HELD_GROUPS: u32 = 1u; // held
+
+// Entry `k` of `drops` (for `in_sorted`, the shared piece `sorted_search.wgsl`).
+fn sorted_at(k: u32) -> u32 {
+    return drops[k];
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -48,7 +40,7 @@ fn keep(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     var k = 0u;
-    if (i < P.n && !dropped(i)) {
+    if (i < P.n && !in_sorted(i, C.list)) {
         k = 1u;
     }
     flags[i] = k;
@@ -67,4 +59,7 @@ fn scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     vel_out[d] = vel_in[i];
     ent_out[d] = ent_in[i];
     id_out[d] = id_in[i];
+    for (var g = 0u; g < HELD_GROUPS; g++) { // held
+        held_out[d * HELD_GROUPS + g] = held_in[i * HELD_GROUPS + g]; // held
+    } // held
 }

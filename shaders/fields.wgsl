@@ -8,9 +8,12 @@
 // the entities) is 1 where field `k` acts on entity `e`; `mass[e]` the entity's particle
 // mass; `clock[0]` the substeps run so far (the time is `clock[0] · dt`), advanced by
 // `tick` at the end of the pass. A field of `refresh` > 1 is held (`model::fields::Held`):
-// evaluated at the frame's substeps `j` with `j % refresh == 0` and kept, by particle id,
-// in `held[slot · L + id]` (`L = arrayLength(&held) / held_fields`; `w` 1 where held);
-// a particle without one (born since, `w` 0, or its id past `L`) gets it afresh.
+// evaluated at the frame's substeps `j` with `j % refresh == 0` and kept until the next.
+// The held fields of one refresh form a group (`slot`, of `HELD_GROUPS`), whose forces'
+// sum particle `i` keeps in `held[i · HELD_GROUPS + slot]` (`w` 1 where held), in the
+// state's order: the sorts and the compaction carry it with the particle, a birth
+// starts with `w` 0 (no force held: it gets it afresh until the next refresh). Lines
+// ending `// held` are compiled only with a held field (`kernel::HELD_TAG`).
 
 // One field, mirrored by `GpuField` (`kernels/fields.rs`), 96 bytes.
 struct GpuField {
@@ -35,27 +38,29 @@ struct GpuField {
     a: f32,
     // Turbulence: its phase (per second).
     b: f32,
-    // A held field's part of `held`, the frame's substeps, the held fields.
+    // A held field's group (its place in a particle's `held` entries), the frame's
+    // substeps, the held groups.
     slot: u32,
     substeps: u32,
-    held_fields: u32,
+    held_groups: u32,
 }
 
 // True: the pass adds to the forces the force pass wrote; false (no force pass): it
 // writes them.
 override ACCUMULATE: bool = true;
+// The held groups (`vec4`s a particle in `held`).
+override HELD_GROUPS: u32 = 1u; // held
 
 @group(0) @binding(0) var<uniform> P: SimParams;
 @group(0) @binding(1) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> vel: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> ent: array<u32>;
-@group(0) @binding(4) var<storage, read> id: array<u32>;
-@group(0) @binding(5) var<storage, read_write> force: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read> fields: array<GpuField>;
-@group(0) @binding(7) var<storage, read> affects: array<u32>;
-@group(0) @binding(8) var<storage, read> mass: array<f32>;
-@group(0) @binding(9) var<storage, read_write> clock: array<u32>;
-@group(0) @binding(10) var<storage, read_write> held: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> force: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> fields: array<GpuField>;
+@group(0) @binding(6) var<storage, read> affects: array<u32>;
+@group(0) @binding(7) var<storage, read> mass: array<f32>;
+@group(0) @binding(8) var<storage, read_write> clock: array<u32>;
+@group(0) @binding(9) var<storage, read_write> held: array<vec4<f32>>; // held
 
 // `hash3` of `model/fields.rs` without its last `h ^= h >> 16` (only the top 9 bits are
 // used, which it leaves as they are).
@@ -197,35 +202,38 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var sum = vec3<f32>(0.0);
     let count = arrayLength(&fields);
     for (var k = 0u; k < count; k++) {
-        if (affects[k * entities + e] == 0u) {
-            continue;
-        }
         let f = fields[k];
-        if (f.refresh <= 1u) {
-            sum = sum + field_force(f, x, v, m, t);
-            continue;
-        }
-        let len = arrayLength(&held) / max(f.held_fields, 1u);
-        let me = id[i];
-        let due = (clock[0] % f.substeps) % f.refresh == 0u;
-        if (me < len) {
-            let slot = f.slot * len + me;
-            if (due) {
-                let g = field_force(f, x, v, m, t);
-                held[slot] = vec4<f32>(g, 1.0);
-                sum = sum + g;
-            } else {
-                let h = held[slot];
-                if (h.w == 1.0) {
-                    sum = sum + h.xyz;
-                } else {
-                    sum = sum + field_force(f, x, v, m, t);
-                }
-            }
-        } else {
+        if (f.refresh <= 1u && affects[k * entities + e] != 0u) {
             sum = sum + field_force(f, x, v, m, t);
         }
     }
+    for (var g = 0u; g < HELD_GROUPS; g++) { // held
+        let at = i * HELD_GROUPS + g; // held
+        var due = false; // held
+        for (var k = 0u; k < count; k++) { // held
+            let f = fields[k]; // held
+            if (f.refresh > 1u && f.slot == g) { // held
+                due = (clock[0] % f.substeps) % f.refresh == 0u; // held
+                break; // held
+            } // held
+        } // held
+        let h = held[at]; // held
+        if (!due && h.w == 1.0) { // held
+            sum = sum + h.xyz; // held
+            continue; // held
+        } // held
+        var s = vec3<f32>(0.0); // held
+        for (var k = 0u; k < count; k++) { // held
+            let f = fields[k]; // held
+            if (f.refresh > 1u && f.slot == g && affects[k * entities + e] != 0u) { // held
+                s = s + field_force(f, x, v, m, t); // held
+            } // held
+        } // held
+        if (due) { // held
+            held[at] = vec4<f32>(s, 1.0); // held
+        } // held
+        sum = sum + s; // held
+    } // held
     if (ACCUMULATE) {
         let f = force[i];
         force[i] = vec4<f32>(f.xyz + sum, f.w);

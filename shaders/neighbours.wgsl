@@ -45,6 +45,12 @@ override MULTI: bool = true;
 @group(0) @binding(15) var<storage, read_write> args: array<u32>;
 @group(0) @binding(16) var<storage, read> args_full: array<u32>;
 @group(0) @binding(17) var<storage, read_write> counts: array<u32>;
+// With a held field: the held forces of set 0 and set 1, `HELD_GROUPS` `vec4`s a
+// particle (`kernels/fields.rs`), moved with the rest by `settle` and `copy_back`.
+@group(0) @binding(18) var<storage, read_write> held: array<vec4<f32>>; // held
+@group(0) @binding(19) var<storage, read_write> ref_held: array<vec4<f32>>; // held
+
+override HELD_GROUPS: u32 = 1u; // held
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -104,21 +110,31 @@ fn settle(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         if (ref_id[k - 1u] < key) {
             continue;
         }
+        // Its place `m`, then `[m, k]` rotated one place up.
+        var m = k;
+        while (m > s && ref_id[m - 1u] > key) {
+            m -= 1u;
+        }
         let p = ref_pos[k];
         let v = ref_vel[k];
         let en = ref_ent[k];
-        var m = k;
-        while (m > s && ref_id[m - 1u] > key) {
-            ref_pos[m] = ref_pos[m - 1u];
-            ref_vel[m] = ref_vel[m - 1u];
-            ref_ent[m] = ref_ent[m - 1u];
-            ref_id[m] = ref_id[m - 1u];
-            m -= 1u;
+        for (var j = k; j > m; j--) {
+            ref_pos[j] = ref_pos[j - 1u];
+            ref_vel[j] = ref_vel[j - 1u];
+            ref_ent[j] = ref_ent[j - 1u];
+            ref_id[j] = ref_id[j - 1u];
         }
         ref_pos[m] = p;
         ref_vel[m] = v;
         ref_ent[m] = en;
         ref_id[m] = key;
+        for (var g = 0u; g < HELD_GROUPS; g++) { // held
+            let h = ref_held[k * HELD_GROUPS + g]; // held
+            for (var j = k; j > m; j--) { // held
+                ref_held[j * HELD_GROUPS + g] = ref_held[(j - 1u) * HELD_GROUPS + g]; // held
+            } // held
+            ref_held[m * HELD_GROUPS + g] = h; // held
+        } // held
     }
 }
 
@@ -133,6 +149,9 @@ fn copy_back(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     vel[i] = ref_vel[i];
     ent[i] = ref_ent[i];
     id[i] = ref_id[i];
+    for (var g = 0u; g < HELD_GROUPS; g++) { // held
+        held[i * HELD_GROUPS + g] = ref_held[i * HELD_GROUPS + g]; // held
+    } // held
 }
 
 // Particle `i`'s candidates: every `j != i` within `radius` (cut-off + skin) of it at

@@ -10,7 +10,8 @@
 //!   workgroup size as a literal;
 //! - each kernel's WGSL file is named like the Rust file owning it
 //!   (`src/backend/gpu/kernels/x.rs` owns `shaders/x.wgsl`), and every file in
-//!   `shaders/` is a kernel's, the shared prelude `common.wgsl`, or a render pipeline's
+//!   `shaders/` is a kernel's, the shared prelude `common.wgsl`, a shared piece
+//!   (`kernel::ALL_PIECES`; both variants of a kernel with held bindings parse), or a render pipeline's
 //!   (`src/render/X.rs` owns `shaders/render_X.wgsl`; `render_common.wgsl` is the render
 //!   prelude, whose `Globals` is checked against `render::common::Globals`).
 
@@ -97,7 +98,7 @@ fn rust_layouts() -> Vec<RustLayout> {
                 b,
                 slot,
                 substeps,
-                held_fields,
+                held_groups,
             ]
         ),
     ]
@@ -146,11 +147,17 @@ const NOT_SHARED: [(&str, &str); 1] = [(
 )];
 
 fn parse(shader: &Shader) -> naga::Module {
-    naga::front::wgsl::parse_str(&shader.full_source()).unwrap_or_else(|e| {
+    parse_for(shader, true)
+}
+
+/// The shader's variant: `held`, with its held bindings (`kernel::held`).
+fn parse_for(shader: &Shader, held: bool) -> naga::Module {
+    let text = shader.full_source_for(held);
+    naga::front::wgsl::parse_str(&text).unwrap_or_else(|e| {
         panic!(
-            "{}.wgsl: {}",
+            "{}.wgsl (held {held}): {}",
             shader.name,
-            e.emit_to_string(&shader.full_source())
+            e.emit_to_string(&text)
         )
     })
 }
@@ -265,8 +272,16 @@ fn every_repr_c_struct_is_checked() {
 
 #[test]
 fn binding_tables_match_the_shaders() {
-    for shader in ALL_SHADERS {
-        let module = parse(shader);
+    for (shader, held) in ALL_SHADERS.iter().flat_map(|s| [(*s, true), (*s, false)]) {
+        let want_bindings: Vec<_> = shader.bindings_for(held).collect();
+        // The held bindings come last (the other variant's numbers are the same).
+        let first_held = shader.bindings.iter().position(|b| b.held);
+        assert!(
+            first_held.is_none_or(|k| shader.bindings[k..].iter().all(|b| b.held)),
+            "{}: held bindings not last",
+            shader.name
+        );
+        let module = parse_for(shader, held);
         let mut globals: Vec<(u32, String, naga::AddressSpace)> = module
             .global_variables
             .iter()
@@ -279,13 +294,13 @@ fn binding_tables_match_the_shaders() {
         globals.sort_by_key(|g| g.0);
         assert_eq!(
             globals.len(),
-            shader.bindings.len(),
-            "{}.wgsl binds {} buffers, its table {}",
+            want_bindings.len(),
+            "{}.wgsl (held {held}) binds {} buffers, its table {}",
             shader.name,
             globals.len(),
-            shader.bindings.len()
+            want_bindings.len()
         );
-        for (k, ((binding, name, space), want)) in globals.iter().zip(shader.bindings).enumerate() {
+        for (k, ((binding, name, space), want)) in globals.iter().zip(want_bindings).enumerate() {
             assert_eq!(
                 *binding as usize, k,
                 "{}.wgsl: bindings not 0, 1, …",
@@ -371,6 +386,28 @@ fn each_wgsl_file_is_named_like_the_rust_file_owning_it() {
             owned.insert(format!("{}.wgsl", shader.name)),
             "{} twice",
             shader.name
+        );
+    }
+    for piece in softsub::backend::gpu::kernel::ALL_PIECES {
+        let wgsl = root.join(format!("shaders/{}.wgsl", piece.name));
+        assert_eq!(
+            std::fs::read_to_string(&wgsl).unwrap(),
+            piece.source,
+            "{} is not the piece `{}`",
+            wgsl.display(),
+            piece.name
+        );
+        assert!(
+            ALL_SHADERS
+                .iter()
+                .any(|s| s.pieces.iter().any(|p| p.name == piece.name)),
+            "no kernel includes the piece {}",
+            piece.name
+        );
+        assert!(
+            owned.insert(format!("{}.wgsl", piece.name)),
+            "{} twice",
+            piece.name
         );
     }
     owned.insert("render_common.wgsl".to_string());

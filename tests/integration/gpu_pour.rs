@@ -110,6 +110,16 @@ pub(crate) fn compare(cpu: &mut CpuSolver<f32>, gpu: &mut GpuSolver, frame: u32,
             cf[i]
         );
     }
+    compare_states(cpu, gpu, frame, what);
+}
+
+/// Compares the snapshots' ids, positions and velocities (`compare`'s tolerances).
+pub(crate) fn compare_states(
+    cpu: &mut CpuSolver<f32>,
+    gpu: &mut GpuSolver,
+    frame: u32,
+    what: &str,
+) {
     let cs = cpu.snapshot_now(frame).unwrap();
     let gs = gpu.snapshot_now(frame).unwrap();
     assert_eq!(

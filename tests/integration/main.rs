@@ -21,6 +21,7 @@ mod gpu_bodies;
 mod gpu_compact;
 mod gpu_conformance;
 mod gpu_count;
+mod gpu_held;
 mod gpu_layout;
 mod gpu_neighbours;
 mod gpu_pour;

@@ -96,6 +96,11 @@ impl Buffers {
             .ok_or_else(|| GpuError::Validation(format!("the buffer plan has no buffer `{name}`")))
     }
 
+    /// The buffer called `name`, where the plan has one.
+    pub fn find(&self, name: &str) -> Option<&wgpu::Buffer> {
+        self.buffers.iter().find(|(n, _)| n == name).map(|(_, b)| b)
+    }
+
     /// Writes `data` at the start of buffer `name` (queued; nothing for empty data).
     pub fn write(&self, ctx: &GpuContext, name: &str, data: &[u8]) -> Result<(), GpuError> {
         let b = self.get(name)?;
@@ -113,29 +118,56 @@ pub struct ParticleSet {
     pub vel: wgpu::Buffer,
     pub ent: wgpu::Buffer,
     pub id: wgpu::Buffer,
+    /// With a held field: the held forces in particle order, `held_groups` `vec4`s a
+    /// particle (`held[i · G + g]`: group `g`'s force, `w` 1 where held; see
+    /// [`super::kernels::fields`]), carried through every reordering with the rest.
+    pub held: Option<wgpu::Buffer>,
+    /// The held fields' groups (`G`; 0 without `held`).
+    pub held_groups: u32,
 }
 
 impl ParticleSet {
     /// Zeroed arrays for `n` particles (tests).
     pub fn new(ctx: &GpuContext, label: &str, n: usize) -> ParticleSet {
+        ParticleSet::with_held(ctx, label, n, 0)
+    }
+
+    /// Zeroed arrays for `n` particles with `groups` held groups (tests; none for 0).
+    pub fn with_held(ctx: &GpuContext, label: &str, n: usize, groups: u32) -> ParticleSet {
         let n = n as u64;
         ParticleSet {
             pos: ctx.storage(&format!("{label} pos"), n * 16),
             vel: ctx.storage(&format!("{label} vel"), n * 16),
             ent: ctx.storage(&format!("{label} ent"), n * 4),
             id: ctx.storage(&format!("{label} id"), n * 4),
+            held: (groups > 0)
+                .then(|| ctx.storage(&format!("{label} held"), n * 16 * groups as u64)),
+            held_groups: groups,
         }
     }
 
-    /// The set `name` of a buffer plan (`{name} pos`, `{name} vel`, …).
-    pub fn of(buffers: &Buffers, name: &str) -> Result<ParticleSet, GpuError> {
+    /// The set `name` of a buffer plan (`{name} pos`, `{name} vel`, …, `{name} held`
+    /// where it has one, of `groups` held groups).
+    pub fn of(buffers: &Buffers, name: &str, groups: u32) -> Result<ParticleSet, GpuError> {
         let get = |a: &str| buffers.get(&format!("{name} {a}")).cloned();
         Ok(ParticleSet {
             pos: get("pos")?,
             vel: get("vel")?,
             ent: get("ent")?,
             id: get("id")?,
+            held: if groups > 0 { Some(get("held")?) } else { None },
+            held_groups: groups,
         })
+    }
+
+    /// Bytes of the held forces a particle (`16 · G`; 0 without).
+    pub fn held_bytes(&self) -> u64 {
+        16 * self.held_groups as u64
+    }
+
+    /// The held forces bound as the WGSL variable `name` (none without).
+    pub fn held_binding(&self, name: &'static str) -> Option<(&'static str, &wgpu::Buffer)> {
+        self.held.as_ref().map(|h| (name, h))
     }
 
     /// The four arrays bound as the WGSL variables `names` (pos, vel, ent, id).

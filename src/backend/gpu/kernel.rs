@@ -41,6 +41,8 @@ pub struct Binding {
     /// The WGSL variable's name.
     pub name: &'static str,
     pub kind: BindingKind,
+    /// Bound only in the kernel's held variant ([`held`]; the table's last entries).
+    pub held: bool,
 }
 
 /// A uniform buffer bound as WGSL variable `name`.
@@ -48,6 +50,7 @@ pub const fn uniform(name: &'static str) -> Binding {
     Binding {
         name,
         kind: BindingKind::Uniform,
+        held: false,
     }
 }
 
@@ -56,6 +59,7 @@ pub const fn read(name: &'static str) -> Binding {
     Binding {
         name,
         kind: BindingKind::Storage { read_only: true },
+        held: false,
     }
 }
 
@@ -64,8 +68,53 @@ pub const fn read_write(name: &'static str) -> Binding {
     Binding {
         name,
         kind: BindingKind::Storage { read_only: false },
+        held: false,
     }
 }
+
+/// `b` bound only in the held variant of its kernel (a scene with a held field: the
+/// held forces carried in particle order, `set {s} held`, see
+/// [`super::kernels::fields`]). A shader's held bindings come last in its table, and
+/// every WGSL line that names them ends with [`HELD_TAG`].
+pub const fn held(b: Binding) -> Binding {
+    Binding { held: true, ..b }
+}
+
+/// The override constants of a held variant of `groups` held groups (its
+/// `HELD_GROUPS`; none for 0, the variant without).
+pub fn held_constants(groups: u32) -> Vec<(&'static str, f64)> {
+    if groups > 0 {
+        vec![("HELD_GROUPS", groups as f64)]
+    } else {
+        Vec::new()
+    }
+}
+
+/// The end of a WGSL line that only the held variant of its kernel compiles
+/// ([`Shader::source_for`]).
+pub const HELD_TAG: &str = "// held";
+
+/// A small WGSL piece more than one kernel includes (after the prelude, before the
+/// kernel's own source; [`Shader::pieces`]): the file `shaders/{name}.wgsl`, which
+/// names the functions its includer provides.
+#[derive(Debug)]
+pub struct Piece {
+    /// The file stem: `shaders/{name}.wgsl`.
+    pub name: &'static str,
+    /// The file's text (`include_str!`).
+    pub source: &'static str,
+}
+
+/// `shaders/sorted_search.wgsl`: `in_sorted(x, len)`, whether `x` is among the first
+/// `len` entries of an ascending list the includer reads through `sorted_at(k)` (the
+/// candidates' deaths, the compaction's drops).
+pub const SORTED_SEARCH: Piece = Piece {
+    name: "sorted_search",
+    source: include_str!("../../../shaders/sorted_search.wgsl"),
+};
+
+/// Every shared piece.
+pub const ALL_PIECES: [&Piece; 1] = [&SORTED_SEARCH];
 
 /// What precedes a kernel's own source.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,8 +137,10 @@ pub struct Shader {
     pub prelude: Prelude,
     /// `const`s generated into the header besides `WORKGROUP_SIZE`: `(name, value)`.
     pub constants: &'static [(&'static str, u32)],
-    /// Bind group 0, in binding order.
+    /// Bind group 0, in binding order (the [`held`] ones last).
     pub bindings: &'static [Binding],
+    /// The shared pieces it includes, in order.
+    pub pieces: &'static [&'static Piece],
     /// The entry points the Rust side builds pipelines for.
     pub entry_points: &'static [&'static str],
 }
@@ -109,21 +160,57 @@ pub fn constants_header(constants: &[(&str, u32)]) -> String {
 }
 
 impl Shader {
-    /// The text compiled: the generated header, the prelude, the kernel's source.
+    /// The text compiled in the held variant (every line; see [`Self::full_source_for`]).
     pub fn full_source(&self) -> String {
+        self.full_source_for(true)
+    }
+
+    /// The text compiled: the generated header, the prelude, the pieces, the kernel's
+    /// source ([`Self::source_for`] `held`).
+    pub fn full_source_for(&self, held: bool) -> String {
         let mut s = constants_header(self.constants);
         if self.prelude == Prelude::Common {
             s.push_str(COMMON_SOURCE);
             s.push('\n');
         }
-        s.push_str(self.source);
+        for p in self.pieces {
+            s.push_str(p.source);
+            s.push('\n');
+        }
+        s.push_str(&self.source_for(held));
         s
     }
 
-    /// Storage buffers the kernel binds (against `max_storage_buffers_per_shader_stage`).
-    pub fn storage_bindings(&self) -> u32 {
-        self.bindings
-            .iter()
+    /// The kernel's own source: without `held`, its lines ending with [`HELD_TAG`]
+    /// left out (the held bindings and what reads them).
+    pub fn source_for(&self, held: bool) -> std::borrow::Cow<'static, str> {
+        if held || !self.has_held() {
+            return self.source.into();
+        }
+        let mut s = String::with_capacity(self.source.len());
+        for l in self.source.lines() {
+            if !l.trim_end().ends_with(HELD_TAG) {
+                s.push_str(l);
+                s.push('\n');
+            }
+        }
+        s.into()
+    }
+
+    /// Whether the kernel has a held variant (held bindings).
+    pub fn has_held(&self) -> bool {
+        self.bindings.iter().any(|b| b.held)
+    }
+
+    /// The bindings of the variant (`held`: all; else without the held ones).
+    pub fn bindings_for(&self, held: bool) -> impl Iterator<Item = &'static Binding> {
+        self.bindings.iter().filter(move |b| held || !b.held)
+    }
+
+    /// Storage buffers the kernel binds (against `max_storage_buffers_per_shader_stage`)
+    /// in its variant (`held`: with the held bindings).
+    pub fn storage_bindings(&self, held: bool) -> u32 {
+        self.bindings_for(held)
             .filter(|b| matches!(b.kind, BindingKind::Storage { .. }))
             .count() as u32
     }
@@ -133,18 +220,29 @@ impl Shader {
 /// from them.
 pub struct Kernel {
     pub shader: &'static Shader,
+    /// The variant compiled: with the held bindings ([`held`]).
+    pub held: bool,
     module: wgpu::ShaderModule,
     pub layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
 }
 
 impl Kernel {
-    /// Compiles `shader` once (a compile error comes back as [`GpuError::Shader`]).
+    /// Compiles `shader` once (a compile error comes back as [`GpuError::Shader`]),
+    /// without its held bindings.
     pub fn new(ctx: &GpuContext, shader: &'static Shader) -> Result<Kernel, GpuError> {
-        let module = ctx.module(shader.name, &shader.full_source())?;
+        Kernel::new_for(ctx, shader, false)
+    }
+
+    /// Compiles `shader`'s variant: `held`, with its held bindings ([`held`]).
+    pub fn new_for(
+        ctx: &GpuContext,
+        shader: &'static Shader,
+        held: bool,
+    ) -> Result<Kernel, GpuError> {
+        let module = ctx.module(shader.name, &shader.full_source_for(held))?;
         let entries: Vec<wgpu::BindGroupLayoutEntry> = shader
-            .bindings
-            .iter()
+            .bindings_for(held)
             .enumerate()
             .map(|(i, b)| wgpu::BindGroupLayoutEntry {
                 binding: i as u32,
@@ -177,6 +275,7 @@ impl Kernel {
             });
         Ok(Kernel {
             shader,
+            held,
             module,
             layout,
             pipeline_layout,
@@ -212,7 +311,7 @@ impl Kernel {
         })
     }
 
-    /// A bind group binding each of the table's names to the buffer given for it
+    /// A bind group binding each of the variant's names to the buffer given for it
     /// (whole). Every binding must be given, and nothing else.
     pub fn bind(
         &self,
@@ -222,7 +321,7 @@ impl Kernel {
         let name = self.shader.name;
         if let Some((extra, _)) = buffers
             .iter()
-            .find(|(n, _)| !self.shader.bindings.iter().any(|b| b.name == *n))
+            .find(|(n, _)| !self.shader.bindings_for(self.held).any(|b| b.name == *n))
         {
             return Err(GpuError::Validation(format!(
                 "kernel `{name}` has no binding `{extra}`"
@@ -230,8 +329,7 @@ impl Kernel {
         }
         let entries = self
             .shader
-            .bindings
-            .iter()
+            .bindings_for(self.held)
             .enumerate()
             .map(|(i, b)| {
                 let buf = buffers

@@ -2,7 +2,8 @@
 //! list's kernel ([`neighbours`]: check, decide, settle, build), the counting sort's
 //! kernels a rebuild runs on the list's grid ([`super::kernels::hash`],
 //! [`super::kernels::prefix_sum`], [`super::kernels::scatter`]), their bind groups and
-//! the list's buffers. The solver ([`super::solver`]) records its passes.
+//! the list's buffers. The solver ([`super::solver`]) records its passes. With a held
+//! field the sort moves the held forces too (the kernels' held variants).
 
 use super::buffers::{Buffers, ParticleSet};
 use super::context::GpuContext;
@@ -64,15 +65,16 @@ impl GpuList {
         buffers.write(ctx, "list settings", bytemuck::bytes_of(&lq))?;
         let flags: [u32; 4] = [1, 0, 0, 0];
         buffers.write(ctx, "list flags", bytemuck::cast_slice(&flags))?;
-        let kernel = NeighboursKernel::new(ctx, forces.spec.multi)?;
+        let (s0, s1) = (&sets[0], &sets[1]);
+        let groups = s0.held_groups;
+        let kernel = NeighboursKernel::new(ctx, forces.spec.multi, groups)?;
         let (hash, scan, scatter) = (
             HashKernel::new(ctx)?,
             PrefixSum::new(ctx)?,
-            ScatterKernel::new(ctx)?,
+            ScatterKernel::with_held(ctx, groups)?,
         );
-        let (s0, s1) = (&sets[0], &sets[1]);
         let common = |args: &'static str, counts: &str, starts: &str| {
-            Ok::<_, GpuError>(vec![
+            let mut list = vec![
                 ("P", b("list params")?),
                 ("Q", b("list settings")?),
                 ("pos", &s0.pos),
@@ -91,7 +93,10 @@ impl GpuList {
                 ("args", b(args)?),
                 ("args_full", b("list args full")?),
                 ("counts", b(counts)?),
-            ])
+            ];
+            list.extend(s0.held_binding("held"));
+            list.extend(s1.held_binding("ref_held"));
+            Ok::<_, GpuError>(list)
         };
         let bg = kernel.bind(
             ctx,

@@ -44,6 +44,7 @@ impl BufferPlan {
     pub fn of_with_slots(world: &World, slots: u32) -> BufferPlan {
         let n = capacity(world) as u64;
         let entities = world.entities.len() as u64;
+        let groups = kernels::fields::held_groups(&world.fields).len() as u64;
         let mut p = BufferPlan::default();
         let sim = size_of::<SimParams>() as u64;
         p.add("sim params", "SimParams", Usage::Uniform, n, 0, sim);
@@ -53,6 +54,16 @@ impl BufferPlan {
             p.add(set("vel"), "16 bytes × particles", Usage::Storage, n, 16, 0);
             p.add(set("ent"), "4 bytes × particles", Usage::Storage, n, 4, 0);
             p.add(set("id"), "4 bytes × particles", Usage::Storage, n, 4, 0);
+            if groups > 0 {
+                p.add(
+                    set("held"),
+                    "16 bytes × held refreshes × particles",
+                    Usage::Storage,
+                    n,
+                    16 * groups,
+                    0,
+                );
+            }
         }
         p.add("keys", "4 bytes × particles", Usage::Storage, n, 4, 0);
         p.add("slots", "4 bytes × particles", Usage::Storage, n, 4, 0);
@@ -117,8 +128,7 @@ impl BufferPlan {
         }
         if !world.fields.is_empty() {
             let fields = world.fields.fields.len() as u64;
-            let held = kernels::fields::held_count(&world.fields) as u64;
-            kernels::fields::add_to_plan(&mut p, n, fields, held, entities);
+            kernels::fields::add_to_plan(&mut p, n, fields, entities);
         }
         if world.has_dynamic_bodies() {
             let nb = world.bodies.len() as u64;
@@ -182,9 +192,15 @@ impl BufferPlan {
         p
     }
 
+    /// Whether the particle sets carry held forces (`set 0 held`: a held field).
+    pub fn has_held(&self) -> bool {
+        self.buffers.iter().any(|b| b.name == "set 0 held")
+    }
+
     /// Refuses a plan that does not fit `limits`, naming the buffer and the limit:
     /// every buffer against `max_buffer_size`, a bound one against its binding limit,
-    /// and the widest kernel against `max_storage_buffers_per_shader_stage`.
+    /// and the widest kernel (in its held variant where the plan has held forces)
+    /// against `max_storage_buffers_per_shader_stage`.
     pub fn check_limits(&self, limits: &wgpu::Limits) -> Result<(), GpuError> {
         for b in &self.buffers {
             let what = format!("`{}` ({})", b.name, b.rule);
@@ -214,10 +230,11 @@ impl BufferPlan {
                 return Err(too_large(limit, name));
             }
         }
+        let held = self.has_held();
         let widest = kernels::ALL_SHADERS
             .iter()
-            .max_by_key(|s| s.storage_bindings())
-            .map(|s| (s.name, s.storage_bindings()));
+            .max_by_key(|s| s.storage_bindings(held))
+            .map(|s| (s.name, s.storage_bindings(held)));
         if let Some((name, needed)) = widest
             && limits.max_storage_buffers_per_shader_stage < needed
         {

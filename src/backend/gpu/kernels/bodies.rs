@@ -32,6 +32,7 @@ pub const SHADER: Shader = Shader {
         read("ranges"),
         read_write("sums"),
     ],
+    pieces: &[],
     entry_points: &["place", "invert", "reduce"],
 };
 

@@ -16,7 +16,9 @@ use super::prefix_sum::Scan;
 use crate::backend::error::GpuError;
 use crate::backend::gpu::buffers::{BufferPlan, ParticleSet, Usage};
 use crate::backend::gpu::context::GpuContext;
-use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
+use crate::backend::gpu::kernel::{
+    Kernel, PerElement, Prelude, SORTED_SEARCH, Shader, read, read_write, uniform,
+};
 use crate::backend::gpu::layout::{PourCandidate, PourRegion};
 use crate::scene::desc::{SinkDesc, SinkShape};
 
@@ -40,6 +42,7 @@ pub const SHADER: Shader = Shader {
         read_write("records"),
         read_write("count"),
     ],
+    pieces: &[&SORTED_SEARCH],
     entry_points: &["flag", "gather"],
 };
 

@@ -11,11 +11,15 @@ use super::prefix_sum::{self, Scan};
 use crate::backend::error::GpuError;
 use crate::backend::gpu::buffers::{BufferPlan, ParticleSet, Usage};
 use crate::backend::gpu::context::GpuContext;
-use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
+use crate::backend::gpu::kernel::{
+    Kernel, PerElement, Prelude, SORTED_SEARCH, Shader, held, held_constants, read, read_write,
+    uniform,
+};
 use crate::backend::gpu::layout::PourParams;
 
 /// `shaders/compact.wgsl`: `P` gives the live count, `C` the flags' length and the
-/// drop list's; from the `_in` set into the `_out` set.
+/// drop list's; from the `_in` set into the `_out` set (the held forces too, in the held
+/// variant: [`CompactKernel::with_held`]).
 pub const SHADER: Shader = Shader {
     name: "compact",
     source: include_str!("../../../../shaders/compact.wgsl"),
@@ -35,7 +39,10 @@ pub const SHADER: Shader = Shader {
         read_write("vel_out"),
         read_write("ent_out"),
         read_write("id_out"),
+        held(read("held_in")),
+        held(read_write("held_out")),
     ],
+    pieces: &[&SORTED_SEARCH],
     entry_points: &["keep", "scatter"],
 };
 
@@ -83,10 +90,16 @@ pub struct BoundCompaction {
 }
 
 impl CompactKernel {
+    /// Without held forces.
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        let kernel = Kernel::new(ctx, &SHADER)?;
+        CompactKernel::with_held(ctx, 0)
+    }
+
+    /// Moving `groups` held forces a particle too (none for 0: [`Self::new`]).
+    pub fn with_held(ctx: &GpuContext, groups: u32) -> Result<Self, GpuError> {
+        let kernel = Kernel::new_for(ctx, &SHADER, groups > 0)?;
         let keep = kernel.per_element(ctx, "keep", &[])?;
-        let scatter = kernel.per_element(ctx, "scatter", &[])?;
+        let scatter = kernel.per_element(ctx, "scatter", &held_constants(groups))?;
         Ok(CompactKernel {
             kernel,
             keep,
@@ -111,6 +124,10 @@ impl CompactKernel {
         ];
         list.extend(b.src.bindings(["pos_in", "vel_in", "ent_in", "id_in"]));
         list.extend(b.dst.bindings(["pos_out", "vel_out", "ent_out", "id_out"]));
+        if self.kernel.held {
+            list.extend(b.src.held_binding("held_in"));
+            list.extend(b.dst.held_binding("held_out"));
+        }
         let bg = self.kernel.bind(ctx, &list)?;
         Ok(BoundCompaction { bg, len })
     }

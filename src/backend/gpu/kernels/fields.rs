@@ -6,23 +6,33 @@
 //! `tick` advances it after `main`, so that a frame's substeps, recorded at once,
 //! each see their own time.
 //!
+//! The held turbulence ([`crate::model::fields::Held`]): the held fields of one
+//! `refresh` form a group ([`held_groups`]); each particle keeps each group's summed
+//! force in the state's own order, one more per-particle array of the particle sets
+//! (`set {s} held`, `16 · G` bytes a particle for `G` groups, in the plan only with a
+//! held field), which the sorts (`scatter.wgsl`, `neighbours.wgsl`'s `settle` and
+//! `copy_back`) and the compaction (`compact.wgsl`) carry with the rest, and which
+//! a birth starts with `w` 0 (no force held). Without a held field the kernels that
+//! carry it compile without it ([`crate::backend::gpu::kernel::held`]).
+//!
 //! Entry points: [`SHADER`], [`GpuField`] (one field as uploaded), [`pack`] (the
-//! world's fields, their affects table and the entities' masses), [`add_to_plan`] (the
-//! pass's buffers), [`FieldsKernel`] (the pipelines, [`FieldsKernel::bind`],
-//! [`FieldsKernel::record`]).
+//! world's fields, their affects table and the entities' masses), [`held_groups`],
+//! [`add_to_plan`] (the pass's buffers), [`FieldsKernel`] (the pipelines,
+//! [`FieldsKernel::bind`], [`FieldsKernel::record`]).
 
 use crate::backend::error::GpuError;
-use crate::backend::gpu::buffers::{BufferPlan, Usage};
+use crate::backend::gpu::buffers::{BufferPlan, ParticleSet, Usage};
 use crate::backend::gpu::context::GpuContext;
-use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
+use crate::backend::gpu::kernel::{
+    Kernel, PerElement, Prelude, Shader, held, held_constants, read, read_write, uniform,
+};
 use crate::model::fields::Fields;
 use crate::scene::desc::{FieldType, FieldVolume};
 use bytemuck::{Pod, Zeroable};
 
 /// `shaders/fields.wgsl`: `force` added to in place (or written, without a force
-/// pass); `fields`, `affects` and `mass` from [`pack`]; `clock` one `u32`; `held` the
-/// held turbulence's forces by particle id (`vec4`s, `w` 1 where held: see
-/// [`crate::model::fields::Held`]), `GpuFields`'s.
+/// pass); `fields`, `affects` and `mass` from [`pack`]; `clock` one `u32`; `held` (the
+/// held variant only) the state's held forces ([`ParticleSet::held`]).
 pub const SHADER: Shader = Shader {
     name: "fields",
     source: include_str!("../../../../shaders/fields.wgsl"),
@@ -33,14 +43,14 @@ pub const SHADER: Shader = Shader {
         read("pos"),
         read("vel"),
         read("ent"),
-        read("id"),
         read_write("force"),
         read("fields"),
         read("affects"),
         read("mass"),
         read_write("clock"),
-        read_write("held"),
+        held(read_write("held")),
     ],
+    pieces: &[],
     entry_points: &["main", "tick"],
 };
 
@@ -76,12 +86,13 @@ pub struct GpuField {
     pub a: f32,
     /// Turbulence: phase (1/time).
     pub b: f32,
-    /// A held field's place among the held ones (its part of `held`).
+    /// A held field's group (its place among [`held_groups`], its entry in each
+    /// particle's `held`).
     pub slot: u32,
     /// The frame's substeps (the refresh counts from each frame's first).
     pub substeps: u32,
-    /// The held fields (`held`'s parts).
-    pub held_fields: u32,
+    /// The held groups (`vec4`s a particle in `held`).
+    pub held_groups: u32,
 }
 
 /// What the pass uploads: `(fields, affects, masses)`, `affects[k · E + e]` 1 where
@@ -92,8 +103,7 @@ pub fn pack(fields: &Fields, masses: &[f64]) -> (Vec<GpuField>, Vec<u32>, Vec<f3
     let v4 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32, 0.0];
     let mut out = Vec::with_capacity(fields.fields.len());
     let mut affects = Vec::with_capacity(fields.fields.len() * e);
-    let held_fields = held_count(fields);
-    let mut slot = 0;
+    let groups = held_groups(fields);
     for f in &fields.fields {
         let d = &f.desc;
         let (kind, a, b) = match d.kind {
@@ -126,39 +136,37 @@ pub fn pack(fields: &Fields, masses: &[f64]) -> (Vec<GpuField>, Vec<u32>, Vec<f3
             max_distance: d.max_distance.unwrap_or(0.0) as f32,
             a: a as f32,
             b: b as f32,
-            slot,
+            slot: groups
+                .iter()
+                .position(|&r| fields.holds(d) && r == fields.refresh(d))
+                .unwrap_or(0) as u32,
             substeps: fields.substeps,
-            held_fields,
+            held_groups: groups.len() as u32,
         });
-        slot += fields.holds(d) as u32;
         affects.extend((0..e).map(|k| f.affects.get(k).copied().unwrap_or(false) as u32));
     }
     (out, affects, masses.iter().map(|&m| m as f32).collect())
 }
 
-/// The fields of `fields` whose force is held ([`Fields::holds`]).
-pub fn held_count(fields: &Fields) -> u32 {
-    fields
-        .fields
-        .iter()
-        .filter(|f| fields.holds(&f.desc))
-        .count() as u32
+/// The held fields' groups: the distinct refreshes ([`Fields::refresh`]) of the fields
+/// whose force is held ([`Fields::holds`]), in file order. The fields of one group are
+/// refreshed at the same substeps, so a particle keeps their forces' sum and one
+/// flag; fields of another refresh need their own entry.
+pub fn held_groups(fields: &Fields) -> Vec<u32> {
+    let mut out = Vec::new();
+    for f in &fields.fields {
+        let r = fields.refresh(&f.desc);
+        if fields.holds(&f.desc) && !out.contains(&r) {
+            out.push(r);
+        }
+    }
+    out
 }
 
-/// Adds the pass's buffers to `plan` (`n` particles, `fields` fields of which `held`
-/// are held, `entities` entities): `fields`, `field affects`, `field masses`, `field
-/// clock`, `field held` (16 bytes a held field a particle id, the ids of the `n`
-/// particles; one `vec4` without a held field; a pouring run's grows with its ids,
-/// `GpuFields::cover` in `solver/pour.rs`).
-pub fn add_to_plan(plan: &mut BufferPlan, n: u64, fields: u64, held: u64, entities: u64) {
-    plan.add(
-        "field held",
-        "16 bytes × held fields × particle ids",
-        Usage::Storage,
-        n,
-        16 * held,
-        if held == 0 { 16 } else { 0 },
-    );
+/// Adds the pass's buffers to `plan` (`n` particles, `fields` fields, `entities`
+/// entities): `fields`, `field affects`, `field masses`, `field clock` (the held
+/// forces are the particle sets': `plan.rs`).
+pub fn add_to_plan(plan: &mut BufferPlan, n: u64, fields: u64, entities: u64) {
     let field = std::mem::size_of::<GpuField>() as u64;
     plan.add(
         "fields",
@@ -194,27 +202,26 @@ pub struct FieldsKernel {
     pub tick: PerElement,
 }
 
-/// The buffers [`FieldsKernel::bind`] binds, by their WGSL names.
+/// The buffers [`FieldsKernel::bind`] binds, by their WGSL names (`pos`, `vel`, `ent`
+/// and `held` the state's: `set`).
 pub struct FieldsBuffers<'a> {
     pub params: &'a wgpu::Buffer,
-    pub pos: &'a wgpu::Buffer,
-    pub vel: &'a wgpu::Buffer,
-    pub ent: &'a wgpu::Buffer,
-    pub id: &'a wgpu::Buffer,
+    pub set: &'a ParticleSet,
     pub force: &'a wgpu::Buffer,
     pub fields: &'a wgpu::Buffer,
     pub affects: &'a wgpu::Buffer,
     pub mass: &'a wgpu::Buffer,
     pub clock: &'a wgpu::Buffer,
-    pub held: &'a wgpu::Buffer,
 }
 
 impl FieldsKernel {
     /// The pipelines; `accumulate`: add to the forces a force pass wrote (else write
-    /// them: a scene without force functions has no force pass).
-    pub fn new(ctx: &GpuContext, accumulate: bool) -> Result<Self, GpuError> {
-        let kernel = Kernel::new(ctx, &SHADER)?;
-        let constants = [("ACCUMULATE", if accumulate { 1.0 } else { 0.0 })];
+    /// them: a scene without force functions has no force pass); `groups` held groups
+    /// ([`held_groups`]; 0: the variant without `held`).
+    pub fn new(ctx: &GpuContext, accumulate: bool, groups: u32) -> Result<Self, GpuError> {
+        let kernel = Kernel::new_for(ctx, &SHADER, groups > 0)?;
+        let mut constants = vec![("ACCUMULATE", if accumulate { 1.0 } else { 0.0 })];
+        constants.extend(held_constants(groups));
         let main = kernel.per_element(ctx, "main", &constants)?;
         let tick = kernel.per_element(ctx, "tick", &[])?;
         Ok(FieldsKernel { kernel, main, tick })
@@ -226,22 +233,19 @@ impl FieldsKernel {
         ctx: &GpuContext,
         b: &FieldsBuffers<'_>,
     ) -> Result<wgpu::BindGroup, GpuError> {
-        self.kernel.bind(
-            ctx,
-            &[
-                ("P", b.params),
-                ("pos", b.pos),
-                ("vel", b.vel),
-                ("ent", b.ent),
-                ("id", b.id),
-                ("force", b.force),
-                ("fields", b.fields),
-                ("affects", b.affects),
-                ("mass", b.mass),
-                ("clock", b.clock),
-                ("held", b.held),
-            ],
-        )
+        let mut list = vec![
+            ("P", b.params),
+            ("pos", &b.set.pos),
+            ("vel", &b.set.vel),
+            ("ent", &b.set.ent),
+            ("force", b.force),
+            ("fields", b.fields),
+            ("affects", b.affects),
+            ("mass", b.mass),
+            ("clock", b.clock),
+        ];
+        list.extend(b.set.held_binding("held"));
+        self.kernel.bind(ctx, &list)
     }
 
     /// Records the pass over `n` particles: the fields, then the clock's tick.
@@ -262,7 +266,6 @@ mod tests {
     //! The pass against [`crate::model::fields::field_force`] (f64), alone on random
     //! states; skipped with a message where no adapter is usable, unless `CI` is set.
     use super::*;
-    use crate::backend::gpu::buffers::ParticleSet;
     use crate::backend::gpu::layout::{SimParams, to_vec4};
     use crate::model::fields::{ResolvedField, field_force};
     use crate::scene::desc::FieldDesc;
@@ -380,23 +383,18 @@ mod tests {
         let abuf = ctx.storage_init("fields test affects", cast_slice(&affects));
         let mbuf = ctx.storage_init("fields test masses", cast_slice(&mass));
         let clock = ctx.storage_init("fields test clock", bytes_of(&steps));
-        let held = ctx.storage("fields test held", 16 * n.max(1) as u64);
-        let k = FieldsKernel::new(ctx, accumulate).unwrap();
+        let k = FieldsKernel::new(ctx, accumulate, set.held_groups).unwrap();
         let bg = k
             .bind(
                 ctx,
                 &FieldsBuffers {
                     params: &params,
-                    pos: &set.pos,
-                    vel: &set.vel,
-                    ent: &set.ent,
-                    id: &set.id,
+                    set: &set,
                     force: &force,
                     fields: &fbuf,
                     affects: &abuf,
                     mass: &mbuf,
                     clock: &clock,
-                    held: &held,
                 },
             )
             .unwrap();

@@ -37,6 +37,7 @@ pub const SHADER: Shader = Shader {
         read("ref_pos"),
         read("list_starts"),
     ],
+    pieces: &[],
     entry_points: &["main", "listed"],
 };
 

@@ -19,6 +19,7 @@ pub const SHADER: Shader = Shader {
         read_write("slots"),
         read_write("counts"),
     ],
+    pieces: &[],
     entry_points: &["main"],
 };
 

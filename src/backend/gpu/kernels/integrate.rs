@@ -20,6 +20,7 @@ pub const SHADER: Shader = Shader {
         read("force"),
         read("inv_mass"),
     ],
+    pieces: &[],
     entry_points: &["main"],
 };
 

@@ -29,7 +29,9 @@ use crate::backend::error::GpuError;
 use crate::backend::gpu::buffers::{BufferPlan, Usage};
 use crate::backend::gpu::context::GpuContext;
 use crate::backend::gpu::dispatch::Dispatch;
-use crate::backend::gpu::kernel::{Kernel, PerElement, Prelude, Shader, read, read_write, uniform};
+use crate::backend::gpu::kernel::{
+    Kernel, PerElement, Prelude, Shader, held, held_constants, read, read_write, uniform,
+};
 use crate::backend::gpu::layout::{ListParams, SimParams, capacity, sim_params};
 use crate::world::World;
 
@@ -58,7 +60,10 @@ pub const SHADER: Shader = Shader {
         read_write("args"),
         read("args_full"),
         read_write("counts"),
+        held(read_write("held")),
+        held(read_write("ref_held")),
     ],
+    pieces: &[],
     entry_points: &["check", "decide", "clear", "settle", "copy_back", "build"],
 };
 
@@ -214,10 +219,13 @@ pub enum Step {
 }
 
 impl NeighboursKernel {
-    /// The pipelines; `multi`: more than one entity (the build looks rules up).
-    pub fn new(ctx: &GpuContext, multi: bool) -> Result<Self, GpuError> {
-        let kernel = Kernel::new(ctx, &SHADER)?;
-        let m = [("MULTI", if multi { 1.0 } else { 0.0 })];
+    /// The pipelines; `multi`: more than one entity (the build looks rules up);
+    /// `groups` held groups `settle` and `copy_back` move too (0: none, the variant
+    /// without `held`, `ref_held`).
+    pub fn new(ctx: &GpuContext, multi: bool, groups: u32) -> Result<Self, GpuError> {
+        let kernel = Kernel::new_for(ctx, &SHADER, groups > 0)?;
+        let mut m = vec![("MULTI", if multi { 1.0 } else { 0.0 })];
+        m.extend(held_constants(groups));
         let p = |e: &str| kernel.per_element(ctx, e, &m);
         Ok(NeighboursKernel {
             check: p("check")?,

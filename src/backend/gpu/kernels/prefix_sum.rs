@@ -21,6 +21,7 @@ pub const SHADER: Shader = Shader {
     prelude: Prelude::Constants,
     constants: &[("ITEMS", ITEMS_PER_THREAD)],
     bindings: &[uniform("S"), read_write("data"), read_write("sums")],
+    pieces: &[],
     entry_points: &["scan_blocks", "add_back"],
 };
 

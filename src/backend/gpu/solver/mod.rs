@@ -207,9 +207,10 @@ impl GpuSolver {
         }
         let b = |name: &str| buffers.get(name);
         buffers.write(&ctx, "sim params", bytemuck::bytes_of(&params))?;
+        let groups = super::kernels::fields::held_groups(&world.fields).len() as u32;
         let sets = [
-            ParticleSet::of(&buffers, "set 0")?,
-            ParticleSet::of(&buffers, "set 1")?,
+            ParticleSet::of(&buffers, "set 0", groups)?,
+            ParticleSet::of(&buffers, "set 1", groups)?,
         ];
         let c = |a: &[f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32];
         let pos: Vec<[f32; 3]> = world.positions.iter().map(c).collect();
@@ -358,9 +359,6 @@ impl GpuSolver {
     fn pour_substep(&mut self) -> Result<(), SimError> {
         self.pour_begin()?;
         self.pour_begun = false;
-        if let (Some(f), Some(p)) = (self.fields.as_mut(), self.pour.as_ref()) {
-            f.cover(&self.ctx, p.state.ids_given())?;
-        }
         if self.bodies.is_some() {
             // The bodies' substep waits for its sums: nothing else stays in flight.
             while let Some(old) = self.in_flight.pop_front() {
@@ -878,6 +876,12 @@ impl Solver for GpuSolver {
             rigid: self.bodies.as_mut().map(|b| &mut b.rigid),
         };
         self.state.restore(&self.ctx, into, parsed)?;
+        // No force held (the first substep, a frame's first, refreshes every one).
+        if let Some(h) = &self.sets[0].held {
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            enc.clear_buffer(h, 0, None);
+            self.ctx.queue.submit([enc.finish()]);
+        }
         if let (Some(p), Some(state)) = (self.pour.as_mut(), poured) {
             p.state = state;
             p.restored(&self.world, &ids);

@@ -138,7 +138,7 @@ impl GpuPour {
             },
             capacity,
         )?;
-        let comp = CompactKernel::new(ctx)?;
+        let comp = CompactKernel::with_held(ctx, sets[0].held_groups)?;
         let bound_compact = comp.bind(
             ctx,
             &CompactBuffers {
@@ -297,7 +297,12 @@ impl GpuPour {
             q.write_buffer(&self.sets[0].vel, 16 * at, cast_slice(&vel));
             q.write_buffer(&self.sets[0].ent, 4 * at, cast_slice(&ent));
             q.write_buffer(&self.sets[0].id, 4 * at, cast_slice(&id));
-            self.stats.bytes_written += POUR_BYTES_PER_PARTICLE * born.len() as u64;
+            // No force held yet (`w` 0): a birth gets it afresh until the next refresh.
+            let held = self.sets[0].held_bytes();
+            if let Some(h) = &self.sets[0].held {
+                q.write_buffer(h, held * at, &vec![0; (held * born.len() as u64) as usize]);
+            }
+            self.stats.bytes_written += (POUR_BYTES_PER_PARTICLE + held) * born.len() as u64;
         }
         self.stats.changes += 1;
         Ok(Some(total as u32))
@@ -431,6 +436,9 @@ impl GpuPour {
             enc.copy_buffer_to_buffer(&s.vel, 0, &d.vel, 0, 16 * m);
             enc.copy_buffer_to_buffer(&s.ent, 0, &d.ent, 0, 4 * m);
             enc.copy_buffer_to_buffer(&s.id, 0, &d.id, 0, 4 * m);
+            if let (Some(sh), Some(dh)) = (&s.held, &d.held) {
+                enc.copy_buffer_to_buffer(sh, 0, dh, 0, s.held_bytes() * m);
+            }
         }
         ctx.queue.submit([enc.finish()]);
     }
@@ -461,19 +469,12 @@ pub struct GpuFields {
     kernel: FieldsKernel,
     bg: wgpu::BindGroup,
     clock: wgpu::Buffer,
-    /// The held turbulence's forces by particle id (`field held`, or its grown
-    /// successor: [`Self::cover`]), the ids each held field's part covers, and the
-    /// held fields.
-    held: wgpu::Buffer,
-    held_ids: u64,
-    held_fields: u64,
-    /// What the bind group binds besides `held` (for [`Self::cover`]'s rebinding).
-    binds: [wgpu::Buffer; 10],
 }
 
 impl GpuFields {
-    /// The pass of `world`'s fields (`None` without fields) on `set` and `force`
-    /// (from `buffers`, the solver's plan); `accumulate`: a force pass runs before it.
+    /// The pass of `world`'s fields (`None` without fields) on `set` (the state, its
+    /// held forces with them) and `force` (from `buffers`, the solver's plan);
+    /// `accumulate`: a force pass runs before it.
     pub fn new(
         ctx: &GpuContext,
         world: &World,
@@ -486,87 +487,31 @@ impl GpuFields {
         }
         let masses: Vec<f64> = world.entities.iter().map(|e| e.particle_mass).collect();
         let (gf, affects, mass) = fields::pack(&world.fields, &masses);
+        let groups = fields::held_groups(&world.fields).len() as u32;
+        if groups != set.held_groups {
+            return Err(GpuError::Validation(format!(
+                "the fields have {groups} held groups, the particle sets carry {}",
+                set.held_groups
+            )));
+        }
         buffers.write(ctx, "fields", cast_slice(&gf))?;
         buffers.write(ctx, "field affects", cast_slice(&affects))?;
         buffers.write(ctx, "field masses", cast_slice(&mass))?;
-        let kernel = FieldsKernel::new(ctx, accumulate)?;
+        let kernel = FieldsKernel::new(ctx, accumulate, groups)?;
         let clock = buffers.get("field clock")?.clone();
-        let held = buffers.get("field held")?.clone();
-        let held_fields = fields::held_count(&world.fields) as u64;
-        let held_ids = held.size() / 16 / held_fields.max(1);
-        let binds = [
-            buffers.get("sim params")?.clone(),
-            set.pos.clone(),
-            set.vel.clone(),
-            set.ent.clone(),
-            set.id.clone(),
-            buffers.get("force")?.clone(),
-            buffers.get("fields")?.clone(),
-            buffers.get("field affects")?.clone(),
-            buffers.get("field masses")?.clone(),
-            clock.clone(),
-        ];
-        let bg = Self::bind(ctx, &kernel, &binds, &held)?;
-        Ok(Some(GpuFields {
-            kernel,
-            bg,
-            clock,
-            held,
-            held_ids,
-            held_fields,
-            binds,
-        }))
-    }
-
-    fn bind(
-        ctx: &GpuContext,
-        kernel: &FieldsKernel,
-        b: &[wgpu::Buffer; 10],
-        held: &wgpu::Buffer,
-    ) -> Result<wgpu::BindGroup, GpuError> {
-        kernel.bind(
+        let bg = kernel.bind(
             ctx,
             &FieldsBuffers {
-                params: &b[0],
-                pos: &b[1],
-                vel: &b[2],
-                ent: &b[3],
-                id: &b[4],
-                force: &b[5],
-                fields: &b[6],
-                affects: &b[7],
-                mass: &b[8],
-                clock: &b[9],
-                held,
+                params: buffers.get("sim params")?,
+                set,
+                force: buffers.get("force")?,
+                fields: buffers.get("fields")?,
+                affects: buffers.get("field affects")?,
+                mass: buffers.get("field masses")?,
+                clock: &clock,
             },
-        )
-    }
-
-    /// Makes the held forces' buffer cover particle ids `0..ids` (a pouring run's,
-    /// whose ids pass its capacity): a larger one (twice, at least), each held
-    /// field's part copied into it, and the pass rebound. Nothing without a held
-    /// field, or where it covers them; at most `max_storage_buffer_binding_size`
-    /// (ids past it get their force afresh every substep).
-    pub fn cover(&mut self, ctx: &GpuContext, ids: u64) -> Result<(), GpuError> {
-        if self.held_fields == 0 || ids <= self.held_ids {
-            return Ok(());
-        }
-        let most = ctx.limits.max_storage_buffer_binding_size / 16 / self.held_fields;
-        let len = ids.max(2 * self.held_ids).min(most);
-        if len <= self.held_ids {
-            return Ok(());
-        }
-        let grown = ctx.storage("field held", 16 * len * self.held_fields);
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        for k in 0..self.held_fields {
-            let part = 16 * self.held_ids;
-            enc.copy_buffer_to_buffer(&self.held, k * part, &grown, 16 * k * len, part);
-        }
-        ctx.queue.submit([enc.finish()]);
-        self.bg = Self::bind(ctx, &self.kernel, &self.binds, &grown)?;
-        self.held = grown;
-        self.held_ids = len;
-        Ok(())
+        )?;
+        Ok(Some(GpuFields { kernel, bg, clock }))
     }
 
     /// Records the pass over `n` particles (and the clock's tick).
