@@ -215,7 +215,7 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
             for _ in 0..births {
                 c.pos.push(point(&mut r));
                 c.vel.push(point(&mut r));
-                c.ent.push((next_id % 2) as u32);
+                c.ent.push(next_id % 2);
                 c.id.push(next_id);
                 next_id += 1;
             }

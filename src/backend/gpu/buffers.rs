@@ -165,6 +165,21 @@ impl ParticleSet {
         16 * self.held_groups as u64
     }
 
+    /// Records the copy of the first `m` particles' arrays (their held forces too)
+    /// into the same places of `dst`.
+    pub fn copy_prefix(&self, enc: &mut wgpu::CommandEncoder, dst: &ParticleSet, m: u64) {
+        if m == 0 {
+            return;
+        }
+        enc.copy_buffer_to_buffer(&self.pos, 0, &dst.pos, 0, 16 * m);
+        enc.copy_buffer_to_buffer(&self.vel, 0, &dst.vel, 0, 16 * m);
+        enc.copy_buffer_to_buffer(&self.ent, 0, &dst.ent, 0, 4 * m);
+        enc.copy_buffer_to_buffer(&self.id, 0, &dst.id, 0, 4 * m);
+        if let (Some(a), Some(b)) = (&self.held, &dst.held) {
+            enc.copy_buffer_to_buffer(a, 0, b, 0, self.held_bytes() * m);
+        }
+    }
+
     /// The held forces bound as the WGSL variable `name` (none without).
     pub fn held_binding(&self, name: &'static str) -> Option<(&'static str, &wgpu::Buffer)> {
         self.held.as_ref().map(|h| (name, h))

@@ -329,12 +329,39 @@ impl GpuContext {
 
     /// Records one compute pass with `record` and submits it (tests, setup).
     pub fn submit_pass(&self, record: impl FnOnce(&mut wgpu::ComputePass<'_>)) {
-        let mut enc = self.device.create_command_encoder(&Default::default());
+        self.submit_pass_then("pass", record, |_| {});
+    }
+
+    /// Records one compute pass labelled `label` with `record`, then what `after`
+    /// adds to the encoder (copies), and submits them.
+    pub fn submit_pass_then(
+        &self,
+        label: &str,
+        record: impl FnOnce(&mut wgpu::ComputePass<'_>),
+        after: impl FnOnce(&mut wgpu::CommandEncoder),
+    ) -> wgpu::SubmissionIndex {
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         {
-            let mut pass = enc.begin_compute_pass(&Default::default());
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: None,
+            });
             record(&mut pass);
         }
-        self.queue.submit([enc.finish()]);
+        after(&mut enc);
+        self.queue.submit([enc.finish()])
+    }
+
+    /// Records what `record` adds to a command encoder (copies, clears) and submits it.
+    pub fn submit_encoder(
+        &self,
+        record: impl FnOnce(&mut wgpu::CommandEncoder),
+    ) -> wgpu::SubmissionIndex {
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        record(&mut enc);
+        self.queue.submit([enc.finish()])
     }
 
     /// Copies `buffer`'s first `size` bytes back to the CPU, blocking (tests, setup).

@@ -878,9 +878,7 @@ impl Solver for GpuSolver {
         self.state.restore(&self.ctx, into, parsed)?;
         // No force held (the first substep, a frame's first, refreshes every one).
         if let Some(h) = &self.sets[0].held {
-            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            enc.clear_buffer(h, 0, None);
-            self.ctx.queue.submit([enc.finish()]);
+            self.ctx.submit_encoder(|enc| enc.clear_buffer(h, 0, None));
         }
         if let (Some(p), Some(state)) = (self.pour.as_mut(), poured) {
             p.state = state;

@@ -344,25 +344,21 @@ impl GpuPour {
         }
         self.write_params(ctx, dying, regions);
         let guess = self.guess.min(n) as u64;
-        let mut enc = ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("pour candidates"),
-            });
-        {
-            let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("pour candidates"),
-                timestamp_writes: None,
-            });
-            self.candidates
-                .record(ctx, &mut cp, &self.bound_candidates, &self.scan, n);
-        }
-        enc.copy_buffer_to_buffer(&self.count, 0, &self.staging, 0, 4);
-        if guess > 0 {
-            let bytes = RECORD_BYTES * guess;
-            enc.copy_buffer_to_buffer(&self.records, 0, &self.staging, RECORDS_AT, bytes);
-        }
-        ctx.queue.submit([enc.finish()]);
+        let (records, count, staging) = (&self.records, &self.count, &self.staging);
+        ctx.submit_pass_then(
+            "pour candidates",
+            |cp| {
+                self.candidates
+                    .record(ctx, cp, &self.bound_candidates, &self.scan, n)
+            },
+            |enc| {
+                enc.copy_buffer_to_buffer(count, 0, staging, 0, 4);
+                if guess > 0 {
+                    let bytes = RECORD_BYTES * guess;
+                    enc.copy_buffer_to_buffer(records, 0, staging, RECORDS_AT, bytes);
+                }
+            },
+        );
         let (count, mut out) = ctx.map_blocking(
             &self.staging,
             "reading a pouring substep's candidates back",
@@ -385,15 +381,15 @@ impl GpuPour {
         }
         if count as u64 > guess {
             let rest = count as u64 - guess;
-            let mut enc = ctx.device.create_command_encoder(&Default::default());
-            enc.copy_buffer_to_buffer(
-                &self.records,
-                RECORD_BYTES * guess,
-                &self.staging,
-                RECORDS_AT,
-                RECORD_BYTES * rest,
-            );
-            ctx.queue.submit([enc.finish()]);
+            ctx.submit_encoder(|enc| {
+                enc.copy_buffer_to_buffer(
+                    &self.records,
+                    RECORD_BYTES * guess,
+                    &self.staging,
+                    RECORDS_AT,
+                    RECORD_BYTES * rest,
+                )
+            });
             let more: Vec<PourCandidate> = ctx.map_blocking(
                 &self.staging,
                 "reading a pouring substep's candidates back",
@@ -417,30 +413,15 @@ impl GpuPour {
     fn compact(&mut self, ctx: &GpuContext, n: u32, drops: &[u32]) {
         self.write_params(ctx, drops, &[]);
         let m = (n as usize - drops.len()) as u64;
-        let mut enc = ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("pour compaction"),
-            });
-        {
-            let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("pour compaction"),
-                timestamp_writes: None,
-            });
-            self.compact
-                .record(ctx, &mut cp, &self.bound_compact, &self.scan, n);
-        }
-        if m > 0 {
-            let (s, d) = (&self.sets[1], &self.sets[0]);
-            enc.copy_buffer_to_buffer(&s.pos, 0, &d.pos, 0, 16 * m);
-            enc.copy_buffer_to_buffer(&s.vel, 0, &d.vel, 0, 16 * m);
-            enc.copy_buffer_to_buffer(&s.ent, 0, &d.ent, 0, 4 * m);
-            enc.copy_buffer_to_buffer(&s.id, 0, &d.id, 0, 4 * m);
-            if let (Some(sh), Some(dh)) = (&s.held, &d.held) {
-                enc.copy_buffer_to_buffer(sh, 0, dh, 0, s.held_bytes() * m);
-            }
-        }
-        ctx.queue.submit([enc.finish()]);
+        let (s, d) = (&self.sets[1], &self.sets[0]);
+        ctx.submit_pass_then(
+            "pour compaction",
+            |cp| {
+                self.compact
+                    .record(ctx, cp, &self.bound_compact, &self.scan, n)
+            },
+            |enc| s.copy_prefix(enc, d, m),
+        );
     }
 
     /// The end of a substep: the clock.
