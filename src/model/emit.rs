@@ -41,6 +41,7 @@
 
 use crate::geometry::mesh::Mesh;
 use crate::model::real::Real;
+use crate::model::{SCAN_BLOCK, any_in_boxes};
 use crate::scene::SceneDesc;
 use crate::scene::desc::{EmitterDesc, EmitterShape};
 use crate::scene::generate::SplitMix64;
@@ -588,6 +589,25 @@ impl Emitters {
         self.list.iter().any(EmitterState::tracks)
     }
 
+    /// The boxes (lower and upper corners, length) outside which [`Self::emit`] needs
+    /// no particle, one an emitter: where its births may land, grown by its
+    /// `MinimumDistance`. `None` where one moves with a body ([`Self::tracks`]): its
+    /// box moves too.
+    pub fn reaches(&self) -> Option<Vec<[[f64; 3]; 2]>> {
+        if self.tracks() {
+            return None;
+        }
+        Some(
+            self.list
+                .iter()
+                .map(|e| {
+                    let (lo, hi) = e.room();
+                    [lo, hi]
+                })
+                .collect(),
+        )
+    }
+
     /// Gives the emitters on `<Object>` number `object` (scene order) its surface:
     /// `mesh` (object space, unscaled) scaled by `scale` and moved by `origin_offset`
     /// (length: the object's origin relative to its centre of mass, body frame), and
@@ -637,7 +657,8 @@ impl Emitters {
     }
 
     /// The births due by time `t` (seconds), appended to `out`, given the current
-    /// particles `pos` (length, any order) and each fluid's live count `live` (updated)
+    /// particles `pos` (length, any order; those outside every box of
+    /// [`Self::reaches`] may be left out) and each fluid's live count `live` (updated)
     /// and limit `max` (`None`: none), at most `budget` births in all (the ids left to
     /// give). See the module documentation for the rules.
     pub fn emit<T: Real>(
@@ -655,24 +676,38 @@ impl Emitters {
             }
             let owed = e.due(t).saturating_sub(e.births);
             let f = e.entity as usize;
+            let full = |live: &[u32], out: &Vec<Birth>| {
+                max[f].is_some_and(|m| live[f] >= m) || out.len() as u64 >= budget
+            };
+            if owed == 0 || full(live, out) {
+                // Nothing to give this substep: no neighbours to gather.
+                continue;
+            }
             let md = e.desc.minimum_distance;
             let mut near = Near {
                 cell: md,
                 min2: md * md,
                 cells: HashMap::new(),
             };
+            // The particles within the births' reach: whole blocks tested at once,
+            // then the places of the blocks that hold one.
             let (lo, hi) = reach(e);
-            for p in pos {
-                let p = p.map(|c| c.f64());
-                if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
-                    near.insert(p);
+            for block in pos.chunks(SCAN_BLOCK) {
+                if !any_in_boxes(&[[lo, hi]], block) {
+                    continue;
+                }
+                for p in block {
+                    let p = p.map(|c| c.f64());
+                    if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
+                        near.insert(p);
+                    }
                 }
             }
             for b in &out[..] {
                 near.insert(b.position);
             }
             'births: for _ in 0..owed {
-                if max[f].is_some_and(|m| live[f] >= m) || out.len() as u64 >= budget {
+                if full(live, out) {
                     break;
                 }
                 for a in 0..ATTEMPTS {

@@ -731,3 +731,101 @@ fn a_sink_removes_what_it_holds_between_builds() {
     assert!(removals >= 5, "removals in only {removals} substeps");
     assert!(kept >= 20, "the list kept in only {kept} substeps");
 }
+
+/// A nozzle pouring fast onto a pool just under it, whole substeps: every substep's
+/// births are those the model's [`softsub::model::emit::Emitters::emit`] gives from
+/// every particle at the substep's start, though between builds the solver hands the
+/// emitters only the places the list held near their reach at its build and those
+/// after the list's (the list is kept through 10 of the 50 substeps with births). The
+/// neighbours matter: in some substeps an emitter that saw no particle would have
+/// placed its births elsewhere.
+#[test]
+fn a_nozzle_births_between_builds_as_if_it_saw_every_particle() {
+    use softsub::backend::solver::Solver;
+    use softsub::model::emit::{Birth, Emitters};
+    use softsub::scene::{EmitterDesc, EmitterShape};
+    const STEPS: usize = 120;
+    let pool = common::lattice([-5.0, 0.5, -4.0], [11, 5, 9], 1.0, 0.1, 3);
+    let top = pool.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+    let mut f = common::fluid("a", pool);
+    f.pour.emitters = vec![EmitterDesc {
+        shape: EmitterShape::Disc { radius: 2.0 },
+        // Its births' reach (its disc, grown by the minimum distance) takes in the
+        // pool's top row.
+        position: [0.0, top + 0.4, 0.5],
+        direction: [0.0, -1.0, 0.0],
+        speed: 1.0,
+        spread: 0.3,
+        rate: 960.0,
+        start: 0.0,
+        end: f64::INFINITY,
+        seed: 11,
+        minimum_distance: 0.6,
+        ..EmitterDesc::default()
+    }];
+    let mut scene = common::scene([0.0, -9.81, 0.0], vec![f]);
+    scene.environment = Some(common::container(16.0, 14.0, 16.0));
+    let mut oracle = Emitters::of(&scene);
+    let world = World::from_scene(scene, WorldOptions::default()).expect("world");
+    oracle.dt = world.dt;
+    let dt = world.dt;
+    let mut s = CpuSolver::<f32>::new(world, SolverOptions::default());
+    let (mut kept, mut blind_differs, mut births) = (0, 0, 0);
+    for step in 0..STEPS {
+        let (pos, _, id, _) = s.sorted_state();
+        let pos: Vec<[f32; 3]> = pos.to_vec();
+        let next = id.iter().copied().max().map_or(0, |m| m + 1);
+        let mut live = vec![pos.len() as u32];
+        let t = (step + 1) as f64 * dt;
+        let mut blind = oracle.clone();
+        let (mut want, mut unseen) = (Vec::<Birth>::new(), Vec::<Birth>::new());
+        oracle.emit(t, &pos, &mut live, &[None], u64::MAX, &mut want);
+        blind.emit(
+            t,
+            &[] as &[[f32; 3]],
+            &mut vec![pos.len() as u32],
+            &[None],
+            u64::MAX,
+            &mut unseen,
+        );
+        let builds = s.list_rebuilds();
+        s.substep().expect("substep");
+        let (pos, _, id, _) = s.sorted_state();
+        let mut got: Vec<(u32, [f32; 3])> = id
+            .iter()
+            .zip(pos)
+            .filter(|(i, _)| **i >= next)
+            .map(|(&i, &p)| (i, p))
+            .collect();
+        got.sort_by_key(|x| x.0);
+        let want_at: Vec<[f32; 3]> = want.iter().map(|b| b.position.map(|c| c as f32)).collect();
+        // The births have moved through one substep: compare where they were born.
+        let born_at: Vec<[f32; 3]> = got
+            .iter()
+            .zip(&want)
+            .map(|((_, p), b)| std::array::from_fn(|c| p[c] - (b.velocity[c] * dt) as f32))
+            .collect();
+        assert_eq!(got.len(), want.len(), "substep {step}: births");
+        for (k, (a, b)) in born_at.iter().zip(&want_at).enumerate() {
+            let d = (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max);
+            assert!(
+                d < 1e-4,
+                "substep {step}, birth {k}: born at {a:?}, the model's at {b:?}"
+            );
+        }
+        kept += (s.list_rebuilds() == builds && !want.is_empty()) as usize;
+        blind_differs += (!want.is_empty() && unseen != want) as usize;
+        births += want.len();
+    }
+    eprintln!(
+        "nozzle over a pool: {births} births in {STEPS} substeps; the list kept through {kept} substeps with births; a blind emitter differs in {blind_differs}"
+    );
+    assert!(
+        kept >= 8,
+        "the list kept in only {kept} substeps with births"
+    );
+    assert!(
+        blind_differs >= 5,
+        "the neighbours changed the births in only {blind_differs} substeps"
+    );
+}

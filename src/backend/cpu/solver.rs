@@ -154,6 +154,11 @@ pub struct CpuSolver<T: Real> {
     /// (`solver/pour.rs`: the removal scan asks only them and the places after the
     /// list's while the list lives); `None` without sinks' boxes.
     sink_near: Option<Vec<u32>>,
+    /// Likewise the places near an emitter's reach at the build
+    /// ([`crate::model::emit::Emitters::reaches`]): the emitters gather their
+    /// neighbours from them and the places after the list's; `None` without emitters
+    /// or where one moves with a body.
+    emit_near: Option<Vec<u32>>,
 }
 
 impl<T: Real> CpuSolver<T> {
@@ -216,6 +221,7 @@ impl<T: Real> CpuSolver<T> {
             list_age: None,
             list_life: None,
             sink_near: None,
+            emit_near: None,
             world,
             options,
         };

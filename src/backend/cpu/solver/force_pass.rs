@@ -135,7 +135,7 @@ impl<T: Real> CpuSolver<T> {
         self.pos2.extend_from_slice(&self.pos[..held]);
         self.listed_len = held;
         self.list_life = self.list_age.replace(0);
-        self.find_sink_near();
+        self.find_near();
         self.moved2 = None;
         self.list_valid = true;
         self.rebuilds += 1;

@@ -13,37 +13,23 @@
 //! build's fast fluid particles, `solver/force_pass.rs`, then the births) are at most
 //! `types.rs`'s `MAX_UNLISTED` and no body is dynamic, else they too invalidate it. A scene without emitters, sinks, lifespans or fields has no
 //! `PourState` and runs none of this.
+//!
+//! While a list lives and bounds its places' motion ([`CpuSolver::near_bounded`]),
+//! the sinks' scan and the emitters' neighbour gathering ask only the places the list
+//! held near a sink's box or an emitter's reach at its build ([`CpuSolver::find_near`])
+//! and the places after the list's; else every place.
 
 use super::CpuSolver;
 use crate::backend::cpu::types::{MAX_UNLISTED, V3};
 use crate::backend::solver::LiveParticles;
 use crate::backend::verlet;
 use crate::model::real::Real;
-
-/// Places the sinks' scan tests at once against the sinks' boxes before it asks them
-/// one by one ([`any_in_boxes`]).
-const SCAN_BLOCK: usize = 256;
-
-/// Whether a place of `block` lies in one of `boxes` (lower and upper corners,
-/// length): every place compared, without branches, so that it vectorises.
-fn any_in_boxes<T: Real>(boxes: &[[[f64; 3]; 2]], block: &[[T; 3]]) -> bool {
-    boxes.iter().any(|[lo, hi]| {
-        block.iter().fold(false, |a, x| {
-            let (x0, x1, x2) = (x[0].f64(), x[1].f64(), x[2].f64());
-            a | ((x0 >= lo[0])
-                & (x0 <= hi[0])
-                & (x1 >= lo[1])
-                & (x1 <= hi[1])
-                & (x2 >= lo[2])
-                & (x2 <= hi[2]))
-        })
-    })
-}
+use crate::model::{SCAN_BLOCK, any_in_boxes};
 
 impl<T: Real> CpuSolver<T> {
     /// Removal, then emission, at the start of a substep (time `steps · dt`).
     pub(super) fn pour_begin(&mut self) -> Result<(), crate::backend::error::SimError> {
-        let bounded = self.sink_bounded();
+        let bounded = self.near_bounded();
         let Some(p) = self.pour.as_mut() else {
             return Ok(());
         };
@@ -132,8 +118,22 @@ impl<T: Real> CpuSolver<T> {
             // One more than the ids left: a run that would need it stops with an error.
             let budget = (u32::MAX as u64).saturating_sub(p.ids_given());
             p.track(t_end, self.bodies.bodies());
+            // Their neighbours: the places near their reach at the list's build and
+            // those after the list's, while the list bounds them; else every place.
+            let near: Option<Vec<V3<T>>> = self
+                .emit_near
+                .as_deref()
+                .filter(|_| bounded && !removed)
+                .map(|near| {
+                    let after = &self.pos[self.listed_len..];
+                    let mut few = Vec::with_capacity(near.len() + after.len());
+                    few.extend(near.iter().map(|&k| self.pos[k as usize]));
+                    few.extend_from_slice(after);
+                    few
+                });
+            let pos = near.as_deref().unwrap_or(&self.pos);
             p.emitters
-                .emit(t_end, &self.pos, &mut p.live, &p.max, budget, &mut out);
+                .emit(t_end, pos, &mut p.live, &p.max, budget, &mut out);
             if (p.ids_given() + out.len() as u64) >= u32::MAX as u64 {
                 return Err(crate::backend::error::SimError::Unsupported(format!(
                     "the emitters have given {} particle ids, the most a u32 id can number",
@@ -170,18 +170,22 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// At a list's build (its places `0..listed_len` as they are now): those near a
-    /// sink's box ([`crate::model::removal::Removal::reach`], each grown by half the
-    /// skin), for [`Self::sink_bounded`]; `None` without sinks' boxes.
-    pub(super) fn find_sink_near(&mut self) {
-        self.sink_near = None;
-        let Some(boxes) = self
-            .pour
-            .as_ref()
-            .filter(|p| p.changes_count)
-            .and_then(|p| p.removal.reach.as_ref())
-        else {
-            return;
-        };
+    /// sink's box ([`crate::model::removal::Removal::reach`]) and those near an
+    /// emitter's reach ([`crate::model::emit::Emitters::reaches`]), each box grown by
+    /// half the skin, for [`Self::near_bounded`]; `None` where there are no such boxes.
+    pub(super) fn find_near(&mut self) {
+        let pour = self.pour.as_ref().filter(|p| p.changes_count);
+        let sinks = pour.and_then(|p| p.removal.reach.clone());
+        let emitters = pour
+            .filter(|p| !p.emitters.is_empty())
+            .and_then(|p| p.emitters.reaches());
+        self.sink_near = sinks.map(|b| self.near(&b));
+        self.emit_near = emitters.map(|b| self.near(&b));
+    }
+
+    /// The places `0..listed_len` within half the skin of one of `boxes` (lower and
+    /// upper corners, length).
+    fn near(&self, boxes: &[[[f64; 3]; 2]]) -> Vec<u32> {
         // Past the rebuild test's limit (half the skin, less its margin) and the
         // rounding of its measure.
         let grow = 0.5 * self.skin;
@@ -200,15 +204,16 @@ impl<T: Real> CpuSolver<T> {
                 );
             }
         }
-        self.sink_near = Some(near);
+        near
     }
 
-    /// Whether the places the list holds that may lie in a sink's box now are those
-    /// [`Self::find_sink_near`] found at its build (`sink_near`): the last integration
+    /// Whether the places the list holds that may lie in a sink's box or an emitter's
+    /// reach now are those [`Self::find_near`] found at its build (`sink_near`,
+    /// `emit_near`): the last integration
     /// measured every listed place closer than the rebuild test's limit to its place
     /// at the build (each coordinate then within half the skin of it). Where not,
     /// every place is scanned.
-    fn sink_bounded(&self) -> bool {
+    fn near_bounded(&self) -> bool {
         let limit = 0.5 * self.skin * verlet::REBUILD_MARGIN;
         let measured = self.moved2.is_some_and(|m| m < limit * limit);
         let held = self.list_valid && self.pos2.len() == self.listed_len;
