@@ -345,6 +345,10 @@ impl<T: Real> CpuSolver<T> {
                 "mover places and skips",
                 b(&self.mover_places) + b(&self.next_listed),
             ),
+            (
+                "places near sinks and emitters",
+                self.sink_near.as_ref().map_or(0, b) + self.emit_near.as_ref().map_or(0, b),
+            ),
         ]
     }
 
