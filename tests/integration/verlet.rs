@@ -783,7 +783,7 @@ fn a_nozzle_births_between_builds_as_if_it_saw_every_particle() {
         blind.emit(
             t,
             &[] as &[[f32; 3]],
-            &mut vec![pos.len() as u32],
+            &mut [pos.len() as u32],
             &[None],
             u64::MAX,
             &mut unseen,
