@@ -7,7 +7,8 @@
 //! Entry points: [`Fields::of`] (the scene's fields, resolved against its entities),
 //! [`field_force`] (the force of one field on one particle, in `f64`: the formula),
 //! [`Fields::apply`] (the CPU pass: adds every field's force to a backend's force
-//! array, before the integration), [`curl_noise`] and [`simplex_noise`] (the
+//! array, before the integration; [`FastFields`] its `f32` constants, built once a
+//! run), [`Held`] (the held turbulence's forces, in place order), [`curl_noise`] and [`simplex_noise`] (the
 //! turbulence's noise, in `f64`), [`curl_noise_lanes`] (its `f32` twin, which the
 //! WGSL pass ports line for line).
 //!
@@ -99,7 +100,7 @@ impl Fields {
         self.refresh(f) > 1
     }
 
-    /// Whether some field's force is held ([`Held::apply`] then runs).
+    /// Whether some field's force is held ([`Held`]).
     pub fn any_held(&self) -> bool {
         self.fields.iter().any(|f| self.holds(&f.desc))
     }
@@ -197,31 +198,86 @@ impl Fields {
         force: &mut [[f32; 3]],
         level: Level,
     ) {
-        if self.fields.is_empty() {
+        FastFields::of(self, mass).apply(t, pos, vel, ent, force, level, true);
+    }
+}
+
+/// [`Fields::apply_fast`]'s constants, built once a run (the fields and the entities'
+/// masses do not change between substeps; a turbulence's drift, which does, is set at
+/// each [`FastFields::apply`]): the [`Affine`] sum, the other fields' `f32` plans (the
+/// held ones left out: [`Held`]), the masses in `f32`.
+#[derive(Debug, Clone, Default)]
+pub struct FastFields {
+    affine: Option<Affine>,
+    plans: Vec<Plan>,
+    mass: Vec<f32>,
+}
+
+impl FastFields {
+    /// `fields`' constants over entities of particle masses `mass` (mass).
+    pub fn of(fields: &Fields, mass: &[f64]) -> FastFields {
+        FastFields {
+            affine: Affine::of(&fields.fields, mass),
+            plans: fields
+                .fields
+                .iter()
+                .filter(|f| !Affine::takes(&f.desc) && !fields.holds(&f.desc))
+                .map(|f| Plan::of(f, 0.0))
+                .collect(),
+            mass: mass.iter().map(|&m| m as f32).collect(),
+        }
+    }
+
+    /// The affine fields' sum, where some field is affine.
+    pub fn affine(&self) -> Option<&Affine> {
+        self.affine.as_ref()
+    }
+
+    /// Whether some field is neither affine nor held (the pass must then run).
+    pub fn has_plans(&self) -> bool {
+        !self.plans.is_empty()
+    }
+
+    /// [`Fields::apply_fast`] at time `t` (seconds) with these constants, the affine
+    /// sum added first where `affine` (else left out: the caller adds it, in the same
+    /// order, as the CPU integration folds it, `src/backend/cpu/motion.rs`'s
+    /// `add_fields`).
+    #[allow(clippy::too_many_arguments)] // the solver's arrays, as in `Fields::apply_fast`
+    pub fn apply(
+        &self,
+        t: f64,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        ent: &[u32],
+        force: &mut [[f32; 3]],
+        level: Level,
+        affine: bool,
+    ) {
+        let affine = self.affine.as_ref().filter(|_| affine);
+        if affine.is_none() && self.plans.is_empty() {
             return;
         }
-        let affine = Affine::of(&self.fields, mass);
-        let plans: Vec<Plan> = self
-            .fields
-            .iter()
-            .filter(|f| !Affine::takes(&f.desc) && !self.holds(&f.desc))
-            .map(|f| Plan::of(f, t))
-            .collect();
-        let mass: Vec<f32> = mass.iter().map(|&m| m as f32).collect();
+        let timed: Vec<Plan>;
+        let plans: &[Plan] = if self.plans.iter().any(|p| p.phase.is_some()) {
+            timed = self.plans.iter().map(|p| p.at(t)).collect();
+            &timed
+        } else {
+            &self.plans
+        };
         force
             .par_chunks_mut(FAST_CHUNK)
             .enumerate()
             .for_each(|(c, out)| {
                 let lo = c * FAST_CHUNK;
-                if let Some(a) = &affine {
+                if let Some(a) = affine {
                     a.add(&vel[lo..lo + out.len()], &ent[lo..lo + out.len()], out);
                 }
                 if plans.is_empty() {
                     return;
                 }
                 let mut pass = FastPass {
-                    plans: &plans,
-                    mass: &mass,
+                    plans,
+                    mass: &self.mass,
                     pos: &pos[lo..lo + out.len()],
                     vel: &vel[lo..lo + out.len()],
                     ent: &ent[lo..lo + out.len()],
@@ -316,167 +372,300 @@ impl Affine {
     }
 }
 
-/// The held turbulence (issue 26): a field whose [`Fields::refresh`] is `r > 1` is
-/// evaluated at the substeps `j` of a frame with `j % r == 0` (always the frame's first,
-/// so a run resumed at a frame boundary needs nothing saved) at that substep's
-/// positions and time, and each particle keeps that force, by its id, until the next
-/// refresh (so the force follows it through every reordering of the arrays: sorts,
-/// removal, births). A particle without one (born since, its id at or past the ids
-/// given at the refresh) gets the force evaluated afresh each substep until then.
-/// Entry point: [`Held::apply`].
+/// The held turbulence (issue 26), on the CPU: a field whose [`Fields::refresh`] is
+/// `r > 1` is evaluated at the substeps `j` of a frame with `j % r == 0` (always the
+/// frame's first, so a run resumed at a frame boundary needs nothing saved) at that
+/// substep's positions and time, and each particle keeps that force until the next
+/// refresh, whatever reorders the arrays (sorts, removal, births). A particle without
+/// one (born since the refresh) gets the force evaluated afresh, at its own position
+/// and the substep's time, each substep until then. These are the semantics both
+/// backends keep (the GPU's is `src/backend/gpu/kernels/fields.rs`).
+///
+/// Kept in place order, as the solver's state is: each held field's forces (force,
+/// in the run's precision `T`) and which places are fresh (born since its refresh),
+/// moved with the state wherever the state moves ([`Held::permute`] for a sort,
+/// [`Held::move_place`] and [`Held::truncate`] for removal's compaction, [`Held::born`]
+/// for births; [`Held::reset`] for a restored state, which refreshes at the next
+/// substep). A refresh costs one evaluation of every place; a substep between, one
+/// evaluation of the fresh places alone ([`Held::update`]); the forces are then added
+/// to each place's force by the integration (`src/backend/cpu/motion.rs`'s
+/// `add_fields`, after the fields evaluated every substep, in field order), or by
+/// [`Held::add_to`].
 #[derive(Debug, Clone, Default)]
-pub struct Held {
-    /// By scene field (empty for those not held).
-    fields: Vec<HeldField>,
+pub struct Held<T> {
+    /// One a held field, in scene order.
+    fields: Vec<HeldField<T>>,
+    /// The frame's substeps ([`Fields::substeps`]).
+    substeps: u32,
+    /// Each entity's particle mass (mass).
+    mass: Vec<f64>,
+    /// [`Held::permute`]'s scratch.
+    scratch: Vec<[T; 3]>,
 }
 
-/// One held field's forces.
-#[derive(Debug, Clone, Default)]
-struct HeldField {
-    /// The force (force) of the particle of id `base + k` at the last refresh, in the
-    /// run's precision ([`HeldField::table`]).
-    f32s: Vec<[f32; 3]>,
-    f64s: Vec<[f64; 3]>,
-    /// The lowest live id at the last refresh.
-    base: u32,
-    /// The substep (the run's count) of the last refresh; `None` before the first.
+/// One held field.
+#[derive(Debug, Clone)]
+struct HeldField<T> {
+    /// The field alone (evaluated every time it is asked: not held).
+    one: Fields,
+    /// Its `f32` pass's constants.
+    fast: FastFields,
+    /// Substeps between refreshes.
+    refresh: u32,
+    /// By place: its force (force) at the last refresh, or this substep's for a fresh
+    /// place.
+    force: Vec<[T; 3]>,
+    /// By place: born since the last refresh.
+    fresh: Vec<bool>,
+    /// The fresh places, ascending.
+    fresh_places: Vec<u32>,
+    /// The substep (the run's count) of the last refresh; `None` before the first (and
+    /// after [`Held::reset`]): the arrays are then empty and follow nothing.
     at: Option<u64>,
 }
 
-impl HeldField {
-    /// The forces in precision `T` (`None` for a precision other than `f32`, `f64`).
-    fn table<T: Real>(&mut self) -> Option<&mut Vec<[T; 3]>> {
-        use std::any::{Any, TypeId};
-        let any: &mut dyn Any = if TypeId::of::<T>() == TypeId::of::<f32>() {
-            &mut self.f32s
-        } else {
-            &mut self.f64s
-        };
-        any.downcast_mut::<Vec<[T; 3]>>()
+impl<T: Real> Held<T> {
+    /// The held ones of `fields` (none: [`Held::is_empty`]) over entities of particle
+    /// masses `mass` (mass).
+    pub fn of(fields: &Fields, mass: &[f64]) -> Held<T> {
+        let held = fields
+            .fields
+            .iter()
+            .filter(|f| fields.holds(&f.desc))
+            .map(|f| {
+                let one = Fields {
+                    fields: vec![f.clone()],
+                    substeps: 1,
+                };
+                HeldField {
+                    fast: FastFields::of(&one, mass),
+                    one,
+                    refresh: fields.refresh(&f.desc),
+                    force: Vec::new(),
+                    fresh: Vec::new(),
+                    fresh_places: Vec::new(),
+                    at: None,
+                }
+            })
+            .collect();
+        Held {
+            fields: held,
+            substeps: fields.substeps.max(1),
+            mass: mass.to_vec(),
+            scratch: Vec::new(),
+        }
     }
-}
 
-impl Held {
-    /// Adds the held fields' forces at substep `step` (the run's count from 0, whose
-    /// time is `t` seconds) to `force`, refreshing those due (see [`Held`]): `pos`,
-    /// `vel`, `id`, `ent` the places' state, `mass` each entity's particle mass, `level`
-    /// the SIMD level of the `f32` pass. Nothing where no field is held.
-    #[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the solver's arrays, as above
-    pub fn apply<T: Real>(
+    /// Whether no field is held.
+    pub fn is_empty(&self) -> bool {
+        self.fields.is_empty()
+    }
+
+    /// Readies the held forces of substep `step` (the run's count from 0, whose time is
+    /// `t` seconds) for the places' state `pos`, `vel`, `ent`: refreshes the fields due
+    /// (every place evaluated), else evaluates the fresh places alone; `level` the
+    /// SIMD level of the `f32` pass. [`Held::forces`] then gives them.
+    #[allow(clippy::ptr_arg)] // the solver's arrays (`Vec`s: the precision is told by them)
+    pub fn update(
         &mut self,
-        fields: &Fields,
         step: u64,
         t: f64,
         pos: &Vec<[T; 3]>,
         vel: &Vec<[T; 3]>,
-        id: &[u32],
         ent: &[u32],
-        mass: &[f64],
-        force: &mut Vec<[T; 3]>,
         level: Level,
     ) {
-        if !fields.any_held() {
-            return;
-        }
-        self.fields
-            .resize_with(fields.fields.len(), HeldField::default);
-        let in_frame = step % fields.substeps as u64;
-        for (field, held) in fields.fields.iter().zip(&mut self.fields) {
-            if !fields.holds(&field.desc) {
+        let in_frame = step % self.substeps as u64;
+        let n = pos.len();
+        for h in &mut self.fields {
+            if h.at.is_none() || in_frame.is_multiple_of(h.refresh as u64) {
+                h.force.clear();
+                h.force.resize(n, [T::of(0.0); 3]);
+                eval_into(h, t, pos, vel, ent, &self.mass, level);
+                h.fresh.clear();
+                h.fresh.resize(n, false);
+                h.fresh_places.clear();
+                h.at = Some(step);
                 continue;
             }
-            let one = Fields {
-                fields: vec![field.clone()],
-                substeps: 1,
+            assert!(
+                h.force.len() == n && h.fresh.len() == n,
+                "the held forces follow the state's places"
+            );
+            if h.fresh_places.is_empty() {
+                continue;
+            }
+            let gather = |a: &[[T; 3]]| -> Vec<[T; 3]> {
+                h.fresh_places.iter().map(|&k| a[k as usize]).collect()
             };
-            let due =
-                held.at.is_none() || in_frame.is_multiple_of(fields.refresh(&field.desc) as u64);
-            if due {
-                let now = eval(&one, t, pos, vel, ent, mass, level);
-                let base = id.iter().copied().min().unwrap_or(0);
-                let end = id.iter().copied().max().map_or(base, |m| m + 1);
-                if let Some(table) = held.table::<T>() {
-                    table.clear();
-                    table.resize((end - base) as usize, [T::of(0.0); 3]);
-                    for (&i, f) in id.iter().zip(&now) {
-                        table[(i - base) as usize] = f.map(T::of);
-                    }
-                }
-                held.base = base;
-                held.at = Some(step);
-                add(force, &now);
-                continue;
-            }
-            let base = held.base;
-            let empty = Vec::new();
-            let table: &[[T; 3]] = held.table::<T>().map_or(&empty, |t| &t[..]);
-            let len = table.len();
-            let missed = force
-                .par_chunks_mut(4096)
-                .zip(id.par_chunks(4096))
-                .map(|(f, ids)| {
-                    let mut missed = false;
-                    for (f, &i) in f.iter_mut().zip(ids) {
-                        let k = i.wrapping_sub(base) as usize;
-                        if k < len {
-                            let h = table[k];
-                            for c in 0..3 {
-                                f[c] = f[c] + h[c];
-                            }
-                        } else {
-                            missed = true;
-                        }
-                    }
-                    missed
-                })
-                .reduce(|| false, |a, b| a | b);
-            if missed {
-                // The places born since the refresh: evaluated now.
-                let fresh: Vec<usize> = (0..id.len())
-                    .filter(|&k| (id[k].wrapping_sub(base) as usize) >= len)
-                    .collect();
-                let p: Vec<[T; 3]> = fresh.iter().map(|&k| pos[k]).collect();
-                let v: Vec<[T; 3]> = fresh.iter().map(|&k| vel[k]).collect();
-                let e: Vec<u32> = fresh.iter().map(|&k| ent[k]).collect();
-                let now = eval(&one, t, &p, &v, &e, mass, level);
-                for (&k, h) in fresh.iter().zip(&now) {
-                    for c in 0..3 {
-                        force[k][c] = force[k][c] + T::of(h[c]);
-                    }
-                }
+            let (p, v) = (gather(pos), gather(vel));
+            let e: Vec<u32> = h.fresh_places.iter().map(|&k| ent[k as usize]).collect();
+            let mut now = vec![[T::of(0.0); 3]; p.len()];
+            eval_fields(&h.one, &h.fast, t, &p, &v, &e, &self.mass, &mut now, level);
+            for (&k, f) in h.fresh_places.iter().zip(now) {
+                h.force[k as usize] = f;
             }
         }
     }
+
+    /// The held fields' forces by place (force), in scene order, as the last
+    /// [`Held::update`] left them: each to be added to the force in turn.
+    pub fn forces(&self) -> Vec<&[[T; 3]]> {
+        self.fields
+            .iter()
+            .filter(|h| h.at.is_some())
+            .map(|h| &h.force[..])
+            .collect()
+    }
+
+    /// Adds [`Held::forces`] to `force`, place by place, field after field.
+    pub fn add_to(&self, force: &mut [[T; 3]]) {
+        let held = self.forces();
+        if held.is_empty() {
+            return;
+        }
+        force
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(k, f)| {
+                for h in &held {
+                    for c in 0..3 {
+                        f[c] = f[c] + h[k][c];
+                    }
+                }
+            });
+    }
+
+    /// The state was put in `order` (`order[s]`: the place before of the particle now
+    /// at place `s`; the places after `order`'s length stayed): the held forces follow.
+    pub fn permute(&mut self, order: &[u32]) {
+        for h in self.fields.iter_mut().filter(|h| h.at.is_some()) {
+            let n = h.force.len();
+            self.scratch.clear();
+            self.scratch.par_extend(
+                order
+                    .par_iter()
+                    .with_min_len(4096)
+                    .map(|&o| h.force[o as usize]),
+            );
+            self.scratch
+                .extend_from_slice(&h.force[order.len().min(n)..]);
+            std::mem::swap(&mut h.force, &mut self.scratch);
+            if h.fresh_places.is_empty() {
+                continue;
+            }
+            let fresh: Vec<bool> = order
+                .iter()
+                .map(|&o| h.fresh[o as usize])
+                .chain(h.fresh[order.len().min(n)..].iter().copied())
+                .collect();
+            h.fresh = fresh;
+            h.fresh_places = (0..h.fresh.len() as u32)
+                .filter(|&k| h.fresh[k as usize])
+                .collect();
+        }
+    }
+
+    /// Removal's compaction moved the particle at place `from` to place `to` (`to <
+    /// from`, places ascending): its held forces follow.
+    #[inline]
+    pub fn move_place(&mut self, to: usize, from: usize) {
+        for h in self.fields.iter_mut().filter(|h| h.at.is_some()) {
+            h.force[to] = h.force[from];
+            h.fresh[to] = h.fresh[from];
+        }
+    }
+
+    /// Removal's compaction kept `len` places, those before `first` where they were
+    /// (after [`Held::move_place`] for each survivor from `first` on).
+    pub fn truncate(&mut self, first: usize, len: usize) {
+        for h in self.fields.iter_mut().filter(|h| h.at.is_some()) {
+            h.force.truncate(len);
+            h.fresh.truncate(len);
+            let keep = h.fresh_places.partition_point(|&k| (k as usize) < first);
+            h.fresh_places.truncate(keep);
+            let from = first.min(len);
+            h.fresh_places
+                .extend((from..len).filter(|&k| h.fresh[k]).map(|k| k as u32));
+        }
+    }
+
+    /// `count` particles were born, appended after the places: fresh for every held
+    /// field until its next refresh.
+    pub fn born(&mut self, count: usize) {
+        for h in self.fields.iter_mut().filter(|h| h.at.is_some()) {
+            let n = h.force.len();
+            h.force.resize(n + count, [T::of(0.0); 3]);
+            h.fresh.resize(n + count, true);
+            h.fresh_places.extend((n..n + count).map(|k| k as u32));
+        }
+    }
+
+    /// Forgets the held forces (a restored state): every held field refreshes at the
+    /// next [`Held::update`], as in a run started from that state.
+    pub fn reset(&mut self) {
+        for h in &mut self.fields {
+            h.at = None;
+            h.force = Vec::new();
+            h.fresh = Vec::new();
+            h.fresh_places = Vec::new();
+        }
+    }
+
+    /// Bytes held (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        let v3 = std::mem::size_of::<[T; 3]>();
+        self.scratch.capacity() * v3
+            + self
+                .fields
+                .iter()
+                .map(|h| {
+                    h.force.capacity() * v3 + h.fresh.capacity() + 4 * h.fresh_places.capacity()
+                })
+                .sum::<usize>()
+    }
 }
 
-/// `fields`' forces at time `t` on each place (`0` where none acts), as
-/// [`Fields::apply`] adds them, in `f64`.
-#[allow(clippy::ptr_arg)] // `Fields::apply`'s arrays
-fn eval<T: Real>(
-    fields: &Fields,
+/// Field `h`'s force at time `t` on every place into `h.force` (zeros).
+#[allow(clippy::ptr_arg)] // `Held::update`'s arrays
+fn eval_into<T: Real>(
+    h: &mut HeldField<T>,
     t: f64,
     pos: &Vec<[T; 3]>,
     vel: &Vec<[T; 3]>,
     ent: &[u32],
     mass: &[f64],
     level: Level,
-) -> Vec<[f64; 3]> {
-    let mut out = vec![[T::of(0.0); 3]; pos.len()];
-    fields.apply(t, pos, vel, ent, mass, &mut out, level);
-    out.iter().map(|f| f.map(|c| c.f64())).collect()
+) {
+    let mut out = std::mem::take(&mut h.force);
+    eval_fields(&h.one, &h.fast, t, pos, vel, ent, mass, &mut out, level);
+    h.force = out;
 }
 
-/// Adds `add` (force) to `force`, place by place.
-fn add<T: Real>(force: &mut [[T; 3]], add: &[[f64; 3]]) {
-    force
-        .par_iter_mut()
-        .with_min_len(4096)
-        .zip(add.par_iter())
-        .for_each(|(f, h)| {
-            for c in 0..3 {
-                f[c] = f[c] + T::of(h[c]);
-            }
-        });
+/// Adds `one`'s force at time `t` to `out`, place by place, as [`Fields::apply`] does:
+/// the fast pass (with its constants `fast`) in `f32`, the reference in `f64`.
+#[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the arrays of `Fields::apply`
+fn eval_fields<T: Real>(
+    one: &Fields,
+    fast: &FastFields,
+    t: f64,
+    pos: &Vec<[T; 3]>,
+    vel: &Vec<[T; 3]>,
+    ent: &[u32],
+    mass: &[f64],
+    out: &mut Vec<[T; 3]>,
+    level: Level,
+) {
+    use std::any::Any;
+    if let (Some(p), Some(v), Some(f)) = (
+        (pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+        (vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+        (out as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
+    ) {
+        return fast.apply(t, p, v, ent, f, level, true);
+    }
+    one.apply_reference(t, pos, vel, ent, mass, out);
 }
 
 /// Places a fast-pass group holds (the lanes of [`curl_noise_lanes`]).
@@ -500,6 +689,8 @@ struct Plan {
     affects: Vec<bool>,
     /// Whether it acts on every entity (no look-up a place).
     all: bool,
+    /// A turbulence's `Phase` (1/time), whose drift [`Plan::at`] sets.
+    phase: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -565,7 +756,21 @@ impl Plan {
             },
             affects: field.affects.clone(),
             all: field.affects.iter().all(|&a| a),
+            phase: match f.kind {
+                FieldType::Turbulence { phase, .. } => Some(phase),
+                _ => None,
+            },
         }
+    }
+
+    /// This plan at time `t` (seconds): a turbulence's drift `Phase · t` (as
+    /// [`Plan::of`] at `t` sets it).
+    fn at(&self, t: f64) -> Plan {
+        let mut p = self.clone();
+        if let (PlanKind::Turbulence { drift, .. }, Some(phase)) = (&mut p.kind, p.phase) {
+            *drift = (phase * t) as f32;
+        }
+        p
     }
 }
 
@@ -1636,10 +1841,11 @@ mod tests {
     /// [`Held`] over 3 frames of 4 substeps (refresh 2 and the default, once a frame),
     /// both precisions: each substep's force on each particle is the field's force at
     /// the last refresh's positions and time, by id, however the arrays are shuffled
-    /// between substeps; a particle born since gets it afresh at its own position
-    /// and time; refresh 1 holds nothing.
+    /// (whole or in part), compacted by removals and appended to by births between
+    /// substeps; a particle born since gets it afresh at its own position and time;
+    /// refresh 1 holds nothing.
     #[test]
-    fn held_turbulence_follows_ids_through_shuffles_and_births() {
+    fn held_turbulence_follows_ids_through_shuffles_removals_and_births() {
         fn run<T: Real>(refresh: Option<u32>) {
             let turbulence = FieldType::Turbulence {
                 frequency: 0.7,
@@ -1660,41 +1866,65 @@ mod tests {
             let point = |r: &mut Rng| [r.next(-3.0, 3.0), r.next(-2.0, 4.0), r.next(-1.0, 5.0)];
             let mut pos: Vec<[T; 3]> = (0..101).map(|_| point(&mut rng).map(T::of)).collect();
             let mut id: Vec<u32> = (0..pos.len() as u32).collect();
-            let mut held = Held::default();
+            let mass = [1.0];
+            let mut held = Held::<T>::of(&fields, &mass);
+            let mut next_id = id.len() as u32;
             // The force each id got at its last refresh (f64), and its refresh time.
             let mut expect: std::collections::HashMap<u32, [f64; 3]> = Default::default();
-            let mass = [1.0];
             for step in 0..3 * substeps as u64 {
                 let t = step as f64 * dt;
-                // Move, shuffle (a rotation and a swap) and, at odd substeps, a birth.
+                // Move; shuffle (a rotation and a swap, of all places or all but the
+                // last one or two); at every third substep a removal (the ids whose
+                // remainder by 7 is the substep's, from place 3 on); at odd substeps a
+                // birth.
                 for x in pos.iter_mut() {
                     x[0] = x[0] + T::of(0.05);
                 }
-                let k = (step as usize * 7) % pos.len();
-                pos.rotate_left(k);
-                id.rotate_left(k);
-                pos.swap(1, 5);
-                id.swap(1, 5);
+                let m = pos.len() - (step as usize % 3);
+                let mut order: Vec<u32> = (0..m as u32).collect();
+                order.rotate_left((step as usize * 7) % m);
+                order.swap(1, 5);
+                let tail = |a: &[u32]| a[m..].to_vec();
+                id = order
+                    .iter()
+                    .map(|&o| id[o as usize])
+                    .chain(tail(&id))
+                    .collect();
+                pos = order
+                    .iter()
+                    .map(|&o| pos[o as usize])
+                    .chain(pos[m..].iter().copied())
+                    .collect();
+                held.permute(&order);
+                if step % 3 == 2 {
+                    let (first, mut w) = (3, 3);
+                    for k in first..pos.len() {
+                        if id[k] % 7 == step as u32 % 7 {
+                            continue;
+                        }
+                        (pos[w], id[w]) = (pos[k], id[k]);
+                        if w != k {
+                            held.move_place(w, k);
+                        }
+                        w += 1;
+                    }
+                    assert!(w < pos.len(), "step {step}: something removed");
+                    pos.truncate(w);
+                    id.truncate(w);
+                    held.truncate(first, w);
+                }
                 if step % 2 == 1 {
                     pos.push(point(&mut rng).map(T::of));
-                    id.push(id.len() as u32);
+                    id.push(next_id);
+                    next_id += 1;
+                    held.born(1);
                 }
                 let n = pos.len();
                 let (vel, ent) = (vec![[T::of(0.0); 3]; n], vec![0u32; n]);
                 let mut force = vec![[T::of(0.0); 3]; n];
                 fields.apply(t, &pos, &vel, &ent, &mass, &mut force, Level::Scalar);
-                held.apply(
-                    &fields,
-                    step,
-                    t,
-                    &pos,
-                    &vel,
-                    &id,
-                    &ent,
-                    &mass,
-                    &mut force,
-                    Level::Scalar,
-                );
+                held.update(step, t, &pos, &vel, &ent, Level::Scalar);
+                held.add_to(&mut force);
                 let mut now = vec![[T::of(0.0); 3]; n];
                 turb_only.apply(t, &pos, &vel, &ent, &mass, &mut now, Level::Scalar);
                 let mut base = vec![[T::of(0.0); 3]; n];

@@ -3,7 +3,8 @@
 //! integration (`vector.rs`'s `IntegrateChunk`) agrees with.
 //!
 //! Entry points: [`integrate_particle`] (one particle, the CPU twin of
-//! `shaders/integrate.wgsl`), [`WallsT`] and [`apply_walls`] (the container). The
+//! `shaders/integrate.wgsl`), [`add_fields`] (the fields' terms the integration folds
+//! into a particle's force before it), [`WallsT`] and [`apply_walls`] (the container). The
 //! integration phase of the solver's substep, `CpuSolver::integrate`, is
 //! `solver/integrate.rs`.
 
@@ -47,6 +48,33 @@ pub fn integrate_particle<T: Real>(
     }
     if let Some(w) = walls {
         apply_walls(x, v, w);
+    }
+}
+
+/// The fields' terms the integration folds into the force `f` (force) of a particle
+/// of velocity `v` (length/time) before integrating it, in the order the separate
+/// passes added them (so bit for bit theirs): the affine fields' `a + b · v`
+/// ([`crate::model::fields::Affine`], `affine` its entity's `(a, b)` where it is
+/// folded), then each held field's force at place `at` (`held`, in scene order,
+/// [`crate::model::fields::Held::forces`]).
+#[inline(always)]
+pub fn add_fields<T: Real>(
+    f: &mut V3<T>,
+    v: &V3<T>,
+    affine: Option<([T; 3], T)>,
+    held: &[&[V3<T>]],
+    at: usize,
+) {
+    if let Some((a, b)) = affine {
+        for c in 0..3 {
+            f[c] = f[c] + (a[c] + b * v[c]);
+        }
+    }
+    for h in held {
+        let h = h[at];
+        for c in 0..3 {
+            f[c] = f[c] + h[c];
+        }
     }
 }
 

@@ -133,9 +133,21 @@ pub struct CpuSolver<T: Real> {
     /// How many fast fluid particles the last build left out (places `listed_len..`,
     /// before the births since).
     fast_count: usize,
-    /// The held turbulence's forces by particle id (`solver/pour.rs`,
-    /// [`crate::model::fields::Held`]).
-    held: crate::model::fields::Held,
+    /// The held fields' forces, in place order (`solver/pour.rs`,
+    /// [`crate::model::fields::Held`]): moved with the state by [`Self::reorder`],
+    /// removal and births.
+    held: crate::model::fields::Held<T>,
+    /// The fields' `f32` constants ([`crate::model::fields::FastFields`], built once),
+    /// for the pass of the fields evaluated every substep in an `f32` run.
+    fast_fields: crate::model::fields::FastFields,
+    /// Per entity, the affine fields' `(a, b)` (force, force per velocity) that the
+    /// integration folds into the forces (`solver/integrate.rs`): in an `f32` run whose
+    /// every field not held is affine (the separate pass then runs not at all), else
+    /// `None`.
+    fold_affine: Option<Vec<Option<([T; 3], T)>>>,
+    /// Whether this substep's `apply_fields` left the folded fields (`fold_affine`, the
+    /// held forces) to the integration, which takes the flag.
+    fold_now: bool,
     /// Whether `force` holds the last substep's forces (mass·length/time², fields
     /// included) at the places `0..born_from` as they are now: the next build's
     /// look-ahead (`solver/force_pass.rs`) counts each particle's acceleration.
@@ -170,6 +182,18 @@ impl<T: Real> CpuSolver<T> {
         let walls = world.walls.as_ref().map(WallsT::new);
         let gravity = c(&world.gravity);
         let threads = rayon::current_num_threads().max(1);
+        let mass: Vec<f64> = world.entities.iter().map(|e| e.particle_mass).collect();
+        let fast_fields = crate::model::fields::FastFields::of(&world.fields, &mass);
+        let f32_run = std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>();
+        let fold_affine = fast_fields
+            .affine()
+            .filter(|_| f32_run && !fast_fields.has_plans())
+            .map(|a| {
+                a.terms
+                    .iter()
+                    .map(|t| t.map(|(a, b)| (a.map(|c| T::of32(c)), T::of32(b))))
+                    .collect()
+            });
         let mut s = CpuSolver {
             pour: PourState::of(&world),
             fluid_count: world.fluid_count as u32,
@@ -210,7 +234,10 @@ impl<T: Real> CpuSolver<T> {
             listed_len: n,
             fast_unlisted: true,
             fast_count: 0,
-            held: Default::default(),
+            held: crate::model::fields::Held::of(&world.fields, &mass),
+            fast_fields,
+            fold_affine,
+            fold_now: false,
             force_known: false,
             born_from: n,
             list_age: None,
@@ -339,6 +366,7 @@ impl<T: Real> CpuSolver<T> {
                 "mover places and skips",
                 b(&self.mover_places) + b(&self.next_listed),
             ),
+            ("held fields' forces", self.held.heap_bytes()),
         ]
     }
 
@@ -415,6 +443,7 @@ impl<T: Real> CpuSolver<T> {
         std::mem::swap(&mut self.vel, &mut self.vel2);
         std::mem::swap(&mut self.id, &mut self.id2);
         std::mem::swap(&mut self.ent, &mut self.ent2);
+        self.held.permute(order);
         self.bodies.refresh_slots(&self.ent);
     }
 
@@ -725,6 +754,7 @@ impl<T: Real> Solver for CpuSolver<T> {
         self.pending.clear();
         self.list_valid = false;
         self.forget_history();
+        self.held.reset();
         self.bodies.refresh_slots(&self.ent);
         Ok(())
     }

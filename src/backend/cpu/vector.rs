@@ -7,7 +7,8 @@
 //!   shared by the row pass and the cluster pass ([`super::cluster`]);
 //! - [`Rows`]: the gather pass over the Verlet list's particle rows, `LANES` listed
 //!   candidates a step;
-//! - [`Integration`]: [`super::motion::integrate_particle`] and the rebuild test's
+//! - [`Integration`]: [`super::motion::add_fields`] (the fields folded into the
+//!   force), [`super::motion::integrate_particle`] and the rebuild test's
 //!   displacement, `LANES` records a step.
 //!
 //! Each lane makes exactly the scalar pass's operations in its order, so every pair's
@@ -16,7 +17,7 @@
 //! Coincident particles (`r = 0`) take their direction from their ids, as in the
 //! scalar pass.
 
-use super::motion::{WallsT, apply_walls, integrate_particle};
+use super::motion::{WallsT, add_fields, apply_walls, integrate_particle};
 use crate::backend::verlet;
 use crate::model::forces::{PairRule, coincident_direction};
 use crate::simd::{Kernel, Lanes};
@@ -330,9 +331,8 @@ impl<const VISC: bool, const DAMP: bool> Kernel for RowsRun<'_, '_, VISC, DAMP> 
 }
 
 /// The integration's inputs (sorted `f32` state) for [`IntegrateChunk`]: the vector
-/// twin of [`integrate_particle`] and [`verlet::displacement2`].
+/// twin of [`add_fields`], [`integrate_particle`] and [`verlet::displacement2`].
 pub struct Integration<'a> {
-    pub acc: &'a [[f32; 3]],
     pub ent: &'a [u32],
     /// Per entity (1/mass).
     pub inv_mass: &'a [f32],
@@ -345,13 +345,40 @@ pub struct Integration<'a> {
     pub walls: Option<&'a WallsT<f32>>,
     /// The positions at the list's build, where the displacement is measured.
     pub at_build: Option<&'a [[f32; 3]]>,
+    /// Per entity, the affine fields' `(a, b)` folded into the force
+    /// ([`add_fields`]; `None` in it: none acts on that entity), where they are folded.
+    pub affine: Option<&'a [Option<([f32; 3], f32)>]>,
+    /// The held fields' forces by place (whole arrays: place `lo + i` of a chunk),
+    /// folded into the force after the affine term ([`add_fields`]).
+    pub held: &'a [&'a [[f32; 3]]],
 }
 
 impl Integration<'_> {
-    /// One place's scalar pass (its walls alone with `walls_only`), and its measure
-    /// (0 where not measured).
+    /// Whether some field's term is folded into the forces (which are then written
+    /// back, fields included, as the separate passes left them).
     #[inline(always)]
-    fn scalar(&self, at: usize, x: &mut [f32; 3], v: &mut [f32; 3], walls_only: bool) -> f64 {
+    fn folds(&self) -> bool {
+        self.affine.is_some() || !self.held.is_empty()
+    }
+
+    /// Entity `e`'s folded affine term.
+    #[inline(always)]
+    fn affine_of(&self, e: u32) -> Option<([f32; 3], f32)> {
+        self.affine
+            .and_then(|a| a.get(e as usize).copied().flatten())
+    }
+
+    /// One place's scalar pass (its walls alone with `walls_only`, the force `f` then
+    /// already folded), and its measure (0 where not measured).
+    #[inline(always)]
+    fn scalar(
+        &self,
+        at: usize,
+        x: &mut [f32; 3],
+        v: &mut [f32; 3],
+        f: &mut [f32; 3],
+        walls_only: bool,
+    ) -> f64 {
         let e = self.ent[at];
         if walls_only {
             if let Some(w) = self.walls
@@ -359,35 +386,43 @@ impl Integration<'_> {
             {
                 apply_walls(x, v, w);
             }
-        } else if e < self.fluids {
-            integrate_particle(
-                x,
-                v,
-                self.acc[at],
-                self.inv_mass[e as usize],
-                self.gravity,
-                self.dt,
-                self.integrator,
-                self.walls,
-            );
+        } else {
+            if self.folds() {
+                add_fields(f, v, self.affine_of(e), self.held, at);
+            }
+            if e < self.fluids {
+                integrate_particle(
+                    x,
+                    v,
+                    *f,
+                    self.inv_mass[e as usize],
+                    self.gravity,
+                    self.dt,
+                    self.integrator,
+                    self.walls,
+                );
+            }
         }
         self.at_build
             .map_or(0.0, |b| verlet::displacement2(x, &b[at]))
     }
 }
 
-/// Integrates the sorted places `lo..lo + pos.len()` (`pos`, `vel` theirs) and returns
-/// the largest squared displacement since the list's build among them (length², NaN
-/// as infinite; 0 where not measured). Every value is bit for bit the scalar pass's:
-/// `LANES` records at a time in their own layout (three vectors of `LANES` floats;
-/// `a = F / m + g` and both Euler updates are per component); a block of several
-/// entities or an object particle, or one that crossed a wall, takes the scalar code
-/// (for its walls alone, after the vector update, in the second case).
+/// Integrates the sorted places `lo..lo + pos.len()` (`pos`, `vel`, `force` theirs)
+/// and returns the largest squared displacement since the list's build among them
+/// (length², NaN as infinite; 0 where not measured). Every value is bit for bit the
+/// scalar pass's: `LANES` records at a time in their own layout (three vectors of
+/// `LANES` floats; the folded fields' terms, `a = F / m + g` and both Euler updates
+/// are per component); a block of several entities or an object particle, or one
+/// that crossed a wall, takes the scalar code (for its walls alone, after the vector
+/// update, in the second case). Where fields are folded ([`Integration::affine`],
+/// [`Integration::held`]), `force` is left holding each place's force with them.
 pub struct IntegrateChunk<'a, 'b> {
     pub it: &'b Integration<'a>,
     pub lo: usize,
     pub pos: &'b mut [[f32; 3]],
     pub vel: &'b mut [[f32; 3]],
+    pub force: &'b mut [[f32; 3]],
 }
 
 impl Kernel for IntegrateChunk<'_, '_> {
@@ -396,13 +431,14 @@ impl Kernel for IntegrateChunk<'_, '_> {
     #[inline(always)]
     fn run<S: Lanes>(self, s: S) -> f64 {
         let w = S::LEVEL.lanes();
-        let (it, lo, pos, vel) = (self.it, self.lo, self.pos, self.vel);
+        let (it, lo, pos, vel, force) = (self.it, self.lo, self.pos, self.vel, self.force);
         let n = pos.len();
         assert!(
             vel.len() == n
-                && lo + n <= it.acc.len()
+                && force.len() == n
                 && lo + n <= it.ent.len()
                 && it.at_build.is_none_or(|b| lo + n <= b.len())
+                && it.held.iter().all(|h| lo + n <= h.len())
                 && it.fluids as usize <= it.inv_mass.len()
         );
         // Lane l of vector k of a block is component (LANES k + l) % 3.
@@ -421,6 +457,9 @@ impl Kernel for IntegrateChunk<'_, '_> {
             None => (pattern([f32::NEG_INFINITY; 3]), pattern([f32::INFINITY; 3])),
         };
         let semi = it.integrator == Integrator::SemiImplicit;
+        let folds = it.folds();
+        // The last block's entity and its affine term as vectors.
+        let mut term: Option<(u32, Option<([S::f32s; 3], S::f32s)>)> = None;
         let mut moved = 0.0f64;
         let blocks = n / w;
         for b in 0..blocks {
@@ -428,22 +467,48 @@ impl Kernel for IntegrateChunk<'_, '_> {
             let e = it.ent[at];
             if e >= it.fluids || it.ent[at..at + w].iter().any(|&x| x != e) {
                 for i in first..first + w {
-                    moved = moved.max(it.scalar(lo + i, &mut pos[i], &mut vel[i], false));
+                    moved = moved.max(it.scalar(
+                        lo + i,
+                        &mut pos[i],
+                        &mut vel[i],
+                        &mut force[i],
+                        false,
+                    ));
                 }
                 continue;
             }
+            let affine = match term {
+                Some((te, t)) if te == e => t,
+                _ => {
+                    let t = it.affine_of(e).map(|(a, b)| (pattern(a), s.splat_f32s(b)));
+                    term = Some((e, t));
+                    t
+                }
+            };
             let im = s.splat_f32s(it.inv_mass[e as usize]);
-            // SAFETY: records first..first + LANES of pos and vel, at..at + LANES of acc
-            // (3 LANES floats each, in bounds by the assertion above).
+            // SAFETY: records first..first + LANES of pos, vel and force, at..at +
+            // LANES of the held arrays (3 LANES floats each, in bounds by the assertion
+            // above).
             let hit = unsafe {
                 let p = pos.as_mut_ptr().add(first) as *mut f32;
                 let v = vel.as_mut_ptr().add(first) as *mut f32;
-                let f = it.acc.as_ptr().add(at) as *const f32;
+                let f = force.as_mut_ptr().add(first) as *mut f32;
                 let mut hit = false;
                 for k in 0..3 {
-                    let (pk, vk) = (p.add(k * w), v.add(k * w));
-                    let a = s.add_f32s(s.mul_f32s(s.load(f.add(k * w)), im), g[k]);
+                    let (pk, vk, fk) = (p.add(k * w), v.add(k * w), f.add(k * w));
                     let (mut x, mut u) = (s.load(pk), s.load(vk));
+                    let mut fv = s.load(fk);
+                    if let Some((ta, tb)) = affine {
+                        fv = s.add_f32s(fv, s.add_f32s(ta[k], s.mul_f32s(tb, u)));
+                    }
+                    for h in it.held {
+                        let hk = (h.as_ptr().add(at) as *const f32).add(k * w);
+                        fv = s.add_f32s(fv, s.load(hk));
+                    }
+                    if folds {
+                        s.store(fk, fv);
+                    }
+                    let a = s.add_f32s(s.mul_f32s(fv, im), g[k]);
                     if semi {
                         u = s.add_f32s(u, s.mul_f32s(a, dt));
                         x = s.add_f32s(x, s.mul_f32s(u, dt));
@@ -467,7 +532,8 @@ impl Kernel for IntegrateChunk<'_, '_> {
                 // Some particle crossed a wall: the walls and the measure as the scalar
                 // pass has them, on the integrated records.
                 for i in first..first + w {
-                    moved = moved.max(it.scalar(lo + i, &mut pos[i], &mut vel[i], true));
+                    moved =
+                        moved.max(it.scalar(lo + i, &mut pos[i], &mut vel[i], &mut force[i], true));
                 }
                 continue;
             }
@@ -478,7 +544,7 @@ impl Kernel for IntegrateChunk<'_, '_> {
             }
         }
         for i in w * blocks..n {
-            moved = moved.max(it.scalar(lo + i, &mut pos[i], &mut vel[i], false));
+            moved = moved.max(it.scalar(lo + i, &mut pos[i], &mut vel[i], &mut force[i], false));
         }
         moved
     }
@@ -670,6 +736,16 @@ pub(in crate::backend::cpu) mod tests {
             })
             .collect();
         let inv_mass = [1.0, 0.5, 3.0, 2.0];
+        // Folded fields: an affine term on entities 0, 2 and the object 3 (none on 1),
+        // two held arrays.
+        let affine = [
+            Some(([0.5, -0.25, 1e-3], -0.7)),
+            None,
+            Some(([0.0, 0.0, 0.0], -2.5)),
+            Some(([1.0, 2.0, -3.0], 0.0)),
+        ];
+        let held =
+            [rec(3), rec(2)].map(|r| r.iter().map(|h| h.map(|x| 0.3 * x)).collect::<Vec<_>>());
         let w = WallsT {
             min: [-1.0, -1.5, -1.0],
             max: [1.0, 1.2, 1.5],
@@ -679,9 +755,11 @@ pub(in crate::backend::cpu) mod tests {
         for &level in &levels {
             for integrator in [Integrator::Explicit, Integrator::SemiImplicit] {
                 for walls in [Some(&w), None] {
-                    for measure in [true, false] {
+                    for (measure, fold) in
+                        [(true, false), (false, false), (true, true), (false, true)]
+                    {
+                        let held_arrays = [&held[0][..], &held[1][..]];
                         let it = Integration {
-                            acc: &acc,
                             ent: &ent,
                             inv_mass: &inv_mass,
                             fluids: 3,
@@ -690,24 +768,31 @@ pub(in crate::backend::cpu) mod tests {
                             integrator,
                             walls,
                             at_build: measure.then_some(&at_build[..]),
+                            affine: fold.then_some(&affine[..]),
+                            held: if fold { &held_arrays[..] } else { &[] },
                         };
-                        let (mut p, mut q) = (pos.clone(), vel.clone());
+                        let (mut p, mut q, mut f) = (pos.clone(), vel.clone(), acc.clone());
                         let lo = 32;
                         let chunk = IntegrateChunk {
                             it: &it,
                             lo,
                             pos: &mut p[lo..],
                             vel: &mut q[lo..],
+                            force: &mut f[lo..],
                         };
                         let got = dispatch(level, chunk).expect("a level this machine runs");
-                        let (mut pw, mut qw) = (pos.clone(), vel.clone());
+                        let (mut pw, mut qw, mut fw) = (pos.clone(), vel.clone(), acc.clone());
                         let mut want = 0.0f64;
                         for i in lo..n {
+                            if fold {
+                                let term = affine[ent[i] as usize];
+                                add_fields(&mut fw[i], &qw[i], term, it.held, i);
+                            }
                             if ent[i] < 3 {
                                 integrate_particle(
                                     &mut pw[i],
                                     &mut qw[i],
-                                    acc[i],
+                                    fw[i],
                                     inv_mass[ent[i] as usize],
                                     it.gravity,
                                     it.dt,
@@ -720,19 +805,32 @@ pub(in crate::backend::cpu) mod tests {
                             }
                         }
                         let case = format!(
-                            "{level}, {integrator:?}, walls {}, measure {measure}",
+                            "{level}, {integrator:?}, walls {}, measure {measure}, fold {fold}",
                             walls.is_some()
                         );
                         assert_eq!(got.to_bits(), want.to_bits(), "{case}: {got} vs {want}");
+                        if fold {
+                            assert_ne!(fw, acc, "{case}: the fields fold into the forces");
+                        }
                         for i in 0..n {
                             assert_eq!(
-                                (p[i].map(f32::to_bits), q[i].map(f32::to_bits)),
-                                (pw[i].map(f32::to_bits), qw[i].map(f32::to_bits)),
-                                "{case}: place {i}: {:?} {:?} vs {:?} {:?}",
+                                (
+                                    p[i].map(f32::to_bits),
+                                    q[i].map(f32::to_bits),
+                                    f[i].map(f32::to_bits)
+                                ),
+                                (
+                                    pw[i].map(f32::to_bits),
+                                    qw[i].map(f32::to_bits),
+                                    fw[i].map(f32::to_bits)
+                                ),
+                                "{case}: place {i}: {:?} {:?} {:?} vs {:?} {:?} {:?}",
                                 p[i],
                                 q[i],
+                                f[i],
                                 pw[i],
-                                qw[i]
+                                qw[i],
+                                fw[i]
                             );
                         }
                     }

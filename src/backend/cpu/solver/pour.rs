@@ -1,7 +1,8 @@
 //! The CPU backend's pouring phases (issue 26): at the start of each substep, removal
 //! (sinks and lifespans, [`crate::model::removal`]) then emission
 //! ([`crate::model::emit`]), and between the forces and the integration the fields
-//! ([`crate::model::fields`]). The rules are the model's; this file only applies them
+//! ([`crate::model::fields`]; the held ones, and the affine ones where no other field
+//! is evaluated every substep, are added by the integration, `solver/integrate.rs`). The rules are the model's; this file only applies them
 //! to the solver's sorted arrays; what they carry is `pour_state.rs`'s `PourState`.
 //!
 //! Removal asks every particle only at a substep where a sink acts or a lifespan ends
@@ -105,6 +106,7 @@ impl<T: Real> CpuSolver<T> {
                         if k < self.force.len() {
                             self.force[w] = self.force[k];
                         }
+                        self.held.move_place(w, k);
                     }
                     w += 1;
                     if k < self.born_from {
@@ -121,6 +123,7 @@ impl<T: Real> CpuSolver<T> {
                     self.vel.truncate(w);
                     self.id.truncate(w);
                     self.ent.truncate(w);
+                    self.held.truncate(first, w);
                     removed = true;
                 }
             }
@@ -148,6 +151,7 @@ impl<T: Real> CpuSolver<T> {
                 self.id.push(id);
                 self.ent.push(b.entity);
             }
+            self.held.born(out.len());
             born = !out.is_empty();
             p.scratch = out;
         }
@@ -215,35 +219,42 @@ impl<T: Real> CpuSolver<T> {
         self.listed && held && measured && self.listed_len <= self.pos.len()
     }
 
-    /// Adds the fields' forces (at the substep's start time) to `force`: those
-    /// evaluated every substep, then the held ones ([`crate::model::fields::Held`]).
+    /// The fields' forces at the substep's start time: those evaluated every substep
+    /// added to `force` (in `f32` with the run's constants, `fast_fields`), the held
+    /// ones readied ([`crate::model::fields::Held::update`]); the held forces, and the
+    /// affine sum where it is all the every-substep pass would add (`fold_affine`), are
+    /// left to the integration (`solver/integrate.rs`), which folds them into each
+    /// force in the same order.
     pub(super) fn apply_fields(&mut self) {
         let Some(p) = self.pour.as_ref() else {
             return;
         };
         let t = p.steps as f64 * self.world.dt;
         let fields = &self.world.fields;
-        fields.apply(
-            t,
-            &self.pos,
-            &self.vel,
-            &self.ent,
-            &p.mass,
-            &mut self.force,
-            self.level,
-        );
-        self.held.apply(
-            fields,
-            p.steps,
-            t,
-            &self.pos,
-            &self.vel,
-            &self.id,
-            &self.ent,
-            &p.mass,
-            &mut self.force,
-            self.level,
-        );
+        let every = fields.fields.iter().any(|f| !fields.holds(&f.desc));
+        if every && self.fold_affine.is_none() {
+            use std::any::Any;
+            match (
+                (&self.pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+                (&self.vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
+                (&mut self.force as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
+            ) {
+                (Some(x), Some(v), Some(f)) => self
+                    .fast_fields
+                    .apply(t, x, v, &self.ent, f, self.level, true),
+                _ => fields.apply_reference(
+                    t,
+                    &self.pos,
+                    &self.vel,
+                    &self.ent,
+                    &p.mass,
+                    &mut self.force,
+                ),
+            }
+        }
+        self.held
+            .update(p.steps, t, &self.pos, &self.vel, &self.ent, self.level);
+        self.fold_now = true;
     }
 
     /// The end of a substep: the clock.
