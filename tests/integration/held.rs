@@ -162,3 +162,98 @@ fn kill_9_through_a_held_turbulence_then_resume_is_byte_identical() {
         assert_same_tree(&full, &part);
     }
 }
+
+/// `pour.scene` poured fast (400 particles/s) through a turbulence held once a frame,
+/// each particle living 0.06 to 0.1 s: births, removals and the Verlet list's sorts
+/// between refreshes.
+fn short_lived_stream() -> String {
+    poured_through_turbulence()
+        .replace(r#"Rate="50""#, r#"Rate="400""#)
+        .replace(
+            r#"MaxParticles="400""#,
+            r#"MaxParticles="400" Lifespan="0.08" LifespanSpread="0.02""#,
+        )
+}
+
+/// The CPU's held forces, kept in place order, follow their particles: substep by
+/// substep through sorts, removals and births, each particle's held force is the
+/// turbulence's at its place and time at the frame's first substep (the refresh), the
+/// same bits until the next, and a particle born since gets the force at its own place
+/// and the substep's time; after the refresh the hold differs from the fresh force.
+#[test]
+fn the_cpu_held_forces_follow_particles_through_sorts_removals_and_births() {
+    use softsub::model::fields::Fields;
+    use std::collections::HashMap;
+    let w = world_of(&short_lived_stream());
+    assert!(w.fields.any_held() && w.scene.pours());
+    let turbulence = Fields {
+        fields: w.fields.fields.clone(),
+        substeps: 1,
+    };
+    let mass: Vec<f64> = w.entities.iter().map(|e| e.particle_mass).collect();
+    let (substeps, dt) = (w.substeps as u64, w.dt);
+    let mut s = CpuSolver::<f32>::new(w, SolverOptions::default());
+    // The force each id got at the last refresh.
+    let mut held_at: HashMap<u32, [f64; 3]> = HashMap::new();
+    let (mut refreshed, mut kept, mut fresh, mut moved) = (0, 0, 0, 0);
+    let (mut removals, mut births, mut unsorted) = (0, 0, 0);
+    for step in 0..5 * substeps {
+        // The state the substep starts from, by id (survivors keep these places' state
+        // until the fields are evaluated).
+        let (pos, vel, id, _) = s.sorted_state();
+        let before: HashMap<u32, usize> = id.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+        let (pos, vel, n0) = (pos.to_vec(), vel.to_vec(), id.len());
+        let t = step as f64 * dt;
+        let mut now = vec![[0.0f32; 3]; pos.len()];
+        turbulence.apply_fast(
+            t,
+            &pos,
+            &vel,
+            &vec![0; pos.len()],
+            &mass,
+            &mut now,
+            s.level(),
+        );
+        s.substep().unwrap();
+        let held = s.held_forces();
+        let (_, _, id, _) = s.sorted_state();
+        removals += (id.iter().filter(|i| before.contains_key(i)).count() < n0) as u32;
+        births += id.iter().any(|i| !before.contains_key(i)) as u32;
+        unsorted += (!id.is_sorted()) as u32;
+        let due = step % substeps == 0;
+        if due {
+            held_at.clear();
+        }
+        let close = |a: [f64; 3], b: [f32; 3]| {
+            (0..3).all(|c| (a[c] - b[c] as f64).abs() <= 1e-6 * (1.0 + a[c].abs()))
+        };
+        for (k, &i) in id.iter().enumerate() {
+            let h = held[k];
+            let start = before.get(&i).map(|&b| now[b]);
+            if due {
+                held_at.insert(i, h);
+                if let Some(f) = start {
+                    assert!(close(h, f), "step {step}, id {i}: refreshed {h:?} != {f:?}");
+                    refreshed += 1;
+                }
+            } else if let Some(&at) = held_at.get(&i) {
+                assert_eq!(at, h, "step {step}, id {i}: the hold changed");
+                kept += 1;
+                moved += start.is_some_and(|f| !close(h, f)) as u32;
+            } else if let Some(f) = start {
+                assert!(
+                    close(h, f),
+                    "step {step}, id {i} (born since the refresh): {h:?} != {f:?}"
+                );
+                fresh += 1;
+            }
+        }
+    }
+    eprintln!(
+        "refreshed {refreshed}, kept {kept} ({moved} unlike the fresh force), fresh {fresh}; \
+         {removals} substeps removed, {births} gave births, {unsorted} left ids out of order; {} list builds",
+        s.list_rebuilds()
+    );
+    assert!(refreshed > 0 && kept > 0 && fresh > 0 && moved > 0);
+    assert!(removals > 0 && births > 0 && unsorted > 0 && s.list_rebuilds() > 1);
+}

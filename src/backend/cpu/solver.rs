@@ -407,6 +407,22 @@ impl<T: Real> CpuSolver<T> {
         out
     }
 
+    /// The held fields' forces (mass·length/time²) the last substep added to each
+    /// place's force ([`crate::model::fields::Held`]), by place in sorted order (as
+    /// [`Self::sorted_state`]'s), summed in field order in `f64`; zeros where no field
+    /// is held. For tests.
+    pub fn held_forces(&self) -> Vec<[f64; 3]> {
+        let mut out = vec![[0.0; 3]; self.pos.len()];
+        for h in self.held.forces() {
+            for (o, f) in out.iter_mut().zip(h) {
+                for c in 0..3 {
+                    o[c] += f[c].f64();
+                }
+            }
+        }
+        out
+    }
+
     /// Pass 1–4: sort the state into bucket order and build the bucket starts (the
     /// world's grid). Invalidates the Verlet list.
     pub fn sort(&mut self) {

@@ -430,6 +430,18 @@ impl Kernel for IntegrateChunk<'_, '_> {
 
     #[inline(always)]
     fn run<S: Lanes>(self, s: S) -> f64 {
+        if self.it.folds() {
+            self.go::<S, true>(s)
+        } else {
+            self.go::<S, false>(s)
+        }
+    }
+}
+
+impl IntegrateChunk<'_, '_> {
+    /// [`Kernel::run`], with the fields' terms folded (`FOLDS`) or none to fold.
+    #[inline(always)]
+    fn go<S: Lanes, const FOLDS: bool>(self, s: S) -> f64 {
         let w = S::LEVEL.lanes();
         let (it, lo, pos, vel, force) = (self.it, self.lo, self.pos, self.vel, self.force);
         let n = pos.len();
@@ -457,7 +469,11 @@ impl Kernel for IntegrateChunk<'_, '_> {
             None => (pattern([f32::NEG_INFINITY; 3]), pattern([f32::INFINITY; 3])),
         };
         let semi = it.integrator == Integrator::SemiImplicit;
-        let folds = it.folds();
+        // The held arrays: the first (most often the only one) apart, without a loop.
+        let (held_first, held_rest) = match it.held.split_first() {
+            Some((h, rest)) => (Some(h.as_ptr()), rest),
+            None => (None, &[][..]),
+        };
         // The last block's entity and its affine term as vectors.
         let mut term: Option<(u32, Option<([S::f32s; 3], S::f32s)>)> = None;
         let mut moved = 0.0f64;
@@ -478,6 +494,7 @@ impl Kernel for IntegrateChunk<'_, '_> {
                 continue;
             }
             let affine = match term {
+                _ if !FOLDS => None,
                 Some((te, t)) if te == e => t,
                 _ => {
                     let t = it.affine_of(e).map(|(a, b)| (pattern(a), s.splat_f32s(b)));
@@ -498,14 +515,17 @@ impl Kernel for IntegrateChunk<'_, '_> {
                     let (pk, vk, fk) = (p.add(k * w), v.add(k * w), f.add(k * w));
                     let (mut x, mut u) = (s.load(pk), s.load(vk));
                     let mut fv = s.load(fk);
-                    if let Some((ta, tb)) = affine {
-                        fv = s.add_f32s(fv, s.add_f32s(ta[k], s.mul_f32s(tb, u)));
-                    }
-                    for h in it.held {
-                        let hk = (h.as_ptr().add(at) as *const f32).add(k * w);
-                        fv = s.add_f32s(fv, s.load(hk));
-                    }
-                    if folds {
+                    if FOLDS {
+                        if let Some((ta, tb)) = affine {
+                            fv = s.add_f32s(fv, s.add_f32s(ta[k], s.mul_f32s(tb, u)));
+                        }
+                        if let Some(h) = held_first {
+                            fv = s.add_f32s(fv, s.load((h.add(at) as *const f32).add(k * w)));
+                        }
+                        for h in held_rest {
+                            let hk = (h.as_ptr().add(at) as *const f32).add(k * w);
+                            fv = s.add_f32s(fv, s.load(hk));
+                        }
                         s.store(fk, fv);
                     }
                     let a = s.add_f32s(s.mul_f32s(fv, im), g[k]);
