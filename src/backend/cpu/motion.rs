@@ -51,6 +51,10 @@ pub fn integrate_particle<T: Real>(
     }
 }
 
+/// An entity's affine fields' sum `(a, b)`: the force `a + b · v` (force, and force per
+/// velocity) on a particle of velocity `v` ([`crate::model::fields::Affine`]).
+pub type AffineTerm<T> = ([T; 3], T);
+
 /// The fields' terms the integration folds into the force `f` (force) of a particle
 /// of velocity `v` (length/time) before integrating it, in the order the separate
 /// passes added them (so bit for bit theirs): the affine fields' `a + b · v`
@@ -61,7 +65,7 @@ pub fn integrate_particle<T: Real>(
 pub fn add_fields<T: Real>(
     f: &mut V3<T>,
     v: &V3<T>,
-    affine: Option<([T; 3], T)>,
+    affine: Option<AffineTerm<T>>,
     held: &[&[V3<T>]],
     at: usize,
 ) {

@@ -144,7 +144,7 @@ pub struct CpuSolver<T: Real> {
     /// integration folds into the forces (`solver/integrate.rs`): in an `f32` run whose
     /// every field not held is affine (the separate pass then runs not at all), else
     /// `None`.
-    fold_affine: Option<Vec<Option<([T; 3], T)>>>,
+    fold_affine: Option<Vec<Option<super::motion::AffineTerm<T>>>>,
     /// Whether this substep's `apply_fields` left the folded fields (`fold_affine`, the
     /// held forces) to the integration, which takes the flag.
     fold_now: bool,

@@ -17,7 +17,7 @@
 //! Coincident particles (`r = 0`) take their direction from their ids, as in the
 //! scalar pass.
 
-use super::motion::{WallsT, add_fields, apply_walls, integrate_particle};
+use super::motion::{AffineTerm, WallsT, add_fields, apply_walls, integrate_particle};
 use crate::backend::verlet;
 use crate::model::forces::{PairRule, coincident_direction};
 use crate::simd::{Kernel, Lanes};
@@ -347,7 +347,7 @@ pub struct Integration<'a> {
     pub at_build: Option<&'a [[f32; 3]]>,
     /// Per entity, the affine fields' `(a, b)` folded into the force
     /// ([`add_fields`]; `None` in it: none acts on that entity), where they are folded.
-    pub affine: Option<&'a [Option<([f32; 3], f32)>]>,
+    pub affine: Option<&'a [Option<AffineTerm<f32>>]>,
     /// The held fields' forces by place (whole arrays: place `lo + i` of a chunk),
     /// folded into the force after the affine term ([`add_fields`]).
     pub held: &'a [&'a [[f32; 3]]],
@@ -363,7 +363,7 @@ impl Integration<'_> {
 
     /// Entity `e`'s folded affine term.
     #[inline(always)]
-    fn affine_of(&self, e: u32) -> Option<([f32; 3], f32)> {
+    fn affine_of(&self, e: u32) -> Option<AffineTerm<f32>> {
         self.affine
             .and_then(|a| a.get(e as usize).copied().flatten())
     }
@@ -475,7 +475,8 @@ impl IntegrateChunk<'_, '_> {
             None => (None, &[][..]),
         };
         // The last block's entity and its affine term as vectors.
-        let mut term: Option<(u32, Option<([S::f32s; 3], S::f32s)>)> = None;
+        let mut term_of: Option<u32> = None;
+        let mut term: Option<([S::f32s; 3], S::f32s)> = None;
         let mut moved = 0.0f64;
         let blocks = n / w;
         for b in 0..blocks {
@@ -493,15 +494,11 @@ impl IntegrateChunk<'_, '_> {
                 }
                 continue;
             }
-            let affine = match term {
-                _ if !FOLDS => None,
-                Some((te, t)) if te == e => t,
-                _ => {
-                    let t = it.affine_of(e).map(|(a, b)| (pattern(a), s.splat_f32s(b)));
-                    term = Some((e, t));
-                    t
-                }
-            };
+            if FOLDS && term_of != Some(e) {
+                term = it.affine_of(e).map(|(a, b)| (pattern(a), s.splat_f32s(b)));
+                term_of = Some(e);
+            }
+            let affine = term;
             let im = s.splat_f32s(it.inv_mass[e as usize]);
             // SAFETY: records first..first + LANES of pos, vel and force, at..at +
             // LANES of the held arrays (3 LANES floats each, in bounds by the assertion

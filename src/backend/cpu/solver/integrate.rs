@@ -7,7 +7,7 @@
 //! passes added them; the forces are written back with them.
 
 use super::CpuSolver;
-use crate::backend::cpu::motion::{WallsT, add_fields, integrate_particle};
+use crate::backend::cpu::motion::{AffineTerm, WallsT, add_fields, integrate_particle};
 use crate::backend::cpu::pair::f32x3;
 use crate::backend::cpu::types::{V3, VECTOR_CHUNK};
 use crate::backend::cpu::vector;
@@ -92,7 +92,7 @@ impl<T: Real> CpuSolver<T> {
         let walls = (&self.walls as &dyn Any).downcast_ref::<Option<WallsT<f32>>>()?;
         let held: &crate::model::fields::Held<f32> = (&self.held as &dyn Any).downcast_ref()?;
         let affine = (&self.fold_affine as &dyn Any)
-            .downcast_ref::<Option<Vec<Option<([f32; 3], f32)>>>>()?
+            .downcast_ref::<Option<Vec<Option<AffineTerm<f32>>>>>()?
             .as_deref();
         let held_forces = if fold { held.forces() } else { Vec::new() };
         let it = vector::Integration {
