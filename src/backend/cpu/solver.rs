@@ -379,9 +379,13 @@ impl<T: Real> CpuSolver<T> {
     }
 
     /// The forces of the last substep by particle id (mass·length/time²), computed
-    /// from the state before that substep's integration.
+    /// from the state before that substep's integration: one entry an id up to the
+    /// highest live one (0 for the ids a pour has removed), as the GPU's
+    /// `forces_by_id` gives them.
     pub fn forces_by_id(&self) -> Vec<[f64; 3]> {
-        let mut out = vec![[0.0; 3]; self.pos.len()];
+        let n = self.pos.len();
+        let len = self.id.iter().max().map_or(0, |&m| m as usize + 1).max(n);
+        let mut out = vec![[0.0; 3]; len];
         for (k, &id) in self.id.iter().enumerate() {
             let a = self.force[k];
             out[id as usize] = [a[0].f64(), a[1].f64(), a[2].f64()];
