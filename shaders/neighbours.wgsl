@@ -110,28 +110,32 @@ fn settle(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         if (ref_id[k - 1u] < key) {
             continue;
         }
-        // Its place `m`, then `[m, k]` rotated one place up.
-        var m = k;
-        while (m > s && ref_id[m - 1u] > key) {
-            m -= 1u;
-        }
         let p = ref_pos[k];
         let v = ref_vel[k];
         let en = ref_ent[k];
-        for (var j = k; j > m; j--) {
-            ref_pos[j] = ref_pos[j - 1u];
-            ref_vel[j] = ref_vel[j - 1u];
-            ref_ent[j] = ref_ent[j - 1u];
-            ref_id[j] = ref_id[j - 1u];
+        var m = k;
+        while (m > s && ref_id[m - 1u] > key) {
+            ref_pos[m] = ref_pos[m - 1u];
+            ref_vel[m] = ref_vel[m - 1u];
+            ref_ent[m] = ref_ent[m - 1u];
+            ref_id[m] = ref_id[m - 1u];
+            m -= 1u;
         }
         ref_pos[m] = p;
         ref_vel[m] = v;
         ref_ent[m] = en;
         ref_id[m] = key;
+        // The held forces: `[m, k]` rotated one place up, as the loop above moved the
+        // rest, and in its form. (A search for `m` first, then `for` loops shifting,
+        // left the order wrong on lavapipe, differently from run to run:
+        // `gpu_neighbours::listed_forces_match_the_cpu_also_when_the_list_overflows`,
+        // 3001 particles in one bucket, failed with it and passes with this.)
         for (var g = 0u; g < HELD_GROUPS; g++) { // held
             let h = ref_held[k * HELD_GROUPS + g]; // held
-            for (var j = k; j > m; j--) { // held
+            var j = k; // held
+            while (j > m) { // held
                 ref_held[j * HELD_GROUPS + g] = ref_held[(j - 1u) * HELD_GROUPS + g]; // held
+                j -= 1u; // held
             } // held
             ref_held[m * HELD_GROUPS + g] = h; // held
         } // held
