@@ -5,7 +5,7 @@
 //! - the kernels alone: the fields' pass, the scatter and the compaction (their held
 //!   variants) over substeps of a frame with two held groups (two refreshes, one of
 //!   them two fields), the state permuted, compacted and given births between
-//!   substeps, each substep's force place by place against the CPU's `Held::apply` on
+//!   substeps, each substep's force place by place against the CPU's `Held` (in place order, moved as the arrays are) on
 //!   the same arrays (and, away from a refresh, not the fresh force: the test sees a
 //!   hold that is not kept);
 //! - a whole run: a stream whose ids pass the buffers' capacity many times over
@@ -117,7 +117,8 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
         };
         let mut next_id = 3 * n0 as u32 + 1;
         sets[0].write(&ctx, &v4(&c.pos, 0.0), &v4(&c.vel, 0.0), &c.ent, &c.id);
-        let mut held = Held::default();
+        // The CPU's hold, in place order: moved as the arrays are.
+        let mut held = Held::<f32>::of(&f, &masses);
         let mut held_somewhere = false;
         for step in 0..2 * substeps as u64 {
             let n = c.id.len();
@@ -137,10 +138,13 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
                 perm(&mut c.pos);
                 perm(&mut c.vel);
                 let (e0, i0) = (c.ent.clone(), c.id.clone());
+                let mut order = vec![0u32; n];
                 for i in 0..n {
                     c.ent[to[i] as usize] = e0[i];
                     c.id[to[i] as usize] = i0[i];
+                    order[to[i] as usize] = i as u32;
                 }
+                held.permute(&order);
                 let sim = SimParams {
                     n: n as u32,
                     ..SimParams::zeroed()
@@ -176,6 +180,12 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
                         .map(|(x, _)| *x)
                         .collect()
                 };
+                let mut w = 0;
+                for (k, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+                    held.move_place(w, k);
+                    w += 1;
+                }
+                held.truncate(0, w);
                 c.pos = kept(&c.pos);
                 c.vel = kept(&c.vel);
                 c.ent = keptu(&c.ent);
@@ -223,6 +233,7 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
                 p[0] += 0.07;
                 p[2] -= 0.03;
             }
+            held.born(births);
             let n = c.id.len();
             sets[0].write(&ctx, &v4(&c.pos, 0.0), &v4(&c.vel, 0.0), &c.ent, &c.id);
             if births > 0
@@ -261,18 +272,8 @@ fn held_forces_follow_particles_through_the_scatter_and_the_compaction_like_the_
             // The CPU's hold on the same arrays, and the fresh force.
             let t = step as f64 * dt;
             let mut want = vec![[0.0f32; 3]; n];
-            held.apply(
-                &f,
-                step,
-                t,
-                &c.pos,
-                &c.vel,
-                &c.id,
-                &c.ent,
-                &masses,
-                &mut want,
-                Level::Scalar,
-            );
+            held.update(step, t, &c.pos, &c.vel, &c.ent, Level::Scalar);
+            held.add_to(&mut want);
             let mut fresh = vec![[0.0f32; 3]; n];
             fresh_fields.apply(
                 t,
