@@ -121,16 +121,44 @@ impl Fields {
         force: &mut Vec<[T; 3]>,
         level: Level,
     ) {
-        use std::any::Any;
         if self.fields.iter().all(|f| self.holds(&f.desc)) {
             return;
         }
+        self.apply_with(
+            &FastFields::of(self, mass),
+            t,
+            pos,
+            vel,
+            ent,
+            mass,
+            force,
+            level,
+        )
+    }
+
+    /// [`Self::apply`] with the `f32` pass's constants `fast` built once
+    /// ([`FastFields::of`] of these fields): in `f32` [`FastFields::apply`], in `f64`
+    /// [`Self::apply_reference`] (told by downcasting the `Vec`s). The one dispatch the
+    /// solver's every-substep pass and the held fields' evaluations share.
+    #[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the solver's arrays, as above
+    pub fn apply_with<T: Real>(
+        &self,
+        fast: &FastFields,
+        t: f64,
+        pos: &Vec<[T; 3]>,
+        vel: &Vec<[T; 3]>,
+        ent: &[u32],
+        mass: &[f64],
+        force: &mut Vec<[T; 3]>,
+        level: Level,
+    ) {
+        use std::any::Any;
         if let (Some(p), Some(v), Some(f)) = (
             (pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
             (vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
             (force as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
         ) {
-            return self.apply_fast(t, p, v, ent, mass, f, level);
+            return fast.apply(t, p, v, ent, f, level, true);
         }
         self.apply_reference(t, pos, vel, ent, mass, force)
     }
@@ -501,7 +529,8 @@ impl<T: Real> Held<T> {
             let (p, v) = (gather(pos), gather(vel));
             let e: Vec<u32> = h.fresh_places.iter().map(|&k| ent[k as usize]).collect();
             let mut now = vec![[T::of(0.0); 3]; p.len()];
-            eval_fields(&h.one, &h.fast, t, &p, &v, &e, &self.mass, &mut now, level);
+            h.one
+                .apply_with(&h.fast, t, &p, &v, &e, &self.mass, &mut now, level);
             for (&k, f) in h.fresh_places.iter().zip(now) {
                 h.force[k as usize] = f;
             }
@@ -639,33 +668,9 @@ fn eval_into<T: Real>(
     level: Level,
 ) {
     let mut out = std::mem::take(&mut h.force);
-    eval_fields(&h.one, &h.fast, t, pos, vel, ent, mass, &mut out, level);
+    h.one
+        .apply_with(&h.fast, t, pos, vel, ent, mass, &mut out, level);
     h.force = out;
-}
-
-/// Adds `one`'s force at time `t` to `out`, place by place, as [`Fields::apply`] does:
-/// the fast pass (with its constants `fast`) in `f32`, the reference in `f64`.
-#[allow(clippy::too_many_arguments, clippy::ptr_arg)] // the arrays of `Fields::apply`
-fn eval_fields<T: Real>(
-    one: &Fields,
-    fast: &FastFields,
-    t: f64,
-    pos: &Vec<[T; 3]>,
-    vel: &Vec<[T; 3]>,
-    ent: &[u32],
-    mass: &[f64],
-    out: &mut Vec<[T; 3]>,
-    level: Level,
-) {
-    use std::any::Any;
-    if let (Some(p), Some(v), Some(f)) = (
-        (pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
-        (vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
-        (out as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
-    ) {
-        return fast.apply(t, p, v, ent, f, level, true);
-    }
-    one.apply_reference(t, pos, vel, ent, mass, out);
 }
 
 /// Places a fast-pass group holds (the lanes of [`curl_noise_lanes`]).

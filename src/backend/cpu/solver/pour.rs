@@ -238,24 +238,16 @@ impl<T: Real> CpuSolver<T> {
         let fields = &self.world.fields;
         let every = fields.fields.iter().any(|f| !fields.holds(&f.desc));
         if every && self.fold_affine.is_none() {
-            use std::any::Any;
-            match (
-                (&self.pos as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
-                (&self.vel as &dyn Any).downcast_ref::<Vec<[f32; 3]>>(),
-                (&mut self.force as &mut dyn Any).downcast_mut::<Vec<[f32; 3]>>(),
-            ) {
-                (Some(x), Some(v), Some(f)) => self
-                    .fast_fields
-                    .apply(t, x, v, &self.ent, f, self.level, true),
-                _ => fields.apply_reference(
-                    t,
-                    &self.pos,
-                    &self.vel,
-                    &self.ent,
-                    &p.mass,
-                    &mut self.force,
-                ),
-            }
+            fields.apply_with(
+                &self.fast_fields,
+                t,
+                &self.pos,
+                &self.vel,
+                &self.ent,
+                &p.mass,
+                &mut self.force,
+                self.level,
+            );
         }
         self.held
             .update(p.steps, t, &self.pos, &self.vel, &self.ent, self.level);
